@@ -33,6 +33,7 @@ __all__ = [
     "rem",
     "validate_poles",
     "stabilizer_gain",
+    "place_gain",
     "closed_loop_eigenvalues",
     "pd_tracking_torque",
     "pole_placement_torque",
@@ -95,14 +96,14 @@ def in_box(q1, q2, qd1, qd2, q1e, q2e, a0, a1, a2, a3, use_rem):
     return (np.abs(e1) <= a0) & (np.abs(e2) <= a1) & (np.abs(qd1) <= a2) & (np.abs(qd2) <= a3)
 
 
-def validate_poles(poles) -> np.ndarray:
-    """Check closed-loop poles for (19): 4 distinct finite values, real or in conjugate pairs, Re < 0."""
+def validate_poles(poles, n: int = 4) -> np.ndarray:
+    """Check closed-loop poles for (19): n (4) distinct finite values, real or in conjugate pairs, Re < 0."""
     try:
         p = np.asarray(poles, dtype=complex).ravel()
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"poles must be numbers, got {poles!r}") from exc
-    if p.size != 4:
-        raise ParameterError(f"need exactly 4 closed-loop poles (one per state), got {p.size}")
+    if p.size != n:
+        raise ParameterError(f"need exactly {n} closed-loop poles (one per state), got {p.size}")
     if not np.all(np.isfinite(p)):
         raise ParameterError(f"poles must be finite, got {poles!r}")
     if np.any(p.real >= 0):
@@ -110,7 +111,7 @@ def validate_poles(poles) -> np.ndarray:
     if np.any(np.abs(p) > MAX_POLE) or np.any(p.real > -MIN_POLE):
         raise ParameterError(f"poles must have modulus <= {MAX_POLE:g} and real part <= -{MIN_POLE:g} rad/s (what"
                              f" pole placement resolves in double precision), got {poles!r}")
-    gaps = np.abs(p[:, None] - p[None, :]) + np.eye(4)
+    gaps = np.abs(p[:, None] - p[None, :]) + np.eye(n)
     if np.any(gaps <= 1e-9 * np.maximum(1.0, np.abs(p))[:, None]):
         raise ParameterError(f"poles must be distinct (python-control's place needs it), got {poles!r}")
     for x in p[np.abs(p.imag) > 0]:
@@ -126,13 +127,24 @@ def stabilizer_gain(params: AcrobotParams = PAPER, poles=PAPER_POLES) -> np.ndar
     (the counterpart of MATLAB's PLACE the paper uses). For :data:`~acrobot_mj.params.PAPER` and
     :data:`PAPER_POLES` this is (25) to every printed digit.
     """
+    return place_gain(*dynamics.linearize(params), poles)
+
+
+def place_gain(A, B, poles) -> np.ndarray:
+    """The gain K (shape (n,)) with eig(A - B K) = poles for a single-input pair (A, B), verified.
+
+    python-control's ``place``; the closed-loop eigenvalues are recomputed and compared with the requested
+    poles (relative 1e-6), so an ill-conditioned placement is an error instead of a silently wrong gain.
+    """
     import control  # python-control; imported here to keep `import acrobot_mj` light
 
-    p = validate_poles(poles)
-    A, B = dynamics.linearize(params)
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0]
+    p = validate_poles(poles, n)
+    B = np.asarray(B, dtype=float).reshape(n, 1)
     with np.errstate(all="ignore"):
         K = np.asarray(control.place(A, B, p), dtype=float).ravel()
-        ev = np.linalg.eigvals(A - B @ K.reshape(1, 4)) if np.all(np.isfinite(K)) else np.full(4, np.nan)
+        ev = np.linalg.eigvals(A - B @ K.reshape(1, n)) if np.all(np.isfinite(K)) else np.full(n, np.nan)
     got, want = np.sort_complex(ev), np.sort_complex(p)
     if not np.all(np.abs(got - want) <= 1e-6 * np.maximum(1.0, np.abs(want))):
         raise ParameterError(f"pole placement cannot reach the poles {poles!r} accurately (eig(A - B K) ="

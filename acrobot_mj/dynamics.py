@@ -65,7 +65,13 @@ class Coefficients(NamedTuple):
 
 @functools.lru_cache(maxsize=256)
 def coefficients(params: AcrobotParams = PAPER) -> Coefficients:
-    """The lumped constants of (3)-(5) for ``params`` (cached; params are immutable)."""
+    """The lumped constants of (3)-(5) for ``params`` (cached; params are immutable).
+
+    A :class:`Coefficients` passes through unchanged, so every function taking ``params`` also takes the lumped
+    constants of an identified model directly.
+    """
+    if isinstance(params, Coefficients):
+        return params
     p = params
     return Coefficients(
         a=p.m1 * p.l1**2 + p.m2 * p.l2**2 + p.m2 * p.L1**2 + p.J1 + p.J2,

@@ -18,13 +18,17 @@ the plan and adds the missing feedback:
 3. Balancing, t >= t_f: ``tau = -K_b (z - z*)``, z* the nearest upright, with K_b from LQR or the paper's pole
    placement (19).
 
+:class:`RobustController` (``robust2``) adds a state estimator, a balancer placed on the feedback-linearized
+arm and redesigned on the model identified during the run (:class:`ModelIdentifier`), and an energy-based
+recovery; its docstring has the measurements that chose each part.
+
 Choices, measured with ``acrobot-mj robustness`` at 7 levels, 4 repetitions, 10 pulse profiles (overall score;
 model category): R = 1e-2 0.544 (0.778), R = 1e-1 0.496 (0.635), Q = (100, 100, 1, 1) 0.594 (0.651); balancing
 by LQR (Q = diag(10, 10, 1, 1), R = 1) 0.544 (0.778) against the paper's poles 0.541 (0.762); a 400 N m torque
 limit 0.505. Defaults: R = 1e-2, LQR balancing, no limit. The upright itself bounds the model score: no single
 linear balancing gain of the nominal design keeps the upright stable for m2 l2 >= 1.15, m2 >= 1.2 or
 J2 <= 0.8 (x nominal), and Coulomb friction on the passive shoulder leaves a resting state off the upright.
-This variant does not reach the overall score 0.9 that issue 8 asks for.
+Neither this variant nor robust2 reaches the overall score 0.9 that issue 8 asks for.
 
 At the nominal model the closed loop follows the paper's (26) run (switch at t_f = 4.108 s, the same peak torque).
 The switch is taken at the planned time t_f (latched, recorded in :attr:`switch`), not by the box (13): with a
@@ -39,23 +43,32 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import dynamics
-from .control import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent,
+from .control import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent, place_gain,
                       pole_placement_torque, wrap_angle)
 from .errors import ParameterError
 from .params import PAPER, AcrobotParams
 from .trajectory import PAPER_26, Trajectory
 
-__all__ = ["TVLQRController", "RobustController", "StateEstimator", "pfl_linearize", "BALANCERS"]
+__all__ = ["TVLQRController", "RobustController", "StateEstimator", "ModelIdentifier", "Identification", "regressor",
+           "pfl_linearize", "pfl_torque", "BALANCERS", "ROBUST_BALANCERS"]
 
 BALANCERS = ("lqr", "poles")
+#: balancers of :class:`RobustController`: pole placement on the feedback-linearized arm, or the torque LQR
+ROBUST_BALANCERS = ("pfl", "lqr")
 _H = 1e-30  # complex-step size
+
+
+def pfl_torque(q1, q2, qd1, qd2, v, k: dynamics.Coefficients):
+    """The elbow torque that makes ``q2ddot = v`` [rad/s^2] on the model with coefficients k (collocated partial
+    feedback linearization, as in (16)): ``tau = (v - g2(z)) / h2(z)`` [N m]; broadcasts like its arguments."""
+    _, g2, _, h2 = dynamics.drift_input_terms(q1, q2, qd1, qd2, k)
+    return (v - g2) / h2
 
 
 def _pfl_derivative(z, v, params: AcrobotParams):
     """State derivative (6) when the elbow torque makes q2ddot = v on the model ``params``: tau = (v - g2) / h2."""
-    k = dynamics.coefficients(params)
-    _, g2, _, h2 = dynamics.drift_input_terms(z[..., 0], z[..., 1], z[..., 2], z[..., 3], k)
-    return dynamics.state_derivative(z, (v - g2) / h2, params)
+    tau = pfl_torque(z[..., 0], z[..., 1], z[..., 2], z[..., 3], v, dynamics.coefficients(params))
+    return dynamics.state_derivative(z, tau, params)
 
 
 def pfl_linearize(params: AcrobotParams, z0, v0: float):
@@ -198,8 +211,7 @@ class TVLQRController:
         zs, vs, K = self.planned(t)
         e1, e2 = wrap_angle(z[0] - zs[0]), wrap_angle(z[1] - zs[1])
         v = vs - (K[0] * e1 + K[1] * e2 + K[2] * (z[2] - zs[2]) + K[3] * (z[3] - zs[3]))
-        _, g2, _, h2 = dynamics.drift_input_terms(z[0], z[1], z[2], z[3], self._k)
-        return float((v - g2) / h2)
+        return float(pfl_torque(z[0], z[1], z[2], z[3], v, self._k))
 
     def balancing_torque(self, z) -> float:
         """``tau = -K_b (z - z*)``, z* the nearest upright equilibrium [N m]."""
@@ -333,42 +345,212 @@ class StateEstimator:
         return z
 
 
+_UNIT = tuple(dynamics.Coefficients(*row) for row in np.eye(5))  # one lumped coefficient at a time
+
+
+def regressor(q1, q2, qd1, qd2, qdd1, qdd2):
+    """The equations of motion written linear in the unknowns: ``Y x = (0, tau)`` [N m].
+
+    x = (a, b, c, d1, d2, b1, c1, b2, c2): the lumped coefficients of :class:`acrobot_mj.dynamics.Coefficients`
+    and the joints' viscous damping [N m s/rad] and Coulomb friction [N m] (MuJoCo's ``damping`` and
+    ``frictionloss``: ``N qddot + M + P + b qdot + c sign(qdot) = (0, tau)``). The columns of the coefficients are
+    (3)-(5) evaluated with one coefficient set to 1 and the others to 0 (the equations are linear in them), so the
+    formulas are not written twice. Arguments broadcast; returns ``(Y1, Y2)``, the shoulder's and the elbow's
+    rows, each of shape ``(..., 9)``.
+    """
+    cols1, cols2 = [], []
+    for k in _UNIT:
+        n11, n12, n22 = dynamics.inertia_terms(q2, k)
+        m1, m2 = dynamics.coriolis_terms(q2, qd1, qd2, k)
+        p1, p2 = dynamics.gravity_terms(q1, q2, k)
+        cols1.append(n11 * qdd1 + n12 * qdd2 + m1 + p1)
+        cols2.append(n12 * qdd1 + n22 * qdd2 + m2 + p2)
+    zero = 0.0 * (q1 + qd1 + qdd1)
+    cols1 += [qd1 + zero, np.sign(qd1) + zero, zero, zero]
+    cols2 += [zero, zero, qd2 + zero, np.sign(qd2) + zero]
+    return np.stack(np.broadcast_arrays(*cols1), -1), np.stack(np.broadcast_arrays(*cols2), -1)
+
+
+@dataclass(frozen=True)
+class Identification:
+    """Result of :meth:`ModelIdentifier.solve`.
+
+    Attributes:
+      coefficients: identified (a, b, c, d1, d2) as :class:`acrobot_mj.dynamics.Coefficients`.
+      damping, friction: identified (b1, b2) [N m s/rad] and (c1, c2) [N m].
+      residual, nominal_residual: RMS equation error [N m] of the fit and of the nominal model (no damping, no
+        friction) on the same samples.
+      samples: number of samples used.
+      accepted: the fit is physically valid (positive-definite inertia, positive gravity moments) and explains the
+        samples at least ``1 / improvement`` times better than the nominal model.
+    """
+
+    coefficients: dynamics.Coefficients
+    damping: tuple
+    friction: tuple
+    residual: float
+    nominal_residual: float
+    samples: int
+    accepted: bool
+
+
+@dataclass
+class ModelIdentifier:
+    """Least-squares identification of the arm from its measured motion (:func:`regressor`).
+
+    Fed once per physics step with the measured angles (exact in the benchmark; the velocities and accelerations
+    are central differences of three consecutive samples, O(h^2)) and the elbow torque that acted at that
+    sample. Samples where the torque jumps (a mode switch, a saturation) break the difference formulas; they are
+    removed by one trimming pass (equation errors above ``trim`` times the median absolute error are dropped)
+    before the final fit.
+
+    Args:
+      params: the nominal model the fit is compared with.
+      improvement: a fit is accepted when its RMS error is below the nominal model's divided by this (> 1).
+      min_samples: fewest samples for a fit; max_samples: the most recent samples kept.
+      trim: the trimming threshold (> 1).
+    """
+
+    params: AcrobotParams = PAPER
+    improvement: float = 4.0
+    min_samples: int = 200
+    max_samples: int = 20000
+    trim: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not self.improvement > 1.0 or not self.trim > 1.0:
+            raise ParameterError(f"improvement and trim must be > 1, got {self.improvement!r}, {self.trim!r}")
+        self._nominal = np.array(list(dynamics.coefficients(self.params)) + [0.0] * 4)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every sample."""
+        self._q: list = []  # measured angles per sample
+        self._tau: list = []  # the torque that acted at each sample [N m]
+        self._h: list = []  # time since the previous sample [s]
+        self._seg: list = []  # segment number of each sample (a window never straddles two)
+        self._segment = 0
+
+    def gap(self) -> None:
+        """The next sample does not follow the previous one (samples were left out in between)."""
+        self._segment += 1
+
+    @property
+    def samples(self) -> int:
+        """Samples with both neighbours known in the same segment (usable in a fit)."""
+        g = self._seg
+        return sum(1 for i in range(1, len(g) - 1) if g[i - 1] == g[i + 1])
+
+    def add(self, q, h: float, tau: float) -> None:
+        """The angles q (q1, q2) [rad], sampled h [s] after the previous ones, and the torque [N m] that acted at
+        that sample."""
+        self._q.append((float(q[0]), float(q[1])))
+        self._tau.append(float(tau))
+        self._h.append(float(h))
+        self._seg.append(self._segment)
+        if len(self._q) > self.max_samples + 2:
+            del self._q[0], self._tau[0], self._h[0], self._seg[0]
+
+    def _rows(self):
+        q, h = np.array(self._q), np.array(self._h)
+        d = q[1:] - q[:-1]
+        d = (d + math.pi) % (2.0 * math.pi) - math.pi  # wrapped increments
+        h0, h1 = h[1:-1, None], h[2:, None]
+        qd = (d[:-1] + d[1:]) / (h0 + h1)
+        qdd = 2.0 * (d[1:] / h1 - d[:-1] / h0) / (h0 + h1)
+        qm = q[1:-1]
+        Y1, Y2 = regressor(qm[:, 0], qm[:, 1], qd[:, 0], qd[:, 1], qdd[:, 0], qdd[:, 1])
+        g = np.array(self._seg)
+        ok = g[:-2] == g[2:]
+        return Y1[ok], Y2[ok], np.array(self._tau[1:-1])[ok]
+
+    def solve(self) -> Identification | None:
+        """The least-squares fit of the samples so far, or None with fewer than ``min_samples``."""
+        if self.samples < self.min_samples:
+            return None
+        Y1, Y2, tau = self._rows()
+        A = np.concatenate([Y1, Y2])
+        y = np.concatenate([np.zeros_like(tau), tau])
+        scale = np.maximum(np.sqrt(np.mean(A * A, axis=0)), 1e-12)
+
+        def fit(rows):
+            return np.linalg.lstsq(A[rows] / scale, y[rows], rcond=1e-10)[0] / scale
+
+        x = fit(slice(None))
+        e = np.abs(A @ x - y)
+        n = len(tau)
+        keep = np.tile(e[:n] + e[n:], 2) <= self.trim * max(float(np.median(e[:n] + e[n:])), 1e-12)
+        x = fit(keep)
+        k = dynamics.Coefficients(*(float(v) for v in x[:5]))
+        # N(q) positive definite for every q2 (det = a c - c^2 - b^2 cos^2 q2), positive moments
+        valid = k.c > 0 and k.a * k.c - k.c * k.c - k.b * k.b > 0 and k.b > 0 and k.d1 > 0 and k.d2 > 0
+        rms = lambda v: float(np.sqrt(np.mean((A[keep] @ v - y[keep]) ** 2)))  # noqa: E731
+        res, nom = rms(x), rms(self._nominal)
+        return Identification(k, (float(x[5]), float(x[7])), (float(x[6]), float(x[8])), res, nom,
+                              int(keep.sum() // 2), bool(valid and res * self.improvement < nom))
+
+
 @dataclass
 class RobustController:
     """robust2: the TVLQR swing-up along the paper's plan (:class:`TVLQRController`) fed by a state estimator,
-    with an LQR balancer and an energy-based recovery swing-up (benchmark name ``robust2``).
+    with a balancer on the feedback-linearized arm redesigned on the model identified during the run, and an
+    energy-based recovery swing-up (benchmark name ``robust2``).
 
-    Three additions to :class:`TVLQRController`, each measured with ``acrobot-mj robustness`` at 7 levels,
-    3 repetitions (overall score, seed 0 / 10 pulse profiles unless stated):
+    Additions to :class:`TVLQRController`, each measured with ``acrobot-mj robustness`` (first four: 7 levels,
+    3 repetitions, seed 0 / 10 pulse profiles unless stated; last two: full size, 21 levels, 50 profiles):
 
     * the :class:`StateEstimator` (velocities from the noise-free angle increments, the delay detected at the
       start and predicted over on the nominal model): with the recovery, velocity noise 0.43 -> 1.0, delay
       0.43 -> 1.0, overall 0.642 -> 0.870;
-    * a recovery: when balancing leaves the region ``x' S x > leave`` (S the balancing LQR's cost-to-go), the
-      energy-shaping swing-up of :class:`acrobot_mj.baseline.SpongController` (its Drake gains, limited to
-      ``recovery_limit``) takes over until ``x' S x < enter``, then balancing again: with the estimator,
-      perturbations 0.20 -> 0.60, overall 0.803 -> 0.870. Swept on the perturbations (30 profiles): the
-      defaults were best (k_e in {1, 5, 20}, k_p in {25, 50, 100}, k_d in {5, 10}: 0.10 ... 0.60; leave 1e4
-      0.40, 1e5 0.33, 3e3 0.13, never 0.17; enter 2e3 0.57, 300 0.50); recovery limit (10 profiles) 20 N m 0.20,
-      50 0.30, 100 0.40, 500 0.60;
+    * a recovery: when balancing leaves the region ``x' S x > leave`` (S the cost-to-go of the LQR with
+      ``Q_balance``, ``R_balance``), the energy-shaping swing-up of :class:`acrobot_mj.baseline.SpongController`
+      (its Drake gains, limited to ``recovery_limit``) takes over until ``x' S x < enter``, then balancing again:
+      with the estimator, perturbations 0.20 -> 0.60, overall 0.803 -> 0.870. Swept on the perturbations (30
+      profiles): the defaults were best (k_e in {1, 5, 20}, k_p in {25, 50, 100}, k_d in {5, 10}: 0.10 ... 0.60;
+      leave 1e4 0.40, 1e5 0.33, 3e3 0.13, never 0.17; enter 2e3 0.57, 300 0.50); recovery limit (10 profiles)
+      20 N m 0.20, 50 0.30, 100 0.40, 500 0.60;
     * an abort of the planned swing-up when its TVLQR asks for more than ``abort_torque`` (a pulse, a slow motor
       or a damped shoulder threw the arm far off the plan): the recovery takes over at once instead of a run
       to several kN m. Seed 1, 50 profiles: overall 0.843 -> 0.872 (torque response 0.857 -> 1.0,
       perturbations 0.44 -> 0.50, model 0.762 -> 0.730: the TVLQR's model successes with shoulder damping need
-      4-6 kN m); 1000 N m 0.54 / 0.857 / 0.730 (perturbations / response / model).
+      4-6 kN m); 1000 N m 0.54 / 0.857 / 0.730 (perturbations / response / model);
+    * ``balancer="pfl"``: the balancing law is the paper's pole placement (19) with its poles (-3, -4, -5, -6),
+      placed on the partially feedback-linearized arm (input v = q2ddot, :func:`pfl_linearize`) and made exact on
+      the model by ``tau = (v - g2) / h2`` (:meth:`balancing_torque`), instead of the torque LQR ("lqr"). Full
+      size, overall (model / perturbations): seed 0 0.869 -> 0.885 (0.735 -> 0.767, 0.48 -> 0.54), seed 1
+      0.873 -> 0.891 (0.735 -> 0.767, 0.50 -> 0.58). Its price: under pushes it commands up to about 2.8 kN m
+      (the benchmark has no torque limit); with ``torque_limit=1000`` seed 0 gives 0.882 (0.794 / 0.50), with
+      500 the perturbations drop to 0.32;
+    * ``identify``: a :class:`ModelIdentifier` fits (a, b, c, d1, d2) and the joint friction to the measured
+      motion of the swing-up and balancing phases, and each entry into balancing redesigns the balancer (gain and
+      cancellation) on the fit when it explains the motion 4x better than the nominal model: model 0.767 ->
+      0.778 (m2 l2 up to 1.2x now balances); full size, seed 0 0.886, seed 1 0.893.
 
     Tried and dropped (perturbations, 30 profiles, with a 400 N m limit on every torque, which alone gives
     0.47 against 0.60 without): balancers with R_balance 0.1, Q x 10 or R_balance 10 (0.47, 0.43, 0.50);
     without a limit: aborting on the distance from the plan (e' Q e > 200: model 0.762 -> 0.714), gating the
-    balancing region also by the wrapped angles (0.06: the energy swing-up rarely passes through it). Full-size
-    run (seed 0): overall 0.869 (model 0.735, noise and delay categories 1.0, perturbations 0.48).
+    balancing region also by the wrapped angles (0.06: the energy swing-up rarely passes through it). With the
+    "pfl" balancer (full-size categories, seed 0; one category's 50 profiles have a standard error of about
+    0.07, so single differences below that are noise): poles (-4, -5, -6, -7) 0.872 (perturbations 0.60, but
+    model 0.725 and torque response 0.905); other pole sets 0.36 ... 0.60 on the perturbations; integral action
+    on q1 (stick-slip limit cycles under shoulder friction, no model run gained); re-entering balancing only
+    above a fraction 0.5 ... 0.95 of the upright potential energy (perturbations 0.54 -> 0.26 ... 0.12: the
+    balancer also catches the arm from far below); enter 3e3 / 1e4, leave 1e4 / 1e5 (0.34 ... 0.62 over seeds
+    0 and 1, within noise of the defaults' 0.54 / 0.58); re-entering only when a 1 s prediction on the model
+    converges (almost no entries: from bent configurations the balancer needs well over 1 s). A swing-up
+    TVLQR with other weights (R up to 0.1, Q on the elbow up to 1000) still diverges for J2 <= 0.85x and
+    m2 = 1.25x, also fed the true state at a 0.5 ms step: the plan-tracking loop itself, not the estimator.
 
     Args:
       params: the controller's nominal model. tvlqr: keyword arguments of the :class:`TVLQRController` plan.
       estimate: use the :class:`StateEstimator`; False feeds the measured state through.
       velocity_weight: weight of the measured velocities in the estimate, in [0, 1] (0: angle increments only).
-      Q_balance, R_balance: LQR weights of the balancer (on q1, q2, q1dot, q2dot [1/rad^2, s^2/rad^2] and on the
-        torque [1/(N m)^2]); its cost-to-go ``x' S x`` [-] decides the mode.
+      balancer: "pfl" (pole placement on the feedback-linearized arm, the default) or "lqr" (the torque LQR with
+        Q_balance, R_balance; the first robust2).
+      balance_poles: closed-loop poles of the "pfl" balancer [1/s] (default: the paper's (-3, -4, -5, -6)).
+      identify: redesign the "pfl" balancer on the identified model at each entry into balancing.
+      Q_balance, R_balance: LQR weights (on q1, q2, q1dot, q2dot [1/rad^2, s^2/rad^2] and on the torque
+        [1/(N m)^2]) of the recovery law's balancing LQR; its cost-to-go ``x' S x`` [-] decides the mode.
       leave: cost-to-go above which balancing gives up for the recovery [-]; None: never.
       enter: cost-to-go below which the recovery hands back to balancing [-].
       recovery_limit: torque limit of the recovery swing-up [N m]; k_e [s], k_p [1/s^2], k_d [1/s]: its
@@ -387,6 +569,9 @@ class RobustController:
     tvlqr: dict = field(default_factory=dict)
     estimate: bool = True
     velocity_weight: float = 0.0
+    balancer: str = "pfl"
+    balance_poles: tuple = PAPER_POLES
+    identify: bool = True
     Q_balance: tuple = (10.0, 10.0, 1.0, 1.0)
     R_balance: float = 1.0
     leave: float | None = 3e4
@@ -416,9 +601,16 @@ class RobustController:
         self.recovery = SpongController(params=self.params, torque_limit=self.recovery_limit, k_e=self.k_e,
                                         k_p=self.k_p, k_d=self.k_d, Q=tuple(_diag("Q_balance", self.Q_balance)),
                                         R=self.R_balance)
-        self.K_balance, self.S = self.recovery.K, self.recovery.S
-        self._Kb = tuple(float(x) for x in self.K_balance)
+        self.S = self.recovery.S
+        if self.balancer not in ROBUST_BALANCERS:
+            raise ParameterError(f"balancer must be one of {ROBUST_BALANCERS}, got {self.balancer!r}")
+        if self.balancer == "pfl":  # v = q2ddot = -K_v (z - z*), tau = (v - g2) / h2
+            self.K_balance = place_gain(*pfl_linearize(self.params, np.zeros(4), 0.0), self.balance_poles)
+        else:  # tau = -K_b (z - z*), the recovery law's LQR
+            self.K_balance = self.recovery.K
+        self._Kb_nominal = tuple(float(x) for x in self.K_balance)
         self.estimator = StateEstimator(self.params, velocity_weight=self.velocity_weight)
+        self.identifier = ModelIdentifier(self.params)
         self._k = dynamics.coefficients(self.params)
         self.t_f = self.plan.t_f
         self.reset()
@@ -442,10 +634,22 @@ class RobustController:
         self._dz = None  # its nominal rate under the step's torque
         self._tau0 = None
         self._hooked = False
+        self.identifier.reset()
+        self.identification = None  # the fit in use by the balancer (None: the nominal model)
+        self._Kb, self._k_bal = self._Kb_nominal, self._k
+        self._taus: list = []  # first-stage torque of each step so far (the most recent ones) [N m]
+        self._modes: list = []  # and the mode that computed it
+        self._zm = None  # the previous step's measurement
 
     def cost_to_go(self, z) -> float:
         """The balancing LQR's cost-to-go ``x' S x`` of the wrapped state [-]."""
         return self.recovery.cost_to_go(z)
+
+    def balancing_torque(self, z) -> float:
+        """The balancer's torque [N m] at state z: "pfl" ``tau = (v - g2) / h2`` with ``v = -K (z - z*)``, "lqr"
+        ``tau = -K (z - z*)``; z* the nearest upright equilibrium, K = :attr:`K_balance`."""
+        u = float(pole_placement_torque(z[0], z[1], z[2], z[3], *self._Kb))  # -K (z - z*)
+        return float(pfl_torque(z[0], z[1], z[2], z[3], u, self._k_bal)) if self.balancer == "pfl" else u
 
     def begin_step(self, t: float, z) -> None:
         """Once per physics step with the measured state: update the estimate and the mode."""
@@ -454,21 +658,57 @@ class RobustController:
 
     def _start_step(self, t: float, z) -> None:
         h = self.timestep if self._t0 is None else max(t - self._t0, 1e-12)
+        if self._tau0 is not None:
+            self._taus.append(self._tau0)
+            self._modes.append(self._mode0)
+            del self._taus[:-64], self._modes[:-64]
         ze = self.estimator.update(z, h) if self.estimate else tuple(float(x) for x in z)
+        self._observe(z, h)
         if self.mode == 0 and t >= self.t_f:
             self.plan.switch = SwitchEvent(float(t), tuple(float(x) for x in ze))
             self.mode = 1 if self.leave is None or self.cost_to_go(ze) <= self.leave else 2
+            if self.mode == 1:
+                self._retune()
         elif self.mode == 1 and self.leave is not None and self.cost_to_go(ze) > self.leave:
             self.mode, self.recoveries = 2, self.recoveries + 1
         elif self.mode == 2 and self.cost_to_go(ze) < self.enter:
             self.mode = 1
+            self._retune()
         self._t0, self._z0, self._tau0 = t, ze, None
+
+    def _observe(self, z, h: float) -> None:
+        """Give the identifier the previous measurement with the torque that acted at its (delayed) time, if that
+        torque came from the swing-up or the balancer (the recovery's saturated, fast-switching torque is left
+        out: within a step it varies too much for the difference formulas)."""
+        if not (self.identify and self.balancer == "pfl"):
+            return
+        d = self.estimator.delay_steps if self.estimate else 0
+        if self._zm is not None and d is not None and len(self._modes) >= d + 1:
+            if self._modes[-(d + 1)] == 2:
+                self.identifier.gap()
+            else:
+                self.identifier.add(self._zm[:2], self._hm, self._taus[-(d + 1)])
+        self._zm, self._hm = tuple(float(x) for x in z), h
+
+    def _retune(self) -> None:
+        """On entering balancing: redesign the balancer on the identified model when the fit is accepted."""
+        if not (self.identify and self.balancer == "pfl"):
+            return
+        fit = self.identifier.solve()
+        if fit is None or not fit.accepted:
+            return
+        try:
+            K = place_gain(*pfl_linearize(fit.coefficients, np.zeros(4), 0.0), self.balance_poles)
+        except ParameterError:  # the identified arm is not controllable enough for these poles: keep the last
+            return
+        self.identification, self._k_bal = fit, fit.coefficients
+        self._Kb = tuple(float(x) for x in K)
 
     def _torque(self, t: float, z) -> float:
         if self.mode == 0:
             return self.plan.swing_up_torque(t, z)
         if self.mode == 1:
-            return float(pole_placement_torque(z[0], z[1], z[2], z[3], *self._Kb))  # -K_b (z - z*)
+            return self.balancing_torque(z)
         # the elbow angle wrapped: the PFL part drives q2 to the nearest multiple of 2 pi, not to 0
         u = self.recovery.swing_up_torque((z[0], wrap_angle(z[1]), z[2], z[3]))
         return min(max(u, -self.recovery_limit), self.recovery_limit)
@@ -491,7 +731,7 @@ class RobustController:
         if self.torque_limit is not None:
             tau = min(max(tau, -self.torque_limit), self.torque_limit)
         if self._tau0 is None:
-            self._tau0 = tau
+            self._tau0, self._mode0 = tau, self.mode
             if self.estimate:
                 self.estimator.record_torque(tau)
                 a1, a2 = _accel(self._z0, tau, self._k)

@@ -327,13 +327,15 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
 
 
 def run_case(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP) -> tuple:
-    """``(success, strict_success, final_error)`` of one case; a diverged run fails (final_error None)."""
+    """``(success, strict_success, final_error, peak_torque)`` of one case: the final error [rad, rad/s] and the
+    largest |elbow torque| the controller applied [N m]; a diverged run fails (final_error, peak None)."""
     try:
         r = disturbed_run(controller, case, duration=duration, timestep=timestep)
     except AcrobotError:
-        return False, False, None
+        return False, False, None, None
     z = r.log.z[-1]
-    return final_within(z, DP_EPS), final_within(z, PAPER_ALPHA), [float(x) for x in r.summary.final_error]
+    return (final_within(z, DP_EPS), final_within(z, PAPER_ALPHA), [float(x) for x in r.summary.final_error],
+            float(r.summary.peak_torque))
 
 
 # --- scores --------------------------------------------------------------------------------------------------
@@ -349,6 +351,9 @@ class CategoryScore:
       curves: variable ("" outside the model category) -> {"values": level values, "success": success fraction
         per level, "strict": strict success fraction per level}.
       runs: number of runs.
+      peak_torque: (median, max) over the successful runs of each run's largest |elbow torque| [N m], what
+        the controller needed where it succeeded ((None, None) without a success).
+      success_peaks: those runs' peaks [N m].
     """
 
     category: str
@@ -356,16 +361,19 @@ class CategoryScore:
     strict_score: float
     curves: dict
     runs: int
+    peak_torque: tuple = (None, None)
+    success_peaks: tuple = ()
 
     def as_dict(self) -> dict:
-        return {"score": self.score, "strict_score": self.strict_score, "runs": self.runs, "curves": self.curves}
+        return {"score": self.score, "strict_score": self.strict_score, "runs": self.runs,
+                "peak_torque": list(self.peak_torque), "curves": self.curves}
 
 
 def score_category(category: str, cs: list[Case], results: list[tuple]) -> CategoryScore:
     """Score one category from its cases and their :func:`run_case` results (their scoring rule)."""
     cat = _category(category)
     groups: dict = {}
-    for c, (ok, strict, _) in zip(cs, results):
+    for c, (ok, strict, *_) in zip(cs, results):
         groups.setdefault(c.variable, {}).setdefault(c.level, (c.value, [], []))
         groups[c.variable][c.level][1].append(ok)
         groups[c.variable][c.level][2].append(strict)
@@ -382,7 +390,13 @@ def score_category(category: str, cs: list[Case], results: list[tuple]) -> Categ
             return float(np.mean(np.asarray(fr) > 0.5))
         return float(np.mean([r[0 if key == "success" else 1] for r in results]))
 
-    return CategoryScore(category, score("success"), score("strict"), curves, len(results))
+    peaks = tuple(float(r[3]) for r in results if r[0] and len(r) > 3 and r[3] is not None)
+    return CategoryScore(category, score("success"), score("strict"), curves, len(results), _median_max(peaks),
+                         peaks)
+
+
+def _median_max(values) -> tuple:
+    return (float(np.median(values)), float(np.max(values))) if len(values) else (None, None)
 
 
 @dataclass(frozen=True)
@@ -400,10 +414,17 @@ class BenchmarkResult:
     strict_overall: float
     settings: dict = field(default_factory=dict)
 
+    @property
+    def peak_torque(self) -> tuple:
+        """(median, max) over every successful run of its largest |elbow torque| [N m] ((None, None) if none)."""
+        return _median_max([x for v in self.categories.values() for x in v.success_peaks])
+
     def as_dict(self, *, curves: bool = True) -> dict:
-        cats = {k: (v.as_dict() if curves else {"score": v.score, "strict_score": v.strict_score, "runs": v.runs})
+        cats = {k: (v.as_dict() if curves else {"score": v.score, "strict_score": v.strict_score, "runs": v.runs,
+                                                 "peak_torque": list(v.peak_torque)})
                 for k, v in self.categories.items()}
-        return {"overall": self.overall, "strict_overall": self.strict_overall, "categories": cats}
+        return {"overall": self.overall, "strict_overall": self.strict_overall,
+                "peak_torque": list(self.peak_torque), "categories": cats}
 
 
 # --- parallel driver ------------------------------------------------------------------------------------------
@@ -576,10 +597,13 @@ def score_table(results: dict[str, BenchmarkResult]) -> str:
     """A Markdown table: one row per controller, one column per category, then the overall score."""
     names = list(results)
     cats = list(results[names[0]].categories)
-    head = "| controller | " + " | ".join(CATEGORIES[c].label for c in cats) + " | overall | overall (box (13)) |"
-    sep = "|---" * (len(cats) + 3) + "|"
+    head = ("| controller | " + " | ".join(CATEGORIES[c].label for c in cats)
+            + " | overall | overall (box (13)) | peak torque of the successes [N m] (median / max) |")
+    sep = "|---" * (len(cats) + 4) + "|"
     rows = [f"| {n} | " + " | ".join(f"{results[n].categories[c].score:.3f}" for c in cats)
-            + f" | **{results[n].overall:.3f}** | {results[n].strict_overall:.3f} |" for n in names]
+            + f" | **{results[n].overall:.3f}** | {results[n].strict_overall:.3f} |"
+            + (" {:.0f} / {:.0f} |".format(*results[n].peak_torque) if results[n].peak_torque[0] is not None
+               else " - |") for n in names]
     return "\n".join([head, sep, *rows])
 
 
@@ -650,7 +674,8 @@ def register(sub) -> None:
     p = sub.add_parser("robustness", help="robustness benchmark (double_pendulum leaderboard v2 categories)",
                        description="Success fraction per category and level under model errors, velocity noise,"
                        " torque noise, torque response, time delay and torque pulses, in the form of the"
-                       " double_pendulum robustness leaderboard v2; overall score = mean over the categories."
+                       " double_pendulum robustness leaderboard v2; overall score = mean over the categories;"
+                       " and the peak torque the successful runs needed (median / max)."
                        " The controllers keep their nominal model.")
     p.add_argument("--controllers", nargs="+", default=["paper", "search-best", "spong", "robust", "robust2"],
                    metavar="NAME",

@@ -26,6 +26,10 @@ def main() -> None:
     # the full robustness run takes minutes: its table is copied from the committed output of
     # `acrobot-mj robustness --jobs 2 --out-dir docs/robustness` (tests/test_robustness.py checks the copy)
     text = replace_block(text, "robustness", (README.parent / "docs" / "robustness" / "robustness.md").read_text())
+    # and robust2 with the other seed: `acrobot-mj robustness --jobs 2 --seed 1 --controllers robust2
+    # --out-dir docs/robustness/seed1`
+    text = replace_block(text, "robustness-seed1",
+                         (README.parent / "docs" / "robustness" / "seed1" / "robustness.md").read_text())
     README.write_text(text)
     print(f"updated {README}")
 

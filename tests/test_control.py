@@ -148,3 +148,17 @@ def test_controller_is_a_plain_function_of_t_and_state():
     tau, phase = c(0.0, (math.pi, 0.0, 0.0, 0.0))
     assert isinstance(tau, float) and phase == 0
     assert c.phases[phase] == "tracking"
+
+
+def test_place_gain_verifies_any_single_input_pair():
+    """place_gain places n poles of a single-input pair and refuses a wrong count; stabilizer_gain is it on (18)."""
+    from acrobot_mj import dynamics
+    from acrobot_mj.control import place_gain
+
+    A = np.array([[0.0, 1.0], [2.0, 0.0]])
+    B = np.array([0.0, 1.0])
+    K = place_gain(A, B, (-1.0, -2.0))
+    assert np.allclose(np.sort(np.linalg.eigvals(A - np.outer(B, K)).real), [-2.0, -1.0], atol=1e-9)
+    with pytest.raises(ParameterError, match="exactly 2 closed-loop poles"):
+        place_gain(A, B, (-1.0, -2.0, -3.0))
+    assert np.array_equal(place_gain(*dynamics.linearize(PAPER), (-3, -4, -5, -6)), stabilizer_gain(PAPER))

@@ -113,3 +113,103 @@ def test_reset_and_options():
         RobustController(enter=0.0)
     with pytest.raises(ParameterError, match="velocity_weight"):
         RobustController(velocity_weight=2.0)
+
+
+def test_pfl_balancer_places_the_papers_poles_on_the_feedback_linearized_arm(rng):
+    """The default balancer: v = q2ddot = -K (z - z*) made exact by tau = (v - g2) / h2 on the nominal model.
+
+    Independent checks: (a) the MuJoCo-free closed loop zdot = f(z, tau(z)) linearized at the upright by central
+    differences has eig = the paper's poles (-3, -4, -5, -6); (b) at random states far from the upright the
+    model's elbow acceleration under that torque equals -K (z - z*) to rounding (the cancellation is exact)."""
+    from acrobot_mj import dynamics
+    from acrobot_mj.control import PAPER_POLES, wrap_angle
+
+    c = RobustController()
+    assert c.balancer == "pfl"
+
+    def f(z):
+        return dynamics.state_derivative(np.asarray(z), c.balancing_torque(z), c.params)
+
+    h = 1e-6
+    J = np.column_stack([(f(h * e) - f(-h * e)) / (2 * h) for e in np.eye(4)])
+    assert np.allclose(np.sort(np.linalg.eigvals(J).real), np.sort(PAPER_POLES), atol=1e-5)
+    assert np.max(np.abs(np.linalg.eigvals(J).imag)) < 1e-5
+    K = c.K_balance
+    for z in rng.uniform([-1.5, -2.5, -5, -10], [1.5, 2.5, 5, 10], (200, 4)):
+        x = np.array([wrap_angle(z[0]), wrap_angle(z[1]), z[2], z[3]])
+        q2dd = dynamics.qacc(z, c.balancing_torque(z), c.params)[1]
+        assert q2dd == pytest.approx(-K @ x, rel=1e-9, abs=1e-9)
+    # the torque-LQR balancer of the first robust2 is still there
+    old = RobustController(balancer="lqr")
+    assert np.allclose(old.K_balance, old.recovery.K)
+    x = np.array([0.1, -0.2, 0.3, -0.4])
+    assert old.balancing_torque(x) == pytest.approx(-old.recovery.K @ x, rel=1e-12)
+    with pytest.raises(ParameterError, match="balancer must be one of"):
+        RobustController(balancer="mpc")
+    with pytest.raises(ParameterError, match="poles"):
+        RobustController(balance_poles=(-3.0, -4.0, 5.0, -6.0))
+
+
+def test_regressor_is_the_equations_of_motion(rng):
+    """Y x = (0, tau) for the true unknowns x at random states and torques, with qddot from dynamics.qacc, and the
+    damping / friction columns add b qdot + c sign(qdot) (independent of how Y is built)."""
+    from acrobot_mj import dynamics
+    from acrobot_mj.params import PAPER
+    from acrobot_mj.robust import regressor
+
+    p = PAPER.replace(m2=1.3, l2=0.8, J1=0.1)
+    z = rng.uniform([-4, -4, -8, -8], [4, 4, 8, 8], (500, 4))
+    tau = rng.uniform(-300, 300, 500)
+    qdd = dynamics.qacc(z, tau, p)
+    Y1, Y2 = regressor(z[:, 0], z[:, 1], z[:, 2], z[:, 3], qdd[:, 0], qdd[:, 1])
+    x = np.array(list(dynamics.coefficients(p)) + [0.0] * 4)
+    assert np.max(np.abs(Y1 @ x)) < 1e-10 and np.max(np.abs(Y2 @ x - tau)) < 1e-10
+    b1, c1, b2, c2 = 0.3, 0.2, 0.4, 0.1
+    xd = x + np.array([0, 0, 0, 0, 0, b1, c1, b2, c2])
+    assert np.allclose(Y1 @ xd, b1 * z[:, 2] + c1 * np.sign(z[:, 2]), atol=1e-10)
+    assert np.allclose(Y2 @ xd - tau, b2 * z[:, 3] + c2 * np.sign(z[:, 3]), atol=1e-10)
+
+
+def test_identifier_recovers_the_simulated_arm():
+    """From a MuJoCo swing-up (the first 4 s, the logged first-stage torques) of an arm with m2 l2 x 1.2 and
+    0.5 N m of shoulder friction, the fit recovers (a, b, c, d1, d2) to 1 % and the friction to 5 %; it is accepted
+    (far better than the nominal model). On the nominal arm it is not (no better than the nominal model)."""
+    from acrobot_mj import dynamics
+    from acrobot_mj.robust import ModelIdentifier
+
+    p, _, _ = rb.model_variation("m2l2", 1.2)
+    for params, friction, accept in ((p, (0.5, 0.0), True), (rb.PAPER, (0.0, 0.0), False)):
+        r = simulate(RobustController(identify=False), params=params, frictionloss=friction, duration=4.0,
+                     timestep=DT, compiled=False)
+        ident = ModelIdentifier()
+        for q, tau in zip(r.log.z[:, :2], r.log.tau):
+            ident.add(q, DT, tau)
+        fit = ident.solve()
+        assert fit.accepted is accept and fit.samples > 1800
+        assert np.allclose(fit.coefficients, dynamics.coefficients(params), rtol=1e-2)
+        assert fit.friction[0] == pytest.approx(friction[0], abs=0.025)
+    with pytest.raises(ParameterError, match="improvement"):
+        ModelIdentifier(improvement=1.0)
+    assert ModelIdentifier().solve() is None  # too few samples
+
+
+def test_identified_balancer_holds_an_arm_the_nominal_one_cannot():
+    """m2 l2 x 1.2: the nominal balancing gain leaves the upright unstable (linearization); the balancer redesigned
+    on the model identified during the run balances. Without identification the same run fails."""
+    from acrobot_mj import dynamics
+
+    case = rb.Case("model", "m2l2", 18, 1.2, 0, ())
+    p, _, _ = rb.model_variation("m2l2", 1.2)
+    c = RobustController()
+    ok, _, err, _ = rb.run_case(c, case)
+    assert ok and c.identification is not None and c.identification.accepted
+    assert c.identification.coefficients.d2 == pytest.approx(dynamics.coefficients(p).d2, rel=0.02)
+    plain = RobustController(identify=False)
+    assert not rb.run_case(plain, case)[0]
+    # the reason: the nominal balancer on the true arm is unstable at the upright
+
+    def closed(z):
+        return dynamics.state_derivative(z, plain.balancing_torque(z), p)
+    h = 1e-6
+    J = np.column_stack([(closed(h * e) - closed(-h * e)) / (2 * h) for e in np.eye(4)])
+    assert np.max(np.linalg.eigvals(J).real) > 0

@@ -83,6 +83,15 @@ def test_scoring_rules():
     cs = rb.cases("delay", n_levels=4)
     s = rb.score_category("delay", cs, [(x, x, None) for x in (True, True, True, False)])
     assert s.score == 0.75 and s.strict_score == 0.75
+    # the peak torques: median and max over the successful runs (a failure's or a divergence's left out)
+    s = rb.score_category("delay", cs, [(True, True, [0.0] * 4, 10.0), (True, True, [0.0] * 4, 30.0),
+                                        (False, False, [1.0] * 4, 900.0), (False, False, None, None)])
+    assert s.peak_torque == (20.0, 30.0) and s.as_dict()["peak_torque"] == [20.0, 30.0]
+    none = rb.score_category("delay", cs, [(False, False, None, None)] * 4)
+    assert none.peak_torque == (None, None)
+    both = rb.BenchmarkResult("x", {"delay": s, "torque_response": none}, 0.0, 0.0)
+    assert both.peak_torque == (20.0, 30.0) and "| 20 / 30 |" in rb.score_table({"x": both})
+    assert rb.score_table({"y": rb.BenchmarkResult("y", {"delay": none}, 0.0, 0.0)}).endswith("| - |")
 
 
 def test_nominal_and_delayed_runs_of_the_baseline():
@@ -90,8 +99,9 @@ def test_nominal_and_delayed_runs_of_the_baseline():
 
     c = SpongController()
     nominal = rb.Case("delay", "", 0, 0.0, 0, ())
-    ok, strict, err = rb.run_case(c, nominal)
+    ok, strict, err, peak = rb.run_case(c, nominal)
     assert ok and strict and max(abs(x) for x in err) < 1e-3
+    assert 19.0 < peak <= c.torque_limit  # the baseline saturates at its 20 N m during the swing-up
     # a delayed run differs from the nominal one only after the delay has acted
     r0 = rb.disturbed_run(c, nominal, duration=1.0)
     r1 = rb.disturbed_run(c, rb.Case("delay", "", 1, 0.02, 0, ()), duration=1.0)
@@ -133,18 +143,26 @@ def test_controllers_by_name():
 
 
 def test_readme_robustness_table_is_the_committed_full_run():
-    """The README's robustness table is docs/robustness/robustness.md, the output of the full-size run
-    (`acrobot-mj robustness --jobs 2 --out-dir docs/robustness`), and that file's numbers are its JSON's."""
+    """The README's robustness tables are docs/robustness/robustness.md and docs/robustness/seed1/robustness.md,
+    the outputs of the full-size runs (`acrobot-mj robustness --jobs 2 --out-dir docs/robustness`, and with
+    `--seed 1 --controllers robust2 --out-dir docs/robustness/seed1`), and those files' numbers are their JSON's."""
     import json
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     readme = (root / "README.md").read_text()
-    table = readme.split("<!-- robustness:start -->\n", 1)[1].split("<!-- robustness:end -->", 1)[0]
-    md = (root / "docs" / "robustness" / "robustness.md").read_text()
-    assert table.strip() == md.strip()
-    data = json.loads((root / "docs" / "robustness" / "robustness.json").read_text())["controllers"]
-    for row in md.strip().splitlines()[2:]:
-        cells = [c.strip().strip("*") for c in row.strip("|").split("|")]
-        name, overall, strict = cells[0], float(cells[-2]), float(cells[-1])
-        assert round(data[name]["overall"], 3) == overall and round(data[name]["strict_overall"], 3) == strict
+    for block, folder in (("robustness", root / "docs" / "robustness"),
+                          ("robustness-seed1", root / "docs" / "robustness" / "seed1")):
+        table = readme.split(f"<!-- {block}:start -->\n", 1)[1].split(f"<!-- {block}:end -->", 1)[0]
+        md = (folder / "robustness.md").read_text()
+        assert table.strip() == md.strip()
+        payload = json.loads((folder / "robustness.json").read_text())
+        data = payload["controllers"]
+        assert payload["settings"]["seed"] == (1 if block.endswith("seed1") else 0)
+        for row in md.strip().splitlines()[2:]:
+            cells = [c.strip().strip("*") for c in row.strip("|").split("|")]
+            name, overall, strict = cells[0], float(cells[-3]), float(cells[-2])
+            assert round(data[name]["overall"], 3) == overall and round(data[name]["strict_overall"], 3) == strict
+            if cells[-1] != "-":
+                median, top = (float(x) for x in cells[-1].split("/"))
+                assert (median, top) == tuple(round(x) for x in data[name]["peak_torque"])
