@@ -31,3 +31,26 @@ def test_custom_run_script_saves_its_log(tmp_path):
     a, b = SimLog.load(tmp_path / "res" / "custom_run.npz"), SimLog.load(tmp_path / "res" / "custom_run.csv")
     np.testing.assert_array_equal(a.table(), b.table())
     assert a.t[-1] == pytest.approx(10.0, abs=1e-9) and len(a.t) == 10001
+
+
+def test_robustness_limits_script_backs_the_readme():
+    """scripts/robustness_limits.py (full size, about 30 s) gives the numbers the README's "what caps the score"
+    quotes: no gain holds all 105 variations (torque law: the best worst case is not stable; robust2's law: 96 of
+    495 pole sets' best), K1 / K2 >= 2.08 on every pole set, and a 7 N m, 70 ms shoulder pulse needs 1.7 to 2.3 rad
+    of elbow swing."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("robustness_limits", SCRIPTS / "robustness_limits.py")
+    rl = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rl)
+    out = rl.measure()
+    readme = " ".join((SCRIPTS.parent / "README.md").read_text().split())  # line breaks as spaces
+    assert out["variations"] == 105
+    t = out["torque_law"]
+    assert t["gains"] == 90000 and t["most_stable"] < 105 and t["best_worst_abscissa"] > 0
+    assert "90 000 gains found none" in readme
+    p = out["pfl_law"]
+    assert p["pole_sets"] == 495 and f"the best of {p['pole_sets']} pole sets holds {p['most_stable']}" in readme
+    assert f"K1 / K2 >= {p['min_K1_over_K2']:.2f}" in readme and p["min_K1_over_K2"] > 2.0
+    peaks = out["impulse"]["peak_q2_rad"]
+    assert len(peaks) == 5 and f"of {min(peaks.values()):.1f} to {max(peaks.values()):.1f} rad" in readme

@@ -1,0 +1,123 @@
+"""Measurements behind the README's "what caps the score" (issue 8): linear facts about balancing this arm.
+
+Run: ``.venv/bin/python scripts/robustness_limits.py [--quick] [--json]`` (full size about 1 minute).
+
+1. Simultaneous stabilization: how many of the 105 variations of the model category (m1 l1, J1, m2 l2, m2, J2 x
+   0.75 ... 1.25, 21 levels each; ``acrobot_mj.robustness.model_variation``) one balancing gain designed on the
+   nominal model keeps stable at the upright, (a) for the torque law ``tau = -K z`` over random gains around the
+   nominal LQR gain, (b) for the law of robust2 (``v = q2ddot = -K z`` made exact on the nominal model, then
+   applied to the true arm) over a grid of real pole sets.
+2. The ratio K1 / K2 of the position gains over that grid: a linear balancer at rest holds q2 = -(K1 / K2) q1,
+   so a shoulder stuck by friction at q1 leaves the elbow (K1 / K2) times as far off.
+3. The elbow swing needed after a shoulder pulse: the linear closed loop's peak |q2| after an impulse of a
+   7 N m, 70 ms Gaussian pulse (``a sigma sqrt(2 pi)`` [N m s]) on the shoulder, for several balancers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+
+import numpy as np
+
+from acrobot_mj import dynamics
+from acrobot_mj import robustness as rb
+from acrobot_mj.control import place_gain
+from acrobot_mj.params import PAPER
+from acrobot_mj.robust import pfl_linearize, pfl_torque
+
+VARIABLES = ("m1l1", "J1", "m2l2", "m2", "J2")
+POLE_VALUES = (1, 1.5, 2, 2.5, 3, 4, 5, 6, 8, 10, 15, 20)
+
+
+def variations(levels: int = 21):
+    return [rb.model_variation(v, f)[0] for v in VARIABLES for f in np.linspace(0.75, 1.25, levels)]
+
+
+def torque_law_search(arms, samples: int, seed: int = 0) -> dict:
+    """Random gains (log-normal around the nominal LQR gain, then refined around the best): the most variations
+    stable at once and the best worst-case spectral abscissa [1/s] (> 0: some variation unstable)."""
+    import control
+
+    A = np.array([dynamics.linearize(p)[0] for p in arms])
+    B = np.array([dynamics.linearize(p)[1][:, 0] for p in arms])
+    A0, B0 = dynamics.linearize(PAPER)
+    K0 = np.asarray(control.lqr(A0, B0, np.diag((10.0, 10.0, 1.0, 1.0)), 1.0)[0]).ravel()
+    rng = np.random.default_rng(seed)
+    best_margin, best_count, centre = math.inf, 0, K0
+    rounds, per = 30, max(samples // 30, 1)
+    for i in range(rounds):
+        K = centre * np.exp(rng.normal(0.0, 3.0 if i < rounds // 3 else 0.3, (per, 4)))
+        abscissa = np.linalg.eigvals(A[None] - B[None, :, :, None] * K[:, None, None, :]).real.max(-1)
+        worst = abscissa.max(-1)
+        j = int(np.argmin(worst))
+        best_count = max(best_count, int((abscissa < 0).sum(-1).max()))
+        if worst[j] < best_margin:
+            best_margin, centre = float(worst[j]), K[j]
+    return {"gains": rounds * per, "most_stable": best_count, "best_worst_abscissa": best_margin,
+            "best_gain": [float(x) for x in centre]}
+
+
+def pfl_law_grid(arms, values=POLE_VALUES) -> dict:
+    """Every set of 4 distinct real poles from ``values`` for robust2's law: the most variations stable at once
+    and the smallest K1 / K2."""
+    k_nom = dynamics.coefficients(PAPER)
+    A0, B0 = pfl_linearize(PAPER, np.zeros(4), 0.0)
+    h = 1e-30
+    most, best, ratios = 0, None, []
+    for poles in itertools.combinations(values, 4):
+        K = place_gain(A0, B0, [-x for x in poles])
+        ratios.append(K[0] / K[1])
+        stable = 0
+        for p in arms:
+            z = 1j * h * np.eye(4)
+            tau = pfl_torque(z[:, 0], z[:, 1], z[:, 2], z[:, 3], -(z @ K), k_nom)
+            J = (dynamics.state_derivative(z, tau, p).imag / h).T
+            stable += bool(np.linalg.eigvals(J).real.max() < 0)
+        if stable > most:
+            most, best = stable, poles
+    return {"pole_sets": len(ratios), "most_stable": most, "best_poles": best, "min_K1_over_K2": float(min(ratios))}
+
+
+def impulse_elbow_swing(amplitude: float = 7.0, width: float = 0.07) -> dict:
+    """Peak |q2| [rad] of the linear closed loop after a shoulder impulse ``amplitude width sqrt(2 pi)``."""
+    import control
+    from scipy.linalg import expm
+
+    J = amplitude * width * math.sqrt(2.0 * math.pi)
+    dqd = np.linalg.solve(dynamics.mass_matrix(np.zeros(2), PAPER), [J, 0.0])
+    x0 = np.array([0.0, 0.0, dqd[0], dqd[1]])
+    A, B = dynamics.linearize(PAPER)
+    Ap, Bp = pfl_linearize(PAPER, np.zeros(4), 0.0)
+    loops = {"torque LQR Q=(10,10,1,1) R=1": A - B @ np.asarray(control.lqr(A, B, np.diag((10, 10, 1, 1)), 1)[0]),
+             "torque LQR Q=(10,10,1,1) R=0.01": A - B @ np.asarray(control.lqr(A, B, np.diag((10, 10, 1, 1)), .01)[0]),
+             "pfl poles (-3,-4,-5,-6)": Ap - Bp @ place_gain(Ap, Bp, (-3, -4, -5, -6)).reshape(1, 4),
+             "pfl poles (-2,-3,-4,-5)": Ap - Bp @ place_gain(Ap, Bp, (-2, -3, -4, -5)).reshape(1, 4),
+             "pfl LQR Q=(10,1000,1,100) R=1e-3": Ap - Bp @ np.asarray(
+                 control.lqr(Ap, Bp, np.diag((10, 1000, 1, 100)), 1e-3)[0])}
+    ts = np.linspace(0.0, 3.0, 601)
+    peaks = {name: float(max(abs((expm(M * t) @ x0)[1]) for t in ts)) for name, M in loops.items()}
+    return {"impulse_Nms": J, "peak_q2_rad": peaks}
+
+
+def measure(quick: bool = False) -> dict:
+    arms = variations(5 if quick else 21)
+    return {"variations": len(arms),
+            "torque_law": torque_law_search(arms, 3000 if quick else 90000),
+            "pfl_law": pfl_law_grid(arms, (2, 3, 4, 5, 6, 10) if quick else POLE_VALUES),
+            "impulse": impulse_elbow_swing()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="5 levels per variable, fewer gains and pole sets")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args()
+    out = measure(args.quick)
+    print(json.dumps(out, indent=1) if args.json else out)
+
+
+if __name__ == "__main__":
+    main()
