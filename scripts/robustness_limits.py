@@ -9,7 +9,10 @@ Run: ``.venv/bin/python scripts/robustness_limits.py [--quick] [--json]`` (full 
    applied to the true arm) over a grid of real pole sets.
 2. The ratio K1 / K2 of the position gains over that grid: a linear balancer at rest holds q2 = -(K1 / K2) q1,
    so a shoulder stuck by friction at q1 leaves the elbow (K1 / K2) times as far off.
-3. The elbow swing needed after a shoulder pulse: the linear closed loop's peak |q2| after an impulse of a
+3. The swing-up's tracking loop under a wrong elbow inertia: the first time the TVLQR swing-up of
+   ``acrobot_mj.robust.TVLQRController`` (fed the true state, no estimator, no abort) asks more than 10 kN m on
+   the arm with J2 x 0.75, at a 2 ms and a 0.5 ms step.
+4. The elbow swing needed after a shoulder pulse: the linear closed loop's peak |q2| after an impulse of a
    7 N m, 70 ms Gaussian pulse (``a sigma sqrt(2 pi)`` [N m s]) on the shoulder, for several balancers.
 """
 
@@ -81,6 +84,20 @@ def pfl_law_grid(arms, values=POLE_VALUES) -> dict:
     return {"pole_sets": len(ratios), "most_stable": most, "best_poles": best, "min_K1_over_K2": float(min(ratios))}
 
 
+def swingup_runaway(factor: float = 0.75, limit: float = 1e4) -> dict:
+    """Time [s] at which the TVLQR swing-up first asks more than ``limit`` N m on the arm with J2 x factor."""
+    from acrobot_mj.robust import TVLQRController
+    from acrobot_mj.simulate import simulate
+
+    arm = rb.model_variation("J2", factor)[0]
+    out = {}
+    for dt in (2e-3, 5e-4):
+        log = simulate(TVLQRController(), params=arm, duration=0.2, timestep=dt, compiled=False).log
+        over = np.flatnonzero(np.abs(log.tau) > limit)
+        out[f"{dt * 1e3:g} ms"] = float(log.t[over[0]]) if over.size else None
+    return out
+
+
 def impulse_elbow_swing(amplitude: float = 7.0, width: float = 0.07) -> dict:
     """Peak |q2| [rad] of the linear closed loop after a shoulder impulse ``amplitude width sqrt(2 pi)``."""
     import control
@@ -107,6 +124,7 @@ def measure(quick: bool = False) -> dict:
     return {"variations": len(arms),
             "torque_law": torque_law_search(arms, 3000 if quick else 90000),
             "pfl_law": pfl_law_grid(arms, (2, 3, 4, 5, 6, 10) if quick else POLE_VALUES),
+            "swingup_runaway_s": swingup_runaway(),
             "impulse": impulse_elbow_swing()}
 
 

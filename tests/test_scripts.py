@@ -52,5 +52,8 @@ def test_robustness_limits_script_backs_the_readme():
     p = out["pfl_law"]
     assert p["pole_sets"] == 495 and f"the best of {p['pole_sets']} pole sets holds {p['most_stable']}" in readme
     assert f"K1 / K2 >= {p['min_K1_over_K2']:.2f}" in readme and p["min_K1_over_K2"] > 2.0
+    run = out["swingup_runaway_s"]
+    assert (f"more than 10 kN m after {run['2 ms']:.3f} s at a 2 ms step and after {run['0.5 ms']:.3f} s at a"
+            " 0.5 ms step") in readme
     peaks = out["impulse"]["peak_q2_rad"]
     assert len(peaks) == 5 and f"of {min(peaks.values()):.1f} to {max(peaks.values()):.1f} rad" in readme
