@@ -36,6 +36,7 @@ __all__ = [
     "place_gain",
     "closed_loop_eigenvalues",
     "pd_tracking_torque",
+    "pfl_torque",
     "pole_placement_torque",
     "box_errors",
     "in_box",
@@ -65,11 +66,23 @@ def rem(a, b: float = TWO_PI):
 
 
 @jitable
+def pfl_torque(q1, q2, qd1, qd2, v, k):
+    """The elbow torque that makes ``q2ddot = v`` [rad/s^2] on the model with coefficients k (collocated partial
+    feedback linearization, the structure of (16)): ``tau = (v - g2(z)) / h2(z)`` [N m]; broadcasts.
+
+    h2 = N11 / det N > 0 for every q, so there is no singularity.
+    """
+    _, g2, _, h2 = dynamics.drift_input_terms(q1, q2, qd1, qd2, k)
+    return (v - g2) / h2
+
+
+@jitable
 def pd_tracking_torque(q1, q2, qd1, qd2, ref, ref_d, ref_dd, Kp, Kd, k):
     """(16): ``tau = -(g2 + Kp e - q2bar_dd + Kd e_dot) / h2`` [N m], ``e = q2 - q2bar``; k: model coefficients.
 
-    With this torque the elbow obeys ``e_dd = -Kp e - Kd e_dot`` exactly when the model is exact;
-    h2 = N11 / det N > 0 for every q, so (16) has no singularity.
+    With this torque the elbow obeys ``e_dd = -Kp e - Kd e_dot`` exactly when the model is exact. It is
+    :func:`pfl_torque` with ``v = q2bar_dd - Kp e - Kd e_dot``, kept in the paper's printed order of operations:
+    calling pfl_torque changes the last bit of a quarter of the torques, and with it the committed runs.
     """
     _, g2, _, h2 = dynamics.drift_input_terms(q1, q2, qd1, qd2, k)
     return -(g2 + Kp * (q2 - ref) - ref_dd + Kd * (qd2 - ref_d)) / h2
@@ -138,12 +151,19 @@ def place_gain(A, B, poles) -> np.ndarray:
     """
     import control  # python-control; imported here to keep `import acrobot_mj` light
 
-    A = np.asarray(A, dtype=float)
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1 or B.size != A.shape[0]:
+        raise ParameterError(f"need a square A (n x n) and a B with n entries, got shapes {A.shape} and {B.shape}")
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+        raise ParameterError("A and B must be finite")
     n = A.shape[0]
     p = validate_poles(poles, n)
-    B = np.asarray(B, dtype=float).reshape(n, 1)
+    B = B.reshape(n, 1)
     with np.errstate(all="ignore"):
-        K = np.asarray(control.place(A, B, p), dtype=float).ravel()
+        try:
+            K = np.asarray(control.place(A, B, p), dtype=float).ravel()
+        except (ValueError, ArithmeticError, control.ControlArgument, control.ControlDimension) as exc:
+            raise ParameterError(f"pole placement failed for the poles {poles!r}: {exc}") from None
         ev = np.linalg.eigvals(A - B @ K.reshape(1, n)) if np.all(np.isfinite(K)) else np.full(n, np.nan)
     got, want = np.sort_complex(ev), np.sort_complex(p)
     if not np.all(np.abs(got - want) <= 1e-6 * np.maximum(1.0, np.abs(want))):

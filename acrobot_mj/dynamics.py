@@ -63,15 +63,17 @@ class Coefficients(NamedTuple):
     d2: float  # m2 l2 g [N m]
 
 
-@functools.lru_cache(maxsize=256)
 def coefficients(params: AcrobotParams = PAPER) -> Coefficients:
     """The lumped constants of (3)-(5) for ``params`` (cached; params are immutable).
 
-    A :class:`Coefficients` passes through unchanged, so every function taking ``params`` also takes the lumped
-    constants of an identified model directly.
+    A :class:`Coefficients` passes through unchanged, so the functions here that need only the equations of
+    motion (not the lengths: :func:`tip_position` does) also take the lumped constants of an identified model.
     """
-    if isinstance(params, Coefficients):
-        return params
+    return params if isinstance(params, Coefficients) else _coefficients(params)
+
+
+@functools.lru_cache(maxsize=256)
+def _coefficients(params: AcrobotParams) -> Coefficients:
     p = params
     return Coefficients(
         a=p.m1 * p.l1**2 + p.m2 * p.l2**2 + p.m2 * p.L1**2 + p.J1 + p.J2,

@@ -43,8 +43,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import dynamics
-from .control import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent, place_gain,
-                      pole_placement_torque, wrap_angle)
+from .control import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent, pfl_torque,
+                      place_gain, pole_placement_torque, validate_poles, wrap_angle)
 from .errors import ParameterError
 from .params import PAPER, AcrobotParams
 from .trajectory import PAPER_26, Trajectory
@@ -56,13 +56,6 @@ BALANCERS = ("lqr", "poles")
 #: balancers of :class:`RobustController`: pole placement on the feedback-linearized arm, or the torque LQR
 ROBUST_BALANCERS = ("pfl", "lqr")
 _H = 1e-30  # complex-step size
-
-
-def pfl_torque(q1, q2, qd1, qd2, v, k: dynamics.Coefficients):
-    """The elbow torque that makes ``q2ddot = v`` [rad/s^2] on the model with coefficients k (collocated partial
-    feedback linearization, as in (16)): ``tau = (v - g2(z)) / h2(z)`` [N m]; broadcasts like its arguments."""
-    _, g2, _, h2 = dynamics.drift_input_terms(q1, q2, qd1, qd2, k)
-    return (v - g2) / h2
 
 
 def _pfl_derivative(z, v, params: AcrobotParams):
@@ -381,8 +374,8 @@ class Identification:
       residual, nominal_residual: RMS equation error [N m] of the fit and of the nominal model (no damping, no
         friction) on the same samples.
       samples: number of samples used.
-      accepted: the fit is physically valid (positive-definite inertia, positive gravity moments) and explains the
-        samples at least ``1 / improvement`` times better than the nominal model.
+      accepted: the fit is physically valid (positive-definite inertia, positive gravity moments) and its RMS
+        error is at most the nominal model's divided by ``improvement``.
     """
 
     coefficients: dynamics.Coefficients
@@ -399,7 +392,8 @@ class ModelIdentifier:
     """Least-squares identification of the arm from its measured motion (:func:`regressor`).
 
     Fed once per physics step with the measured angles (exact in the benchmark; the velocities and accelerations
-    are central differences of three consecutive samples, O(h^2)) and the elbow torque that acted at that
+    are central differences of three consecutive samples, O(h^2) at a constant step; the velocity is first order
+    when the steps differ) and the elbow torque that acted at that
     sample. Samples where the torque jumps (a mode switch, a saturation) break the difference formulas; they are
     removed by one trimming pass (equation errors above ``trim`` times the median absolute error are dropped)
     before the final fit.
@@ -407,7 +401,8 @@ class ModelIdentifier:
     Args:
       params: the nominal model the fit is compared with.
       improvement: a fit is accepted when its RMS error is below the nominal model's divided by this (> 1).
-      min_samples: fewest samples for a fit; max_samples: the most recent samples kept.
+      min_samples: fewest samples for a fit (an integer >= 9, the number of unknowns); max_samples: the most
+        recent samples kept (an integer >= min_samples).
       trim: the trimming threshold (> 1).
     """
 
@@ -418,8 +413,16 @@ class ModelIdentifier:
     trim: float = 10.0
 
     def __post_init__(self) -> None:
-        if not self.improvement > 1.0 or not self.trim > 1.0:
-            raise ParameterError(f"improvement and trim must be > 1, got {self.improvement!r}, {self.trim!r}")
+        if not isinstance(self.params, AcrobotParams):
+            raise ParameterError(f"params must be an AcrobotParams, got {type(self.params).__name__}")
+        for name in ("improvement", "trim"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 1.0 or not math.isfinite(v):
+                raise ParameterError(f"{name} must be a finite number > 1, got {v!r}")
+        for name, lo in (("min_samples", 9), ("max_samples", self.min_samples)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ParameterError(f"{name} must be an integer >= {lo}, got {v!r}")
         self._nominal = np.array(list(dynamics.coefficients(self.params)) + [0.0] * 4)
         self.reset()
 
@@ -453,8 +456,7 @@ class ModelIdentifier:
 
     def _rows(self):
         q, h = np.array(self._q), np.array(self._h)
-        d = q[1:] - q[:-1]
-        d = (d + math.pi) % (2.0 * math.pi) - math.pi  # wrapped increments
+        d = wrap_angle(q[1:] - q[:-1])  # wrapped increments
         h0, h1 = h[1:-1, None], h[2:, None]
         qd = (d[:-1] + d[1:]) / (h0 + h1)
         qdd = 2.0 * (d[1:] / h1 - d[:-1] / h0) / (h0 + h1)
@@ -548,7 +550,8 @@ class RobustController:
       balancer: "pfl" (pole placement on the feedback-linearized arm, the default) or "lqr" (the torque LQR with
         Q_balance, R_balance; the first robust2).
       balance_poles: closed-loop poles of the "pfl" balancer [1/s] (default: the paper's (-3, -4, -5, -6)).
-      identify: redesign the "pfl" balancer on the identified model at each entry into balancing.
+      identify: redesign the "pfl" balancer on the identified model at each entry into balancing (the "lqr"
+        balancer is never redesigned).
       Q_balance, R_balance: LQR weights (on q1, q2, q1dot, q2dot [1/rad^2, s^2/rad^2] and on the torque
         [1/(N m)^2]) of the recovery law's balancing LQR; its cost-to-go ``x' S x`` [-] decides the mode.
       leave: cost-to-go above which balancing gives up for the recovery [-]; None: never.
@@ -596,6 +599,11 @@ class RobustController:
                 setattr(self, name, _positive(name, getattr(self, name)))
         if not 0.0 <= float(self.velocity_weight) <= 1.0:
             raise ParameterError(f"velocity_weight must be in [0, 1], got {self.velocity_weight!r}")
+        for name in ("estimate", "identify"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        self.balance_poles = tuple(complex(x) if complex(x).imag else float(complex(x).real)
+                                   for x in validate_poles(self.balance_poles))
         self.plan = TVLQRController(params=self.params, **self.tvlqr)
         # the recovery law's LQR (Q_balance, R_balance) is the balancer; its cost-to-go decides the mode
         self.recovery = SpongController(params=self.params, torque_limit=self.recovery_limit, k_e=self.k_e,

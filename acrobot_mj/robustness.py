@@ -390,7 +390,7 @@ def score_category(category: str, cs: list[Case], results: list[tuple]) -> Categ
             return float(np.mean(np.asarray(fr) > 0.5))
         return float(np.mean([r[0 if key == "success" else 1] for r in results]))
 
-    peaks = tuple(float(r[3]) for r in results if r[0] and len(r) > 3 and r[3] is not None)
+    peaks = tuple(float(r[3]) for r in results if r[0] and r[3] is not None)
     return CategoryScore(category, score("success"), score("strict"), curves, len(results), _median_max(peaks),
                          peaks)
 
@@ -528,9 +528,42 @@ def _cores() -> int:
 CONTROLLER_NAMES = ("paper", "search-best", "spong", "robust", "robust2")
 
 
+#: options of "robust2:KEY=VALUE,..." and their types
+ROBUST2_OPTIONS = {"balancer": str, "identify": bool, "estimate": bool, "enter": float, "leave": float,
+                   "recovery_limit": float, "abort_torque": float, "torque_limit": float}
+
+
+def robust2_options(text: str) -> dict:
+    """Keyword arguments of :class:`acrobot_mj.robust.RobustController` from ``"KEY=VALUE,KEY=VALUE"`` (keys of
+    :data:`ROBUST2_OPTIONS`; booleans true/false, numbers, or none for the optional limits)."""
+    out: dict = {}
+    for item in filter(None, (x.strip() for x in text.split(","))):
+        key, eq, value = item.partition("=")
+        if not eq or key not in ROBUST2_OPTIONS:
+            raise ParameterError(f"bad robust2 option {item!r}; use KEY=VALUE with KEY one of {list(ROBUST2_OPTIONS)}")
+        kind, v = ROBUST2_OPTIONS[key], value.strip().lower()
+        if kind is bool:
+            if v not in ("true", "false"):
+                raise ParameterError(f"robust2 option {key} must be true or false, got {value!r}")
+            out[key] = v == "true"
+        elif kind is float:
+            if v == "none" and key in ("leave", "abort_torque", "torque_limit"):
+                out[key] = None
+                continue
+            try:
+                out[key] = float(v)
+            except ValueError:
+                raise ParameterError(f"robust2 option {key} must be a number, got {value!r}") from None
+        else:
+            out[key] = v
+    return out
+
+
 def build_controller(spec: str):
     """A controller by spec: "robust" (:class:`acrobot_mj.robust.TVLQRController` with its defaults), "robust2"
-    (:class:`acrobot_mj.robust.RobustController`: estimator, recovery), or any spec of
+    (:class:`acrobot_mj.robust.RobustController`: estimator, recovery, balancer on the feedback-linearized arm,
+    identification), "robust2:KEY=VALUE,..." (with options, :func:`robust2_options`, e.g.
+    "robust2:balancer=lqr,identify=false", the first robust2), or any spec of
     :func:`acrobot_mj.compare.make_controller`: "paper" (the paper's (26)), "search-best" (the paper's method with
     the search's best verified candidate), "spong" (the energy-based baseline at 20 N m), "traj:P1,P2,P3",
     "spong:LIMIT"."""
@@ -538,10 +571,10 @@ def build_controller(spec: str):
         from .robust import TVLQRController
 
         return TVLQRController()
-    if spec == "robust2":
+    if spec == "robust2" or spec.startswith("robust2:"):
         from .robust import RobustController
 
-        return RobustController()
+        return RobustController(**robust2_options(spec.partition(":")[2]))
     from .compare import make_controller
 
     return make_controller(spec)[1]
@@ -680,7 +713,9 @@ def register(sub) -> None:
     p.add_argument("--controllers", nargs="+", default=["paper", "search-best", "spong", "robust", "robust2"],
                    metavar="NAME",
                    help=f"controllers to run: {', '.join(CONTROLLER_NAMES)}, traj:P1,P2,P3 (the paper's method with"
-                   " that plan) or spong:LIMIT (default: paper search-best spong robust robust2)")
+                   " that plan), spong:LIMIT, or robust2:KEY=VALUE,... with KEY of "
+                   f"{', '.join(ROBUST2_OPTIONS)} (e.g. robust2:balancer=lqr,identify=false)"
+                   " (default: paper search-best spong robust robust2)")
     p.add_argument("--categories", nargs="+", default=list(CATEGORIES), metavar="NAME",
                    help=f"categories to run, of {', '.join(CATEGORIES)} (default: all)")
     p.add_argument("--levels", type=int, default=21, help="levels per category (default 21, as theirs)")

@@ -30,6 +30,10 @@ def main() -> None:
     # --out-dir docs/robustness/seed1`
     text = replace_block(text, "robustness-seed1",
                          (README.parent / "docs" / "robustness" / "seed1" / "robustness.md").read_text())
+    # and robust2's parts one by one: `acrobot-mj robustness --jobs 2 --controllers
+    # robust2:balancer=lqr,identify=false robust2:identify=false robust2 --out-dir docs/robustness/variants`
+    text = replace_block(text, "robustness-variants",
+                         (README.parent / "docs" / "robustness" / "variants" / "robustness.md").read_text())
     README.write_text(text)
     print(f"updated {README}")
 

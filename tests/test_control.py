@@ -161,4 +161,10 @@ def test_place_gain_verifies_any_single_input_pair():
     assert np.allclose(np.sort(np.linalg.eigvals(A - np.outer(B, K)).real), [-2.0, -1.0], atol=1e-9)
     with pytest.raises(ParameterError, match="exactly 2 closed-loop poles"):
         place_gain(A, B, (-1.0, -2.0, -3.0))
+    with pytest.raises(ParameterError, match="square A"):
+        place_gain(np.ones((2, 3)), B, (-1.0, -2.0))
+    with pytest.raises(ParameterError, match="finite"):
+        place_gain(np.array([[np.nan, 1.0], [2.0, 0.0]]), B, (-1.0, -2.0))
+    with pytest.raises(ParameterError, match="pole placement failed"):  # uncontrollable: B does not reach x1
+        place_gain(np.diag([1.0, 2.0]), np.array([0.0, 1.0]), (-1.0, -2.0))
     assert np.array_equal(place_gain(*dynamics.linearize(PAPER), (-3, -4, -5, -6)), stabilizer_gain(PAPER))

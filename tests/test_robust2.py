@@ -29,6 +29,7 @@ def test_nominal_run_is_the_papers_swing_up():
     assert s.peak_torque <= 283.0
     assert c.recoveries == 0 and c.mode == 1
     assert np.max(np.abs(s.final_error)) < 1e-4
+    assert c.identification is None  # the fit is no better than the nominal model: the nominal balancer stays
 
 
 def _feed(est, z, tau, delay=0, noise=0.0, rng=None):
@@ -146,6 +147,8 @@ def test_pfl_balancer_places_the_papers_poles_on_the_feedback_linearized_arm(rng
     assert old.balancing_torque(x) == pytest.approx(-old.recovery.K @ x, rel=1e-12)
     with pytest.raises(ParameterError, match="balancer must be one of"):
         RobustController(balancer="mpc")
+    with pytest.raises(ParameterError, match="identify must be True or False"):
+        RobustController(identify="no")
     with pytest.raises(ParameterError, match="poles"):
         RobustController(balance_poles=(-3.0, -4.0, 5.0, -6.0))
 
@@ -188,9 +191,35 @@ def test_identifier_recovers_the_simulated_arm():
         assert fit.accepted is accept and fit.samples > 1800
         assert np.allclose(fit.coefficients, dynamics.coefficients(params), rtol=1e-2)
         assert fit.friction[0] == pytest.approx(friction[0], abs=0.025)
-    with pytest.raises(ParameterError, match="improvement"):
-        ModelIdentifier(improvement=1.0)
+    # a fit that is not a physical arm is refused: the same motion with the torque's sign flipped
+    flipped = ModelIdentifier()
+    for q, tau in zip(r.log.z[:, :2], r.log.tau):
+        flipped.add(q, DT, -tau)
+    bad = flipped.solve()
+    assert bad.coefficients.d1 < 0 and not bad.accepted
+    for kw, msg in (({"improvement": 1.0}, "improvement must be"), ({"improvement": "x"}, "improvement must be"),
+                    ({"min_samples": 0}, "min_samples must be an integer >= 9"),
+                    ({"max_samples": 100}, "max_samples must be an integer >= 200"),
+                    ({"params": "arm"}, "params must be an AcrobotParams")):
+        with pytest.raises(ParameterError, match=msg):
+            ModelIdentifier(**kw)
     assert ModelIdentifier().solve() is None  # too few samples
+
+
+def test_identification_in_the_controller_pairs_delayed_measurements_with_their_torques():
+    """Through RobustController with a 10-step measurement delay (the benchmark's wrapper), on m2 l2 x 1.2: the
+    delay is detected and the fit used by the balancer is accepted, its d2 within 1 % and its RMS error below
+    0.2 N m (pairing each delayed measurement with the torque of one step earlier or later gives several times
+    more)."""
+    from acrobot_mj import dynamics
+
+    p, _, _ = rb.model_variation("m2l2", 1.2)
+    c = RobustController()
+    simulate(Disturbed(c, delay_steps=10), params=p, duration=5.0, timestep=DT, compiled=False)
+    fit = c.identification
+    assert c.estimator.delay_steps == 10 and fit is not None and fit.accepted
+    assert fit.coefficients.d2 == pytest.approx(dynamics.coefficients(p).d2, rel=0.01)
+    assert fit.residual < 0.2 < fit.nominal_residual
 
 
 def test_identified_balancer_holds_an_arm_the_nominal_one_cannot():
@@ -213,3 +242,16 @@ def test_identified_balancer_holds_an_arm_the_nominal_one_cannot():
     h = 1e-6
     J = np.column_stack([(closed(h * e) - closed(-h * e)) / (2 * h) for e in np.eye(4)])
     assert np.max(np.linalg.eigvals(J).real) > 0
+
+
+def test_robust2_options_by_name():
+    """"robust2:KEY=VALUE,..." builds the variants the README compares; bad options are one clear error each."""
+    old = rb.build_controller("robust2:balancer=lqr,identify=false")
+    assert old.balancer == "lqr" and old.identify is False
+    c = rb.build_controller("robust2:torque_limit=1000, leave=none, enter=2e3")
+    assert c.torque_limit == 1000.0 and c.leave is None and c.enter == 2000.0 and c.balancer == "pfl"
+    for spec, msg in (("robust2:identify=maybe", "must be true or false"), ("robust2:colour=red", "KEY one of"),
+                      ("robust2:enter=lots", "must be a number"), ("robust2:enter", "KEY=VALUE"),
+                      ("robust2:enter=none", "must be a number")):
+        with pytest.raises(ParameterError, match=msg):
+            rb.build_controller(spec)

@@ -77,11 +77,11 @@ def test_scoring_rules():
     cs = rb.cases("velocity_noise", n_levels=3, reps=4)
     # level 0: 4/4, level 1: 2/4 (not > half), level 2: 3/4
     ok = [True] * 4 + [True, True, False, False] + [True, False, True, True]
-    s = rb.score_category("velocity_noise", cs, [(x, False, None) for x in ok])
+    s = rb.score_category("velocity_noise", cs, [(x, False, None, None) for x in ok])
     assert s.score == pytest.approx(2 / 3) and s.strict_score == 0.0
     assert s.curves[""]["success"] == [1.0, 0.5, 0.75]
     cs = rb.cases("delay", n_levels=4)
-    s = rb.score_category("delay", cs, [(x, x, None) for x in (True, True, True, False)])
+    s = rb.score_category("delay", cs, [(x, x, None, None) for x in (True, True, True, False)])
     assert s.score == 0.75 and s.strict_score == 0.75
     # the peak torques: median and max over the successful runs (a failure's or a divergence's left out)
     s = rb.score_category("delay", cs, [(True, True, [0.0] * 4, 10.0), (True, True, [0.0] * 4, 30.0),
@@ -143,16 +143,19 @@ def test_controllers_by_name():
 
 
 def test_readme_robustness_table_is_the_committed_full_run():
-    """The README's robustness tables are docs/robustness/robustness.md and docs/robustness/seed1/robustness.md,
-    the outputs of the full-size runs (`acrobot-mj robustness --jobs 2 --out-dir docs/robustness`, and with
-    `--seed 1 --controllers robust2 --out-dir docs/robustness/seed1`), and those files' numbers are their JSON's."""
+    """The README's robustness tables are docs/robustness/{,seed1/,variants/}robustness.md, the outputs of the
+    full-size runs (`acrobot-mj robustness --jobs 2 --out-dir docs/robustness`; with `--seed 1 --controllers
+    robust2 --out-dir docs/robustness/seed1`; with `--controllers robust2:balancer=lqr,identify=false
+    robust2:identify=false robust2 --out-dir docs/robustness/variants`), and those files' numbers are their JSON's;
+    the variants' last row is the main table's robust2 row (the same run)."""
     import json
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     readme = (root / "README.md").read_text()
     for block, folder in (("robustness", root / "docs" / "robustness"),
-                          ("robustness-seed1", root / "docs" / "robustness" / "seed1")):
+                          ("robustness-seed1", root / "docs" / "robustness" / "seed1"),
+                          ("robustness-variants", root / "docs" / "robustness" / "variants")):
         table = readme.split(f"<!-- {block}:start -->\n", 1)[1].split(f"<!-- {block}:end -->", 1)[0]
         md = (folder / "robustness.md").read_text()
         assert table.strip() == md.strip()
@@ -166,3 +169,6 @@ def test_readme_robustness_table_is_the_committed_full_run():
             if cells[-1] != "-":
                 median, top = (float(x) for x in cells[-1].split("/"))
                 assert (median, top) == tuple(round(x) for x in data[name]["peak_torque"])
+    main = (root / "docs" / "robustness" / "robustness.md").read_text().strip().splitlines()
+    variants = (root / "docs" / "robustness" / "variants" / "robustness.md").read_text().strip().splitlines()
+    assert variants[-1] == [row for row in main if row.startswith("| robust2 |")][0]
