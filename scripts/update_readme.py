@@ -34,6 +34,10 @@ def main() -> None:
     # robust2:balancer=lqr,identify=false robust2:identify=false robust2 --out-dir docs/robustness/variants`
     text = replace_block(text, "robustness-variants",
                          (README.parent / "docs" / "robustness" / "variants" / "robustness.md").read_text())
+    # and robust2 with a torque limit: `acrobot-mj robustness --jobs 2 --controllers robust2:torque_limit=1000
+    # robust2:torque_limit=500 --out-dir docs/robustness/torque_limit`
+    text = replace_block(text, "robustness-torque-limit",
+                         (README.parent / "docs" / "robustness" / "torque_limit" / "robustness.md").read_text())
     README.write_text(text)
     print(f"updated {README}")
 

@@ -146,7 +146,8 @@ def test_readme_robustness_table_is_the_committed_full_run():
     """The README's robustness tables are docs/robustness/{,seed1/,variants/}robustness.md, the outputs of the
     full-size runs (`acrobot-mj robustness --jobs 2 --out-dir docs/robustness`; with `--seed 1 --controllers
     robust2 --out-dir docs/robustness/seed1`; with `--controllers robust2:balancer=lqr,identify=false
-    robust2:identify=false robust2 --out-dir docs/robustness/variants`), and those files' numbers are their JSON's;
+    robust2:identify=false robust2 --out-dir docs/robustness/variants`; with `--controllers robust2:torque_limit=1000
+    robust2:torque_limit=500 --out-dir docs/robustness/torque_limit`), and those files' numbers are their JSON's;
     the variants' last row is the main table's robust2 row (the same run)."""
     import json
     from pathlib import Path
@@ -155,7 +156,8 @@ def test_readme_robustness_table_is_the_committed_full_run():
     readme = (root / "README.md").read_text()
     for block, folder in (("robustness", root / "docs" / "robustness"),
                           ("robustness-seed1", root / "docs" / "robustness" / "seed1"),
-                          ("robustness-variants", root / "docs" / "robustness" / "variants")):
+                          ("robustness-variants", root / "docs" / "robustness" / "variants"),
+                          ("robustness-torque-limit", root / "docs" / "robustness" / "torque_limit")):
         table = readme.split(f"<!-- {block}:start -->\n", 1)[1].split(f"<!-- {block}:end -->", 1)[0]
         md = (folder / "robustness.md").read_text()
         assert table.strip() == md.strip()
