@@ -38,6 +38,7 @@ model error the state at t_f is near the upright but not inside the tight box.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -428,10 +429,11 @@ class ModelIdentifier:
 
     def reset(self) -> None:
         """Forget every sample."""
-        self._q: list = []  # measured angles per sample
-        self._tau: list = []  # the torque that acted at each sample [N m]
-        self._h: list = []  # time since the previous sample [s]
-        self._seg: list = []  # segment number of each sample (a window never straddles two)
+        n = self.max_samples + 2  # the most recent samples and their two neighbours
+        self._q: deque = deque(maxlen=n)  # measured angles per sample
+        self._tau: deque = deque(maxlen=n)  # the torque that acted at each sample [N m]
+        self._h: deque = deque(maxlen=n)  # time since the previous sample [s]
+        self._seg: deque = deque(maxlen=n)  # segment number of each sample (a window never straddles two)
         self._segment = 0
 
     def gap(self) -> None:
@@ -441,8 +443,8 @@ class ModelIdentifier:
     @property
     def samples(self) -> int:
         """Samples with both neighbours known in the same segment (usable in a fit)."""
-        g = self._seg
-        return sum(1 for i in range(1, len(g) - 1) if g[i - 1] == g[i + 1])
+        g = np.array(self._seg)
+        return int(np.count_nonzero(g[:-2] == g[2:]))
 
     def add(self, q, h: float, tau: float) -> None:
         """The angles q (q1, q2) [rad], sampled h [s] after the previous ones, and the torque [N m] that acted at
@@ -451,8 +453,6 @@ class ModelIdentifier:
         self._tau.append(float(tau))
         self._h.append(float(h))
         self._seg.append(self._segment)
-        if len(self._q) > self.max_samples + 2:
-            del self._q[0], self._tau[0], self._h[0], self._seg[0]
 
     def _rows(self):
         q, h = np.array(self._q), np.array(self._h)
@@ -464,7 +464,7 @@ class ModelIdentifier:
         Y1, Y2 = regressor(qm[:, 0], qm[:, 1], qd[:, 0], qd[:, 1], qdd[:, 0], qdd[:, 1])
         g = np.array(self._seg)
         ok = g[:-2] == g[2:]
-        return Y1[ok], Y2[ok], np.array(self._tau[1:-1])[ok]
+        return Y1[ok], Y2[ok], np.array(self._tau)[1:-1][ok]
 
     def solve(self) -> Identification | None:
         """The least-squares fit of the samples so far, or None with fewer than ``min_samples``."""
@@ -645,8 +645,8 @@ class RobustController:
         self.identifier.reset()
         self.identification = None  # the fit in use by the balancer (None: the nominal model)
         self._Kb, self._k_bal = self._Kb_nominal, self._k
-        self._taus: list = []  # first-stage torque of each step so far (the most recent ones) [N m]
-        self._modes: list = []  # and the mode that computed it
+        self._taus: deque = deque(maxlen=64)  # first-stage torque of the most recent steps [N m]
+        self._modes: deque = deque(maxlen=64)  # and the mode that computed it
         self._zm = None  # the previous step's measurement
 
     def cost_to_go(self, z) -> float:
@@ -669,7 +669,6 @@ class RobustController:
         if self._tau0 is not None:
             self._taus.append(self._tau0)
             self._modes.append(self._mode0)
-            del self._taus[:-64], self._modes[:-64]
         ze = self.estimator.update(z, h) if self.estimate else tuple(float(x) for x in z)
         self._observe(z, h)
         if self.mode == 0 and t >= self.t_f:
