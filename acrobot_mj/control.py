@@ -37,6 +37,7 @@ __all__ = [
     "closed_loop_eigenvalues",
     "pd_tracking_torque",
     "pfl_torque",
+    "damped_pfl_torque",
     "pole_placement_torque",
     "box_errors",
     "in_box",
@@ -74,6 +75,19 @@ def pfl_torque(q1, q2, qd1, qd2, v, k):
     """
     _, g2, _, h2 = dynamics.drift_input_terms(q1, q2, qd1, qd2, k)
     return (v - g2) / h2
+
+
+@jitable
+def damped_pfl_torque(q1, q2, qd1, qd2, v, k, b1, b2):
+    """:func:`pfl_torque` for an arm whose joints also have viscous damping b1, b2 [N m s/rad] (MuJoCo's
+    ``damping``: torques ``-b qdot``): the elbow torque that makes ``q2ddot = v`` exactly on that arm [N m].
+
+    From the rows of ``N qddot + M + P + b qdot = (0, tau)`` with ``q2ddot = v``: the shoulder row gives
+    ``q1ddot = -(N12 v + M1 + P1 + b1 q1dot) / N11`` and the elbow row ``tau = N12 q1ddot + N22 v + M2 + P2 +
+    b2 q2dot``, i.e. the undamped torque plus ``-(N12 / N11) b1 q1dot + b2 q2dot``. Broadcasts.
+    """
+    n11, n12, _ = dynamics.inertia_terms(q2, k)
+    return pfl_torque(q1, q2, qd1, qd2, v, k) - n12 / n11 * b1 * qd1 + b2 * qd2
 
 
 @jitable

@@ -44,8 +44,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import dynamics
-from .control import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent, pfl_torque,
-                      place_gain, pole_placement_torque, validate_poles, wrap_angle)
+from .control import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent,
+                      damped_pfl_torque, pfl_torque, place_gain, pole_placement_torque, validate_poles, wrap_angle)
 from .errors import ParameterError
 from .params import PAPER, AcrobotParams
 from .trajectory import PAPER_26, Trajectory
@@ -59,21 +59,31 @@ ROBUST_BALANCERS = ("pfl", "lqr")
 _H = 1e-30  # complex-step size
 
 
-def _pfl_derivative(z, v, params: AcrobotParams):
-    """State derivative (6) when the elbow torque makes q2ddot = v on the model ``params``: tau = (v - g2) / h2."""
-    tau = pfl_torque(z[..., 0], z[..., 1], z[..., 2], z[..., 3], v, dynamics.coefficients(params))
-    return dynamics.state_derivative(z, tau, params)
+def _pfl_derivative(z, v, params: AcrobotParams, shoulder_damping: float = 0.0):
+    """State derivative (6) when the elbow torque makes q2ddot = v on the model ``params``: tau = (v - g2) / h2.
+
+    With a shoulder damping b1 [N m s/rad] the elbow torque of :func:`acrobot_mj.control.damped_pfl_torque` still
+    makes q2ddot = v, and the shoulder row ``N11 q1ddot + N12 v + M1 + P1 + b1 q1dot = 0`` gains
+    ``-b1 q1dot / N11`` (the elbow's damping is cancelled by that torque and does not appear)."""
+    k = dynamics.coefficients(params)
+    tau = pfl_torque(z[..., 0], z[..., 1], z[..., 2], z[..., 3], v, k)
+    d = dynamics.state_derivative(z, tau, params)
+    if shoulder_damping:
+        d[..., 2] = d[..., 2] - shoulder_damping * z[..., 2] / dynamics.inertia_terms(z[..., 1], k)[0]
+    return d
 
 
-def pfl_linearize(params: AcrobotParams, z0, v0: float):
+def pfl_linearize(params: AcrobotParams, z0, v0: float, shoulder_damping: float = 0.0):
     """(A, B) of the partially feedback-linearized arm (input v = q2ddot [rad/s^2]) at (z0, v0).
 
     Complex-step derivatives of :func:`acrobot_mj.dynamics.state_derivative` composed with the exact elbow
-    linearization, exact to rounding. Shapes (4, 4) and (4, 1).
+    linearization, exact to rounding. Shapes (4, 4) and (4, 1). ``shoulder_damping`` [N m s/rad]: viscous
+    damping of the passive shoulder in the arm (the elbow torque cancels the elbow's own damping, see
+    :func:`acrobot_mj.control.damped_pfl_torque`).
     """
     z0 = np.asarray(z0, dtype=float)
-    A = (_pfl_derivative(z0 + 1j * _H * np.eye(4), v0 + 0j, params).imag / _H).T
-    B = (_pfl_derivative(z0 + 0j, v0 + 1j * _H, params).imag / _H).reshape(4, 1)
+    A = (_pfl_derivative(z0 + 1j * _H * np.eye(4), v0 + 0j, params, shoulder_damping).imag / _H).T
+    B = (_pfl_derivative(z0 + 0j, v0 + 1j * _H, params, shoulder_damping).imag / _H).reshape(4, 1)
     return A, B
 
 
@@ -375,8 +385,10 @@ class Identification:
       residual, nominal_residual: RMS equation error [N m] of the fit and of the nominal model (no damping, no
         friction) on the same samples.
       samples: number of samples used.
-      accepted: the fit is physically valid (positive-definite inertia, positive gravity moments) and its RMS
-        error is at most the nominal model's divided by ``improvement``.
+      accepted: the fit is physically valid (positive-definite inertia, positive gravity moments), its RMS
+        error is at most the nominal model's divided by ``improvement``, and the nominal model's RMS error is above
+        the identifier's ``floor`` (below it the nominal model explains the motion to the accuracy of the
+        difference formulas and is kept).
     """
 
     coefficients: dynamics.Coefficients
@@ -405,6 +417,8 @@ class ModelIdentifier:
       min_samples: fewest samples for a fit (an integer >= 9, the number of unknowns); max_samples: the most
         recent samples kept (an integer >= min_samples).
       trim: the trimming threshold (> 1).
+      floor: RMS equation error [N m] of the nominal model below which no fit is accepted (> 0; the difference
+        formulas' own error on an exact model is about 1e-3 N m at a 2 ms step).
     """
 
     params: AcrobotParams = PAPER
@@ -412,6 +426,7 @@ class ModelIdentifier:
     min_samples: int = 200
     max_samples: int = 20000
     trim: float = 10.0
+    floor: float = 1e-2
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, AcrobotParams):
@@ -420,6 +435,9 @@ class ModelIdentifier:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 1.0 or not math.isfinite(v):
                 raise ParameterError(f"{name} must be a finite number > 1, got {v!r}")
+        if isinstance(self.floor, bool) or not isinstance(self.floor, (int, float)) or not self.floor > 0.0 \
+                or not math.isfinite(self.floor):
+            raise ParameterError(f"floor must be a finite number > 0, got {self.floor!r}")
         for name, lo in (("min_samples", 9), ("max_samples", self.min_samples)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
@@ -489,7 +507,7 @@ class ModelIdentifier:
         rms = lambda v: float(np.sqrt(np.mean((A[keep] @ v - y[keep]) ** 2)))  # noqa: E731
         res, nom = rms(x), rms(self._nominal)
         return Identification(k, (float(x[5]), float(x[7])), (float(x[6]), float(x[8])), res, nom,
-                              int(keep.sum() // 2), bool(valid and res * self.improvement < nom))
+                              int(keep.sum() // 2), bool(valid and res * self.improvement < nom and nom > self.floor))
 
 
 @dataclass
@@ -575,6 +593,8 @@ class RobustController:
     balancer: str = "pfl"
     balance_poles: tuple = PAPER_POLES
     identify: bool = True
+    identify_damping: bool = True
+    retune_every: float | None = 0.2
     Q_balance: tuple = (10.0, 10.0, 1.0, 1.0)
     R_balance: float = 1.0
     leave: float | None = 3e4
@@ -594,12 +614,12 @@ class RobustController:
 
         for name in ("R_balance", "enter", "recovery_limit", "k_e", "k_p", "k_d", "timestep"):
             setattr(self, name, _positive(name, getattr(self, name)))
-        for name in ("leave", "abort_torque", "torque_limit"):
+        for name in ("leave", "abort_torque", "torque_limit", "retune_every"):
             if getattr(self, name) is not None:
                 setattr(self, name, _positive(name, getattr(self, name)))
         if not 0.0 <= float(self.velocity_weight) <= 1.0:
             raise ParameterError(f"velocity_weight must be in [0, 1], got {self.velocity_weight!r}")
-        for name in ("estimate", "identify"):
+        for name in ("estimate", "identify", "identify_damping"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{name} must be True or False, got {getattr(self, name)!r}")
         self.balance_poles = tuple(complex(x) if complex(x).imag else float(complex(x).real)
@@ -645,6 +665,8 @@ class RobustController:
         self.identifier.reset()
         self.identification = None  # the fit in use by the balancer (None: the nominal model)
         self._Kb, self._k_bal = self._Kb_nominal, self._k
+        self._damping = (0.0, 0.0)  # joint damping [N m s/rad] the balancer is designed on and cancels
+        self._unfit = 0.0  # time balanced [s] since the last attempt at a fit, while none is accepted
         self._taus: deque = deque(maxlen=64)  # first-stage torque of the most recent steps [N m]
         self._modes: deque = deque(maxlen=64)  # and the mode that computed it
         self._zm = None  # the previous step's measurement
@@ -657,7 +679,9 @@ class RobustController:
         """The balancer's torque [N m] at state z: "pfl" ``tau = (v - g2) / h2`` with ``v = -K (z - z*)``, "lqr"
         ``tau = -K (z - z*)``; z* the nearest upright equilibrium, K = :attr:`K_balance`."""
         u = float(pole_placement_torque(z[0], z[1], z[2], z[3], *self._Kb))  # -K (z - z*)
-        return float(pfl_torque(z[0], z[1], z[2], z[3], u, self._k_bal)) if self.balancer == "pfl" else u
+        if self.balancer != "pfl":
+            return u
+        return float(damped_pfl_torque(z[0], z[1], z[2], z[3], u, self._k_bal, *self._damping))
 
     def begin_step(self, t: float, z) -> None:
         """Once per physics step with the measured state: update the estimate and the mode."""
@@ -681,6 +705,10 @@ class RobustController:
         elif self.mode == 2 and self.cost_to_go(ze) < self.enter:
             self.mode = 1
             self._retune()
+        elif self.mode == 1 and self.retune_every is not None and self.identification is None:
+            self._unfit += h
+            if self._unfit >= self.retune_every - 1e-9:
+                self._retune()
         self._t0, self._z0, self._tau0 = t, ze, None
 
     def _observe(self, z, h: float) -> None:
@@ -698,17 +726,21 @@ class RobustController:
         self._zm, self._hm = tuple(float(x) for x in z), h
 
     def _retune(self) -> None:
-        """On entering balancing: redesign the balancer on the identified model when the fit is accepted."""
+        """On entering balancing (and every ``retune_every`` s of balancing while no fit is accepted): redesign the
+        balancer on the identified model -- coefficients and, with ``identify_damping``, the joint damping (the
+        gain placed on the damped shoulder, the damping cancelled in the torque) -- when the fit is accepted."""
         if not (self.identify and self.balancer == "pfl"):
             return
+        self._unfit = 0.0
         fit = self.identifier.solve()
         if fit is None or not fit.accepted:
             return
+        damping = tuple(max(float(b), 0.0) for b in fit.damping) if self.identify_damping else (0.0, 0.0)
         try:
-            K = place_gain(*pfl_linearize(fit.coefficients, np.zeros(4), 0.0), self.balance_poles)
+            K = place_gain(*pfl_linearize(fit.coefficients, np.zeros(4), 0.0, damping[0]), self.balance_poles)
         except ParameterError:  # the identified arm is not controllable enough for these poles: keep the last
             return
-        self.identification, self._k_bal = fit, fit.coefficients
+        self.identification, self._k_bal, self._damping = fit, fit.coefficients, damping
         self._Kb = tuple(float(x) for x in K)
 
     def _torque(self, t: float, z) -> float:

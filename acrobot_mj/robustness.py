@@ -529,8 +529,9 @@ CONTROLLER_NAMES = ("paper", "search-best", "spong", "robust", "robust2")
 
 
 #: options of "robust2:KEY=VALUE,..." and their types
-ROBUST2_OPTIONS = {"balancer": str, "identify": bool, "estimate": bool, "enter": float, "leave": float,
-                   "recovery_limit": float, "abort_torque": float, "torque_limit": float}
+ROBUST2_OPTIONS = {"balancer": str, "identify": bool, "identify_damping": bool, "retune_every": float,
+                   "estimate": bool, "enter": float, "leave": float, "recovery_limit": float, "abort_torque": float,
+                   "torque_limit": float}
 
 
 def robust2_options(text: str) -> dict:
@@ -547,7 +548,7 @@ def robust2_options(text: str) -> dict:
                 raise ParameterError(f"robust2 option {key} must be true or false, got {value!r}")
             out[key] = v == "true"
         elif kind is float:
-            if v == "none" and key in ("leave", "abort_torque", "torque_limit"):
+            if v == "none" and key in ("leave", "abort_torque", "torque_limit", "retune_every"):
                 out[key] = None
                 continue
             try:

@@ -255,3 +255,100 @@ def test_robust2_options_by_name():
                       ("robust2:enter=none", "must be a number")):
         with pytest.raises(ParameterError, match=msg):
             rb.build_controller(spec)
+
+
+def test_damped_pfl_torque_makes_the_elbow_acceleration_exact_in_mujoco(rng):
+    """On a MuJoCo arm with joint damping b1, b2 (dof_damping), damped_pfl_torque gives qacc[1] = v to rounding at
+    random states; the undamped pfl_torque does not (independent reference: MuJoCo's forward dynamics)."""
+    import mujoco
+
+    from acrobot_mj import dynamics, model
+    from acrobot_mj.control import damped_pfl_torque, pfl_torque
+
+    b = (0.9, 0.4)
+    m = model.load()
+    m.dof_damping[:] = b
+    d = mujoco.MjData(m)
+    k = dynamics.coefficients()
+    worst_undamped = 0.0
+    for z in rng.uniform([-3, -3, -6, -6], [3, 3, 6, 6], (200, 4)):
+        v = rng.uniform(-50, 50)
+        d.qpos[:], d.qvel[:] = z[:2], z[2:]
+        d.ctrl[0] = damped_pfl_torque(*z, v, k, *b)
+        mujoco.mj_forward(m, d)
+        assert d.qacc[1] == pytest.approx(v, rel=1e-10, abs=1e-9)
+        d.ctrl[0] = pfl_torque(*z, v, k)
+        mujoco.mj_forward(m, d)
+        worst_undamped = max(worst_undamped, abs(d.qacc[1] - v))
+    assert worst_undamped > 0.1
+    # zero damping is the undamped torque bit for bit
+    z = rng.uniform(-2, 2, 4)
+    assert damped_pfl_torque(*z, 3.0, k, 0.0, 0.0) == pfl_torque(*z, 3.0, k)
+
+
+def test_pfl_linearize_with_shoulder_damping_matches_mujoco_finite_differences(rng):
+    """(A, B) of the feedback-linearized arm with a damped shoulder against central differences of MuJoCo's
+    accelerations under damped_pfl_torque, at the upright and at random states."""
+    import mujoco
+
+    from acrobot_mj import dynamics, model
+    from acrobot_mj.control import damped_pfl_torque
+    from acrobot_mj.robust import pfl_linearize
+
+    b1 = 1.3
+    m = model.load()
+    m.dof_damping[:] = (b1, 0.0)
+    d = mujoco.MjData(m)
+    k = dynamics.coefficients()
+
+    def f(z, v):
+        d.qpos[:], d.qvel[:] = z[:2], z[2:]
+        d.ctrl[0] = damped_pfl_torque(*z, v, k, b1, 0.0)
+        mujoco.mj_forward(m, d)
+        return np.concatenate([z[2:], d.qacc])
+
+    h = 1e-6
+    for z0, v0 in [(np.zeros(4), 0.0)] + [(z, rng.uniform(-5, 5)) for z in rng.uniform(-2, 2, (5, 4))]:
+        A, B = pfl_linearize(RobustController().params, z0, v0, b1)
+        Afd = np.column_stack([(f(z0 + h * e, v0) - f(z0 - h * e, v0)) / (2 * h) for e in np.eye(4)])
+        Bfd = (f(z0, v0 + h) - f(z0, v0 - h)) / (2 * h)
+        assert np.allclose(A, Afd, rtol=1e-6, atol=1e-6)
+        assert np.allclose(B.ravel(), Bfd, rtol=1e-6, atol=1e-6)
+    A0, _ = pfl_linearize(RobustController().params, np.zeros(4), 0.0)
+    assert not np.allclose(A0, pfl_linearize(RobustController().params, np.zeros(4), 0.0, b1)[0])
+
+
+def test_balancer_designed_on_the_identified_damping_holds_a_damped_shoulder():
+    """Shoulder damping 1.2 N m s/rad: the undamped design (nominal or identified coefficients only) is unstable
+    at the upright of that arm (linearization; its critical damping is below 1 N m s/rad), the design on the
+    identified damping balances: the state is at the upright to 1e-3 over the last 2 s. Without damping in the
+    design the same run fails."""
+    from acrobot_mj.control import wrap_angle
+    from acrobot_mj.robust import pfl_linearize
+
+    b1 = 1.2
+    case = rb.Case("model", "b1", 16, b1, 0, ())
+    c = RobustController()
+    r = rb.disturbed_run(c, case)
+    assert c.identification is not None and c.identification.accepted
+    assert c.identification.damping[0] == pytest.approx(b1, rel=0.05)
+    assert c._damping[0] == pytest.approx(c.identification.damping[0])
+    late = r.log.t >= r.log.t[-1] - 2.0
+    z = r.log.z[late]
+    err = np.abs(np.column_stack([wrap_angle(z[:, 0]), wrap_angle(z[:, 1]), z[:, 2], z[:, 3]])).max()
+    assert err < 1e-3
+    plain = RobustController(identify_damping=False)
+    assert not rb.run_case(plain, case)[0]
+    # the reason: a gain placed without the damping is unstable on the damped feedback-linearized arm
+    A, B = pfl_linearize(c.params, np.zeros(4), 0.0, b1)
+    for K in (np.array(plain._Kb_nominal), np.array(plain._Kb)):
+        assert np.max(np.linalg.eigvals(A - B @ K.reshape(1, 4)).real) > 0
+    assert np.max(np.linalg.eigvals(A - B @ np.array(c._Kb).reshape(1, 4)).real) < 0
+    with pytest.raises(ParameterError, match="identify_damping must be True or False"):
+        RobustController(identify_damping=1)
+    with pytest.raises(ParameterError, match="retune_every"):
+        RobustController(retune_every=-1.0)
+    assert RobustController(retune_every=None).retune_every is None
+    from acrobot_mj.robust import ModelIdentifier
+    with pytest.raises(ParameterError, match="floor must be a finite number > 0"):
+        ModelIdentifier(floor=0.0)
