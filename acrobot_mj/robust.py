@@ -51,7 +51,7 @@ from .params import PAPER, AcrobotParams
 from .trajectory import PAPER_26, Trajectory
 
 __all__ = ["TVLQRController", "RobustController", "StateEstimator", "ModelIdentifier", "Identification", "regressor",
-           "pfl_linearize", "pfl_torque", "BALANCERS", "ROBUST_BALANCERS"]
+           "pfl_linearize", "pfl_torque", "critical_shoulder_damping", "BALANCERS", "ROBUST_BALANCERS"]
 
 BALANCERS = ("lqr", "poles")
 #: balancers of :class:`RobustController`: pole placement on the feedback-linearized arm, or the torque LQR
@@ -85,6 +85,26 @@ def pfl_linearize(params: AcrobotParams, z0, v0: float, shoulder_damping: float 
     A = (_pfl_derivative(z0 + 1j * _H * np.eye(4), v0 + 0j, params, shoulder_damping).imag / _H).T
     B = (_pfl_derivative(z0 + 0j, v0 + 1j * _H, params, shoulder_damping).imag / _H).reshape(4, 1)
     return A, B
+
+
+def critical_shoulder_damping(params: AcrobotParams = PAPER) -> tuple[float, float]:
+    """``(beta, s)``: the viscous shoulder damping beta [N m s/rad] at which the upright can be stabilized by no
+    controller of the elbow, and the unstable mode s [1/s] that it leaves.
+
+    Linearized at the upright, the shoulder row of (1) with damping beta reads
+    ``N11 s^2 q1 + beta s q1 - (d1 + d2) q1 = (d2 - N12 s^2) q2``: the elbow acts on the shoulder through a
+    transfer function with the zero ``s = sqrt(d2 / N12)`` in the right half plane, and the falling shoulder has
+    the unstable pole ``p(beta)``, the positive root of ``N11 p^2 + beta p - (d1 + d2)``. Where the two meet,
+    ``beta = (d1 + d2 - N11 s^2) / s``, the unstable mode is uncontrollable from the elbow (PBH rank test on
+    :func:`pfl_linearize`): every gain leaves it in place, and no single gain is stable on both sides of it
+    (the sign of the elbow's gain has to flip). Coulomb friction on the shoulder acts like a damping that takes
+    every value as the shoulder velocity goes through zero, which is why no linear balancer removes the
+    limit cycle it causes. For the paper's (21): beta = 2.38 N m s/rad, s = 2.05 1/s.
+    """
+    k = dynamics.coefficients(params)
+    n11, n12, _ = dynamics.inertia_terms(0.0, k)
+    s = math.sqrt(k.d2 / n12)
+    return float((k.d1 + k.d2 - n11 * s * s) / s), float(s)
 
 
 def _positive(name: str, v) -> float:

@@ -352,3 +352,37 @@ def test_balancer_designed_on_the_identified_damping_holds_a_damped_shoulder():
     from acrobot_mj.robust import ModelIdentifier
     with pytest.raises(ParameterError, match="floor must be a finite number > 0"):
         ModelIdentifier(floor=0.0)
+
+
+def test_critical_shoulder_damping_leaves_an_uncontrollable_unstable_mode():
+    """At the critical shoulder damping the feedback-linearized arm (linearized with that damping, independently
+    of the formula) has the eigenvalue s > 0 and rank [A - s I, B] < 4 (PBH): no gain moves it. Either side of it
+    the mode is controllable, and gains placed at the paper's poles grow without bound as beta approaches it;
+    a gain placed below it is unstable above it and vice versa."""
+    from acrobot_mj.control import PAPER_POLES, place_gain
+    from acrobot_mj.robust import critical_shoulder_damping, pfl_linearize
+
+    p = RobustController().params
+    beta, s = critical_shoulder_damping(p)
+    assert 2.0 < beta < 3.0 and s > 0
+
+    def pbh(b, lam):
+        A, B = pfl_linearize(p, np.zeros(4), 0.0, b)
+        sv = np.linalg.svd(np.hstack([A - lam * np.eye(4), B]), compute_uv=False)
+        return A, B, sv[-1] / sv[0]
+
+    A, B, r = pbh(beta, s)
+    assert np.min(np.abs(np.linalg.eigvals(A) - s)) < 1e-9
+    assert r < 1e-12
+    for b in (0.9 * beta, 1.1 * beta):
+        A, B, _ = pbh(b, 0.0)
+        lam = max(np.linalg.eigvals(A).real)
+        assert pbh(b, lam)[2] > 1e-4
+    norms = [np.linalg.norm(place_gain(*pfl_linearize(p, np.zeros(4), 0.0, beta * f), PAPER_POLES))
+             for f in (0.5, 0.8, 0.95)]
+    assert norms[0] < norms[1] < norms[2] and norms[2] > 5 * norms[0]
+    below = place_gain(*pfl_linearize(p, np.zeros(4), 0.0, 0.8 * beta), PAPER_POLES)
+    above = place_gain(*pfl_linearize(p, np.zeros(4), 0.0, 1.25 * beta), PAPER_POLES)
+    for K, b in ((below, 1.25 * beta), (above, 0.8 * beta)):
+        A, B = pfl_linearize(p, np.zeros(4), 0.0, b)
+        assert np.max(np.linalg.eigvals(A - B @ K.reshape(1, 4)).real) > 0
