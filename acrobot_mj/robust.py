@@ -565,6 +565,23 @@ class RobustController:
       motion of the swing-up and balancing phases, and each entry into balancing redesigns the balancer (gain and
       cancellation) on the fit when it explains the motion 4x better than the nominal model: model 0.767 ->
       0.778 (m2 l2 up to 1.2x now balances); full size, seed 0 0.886, seed 1 0.893.
+    * ``identify_damping`` and ``retune_every``: the identified joint damping enters the balancer's design (the
+      gain is placed on the feedback-linearized arm with the damped shoulder, :func:`pfl_linearize`, and the
+      torque cancels both joints' damping, :func:`acrobot_mj.control.damped_pfl_torque`), and while no fit is
+      accepted it is retried every 0.2 s of balancing (an early catch after an aborted plan has too few
+      samples at its entry). The nominal gain turns unstable on a shoulder damped by more than 0.86 N m s/rad
+      (``scripts/robustness_limits.py``), which is where the second session's robust2 failed. Full size, seed 0:
+      model 0.778 -> 0.836 (shoulder damping: 20 of 21 levels), overall 0.886 -> 0.896;
+      seed 1 0.903. The identifier accepts no fit while the nominal model's RMS error is below its ``floor``
+      (1e-2 N m), so the nominal run is unchanged.
+
+    Tried and dropped in the third session: designing also for an "equivalent damping" of the identified Coulomb
+    friction (2 s/rad per N m, capped at 2 N m s/rad): 5 more model runs, but each a limit cycle that happened to
+    be near the upright at t = 10 s (its size did not shrink: luck of the final-state test, not robustness; no
+    linear balancer removes the cycle, see :func:`critical_shoulder_damping`); a balancer scheduled along the
+    balanced configurations (gains placed at each equilibrium q1 = atan2(-d2 sin s, d1 + d2 cos s), q2 = s, the
+    reference s moved to the upright at 1 ... 4 rad/s): perturbations 0.42 ... 0.48 against 0.54; a recovery torque
+    limit of 1000 N m: perturbations 0.435 against 0.51 (200 profiles, seed 11).
 
     Tried and dropped (perturbations, 30 profiles, with a 400 N m limit on every torque, which alone gives
     0.47 against 0.60 without): balancers with R_balance 0.1, Q x 10 or R_balance 10 (0.47, 0.43, 0.50);
@@ -590,6 +607,9 @@ class RobustController:
       balance_poles: closed-loop poles of the "pfl" balancer [1/s] (default: the paper's (-3, -4, -5, -6)).
       identify: redesign the "pfl" balancer on the identified model at each entry into balancing (the "lqr"
         balancer is never redesigned).
+      identify_damping: include the identified joint damping in that design (and cancel it in the torque).
+      retune_every: while no fit is accepted, retry it every this many seconds of balancing [s]; None: only at
+        each entry.
       Q_balance, R_balance: LQR weights (on q1, q2, q1dot, q2dot [1/rad^2, s^2/rad^2] and on the torque
         [1/(N m)^2]) of the recovery law's balancing LQR; its cost-to-go ``x' S x`` [-] decides the mode.
       leave: cost-to-go above which balancing gives up for the recovery [-]; None: never.

@@ -8,12 +8,20 @@ Run: ``.venv/bin/python scripts/robustness_limits.py [--quick] [--json]`` (full 
    nominal LQR gain, (b) for the law of robust2 (``v = q2ddot = -K z`` made exact on the nominal model, then
    applied to the true arm) over a grid of real pole sets.
 2. The ratio K1 / K2 of the position gains over that grid: a linear balancer at rest holds q2 = -(K1 / K2) q1,
-   so a shoulder stuck by friction at q1 leaves the elbow (K1 / K2) times as far off.
+   so a shoulder stuck by friction at q1 would leave the elbow (K1 / K2) times as far off (the friction runs do
+   not stick, though: they end in a limit cycle, item 6).
 3. The swing-up's tracking loop under a wrong elbow inertia: the first time the TVLQR swing-up of
    ``acrobot_mj.robust.TVLQRController`` (fed the true state, no estimator, no abort) asks more than 10 kN m on
    the arm with J2 x 0.75, at a 2 ms and a 0.5 ms step.
 4. The elbow swing needed after a shoulder pulse: the linear closed loop's peak |q2| after an impulse of a
    7 N m, 70 ms Gaussian pulse (``a sigma sqrt(2 pi)`` [N m s]) on the shoulder, for several balancers.
+5. Shoulder damping: the damping at which the nominal "pfl" balancer (the paper's poles) turns unstable on the
+   damped arm (bisection on the linearization), and the critical damping of
+   ``acrobot_mj.robust.critical_shoulder_damping`` where no gain is stable (the unstable mode meets the
+   right-half-plane zero sqrt(d2 / N12) of the elbow-to-shoulder transfer).
+6. Shoulder Coulomb friction: robust2 runs of the model category at four friction levels; the largest |q2| and
+   |q2dot| over the last 2 s (a limit cycle whose size grows in proportion to the friction; the success test
+   looks only at the final state, so whether such a run passes depends on the cycle's phase at t = 10 s).
 """
 
 from __future__ import annotations
@@ -119,13 +127,51 @@ def impulse_elbow_swing(amplitude: float = 7.0, width: float = 0.07) -> dict:
     return {"impulse_Nms": J, "peak_q2_rad": peaks}
 
 
+def shoulder_damping() -> dict:
+    """Damping [N m s/rad] where the nominal pfl balancer turns unstable; the critical damping and its mode."""
+    from acrobot_mj.robust import RobustController, critical_shoulder_damping
+
+    K = np.array(RobustController()._Kb_nominal).reshape(1, 4)
+
+    def unstable(b):
+        A, B = pfl_linearize(PAPER, np.zeros(4), 0.0, b)
+        return np.max(np.linalg.eigvals(A - B @ K).real) > 0
+
+    lo, hi = 0.0, 10.0
+    assert not unstable(lo) and unstable(hi)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
+    beta, s = critical_shoulder_damping(PAPER)
+    A0 = pfl_linearize(PAPER, np.zeros(4), 0.0)[0]
+    return {"nominal_pfl_unstable_above": hi, "critical": beta, "zero": s,
+            "unstable_pole_undamped": float(max(np.linalg.eigvals(A0).real))}
+
+
+def friction_limit_cycle(levels=(4, 8, 12, 16)) -> dict:
+    """robust2 at shoulder friction levels of the model category: the largest |q2|, |q2dot| in the last 2 s."""
+    from acrobot_mj.control import wrap_angle
+    from acrobot_mj.robust import RobustController
+
+    out = {}
+    for case in (c for c in rb.cases("model") if c.variable == "c1" and c.level in levels):
+        r = rb.disturbed_run(RobustController(), case)
+        late = r.log.t >= r.log.t[-1] - 2.0
+        z = r.log.z[late]
+        out[f"{case.value:.3f}"] = {"max_q2": float(np.max(np.abs(wrap_angle(z[:, 1])))),
+                                    "max_q2dot": float(np.max(np.abs(z[:, 3])))}
+    return out
+
+
 def measure(quick: bool = False) -> dict:
     arms = variations(5 if quick else 21)
     return {"variations": len(arms),
             "torque_law": torque_law_search(arms, 3000 if quick else 90000),
             "pfl_law": pfl_law_grid(arms, (2, 3, 4, 5, 6, 10) if quick else POLE_VALUES),
             "swingup_runaway_s": swingup_runaway(),
-            "impulse": impulse_elbow_swing()}
+            "impulse": impulse_elbow_swing(),
+            "shoulder_damping": shoulder_damping(),
+            "friction_limit_cycle": friction_limit_cycle()}
 
 
 def main() -> None:

@@ -146,7 +146,8 @@ def test_readme_robustness_table_is_the_committed_full_run():
     """The README's robustness tables are docs/robustness/{,seed1/,variants/}robustness.md, the outputs of the
     full-size runs (`acrobot-mj robustness --jobs 2 --out-dir docs/robustness`; with `--seed 1 --controllers
     robust2 --out-dir docs/robustness/seed1`; with `--controllers robust2:balancer=lqr,identify=false
-    robust2:identify=false robust2 --out-dir docs/robustness/variants`; with `--controllers robust2:torque_limit=1000
+    robust2:identify=false robust2:identify_damping=false,retune_every=none robust2 --out-dir
+    docs/robustness/variants`; with `--controllers robust2:torque_limit=1000
     robust2:torque_limit=500 --out-dir docs/robustness/torque_limit`), and those files' numbers are their JSON's;
     the variants' last row is the main table's robust2 row (the same run)."""
     import json
@@ -174,3 +175,24 @@ def test_readme_robustness_table_is_the_committed_full_run():
     main = (root / "docs" / "robustness" / "robustness.md").read_text().strip().splitlines()
     variants = (root / "docs" / "robustness" / "variants" / "robustness.md").read_text().strip().splitlines()
     assert variants[-1] == [row for row in main if row.startswith("| robust2 |")][0]
+
+
+def test_readme_expected_overall_uses_the_committed_200_profile_run():
+    """The README's expected overall score of robust2: the perturbation score of the committed 200-profile run
+    (`acrobot-mj robustness --controllers robust2 --categories perturbation --profiles 200 --seed 11 --out-dir
+    docs/robustness/perturbation_seed11`) in place of the main run's, with the main run's other categories."""
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    readme = " ".join((root / "README.md").read_text().split())
+    extra = json.loads((root / "docs" / "robustness" / "perturbation_seed11" / "robustness.json").read_text())
+    assert extra["settings"]["profiles"] == 200 and extra["settings"]["seed"] == 11
+    p = extra["controllers"]["robust2"]["categories"]["perturbation"]
+    assert p["runs"] == 200
+    main = json.loads((root / "docs" / "robustness" / "robustness.json").read_text())["controllers"]["robust2"]
+    cats = {k: v["score"] for k, v in main["categories"].items()}
+    cats["perturbation"] = p["score"]
+    expected = sum(cats.values()) / len(cats)
+    assert (f"over 200 further profiles (seed 11) robust2's perturbation score is {p['score']:.2f}, which with the"
+            f" other categories gives an expected overall score of about {expected:.3f}") in readme

@@ -36,8 +36,8 @@ def test_custom_run_script_saves_its_log(tmp_path):
 def test_robustness_limits_script_backs_the_readme():
     """scripts/robustness_limits.py (full size, about 30 s) gives the numbers the README's "what caps the score"
     quotes: no gain holds all 105 variations (torque law: the best worst case is not stable; robust2's law: 96 of
-    495 pole sets' best), K1 / K2 >= 2.08 on every pole set, and a 7 N m, 70 ms shoulder pulse needs 1.7 to 2.3 rad
-    of elbow swing."""
+    495 pole sets' best), a 7 N m, 70 ms shoulder pulse needs 1.7 to 2.3 rad of elbow swing, the nominal
+    balancer's and the critical shoulder damping, and the friction limit cycle's size."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("robustness_limits", SCRIPTS / "robustness_limits.py")
@@ -51,9 +51,20 @@ def test_robustness_limits_script_backs_the_readme():
     assert "90 000 gains found none" in readme
     p = out["pfl_law"]
     assert p["pole_sets"] == 495 and f"the best of {p['pole_sets']} pole sets holds {p['most_stable']}" in readme
-    assert f"K1 / K2 >= {p['min_K1_over_K2']:.2f}" in readme and p["min_K1_over_K2"] > 2.0
+    assert p["min_K1_over_K2"] > 2.0
     run = out["swingup_runaway_s"]
     assert (f"more than 10 kN m after {run['2 ms']:.3f} s at a 2 ms step and after {run['0.5 ms']:.3f} s at a"
             " 0.5 ms step") in readme
     peaks = out["impulse"]["peak_q2_rad"]
     assert len(peaks) == 5 and f"of {min(peaks.values()):.1f} to {max(peaks.values()):.1f} rad" in readme
+    d = out["shoulder_damping"]
+    assert 0.5 < d["nominal_pfl_unstable_above"] < d["critical"] and d["zero"] < d["unstable_pole_undamped"]
+    assert f"turns unstable above {d['nominal_pfl_unstable_above']:.2f} N m s/rad" in readme
+    assert (f"zero sqrt(d2 / N12) = {d['zero']:.2f} 1/s and the falling shoulder the unstable pole"
+            f" {d['unstable_pole_undamped']:.2f} 1/s") in readme
+    assert f"meet at beta = {d['critical']:.2f} N m s/rad" in readme
+    cyc = out["friction_limit_cycle"]
+    q2 = [v["max_q2"] for v in cyc.values()]
+    assert len(q2) == 4 and all(a < b for a, b in zip(q2, q2[1:]))  # grows with the friction
+    quoted = ", ".join(f"{v['max_q2']:.2f} rad at {c} N m" for c, v in cyc.items())
+    assert quoted in readme
