@@ -559,8 +559,8 @@ class RobustController:
       the model by ``tau = (v - g2) / h2`` (:meth:`balancing_torque`), instead of the torque LQR ("lqr"). Full
       size, overall (model / perturbations): seed 0 0.869 -> 0.885 (0.735 -> 0.767, 0.48 -> 0.54), seed 1
       0.873 -> 0.891 (0.735 -> 0.767, 0.50 -> 0.58). Its price: under pushes it commands up to about 2.8 kN m
-      (the benchmark has no torque limit); with ``torque_limit=1000`` seed 0 gives 0.882 (0.794 / 0.50), with
-      500 0.831 (0.762 / 0.32; docs/robustness/torque_limit/);
+      (the benchmark has no torque limit); with ``torque_limit=1000`` the second session's robust2 gave 0.882
+      (0.794 / 0.50) at seed 0, with 500 0.831 (0.762 / 0.32; the current run: docs/robustness/torque_limit/);
     * ``identify``: a :class:`ModelIdentifier` fits (a, b, c, d1, d2) and the joint friction to the measured
       motion of the swing-up and balancing phases, and each entry into balancing redesigns the balancer (gain and
       cancellation) on the fit when it explains the motion 4x better than the nominal model: model 0.767 ->
