@@ -131,7 +131,7 @@ def shoulder_damping() -> dict:
     """Damping [N m s/rad] where the nominal pfl balancer turns unstable; the critical damping and its mode."""
     from acrobot_mj.robust import RobustController, critical_shoulder_damping
 
-    K = np.array(RobustController()._Kb_nominal).reshape(1, 4)
+    K = np.asarray(RobustController().K_balance, dtype=float).reshape(1, 4)
 
     def unstable(b):
         A, B = pfl_linearize(PAPER, np.zeros(4), 0.0, b)
