@@ -574,6 +574,27 @@ class RobustController:
       model 0.778 -> 0.836 (shoulder damping: 20 of 21 levels), overall 0.886 -> 0.896;
       seed 1 0.903. The identifier accepts no fit while the nominal model's RMS error is below its ``floor``
       (1e-2 N m), so the nominal run is unchanged.
+    * ``leave`` = 1e6 (3e4 up to the third session): chosen by a sweep on the perturbations over 200 profiles of
+      their own (seed 11, ``docs/robustness/leave_sweep``): 3e4 0.51, 1e5 0.465, 3e5 0.705, 1e6 0.72, 3e6 0.65
+      (first seen on the benchmark's seed 0, 50 profiles: 3e5 0.72, 1e6 0.70, never 0.60, against 0.54). Without
+      a torque limit the "pfl" balancer brings the arm back from much farther than the LQR's cost-to-go suggests
+      (its successful pulse runs reach |E - E_upright| of 2.7 kJ and 70 rad/s, medians), and an early hand-over to
+      the 280 N m energy swing-up lost more runs than it saved. Full size: seed 0 0.896 -> 0.916 (model 0.836 ->
+      0.841, torque response 1.0 -> 0.952, perturbations 0.54 -> 0.70), seed 1 0.903 -> 0.916; over 200 profiles
+      not used for the choice (seed 12) perturbations 0.66, an expected overall score of 0.909. Its price: under
+      pushes the balancer commands up to 35 kN m (median over the successful pulse runs 6.6 kN m), and behind a
+      very slow motor (k = 0.1) it runs away along the cost-to-go's cheap directions (speeds of hundreds of rad/s
+      stay below 1e6): that run diverges.
+
+    Tried and dropped in the fourth session (perturbations, 50 profiles, seed 0, with leave = 3e4, against 0.54):
+    re-entering balancing from the recovery only when a prediction of the balancer on its model does not leave
+    within 0.2 / 0.5 / 1 s (0.54 / 0.46 / 0.44; with convergence below ``enter`` after 0.3 s 0.52), and only with
+    the wrapped |q1| below pi/2 or 1 rad (0.38, 0.28: catches from far below are productive); faster poles after a
+    catch from the recovery, (-4, -5, -6, -7) 0.56 and (-5, -6, -7, -8) 0.32; and for the friction limit cycle, a
+    compensation of the identified shoulder friction through the elbow (``tau -= (N22 / N12) c1 tanh(q1dot /
+    eps)``, which makes the shoulder's equation frictionless but moves the friction onto the elbow acceleration
+    as ``-c1 sign(q1dot) / N12``): the cycle stays (largest |q2| over the last 2 s at 0.64 N m: 0.79 -> 0.76 rad;
+    one input cannot cancel a friction on the passive joint).
 
     Tried and dropped in the third session: designing also for an "equivalent damping" of the identified Coulomb
     friction (2 s/rad per N m, capped at 2 N m s/rad): 5 more model runs, but each a limit cycle that happened to
@@ -612,7 +633,7 @@ class RobustController:
         each entry.
       Q_balance, R_balance: LQR weights (on q1, q2, q1dot, q2dot [1/rad^2, s^2/rad^2] and on the torque
         [1/(N m)^2]) of the recovery law's balancing LQR; its cost-to-go ``x' S x`` [-] decides the mode.
-      leave: cost-to-go above which balancing gives up for the recovery [-]; None: never.
+      leave: cost-to-go above which balancing gives up for the recovery [-] (1e6, see above); None: never.
       enter: cost-to-go below which the recovery hands back to balancing [-].
       recovery_limit: torque limit of the recovery swing-up [N m]; k_e [s], k_p [1/s^2], k_d [1/s]: its
         energy-shaping and collocated-PFL gains.
@@ -637,7 +658,7 @@ class RobustController:
     retune_every: float | None = 0.2
     Q_balance: tuple = (10.0, 10.0, 1.0, 1.0)
     R_balance: float = 1.0
-    leave: float | None = 3e4
+    leave: float | None = 1e6
     enter: float = 1e3
     recovery_limit: float = 280.0
     k_e: float = 5.0

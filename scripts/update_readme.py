@@ -31,13 +31,20 @@ def main() -> None:
     text = replace_block(text, "robustness-seed1",
                          (README.parent / "docs" / "robustness" / "seed1" / "robustness.md").read_text())
     # and robust2's parts one by one: `acrobot-mj robustness --jobs 2 --controllers
-    # robust2:balancer=lqr,identify=false robust2:identify=false robust2 --out-dir docs/robustness/variants`
+    # robust2:balancer=lqr,identify=false,leave=3e4 robust2:identify=false,leave=3e4
+    # robust2:identify_damping=false,retune_every=none,leave=3e4 robust2:leave=3e4 robust2
+    # --out-dir docs/robustness/variants`
     text = replace_block(text, "robustness-variants",
                          (README.parent / "docs" / "robustness" / "variants" / "robustness.md").read_text())
     # and robust2 with a torque limit: `acrobot-mj robustness --jobs 2 --controllers robust2:torque_limit=1000
     # robust2:torque_limit=500 --out-dir docs/robustness/torque_limit`
     text = replace_block(text, "robustness-torque-limit",
                          (README.parent / "docs" / "robustness" / "torque_limit" / "robustness.md").read_text())
+    # and the sweep that chose robust2's leave threshold, on profiles of their own (seed 11):
+    # `acrobot-mj robustness --jobs 2 --controllers robust2:leave=3e4 robust2:leave=1e5 robust2:leave=3e5 robust2
+    # robust2:leave=3e6 --categories perturbation --profiles 200 --seed 11 --out-dir docs/robustness/leave_sweep`
+    text = replace_block(text, "robustness-leave-sweep",
+                         (README.parent / "docs" / "robustness" / "leave_sweep" / "robustness.md").read_text())
     README.write_text(text)
     print(f"updated {README}")
 

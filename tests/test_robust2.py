@@ -79,29 +79,43 @@ def test_delay_and_noise_runs_succeed_where_the_tvlqr_fails():
 
 
 def test_recovery_reenters_balancing_after_a_push():
-    """A 30 N m shoulder pulse at 5 s throws the balancing arm out of the LQR region; the recovery swings it up
-    and balancing takes over again (the plain TVLQR variant falls)."""
+    """A 30 N m shoulder pulse at 5 s throws the balancing arm out of the LQR region: with leave = 3e4 (the third
+    session's threshold) the recovery swings it up and balancing takes over again; with the default (1e6) the
+    balancer absorbs the same push without a hand-over, its cost-to-go peaking between the two thresholds. The
+    plain TVLQR variant falls."""
     push = GaussPulses((5.0,), (0.1,), (30.0,), (0,))
-    c = RobustController()
+    c = RobustController(leave=3e4)
     r = simulate(c, duration=10.0, timestep=DT, perturbation=push)
     phase = np.asarray(r.log.phase)
     after = r.log.t > 5.0
     assert c.recoveries >= 1 and np.any(phase[after] == 2)
     assert phase[-1] == 1 and rb.final_within(r.log.z[-1], rb.DP_EPS)
     assert max(c.cost_to_go(z) for z in r.log.z[after]) > c.leave
+    d = RobustController()
+    assert d.leave == 1e6
+    r = simulate(d, duration=10.0, timestep=DT, perturbation=push)
+    assert d.recoveries == 0 and np.all(np.asarray(r.log.phase)[after] == 1)
+    assert 3e4 < max(d.cost_to_go(z) for z in r.log.z[after]) < d.leave
+    assert rb.final_within(r.log.z[-1], rb.DP_EPS)
     old = simulate(TVLQRController(), duration=10.0, timestep=DT, perturbation=push)
     assert not rb.final_within(old.log.z[-1], rb.DP_EPS)
 
 
 def test_abort_hands_a_runaway_swing_up_to_the_recovery():
-    """A very slow motor (k = 0.1): the planned swing-up is abandoned once it asks for more than 500 N m."""
-    c = RobustController()
+    """A very slow motor (k = 0.1): the planned swing-up is abandoned once it asks for more than 500 N m, and with
+    leave = 3e4 the recovery brings the arm up. With the default leave (1e6) the balancer that catches it is not
+    handed back to the recovery while the slow motor makes it run away (the cost-to-go's cheap directions hold
+    speeds of hundreds of rad/s below 1e6): the run diverges -- robust2's one torque-response failure in the
+    benchmark (README)."""
+    c = RobustController(leave=3e4)
     r = simulate(Disturbed(c, responsiveness=0.1), duration=10.0, timestep=DT)
     phase = np.asarray(r.log.phase)
     first = int(np.argmax(phase == 2))
     assert phase[first] == 2 and r.log.t[first] < c.t_f
     assert np.max(np.abs(r.log.tau[:first])) <= 500.0 + 1e-9
     assert rb.final_within(r.log.z[-1], rb.DP_EPS)
+    with np.errstate(over="ignore", invalid="ignore"), pytest.raises(DivergenceError):  # the runaway overflows
+        simulate(Disturbed(RobustController(), responsiveness=0.1), duration=10.0, timestep=DT)
 
 
 def test_reset_and_options():

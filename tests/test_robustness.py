@@ -145,10 +145,12 @@ def test_controllers_by_name():
 def test_readme_robustness_table_is_the_committed_full_run():
     """The README's robustness tables are docs/robustness/{,seed1/,variants/}robustness.md, the outputs of the
     full-size runs (`acrobot-mj robustness --jobs 2 --out-dir docs/robustness`; with `--seed 1 --controllers
-    robust2 --out-dir docs/robustness/seed1`; with `--controllers robust2:balancer=lqr,identify=false
-    robust2:identify=false robust2:identify_damping=false,retune_every=none robust2 --out-dir
-    docs/robustness/variants`; with `--controllers robust2:torque_limit=1000
-    robust2:torque_limit=500 --out-dir docs/robustness/torque_limit`), and those files' numbers are their JSON's;
+    robust2 --out-dir docs/robustness/seed1`; with `--controllers robust2:balancer=lqr,identify=false,leave=3e4
+    robust2:identify=false,leave=3e4 robust2:identify_damping=false,retune_every=none,leave=3e4 robust2:leave=3e4
+    robust2 --out-dir docs/robustness/variants`; with `--controllers robust2:torque_limit=1000
+    robust2:torque_limit=500 --out-dir docs/robustness/torque_limit`; the leave sweep with `--controllers
+    robust2:leave=3e4 robust2:leave=1e5 robust2:leave=3e5 robust2 robust2:leave=3e6 --categories perturbation
+    --profiles 200 --seed 11 --out-dir docs/robustness/leave_sweep`), and those files' numbers are their JSON's;
     the variants' last row is the main table's robust2 row (the same run)."""
     import json
     from pathlib import Path
@@ -158,13 +160,16 @@ def test_readme_robustness_table_is_the_committed_full_run():
     for block, folder in (("robustness", root / "docs" / "robustness"),
                           ("robustness-seed1", root / "docs" / "robustness" / "seed1"),
                           ("robustness-variants", root / "docs" / "robustness" / "variants"),
-                          ("robustness-torque-limit", root / "docs" / "robustness" / "torque_limit")):
+                          ("robustness-torque-limit", root / "docs" / "robustness" / "torque_limit"),
+                          ("robustness-leave-sweep", root / "docs" / "robustness" / "leave_sweep")):
         table = readme.split(f"<!-- {block}:start -->\n", 1)[1].split(f"<!-- {block}:end -->", 1)[0]
         md = (folder / "robustness.md").read_text()
         assert table.strip() == md.strip()
         payload = json.loads((folder / "robustness.json").read_text())
         data = payload["controllers"]
-        assert payload["settings"]["seed"] == (1 if block.endswith("seed1") else 0)
+        seed = {"robustness-seed1": 1, "robustness-leave-sweep": 11}.get(block, 0)
+        assert payload["settings"]["seed"] == seed
+        assert payload["settings"]["profiles"] == (200 if seed == 11 else 50)
         for row in md.strip().splitlines()[2:]:
             cells = [c.strip().strip("*") for c in row.strip("|").split("|")]
             name, overall, strict = cells[0], float(cells[-3]), float(cells[-2])
@@ -179,20 +184,21 @@ def test_readme_robustness_table_is_the_committed_full_run():
 
 def test_readme_expected_overall_uses_the_committed_200_profile_run():
     """The README's expected overall score of robust2: the perturbation score of the committed 200-profile run
-    (`acrobot-mj robustness --controllers robust2 --categories perturbation --profiles 200 --seed 11 --out-dir
-    docs/robustness/perturbation_seed11`) in place of the main run's, with the main run's other categories."""
+    (`acrobot-mj robustness --controllers robust2 --categories perturbation --profiles 200 --seed 12 --out-dir
+    docs/robustness/perturbation_seed12`; seed 12 was not used to choose anything, seed 11 chose the leave
+    threshold) in place of the main run's, with the main run's other categories."""
     import json
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     readme = " ".join((root / "README.md").read_text().split())
-    extra = json.loads((root / "docs" / "robustness" / "perturbation_seed11" / "robustness.json").read_text())
-    assert extra["settings"]["profiles"] == 200 and extra["settings"]["seed"] == 11
+    extra = json.loads((root / "docs" / "robustness" / "perturbation_seed12" / "robustness.json").read_text())
+    assert extra["settings"]["profiles"] == 200 and extra["settings"]["seed"] == 12
     p = extra["controllers"]["robust2"]["categories"]["perturbation"]
     assert p["runs"] == 200
     main = json.loads((root / "docs" / "robustness" / "robustness.json").read_text())["controllers"]["robust2"]
     cats = {k: v["score"] for k, v in main["categories"].items()}
     cats["perturbation"] = p["score"]
     expected = sum(cats.values()) / len(cats)
-    assert (f"over 200 further profiles (seed 11) robust2's perturbation score is {p['score']:.2f}, which with the"
+    assert (f"over 200 further profiles (seed 12) robust2's perturbation score is {p['score']:.2f}, which with the"
             f" other categories gives an expected overall score of about {expected:.3f}") in readme
