@@ -40,6 +40,10 @@ def main() -> None:
     # robust2:torque_limit=500 --out-dir docs/robustness/torque_limit`
     text = replace_block(text, "robustness-torque-limit",
                          (README.parent / "docs" / "robustness" / "torque_limit" / "robustness.md").read_text())
+    # and with every torque limited to the nominal peak: `acrobot-mj robustness --jobs 2 --controllers
+    # robust2:torque_limit=280 --out-dir docs/robustness/torque_limit_280`
+    text = replace_block(text, "robustness-torque-limit-280",
+                         (README.parent / "docs" / "robustness" / "torque_limit_280" / "robustness.md").read_text())
     # and the sweep that chose robust2's leave threshold, on profiles of their own (seed 11):
     # `acrobot-mj robustness --jobs 2 --controllers robust2:leave=3e4 robust2:leave=1e5 robust2:leave=3e5 robust2
     # robust2:leave=3e6 --categories perturbation --profiles 200 --seed 11 --out-dir docs/robustness/leave_sweep`

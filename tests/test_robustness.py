@@ -148,7 +148,8 @@ def test_readme_robustness_table_is_the_committed_full_run():
     robust2 --out-dir docs/robustness/seed1`; with `--controllers robust2:balancer=lqr,identify=false,leave=3e4
     robust2:identify=false,leave=3e4 robust2:identify_damping=false,retune_every=none,leave=3e4 robust2:leave=3e4
     robust2 --out-dir docs/robustness/variants`; with `--controllers robust2:torque_limit=1000
-    robust2:torque_limit=500 --out-dir docs/robustness/torque_limit`; the leave sweep with `--controllers
+    robust2:torque_limit=500 --out-dir docs/robustness/torque_limit`; with `--controllers robust2:torque_limit=280
+    --out-dir docs/robustness/torque_limit_280`; the leave sweep with `--controllers
     robust2:leave=3e4 robust2:leave=1e5 robust2:leave=3e5 robust2 robust2:leave=3e6 --categories perturbation
     --profiles 200 --seed 11 --out-dir docs/robustness/leave_sweep`), and those files' numbers are their JSON's;
     the variants' last row is the main table's robust2 row (the same run)."""
@@ -161,6 +162,7 @@ def test_readme_robustness_table_is_the_committed_full_run():
                           ("robustness-seed1", root / "docs" / "robustness" / "seed1"),
                           ("robustness-variants", root / "docs" / "robustness" / "variants"),
                           ("robustness-torque-limit", root / "docs" / "robustness" / "torque_limit"),
+                          ("robustness-torque-limit-280", root / "docs" / "robustness" / "torque_limit_280"),
                           ("robustness-leave-sweep", root / "docs" / "robustness" / "leave_sweep")):
         table = readme.split(f"<!-- {block}:start -->\n", 1)[1].split(f"<!-- {block}:end -->", 1)[0]
         md = (folder / "robustness.md").read_text()
@@ -177,6 +179,9 @@ def test_readme_robustness_table_is_the_committed_full_run():
             if cells[-1] != "-":
                 median, top = (float(x) for x in cells[-1].split("/"))
                 assert (median, top) == tuple(round(x) for x in data[name]["peak_torque"])
+    sweep = json.loads((root / "docs" / "robustness" / "leave_sweep" / "robustness.json").read_text())["controllers"]
+    assert max(sweep, key=lambda name: sweep[name]["overall"]) == "robust2"  # the default is the sweep's best
+    assert rb.build_controller("robust2").leave == 1e6 and "robust2:leave=3e4" in sweep
     main = (root / "docs" / "robustness" / "robustness.md").read_text().strip().splitlines()
     variants = (root / "docs" / "robustness" / "variants" / "robustness.md").read_text().strip().splitlines()
     assert variants[-1] == [row for row in main if row.startswith("| robust2 |")][0]
