@@ -582,9 +582,11 @@ class RobustController:
       the 280 N m energy swing-up lost more runs than it saved. Full size: seed 0 0.896 -> 0.916 (model 0.836 ->
       0.841, torque response 1.0 -> 0.952, perturbations 0.54 -> 0.70), seed 1 0.903 -> 0.916; over 200 profiles
       not used for the choice (seed 12) perturbations 0.66, an expected overall score of 0.909. Its price: under
-      pushes the balancer commands up to 35 kN m (median over the successful pulse runs 6.6 kN m), and behind a
-      very slow motor (k = 0.1) it runs away along the cost-to-go's cheap directions (speeds of hundreds of rad/s
-      stay below 1e6): that run diverges.
+      pushes the balancer commands up to 22 kN m (seed 0; median over the successful pulse runs 6.9 kN m; one
+      model run 35 kN m), and behind a very slow motor (k = 0.1) it runs away along the cost-to-go's cheap
+      directions (speeds of hundreds of rad/s stay below 1e6): that run diverges. It does not need the torque:
+      with every torque limited to 1000 / 500 / 280 N m it scores 0.916 / 0.919 / 0.912 (seed 0,
+      ``docs/robustness/torque_limit*/``).
 
     Tried and dropped in the fourth session (perturbations, 50 profiles, seed 0, with leave = 3e4, against 0.54):
     re-entering balancing from the recovery only when a prediction of the balancer on its model does not leave
