@@ -143,7 +143,8 @@ def test_controllers_by_name():
 
 
 def test_readme_robustness_table_is_the_committed_full_run():
-    """The README's robustness tables are docs/robustness/{,seed1/,variants/}robustness.md, the outputs of the
+    """The README's robustness tables are docs/robustness/{,seed1/,variants/,torque_limit/,torque_limit_280/,
+    leave_sweep/}robustness.md, the outputs of the
     full-size runs (`acrobot-mj robustness --jobs 2 --out-dir docs/robustness`; with `--seed 1 --controllers
     robust2 --out-dir docs/robustness/seed1`; with `--controllers robust2:balancer=lqr,identify=false,leave=3e4
     robust2:identify=false,leave=3e4 robust2:identify_damping=false,retune_every=none,leave=3e4 robust2:leave=3e4
