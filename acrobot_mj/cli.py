@@ -73,18 +73,63 @@ def _param_assignment(text: str) -> tuple[str, float]:
     return name.strip(), _float(value)
 
 
-def add_param_args(p: argparse.ArgumentParser) -> None:
-    """--param NAME=VALUE (repeatable): change the arm's physical parameters (21) from the paper's."""
+def _model_error_assignment(text: str) -> tuple[str, float, bool]:
+    """``NAME=VALUE`` or ``NAME=xFACTOR`` -> (name, number, whether it is a factor)."""
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE or NAME=xFACTOR (e.g. m2=1.1 or m2=x1.1), got {text!r}")
+    value = value.strip()
+    factor = value[:1] in ("x", "X")
+    return name.strip(), _float(value[1:] if factor else value), factor
+
+
+_PARAM_NAMES = "m1, m2 [kg], L1, L2, l1, l2 [m], J1, J2 [kg m^2], g [m/s^2]"
+
+
+def add_param_args(p: argparse.ArgumentParser, *, model_error: bool = False) -> None:
+    """--param NAME=VALUE (repeatable): the arm, the one the controller is designed for and the one simulated.
+
+    With ``model_error``, also --model-error NAME=VALUE or NAME=xFACTOR (repeatable): a model error, the simulated
+    arm differs from the controller's arm in these parameters.
+    """
     p.add_argument("--param", type=_param_assignment, action="append", default=[], metavar="NAME=VALUE",
-                   help="change a physical parameter of the arm (repeatable): m1, m2 [kg], L1, L2, l1, l2 [m],"
-                   " J1, J2 [kg m^2], g [m/s^2]; default the paper's (21) with J1 = 0.0833, g = 9.8")
+                   help="the arm (repeatable): the controller is designed for it and it is simulated; change a"
+                   f" parameter of it: {_PARAM_NAMES}; default the paper's (21) with J1 = 0.0833, g = 9.8")
+    if model_error:
+        p.add_argument("--model-error", type=_model_error_assignment, action="append", default=[],
+                       metavar="NAME=VALUE|NAME=xFACTOR",
+                       help="a model error (repeatable): the simulated arm's NAME is VALUE, or FACTOR times the"
+                       " arm's (e.g. m2=x1.1), while the controller stays designed for the arm (--param)")
 
 
 def params_from(args):
-    """The AcrobotParams selected by --param (validated; a bad value raises ParameterError)."""
+    """The arm selected by --param: an AcrobotParams (validated; a bad name or value raises ParameterError)."""
     from .params import PAPER
 
     return PAPER.replace(**dict(args.param)) if args.param else PAPER
+
+
+def model_error_from(args, params) -> dict[str, float] | None:
+    """The simulated arm's values from --model-error (factors applied to ``params``), or None without the flag."""
+    from .errors import ParameterError
+
+    if not getattr(args, "model_error", None):
+        return None
+    allowed = params.as_dict()
+    out = {}
+    for name, value, factor in args.model_error:
+        if name not in allowed:
+            raise ParameterError(f"--model-error: unknown parameter {name!r}; allowed: {list(allowed)}")
+        out[name] = value * allowed[name] if factor else value
+    return out
+
+
+def print_arms(result) -> None:
+    """Two text lines: the arm the controller is designed for, and the model error of the simulated arm."""
+    arm = " ".join(f"{k}={v:g}" for k, v in result.params.as_dict().items())
+    error = " ".join(f"{k}={v:g}" for k, v in result.model_error.items())
+    print(f"{'params':>13s}: {arm} (the arm the controller is designed for)")
+    print(f"{'model_error':>13s}: " + (f"{error} (in the simulated arm)" if error else "none (the simulated arm is that arm)"))
 
 
 # --- commands --------------------------------------------------------------------------------------------
@@ -159,16 +204,16 @@ def _cmd_simulate(args) -> int:
         raise ParameterError(f"--save must name a .npz or .csv file, got {args.save!r}")
     params = params_from(args)
     controller = HybridController(_trajectory_from(args), params=params)
-    result = simulate(controller, params=params, duration=args.duration, timestep=args.timestep,
-                      progress=not args.json)
+    result = simulate(controller, model_error=model_error_from(args, params), duration=args.duration,
+                      timestep=args.timestep, progress=not args.json)
     if args.save:
         result.log.save(args.save)
-    s = result.summary.as_dict()
     if args.json:
-        print_json(s)
+        print_json(result.as_dict())
     else:
-        for k, v in s.items():
+        for k, v in result.summary.as_dict().items():
             print(f"{k:>13s}: {v}")
+        print_arms(result)
         if args.save:
             print(f"log written to {args.save}")
     return 0
@@ -215,7 +260,7 @@ def _register_core(sub) -> None:
     p.add_argument("--timestep", type=_float, default=1e-3, help="physics timestep [s] (default 0.001)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--save", metavar="PATH", default=None, help="save the log as .npz or .csv")
-    add_param_args(p)
+    add_param_args(p, model_error=True)
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("reproduce", help="reproduce the paper: runs (23) and (26), figures, claims table",

@@ -80,6 +80,11 @@ class Disturbed:
     def trajectory(self):
         return getattr(self.controller, "trajectory", None)
 
+    @property
+    def params(self):
+        """The arm the wrapped controller is designed for (None if it does not say)."""
+        return getattr(self.controller, "params", None)
+
     def reset(self) -> None:
         """Reset the wrapped controller, the noise generator, the delay buffer and the torque memory."""
         self.controller.reset()

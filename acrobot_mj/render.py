@@ -573,7 +573,7 @@ def benchmark_fps(seconds: float = 8.0, *, width: int = WIDTH, height: int = HEI
 
 
 def _cmd_render(args) -> int:
-    from .cli import _trajectory_from, params_from
+    from .cli import _trajectory_from, model_error_from, params_from, print_arms
     from .control import HybridController
     from .simulate import simulate
 
@@ -581,13 +581,13 @@ def _cmd_render(args) -> int:
     check_options(width=args.width, height=args.height, fps=args.fps, camera=args.camera, path=out)
     params = params_from(args)
     controller = HybridController(_trajectory_from(args), params=params)
-    result = simulate(controller, params=params, duration=args.duration, progress=True)
+    result = simulate(controller, model_error=model_error_from(args, params), duration=args.duration, progress=True)
     stills = {}
     if args.stills is not None:
         stills = {Path(args.stills) / f"{out.stem}_{name}.png": t for name, t in key_times(result.log).items()}
     info = render_video(result.log, out, width=args.width, height=args.height, fps=args.fps, camera=args.camera,
-                        params=params, title=f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})", stills=stills,
-                        progress=True)
+                        params=result.simulated_params, title=f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})",
+                        stills=stills, progress=True)
     s = result.summary
     switch = f"switched at {s.switch_time:.3f} s" if s.switched else "never switched"
     print(f"wrote {info.path} ({info.frames} frames, {info.width}x{info.height}, {info.fps:g} frames/s,"
@@ -595,6 +595,7 @@ def _cmd_render(args) -> int:
           f" peak torque {s.peak_torque:.1f} N m")
     for p, t in info.stills.items():
         print(f"wrote {p} (t = {t:.3f} s)")
+    print_arms(result)
     return 0
 
 
@@ -616,5 +617,5 @@ def register(sub) -> None:
                    " side_close)")
     p.add_argument("--stills", metavar="DIR", default=None,
                    help="also write PNG frames at the start, the switch and the end into DIR")
-    add_param_args(p)
+    add_param_args(p, model_error=True)
     p.set_defaults(func=_cmd_render)  # the CLI chooses the GL backend first (cli._GL_COMMANDS)

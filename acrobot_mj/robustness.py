@@ -6,11 +6,12 @@ benchmark.py`` (class ``benchmarker``), ``analysis/benchmark_scores.py`` (``get_
 ``simulation/simulation.py`` and ``simulation/perturbations.py``, and ``leaderboard/acrobot/robustness_v2/
 create_leaderboard.py`` (the overall score = the mean of the six category scores).
 
-Categories (21 levels each; the controller always keeps its nominal model, only the simulated arm or the
-signal path changes):
+Categories (21 levels each). Every controller is designed for the paper's arm (21); only the ``model`` category
+simulates another arm (a model error), the others change the signal path:
 
-* ``model``: m1 l1, J1, m2 l2, m2, J2 scaled by 0.75 ... 1.25 one at a time, and joint damping b1, b2 and Coulomb
-  friction c1, c2 of the simulated arm; 1 run per level; score = successes / runs over all 9 x 21.
+* ``model`` (model error): m1 l1, J1, m2 l2, m2, J2 of the simulated arm scaled by 0.75 ... 1.25 one at a time,
+  and joint damping b1, b2 and Coulomb friction c1, c2 of the simulated arm; 1 run per level; score = successes /
+  runs over all 9 x 21.
 * ``velocity_noise``: Gaussian noise on the measured q1dot, q2dot, sigma = 0 ... 0.5 rad/s; 10 runs per level;
   a level passes when more than half its runs succeed; score = passing levels / levels.
 * ``torque_noise``: Gaussian noise on the applied torque, sigma = 0 ... 1.1 N m x :data:`TORQUE_SCALE`; 10 runs
@@ -143,7 +144,7 @@ class Category:
 
 
 CATEGORIES = {
-    "model": Category("model", "model parameters", "factor or value", 0.0, 1.0, 1, "fraction"),
+    "model": Category("model", "model error", "factor or value", 0.0, 1.0, 1, "fraction"),
     "velocity_noise": Category("velocity_noise", "velocity noise", "sigma [rad/s]", 0.0, 0.5, 10, "majority"),
     "torque_noise": Category("torque_noise", "torque noise", "sigma [N m]", 0.0, 1.1 * TORQUE_SCALE, 10, "majority"),
     "torque_response": Category("torque_response", "torque response", "k [-]", 0.1, 2.0, 1, "fraction"),
@@ -185,7 +186,7 @@ def equivalent_arm(target, base: AcrobotParams = PAPER, *, m2: float | None = No
 
 
 def model_variation(variable: str, value: float, base: AcrobotParams = PAPER):
-    """The simulated arm for one level of the model category: ``(params, damping, frictionloss)``.
+    """The simulated arm for one level of the model category (a model error): ``(params, damping, frictionloss)``.
 
     ``value`` is the factor for m1l1, J1, m2l2, m2, J2 (their meaning; see the module docstring):
 
@@ -304,12 +305,12 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
     """Simulate ``controller`` under the disturbance of ``case``; returns the :class:`~acrobot_mj.simulate.SimResult`."""
     from .simulate import simulate
 
-    params, damping, friction = PAPER, (0.0, 0.0), (0.0, 0.0)
+    arm, damping, friction = None, (0.0, 0.0), (0.0, 0.0)
     kw: dict = {}
     perturbation = None
     seed = np.random.SeedSequence(case.seed) if case.seed else None
     if case.category == "model":
-        params, damping, friction = model_variation(case.variable, case.value)
+        arm, damping, friction = model_variation(case.variable, case.value)
     elif case.category == "velocity_noise":
         kw["velocity_noise"] = case.value
     elif case.category == "torque_noise":
@@ -322,7 +323,7 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
         perturbation = random_pulses(np.random.default_rng(seed), t_max=duration,
                                      amplitude_range=(0.5 * TORQUE_SCALE, 5.0 * TORQUE_SCALE))
     wrapped = Disturbed(controller, seed=seed, **kw)
-    return simulate(wrapped, params=params, duration=duration, timestep=timestep, damping=damping,
+    return simulate(wrapped, model_error=arm, duration=duration, timestep=timestep, damping=damping,
                     frictionloss=friction, perturbation=perturbation, compiled=False)
 
 
@@ -457,7 +458,7 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
 
     Args:
       factories: name -> a picklable zero-argument callable that builds the controller (each worker builds it
-        once; the controller keeps its nominal model).
+        once), designed for the paper's arm; only the model category simulates another arm (a model error).
       categories: which categories to run (names of :data:`CATEGORIES`).
       n_levels: levels per category (21 in theirs); reps: runs per level of the noise categories (default 10);
         profiles: random perturbation profiles (50).
@@ -706,11 +707,12 @@ def _cmd_robustness(args) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("robustness", help="robustness benchmark (double_pendulum leaderboard v2 categories)",
-                       description="Success fraction per category and level under model errors, velocity noise,"
+                       description="Success fraction per category and level under a model error, velocity noise,"
                        " torque noise, torque response, time delay and torque pulses, in the form of the"
                        " double_pendulum robustness leaderboard v2; overall score = mean over the categories;"
                        " and the peak torque the successful runs needed (median / max)."
-                       " The controllers keep their nominal model.")
+                       " The controllers are designed for the paper's arm (21); the model error category simulates"
+                       " other arms (m1 l1, J1, m2 l2, m2, J2 x0.75 ... 1.25, joint damping and friction).")
     p.add_argument("--controllers", nargs="+", default=["paper", "search-best", "spong", "robust", "robust2"],
                    metavar="NAME",
                    help=f"controllers to run: {', '.join(CONTROLLER_NAMES)}, traj:P1,P2,P3 (the paper's method with"

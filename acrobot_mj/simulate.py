@@ -322,13 +322,31 @@ class Summary:
 
 @dataclass(frozen=True)
 class SimResult:
-    """A run: its :class:`SimLog`, its :class:`Summary`, and the callback statistics."""
+    """A run: its :class:`SimLog`, its :class:`Summary`, the callback statistics and the two arms.
+
+    Attributes:
+      params: the arm the controller is designed for.
+      simulated_params: the arm MuJoCo simulated; it differs from ``params`` only under a model error.
+    """
 
     log: SimLog
     summary: Summary
     callback_calls: int
     mass_matrix_checks: int
     max_mass_matrix_error: float
+    params: AcrobotParams = PAPER
+    simulated_params: AcrobotParams = PAPER
+
+    @property
+    def model_error(self) -> dict[str, float]:
+        """The simulated arm's parameters that differ from the controller's arm, name -> simulated value ({}: none)."""
+        design = self.params.as_dict()
+        return {k: v for k, v in self.simulated_params.as_dict().items() if v != design[k]}
+
+    def as_dict(self) -> dict:
+        """:meth:`Summary.as_dict` with ``params`` (the controller's arm), ``model_error`` and ``simulated_params``."""
+        return {**self.summary.as_dict(), "params": self.params.as_dict(), "model_error": self.model_error,
+                "simulated_params": self.simulated_params.as_dict()}
 
 
 @contextlib.contextmanager
@@ -362,10 +380,39 @@ def _divergence_reason(data, t_expected: float, h: Handles) -> str | None:
     return None
 
 
+def _arms(controller, params: AcrobotParams | None = None, model_error=None) -> tuple[AcrobotParams, AcrobotParams]:
+    """``(arm, simulated arm)`` of a run: the arm the controller is designed for, and the one to simulate.
+
+    The arm is ``params``, else the controller's own ``params`` (every controller of the package carries the arm
+    it is designed for), else :data:`PAPER`; a ``params`` other than the controller's is refused. The simulated
+    arm is the arm, unless ``model_error`` asks for another: a mapping name -> value of the parameters that differ
+    (e.g. ``{"m2": 1.1}``) or a whole :class:`AcrobotParams`.
+    """
+    own = getattr(controller, "params", None)
+    own = own if isinstance(own, AcrobotParams) else None
+    if params is None:
+        params = own or PAPER
+    elif not isinstance(params, AcrobotParams):
+        raise ParameterError(f"params must be an AcrobotParams, got {type(params).__name__}")
+    elif own is not None and params != own:
+        raise ParameterError("params differs from the arm the controller is designed for (controller.params); build"
+                             " the controller for that arm, or pass model_error= to simulate a different arm")
+    if model_error is None or isinstance(model_error, AcrobotParams):
+        return params, params if model_error is None else model_error
+    if not hasattr(model_error, "items"):
+        raise ParameterError("model_error must be a mapping name -> value (e.g. {'m2': 1.1}) or an AcrobotParams,"
+                             f" got {type(model_error).__name__}")
+    try:
+        return params, params.replace(**dict(model_error))
+    except ParameterError as exc:
+        raise ParameterError(f"model error: {exc}") from None
+
+
 def simulate(
     controller,
     *,
-    params: AcrobotParams = PAPER,
+    params: AcrobotParams | None = None,
+    model_error=None,
     initial_state=INITIAL_STATE,
     duration: float = 10.0,
     timestep: float = 1e-3,
@@ -382,7 +429,10 @@ def simulate(
 
     Args:
       controller: ``controller(t, z) -> (tau, phase)`` with ``reset()``; reset before the run.
-      params: parameters of the simulated arm (the controller keeps its own model).
+      params: the arm: the one the controller is designed for and the one simulated; default the controller's
+        own ``params`` (else :data:`PAPER`). One that differs from the controller's is refused.
+      model_error: the simulated arm differs from the controller's: a mapping name -> value (e.g.
+        ``{"m2": 1.1}``) or a whole :class:`AcrobotParams`; default None (no model error).
       initial_state: z at t = 0 [rad, rad/s]; default (22), the downward position at rest.
       duration: simulated time [s], > 0.
       timestep: physics timestep [s], > 0 (1 ms by default).
@@ -394,7 +444,7 @@ def simulate(
         controller supports it and ``check_mass_matrix`` and ``perturbation`` are off. Both paths compute the
         same log.
       damping, frictionloss: viscous [N m s/rad] and Coulomb [N m] friction of (shoulder, elbow) in the
-        simulated arm only (see :func:`acrobot_mj.model.mjcf`).
+        simulated arm only (a model error too: the controllers' arms have none; see :func:`acrobot_mj.model.mjcf`).
       perturbation: ``perturbation(t) -> (f1, f2)``, external torques [N m] on (shoulder, elbow), or None.
 
     Raises:
@@ -411,11 +461,12 @@ def simulate(
     if n > MAX_STEPS:
         raise ParameterError(f"duration / timestep = {n} steps; at most {MAX_STEPS} steps per run (the log keeps"
                              f" every step: about {n * 136 / 2**30:.1f} GiB); split the run or use a larger timestep")
+    params, simulated = _arms(controller, params, model_error)
     z0 = np.asarray(initial_state, dtype=float)
     if z0.shape != (4,) or not np.all(np.isfinite(z0)):
         raise ParameterError(f"initial_state must be 4 finite numbers (q1, q2, q1dot, q2dot), got {initial_state!r}")
 
-    model = load(params, timestep=timestep, integrator=integrator, damping=damping, frictionloss=frictionloss)
+    model = load(simulated, timestep=timestep, integrator=integrator, damping=damping, frictionloss=frictionloss)
     data = mujoco.MjData(model)
     h = Handles.of(model)
     h.set_state(model, data, z0)  # runs mj_forward before any controller is installed
@@ -434,7 +485,7 @@ def simulate(
     try:
         run = _run_compiled if compiled else _run_python
         with _captured_mujoco_warnings():
-            t, z, tau, phase, calls, checks, mm_err = run(model, data, h, controller, n, timestep, params,
+            t, z, tau, phase, calls, checks, mm_err = run(model, data, h, controller, n, timestep, simulated,
                                                           check_mass_matrix, bar, perturbation)
     finally:
         if bar is not None:
@@ -443,7 +494,8 @@ def simulate(
     trajectory = getattr(controller, "trajectory", None)
     ref = np.column_stack(trajectory.evaluate(t)) if trajectory is not None else np.full((n + 1, 3), np.nan)
     log = SimLog(t, z, tau, phase, ref, tuple(getattr(controller, "phases", ("tracking", "balancing"))))
-    return SimResult(log, summarize(log, controller, balance_tol=balance_tol), calls, checks, mm_err)
+    return SimResult(log, summarize(log, controller, balance_tol=balance_tol), calls, checks, mm_err, params,
+                     simulated)
 
 
 def _diverged(data, t_last: float, i: int, n: int, reason: str):

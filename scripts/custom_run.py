@@ -2,7 +2,8 @@
 
     python scripts/custom_run.py [OUT_DIR]      (default: results/)
 
-The controller keeps the paper's nominal model; the simulated arm here has link 2 one percent heavier.
+The controller is designed for the paper's arm (21); the simulated arm has link 2 one percent heavier (a model
+error; (26) still switches and balances).
 Change the numbers below to explore.
 """
 
@@ -18,12 +19,11 @@ from acrobot_mj.trajectory import Trajectory
 def main(out_dir: str = "results") -> None:
     trajectory = Trajectory(p1=0.5, p2=9.0, p3=5.0)  # the paper's (26)
     controller = HybridController(trajectory, params=PAPER, Kp=25.0, Kd=10.0)
-    arm = PAPER.replace(m2=1.01 * PAPER.m2)  # the real arm differs from the model
-    result = simulate(controller, params=arm, duration=10.0, timestep=1e-3)
+    result = simulate(controller, model_error={"m2": 1.01 * PAPER.m2}, duration=10.0, timestep=1e-3)
     out = Path(out_dir)
     for suffix in (".npz", ".csv"):
         print("log:", result.log.save(out / f"custom_run{suffix}"))
-    for key, value in result.summary.as_dict().items():
+    for key, value in result.as_dict().items():
         print(f"{key:>13s}: {value}")
 
 

@@ -100,7 +100,7 @@ def swingup_runaway(factor: float = 0.75, limit: float = 1e4) -> dict:
     arm = rb.model_variation("J2", factor)[0]
     out = {}
     for dt in (2e-3, 5e-4):
-        log = simulate(TVLQRController(), params=arm, duration=0.2, timestep=dt, compiled=False).log
+        log = simulate(TVLQRController(), model_error=arm, duration=0.2, timestep=dt, compiled=False).log
         over = np.flatnonzero(np.abs(log.tau) > limit)
         out[f"{dt * 1e3:g} ms"] = float(log.t[over[0]]) if over.size else None
     return out

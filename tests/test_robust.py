@@ -65,8 +65,8 @@ def test_nominal_run_is_the_papers_swing_up(tv):
 def test_it_recovers_where_the_paper_fails():
     """Link 1 one percent lighter: (26) never reaches (13); the TVLQR still balances."""
     arm = PAPER.replace(m1=0.99, J1=0.0833 * 0.99)
-    assert not simulate(HybridController(), params=arm, duration=10.0, timestep=2e-3).summary.switched
-    r = simulate(TVLQRController(), params=arm, duration=10.0, timestep=2e-3)
+    assert not simulate(HybridController(), model_error=arm, duration=10.0, timestep=2e-3).summary.switched
+    r = simulate(TVLQRController(), model_error=arm, duration=10.0, timestep=2e-3)
     assert np.max(np.abs(r.summary.final_error)) < 1e-3
 
 

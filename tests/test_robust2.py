@@ -196,7 +196,7 @@ def test_identifier_recovers_the_simulated_arm():
 
     p, _, _ = rb.model_variation("m2l2", 1.2)
     for params, friction, accept in ((p, (0.5, 0.0), True), (rb.PAPER, (0.0, 0.0), False)):
-        r = simulate(RobustController(identify=False), params=params, frictionloss=friction, duration=4.0,
+        r = simulate(RobustController(identify=False), model_error=params, frictionloss=friction, duration=4.0,
                      timestep=DT, compiled=False)
         ident = ModelIdentifier()
         for q, tau in zip(r.log.z[:, :2], r.log.tau):
@@ -229,7 +229,7 @@ def test_identification_in_the_controller_pairs_delayed_measurements_with_their_
 
     p, _, _ = rb.model_variation("m2l2", 1.2)
     c = RobustController()
-    simulate(Disturbed(c, delay_steps=10), params=p, duration=5.0, timestep=DT, compiled=False)
+    simulate(Disturbed(c, delay_steps=10), model_error=p, duration=5.0, timestep=DT, compiled=False)
     fit = c.identification
     assert c.estimator.delay_steps == 10 and fit is not None and fit.accepted
     assert fit.coefficients.d2 == pytest.approx(dynamics.coefficients(p).d2, rel=0.01)

@@ -286,4 +286,4 @@ def test_atomic_write_gives_the_usual_file_mode(tmp_path):
 def test_paper_26_needs_link_1_within_about_one_percent(factor, switches):
     """README: with link 1 (mass and inertia) 1 % lighter or 2 % heavier in the simulated arm, (26) never switches."""
     arm = PAPER.replace(m1=PAPER.m1 * factor, J1=PAPER.J1 * factor)
-    assert simulate(HybridController(PAPER_26), params=arm, duration=10.0).summary.switched is switches
+    assert simulate(HybridController(PAPER_26), model_error=arm, duration=10.0).summary.switched is switches
