@@ -92,9 +92,10 @@ def add_param_args(p: argparse.ArgumentParser, *, model_error: bool = False) -> 
     With ``model_error``, also --model-error NAME=VALUE or NAME=xFACTOR (repeatable): a model error, the simulated
     arm differs from the controller's arm in these parameters.
     """
+    role = " the controller is designed for it and it is simulated (see --model-error);" if model_error else ""
     p.add_argument("--param", type=_param_assignment, action="append", default=[], metavar="NAME=VALUE",
-                   help="the arm (repeatable): the controller is designed for it and it is simulated; change a"
-                   f" parameter of it: {_PARAM_NAMES}; default the paper's (21) with J1 = 0.0833, g = 9.8")
+                   help=f"change a parameter of the arm (repeatable):{role} {_PARAM_NAMES}; default the paper's"
+                   " (21) with J1 = 0.0833, g = 9.8")
     if model_error:
         p.add_argument("--model-error", type=_model_error_assignment, action="append", default=[],
                        metavar="NAME=VALUE|NAME=xFACTOR",
@@ -258,7 +259,7 @@ def _register_core(sub) -> None:
     add_trajectory_args(p)
     p.add_argument("--duration", type=_float, default=10.0, help="simulated time [s] (default 10)")
     p.add_argument("--timestep", type=_float, default=1e-3, help="physics timestep [s] (default 0.001)")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--json", action="store_true", help="print the summary and both arms as one JSON object")
     p.add_argument("--save", metavar="PATH", default=None, help="save the log as .npz or .csv")
     add_param_args(p, model_error=True)
     p.set_defaults(func=_cmd_simulate)

@@ -207,7 +207,8 @@ class HybridController:
 
     Args:
       trajectory: the planned trajectory (9) (default the paper's working choice (26)).
-      params: the model the controller believes in (its g2, h2 and A, B); the simulated arm may differ.
+      params: the arm the controller is designed for (its g2, h2 and A, B); :func:`acrobot_mj.simulate.simulate`
+        simulates this arm unless asked for a model error.
       Kp, Kd: PD gains of (16) [1/s^2, 1/s], > 0.
       alpha: half-widths of the box (13) [rad, rad, rad/s, rad/s], > 0.
       poles: closed-loop poles for (19).
