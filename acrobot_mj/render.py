@@ -16,6 +16,11 @@ Use it from Python or a notebook::
     log = simulate(HybridController(PAPER_26), duration=8.0).log
     render.render_video(log, "swingup.mp4")             # H.264, yuv420p, 640x480, 30 frames/s
     first = next(render.frames(log, width=320, height=240))  # (240, 320, 3) uint8
+    render.show_video(log, width=320, height=240)       # in a Jupyter notebook: the video inline
+
+Videos are written and shown with mediapy and read back with imageio, both through ffmpeg: the ``ffmpeg`` on
+the PATH if there is one, else the binary that imageio-ffmpeg installs with pip. Stills are PNG files written by
+imageio; the overlay's text is drawn with Pillow.
 
 The OpenGL backend is chosen by :func:`acrobot_mj.gl.ensure_backend` before ``mujoco`` is imported; this
 module therefore imports ``mujoco`` (and the modules that import it) only inside its functions.
@@ -23,10 +28,10 @@ module therefore imports ``mujoco`` (and the modules that import it) only inside
 
 from __future__ import annotations
 
+import gc
 import math
-import re
-import subprocess
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator
@@ -53,6 +58,8 @@ __all__ = [
     "frames",
     "write_png",
     "probe_video",
+    "read_frames",
+    "show_video",
     "VideoInfo",
     "render_video",
     "BenchResult",
@@ -74,8 +81,10 @@ TRAIL_RGB = (0.80, 0.10, 0.10)  #: colour of the newest trail segment (the tip s
 PHASE_LABELS = {"tracking": "tracking: PD (16)", "balancing": "balancing: pole placement (19)"}
 PHASE_RGB = {"tracking": (25, 80, 190), "balancing": (20, 135, 60)}
 _TEXT_RGB = (30, 30, 30)
-#: ffmpeg options for libx264: quality (CRF, 0 = lossless .. 51), speed preset, MP4 index at the front
-X264_OPTIONS = ("-crf", "20", "-preset", "veryfast", "-movflags", "+faststart")
+X264_CRF = 20  #: H.264 quality: libx264's constant rate factor (0 = lossless .. 51)
+#: further ffmpeg options for libx264: speed preset, MP4 index at the front (plays while loading)
+X264_OPTIONS = ("-preset", "veryfast", "-movflags", "+faststart")
+READBACK_TOL = 12.0  #: largest mean |difference| [0-255] between the last frame rendered and the one read back
 
 
 def _positive_int(name: str, value, lo: int, hi: int, *, even: bool = False) -> int:
@@ -339,12 +348,42 @@ def frames(log: "SimLog", *, fps: float = FPS, times=None, **options) -> Iterato
 
 
 def write_png(path, pixels: np.ndarray) -> Path:
-    """Write an RGB frame as a PNG file, atomically; returns the path."""
-    from PIL import Image
+    """Write an RGB frame (height, width, 3) uint8 as a PNG file (imageio), atomically; returns the path."""
+    import imageio.v3 as iio
 
     from .simulate import atomic_write
 
-    return atomic_write(path, lambda tmp: Image.fromarray(pixels).save(tmp, format="PNG"))
+    return atomic_write(path, lambda tmp: iio.imwrite(tmp, pixels, extension=".png"))
+
+
+def _use_ffmpeg() -> None:
+    """Point mediapy at imageio-ffmpeg's pip-installed ffmpeg when it finds none itself (none on the PATH)."""
+    import mediapy
+
+    if not mediapy.video_is_available():
+        import imageio_ffmpeg
+
+        mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+
+
+def show_video(log: "SimLog", *, fps: float = FPS, title: str | None = None, return_html: bool = False,
+               **options):
+    """Show ``log`` as an inline H.264 video in a Jupyter notebook (``mediapy.show_video``).
+
+    Args:
+      log: the run to show; fps: frame rate [frames/s]; title: text above the video.
+      return_html: return the HTML (a ``<video>`` element with the MP4 embedded) instead of displaying it.
+      options: go to :class:`FrameRenderer` (width, height [pixels], camera, params, trail, overlay, title).
+
+    Returns:
+      The HTML string if ``return_html``, else None.
+    """
+    import mediapy
+
+    check_options(fps=fps)
+    _use_ffmpeg()
+    return mediapy.show_video(list(frames(log, fps=fps, **options)), fps=fps, title=title, codec="h264",
+                              return_html=return_html)
 
 
 @dataclass(frozen=True)
@@ -374,28 +413,56 @@ class VideoInfo:
     render_seconds: float
 
 
-_VIDEO_LINE = re.compile(r"Stream #0:\d+.*?: Video: (\w+).*?, (\w+)(?:\([^)]*\))?, (\d+)x(\d+)")
-_FRAME_COUNT = re.compile(r"frame=\s*(\d+)")
+def _open_video(path):
+    """imageio's ffmpeg reader of an MP4 file, whatever its name ends in (the temporary file ends in .part)."""
+    import imageio.v3 as iio
+
+    return iio.imopen(str(path), "r", plugin="FFMPEG", extension=".mp4")
+
+
+def _reading(path, read):
+    """``read()`` with imageio's ffmpeg reader of ``path``; its errors become a one-line RenderError.
+
+    imageio-ffmpeg leaves the pipes of an ffmpeg that ended by itself (at the end of the file, or on an error) to
+    the garbage collector, which warns: they are freed here with that warning silenced.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ResourceWarning)
+        try:
+            return read()
+        except (OSError, RuntimeError, ValueError, KeyError) as exc:
+            last = (str(exc).strip().splitlines() or [type(exc).__name__])[-1]
+        gc.collect()  # the failed reader's frames hold the pipes
+    raise RenderError(f"ffmpeg cannot read {str(path)!r} as a video: {last}")
 
 
 def probe_video(path) -> dict:
-    """What ffmpeg reads from a video file: ``codec``, ``pix_fmt``, ``size`` (width, height) [pixels] and
-    ``frames`` (counted by remuxing the stream, without decoding it).
+    """What ffmpeg reads from a video file (through imageio): ``codec``, ``pix_fmt``, ``size`` (width, height)
+    [pixels] and ``frames`` (counted by remuxing the stream, without decoding it).
 
     Raises:
       RenderError: ffmpeg cannot read the file as a video.
     """
-    import imageio_ffmpeg
+    def read():
+        with _open_video(path) as video:
+            return video.metadata(), video.legacy_get_reader().count_frames()
 
-    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-nostdin", "-i", str(path), "-map", "0:v:0",
-           "-c", "copy", "-f", "null", "-"]
-    run = subprocess.run(cmd, capture_output=True, text=True, errors="replace")
-    video, counts = _VIDEO_LINE.search(run.stderr), _FRAME_COUNT.findall(run.stderr)
-    if run.returncode != 0 or video is None or not counts:
-        last = (run.stderr.strip().splitlines() or ["no output"])[-1]
-        raise RenderError(f"ffmpeg cannot read {str(path)!r} as a video: {last}")
-    codec, pix_fmt, w, h = video.groups()
-    return {"codec": codec, "pix_fmt": pix_fmt, "size": (int(w), int(h)), "frames": int(counts[-1])}
+    meta, count = _reading(path, read)
+    return {"codec": str(meta["codec"]).split()[0], "pix_fmt": str(meta["pix_fmt"]).split("(")[0],
+            "size": tuple(int(x) for x in meta["size"]), "frames": int(count)}
+
+
+def read_frames(path) -> Iterator[np.ndarray]:
+    """The decoded frames of a video file (imageio), each (height, width, 3) uint8 RGB.
+
+    Raises:
+      RenderError: ffmpeg cannot read the file as a video.
+    """
+    import imageio.v3 as iio
+
+    frames_in = iio.imiter(str(path), plugin="FFMPEG", extension=".mp4")
+    while (frame := _reading(path, lambda: next(frames_in, None))) is not None:
+        yield frame
 
 
 def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGHT, fps: float = FPS,
@@ -446,33 +513,43 @@ def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGH
 
 def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, fps: float,
             progress: bool = False) -> None:
-    """Pipe ``n_frames`` RGB frames to ffmpeg as H.264 yuv420p, into a temporary file renamed to ``path`` only
-    after the file read back has the expected codec, pixel format, size and frame count."""
-    import imageio_ffmpeg
+    """Write ``n_frames`` RGB frames as H.264 yuv420p (mediapy's VideoWriter) into a temporary file, renamed to
+    ``path`` only after the file read back (imageio) has the expected codec, pixel format, size and number of
+    frames, and its last frame is the last one rendered."""
+    import mediapy
 
     from .simulate import atomic_write
 
-    def write(tmp: Path) -> None:
-        writer = imageio_ffmpeg.write_frames(
-            str(tmp), (width, height), fps=fps, codec="libx264", pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
-            quality=None, macro_block_size=1, ffmpeg_log_level="error",
-            output_params=[*X264_OPTIONS, "-f", "mp4"])
-        writer.send(None)
-        try:
-            seq = frames_iter
-            if progress:
-                from tqdm import tqdm
+    _use_ffmpeg()
+    last: list = [None]
 
-                seq = tqdm(frames_iter, total=n_frames, desc="render", unit="frame", leave=False)
-            for frame in seq:
-                writer.send(frame)
-        finally:
-            writer.close()
+    def write(tmp: Path) -> None:
+        seq = frames_iter
+        if progress:
+            from tqdm import tqdm
+
+            seq = tqdm(frames_iter, total=n_frames, desc="render", unit="frame", leave=False)
+        try:
+            with mediapy.VideoWriter(tmp, (height, width), fps=fps, codec="libx264", crf=X264_CRF,
+                                     encoded_format="yuv420p", ffmpeg_args=[*X264_OPTIONS, "-f", "mp4"]) as writer:
+                for frame in seq:
+                    writer.add_image(frame)
+                    last[0] = frame
+        except (RuntimeError, BrokenPipeError) as exc:  # ffmpeg failed or ended early
+            detail = (str(exc).strip().splitlines() or [type(exc).__name__])[-1]
+            raise RenderError(f"ffmpeg could not write the video {str(path)!r}: {detail}") from exc
         meta = probe_video(tmp)
-        got = (meta["codec"], meta["pix_fmt"], meta["size"], meta["frames"])
+        decoded, back = 0, None
+        for back in read_frames(tmp):
+            decoded += 1
+        got = (meta["codec"], meta["pix_fmt"], meta["size"], decoded)
         want = ("h264", "yuv420p", (width, height), n_frames)
         if got != want:
             raise RenderError(f"ffmpeg wrote (codec, pixel format, size, frames) = {got}, expected {want}")
+        diff = float(np.abs(back.astype(float) - last[0]).mean()) if n_frames else 0.0
+        if diff > READBACK_TOL:
+            raise RenderError(f"the last frame read back from {str(path)!r} differs from the one rendered by"
+                              f" {diff:.1f} on average (0-255), more than {READBACK_TOL:g}")
 
     atomic_write(path, write)
 

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set up acrobot-mj on a fresh Debian/Ubuntu machine: the OpenGL libraries for offscreen rendering (when run as
-# root and they are missing), then a virtual environment in .venv with the package and its test tools.
+# root and they are missing), then a virtual environment in .venv with the package and its test tools, at the
+# exact versions of constraints.txt.
 # Idempotent: a second run only checks. Used by scripts/run.sh, scripts/test.sh and .ci/run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,9 +30,9 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
 stamp=.venv/.acrobot-mj-installed
-if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ] || [ constraints.txt -nt "$stamp" ]; then
   echo "setup: installing acrobot-mj and its dependencies into .venv" >&2
   .venv/bin/python -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null
-  .venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test]'
+  .venv/bin/python -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[test]'
   touch "$stamp"
 fi

@@ -1,6 +1,7 @@
 """Offscreen videos: the decoded MP4, the picture (links where the analytic pose puts them, trail, overlay), the
 atomic write, the GL backend choice and its errors. Runs for real wherever EGL or OSMesa is installed (CI)."""
 
+import base64
 import functools
 import math
 import os
@@ -8,10 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import imageio.v3 as iio
 import imageio_ffmpeg
+import mediapy
 import numpy as np
 import pytest
-from PIL import Image
 
 from acrobot_mj import PAPER, ParameterError, RenderError, gl, render
 from acrobot_mj.cli import main
@@ -98,6 +100,51 @@ def test_clip_is_h264_yuv420p_with_duration_times_fps_frames_of_the_rendered_pic
     err = np.array([[np.abs(d.astype(int) - r).mean() for r in rendered] for d in decoded])
     assert np.all(np.argmin(err, axis=1) == np.arange(20)) and np.all(np.diag(err) < 4)
     assert not list(tmp_path.glob(".*part"))
+
+
+# imageio-ffmpeg's read_frames leaves two pipe objects to the garbage collector (its bug, not ours)
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_read_frames_decodes_what_imageio_ffmpeg_decodes(log1, tmp_path):
+    path = render.render_video(log1, tmp_path / "clip.mp4", width=96, height=64, fps=10).path
+    reader = imageio_ffmpeg.read_frames(str(path))
+    next(reader)
+    reference = [np.frombuffer(b, np.uint8).reshape(64, 96, 3) for b in reader]
+    ours = list(render.read_frames(path))
+    assert len(ours) == len(reference) == 10
+    assert all(a.shape == (64, 96, 3) and a.dtype == np.uint8 and np.array_equal(a, b) for a, b in zip(ours, reference))
+
+
+def test_a_video_that_reads_back_wrong_is_refused_and_not_written(log1, tmp_path, monkeypatch):
+    real = render.read_frames
+    monkeypatch.setattr(render, "read_frames", lambda path: (255 - f for f in real(path)))  # negated pictures
+    with pytest.raises(RenderError, match="the last frame read back from .* differs from the one rendered"):
+        render.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
+    monkeypatch.setattr(render, "read_frames", lambda path: iter(list(real(path))[:-1]))  # one frame short
+    with pytest.raises(RenderError, match=r"ffmpeg wrote .* = \('h264', 'yuv420p', \(64, 48\), 9\), expected"):
+        render.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
+    assert not list(tmp_path.iterdir())
+
+
+def test_unreadable_video_is_one_line_naming_the_file(tmp_path):
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"not a video")
+    for read in (render.probe_video, lambda p: list(render.read_frames(p))):
+        with pytest.raises(RenderError, match="ffmpeg cannot read '.*bad.mp4' as a video") as err:
+            read(bad)
+        assert "\n" not in str(err.value)
+
+
+def test_show_video_embeds_a_browser_playable_h264_mp4_of_the_frames(log1, tmp_path):
+    html = render.show_video(log1, width=96, height=64, fps=10, title="(26)", return_html=True)
+    assert mediapy.video_is_available()  # pointed at imageio-ffmpeg's binary when no ffmpeg is on the PATH
+    assert "<video" in html and "(26)" in html
+    data = html.split("data:video/mp4;base64,", 1)[1].split('"', 1)[0]
+    path = tmp_path / "shown.mp4"
+    path.write_bytes(base64.b64decode(data))
+    assert render.probe_video(path) == {"codec": "h264", "pix_fmt": "yuv420p", "size": (96, 64), "frames": 10}
+    rendered = list(render.frames(log1, fps=10, width=96, height=64))
+    shown = list(render.read_frames(path))
+    assert max(np.abs(a.astype(int) - b).mean() for a, b in zip(shown, rendered)) < 4
 
 
 def test_frame_times_sample_the_log_at_the_video_rate(log1, log5):
@@ -225,9 +272,9 @@ def test_stills_are_pngs_of_the_frames_at_start_switch_and_end(log5, tmp_path):
     assert info.stills == stills
     with render.FrameRenderer(log5, width=320, height=240) as fr:
         for path, t in stills.items():
-            png = np.asarray(Image.open(path).convert("RGB"))
+            png = iio.imread(path)
             assert png.shape == (240, 320, 3) and np.array_equal(png, fr.render(t))
-    start, end = (np.asarray(Image.open(tmp_path / "stills" / f"s_{k}.png")) for k in ("start", "end"))
+    start, end = (iio.imread(tmp_path / "stills" / f"s_{k}.png") for k in ("start", "end"))
     assert not np.array_equal(start, end)
 
 
@@ -334,7 +381,7 @@ def test_cli_render_takes_the_arm_parameters(tmp_path, capsys):
         path = tmp_path / f"{name}.mp4"
         assert main(["render", "--out", str(path), "--duration", "0.1", "--fps", "10", "--stills",
                      str(tmp_path), *extra]) == 0
-        out[name] = np.asarray(Image.open(tmp_path / f"{name}_start.png").convert("RGB"))
+        out[name] = iio.imread(tmp_path / f"{name}_start.png")
     lowest = {k: np.nonzero(_is_colour(px, LINK2_RGB).any(axis=1))[0].max() for k, px in out.items()}
     _, v_paper = _project([0, -0.1, -PAPER.L1 - PAPER.L2])
     _, v_long = _project([0, -0.1, -PAPER.L1 - 2.4])
