@@ -20,15 +20,8 @@ the plan and adds the missing feedback:
 
 :class:`RobustController` (``robust2``) adds a state estimator, a balancer placed on the feedback-linearized
 arm and redesigned on the model identified during the run (:class:`ModelIdentifier`), and an energy-based
-recovery; its docstring has the measurements that chose each part.
-
-Choices, measured with ``acrobot-mj robustness`` at 7 levels, 4 repetitions, 10 pulse profiles (overall score;
-model category): R = 1e-2 0.544 (0.778), R = 1e-1 0.496 (0.635), Q = (100, 100, 1, 1) 0.594 (0.651); balancing
-by LQR (Q = diag(10, 10, 1, 1), R = 1) 0.544 (0.778) against the paper's poles 0.541 (0.762); a 400 N m torque
-limit 0.505. Defaults: R = 1e-2, LQR balancing, no limit. The upright itself bounds the model score: no single
-linear balancing gain of the nominal design keeps the upright stable for m2 l2 >= 1.15, m2 >= 1.2 or
-J2 <= 0.8 (x nominal), and Coulomb friction on the passive shoulder leaves a resting state off the upright.
-Neither this variant nor robust2 reaches the overall score 0.9 that issue 8 asks for.
+recovery. The measurements behind the defaults of both, and what was tried and dropped, are in
+``docs/research/log.md``.
 
 At the nominal model the closed loop follows the paper's (26) run (switch at t_f = 4.108 s, the same peak torque).
 The switch is taken at the planned time t_f (latched, recorded in :attr:`switch`), not by the box (13): with a
@@ -131,7 +124,7 @@ class TVLQRController:
       params: the controller's nominal model (the simulated arm may differ).
       Kp, Kd, alpha: (16)'s gains [1/s^2, 1/s] and the box (13) that define the nominal plan and t_f.
       Q: TVLQR weights on the state error (q1, q2, q1dot, q2dot) [1/rad^2, 1/rad^2, s^2/rad^2, s^2/rad^2].
-      R: TVLQR weight on the elbow acceleration command [s^4/rad^2] (1e-2: see the module docstring).
+      R: TVLQR weight on the elbow acceleration command [s^4/rad^2].
       balance: "lqr" (continuous LQR of the upright with ``Q_balance``, ``R_balance`` on the torque) or "poles"
         (the paper's pole placement (19) with ``poles``).
       torque_limit: saturation of the elbow torque [N m], or None for none.
@@ -536,97 +529,29 @@ class RobustController:
     with a balancer on the feedback-linearized arm redesigned on the model identified during the run, and an
     energy-based recovery swing-up (benchmark name ``robust2``).
 
-    Additions to :class:`TVLQRController`, each measured with ``acrobot-mj robustness`` (first four: 7 levels,
-    3 repetitions, seed 0 / 10 pulse profiles unless stated; last two: full size, 21 levels, 50 profiles):
+    Parts added to :class:`TVLQRController` (what each was measured to do: ``docs/research/log.md``):
 
-    * the :class:`StateEstimator` (velocities from the noise-free angle increments, the delay detected at the
-      start and predicted over on the nominal model): with the recovery, velocity noise 0.43 -> 1.0, delay
-      0.43 -> 1.0, overall 0.642 -> 0.870;
+    * a :class:`StateEstimator` (``estimate``): the current state from delayed measurements with noisy
+      velocities, on the nominal model;
+    * the balancer: ``balancer="pfl"`` places ``balance_poles`` on the partially feedback-linearized arm (input
+      v = q2ddot, :func:`pfl_linearize`) and makes it exact on the model by ``tau = (v - g2) / h2``
+      (:meth:`balancing_torque`); "lqr" is the torque LQR with ``Q_balance``, ``R_balance``;
+    * identification (``identify``): a :class:`ModelIdentifier` fits (a, b, c, d1, d2) and the joint friction to
+      the measured motion; each entry into balancing redesigns the "pfl" balancer (gain and cancellation) on an
+      accepted fit, with ``identify_damping`` also for the identified joint damping (placed on the damped arm,
+      cancelled by :func:`acrobot_mj.control.damped_pfl_torque`); while no fit is accepted it is retried every
+      ``retune_every`` seconds of balancing;
     * a recovery: when balancing leaves the region ``x' S x > leave`` (S the cost-to-go of the LQR with
       ``Q_balance``, ``R_balance``), the energy-shaping swing-up of :class:`acrobot_mj.baseline.SpongController`
-      (its Drake gains, limited to ``recovery_limit``) takes over until ``x' S x < enter``, then balancing again:
-      with the estimator, perturbations 0.20 -> 0.60, overall 0.803 -> 0.870. Swept on the perturbations (30
-      profiles): the defaults were best (k_e in {1, 5, 20}, k_p in {25, 50, 100}, k_d in {5, 10}: 0.10 ... 0.60;
-      leave 1e4 0.40, 1e5 0.33, 3e3 0.13, never 0.17; enter 2e3 0.57, 300 0.50); recovery limit (10 profiles)
-      20 N m 0.20, 50 0.30, 100 0.40, 500 0.60;
-    * an abort of the planned swing-up when its TVLQR asks for more than ``abort_torque`` (a pulse, a slow motor
-      or a damped shoulder threw the arm far off the plan): the recovery takes over at once instead of a run
-      to several kN m. Seed 1, 50 profiles: overall 0.843 -> 0.872 (torque response 0.857 -> 1.0,
-      perturbations 0.44 -> 0.50, model 0.762 -> 0.730: the TVLQR's model successes with shoulder damping need
-      4-6 kN m); 1000 N m 0.54 / 0.857 / 0.730 (perturbations / response / model);
-    * ``balancer="pfl"``: the balancing law is the paper's pole placement (19) with its poles (-3, -4, -5, -6),
-      placed on the partially feedback-linearized arm (input v = q2ddot, :func:`pfl_linearize`) and made exact on
-      the model by ``tau = (v - g2) / h2`` (:meth:`balancing_torque`), instead of the torque LQR ("lqr"). Full
-      size, overall (model / perturbations): seed 0 0.869 -> 0.885 (0.735 -> 0.767, 0.48 -> 0.54), seed 1
-      0.873 -> 0.891 (0.735 -> 0.767, 0.50 -> 0.58). Its price: under pushes it commands up to about 2.8 kN m
-      (the benchmark has no torque limit); with ``torque_limit=1000`` the second session's robust2 gave 0.882
-      (0.794 / 0.50) at seed 0, with 500 0.831 (0.762 / 0.32; the current run: docs/robustness/torque_limit/);
-    * ``identify``: a :class:`ModelIdentifier` fits (a, b, c, d1, d2) and the joint friction to the measured
-      motion of the swing-up and balancing phases, and each entry into balancing redesigns the balancer (gain and
-      cancellation) on the fit when it explains the motion 4x better than the nominal model: model 0.767 ->
-      0.778 (m2 l2 up to 1.2x now balances); full size, seed 0 0.886, seed 1 0.893.
-    * ``identify_damping`` and ``retune_every``: the identified joint damping enters the balancer's design (the
-      gain is placed on the feedback-linearized arm with the damped shoulder, :func:`pfl_linearize`, and the
-      torque cancels both joints' damping, :func:`acrobot_mj.control.damped_pfl_torque`), and while no fit is
-      accepted it is retried every 0.2 s of balancing (an early catch after an aborted plan has too few
-      samples at its entry). The nominal gain turns unstable on a shoulder damped by more than 0.86 N m s/rad
-      (``scripts/robustness_limits.py``), which is where the second session's robust2 failed. Full size, seed 0:
-      model 0.778 -> 0.836 (shoulder damping: 20 of 21 levels), overall 0.886 -> 0.896;
-      seed 1 0.903. The identifier accepts no fit while the nominal model's RMS error is below its ``floor``
-      (1e-2 N m), so the nominal run is unchanged.
-    * ``leave`` = 1e6 (3e4 up to the third session): chosen by a sweep on the perturbations over 200 profiles of
-      their own (seed 11, ``docs/robustness/leave_sweep``): 3e4 0.51, 1e5 0.465, 3e5 0.705, 1e6 0.72, 3e6 0.65
-      (first seen on the benchmark's seed 0, 50 profiles: 3e5 0.72, 1e6 0.70, never 0.60, against 0.54). Without
-      a torque limit the "pfl" balancer brings the arm back from much farther than the LQR's cost-to-go suggests
-      (its successful pulse runs reach |E - E_upright| of 2.7 kJ and 70 rad/s, medians), and an early hand-over to
-      the 280 N m energy swing-up lost more runs than it saved. Full size: seed 0 0.896 -> 0.916 (model 0.836 ->
-      0.841, torque response 1.0 -> 0.952, perturbations 0.54 -> 0.70), seed 1 0.903 -> 0.916; over 200 profiles
-      not used for the choice (seed 12) perturbations 0.66, an expected overall score of 0.909. Its price: under
-      pushes the balancer commands up to 22 kN m (seed 0; median over the successful pulse runs 6.9 kN m; one
-      model run 35 kN m), and behind a very slow motor (k = 0.1) it runs away along the cost-to-go's cheap
-      directions (speeds of hundreds of rad/s stay below 1e6): that run diverges. It does not need the torque:
-      with every torque limited to 1000 / 500 / 280 N m it scores 0.916 / 0.919 / 0.912 (seed 0,
-      ``docs/robustness/torque_limit*/``).
-
-    Tried and dropped in the fourth session (perturbations, 50 profiles, seed 0, with leave = 3e4, against 0.54):
-    re-entering balancing from the recovery only when a prediction of the balancer on its model does not leave
-    within 0.2 / 0.5 / 1 s (0.54 / 0.46 / 0.44; with convergence below ``enter`` after 0.3 s 0.52), and only with
-    the wrapped |q1| below pi/2 or 1 rad (0.38, 0.28: catches from far below are productive); faster poles after a
-    catch from the recovery, (-4, -5, -6, -7) 0.56 and (-5, -6, -7, -8) 0.32; and for the friction limit cycle, a
-    compensation of the identified shoulder friction through the elbow (``tau -= (N22 / N12) c1 tanh(q1dot /
-    eps)``, which makes the shoulder's equation frictionless but moves the friction onto the elbow acceleration
-    as ``-c1 sign(q1dot) / N12``): the cycle stays (largest |q2| over the last 2 s at 0.64 N m: 0.79 -> 0.76 rad;
-    one input cannot cancel a friction on the passive joint).
-
-    Tried and dropped in the third session: designing also for an "equivalent damping" of the identified Coulomb
-    friction (2 s/rad per N m, capped at 2 N m s/rad): 5 more model runs, but each a limit cycle that happened to
-    be near the upright at t = 10 s (its size did not shrink: luck of the final-state test, not robustness; no
-    linear balancer removes the cycle, see :func:`critical_shoulder_damping`); a balancer scheduled along the
-    balanced configurations (gains placed at each equilibrium q1 = atan2(-d2 sin s, d1 + d2 cos s), q2 = s, the
-    reference s moved to the upright at 1 ... 4 rad/s): perturbations 0.42 ... 0.48 against 0.54; a recovery torque
-    limit of 1000 N m: perturbations 0.435 against 0.51 (200 profiles, seed 11).
-
-    Tried and dropped (perturbations, 30 profiles, with a 400 N m limit on every torque, which alone gives
-    0.47 against 0.60 without): balancers with R_balance 0.1, Q x 10 or R_balance 10 (0.47, 0.43, 0.50);
-    without a limit: aborting on the distance from the plan (e' Q e > 200: model 0.762 -> 0.714), gating the
-    balancing region also by the wrapped angles (0.06: the energy swing-up rarely passes through it). With the
-    "pfl" balancer (full-size categories, seed 0; one category's 50 profiles have a standard error of about
-    0.07, so single differences below that are noise): poles (-4, -5, -6, -7) 0.872 (perturbations 0.60, but
-    model 0.725 and torque response 0.905); other pole sets 0.36 ... 0.60 on the perturbations; integral action
-    on q1 (stick-slip limit cycles under shoulder friction, no model run gained); re-entering balancing only
-    above a fraction 0.5 ... 0.95 of the upright potential energy (perturbations 0.54 -> 0.26 ... 0.12: the
-    balancer also catches the arm from far below); enter 3e3 / 1e4, leave 1e4 / 1e5 (0.34 ... 0.62 over seeds
-    0 and 1, within noise of the defaults' 0.54 / 0.58); re-entering only when a 1 s prediction on the model
-    converges (almost no entries: from bent configurations the balancer needs well over 1 s). A swing-up
-    TVLQR with other weights (R up to 0.1, Q on the elbow up to 1000) still diverges for J2 <= 0.85x and
-    m2 = 1.25x, also fed the true state at a 0.5 ms step: the plan-tracking loop itself, not the estimator.
+      (limited to ``recovery_limit``) takes over until ``x' S x < enter``; a planned swing-up whose TVLQR asks
+      for more than ``abort_torque`` hands over to it at once.
 
     Args:
       params: the controller's nominal model. tvlqr: keyword arguments of the :class:`TVLQRController` plan.
       estimate: use the :class:`StateEstimator`; False feeds the measured state through.
       velocity_weight: weight of the measured velocities in the estimate, in [0, 1] (0: angle increments only).
       balancer: "pfl" (pole placement on the feedback-linearized arm, the default) or "lqr" (the torque LQR with
-        Q_balance, R_balance; the first robust2).
+        Q_balance, R_balance).
       balance_poles: closed-loop poles of the "pfl" balancer [1/s] (default: the paper's (-3, -4, -5, -6)).
       identify: redesign the "pfl" balancer on the identified model at each entry into balancing (the "lqr"
         balancer is never redesigned).
@@ -635,7 +560,7 @@ class RobustController:
         each entry.
       Q_balance, R_balance: LQR weights (on q1, q2, q1dot, q2dot [1/rad^2, s^2/rad^2] and on the torque
         [1/(N m)^2]) of the recovery law's balancing LQR; its cost-to-go ``x' S x`` [-] decides the mode.
-      leave: cost-to-go above which balancing gives up for the recovery [-] (1e6, see above); None: never.
+      leave: cost-to-go above which balancing gives up for the recovery [-]; None: never.
       enter: cost-to-go below which the recovery hands back to balancing [-].
       recovery_limit: torque limit of the recovery swing-up [N m]; k_e [s], k_p [1/s^2], k_d [1/s]: its
         energy-shaping and collocated-PFL gains.

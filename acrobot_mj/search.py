@@ -1,4 +1,4 @@
-"""A fast batched search over the trajectory parameters (p1, p2, p3), verified in MuJoCo (issue 5).
+"""A fast batched search over the trajectory parameters (p1, p2, p3), verified in MuJoCo.
 
 The paper picks (p1, p2, p3) of (9) "by attempts". This module evaluates the closed-loop swing-up -- PD tracking
 (16) of the plan (9)-(11) until the switching box (13) holds -- for thousands of candidates at once, and
@@ -416,7 +416,7 @@ def agrees(row: dict, mj: dict, *, tol: float = SWITCH_TIME_TOL) -> bool:
 
 def verify(samples: int = 200, *, seed: int | None = 0, threshold: float = MARGIN_THRESHOLD,
            bounds=SEARCH_BOUNDS, horizon: float = HORIZON, pool: int = 20000, progress: bool = False) -> dict:
-    """Measure the evaluator's agreement with MuJoCo on a random sample (issue 5, item 2).
+    """Measure the evaluator's agreement with MuJoCo on a random sample.
 
     A pool of ``pool`` candidates uniform in ``bounds`` is evaluated; ``samples`` of them are drawn at random,
     half among those the evaluator says switched and half among the others (a stratified random sample: a
@@ -487,7 +487,7 @@ def agreement_stats(rows: list[dict], *, threshold: float = MARGIN_THRESHOLD) ->
 
 def benchmark(*, candidates: int = 2000, repeats: int = 5, bare_steps: int = 20000, seed: int = 0,
               horizon: float = HORIZON) -> dict:
-    """Evaluator speed against bare ``mj_step``, measured side by side (issue 5, item 6).
+    """Evaluator speed against bare ``mj_step``, measured side by side.
 
     Each repeat times a Python loop of ``bare_steps`` calls of ``mujoco.mj_step`` on the same model (RK4, 1 ms,
     no controller callback), then :func:`evaluate` on ``candidates`` random candidates in

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark of the batched search evaluator against bare mj_step, side by side (issue 5, item 6).
+"""Benchmark of the batched search evaluator against bare mj_step, side by side.
 
 Usage: .venv/bin/python scripts/bench_search.py [--candidates 2000] [--repeats 5]
 Prints one JSON object (medians over the repeats); see acrobot_mj.search.benchmark.

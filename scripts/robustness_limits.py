@@ -1,4 +1,4 @@
-"""Measurements behind the README's "what caps the score" (issue 8): linear facts about balancing this arm.
+"""Measurements behind the README's "what caps the score": linear facts about balancing this arm.
 
 Run: ``.venv/bin/python scripts/robustness_limits.py [--quick] [--json]`` (full size about 1 minute).
 

@@ -1,4 +1,4 @@
-"""The acrobot-mj command line: the issues' must-show commands and one-line errors with exit status 2."""
+"""The acrobot-mj command line: the documented commands and one-line errors with exit status 2."""
 
 import json
 import subprocess

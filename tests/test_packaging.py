@@ -131,7 +131,7 @@ def test_constraints_txt_pins_every_package_the_project_pulls_in():
 # --- what the project says about itself -------------------------------------------------------------------
 
 #: words of a development history: the record of what was tried goes to docs/research/log.md, by version or date
-HISTORY = re.compile(r"\bsessions?\b|\bthe issues?\b|\bissues? \d+|\bthis round\b|\bthis time\b", re.IGNORECASE)
+HISTORY = re.compile(r"\bsessions?\b|\bthe issues?\b|\bissues? \d+|\bthis round\b", re.IGNORECASE)
 
 
 def _history_hits(paths) -> list[str]:

@@ -79,8 +79,8 @@ def test_delay_and_noise_runs_succeed_where_the_tvlqr_fails():
 
 
 def test_recovery_reenters_balancing_after_a_push():
-    """A 30 N m shoulder pulse at 5 s throws the balancing arm out of the LQR region: with leave = 3e4 (the third
-    session's threshold) the recovery swings it up and balancing takes over again; with the default (1e6) the
+    """A 30 N m shoulder pulse at 5 s throws the balancing arm out of the LQR region: with leave = 3e4 the
+    recovery swings it up and balancing takes over again; with the default (1e6) the
     balancer absorbs the same push without a hand-over, its cost-to-go peaking between the two thresholds. The
     plain TVLQR variant falls."""
     push = GaussPulses((5.0,), (0.1,), (30.0,), (0,))
@@ -154,7 +154,7 @@ def test_pfl_balancer_places_the_papers_poles_on_the_feedback_linearized_arm(rng
         x = np.array([wrap_angle(z[0]), wrap_angle(z[1]), z[2], z[3]])
         q2dd = dynamics.qacc(z, c.balancing_torque(z), c.params)[1]
         assert q2dd == pytest.approx(-K @ x, rel=1e-9, abs=1e-9)
-    # the torque-LQR balancer of the first robust2 is still there
+    # the torque-LQR balancer is still there
     old = RobustController(balancer="lqr")
     assert np.allclose(old.K_balance, old.recovery.K)
     x = np.array([0.1, -0.2, 0.3, -0.4])
