@@ -28,6 +28,7 @@ module therefore imports ``mujoco`` (and the modules that import it) only inside
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
 import time
@@ -511,6 +512,16 @@ def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGH
                      render_seconds=time.perf_counter() - start)
 
 
+@contextlib.contextmanager
+def _ffmpeg_errors(path: Path):
+    """ffmpeg failing or ending early while writing ``path`` (mediapy's RuntimeError, a broken pipe) -> RenderError."""
+    try:
+        yield
+    except (RuntimeError, BrokenPipeError) as exc:
+        detail = (str(exc).strip().splitlines() or [type(exc).__name__])[-1]
+        raise RenderError(f"ffmpeg could not write the video {str(path)!r}: {detail}") from exc
+
+
 def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, fps: float,
             progress: bool = False) -> None:
     """Write ``n_frames`` RGB frames as H.264 yuv420p (mediapy's VideoWriter) into a temporary file, renamed to
@@ -529,15 +540,21 @@ def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, 
             from tqdm import tqdm
 
             seq = tqdm(frames_iter, total=n_frames, desc="render", unit="frame", leave=False)
+        writer = mediapy.VideoWriter(tmp, (height, width), fps=fps, codec="libx264", crf=X264_CRF,
+                                     encoded_format="yuv420p", ffmpeg_args=[*X264_OPTIONS, "-f", "mp4"])
+        with _ffmpeg_errors(path):
+            writer.__enter__()
         try:
-            with mediapy.VideoWriter(tmp, (height, width), fps=fps, codec="libx264", crf=X264_CRF,
-                                     encoded_format="yuv420p", ffmpeg_args=[*X264_OPTIONS, "-f", "mp4"]) as writer:
-                for frame in seq:
+            for frame in seq:  # rendering errors pass through; the writer's are ffmpeg's
+                with _ffmpeg_errors(path):
                     writer.add_image(frame)
-                    last[0] = frame
-        except (RuntimeError, BrokenPipeError) as exc:  # ffmpeg failed or ended early
-            detail = (str(exc).strip().splitlines() or [type(exc).__name__])[-1]
-            raise RenderError(f"ffmpeg could not write the video {str(path)!r}: {detail}") from exc
+                last[0] = frame
+        except BaseException:
+            with contextlib.suppress(Exception):
+                writer.close()
+            raise
+        with _ffmpeg_errors(path):
+            writer.close()
         meta = probe_video(tmp)
         decoded, back = 0, None
         for back in read_frames(tmp):

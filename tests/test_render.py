@@ -125,6 +125,20 @@ def test_a_video_that_reads_back_wrong_is_refused_and_not_written(log1, tmp_path
     assert not list(tmp_path.iterdir())
 
 
+def test_an_ffmpeg_that_fails_is_one_line_exit_2_and_no_file(tmp_path):
+    """ffmpeg exiting at once (here /bin/false as mediapy's ffmpeg): a RenderError naming the file, not a broken
+    pipe taken for a closed stdout (exit 0)."""
+    out = tmp_path / "v.mp4"
+    run = _run("import sys, mediapy; mediapy.set_ffmpeg('/bin/false')\n"
+               "from acrobot_mj.cli import main\n"
+               f"sys.exit(main(['render', '--out', {str(out)!r}, '--duration', '0.5', '--width', '320',"
+               " '--height', '240', '--fps', '10']))", env=dict(os.environ))
+    assert run.returncode == 2 and run.stdout == "", run.stderr
+    last = run.stderr.splitlines()[-1]
+    assert last.startswith(f"acrobot-mj render: error: ffmpeg could not write the video {str(out)!r}")
+    assert "Traceback" not in run.stderr and not list(tmp_path.iterdir())
+
+
 def test_unreadable_video_is_one_line_naming_the_file(tmp_path):
     bad = tmp_path / "bad.mp4"
     bad.write_bytes(b"not a video")
