@@ -120,9 +120,8 @@ def input_matrix(arm: Arm) -> np.ndarray:
 
 @jitable
 def work_shape(n):
-    """Shape of the scratch array ``work`` of :func:`qacc_kernel`, :func:`bias_kernel` and
-    :func:`kinetic_energy_kernel` for n links: (n + 3, n)."""
-    return (n + 3, n)
+    """Shape of the scratch array ``work`` that every kernel here takes, for n links: (n + 4, n)."""
+    return (n + 4, n)
 
 
 # --- single-state kernels: the only place the formulas are written ----------------------------------------
@@ -130,10 +129,21 @@ def work_shape(n):
 
 @jitable
 def absolute_angles_kernel(q, out):
-    """``out_i = q_1 + ... + q_i`` [rad] (also for velocities): the link angles from the upward vertical."""
+    """``out_i = q_1 + ... + q_i``: link angles from the upward vertical [rad] (or their rates [rad/s])."""
     out[0] = q[0]
     for i in range(1, q.shape[0]):
         out[i] = out[i - 1] + q[i]
+
+
+@jitable
+def _link_trig(q, sn, cs):
+    """``sn_i = sin th_i``, ``cs_i = cos th_i`` of the link angles ``th_i = q_1 + ... + q_i``."""
+    th = q[0]
+    for i in range(q.shape[0]):
+        if i > 0:
+            th = th + q[i]
+        sn[i] = np.sin(th)
+        cs[i] = np.cos(th)
 
 
 @jitable
@@ -144,27 +154,30 @@ def _suffix_sum(x):
 
 
 @jitable
-def _absolute_mass_matrix(k, th, out):
+def _absolute_mass_matrix(k, sn, cs, out):
     """``Nt_ij = H_ij cos(th_i - th_j)`` [kg m^2], the mass matrix in absolute angles, into out (n, n)."""
-    n = th.shape[0]
+    n = sn.shape[0]
     for i in range(n):
         out[i, i] = k.H[i, i]
         for j in range(i + 1, n):
-            v = k.H[i, j] * np.cos(th[i] - th[j])
+            v = k.H[i, j] * (cs[i] * cs[j] + sn[i] * sn[j])
             out[i, j] = v
             out[j, i] = v
 
 
 @jitable
-def _absolute_bias(k, th, om, out):
+def _absolute_bias(k, sn, cs, om, out):
     """``Ct_i + Gt_i = sum_j H_ij sin(th_i - th_j) om_j^2 - g beta_i sin th_i`` [N m] into out (n,)."""
-    n = th.shape[0]
+    n = sn.shape[0]
     for i in range(n):
-        s = -k.gbeta[i] * np.sin(th[i])
+        a = 0.0 * om[0]  # sum_j H_ij cos th_j om_j^2
+        b = 0.0 * om[0]  # sum_j H_ij sin th_j om_j^2
         for j in range(n):
             if j != i:
-                s = s + k.H[i, j] * np.sin(th[i] - th[j]) * (om[j] * om[j])
-        out[i] = s
+                w = k.H[i, j] * (om[j] * om[j])
+                a = a + w * cs[j]
+                b = b + w * sn[j]
+        out[i] = sn[i] * a - cs[i] * b - k.gbeta[i] * sn[i]
 
 
 @jitable
@@ -193,11 +206,12 @@ def _solve_spd(A, x):
 
 
 @jitable
-def mass_matrix_kernel(k, q, out, th):
-    """N(q) = T' Nt T [kg m^2] into out (n, n); th (n,) is scratch."""
+def mass_matrix_kernel(k, q, out, work):
+    """N(q) = T' Nt T [kg m^2] into out (n, n); work: scratch of :func:`work_shape`."""
     n = q.shape[0]
-    absolute_angles_kernel(q, th)
-    _absolute_mass_matrix(k, th, out)
+    sn, cs = work[n], work[n + 1]
+    _link_trig(q, sn, cs)
+    _absolute_mass_matrix(k, sn, cs, out)
     for j in range(n - 2, -1, -1):  # columns: Nt T
         for a in range(n):
             out[a, j] = out[a, j] + out[a, j + 1]
@@ -210,10 +224,10 @@ def mass_matrix_kernel(k, q, out, th):
 def bias_kernel(k, q, qd, out, work):
     """C(q, qdot) + G(q) [N m] into out (n,) (MuJoCo's qfrc_bias); work: scratch of :func:`work_shape`."""
     n = q.shape[0]
-    th, om = work[n], work[n + 1]
-    absolute_angles_kernel(q, th)
+    sn, cs, om = work[n], work[n + 1], work[n + 2]
+    _link_trig(q, sn, cs)
     absolute_angles_kernel(qd, om)
-    _absolute_bias(k, th, om, out)
+    _absolute_bias(k, sn, cs, om, out)
     _suffix_sum(out)
 
 
@@ -221,10 +235,10 @@ def bias_kernel(k, q, qd, out, work):
 def kinetic_energy_kernel(k, q, qd, work):
     """Kinetic energy ``qdot' N qdot / 2 = om' Nt om / 2`` [J]; work: scratch of :func:`work_shape`."""
     n = q.shape[0]
-    M, th, om = work[:n], work[n], work[n + 1]
-    absolute_angles_kernel(q, th)
+    M, sn, cs, om = work[:n], work[n], work[n + 1], work[n + 2]
+    _link_trig(q, sn, cs)
     absolute_angles_kernel(qd, om)
-    _absolute_mass_matrix(k, th, M)
+    _absolute_mass_matrix(k, sn, cs, M)
     e = 0.0 * om[0]
     for i in range(n):
         s = 0.0 * om[0]
@@ -235,12 +249,14 @@ def kinetic_energy_kernel(k, q, qd, work):
 
 
 @jitable
-def potential_energy_kernel(k, q, th):
-    """Potential energy ``sum_i g beta_i cos th_i`` [J], zero at the base height; th (n,) is scratch."""
-    absolute_angles_kernel(q, th)
-    e = 0.0 * th[0]
-    for i in range(q.shape[0]):
-        e = e + k.gbeta[i] * np.cos(th[i])
+def potential_energy_kernel(k, q, work):
+    """Potential energy ``sum_i g beta_i cos th_i`` [J], zero at the base height; work: :func:`work_shape`."""
+    n = q.shape[0]
+    sn, cs = work[n], work[n + 1]
+    _link_trig(q, sn, cs)
+    e = 0.0 * cs[0]
+    for i in range(n):
+        e = e + k.gbeta[i] * cs[i]
     return e
 
 
@@ -251,17 +267,17 @@ def qacc_kernel(k, q, qd, tau, out, work):
     tau (nu,) [N m]: torques of the active joints; work: scratch of :func:`work_shape`.
     """
     n = q.shape[0]
-    M, th, om, r = work[:n], work[n], work[n + 1], work[n + 2]
-    absolute_angles_kernel(q, th)
+    M, sn, cs, om, r = work[:n], work[n], work[n + 1], work[n + 2], work[n + 3]
+    _link_trig(q, sn, cs)
     absolute_angles_kernel(qd, om)
     for i in range(n):  # joint torques u = B tau - D qdot
         out[i] = -k.damping[i] * qd[i]
     for a in range(k.active.shape[0]):
         out[k.active[a]] = out[k.active[a]] + tau[a]
-    _absolute_bias(k, th, om, r)
+    _absolute_bias(k, sn, cs, om, r)
     for i in range(n):  # T^-T u - Ct - Gt: joint i's torque turns link i, its reaction link i - 1
         r[i] = out[i] - r[i] if i == n - 1 else out[i] - out[i + 1] - r[i]
-    _absolute_mass_matrix(k, th, M)
+    _absolute_mass_matrix(k, sn, cs, M)
     _solve_spd(M, r)  # r <- omdot
     out[0] = r[0]
     for i in range(1, n):
@@ -302,9 +318,9 @@ def rk4_step_kernel(k, q, qd, tau, h, stages, work):
 
 @numba.njit(cache=True)
 def _mass_matrix_batch(k, q, out):
-    th = np.empty(q.shape[1], dtype=out.dtype)
+    work = np.empty(work_shape(q.shape[1]), dtype=out.dtype)
     for b in range(q.shape[0]):
-        mass_matrix_kernel(k, q[b], out[b], th)
+        mass_matrix_kernel(k, q[b], out[b], work)
 
 
 @numba.njit(cache=True)
@@ -319,7 +335,7 @@ def _energy_batch(k, q, qd, kinetic, potential):
     work = np.empty(work_shape(q.shape[1]), dtype=kinetic.dtype)
     for b in range(q.shape[0]):
         kinetic[b] = kinetic_energy_kernel(k, q[b], qd[b], work)
-        potential[b] = potential_energy_kernel(k, q[b], work[0])
+        potential[b] = potential_energy_kernel(k, q[b], work)
 
 
 @numba.njit(cache=True)
@@ -335,8 +351,9 @@ def _rollout_batch(k, q, qd, tau, h, steps):
     for b in numba.prange(q.shape[0]):
         stages = np.empty((5, n))
         work = np.empty(work_shape(n))
+        qb, qdb, taub = q[b], qd[b], tau[b]
         for _ in range(steps):
-            rk4_step_kernel(k, q[b], qd[b], tau[b], h, stages, work)
+            rk4_step_kernel(k, qb, qdb, taub, h, stages, work)
 
 
 # --- numpy front ends: leading axes broadcast -----------------------------------------------------------------
@@ -347,12 +364,11 @@ def _dtype(*xs):
 
 
 def _batch(x, n: int, what: str, lead: tuple, dtype) -> np.ndarray:
-    """``x`` broadcast to ``lead + (n,)`` and flattened to a C-contiguous (batch, n) array of ``dtype``."""
+    """``x`` broadcast to ``lead + (n,)`` and copied into a new C-contiguous (batch, n) array of ``dtype``."""
     x = np.asarray(x)
     if x.ndim == 0 or x.shape[-1] != n:
         raise ParameterError(f"{what} must have a last axis of length {n}, got shape {x.shape}")
-    x = np.broadcast_to(x, lead + (n,))
-    return np.ascontiguousarray(x.reshape(-1, n), dtype=dtype)
+    return np.array(np.broadcast_to(x, lead + (n,)).reshape(-1, n), dtype=dtype, order="C")
 
 
 def _split(arm: Arm, z):

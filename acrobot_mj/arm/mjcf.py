@@ -9,7 +9,7 @@ have none. Joint damping and Coulomb friction are the links' ``damping`` and ``f
 
 Names (:func:`names`): bodies and link geoms ``link1 .. linkN``; joints ``shoulder``, ``elbow``, then
 ``joint3 .. jointN``; motors ``<joint>_motor``; the site ``tip`` at the free end; cameras ``side`` and
-``side_close``, set back in proportion to the reach. For a two-link arm this is exactly ``models/acrobot.xml``
+``side_close``, placed as for the paper's 3 m arm and set back in proportion for a longer reach. For a two-link arm this is exactly ``models/acrobot.xml``
 apart from its leading comment (a test proves it).
 """
 
@@ -26,7 +26,7 @@ from ..model import INTEGRATORS
 from .builtin import ARMS
 from .description import Arm
 
-__all__ = ["Names", "names", "mjcf", "load", "model_file", "packaged_model_path"]
+__all__ = ["Names", "names", "mjcf", "load", "model_file", "packaged_model_path", "write_models"]
 
 #: Link colours (RGBA) from the base outwards, repeated for longer arms; the first two are the Acrobot's.
 _COLOURS = ("0.12 0.35 0.80 1", "0.90 0.40 0.08 1", "0.15 0.60 0.30 1", "0.60 0.25 0.70 1", "0.80 0.65 0.10 1")
@@ -136,7 +136,7 @@ def mjcf(arm: Arm, *, timestep: float = 1e-3, integrator: str = "RK4") -> str:
     if integrator not in INTEGRATORS:
         raise ParameterError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
     nm = names(arm)
-    scale = arm.reach / _PAPER_REACH
+    scale = max(1.0, arm.reach / _PAPER_REACH)  # the paper's framing, set back for a longer arm
     materials = "".join(f'    <material name="link{c + 1}" rgba="{_COLOURS[c]}"/>\n'
                         for c in range(min(arm.n, len(_COLOURS))))
     bodies = []
@@ -190,6 +190,18 @@ def model_file(name: str) -> str:
 def packaged_model_path(name: str) -> Path:
     """Path of the shipped MJCF of the built-in arm ``name`` (importlib.resources; works after a wheel install)."""
     return Path(str(importlib.resources.files("acrobot_mj.models").joinpath(model_file(name))))
+
+
+def write_models(folder) -> list:
+    """Write :func:`mjcf` of every built-in arm but the paper's into ``folder`` as :func:`model_file`; the paper's
+    ``acrobot.xml`` is written by :mod:`acrobot_mj.model`. Returns the paths written."""
+    paths = []
+    for name, arm in ARMS.items():
+        if name != "paper":
+            path = Path(folder) / model_file(name)
+            path.write_text(mjcf(arm), encoding="utf-8")
+            paths.append(path)
+    return paths
 
 
 def load(arm: Arm, *, timestep: float = 1e-3, integrator: str = "RK4") -> mujoco.MjModel:
