@@ -218,6 +218,9 @@ def mass_matrix_kernel(k, q, out, work):
     for i in range(n - 2, -1, -1):  # rows: T' (Nt T)
         for b in range(n):
             out[i, b] = out[i, b] + out[i + 1, b]
+    for i in range(n):  # exactly symmetric (the two sums above round differently)
+        for j in range(i + 1, n):
+            out[j, i] = out[i, j]
 
 
 @jitable

@@ -9,8 +9,9 @@ have none. Joint damping and Coulomb friction are the links' ``damping`` and ``f
 
 Names (:func:`names`): bodies and link geoms ``link1 .. linkN``; joints ``shoulder``, ``elbow``, then
 ``joint3 .. jointN``; motors ``<joint>_motor``; the site ``tip`` at the free end; cameras ``side`` and
-``side_close``, placed as for the paper's 3 m arm and set back in proportion for a longer reach. For a two-link arm this is exactly ``models/acrobot.xml``
-apart from its leading comment (a test proves it).
+``side_close``, placed as for the paper's 3 m arm and set back in proportion for a longer reach. For a
+two-link Acrobot of reach <= 3 m the text equals :func:`acrobot_mj.model.mjcf` apart from the leading comment
+(a test proves it), so :func:`mjcf` of the ``paper`` arm is ``models/acrobot.xml`` but for that comment.
 """
 
 from __future__ import annotations
