@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from ..check import ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, VELOCITY_RANGE, _rel
+from ..check import ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, VELOCITY_RANGE, CheckReport, _rel
 from ..errors import ParameterError
 from . import dynamics
 from .description import ACTIVE, JOINT_KINDS, Arm, Link
@@ -120,29 +120,13 @@ def energy_drift(arm: Arm, *, z0=None, duration: float = 20.0, timestep: float =
 
 
 @dataclass(frozen=True)
-class ArmCheckReport:
-    """Largest relative errors of MuJoCo against the analytic n-link model (see :func:`run_arm_checks`); the
-    keys of :class:`acrobot_mj.check.CheckReport` plus the arm's name, link count and joint pattern."""
+class ArmCheckReport(CheckReport):
+    """Largest relative errors of MuJoCo against the analytic n-link model (see :func:`run_arm_checks`): the
+    fields of :class:`acrobot_mj.check.CheckReport` plus the arm's name, link count and joint kinds."""
 
     arm: str
     links: int
     joints: tuple
-    mujoco_version: str
-    samples: int
-    seed: int | None
-    max_mass_matrix_error: float
-    max_bias_error: float
-    max_qacc_error: float
-    max_linearization_error: float
-    max_linearization_error_random_states: float
-    energy_drift: float
-    energy_final_drift: float
-    max_energy_error: float
-    energy_duration_s: float
-    energy_timestep_s: float
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def run_arm_checks(arm: Arm, *, samples: int = 1000, seed: int | None = None,
