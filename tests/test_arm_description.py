@@ -233,6 +233,6 @@ def test_constructor_validation_without_a_file():
 def test_shipped_toml_files_are_the_package_data():
     for name in ("three-link-passive-first", "three-link-passive-middle", "four-link-mixed"):
         path = builtin_toml_path(name)
-        assert path.parent == REPO / "acrobot_mj" / "arm" / "arms"
+        assert path == REPO / "models" / f"{name}.toml"
         assert load_toml(path) == ARMS[name]
         assert "m L^2 / 12" in path.read_text()  # the stated source of the numbers

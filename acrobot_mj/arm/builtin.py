@@ -3,9 +3,9 @@
 * ``paper``: the paper's Acrobot (21), :data:`acrobot_mj.params.PAPER` (J1 = 0.0833, g = 9.8);
 * ``paper-printed``: (21) as printed, :data:`acrobot_mj.params.PAPER_PRINTED` (J1 = 0.083);
 * ``pendubot``: the paper's two links with the shoulder active and the elbow passive;
-* ``three-link-passive-first``, ``three-link-passive-middle``, ``four-link-mixed``: the TOML files in
-  ``acrobot_mj/arm/arms/``, whose comments give the source of their numbers (uniform rods: com = L/2,
-  J = m L^2 / 12).
+* ``three-link-passive-first``, ``three-link-passive-middle``, ``four-link-mixed``: the TOML files
+  ``models/<name>.toml`` (shipped as ``acrobot_mj.models``, beside each arm's MJCF), whose comments give the
+  source of their numbers (uniform rods: com = L/2, J = m L^2 / 12).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def builtin_toml_path(name: str) -> Path:
     """Path of the shipped TOML file of a built-in multi-link arm (found through importlib.resources)."""
     if name not in _TOML_ARMS:
         raise ParameterError(f"no shipped TOML file for {name!r}; shipped: {', '.join(_TOML_ARMS)}")
-    return Path(str(importlib.resources.files("acrobot_mj.arm").joinpath("arms", f"{name}.toml")))
+    return Path(str(importlib.resources.files("acrobot_mj.models").joinpath(f"{name}.toml")))
 
 
 def _shipped(name: str) -> Arm:
