@@ -318,22 +318,24 @@ def rk4_step_kernel(k, q, qd, tau, h, stages, work):
 
 # --- numba loops over a flattened batch ---------------------------------------------------------------------
 
+# error_model='numpy': a float division follows IEEE (no zero check per division; N is positive definite)
 
-@numba.njit(cache=True)
+
+@numba.njit(cache=True, error_model="numpy")
 def _mass_matrix_batch(k, q, out):
     work = np.empty(work_shape(q.shape[1]), dtype=out.dtype)
     for b in range(q.shape[0]):
         mass_matrix_kernel(k, q[b], out[b], work)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _bias_batch(k, q, qd, out):
     work = np.empty(work_shape(q.shape[1]), dtype=out.dtype)
     for b in range(q.shape[0]):
         bias_kernel(k, q[b], qd[b], out[b], work)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _energy_batch(k, q, qd, kinetic, potential):
     work = np.empty(work_shape(q.shape[1]), dtype=kinetic.dtype)
     for b in range(q.shape[0]):
@@ -341,14 +343,14 @@ def _energy_batch(k, q, qd, kinetic, potential):
         potential[b] = potential_energy_kernel(k, q[b], work)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _qacc_batch(k, q, qd, tau, out):
     work = np.empty(work_shape(q.shape[1]), dtype=out.dtype)
     for b in range(q.shape[0]):
         qacc_kernel(k, q[b], qd[b], tau[b], out[b], work)
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def _rollout_batch(k, q, qd, tau, h, steps):
     n = q.shape[1]
     for b in numba.prange(q.shape[0]):
