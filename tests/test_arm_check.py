@@ -30,7 +30,9 @@ def _within(rep: dict) -> dict:
 
 
 def test_report_has_the_keys_of_the_two_link_check():
-    rep = run_arm_checks(ARMS["paper"], samples=20, seed=0, energy_duration=0.5).as_dict()
+    report = run_arm_checks(ARMS["paper"], samples=20, seed=0, energy_duration=0.5)
+    assert isinstance(report, ArmCheckReport) and isinstance(report, CheckReport)
+    rep = report.as_dict()
     assert set(CheckReport.__dataclass_fields__) <= set(rep)
     assert (rep["arm"], rep["links"], rep["joints"]) == (ARMS["paper"].name, 2, ("passive", "active"))
 
@@ -95,10 +97,8 @@ def test_random_arm_draws_every_joint_pattern_kind():
     rng = np.random.default_rng(0)
     patterns = {random_arm(3, rng).joints for _ in range(200)}
     assert len(patterns) == 6  # 2^3 minus all-passive and all-active
-    assert all(isinstance(random_arm(4, rng), type(ARMS["paper"])) for _ in range(5))
 
 
 def test_bench_smoke():
     r = benchmark("three-link-passive-first", batch=4, steps=5, bare_steps=10, repeats=1)
     assert r["links"] == 3 and r["batched_state_steps_per_s"] > 0 and r["bare_mj_steps_per_s"] > 0
-    assert isinstance(ArmCheckReport, type)

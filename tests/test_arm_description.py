@@ -43,7 +43,7 @@ def _link(**kw):
     return Link(**{"mass": 1.0, "length": 1.0, "com": 0.5, "inertia": 0.0833, "joint": "active", **kw})
 
 
-def test_the_issue_format_loads(tmp_path):
+def test_the_documented_format_loads(tmp_path):
     path = tmp_path / "arm.toml"
     path.write_text(GOOD)
     arm = load_toml(path)

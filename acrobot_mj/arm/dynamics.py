@@ -17,13 +17,15 @@ triangular of ones). With ``mu_i = sum_{k>i} m_k`` (the mass beyond link i),
 ``Nt omdot + Ct + Gt = T^-T (B tau - D qdot)`` with ``Ct_i = sum_j H_ij sin(th_i - th_j) om_j^2`` and
 ``Gt_i = -g beta_i sin th_i``. In joint coordinates ``N = T' Nt T``, ``C + G = T' (Ct + Gt)`` (T' x is the
 suffix sum of x) and ``qddot = T^-1 omdot`` (differences). For n = 2 these are (3)-(5) of the paper, with
-a = H_11 + H_22, b = H_12, c = H_22, d_i = g beta_i.
+a = H_11 + H_22, b = H_12, c = H_22, d_i = g beta_i. A state costs 2n sines and cosines (of the link angles; the
+differences follow from the addition theorems) and one n x n LDL' solve of ``Nt omdot = ...``.
 
 Layers: the ``*_kernel`` functions are ``@jitable`` (:mod:`acrobot_mj._jit`) single-state kernels that write
 into caller-given arrays (no allocation), for numba code such as a compiled callback or a batched search; the
 functions without the suffix are numpy front ends whose arguments broadcast over leading axes
 (``q`` of shape ``(..., n)``), run a numba loop over the flattened batch, and also take complex states, which
-:func:`linearize` uses for an exact complex-step derivative.
+:func:`linearize` uses for an exact complex-step derivative. A front-end call costs tens of microseconds of
+Python whatever the batch; code that steps one state at a time calls the kernels from numba.
 """
 
 from __future__ import annotations
