@@ -20,10 +20,7 @@ import numbers
 from dataclasses import dataclass
 from pathlib import Path
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10 installs the tomli dependency
-    import tomli as tomllib
+import tomllib
 
 from ..errors import ParameterError
 from ..params import AcrobotParams
