@@ -208,8 +208,9 @@ class CompiledBinding:
         off = data_offsets(data)
         self.dispatch = _dispatcher(off)
         self.pointer = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(self.dispatch.address)
-        self.data = data
+        self.model, self.data = model, data
         self.controller = controller
+        self.pending = None  # never set: the compiled callback does not raise
         self.log = np.zeros((max(1, log_capacity), LOG_COLUMNS))
         c = np.zeros(CTX_SIZE)
         c[_K0:_K0 + 5] = controller._k

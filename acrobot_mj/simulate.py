@@ -24,7 +24,7 @@ import numpy as np
 from . import dynamics
 from .control import wrap_angle
 from .errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
-from .model import Handles, load
+from .model import CALLBACK_LOCK, CCallback, Handles, load, served_while_compiling
 from .params import PAPER, AcrobotParams
 
 __all__ = [
@@ -78,8 +78,12 @@ class Binding:
         self._act = self.handles.actuator
         self._begin_step = getattr(controller, "begin_step", None)
         self.perturbation = perturbation
+        self.pending = None  # an exception of a call made while a model compiled, raised at the next call
 
     def __call__(self, model, data) -> None:
+        if self.pending is not None:
+            exc, self.pending = self.pending, None
+            raise exc
         qpos, qvel = data.qpos, data.qvel
         z = (qpos[self._qadr[0]], qpos[self._qadr[1]], qvel[self._dadr[0]], qvel[self._dadr[1]])
         if self.record and self._begin_step is not None:
@@ -114,6 +118,7 @@ class Binding:
 
 _bindings: dict = {}  # id(MjData) -> Binding or fastcb.CompiledBinding
 _previous: list = []  # the callback that was installed before ours, while any binding is active
+_compiled_dispatcher: dict = {}  # C address of fastcb's dispatcher -> its CCallback
 
 
 def _dispatch(model, data) -> None:
@@ -130,7 +135,11 @@ def _install_dispatcher() -> None:
 
     compiled = [b for b in _bindings.values() if isinstance(b, CompiledBinding)]
     if compiled and len(compiled) == len(_bindings) and _previous[0] is None:
-        mujoco.set_mjcb_control(compiled[0].pointer)
+        address = compiled[0].dispatch.address
+        if _compiled_dispatcher.get(address) is None:
+            _compiled_dispatcher[address] = CCallback(address)
+            _compiled_dispatcher[address].python = _dispatch
+        mujoco.set_mjcb_control(_compiled_dispatcher[address])
     else:
         mujoco.set_mjcb_control(_dispatch)
 
@@ -141,17 +150,16 @@ def installed(model, data, controller, *, params: AcrobotParams | None = None, c
     """Install ``controller`` as MuJoCo's control callback for ``data`` only, for the ``with`` block.
 
     ``params`` are the parameters the simulated arm is built with (for ``check_mass_matrix``, which compares
-    MuJoCo's ``mj_fullM`` with N(q) at every call). Bindings nest and interleave: two simulations in one
-    process each see only their own controller; on exit (normal or by exception) the callback that was
-    installed before is restored once no binding is left.
+    MuJoCo's ``mj_fullM`` with N(q) at every call). Bindings nest and interleave, also across threads: two
+    simulations in one process each see only their own controller; on exit (normal or by exception) the
+    callback that was installed before is restored once no binding is left. If the binding cannot be made
+    (e.g. the compiled table is full), nothing is changed. :func:`acrobot_mj.model.load` works inside the block.
 
     With ``compiled=True`` (only for controllers that :func:`acrobot_mj.fastcb.supports`), the controller runs
     as a compiled C callback that also logs ``log_capacity`` steps; yields a
     :class:`~acrobot_mj.fastcb.CompiledBinding` instead of a :class:`Binding`.
     """
     key = id(data)
-    if key in _bindings:
-        raise ParameterError("this MjData already has a controller installed; exit that block first")
     if compiled:
         if check_mass_matrix:
             raise ParameterError("check_mass_matrix needs the Python callback (compiled=False)")
@@ -161,23 +169,54 @@ def installed(model, data, controller, *, params: AcrobotParams | None = None, c
     else:
         binding = Binding(model, data, controller, params=params or PAPER, check_mass_matrix=check_mass_matrix,
                           perturbation=perturbation)
-    if not _bindings:
-        _previous[:] = [mujoco.get_mjcb_control()]
-    _bindings[key] = binding
-    if compiled:
-        binding.register()
+    with CALLBACK_LOCK:
+        if key in _bindings:
+            raise ParameterError("this MjData already has a controller installed; exit that block first")
+        if compiled:
+            binding.register()  # may raise (the table is full): nothing has been changed yet
+        try:
+            if not _bindings:
+                _previous[:] = [mujoco.get_mjcb_control()]
+            _bindings[key] = binding
+            served_while_compiling[data._address] = _serving(binding)
+            _install_dispatcher()
+        except BaseException:
+            _remove(key, binding)
+            raise
     try:
-        _install_dispatcher()
         yield binding
     finally:
+        with CALLBACK_LOCK:
+            _remove(key, binding)
+    if binding.pending is not None:  # the controller raised while a model compiled, and was not called since
+        raise binding.pending
+
+
+def _remove(key, binding) -> None:
+    """Undo one binding of :func:`installed` (with ``CALLBACK_LOCK`` held)."""
+    from .fastcb import CompiledBinding
+
+    if _bindings.get(key) is binding:
         del _bindings[key]
-        if compiled:
-            binding.unregister()
-        if _bindings:
-            _install_dispatcher()
-        else:
-            mujoco.set_mjcb_control(_previous[0] if _previous else None)
-            _previous.clear()
+        del served_while_compiling[binding.data._address]
+    if isinstance(binding, CompiledBinding):
+        binding.unregister()
+    if _bindings:
+        _install_dispatcher()
+    else:
+        mujoco.set_mjcb_control(_previous[0] if _previous else None)
+        _previous.clear()
+
+
+def _serving(binding) -> Callable[[], None]:
+    """``binding`` as MuJoCo calls it while a model compiles: an error is kept and raised at its next call."""
+    def serve() -> None:
+        if binding.pending is None:
+            try:
+                binding(binding.model, binding.data)
+            except BaseException as exc:  # noqa: BLE001 - raised by the binding's next call or on exit
+                binding.pending = exc
+    return serve
 
 
 # --- logs --------------------------------------------------------------------------------------------------

@@ -1,5 +1,7 @@
 """The compiled control callback computes what the Python controller computes, and is just as isolated."""
 
+import contextlib
+
 import mujoco
 import numpy as np
 import pytest
@@ -161,3 +163,37 @@ def test_compiled_path_detects_divergence():
     wild = HybridController(PAPER_26, Kp=1e14, Kd=1e14)
     with pytest.raises(DivergenceError, match="simulation diverged"):
         simulate(wild, duration=2.0, compiled=True)
+
+
+def test_a_binding_that_cannot_register_leaves_the_callback_as_it_was():
+    """Registering one compiled binding more than the table holds fails and changes nothing."""
+    from acrobot_mj.fastcb import MAX_BINDINGS
+
+    m = load()
+    datas = [mujoco.MjData(m) for _ in range(MAX_BINDINGS + 1)]
+    Handles.of(m).set_state(m, datas[0], [np.pi, 0, 0, 0])
+
+    def foreign(model, data):
+        pass
+
+    for before in (None, foreign):
+        mujoco.set_mjcb_control(before)
+        try:
+            with contextlib.ExitStack() as stack:
+                for d in datas[:MAX_BINDINGS]:
+                    stack.enter_context(installed(m, d, HybridController(), compiled=True, log_capacity=1))
+                inside = mujoco.get_mjcb_control()
+                with pytest.raises(RuntimeError, match=f"more than {MAX_BINDINGS} compiled controllers"):
+                    with installed(m, datas[-1], HybridController(), compiled=True, log_capacity=1):
+                        pass
+                assert mujoco.get_mjcb_control() is inside  # the 16 bindings are still served
+                datas[0].ctrl[:] = 0
+                mujoco.mj_step(m, datas[0])
+                assert datas[0].ctrl.any()
+            assert mujoco.get_mjcb_control() is before
+            # the failed binding left no slot behind: a new one registers and the last one restores `before`
+            with installed(m, datas[-1], HybridController(), compiled=True, log_capacity=1):
+                pass
+            assert mujoco.get_mjcb_control() is before
+        finally:
+            mujoco.set_mjcb_control(None)

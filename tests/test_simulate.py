@@ -287,3 +287,108 @@ def test_paper_26_needs_link_1_within_about_one_percent(factor, switches):
     """README: with link 1 (mass and inertia) 1 % lighter or 2 % heavier in the simulated arm, (26) never switches."""
     arm = PAPER.replace(m1=PAPER.m1 * factor, J1=PAPER.J1 * factor)
     assert simulate(HybridController(PAPER_26), params=arm, duration=10.0).summary.switched is switches
+
+
+# --- compiling while a Python control callback is installed ---------------------------------------------------
+
+
+def test_load_inside_an_installed_block():
+    m = load()
+    d = mujoco.MjData(m)
+    c = Constant(1.5)
+    with installed(m, d, c) as b:
+        other = load(PAPER.replace(m2=1.1))  # MuJoCo's compiler runs the pipeline on data of its own
+        assert load().nq == 2
+        assert mujoco.get_mjcb_control() is not None
+        mujoco.mj_step(m, d)
+        assert d.ctrl[Handles.of(m).actuator] == 1.5 and b.calls == 4
+    assert other.body("link2").mass[0] == 1.1
+    assert mujoco.get_mjcb_control() is None
+
+
+def test_load_with_a_foreign_python_callback_installed():
+    seen = []
+
+    def foreign(model, data):
+        seen.append(data)
+
+    mujoco.set_mjcb_control(foreign)
+    try:
+        m = load(PAPER.replace(m2=1.1))
+        assert load().nq == 2
+        assert mujoco.get_mjcb_control() is foreign
+        d = mujoco.MjData(m)
+        mujoco.mj_step(m, d)  # the foreign callback still serves its data
+        assert len(seen) == 4 and all(x is d for x in seen)
+    finally:
+        mujoco.set_mjcb_control(None)
+
+
+def test_two_threads_run_python_callback_simulations_at_once():
+    """Thread b compiles its model while thread a's Python callback is installed; both runs are as when alone."""
+    import threading
+
+    a_started, b_loaded = threading.Event(), threading.Event()
+
+    class WaitsForB(HybridController):
+        def __call__(self, t, z):
+            if not a_started.is_set():
+                a_started.set()
+                assert b_loaded.wait(60)  # a's binding stays installed until b has compiled its model
+            return super().__call__(t, z)
+
+    class SignalsLoaded(HybridController):
+        def reset(self):  # simulate() resets the controller after compiling the model
+            super().reset()
+            b_loaded.set()
+
+    results, errors = {}, []
+
+    def run(name, controller, **kw):
+        try:
+            results[name] = simulate(controller, duration=5.0, compiled=False, **kw)
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+            a_started.set()
+            b_loaded.set()
+
+    a = threading.Thread(target=run, args=("a", WaitsForB(PAPER_26)))
+    b = threading.Thread(target=run, args=("b", SignalsLoaded(PAPER_23)), kwargs=dict(params=PAPER.replace(m2=1.01)))
+    a.start()
+    assert a_started.wait(60)
+    b.start()
+    a.join(120)
+    b.join(120)
+    assert not errors, errors
+    alone_a = simulate(HybridController(PAPER_26), duration=5.0, compiled=False)
+    alone_b = simulate(HybridController(PAPER_23), duration=5.0, compiled=False, params=PAPER.replace(m2=1.01))
+    np.testing.assert_array_equal(results["a"].log.table(), alone_a.log.table())
+    np.testing.assert_array_equal(results["b"].log.table(), alone_b.log.table())
+    assert mujoco.get_mjcb_control() is None
+
+
+def test_a_run_in_another_thread_is_served_at_every_stage_while_models_compile():
+    import threading
+
+    m = load()
+    d = mujoco.MjData(m)
+    c = Constant(0.5)
+    stop = threading.Event()
+    steps = []
+
+    def stepper():
+        while not stop.is_set():
+            mujoco.mj_step(m, d, nstep=50)
+            steps.append(50)
+
+    with installed(m, d, c) as b:
+        t = threading.Thread(target=stepper)
+        t.start()
+        try:
+            for i in range(30):
+                load(PAPER.replace(m2=1.0 + i / 100))
+        finally:
+            stop.set()
+            t.join(60)
+        assert b.calls == 4 * sum(steps) and len(c.calls) == b.calls and sum(steps) > 0
+    assert mujoco.get_mjcb_control() is None
