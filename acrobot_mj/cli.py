@@ -9,10 +9,13 @@ each module has ``register(subparsers)`` which adds its parser and sets ``func``
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import re
+import signal
 import sys
+import threading
 
 from .errors import AcrobotError
 
@@ -267,8 +270,9 @@ def main(argv=None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        _check_outputs(args)
-        return int(args.func(args) or 0)
+        with _signals_interrupt():
+            _check_outputs(args)
+            return int(args.func(args) or 0)
     except AcrobotError as exc:
         return _fail(args.command, str(exc))
     except OSError as exc:
@@ -281,9 +285,44 @@ def main(argv=None) -> int:
         return _fail(args.command, f"cannot write or read{where}: {exc.strerror or exc}")
     except MemoryError:
         return _fail(args.command, "not enough memory for this size; ask for a smaller run")
-    except KeyboardInterrupt:
-        print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP (Terminated)
+        signum = getattr(exc, "signum", signal.SIGINT)
+        what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"
+        print(f"{PROG} {args.command}: {what}", file=sys.stderr)
+        return 128 + signum
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread on SIGTERM or SIGHUP, so that cleanup (``finally``) runs as on Ctrl-C."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _signals_interrupt():
+    """For the ``with`` block: SIGTERM and SIGHUP raise :class:`Terminated` (once) in the main thread; signals
+    that were ignored (e.g. SIGHUP under ``nohup``) stay ignored; the previous handlers are restored on exit."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    raised = []
+
+    def handler(signum, frame):
+        if not raised:  # a repeated signal must not interrupt the cleanup of the first
+            raised.append(signum)
+            raise Terminated(signum)
+
+    previous = {}
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):  # no SIGHUP on Windows
+        if sig is not None and signal.getsignal(sig) not in (signal.SIG_IGN, None):
+            previous[sig] = signal.signal(sig, handler)
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 #: argparse destinations that name outputs: checked before a command starts its work

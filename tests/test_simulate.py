@@ -1,6 +1,8 @@
 """The MuJoCo closed loop: callback safety, divergence detection, logs, and the paper's two runs."""
 
 import math
+import os
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -392,3 +394,117 @@ def test_a_run_in_another_thread_is_served_at_every_stage_while_models_compile()
             t.join(60)
         assert b.calls == 4 * sum(steps) and len(c.calls) == b.calls and sum(steps) > 0
     assert mujoco.get_mjcb_control() is None
+
+
+# --- signals and write errors of atomic writes -------------------------------------------------------------------
+
+
+def _start_and_signal(args, folder, sig, *, appear_timeout=120):
+    """Start the CLI in ``folder``, wait for the hidden ``.part`` of an atomic write, send ``sig``; (rc, stderr)."""
+    import signal as signal_module
+    import subprocess
+    import sys
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "acrobot_mj.cli", *args], cwd=folder, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + appear_timeout
+        while not list(folder.glob(".*.part")):
+            assert p.poll() is None, f"exited before writing: {p.communicate()}"
+            assert time.monotonic() < deadline, "no .part file appeared"
+            time.sleep(0.01)
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.send_signal(signal_module.SIGKILL)
+            p.wait()
+    return p.returncode, err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP"])
+def test_a_signal_during_save_leaves_no_partial_file(tmp_path, signame):
+    import signal as signal_module
+
+    sig = getattr(signal_module, signame)
+    rc, err = _start_and_signal(["simulate", "--duration", "30", "--save", "big.csv"], tmp_path, sig)
+    assert rc == 128 + sig
+    assert err.strip().splitlines()[-1] == f"acrobot-mj simulate: terminated by {signame}"  # after the progress bar
+    assert "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_write_error_names_the_file(tmp_path):
+    import errno
+
+    target = tmp_path / "log.csv"
+
+    def disk_full(tmp):
+        with open(tmp, "w") as f:
+            f.write("half")
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # what a full disk gives a write
+
+    with pytest.raises(OSError) as info:
+        atomic_write(target, disk_full)
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(target)
+    assert list(tmp_path.iterdir()) == []
+
+
+def _cli_with_file_size_limit(args, folder, limit):
+    """Run the CLI in ``folder`` with files limited to ``limit`` bytes: writes past it fail (EFBIG), like a full disk."""
+    import resource
+    import signal as signal_module
+    import subprocess
+    import sys
+
+    def limit_files():
+        signal_module.signal(signal_module.SIGXFSZ, signal_module.SIG_IGN)  # a failed write, not a killed process
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return subprocess.run([sys.executable, "-m", "acrobot_mj.cli", *args], cwd=folder, capture_output=True,
+                          text=True, preexec_fn=limit_files)
+
+
+def test_cli_save_on_a_full_disk_names_the_file(tmp_path):
+    p = _cli_with_file_size_limit(["simulate", "--duration", "2", "--save", "big.csv"], tmp_path, 100_000)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines()[-1] == "acrobot-mj simulate: error: cannot write or read 'big.csv': File too large"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_read_only_file_is_refused_and_kept(tmp_path):
+    import subprocess
+    import sys
+
+    target = tmp_path / "ro.csv"
+    target.write_text("keep me")
+    target.chmod(0o444)
+    with pytest.raises(ParameterError, match=r"cannot write '.*ro\.csv': the file is read-only"):
+        atomic_write(target, lambda tmp: tmp.write_text("new"))
+    p = subprocess.run([sys.executable, "-m", "acrobot_mj.cli", "simulate", "--duration", "0.01", "--save", "ro.csv"],
+                       cwd=tmp_path, capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "the file is read-only" in p.stderr
+    assert target.read_text() == "keep me" and [x.name for x in tmp_path.iterdir()] == ["ro.csv"]
+
+
+def test_a_symlink_is_written_through_and_stays_a_link(tmp_path):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    real = runs / "run1.csv"
+    real.write_text("old")
+    link = tmp_path / "latest.csv"
+    link.symlink_to(Path("runs") / "run1.csv")
+    assert atomic_write(link, lambda tmp: tmp.write_text("new")) == link
+    assert link.is_symlink() and real.read_text() == "new"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["latest.csv", "runs"]
+    assert [x.name for x in runs.iterdir()] == ["run1.csv"]  # the temporary file was made beside the target
+    dangling = tmp_path / "next.csv"
+    dangling.symlink_to(runs / "run2.csv")
+    atomic_write(dangling, lambda tmp: tmp.write_text("second"))
+    assert dangling.is_symlink() and (runs / "run2.csv").read_text() == "second"
+    loop = tmp_path / "loop.csv"
+    loop.symlink_to(loop)
+    with pytest.raises(ParameterError, match="symlink"):
+        atomic_write(loop, lambda tmp: tmp.write_text("x"))
