@@ -349,3 +349,48 @@ def test_cli_render_chooses_a_backend_itself_on_a_headless_machine(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     assert render.probe_video(out) == {"codec": "h264", "pix_fmt": "yuv420p", "size": (64, 48), "frames": 2}
+
+
+def _children(pid):
+    """PIDs of the running children of process ``pid`` (from /proc)."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out += [int(c) for c in (task / "children").read_text().split()]
+    return out
+
+
+def _alive(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP"])
+def test_a_signal_during_render_stops_ffmpeg_and_leaves_no_file(tmp_path, signame):
+    import signal
+    import time
+
+    sig = getattr(signal, signame)
+    p = subprocess.Popen([sys.executable, "-m", "acrobot_mj.cli", "render", "--out", "v.mp4", "--duration", "60",
+                          "--width", "160", "--height", "120"], cwd=tmp_path, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not (list(tmp_path.glob(".v.*.mp4.part")) and _children(p.pid)):
+            assert p.poll() is None, f"exited before writing: {p.communicate()}"
+            assert time.monotonic() < deadline, "no .part file appeared"
+            time.sleep(0.01)
+        time.sleep(0.2)  # some frames are in the pipe
+        ffmpeg = _children(p.pid)
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 128 + sig
+    assert err.replace("\r", "\n").strip().splitlines()[-1] == f"acrobot-mj render: terminated by {signame}"
+    assert ffmpeg and not any(_alive(c) for c in ffmpeg)
+    assert list(tmp_path.iterdir()) == []
