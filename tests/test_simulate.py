@@ -1,6 +1,8 @@
 """The MuJoCo closed loop: callback safety, divergence detection, logs, and the paper's two runs."""
 
 import math
+import os
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -287,3 +289,222 @@ def test_paper_26_needs_link_1_within_about_one_percent(factor, switches):
     """README: with link 1 (mass and inertia) 1 % lighter or 2 % heavier in the simulated arm, (26) never switches."""
     arm = PAPER.replace(m1=PAPER.m1 * factor, J1=PAPER.J1 * factor)
     assert simulate(HybridController(PAPER_26), model_error=arm, duration=10.0).summary.switched is switches
+
+
+# --- compiling while a Python control callback is installed ---------------------------------------------------
+
+
+def test_load_inside_an_installed_block():
+    m = load()
+    d = mujoco.MjData(m)
+    c = Constant(1.5)
+    with installed(m, d, c) as b:
+        other = load(PAPER.replace(m2=1.1))  # MuJoCo's compiler runs the pipeline on data of its own
+        assert load().nq == 2
+        assert mujoco.get_mjcb_control() is not None
+        mujoco.mj_step(m, d)
+        assert d.ctrl[Handles.of(m).actuator] == 1.5 and b.calls == 4
+    assert other.body("link2").mass[0] == 1.1
+    assert mujoco.get_mjcb_control() is None
+
+
+def test_load_with_a_foreign_python_callback_installed():
+    seen = []
+
+    def foreign(model, data):
+        seen.append(data)
+
+    mujoco.set_mjcb_control(foreign)
+    try:
+        m = load(PAPER.replace(m2=1.1))
+        assert load().nq == 2
+        assert mujoco.get_mjcb_control() is foreign
+        d = mujoco.MjData(m)
+        mujoco.mj_step(m, d)  # the foreign callback still serves its data
+        assert len(seen) == 4 and all(x is d for x in seen)
+    finally:
+        mujoco.set_mjcb_control(None)
+
+
+def test_two_threads_run_python_callback_simulations_at_once():
+    """Thread b compiles its model while thread a's Python callback is installed; both runs are as when alone."""
+    import threading
+
+    a_started, b_loaded = threading.Event(), threading.Event()
+
+    class WaitsForB(HybridController):
+        def __call__(self, t, z):
+            if not a_started.is_set():
+                a_started.set()
+                assert b_loaded.wait(60)  # a's binding stays installed until b has compiled its model
+            return super().__call__(t, z)
+
+    class SignalsLoaded(HybridController):
+        def reset(self):  # simulate() resets the controller after compiling the model
+            super().reset()
+            b_loaded.set()
+
+    results, errors = {}, []
+
+    def run(name, controller, **kw):
+        try:
+            results[name] = simulate(controller, duration=5.0, compiled=False, **kw)
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+            a_started.set()
+            b_loaded.set()
+
+    a = threading.Thread(target=run, args=("a", WaitsForB(PAPER_26)))
+    b = threading.Thread(target=run, args=("b", SignalsLoaded(PAPER_23)), kwargs=dict(params=PAPER.replace(m2=1.01)))
+    a.start()
+    assert a_started.wait(60)
+    b.start()
+    a.join(120)
+    b.join(120)
+    assert not errors, errors
+    alone_a = simulate(HybridController(PAPER_26), duration=5.0, compiled=False)
+    alone_b = simulate(HybridController(PAPER_23), duration=5.0, compiled=False, params=PAPER.replace(m2=1.01))
+    np.testing.assert_array_equal(results["a"].log.table(), alone_a.log.table())
+    np.testing.assert_array_equal(results["b"].log.table(), alone_b.log.table())
+    assert mujoco.get_mjcb_control() is None
+
+
+def test_a_run_in_another_thread_is_served_at_every_stage_while_models_compile():
+    import threading
+
+    m = load()
+    d = mujoco.MjData(m)
+    c = Constant(0.5)
+    stop = threading.Event()
+    steps = []
+
+    def stepper():
+        while not stop.is_set():
+            mujoco.mj_step(m, d, nstep=50)
+            steps.append(50)
+
+    with installed(m, d, c) as b:
+        t = threading.Thread(target=stepper)
+        t.start()
+        try:
+            for i in range(30):
+                load(PAPER.replace(m2=1.0 + i / 100))
+        finally:
+            stop.set()
+            t.join(60)
+        assert b.calls == 4 * sum(steps) and len(c.calls) == b.calls and sum(steps) > 0
+    assert mujoco.get_mjcb_control() is None
+
+
+# --- signals and write errors of atomic writes -------------------------------------------------------------------
+
+
+def _start_and_signal(args, folder, sig, *, appear_timeout=120):
+    """Start the CLI in ``folder``, wait for the hidden ``.part`` of an atomic write, send ``sig``; (rc, stderr)."""
+    import signal as signal_module
+    import subprocess
+    import sys
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "acrobot_mj.cli", *args], cwd=folder, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + appear_timeout
+        while not list(folder.glob(".*.part")):
+            assert p.poll() is None, f"exited before writing: {p.communicate()}"
+            assert time.monotonic() < deadline, "no .part file appeared"
+            time.sleep(0.01)
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.send_signal(signal_module.SIGKILL)
+            p.wait()
+    return p.returncode, err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP"])
+def test_a_signal_during_save_leaves_no_partial_file(tmp_path, signame):
+    import signal as signal_module
+
+    sig = getattr(signal_module, signame)
+    rc, err = _start_and_signal(["simulate", "--duration", "30", "--save", "big.csv"], tmp_path, sig)
+    assert rc == 128 + sig
+    assert err.strip().splitlines()[-1] == f"acrobot-mj simulate: terminated by {signame}"  # after the progress bar
+    assert "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_write_error_names_the_file(tmp_path):
+    import errno
+
+    target = tmp_path / "log.csv"
+
+    def disk_full(tmp):
+        with open(tmp, "w") as f:
+            f.write("half")
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # what a full disk gives a write
+
+    with pytest.raises(OSError) as info:
+        atomic_write(target, disk_full)
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(target)
+    assert list(tmp_path.iterdir()) == []
+
+
+def _cli_with_file_size_limit(args, folder, limit):
+    """Run the CLI in ``folder`` with files limited to ``limit`` bytes: writes past it fail (EFBIG), like a full disk."""
+    import resource
+    import signal as signal_module
+    import subprocess
+    import sys
+
+    def limit_files():
+        signal_module.signal(signal_module.SIGXFSZ, signal_module.SIG_IGN)  # a failed write, not a killed process
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return subprocess.run([sys.executable, "-m", "acrobot_mj.cli", *args], cwd=folder, capture_output=True,
+                          text=True, preexec_fn=limit_files)
+
+
+def test_cli_save_on_a_full_disk_names_the_file(tmp_path):
+    p = _cli_with_file_size_limit(["simulate", "--duration", "2", "--save", "big.csv"], tmp_path, 100_000)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines()[-1] == "acrobot-mj simulate: error: cannot write or read 'big.csv': File too large"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_read_only_file_is_refused_and_kept(tmp_path):
+    import subprocess
+    import sys
+
+    target = tmp_path / "ro.csv"
+    target.write_text("keep me")
+    target.chmod(0o444)
+    with pytest.raises(ParameterError, match=r"cannot write '.*ro\.csv': the file is read-only"):
+        atomic_write(target, lambda tmp: tmp.write_text("new"))
+    p = subprocess.run([sys.executable, "-m", "acrobot_mj.cli", "simulate", "--duration", "0.01", "--save", "ro.csv"],
+                       cwd=tmp_path, capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "the file is read-only" in p.stderr
+    assert target.read_text() == "keep me" and [x.name for x in tmp_path.iterdir()] == ["ro.csv"]
+
+
+def test_a_symlink_is_written_through_and_stays_a_link(tmp_path):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    real = runs / "run1.csv"
+    real.write_text("old")
+    link = tmp_path / "latest.csv"
+    link.symlink_to(Path("runs") / "run1.csv")
+    assert atomic_write(link, lambda tmp: tmp.write_text("new")) == link
+    assert link.is_symlink() and real.read_text() == "new"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["latest.csv", "runs"]
+    assert [x.name for x in runs.iterdir()] == ["run1.csv"]  # the temporary file was made beside the target
+    dangling = tmp_path / "next.csv"
+    dangling.symlink_to(runs / "run2.csv")
+    atomic_write(dangling, lambda tmp: tmp.write_text("second"))
+    assert dangling.is_symlink() and (runs / "run2.csv").read_text() == "second"
+    loop = tmp_path / "loop.csv"
+    loop.symlink_to(loop)
+    with pytest.raises(ParameterError, match="symlink"):
+        atomic_write(loop, lambda tmp: tmp.write_text("x"))
