@@ -355,7 +355,7 @@ def test_two_threads_run_python_callback_simulations_at_once():
             b_loaded.set()
 
     a = threading.Thread(target=run, args=("a", WaitsForB(PAPER_26)))
-    b = threading.Thread(target=run, args=("b", SignalsLoaded(PAPER_23)), kwargs=dict(params=PAPER.replace(m2=1.01)))
+    b = threading.Thread(target=run, args=("b", SignalsLoaded(PAPER_23)), kwargs=dict(model_error=PAPER.replace(m2=1.01)))
     a.start()
     assert a_started.wait(60)
     b.start()
@@ -363,7 +363,7 @@ def test_two_threads_run_python_callback_simulations_at_once():
     b.join(120)
     assert not errors, errors
     alone_a = simulate(HybridController(PAPER_26), duration=5.0, compiled=False)
-    alone_b = simulate(HybridController(PAPER_23), duration=5.0, compiled=False, params=PAPER.replace(m2=1.01))
+    alone_b = simulate(HybridController(PAPER_23), duration=5.0, compiled=False, model_error=PAPER.replace(m2=1.01))
     np.testing.assert_array_equal(results["a"].log.table(), alone_a.log.table())
     np.testing.assert_array_equal(results["b"].log.table(), alone_b.log.table())
     assert mujoco.get_mjcb_control() is None
