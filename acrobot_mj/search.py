@@ -71,6 +71,7 @@ __all__ = [
     "benchmark",
     "run_map",
     "optimize",
+    "whole_steps",
     "robustness",
     "pareto_front",
 ]
@@ -580,7 +581,7 @@ def write_csv(path, rows: list[dict], columns=None):
 def parse_range(text: str, name: str) -> np.ndarray:
     """``"A:B:N"`` -> N evenly spaced values from A to B (inclusive), for ``--p2`` / ``--p3``.
 
-    Allowed: numbers 0 < A < B and an integer N >= 2, or A = B with N = 1.
+    Allowed: numbers 0 < A < B and an integer 2 <= N <= :data:`MAX_GRID`, or A = B with N = 1.
     """
     form = f"{name} must be A:B:N (numbers 0 < A < B and an integer N >= 2, or A:A:1), got {text!r}"
     parts = str(text).split(":")
@@ -593,6 +594,8 @@ def parse_range(text: str, name: str) -> np.ndarray:
         raise ParameterError(form) from None
     if not (math.isfinite(a) and math.isfinite(b)) or a <= 0 or n < 1 or (n == 1) != (a == b) or a > b:
         raise ParameterError(form)
+    if n > MAX_GRID:  # refused before anything of that size is allocated
+        raise ParameterError(f"{name} asks for N = {n} values; the grid may hold at most {MAX_GRID} candidates")
     return np.linspace(a, b, n)
 
 
@@ -608,7 +611,7 @@ def grid(p1: float, p2s, p3s) -> np.ndarray:
     p2s, p3s = np.asarray(p2s, float), np.asarray(p3s, float)
     if p2s.size * p3s.size > MAX_GRID:
         raise ParameterError(f"the grid has {p2s.size} x {p3s.size} = {p2s.size * p3s.size} candidates; at most"
-                             f" {MAX_GRID} are allowed (use smaller N and M)")
+                             f" {MAX_GRID} are allowed (use a smaller N in --p2 A:B:N or M in --p3 C:D:M)")
     P2, P3 = np.meshgrid(p2s, p3s, indexing="ij")
     return np.column_stack([np.full(P2.size, p1), P2.ravel(), P3.ravel()])
 
@@ -761,7 +764,7 @@ class OptimizeResult(NamedTuple):
       front: the Pareto front of switch time against peak torque (margin >= threshold), each point verified
         in MuJoCo (``agrees`` tells whether MuJoCo confirmed it).
       evaluations: everything evaluated (an :class:`Evaluation`).
-      interrupted: whether Ctrl-C stopped the search early.
+      interrupted: whether Ctrl-C stopped the search or its verification early.
     """
 
     candidates: list
@@ -769,6 +772,26 @@ class OptimizeResult(NamedTuple):
     front: list
     evaluations: Evaluation
     interrupted: bool
+
+
+#: ``optimize`` accepts budgets from MIN_BUDGET to MAX_BUDGET candidates
+MIN_BUDGET, MAX_BUDGET = 100, 1_000_000
+
+
+def whole_steps(duration: float, timestep: float = 1e-3) -> float:
+    """The shortest duration [s] of whole timesteps [s] that is at least ``duration`` [s] (up to round-off).
+
+    Switch times lie on the RK4 stage grid (half steps), so ``switch_time + settle`` is in general not a whole
+    number of steps, which :func:`~acrobot_mj.simulate.simulate` requires.
+    """
+    n = max(1, math.ceil(duration / timestep - 1e-6))
+    return n * timestep
+
+
+def _cloud_centres(elite: np.ndarray, size: int) -> np.ndarray:
+    """``size`` centres for a refinement cloud: the elites repeated (best first), the remainder to the best."""
+    n = min(len(elite), size)
+    return np.concatenate([np.repeat(elite[:n], size // n, axis=0), elite[: size % n]])
 
 
 def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None = 0,
@@ -779,21 +802,29 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
     Method (sampling plus refinement, all batched): half the budget is a Latin-hypercube sample of ``bounds``;
     the other half goes to 8 rounds of local refinement, each sampling Gaussian clouds around the 16 best
     candidates so far (score: the switch time if feasible, else the horizon plus the constraint violations),
-    with a spread shrinking from 5 % to 0.3 % of the box. Reproducible with ``seed``; Ctrl-C stops the search
-    and keeps what was found (then the verification still runs).
+    with a spread shrinking from 5 % to 0.3 % of the box; what the rounds leave of the budget (they use a whole
+    number of points per elite) is a last cloud at the smallest spread. Exactly ``budget`` candidates are
+    evaluated (``MIN_BUDGET <= budget <= MAX_BUDGET``). Reproducible with ``seed``.
 
     Verification: the feasible candidates are re-run in MuJoCo (:func:`mujoco_run`, for switch time +
-    ``settle`` seconds) best first, skipping near-duplicates (within 1 % of the box of a verified one), until
-    ``top`` are confirmed: same verdict, switch time within 10 ms, MuJoCo's peak torque up to the switch <=
-    max_torque, and the stabilizer balances the arm (final error <= 1e-3). The Pareto front (thinned to
-    ``front_size`` points) is verified the same way (without the torque limit).
+    ``settle`` seconds, rounded up to whole timesteps) best first, skipping near-duplicates (within 1 % of the
+    box of a verified one), until ``top`` are confirmed: same verdict, switch time within 10 ms, MuJoCo's peak
+    torque up to the switch <= max_torque, and the stabilizer balances the arm (final error <= 1e-3). The
+    Pareto front (thinned to ``front_size`` points) is verified the same way (without the torque limit).
+
+    Ctrl-C (KeyboardInterrupt) stops the stage it falls in and keeps what was found: during sampling or
+    refinement the rest of the search is skipped and what was evaluated is verified; during verification the
+    candidates and front points verified so far are kept and the rest is skipped. ``interrupted`` tells.
     """
     from scipy.stats import qmc
 
     max_torque, threshold, horizon = (positive_number(name, v) for name, v in (
         ("max_torque", max_torque), ("threshold", threshold), ("horizon", horizon)))
-    if not (isinstance(budget, int) and budget >= 100):
-        raise ParameterError(f"budget must be an integer >= 100 (candidates to evaluate), got {budget!r}")
+    if not (isinstance(budget, (int, np.integer)) and not isinstance(budget, bool)
+            and MIN_BUDGET <= budget <= MAX_BUDGET):
+        raise ParameterError(f"budget must be an integer from {MIN_BUDGET} to {MAX_BUDGET} (candidates to"
+                             f" evaluate), got {budget!r}")
+    budget = int(budget)
     rng = np.random.default_rng(seed)
     lo, hi = np.array(bounds, dtype=float).T
     width = hi - lo
@@ -803,25 +834,27 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
     parts = [ev]
     rounds, n_elite = 8, 16
     per_round = (budget - n_global) // rounds
-    for k in range(rounds):
-        if interrupted or per_round < n_elite:
+    per_round -= per_round % min(n_elite, per_round)  # a whole number of points per elite
+    for k in range(rounds + 1):
+        size = per_round if k < rounds else budget - n_global - rounds * per_round
+        if interrupted or size == 0:
             break
         allev = Evaluation.concat(parts)
         score = _score(allev, max_torque, threshold, horizon)
         elite = allev.p[np.argsort(score, kind="stable")[:n_elite]]
-        sigma = width * 0.05 * (0.3 / 5.0) ** (k / max(1, rounds - 1))
-        cloud = np.repeat(elite, per_round // n_elite, axis=0)
+        sigma = width * 0.05 * (0.3 / 5.0) ** (min(k, rounds - 1) / max(1, rounds - 1))
+        cloud = _cloud_centres(elite, size)
         cloud = cloud + rng.normal(size=cloud.shape) * sigma
         cloud = np.clip(cloud, lo, hi)
-        ev, interrupted = evaluate_chunked(cloud, progress=progress, desc=f"optimize: refine {k + 1}/{rounds}",
-                                           horizon=horizon)
+        desc = f"optimize: refine {k + 1}/{rounds}" if k < rounds else "optimize: refine, rest of the budget"
+        ev, interrupted = evaluate_chunked(cloud, progress=progress, desc=desc, horizon=horizon)
         parts.append(ev)
     allev = Evaluation.concat(parts)
 
     def verified(i: int, *, limit: float | None):
         row = allev.row(i)
-        row.update(mujoco_run(row["p1"], row["p2"], row["p3"],
-                              duration=row["switch_time"] + settle if row["switched"] else horizon))
+        duration = whole_steps(row["switch_time"] + settle) if row["switched"] else horizon
+        row.update(mujoco_run(row["p1"], row["p2"], row["p3"], duration=duration))
         row["agrees"] = bool(agrees(row, row) and row["mujoco_balanced"]
                              and (limit is None or row["mujoco_peak_torque"] <= limit))
         return row
@@ -829,23 +862,27 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
     score = _score(allev, max_torque, threshold, horizon)
     order = np.argsort(score, kind="stable")
     order = order[score[order] < horizon]  # the feasible ones
-    candidates, rejected, tried = [], [], 0
-    for i in order:
-        if len(candidates) >= top or tried >= 10 * top:
-            break
-        if any(np.all(np.abs(allev.p[i] - np.array([c["p1"], c["p2"], c["p3"]])) <= 0.01 * width)
-               for c in candidates):
-            continue
-        tried += 1
-        row = verified(int(i), limit=max_torque)
-        row["robustness_1pct"] = robustness(allev.p[i], rel=0.01, seed=seed, horizon=horizon)["switched_fraction"]
-        (candidates if row["agrees"] else rejected).append(row)
-
     robust = np.flatnonzero(allev.switched & (allev.margin >= threshold))
     front_idx = robust[pareto_front(allev.switch_time[robust], allev.peak_torque[robust])]
     if front_idx.size > front_size:
         front_idx = front_idx[np.unique(np.linspace(0, front_idx.size - 1, front_size).round().astype(int))]
-    front = [verified(int(i), limit=None) for i in front_idx]
+    candidates, rejected, front, tried = [], [], [], 0
+    try:
+        for i in order:
+            if len(candidates) >= top or tried >= 10 * top:
+                break
+            if any(np.all(np.abs(allev.p[i] - np.array([c["p1"], c["p2"], c["p3"]])) <= 0.01 * width)
+                   for c in candidates):
+                continue
+            tried += 1
+            row = verified(int(i), limit=max_torque)
+            row["robustness_1pct"] = robustness(allev.p[i], rel=0.01, seed=seed,
+                                                horizon=horizon)["switched_fraction"]
+            (candidates if row["agrees"] else rejected).append(row)
+        for i in front_idx:
+            front.append(verified(int(i), limit=None))
+    except KeyboardInterrupt:
+        interrupted = True
     return OptimizeResult(candidates, rejected, front, allev, interrupted)
 
 
