@@ -1,6 +1,7 @@
 """The batched search evaluator against MuJoCo (simulate + HybridController), its margin, map, optimize, CLI."""
 
 import csv
+import functools
 import math
 
 import numpy as np
@@ -216,3 +217,198 @@ def test_best_known_candidate_is_confirmed_by_mujoco():
     assert np.max(np.abs(r.log.tau[pre])) <= 180.0
     ev = search.evaluate(np.array([BEST_KNOWN]))
     assert abs(ev.switch_time[0] - s.switch_time) <= 1e-9 and ev.margin[0] >= search.MARGIN_THRESHOLD
+
+
+# --- optimize: whole-step verification, the budget, Ctrl-C, bounded sizes ----------------------------------
+
+def _on_whole_step(t, h=1e-3):
+    return abs(t / h - round(t / h)) < 1e-6
+
+
+def test_whole_steps_is_the_shortest_whole_step_duration_covering_the_request():
+    """Stage-grid times (t += h accumulated, half steps) + a settle time, rounded up to whole steps."""
+    h, t = 1e-3, 0.0
+    for i in range(1, 9000):
+        t += h  # how the evaluator and MuJoCo advance time: round-off accumulates
+        for stage in (t, t + 0.5 * h):
+            d = search.whole_steps(stage + 4.0, h)
+            assert _on_whole_step(d, h) and stage + 4.0 - 1e-9 <= d < stage + 4.0 + h - 1e-9
+    assert search.whole_steps(1e-6, h) == pytest.approx(h)  # at least one step
+
+
+def test_simulate_accepts_round_off_but_not_a_half_step():
+    """What verification hands to simulate(): an accumulated whole-step time runs; a half step is refused."""
+    t = 0.0
+    for _ in range(300):
+        t += 1e-3
+    assert t != 0.3
+    log = simulate(HybridController(PAPER_26), duration=t).log
+    assert len(log.t) == 301 and log.t[-1] == pytest.approx(0.3, abs=1e-12)
+    with pytest.raises(ParameterError, match="whole number of timesteps"):
+        simulate(HybridController(PAPER_26), duration=0.3005)
+
+
+@functools.lru_cache(maxsize=None)
+def _optimized(seed, budget):
+    return search.optimize(max_torque=180.0, budget=budget, seed=seed, top=2, front_size=4)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("budget", [200, 600])
+def test_optimize_verifies_switches_between_whole_steps(seed, budget):
+    """Candidates switching at a half step (RK4 stages 2, 3) are verified in MuJoCo for whole steps."""
+    r = _optimized(seed, budget)
+    assert not r.interrupted and len(r.evaluations) == budget
+    assert r.candidates and r.front
+    for row in r.candidates + r.rejected + r.front:
+        assert row["mujoco_duration"] >= row["switch_time"] + 4.0 - 1e-9 and _on_whole_step(row["mujoco_duration"])
+    for c in r.candidates:
+        assert c["agrees"] and c["mujoco_switch_time"] == pytest.approx(c["switch_time"], abs=1e-9)
+        assert c["mujoco_peak_torque"] <= 180.0 and c["mujoco_balanced"]
+
+
+def test_optimize_seeds_include_half_step_switches():
+    """The runs above do exercise half-step switch times (the case simulate() refuses as a duration)."""
+    times = [row["switch_time"] for seed in (0, 1, 2) for budget in (200, 600)
+             for row in _optimized(seed, budget).candidates + _optimized(seed, budget).front]
+    assert sum(not _on_whole_step(t) for t in times) >= 3
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_optimize_cli_writes_its_outputs(tmp_path, capsys, seed):
+    import json
+
+    out = tmp_path / "o"
+    assert main(["search", "optimize", "--max-torque", "180", "--seed", str(seed), "--budget", "300",
+                 "--out-dir", str(out), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["evaluated"] == 300 and not rep["interrupted"] and rep["candidates"]
+    with open(out / "optimize_candidates.csv") as f:
+        assert len(list(csv.DictReader(f))) == len(rep["candidates"])
+    with open(out / "pareto_front.csv") as f:
+        assert len(list(csv.DictReader(f))) == rep["pareto_front"]["points"] > 0
+    assert (out / "pareto_front.png").stat().st_size > 10000
+
+
+@pytest.mark.parametrize("budget", [100, 101, 200, 255, 257, 999, 20000])
+def test_optimize_evaluates_exactly_its_budget(budget):
+    r = search.optimize(budget=budget, seed=3, horizon=0.3, front_size=1)  # short runs: a cheap count
+    assert len(r.evaluations) == budget
+    assert len(np.unique(r.evaluations.p, axis=0)) == budget
+
+
+@pytest.mark.parametrize("budget", [99, 0, -5, 1_000_001, 2.5, True, "200"])
+def test_optimize_refuses_budgets_it_cannot_honour(budget):
+    with pytest.raises(ParameterError, match="budget must be an integer from 100 to 1000000"):
+        search.optimize(budget=budget)
+
+
+def test_optimize_cli_refuses_a_small_budget_in_one_line(tmp_path, capsys):
+    assert main(["search", "optimize", "--budget", "50", "--out-dir", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "budget must be an integer from 100 to 1000000" in err
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def _interrupt_after(monkeypatch, name, calls):
+    """Make search.<name> raise KeyboardInterrupt at its ``calls``-th call (once); returns the call counter."""
+    real, count = getattr(search, name), []
+
+    def flaky(*args, **kw):
+        count.append(1)
+        if len(count) == calls:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(search, name, flaky)
+    return count
+
+
+def _outputs(out):
+    with open(out / "optimize_candidates.csv") as f:
+        cands = list(csv.DictReader(f))
+    with open(out / "pareto_front.csv") as f:
+        front = list(csv.DictReader(f))
+    import matplotlib.image as mpimg
+
+    assert mpimg.imread(out / "pareto_front.png").shape[0] > 300
+    assert not list(out.glob(".*"))  # no temporary file left
+    return cands, front
+
+
+@pytest.mark.parametrize("stage, name, calls", [
+    ("refinement", "evaluate", 4),      # call 1 is the sample, 2-9 the refinement rounds
+    ("verification", "mujoco_run", 3),  # the 3rd MuJoCo run
+])
+def test_ctrl_c_keeps_what_was_found_and_writes_the_outputs(monkeypatch, tmp_path, capsys, stage, name, calls):
+    """The CLI: exit 130, and the CSVs and the PNG are written, complete, with what was verified."""
+    import json
+
+    _interrupt_after(monkeypatch, name, calls)
+    out = tmp_path / "o"
+    assert main(["search", "optimize", "--max-torque", "180", "--seed", "1", "--budget", "600",
+                 "--out-dir", str(out), "--json"]) == 130
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["interrupted"]
+    cands, front = _outputs(out)
+    assert len(cands) == len(rep["candidates"]) and len(front) == rep["pareto_front"]["points"]
+    assert [float(c["p1"]) for c in cands] == [c["p1"] for c in rep["candidates"]]
+    for c in cands:  # every kept candidate is complete: verified and scored
+        assert c["mujoco_switch_time"] and c["robustness_1pct"] and c["mujoco_balanced"] == "1"
+    if stage == "refinement":  # the sample (300) and two rounds of 32 (2 per elite)
+        assert rep["evaluated"] == 300 + 2 * 32 and rep["candidates"] and front
+    else:  # MuJoCo runs 1 and 2 verified, the 3rd interrupted: what was verified is kept, the rest skipped
+        assert rep["evaluated"] == 600 and len(rep["candidates"]) + rep["rejected_by_mujoco"] == 2
+        assert rep["candidates"] and not front
+
+
+def test_ctrl_c_during_sampling_keeps_the_chunks_evaluated(monkeypatch):
+    _interrupt_after(monkeypatch, "evaluate", 2)  # the 2nd chunk of 1024 of the Latin-hypercube sample
+    r = search.optimize(max_torque=180.0, budget=2100, seed=1, top=2, front_size=4, horizon=5.0)
+    assert r.interrupted and len(r.evaluations) == 1024 and r.candidates and r.front
+
+
+def test_ctrl_c_during_the_front_keeps_the_candidates_and_the_front_so_far(monkeypatch):
+    kw = dict(max_torque=180.0, budget=600, seed=0, top=2, front_size=6, horizon=5.0)
+    full = search.optimize(**kw)
+    n = len(full.candidates) + len(full.rejected)
+    _interrupt_after(monkeypatch, "mujoco_run", n + 3)
+    r = search.optimize(**kw)
+    assert r.interrupted and r.candidates == full.candidates and r.front == full.front[:2]
+
+
+def test_map_refuses_an_oversized_axis_before_allocating(tmp_path, capsys):
+    """--p2 1:20:100000000 is refused at once, naming the flag and the limit, without allocating its grid."""
+    import tracemalloc
+
+    for args, names in ((["--p2", "1:20:100000000"], ("--p2",)), (["--p3", "1:20:5000000"], ("--p3",)),
+                        (["--p2", "1:20:2000", "--p3", "1:20:1000"], ("--p2", "--p3"))):
+        tracemalloc.start()
+        try:
+            code = main(["search", "map", *args, "--out-dir", str(tmp_path / "m")])
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and "\n" not in err and str(search.MAX_GRID) in err
+        assert all(n in err for n in names), err
+        assert peak < 50e6, f"{args}: {peak / 1e6:.0f} MB allocated before refusing"
+    assert not (tmp_path / "m").exists() or not any((tmp_path / "m").iterdir())
+
+
+@pytest.mark.slow
+def test_readme_optimize_result_reproduces():
+    """`acrobot-mj search optimize --max-torque 180 --seed 0` (budget 20000) finds BEST_KNOWN again, with the
+    figures the README quotes (about 30 s on 2 cores)."""
+    from pathlib import Path
+
+    r = search.optimize(max_torque=180.0, seed=0)
+    best = r.candidates[0]
+    assert (best["p1"], best["p2"], best["p3"]) == search.BEST_KNOWN and len(r.evaluations) == 20000
+    readme = " ".join((Path(__file__).resolve().parents[1] / "README.md").read_text().split())
+    p = f"p = ({best['p1']:.4f}, {best['p2']:.3f}, {best['p3']:.3f})"
+    assert p in readme and f"switch at **{best['switch_time']:.3f} s**" in readme
+    assert f"margin {best['margin']:.2f}" in readme and f"**{best['peak_torque']:.0f} N m**" in readme
+    assert f"MuJoCo confirms it (switch {best['mujoco_switch_time']:.3f} s, {best['mujoco_peak_torque']:.1f} N m" \
+        in readme
+    assert f"only {best['robustness_1pct']:.0%} of the variants".replace("%", " %") in readme
