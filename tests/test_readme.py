@@ -145,12 +145,14 @@ def checkout_copy(tmp_path):
     work = tmp_path / "acrobot-mj"
     shutil.copytree(REPO, work, ignore=shutil.ignore_patterns(*NOT_COPIED), symlinks=True)
     (work / ".venv").symlink_to(VENV, target_is_directory=True)
-    # scripts/setup.sh re-installs when pyproject.toml is newer than the venv's stamp; the copy must never
+    # scripts/setup.sh re-installs when its stamp is missing or older than pyproject.toml; the copy must never
     # install itself into the shared .venv (the copy is deleted after the test)
     stamp = VENV / ".acrobot-mj-installed"
-    if stamp.exists():
-        t = stamp.stat().st_mtime
-        os.utime(work / "pyproject.toml", (t, t))
+    if not stamp.exists():
+        pytest.fail(f"{VENV} was not made by scripts/setup.sh (no {stamp.name}): run `bash scripts/setup.sh`")
+    t = stamp.stat().st_mtime_ns
+    if (work / "pyproject.toml").stat().st_mtime_ns >= t:
+        os.utime(work / "pyproject.toml", ns=(t - 10**9, t - 10**9))
     return work
 
 
