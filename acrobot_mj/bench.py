@@ -123,8 +123,8 @@ def _cmd_bench(args) -> int:
     from .cli import print_json
     from .errors import ParameterError
 
-    if not (0 < args.size <= 100) or args.repeats < 1:
-        raise ParameterError(f"--size must be in (0, 100] and --repeats >= 1, got {args.size} and {args.repeats}")
+    if not (0 < args.size <= 100):
+        raise ParameterError(f"--size must be in (0, 100], got {args.size}")
     res = run(size=args.size, repeats=args.repeats)
     if args.json:
         print_json(res)
@@ -135,6 +135,8 @@ def _cmd_bench(args) -> int:
 
 
 def register(sub) -> None:
+    from .cli import _int_in
+
     p = sub.add_parser("bench", help="benchmarks: bare MuJoCo step vs closed loop, search, render, reproduce",
                        description="Measures, in one process and side by side (median of --repeats), MuJoCo's bare"
                        " mj_step rate, the closed-loop rate with the paper's controller and their ratio, and the wall"
@@ -142,5 +144,6 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--size", type=float, default=1.0, help="scale of the work (default 1; 0.01 for a smoke test,"
                    " which also skips the reproduce timing)")
-    p.add_argument("--repeats", type=int, default=5, help="repeats per figure, the median is reported (default 5)")
+    p.add_argument("--repeats", type=_int_in(1, 100), default=5,
+                   help="repeats per figure, at most 100; the median is reported (default 5)")
     p.set_defaults(func=_cmd_bench)

@@ -3,20 +3,27 @@
 Each check draws fresh random states (and torques), evaluates MuJoCo's quantity through its public API and
 the analytic one from :mod:`acrobot_mj.dynamics`, and returns the largest relative error
 ``max |mujoco - analytic| / max |analytic|`` over the components of one sample, maximised over samples.
+MuJoCo's warnings during the checks are collected into the report (none reaches the terminal or writes
+``MUJOCO_LOG.TXT``). ``mujoco`` is imported inside the functions, so that the command line can read
+:data:`MAX_SAMPLES` without importing it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import asdict, dataclass
 
-import mujoco
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from . import dynamics
 from .errors import ParameterError
-from .model import Handles, load
 from .params import PAPER, AcrobotParams
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .model import Handles
 
 __all__ = ["CheckReport", "random_states", "run_checks", "energy_drift", "mujoco_linearization"]
 
@@ -46,6 +53,8 @@ def mujoco_linearization(model, data, handles: Handles, z0, tau0: float, *, eps:
     ``v' = v + h a(q, v, u), q' = q + h v'`` gives the continuous derivatives exactly from the velocity rows:
     ``da/dq = Ad[v, q] / h``, ``da/dv = (Ad[v, v] - I) / h``, ``da/du = Bd[v] / h``.
     """
+    import mujoco
+
     nv = model.nv
     handles.set_state(model, data, z0)
     data.ctrl[handles.actuator] = tau0
@@ -73,6 +82,10 @@ def energy_drift(params: AcrobotParams = PAPER, *, z0=(math.pi - 1.0, 1.0, 0.0, 
     and measured from its lowest possible value ``-(d1 + d2)`` (both links hanging down), so the relative
     drift ``max_t |E(t) - E(0)| / (E(0) + d1 + d2)`` is well defined.
     """
+    import mujoco
+
+    from .model import Handles, load
+
     model = load(params, timestep=timestep, integrator="RK4")
     data = mujoco.MjData(model)
     h = Handles.of(model)
@@ -96,7 +109,8 @@ def energy_drift(params: AcrobotParams = PAPER, *, z0=(math.pi - 1.0, 1.0, 0.0, 
 
 @dataclass(frozen=True)
 class CheckReport:
-    """Largest relative errors of MuJoCo against the analytic model (see :func:`run_checks`)."""
+    """Largest relative errors of MuJoCo against the analytic model (see :func:`run_checks`), and
+    ``mujoco_warnings``: the messages of MuJoCo's warnings during the checks (empty when there were none)."""
 
     mujoco_version: str
     samples: int
@@ -111,9 +125,12 @@ class CheckReport:
     max_energy_error: float
     energy_duration_s: float
     energy_timestep_s: float
+    mujoco_warnings: tuple = ()
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        d["mujoco_warnings"] = list(self.mujoco_warnings)
+        return d
 
 
 def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int | None = None,
@@ -126,7 +143,22 @@ def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int 
     * linearization: ``mjd_transitionFD`` (made continuous, see :func:`mujoco_linearization`) vs (A, B) of
       :func:`dynamics.linearize`, at the upright target and at ``samples // 10`` random states and torques;
     * energy: MuJoCo's ``data.energy`` vs :func:`dynamics.energy` at the random states, and the unforced drift over ``energy_duration`` s of RK4 at 1 ms.
+
+    MuJoCo's warnings (e.g. an unstable unforced run for an extreme arm, after which MuJoCo resets the state)
+    are returned in ``mujoco_warnings``; a report with any warning does not pass.
     """
+    from .simulate import _captured_mujoco_warnings
+
+    with _captured_mujoco_warnings() as messages:
+        report = _run_checks(params, samples, seed, energy_duration, analytic_params)
+        return dataclasses.replace(report, mujoco_warnings=tuple(messages))
+
+
+def _run_checks(params, samples, seed, energy_duration, analytic_params) -> CheckReport:
+    import mujoco
+
+    from .model import Handles, load
+
     ana = params if analytic_params is None else analytic_params
     if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:
         raise ParameterError(f"samples must be an integer in [1, {MAX_SAMPLES}], got {samples!r}")

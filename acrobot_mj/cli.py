@@ -22,12 +22,13 @@ PROG = "acrobot-mj"
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are one line on stderr and exit status 2.
 
-    Arguments such as ``-1+2j`` or ``-3e-1`` are read as (negative) numbers, not as options.
+    Arguments such as ``-1+2j``, ``-3e-1`` or ``-inf`` are read as (negative) numbers, not as options, so that
+    the value's own check names the flag.
     """
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        self._negative_number_matcher = re.compile(r"^-(\d|\.\d)")
+        self._negative_number_matcher = re.compile(r"^-(\d|\.\d|(inf|infinity|nan)$)", re.IGNORECASE)
 
     def error(self, message: str):  # noqa: D401 - argparse API
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
@@ -57,6 +58,27 @@ def _complex(text: str) -> complex:
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r} (use e.g. -3 or -1+2j)") from None
     return value
+
+
+#: largest seed the commands accept (numpy takes any integer >= 0; 32 bits are plenty and stay portable)
+SEED_MAX = 2**32 - 1
+
+
+def _int_in(lo: int, hi: int):
+    """An argparse ``type`` for an integer in [lo, hi]; argparse names the flag in front of its message."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text.strip())
+        except ValueError:
+            value = None
+        if value is None or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be an integer from {lo} to {hi}, got {text!r}")
+        return value
+
+    parse.__name__ = f"integer from {lo} to {hi}"
+    parse.range = (lo, hi)
+    return parse
 
 
 def _float(text: str) -> float:
@@ -94,10 +116,6 @@ def _cmd_check(args) -> int:
     from .check import run_checks
 
     rep = run_checks(params_from(args), samples=args.samples, seed=args.seed).as_dict()
-    if args.json:
-        print_json(rep)
-        return 0
-    print(f"MuJoCo {rep['mujoco_version']}: {rep['samples']} random states and torques (seed {rep['seed']})")
     rows = [
         ("mass matrix  mj_fullM vs N(q) (3)", "max_mass_matrix_error", 1e-9),
         ("bias force   qfrc_bias vs M + P (4)-(5)", "max_bias_error", 1e-9),
@@ -107,10 +125,17 @@ def _cmd_check(args) -> int:
         ("linearization at random states", "max_linearization_error_random_states", 1e-5),
         (f"energy drift, tau = 0, {rep['energy_duration_s']:g} s of RK4 at 1 ms", "energy_drift", 1e-6),
     ]
+    passed = all(rep[key] <= bound for _, key, bound in rows) and not rep["mujoco_warnings"]
+    if args.json:
+        print_json(rep)
+        return 0 if passed else 1
+    print(f"MuJoCo {rep['mujoco_version']}: {rep['samples']} random states and torques (seed {rep['seed']})")
     for label, key, bound in rows:
         ok = "ok" if rep[key] <= bound else "FAIL"
         print(f"  {label:<58s} {rep[key]:10.3e}  (bound {bound:g}) {ok}")
-    return 0 if all(rep[key] <= bound for _, key, bound in rows) else 1
+    for message in rep["mujoco_warnings"]:
+        print(f"  MuJoCo warned: {' '.join(message.split())} FAIL")
+    return 0 if passed else 1
 
 
 def _cmd_gains(args) -> int:
@@ -175,8 +200,10 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
+    from .gl import require_rendering
     from .reproduce import claims_markdown, reproduce, write_outputs
 
+    require_rendering()  # the video is written last: fail before the runs, not after them
     rep = reproduce(check_mass_matrix=args.check_mass_matrix, progress=True)
     paths = write_outputs(rep, args.out_dir, video=True, progress=True)
     print(claims_markdown(rep))
@@ -188,12 +215,15 @@ def _cmd_reproduce(args) -> int:
 
 
 def _register_core(sub) -> None:
+    from .check import MAX_SAMPLES
+
     p = sub.add_parser("check", help="cross-check MuJoCo against the analytic model (1)-(8)",
                        description="Cross-check MuJoCo's mass matrix, bias forces, accelerations, linearization and"
                        " energy against the analytic model at fresh random states; prints the largest errors.")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--samples", type=int, default=1000, help="random states and torques (default 1000)")
-    p.add_argument("--seed", type=int, default=None, help="random seed (default: fresh)")
+    p.add_argument("--samples", type=_int_in(1, MAX_SAMPLES), default=1000,
+                   help=f"random states and torques, at most {MAX_SAMPLES} (default 1000)")
+    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=None, help="random seed (default: fresh)")
     add_param_args(p)
     p.set_defaults(func=_cmd_check)
 
@@ -245,30 +275,44 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: commands that render offscreen; for them the OpenGL backend is chosen before the parser is built, because
-#: building it imports the command modules, some of which import mujoco (which reads MUJOCO_GL once, at import)
+#: commands that render offscreen; for them the OpenGL backend is chosen before the parser is built (mujoco
+#: reads MUJOCO_GL once, at import). Building the parser imports no mujoco, so --help and --version work
+#: whatever MUJOCO_GL holds; every other command checks the variable before its work.
 _GL_COMMANDS = ("render", "reproduce", "compare", "bench")
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
-    if command in _GL_COMMANDS and "-h" not in argv and "--help" not in argv:
+    if sys.stdout is None:  # started with stdout closed (`>&-`): whatever is printed would be lost
+        print(f"{PROG}: error: standard output is closed; redirect it to a file or /dev/null", file=sys.stderr)
+        return 2
+    renders = command in _GL_COMMANDS and not {"-h", "--help", "--no-video"} & set(argv)
+    if renders:
         from .gl import ensure_backend
 
         try:
             ensure_backend()
         except AcrobotError as exc:
-            print(f"{PROG} {command}: error: {exc}", file=sys.stderr)
-            return 2
+            return _fail(command, str(exc))
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
     try:
+        from .gl import check_variable
+
+        check_variable()
         _check_outputs(args)
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        try:
+            sys.stdout.flush()  # a full disk or a closed pipe is reported here, not lost at exit
+        except OSError as exc:
+            if isinstance(exc, BrokenPipeError):
+                raise
+            return _fail(args.command, f"cannot write standard output: {exc.strerror or exc}")
+        return status
     except AcrobotError as exc:
         return _fail(args.command, str(exc))
     except OSError as exc:
@@ -292,14 +336,32 @@ _OUTPUT_FOLDERS = ("out_dir", "stills")
 
 
 def _check_outputs(args) -> None:
+    """Refuse unwritable outputs before the work: the named files and folders and the files a command declares
+    with ``set_defaults(outputs=fn)`` (``fn(args)`` -> paths, e.g. the files it writes into its folder); also
+    a file named twice, and a file that is also the folder of another output."""
+    from pathlib import Path
+
+    from .errors import ParameterError
     from .simulate import check_writable
 
-    for name in _OUTPUT_FILES:
-        if getattr(args, name, None):
-            check_writable(getattr(args, name))
+    files = [getattr(args, name) for name in _OUTPUT_FILES if getattr(args, name, None)]
+    files += list(getattr(args, "outputs", lambda a: [])(args))
+    for path in files:
+        check_writable(path)
     for name in _OUTPUT_FOLDERS:
         if getattr(args, name, None):
             check_writable(getattr(args, name), folder=True)
+    seen: dict = {}
+    for path in files:
+        key = Path(path).resolve()
+        if key in seen:
+            raise ParameterError(f"{str(path)!r} would be written twice; give the outputs different names")
+        seen[key] = path
+    for key, path in seen.items():
+        for parent in key.parents:
+            if parent in seen:
+                raise ParameterError(f"{str(seen[parent])!r} cannot be both a file and the folder of {str(path)!r};"
+                                     " give the outputs different names")
 
 
 def _fail(command: str, message: str) -> int:

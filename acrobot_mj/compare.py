@@ -18,12 +18,15 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import ParameterError
 from .metrics import all_metrics
-from .simulate import SimResult, atomic_write, simulate
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .simulate import SimResult
 
 __all__ = ["DEFAULT_CONTROLLERS", "make_controller", "ComparedRun", "compare", "table_markdown", "write_outputs"]
 
@@ -46,10 +49,14 @@ METRIC_DOC = {
     "dp_swingup_time": ("double_pendulum swing-up time", "s"),
 }
 SENSITIVITY_DOC = ("time to the box with q1(0) = pi -+ 1e-9 rad", "s")
+#: the files :func:`write_outputs` writes into its folder (``video`` only with the side-by-side MP4)
+OUTPUT_FILES = {"table_md": "compare.md", "table_json": "compare.json", "overlay": "compare_overlay.png",
+                "video": "compare_side_by_side.mp4"}
 
 
 def _paper_peak_torque() -> float:
     from .control import HybridController
+    from .simulate import simulate
 
     return simulate(HybridController(), duration=10.0).summary.peak_torque
 
@@ -111,7 +118,7 @@ def compare(specs=DEFAULT_CONTROLLERS, *, duration: float = DURATION, progress: 
     if not specs:
         raise ParameterError("give at least one controller")
     from .metrics import time_to_box
-    from .simulate import INITIAL_STATE
+    from .simulate import INITIAL_STATE, simulate
 
     runs = []
     for spec in specs:
@@ -176,30 +183,42 @@ def overlay_figure(runs: list[ComparedRun], path) -> Path:
 def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progress: bool = False) -> dict[str, Path]:
     """Write compare.md, compare.json, compare_overlay.png and (with ``video``) compare_side_by_side.mp4 of the
     first two controllers."""
+    from .simulate import atomic_write
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"table_md": atomic_write(out / "compare.md", lambda tmp: tmp.write_text(table_markdown(runs)))}
+    name = OUTPUT_FILES
+    paths = {"table_md": atomic_write(out / name["table_md"], lambda tmp: tmp.write_text(table_markdown(runs)))}
     data = {"duration_s": float(runs[0].result.log.t[-1]),
             "metrics_doc": {k: {"name": n, "unit": u} for k, (n, u) in METRIC_DOC.items()},
             "perturbations_q1": list(PERTURBATIONS),
             "controllers": [{"spec": r.spec, "label": r.label, "metrics": r.metrics,
                              "time_to_box_perturbed": list(r.time_to_box_perturbed),
                              "summary": r.result.summary.as_dict()} for r in runs]}
-    paths["table_json"] = atomic_write(out / "compare.json",
+    paths["table_json"] = atomic_write(out / name["table_json"],
                                        lambda tmp: tmp.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n"))
-    paths["overlay"] = overlay_figure(runs, out / "compare_overlay.png")
+    paths["overlay"] = overlay_figure(runs, out / name["overlay"])
     if video and len(runs) >= 2:
         from .render import render_side_by_side
 
         first, other = runs[0], runs[1]
         paths["video"] = render_side_by_side([first.result.log, other.result.log], [first.label, other.label],
-                                             out / "compare_side_by_side.mp4", progress=progress).path
+                                             out / name["video"], progress=progress).path
     return paths
+
+
+def _outputs(args) -> list[Path]:
+    """The files ``compare`` will write (checked by the CLI before the runs)."""
+    return [Path(args.out_dir) / f for k, f in OUTPUT_FILES.items() if k != "video" or not args.no_video]
 
 
 def _cmd_compare(args) -> int:
     from .cli import print_json
 
+    if not args.no_video:
+        from .gl import require_rendering
+
+        require_rendering()  # the video is the last output: fail before the runs, not after them
     runs = compare(args.controllers, duration=args.duration, progress=not args.json)
     paths = write_outputs(runs, args.out_dir, video=not args.no_video, progress=not args.json)
     if args.json:
@@ -225,4 +244,4 @@ def register(sub) -> None:
     p.add_argument("--out-dir", default="results/compare", help="output folder (default results/compare)")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side MP4")
     p.add_argument("--json", action="store_true", help="print one JSON object with every metric per controller")
-    p.set_defaults(func=_cmd_compare)
+    p.set_defaults(func=_cmd_compare, outputs=_outputs)

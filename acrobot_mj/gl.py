@@ -14,7 +14,8 @@ import sys
 
 from .errors import RenderError
 
-__all__ = ["BACKENDS", "DEBIAN_PACKAGES", "probe", "install_hint", "ensure_backend"]
+__all__ = ["BACKENDS", "DEBIAN_PACKAGES", "probe", "install_hint", "check_variable", "ensure_backend",
+           "require_rendering"]
 
 #: the offscreen backends tried, in order, when ``MUJOCO_GL`` is unset
 BACKENDS = ("egl", "osmesa")
@@ -23,6 +24,7 @@ DEBIAN_PACKAGES = {"egl": ("libegl1", "libegl-mesa0", "libgl1-mesa-dri"), "osmes
 #: values of MUJOCO_GL that mujoco 4.0 accepts on Linux besides the offscreen ones (glfw/glx need a display)
 _OTHER_VALUES = ("glfw", "glx", "enable", "enabled", "on", "true", "1")
 _DISABLED = ("disable", "disabled", "off", "false", "0")
+_RENDERS: set = set()  # backends that rendered a probe frame in this process's environment
 
 _PROBE = (
     "import mujoco\n"
@@ -68,6 +70,20 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+def check_variable() -> str:
+    """The value of ``MUJOCO_GL`` (lower case, "" when unset) if ``import mujoco`` accepts it, else a RenderError.
+
+    ``mujoco`` refuses an unknown value at import with a traceback; this names the value and the allowed ones
+    first. "disable" and its synonyms are accepted here: they only forbid rendering.
+    """
+    value = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if value and value not in BACKENDS + _OTHER_VALUES + _DISABLED:
+        raise RenderError(f"MUJOCO_GL={value!r} is not a value MuJoCo accepts; set it to one of"
+                          f" {', '.join(BACKENDS + _OTHER_VALUES[:2])} (egl and osmesa render offscreen) or"
+                          " disable, or unset it to pick one automatically")
+    return value
+
+
 def ensure_backend() -> str:
     """Make sure MuJoCo will render offscreen; returns the backend name (the value of ``MUJOCO_GL``).
 
@@ -81,14 +97,11 @@ def ensure_backend() -> str:
       RenderError: the variable has an unknown value, no backend works (the message names what was tried
         and the packages to install), or ``mujoco`` was imported too early.
     """
-    value = os.environ.get("MUJOCO_GL", "").strip().lower()
+    value = check_variable()
     if value:
         if value in _DISABLED:
             raise RenderError(f"rendering is disabled by MUJOCO_GL={value!r}; set MUJOCO_GL to one of"
                               f" {', '.join(BACKENDS)} or unset it to pick one automatically")
-        if value not in BACKENDS + _OTHER_VALUES:
-            raise RenderError(f"MUJOCO_GL={value!r} is not a backend MuJoCo knows; set it to one of"
-                              f" {', '.join(BACKENDS)} (offscreen) or unset it to pick one automatically")
         return value
     if "mujoco" in sys.modules:
         if _has_display():
@@ -101,7 +114,29 @@ def ensure_backend() -> str:
         reason = probe(backend)
         if reason is None:
             os.environ["MUJOCO_GL"] = backend
+            _RENDERS.add(backend)
             return backend
         tried.append(f"{backend}: {reason}")
     raise RenderError(f"no offscreen OpenGL backend works (tried {'; '.join(tried)}); {install_hint()},"
                       " or set MUJOCO_GL to a backend that works here")
+
+
+def require_rendering() -> str:
+    """:func:`ensure_backend`, and proof that the chosen backend renders: for work that renders only at its end.
+
+    A backend named by ``MUJOCO_GL`` is respected without a test by :func:`ensure_backend`; here it must also
+    render one frame (:func:`probe`, once per process), so that a command can refuse before its work instead
+    of failing after it. Returns the backend name.
+
+    Raises:
+      RenderError: as :func:`ensure_backend`, or the backend cannot render here (the message names it, the
+        reason and what to install).
+    """
+    backend = ensure_backend()
+    if backend not in _RENDERS:
+        reason = probe(backend)
+        if reason is not None:
+            raise RenderError(f"MUJOCO_GL={backend!r} cannot render here ({reason}); {install_hint()}, or set"
+                              " MUJOCO_GL to a backend that works here (egl, osmesa)")
+        _RENDERS.add(backend)
+    return backend

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from .errors import ParameterError
 
-__all__ = ["AcrobotParams", "PAPER", "PAPER_PRINTED"]
+__all__ = ["AcrobotParams", "PAPER", "PAPER_PRINTED", "INITIAL_STATE"]
 
 _FIELDS_DOC = {
     "m1": ("mass of link 1 (passive)", "kg"),
@@ -99,3 +99,6 @@ PAPER = AcrobotParams()
 
 #: (21) exactly as printed (J1 = 0.083), with g = 9.8.
 PAPER_PRINTED = AcrobotParams(J1=0.083)
+
+#: (22): the paper's initial state, both links hanging down at rest (q1, q2, q1dot, q2dot) [rad, rad/s].
+INITIAL_STATE = (math.pi, 0.0, 0.0, 0.0)

@@ -65,6 +65,7 @@ FPS = 30.0  #: default frame rate [frames/s]
 CAMERA = "side"  #: default camera (frames the whole 3 m arm in every pose)
 TRAIL = 1.5  #: default length of the endpoint trail [s]
 MIN_SIZE = 16  #: smallest frame side [pixels]
+MAX_SIZE = 16384  #: largest frame side the command line parses [pixels] (the model's buffer is the real limit)
 MAX_FPS = 240.0  #: largest frame rate [frames/s]
 TRAIL_DT = 0.01  #: spacing of the trail's points [s]
 TRAIL_DEPTH = 0.3  #: the trail is pushed this far behind the tip along the camera ray [m] (same image point)
@@ -129,8 +130,13 @@ def frame_times(log: "SimLog", fps: float = FPS) -> np.ndarray:
     return log.t[0] + np.arange(n) / fps
 
 
+#: names of the key times of :func:`key_times`
+KEY_TIMES = ("start", "switch", "end")
+
+
 def key_times(log: "SimLog") -> dict[str, float]:
-    """Times [s] worth a still: ``start``, ``switch`` (first phase change, if any) and ``end`` of the log."""
+    """Times [s] worth a still: ``start``, ``switch`` (first phase change, if any) and ``end`` of the log
+    (the names of :data:`KEY_TIMES`)."""
     from .simulate import summarize
 
     out = {"start": float(log.t[0])}
@@ -572,6 +578,16 @@ def benchmark_fps(seconds: float = 8.0, *, width: int = WIDTH, height: int = HEI
 # --- command line ------------------------------------------------------------------------------------------
 
 
+def _still_path(args, name: str) -> Path:
+    """The still of ``render --stills DIR`` at the key time ``name``: DIR/<stem of --out>_<name>.png."""
+    return Path(args.stills) / f"{Path(args.out).stem}_{name}.png"
+
+
+def _outputs(args) -> list[Path]:
+    """The stills ``render`` may write (checked by the CLI with --out before the run)."""
+    return [_still_path(args, name) for name in KEY_TIMES] if args.stills is not None else []
+
+
 def _cmd_render(args) -> int:
     from .cli import _trajectory_from, params_from
     from .control import HybridController
@@ -584,7 +600,7 @@ def _cmd_render(args) -> int:
     result = simulate(controller, params=params, duration=args.duration, progress=True)
     stills = {}
     if args.stills is not None:
-        stills = {Path(args.stills) / f"{out.stem}_{name}.png": t for name, t in key_times(result.log).items()}
+        stills = {_still_path(args, name): t for name, t in key_times(result.log).items()}
     info = render_video(result.log, out, width=args.width, height=args.height, fps=args.fps, camera=args.camera,
                         params=params, title=f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})", stills=stills,
                         progress=True)
@@ -600,7 +616,9 @@ def _cmd_render(args) -> int:
 
 def register(sub) -> None:
     """Add the ``render`` subcommand to the CLI's subparsers."""
-    from .cli import _float, add_param_args, add_trajectory_args
+    from .cli import _float, _int_in, add_param_args, add_trajectory_args
+
+    size = _int_in(MIN_SIZE, MAX_SIZE)
 
     p = sub.add_parser("render", help="render the closed-loop swing-up to an MP4 video (offscreen, EGL/OSMesa)",
                        description="Simulates the paper's controller (RK4 at 1 ms) and renders the run offscreen"
@@ -609,12 +627,12 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, metavar="FILE.mp4", help="output video file (.mp4)")
     add_trajectory_args(p)
     p.add_argument("--duration", type=_float, default=8.0, help="simulated and video time [s] (default 8)")
-    p.add_argument("--width", type=int, default=WIDTH, help=f"frame width [pixels], even (default {WIDTH})")
-    p.add_argument("--height", type=int, default=HEIGHT, help=f"frame height [pixels], even (default {HEIGHT})")
+    p.add_argument("--width", type=size, default=WIDTH, help=f"frame width [pixels], even (default {WIDTH})")
+    p.add_argument("--height", type=size, default=HEIGHT, help=f"frame height [pixels], even (default {HEIGHT})")
     p.add_argument("--fps", type=_float, default=FPS, help=f"frames per second (default {FPS:g})")
     p.add_argument("--camera", default=CAMERA, help=f"camera name (default {CAMERA!r}; the model has side,"
                    " side_close)")
     p.add_argument("--stills", metavar="DIR", default=None,
                    help="also write PNG frames at the start, the switch and the end into DIR")
     add_param_args(p)
-    p.set_defaults(func=_cmd_render)  # the CLI chooses the GL backend first (cli._GL_COMMANDS)
+    p.set_defaults(func=_cmd_render, outputs=_outputs)  # the CLI chooses the GL backend first (cli._GL_COMMANDS)

@@ -474,7 +474,7 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
     flat = [(name, case) for name in factories for c in categories for case in per_cat[c]]
     tasks = [(i, name, case) for i, (name, case) in enumerate(flat)]
     results: list = [None] * len(tasks)
-    jobs = jobs or _cores()
+    jobs = min(jobs or _cores(), max(1, len(tasks)))  # no idle workers (each one costs memory)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -526,6 +526,8 @@ def _cores() -> int:
 #: controllers the CLI knows by name (any spec of :func:`acrobot_mj.compare.make_controller` works too, e.g.
 #: ``traj:P1,P2,P3`` or ``spong:LIMIT``)
 CONTROLLER_NAMES = ("paper", "search-best", "spong", "robust", "robust2")
+#: every form of controller spec :func:`build_controller` takes
+CONTROLLER_SPECS = (*CONTROLLER_NAMES, "spong-peak", "traj:P1,P2,P3", "spong:LIMIT", "robust2:KEY=VALUE,...")
 
 
 #: options of "robust2:KEY=VALUE,..." and their types
@@ -578,7 +580,12 @@ def build_controller(spec: str):
         return RobustController(**robust2_options(spec.partition(":")[2]))
     from .compare import make_controller
 
-    return make_controller(spec)[1]
+    try:
+        return make_controller(spec)[1]
+    except ParameterError as exc:
+        if not str(exc).startswith("unknown controller"):
+            raise
+        raise ParameterError(f"unknown controller {spec!r}; allowed: {', '.join(CONTROLLER_SPECS)}") from None
 
 
 # --- outputs --------------------------------------------------------------------------------------------------
@@ -644,11 +651,9 @@ def score_table(results: dict[str, BenchmarkResult]) -> str:
 def write_outputs(results: dict[str, BenchmarkResult], out_dir) -> dict:
     """Write ``robustness.json``, ``robustness.md`` and ``robustness_<category>.png`` into out_dir; returns paths."""
     import json
-    from pathlib import Path
 
     from .simulate import atomic_write
 
-    out = Path(out_dir)
     paths = {}
     payload = {"settings": next(iter(results.values())).settings,
                "controllers": {n: r.as_dict() for n, r in results.items()}}
@@ -659,11 +664,22 @@ def write_outputs(results: dict[str, BenchmarkResult], out_dir) -> dict:
     def write_md(tmp):
         tmp.write_text(score_table(results) + "\n")
 
-    paths["json"] = atomic_write(out / "robustness.json", write_json)
-    paths["markdown"] = atomic_write(out / "robustness.md", write_md)
-    for c in next(iter(results.values())).categories:
-        paths[c] = category_figure(results, c, out / f"robustness_{c}.png")
+    categories = next(iter(results.values())).categories
+    files = output_paths(out_dir, categories)
+    paths["json"] = atomic_write(files["json"], write_json)
+    paths["markdown"] = atomic_write(files["markdown"], write_md)
+    for c in categories:
+        paths[c] = category_figure(results, c, files[c])
     return paths
+
+
+def output_paths(out_dir, categories) -> dict:
+    """The files :func:`write_outputs` writes into ``out_dir``: json, markdown, and one PNG per category."""
+    from pathlib import Path
+
+    out = Path(out_dir)
+    return {"json": out / "robustness.json", "markdown": out / "robustness.md",
+            **{c: out / f"robustness_{c}.png" for c in categories}}
 
 
 # --- command line ---------------------------------------------------------------------------------------------
@@ -679,6 +695,11 @@ class _Factory:
         return build_controller(self.spec)
 
 
+def _outputs(args) -> list:
+    """The files ``robustness --out-dir`` writes (checked by the CLI before the runs)."""
+    return list(output_paths(args.out_dir, dict.fromkeys(args.categories)).values()) if args.out_dir else []
+
+
 def _cmd_robustness(args) -> int:
     from .cli import print_json
 
@@ -686,8 +707,6 @@ def _cmd_robustness(args) -> int:
     cats = list(dict.fromkeys(args.categories))
     for c in cats:
         _category(c)
-    if args.jobs is not None and args.jobs < 1:
-        raise ParameterError(f"--jobs must be >= 1, got {args.jobs}")
     factories = {n: _Factory(n) for n in names}
     for f in factories.values():
         f()  # build once here: a bad controller option fails before any worker starts
@@ -704,7 +723,14 @@ def _cmd_robustness(args) -> int:
     return 0
 
 
+#: largest --levels, --reps and --profiles (ten times theirs) and --jobs (4 worker processes per core)
+MAX_LEVELS, MAX_REPS, MAX_PROFILES = 201, 100, 500
+MAX_JOBS = 4 * _cores()
+
+
 def register(sub) -> None:
+    from .cli import SEED_MAX, _int_in
+
     p = sub.add_parser("robustness", help="robustness benchmark (double_pendulum leaderboard v2 categories)",
                        description="Success fraction per category and level under model errors, velocity noise,"
                        " torque noise, torque response, time delay and torque pulses, in the form of the"
@@ -713,18 +739,23 @@ def register(sub) -> None:
                        " The controllers keep their nominal model.")
     p.add_argument("--controllers", nargs="+", default=["paper", "search-best", "spong", "robust", "robust2"],
                    metavar="NAME",
-                   help=f"controllers to run: {', '.join(CONTROLLER_NAMES)}, traj:P1,P2,P3 (the paper's method with"
-                   " that plan), spong:LIMIT, or robust2:KEY=VALUE,... with KEY of "
+                   help=f"controllers to run: {', '.join(CONTROLLER_NAMES)}, spong-peak, traj:P1,P2,P3 (the paper's"
+                   " method with that plan), spong:LIMIT, or robust2:KEY=VALUE,... with KEY of "
                    f"{', '.join(ROBUST2_OPTIONS)} (e.g. robust2:balancer=lqr,identify=false)"
                    " (default: paper search-best spong robust robust2)")
     p.add_argument("--categories", nargs="+", default=list(CATEGORIES), metavar="NAME",
                    help=f"categories to run, of {', '.join(CATEGORIES)} (default: all)")
-    p.add_argument("--levels", type=int, default=21, help="levels per category (default 21, as theirs)")
-    p.add_argument("--reps", type=int, default=None, help="runs per level of the noise categories (default 10)")
-    p.add_argument("--profiles", type=int, default=50, help="random pulse profiles (default 50, as theirs)")
-    p.add_argument("--seed", type=int, default=0, help="root seed of every random run (default 0)")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--levels", type=_int_in(2, MAX_LEVELS), default=21,
+                   help=f"levels per category, 2 to {MAX_LEVELS} (default 21, as theirs)")
+    p.add_argument("--reps", type=_int_in(1, MAX_REPS), default=None,
+                   help=f"runs per level of the noise categories, at most {MAX_REPS} (default 10)")
+    p.add_argument("--profiles", type=_int_in(1, MAX_PROFILES), default=50,
+                   help=f"random pulse profiles, at most {MAX_PROFILES} (default 50, as theirs)")
+    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=0, help="root seed of every random run (default 0)")
+    p.add_argument("--jobs", type=_int_in(1, MAX_JOBS), default=None,
+                   help=f"worker processes, at most {MAX_JOBS} (4 per core); never more than the runs (default: all"
+                   " cores)")
     p.add_argument("--out-dir", default=None, help="write robustness.json, robustness.md and one PNG per category")
     p.add_argument("--json", action="store_true", help="print the scores as one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_robustness)
+    p.set_defaults(func=_cmd_robustness, outputs=_outputs)

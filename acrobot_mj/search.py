@@ -54,8 +54,7 @@ from . import control, dynamics
 from ._jit import jitable
 from .control import PAPER_ALPHA, PAPER_KD, PAPER_KP, box_errors, in_box, pd_tracking_torque
 from .errors import ParameterError, positive_number, positive_vector
-from .params import PAPER, AcrobotParams
-from .simulate import INITIAL_STATE
+from .params import INITIAL_STATE, PAPER, AcrobotParams
 from .trajectory import planned_terms
 
 __all__ = [
@@ -681,6 +680,14 @@ def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRE
     return _save(fig, path)
 
 
+def map_paths(p1: float, out_dir):
+    """The CSV and PNG that :func:`run_map` writes for ``p1`` into ``out_dir``."""
+    from pathlib import Path
+
+    stem = Path(out_dir) / f"search_map_p1_{float(p1):g}"
+    return stem.with_name(stem.name + ".csv"), stem.with_name(stem.name + ".png")
+
+
 def run_map(p1: float, p2s, p3s, *, out_dir="results/search", progress: bool = False,
             threshold: float = MARGIN_THRESHOLD, horizon: float = HORIZON) -> dict:
     """Evaluate the (p2, p3) grid at p1, write the heatmap PNG and the CSV of every candidate.
@@ -694,11 +701,10 @@ def run_map(p1: float, p2s, p3s, *, out_dir="results/search", progress: bool = F
 
     P = grid(p1, p2s, p3s)
     ev, interrupted = evaluate_chunked(P, progress=progress, desc="search map", horizon=horizon)
-    out = Path(out_dir)
-    stem = f"search_map_p1_{float(p1):g}"
+    csv_file, png_file = map_paths(p1, out_dir)
     rows = [ev.row(i) for i in range(len(ev))]
-    csv_path = write_csv(out / f"{stem}.csv", rows, CSV_COLUMNS)
-    png = map_figure(ev, p2s, p3s, out / f"{stem}.png", threshold=threshold)
+    csv_path = write_csv(csv_file, rows, CSV_COLUMNS)
+    png = map_figure(ev, p2s, p3s, png_file, threshold=threshold)
     good = np.flatnonzero(ev.switched & (ev.margin >= threshold))
     fastest = ev.row(int(good[np.argmin(ev.switch_time[good])])) if good.size else None
     paper = evaluate([[0.5, 4.0, 8.0], [0.5, 9.0, 5.0]], horizon=horizon)
@@ -907,16 +913,31 @@ def _cmd_map(args) -> int:
     return 130 if rep["interrupted"] else 0
 
 
-def _cmd_optimize(args) -> int:
+def _map_outputs(args) -> list:
+    return list(map_paths(args.p1, args.out_dir))
+
+
+def _optimize_outputs(args) -> list:
+    """pareto_front.csv, optimize_candidates.csv, pareto_front.png in --out-dir."""
     from pathlib import Path
 
+    return [Path(args.out_dir) / name for name in ("pareto_front.csv", "optimize_candidates.csv", "pareto_front.png")]
+
+
+def _verify_outputs(args) -> list:
+    from pathlib import Path
+
+    return [Path(args.out_dir) / "search_verify.csv"]
+
+
+def _cmd_optimize(args) -> int:
     from .cli import print_json
 
     res = optimize(max_torque=args.max_torque, budget=args.budget, seed=args.seed, progress=True)
-    out = Path(args.out_dir)
-    front_csv = write_csv(out / "pareto_front.csv", res.front, _CANDIDATE_KEYS + ("agrees",))
-    cand_csv = write_csv(out / "optimize_candidates.csv", res.candidates, _REPORT_KEYS)
-    png = pareto_figure(res, out / "pareto_front.png", max_torque=args.max_torque)
+    front_file, cand_file, png_file = _optimize_outputs(args)
+    front_csv = write_csv(front_file, res.front, _CANDIDATE_KEYS + ("agrees",))
+    cand_csv = write_csv(cand_file, res.candidates, _REPORT_KEYS)
+    png = pareto_figure(res, png_file, max_torque=args.max_torque)
     rep = {
         "max_torque": args.max_torque,
         "margin_threshold": MARGIN_THRESHOLD,
@@ -946,12 +967,10 @@ def _cmd_optimize(args) -> int:
 
 
 def _cmd_verify(args) -> int:
-    from pathlib import Path
-
     from .cli import print_json
 
     rep = verify(args.samples, seed=args.seed, progress=True)
-    path = write_csv(Path(args.out_dir) / "search_verify.csv", rep["rows"])
+    path = write_csv(_verify_outputs(args)[0], rep["rows"])
     rep = {k: v for k, v in rep.items() if k != "rows"} | {"csv": str(path)}
     if args.json:
         print_json(rep)
@@ -961,21 +980,16 @@ def _cmd_verify(args) -> int:
     return 130 if rep["interrupted"] else 0
 
 
-def _seed(text: str) -> int:
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed must be an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"seed must be an integer >= 0, got {text!r}")
-    return v
+#: largest --budget of ``search optimize`` (50 times the default)
+MAX_BUDGET = 1_000_000
 
 
 def register(subparsers) -> None:
     """Add ``search`` with the subcommands ``map``, ``optimize`` and ``verify`` to the CLI."""
-    from .cli import _float, _Parser
+    from .cli import SEED_MAX, _float, _int_in, _Parser
+
+    seed = _int_in(0, SEED_MAX)
+    max_verify = verify.__kwdefaults__["pool"] // 10  # verify() draws at most a tenth of its pool
 
     p = subparsers.add_parser("search", help="batched search over the trajectory parameters (p1, p2, p3)",
                               description="Evaluate thousands of (p1, p2, p3) candidates of (9) at once (RK4 at"
@@ -991,7 +1005,7 @@ def register(subparsers) -> None:
     m.add_argument("--p3", default="0.5:20:98", metavar="C:D:M", help="p3 range [1/s], C:D:M (default 0.5:20:98)")
     m.add_argument("--out-dir", default="results/search", help="output folder (default results/search)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
-    m.set_defaults(func=_cmd_map)
+    m.set_defaults(func=_cmd_map, outputs=_map_outputs)
 
     o = sub.add_parser("optimize", help="smallest switch time under a torque limit; Pareto front",
                        description="Latin-hypercube sampling plus local refinement over (p1, p2, p3) for the"
@@ -999,21 +1013,23 @@ def register(subparsers) -> None:
                        " every reported candidate is re-run in MuJoCo and kept only if MuJoCo agrees. Also writes"
                        " the Pareto front of switch time against peak torque (PNG, CSV).")
     o.add_argument("--max-torque", type=_float, default=180.0, help="peak torque limit [N m] (default 180)")
-    o.add_argument("--budget", type=int, default=20000, help="candidates to evaluate (default 20000)")
-    o.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+    o.add_argument("--budget", type=_int_in(100, MAX_BUDGET), default=20000,
+                   help=f"candidates to evaluate, 100 to {MAX_BUDGET} (default 20000)")
+    o.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     o.add_argument("--out-dir", default="results/search", help="output folder (default results/search)")
     o.add_argument("--json", action="store_true", help="print one JSON object")
-    o.set_defaults(func=_cmd_optimize)
+    o.set_defaults(func=_cmd_optimize, outputs=_optimize_outputs)
 
     v = sub.add_parser("verify", help="agreement of the batched evaluator with MuJoCo on random candidates",
                        description="Run a stratified random sample of candidates in both the evaluator and"
                        " MuJoCo; print the verdict agreement (all, and above the margin threshold) and the"
                        " largest switch-time difference.")
-    v.add_argument("--samples", type=int, default=200, help="candidates to run in MuJoCo (default 200)")
-    v.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+    v.add_argument("--samples", type=_int_in(2, max_verify), default=200,
+                   help=f"candidates to run in MuJoCo, 2 to {max_verify} (default 200)")
+    v.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     v.add_argument("--out-dir", default="results/search", help="output folder for search_verify.csv")
     v.add_argument("--json", action="store_true", help="print one JSON object")
-    v.set_defaults(func=_cmd_verify)
+    v.set_defaults(func=_cmd_verify, outputs=_verify_outputs)
 
 
 #: The best verified candidate found by ``acrobot-mj search optimize --max-torque 180 --budget 20000 --seed 0``

@@ -25,7 +25,7 @@ from . import dynamics
 from .control import wrap_angle
 from .errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
 from .model import Handles, load
-from .params import PAPER, AcrobotParams
+from .params import INITIAL_STATE, PAPER, AcrobotParams
 
 __all__ = [
     "INITIAL_STATE",
@@ -38,8 +38,6 @@ __all__ = [
     "atomic_write",
 ]
 
-#: (22): the downward initial position, at rest.
-INITIAL_STATE = (math.pi, 0.0, 0.0, 0.0)
 #: Largest number of physics steps of one run (every step is logged: ~136 bytes a step).
 MAX_STEPS = 20_000_000
 #: Default tolerance for ``balanced``: every entry of the wrapped final error within this [rad, rad/s].
