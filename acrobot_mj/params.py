@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 
 from .errors import ParameterError
@@ -31,6 +32,9 @@ _FIELDS_DOC = {
     "J2": ("moment of inertia of link 2 about its centre of mass (hinge axis)", "kg m^2"),
     "g": ("acceleration of gravity", "m/s^2"),
 }
+#: every field must lie in [MIN_VALUE, MAX_VALUE] in its SI unit: the arms this package models. Far outside it
+#: the products in the models over- or underflow (m2 = 1e300) or the arm has no usable dynamics (g = 1e-300).
+MIN_VALUE, MAX_VALUE = 1e-6, 1e6
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,6 +47,9 @@ class AcrobotParams:
       l1, l2: joint-to-centre-of-mass distances [m], in (0, L_j].
       J1, J2: moments of inertia about the centre of mass, around the hinge axis [kg m^2], > 0.
       g: acceleration of gravity [m/s^2], > 0 (acting downwards; q = 0 is upright).
+
+    Every field is a real number (Python or numpy scalar, stored as float) in [:data:`MIN_VALUE`,
+    :data:`MAX_VALUE`] of its unit.
 
     The object is immutable and validated on construction; derive variants with :meth:`replace`, e.g.
     ``PAPER.replace(m2=1.1 * PAPER.m2)``.
@@ -61,14 +68,16 @@ class AcrobotParams:
     def __post_init__(self) -> None:
         for name in _FIELDS_DOC:
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(f"{name} must be a real number [{_FIELDS_DOC[name][1]}], got {value!r}")
+            meaning, unit = _FIELDS_DOC[name]
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ParameterError(f"{name} must be a real number [{unit}], got {value!r}")
             value = float(value)
             object.__setattr__(self, name, value)
             if not math.isfinite(value) or value <= 0.0:
-                raise ParameterError(
-                    f"{name} ({_FIELDS_DOC[name][0]}) must be finite and > 0 {_FIELDS_DOC[name][1]}, got {value!r}"
-                )
+                raise ParameterError(f"{name} ({meaning}) must be finite and > 0 {unit}, got {value!r}")
+            if not MIN_VALUE <= value <= MAX_VALUE:
+                raise ParameterError(f"{name} ({meaning}) must lie in [{MIN_VALUE:g}, {MAX_VALUE:g}] {unit}, the range"
+                                     f" of arms this package models, got {value!r}")
         for j in (1, 2):
             lc, length = getattr(self, f"l{j}"), getattr(self, f"L{j}")
             if lc > length:

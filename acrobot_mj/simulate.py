@@ -14,6 +14,8 @@ import csv
 import math
 import os
 import tempfile
+import warnings
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
@@ -273,15 +275,53 @@ class SimLog:
 
     @classmethod
     def load(cls, path) -> "SimLog":
-        """Read a log written by :meth:`save` (either format)."""
+        """Read a log written by :meth:`save` (either format).
+
+        Raises:
+          ParameterError: the file does not end in .npz or .csv, or is not such a log (the message names the
+            file and what is wrong: unreadable, a missing array or column, mismatched lengths, non-finite or
+            non-increasing times, non-finite states or torques, phases that are not indices of ``phases``). A CSV
+            keeps no phase names: phases 0 and 1 are read as tracking and balancing, higher ones as "phase N".
+        """
         path = Path(path)
-        if path.suffix == ".npz":
-            with np.load(path) as f:
-                return cls(f["t"], f["z"], f["tau"], f["phase"].astype(int), f["ref"], tuple(f["phases"].tolist()))
-        if path.suffix == ".csv":
-            a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-            return cls(a[:, 0], a[:, 1:5], a[:, 5], a[:, 6].astype(int), a[:, 7:10], ("tracking", "balancing"))
-        raise ParameterError(f"log file must end in .npz or .csv, got {str(path)!r}")
+        if path.suffix not in (".npz", ".csv"):
+            raise ParameterError(f"log file must end in .npz or .csv, got {str(path)!r}")
+        try:
+            if path.suffix == ".npz":
+                if path.is_file() and not zipfile.is_zipfile(path):
+                    raise ValueError("it is not an .npz file (a zip archive of arrays)")
+                with np.load(path, allow_pickle=False) as f:
+                    missing = [k for k in ("t", "z", "tau", "phase", "ref", "phases") if k not in f.files]
+                    if missing:
+                        raise ValueError(f"it has no array {', '.join(missing)}")
+                    t, z, tau, phase, ref = (np.asarray(f[k], dtype=float) for k in ("t", "z", "tau", "phase", "ref"))
+                    phases = tuple(str(x) for x in np.atleast_1d(f["phases"]).tolist())
+            else:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("error")  # numpy warns (instead of raising) on an empty file
+                    a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+                if a.shape[1] != len(cls.COLUMNS):
+                    raise ValueError(f"it has {a.shape[1]} columns, a log has {len(cls.COLUMNS)} ({', '.join(cls.COLUMNS)})")
+                t, z, tau, phase, ref = a[:, 0], a[:, 1:5], a[:, 5], a[:, 6], a[:, 7:10]
+                known = phase[np.isfinite(phase) & (phase < 64)]  # a CSV holds no phase names: number the extra ones
+                phases = ("tracking", "balancing") + tuple(f"phase {i}" for i in range(2, int(known.max(initial=1)) + 1))
+            n = t.shape[0] if t.ndim == 1 else -1
+            shapes = {"t": (t, (n,)), "z": (z, (n, 4)), "tau": (tau, (n,)), "phase": (phase, (n,)), "ref": (ref, (n, 3))}
+            bad = [f"{k} has shape {v.shape}, expected {want}" for k, (v, want) in shapes.items() if v.shape != want]
+            if n < 1 or bad:
+                raise ValueError("; ".join(bad) or "it holds no samples")
+            for k, v in (("t", t), ("z", z), ("tau", tau)):
+                if not np.all(np.isfinite(v)):
+                    raise ValueError(f"{k} is not finite everywhere")
+            if not np.all(np.diff(t) > 0):
+                raise ValueError("the times t do not increase")
+            if not (np.all(np.isfinite(phase)) and np.all(phase == np.round(phase))
+                    and np.all((0 <= phase) & (phase < len(phases)))):
+                raise ValueError(f"the phases must be whole numbers from 0 to {len(phases) - 1} ({', '.join(phases)})")
+        except (OSError, ValueError, KeyError, IndexError, EOFError, Warning, zipfile.BadZipFile) as exc:
+            why = (exc.strerror if isinstance(exc, OSError) else None) or " ".join(str(exc).split()) or type(exc).__name__
+            raise ParameterError(f"cannot read the log {str(path)!r}: {why}") from None
+        return cls(t, z, tau, phase.astype(int), ref, phases)
 
 
 @dataclass(frozen=True)
