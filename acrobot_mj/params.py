@@ -32,9 +32,11 @@ _FIELDS_DOC = {
     "J2": ("moment of inertia of link 2 about its centre of mass (hinge axis)", "kg m^2"),
     "g": ("acceleration of gravity", "m/s^2"),
 }
-#: every field must lie in [MIN_VALUE, MAX_VALUE] in its SI unit: the arms this package models. Far outside it
-#: the products in the models over- or underflow (m2 = 1e300) or the arm has no usable dynamics (g = 1e-300).
-MIN_VALUE, MAX_VALUE = 1e-6, 1e6
+#: every field must lie in [MIN_VALUE, MAX_VALUE] in its SI unit: the arms this package models. Within it the
+#: mass matrix N(q) keeps J2 / (J2 + m2 l2^2) >= 1e-12 of its scale, so no arm divides by zero or overflows
+#: (tests/test_params.py); outside it some do (m2 = 1e300 overflows, J2 = 1e-6 with m2 = l2 = 1e6 is singular
+#: to rounding), and g = 1e-300 leaves no usable dynamics.
+MIN_VALUE, MAX_VALUE = 1e-3, 1e3
 
 
 @dataclass(frozen=True, slots=True)

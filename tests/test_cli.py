@@ -123,13 +123,13 @@ def test_no_command_prints_help_and_exits_2(capsys):
     (["render", "--out", "{dir}"], "it is a folder"),
     (["compare", "--out-dir", "{file}/sub"], "is a file, not a folder"),
     (["search", "map", "--out-dir", "{file}"], "it is a file"),
-    (["check", "--samples", "0"], r"samples must be an integer in \[1, 1000000\]"),
-    (["check", "--seed", "-1"], "seed must be an integer >= 0"),
+    (["check", "--samples", "0"], r"argument --samples: must be an integer from 1 to 1000000, got '0'"),
+    (["check", "--seed", "-1"], r"argument --seed: must be an integer from 0 to 4294967295, got '-1'"),
     (["gains", "--poles", "-1e300", "-2", "-3", "-4"], "modulus <= 10000"),
-    (["simulate", "--param", "J1=1e-300", "--duration", "1"], "MuJoCo cannot compile the arm"),
+    (["simulate", "--param", "J1=1e-300", "--duration", "1"], r"J1 .* must lie in \[1e-06, 1e\+06\] kg m\^2"),
     (["simulate", "--duration", "1e7"], "at most 20000000 steps per run"),
     (["simulate", "--duration", "0.0006"], "whole number of timesteps"),
-    (["search", "verify", "--samples", "30000"], "samples must be at most 2000"),
+    (["search", "verify", "--samples", "30000"], "argument --samples: must be an integer from 2 to 2000"),
 ])
 def test_bad_outputs_and_sizes_are_refused_before_any_work(tmp_path, args, message):
     import re

@@ -279,9 +279,10 @@ def test_a_set_MUJOCO_GL_is_respected_and_an_unknown_one_refused(tmp_path):
     env = dict(_env_without_gl(), MUJOCO_GL="bogus")
     run = _run(f"import sys; from acrobot_mj.cli import main; sys.exit(main(['render', '--out', "
                f"{str(tmp_path / 'x.mp4')!r}]))", env=env)
-    assert run.returncode == 2 and run.stderr == ("acrobot-mj render: error: MUJOCO_GL='bogus' is not a backend"
-                                                  " MuJoCo knows; set it to one of egl, osmesa (offscreen) or unset"
-                                                  " it to pick one automatically\n")
+    assert run.returncode == 2 and run.stderr == ("acrobot-mj render: error: MUJOCO_GL='bogus' is not a value"
+                                                  " MuJoCo accepts; set it to one of egl, osmesa, glfw, glx (egl and"
+                                                  " osmesa render offscreen) or disable, or unset it to pick one"
+                                                  " automatically\n")
     run = _run("from acrobot_mj import gl; print(gl.ensure_backend())", env=dict(_env_without_gl(), MUJOCO_GL="osmesa"))
     assert run.stdout == "osmesa\n"
 
