@@ -344,13 +344,13 @@ def _check_outputs(args) -> None:
     from .errors import ParameterError
     from .simulate import check_writable
 
+    for name in _OUTPUT_FOLDERS:
+        if getattr(args, name, None):
+            check_writable(getattr(args, name), folder=True)
     files = [getattr(args, name) for name in _OUTPUT_FILES if getattr(args, name, None)]
     files += list(getattr(args, "outputs", lambda a: [])(args))
     for path in files:
         check_writable(path)
-    for name in _OUTPUT_FOLDERS:
-        if getattr(args, name, None):
-            check_writable(getattr(args, name), folder=True)
     seen: dict = {}
     for path in files:
         key = Path(path).resolve()

@@ -126,7 +126,7 @@ def test_no_command_prints_help_and_exits_2(capsys):
     (["check", "--samples", "0"], r"argument --samples: must be an integer from 1 to 1000000, got '0'"),
     (["check", "--seed", "-1"], r"argument --seed: must be an integer from 0 to 4294967295, got '-1'"),
     (["gains", "--poles", "-1e300", "-2", "-3", "-4"], "modulus <= 10000"),
-    (["simulate", "--param", "J1=1e-300", "--duration", "1"], r"J1 .* must lie in \[1e-06, 1e\+06\] kg m\^2"),
+    (["simulate", "--param", "J1=1e-300", "--duration", "1"], r"J1 .* must lie in \[0.001, 1000\] kg m\^2"),
     (["simulate", "--duration", "1e7"], "at most 20000000 steps per run"),
     (["simulate", "--duration", "0.0006"], "whole number of timesteps"),
     (["search", "verify", "--samples", "30000"], "argument --samples: must be an integer from 2 to 2000"),
@@ -160,3 +160,191 @@ def test_a_refused_command_leaves_nothing_behind(tmp_path):
     p = subprocess.run([sys.executable, "-m", "acrobot_mj.cli", "search", "verify", "--samples", "30000"],
                        capture_output=True, text=True, cwd=tmp_path)
     assert p.returncode == 2 and list(tmp_path.iterdir()) == []
+
+
+# --- hostile input: environment, integer flags, outputs, closed stdout -----------------------------------------
+
+
+def _env(**changes):
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(changes)
+    return env
+
+
+def _run(args, *, env=None, cwd=None):
+    p = subprocess.run([sys.executable, "-m", "acrobot_mj.cli", *args], capture_output=True, text=True, env=env,
+                       cwd=cwd)
+    return p.returncode, p.stdout, p.stderr
+
+
+def _subcommands(parser, path=()):
+    """(path, parser) of every (sub)command parser under ``parser``."""
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield (*path, name), sub
+                yield from _subcommands(sub, (*path, name))
+
+
+def test_help_version_and_parser_import_no_mujoco_even_with_a_bad_MUJOCO_GL():
+    code = (
+        "import sys\n"
+        "from acrobot_mj.cli import build_parser, main\n"
+        "from tests.test_cli import _subcommands\n"
+        "paths = [p for p, _ in _subcommands(build_parser())]\n"
+        "for argv in [['--version'], ['--help']] + [[*p, '--help'] for p in paths]:\n"
+        "    try:\n"
+        "        main(argv)\n"
+        "    except SystemExit as exc:\n"
+        "        assert exc.code == 0, (argv, exc.code)\n"
+        "    else:\n"
+        "        raise AssertionError(argv)\n"
+        "assert 'mujoco' not in sys.modules\n"
+        "print(len(paths))\n"
+    )
+    import pathlib
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root,
+                       env=_env(MUJOCO_GL="garbage"))
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    assert int(p.stdout.strip().splitlines()[-1]) >= 10  # every command and the search subcommands were asked
+    rc, out, err = _run(["--version"], env=_env(MUJOCO_GL="garbage"))
+    assert rc == 0 and out.startswith("acrobot-mj ") and err == ""
+
+
+@pytest.mark.parametrize("args", [["simulate", "--duration", "0.01"], ["check", "--samples", "1"], ["render", "--out", "v.mp4"],
+                                  ["search", "verify", "--samples", "2"]])
+def test_a_bad_MUJOCO_GL_is_one_line_naming_the_value_and_the_allowed_ones(tmp_path, args):
+    rc, out, err = _run(args, env=_env(MUJOCO_GL="garbage"), cwd=tmp_path)
+    assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "MUJOCO_GL='garbage' is not a value MuJoCo accepts" in err
+    for allowed in ("egl", "osmesa", "glfw"):
+        assert allowed in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def _int_flags():
+    from acrobot_mj.cli import build_parser
+
+    for path, sub in _subcommands(build_parser()):
+        for action in sub._actions:
+            if action.option_strings and action.type is not None:
+                yield path, action
+
+
+def test_no_integer_flag_is_a_bare_int():
+    """Every integer flag goes through the range-checked type (a bare ``int`` accepts -1 and 10**100)."""
+    bare = [(path, a.option_strings[0]) for path, a in _int_flags() if a.type is int]
+    assert bare == []
+
+
+def test_every_integer_flag_refuses_out_of_range_and_non_integers_in_one_line(capsys):
+    checked = 0
+    for path, action in _int_flags():
+        rng = getattr(action.type, "range", None)
+        if rng is None:
+            continue
+        lo, hi = rng
+        assert action.type(str(lo)) == lo and action.type(str(hi)) == hi
+        flag = action.option_strings[-1]
+        for bad in (str(lo - 1), str(hi + 1), "-1", str(10**30), "1.5", "x", "nan"):
+            if bad.lstrip("-").isdigit() and lo <= int(bad) <= hi:
+                continue
+            with pytest.raises(SystemExit) as exc:
+                main([*path, flag, bad])
+            err = capsys.readouterr().err
+            assert exc.value.code == 2, (path, flag, bad)
+            assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+            assert f"argument {flag}" in err and f"must be an integer from {lo} to {hi}" in err, err
+            checked += 1
+    assert checked >= 7 * 14  # seeds, samples, budget, jobs, reps, levels, profiles, width, height, repeats
+
+
+@pytest.mark.parametrize("args, message", [
+    (["robustness", "--seed", "-1"], r"argument --seed: must be an integer from 0 to 4294967295, got '-1'"),
+    (["robustness", "--jobs", "100000"], r"argument --jobs: must be an integer from 1 to \d+"),
+    (["robustness", "--reps", "1000000"], r"argument --reps: must be an integer from 1 to 100,"),
+    (["robustness", "--levels", "1000000"], r"argument --levels: must be an integer from 2 to 201,"),
+    (["robustness", "--profiles", "1000000"], r"argument --profiles: must be an integer from 1 to 500,"),
+    (["check", "--samples", "100000000"], r"argument --samples: must be an integer from 1 to 1000000,"),
+    (["search", "optimize", "--budget", "1000000000"], r"argument --budget: must be an integer from 100 to"),
+    (["render", "--out", "v.mp4", "--width", "-2"], r"argument --width: must be an integer from 16 to"),
+    (["simulate", "--p1", "-inf"], r"p1 must be finite, got -inf"),
+    (["gains", "--param", "m2=1e300"], r"m2 \(mass of link 2 \(active\)\) must lie in \[0.001, 1000\] kg"),
+    (["simulate", "--param", "g=1e-300"], r"g \(acceleration of gravity\) must lie in \[0.001, 1000\] m/s\^2"),
+    (["robustness", "--controllers", "pd", "--categories", "delay", "--levels", "2", "--jobs", "1"],
+     r"unknown controller 'pd'; allowed: paper, search-best, spong, robust, robust2, .*robust2:KEY=VALUE"),
+])
+def test_hostile_values_are_one_line_naming_the_flag(tmp_path, args, message):
+    import re
+
+    rc, out, err = _run(args, cwd=tmp_path)
+    assert rc == 2 and out == "" and "Traceback" not in err and "Warning" not in err, err
+    assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_check_json_fails_with_exit_1_and_mujocos_warning_is_captured_not_printed(tmp_path):
+    """An arm for which the unforced RK4 run diverges: MuJoCo warns and resets; the report fails in both modes."""
+    args = ["check", "--samples", "10", "--seed", "1", "--param", "m2=1000", "--param", "J2=0.001"]
+    rc, out, err = _run([*args, "--json"], cwd=tmp_path)
+    rep = json.loads(out)
+    assert rep["mujoco_warnings"] and "unstable" in rep["mujoco_warnings"][0]
+    assert rc == 1 and "WARNING" not in err, err
+    rc_text, out_text, err_text = _run(args, cwd=tmp_path)
+    assert rc_text == 1 and "FAIL" in out_text and "MuJoCo warned" in out_text and "WARNING" not in err_text
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_check_json_passes_with_exit_0_on_the_paper_arm():
+    rc, out, _ = _run(["check", "--json", "--samples", "20", "--seed", "2"])
+    assert rc == 0 and json.loads(out)["mujoco_warnings"] == []
+
+
+def test_closed_stdout_is_an_error_and_a_broken_pipe_is_not():
+    p = subprocess.run(f"{sys.executable} -m acrobot_mj.cli gains --json >&-", shell=True, capture_output=True,
+                       text=True)
+    assert p.returncode == 2 and p.stderr == "acrobot-mj: error: standard output is closed; redirect it to a file" \
+        " or /dev/null\n"
+    p = subprocess.run(["bash", "-c", f"set -o pipefail; {sys.executable} -m acrobot_mj.cli gains --json | head -c 10"],
+                       capture_output=True, text=True)
+    assert p.returncode == 0 and p.stderr == "" and p.stdout.startswith("{")
+
+
+@pytest.mark.parametrize("args, setup, message", [
+    (["render", "--out", "v.mp4", "--stills", "v.mp4"], [], r"'v.mp4' cannot be both a file and the folder of"),
+    (["render", "--out", "v.mp4", "--stills", "s"], ["s/v_end.png"], r"cannot write 's/v_end.png': it is a folder"),
+    (["render", "--out", "v.mp4", "--stills", "s"], ["s/v_switch.png"], r"cannot write 's/v_switch.png': it is a"),
+    (["search", "map", "--p2", "1:2:2", "--p3", "1:2:2", "--out-dir", "m"], ["m/search_map_p1_0.5.png"],
+     r"cannot write 'm/search_map_p1_0.5.png': it is a folder"),
+    (["search", "optimize", "--budget", "100", "--out-dir", "o"], ["o/pareto_front.png"],
+     r"cannot write 'o/pareto_front.png': it is a folder"),
+    (["search", "verify", "--samples", "2", "--out-dir", "v"], ["v/search_verify.csv"], "it is a folder"),
+    (["compare", "--duration", "1", "--out-dir", "c"], ["c/compare_overlay.png"],
+     r"cannot write 'c/compare_overlay.png': it is a folder"),
+    (["compare", "--duration", "1", "--no-video", "--out-dir", "c"], ["c/compare.json"], "it is a folder"),
+    (["robustness", "--categories", "delay", "--levels", "2", "--out-dir", "r"], ["r/robustness_delay.png"],
+     r"cannot write 'r/robustness_delay.png': it is a folder"),
+])
+def test_every_output_is_checked_before_the_work(tmp_path, args, setup, message):
+    import re
+
+    for folder in setup:
+        (tmp_path / folder).mkdir(parents=True)
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    rc, out, err = _run(args, cwd=tmp_path)
+    assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert re.search(message, err), err
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
+
+
+def test_compare_without_a_working_gl_backend_refuses_before_the_runs(tmp_path):
+    rc, out, err = _run(["compare", "--duration", "1", "--out-dir", "c"], env=_env(MUJOCO_GL="glfw"), cwd=tmp_path)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "MUJOCO_GL='glfw' cannot render here" in err and "apt-get install" in err
+    assert list(tmp_path.iterdir()) == []

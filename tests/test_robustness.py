@@ -208,3 +208,32 @@ def test_readme_expected_overall_uses_the_committed_200_profile_run():
     expected = sum(cats.values()) / len(cats)
     assert (f"over 200 further profiles (seed 12) robust2's perturbation score is {p['score']:.2f}, which with the"
             f" other categories gives an expected overall score of about {expected:.3f}") in readme
+
+
+def test_robustness_starts_no_more_workers_than_runs(monkeypatch):
+    """--jobs 8 for 2 runs: the pool gets 2 workers, not 8 idle ones."""
+    import multiprocessing
+    import types
+
+    from acrobot_mj import robustness
+
+    started = []
+
+    class Pool:  # runs the tasks in this process, recording how many workers were asked for
+        def __init__(self, n, initializer, initargs):
+            started.append(n)
+            initializer(*initargs)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def imap_unordered(self, f, tasks, chunksize=1):
+            return map(f, tasks)
+
+    monkeypatch.setattr(multiprocessing, "get_context", lambda method: types.SimpleNamespace(Pool=Pool))
+    res = robustness.run_benchmark({"paper": robustness._Factory("paper")}, categories=["delay"], n_levels=2, jobs=8,
+                                   duration=1.0)
+    assert started == [2] and len(res["paper"].categories["delay"].curves) == 1

@@ -287,3 +287,58 @@ def test_paper_26_needs_link_1_within_about_one_percent(factor, switches):
     """README: with link 1 (mass and inertia) 1 % lighter or 2 % heavier in the simulated arm, (26) never switches."""
     arm = PAPER.replace(m1=PAPER.m1 * factor, J1=PAPER.J1 * factor)
     assert simulate(HybridController(PAPER_26), params=arm, duration=10.0).summary.switched is switches
+
+
+def _small_log(phase=(0, 0, 1, 1, 2), phases=("swing-up", "balancing", "recovery")):
+    n = len(phase)
+    return SimLog(np.arange(n) * 1e-3, np.linspace(0, 1, 4 * n).reshape(n, 4), np.arange(n, dtype=float),
+                  np.array(phase), np.full((n, 3), np.nan), phases)
+
+
+def test_a_csv_log_with_more_phases_than_tracking_and_balancing_loads(tmp_path):
+    _small_log().save(tmp_path / "r.csv")
+    back = SimLog.load(tmp_path / "r.csv")
+    assert back.phase.tolist() == [0, 0, 1, 1, 2] and back.phases == ("tracking", "balancing", "phase 2")
+    _small_log().save(tmp_path / "r.npz")
+    assert SimLog.load(tmp_path / "r.npz").phases == ("swing-up", "balancing", "recovery")
+
+
+def _csv_with(tmp_path, row: int, col: int, text: str):
+    path = tmp_path / "x.csv"
+    _small_log().save(path)
+    lines = path.read_text().splitlines()
+    cells = lines[row + 1].split(",")
+    cells[col] = text
+    lines[row + 1] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda d: (d / "x.npz").write_bytes(b"not a zip"), "it is not an .npz file"),
+    (lambda d: (d / "x.npz").write_bytes((_small_log().save(d / "ok.npz")).read_bytes()[:300]), "not an .npz file|zip"),
+    (lambda d: np.savez(d / "x.npz", t=np.zeros(3)), "it has no array z, tau, phase, ref, phases"),
+    (lambda d: np.savez(d / "x.npz", t=np.arange(3.0), z=np.zeros((2, 4)), tau=np.zeros(3), phase=np.zeros(3),
+                        ref=np.zeros((3, 3)), phases=np.array(["a"])), r"z has shape \(2, 4\), expected \(3, 4\)"),
+    (lambda d: np.savez(d / "x.npz", t=np.arange(3.0), z=np.zeros((3, 4)), tau=np.zeros(3),
+                        phase=np.array([0, 1, 5]), ref=np.zeros((3, 3)), phases=np.array(["a", "b"])),
+     "the phases must be whole numbers from 0 to 1"),
+    (lambda d: (d / "x.csv").write_text(""), "input contained no data"),
+    (lambda d: (d / "x.csv").write_text("t,q1\n1,2\n"), "it has 2 columns, a log has 10"),
+    (lambda d: (d / "x.csv").write_text("t,q1\nfoo,bar\n"), "could not convert string 'foo'"),
+    (lambda d: _csv_with(d, 2, 6, "nan"), "the phases must be whole numbers from 0 to 2"),
+    (lambda d: _csv_with(d, 2, 6, "0.5"), "the phases must be whole numbers"),
+    (lambda d: _csv_with(d, 2, 6, "-1"), "the phases must be whole numbers"),
+    (lambda d: _csv_with(d, 2, 6, "1e300"), "the phases must be whole numbers"),
+    (lambda d: _csv_with(d, 1, 2, "inf"), "z is not finite everywhere"),
+    (lambda d: _csv_with(d, 3, 0, "0"), "the times t do not increase"),
+    (lambda d: (d / "x.npz").mkdir(), "Is a directory"),
+    (lambda d: None, "No such file|not found"),
+])
+def test_a_malformed_log_is_a_parameter_error_naming_the_file(tmp_path, make, message):
+    make(tmp_path)
+    path = tmp_path / ("x.csv" if (tmp_path / "x.csv").exists() else "x.npz")
+    import re
+
+    with pytest.raises(ParameterError, match=rf"^cannot read the log '{re.escape(str(path))}': .*({message})"):
+        SimLog.load(path)
