@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import math
 import os
 import tempfile
 import warnings
