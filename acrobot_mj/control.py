@@ -154,7 +154,20 @@ def stabilizer_gain(params: AcrobotParams = PAPER, poles=PAPER_POLES) -> np.ndar
     (the counterpart of MATLAB's PLACE the paper uses). For :data:`~acrobot_mj.params.PAPER` and
     :data:`PAPER_POLES` this is (25) to every printed digit.
     """
-    return place_gain(*dynamics.linearize(params), poles)
+    A, B = dynamics.linearize(params)
+    try:
+        return place_gain(A, B, poles)
+    except ParameterError as exc:
+        if params == PAPER:
+            raise
+        ours, theirs = params.as_dict(), PAPER.as_dict()
+        changed = [k for k in ours if ours[k] != theirs[k]]
+        c = np.linalg.cond(np.column_stack([np.linalg.matrix_power(A, i) @ B for i in range(4)]))
+        why = str(exc).split("; choose poles")[0]
+        raise ParameterError(
+            f"the stabilizer (19) cannot be designed for this arm ({', '.join(f'{k} = {ours[k]:g}' for k in changed)};"
+            f" (21) has {', '.join(f'{k} = {theirs[k]:g}' for k in changed)}): its upright linearization (18) has a"
+            f" controllability matrix of condition number {c:.1e}, and {why}") from None
 
 
 def place_gain(A, B, poles) -> np.ndarray:

@@ -168,3 +168,16 @@ def test_place_gain_verifies_any_single_input_pair():
     with pytest.raises(ParameterError, match="pole placement failed"):  # uncontrollable: B does not reach x1
         place_gain(np.diag([1.0, 2.0]), np.array([0.0, 1.0]), (-1.0, -2.0))
     assert np.array_equal(place_gain(*dynamics.linearize(PAPER), (-3, -4, -5, -6)), stabilizer_gain(PAPER))
+
+
+def test_an_arm_the_stabilizer_cannot_be_placed_for_is_named_without_blaming_the_poles():
+    """With the default poles, an arm whose upright pole placement fails names the parameters that differ from
+    (21), not the poles nobody chose."""
+    weak = PAPER.replace(g=0.001)
+    with pytest.raises(ParameterError) as info:
+        stabilizer_gain(weak)
+    msg = str(info.value)
+    assert "g = 0.001" in msg and "(21) has g = 9.8" in msg and "choose poles" not in msg
+    assert "\n" not in msg
+    K = stabilizer_gain(PAPER)  # the paper's arm is unaffected
+    np.testing.assert_allclose(K, PRINTED_K, atol=5e-5)
