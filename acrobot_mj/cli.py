@@ -263,6 +263,14 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _reproduce_outputs(args) -> list:
+    from pathlib import Path
+
+    from .reproduce import OUTPUT_FILES
+
+    return [Path(args.out_dir) / name for name in OUTPUT_FILES]
+
+
 def _register_core(sub) -> None:
     from .check import MAX_SAMPLES
 
@@ -304,7 +312,7 @@ def _register_core(sub) -> None:
     p.add_argument("--out-dir", default="results", help="output folder (default ./results)")
     p.add_argument("--check-mass-matrix", action="store_true",
                    help="compare MuJoCo's mass matrix with N(q) at every controller call")
-    p.set_defaults(func=_cmd_reproduce)
+    p.set_defaults(func=_cmd_reproduce, outputs=_reproduce_outputs)
 
 
 #: modules (besides this one) that add subcommands with ``register(subparsers)``

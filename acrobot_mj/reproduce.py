@@ -180,6 +180,13 @@ def _write_text(path: Path, text: str) -> Path:
     return atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
+#: the files :func:`write_outputs` writes into its folder, by key (video and still only with ``video``)
+OUTPUTS = {"fig2": "fig2_planned_trajectory.png", "fig4": "fig4_response_p23.png", "fig5": "fig5_response_p26.png",
+           "fig6": "fig6_endpoint_p26.png", "claims_md": "claims.md", "claims_json": "claims.json",
+           "video": "swingup_p26.mp4", "still": "swingup_p26.png"}
+OUTPUT_FILES = tuple(OUTPUTS.values())
+
+
 def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: bool = False) -> dict[str, Path]:
     """Write figures, claims (Markdown, JSON) and summaries into ``out_dir``; returns name -> path.
 
@@ -193,17 +200,17 @@ def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: 
     out.mkdir(parents=True, exist_ok=True)
     paths = {
         "fig2": figures.planned_trajectory_figure({"(23) p = (0.5, 4, 8)": PAPER_23, "(26) p = (0.5, 9, 5)": PAPER_26},
-                                                  out / "fig2_planned_trajectory.png"),
-        "fig4": figures.response_figure(rep.run23.log, out / "fig4_response_p23.png",
+                                                  out / OUTPUTS["fig2"]),
+        "fig4": figures.response_figure(rep.run23.log, out / OUTPUTS["fig4"],
                                         title="Fig. 4  Simulation with (23): p = (0.5, 4, 8)",
                                         switch_time=rep.run23.summary.switch_time),
-        "fig5": figures.response_figure(rep.run26.log, out / "fig5_response_p26.png",
+        "fig5": figures.response_figure(rep.run26.log, out / OUTPUTS["fig5"],
                                         title="Fig. 5  Simulation with (26): p = (0.5, 9, 5)",
                                         switch_time=rep.run26.summary.switch_time),
-        "fig6": figures.endpoint_figure(rep.run26.log, out / "fig6_endpoint_p26.png", params=rep.params,
+        "fig6": figures.endpoint_figure(rep.run26.log, out / OUTPUTS["fig6"], params=rep.params,
                                         switch_time=rep.run26.summary.switch_time),
     }
-    paths["claims_md"] = _write_text(out / "claims.md", claims_markdown(rep))
+    paths["claims_md"] = _write_text(out / OUTPUTS["claims_md"], claims_markdown(rep))
     summary = {
         "params": rep.params.as_dict(),
         "K": [float(x) for x in rep.K],
@@ -211,12 +218,12 @@ def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: 
         "p26": rep.run26.summary.as_dict(),
         "claims": rep.claims_dict(),
     }
-    paths["claims_json"] = _write_text(out / "claims.json", json.dumps(summary, indent=2) + "\n")
+    paths["claims_json"] = _write_text(out / OUTPUTS["claims_json"], json.dumps(summary, indent=2) + "\n")
     if video:
         from .render import render_video
 
-        still = out / "swingup_p26.png"
-        paths["video"] = render_video(rep.run26.log, out / "swingup_p26.mp4", title="p = (0.5, 9, 5), (26)",
+        still = out / OUTPUTS["still"]
+        paths["video"] = render_video(rep.run26.log, out / OUTPUTS["video"], title="p = (0.5, 9, 5), (26)",
                                       params=rep.params, stills={still: 0.5}, progress=progress).path
         paths["still"] = still
     return paths

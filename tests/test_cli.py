@@ -331,6 +331,8 @@ def test_closed_stdout_is_an_error_and_a_broken_pipe_is_not():
     (["compare", "--duration", "1", "--no-video", "--out-dir", "c"], ["c/compare.json"], "it is a folder"),
     (["robustness", "--categories", "delay", "--levels", "2", "--out-dir", "r"], ["r/robustness_delay.png"],
      r"cannot write 'r/robustness_delay.png': it is a folder"),
+    (["reproduce", "--out-dir", "res"], ["res/claims.json"], r"cannot write 'res/claims.json': it is a folder"),
+    (["reproduce", "--out-dir", "res"], ["res/swingup_p26.png"], r"cannot write 'res/swingup_p26.png': it is a"),
 ])
 def test_every_output_is_checked_before_the_work(tmp_path, args, setup, message):
     import re
