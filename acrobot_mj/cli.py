@@ -360,16 +360,11 @@ def main(argv=None) -> int:
     try:
         from .gl import check_variable
 
-        with _signals_interrupt():
+        with _signals_interrupt(), _named_stdout():
             check_variable()
             _check_outputs(args)
             status = int(args.func(args) or 0)
-        try:
             sys.stdout.flush()  # a full disk or a closed pipe is reported here, not lost at exit
-        except OSError as exc:
-            if isinstance(exc, BrokenPipeError):
-                raise
-            return _fail(args.command, f"cannot write standard output: {exc.strerror or exc}")
         return status
     except AcrobotError as exc:
         return _fail(args.command, str(exc))
@@ -379,6 +374,8 @@ def main(argv=None) -> int:
 
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 0
+        if exc.filename == "standard output":
+            return _fail(args.command, f"cannot write standard output: {exc.strerror or exc}")
         where = f" {exc.filename!r}" if exc.filename else ""
         return _fail(args.command, f"cannot write or read{where}: {exc.strerror or exc}")
     except MemoryError:
@@ -388,6 +385,40 @@ def main(argv=None) -> int:
         what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"
         print(f"{PROG} {args.command}: {what}", file=sys.stderr)
         return 128 + signum
+
+
+class _NamedStdout:
+    """Standard output whose write errors (a full disk, an I/O error) name it, as file errors name their file."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _call(self, name, *args):
+        try:
+            return getattr(self._stream, name)(*args)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, "standard output") from None
+
+    def write(self, text):
+        return self._call("write", text)
+
+    def flush(self):
+        return self._call("flush")
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def _named_stdout():
+    stream = sys.stdout
+    sys.stdout = _NamedStdout(stream)
+    try:
+        yield
+    finally:
+        sys.stdout = stream
 
 
 class Terminated(KeyboardInterrupt):

@@ -351,3 +351,10 @@ def test_compare_without_a_working_gl_backend_refuses_before_the_runs(tmp_path):
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert "MUJOCO_GL='glfw' cannot render here" in err and "apt-get install" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_full_disk_on_standard_output_is_one_line_naming_it():
+    p = subprocess.run(f"{sys.executable} -m acrobot_mj.cli gains --json > /dev/full", shell=True,
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr == "acrobot-mj gains: error: cannot write standard output: No space left" \
+        " on device\n", p.stderr
