@@ -510,8 +510,6 @@ def test_a_symlink_is_written_through_and_stays_a_link(tmp_path):
         atomic_write(loop, lambda tmp: tmp.write_text("x"))
 
 
-    assert simulate(HybridController(PAPER_26), params=arm, duration=10.0).summary.switched is switches
-
 
 def _small_log(phase=(0, 0, 1, 1, 2), phases=("swing-up", "balancing", "recovery")):
     n = len(phase)
