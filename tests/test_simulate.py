@@ -510,7 +510,6 @@ def test_a_symlink_is_written_through_and_stays_a_link(tmp_path):
         atomic_write(loop, lambda tmp: tmp.write_text("x"))
 
 
-
 def _small_log(phase=(0, 0, 1, 1, 2), phases=("swing-up", "balancing", "recovery")):
     n = len(phase)
     return SimLog(np.arange(n) * 1e-3, np.linspace(0, 1, 4 * n).reshape(n, 4), np.arange(n, dtype=float),
