@@ -1,37 +1,53 @@
 """The paper's method against the energy-based baseline on the same MuJoCo arm, by the field's metrics.
 
-:func:`compare` runs named controllers from (22) through the same :func:`~acrobot_mj.simulate.simulate` (it does
-not know which controller it runs), computes :func:`acrobot_mj.metrics.all_metrics` for each and writes a table
-(Markdown, JSON), an overlay plot of angles and torque and, when rendering is available, a side-by-side MP4.
+:func:`compare` runs named controllers through the same :func:`~acrobot_mj.simulate.simulate` (it does not know
+which controller it runs) from a seeded set of starts near (22), at several RK4 timesteps, and through the scipy
+reference :func:`acrobot_mj.reference.reference_run`; it computes :func:`acrobot_mj.metrics.all_metrics` for
+every run and writes tables (Markdown, JSON), an overlay plot of angles and torque and, when rendering is
+available, a side-by-side MP4.
+
+Why several starts: from (22) exactly (q2 = q2dot = 0) the baseline's partial feedback linearization holds the
+elbow still, so that start leaves rest only through round-off, and its outcome is one round-off draw. The starts
+are (22) plus independent uniform offsets in [-START_OFFSET, START_OFFSET] of all four states (seeded); the
+tables give the median and the range over them, and the run from (22) exactly as a row of its own.
 
 Controller specs (``--controllers``):
 
 * ``paper``: the paper's hybrid controller with (26);
 * ``search-best``: the paper's controller with the best verified candidate of the parameter search;
-* ``spong``: the baseline (Drake's AcrobotSpongController) at 20 N m, Drake's limit;
+* ``spong``: the baseline (Drake's AcrobotSpongController law, with this arm's parameters) at 20 N m, Drake's limit;
 * ``spong-peak``: the baseline with the torque limit set to the paper's own peak torque with (26);
 * ``traj:P1,P2,P3``: the paper's controller with any trajectory; ``spong:LIMIT``: the baseline at LIMIT N m.
 """
 
 from __future__ import annotations
 
+import functools
 import json
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import ParameterError, positive_number
 from .metrics import all_metrics
-from .simulate import SimResult, atomic_write, simulate
+from .simulate import INITIAL_STATE, SimResult, atomic_write, simulate
 
-__all__ = ["DEFAULT_CONTROLLERS", "make_controller", "ComparedRun", "compare", "table_markdown", "write_outputs"]
+__all__ = ["DEFAULT_CONTROLLERS", "STARTS", "SEED", "START_OFFSET", "TIMESTEPS", "start_states", "make_controller",
+           "ComparedRun", "compare", "table_markdown", "write_outputs", "load_json"]
 
 DEFAULT_CONTROLLERS = ("paper", "spong", "search-best", "spong-peak")
 DURATION = 20.0  #: simulated time of each run [s]: the baseline needs longer than the paper's method
-#: offsets of the initial q1 [rad] for the sensitivity runs: an exact (22) start is an equilibrium that the
-#: energy-based law leaves only through round-off, so its arrival time can depend on the last digit
-PERTURBATIONS = (-1e-9, 1e-9)
+STARTS = 20  #: number of seeded starts near (22)
+SEED = 0  #: seed of the starts
+#: half-width of the uniform offsets of (q1, q2, q1dot, q2dot) from (22) [rad, rad/s]: a million million times
+#: the round-off, so the start leaves the baseline's invariant set by its own offset, and a tenth of the
+#: smallest half-width of the box (13), so every start is still "hanging at rest" for the paper's method
+START_OFFSET = 1e-3
+TIMESTEPS = (1e-3, 5e-4, 2.5e-4)  #: MuJoCo RK4 timesteps of every run [s]; the tables use the finest
+AGREE = 0.01  #: a time to the box agrees with the reference's when within this [s]
+MAX_STARTS = 1000
 
 METRIC_DOC = {
     "time_to_box": ("time to reach the box (13) and stay", "s"),
@@ -45,9 +61,18 @@ METRIC_DOC = {
     "dp_success": ("double_pendulum success", "-"),
     "dp_swingup_time": ("double_pendulum swing-up time", "s"),
 }
-SENSITIVITY_DOC = ("time to the box with q1(0) = pi -+ 1e-9 rad", "s")
+#: the metrics of the timestep table
+HEADLINE = ("time_to_box", "peak_torque", "torque_cost", "dp_score_v2")
 
 
+def start_states(n: int = STARTS, seed: int = SEED, offset: float = START_OFFSET) -> np.ndarray:
+    """The starts of the comparison, shape (n, 4): (22) plus uniform offsets in [-offset, offset] [rad, rad/s]
+    of every state, from ``numpy.random.default_rng(seed)``."""
+    rng = np.random.default_rng(seed)
+    return np.asarray(INITIAL_STATE) + rng.uniform(-offset, offset, size=(n, 4))
+
+
+@functools.lru_cache(maxsize=1)
 def _paper_peak_torque() -> float:
     from .control import HybridController
 
@@ -96,59 +121,227 @@ def make_controller(spec: str):
 
 @dataclass(frozen=True)
 class ComparedRun:
-    """One controller's run and its metrics."""
+    """One controller's runs and their metrics.
+
+    Attributes:
+      spec, label: the controller spec and its label.
+      starts: the initial states [rad, rad/s], n tuples of 4: :func:`start_states` (n, seed, offset).
+      runs: timestep [s] -> one :func:`~acrobot_mj.metrics.all_metrics` dict per start (MuJoCo RK4).
+      reference: one metrics dict per start of the scipy reference (DOP853, sampled at the finest timestep), or
+        None when not computed.
+      exact: time to the box [s] (None: never) from (22) exactly, per timestep [s] and under ``"reference"``;
+        empty when not computed.
+      result: the MuJoCo run from the first start at the finest timestep (for the plots); None when loaded.
+    """
 
     spec: str
     label: str
-    controller: object
-    result: SimResult
-    metrics: dict
-    time_to_box_perturbed: tuple  #: time_to_box of the runs started from (22) with q1 offset by PERTURBATIONS
+    seed: int
+    offset: float
+    starts: tuple
+    runs: dict
+    reference: tuple | None
+    exact: dict
+    result: SimResult | None = field(default=None, compare=False)
+
+    @property
+    def timestep(self) -> float:
+        """The finest timestep [s]: the one of the main table."""
+        return min(self.runs)
+
+    @property
+    def metrics(self) -> tuple:
+        """The metrics per start at :attr:`timestep`."""
+        return self.runs[self.timestep]
+
+    def as_dict(self) -> dict:
+        """JSON-friendly form (timesteps as their repr strings); :meth:`from_dict` inverts it."""
+        return {"spec": self.spec, "label": self.label, "seed": self.seed, "offset": self.offset,
+                "starts": [list(z) for z in self.starts],
+                "runs": {repr(h): list(m) for h, m in self.runs.items()},
+                "reference": None if self.reference is None else list(self.reference),
+                "exact": {repr(k) if isinstance(k, float) else k: v for k, v in self.exact.items()}}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ComparedRun":
+        return cls(d["spec"], d["label"], d["seed"], d["offset"], tuple(tuple(z) for z in d["starts"]),
+                   {float(h): tuple(m) for h, m in d["runs"].items()},
+                   None if d["reference"] is None else tuple(d["reference"]),
+                   {(k if k == "reference" else float(k)): v for k, v in d["exact"].items()})
 
 
-def compare(specs=DEFAULT_CONTROLLERS, *, duration: float = DURATION, progress: bool = False) -> list[ComparedRun]:
-    """Run each controller spec from (22) for ``duration`` s and measure it."""
+def _measure(task):
+    """Every run of one controller spec from one start: (metrics per timestep, reference metrics, first result)."""
+    spec, z0, duration, timesteps, reference, keep = task
+    controller = make_controller(spec)[1]
+    runs, kept = {}, None
+    for h in timesteps:
+        result = simulate(controller, duration=duration, timestep=h, initial_state=z0)
+        runs[h] = all_metrics(result.log)
+        if keep and h == min(timesteps):
+            kept = result
+    ref = None
+    if reference:
+        from .reference import reference_run
+
+        ref = all_metrics(reference_run(controller, initial_state=z0, t_end=duration).log(min(timesteps)))
+    controller.reset()
+    return runs, ref, kept
+
+
+def _whole_number(name: str, value, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low or (
+            high is not None and value > high):
+        allowed = f"in [{low}, {high}]" if high is not None else f">= {low}"
+        raise ParameterError(f"{name} must be an integer {allowed}, got {value!r}")
+    return int(value)
+
+
+def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED, offset: float = START_OFFSET,
+            duration: float = DURATION, timesteps=TIMESTEPS, reference: bool = True, exact: bool = True,
+            jobs: int = 1, progress: bool = False) -> list[ComparedRun]:
+    """Run each controller spec from :func:`start_states` ``(starts, seed, offset)`` for ``duration`` s at every
+    RK4 timestep of ``timesteps`` [s] and, with ``reference``, through the scipy reference; with ``exact``,
+    also from (22) exactly. ``jobs`` worker processes (1: in this process). Arguments are checked before any run.
+    """
     if not specs:
         raise ParameterError("give at least one controller")
-    from .metrics import time_to_box
-    from .simulate import INITIAL_STATE
-
+    labels = [make_controller(spec)[0] for spec in specs]
+    starts = _whole_number("starts", starts, 1, MAX_STARTS)
+    seed = _whole_number("seed", seed, 0)
+    jobs = _whole_number("jobs", jobs, 1, 64)
+    offset = positive_number("offset", offset)
+    duration = positive_number("duration", duration)
+    timesteps = tuple(sorted({positive_number("timestep", h) for h in timesteps}, reverse=True))
+    if not timesteps:
+        raise ParameterError("give at least one timestep")
+    for h in timesteps:
+        n = round(duration / h)
+        if n < 1 or abs(n * h - duration) > 1e-9 * max(1.0, duration):
+            raise ParameterError(f"duration ({duration} s) must be a whole number of every timestep, not of {h} s")
+    z0s = start_states(starts, seed, offset)
+    tasks = [(spec, tuple(z), duration, timesteps, reference, i == 0) for spec in specs for i, z in enumerate(z0s)]
+    if exact:
+        tasks += [(spec, INITIAL_STATE, duration, timesteps, reference, False) for spec in specs]
+    out = _run_tasks(tasks, jobs, progress)
     runs = []
-    for spec in specs:
-        label, controller = make_controller(spec)
-        result = simulate(controller, duration=duration, progress=progress)
-        perturbed = []
-        for dq in PERTURBATIONS:
-            z0 = (INITIAL_STATE[0] + dq, *INITIAL_STATE[1:])
-            perturbed.append(time_to_box(simulate(controller, duration=duration, initial_state=z0).log))
-        controller.reset()
-        runs.append(ComparedRun(spec, label, controller, result, all_metrics(result.log), tuple(perturbed)))
+    for j, (spec, label) in enumerate(zip(specs, labels)):
+        mine = out[j * starts:(j + 1) * starts]
+        by_step = {h: tuple(m[0][h] for m in mine) for h in timesteps}
+        ref = tuple(m[1] for m in mine) if reference else None
+        ex = {}
+        if exact:
+            e_runs, e_ref, _ = out[len(specs) * starts + j]
+            ex = {h: e_runs[h]["time_to_box"] for h in timesteps}
+            if reference:
+                ex["reference"] = e_ref["time_to_box"]
+        runs.append(ComparedRun(spec, label, seed, offset, tuple(tuple(float(x) for x in z) for z in z0s), by_step, ref, ex, mine[0][2]))
     return runs
 
 
+def _run_tasks(tasks, jobs: int, progress: bool) -> list:
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), desc="compare", unit="start", leave=False)
+    results = [None] * len(tasks)
+    try:
+        if jobs == 1:
+            for k, task in enumerate(tasks):
+                results[k] = _measure(task)
+                if bar is not None:
+                    bar.update(1)
+        else:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(min(jobs, len(tasks))) as pool:
+                for k, r in enumerate(pool.imap(_measure, tasks)):
+                    results[k] = r
+                    if bar is not None:
+                        bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return results
+
+
 def _fmt(v) -> str:
-    if v is None:
+    if v is None or v == math.inf:
         return "never"
     if isinstance(v, bool):
         return "yes" if v else "no"
     return f"{v:.4g}"
 
 
+def _values(metrics, key) -> np.ndarray:
+    """One metric over the starts; None (never) as +inf, so that it sorts last."""
+    return np.array([math.inf if m[key] is None else float(m[key]) for m in metrics])
+
+
+def _spread(metrics, key) -> str:
+    """``median [min, max]`` of one metric over the starts; for yes/no metrics the count of yes."""
+    if isinstance(metrics[0][key], bool):
+        return f"{sum(bool(m[key]) for m in metrics)}/{len(metrics)}"
+    v = _values(metrics, key)
+    if v.size == 1:
+        return _fmt(v[0])
+    return f"{_fmt(float(np.median(v)))} [{_fmt(v.min())}, {_fmt(v.max())}]"
+
+
+def _ms(h: float) -> str:
+    return f"{h * 1e3:g} ms"
+
+
 def table_markdown(runs: list[ComparedRun]) -> str:
-    """The metrics table, one column per controller."""
+    """The comparison tables: one column per controller; median [min, max] over the starts at the finest
+    timestep, then the timestep check (medians per timestep and the reference, agreement with the reference)."""
+    first = runs[0]
+    steps = sorted(first.runs, reverse=True)
+    n = len(first.metrics)
     head = "| metric | unit | " + " | ".join(r.label for r in runs) + " |"
-    rows = [head, "|---|---|" + "---|" * len(runs)]
+    rule = "|---|---|" + "---|" * len(runs)
+
+    def row(name, unit, cells):
+        return f"| {name} | {unit} | " + " | ".join(cells) + " |"
+
+    rows = [f"Median [min, max] over {n} starts near (22), MuJoCo RK4 at {_ms(first.timestep)}:", "", head, rule]
     for key, (name, unit) in METRIC_DOC.items():
-        rows.append(f"| {name} | {unit} | " + " | ".join(_fmt(r.metrics[key]) for r in runs) + " |")
+        rows.append(row(name, unit, [_spread(r.metrics, key) for r in runs]))
         if key == "time_to_box":
-            name, unit = SENSITIVITY_DOC
-            rows.append(f"| {name} | {unit} | " + " | ".join(", ".join(_fmt(v) for v in r.time_to_box_perturbed)
-                                                            for r in runs) + " |")
+            rows.append(row("starts that reach the box and stay", "-",
+                            [f"{int(np.sum(np.isfinite(_values(r.metrics, key))))}/{n}" for r in runs]))
+            if first.exact:
+                cols = [_ms(h) for h in steps] + (["DOP853"] if "reference" in first.exact else [])
+                rows.append(row(f"time to the box from (22) exactly, at {' / '.join(cols)}", "s",
+                                [" / ".join(_fmt(v) for v in r.exact.values()) for r in runs]))
+    cols = [_ms(h) for h in steps] + (["DOP853"] if first.reference is not None else [])
+    rows += ["", f"Timestep check: medians over the {n} starts at {' / '.join(cols)}:", "", head, rule]
+    for key in HEADLINE:
+        name, unit = METRIC_DOC[key]
+        cells = []
+        for r in runs:
+            sets = [r.runs[h] for h in steps] + ([r.reference] if r.reference is not None else [])
+            cells.append(" / ".join(_fmt(float(np.median(_values(m, key)))) for m in sets))
+        rows.append(row(name, unit, cells))
+    if first.reference is not None:
+        label = f"starts whose time to the box is within {AGREE:g} s of DOP853's, at {' / '.join(cols[:-1])}"
+        cells, worst = [], []
+        for r in runs:
+            ref = _values(r.reference, "time_to_box")
+            diffs = [np.abs(_values(r.runs[h], "time_to_box") - ref) for h in steps]
+            diffs = [np.where(np.isposinf(ref) & np.isposinf(_values(r.runs[h], "time_to_box")), 0.0, d)
+                     for h, d in zip(steps, diffs)]
+            cells.append(" / ".join(str(int(np.sum(d <= AGREE))) for d in diffs))
+            worst.append(" / ".join(_fmt(float(np.max(d))) for d in diffs))
+        rows.append(row(label, "-", cells))
+        rows.append(row(f"largest abs difference of the time to the box from DOP853's, at {' / '.join(cols[:-1])}",
+                        "s", worst))
     return "\n".join(rows) + "\n"
 
 
 def overlay_figure(runs: list[ComparedRun], path) -> Path:
-    """Angles q1, q2 and torque of every run on shared axes (one colour per controller)."""
+    """Angles q1, q2 and torque of every controller's run from the first start (one colour per controller)."""
     from .figures import _plt, _save
 
     plt = _plt()
@@ -159,9 +352,10 @@ def overlay_figure(runs: list[ComparedRun], path) -> Path:
         axes[0].plot(log.t, log.z[:, 0], color=colour, label=r.label)
         axes[1].plot(log.t, log.z[:, 1], color=colour, label=r.label)
         axes[2].plot(log.t, log.tau, color=colour, label=r.label, lw=1)
-        if r.metrics["time_to_box"] is not None:
+        arrival = r.metrics[0]["time_to_box"]
+        if arrival is not None:
             for ax in axes:
-                ax.axvline(r.metrics["time_to_box"], color=colour, ls=":", lw=0.8)
+                ax.axvline(arrival, color=colour, ls=":", lw=0.8)
     axes[0].set(ylabel="q1 [rad]", title="(a) passive link angle")
     axes[1].set(ylabel="q2 [rad]", title="(b) active link angle")
     axes[2].set(ylabel="tau [N m]", xlabel="t [s]", title="(c) torque (symlog)")
@@ -169,24 +363,30 @@ def overlay_figure(runs: list[ComparedRun], path) -> Path:
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
-    fig.suptitle("Paper's method vs energy-based swing-up (dotted: time to reach the box (13) and stay)")
+    z0 = ", ".join(f"{x:.6g}" for x in runs[0].starts[0])
+    fig.suptitle("Paper's method vs energy-based swing-up from z(0) = (" + z0 + f"), RK4 at {_ms(runs[0].timestep)}\n"
+                 "(dotted: time to reach the box (13) and stay)")
     return _save(fig, path)
 
 
 def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progress: bool = False) -> dict[str, Path]:
     """Write compare.md, compare.json, compare_overlay.png and (with ``video``) compare_side_by_side.mp4 of the
-    first two controllers."""
+    first two controllers, all from the first start at the finest timestep."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"table_md": atomic_write(out / "compare.md", lambda tmp: tmp.write_text(table_markdown(runs)))}
-    data = {"duration_s": float(runs[0].result.log.t[-1]),
+    first = runs[0]
+    data = {"settings": {"starts": len(first.metrics), "seed": first.seed, "start_offset": first.offset,
+                         "duration_s":
+                         float(first.result.log.t[-1]) if first.result is not None else None,
+                         "timesteps_s": sorted(first.runs, reverse=True), "integrator": "RK4",
+                         "reference": None if first.reference is None else "scipy DOP853, rtol = atol = 1e-12",
+                         "agree_s": AGREE},
             "metrics_doc": {k: {"name": n, "unit": u} for k, (n, u) in METRIC_DOC.items()},
-            "perturbations_q1": list(PERTURBATIONS),
-            "controllers": [{"spec": r.spec, "label": r.label, "metrics": r.metrics,
-                             "time_to_box_perturbed": list(r.time_to_box_perturbed),
-                             "summary": r.result.summary.as_dict()} for r in runs]}
+            "controllers": [{**r.as_dict(), "first_start_summary": None if r.result is None else
+                             r.result.summary.as_dict()} for r in runs]}
     paths["table_json"] = atomic_write(out / "compare.json",
-                                       lambda tmp: tmp.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n"))
+                                       lambda tmp: tmp.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n"))
     paths["overlay"] = overlay_figure(runs, out / "compare_overlay.png")
     if video and len(runs) >= 2:
         from .render import render_side_by_side
@@ -197,10 +397,17 @@ def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progr
     return paths
 
 
+def load_json(path) -> list[ComparedRun]:
+    """The runs of a compare.json written by :func:`write_outputs` (without their logs)."""
+    data = json.loads(Path(path).read_text())
+    return [ComparedRun.from_dict(c) for c in data["controllers"]]
+
+
 def _cmd_compare(args) -> int:
     from .cli import print_json
 
-    runs = compare(args.controllers, duration=args.duration, progress=not args.json)
+    runs = compare(args.controllers, starts=args.starts, seed=args.seed, duration=args.duration,
+                   timesteps=args.timesteps, reference=not args.no_reference, jobs=args.jobs, progress=not args.json)
     paths = write_outputs(runs, args.out_dir, video=not args.no_video, progress=not args.json)
     if args.json:
         out = json.loads(paths["table_json"].read_text())
@@ -215,12 +422,20 @@ def _cmd_compare(args) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("compare", help="the paper's method vs the energy-based baseline, by the field's metrics",
-                       description="Runs controllers from (22) on the same MuJoCo arm and writes a metrics table"
-                       " (Markdown, JSON), an overlay plot and a side-by-side MP4 of the first two controllers."
-                       " Controllers: paper, search-best, spong (20 N m), spong-peak (the paper's peak torque),"
-                       " traj:P1,P2,P3, spong:LIMIT.")
+                       description="Runs controllers on the same MuJoCo arm from seeded starts near (22) (and from"
+                       " (22) exactly) at several RK4 timesteps and through the scipy DOP853 reference, and writes"
+                       " metrics tables (Markdown, JSON), an overlay plot and a side-by-side MP4 of the first two"
+                       " controllers. Controllers: paper, search-best, spong (20 N m), spong-peak (the paper's peak"
+                       " torque), traj:P1,P2,P3, spong:LIMIT.")
     p.add_argument("--controllers", nargs="+", default=list(DEFAULT_CONTROLLERS), metavar="SPEC",
                    help="controller specs (default: %(default)s)")
+    p.add_argument("--starts", type=int, default=STARTS, help=f"number of seeded starts near (22) (1 to {MAX_STARTS};"
+                   f" default {STARTS})")
+    p.add_argument("--seed", type=int, default=SEED, help=f"seed of the starts (>= 0; default {SEED})")
+    p.add_argument("--timesteps", type=float, nargs="+", default=list(TIMESTEPS), metavar="H",
+                   help="RK4 timesteps [s]; the tables use the finest (default: %(default)s)")
+    p.add_argument("--no-reference", action="store_true", help="skip the scipy reference runs")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--duration", type=float, default=DURATION, help="simulated time per run [s] (default 20)")
     p.add_argument("--out-dir", default="results/compare", help="output folder (default results/compare)")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side MP4")

@@ -1,24 +1,38 @@
-"""An independent reference for the closed loop: scipy's ``solve_ivp`` on the analytic model.
+"""An independent reference for the closed loop: scipy's DOP853 (8th order, tight tolerances) on the analytic
+model :mod:`acrobot_mj.dynamics`. MuJoCo plays no part here, so the agreement of
+:func:`acrobot_mj.simulate.simulate` with these solutions tests the whole MuJoCo closed loop: model, callback,
+RK4 and controller.
 
-The tracking phase is integrated with DOP853 (8th order) at tight tolerances, with a terminal event at the
-switching box (13); the balancing phase continues from the event state. MuJoCo plays no part here, so the
-agreement of :func:`acrobot_mj.simulate.simulate` with this solution tests the whole MuJoCo closed loop:
-model, callback, RK4 and controller.
+* :func:`reference_swingup`: the paper's closed loop, with a terminal event at the switching box (13); the
+  balancing phase continues from the event state.
+* :func:`reference_run`: any controller of the common interface ``controller(t, z) -> (tau, phase)`` with
+  ``reset()``, in continuous time (the torque is the controller's output at every state, as MuJoCo's callback
+  at every RK4 stage gives it in the limit of small steps). Controllers that latch a phase are handled by
+  probing: every evaluation inside the solver calls a fresh copy of the controller as it was at the last phase
+  change, so trial stages and rejected steps never latch anything; after each accepted step the phase is
+  checked along the step's dense output at points at most ``resolution`` apart, the first change is located by
+  bisection (to 1e-12 s), the controller itself is called there (its latch, if any, happens at that state) and
+  the integration restarts from that time and state. A visit to a latching set shorter than ``resolution``
+  can be missed. The controller's state may change only together with its phase (a latch): a controller that
+  keeps other state between calls (a filter, a delay) has no continuous-time closed loop to compare with.
 """
 
 from __future__ import annotations
 
+import copy
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import DOP853, OdeSolution, solve_ivp
 
 from . import dynamics
 from .control import HybridController, box_errors
 from .params import PAPER, AcrobotParams
-from .simulate import INITIAL_STATE
+from .errors import ParameterError, positive_number
+from .simulate import INITIAL_STATE, SimLog
 
-__all__ = ["ReferenceSolution", "reference_swingup"]
+__all__ = ["ReferenceSolution", "reference_swingup", "ReferenceSegment", "ReferenceRun", "reference_run"]
 
 
 @dataclass(frozen=True)
@@ -94,3 +108,162 @@ def reference_swingup(controller: HybridController | None = None, *, params: Acr
     ts, zs = float(first.t_events[0][0]), first.y_events[0][0]
     second = solve_ivp(balancing, (ts, t_end), zs, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
     return ReferenceSolution(ts, zs, first.sol, second.sol, t_end)
+
+
+@dataclass(frozen=True)
+class ReferenceSegment:
+    """One stretch of a :class:`ReferenceRun` between phase changes.
+
+    Attributes:
+      t0, t1: start and end [s]; phase: the controller's phase on it; controller: a copy of the controller as it
+      was from t0 on (probe it with fresh copies); solution: dense output, valid on [t0, t1].
+    """
+
+    t0: float
+    t1: float
+    phase: int
+    controller: object
+    solution: object
+
+    def torque(self, t: float, z) -> tuple[float, int]:
+        """The controller's output at (t, z) on this segment, without changing the stored copy."""
+        return _Probe(self.controller, self.phase)(t, z)
+
+
+@dataclass(frozen=True)
+class ReferenceRun:
+    """The scipy solution of a closed loop with any controller (see :func:`reference_run`).
+
+    Attributes:
+      segments: the stretches between phase changes, in time order.
+      t_end: the horizon [s].
+      phases: the controller's phase names.
+    """
+
+    segments: tuple
+    t_end: float
+    phases: tuple
+
+    @property
+    def phase_changes(self) -> tuple:
+        """``(time [s], new phase)`` of every phase change."""
+        return tuple((s.t0, s.phase) for s in self.segments[1:])
+
+    def _segment_index(self, t) -> np.ndarray:
+        starts = np.array([s.t0 for s in self.segments])
+        return np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.segments) - 1)
+
+    def __call__(self, t) -> np.ndarray:
+        """The state z at times ``t`` [s] in [0, t_end] (shape (len(t), 4))."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.empty((t.size, 4))
+        index = self._segment_index(t)
+        for i in np.unique(index):
+            out[index == i] = self.segments[i].solution(t[index == i]).T
+        return out
+
+    def log(self, dt: float = 1e-3) -> SimLog:
+        """The solution sampled every ``dt`` [s] from 0 to t_end as a :class:`~acrobot_mj.simulate.SimLog`
+        (torque and phase: the controller's output at each sample), for :mod:`acrobot_mj.metrics`."""
+        dt = positive_number("dt", dt)
+        n = int(round(self.t_end / dt))
+        if n < 1 or abs(n * dt - self.t_end) > 1e-9 * max(1.0, self.t_end):
+            raise ParameterError(f"dt ({dt} s) must divide the horizon ({self.t_end} s) into whole steps")
+        t = np.arange(n + 1) * dt
+        z = self(t)
+        tau, phase = np.empty(n + 1), np.empty(n + 1, dtype=int)
+        index = self._segment_index(t)
+        for i in np.unique(index):
+            probe = _Probe(self.segments[i].controller, self.segments[i].phase)
+            for k in np.flatnonzero(index == i):
+                tau[k], phase[k] = probe(t[k], z[k])
+        trajectory = getattr(self.segments[0].controller, "trajectory", None)
+        ref = np.column_stack(trajectory.evaluate(t)) if trajectory is not None else np.full((n + 1, 3), np.nan)
+        return SimLog(t, z, tau, phase, ref, self.phases)
+
+
+def reference_run(controller, *, params: AcrobotParams = PAPER, initial_state=INITIAL_STATE, t_end: float = 10.0,
+                  rtol: float = 1e-12, atol: float = 1e-12, resolution: float = 1e-4,
+                  max_changes: int = 100_000) -> ReferenceRun:
+    """Integrate the closed loop of any controller ``controller(t, z) -> (tau, phase)`` on the analytic model.
+
+    Args:
+      controller: reset first; called (and so latched) only at phase changes, probed through copies elsewhere.
+      params: the simulated arm's parameters.
+      initial_state: z at t = 0 [rad, rad/s] (default (22)).
+      t_end: horizon [s]; rtol, atol: DOP853 tolerances.
+      resolution: largest spacing [s] of the phase checks along each accepted step.
+      max_changes: the most phase changes allowed (a guard against chattering between phases).
+    """
+    t_end = positive_number("t_end", t_end)
+    resolution = positive_number("resolution", resolution)
+    z = np.asarray(initial_state, dtype=float)
+    if z.shape != (4,) or not np.all(np.isfinite(z)):
+        raise ParameterError(f"initial_state must be 4 finite numbers (q1, q2, q1dot, q2dot), got {initial_state!r}")
+    controller.reset()
+    t = 0.0
+    phase = int(controller(t, z)[1])
+    segments = []
+    while True:
+        snapshot = copy.deepcopy(controller)
+        segment, change = _integrate_segment(snapshot, phase, t, z, t_end, params, rtol, atol, resolution)
+        segments.append(segment)
+        if change is None:
+            break
+        if len(segments) > max_changes:
+            raise ParameterError(f"the controller changed phase more than max_changes = {max_changes} times")
+        t, z = change
+        phase = int(controller(t, z)[1])
+    return ReferenceRun(tuple(segments), t_end, tuple(getattr(controller, "phases", ("phase 0",))))
+
+
+class _Probe:
+    """Calls a copy of ``snapshot``; the copy is replaced by a fresh one after any call whose phase differs from
+    ``phase`` (the only calls that may have latched something), so the snapshot itself never changes."""
+
+    def __init__(self, snapshot, phase: int) -> None:
+        self.snapshot, self.phase = snapshot, phase
+        self.scratch = copy.deepcopy(snapshot)
+
+    def __call__(self, t, z) -> tuple[float, int]:
+        tau, phase = self.scratch(t, z)
+        if phase != self.phase:
+            self.scratch = copy.deepcopy(self.snapshot)
+        return float(tau), int(phase)
+
+
+def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resolution):
+    """DOP853 from (t0, z0) with the torque of copies of ``snapshot``, up to t_end or the first state whose phase
+    differs from ``phase``; returns the segment and that ``(t, z)`` (None at t_end)."""
+    probe = _Probe(snapshot, phase)
+
+    def rhs(t, z):
+        return dynamics.state_derivative(z, probe(t, z)[0], params)
+
+    solver = DOP853(rhs, t0, z0, t_end, rtol=rtol, atol=atol)
+    times, pieces = [t0], []
+    while solver.status == "running":
+        message = solver.step()
+        if solver.status == "failed":
+            raise ParameterError(f"the reference integration failed at t = {solver.t:.6g} s: {message}")
+        piece = solver.dense_output()
+        t_a, t_b = solver.t_old, solver.t
+        checks = np.linspace(t_a, t_b, max(1, math.ceil((t_b - t_a) / resolution)) + 1)
+        states = piece(checks[1:]).T
+        for k, zk in enumerate(states):
+            if probe(checks[k + 1], zk)[1] == phase:
+                continue
+            lo, hi = checks[k], checks[k + 1]
+            while hi - lo > 1e-12:  # bisect: phase unchanged at lo, changed at hi
+                mid = 0.5 * (lo + hi)
+                if probe(mid, piece(mid))[1] == phase:
+                    lo = mid
+                else:
+                    hi = mid
+            times.append(hi)
+            pieces.append(piece)
+            return (ReferenceSegment(t0, hi, phase, snapshot, OdeSolution(times, pieces)),
+                    (float(hi), np.asarray(piece(hi), dtype=float)))
+        times.append(t_b)
+        pieces.append(piece)
+    return ReferenceSegment(t0, float(times[-1]), phase, snapshot, OdeSolution(times, pieces)), None

@@ -6,7 +6,6 @@ tests/test_reproduce.py and tests/test_compare.py fail until the README matches 
 
 from pathlib import Path
 
-from acrobot_mj.compare import compare, table_markdown
 from acrobot_mj.reproduce import claims_markdown, reproduce
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -22,7 +21,9 @@ def replace_block(text: str, name: str, body: str) -> str:
 def main() -> None:
     text = README.read_text()
     text = replace_block(text, "claims", claims_markdown(reproduce()))
-    text = replace_block(text, "compare", table_markdown(compare()))
+    # the full comparison takes tens of minutes: its tables are copied from the committed output of
+    # `acrobot-mj compare --jobs 2 --no-video --out-dir docs/compare` (tests/test_compare.py checks the copy)
+    text = replace_block(text, "compare", (README.parent / "docs" / "compare" / "compare.md").read_text())
     # the full robustness run takes minutes: its table is copied from the committed output of
     # `acrobot-mj robustness --jobs 2 --out-dir docs/robustness` (tests/test_robustness.py checks the copy)
     text = replace_block(text, "robustness", (README.parent / "docs" / "robustness" / "robustness.md").read_text())

@@ -7,9 +7,10 @@ import pytest
 
 from acrobot_mj import ParameterError
 from acrobot_mj.baseline import SpongController
-from acrobot_mj.compare import METRIC_DOC, compare, make_controller, table_markdown, write_outputs
+from acrobot_mj.compare import (DEFAULT_CONTROLLERS, METRIC_DOC, SEED, START_OFFSET, STARTS, TIMESTEPS, compare,
+                                load_json, make_controller, start_states, table_markdown, write_outputs)
 from acrobot_mj.control import HybridController
-from acrobot_mj.metrics import all_metrics
+from acrobot_mj.metrics import all_metrics, time_to_box
 from acrobot_mj.simulate import simulate
 
 
@@ -30,27 +31,47 @@ def test_bad_specs(spec, match):
         make_controller(spec)
 
 
-def test_compare_writes_every_metric_for_each_controller(tmp_path):
-    runs = compare(["paper", "spong"], duration=8.0)
-    for r in runs:
-        assert set(r.metrics) == set(METRIC_DOC)
-        assert r.metrics == all_metrics(r.result.log)
-    paper, spong = (r.metrics for r in runs)
-    assert paper["peak_torque"] > 250 and spong["peak_torque"] <= 20.0
-    assert paper["time_to_box"] < spong["time_to_box"] < 8.0
-    paths = write_outputs(runs, tmp_path, video=False)
-    data = json.loads(paths["table_json"].read_text())
-    assert [c["spec"] for c in data["controllers"]] == ["paper", "spong"]
-    assert data["controllers"][1]["metrics"]["peak_torque"] == spong["peak_torque"]
-    md = paths["table_md"].read_text()
-    assert md == table_markdown(runs) and md.count("\n") == 3 + len(METRIC_DOC)
-    # the perturbed starts are real runs from (22) with q1 offset by 1e-9 rad
-    from acrobot_mj.metrics import time_to_box
+def test_starts_are_seeded_near_22_and_off_the_baselines_invariant_set():
+    """All four states are offset (q2 = q2dot = 0 would keep the baseline's elbow locked), by at most
+    START_OFFSET, reproducibly; a shorter list is the start of the longer one."""
+    z = start_states()
+    assert z.shape == (STARTS, 4) and STARTS >= 20
+    off = z - np.array([np.pi, 0, 0, 0])
+    assert np.all(np.abs(off) <= START_OFFSET) and np.all(np.abs(off) > 0)
+    assert np.max(np.abs(off)) > 0.9 * START_OFFSET and START_OFFSET == 1e-3
+    np.testing.assert_array_equal(start_states(), z)
+    np.testing.assert_array_equal(start_states(2), z[:2])
+    assert not np.array_equal(start_states(seed=1), z)
 
-    z0 = (np.pi + 1e-9, 0.0, 0.0, 0.0)
-    assert runs[0].time_to_box_perturbed[1] == time_to_box(simulate(HybridController(), duration=8.0,
-                                                                     initial_state=z0).log)
+
+def test_compare_writes_every_metric_for_each_controller(tmp_path):
+    runs = compare(["paper", "spong"], starts=2, duration=8.0, timesteps=(1e-3,), reference=False, exact=False)
+    z0 = start_states(2)
+    for r in runs:
+        assert r.starts == tuple(tuple(z) for z in z0) and list(r.runs) == [1e-3] and r.reference is None
+        assert all(set(m) == set(METRIC_DOC) for m in r.metrics)
+        assert r.metrics[0] == all_metrics(r.result.log)
+    # every start is a real run from its own initial state
+    again = simulate(SpongController(), duration=8.0, initial_state=z0[1]).log
+    assert runs[1].metrics[1] == all_metrics(again)
+    paper, spong = (r.metrics[0] for r in runs)
+    assert paper["peak_torque"] > 250 and spong["peak_torque"] <= 20.0
+    assert paper["time_to_box"] < 8.0 and spong["time_to_box"] < 8.0
+    paths = write_outputs(runs, tmp_path, video=False)
+    assert load_json(paths["table_json"]) == runs
+    md = paths["table_md"].read_text()
+    assert md == table_markdown(runs) and md == table_markdown(load_json(paths["table_json"]))
+    assert "| time to reach the box (13) and stay | s |" in md and "2/2" in md
     assert paths["overlay"].stat().st_size > 20_000
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"starts": 0}, r"starts must be an integer in \[1, 1000\]"), ({"seed": -1}, "seed must be an integer >= 0"),
+    ({"jobs": 0}, "jobs must be an integer"), ({"timesteps": (3e-4,)}, "whole number of every timestep"),
+    ({"timesteps": ()}, "at least one timestep"), ({"offset": 0.0}, "offset must be a finite number > 0")])
+def test_bad_arguments_are_refused_before_any_run(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        compare(["paper"], duration=1.0, **kwargs)
 
 
 class Damper:
@@ -88,14 +109,31 @@ def test_side_by_side_video(tmp_path, gl_backend):
         render_side_by_side(logs[:1], ["paper"], tmp_path / "one.mp4")
 
 
-def test_readme_holds_the_generated_comparison_table():
-    """The README's comparison table is the output of the code (regenerate with scripts/update_readme.py)."""
+def test_readme_holds_the_committed_comparison_and_a_rerun_reproduces_it():
+    """The README's comparison tables are docs/compare/compare.md, the output of the full run
+    (`acrobot-mj compare --jobs 2 --no-video --out-dir docs/compare`, about 40 min on 2 cores), and that table is
+    the rendering of its JSON; a reduced rerun (the first start and (22) exactly, the baseline and the paper's
+    method, one timestep) reproduces the committed numbers exactly."""
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
     start, end = "<!-- compare:start -->\n", "<!-- compare:end -->"
     table = readme.split(start, 1)[1].split(end, 1)[0]
-    assert table.strip() == table_markdown(compare()).strip()
+    md = (root / "docs" / "compare" / "compare.md").read_text()
+    assert table.strip() == md.strip()
+    committed = load_json(root / "docs" / "compare" / "compare.json")
+    assert md == table_markdown(committed)
+    assert [r.spec for r in committed] == list(DEFAULT_CONTROLLERS)
+    for r in committed:
+        assert r.starts == tuple(tuple(z) for z in start_states()) and (r.seed, r.offset) == (SEED, START_OFFSET)
+        assert sorted(r.runs, reverse=True) == list(TIMESTEPS) and r.reference is not None
+        assert set(r.exact) == {*TIMESTEPS, "reference"}
+    rerun = compare(["paper", "spong"], starts=1, timesteps=(TIMESTEPS[-1],), reference=False, exact=False)
+    for new, old in zip(rerun, committed):
+        assert new.label == old.label and new.metrics[0] == old.metrics[0]
+    spong = simulate(SpongController(), duration=20.0, timestep=TIMESTEPS[0]).log
+    assert time_to_box(spong) == committed[1].exact[TIMESTEPS[0]]
 
 
 @pytest.mark.render

@@ -1,0 +1,114 @@
+"""The scipy reference of any controller's closed loop (acrobot_mj.reference.reference_run)."""
+
+import numpy as np
+import pytest
+
+from acrobot_mj import ParameterError
+from acrobot_mj.baseline import SpongController
+from acrobot_mj.compare import start_states
+from acrobot_mj.control import HybridController
+from acrobot_mj.metrics import time_to_box
+from acrobot_mj.reference import reference_run, reference_swingup
+from acrobot_mj.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def paper_reference():
+    return reference_run(HybridController(), t_end=6.0)
+
+
+def test_any_controller_reference_matches_the_event_reference_of_the_paper(paper_reference):
+    """The generic reference (phase found by bisection on the controller's output) against the paper's own
+    (the box (13) as a solve_ivp event): the same switch and the same states."""
+    event = reference_swingup(HybridController(), t_end=6.0)
+    (t_switch, phase), = paper_reference.phase_changes
+    assert phase == 1 and abs(t_switch - event.switch_time) < 1e-9
+    t = np.linspace(0.0, 6.0, 601)
+    assert np.max(np.abs(paper_reference(t) - event(t))) < 1e-8
+
+
+def test_the_latch_happens_once_on_the_controller_itself(paper_reference):
+    """Trial stages and rejected steps see copies: the controller given latches exactly once, at the change."""
+    c = HybridController()
+    run = reference_run(c, t_end=6.0)
+    assert c.switch is not None and c.switch.time == run.phase_changes[0][0]
+    assert c.in_switch_box(c.switch.state)
+    assert [s.phase for s in run.segments] == [0, 1] and run.segments[0].controller.switch is None
+
+
+def test_paper_reference_agrees_with_mujoco(paper_reference):
+    r = simulate(HybridController(), duration=6.0)
+    t_ref = paper_reference.phase_changes[0][0]
+    assert abs(r.summary.switch_time - t_ref) <= 1e-3  # within one physics step
+    pre = r.log.t < min(t_ref, r.summary.switch_time) - 1e-9
+    assert np.max(np.abs(r.log.z[pre] - paper_reference(r.log.t[pre]))) < 1e-6  # RK4 at 1 ms
+    log = paper_reference.log(1e-3)
+    assert abs(time_to_box(log) - time_to_box(r.log)) <= 2e-3
+    np.testing.assert_allclose(log.tau[:4000], r.log.tau[:4000], atol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def baseline_reference():
+    z0 = start_states(1)[0]  # off the set q2 = q2dot = 0 that the baseline's PFL keeps invariant
+    return z0, reference_run(SpongController(), initial_state=z0, t_end=1.5)
+
+
+def test_baseline_reference_agrees_with_mujoco_and_mujoco_converges_to_it(baseline_reference):
+    """MuJoCo's RK4 approaches the reference as the step shrinks: fast while the law is smooth (up to its first
+    change of phase, about 1.03 s; measured 5.7e-3 at 1 ms, 1.7e-4 at 0.25 ms), at first order after the jumps
+    of the torque at its phase changes (RK4 resolves them to a stage; 5.7e-3 and 8.6e-4 by 1.5 s)."""
+    z0, ref = baseline_reference
+    first_change = ref.phase_changes[0][0]
+    smooth, whole = {}, {}
+    for h in (1e-3, 2.5e-4):
+        log = simulate(SpongController(), duration=1.5, timestep=h, initial_state=z0).log
+        err = np.max(np.abs(log.z - ref(log.t)), axis=1)
+        smooth[h], whole[h] = err[log.t < first_change].max(), err.max()
+    assert 1.0 < first_change < 1.4
+    assert smooth[2.5e-4] < 5e-4 and smooth[2.5e-4] < smooth[1e-3] / 10
+    assert whole[2.5e-4] < 2e-3 and whole[2.5e-4] < whole[1e-3] / 3
+
+
+def test_baseline_phase_changes_are_where_the_cost_to_go_crosses_the_threshold(baseline_reference):
+    """Drake's law is not latched: it balances whenever x~' S x~ < 1000 (x~ with wrapped angles, so the cost
+    also jumps where q1 passes the hanging position); at every located change the law's choice flips within
+    1e-9 s, and the phase on each segment is the one the threshold gives at its midpoint."""
+    _, ref = baseline_reference
+    c = SpongController()
+    assert len(ref.phase_changes) >= 2
+    for t, phase in ref.phase_changes:
+        before, after = (c.cost_to_go(ref(t + dt)[0]) < c.balancing_threshold for dt in (-1e-9, 1e-9))
+        assert before != after and int(after) == phase
+    for s in ref.segments:
+        z = ref(0.5 * (s.t0 + s.t1))[0]
+        assert s.phase == int(c.cost_to_go(z) < c.balancing_threshold)
+    log = ref.log(1e-3)
+    assert log.t[-1] == 1.5 and np.all(np.abs(log.tau) <= 20.0) and set(log.phase) == {0, 1}
+
+
+class Chatter:
+    """A controller whose phase flips every 0.1 ms: more changes than any guard allows."""
+
+    phases = ("a", "b")
+
+    def reset(self):
+        pass
+
+    def __call__(self, t, z):
+        return 0.0, int(t * 1e4) % 2
+
+
+def test_chattering_is_refused_and_bad_input_named():
+    with pytest.raises(ParameterError, match="changed phase more than max_changes = 5 times"):
+        reference_run(Chatter(), t_end=1.0, max_changes=5)
+    with pytest.raises(ParameterError, match="initial_state must be 4 finite numbers"):
+        reference_run(SpongController(), initial_state=(0, 0, 0))
+    with pytest.raises(ParameterError, match="t_end must be a finite number > 0"):
+        reference_run(SpongController(), t_end=-1.0)
+    with pytest.raises(ParameterError, match="resolution must be a finite number > 0"):
+        reference_run(SpongController(), resolution=0.0)
+
+
+def test_log_needs_whole_steps(paper_reference):
+    with pytest.raises(ParameterError, match="must divide the horizon"):
+        paper_reference.log(7e-4)
