@@ -252,11 +252,12 @@ def _run_tasks(tasks, jobs: int, progress: bool) -> list:
                 results[k] = _measure(task)
                 if bar is not None:
                     bar.update(1)
-        else:
+        else:  # a pool of processes that raises (BrokenProcessPool) if a worker dies, e.g. killed for memory
             import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
 
-            with mp.get_context("spawn").Pool(min(jobs, len(tasks))) as pool:
-                for k, r in enumerate(pool.imap(_measure, tasks)):
+            with ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=mp.get_context("spawn")) as pool:
+                for k, r in enumerate(pool.map(_measure, tasks)):
                     results[k] = r
                     if bar is not None:
                         bar.update(1)
