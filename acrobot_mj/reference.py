@@ -13,7 +13,9 @@ RK4 and controller.
   checked along the step's dense output at points at most ``resolution`` apart, the first change is located by
   bisection (to 1e-12 s), the controller itself is called there (its latch, if any, happens at that state) and
   the integration restarts from that time and state. A visit to a latching set shorter than ``resolution``
-  can be missed. The controller's state may change only together with its phase (a latch): a controller that
+  can be missed. Where the unlatched copies would slide along the set's boundary (the solver's steps shrink
+  below :data:`GRAZE_STEP` with evaluations on the other side), the change happens at the earliest evaluated
+  state on the other side, as MuJoCo's RK4 latches at a stage state. The controller's state may change only together with its phase (a latch): a controller that
   keeps other state between calls (a filter, a delay) has no continuous-time closed loop to compare with.
 """
 
@@ -33,6 +35,10 @@ from .errors import ParameterError, positive_number
 from .simulate import INITIAL_STATE, SimLog
 
 __all__ = ["ReferenceSolution", "reference_swingup", "ReferenceSegment", "ReferenceRun", "reference_run"]
+
+#: an accepted step shorter than this [s] whose evaluations saw another phase, though its dense output does not,
+#: means the solution slides along the set where the phase changes: the change is taken there
+GRAZE_STEP = 1e-9
 
 
 @dataclass(frozen=True)
@@ -219,16 +225,23 @@ def reference_run(controller, *, params: AcrobotParams = PAPER, initial_state=IN
 
 class _Probe:
     """Calls a copy of ``snapshot``; the copy is replaced by a fresh one after any call whose phase differs from
-    ``phase`` (the only calls that may have latched something), so the snapshot itself never changes."""
+    ``phase`` (the only calls that may have latched something), so the snapshot itself never changes.
+    ``other`` keeps the earliest ``(t, z)`` of such a call since the last :meth:`clear`."""
 
     def __init__(self, snapshot, phase: int) -> None:
         self.snapshot, self.phase = snapshot, phase
         self.scratch = copy.deepcopy(snapshot)
+        self.other = None
+
+    def clear(self) -> None:
+        self.other = None
 
     def __call__(self, t, z) -> tuple[float, int]:
         tau, phase = self.scratch(t, z)
         if phase != self.phase:
             self.scratch = copy.deepcopy(self.snapshot)
+            if self.other is None or t < self.other[0]:
+                self.other = (float(t), np.array(z, dtype=float))
         return float(tau), int(phase)
 
 
@@ -243,6 +256,7 @@ def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resol
     solver = DOP853(rhs, t0, z0, t_end, rtol=rtol, atol=atol)
     times, pieces = [t0], []
     while solver.status == "running":
+        probe.clear()
         message = solver.step()
         if solver.status == "failed":
             raise ParameterError(f"the reference integration failed at t = {solver.t:.6g} s: {message}")
@@ -264,6 +278,12 @@ def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resol
             pieces.append(piece)
             return (ReferenceSegment(t0, hi, phase, snapshot, OdeSolution(times, pieces)),
                     (float(hi), np.asarray(piece(hi), dtype=float)))
+        if probe.other is not None and t_a < probe.other[0] <= t_b and t_b - t_a < GRAZE_STEP:
+            # sliding along the set where the phase changes: the change happens at the first state of it seen
+            t_s, z_s = probe.other
+            times.append(t_s)
+            pieces.append(piece)
+            return ReferenceSegment(t0, t_s, phase, snapshot, OdeSolution(times, pieces)), (t_s, z_s)
         times.append(t_b)
         pieces.append(piece)
     return ReferenceSegment(t0, float(times[-1]), phase, snapshot, OdeSolution(times, pieces)), None

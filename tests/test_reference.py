@@ -112,3 +112,17 @@ def test_chattering_is_refused_and_bad_input_named():
 def test_log_needs_whole_steps(paper_reference):
     with pytest.raises(ParameterError, match="must divide the horizon"):
         paper_reference.log(7e-4)
+
+
+def test_a_state_sliding_along_the_box_boundary_latches_there():
+    """From this start the search-best candidate meets the box (13) on its face q1dot = -0.1 rad/s: copies that
+    do not latch would slide along that face with ever smaller steps; the change is taken at the face."""
+    from acrobot_mj.compare import make_controller
+
+    c = make_controller("search-best")[1]
+    z0 = start_states(3)[2]
+    run = reference_run(c, initial_state=z0, t_end=4.0)
+    (t_switch, _), = run.phase_changes
+    assert c.switch.time == t_switch and abs(abs(c.switch.state[2]) - c.alpha[2]) < 1e-9
+    mujoco = simulate(make_controller("search-best")[1], duration=4.0, timestep=2.5e-4, initial_state=z0)
+    assert abs(mujoco.summary.switch_time - t_switch) < 1e-3
