@@ -330,14 +330,16 @@ def table_markdown(runs: list[ComparedRun]) -> str:
         cells, worst = [], []
         for r in runs:
             ref = _values(r.reference, "time_to_box")
-            diffs = [np.abs(_values(r.runs[h], "time_to_box") - ref) for h in steps]
-            diffs = [np.where(np.isposinf(ref) & np.isposinf(_values(r.runs[h], "time_to_box")), 0.0, d)
-                     for h, d in zip(steps, diffs)]
+            diffs = []
+            for h in steps:
+                v = _values(r.runs[h], "time_to_box")
+                with np.errstate(invalid="ignore"):  # never against never: no difference
+                    diffs.append(np.where(np.isposinf(ref) & np.isposinf(v), 0.0, np.abs(v - ref)))
             cells.append(" / ".join(str(int(np.sum(d <= AGREE))) for d in diffs))
-            worst.append(" / ".join(_fmt(float(np.max(d))) for d in diffs))
+            worst.append(" / ".join("inf" if np.max(d) == math.inf else _fmt(float(np.max(d))) for d in diffs))
         rows.append(row(label, "-", cells))
-        rows.append(row(f"largest abs difference of the time to the box from DOP853's, at {' / '.join(cols[:-1])}",
-                        "s", worst))
+        rows.append(row(f"largest abs difference of the time to the box from DOP853's (inf: one of them never"
+                        f" arrives), at {' / '.join(cols[:-1])}", "s", worst))
     return "\n".join(rows) + "\n"
 
 

@@ -111,7 +111,7 @@ def test_side_by_side_video(tmp_path, gl_backend):
 
 def test_readme_holds_the_committed_comparison_and_a_rerun_reproduces_it():
     """The README's comparison tables are docs/compare/compare.md, the output of the full run
-    (`acrobot-mj compare --jobs 2 --no-video --out-dir docs/compare`, about 40 min on 2 cores), and that table is
+    (`acrobot-mj compare --jobs 2 --no-video --out-dir docs/compare`, about 8 min on 2 free cores), and that table is
     the rendering of its JSON; a reduced rerun (the first start and (22) exactly, the baseline and the paper's
     method, one timestep) reproduces the committed numbers exactly."""
     from pathlib import Path
