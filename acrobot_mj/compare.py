@@ -27,12 +27,15 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import ParameterError, positive_number
 from .metrics import all_metrics
-from .simulate import INITIAL_STATE, SimResult, atomic_write, simulate
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .simulate import SimResult
 
 __all__ = ["DEFAULT_CONTROLLERS", "STARTS", "SEED", "START_OFFSET", "TIMESTEPS", "start_states", "make_controller",
            "ComparedRun", "compare", "table_markdown", "write_outputs", "load_json"]
@@ -63,11 +66,16 @@ METRIC_DOC = {
 }
 #: the metrics of the timestep table
 HEADLINE = ("time_to_box", "peak_torque", "torque_cost", "dp_score_v2")
+#: the files :func:`write_outputs` writes into its folder (``video`` only with the side-by-side MP4)
+OUTPUT_FILES = {"table_md": "compare.md", "table_json": "compare.json", "overlay": "compare_overlay.png",
+                "video": "compare_side_by_side.mp4"}
 
 
 def start_states(n: int = STARTS, seed: int = SEED, offset: float = START_OFFSET) -> np.ndarray:
     """The starts of the comparison, shape (n, 4): (22) plus uniform offsets in [-offset, offset] [rad, rad/s]
     of every state, from ``numpy.random.default_rng(seed)``."""
+    from .simulate import INITIAL_STATE
+
     rng = np.random.default_rng(seed)
     return np.asarray(INITIAL_STATE) + rng.uniform(-offset, offset, size=(n, 4))
 
@@ -75,6 +83,7 @@ def start_states(n: int = STARTS, seed: int = SEED, offset: float = START_OFFSET
 @functools.lru_cache(maxsize=1)
 def _paper_peak_torque() -> float:
     from .control import HybridController
+    from .simulate import simulate
 
     return simulate(HybridController(), duration=10.0).summary.peak_torque
 
@@ -172,6 +181,8 @@ class ComparedRun:
 
 def _measure(task):
     """Every run of one controller spec from one start: (metrics per timestep, reference metrics, first result)."""
+    from .simulate import simulate
+
     spec, z0, duration, timesteps, reference, keep = task
     controller = make_controller(spec)[1]
     runs, kept = {}, None
@@ -204,6 +215,8 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
     RK4 timestep of ``timesteps`` [s] and, with ``reference``, through the scipy reference; with ``exact``,
     also from (22) exactly. ``jobs`` worker processes (1: in this process). Arguments are checked before any run.
     """
+    from .simulate import INITIAL_STATE
+
     if not specs:
         raise ParameterError("give at least one controller")
     labels = [make_controller(spec)[0] for spec in specs]
@@ -375,9 +388,12 @@ def overlay_figure(runs: list[ComparedRun], path) -> Path:
 def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progress: bool = False) -> dict[str, Path]:
     """Write compare.md, compare.json, compare_overlay.png and (with ``video``) compare_side_by_side.mp4 of the
     first two controllers, all from the first start at the finest timestep."""
+    from .simulate import atomic_write
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"table_md": atomic_write(out / "compare.md", lambda tmp: tmp.write_text(table_markdown(runs)))}
+    name = OUTPUT_FILES
+    paths = {"table_md": atomic_write(out / name["table_md"], lambda tmp: tmp.write_text(table_markdown(runs)))}
     first = runs[0]
     data = {"settings": {"starts": len(first.metrics), "seed": first.seed, "start_offset": first.offset,
                          "duration_s":
@@ -388,15 +404,15 @@ def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progr
             "metrics_doc": {k: {"name": n, "unit": u} for k, (n, u) in METRIC_DOC.items()},
             "controllers": [{**r.as_dict(), "first_start_summary": None if r.result is None else
                              r.result.summary.as_dict()} for r in runs]}
-    paths["table_json"] = atomic_write(out / "compare.json",
+    paths["table_json"] = atomic_write(out / name["table_json"],
                                        lambda tmp: tmp.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n"))
-    paths["overlay"] = overlay_figure(runs, out / "compare_overlay.png")
+    paths["overlay"] = overlay_figure(runs, out / name["overlay"])
     if video and len(runs) >= 2:
         from .render import render_side_by_side
 
         first, other = runs[0], runs[1]
         paths["video"] = render_side_by_side([first.result.log, other.result.log], [first.label, other.label],
-                                             out / "compare_side_by_side.mp4", progress=progress).path
+                                             out / name["video"], progress=progress).path
     return paths
 
 
@@ -404,6 +420,11 @@ def load_json(path) -> list[ComparedRun]:
     """The runs of a compare.json written by :func:`write_outputs` (without their logs)."""
     data = json.loads(Path(path).read_text())
     return [ComparedRun.from_dict(c) for c in data["controllers"]]
+
+
+def _outputs(args) -> list[Path]:
+    """The files ``compare`` will write (checked by the CLI before the runs)."""
+    return [Path(args.out_dir) / f for k, f in OUTPUT_FILES.items() if k != "video" or not args.no_video]
 
 
 def _cmd_compare(args) -> int:
@@ -443,4 +464,4 @@ def register(sub) -> None:
     p.add_argument("--out-dir", default="results/compare", help="output folder (default results/compare)")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side MP4")
     p.add_argument("--json", action="store_true", help="print one JSON object with every metric per controller")
-    p.set_defaults(func=_cmd_compare)
+    p.set_defaults(func=_cmd_compare, outputs=_outputs)
