@@ -304,9 +304,11 @@ def test_optimize_refuses_budgets_it_cannot_honour(budget):
 
 
 def test_optimize_cli_refuses_a_small_budget_in_one_line(tmp_path, capsys):
-    assert main(["search", "optimize", "--budget", "50", "--out-dir", str(tmp_path / "o")]) == 2
+    with pytest.raises(SystemExit) as exit_info:  # refused by the parser, before any work
+        main(["search", "optimize", "--budget", "50", "--out-dir", str(tmp_path / "o")])
+    assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "budget must be an integer from 100 to 1000000" in err
+    assert "\n" not in err and "--budget: must be an integer from 100 to 1000000" in err
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
 
 
