@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-__all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "run", "register"]
+__all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "run"]
 
 
 def _median_rate(fn, repeats: int) -> float:
@@ -117,33 +117,3 @@ def _cores() -> int:
     import os
 
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-
-
-def _cmd_bench(args) -> int:
-    from .cli import print_json
-    from .errors import ParameterError
-
-    if not (0 < args.size <= 100):
-        raise ParameterError(f"--size must be in (0, 100], got {args.size}")
-    res = run(size=args.size, repeats=args.repeats)
-    if args.json:
-        print_json(res)
-    else:
-        for k, v in res.items():
-            print(f"{k:>42s}: {v:.4g}" if isinstance(v, float) else f"{k:>42s}: {v}")
-    return 0
-
-
-def register(sub) -> None:
-    from .cli import _int_in
-
-    p = sub.add_parser("bench", help="benchmarks: bare MuJoCo step vs closed loop, search, render, reproduce",
-                       description="Measures, in one process and side by side (median of --repeats), MuJoCo's bare"
-                       " mj_step rate, the closed-loop rate with the paper's controller and their ratio, and the wall"
-                       " time of the reproduction.")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--size", type=float, default=1.0, help="scale of the work (default 1; 0.01 for a smoke test,"
-                   " which also skips the reproduce timing)")
-    p.add_argument("--repeats", type=_int_in(1, 100), default=5,
-                   help="repeats per figure, at most 100; the median is reported (default 5)")
-    p.set_defaults(func=_cmd_bench)

@@ -1,0 +1,91 @@
+"""The ``acrobot-mj`` command line: the only code of the package that knows argparse.
+
+One module per command (:data:`COMMANDS`), each with ``register(subparsers)``, which adds its parser and sets
+``func`` to a handler ``handler(args) -> int`` that parses nothing itself, calls the library and prints. What the
+commands share is in :mod:`acrobot_mj.cli._common`. Errors of the package (bad input, a diverged run, a missing
+renderer) are printed as one line on stderr with exit status 2; so are usage errors.
+"""
+
+from __future__ import annotations
+
+from acrobot_mj.cli._common import PROG, _Parser, _check_outputs, _fail, _named_stdout, _signals_interrupt
+
+import argparse
+import importlib
+import signal
+import sys
+
+from acrobot_mj.errors import AcrobotError
+
+#: the commands, in the order ``--help`` lists them: each is the module ``acrobot_mj.cli.<name>``
+COMMANDS: tuple[str, ...] = ("check", "gains", "simulate", "reproduce", "render", "search", "compare",
+                             "robustness", "bench")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="The vertical Acrobot in MuJoCo with the trajectory-planning swing-up of"
+                     " 'A Simple Control Strategy Based on Trajectory Planning for Vertical Acrobot'.")
+    from acrobot_mj import __version__
+
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        importlib.import_module(f"acrobot_mj.cli.{name}").register(sub)
+    return parser
+
+
+#: commands that render offscreen; for them the OpenGL backend is chosen before the parser is built (mujoco
+#: reads MUJOCO_GL once, at import). Building the parser imports no mujoco, so --help and --version work
+#: whatever MUJOCO_GL holds; every other command checks the variable before its work.
+_GL_COMMANDS = ("render", "reproduce", "compare", "bench")
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if sys.stdout is None:  # started with stdout closed (`>&-`): whatever is printed would be lost
+        print(f"{PROG}: error: standard output is closed; redirect it to a file or /dev/null", file=sys.stderr)
+        return 2
+    renders = command in _GL_COMMANDS and not {"-h", "--help", "--no-video"} & set(argv)
+    if renders:
+        from acrobot_mj.gl import ensure_backend
+
+        try:
+            ensure_backend()
+        except AcrobotError as exc:
+            return _fail(command, str(exc))
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        from acrobot_mj.gl import check_variable
+
+        with _signals_interrupt(), _named_stdout():
+            check_variable()
+            _check_outputs(args)
+            status = int(args.func(args) or 0)
+            sys.stdout.flush()  # a full disk or a closed pipe is reported here, not lost at exit
+        return status
+    except AcrobotError as exc:
+        return _fail(args.command, str(exc))
+    except OSError as exc:
+        if isinstance(exc, BrokenPipeError):  # e.g. `acrobot-mj gains --json | head -3`
+            import os
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 0
+        if exc.filename == "standard output":
+            return _fail(args.command, f"cannot write standard output: {exc.strerror or exc}")
+        where = f" {exc.filename!r}" if exc.filename else ""
+        return _fail(args.command, f"cannot write or read{where}: {exc.strerror or exc}")
+    except MemoryError:
+        return _fail(args.command, "not enough memory for this size; ask for a smaller run")
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP (Terminated)
+        signum = getattr(exc, "signum", signal.SIGINT)
+        what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"
+        print(f"{PROG} {args.command}: {what}", file=sys.stderr)
+        return 128 + signum
+
+

@@ -1,0 +1,273 @@
+"""What every command of the command line shares: the parser class, number and range arguments, the arm's
+--param / --model-error flags, JSON output, output checks, signals and the one-line errors."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import re
+import signal
+import sys
+import threading
+
+
+PROG = "acrobot-mj"
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line on stderr and exit status 2.
+
+    Arguments such as ``-1+2j``, ``-3e-1`` or ``-inf`` are read as (negative) numbers, not as options, so that
+    the value's own check names the flag.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d|\.\d|(inf|infinity|nan)$)", re.IGNORECASE)
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _json_default(x):
+    try:
+        import numpy as np
+
+        if isinstance(x, np.generic):
+            return x.item()
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    raise TypeError(f"not JSON serializable: {type(x).__name__}")
+
+
+def print_json(obj) -> None:
+    """Print one JSON object on stdout (NaN/inf are refused: they are not JSON)."""
+    print(json.dumps(obj, indent=2, default=_json_default, allow_nan=False))
+
+
+def _complex(text: str) -> complex:
+    try:
+        value = complex(text.replace(" ", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r} (use e.g. -3 or -1+2j)") from None
+    return value
+
+
+#: largest seed the commands accept (numpy takes any integer >= 0; 32 bits are plenty and stay portable)
+SEED_MAX = 2**32 - 1
+
+
+def _int_in(lo: int, hi: int):
+    """An argparse ``type`` for an integer in [lo, hi]; argparse names the flag in front of its message."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text.strip())
+        except ValueError:
+            value = None
+        if value is None or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be an integer from {lo} to {hi}, got {text!r}")
+        return value
+
+    parse.__name__ = f"integer from {lo} to {hi}"
+    parse.range = (lo, hi)
+    return parse
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def _param_assignment(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE (e.g. m2=1.1), got {text!r}")
+    return name.strip(), _float(value)
+
+
+def _model_error_assignment(text: str) -> tuple[str, float, bool]:
+    """``NAME=VALUE`` or ``NAME=xFACTOR`` -> (name, number, whether it is a factor)."""
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE or NAME=xFACTOR (e.g. m2=1.1 or m2=x1.1), got {text!r}")
+    value = value.strip()
+    factor = value[:1] in ("x", "X")
+    return name.strip(), _float(value[1:] if factor else value), factor
+
+
+_PARAM_NAMES = "m1, m2 [kg], L1, L2, l1, l2 [m], J1, J2 [kg m^2], g [m/s^2]"
+
+
+def add_param_args(p: argparse.ArgumentParser, *, model_error: bool = False) -> None:
+    """--param NAME=VALUE (repeatable): the arm, the one the controller is designed for and the one simulated.
+
+    With ``model_error``, also --model-error NAME=VALUE or NAME=xFACTOR (repeatable): a model error, the simulated
+    arm differs from the controller's arm in these parameters.
+    """
+    role = " the controller is designed for it and it is simulated (see --model-error);" if model_error else ""
+    p.add_argument("--param", type=_param_assignment, action="append", default=[], metavar="NAME=VALUE",
+                   help=f"change a parameter of the arm (repeatable):{role} {_PARAM_NAMES}; default the paper's"
+                   " (21) with J1 = 0.0833, g = 9.8")
+    if model_error:
+        p.add_argument("--model-error", type=_model_error_assignment, action="append", default=[],
+                       metavar="NAME=VALUE|NAME=xFACTOR",
+                       help="a model error (repeatable): the simulated arm's NAME is VALUE, or FACTOR times the"
+                       " arm's (e.g. m2=x1.1), while the controller stays designed for the arm (--param)")
+
+
+def params_from(args):
+    """The arm selected by --param: an AcrobotParams (validated; a bad name or value raises ParameterError)."""
+    from acrobot_mj.params import PAPER
+
+    return PAPER.replace(**dict(args.param)) if args.param else PAPER
+
+
+def model_error_from(args, params) -> dict[str, float] | None:
+    """The simulated arm's values from --model-error (factors applied to ``params``), or None without the flag."""
+    from acrobot_mj.errors import ParameterError
+
+    if not getattr(args, "model_error", None):
+        return None
+    allowed = params.as_dict()
+    out = {}
+    for name, value, factor in args.model_error:
+        if name not in allowed:
+            raise ParameterError(f"--model-error: unknown parameter {name!r}; allowed: {list(allowed)}")
+        out[name] = value * allowed[name] if factor else value
+    return out
+
+
+def print_arms(result) -> None:
+    """Two text lines: the arm the controller is designed for, and the model error of the simulated arm."""
+    arm = " ".join(f"{k}={v:g}" for k, v in result.params.as_dict().items())
+    error = " ".join(f"{k}={v:g}" for k, v in result.model_error.items())
+    print(f"{'params':>13s}: {arm} (the arm the controller is designed for)")
+    print(f"{'model_error':>13s}: " + (f"{error} (in the simulated arm)" if error else "none (the simulated arm is that arm)"))
+
+
+def _trajectory_from(args):
+    from acrobot_mj.trajectory import Trajectory
+
+    return Trajectory(p1=args.p1, p2=args.p2, p3=args.p3)
+
+
+def add_trajectory_args(p: argparse.ArgumentParser) -> None:
+    """--p1 --p2 --p3 with the paper's (26) as defaults (shared by simulate and render)."""
+    p.add_argument("--p1", type=_float, default=0.5, help="trajectory parameter p1 in (0, 1) (default 0.5, (26))")
+    p.add_argument("--p2", type=_float, default=9.0, help="trajectory parameter p2 > 0 [rad/s] (default 9, (26))")
+    p.add_argument("--p3", type=_float, default=5.0,
+                   help="trajectory parameter p3 > 0 [1/s] (default 5, (26); the paper asks p3 > 5 but uses 5)")
+
+
+class _NamedStdout:
+    """Standard output whose write errors (a full disk, an I/O error) name it, as file errors name their file."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _call(self, name, *args):
+        try:
+            return getattr(self._stream, name)(*args)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, "standard output") from None
+
+    def write(self, text):
+        return self._call("write", text)
+
+    def flush(self):
+        return self._call("flush")
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def _named_stdout():
+    stream = sys.stdout
+    sys.stdout = _NamedStdout(stream)
+    try:
+        yield
+    finally:
+        sys.stdout = stream
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread on SIGTERM or SIGHUP, so that cleanup (``finally``) runs as on Ctrl-C."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _signals_interrupt():
+    """For the ``with`` block: SIGTERM and SIGHUP raise :class:`Terminated` (once) in the main thread; signals
+    that were ignored (e.g. SIGHUP under ``nohup``) stay ignored; the previous handlers are restored on exit."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    raised = []
+
+    def handler(signum, frame):
+        if not raised:  # a repeated signal must not interrupt the cleanup of the first
+            raised.append(signum)
+            raise Terminated(signum)
+
+    previous = {}
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):  # no SIGHUP on Windows
+        if sig is not None and signal.getsignal(sig) not in (signal.SIG_IGN, None):
+            previous[sig] = signal.signal(sig, handler)
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+#: argparse destinations that name outputs: checked before a command starts its work
+_OUTPUT_FILES = ("out", "save")
+_OUTPUT_FOLDERS = ("out_dir", "stills")
+
+
+def _check_outputs(args) -> None:
+    """Refuse unwritable outputs before the work: the named files and folders and the files a command declares
+    with ``set_defaults(outputs=fn)`` (``fn(args)`` -> paths, e.g. the files it writes into its folder); also
+    a file named twice, and a file that is also the folder of another output."""
+    from pathlib import Path
+
+    from acrobot_mj.errors import ParameterError
+    from acrobot_mj.simulate import check_writable
+
+    for name in _OUTPUT_FOLDERS:
+        if getattr(args, name, None):
+            check_writable(getattr(args, name), folder=True)
+    files = [getattr(args, name) for name in _OUTPUT_FILES if getattr(args, name, None)]
+    files += list(getattr(args, "outputs", lambda a: [])(args))
+    for path in files:
+        check_writable(path)
+    seen: dict = {}
+    for path in files:
+        key = Path(path).resolve()
+        if key in seen:
+            raise ParameterError(f"{str(path)!r} would be written twice; give the outputs different names")
+        seen[key] = path
+    for key, path in seen.items():
+        for parent in key.parents:
+            if parent in seen:
+                raise ParameterError(f"{str(seen[parent])!r} cannot be both a file and the folder of {str(path)!r};"
+                                     " give the outputs different names")
+
+
+def _fail(command: str, message: str) -> int:
+    """Print the one-line error of a command and return the exit status 2."""
+    print(f"{PROG} {command}: error: {' '.join(message.split())}", file=sys.stderr)
+    return 2
+

@@ -1,0 +1,44 @@
+"""``acrobot-mj check``: MuJoCo's mass matrix, bias, accelerations, energy and linearization against the analytic model."""
+
+from __future__ import annotations
+
+from acrobot_mj.cli._common import SEED_MAX, _int_in, add_param_args, params_from, print_json
+
+def _cmd_check(args) -> int:
+    from acrobot_mj.check import run_checks
+
+    rep = run_checks(params_from(args), samples=args.samples, seed=args.seed).as_dict()
+    rows = [
+        ("mass matrix  mj_fullM vs N(q) (3)", "max_mass_matrix_error", 1e-9),
+        ("bias force   qfrc_bias vs M + P (4)-(5)", "max_bias_error", 1e-9),
+        ("accelerations qacc vs g + h tau (6)-(8)", "max_qacc_error", 1e-9),
+        ("energy       data.energy vs analytic", "max_energy_error", 1e-9),
+        ("linearization mjd_transitionFD vs (A, B) at the upright", "max_linearization_error", 1e-5),
+        ("linearization at random states", "max_linearization_error_random_states", 1e-5),
+        (f"energy drift, tau = 0, {rep['energy_duration_s']:g} s of RK4 at 1 ms", "energy_drift", 1e-6),
+    ]
+    passed = all(rep[key] <= bound for _, key, bound in rows) and not rep["mujoco_warnings"]
+    if args.json:
+        print_json(rep)
+        return 0 if passed else 1
+    print(f"MuJoCo {rep['mujoco_version']}: {rep['samples']} random states and torques (seed {rep['seed']})")
+    for label, key, bound in rows:
+        ok = "ok" if rep[key] <= bound else "FAIL"
+        print(f"  {label:<58s} {rep[key]:10.3e}  (bound {bound:g}) {ok}")
+    for message in rep["mujoco_warnings"]:
+        print(f"  MuJoCo warned: {' '.join(message.split())} FAIL")
+    return 0 if passed else 1
+
+
+def register(sub) -> None:
+    from acrobot_mj.check import MAX_SAMPLES
+
+    p = sub.add_parser("check", help="cross-check MuJoCo against the analytic model (1)-(8)",
+                       description="Cross-check MuJoCo's mass matrix, bias forces, accelerations, linearization and"
+                       " energy against the analytic model at fresh random states; prints the largest errors.")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--samples", type=_int_in(1, MAX_SAMPLES), default=1000,
+                   help=f"random states and torques, at most {MAX_SAMPLES} (default 1000)")
+    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=None, help="random seed (default: fresh)")
+    add_param_args(p)
+    p.set_defaults(func=_cmd_check)

@@ -1,0 +1,57 @@
+"""``acrobot-mj compare``: the paper's method against the energy-based baseline."""
+
+from __future__ import annotations
+
+from acrobot_mj.compare import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, OUTPUT_FILES, Path, SEED, STARTS, TIMESTEPS, compare, table_markdown, write_outputs
+from acrobot_mj.cli._common import json
+
+def _outputs(args) -> list[Path]:
+    """The files ``compare`` will write (checked by the CLI before the runs)."""
+    return [Path(args.out_dir) / f for k, f in OUTPUT_FILES.items() if k != "video" or not args.no_video]
+
+
+def _cmd_compare(args) -> int:
+    from acrobot_mj.cli._common import print_json
+
+    if not args.no_video:
+        from acrobot_mj.gl import require_rendering
+
+        require_rendering()  # the video is the last output: fail before the runs, not after them
+    runs = compare(args.controllers, starts=args.starts, seed=args.seed, duration=args.duration,
+                   timesteps=args.timesteps, reference=not args.no_reference, jobs=args.jobs, progress=not args.json)
+    paths = write_outputs(runs, args.out_dir, video=not args.no_video, progress=not args.json)
+    if args.json:
+        out = json.loads(paths["table_json"].read_text())
+        out["files"] = {k: str(v) for k, v in paths.items()}
+        print_json(out)
+    else:
+        print(table_markdown(runs))
+        for name, path in paths.items():
+            print(f"wrote {path}")
+    return 0
+
+
+def register(sub) -> None:
+    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in
+
+    p = sub.add_parser("compare", help="the paper's method vs the energy-based baseline, by the field's metrics",
+                       description="Runs controllers on the same MuJoCo arm from seeded starts near (22) (and from"
+                       " (22) exactly) at several RK4 timesteps and through the scipy DOP853 reference, and writes"
+                       " metrics tables (Markdown, JSON), an overlay plot and a side-by-side MP4 of the first two"
+                       " controllers. Controllers: paper, search-best, spong (20 N m), spong-peak (the paper's peak"
+                       " torque), traj:P1,P2,P3, spong:LIMIT.")
+    p.add_argument("--controllers", nargs="+", default=list(DEFAULT_CONTROLLERS), metavar="SPEC",
+                   help="controller specs (default: %(default)s)")
+    p.add_argument("--starts", type=_int_in(1, MAX_STARTS), default=STARTS, help=f"number of seeded starts near (22) (1 to {MAX_STARTS};"
+                   f" default {STARTS})")
+    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=SEED, help=f"seed of the starts (>= 0; default {SEED})")
+    p.add_argument("--timesteps", type=_float, nargs="+", default=list(TIMESTEPS), metavar="H",
+                   help="RK4 timesteps [s]; the tables use the finest (default: %(default)s)")
+    p.add_argument("--no-reference", action="store_true", help="skip the scipy reference runs")
+    p.add_argument("--jobs", type=_int_in(1, 64), default=1,
+                   help="worker processes, 1 to 64, never more than the runs (default 1)")
+    p.add_argument("--duration", type=_float, default=DURATION, help="simulated time per run [s] (default 20)")
+    p.add_argument("--out-dir", default="results/compare", help="output folder (default results/compare)")
+    p.add_argument("--no-video", action="store_true", help="skip the side-by-side MP4")
+    p.add_argument("--json", action="store_true", help="print one JSON object with every metric per controller")
+    p.set_defaults(func=_cmd_compare, outputs=_outputs)

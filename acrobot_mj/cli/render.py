@@ -1,0 +1,66 @@
+"""``acrobot-mj render``: an MP4 (and stills) of any run, rendered offscreen."""
+
+from __future__ import annotations
+
+from acrobot_mj.render import CAMERA, FPS, HEIGHT, KEY_TIMES, MAX_SIZE, MIN_SIZE, Path, WIDTH, check_options, key_times, render_video
+
+
+def _still_path(args, name: str) -> Path:
+    """The still of ``render --stills DIR`` at the key time ``name``: DIR/<stem of --out>_<name>.png."""
+    return Path(args.stills) / f"{Path(args.out).stem}_{name}.png"
+
+
+def _outputs(args) -> list[Path]:
+    """The stills ``render`` may write (checked by the CLI with --out before the run)."""
+    return [_still_path(args, name) for name in KEY_TIMES] if args.stills is not None else []
+
+
+def _cmd_render(args) -> int:
+    from acrobot_mj.cli._common import _trajectory_from, model_error_from, params_from, print_arms
+    from acrobot_mj.control import HybridController
+    from acrobot_mj.simulate import simulate
+
+    out = Path(args.out)
+    check_options(width=args.width, height=args.height, fps=args.fps, camera=args.camera, path=out)
+    params = params_from(args)
+    controller = HybridController(_trajectory_from(args), params=params)
+    result = simulate(controller, model_error=model_error_from(args, params), duration=args.duration, progress=True)
+    stills = {}
+    if args.stills is not None:
+        stills = {_still_path(args, name): t for name, t in key_times(result.log).items()}
+    info = render_video(result.log, out, width=args.width, height=args.height, fps=args.fps, camera=args.camera,
+                        params=result.simulated_params, title=f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})",
+                        stills=stills, progress=True)
+    s = result.summary
+    switch = f"switched at {s.switch_time:.3f} s" if s.switched else "never switched"
+    print(f"wrote {info.path} ({info.frames} frames, {info.width}x{info.height}, {info.fps:g} frames/s,"
+          f" {info.duration:g} s, H.264 yuv420p) in {info.render_seconds:.1f} s; {switch},"
+          f" peak torque {s.peak_torque:.1f} N m")
+    for p, t in info.stills.items():
+        print(f"wrote {p} (t = {t:.3f} s)")
+    print_arms(result)
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``render`` subcommand to the CLI's subparsers."""
+    from acrobot_mj.cli._common import _float, _int_in, add_param_args, add_trajectory_args
+
+    size = _int_in(MIN_SIZE, MAX_SIZE)
+
+    p = sub.add_parser("render", help="render the closed-loop swing-up to an MP4 video (offscreen, EGL/OSMesa)",
+                       description="Simulates the paper's controller (RK4 at 1 ms) and renders the run offscreen"
+                       " (EGL, else OSMesa; MUJOCO_GL is respected) to an H.264 yuv420p MP4 in real time: the"
+                       " arm from the side, the endpoint's fading trail, time, phase and torque.")
+    p.add_argument("--out", required=True, metavar="FILE.mp4", help="output video file (.mp4)")
+    add_trajectory_args(p)
+    p.add_argument("--duration", type=_float, default=8.0, help="simulated and video time [s] (default 8)")
+    p.add_argument("--width", type=size, default=WIDTH, help=f"frame width [pixels], even (default {WIDTH})")
+    p.add_argument("--height", type=size, default=HEIGHT, help=f"frame height [pixels], even (default {HEIGHT})")
+    p.add_argument("--fps", type=_float, default=FPS, help=f"frames per second (default {FPS:g})")
+    p.add_argument("--camera", default=CAMERA, help=f"camera name (default {CAMERA!r}; the model has side,"
+                   " side_close)")
+    p.add_argument("--stills", metavar="DIR", default=None,
+                   help="also write PNG frames at the start, the switch and the end into DIR")
+    add_param_args(p, model_error=True)
+    p.set_defaults(func=_cmd_render, outputs=_outputs)  # the CLI chooses the GL backend first (cli._GL_COMMANDS)

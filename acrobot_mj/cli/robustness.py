@@ -1,0 +1,71 @@
+"""``acrobot-mj robustness``: the double_pendulum robustness categories for any controllers."""
+
+from __future__ import annotations
+
+from acrobot_mj.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, _Factory, _category, _cores, output_paths, run_benchmark, score_table, write_outputs
+
+def _outputs(args) -> list:
+    """The files ``robustness --out-dir`` writes (checked by the CLI before the runs)."""
+    return list(output_paths(args.out_dir, dict.fromkeys(args.categories)).values()) if args.out_dir else []
+
+
+def _cmd_robustness(args) -> int:
+    from acrobot_mj.cli._common import print_json
+
+    names = list(dict.fromkeys(args.controllers))
+    cats = list(dict.fromkeys(args.categories))
+    for c in cats:
+        _category(c)
+    factories = {n: _Factory(n) for n in names}
+    for f in factories.values():
+        f()  # build once here: a bad controller option fails before any worker starts
+    results = run_benchmark(factories, categories=cats, n_levels=args.levels, reps=args.reps,
+                            profiles=args.profiles, seed=args.seed, jobs=args.jobs, progress=not args.no_progress)
+    paths = write_outputs(results, args.out_dir) if args.out_dir else {}
+    if args.json:
+        print_json({"settings": next(iter(results.values())).settings,
+                    "controllers": {n: r.as_dict(curves=False) for n, r in results.items()}})
+    else:
+        print(score_table(results))
+        for k, v in paths.items():
+            print(f"wrote {v}")
+    return 0
+
+
+#: largest --levels, --reps and --profiles (ten times theirs) and --jobs (4 worker processes per core)
+MAX_LEVELS, MAX_REPS, MAX_PROFILES = 201, 100, 500
+MAX_JOBS = 4 * _cores()
+
+
+def register(sub) -> None:
+    from acrobot_mj.cli._common import SEED_MAX, _int_in
+
+    p = sub.add_parser("robustness", help="robustness benchmark (double_pendulum leaderboard v2 categories)",
+                       description="Success fraction per category and level under a model error, velocity noise,"
+                       " torque noise, torque response, time delay and torque pulses, in the form of the"
+                       " double_pendulum robustness leaderboard v2; overall score = mean over the categories;"
+                       " and the peak torque the successful runs needed (median / max)."
+                       " The controllers are designed for the paper's arm (21); the model error category simulates"
+                       " other arms (m1 l1, J1, m2 l2, m2, J2 x0.75 ... 1.25, joint damping and friction).")
+    p.add_argument("--controllers", nargs="+", default=["paper", "search-best", "spong", "robust", "robust2"],
+                   metavar="NAME",
+                   help=f"controllers to run: {', '.join(CONTROLLER_NAMES)}, spong-peak, traj:P1,P2,P3 (the paper's"
+                   " method with that plan), spong:LIMIT, or robust2:KEY=VALUE,... with KEY of "
+                   f"{', '.join(ROBUST2_OPTIONS)} (e.g. robust2:balancer=lqr,identify=false)"
+                   " (default: paper search-best spong robust robust2)")
+    p.add_argument("--categories", nargs="+", default=list(CATEGORIES), metavar="NAME",
+                   help=f"categories to run, of {', '.join(CATEGORIES)} (default: all)")
+    p.add_argument("--levels", type=_int_in(2, MAX_LEVELS), default=21,
+                   help=f"levels per category, 2 to {MAX_LEVELS} (default 21, as theirs)")
+    p.add_argument("--reps", type=_int_in(1, MAX_REPS), default=None,
+                   help=f"runs per level of the noise categories, at most {MAX_REPS} (default 10)")
+    p.add_argument("--profiles", type=_int_in(1, MAX_PROFILES), default=50,
+                   help=f"random pulse profiles, at most {MAX_PROFILES} (default 50, as theirs)")
+    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=0, help="root seed of every random run (default 0)")
+    p.add_argument("--jobs", type=_int_in(1, MAX_JOBS), default=None,
+                   help=f"worker processes, at most {MAX_JOBS} (4 per core); never more than the runs (default: all"
+                   " cores)")
+    p.add_argument("--out-dir", default=None, help="write robustness.json, robustness.md and one PNG per category")
+    p.add_argument("--json", action="store_true", help="print the scores as one JSON object")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_robustness, outputs=_outputs)
