@@ -1,12 +1,21 @@
 """acrobot-mj: the vertical Acrobot in MuJoCo, with the trajectory-planning swing-up of the paper
 "A Simple Control Strategy Based on Trajectory Planning for Vertical Acrobot".
 
-Modules, with data flowing one way: :mod:`params` -> :mod:`model` (MJCF) and :mod:`dynamics` (analytic) ->
-:mod:`trajectory` -> :mod:`control` -> :mod:`simulate` -> :mod:`figures` / :mod:`render` / :mod:`reproduce`.
+Layers, with data flowing one way (each a subpackage):
+
+* :mod:`acrobot_mj.arm`: the arm and its physics: parameters, arm descriptions (any number of links), MJCF,
+  the analytic models (the paper's closed form (1)-(8) and the n-link model) and their checks against MuJoCo;
+* :mod:`acrobot_mj.controllers`: the planned trajectory and the controllers (the paper's, the energy baseline,
+  the robust variants);
+* :mod:`acrobot_mj.sim`: the runner, the callback installation, the compiled callback, the ODE reference,
+  disturbances, logs;
+* :mod:`acrobot_mj.studies`: reproduction of the paper, parameter search, comparison, robustness, benchmarks;
+* :mod:`acrobot_mj.viz`: offscreen rendering, videos, figures;
+* :mod:`acrobot_mj.cli`: the ``acrobot-mj`` command, the only code that knows argparse.
 """
 
-from .errors import AcrobotError, DivergenceError, ModelMismatchError, ParameterError, RenderError
-from .params import PAPER, PAPER_PRINTED, AcrobotParams
+from acrobot_mj.errors import AcrobotError, DivergenceError, ModelMismatchError, ParameterError, RenderError
+from acrobot_mj.arm.params import PAPER, PAPER_PRINTED, AcrobotParams
 
 __version__ = "0.1.0"
 

@@ -3,7 +3,7 @@
 Functions decorated with :func:`jitable` stay ordinary Python functions when called from Python (no
 overhead, floats, arrays and complex numbers all work), and numba's ``@njit`` code -- the batched search
 evaluator and the compiled control callback -- can call them too. So every formula exists once, in
-:mod:`acrobot_mj.dynamics`, :mod:`acrobot_mj.trajectory` and :mod:`acrobot_mj.control`, for the per-step
+:mod:`acrobot_mj.arm.paper_model`, :mod:`acrobot_mj.controllers.trajectory` and :mod:`acrobot_mj.controllers.paper`, for the per-step
 controller, the batched search and the compiled kernels alike.
 """
 

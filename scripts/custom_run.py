@@ -11,9 +11,9 @@ import sys
 from pathlib import Path
 
 from acrobot_mj import PAPER
-from acrobot_mj.control import HybridController
-from acrobot_mj.simulate import simulate
-from acrobot_mj.trajectory import Trajectory
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.sim.runner import simulate
+from acrobot_mj.controllers.trajectory import Trajectory
 
 
 def main(out_dir: str = "results") -> None:

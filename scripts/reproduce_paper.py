@@ -5,11 +5,11 @@
 
 import sys
 
-from acrobot_mj import gl
+from acrobot_mj.viz import gl
 
 gl.ensure_backend()  # the offscreen GL backend must be chosen before anything imports mujoco
 
-from acrobot_mj.reproduce import claims_markdown, reproduce, write_outputs  # noqa: E402
+from acrobot_mj.studies.reproduce import claims_markdown, reproduce, write_outputs  # noqa: E402
 
 
 def main(out_dir: str = "results") -> None:

@@ -6,7 +6,7 @@ tests/test_reproduce.py and tests/test_compare.py fail until the README matches 
 
 from pathlib import Path
 
-from acrobot_mj.reproduce import claims_markdown, reproduce
+from acrobot_mj.studies.reproduce import claims_markdown, reproduce
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

@@ -1,4 +1,4 @@
-from acrobot_mj import gl
+from acrobot_mj.viz import gl
 from acrobot_mj.errors import RenderError
 
 # MuJoCo reads MUJOCO_GL once, at its first import: choose the offscreen backend (EGL, then OSMesa) before that.
@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from acrobot_mj.model import Handles, load
+from acrobot_mj.arm.model import Handles, load
 
 
 @pytest.fixture

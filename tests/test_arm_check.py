@@ -11,7 +11,7 @@ from acrobot_mj.arm import ARMS
 from acrobot_mj.arm.bench import benchmark
 from acrobot_mj.arm.check import ArmCheckReport, mujoco_linearization, random_arm, run_arm_checks
 from acrobot_mj.arm.mjcf import load
-from acrobot_mj.check import CheckReport, run_checks
+from acrobot_mj.arm.paper_check import CheckReport, run_checks
 
 #: The bounds of ``acrobot-mj check`` (acrobot_mj/cli.py).
 BOUNDS = {

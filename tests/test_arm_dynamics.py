@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from acrobot_mj import PAPER, ParameterError
-from acrobot_mj import dynamics as paper
+from acrobot_mj.arm import paper_model as paper
 from acrobot_mj.arm import ARMS
 from acrobot_mj.arm import dynamics as nlink
 from acrobot_mj.arm.check import random_arm, random_states

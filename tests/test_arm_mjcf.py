@@ -6,7 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from acrobot_mj import ParameterError, model
+from acrobot_mj import ParameterError
+from acrobot_mj.arm import model
 from acrobot_mj.arm import ARMS, Arm, Link
 from acrobot_mj.arm import mjcf as arm_mjcf
 from acrobot_mj.arm.check import random_arm

@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from acrobot_mj import PAPER, ParameterError, check, dynamics
-from acrobot_mj.baseline import SpongController
-from acrobot_mj.metrics import time_to_box
-from acrobot_mj.simulate import simulate
+from acrobot_mj import PAPER, ParameterError
+from acrobot_mj.arm import paper_check as check, paper_model as dynamics
+from acrobot_mj.controllers.energy import SpongController
+from acrobot_mj.studies.metrics import time_to_box
+from acrobot_mj.sim.runner import simulate
 
 
 def test_lqr_gain_and_riccati_solution():

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from acrobot_mj import ParameterError
-from acrobot_mj.baseline import SpongController
-from acrobot_mj.compare import (DEFAULT_CONTROLLERS, METRIC_DOC, SEED, START_OFFSET, STARTS, TIMESTEPS, compare,
+from acrobot_mj.controllers.energy import SpongController
+from acrobot_mj.studies.compare import (DEFAULT_CONTROLLERS, METRIC_DOC, SEED, START_OFFSET, STARTS, TIMESTEPS, compare,
                                 load_json, make_controller, start_states, table_markdown, write_outputs)
-from acrobot_mj.control import HybridController
-from acrobot_mj.metrics import all_metrics, time_to_box
-from acrobot_mj.simulate import simulate
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.studies.metrics import all_metrics, time_to_box
+from acrobot_mj.sim.runner import simulate
 
 
 def test_specs():
@@ -99,7 +99,7 @@ def test_a_user_written_controller_runs_through_simulate_unchanged():
 
 @pytest.mark.render
 def test_side_by_side_video(tmp_path, gl_backend):
-    from acrobot_mj.render import probe_video, render_side_by_side
+    from acrobot_mj.viz.render import probe_video, render_side_by_side
 
     logs = [simulate(HybridController(), duration=1.0).log, simulate(SpongController(), duration=1.5).log]
     info = render_side_by_side(logs, ["paper", "baseline"], tmp_path / "sbs.mp4", width=160, height=120, fps=10)
@@ -138,7 +138,7 @@ def test_readme_holds_the_committed_comparison_and_a_rerun_reproduces_it():
 
 @pytest.mark.render
 def test_a_user_written_controller_renders_unchanged(tmp_path, gl_backend):
-    from acrobot_mj.render import probe_video, render_video
+    from acrobot_mj.viz.render import probe_video, render_video
 
     log = simulate(Damper(), duration=1.0, initial_state=(2.5, 0.3, 0, 0)).log
     info = render_video(log, tmp_path / "user.mp4", width=160, height=120, fps=10)

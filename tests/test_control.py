@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from acrobot_mj import PAPER, PAPER_PRINTED, ParameterError, check, dynamics
-from acrobot_mj.control import (PAPER_ALPHA, HybridController, closed_loop_eigenvalues, rem, stabilizer_gain,
+from acrobot_mj import PAPER, PAPER_PRINTED, ParameterError
+from acrobot_mj.arm import paper_check as check, paper_model as dynamics
+from acrobot_mj.controllers.paper import (PAPER_ALPHA, HybridController, closed_loop_eigenvalues, rem, stabilizer_gain,
                                 validate_poles, wrap_angle)
-from acrobot_mj.trajectory import PAPER_26, Trajectory
+from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 
 PRINTED_K = np.array([-323.2457, -134.7809, -138.2825, -66.1075])  # (25)
 
@@ -152,8 +153,8 @@ def test_controller_is_a_plain_function_of_t_and_state():
 
 def test_place_gain_verifies_any_single_input_pair():
     """place_gain places n poles of a single-input pair and refuses a wrong count; stabilizer_gain is it on (18)."""
-    from acrobot_mj import dynamics
-    from acrobot_mj.control import place_gain
+    from acrobot_mj.arm import paper_model as dynamics
+    from acrobot_mj.controllers.paper import place_gain
 
     A = np.array([[0.0, 1.0], [2.0, 0.0]])
     B = np.array([0.0, 1.0])

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from acrobot_mj import ParameterError
-from acrobot_mj.baseline import SpongController
-from acrobot_mj.control import HybridController
-from acrobot_mj.disturb import Disturbed, GaussPulses, random_pulses
-from acrobot_mj.simulate import simulate
+from acrobot_mj.controllers.energy import SpongController
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.sim.disturb import Disturbed, GaussPulses, random_pulses
+from acrobot_mj.sim.runner import simulate
 
 
 class Recorder:
@@ -129,8 +129,8 @@ def test_random_pulses_follow_the_double_pendulum_generator():
 
 def test_pulse_perturbation_enters_simulate_as_joint_torque():
     """A shoulder pulse on the arm hanging at rest: early on, q1dot equals the impulse / pivot inertia N11."""
-    from acrobot_mj import dynamics
-    from acrobot_mj.params import PAPER
+    from acrobot_mj.arm import paper_model as dynamics
+    from acrobot_mj.arm.params import PAPER
 
     p = GaussPulses(centres=(0.05,), widths=(0.01,), amplitudes=(50.0,), joints=(0,))
     zero = Recorder(tau=0.0)

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from acrobot_mj import PAPER, check, dynamics, model
+from acrobot_mj import PAPER
+from acrobot_mj.arm import paper_check as check, paper_model as dynamics, model
 
 TOL = 1e-9  # relative: "near machine precision"; the measured errors are ~1e-14
 

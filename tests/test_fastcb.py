@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from acrobot_mj import DivergenceError
-from acrobot_mj.control import HybridController
-from acrobot_mj.fastcb import CompiledBinding, data_offsets, supports
-from acrobot_mj.model import Handles, load
-from acrobot_mj.simulate import installed, simulate
-from acrobot_mj.trajectory import PAPER_23, PAPER_26, Trajectory
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.sim.fastcb import CompiledBinding, data_offsets, supports
+from acrobot_mj.arm.model import Handles, load
+from acrobot_mj.sim.runner import installed, simulate
+from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory
 
 
 class Constant:
@@ -80,7 +80,7 @@ def test_time_offset_points_at_the_time_field():
 def test_compiled_callback_uses_the_named_elements_of_a_model_with_other_layout():
     """A model whose qpos/ctrl have other entries first: the callback must still read shoulder/elbow and
     write the elbow motor (no magic indices)."""
-    from acrobot_mj import model as model_module
+    from acrobot_mj.arm import model as model_module
 
     xml = model_module.mjcf().replace('<worldbody>', '<worldbody><body name="dummy" pos="5 5 5"><joint name="slider"'
                                       ' type="slide" axis="1 0 0"/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>'
@@ -167,7 +167,7 @@ def test_compiled_path_detects_divergence():
 
 def test_a_binding_that_cannot_register_leaves_the_callback_as_it_was():
     """Registering one compiled binding more than the table holds fails and changes nothing."""
-    from acrobot_mj.fastcb import MAX_BINDINGS
+    from acrobot_mj.sim.fastcb import MAX_BINDINGS
 
     m = load()
     datas = [mujoco.MjData(m) for _ in range(MAX_BINDINGS + 1)]

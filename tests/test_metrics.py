@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from acrobot_mj import metrics
-from acrobot_mj.simulate import SimLog
+from acrobot_mj.studies import metrics
+from acrobot_mj.sim.runner import SimLog
 
 
 def make_log(t, z, tau):

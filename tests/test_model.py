@@ -7,8 +7,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from acrobot_mj import PAPER, ParameterError, model
-from acrobot_mj.model import Handles
+from acrobot_mj import PAPER, ParameterError
+from acrobot_mj.arm import model
+from acrobot_mj.arm.model import Handles
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -114,7 +115,7 @@ def test_model_found_after_a_regular_non_editable_install(tmp_path):
     target = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(REPO)],
                    check=True, capture_output=True, env={**os.environ, "PIP_DISABLE_PIP_VERSION_CHECK": "1"})
-    code = ("import acrobot_mj, acrobot_mj.model as m; from acrobot_mj import PAPER;"
+    code = ("import acrobot_mj, acrobot_mj.arm.model as m; from acrobot_mj import PAPER;"
             "p = m.packaged_model_path(); assert 'site' in str(p), p;"
             "assert m.params_of(m.load()) == PAPER; print(p)")
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=tmp_path,

@@ -9,12 +9,12 @@ from pathlib import Path
 import pytest
 
 from acrobot_mj import PAPER
-from acrobot_mj import robustness as rb
+from acrobot_mj.studies import robustness as rb
 from acrobot_mj.cli import main
-from acrobot_mj.control import HybridController
-from acrobot_mj.disturb import Disturbed
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.sim.disturb import Disturbed
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.simulate import simulate
+from acrobot_mj.sim.runner import simulate
 
 HEAVY = PAPER.replace(m2=1.1)
 DURATION = 6.0  # (26) switches at about 4.1 s on the paper's arm and on HEAVY

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from acrobot_mj import PAPER, PAPER_PRINTED, AcrobotParams, ParameterError
-from acrobot_mj.params import MAX_VALUE, MIN_VALUE
+from acrobot_mj.arm.params import MAX_VALUE, MIN_VALUE
 
 FIELDS = ["m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "g"]
 
@@ -78,7 +78,7 @@ def test_every_arm_within_the_bounds_gives_a_gain_or_a_parameter_error_and_no_nu
     either work or refuse with ParameterError; no overflow, division by zero or invalid value on the way."""
     import warnings
 
-    from acrobot_mj.control import stabilizer_gain
+    from acrobot_mj.controllers.paper import stabilizer_gain
 
     rng = np.random.default_rng(14)
     outcomes = {"gain": 0, "refused": 0}

@@ -1,15 +1,15 @@
-"""The scipy reference of any controller's closed loop (acrobot_mj.reference.reference_run)."""
+"""The scipy reference of any controller's closed loop (acrobot_mj.sim.reference.reference_run)."""
 
 import numpy as np
 import pytest
 
 from acrobot_mj import ParameterError
-from acrobot_mj.baseline import SpongController
-from acrobot_mj.compare import start_states
-from acrobot_mj.control import HybridController
-from acrobot_mj.metrics import time_to_box
-from acrobot_mj.reference import reference_run, reference_swingup
-from acrobot_mj.simulate import simulate
+from acrobot_mj.controllers.energy import SpongController
+from acrobot_mj.studies.compare import start_states
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.studies.metrics import time_to_box
+from acrobot_mj.sim.reference import reference_run, reference_swingup
+from acrobot_mj.sim.runner import simulate
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +117,7 @@ def test_log_needs_whole_steps(paper_reference):
 def test_a_state_sliding_along_the_box_boundary_latches_there():
     """From this start the search-best candidate meets the box (13) on its face q1dot = -0.1 rad/s: copies that
     do not latch would slide along that face with ever smaller steps; the change is taken at the face."""
-    from acrobot_mj.compare import make_controller
+    from acrobot_mj.studies.compare import make_controller
 
     c = make_controller("search-best")[1]
     z0 = start_states(3)[2]

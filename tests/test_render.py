@@ -15,12 +15,13 @@ import mediapy
 import numpy as np
 import pytest
 
-from acrobot_mj import PAPER, ParameterError, RenderError, gl, render
+from acrobot_mj import PAPER, ParameterError, RenderError
+from acrobot_mj.viz import gl, render
 from acrobot_mj.cli import main
-from acrobot_mj.control import HybridController
-from acrobot_mj.model import load
-from acrobot_mj.simulate import simulate
-from acrobot_mj.trajectory import PAPER_26
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.arm.model import load
+from acrobot_mj.sim.runner import simulate
+from acrobot_mj.controllers.trajectory import PAPER_26
 
 pytestmark = [pytest.mark.render, pytest.mark.usefixtures("gl_backend")]
 
@@ -322,7 +323,7 @@ def _run(code: str, env=None, cwd=None):
 
 
 def test_without_a_working_backend_one_clear_line_names_what_was_tried_and_what_to_install(tmp_path):
-    code = ("import sys; import acrobot_mj.gl as gl\n"
+    code = ("import sys; import acrobot_mj.viz.gl as gl\n"
             "gl.probe = lambda backend, **kw: f'{backend} does not render here (test)'\n"
             "from acrobot_mj.cli import main\n"
             f"sys.exit(main(['render', '--out', {str(tmp_path / 'x.mp4')!r}]))\n")
@@ -361,12 +362,12 @@ def test_probe_reports_why_a_backend_fails():
 
 def test_osmesa_is_the_fallback_and_draws_the_arm(tmp_path):
     """With EGL unavailable, OSMesa is chosen and draws the arm (CI installs libosmesa6)."""
-    code = ("import numpy as np; import acrobot_mj.gl as gl\n"
+    code = ("import numpy as np; import acrobot_mj.viz.gl as gl\n"
             "real = gl.probe\n"
             "gl.probe = lambda b, **kw: 'no EGL (test)' if b == 'egl' else real(b, **kw)\n"
             "print(gl.ensure_backend())\n"
             "from acrobot_mj import render\n"
-            "from acrobot_mj.simulate import SimLog\n"
+            "from acrobot_mj.sim.runner import SimLog\n"
             "z = np.array([[np.pi, 0, 0, 0], [np.pi, 0, 0, 0]])\n"
             "log = SimLog(np.array([0, 1e-3]), z, np.zeros(2), np.zeros(2, int), np.zeros((2, 3)), ('tracking',))\n"
             f"np.save({str(tmp_path / 'f.npy')!r}, render.FrameRenderer(log, overlay=False).render(0.0))\n")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from acrobot_mj import PAPER, PAPER_PRINTED
-from acrobot_mj.control import stabilizer_gain
-from acrobot_mj.reproduce import PAPER_K, claims_markdown, reproduce, settle_time, write_outputs
+from acrobot_mj.controllers.paper import stabilizer_gain
+from acrobot_mj.studies.reproduce import PAPER_K, claims_markdown, reproduce, settle_time, write_outputs
 
 REPO = Path(__file__).resolve().parents[1]
 

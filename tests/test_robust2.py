@@ -1,15 +1,15 @@
-"""robust2: the TVLQR swing-up fed by a state estimator, with a recovery swing-up (acrobot_mj.robust)."""
+"""robust2: the TVLQR swing-up fed by a state estimator, with a recovery swing-up (acrobot_mj.controllers.robust)."""
 
 import numpy as np
 import pytest
 
 from acrobot_mj import ParameterError
 from acrobot_mj.errors import DivergenceError
-from acrobot_mj import robustness as rb
-from acrobot_mj.disturb import Disturbed, GaussPulses
-from acrobot_mj.metrics import time_to_box
-from acrobot_mj.robust import RobustController, StateEstimator, TVLQRController
-from acrobot_mj.simulate import simulate
+from acrobot_mj.studies import robustness as rb
+from acrobot_mj.sim.disturb import Disturbed, GaussPulses
+from acrobot_mj.studies.metrics import time_to_box
+from acrobot_mj.controllers.robust import RobustController, StateEstimator, TVLQRController
+from acrobot_mj.sim.runner import simulate
 
 DT = 2e-3
 
@@ -136,8 +136,8 @@ def test_pfl_balancer_places_the_papers_poles_on_the_feedback_linearized_arm(rng
     Independent checks: (a) the MuJoCo-free closed loop zdot = f(z, tau(z)) linearized at the upright by central
     differences has eig = the paper's poles (-3, -4, -5, -6); (b) at random states far from the upright the
     model's elbow acceleration under that torque equals -K (z - z*) to rounding (the cancellation is exact)."""
-    from acrobot_mj import dynamics
-    from acrobot_mj.control import PAPER_POLES, wrap_angle
+    from acrobot_mj.arm import paper_model as dynamics
+    from acrobot_mj.controllers.paper import PAPER_POLES, wrap_angle
 
     c = RobustController()
     assert c.balancer == "pfl"
@@ -170,9 +170,9 @@ def test_pfl_balancer_places_the_papers_poles_on_the_feedback_linearized_arm(rng
 def test_regressor_is_the_equations_of_motion(rng):
     """Y x = (0, tau) for the true unknowns x at random states and torques, with qddot from dynamics.qacc, and the
     damping / friction columns add b qdot + c sign(qdot) (independent of how Y is built)."""
-    from acrobot_mj import dynamics
-    from acrobot_mj.params import PAPER
-    from acrobot_mj.robust import regressor
+    from acrobot_mj.arm import paper_model as dynamics
+    from acrobot_mj.arm.params import PAPER
+    from acrobot_mj.controllers.robust import regressor
 
     p = PAPER.replace(m2=1.3, l2=0.8, J1=0.1)
     z = rng.uniform([-4, -4, -8, -8], [4, 4, 8, 8], (500, 4))
@@ -191,8 +191,8 @@ def test_identifier_recovers_the_simulated_arm():
     """From a MuJoCo swing-up (the first 4 s, the logged first-stage torques) of an arm with m2 l2 x 1.2 and
     0.5 N m of shoulder friction, the fit recovers (a, b, c, d1, d2) to 1 % and the friction to 5 %; it is accepted
     (far better than the nominal model). On the nominal arm it is not (no better than the nominal model)."""
-    from acrobot_mj import dynamics
-    from acrobot_mj.robust import ModelIdentifier
+    from acrobot_mj.arm import paper_model as dynamics
+    from acrobot_mj.controllers.robust import ModelIdentifier
 
     p, _, _ = rb.model_variation("m2l2", 1.2)
     for params, friction, accept in ((p, (0.5, 0.0), True), (rb.PAPER, (0.0, 0.0), False)):
@@ -225,7 +225,7 @@ def test_identification_in_the_controller_pairs_delayed_measurements_with_their_
     delay is detected and the fit used by the balancer is accepted, its d2 within 1 % and its RMS error below
     0.2 N m (pairing each delayed measurement with the torque of one step earlier or later gives several times
     more)."""
-    from acrobot_mj import dynamics
+    from acrobot_mj.arm import paper_model as dynamics
 
     p, _, _ = rb.model_variation("m2l2", 1.2)
     c = RobustController()
@@ -239,7 +239,7 @@ def test_identification_in_the_controller_pairs_delayed_measurements_with_their_
 def test_identified_balancer_holds_an_arm_the_nominal_one_cannot():
     """m2 l2 x 1.2: the nominal balancing gain leaves the upright unstable (linearization); the balancer redesigned
     on the model identified during the run balances. Without identification the same run fails."""
-    from acrobot_mj import dynamics
+    from acrobot_mj.arm import paper_model as dynamics
 
     case = rb.Case("model", "m2l2", 18, 1.2, 0, ())
     p, _, _ = rb.model_variation("m2l2", 1.2)
@@ -276,8 +276,8 @@ def test_damped_pfl_torque_makes_the_elbow_acceleration_exact_in_mujoco(rng):
     random states; the undamped pfl_torque does not (independent reference: MuJoCo's forward dynamics)."""
     import mujoco
 
-    from acrobot_mj import dynamics, model
-    from acrobot_mj.control import damped_pfl_torque, pfl_torque
+    from acrobot_mj.arm import paper_model as dynamics, model
+    from acrobot_mj.controllers.paper import damped_pfl_torque, pfl_torque
 
     b = (0.9, 0.4)
     m = model.load()
@@ -305,9 +305,9 @@ def test_pfl_linearize_with_shoulder_damping_matches_mujoco_finite_differences(r
     accelerations under damped_pfl_torque, at the upright and at random states."""
     import mujoco
 
-    from acrobot_mj import dynamics, model
-    from acrobot_mj.control import damped_pfl_torque
-    from acrobot_mj.robust import pfl_linearize
+    from acrobot_mj.arm import paper_model as dynamics, model
+    from acrobot_mj.controllers.paper import damped_pfl_torque
+    from acrobot_mj.controllers.robust import pfl_linearize
 
     b1 = 1.3
     m = model.load()
@@ -337,8 +337,8 @@ def test_balancer_designed_on_the_identified_damping_holds_a_damped_shoulder():
     at the upright of that arm (linearization; its critical damping is below 1 N m s/rad), the design on the
     identified damping balances: the state is at the upright to 1e-3 over the last 2 s. Without damping in the
     design the same run fails."""
-    from acrobot_mj.control import wrap_angle
-    from acrobot_mj.robust import pfl_linearize
+    from acrobot_mj.controllers.paper import wrap_angle
+    from acrobot_mj.controllers.robust import pfl_linearize
 
     b1 = 1.2
     case = rb.Case("model", "b1", 16, b1, 0, ())
@@ -363,7 +363,7 @@ def test_balancer_designed_on_the_identified_damping_holds_a_damped_shoulder():
     with pytest.raises(ParameterError, match="retune_every"):
         RobustController(retune_every=-1.0)
     assert RobustController(retune_every=None).retune_every is None
-    from acrobot_mj.robust import ModelIdentifier
+    from acrobot_mj.controllers.robust import ModelIdentifier
     with pytest.raises(ParameterError, match="floor must be a finite number > 0"):
         ModelIdentifier(floor=0.0)
 
@@ -373,8 +373,8 @@ def test_critical_shoulder_damping_leaves_an_uncontrollable_unstable_mode():
     of the formula) has the eigenvalue s > 0 and rank [A - s I, B] < 4 (PBH): no gain moves it. Either side of it
     the mode is controllable, and gains placed at the paper's poles grow without bound as beta approaches it;
     a gain placed below it is unstable above it and vice versa."""
-    from acrobot_mj.control import PAPER_POLES, place_gain
-    from acrobot_mj.robust import critical_shoulder_damping, pfl_linearize
+    from acrobot_mj.controllers.paper import PAPER_POLES, place_gain
+    from acrobot_mj.controllers.robust import critical_shoulder_damping, pfl_linearize
 
     p = RobustController().params
     beta, s = critical_shoulder_damping(p)

@@ -6,10 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from acrobot_mj import ParameterError, dynamics
-from acrobot_mj import robustness as rb
+from acrobot_mj import ParameterError
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.studies import robustness as rb
 from acrobot_mj.cli import main
-from acrobot_mj.params import PAPER
+from acrobot_mj.arm.params import PAPER
 
 
 def test_torque_scale_is_the_ratio_of_the_largest_gravity_torques():
@@ -95,7 +96,7 @@ def test_scoring_rules():
 
 
 def test_nominal_and_delayed_runs_of_the_baseline():
-    from acrobot_mj.baseline import SpongController
+    from acrobot_mj.controllers.energy import SpongController
 
     c = SpongController()
     nominal = rb.Case("delay", "", 0, 0.0, 0, ())
@@ -132,9 +133,9 @@ def test_cli_errors_are_one_line(capsys):
 
 
 def test_controllers_by_name():
-    from acrobot_mj.control import HybridController
-    from acrobot_mj.robust import TVLQRController
-    from acrobot_mj.search import BEST_KNOWN
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.controllers.robust import TVLQRController
+    from acrobot_mj.studies.search import BEST_KNOWN
 
     assert isinstance(rb.build_controller("robust"), TVLQRController)
     best = rb.build_controller("search-best")
@@ -215,7 +216,7 @@ def test_robustness_starts_no_more_workers_than_runs(monkeypatch):
     import multiprocessing
     import types
 
-    from acrobot_mj import robustness
+    from acrobot_mj.studies import robustness
 
     started = []
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acrobot_mj.simulate import SimLog
+from acrobot_mj.sim.runner import SimLog
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 

@@ -7,11 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from acrobot_mj import ParameterError, search
+from acrobot_mj import ParameterError
+from acrobot_mj.studies import search
 from acrobot_mj.cli import main
-from acrobot_mj.control import PAPER_ALPHA, HybridController, in_box
-from acrobot_mj.simulate import simulate
-from acrobot_mj.trajectory import PAPER_23, PAPER_26, Trajectory
+from acrobot_mj.controllers.paper import PAPER_ALPHA, HybridController, in_box
+from acrobot_mj.sim.runner import simulate
+from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory
 
 
 class TrackingOnly:
@@ -204,9 +205,9 @@ def test_robustness_separates_the_paper_choices():
 
 def test_best_known_candidate_is_confirmed_by_mujoco():
     """The README's answer: a verified candidate that switches sooner than (26) with less torque than [11]."""
-    from acrobot_mj.control import HybridController
-    from acrobot_mj.search import BEST_KNOWN, best_known_candidate
-    from acrobot_mj.simulate import simulate
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.studies.search import BEST_KNOWN, best_known_candidate
+    from acrobot_mj.sim.runner import simulate
 
     tr = best_known_candidate()
     assert (tr.p1, tr.p2, tr.p3) == BEST_KNOWN

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from acrobot_mj import PAPER, DivergenceError, ModelMismatchError, ParameterError
-from acrobot_mj.control import HybridController
-from acrobot_mj.model import Handles, load
-from acrobot_mj.reference import reference_swingup
-from acrobot_mj.simulate import SimLog, atomic_write, installed, simulate
-from acrobot_mj.trajectory import PAPER_23, PAPER_26
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.arm.model import Handles, load
+from acrobot_mj.sim.reference import reference_swingup
+from acrobot_mj.sim.runner import SimLog, atomic_write, installed, simulate
+from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26
 
 
 class Constant:
@@ -176,7 +176,7 @@ def test_the_mass_matrix_check_catches_a_model_that_disagrees():
     c = HybridController(PAPER_26)
     with pytest.raises(ModelMismatchError, match="mass matrix differs from N"):
         # the simulated arm is heavier than what the check is told
-        from acrobot_mj import simulate as sim_module
+        from acrobot_mj.sim import runner as sim_module
 
         m = load(PAPER.replace(m2=1.01))
         d = mujoco.MjData(m)
@@ -228,7 +228,7 @@ def test_other_timestep_and_integrator_run():
 
 
 def test_damping_and_friction_only_in_the_simulated_arm():
-    from acrobot_mj import model as model_module
+    from acrobot_mj.arm import model as model_module
 
     m = model_module.load(damping=(0.1, 0.2), frictionloss=(0.3, 0.0))
     np.testing.assert_array_equal(m.dof_damping, [0.1, 0.2])
@@ -241,7 +241,7 @@ def test_damping_and_friction_only_in_the_simulated_arm():
     # damping dissipates energy in an unforced swing
     free = simulate(Constant(0.0), duration=3.0, initial_state=(2.0, 0.5, 0, 0))
     damped = simulate(Constant(0.0), duration=3.0, initial_state=(2.0, 0.5, 0, 0), damping=(0.2, 0.2))
-    from acrobot_mj import dynamics
+    from acrobot_mj.arm import paper_model as dynamics
 
     assert dynamics.energy(damped.log.z[-1]) < dynamics.energy(free.log.z[-1]) - 1.0
 
@@ -263,7 +263,7 @@ def test_begin_step_hook_sees_each_step_start_once():
 
 def test_perturbation_applies_external_joint_torques():
     """A constant shoulder torque on the arm at rest upright gives the acceleration N^-1 (f1, 0) of (1)-(2)."""
-    from acrobot_mj import dynamics
+    from acrobot_mj.arm import paper_model as dynamics
 
     r = simulate(Constant(0.0), duration=0.001, initial_state=(0, 0, 0, 0), perturbation=lambda t: (2.0, 0.0),
                  timestep=1e-6)

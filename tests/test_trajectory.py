@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from acrobot_mj import ParameterError
-from acrobot_mj.trajectory import PAPER_23, PAPER_26, Trajectory
+from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory
 
 
 def random_trajectories(rng, n=200):

@@ -1,7 +1,7 @@
 """The built-in arms, by name (:data:`ARMS`), and :func:`arm_from` (a built-in name or a TOML file).
 
-* ``paper``: the paper's Acrobot (21), :data:`acrobot_mj.params.PAPER` (J1 = 0.0833, g = 9.8);
-* ``paper-printed``: (21) as printed, :data:`acrobot_mj.params.PAPER_PRINTED` (J1 = 0.083);
+* ``paper``: the paper's Acrobot (21), :data:`acrobot_mj.arm.params.PAPER` (J1 = 0.0833, g = 9.8);
+* ``paper-printed``: (21) as printed, :data:`acrobot_mj.arm.params.PAPER_PRINTED` (J1 = 0.083);
 * ``pendubot``: the paper's two links with the shoulder active and the elbow passive;
 * ``three-link-passive-first``, ``three-link-passive-middle``, ``four-link-mixed``: the TOML files
   ``models/<name>.toml`` (shipped as ``acrobot_mj.models``, beside each arm's MJCF), whose comments give the
@@ -14,8 +14,8 @@ import importlib.resources
 from pathlib import Path
 from types import MappingProxyType
 
-from ..errors import ParameterError
-from ..params import PAPER, PAPER_PRINTED
+from acrobot_mj.errors import ParameterError
+from acrobot_mj.arm.params import PAPER, PAPER_PRINTED
 from .description import ACTIVE, PASSIVE, Arm, load_toml, loads_toml
 
 __all__ = ["ARMS", "DEFAULT", "arm_from", "builtin_toml_path"]

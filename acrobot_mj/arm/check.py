@@ -1,6 +1,6 @@
 """Cross-checks of MuJoCo against the analytic n-link model :mod:`acrobot_mj.arm.dynamics`, for any arm.
 
-The checks of :mod:`acrobot_mj.check`, with the same report keys: at fresh random states (and torques) MuJoCo's
+The checks of :mod:`acrobot_mj.arm.paper_check`, with the same report keys: at fresh random states (and torques) MuJoCo's
 quantity through its public API is held against the analytic one, as the largest relative error
 ``max |mujoco - analytic| / max |analytic|`` over the components of one sample, maximised over samples.
 
@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..check import ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, VELOCITY_RANGE, CheckReport, _rel
-from ..errors import ParameterError
+from acrobot_mj.arm.paper_check import ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, VELOCITY_RANGE, CheckReport, _rel
+from acrobot_mj.errors import ParameterError
 from . import dynamics
 from .description import ACTIVE, JOINT_KINDS, Arm, Link
 from .mjcf import load, names
@@ -46,7 +46,7 @@ def _set(model, data, adr, z, tau=None) -> None:
 
 
 def random_states(arm: Arm, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``count`` random states z (count, 2n) and torques tau (count, nu) from :mod:`acrobot_mj.check`'s box
+    """``count`` random states z (count, 2n) and torques tau (count, nu) from :mod:`acrobot_mj.arm.paper_check`'s box
     (angles +-2 pi rad, velocities +-10 rad/s, torques +-300 N m, or +-torque_limit where smaller)."""
     lim = np.concatenate([np.full(arm.n, ANGLE_RANGE), np.full(arm.n, VELOCITY_RANGE)])
     tmax = np.array([min(TORQUE_RANGE, arm.links[j].torque_limit or math.inf) for j in arm.active])
@@ -88,7 +88,7 @@ def _without(arm: Arm, *fields: str) -> Arm:
 def energy_drift(arm: Arm, *, z0=None, duration: float = 20.0, timestep: float = 1e-3) -> dict:
     """Unforced (tau = 0) RK4 run of the arm without damping and friction: relative drift of its energy.
 
-    ``z0`` defaults to ``q = (pi - 1, 1, 0, ..., 0)`` at rest (for n = 2 the start of :mod:`acrobot_mj.check`).
+    ``z0`` defaults to ``q = (pi - 1, 1, 0, ..., 0)`` at rest (for n = 2 the start of :mod:`acrobot_mj.arm.paper_check`).
     The energy of :func:`dynamics.energy` on MuJoCo's states is measured from its lowest value (every link
     hanging), so the relative drift ``max_t |E(t) - E(0)| / (E(0) - E_min)`` is well defined.
     """
@@ -122,7 +122,7 @@ def energy_drift(arm: Arm, *, z0=None, duration: float = 20.0, timestep: float =
 @dataclass(frozen=True)
 class ArmCheckReport(CheckReport):
     """Largest relative errors of MuJoCo against the analytic n-link model (see :func:`run_arm_checks`): the
-    fields of :class:`acrobot_mj.check.CheckReport` plus the arm's name, link count and joint kinds."""
+    fields of :class:`acrobot_mj.arm.paper_check.CheckReport` plus the arm's name, link count and joint kinds."""
 
     arm: str
     links: int

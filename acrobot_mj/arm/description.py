@@ -1,14 +1,14 @@
 """The description of a planar arm of n >= 2 links in the vertical plane: :class:`Arm`, :class:`Link`.
 
 An arm is a serial chain of rigid links turning about parallel horizontal hinges, link 1 hinged to the world.
-Each :class:`Link` carries the joint at its base. Conventions (the Acrobot's, :mod:`acrobot_mj.dynamics`):
+Each :class:`Link` carries the joint at its base. Conventions (the Acrobot's, :mod:`acrobot_mj.arm.paper_model`):
 ``q_i`` [rad] is joint i's angle of link i relative to link i - 1 (link 1: from the upward vertical), and
 ``q = 0`` has every link pointing straight up.
 
 The same arm loads from a TOML file (:func:`load_toml`, format in ``docs/arm-format.md``); a bad file is refused
 with a :class:`~acrobot_mj.errors.ParameterError` whose one-line message names the file, the link and the field.
 :meth:`Arm.from_params` and :meth:`Arm.to_params` convert from and to the two-link
-:class:`~acrobot_mj.params.AcrobotParams`.
+:class:`~acrobot_mj.arm.params.AcrobotParams`.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from pathlib import Path
 
 import tomllib
 
-from ..errors import ParameterError
-from ..params import AcrobotParams
+from acrobot_mj.errors import ParameterError
+from acrobot_mj.arm.params import AcrobotParams
 
 __all__ = ["PASSIVE", "ACTIVE", "JOINT_KINDS", "Link", "Arm", "load_toml", "loads_toml", "to_toml"]
 

@@ -1,6 +1,6 @@
 """The analytic model of an n-link planar arm in the vertical plane, written once for any n.
 
-Conventions (those of :mod:`acrobot_mj.dynamics` for n = 2): ``q_i`` [rad] is joint i's angle of link i
+Conventions (those of :mod:`acrobot_mj.arm.paper_model` for n = 2): ``q_i`` [rad] is joint i's angle of link i
 relative to link i - 1, ``q1`` from the upward vertical, so ``q = 0`` has every link upright; the state is
 ``z = (q, qdot)`` of length 2n [rad, rad/s]; ``tau`` [N m] holds the torques of the active joints in joint
 order (``arm.active``), and the input matrix :func:`input_matrix` places them: joint torques ``B tau``.
@@ -36,8 +36,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .._jit import jitable
-from ..errors import ParameterError
+from acrobot_mj._jit import jitable
+from acrobot_mj.errors import ParameterError
 from .description import Arm
 
 __all__ = [

@@ -1,4 +1,4 @@
-"""The MJCF model of any :class:`~acrobot_mj.arm.description.Arm`, in the style of :mod:`acrobot_mj.model`.
+"""The MJCF model of any :class:`~acrobot_mj.arm.description.Arm`, in the style of :mod:`acrobot_mj.arm.model`.
 
 Conventions: the base joint is at the world origin, the arm moves in the x-z plane, every hinge turns about
 the world y axis, and with ``qpos = 0`` all links point straight up (+z); ``qpos`` is ``q`` of
@@ -10,7 +10,7 @@ have none. Joint damping and Coulomb friction are the links' ``damping`` and ``f
 Names (:func:`names`): bodies and link geoms ``link1 .. linkN``; joints ``shoulder``, ``elbow``, then
 ``joint3 .. jointN``; motors ``<joint>_motor``; the site ``tip`` at the free end; cameras ``side`` and
 ``side_close``, placed as for the paper's 3 m arm and set back in proportion for a longer reach. For a
-two-link Acrobot of reach <= 3 m the text equals :func:`acrobot_mj.model.mjcf` apart from the leading comment
+two-link Acrobot of reach <= 3 m the text equals :func:`acrobot_mj.arm.model.mjcf` apart from the leading comment
 (a test proves it), so :func:`mjcf` of the ``paper`` arm is ``models/acrobot.xml`` but for that comment.
 """
 
@@ -22,8 +22,8 @@ from typing import NamedTuple
 
 import mujoco
 
-from ..errors import ParameterError
-from ..model import INTEGRATORS
+from acrobot_mj.errors import ParameterError
+from acrobot_mj.arm.model import INTEGRATORS
 from .builtin import ARMS
 from .description import Arm
 
@@ -128,7 +128,7 @@ def mjcf(arm: Arm, *, timestep: float = 1e-3, integrator: str = "RK4") -> str:
     Args:
       arm: the arm (masses [kg], lengths [m], inertias [kg m^2], gravity [m/s^2], joints).
       timestep: physics timestep [s], > 0.
-      integrator: one of :data:`acrobot_mj.model.INTEGRATORS` ("RK4" by default).
+      integrator: one of :data:`acrobot_mj.arm.model.INTEGRATORS` ("RK4" by default).
     """
     if not isinstance(arm, Arm):
         raise ParameterError(f"arm must be an Arm, got {type(arm).__name__}")
@@ -195,7 +195,7 @@ def packaged_model_path(name: str) -> Path:
 
 def write_models(folder) -> list:
     """Write :func:`mjcf` of every built-in arm but the paper's into ``folder`` as :func:`model_file`; the paper's
-    ``acrobot.xml`` is written by :mod:`acrobot_mj.model`. Returns the paths written."""
+    ``acrobot.xml`` is written by :mod:`acrobot_mj.arm.model`. Returns the paths written."""
     paths = []
     for name, arm in ARMS.items():
         if name != "paper":

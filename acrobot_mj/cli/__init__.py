@@ -48,7 +48,7 @@ def main(argv=None) -> int:
         return 2
     renders = command in _GL_COMMANDS and not {"-h", "--help", "--no-video"} & set(argv)
     if renders:
-        from acrobot_mj.gl import ensure_backend
+        from acrobot_mj.viz.gl import ensure_backend
 
         try:
             ensure_backend()
@@ -60,7 +60,7 @@ def main(argv=None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        from acrobot_mj.gl import check_variable
+        from acrobot_mj.viz.gl import check_variable
 
         with _signals_interrupt(), _named_stdout():
             check_variable()

@@ -123,7 +123,7 @@ def add_param_args(p: argparse.ArgumentParser, *, model_error: bool = False) -> 
 
 def params_from(args):
     """The arm selected by --param: an AcrobotParams (validated; a bad name or value raises ParameterError)."""
-    from acrobot_mj.params import PAPER
+    from acrobot_mj.arm.params import PAPER
 
     return PAPER.replace(**dict(args.param)) if args.param else PAPER
 
@@ -152,7 +152,7 @@ def print_arms(result) -> None:
 
 
 def _trajectory_from(args):
-    from acrobot_mj.trajectory import Trajectory
+    from acrobot_mj.controllers.trajectory import Trajectory
 
     return Trajectory(p1=args.p1, p2=args.p2, p3=args.p3)
 
@@ -244,7 +244,7 @@ def _check_outputs(args) -> None:
     from pathlib import Path
 
     from acrobot_mj.errors import ParameterError
-    from acrobot_mj.simulate import check_writable
+    from acrobot_mj.sim.runner import check_writable
 
     for name in _OUTPUT_FOLDERS:
         if getattr(args, name, None):

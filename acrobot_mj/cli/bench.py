@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from acrobot_mj.bench import run
+from acrobot_mj.studies.bench import run
 
 def _cmd_bench(args) -> int:
     from acrobot_mj.cli._common import print_json

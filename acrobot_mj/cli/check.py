@@ -5,7 +5,7 @@ from __future__ import annotations
 from acrobot_mj.cli._common import SEED_MAX, _int_in, add_param_args, params_from, print_json
 
 def _cmd_check(args) -> int:
-    from acrobot_mj.check import run_checks
+    from acrobot_mj.arm.paper_check import run_checks
 
     rep = run_checks(params_from(args), samples=args.samples, seed=args.seed).as_dict()
     rows = [
@@ -31,7 +31,7 @@ def _cmd_check(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.check import MAX_SAMPLES
+    from acrobot_mj.arm.paper_check import MAX_SAMPLES
 
     p = sub.add_parser("check", help="cross-check MuJoCo against the analytic model (1)-(8)",
                        description="Cross-check MuJoCo's mass matrix, bias forces, accelerations, linearization and"

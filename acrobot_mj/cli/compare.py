@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from acrobot_mj.compare import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, OUTPUT_FILES, Path, SEED, STARTS, TIMESTEPS, compare, table_markdown, write_outputs
+from acrobot_mj.studies.compare import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, OUTPUT_FILES, Path, SEED, STARTS, TIMESTEPS, compare, table_markdown, write_outputs
 from acrobot_mj.cli._common import json
 
 def _outputs(args) -> list[Path]:
@@ -14,7 +14,7 @@ def _cmd_compare(args) -> int:
     from acrobot_mj.cli._common import print_json
 
     if not args.no_video:
-        from acrobot_mj.gl import require_rendering
+        from acrobot_mj.viz.gl import require_rendering
 
         require_rendering()  # the video is the last output: fail before the runs, not after them
     runs = compare(args.controllers, starts=args.starts, seed=args.seed, duration=args.duration,

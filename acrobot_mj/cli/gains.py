@@ -5,8 +5,8 @@ from __future__ import annotations
 from acrobot_mj.cli._common import _complex, add_param_args, params_from, print_json
 
 def _cmd_gains(args) -> int:
-    from acrobot_mj.control import closed_loop_eigenvalues, stabilizer_gain
-    from acrobot_mj.params import PAPER_PRINTED
+    from acrobot_mj.controllers.paper import closed_loop_eigenvalues, stabilizer_gain
+    from acrobot_mj.arm.params import PAPER_PRINTED
 
     params = params_from(args)
     if args.printed_params:

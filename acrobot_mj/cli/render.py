@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from acrobot_mj.render import CAMERA, FPS, HEIGHT, KEY_TIMES, MAX_SIZE, MIN_SIZE, Path, WIDTH, check_options, key_times, render_video
+from acrobot_mj.viz.render import CAMERA, FPS, HEIGHT, KEY_TIMES, MAX_SIZE, MIN_SIZE, Path, WIDTH, check_options, key_times, render_video
 
 
 def _still_path(args, name: str) -> Path:
@@ -17,8 +17,8 @@ def _outputs(args) -> list[Path]:
 
 def _cmd_render(args) -> int:
     from acrobot_mj.cli._common import _trajectory_from, model_error_from, params_from, print_arms
-    from acrobot_mj.control import HybridController
-    from acrobot_mj.simulate import simulate
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.sim.runner import simulate
 
     out = Path(args.out)
     check_options(width=args.width, height=args.height, fps=args.fps, camera=args.camera, path=out)

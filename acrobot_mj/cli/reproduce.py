@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 def _cmd_reproduce(args) -> int:
-    from acrobot_mj.gl import require_rendering
-    from acrobot_mj.reproduce import claims_markdown, reproduce, write_outputs
+    from acrobot_mj.viz.gl import require_rendering
+    from acrobot_mj.studies.reproduce import claims_markdown, reproduce, write_outputs
 
     require_rendering()  # the video is written last: fail before the runs, not after them
     rep = reproduce(check_mass_matrix=args.check_mass_matrix, progress=True)
@@ -20,7 +20,7 @@ def _cmd_reproduce(args) -> int:
 def _reproduce_outputs(args) -> list:
     from pathlib import Path
 
-    from acrobot_mj.reproduce import OUTPUT_FILES
+    from acrobot_mj.studies.reproduce import OUTPUT_FILES
 
     return [Path(args.out_dir) / name for name in OUTPUT_FILES]
 

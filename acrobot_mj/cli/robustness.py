@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from acrobot_mj.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, _Factory, _category, _cores, output_paths, run_benchmark, score_table, write_outputs
+from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, _Factory, _category, _cores, output_paths, run_benchmark, score_table, write_outputs
 
 def _outputs(args) -> list:
     """The files ``robustness --out-dir`` writes (checked by the CLI before the runs)."""

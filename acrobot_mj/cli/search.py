@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from acrobot_mj.search import HORIZON, MARGIN_THRESHOLD, map_paths, optimize, pareto_figure, parse_range, run_map, verify, write_csv
+from acrobot_mj.studies.search import HORIZON, MARGIN_THRESHOLD, map_paths, optimize, pareto_figure, parse_range, run_map, verify, write_csv
 
 
 _CANDIDATE_KEYS = ("p1", "p2", "p3", "switch_time", "peak_torque", "margin", "mujoco_switched",

@@ -5,9 +5,9 @@ from __future__ import annotations
 from acrobot_mj.cli._common import _float, _trajectory_from, add_param_args, add_trajectory_args, model_error_from, params_from, print_arms, print_json
 
 def _cmd_simulate(args) -> int:
-    from acrobot_mj.control import HybridController
+    from acrobot_mj.controllers.paper import HybridController
     from acrobot_mj.errors import ParameterError
-    from acrobot_mj.simulate import simulate
+    from acrobot_mj.sim.runner import simulate
 
     if args.save is not None and not args.save.endswith((".npz", ".csv")):
         raise ParameterError(f"--save must name a .npz or .csv file, got {args.save!r}")

@@ -1,6 +1,6 @@
 """An independent reference for the closed loop: scipy's DOP853 (8th order, tight tolerances) on the analytic
-model :mod:`acrobot_mj.dynamics`. MuJoCo plays no part here, so the agreement of
-:func:`acrobot_mj.simulate.simulate` with these solutions tests the whole MuJoCo closed loop: model, callback,
+model :mod:`acrobot_mj.arm.paper_model`. MuJoCo plays no part here, so the agreement of
+:func:`acrobot_mj.sim.runner.simulate` with these solutions tests the whole MuJoCo closed loop: model, callback,
 RK4 and controller.
 
 * :func:`reference_swingup`: the paper's closed loop, with a terminal event at the switching box (13); the
@@ -28,11 +28,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import DOP853, OdeSolution, solve_ivp
 
-from . import dynamics
-from .control import HybridController, box_errors
-from .params import PAPER, AcrobotParams
-from .errors import ParameterError, positive_number
-from .simulate import INITIAL_STATE, SimLog
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.controllers.paper import HybridController, box_errors
+from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.errors import ParameterError, positive_number
+from acrobot_mj.sim.runner import INITIAL_STATE, SimLog
 
 __all__ = ["ReferenceSolution", "reference_swingup", "ReferenceSegment", "ReferenceRun", "reference_run"]
 
@@ -169,8 +169,8 @@ class ReferenceRun:
         return out
 
     def log(self, dt: float = 1e-3) -> SimLog:
-        """The solution sampled every ``dt`` [s] from 0 to t_end as a :class:`~acrobot_mj.simulate.SimLog`
-        (torque and phase: the controller's output at each sample), for :mod:`acrobot_mj.metrics`."""
+        """The solution sampled every ``dt`` [s] from 0 to t_end as a :class:`~acrobot_mj.sim.runner.SimLog`
+        (torque and phase: the controller's output at each sample), for :mod:`acrobot_mj.studies.metrics`."""
         dt = positive_number("dt", dt)
         n = int(round(self.t_end / dt))
         if n < 1 or abs(n * dt - self.t_end) > 1e-9 * max(1.0, self.t_end):

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import jitable
-from .errors import ParameterError
+from acrobot_mj._jit import jitable
+from acrobot_mj.errors import ParameterError
 
 __all__ = ["Trajectory", "planned_terms", "PAPER_23", "PAPER_26"]
 

@@ -1,6 +1,6 @@
 """Metrics of a closed-loop run, as the field measures swing-up controllers.
 
-Every metric takes a :class:`~acrobot_mj.simulate.SimLog` (samples k = 0..N-1 at times t_k; tau_k is the torque
+Every metric takes a :class:`~acrobot_mj.sim.runner.SimLog` (samples k = 0..N-1 at times t_k; tau_k is the torque
 applied from t_k on; only the elbow is actuated) and is defined in its docstring. The double_pendulum benchmark's
 score follows dfki-ric-underactuated-lab/double_pendulum ``src/python/double_pendulum/analysis/leaderboard.py``
 (``leaderboard_scores``, score version "v2", and ``get_swingup_time`` with method "height"), with the acrobot
@@ -15,9 +15,9 @@ import math
 
 import numpy as np
 
-from . import dynamics
-from .control import PAPER_ALPHA
-from .params import PAPER, AcrobotParams
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.controllers.paper import PAPER_ALPHA
+from acrobot_mj.arm.params import PAPER, AcrobotParams
 
 __all__ = [
     "settle_time",
@@ -59,7 +59,7 @@ def time_to_box(log, alpha=PAPER_ALPHA) -> float | None:
     The box is taken around the nearest upright equilibrium (angles wrapped to [-pi, pi), half-widths
     ``alpha`` = (0.05 rad, 0.05 rad, 0.1 rad/s, 0.1 rad/s) by default). None if the run does not end inside.
     """
-    from .simulate import final_error
+    from acrobot_mj.sim.runner import final_error
 
     return settle_time(log.t, final_error(log.z), np.zeros(4), alpha)
 

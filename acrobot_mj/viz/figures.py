@@ -1,6 +1,6 @@
 """Figures like the paper's Fig. 2, 4, 5 and 6, drawn with matplotlib (Agg, no display needed).
 
-Each function takes results (a :class:`~acrobot_mj.simulate.SimLog`, a trajectory) and a path, writes one PNG
+Each function takes results (a :class:`~acrobot_mj.sim.runner.SimLog`, a trajectory) and a path, writes one PNG
 atomically and returns the path.
 """
 
@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import dynamics
-from .params import PAPER, AcrobotParams
-from .simulate import SimLog, atomic_write
-from .trajectory import Trajectory
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.sim.runner import SimLog, atomic_write
+from acrobot_mj.controllers.trajectory import Trajectory
 
 __all__ = ["planned_trajectory_figure", "response_figure", "endpoint_figure"]
 

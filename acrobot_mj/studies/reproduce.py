@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import dynamics
-from .control import PAPER_ALPHA, HybridController, stabilizer_gain
-from .metrics import settle_time
-from .params import PAPER, PAPER_PRINTED, AcrobotParams
-from .reference import ReferenceSolution, reference_swingup
-from .simulate import SimResult, atomic_write, simulate
-from .trajectory import PAPER_23, PAPER_26, Trajectory
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.controllers.paper import PAPER_ALPHA, HybridController, stabilizer_gain
+from acrobot_mj.studies.metrics import settle_time
+from acrobot_mj.arm.params import PAPER, PAPER_PRINTED, AcrobotParams
+from acrobot_mj.sim.reference import ReferenceSolution, reference_swingup
+from acrobot_mj.sim.runner import SimResult, atomic_write, simulate
+from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory
 
 __all__ = ["PAPER_K", "REF11_TIME", "REF11_TORQUE", "Claim", "Reproduction", "reproduce", "settle_time",
            "write_outputs"]
@@ -192,9 +192,9 @@ def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: 
 
     With ``video``, also the MP4 of the (26) swing-up and, as the README's still, its frame at 0.5 s (the arm
     high in its first swing, the trail showing the endpoint's path up from the bottom). That needs an offscreen
-    GL backend chosen before mujoco was imported (:func:`acrobot_mj.gl.ensure_backend`).
+    GL backend chosen before mujoco was imported (:func:`acrobot_mj.viz.gl.ensure_backend`).
     """
-    from . import figures
+    from acrobot_mj.viz import figures
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -220,7 +220,7 @@ def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: 
     }
     paths["claims_json"] = _write_text(out / OUTPUTS["claims_json"], json.dumps(summary, indent=2) + "\n")
     if video:
-        from .render import render_video
+        from acrobot_mj.viz.render import render_video
 
         still = out / OUTPUTS["still"]
         paths["video"] = render_video(rep.run26.log, out / OUTPUTS["video"], title="p = (0.5, 9, 5), (26)",

@@ -7,7 +7,7 @@ planned path and (13) is never reached (with (26), link 1 one percent lighter is
 the plan and adds the missing feedback:
 
 1. Plan (nominal model, offline): the paper's closed loop with (16) and (26) is integrated on the controller's
-   nominal model (:func:`acrobot_mj.reference.reference_swingup`) up to the time t_f where it enters (13).
+   nominal model (:func:`acrobot_mj.sim.reference.reference_swingup`) up to the time t_f where it enters (13).
    That gives the planned state z*(t) (the elbow follows (9)) and the planned elbow acceleration v*(t).
 2. Swing-up, t < t_f: the elbow acceleration command ``v = v*(t) - K(t) (z - z*(t))`` (angle errors wrapped
    to [-pi, pi)) is made exact on the nominal model as in (16): ``tau = (v - g2(z)) / h2(z)``. With the input v
@@ -36,12 +36,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import dynamics
-from .control import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent,
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.controllers.paper import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent,
                       damped_pfl_torque, pfl_torque, place_gain, pole_placement_torque, validate_poles, wrap_angle)
-from .errors import ParameterError
-from .params import PAPER, AcrobotParams
-from .trajectory import PAPER_26, Trajectory
+from acrobot_mj.errors import ParameterError
+from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 
 __all__ = ["TVLQRController", "RobustController", "StateEstimator", "ModelIdentifier", "Identification", "regressor",
            "pfl_linearize", "pfl_torque", "critical_shoulder_damping", "BALANCERS", "ROBUST_BALANCERS"]
@@ -55,7 +55,7 @@ _H = 1e-30  # complex-step size
 def _pfl_derivative(z, v, params: AcrobotParams, shoulder_damping: float = 0.0):
     """State derivative (6) when the elbow torque makes q2ddot = v on the model ``params``: tau = (v - g2) / h2.
 
-    With a shoulder damping b1 [N m s/rad] the elbow torque of :func:`acrobot_mj.control.damped_pfl_torque` still
+    With a shoulder damping b1 [N m s/rad] the elbow torque of :func:`acrobot_mj.controllers.paper.damped_pfl_torque` still
     makes q2ddot = v, and the shoulder row ``N11 q1ddot + N12 v + M1 + P1 + b1 q1dot = 0`` gains
     ``-b1 q1dot / N11`` (the elbow's damping is cancelled by that torque and does not appear)."""
     k = dynamics.coefficients(params)
@@ -69,10 +69,10 @@ def _pfl_derivative(z, v, params: AcrobotParams, shoulder_damping: float = 0.0):
 def pfl_linearize(params: AcrobotParams, z0, v0: float, shoulder_damping: float = 0.0):
     """(A, B) of the partially feedback-linearized arm (input v = q2ddot [rad/s^2]) at (z0, v0).
 
-    Complex-step derivatives of :func:`acrobot_mj.dynamics.state_derivative` composed with the exact elbow
+    Complex-step derivatives of :func:`acrobot_mj.arm.paper_model.state_derivative` composed with the exact elbow
     linearization, exact to rounding. Shapes (4, 4) and (4, 1). ``shoulder_damping`` [N m s/rad]: viscous
     damping of the passive shoulder in the arm (the elbow torque cancels the elbow's own damping, see
-    :func:`acrobot_mj.control.damped_pfl_torque`).
+    :func:`acrobot_mj.controllers.paper.damped_pfl_torque`).
     """
     z0 = np.asarray(z0, dtype=float)
     A = (_pfl_derivative(z0 + 1j * _H * np.eye(4), v0 + 0j, params, shoulder_damping).imag / _H).T
@@ -156,7 +156,7 @@ class TVLQRController:
         import control
         from scipy.integrate import solve_ivp
 
-        from .reference import reference_swingup
+        from acrobot_mj.sim.reference import reference_swingup
 
         if self.balance not in BALANCERS:
             raise ParameterError(f"balance must be one of {BALANCERS}, got {self.balance!r}")
@@ -368,7 +368,7 @@ _UNIT = tuple(dynamics.Coefficients(*row) for row in np.eye(5))  # one lumped co
 def regressor(q1, q2, qd1, qd2, qdd1, qdd2):
     """The equations of motion written linear in the unknowns: ``Y x = (0, tau)`` [N m].
 
-    x = (a, b, c, d1, d2, b1, c1, b2, c2): the lumped coefficients of :class:`acrobot_mj.dynamics.Coefficients`
+    x = (a, b, c, d1, d2, b1, c1, b2, c2): the lumped coefficients of :class:`acrobot_mj.arm.paper_model.Coefficients`
     and the joints' viscous damping [N m s/rad] and Coulomb friction [N m] (MuJoCo's ``damping`` and
     ``frictionloss``: ``N qddot + M + P + b qdot + c sign(qdot) = (0, tau)``). The columns of the coefficients are
     (3)-(5) evaluated with one coefficient set to 1 and the others to 0 (the equations are linear in them), so the
@@ -393,7 +393,7 @@ class Identification:
     """Result of :meth:`ModelIdentifier.solve`.
 
     Attributes:
-      coefficients: identified (a, b, c, d1, d2) as :class:`acrobot_mj.dynamics.Coefficients`.
+      coefficients: identified (a, b, c, d1, d2) as :class:`acrobot_mj.arm.paper_model.Coefficients`.
       damping, friction: identified (b1, b2) [N m s/rad] and (c1, c2) [N m].
       residual, nominal_residual: RMS equation error [N m] of the fit and of the nominal model (no damping, no
         friction) on the same samples.
@@ -539,10 +539,10 @@ class RobustController:
     * identification (``identify``): a :class:`ModelIdentifier` fits (a, b, c, d1, d2) and the joint friction to
       the measured motion; each entry into balancing redesigns the "pfl" balancer (gain and cancellation) on an
       accepted fit, with ``identify_damping`` also for the identified joint damping (placed on the damped arm,
-      cancelled by :func:`acrobot_mj.control.damped_pfl_torque`); while no fit is accepted it is retried every
+      cancelled by :func:`acrobot_mj.controllers.paper.damped_pfl_torque`); while no fit is accepted it is retried every
       ``retune_every`` seconds of balancing;
     * a recovery: when balancing leaves the region ``x' S x > leave`` (S the cost-to-go of the LQR with
-      ``Q_balance``, ``R_balance``), the energy-shaping swing-up of :class:`acrobot_mj.baseline.SpongController`
+      ``Q_balance``, ``R_balance``), the energy-shaping swing-up of :class:`acrobot_mj.controllers.energy.SpongController`
       (limited to ``recovery_limit``) takes over until ``x' S x < enter``; a planned swing-up whose TVLQR asks
       for more than ``abort_torque`` hands over to it at once.
 
@@ -598,7 +598,7 @@ class RobustController:
     phases = ("swing-up", "balancing", "recovery")
 
     def __post_init__(self) -> None:
-        from .baseline import SpongController
+        from acrobot_mj.controllers.energy import SpongController
 
         for name in ("R_balance", "enter", "recovery_limit", "k_e", "k_p", "k_d", "timestep"):
             setattr(self, name, _positive(name, getattr(self, name)))

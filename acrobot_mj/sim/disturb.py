@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ParameterError
+from acrobot_mj.errors import ParameterError
 
 __all__ = ["Disturbed", "GaussPulses", "random_pulses"]
 
@@ -145,7 +145,7 @@ class GaussPulses:
       amplitudes: signed peak torques a [N m], shape (n,).
       joints: joint of each pulse, 0 shoulder (passive) or 1 elbow, shape (n,).
 
-    ``pulses(t) -> (f1, f2)`` [N m] is usable as the ``perturbation`` of :func:`acrobot_mj.simulate.simulate`
+    ``pulses(t) -> (f1, f2)`` [N m] is usable as the ``perturbation`` of :func:`acrobot_mj.sim.runner.simulate`
     (added to the joints as external torques, on top of the motor torque).
     """
 

@@ -12,7 +12,7 @@ import os
 import subprocess
 import sys
 
-from .errors import RenderError
+from acrobot_mj.errors import RenderError
 
 __all__ = ["BACKENDS", "DEBIAN_PACKAGES", "probe", "install_hint", "check_variable", "ensure_backend",
            "require_rendering"]
@@ -107,7 +107,7 @@ def ensure_backend() -> str:
         if _has_display():
             return "glfw"
         raise RenderError("mujoco was imported before an offscreen OpenGL backend was chosen (MUJOCO_GL is unset"
-                          " and there is no display); call acrobot_mj.gl.ensure_backend() before the first"
+                          " and there is no display); call acrobot_mj.viz.gl.ensure_backend() before the first"
                           " `import mujoco`, or start Python with MUJOCO_GL=egl (or osmesa)")
     tried = []
     for backend in BACKENDS:

@@ -7,7 +7,7 @@ plant conventions of ``examples/acrobot/acrobot_plant.cc`` (``MassMatrix``, ``Dy
 ``docs/research/baselines.md``.
 
 Drake measures theta1 from the hanging position; here ``theta1 = q1 + pi``, ``theta2 = q2``. The law, in our
-coordinates and with our analytic model (:mod:`acrobot_mj.dynamics`, the controller's nominal model):
+coordinates and with our analytic model (:mod:`acrobot_mj.arm.paper_model`, the controller's nominal model):
 
 * swing-up: ``u = u_e + u_p`` with ``u_e = -k_e (E - E_des) q2dot``, ``E_des = (m1 l1 + m2 L1 + m2 l2) g`` (the
   energy at rest upright), and the collocated PFL ``u_p = (a2 b1 + y) / a3 + b2`` that makes
@@ -29,10 +29,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import dynamics
-from .control import wrap_angle
-from .errors import positive_number, positive_vector
-from .params import PAPER, AcrobotParams
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.controllers.paper import wrap_angle
+from acrobot_mj.errors import positive_number, positive_vector
+from acrobot_mj.arm.params import PAPER, AcrobotParams
 
 __all__ = ["SpongController", "DRAKE_GAINS"]
 

@@ -1,11 +1,11 @@
-"""A compiled MuJoCo control callback for :class:`~acrobot_mj.control.HybridController` (numba ``cfunc``).
+"""A compiled MuJoCo control callback for :class:`~acrobot_mj.controllers.paper.HybridController` (numba ``cfunc``).
 
 Why: MuJoCo calls ``mjcb_control`` at each of the 4 RK4 stages. A Python callback pays the Python call, small
 array reads and the controller arithmetic each time, which makes the closed loop ~7x slower than MuJoCo's bare
 step on this model. This module compiles one C-ABI dispatcher from the *same* ``@jitable`` functions the
-Python controller uses (:func:`~acrobot_mj.trajectory.planned_terms`,
-:func:`~acrobot_mj.control.pd_tracking_torque`, :func:`~acrobot_mj.control.in_box`,
-:func:`~acrobot_mj.control.pole_placement_torque`), so the closed loop runs at nearly the bare rate and computes
+Python controller uses (:func:`~acrobot_mj.controllers.trajectory.planned_terms`,
+:func:`~acrobot_mj.controllers.paper.pd_tracking_torque`, :func:`~acrobot_mj.controllers.paper.in_box`,
+:func:`~acrobot_mj.controllers.paper.pole_placement_torque`), so the closed loop runs at nearly the bare rate and computes
 the same numbers (``tests/test_fastcb.py`` compares the logs).
 
 How: the dispatcher receives ``(mjModel*, mjData*)``. It looks the ``mjData*`` up in a process-wide table of
@@ -53,7 +53,7 @@ def available() -> bool:
 
 def supports(controller) -> bool:
     """Whether ``controller`` has a compiled callback: exactly the paper's HybridController."""
-    from .control import HybridController
+    from acrobot_mj.controllers.paper import HybridController
 
     return type(controller) is HybridController and available()
 
@@ -117,9 +117,9 @@ def _dispatcher(off: dict):
     from numba import types
     from numba.extending import intrinsic
 
-    from .control import in_box, pd_tracking_torque, pole_placement_torque
-    from .dynamics import Coefficients
-    from .trajectory import planned_terms
+    from acrobot_mj.controllers.paper import in_box, pd_tracking_torque, pole_placement_torque
+    from acrobot_mj.arm.paper_model import Coefficients
+    from acrobot_mj.controllers.trajectory import planned_terms
 
     def pointer_from_int(dtype):
         """An intrinsic turning an integer address into a typed pointer (``dtype*``) in compiled code."""
@@ -190,7 +190,7 @@ def _dispatcher(off: dict):
 
 
 class CompiledBinding:
-    """The compiled callback state of one (controller, MjData) pair; see :func:`acrobot_mj.simulate.installed`.
+    """The compiled callback state of one (controller, MjData) pair; see :func:`acrobot_mj.sim.runner.installed`.
 
     Attributes:
       log: (capacity, 7) array filled by the callback, one row per step: t, q1, q2, q1dot, q2dot, tau, phase.
@@ -201,7 +201,7 @@ class CompiledBinding:
         import mujoco
 
         if not supports(controller):
-            from .errors import ParameterError
+            from acrobot_mj.errors import ParameterError
 
             raise ParameterError(f"no compiled callback for {type(controller).__name__}; only the paper's"
                                  " HybridController has one (use compiled=False)")
@@ -224,7 +224,7 @@ class CompiledBinding:
         if controller.switch is not None:
             c[_PHASE], c[_SWT] = 1.0, controller.switch.time
             c[_SWZ0:_SWZ0 + 4] = controller.switch.state
-        from .model import Handles
+        from acrobot_mj.arm.model import Handles
 
         h = Handles.of(model)
         item = np.dtype(np.float64).itemsize
@@ -272,7 +272,7 @@ class CompiledBinding:
 
     def sync(self) -> None:
         """Copy the latched switch back into the Python controller."""
-        from .control import SwitchEvent
+        from acrobot_mj.controllers.paper import SwitchEvent
 
         c = self.ctx
         if c[_PHASE] != 0.0 and self.controller.switch is None:

@@ -1,6 +1,6 @@
 """Offscreen MP4 videos and PNG stills of a logged swing-up, with MuJoCo's renderer (EGL or OSMesa).
 
-The physics runs at its own timestep (:func:`~acrobot_mj.simulate.simulate`); the video samples the log at its
+The physics runs at its own timestep (:func:`~acrobot_mj.sim.runner.simulate`); the video samples the log at its
 frame rate: frame ``k`` shows the log sample nearest to ``t = k / fps`` [s], so the video plays in real time.
 Each frame shows the whole arm from the side camera on a plain white background, the path of the endpoint
 over the last ``trail`` seconds as a trail that fades into the background (like the paper's Fig. 6), and an
@@ -8,10 +8,10 @@ overlay with the time, the controller phase and the elbow torque.
 
 Use it from Python or a notebook::
 
-    from acrobot_mj import render
-    from acrobot_mj.control import HybridController
-    from acrobot_mj.simulate import simulate
-    from acrobot_mj.trajectory import PAPER_26
+    from acrobot_mj.viz import render
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.controllers.trajectory import PAPER_26
 
     log = simulate(HybridController(PAPER_26), duration=8.0).log
     render.render_video(log, "swingup.mp4")             # H.264, yuv420p, 640x480, 30 frames/s
@@ -22,7 +22,7 @@ Videos are written and shown with mediapy and read back with imageio, both throu
 the PATH if there is one, else the binary that imageio-ffmpeg installs with pip. Stills are PNG files written by
 imageio; the overlay's text is drawn with Pillow.
 
-The OpenGL backend is chosen by :func:`acrobot_mj.gl.ensure_backend` before ``mujoco`` is imported; this
+The OpenGL backend is chosen by :func:`acrobot_mj.viz.gl.ensure_backend` before ``mujoco`` is imported; this
 module therefore imports ``mujoco`` (and the modules that import it) only inside its functions.
 """
 
@@ -39,12 +39,12 @@ from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
-from .errors import ParameterError, RenderError
-from .gl import ensure_backend, install_hint
-from .params import PAPER, AcrobotParams
+from acrobot_mj.errors import ParameterError, RenderError
+from acrobot_mj.viz.gl import ensure_backend, install_hint
+from acrobot_mj.arm.params import PAPER, AcrobotParams
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .simulate import SimLog
+    from acrobot_mj.sim.runner import SimLog
 
 __all__ = [
     "WIDTH",
@@ -65,7 +65,6 @@ __all__ = [
     "render_video",
     "BenchResult",
     "benchmark_fps",
-    "register",
 ]
 
 WIDTH, HEIGHT = 640, 480  #: default frame size [pixels]
@@ -106,12 +105,12 @@ def check_options(*, width: int = WIDTH, height: int = HEIGHT, fps: float = FPS,
       width, height: frame size [pixels]; even, from 16 up to the model's offscreen buffer
         (``<global offwidth=... offheight=...>``, 1920 x 1080 in the shipped model).
       fps: frame rate [frames/s], in (0, 240].
-      camera: one of the model's cameras (:data:`acrobot_mj.model.CAMERAS`).
+      camera: one of the model's cameras (:data:`acrobot_mj.arm.model.CAMERAS`).
       trail: length of the endpoint trail [s], >= 0.
       path: the output file, which must end in ``.mp4`` (None: not checked).
       model: the compiled model whose buffer size is the limit (default: the shipped model).
     """
-    from . import model as model_mod
+    from acrobot_mj.arm import model as model_mod
 
     m = model_mod.load() if model is None else model
     _positive_int("width", width, MIN_SIZE, int(m.vis.global_.offwidth), even=True)
@@ -147,7 +146,7 @@ KEY_TIMES = ("start", "switch", "end")
 def key_times(log: "SimLog") -> dict[str, float]:
     """Times [s] worth a still: ``start``, ``switch`` (first phase change, if any) and ``end`` of the log
     (the names of :data:`KEY_TIMES`)."""
-    from .simulate import summarize
+    from acrobot_mj.sim.runner import summarize
 
     out = {"start": float(log.t[0])}
     switch = summarize(log).switch_time
@@ -177,16 +176,16 @@ class FrameRenderer:
     """Draws frames of one logged run; reuses one MuJoCo offscreen renderer. Close it (or use ``with``).
 
     Args:
-      log: the run (:class:`~acrobot_mj.simulate.SimLog`).
+      log: the run (:class:`~acrobot_mj.sim.runner.SimLog`).
       width, height: frame size [pixels] (see :func:`check_options`).
-      camera: camera name, one of :data:`acrobot_mj.model.CAMERAS`.
+      camera: camera name, one of :data:`acrobot_mj.arm.model.CAMERAS`.
       params: the parameters of the simulated arm (lengths set the picture).
       trail: length of the fading endpoint trail [s]; 0 draws none.
       overlay: draw time, phase and torque in the top-left corner.
       title: optional text in the bottom-left corner (e.g. the trajectory parameters).
 
     Raises:
-      RenderError: no offscreen OpenGL backend (see :func:`acrobot_mj.gl.ensure_backend`).
+      RenderError: no offscreen OpenGL backend (see :func:`acrobot_mj.viz.gl.ensure_backend`).
     """
 
     def __init__(self, log: "SimLog", *, width: int = WIDTH, height: int = HEIGHT, camera: str = CAMERA,
@@ -195,7 +194,7 @@ class FrameRenderer:
         ensure_backend()
         import mujoco
 
-        from .model import Handles, load
+        from acrobot_mj.arm.model import Handles, load
 
         self.model = load(None if params == PAPER else params)
         check_options(width=width, height=height, camera=camera, trail=trail, model=self.model)
@@ -358,7 +357,7 @@ def write_png(path, pixels: np.ndarray) -> Path:
     """Write an RGB frame (height, width, 3) uint8 as a PNG file (imageio), atomically; returns the path."""
     import imageio.v3 as iio
 
-    from .simulate import atomic_write
+    from acrobot_mj.sim.runner import atomic_write
 
     return atomic_write(path, lambda tmp: iio.imwrite(tmp, pixels, extension=".png"))
 
@@ -535,7 +534,7 @@ def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, 
     frames, and its last frame is the last one rendered."""
     import mediapy
 
-    from .simulate import atomic_write
+    from acrobot_mj.sim.runner import atomic_write
 
     _use_ffmpeg()
     last: list = [None]
@@ -644,9 +643,9 @@ def benchmark_fps(seconds: float = 8.0, *, width: int = WIDTH, height: int = HEI
     """
     import tempfile
 
-    from .control import HybridController
-    from .simulate import simulate
-    from .trajectory import PAPER_26
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.controllers.trajectory import PAPER_26
 
     backend = ensure_backend()
     check_options(width=width, height=height, fps=fps, camera=camera)

@@ -4,11 +4,11 @@ Rates are steps of simulated physics per wall-clock second on this machine. Timi
 tests; the suite runs :func:`run` once with a tiny size as a smoke test. Keys of :func:`run`:
 
 * ``bare_steps_per_s``: a Python loop of ``mj_step`` on the paper's model (RK4, 1 ms, no controller);
-* ``closed_loop_steps_per_s``: :func:`~acrobot_mj.simulate.simulate` with the paper's controller (26), compiled
+* ``closed_loop_steps_per_s``: :func:`~acrobot_mj.sim.runner.simulate` with the paper's controller (26), compiled
   callback, logging every step; ``closed_loop_ratio`` = closed loop / bare;
   ``closed_loop_python_callback_*``: the same with the Python callback;
 * ``search_candidates_per_s``, ``search_candidate_steps_per_s``: the batched evaluator
-  (:func:`acrobot_mj.search.benchmark`); ``search_speedup``: its candidate-steps per second over the bare
+  (:func:`acrobot_mj.studies.search.benchmark`); ``search_speedup``: its candidate-steps per second over the bare
   ``mj_step`` rate measured interleaved with it;
 * ``render_fps``: frames per second of a 640x480 video including the physics and the H.264 encoding
   (``render_only_fps``: rendering alone);
@@ -34,8 +34,8 @@ def bare_steps_per_s(steps: int = 20000, repeats: int = 5, *, timestep: float = 
     """MuJoCo's bare step rate on the paper's model: a Python loop of ``mj_step`` (RK4, no controller)."""
     import mujoco
 
-    from .model import Handles, load
-    from .simulate import INITIAL_STATE
+    from acrobot_mj.arm.model import Handles, load
+    from acrobot_mj.sim.runner import INITIAL_STATE
 
     m = load(timestep=timestep)
     d = mujoco.MjData(m)
@@ -53,9 +53,9 @@ def bare_steps_per_s(steps: int = 20000, repeats: int = 5, *, timestep: float = 
 
 
 def closed_loop_steps_per_s(steps: int = 10000, repeats: int = 5, *, compiled: bool | None = None) -> float:
-    """Rate of :func:`acrobot_mj.simulate.simulate` with the paper's controller (26), logging every step."""
-    from .control import HybridController
-    from .simulate import simulate
+    """Rate of :func:`acrobot_mj.sim.runner.simulate` with the paper's controller (26), logging every step."""
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.sim.runner import simulate
 
     simulate(HybridController(), duration=0.01, compiled=compiled)  # warm-up: compiles the callback once
 
@@ -94,7 +94,7 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
                                                                              compiled=False)
     out["closed_loop_ratio"] = out["closed_loop_steps_per_s"] / out["bare_steps_per_s"]
     out["closed_loop_python_callback_ratio"] = out["closed_loop_python_callback_steps_per_s"] / out["bare_steps_per_s"]
-    from . import search
+    from acrobot_mj.studies import search
 
     sb = search.benchmark(candidates=max(16, int(2000 * size)), repeats=repeats, bare_steps=steps,
                           horizon=10.0 if size >= 1.0 else 1.0)
@@ -103,7 +103,7 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["search_bare_steps_per_s"] = sb["bare_steps_per_s"]  # the bare rate measured interleaved with the search
     out["search_speedup"] = sb["speedup"]
     out["search_threads"] = sb["threads"]
-    from .render import benchmark_fps
+    from acrobot_mj.viz.render import benchmark_fps
 
     rb = benchmark_fps(8.0 if size >= 1.0 else 0.5)
     out["render_fps"] = rb.total_fps  # physics + rendering + H.264 encoding, 640x480

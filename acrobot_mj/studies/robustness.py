@@ -42,7 +42,7 @@ Departures from theirs (each also in the docstring of the piece it concerns):
 * no torque limit in the simulator: their 6 N m (38 N m here) would rule out the paper's method (282 N m); a
   controller's own limit (Spong's 20 N m) stays;
 * timestep 2 ms and 10 s like theirs, but MuJoCo RK4 calls the controller at each stage; noise and delayed
-  measurements are held over the step (see :mod:`acrobot_mj.disturb`); the pulses are evaluated at the stage
+  measurements are held over the step (see :mod:`acrobot_mj.sim.disturb`); the pulses are evaluated at the stage
   times (theirs: held over the step);
 * the delay is rounded to whole steps (theirs truncates ``int(delay / dt)``, which turns 0.006 / 0.002 into 2);
 * their random numbers come from an unseeded global generator; ours from ``numpy.random.SeedSequence(seed)``,
@@ -51,7 +51,7 @@ Departures from theirs (each also in the docstring of the piece it concerns):
 How each model quantity maps to this arm. Their model parameters are about the joint axes (pivot inertia I,
 ``m r`` with r the centre-of-mass distance); ours are about the centre of mass. Only four combinations enter the
 equations of motion (3)-(5): the lumped coefficients ``a, b = m2 L1 l2, c, d1`` (and ``d2 = g b / L1``) of
-:class:`acrobot_mj.dynamics.Coefficients`. A variation is therefore defined, as theirs, by what it does to those
+:class:`acrobot_mj.arm.paper_model.Coefficients`. A variation is therefore defined, as theirs, by what it does to those
 coefficients -- e.g. their m2 r2 scales ``b`` and ``d2`` and leaves the pivot inertias and masses alone -- and
 the simulated arm is a physically valid arm (every mass, distance and inertia > 0, lengths unchanged) with exactly
 those coefficients (:func:`equivalent_arm`). Moving the centre of mass with the pivot inertia fixed would need a
@@ -67,11 +67,11 @@ from typing import Callable
 
 import numpy as np
 
-from . import dynamics
-from .control import PAPER_ALPHA, wrap_angle
-from .disturb import Disturbed, random_pulses
-from .errors import AcrobotError, ParameterError
-from .params import PAPER, AcrobotParams
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.controllers.paper import PAPER_ALPHA, wrap_angle
+from acrobot_mj.sim.disturb import Disturbed, random_pulses
+from acrobot_mj.errors import AcrobotError, ParameterError
+from acrobot_mj.arm.params import PAPER, AcrobotParams
 
 __all__ = [
     "DP_ARM",
@@ -161,7 +161,7 @@ def equivalent_arm(target, base: AcrobotParams = PAPER, *, m2: float | None = No
     """A physically valid arm with L1, L2, g of ``base`` whose coefficients (a, b, c, d1, d2) are ``target``.
 
     The equations of motion (3)-(5) depend on the parameters only through these coefficients
-    (:class:`acrobot_mj.dynamics.Coefficients`), so any such arm moves exactly alike. Chosen: m2 as given (default
+    (:class:`acrobot_mj.arm.paper_model.Coefficients`), so any such arm moves exactly alike. Chosen: m2 as given (default
     ``base.m2``) and ``l1 = base.l1``, each changed only as far as needed for the centre-of-mass inertias to keep
     at least ``min_inertia`` of their link's pivot inertia (m2 raised, l1 shortened).
 
@@ -302,8 +302,8 @@ def final_within(z, tol) -> bool:
 
 
 def disturbed_run(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP):
-    """Simulate ``controller`` under the disturbance of ``case``; returns the :class:`~acrobot_mj.simulate.SimResult`."""
-    from .simulate import simulate
+    """Simulate ``controller`` under the disturbance of ``case``; returns the :class:`~acrobot_mj.sim.runner.SimResult`."""
+    from acrobot_mj.sim.runner import simulate
 
     arm, damping, friction = None, (0.0, 0.0), (0.0, 0.0)
     kw: dict = {}
@@ -524,7 +524,7 @@ def _cores() -> int:
 
 # --- controllers by name --------------------------------------------------------------------------------------
 
-#: controllers the CLI knows by name (any spec of :func:`acrobot_mj.compare.make_controller` works too, e.g.
+#: controllers the CLI knows by name (any spec of :func:`acrobot_mj.studies.compare.make_controller` works too, e.g.
 #: ``traj:P1,P2,P3`` or ``spong:LIMIT``)
 CONTROLLER_NAMES = ("paper", "search-best", "spong", "robust", "robust2")
 #: every form of controller spec :func:`build_controller` takes
@@ -538,7 +538,7 @@ ROBUST2_OPTIONS = {"balancer": str, "identify": bool, "identify_damping": bool, 
 
 
 def robust2_options(text: str) -> dict:
-    """Keyword arguments of :class:`acrobot_mj.robust.RobustController` from ``"KEY=VALUE,KEY=VALUE"`` (keys of
+    """Keyword arguments of :class:`acrobot_mj.controllers.robust.RobustController` from ``"KEY=VALUE,KEY=VALUE"`` (keys of
     :data:`ROBUST2_OPTIONS`; booleans true/false, numbers, or none for the optional limits)."""
     out: dict = {}
     for item in filter(None, (x.strip() for x in text.split(","))):
@@ -564,22 +564,22 @@ def robust2_options(text: str) -> dict:
 
 
 def build_controller(spec: str):
-    """A controller by spec: "robust" (:class:`acrobot_mj.robust.TVLQRController` with its defaults), "robust2"
-    (:class:`acrobot_mj.robust.RobustController`: estimator, recovery, balancer on the feedback-linearized arm,
+    """A controller by spec: "robust" (:class:`acrobot_mj.controllers.robust.TVLQRController` with its defaults), "robust2"
+    (:class:`acrobot_mj.controllers.robust.RobustController`: estimator, recovery, balancer on the feedback-linearized arm,
     identification), "robust2:KEY=VALUE,..." (with options, :func:`robust2_options`, e.g.
     "robust2:balancer=lqr,identify=false", the first robust2), or any spec of
-    :func:`acrobot_mj.compare.make_controller`: "paper" (the paper's (26)), "search-best" (the paper's method with
+    :func:`acrobot_mj.studies.compare.make_controller`: "paper" (the paper's (26)), "search-best" (the paper's method with
     the search's best verified candidate), "spong" (the energy-based baseline at 20 N m), "traj:P1,P2,P3",
     "spong:LIMIT"."""
     if spec == "robust":
-        from .robust import TVLQRController
+        from acrobot_mj.controllers.robust import TVLQRController
 
         return TVLQRController()
     if spec == "robust2" or spec.startswith("robust2:"):
-        from .robust import RobustController
+        from acrobot_mj.controllers.robust import RobustController
 
         return RobustController(**robust2_options(spec.partition(":")[2]))
-    from .compare import make_controller
+    from acrobot_mj.studies.compare import make_controller
 
     try:
         return make_controller(spec)[1]
@@ -594,7 +594,7 @@ def build_controller(spec: str):
 
 def category_figure(results: dict[str, BenchmarkResult], category: str, path, *, strict: bool = False):
     """One PNG per category: success fraction per level for each controller (model: one panel per variable)."""
-    from .figures import _plt, _save
+    from acrobot_mj.viz.figures import _plt, _save
 
     plt = _plt()
     cat = _category(category)
@@ -653,7 +653,7 @@ def write_outputs(results: dict[str, BenchmarkResult], out_dir) -> dict:
     """Write ``robustness.json``, ``robustness.md`` and ``robustness_<category>.png`` into out_dir; returns paths."""
     import json
 
-    from .simulate import atomic_write
+    from acrobot_mj.sim.runner import atomic_write
 
     paths = {}
     payload = {"settings": next(iter(results.values())).settings,

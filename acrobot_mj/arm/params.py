@@ -1,6 +1,6 @@
 """The physical parameters of the vertical Acrobot: the one source of truth for (21) and g.
 
-Both the MJCF model (:mod:`acrobot_mj.model`) and the analytic model (:mod:`acrobot_mj.dynamics`) are built
+Both the MJCF model (:mod:`acrobot_mj.arm.model`) and the analytic model (:mod:`acrobot_mj.arm.paper_model`) are built
 from an :class:`AcrobotParams`; ``tests/test_model.py`` proves that the file shipped in ``models/`` encodes
 exactly :data:`PAPER`.
 
@@ -17,7 +17,7 @@ import math
 import numbers
 from dataclasses import dataclass
 
-from .errors import ParameterError
+from acrobot_mj.errors import ParameterError
 
 __all__ = ["AcrobotParams", "PAPER", "PAPER_PRINTED", "INITIAL_STATE"]
 

@@ -1,7 +1,7 @@
 """Cross-checks of MuJoCo against the analytic model (1)-(8) and the linearization (18).
 
 Each check draws fresh random states (and torques), evaluates MuJoCo's quantity through its public API and
-the analytic one from :mod:`acrobot_mj.dynamics`, and returns the largest relative error
+the analytic one from :mod:`acrobot_mj.arm.paper_model`, and returns the largest relative error
 ``max |mujoco - analytic| / max |analytic|`` over the components of one sample, maximised over samples.
 MuJoCo's warnings during the checks are collected into the report (none reaches the terminal or writes
 ``MUJOCO_LOG.TXT``). ``mujoco`` is imported inside the functions, so that the command line can read
@@ -18,12 +18,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import dynamics
-from .errors import ParameterError
-from .params import PAPER, AcrobotParams
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.errors import ParameterError
+from acrobot_mj.arm.params import PAPER, AcrobotParams
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .model import Handles
+    from acrobot_mj.arm.model import Handles
 
 __all__ = ["CheckReport", "random_states", "run_checks", "energy_drift", "mujoco_linearization"]
 
@@ -84,7 +84,7 @@ def energy_drift(params: AcrobotParams = PAPER, *, z0=(math.pi - 1.0, 1.0, 0.0, 
     """
     import mujoco
 
-    from .model import Handles, load
+    from acrobot_mj.arm.model import Handles, load
 
     model = load(params, timestep=timestep, integrator="RK4")
     data = mujoco.MjData(model)
@@ -147,7 +147,7 @@ def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int 
     MuJoCo's warnings (e.g. an unstable unforced run for an extreme arm, after which MuJoCo resets the state)
     are returned in ``mujoco_warnings``; a report with any warning does not pass.
     """
-    from .simulate import _captured_mujoco_warnings
+    from acrobot_mj.sim.runner import _captured_mujoco_warnings
 
     with _captured_mujoco_warnings() as messages:
         report = _run_checks(params, samples, seed, energy_duration, analytic_params)
@@ -157,7 +157,7 @@ def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int 
 def _run_checks(params, samples, seed, energy_duration, analytic_params) -> CheckReport:
     import mujoco
 
-    from .model import Handles, load
+    from acrobot_mj.arm.model import Handles, load
 
     ana = params if analytic_params is None else analytic_params
     if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:

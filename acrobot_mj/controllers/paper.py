@@ -3,7 +3,7 @@
 Every controller in acrobot-mj is a callable ``controller(t, z) -> (tau, phase)`` with a ``reset()`` method:
 ``t`` [s], ``z = (q1, q2, q1dot, q2dot)`` [rad, rad/s] in the paper's convention (q = 0 upright), ``tau`` the
 elbow torque [N m] and ``phase`` an int index into ``controller.phases``. The same object is usable as a plain
-function and as MuJoCo's control callback (:func:`acrobot_mj.simulate.installed`).
+function and as MuJoCo's control callback (:func:`acrobot_mj.sim.runner.installed`).
 
 Angles near the upright target are wrapped: the stabilizer acts on the error to the nearest upright
 equilibrium ``(2 n1 pi, 2 n2 pi, 0, 0)``; the switching rule uses MATLAB's ``rem`` as the paper prints it
@@ -17,11 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import dynamics
-from ._jit import jitable
-from .errors import ParameterError, positive_number, positive_vector
-from .params import PAPER, AcrobotParams
-from .trajectory import PAPER_26, Trajectory
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj._jit import jitable
+from acrobot_mj.errors import ParameterError, positive_number, positive_vector
+from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 
 __all__ = [
     "PAPER_POLES",
@@ -150,8 +150,8 @@ def validate_poles(poles, n: int = 4) -> np.ndarray:
 def stabilizer_gain(params: AcrobotParams = PAPER, poles=PAPER_POLES) -> np.ndarray:
     """(19)-(20): the gain K (shape (4,)) [N m/rad, N m s/rad] with eig(A - B K) = poles.
 
-    A, B are :func:`acrobot_mj.dynamics.linearize` at the upward target; K is python-control's ``place``
-    (the counterpart of MATLAB's PLACE the paper uses). For :data:`~acrobot_mj.params.PAPER` and
+    A, B are :func:`acrobot_mj.arm.paper_model.linearize` at the upward target; K is python-control's ``place``
+    (the counterpart of MATLAB's PLACE the paper uses). For :data:`~acrobot_mj.arm.params.PAPER` and
     :data:`PAPER_POLES` this is (25) to every printed digit.
     """
     A, B = dynamics.linearize(params)
@@ -220,7 +220,7 @@ class HybridController:
 
     Args:
       trajectory: the planned trajectory (9) (default the paper's working choice (26)).
-      params: the arm the controller is designed for (its g2, h2 and A, B); :func:`acrobot_mj.simulate.simulate`
+      params: the arm the controller is designed for (its g2, h2 and A, B); :func:`acrobot_mj.sim.runner.simulate`
         simulates this arm unless asked for a model error.
       Kp, Kd: PD gains of (16) [1/s^2, 1/s], > 0.
       alpha: half-widths of the box (13) [rad, rad, rad/s, rad/s], > 0.

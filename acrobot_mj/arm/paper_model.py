@@ -1,6 +1,6 @@
 """The analytic model of the vertical Acrobot, equations (1)-(8) of the paper, and its linearization (18).
 
-Conventions (the paper's, and MuJoCo's ``qpos`` in :mod:`acrobot_mj.model`):
+Conventions (the paper's, and MuJoCo's ``qpos`` in :mod:`acrobot_mj.arm.model`):
 
 * ``q1`` [rad] is the angle of link 1 from the upward vertical, ``q2`` [rad] the angle of link 2 relative to
   link 1; ``q = (0, 0)`` is the upward target position, ``q = (pi, 0)`` hangs straight down.
@@ -26,8 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._jit import jitable
-from .params import PAPER, AcrobotParams
+from acrobot_mj._jit import jitable
+from acrobot_mj.arm.params import PAPER, AcrobotParams
 
 __all__ = [
     "Coefficients",

@@ -2,20 +2,20 @@
 
 The paper picks (p1, p2, p3) of (9) "by attempts". This module evaluates the closed-loop swing-up -- PD tracking
 (16) of the plan (9)-(11) until the switching box (13) holds -- for thousands of candidates at once, and
-re-runs every candidate it reports in MuJoCo (:func:`acrobot_mj.simulate.simulate`).
+re-runs every candidate it reports in MuJoCo (:func:`acrobot_mj.sim.runner.simulate`).
 
 The evaluator (:func:`evaluate`)
 --------------------------------
 * **Same model code.** A numba kernel (``prange`` over candidates) built only from the package's ``@jitable``
-  kernels: :func:`~acrobot_mj.dynamics.drift_input_terms` (6)-(8), :func:`~acrobot_mj.trajectory.planned_terms`
-  (9)-(11), :func:`~acrobot_mj.control.pd_tracking_torque` (16), :func:`~acrobot_mj.control.in_box` (13) and
-  :func:`~acrobot_mj.control.box_errors`. No formula is written here.
+  kernels: :func:`~acrobot_mj.arm.paper_model.drift_input_terms` (6)-(8), :func:`~acrobot_mj.controllers.trajectory.planned_terms`
+  (9)-(11), :func:`~acrobot_mj.controllers.paper.pd_tracking_torque` (16), :func:`~acrobot_mj.controllers.paper.in_box` (13) and
+  :func:`~acrobot_mj.controllers.paper.box_errors`. No formula is written here.
 * **Same integrator as MuJoCo.** Classic RK4 on (q, qdot) at the same fixed step (1 ms), with MuJoCo's
   Butcher table and weights (the sums are written in MuJoCo's order, but the limited fastmath flags let LLVM
   contract and reassociate them, so agreement is to rounding, not bitwise), time advanced as ``t += h``, and the controller evaluated at each of the
   four stages with the stage state and stage time (t, t + h/2, t + h/2, t + h) -- exactly what MuJoCo's RK4
   does with the control callback. The switch is latched at the first stage whose state is in (13), as in
-  :class:`~acrobot_mj.control.HybridController`; the state at the horizon is checked too (``simulate`` calls
+  :class:`~acrobot_mj.controllers.paper.HybridController`; the state at the horizon is checked too (``simulate`` calls
   the controller there). On this hinge-only model the kernel agrees with MuJoCo to ~1e-10.
 * **Per candidate:** ``switched`` ((13) reached within the horizon), ``switch_time`` [s], ``peak_torque``
   [N m] = the largest |tau| of the step-start (first-stage) torques while tracking, i.e. the torque MuJoCo's log
@@ -50,12 +50,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import control, dynamics
-from ._jit import jitable
-from .control import PAPER_ALPHA, PAPER_KD, PAPER_KP, box_errors, in_box, pd_tracking_torque
-from .errors import ParameterError, positive_number, positive_vector
-from .params import INITIAL_STATE, PAPER, AcrobotParams
-from .trajectory import planned_terms
+from acrobot_mj.controllers import paper as control
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj._jit import jitable
+from acrobot_mj.controllers.paper import PAPER_ALPHA, PAPER_KD, PAPER_KP, box_errors, in_box, pd_tracking_torque
+from acrobot_mj.errors import ParameterError, positive_number, positive_vector
+from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
+from acrobot_mj.controllers.trajectory import planned_terms
 
 __all__ = [
     "MARGIN_THRESHOLD",
@@ -91,7 +92,7 @@ _VMAX = 1e4  # |qdot| beyond this [rad/s] counts as diverged
 def box_ratio(q1, q2, qd1, qd2, q1e, q2e, a0, a1, a2, a3, use_rem):
     """``max_i |e_i| / alpha_i`` for the errors of (13) [-]: ``in_box(...) <=> box_ratio(...) <= 1``.
 
-    Angles [rad] folded by :func:`~acrobot_mj.control.box_errors`; velocities [rad/s]; a0..a3 the half-widths.
+    Angles [rad] folded by :func:`~acrobot_mj.controllers.paper.box_errors`; velocities [rad/s]; a0..a3 the half-widths.
     """
     e1, e2 = box_errors(q1, q2, q1e, q2e, use_rem)
     return max(max(np.abs(e1) / a0, np.abs(e2) / a1), max(np.abs(qd1) / a2, np.abs(qd2) / a3))
@@ -293,8 +294,8 @@ def evaluate(
 ) -> Evaluation:
     """Evaluate the closed-loop swing-up (16) + (13) for every candidate row of ``p`` (shape (n, 3) or (3,)).
 
-    The defaults are those of :class:`~acrobot_mj.control.HybridController` and
-    :func:`~acrobot_mj.simulate.simulate`: the paper's (21), (22), (24), MATLAB-``rem`` box, RK4 at 1 ms.
+    The defaults are those of :class:`~acrobot_mj.controllers.paper.HybridController` and
+    :func:`~acrobot_mj.sim.runner.simulate`: the paper's (21), (22), (24), MATLAB-``rem`` box, RK4 at 1 ms.
 
     Args:
       p: candidates (p1 [-], p2 [rad/s], p3 [1/s]), shape (n, 3).
@@ -302,8 +303,8 @@ def evaluate(
       timestep: RK4 step [s] (MuJoCo's ``opt.timestep``).
       window: how long after the switch the tracking-only run is continued to measure the margin [s].
       params: the model (the same for the simulated arm and the controller, as in ``simulate``).
-      Kp, Kd, alpha, q1e, q2s, q2e, switching: see :class:`~acrobot_mj.control.HybridController` and
-        :class:`~acrobot_mj.trajectory.Trajectory`.
+      Kp, Kd, alpha, q1e, q2s, q2e, switching: see :class:`~acrobot_mj.controllers.paper.HybridController` and
+        :class:`~acrobot_mj.controllers.trajectory.Trajectory`.
       initial_state: z at t = 0 [rad, rad/s].
 
     Returns:
@@ -380,7 +381,7 @@ SWITCH_TIME_TOL = 0.010
 
 
 def mujoco_run(p1: float, p2: float, p3: float, *, duration: float = HORIZON) -> dict:
-    """Run (p1, p2, p3) with :class:`~acrobot_mj.control.HybridController` in MuJoCo (``simulate``, RK4 1 ms).
+    """Run (p1, p2, p3) with :class:`~acrobot_mj.controllers.paper.HybridController` in MuJoCo (``simulate``, RK4 1 ms).
 
     Returns:
       dict with ``mujoco_switched``, ``mujoco_switch_time`` [s] (None if not switched),
@@ -388,10 +389,10 @@ def mujoco_run(p1: float, p2: float, p3: float, *, duration: float = HORIZON) ->
       ``mujoco_peak_torque_run`` [N m] (over the whole run, stabilizer included), ``mujoco_balanced``
       (final state within 1e-3 of upright) and ``mujoco_duration`` [s]; ``mujoco_diverged`` if MuJoCo diverged.
     """
-    from .control import HybridController
-    from .errors import DivergenceError
-    from .simulate import simulate
-    from .trajectory import Trajectory
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.errors import DivergenceError
+    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.controllers.trajectory import Trajectory
 
     try:
         r = simulate(HybridController(Trajectory(p1, p2, p3)), duration=duration)
@@ -504,7 +505,7 @@ def benchmark(*, candidates: int = 2000, repeats: int = 5, bare_steps: int = 200
     import mujoco
     import numba
 
-    from .model import INTEGRATORS, load
+    from acrobot_mj.arm.model import INTEGRATORS, load
 
     rng = np.random.default_rng(seed)
     lo, hi = np.array(SEARCH_BOUNDS).T
@@ -552,7 +553,7 @@ def write_csv(path, rows: list[dict], columns=None):
     """Write dict rows as CSV (header row; None as empty; floats with 17 significant digits), atomically."""
     import csv
 
-    from .simulate import atomic_write
+    from acrobot_mj.sim.runner import atomic_write
 
     columns = list(columns or (rows[0].keys() if rows else CSV_COLUMNS))
 
@@ -625,7 +626,7 @@ def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRE
     """
     from matplotlib.colors import ListedColormap, LogNorm
 
-    from .figures import _plt, _save
+    from acrobot_mj.viz.figures import _plt, _save
 
     plt = _plt()
     p2s, p3s = np.asarray(p2s, float), np.asarray(p3s, float)
@@ -788,7 +789,7 @@ def whole_steps(duration: float, timestep: float = 1e-3) -> float:
     """The shortest duration [s] of whole timesteps [s] that is at least ``duration`` [s] (up to round-off).
 
     Switch times lie on the RK4 stage grid (half steps), so ``switch_time + settle`` is in general not a whole
-    number of steps, which :func:`~acrobot_mj.simulate.simulate` requires.
+    number of steps, which :func:`~acrobot_mj.sim.runner.simulate` requires.
     """
     n = max(1, math.ceil(duration / timestep - 1e-6))
     return n * timestep
@@ -894,7 +895,7 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
 
 def pareto_figure(result: OptimizeResult, path, *, max_torque: float, threshold: float = MARGIN_THRESHOLD):
     """Switch time [s] against peak torque [N m]: all robust successes, the verified Pareto front, (26)."""
-    from .figures import _plt, _save
+    from acrobot_mj.viz.figures import _plt, _save
 
     plt = _plt()
     ev = result.evaluations
@@ -932,7 +933,7 @@ BEST_KNOWN = (0.9063872621968516, 10.516559149039741, 13.482405738115451)
 
 
 def best_known_candidate():
-    """:data:`BEST_KNOWN` as a :class:`~acrobot_mj.trajectory.Trajectory` (used by ``compare``, ``robustness``)."""
-    from .trajectory import Trajectory
+    """:data:`BEST_KNOWN` as a :class:`~acrobot_mj.controllers.trajectory.Trajectory` (used by ``compare``, ``robustness``)."""
+    from acrobot_mj.controllers.trajectory import Trajectory
 
     return Trajectory(*BEST_KNOWN)

@@ -22,11 +22,11 @@ from typing import Callable, Iterator
 import mujoco
 import numpy as np
 
-from . import dynamics
-from .control import wrap_angle
-from .errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
-from .model import CALLBACK_LOCK, CCallback, Handles, load, served_while_compiling
-from .params import INITIAL_STATE, PAPER, AcrobotParams
+from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.controllers.paper import wrap_angle
+from acrobot_mj.errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
+from acrobot_mj.arm.model import CALLBACK_LOCK, CCallback, Handles, load, served_while_compiling
+from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
 
 __all__ = [
     "INITIAL_STATE",
@@ -130,7 +130,7 @@ def _dispatch(model, data) -> None:
 
 def _install_dispatcher() -> None:
     """Install the compiled dispatcher when every binding is compiled and no foreign callback must be served."""
-    from .fastcb import CompiledBinding
+    from acrobot_mj.sim.fastcb import CompiledBinding
 
     compiled = [b for b in _bindings.values() if isinstance(b, CompiledBinding)]
     if compiled and len(compiled) == len(_bindings) and _previous[0] is None:
@@ -152,17 +152,17 @@ def installed(model, data, controller, *, params: AcrobotParams | None = None, c
     MuJoCo's ``mj_fullM`` with N(q) at every call). Bindings nest and interleave, also across threads: two
     simulations in one process each see only their own controller; on exit (normal or by exception) the
     callback that was installed before is restored once no binding is left. If the binding cannot be made
-    (e.g. the compiled table is full), nothing is changed. :func:`acrobot_mj.model.load` works inside the block.
+    (e.g. the compiled table is full), nothing is changed. :func:`acrobot_mj.arm.model.load` works inside the block.
 
-    With ``compiled=True`` (only for controllers that :func:`acrobot_mj.fastcb.supports`), the controller runs
+    With ``compiled=True`` (only for controllers that :func:`acrobot_mj.sim.fastcb.supports`), the controller runs
     as a compiled C callback that also logs ``log_capacity`` steps; yields a
-    :class:`~acrobot_mj.fastcb.CompiledBinding` instead of a :class:`Binding`.
+    :class:`~acrobot_mj.sim.fastcb.CompiledBinding` instead of a :class:`Binding`.
     """
     key = id(data)
     if compiled:
         if check_mass_matrix:
             raise ParameterError("check_mass_matrix needs the Python callback (compiled=False)")
-        from .fastcb import CompiledBinding
+        from acrobot_mj.sim.fastcb import CompiledBinding
 
         binding = CompiledBinding(model, data, controller, log_capacity=log_capacity)
     else:
@@ -193,7 +193,7 @@ def installed(model, data, controller, *, params: AcrobotParams | None = None, c
 
 def _remove(key, binding) -> None:
     """Undo one binding of :func:`installed` (with ``CALLBACK_LOCK`` held)."""
-    from .fastcb import CompiledBinding
+    from acrobot_mj.sim.fastcb import CompiledBinding
 
     if _bindings.get(key) is binding:
         del _bindings[key]
@@ -541,11 +541,11 @@ def simulate(
       check_mass_matrix: compare MuJoCo's mass matrix with N(q) at every callback (raises on mismatch).
       balance_tol: tolerance of ``Summary.balanced`` [rad, rad/s].
       progress: show a progress bar (tqdm) on stderr.
-      compiled: run the controller as a compiled C callback (:mod:`acrobot_mj.fastcb`); default: whenever the
+      compiled: run the controller as a compiled C callback (:mod:`acrobot_mj.sim.fastcb`); default: whenever the
         controller supports it and ``check_mass_matrix`` and ``perturbation`` are off. Both paths compute the
         same log.
       damping, frictionloss: viscous [N m s/rad] and Coulomb [N m] friction of (shoulder, elbow) in the
-        simulated arm only (a model error too: the controllers' arms have none; see :func:`acrobot_mj.model.mjcf`).
+        simulated arm only (a model error too: the controllers' arms have none; see :func:`acrobot_mj.arm.model.mjcf`).
       perturbation: ``perturbation(t) -> (f1, f2)``, external torques [N m] on (shoulder, elbow), or None.
 
     Raises:
@@ -573,7 +573,7 @@ def simulate(
     h.set_state(model, data, z0)  # runs mj_forward before any controller is installed
     controller.reset()
     if compiled is None:
-        from .fastcb import supports
+        from acrobot_mj.sim.fastcb import supports
 
         compiled = supports(controller) and not check_mass_matrix and perturbation is None
     elif compiled and perturbation is not None:

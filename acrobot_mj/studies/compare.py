@@ -1,8 +1,8 @@
 """The paper's method against the energy-based baseline on the same MuJoCo arm, by the field's metrics.
 
-:func:`compare` runs named controllers through the same :func:`~acrobot_mj.simulate.simulate` (it does not know
+:func:`compare` runs named controllers through the same :func:`~acrobot_mj.sim.runner.simulate` (it does not know
 which controller it runs) from a seeded set of starts near (22), at several RK4 timesteps, and through the scipy
-reference :func:`acrobot_mj.reference.reference_run`; it computes :func:`acrobot_mj.metrics.all_metrics` for
+reference :func:`acrobot_mj.sim.reference.reference_run`; it computes :func:`acrobot_mj.studies.metrics.all_metrics` for
 every run and writes tables (Markdown, JSON), an overlay plot of angles and torque and, when rendering is
 available, a side-by-side MP4.
 
@@ -31,11 +31,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import ParameterError, positive_number
-from .metrics import all_metrics
+from acrobot_mj.errors import ParameterError, positive_number
+from acrobot_mj.studies.metrics import all_metrics
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .simulate import SimResult
+    from acrobot_mj.sim.runner import SimResult
 
 __all__ = ["DEFAULT_CONTROLLERS", "STARTS", "SEED", "START_OFFSET", "TIMESTEPS", "start_states", "make_controller",
            "ComparedRun", "compare", "table_markdown", "write_outputs", "load_json"]
@@ -74,7 +74,7 @@ OUTPUT_FILES = {"table_md": "compare.md", "table_json": "compare.json", "overlay
 def start_states(n: int = STARTS, seed: int = SEED, offset: float = START_OFFSET) -> np.ndarray:
     """The starts of the comparison, shape (n, 4): (22) plus uniform offsets in [-offset, offset] [rad, rad/s]
     of every state, from ``numpy.random.default_rng(seed)``."""
-    from .simulate import INITIAL_STATE
+    from acrobot_mj.sim.runner import INITIAL_STATE
 
     rng = np.random.default_rng(seed)
     return np.asarray(INITIAL_STATE) + rng.uniform(-offset, offset, size=(n, 4))
@@ -82,25 +82,25 @@ def start_states(n: int = STARTS, seed: int = SEED, offset: float = START_OFFSET
 
 @functools.lru_cache(maxsize=1)
 def _paper_peak_torque() -> float:
-    from .control import HybridController
-    from .simulate import simulate
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.sim.runner import simulate
 
     return simulate(HybridController(), duration=10.0).summary.peak_torque
 
 
 def _search_best():
     try:
-        from .search import best_known_candidate
+        from acrobot_mj.studies.search import best_known_candidate
     except ImportError as exc:  # the search module is not installed in this build
-        raise ParameterError("'search-best' needs acrobot_mj.search (the parameter search)") from exc
+        raise ParameterError("'search-best' needs acrobot_mj.studies.search (the parameter search)") from exc
     return best_known_candidate()
 
 
 def make_controller(spec: str):
     """``(label, controller)`` for a controller spec (see the module docstring)."""
-    from .baseline import SpongController
-    from .control import HybridController
-    from .trajectory import PAPER_26, Trajectory
+    from acrobot_mj.controllers.energy import SpongController
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 
     if spec == "paper":
         return "paper (26)", HybridController(PAPER_26)
@@ -135,7 +135,7 @@ class ComparedRun:
     Attributes:
       spec, label: the controller spec and its label.
       starts: the initial states [rad, rad/s], n tuples of 4: :func:`start_states` (n, seed, offset).
-      runs: timestep [s] -> one :func:`~acrobot_mj.metrics.all_metrics` dict per start (MuJoCo RK4).
+      runs: timestep [s] -> one :func:`~acrobot_mj.studies.metrics.all_metrics` dict per start (MuJoCo RK4).
       reference: one metrics dict per start of the scipy reference (DOP853, sampled at the finest timestep), or
         None when not computed.
       exact: time to the box [s] (None: never) from (22) exactly, per timestep [s] and under ``"reference"``;
@@ -181,7 +181,7 @@ class ComparedRun:
 
 def _measure(task):
     """Every run of one controller spec from one start: (metrics per timestep, reference metrics, first result)."""
-    from .simulate import simulate
+    from acrobot_mj.sim.runner import simulate
 
     spec, z0, duration, timesteps, reference, keep = task
     controller = make_controller(spec)[1]
@@ -193,7 +193,7 @@ def _measure(task):
             kept = result
     ref = None
     if reference:
-        from .reference import reference_run
+        from acrobot_mj.sim.reference import reference_run
 
         ref = all_metrics(reference_run(controller, initial_state=z0, t_end=duration).log(min(timesteps)))
     controller.reset()
@@ -215,7 +215,7 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
     RK4 timestep of ``timesteps`` [s] and, with ``reference``, through the scipy reference; with ``exact``,
     also from (22) exactly. ``jobs`` worker processes (1: in this process). Arguments are checked before any run.
     """
-    from .simulate import INITIAL_STATE
+    from acrobot_mj.sim.runner import INITIAL_STATE
 
     if not specs:
         raise ParameterError("give at least one controller")
@@ -358,7 +358,7 @@ def table_markdown(runs: list[ComparedRun]) -> str:
 
 def overlay_figure(runs: list[ComparedRun], path) -> Path:
     """Angles q1, q2 and torque of every controller's run from the first start (one colour per controller)."""
-    from .figures import _plt, _save
+    from acrobot_mj.viz.figures import _plt, _save
 
     plt = _plt()
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
@@ -388,7 +388,7 @@ def overlay_figure(runs: list[ComparedRun], path) -> Path:
 def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progress: bool = False) -> dict[str, Path]:
     """Write compare.md, compare.json, compare_overlay.png and (with ``video``) compare_side_by_side.mp4 of the
     first two controllers, all from the first start at the finest timestep."""
-    from .simulate import atomic_write
+    from acrobot_mj.sim.runner import atomic_write
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -408,7 +408,7 @@ def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progr
                                        lambda tmp: tmp.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n"))
     paths["overlay"] = overlay_figure(runs, out / name["overlay"])
     if video and len(runs) >= 2:
-        from .render import render_side_by_side
+        from acrobot_mj.viz.render import render_side_by_side
 
         first, other = runs[0], runs[1]
         paths["video"] = render_side_by_side([first.result.log, other.result.log], [first.label, other.label],

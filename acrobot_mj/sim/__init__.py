@@ -1,0 +1,1 @@
+"""Simulation: the runner and callback installation, the compiled callback, the ODE reference, disturbances, logs."""

@@ -1,0 +1,1 @@
+"""Studies: reproduction of the paper, parameter search, comparison, robustness, benchmarks, metrics."""

@@ -1,0 +1,1 @@
+"""Pictures: offscreen GL backend, videos and stills, figures."""
