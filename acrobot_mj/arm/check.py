@@ -119,7 +119,7 @@ def energy_drift(arm: Arm, *, z0=None, duration: float = 20.0, timestep: float =
     }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ArmCheckReport(CheckReport):
     """Largest relative errors of MuJoCo against the analytic n-link model (see :func:`run_arm_checks`): the
     fields of :class:`acrobot_mj.check.CheckReport` plus the arm's name, link count and joint kinds."""
@@ -141,6 +141,14 @@ def run_arm_checks(arm: Arm, *, samples: int = 1000, seed: int | None = None,
     * linearization: ``mjd_transitionFD`` (see :func:`mujoco_linearization`) vs :func:`dynamics.linearize` at
       the upright (tau = 0) and at ``samples // 10`` random states and torques.
     """
+    from ..simulate import _captured_mujoco_warnings
+
+    with _captured_mujoco_warnings() as messages:
+        report = _run_arm_checks(arm, samples=samples, seed=seed, energy_duration=energy_duration)
+        return dataclasses.replace(report, mujoco_warnings=tuple(messages))
+
+
+def _run_arm_checks(arm: Arm, *, samples: int, seed: int | None, energy_duration: float) -> ArmCheckReport:
     if not isinstance(arm, Arm):
         raise ParameterError(f"arm must be an Arm, got {type(arm).__name__}")
     if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:
