@@ -345,12 +345,12 @@ def test_a_set_MUJOCO_GL_is_respected_and_an_unknown_one_refused(tmp_path):
                                                   " MuJoCo accepts; set it to one of egl, osmesa, glfw, glx (egl and"
                                                   " osmesa render offscreen) or disable, or unset it to pick one"
                                                   " automatically\n")
-    run = _run("from acrobot_mj import gl; print(gl.ensure_backend())", env=dict(_env_without_gl(), MUJOCO_GL="osmesa"))
+    run = _run("from acrobot_mj.viz import gl; print(gl.ensure_backend())", env=dict(_env_without_gl(), MUJOCO_GL="osmesa"))
     assert run.stdout == "osmesa\n"
 
 
 def test_mujoco_imported_too_early_is_named(tmp_path):
-    run = _run("import mujoco\nfrom acrobot_mj import gl\ngl.ensure_backend()")
+    run = _run("import mujoco\nfrom acrobot_mj.viz import gl\ngl.ensure_backend()")
     assert run.returncode != 0
     assert "RenderError: mujoco was imported before an offscreen OpenGL backend was chosen" in run.stderr
 
@@ -366,7 +366,7 @@ def test_osmesa_is_the_fallback_and_draws_the_arm(tmp_path):
             "real = gl.probe\n"
             "gl.probe = lambda b, **kw: 'no EGL (test)' if b == 'egl' else real(b, **kw)\n"
             "print(gl.ensure_backend())\n"
-            "from acrobot_mj import render\n"
+            "from acrobot_mj.viz import render\n"
             "from acrobot_mj.sim.runner import SimLog\n"
             "z = np.array([[np.pi, 0, 0, 0], [np.pi, 0, 0, 0]])\n"
             "log = SimLog(np.array([0, 1e-3]), z, np.zeros(2), np.zeros(2, int), np.zeros((2, 3)), ('tracking',))\n"

@@ -110,6 +110,7 @@ def add_param_args(p: argparse.ArgumentParser, *, model_error: bool = False) -> 
     With ``model_error``, also --model-error NAME=VALUE or NAME=xFACTOR (repeatable): a model error, the simulated
     arm differs from the controller's arm in these parameters.
     """
+    add_arm_arg(p)
     role = " the controller is designed for it and it is simulated (see --model-error);" if model_error else ""
     p.add_argument("--param", type=_param_assignment, action="append", default=[], metavar="NAME=VALUE",
                    help=f"change a parameter of the arm (repeatable):{role} {_PARAM_NAMES}; default the paper's"
@@ -121,11 +122,37 @@ def add_param_args(p: argparse.ArgumentParser, *, model_error: bool = False) -> 
                        " arm's (e.g. m2=x1.1), while the controller stays designed for the arm (--param)")
 
 
-def params_from(args):
-    """The arm selected by --param: an AcrobotParams (validated; a bad name or value raises ParameterError)."""
-    from acrobot_mj.arm.params import PAPER
+def add_arm_arg(p: argparse.ArgumentParser) -> None:
+    """--arm NAME|FILE.toml: a built-in arm or an arm file (docs/arm-format.md); default the paper's (21)."""
+    from acrobot_mj.arm.builtin import ARMS  # no mujoco: the parser stays light
 
-    return PAPER.replace(**dict(args.param)) if args.param else PAPER
+    p.add_argument("--arm", metavar="NAME|FILE.toml", default=None,
+                   help=f"the arm: a built-in one ({', '.join(ARMS)}) or a TOML file (docs/arm-format.md);"
+                   " default the paper's (21)")
+
+
+def arm_from_args(args):
+    """The :class:`~acrobot_mj.arm.description.Arm` of --arm (the paper's without it)."""
+    from acrobot_mj.arm.builtin import DEFAULT, arm_from
+
+    return arm_from(getattr(args, "arm", None) or DEFAULT)
+
+
+def params_from(args):
+    """The arm selected by --arm and --param as AcrobotParams (validated; a bad name or value raises
+    ParameterError). The paper's controllers need a two-link Acrobot: any other --arm is refused by name."""
+    from acrobot_mj.arm.params import PAPER
+    from acrobot_mj.errors import ParameterError
+
+    base = PAPER
+    if getattr(args, "arm", None):
+        arm = arm_from_args(args)
+        try:
+            base = arm.to_params()
+        except ParameterError as exc:
+            raise ParameterError(f"--arm {args.arm}: this command runs the paper's two-link Acrobot (passive shoulder,"
+                                 f" active elbow) and this arm is not one: {exc}") from None
+    return base.replace(**dict(args.param)) if args.param else base
 
 
 def model_error_from(args, params) -> dict[str, float] | None:

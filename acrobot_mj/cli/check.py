@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import SEED_MAX, _int_in, add_param_args, params_from, print_json
+from acrobot_mj.cli._common import SEED_MAX, _int_in, add_param_args, arm_from_args, params_from, print_json
+
 
 def _cmd_check(args) -> int:
-    from acrobot_mj.arm.paper_check import run_checks
+    if args.arm and not args.param:  # any arm: MuJoCo against the n-link model
+        from acrobot_mj.arm.check import run_arm_checks
 
-    rep = run_checks(params_from(args), samples=args.samples, seed=args.seed).as_dict()
+        rep = run_arm_checks(arm_from_args(args), samples=args.samples, seed=args.seed).as_dict()
+    else:  # the paper's arm (or --param variants of it): MuJoCo against the paper's closed form (1)-(8)
+        from acrobot_mj.arm.paper_check import run_checks
+
+        rep = run_checks(params_from(args), samples=args.samples, seed=args.seed).as_dict()
     rows = [
         ("mass matrix  mj_fullM vs N(q) (3)", "max_mass_matrix_error", 1e-9),
         ("bias force   qfrc_bias vs M + P (4)-(5)", "max_bias_error", 1e-9),
@@ -33,9 +39,11 @@ def _cmd_check(args) -> int:
 def register(sub) -> None:
     from acrobot_mj.arm.paper_check import MAX_SAMPLES
 
-    p = sub.add_parser("check", help="cross-check MuJoCo against the analytic model (1)-(8)",
+    p = sub.add_parser("check", help="cross-check MuJoCo against the analytic model (1)-(8), or any arm's",
                        description="Cross-check MuJoCo's mass matrix, bias forces, accelerations, linearization and"
-                       " energy against the analytic model at fresh random states; prints the largest errors.")
+                       " energy against the analytic model at fresh random states; prints the largest errors. The"
+                       " paper's arm (and --param variants) against the paper's closed form (1)-(8); any --arm"
+                       " against the n-link model. Exit status 1 if a bound is exceeded or MuJoCo warned.")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--samples", type=_int_in(1, MAX_SAMPLES), default=1000,
                    help=f"random states and torques, at most {MAX_SAMPLES} (default 1000)")
