@@ -5,7 +5,8 @@ import subprocess
 import sys
 
 KEYS = {"bare_steps_per_s", "closed_loop_steps_per_s", "closed_loop_ratio", "search_candidates_per_s",
-        "search_speedup", "render_fps", "reproduce_s"}
+        "search_speedup", "render_fps", "reproduce_s", "three_link_bare_steps_per_s",
+        "three_link_batched_state_steps_per_s", "three_link_batched_ratio"}
 
 
 def test_bench_json_smoke():
@@ -17,6 +18,7 @@ def test_bench_json_smoke():
     for key in KEYS - {"reproduce_s"}:
         assert r[key] > 0
     assert r["closed_loop_ratio"] == r["closed_loop_steps_per_s"] / r["bare_steps_per_s"]
+    assert r["three_link_arm"].startswith("three-link")
 
 
 def test_bench_rejects_bad_size():

@@ -103,6 +103,14 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["search_bare_steps_per_s"] = sb["bare_steps_per_s"]  # the bare rate measured interleaved with the search
     out["search_speedup"] = sb["speedup"]
     out["search_threads"] = sb["threads"]
+    from acrobot_mj.studies.bench_nlink import benchmark as nlink_benchmark
+
+    nb = nlink_benchmark(batch=max(16, int(2000 * size)), steps=max(10, int(1000 * size)), bare_steps=steps,
+                         repeats=repeats)
+    out["three_link_arm"] = nb["arm"]
+    out["three_link_bare_steps_per_s"] = nb["bare_mj_steps_per_s"]  # bare mj_step on its MJCF, RK4 1 ms
+    out["three_link_batched_state_steps_per_s"] = nb["batched_state_steps_per_s"]  # the n-link model, batched RK4
+    out["three_link_batched_ratio"] = nb["ratio"]
     from acrobot_mj.viz.render import benchmark_fps
 
     rb = benchmark_fps(8.0 if size >= 1.0 else 0.5)

@@ -12,9 +12,9 @@ import mujoco
 import numpy as np
 import numba
 
-from . import dynamics
-from .builtin import arm_from
-from .mjcf import load
+from acrobot_mj.arm import dynamics
+from acrobot_mj.arm.builtin import arm_from
+from acrobot_mj.arm.mjcf import load
 
 __all__ = ["benchmark"]
 
