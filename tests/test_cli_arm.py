@@ -53,3 +53,17 @@ def test_the_paper_commands_take_two_link_acrobots_and_refuse_other_arms(tmp_pat
         assert rc == 2 and out == "" and len(err.splitlines()) == 1 and "is not one" in err, err
     rc, out, err = _run(["simulate", "--arm", "papr"])
     assert rc == 2 and "built-in name (paper, paper-printed, pendubot" in err
+
+
+def test_the_readme_arm_file_is_the_built_in_arm_it_names():
+    """The README's TOML example loads, and is the built-in three-link arm with a passive middle joint."""
+    import re
+    from pathlib import Path
+
+    from acrobot_mj.arm import loads_toml
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```toml\n(.*?)```", readme, re.S)
+    assert len(blocks) == 1
+    arm = loads_toml(blocks[0])
+    assert arm == ARMS["three-link-passive-middle"]
