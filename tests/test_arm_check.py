@@ -11,18 +11,8 @@ from acrobot_mj.arm import ARMS
 from acrobot_mj.studies.bench_nlink import benchmark
 from acrobot_mj.arm.check import ArmCheckReport, mujoco_linearization, random_arm, run_arm_checks
 from acrobot_mj.arm.mjcf import load
-from acrobot_mj.arm.paper_check import CheckReport, run_checks
+from acrobot_mj.arm.paper_check import BOUNDS, CheckReport, run_checks
 
-#: The bounds of ``acrobot-mj check`` (acrobot_mj/cli.py).
-BOUNDS = {
-    "max_mass_matrix_error": 1e-9,
-    "max_bias_error": 1e-9,
-    "max_qacc_error": 1e-9,
-    "max_energy_error": 1e-9,
-    "max_linearization_error": 1e-5,
-    "max_linearization_error_random_states": 1e-5,
-    "energy_drift": 1e-6,
-}
 
 
 def _within(rep: dict) -> dict:

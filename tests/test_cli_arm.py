@@ -6,12 +6,10 @@ import subprocess
 import sys
 
 import pytest
-from test_arm_description import GOOD, REFUSED
+from test_arm_description import REFUSED
 
 from acrobot_mj.arm import ARMS, to_toml
-
-BOUNDS = {"max_mass_matrix_error": 1e-9, "max_bias_error": 1e-9, "max_qacc_error": 1e-9, "max_energy_error": 1e-9,
-          "max_linearization_error": 1e-5, "max_linearization_error_random_states": 1e-5, "energy_drift": 1e-6}
+from acrobot_mj.arm.paper_check import BOUNDS
 
 
 def _run(args, cwd=None):

@@ -25,13 +25,17 @@ from acrobot_mj.arm.params import PAPER, AcrobotParams
 if TYPE_CHECKING:  # pragma: no cover
     from acrobot_mj.arm.model import Handles
 
-__all__ = ["CheckReport", "random_states", "run_checks", "energy_drift", "mujoco_linearization"]
+__all__ = ["BOUNDS", "CheckReport", "random_states", "run_checks", "energy_drift", "mujoco_linearization"]
 
 #: Sampling box of the random states: angles [rad], velocities [rad/s], torques [N m].
 ANGLE_RANGE = 2.0 * math.pi
 VELOCITY_RANGE = 10.0
 TORQUE_RANGE = 300.0
 MAX_SAMPLES = 1_000_000  #: largest sample of run_checks (memory and minutes)
+#: the largest error each check may show (relative; the linearizations carry finite-difference error, the drift
+#: RK4's): ``acrobot-mj check`` fails above them, for the paper's arm and for any arm
+BOUNDS = {"max_mass_matrix_error": 1e-9, "max_bias_error": 1e-9, "max_qacc_error": 1e-9, "max_energy_error": 1e-9,
+          "max_linearization_error": 1e-5, "max_linearization_error_random_states": 1e-5, "energy_drift": 1e-6}
 
 
 def random_states(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

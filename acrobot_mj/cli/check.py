@@ -14,15 +14,18 @@ def _cmd_check(args) -> int:
         from acrobot_mj.arm.paper_check import run_checks
 
         rep = run_checks(params_from(args), samples=args.samples, seed=args.seed).as_dict()
-    rows = [
-        ("mass matrix  mj_fullM vs N(q) (3)", "max_mass_matrix_error", 1e-9),
-        ("bias force   qfrc_bias vs M + P (4)-(5)", "max_bias_error", 1e-9),
-        ("accelerations qacc vs g + h tau (6)-(8)", "max_qacc_error", 1e-9),
-        ("energy       data.energy vs analytic", "max_energy_error", 1e-9),
-        ("linearization mjd_transitionFD vs (A, B) at the upright", "max_linearization_error", 1e-5),
-        ("linearization at random states", "max_linearization_error_random_states", 1e-5),
-        (f"energy drift, tau = 0, {rep['energy_duration_s']:g} s of RK4 at 1 ms", "energy_drift", 1e-6),
-    ]
+    from acrobot_mj.arm.paper_check import BOUNDS
+
+    labels = {
+        "max_mass_matrix_error": "mass matrix  mj_fullM vs N(q) (3)",
+        "max_bias_error": "bias force   qfrc_bias vs M + P (4)-(5)",
+        "max_qacc_error": "accelerations qacc vs g + h tau (6)-(8)",
+        "max_energy_error": "energy       data.energy vs analytic",
+        "max_linearization_error": "linearization mjd_transitionFD vs (A, B) at the upright",
+        "max_linearization_error_random_states": "linearization at random states",
+        "energy_drift": f"energy drift, tau = 0, {rep['energy_duration_s']:g} s of RK4 at 1 ms",
+    }
+    rows = [(labels[key], key, bound) for key, bound in BOUNDS.items()]
     passed = all(rep[key] <= bound for _, key, bound in rows) and not rep["mujoco_warnings"]
     if args.json:
         print_json(rep)
