@@ -141,9 +141,9 @@ def run_arm_checks(arm: Arm, *, samples: int = 1000, seed: int | None = None,
     * linearization: ``mjd_transitionFD`` (see :func:`mujoco_linearization`) vs :func:`dynamics.linearize` at
       the upright (tau = 0) and at ``samples // 10`` random states and torques.
     """
-    from acrobot_mj.sim.runner import _captured_mujoco_warnings
+    from acrobot_mj.arm.model import captured_mujoco_warnings
 
-    with _captured_mujoco_warnings() as messages:
+    with captured_mujoco_warnings() as messages:
         report = _run_arm_checks(arm, samples=samples, seed=seed, energy_duration=energy_duration)
         return dataclasses.replace(report, mujoco_warnings=tuple(messages))
 

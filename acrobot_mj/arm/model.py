@@ -27,6 +27,7 @@ import importlib.resources
 import threading
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 import mujoco
 import numpy as np
@@ -309,3 +310,22 @@ class Handles:
         full = np.empty((model.nv, model.nv)) if out is None else out
         mujoco.mj_fullM(model, data, full)
         return full[np.ix_(self.dof, self.dof)]
+
+
+@contextlib.contextmanager
+def captured_mujoco_warnings() -> Iterator[list]:
+    """Collect MuJoCo's warning messages instead of letting it print them and write MUJOCO_LOG.TXT.
+
+    ``simulate`` puts them into its :class:`DivergenceError`, the checks into their report; the previous handler is
+    restored on exit.
+    """
+    warning_messages.clear()
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(warning_messages.append)
+    try:
+        yield warning_messages
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+warning_messages: list = []  # MuJoCo's messages during the current run (see captured_mujoco_warnings)

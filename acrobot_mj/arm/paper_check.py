@@ -151,9 +151,9 @@ def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int 
     MuJoCo's warnings (e.g. an unstable unforced run for an extreme arm, after which MuJoCo resets the state)
     are returned in ``mujoco_warnings``; a report with any warning does not pass.
     """
-    from acrobot_mj.sim.runner import _captured_mujoco_warnings
+    from acrobot_mj.arm.model import captured_mujoco_warnings
 
-    with _captured_mujoco_warnings() as messages:
+    with captured_mujoco_warnings() as messages:
         report = _run_checks(params, samples, seed, energy_duration, analytic_params)
         return dataclasses.replace(report, mujoco_warnings=tuple(messages))
 

@@ -25,7 +25,8 @@ import numpy as np
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
-from acrobot_mj.arm.model import CALLBACK_LOCK, CCallback, Handles, load, served_while_compiling
+from acrobot_mj.arm.model import (CALLBACK_LOCK, CCallback, Handles, captured_mujoco_warnings, load,
+                                  served_while_compiling, warning_messages)
 from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
 
 __all__ = [
@@ -450,29 +451,13 @@ class SimResult:
                 "simulated_params": self.simulated_params.as_dict()}
 
 
-@contextlib.contextmanager
-def _captured_mujoco_warnings() -> Iterator[list]:
-    """Collect MuJoCo's warning messages instead of letting it print them and write MUJOCO_LOG.TXT.
-
-    The messages become part of the :class:`DivergenceError`; the previous handler is restored on exit.
-    """
-    _warning_messages.clear()
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(_warning_messages.append)
-    try:
-        yield _warning_messages
-    finally:
-        mujoco.set_mju_user_warning(previous)
-
-
-_warning_messages: list = []  # MuJoCo's messages during the current run (see _captured_mujoco_warnings)
 
 
 def _divergence_reason(data, t_expected: float, h: Handles) -> str | None:
     warnings = {mujoco.mjtWarning(i).name: int(data.warning[i].number) for i in range(len(data.warning))
                 if data.warning[i].number > 0}
     if warnings:
-        first = f" (first: {_warning_messages[0]!r})" if _warning_messages else ""
+        first = f" (first: {warning_messages[0]!r})" if warning_messages else ""
         return f"MuJoCo raised warnings {warnings}{first}"
     if abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected):
         return f"time jumped from the expected {t_expected:.6g} s to {data.time:.6g} s (MuJoCo reset the state)"
@@ -585,7 +570,7 @@ def simulate(
         bar = tqdm(total=n, desc="simulate", unit="step", unit_scale=True, leave=False)
     try:
         run = _run_compiled if compiled else _run_python
-        with _captured_mujoco_warnings():
+        with captured_mujoco_warnings():
             t, z, tau, phase, calls, checks, mm_err = run(model, data, h, controller, n, timestep, simulated,
                                                           check_mass_matrix, bar, perturbation)
     finally:
