@@ -11,13 +11,13 @@ Run: ``.venv/bin/python scripts/robustness_limits.py [--quick] [--json]`` (full 
    so a shoulder stuck by friction at q1 would leave the elbow (K1 / K2) times as far off (the friction runs do
    not stick, though: they end in a limit cycle, item 6).
 3. The swing-up's tracking loop under a wrong elbow inertia: the first time the TVLQR swing-up of
-   ``acrobot_mj.controllers.robust.TVLQRController`` (fed the true state, no estimator, no abort) asks more than 10 kN m on
+   ``acrobot_mj.controllers.tvlqr.TVLQRController`` (fed the true state, no estimator, no abort) asks more than 10 kN m on
    the arm with J2 x 0.75, at a 2 ms and a 0.5 ms step.
 4. The elbow swing needed after a shoulder pulse: the linear closed loop's peak |q2| after an impulse of a
    7 N m, 70 ms Gaussian pulse (``a sigma sqrt(2 pi)`` [N m s]) on the shoulder, for several balancers.
 5. Shoulder damping: the damping at which the nominal "pfl" balancer (the paper's poles) turns unstable on the
    damped arm (bisection on the linearization), and the critical damping of
-   ``acrobot_mj.controllers.robust.critical_shoulder_damping`` where no gain is stable (the unstable mode meets the
+   ``acrobot_mj.controllers.robust2.critical_shoulder_damping`` where no gain is stable (the unstable mode meets the
    right-half-plane zero sqrt(d2 / N12) of the elbow-to-shoulder transfer).
 6. Shoulder Coulomb friction: robust2 runs of the model category at four friction levels; the largest |q2| and
    |q2dot| over the last 2 s (a limit cycle whose size grows in proportion to the friction; the success test
@@ -37,7 +37,8 @@ from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.studies import robustness as rb
 from acrobot_mj.controllers.paper import place_gain
 from acrobot_mj.arm.params import PAPER
-from acrobot_mj.controllers.robust import pfl_linearize, pfl_torque
+from acrobot_mj.controllers.paper import pfl_torque
+from acrobot_mj.controllers.tvlqr import pfl_linearize
 
 VARIABLES = ("m1l1", "J1", "m2l2", "m2", "J2")
 POLE_VALUES = (1, 1.5, 2, 2.5, 3, 4, 5, 6, 8, 10, 15, 20)
@@ -94,7 +95,7 @@ def pfl_law_grid(arms, values=POLE_VALUES) -> dict:
 
 def swingup_runaway(factor: float = 0.75, limit: float = 1e4) -> dict:
     """Time [s] at which the TVLQR swing-up first asks more than ``limit`` N m on the arm with J2 x factor."""
-    from acrobot_mj.controllers.robust import TVLQRController
+    from acrobot_mj.controllers.tvlqr import TVLQRController
     from acrobot_mj.sim.runner import simulate
 
     arm = rb.model_variation("J2", factor)[0]
@@ -129,7 +130,7 @@ def impulse_elbow_swing(amplitude: float = 7.0, width: float = 0.07) -> dict:
 
 def shoulder_damping() -> dict:
     """Damping [N m s/rad] where the nominal pfl balancer turns unstable; the critical damping and its mode."""
-    from acrobot_mj.controllers.robust import RobustController, critical_shoulder_damping
+    from acrobot_mj.controllers.robust2 import RobustController, critical_shoulder_damping
 
     K = np.asarray(RobustController().K_balance, dtype=float).reshape(1, 4)
 
@@ -151,7 +152,7 @@ def shoulder_damping() -> dict:
 def friction_limit_cycle(levels=(4, 8, 12, 16)) -> dict:
     """robust2 at shoulder friction levels of the model category: the largest |q2|, |q2dot| in the last 2 s."""
     from acrobot_mj.controllers.paper import wrap_angle
-    from acrobot_mj.controllers.robust import RobustController
+    from acrobot_mj.controllers.robust2 import RobustController
 
     out = {}
     for case in (c for c in rb.cases("model") if c.variable == "c1" and c.level in levels):

@@ -7,7 +7,7 @@ from acrobot_mj import ParameterError
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.arm.params import PAPER
-from acrobot_mj.controllers.robust import TVLQRController, pfl_linearize
+from acrobot_mj.controllers.tvlqr import TVLQRController, pfl_linearize
 from acrobot_mj.sim.runner import simulate
 from acrobot_mj.controllers.trajectory import PAPER_23
 
@@ -39,7 +39,7 @@ def test_final_gain_is_the_lqr_of_the_linearized_arm_at_the_upright(tv):
 
 
 def test_pfl_linearization_against_finite_differences(rng):
-    from acrobot_mj.controllers.robust import _pfl_derivative
+    from acrobot_mj.controllers.tvlqr import _pfl_derivative
 
     for _ in range(5):
         z, v = rng.normal(0, 1, 4), rng.normal(0, 5)

@@ -1,4 +1,4 @@
-"""robust2: the TVLQR swing-up fed by a state estimator, with a recovery swing-up (acrobot_mj.controllers.robust)."""
+"""robust2: the TVLQR swing-up fed by a state estimator, with a recovery swing-up (acrobot_mj.controllers.robust2)."""
 
 import numpy as np
 import pytest
@@ -8,7 +8,8 @@ from acrobot_mj.errors import DivergenceError
 from acrobot_mj.studies import robustness as rb
 from acrobot_mj.sim.disturb import Disturbed, GaussPulses
 from acrobot_mj.studies.metrics import time_to_box
-from acrobot_mj.controllers.robust import RobustController, StateEstimator, TVLQRController
+from acrobot_mj.controllers.robust2 import RobustController, StateEstimator
+from acrobot_mj.controllers.tvlqr import TVLQRController
 from acrobot_mj.sim.runner import simulate
 
 DT = 2e-3
@@ -172,7 +173,7 @@ def test_regressor_is_the_equations_of_motion(rng):
     damping / friction columns add b qdot + c sign(qdot) (independent of how Y is built)."""
     from acrobot_mj.arm import paper_model as dynamics
     from acrobot_mj.arm.params import PAPER
-    from acrobot_mj.controllers.robust import regressor
+    from acrobot_mj.controllers.robust2 import regressor
 
     p = PAPER.replace(m2=1.3, l2=0.8, J1=0.1)
     z = rng.uniform([-4, -4, -8, -8], [4, 4, 8, 8], (500, 4))
@@ -192,7 +193,7 @@ def test_identifier_recovers_the_simulated_arm():
     0.5 N m of shoulder friction, the fit recovers (a, b, c, d1, d2) to 1 % and the friction to 5 %; it is accepted
     (far better than the nominal model). On the nominal arm it is not (no better than the nominal model)."""
     from acrobot_mj.arm import paper_model as dynamics
-    from acrobot_mj.controllers.robust import ModelIdentifier
+    from acrobot_mj.controllers.robust2 import ModelIdentifier
 
     p, _, _ = rb.model_variation("m2l2", 1.2)
     for params, friction, accept in ((p, (0.5, 0.0), True), (rb.PAPER, (0.0, 0.0), False)):
@@ -307,7 +308,7 @@ def test_pfl_linearize_with_shoulder_damping_matches_mujoco_finite_differences(r
 
     from acrobot_mj.arm import paper_model as dynamics, model
     from acrobot_mj.controllers.paper import damped_pfl_torque
-    from acrobot_mj.controllers.robust import pfl_linearize
+    from acrobot_mj.controllers.tvlqr import pfl_linearize
 
     b1 = 1.3
     m = model.load()
@@ -338,7 +339,7 @@ def test_balancer_designed_on_the_identified_damping_holds_a_damped_shoulder():
     identified damping balances: the state is at the upright to 1e-3 over the last 2 s. Without damping in the
     design the same run fails."""
     from acrobot_mj.controllers.paper import wrap_angle
-    from acrobot_mj.controllers.robust import pfl_linearize
+    from acrobot_mj.controllers.tvlqr import pfl_linearize
 
     b1 = 1.2
     case = rb.Case("model", "b1", 16, b1, 0, ())
@@ -363,7 +364,7 @@ def test_balancer_designed_on_the_identified_damping_holds_a_damped_shoulder():
     with pytest.raises(ParameterError, match="retune_every"):
         RobustController(retune_every=-1.0)
     assert RobustController(retune_every=None).retune_every is None
-    from acrobot_mj.controllers.robust import ModelIdentifier
+    from acrobot_mj.controllers.robust2 import ModelIdentifier
     with pytest.raises(ParameterError, match="floor must be a finite number > 0"):
         ModelIdentifier(floor=0.0)
 
@@ -374,7 +375,8 @@ def test_critical_shoulder_damping_leaves_an_uncontrollable_unstable_mode():
     the mode is controllable, and gains placed at the paper's poles grow without bound as beta approaches it;
     a gain placed below it is unstable above it and vice versa."""
     from acrobot_mj.controllers.paper import PAPER_POLES, place_gain
-    from acrobot_mj.controllers.robust import critical_shoulder_damping, pfl_linearize
+    from acrobot_mj.controllers.robust2 import critical_shoulder_damping
+    from acrobot_mj.controllers.tvlqr import pfl_linearize
 
     p = RobustController().params
     beta, s = critical_shoulder_damping(p)

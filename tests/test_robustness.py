@@ -134,7 +134,7 @@ def test_cli_errors_are_one_line(capsys):
 
 def test_controllers_by_name():
     from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.controllers.robust import TVLQRController
+    from acrobot_mj.controllers.tvlqr import TVLQRController
     from acrobot_mj.studies.search import BEST_KNOWN
 
     assert isinstance(rb.build_controller("robust"), TVLQRController)

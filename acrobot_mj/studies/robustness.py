@@ -538,7 +538,7 @@ ROBUST2_OPTIONS = {"balancer": str, "identify": bool, "identify_damping": bool, 
 
 
 def robust2_options(text: str) -> dict:
-    """Keyword arguments of :class:`acrobot_mj.controllers.robust.RobustController` from ``"KEY=VALUE,KEY=VALUE"`` (keys of
+    """Keyword arguments of :class:`acrobot_mj.controllers.robust2.RobustController` from ``"KEY=VALUE,KEY=VALUE"`` (keys of
     :data:`ROBUST2_OPTIONS`; booleans true/false, numbers, or none for the optional limits)."""
     out: dict = {}
     for item in filter(None, (x.strip() for x in text.split(","))):
@@ -564,19 +564,19 @@ def robust2_options(text: str) -> dict:
 
 
 def build_controller(spec: str):
-    """A controller by spec: "robust" (:class:`acrobot_mj.controllers.robust.TVLQRController` with its defaults), "robust2"
-    (:class:`acrobot_mj.controllers.robust.RobustController`: estimator, recovery, balancer on the feedback-linearized arm,
+    """A controller by spec: "robust" (:class:`acrobot_mj.controllers.tvlqr.TVLQRController` with its defaults), "robust2"
+    (:class:`acrobot_mj.controllers.robust2.RobustController`: estimator, recovery, balancer on the feedback-linearized arm,
     identification), "robust2:KEY=VALUE,..." (with options, :func:`robust2_options`, e.g.
     "robust2:balancer=lqr,identify=false", the first robust2), or any spec of
     :func:`acrobot_mj.studies.compare.make_controller`: "paper" (the paper's (26)), "search-best" (the paper's method with
     the search's best verified candidate), "spong" (the energy-based baseline at 20 N m), "traj:P1,P2,P3",
     "spong:LIMIT"."""
     if spec == "robust":
-        from acrobot_mj.controllers.robust import TVLQRController
+        from acrobot_mj.controllers.tvlqr import TVLQRController
 
         return TVLQRController()
     if spec == "robust2" or spec.startswith("robust2:"):
-        from acrobot_mj.controllers.robust import RobustController
+        from acrobot_mj.controllers.robust2 import RobustController
 
         return RobustController(**robust2_options(spec.partition(":")[2]))
     from acrobot_mj.studies.compare import make_controller

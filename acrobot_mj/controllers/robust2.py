@@ -1,31 +1,8 @@
-"""A robust variant of the paper's method: the planned swing-up (9) stabilized in the full state by a
-time-varying LQR (TVLQR) on the partially feedback-linearized arm, then a balancing controller.
+"""robust2: the TVLQR swing-up along the paper's plan (:class:`acrobot_mj.controllers.tvlqr.TVLQRController`) fed
+by a state estimator, with a balancer on the partially feedback-linearized arm redesigned on the model identified
+during the run (:class:`ModelIdentifier`), and an energy-based recovery.
 
-The paper tracks the planned elbow angle (9) with the PD law (16) and lets the passive shoulder follow; nothing
-feeds the shoulder's state back until the switching box (13), so any model error moves the shoulder off its
-planned path and (13) is never reached (with (26), link 1 one percent lighter is enough). This controller keeps
-the plan and adds the missing feedback:
-
-1. Plan (nominal model, offline): the paper's closed loop with (16) and (26) is integrated on the controller's
-   nominal model (:func:`acrobot_mj.sim.reference.reference_swingup`) up to the time t_f where it enters (13).
-   That gives the planned state z*(t) (the elbow follows (9)) and the planned elbow acceleration v*(t).
-2. Swing-up, t < t_f: the elbow acceleration command ``v = v*(t) - K(t) (z - z*(t))`` (angle errors wrapped
-   to [-pi, pi)) is made exact on the nominal model as in (16): ``tau = (v - g2(z)) / h2(z)``. With the input v
-   the elbow is a double integrator and the shoulder obeys (1); K(t) = R^-1 B(t)' S(t) is the TVLQR of that
-   system linearized along z*(t), S from the Riccati differential equation integrated backwards from
-   the LQR cost-to-go at the upright. With K = (0, Kp, 0, Kd) this is exactly (16); the TVLQR adds feedback from
-   the shoulder's error.
-3. Balancing, t >= t_f: ``tau = -K_b (z - z*)``, z* the nearest upright, with K_b from LQR or the paper's pole
-   placement (19).
-
-:class:`RobustController` (``robust2``) adds a state estimator, a balancer placed on the feedback-linearized
-arm and redesigned on the model identified during the run (:class:`ModelIdentifier`), and an energy-based
-recovery. The measurements behind the defaults of both, and what was tried and dropped, are in
-``docs/research/log.md``.
-
-At the nominal model the closed loop follows the paper's (26) run (switch at t_f = 4.108 s, the same peak torque).
-The switch is taken at the planned time t_f (latched, recorded in :attr:`switch`), not by the box (13): with a
-model error the state at t_f is near the upright but not inside the tight box.
+The measurements behind the defaults, and what was tried and dropped, are in ``docs/research/log.md``.
 """
 
 from __future__ import annotations
@@ -37,47 +14,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from acrobot_mj.arm import paper_model as dynamics
-from acrobot_mj.controllers.paper import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent,
-                      damped_pfl_torque, pfl_torque, place_gain, pole_placement_torque, validate_poles, wrap_angle)
-from acrobot_mj.errors import ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
-from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
+from acrobot_mj.controllers.paper import (PAPER_POLES, SwitchEvent, damped_pfl_torque, place_gain,
+                                          pole_placement_torque, validate_poles, wrap_angle)
+from acrobot_mj.controllers.tvlqr import TVLQRController, _diag, _positive, pfl_linearize
+from acrobot_mj.errors import ParameterError
 
-__all__ = ["TVLQRController", "RobustController", "StateEstimator", "ModelIdentifier", "Identification", "regressor",
-           "pfl_linearize", "pfl_torque", "critical_shoulder_damping", "BALANCERS", "ROBUST_BALANCERS"]
+__all__ = ["RobustController", "StateEstimator", "ModelIdentifier", "Identification", "regressor",
+           "critical_shoulder_damping", "ROBUST_BALANCERS"]
 
-BALANCERS = ("lqr", "poles")
 #: balancers of :class:`RobustController`: pole placement on the feedback-linearized arm, or the torque LQR
 ROBUST_BALANCERS = ("pfl", "lqr")
-_H = 1e-30  # complex-step size
-
-
-def _pfl_derivative(z, v, params: AcrobotParams, shoulder_damping: float = 0.0):
-    """State derivative (6) when the elbow torque makes q2ddot = v on the model ``params``: tau = (v - g2) / h2.
-
-    With a shoulder damping b1 [N m s/rad] the elbow torque of :func:`acrobot_mj.controllers.paper.damped_pfl_torque` still
-    makes q2ddot = v, and the shoulder row ``N11 q1ddot + N12 v + M1 + P1 + b1 q1dot = 0`` gains
-    ``-b1 q1dot / N11`` (the elbow's damping is cancelled by that torque and does not appear)."""
-    k = dynamics.coefficients(params)
-    tau = pfl_torque(z[..., 0], z[..., 1], z[..., 2], z[..., 3], v, k)
-    d = dynamics.state_derivative(z, tau, params)
-    if shoulder_damping:
-        d[..., 2] = d[..., 2] - shoulder_damping * z[..., 2] / dynamics.inertia_terms(z[..., 1], k)[0]
-    return d
-
-
-def pfl_linearize(params: AcrobotParams, z0, v0: float, shoulder_damping: float = 0.0):
-    """(A, B) of the partially feedback-linearized arm (input v = q2ddot [rad/s^2]) at (z0, v0).
-
-    Complex-step derivatives of :func:`acrobot_mj.arm.paper_model.state_derivative` composed with the exact elbow
-    linearization, exact to rounding. Shapes (4, 4) and (4, 1). ``shoulder_damping`` [N m s/rad]: viscous
-    damping of the passive shoulder in the arm (the elbow torque cancels the elbow's own damping, see
-    :func:`acrobot_mj.controllers.paper.damped_pfl_torque`).
-    """
-    z0 = np.asarray(z0, dtype=float)
-    A = (_pfl_derivative(z0 + 1j * _H * np.eye(4), v0 + 0j, params, shoulder_damping).imag / _H).T
-    B = (_pfl_derivative(z0 + 0j, v0 + 1j * _H, params, shoulder_damping).imag / _H).reshape(4, 1)
-    return A, B
 
 
 def critical_shoulder_damping(params: AcrobotParams = PAPER) -> tuple[float, float]:
@@ -98,157 +45,6 @@ def critical_shoulder_damping(params: AcrobotParams = PAPER) -> tuple[float, flo
     n11, n12, _ = dynamics.inertia_terms(0.0, k)
     s = math.sqrt(k.d2 / n12)
     return float((k.d1 + k.d2 - n11 * s * s) / s), float(s)
-
-
-def _positive(name: str, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v) \
-            or v <= 0:
-        raise ParameterError(f"{name} must be a finite number > 0, got {v!r}")
-    return float(v)
-
-
-def _diag(name: str, q) -> np.ndarray:
-    a = np.asarray(q, dtype=float)
-    if a.shape != (4,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
-        raise ParameterError(f"{name} must be 4 finite numbers > 0 (weights of q1, q2, q1dot, q2dot), got {q!r}")
-    return a
-
-
-@dataclass
-class TVLQRController:
-    """The paper's planned swing-up, stabilized by TVLQR on the feedback-linearized arm; then balancing.
-
-    Args:
-      trajectory: the planned elbow trajectory (9) (default (26)); the nominal closed loop with (16) must enter
-        (13) within ``horizon``.
-      params: the controller's nominal model (the simulated arm may differ).
-      Kp, Kd, alpha: (16)'s gains [1/s^2, 1/s] and the box (13) that define the nominal plan and t_f.
-      Q: TVLQR weights on the state error (q1, q2, q1dot, q2dot) [1/rad^2, 1/rad^2, s^2/rad^2, s^2/rad^2].
-      R: TVLQR weight on the elbow acceleration command [s^4/rad^2].
-      balance: "lqr" (continuous LQR of the upright with ``Q_balance``, ``R_balance`` on the torque) or "poles"
-        (the paper's pole placement (19) with ``poles``).
-      torque_limit: saturation of the elbow torque [N m], or None for none.
-      grid_step: time step of the tabulated plan and gains [s] (linear interpolation in between).
-      horizon: longest plan searched for the switch [s].
-
-    Implements ``controller(t, z) -> (tau, phase)``, phase 0 swing-up, 1 balancing; ``reset()``.
-    """
-
-    trajectory: Trajectory = PAPER_26
-    params: AcrobotParams = PAPER
-    Kp: float = PAPER_KP
-    Kd: float = PAPER_KD
-    alpha: tuple = PAPER_ALPHA
-    Q: tuple = (10.0, 10.0, 1.0, 1.0)
-    R: float = 1e-2
-    balance: str = "lqr"
-    Q_balance: tuple = (10.0, 10.0, 1.0, 1.0)
-    R_balance: float = 1.0
-    poles: tuple = PAPER_POLES
-    torque_limit: float | None = None
-    grid_step: float = 1e-3
-    horizon: float = 10.0
-    switch: SwitchEvent | None = field(default=None, init=False)
-
-    phases = ("swing-up", "balancing")
-
-    def __post_init__(self) -> None:
-        import control
-        from scipy.integrate import solve_ivp
-
-        from acrobot_mj.sim.reference import reference_swingup
-
-        if self.balance not in BALANCERS:
-            raise ParameterError(f"balance must be one of {BALANCERS}, got {self.balance!r}")
-        self.R = _positive("R", self.R)
-        self.R_balance = _positive("R_balance", self.R_balance)
-        self.grid_step = _positive("grid_step", self.grid_step)
-        if self.torque_limit is not None:
-            self.torque_limit = _positive("torque_limit", self.torque_limit)
-        Q, Qb = _diag("Q", self.Q), _diag("Q_balance", self.Q_balance)
-        self.Q, self.Q_balance = tuple(Q), tuple(Qb)
-        paper = HybridController(self.trajectory, params=self.params, Kp=self.Kp, Kd=self.Kd, alpha=self.alpha,
-                                 poles=self.poles)
-        plan = reference_swingup(paper, params=self.params, t_end=self.horizon, rtol=1e-10, atol=1e-10)
-        if plan.switch_time is None:
-            tr = self.trajectory
-            raise ParameterError(f"the plan (p1, p2, p3) = ({tr.p1:g}, {tr.p2:g}, {tr.p3:g}) does not reach the box"
-                                 f" (13) within {self.horizon:g} s at the nominal model; choose one that does,"
-                                 " e.g. the paper's (26)")
-        t_f = float(plan.switch_time)
-        n = max(2, int(math.ceil(t_f / self.grid_step)))
-        tg = np.linspace(0.0, t_f, n + 1)
-        zg = plan(tg)
-        tau = np.array([paper.tracking_torque(t, z) for t, z in zip(tg, zg)])
-        vg = dynamics.qacc(zg, tau, self.params)[:, 1]
-        lin = [pfl_linearize(self.params, z, v) for z, v in zip(zg, vg)]
-        A = np.array([a for a, _ in lin])
-        B = np.array([b for _, b in lin])
-        Qm, r_inv = np.diag(Q), 1.0 / self.R
-        A0, B0 = pfl_linearize(self.params, np.zeros(4), 0.0)
-        _, S_f, _ = control.lqr(A0, B0, Qm, np.array([[self.R]]))
-        dt = tg[1] - tg[0]
-
-        def riccati(t, s):
-            i = min(max(int(t / dt), 0), n - 1)
-            w = t / dt - i
-            Ai, Bi = A[i] + w * (A[i + 1] - A[i]), B[i] + w * (B[i + 1] - B[i])
-            S = s.reshape(4, 4)
-            return -(Ai.T @ S + S @ Ai - r_inv * (S @ Bi) @ (Bi.T @ S) + Qm).ravel()
-
-        sol = solve_ivp(riccati, (t_f, 0.0), np.asarray(S_f, dtype=float).ravel(), dense_output=True,
-                        rtol=1e-8, atol=1e-8)
-        S = sol.sol(tg).T.reshape(-1, 4, 4)
-        self.gains = r_inv * np.einsum("kji,kjl->kl", B, S)  # K(t) on the grid, shape (n + 1, 4)
-        if self.balance == "lqr":
-            Ab, Bb = dynamics.linearize(self.params)
-            Kb, _, _ = control.lqr(Ab, Bb, np.diag(Qb), np.array([[self.R_balance]]))
-            self.K_balance = np.asarray(Kb, dtype=float).ravel()
-        else:
-            self.K_balance = paper.K
-        self.t_f, self.plan_t, self.plan_z, self.plan_v = t_f, tg, zg, vg
-        self._dt, self._n = dt, n
-        self._k = dynamics.coefficients(self.params)
-        self._Kb = tuple(float(x) for x in self.K_balance)
-
-    def reset(self) -> None:
-        """Forget the switch (a new run starts in the swing-up)."""
-        self.switch = None
-
-    def planned(self, t: float):
-        """Planned state z*(t) [rad, rad/s], elbow acceleration v*(t) [rad/s^2] and gain K(t) (interpolated)."""
-        x = min(max(t, 0.0), self.t_f) / self._dt
-        i = min(int(x), self._n - 1)
-        w = x - i
-        z, v, K = self.plan_z, self.plan_v, self.gains
-        return z[i] + w * (z[i + 1] - z[i]), v[i] + w * (v[i + 1] - v[i]), K[i] + w * (K[i + 1] - K[i])
-
-    def swing_up_torque(self, t: float, z) -> float:
-        """``tau = (v - g2) / h2`` with ``v = v*(t) - K(t) (z - z*(t))`` on the nominal model [N m]."""
-        zs, vs, K = self.planned(t)
-        e1, e2 = wrap_angle(z[0] - zs[0]), wrap_angle(z[1] - zs[1])
-        v = vs - (K[0] * e1 + K[1] * e2 + K[2] * (z[2] - zs[2]) + K[3] * (z[3] - zs[3]))
-        return float(pfl_torque(z[0], z[1], z[2], z[3], v, self._k))
-
-    def balancing_torque(self, z) -> float:
-        """``tau = -K_b (z - z*)``, z* the nearest upright equilibrium [N m]."""
-        K = self._Kb
-        return -float(K[0] * wrap_angle(z[0]) + K[1] * wrap_angle(z[1]) + K[2] * z[2] + K[3] * z[3])
-
-    def __call__(self, t: float, z) -> tuple[float, int]:
-        """Torque [N m] and phase at time t [s] and measured state z."""
-        if self.switch is None and t < self.t_f:
-            tau, phase = self.swing_up_torque(t, z), 0
-        else:
-            if self.switch is None:
-                self.switch = SwitchEvent(float(t), tuple(float(x) for x in z))
-            tau, phase = self.balancing_torque(z), 1
-        if self.torque_limit is not None:
-            tau = min(max(tau, -self.torque_limit), self.torque_limit)
-        return tau, phase
-
-
-# --- robust2: state estimation, delay compensation, recovery ---------------------------------------------------
 
 
 def _accel(z, tau: float, k) -> tuple[float, float]:
