@@ -34,11 +34,10 @@ import math
 import numpy as np
 
 from acrobot_mj.arm import paper_model as dynamics
-from acrobot_mj.studies import robustness as rb
-from acrobot_mj.controllers.paper import place_gain
 from acrobot_mj.arm.params import PAPER
-from acrobot_mj.controllers.paper import pfl_torque
+from acrobot_mj.controllers.paper import pfl_torque, place_gain
 from acrobot_mj.controllers.tvlqr import pfl_linearize
+from acrobot_mj.studies import robustness as rb
 
 VARIABLES = ("m1l1", "J1", "m2l2", "m2", "J2")
 POLE_VALUES = (1, 1.5, 2, 2.5, 3, 4, 5, 6, 8, 10, 15, 20)
