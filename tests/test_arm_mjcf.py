@@ -45,10 +45,20 @@ def test_paper_arm_is_models_acrobot_xml_but_for_the_comment():
     assert model.params_of(a) == ARMS["paper"].to_params()
 
 
-def test_two_link_arm_of_any_params_matches_acrobot_model_text():
-    """For a reach up to the paper's 3 m; a longer arm's cameras are set back (below)."""
-    p = ARMS["paper"].to_params().replace(m1=1.7, L2=1.3, l2=0.4, J2=0.05, g=9.81)
-    assert _strip_comment(arm_mjcf.mjcf(Arm.from_params(p))) == _strip_comment(model.mjcf(p))
+def test_fixed_cameras_keep_the_paper_framing_and_change_nothing_else():
+    """Up to the paper's 3 m reach the option changes nothing; beyond it the default sets the cameras back in
+    proportion to the reach, ``fixed_cameras`` keeps them where they are for the paper's arm."""
+    short = Arm.from_params(model.PAPER.replace(m1=1.7, L2=1.3, l2=0.4, J2=0.05, g=9.81))
+    assert arm_mjcf.mjcf(short) == arm_mjcf.mjcf(short, fixed_cameras=True)
+    long = Arm.from_params(model.PAPER.replace(L2=3.0, l2=1.5))  # reach 4 m
+    paper = arm_mjcf.load(ARMS["paper"])
+    scaled = arm_mjcf.load(long)
+    fixed = mujoco.MjModel.from_xml_string(arm_mjcf.mjcf(long, fixed_cameras=True))
+    np.testing.assert_array_equal(fixed.cam_pos, paper.cam_pos)
+    np.testing.assert_allclose(scaled.cam_pos, paper.cam_pos * 4.0 / 3.0, rtol=1e-5)
+    for field in ("body_mass", "body_inertia", "body_ipos", "body_pos", "jnt_axis", "dof_damping", "site_pos",
+                  "actuator_trnid", "cam_quat", "cam_fovy"):
+        np.testing.assert_array_equal(getattr(fixed, field), getattr(scaled, field), err_msg=field)
 
 
 @pytest.mark.parametrize("name", list(ARMS))

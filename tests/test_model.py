@@ -28,6 +28,66 @@ def test_models_file_encodes_exactly_the_paper_parameters():
     np.testing.assert_array_equal(m.body(model.LINK2).iquat, [1, 0, 0, 0])
 
 
+def _physics_arrays(m: mujoco.MjModel) -> dict:
+    """Every array of the compiled model that the physics (or the named cameras and site) read, and the options."""
+    arrays = {k: np.array(getattr(m, k)) for k in dir(m)
+              if k.split("_")[0] in ("body", "jnt", "dof", "actuator", "site", "cam")
+              and isinstance(getattr(m, k), np.ndarray)}
+    arrays.update({"opt.timestep": m.opt.timestep, "opt.integrator": m.opt.integrator,
+                   "opt.gravity": np.array(m.opt.gravity), "opt.disableflags": m.opt.disableflags,
+                   "sizes": (m.nq, m.nv, m.nu, m.nbody, m.njnt, m.nsite, m.ncam)})
+    return arrays
+
+
+def test_generated_paper_model_compiles_to_the_models_file():
+    """The compiled MJCF of PAPER equals the compiled models/acrobot.xml in every physics array, bit for bit."""
+    generated = _physics_arrays(mujoco.MjModel.from_xml_string(model.mjcf(PAPER)))
+    shipped = _physics_arrays(mujoco.MjModel.from_xml_path(str(REPO / "models" / "acrobot.xml")))
+    assert generated.keys() == shipped.keys() and len(generated) > 40
+    for name, value in shipped.items():
+        np.testing.assert_array_equal(generated[name], value, err_msg=name)
+
+
+def _variants():
+    """Every simulated arm of the robustness study's model category, lengths x 0.75 .. 1.25, and joint damping
+    and friction on either joint: ``(params, damping, frictionloss)``."""
+    from acrobot_mj.studies import robustness
+
+    cases = [robustness.model_variation(var, v) for var in robustness.MODEL_VARIABLES
+             for v in robustness.levels("model", variable=var)]
+    for name in ("m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "g"):
+        cases += [(PAPER.replace(**{name: getattr(PAPER, name) * f}), (0.0, 0.0), (0.0, 0.0)) for f in (0.75, 1.25)]
+    cases.append((PAPER.replace(L1=1.25 * PAPER.L1, L2=1.25 * PAPER.L2, l2=1.25 * PAPER.l2), (0.0, 0.0), (0.0, 0.0)))
+    cases += [(PAPER, d, c) for d in ((0.0, 0.0), (0.3, 0.0), (0.0, 1.57)) for c in ((0.0, 0.0), (0.2, 0.0), (0.0, 3.1))]
+    return cases
+
+
+def test_every_params_variant_compiles_to_exactly_its_parameters():
+    """Masses, centres of mass, inertias, joint positions, damping, friction and gravity are the AcrobotParams
+    fields and the options exactly; the cameras stay where they frame the paper's arm, also for a longer one."""
+    paper = model.load()
+    cases = _variants()
+    assert len(cases) > 200 and max(p.L1 + p.L2 for p, _, _ in cases) == 3.75
+    for p, damping, friction in cases:
+        m = model.load(p, timestep=2e-3, integrator="Euler", damping=damping, frictionloss=friction)
+        np.testing.assert_array_equal(m.body_mass, [0.0, p.m1, p.m2])
+        np.testing.assert_array_equal(m.body_ipos, [[0, 0, 0], [0, 0, p.l1], [0, 0, p.l2]])
+        np.testing.assert_array_equal(m.body_inertia[1:], [[p.J1, p.J1, p.J1 * 1e-3], [p.J2, p.J2, p.J2 * 1e-3]])
+        np.testing.assert_array_equal(m.body_iquat[1:], [[1, 0, 0, 0]] * 2)
+        np.testing.assert_array_equal(m.body_pos, [[0, 0, 0], [0, 0, 0], [0, 0, p.L1]])
+        np.testing.assert_array_equal(m.site(model.TIP).pos[[0, 2]], [0, p.L2])
+        np.testing.assert_array_equal(m.dof_damping, damping)
+        np.testing.assert_array_equal(m.dof_frictionloss, friction)
+        np.testing.assert_array_equal(m.opt.gravity, [0, 0, -p.g])
+        assert m.opt.timestep == 2e-3 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+        for name in ("jnt_type", "jnt_axis", "jnt_pos", "jnt_limited", "jnt_stiffness", "dof_armature",
+                     "actuator_trnid", "actuator_gear", "actuator_gainprm", "actuator_biasprm", "actuator_ctrllimited",
+                     "actuator_forcelimited", "cam_pos", "cam_quat", "cam_fovy"):
+            np.testing.assert_array_equal(getattr(m, name), getattr(paper, name), err_msg=name)
+        Handles.of(m)  # the names stay
+        assert model.params_of(m) == p
+
+
 def test_packaged_path_is_the_models_file():
     assert model.packaged_model_path().read_text() == (REPO / "models" / "acrobot.xml").read_text()
 

@@ -1,4 +1,4 @@
-"""The MJCF model of any :class:`~acrobot_mj.arm.description.Arm`, in the style of :mod:`acrobot_mj.arm.model`.
+"""The MJCF model of any :class:`~acrobot_mj.arm.description.Arm`: the package's one MJCF generator.
 
 Conventions: the base joint is at the world origin, the arm moves in the x-z plane, every hinge turns about
 the world y axis, and with ``qpos = 0`` all links point straight up (+z); ``qpos`` is ``q`` of
@@ -9,9 +9,10 @@ have none. Joint damping and Coulomb friction are the links' ``damping`` and ``f
 
 Names (:func:`names`): bodies and link geoms ``link1 .. linkN``; joints ``shoulder``, ``elbow``, then
 ``joint3 .. jointN``; motors ``<joint>_motor``; the site ``tip`` at the free end; cameras ``side`` and
-``side_close``, placed as for the paper's 3 m arm and set back in proportion for a longer reach. For a
-two-link Acrobot of reach <= 3 m the text equals :func:`acrobot_mj.arm.model.mjcf` apart from the leading comment
-(a test proves it), so :func:`mjcf` of the ``paper`` arm is ``models/acrobot.xml`` but for that comment.
+``side_close``, placed as for the paper's 3 m arm and set back in proportion for a longer reach (unless
+``fixed_cameras``). :func:`acrobot_mj.arm.model.mjcf` of :class:`~acrobot_mj.arm.params.AcrobotParams` is this
+function's text of :meth:`Arm.from_params <acrobot_mj.arm.description.Arm.from_params>`, so ``models/acrobot.xml``
+is :func:`mjcf` of the ``paper`` arm but for the leading comment (which names the arm).
 """
 
 from __future__ import annotations
@@ -23,11 +24,17 @@ from typing import NamedTuple
 import mujoco
 
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.arm.model import INTEGRATORS
 from .builtin import ARMS
 from .description import Arm
 
-__all__ = ["Names", "names", "mjcf", "load", "model_file", "packaged_model_path", "write_models"]
+__all__ = ["INTEGRATORS", "Names", "names", "mjcf", "load", "model_file", "packaged_model_path", "write_models"]
+
+INTEGRATORS = {
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}  #: MJCF integrator name -> MuJoCo's enum value
 
 #: Link colours (RGBA) from the base outwards, repeated for longer arms; the first two are the Acrobot's.
 _COLOURS = ("0.12 0.35 0.80 1", "0.90 0.40 0.08 1", "0.15 0.60 0.30 1", "0.60 0.25 0.70 1", "0.80 0.65 0.10 1")
@@ -122,13 +129,15 @@ def _motor(arm: Arm, nm: Names, k: int) -> str:
     return f'    <motor name="{nm.motors[k]}" joint="{nm.joints[j]}" gear="1" {limits}/>'
 
 
-def mjcf(arm: Arm, *, timestep: float = 1e-3, integrator: str = "RK4") -> str:
+def mjcf(arm: Arm, *, timestep: float = 1e-3, integrator: str = "RK4", fixed_cameras: bool = False) -> str:
     """The MJCF text of ``arm``.
 
     Args:
-      arm: the arm (masses [kg], lengths [m], inertias [kg m^2], gravity [m/s^2], joints).
+      arm: the arm (masses [kg], lengths [m], inertias [kg m^2], gravity [m/s^2], joints, damping, friction).
       timestep: physics timestep [s], > 0.
-      integrator: one of :data:`acrobot_mj.arm.model.INTEGRATORS` ("RK4" by default).
+      integrator: one of :data:`INTEGRATORS` ("RK4" by default).
+      fixed_cameras: keep the cameras where they frame the paper's 3 m arm (9.5 m and 6 m away) whatever the
+        reach; by default they are set back in proportion for a reach above 3 m.
     """
     if not isinstance(arm, Arm):
         raise ParameterError(f"arm must be an Arm, got {type(arm).__name__}")
@@ -137,7 +146,7 @@ def mjcf(arm: Arm, *, timestep: float = 1e-3, integrator: str = "RK4") -> str:
     if integrator not in INTEGRATORS:
         raise ParameterError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
     nm = names(arm)
-    scale = max(1.0, arm.reach / _PAPER_REACH)  # the paper's framing, set back for a longer arm
+    scale = 1.0 if fixed_cameras else max(1.0, arm.reach / _PAPER_REACH)  # the paper's framing, set back for a longer arm
     materials = "".join(f'    <material name="link{c + 1}" rgba="{_COLOURS[c]}"/>\n'
                         for c in range(min(arm.n, len(_COLOURS))))
     bodies = []
