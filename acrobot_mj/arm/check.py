@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from acrobot_mj.arm.paper_check import ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, VELOCITY_RANGE, CheckReport, _rel
+from acrobot_mj.arm.paper_check import (ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, VELOCITY_RANGE, CheckReport, _rel,
+                                        unforced_energy_drift)
 from acrobot_mj.errors import ParameterError
 from . import dynamics
 from .description import ACTIVE, JOINT_KINDS, Arm, Link
@@ -102,21 +103,9 @@ def energy_drift(arm: Arm, *, z0=None, duration: float = 20.0, timestep: float =
     adr = _addresses(model, conservative)
     qadr, dadr, _ = adr
     _set(model, data, adr, np.asarray(z0, dtype=float))
-    steps = int(round(duration / timestep))
-    zs = np.empty((steps + 1, 2 * n))
-    zs[0, :n], zs[0, n:] = data.qpos[qadr], data.qvel[dadr]
-    for i in range(steps):
-        mujoco.mj_step(model, data)
-        zs[i + 1, :n], zs[i + 1, n:] = data.qpos[qadr], data.qvel[dadr]
-    e = dynamics.energy(conservative, zs)
-    e_min = -float(np.sum(dynamics.terms(conservative).gbeta))
-    scale = e[0] - e_min
-    return {
-        "energy_drift": float(np.max(np.abs(e - e[0])) / scale),
-        "energy_final_drift": float(abs(e[-1] - e[0]) / scale),
-        "energy_duration_s": duration,
-        "energy_timestep_s": timestep,
-    }
+    return unforced_energy_drift(model, data, lambda d: np.concatenate([d.qpos[qadr], d.qvel[dadr]]),
+                                 lambda zs: dynamics.energy(conservative, zs),
+                                 -float(np.sum(dynamics.terms(conservative).gbeta)), duration=duration)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -78,6 +78,32 @@ def mujoco_linearization(model, data, handles: Handles, z0, tau0: float, *, eps:
     return A, B
 
 
+def unforced_energy_drift(model, data, state, energy, e_min: float, *, duration: float) -> dict:
+    """Step ``model, data`` (already at the start) for ``duration`` [s] with the controls left as they are, and
+    return the relative drift of ``energy`` (states (steps + 1, 2n) -> energies [J]) on the states
+    ``state(data)``: ``max_t |E(t) - E(0)| / (E(0) - e_min)`` and the same at the end, with e_min the lowest
+    possible energy [J]. The one energy-drift measurement of this check and of :mod:`acrobot_mj.arm.check`.
+    """
+    import mujoco
+
+    timestep = model.opt.timestep
+    steps = int(round(duration / timestep))
+    z = state(data)
+    zs = np.empty((steps + 1, z.shape[0]))
+    zs[0] = z
+    for i in range(steps):
+        mujoco.mj_step(model, data)
+        zs[i + 1] = state(data)
+    e = energy(zs)
+    scale = e[0] - e_min
+    return {
+        "energy_drift": float(np.max(np.abs(e - e[0])) / scale),
+        "energy_final_drift": float(abs(e[-1] - e[0]) / scale),
+        "energy_duration_s": duration,
+        "energy_timestep_s": timestep,
+    }
+
+
 def energy_drift(params: AcrobotParams = PAPER, *, z0=(math.pi - 1.0, 1.0, 0.0, 0.0), duration: float = 20.0,
                  timestep: float = 1e-3) -> dict:
     """Unforced (tau = 0) RK4 run: relative drift of the total energy of (1)-(2).
@@ -94,21 +120,9 @@ def energy_drift(params: AcrobotParams = PAPER, *, z0=(math.pi - 1.0, 1.0, 0.0, 
     data = mujoco.MjData(model)
     h = Handles.of(model)
     h.set_state(model, data, z0)
-    n = int(round(duration / timestep))
-    zs = np.empty((n + 1, 4))
-    zs[0] = h.state(data)
-    for i in range(n):
-        mujoco.mj_step(model, data)
-        zs[i + 1] = h.state(data)
-    e = dynamics.energy(zs, params)
     k = dynamics.coefficients(params)
-    scale = e[0] + k.d1 + k.d2
-    return {
-        "energy_drift": float(np.max(np.abs(e - e[0])) / scale),
-        "energy_final_drift": float(abs(e[-1] - e[0]) / scale),
-        "energy_duration_s": duration,
-        "energy_timestep_s": timestep,
-    }
+    return unforced_energy_drift(model, data, h.state, lambda zs: dynamics.energy(zs, params), -(k.d1 + k.d2),
+                                 duration=duration)
 
 
 @dataclass(frozen=True)
