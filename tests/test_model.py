@@ -58,7 +58,8 @@ def _variants():
     for name in ("m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "g"):
         cases += [(PAPER.replace(**{name: getattr(PAPER, name) * f}), (0.0, 0.0), (0.0, 0.0)) for f in (0.75, 1.25)]
     cases.append((PAPER.replace(L1=1.25 * PAPER.L1, L2=1.25 * PAPER.L2, l2=1.25 * PAPER.l2), (0.0, 0.0), (0.0, 0.0)))
-    cases += [(PAPER, d, c) for d in ((0.0, 0.0), (0.3, 0.0), (0.0, 1.57)) for c in ((0.0, 0.0), (0.2, 0.0), (0.0, 3.1))]
+    cases += [(PAPER, d, c) for d in ((0.0, 0.0), (0.3, 0.0), (0.0, 1.57))
+              for c in ((0.0, 0.0), (0.2, 0.0), (0.0, 3.1))]
     return cases
 
 

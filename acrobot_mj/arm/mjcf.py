@@ -146,7 +146,8 @@ def mjcf(arm: Arm, *, timestep: float = 1e-3, integrator: str = "RK4", fixed_cam
     if integrator not in INTEGRATORS:
         raise ParameterError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
     nm = names(arm)
-    scale = 1.0 if fixed_cameras else max(1.0, arm.reach / _PAPER_REACH)  # the paper's framing, set back for a longer arm
+    # the paper's framing, set back for a longer arm unless fixed
+    scale = 1.0 if fixed_cameras else max(1.0, arm.reach / _PAPER_REACH)
     materials = "".join(f'    <material name="link{c + 1}" rgba="{_COLOURS[c]}"/>\n'
                         for c in range(min(arm.n, len(_COLOURS))))
     bodies = []
