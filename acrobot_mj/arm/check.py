@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from acrobot_mj.arm.paper_check import (ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, VELOCITY_RANGE, CheckReport, _rel,
-                                        unforced_energy_drift)
+                                        linearization_error, unforced_energy_drift)
 from acrobot_mj.errors import ParameterError
 from . import dynamics
 from .description import ACTIVE, JOINT_KINDS, Arm, Link
@@ -173,8 +173,7 @@ def _run_arm_checks(arm: Arm, *, samples: int, seed: int | None, energy_duration
 
     def lin_error(z0, tau0) -> float:
         A_mj, B_mj = mujoco_linearization(euler, edata, rigid, z0, tau0)
-        A, B = dynamics.linearize(rigid, z0, tau0)
-        return float(max(np.max(np.abs(A_mj - A)) / np.max(np.abs(A)), np.max(np.abs(B_mj - B)) / np.max(np.abs(B))))
+        return linearization_error(A_mj, B_mj, *dynamics.linearize(rigid, z0, tau0))
 
     lin_random = max(lin_error(z[i], tau[i]) for i in range(max(1, samples // 10)))
     E = dynamics.energy(rigid, z)

@@ -50,6 +50,12 @@ def _rel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.max(np.abs(a - b), axis=axes) / np.max(np.abs(b), axis=axes)
 
 
+def linearization_error(A_mj, B_mj, A, B) -> float:
+    """Relative error of MuJoCo's linearization (A_mj, B_mj) against the analytic (A, B): the larger of the two
+    max-abs differences, each over the max-abs of its reference."""
+    return float(max(np.max(np.abs(A_mj - A)) / np.max(np.abs(A)), np.max(np.abs(B_mj - B)) / np.max(np.abs(B))))
+
+
 def mujoco_linearization(model, data, handles: Handles, z0, tau0: float, *, eps: float = 1e-6):
     """Continuous-time (A, B) at (z0, tau0) from MuJoCo's ``mjd_transitionFD`` (centred differences).
 
@@ -208,8 +214,7 @@ def _run_checks(params, samples, seed, energy_duration, analytic_params) -> Chec
 
     def lin_error(z0, tau0) -> float:
         A_mj, B_mj = mujoco_linearization(euler, edata, eh, z0, tau0)
-        A, B = dynamics.linearize(ana, z0, tau0)
-        return float(max(np.max(np.abs(A_mj - A)) / np.max(np.abs(A)), np.max(np.abs(B_mj - B)) / np.max(np.abs(B))))
+        return linearization_error(A_mj, B_mj, *dynamics.linearize(ana, z0, tau0))
 
     lin_random = max(lin_error(z[i], tau[i]) for i in range(max(1, samples // 10)))
     energy = energy_drift(params, duration=energy_duration)
