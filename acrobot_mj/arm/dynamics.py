@@ -51,12 +51,15 @@ __all__ = [
     "potential_energy_kernel",
     "qacc_kernel",
     "rk4_step_kernel",
+    "active_torque_kernel",
     "work_shape",
+    "active_work_shape",
     "mass_matrix",
     "bias",
     "gravity",
     "coriolis",
     "qacc",
+    "active_torques",
     "state_derivative",
     "kinetic_energy",
     "potential_energy",
@@ -74,12 +77,14 @@ class ArmTerms(NamedTuple):
     gbeta: (n,) ``g beta_i`` [N m], ``beta_i = m_i l_i + L_i mu_i``; ``V = sum_i gbeta_i cos th_i``.
     damping: (n,) viscous joint damping [N m s/rad].
     active: (nu,) int64, the joints driven by ``tau[0], tau[1], ...``.
+    passive: (n - nu,) int64, the unactuated joints, ascending.
     """
 
     H: np.ndarray
     gbeta: np.ndarray
     damping: np.ndarray
     active: np.ndarray
+    passive: np.ndarray
 
 
 def terms(arm: Arm) -> ArmTerms:
@@ -106,7 +111,7 @@ def _terms(arm: Arm) -> ArmTerms:
         for j in range(i + 1, n):
             H[i, j] = H[j, i] = L[i] * beta[j]
     out = ArmTerms(H=H, gbeta=arm.gravity * beta, damping=np.array([link.damping for link in arm.links]),
-                   active=np.array(arm.active, dtype=np.int64))
+                   active=np.array(arm.active, dtype=np.int64), passive=np.array(arm.passive, dtype=np.int64))
     for a in out:
         a.setflags(write=False)
     return out
@@ -213,6 +218,13 @@ def mass_matrix_kernel(k, q, out, work):
     n = q.shape[0]
     sn, cs = work[n], work[n + 1]
     _link_trig(q, sn, cs)
+    _joint_mass_matrix(k, sn, cs, out)
+
+
+@jitable
+def _joint_mass_matrix(k, sn, cs, out):
+    """N = T' Nt T [kg m^2] into out (n, n), from the link angles' sines and cosines."""
+    n = sn.shape[0]
     _absolute_mass_matrix(k, sn, cs, out)
     for j in range(n - 2, -1, -1):  # columns: Nt T
         for a in range(n):
@@ -318,6 +330,53 @@ def rk4_step_kernel(k, q, qd, tau, h, stages, work):
         qd[i] = qd[i] + h * sv[i]
 
 
+@jitable
+def active_work_shape(n):
+    """Shape of the scratch array ``pwork`` of :func:`active_torque_kernel`, for n links: (n + 2, n)."""
+    return (n + 2, n)
+
+
+@jitable
+def active_torque_kernel(k, q, qd, v, out, work, pwork):
+    """Collocated partial feedback linearization: the torques ``tau`` (nu,) [N m] of the active joints that make
+    their accelerations equal ``v`` (nu,) [rad/s^2] exactly on the model, into out.
+
+    With the joints split into passive (p) and active (a) and ``h = C + G + D qdot``, the passive rows of the
+    equations of motion give ``N_pp qddot_p = -(h_p + N_pa v)`` and the active rows ``tau = N_ap qddot_p +
+    N_aa v + h_a``. N_pp is a principal submatrix of the positive definite N, hence positive definite: the
+    solve never fails, for any arm and state. work: scratch of :func:`work_shape`; pwork: of
+    :func:`active_work_shape`.
+    """
+    n = q.shape[0]
+    na, npas = k.active.shape[0], k.passive.shape[0]
+    N, sn, cs, om = work[:n], work[n], work[n + 1], work[n + 2]
+    S, hb, r = pwork[:n], pwork[n], pwork[n + 1]
+    _link_trig(q, sn, cs)  # once for N and h
+    _joint_mass_matrix(k, sn, cs, N)
+    absolute_angles_kernel(qd, om)
+    _absolute_bias(k, sn, cs, om, hb)
+    _suffix_sum(hb)
+    for i in range(n):
+        hb[i] = hb[i] + k.damping[i] * qd[i]
+    for i in range(npas):
+        pi = k.passive[i]
+        s = -hb[pi]
+        for a in range(na):
+            s = s - N[pi, k.active[a]] * v[a]
+        r[i] = s
+        for j in range(npas):
+            S[i, j] = N[pi, k.passive[j]]
+    _solve_spd(S[:npas, :npas], r[:npas])  # r <- qddot_p
+    for a in range(na):
+        ai = k.active[a]
+        s = hb[ai]
+        for i in range(npas):
+            s = s + N[ai, k.passive[i]] * r[i]
+        for b in range(na):
+            s = s + N[ai, k.active[b]] * v[b]
+        out[a] = s
+
+
 # --- numba loops over a flattened batch ---------------------------------------------------------------------
 
 # error_model='numpy': a float division follows IEEE (no zero check per division; N is positive definite)
@@ -350,6 +409,15 @@ def _qacc_batch(k, q, qd, tau, out):
     work = np.empty(work_shape(q.shape[1]), dtype=out.dtype)
     for b in range(q.shape[0]):
         qacc_kernel(k, q[b], qd[b], tau[b], out[b], work)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _active_torque_batch(k, q, qd, v, out):
+    n = q.shape[1]
+    work = np.empty(work_shape(n), dtype=out.dtype)
+    pwork = np.empty(active_work_shape(n), dtype=out.dtype)
+    for b in range(q.shape[0]):
+        active_torque_kernel(k, q[b], qd[b], v[b], out[b], work, pwork)
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -453,6 +521,20 @@ def qacc(arm: Arm, z, tau=None) -> np.ndarray:
     out = np.empty_like(qb)
     _qacc_batch(k, qb, qdb, taub, out)
     return out.reshape(lead + (n,))
+
+
+def active_torques(arm: Arm, z, v) -> np.ndarray:
+    """The torques [N m] of the active joints, shape ``(..., nu)``, that make their accelerations ``v``
+    [rad/s^2] (shape ``(..., nu)`` or a scalar) exactly on the model: :func:`active_torque_kernel`."""
+    k, n, q, qd = _split(arm, z)
+    v = _tau_array(k, v)
+    lead = _lead(z, v)
+    dt = _dtype(z, v)
+    nu = k.active.shape[0]
+    qb, qdb, vb = _batch(q, n, "q", lead, dt), _batch(qd, n, "qd", lead, dt), _batch(v, nu, "v", lead, dt)
+    out = np.empty_like(vb)
+    _active_torque_batch(k, qb, qdb, vb, out)
+    return out.reshape(lead + (nu,))
 
 
 def state_derivative(arm: Arm, z, tau=None) -> np.ndarray:

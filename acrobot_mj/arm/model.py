@@ -52,6 +52,7 @@ __all__ = [
     "mjcf",
     "packaged_model_path",
     "load",
+    "load_arm",
     "params_of",
     "Handles",
 ]
@@ -169,6 +170,17 @@ def load(
     except ValueError as exc:  # MuJoCo's compiler refuses what it cannot simulate, e.g. an inertia below mjMINVAL
         first = str(exc).splitlines()[0]
         raise ParameterError(f"MuJoCo cannot compile the arm with {params}: {first}") from None
+
+
+def load_arm(arm: Arm, *, timestep: float = 1e-3, integrator: str = "RK4") -> mujoco.MjModel:
+    """Compile :func:`acrobot_mj.arm.mjcf.mjcf` of any ``arm`` (its joints' damping and friction included), safe
+    while a control callback is installed, like :func:`load`; MuJoCo's refusal becomes a ParameterError."""
+    xml = arm_mjcf(arm, timestep=timestep, integrator=integrator)
+    try:
+        with _compilable():
+            return mujoco.MjModel.from_xml_string(xml)
+    except ValueError as exc:
+        raise ParameterError(f"MuJoCo cannot compile the arm {arm.name!r}: {str(exc).splitlines()[0]}") from None
 
 
 def params_of(model: mujoco.MjModel) -> AcrobotParams:

@@ -13,6 +13,7 @@ equilibrium ``(2 n1 pi, 2 n2 pi, 0, 0)``; the switching rule uses MATLAB's ``rem
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -171,32 +172,35 @@ def stabilizer_gain(params: AcrobotParams = PAPER, poles=PAPER_POLES) -> np.ndar
 
 
 def place_gain(A, B, poles) -> np.ndarray:
-    """The gain K (shape (n,)) with eig(A - B K) = poles for a single-input pair (A, B), verified.
+    """The gain K with eig(A - B K) = poles, verified: shape (n,) for a single input, (m, n) for B of shape (n, m).
 
-    python-control's ``place``; the closed-loop eigenvalues are recomputed and compared with the requested
-    poles (relative 1e-6), so an ill-conditioned placement is an error instead of a silently wrong gain.
+    python-control's ``place`` (for several inputs, scipy's robust Kautsky-Nichols/Tits-Yang placement); the
+    closed-loop eigenvalues are recomputed and compared with the requested poles (relative 1e-6), so an
+    ill-conditioned placement is an error instead of a silently wrong gain.
     """
     import control  # python-control; imported here to keep `import acrobot_mj` light
 
     A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
-    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1 or B.size != A.shape[0]:
-        raise ParameterError(f"need a square A (n x n) and a B with n entries, got shapes {A.shape} and {B.shape}")
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1 or B.ndim > 2 or B.shape[0] != A.shape[0]:
+        raise ParameterError(f"need a square A (n x n) and a B with n rows, got shapes {A.shape} and {B.shape}")
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
         raise ParameterError("A and B must be finite")
     n = A.shape[0]
     p = validate_poles(poles, n)
-    B = B.reshape(n, 1)
-    with np.errstate(all="ignore"):
+    single = B.ndim == 1 or B.shape[1] == 1
+    B = B.reshape(n, -1)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # scipy's "convergence was not reached": checked below
         try:
-            K = np.asarray(control.place(A, B, p), dtype=float).ravel()
+            K = np.asarray(control.place(A, B, p), dtype=float).reshape(B.shape[1], n)
         except (ValueError, ArithmeticError, control.ControlArgument, control.ControlDimension) as exc:
             raise ParameterError(f"pole placement failed for the poles {poles!r}: {exc}") from None
-        ev = np.linalg.eigvals(A - B @ K.reshape(1, n)) if np.all(np.isfinite(K)) else np.full(n, np.nan)
+        ev = np.linalg.eigvals(A - B @ K) if np.all(np.isfinite(K)) else np.full(n, np.nan)
     got, want = np.sort_complex(ev), np.sort_complex(p)
     if not np.all(np.abs(got - want) <= 1e-6 * np.maximum(1.0, np.abs(want))):
         raise ParameterError(f"pole placement cannot reach the poles {poles!r} accurately (eig(A - B K) ="
                              f" {np.round(got, 6).tolist()}); choose poles of moderate size, e.g. within [-100, -0.1]")
-    return K
+    return K.ravel() if single else K
 
 
 def closed_loop_eigenvalues(params: AcrobotParams, K) -> np.ndarray:

@@ -130,11 +130,11 @@ def _dispatch(model, data) -> None:
 
 
 def _install_dispatcher() -> None:
-    """Install the compiled dispatcher when every binding is compiled and no foreign callback must be served."""
-    from acrobot_mj.sim.fastcb import CompiledBinding
-
-    compiled = [b for b in _bindings.values() if isinstance(b, CompiledBinding)]
-    if compiled and len(compiled) == len(_bindings) and _previous[0] is None:
+    """Install the compiled dispatcher when every binding is compiled by the same one and no foreign callback
+    must be served."""
+    compiled = [b for b in _bindings.values() if hasattr(b, "register")]
+    one = len({b.dispatch.address for b in compiled}) == 1
+    if compiled and one and len(compiled) == len(_bindings) and _previous[0] is None:
         address = compiled[0].dispatch.address
         if _compiled_dispatcher.get(address) is None:
             _compiled_dispatcher[address] = CCallback(address)
@@ -159,7 +159,6 @@ def installed(model, data, controller, *, params: AcrobotParams | None = None, c
     as a compiled C callback that also logs ``log_capacity`` steps; yields a
     :class:`~acrobot_mj.sim.fastcb.CompiledBinding` instead of a :class:`Binding`.
     """
-    key = id(data)
     if compiled:
         if check_mass_matrix:
             raise ParameterError("check_mass_matrix needs the Python callback (compiled=False)")
@@ -169,6 +168,19 @@ def installed(model, data, controller, *, params: AcrobotParams | None = None, c
     else:
         binding = Binding(model, data, controller, params=params or PAPER, check_mass_matrix=check_mass_matrix,
                           perturbation=perturbation)
+    with bound(binding) as b:
+        yield b
+
+
+@contextlib.contextmanager
+def bound(binding) -> Iterator:
+    """Install a binding (an object with ``model``, ``data``, ``pending`` and ``__call__(model, data)``; compiled
+    ones also ``register``/``unregister`` and ``dispatch``) as the control callback of its MjData: see
+    :func:`installed`, which builds the bindings of the 2-link controllers; :mod:`acrobot_mj.sim.arm_runner`
+    builds those of any arm."""
+    data = binding.data
+    key = id(data)
+    compiled = hasattr(binding, "register")
     with CALLBACK_LOCK:
         if key in _bindings:
             raise ParameterError("this MjData already has a controller installed; exit that block first")
@@ -194,12 +206,10 @@ def installed(model, data, controller, *, params: AcrobotParams | None = None, c
 
 def _remove(key, binding) -> None:
     """Undo one binding of :func:`installed` (with ``CALLBACK_LOCK`` held)."""
-    from acrobot_mj.sim.fastcb import CompiledBinding
-
     if _bindings.get(key) is binding:
         del _bindings[key]
         del served_while_compiling[binding.data._address]
-    if isinstance(binding, CompiledBinding):
+    if hasattr(binding, "unregister"):
         binding.unregister()
     if _bindings:
         _install_dispatcher()

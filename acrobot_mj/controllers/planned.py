@@ -1,0 +1,380 @@
+"""The paper's method for any arm: a planned trajectory (9)-(11) per active joint, tracked by collocated partial
+feedback linearization (the generalization of (16)), a stabilizer (19) designed on the arm's linearization with
+python-control, and the switching box (13) over all joints.
+
+Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [rad, rad/s], ``q = 0`` upright;
+``tau`` (nu,) [N m] the torques of the active joints ``arm.active`` in joint order.
+
+* **Plan** (:class:`Plan`): one :class:`~acrobot_mj.controllers.trajectory.Trajectory` per active joint, from
+  its start angle to an end angle ``2 pi * end_turns`` (a whole number of turns from the upright), with its own
+  (p1, p2, p3). As data: a JSON object ``{"joints": [{"joint": 2, "p1": .., "p2": .., "p3": .., "start": ..,
+  "end_turns": ..}, ...]}`` (``joint`` 1-based, as in the arm's TOML file).
+* **Tracking**: ``v_a = qbar_a'' - Kp (q_a - qbar_a) - Kd (q_a' - qbar_a')`` and the torques that make the active
+  accelerations equal v exactly on the model (:func:`~acrobot_mj.arm.dynamics.active_torque_kernel`; the
+  matrix it inverts, the passive block N_pp of the mass matrix, is positive definite for every arm and state).
+  For the paper's Acrobot this is (16): ``tau = (v - g2) / h2``.
+* **Balancing**: ``tau = -K (z - z*)``, z* the nearest upright equilibrium (every angle wrapped to [-pi, pi)),
+  K by pole placement on the upright linearization (python-control's ``place``, several inputs where there are
+  several motors), or LQR (Q = I, R = I) where placement cannot reach the poles accurately; :attr:`design` says
+  which, and why.
+* **Switching** (13): at the first call with ``|rem(q_i - qe_i, 2 pi)| <= alpha_i`` and ``|q_i'| <= alpha_{n+i}``
+  for every joint i, latched; ``qe`` is the plan's end angle on an active joint, 0 on a passive one.
+
+The pieces are ``@jitable`` kernels, shared by the Python controller, the compiled MuJoCo callback
+(:mod:`acrobot_mj.sim.fastcb`) and the batched search (:mod:`acrobot_mj.studies.search`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import numbers
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from acrobot_mj._jit import jitable
+from acrobot_mj.arm import dynamics
+from acrobot_mj.arm.description import Arm
+from acrobot_mj.controllers.paper import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, SWITCHING_RULES, TWO_PI,
+                                          SwitchEvent, place_gain, validate_poles, wrap_angle)
+from acrobot_mj.controllers.trajectory import Trajectory, planned_terms
+from acrobot_mj.errors import ParameterError, positive_number
+
+__all__ = [
+    "Plan",
+    "PlannedController",
+    "default_alpha",
+    "default_poles",
+    "hanging_state",
+    "design_stabilizer",
+    "fold_kernel",
+    "box_ratio_kernel",
+    "tracking_torque_kernel",
+    "balancing_torque_kernel",
+]
+
+PLAN_KEYS = ("joint", "p1", "p2", "p3", "start", "end_turns")
+
+
+def hanging_state(arm: Arm) -> np.ndarray:
+    """The arm hanging straight down at rest, ``q = (pi, 0, ..., 0)``, ``qdot = 0`` (the paper's (22) for n = 2)."""
+    z = np.zeros(2 * arm.n)
+    z[0] = math.pi
+    return z
+
+
+def default_alpha(n: int) -> tuple:
+    """The box (13) for n joints in the paper's style (24): 0.05 rad on every angle, 0.1 rad/s on every rate."""
+    return (PAPER_ALPHA[0],) * n + (PAPER_ALPHA[2],) * n
+
+
+def default_poles(n: int) -> tuple:
+    """Closed-loop poles for 2n states in the paper's style: (-3, -4, -5, -6) for n = 2, continued -7, -8, ..."""
+    return tuple(PAPER_POLES) + tuple(-float(7 + i) for i in range(2 * n - 4))
+
+
+# --- the plan as data ------------------------------------------------------------------------------------------
+
+
+def _number(where: str, name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
+        raise ParameterError(f"{where}: {name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One planned trajectory per active joint of an arm (in ``arm.active`` order).
+
+    Attributes:
+      trajectories: tuple of :class:`~acrobot_mj.controllers.trajectory.Trajectory`; ``q2s`` is the joint's
+        start angle [rad], ``q2e`` its end angle [rad], a whole number of turns (``2 pi k``).
+      joints: the 0-based joint index each trajectory drives (the arm's active joints).
+    """
+
+    trajectories: tuple
+    joints: tuple
+
+    def __post_init__(self) -> None:
+        tr, joints = tuple(self.trajectories), tuple(int(j) for j in self.joints)
+        if not tr or len(tr) != len(joints):
+            raise ParameterError(f"a plan needs one trajectory per active joint, got {len(tr)} for joints {joints}")
+        for j, t in zip(joints, tr):
+            if not isinstance(t, Trajectory):
+                raise ParameterError(f"joint {j + 1}: the plan must be a Trajectory, got {type(t).__name__}")
+            turns = t.q2e / TWO_PI
+            if abs(turns - round(turns)) > 1e-9:
+                raise ParameterError(f"joint {j + 1}: the end angle must be a whole number of turns (2 pi k) from"
+                                     f" the upright, got {t.q2e!r} rad")
+        object.__setattr__(self, "trajectories", tr)
+        object.__setattr__(self, "joints", joints)
+
+    @classmethod
+    def for_arm(cls, arm: Arm, params, *, start=None) -> "Plan":
+        """A plan for ``arm`` from rows ``(p1, p2, p3, end_turns)``, one per active joint; the start angles are
+        those of ``start`` (a state, default :func:`hanging_state`)."""
+        z0 = hanging_state(arm) if start is None else np.asarray(start, dtype=float)
+        rows = np.asarray(params, dtype=float).reshape(-1, 4)
+        if rows.shape[0] != len(arm.active):
+            raise ParameterError(f"need {len(arm.active)} plan rows (p1, p2, p3, end_turns), one per active joint"
+                                 f" {[j + 1 for j in arm.active]}, got {rows.shape[0]}")
+        return cls(tuple(Trajectory(r[0], r[1], r[2], float(z0[j]), TWO_PI * round(r[3]))
+                         for j, r in zip(arm.active, rows)), arm.active)
+
+    def check(self, arm: Arm) -> "Plan":
+        """Self if it drives exactly ``arm``'s active joints, else a ParameterError naming what differs."""
+        if self.joints != tuple(arm.active):
+            raise ParameterError(f"the plan drives joints {[j + 1 for j in self.joints]}, but the arm"
+                                 f" {arm.name!r} has active joints {[j + 1 for j in arm.active]}")
+        return self
+
+    def table(self) -> np.ndarray:
+        """The plan as a (nu, 5) array of rows ``(p1, p2, p3, start, end)`` (what the kernels take)."""
+        return np.array([[t.p1, t.p2, t.p3, t.q2s, t.q2e] for t in self.trajectories])
+
+    def evaluate(self, t) -> np.ndarray:
+        """Planned angles, rates and accelerations at times t [s]: shape ``t.shape + (nu, 3)``."""
+        return np.stack([np.stack(np.broadcast_arrays(*tr.evaluate(np.asarray(t, dtype=float))), -1)
+                         for tr in self.trajectories], -2)
+
+    def as_dict(self) -> dict:
+        """``{"joints": [{"joint", "p1", "p2", "p3", "start", "end_turns"}, ...]}`` (joint 1-based)."""
+        return {"joints": [{"joint": j + 1, "p1": t.p1, "p2": t.p2, "p3": t.p3, "start": t.q2s,
+                            "end_turns": int(round(t.q2e / TWO_PI))} for j, t in zip(self.joints, self.trajectories)]}
+
+    @classmethod
+    def from_dict(cls, data, *, source: str = "plan") -> "Plan":
+        """The plan of :meth:`as_dict`'s layout; a bad entry raises ParameterError naming the entry and field."""
+        if not isinstance(data, dict) or set(data) != {"joints"} or not isinstance(data["joints"], list):
+            raise ParameterError(f"{source}: a plan is an object {{\"joints\": [...]}}, one entry per active joint")
+        trs, joints = [], []
+        for i, e in enumerate(data["joints"], 1):
+            where = f"{source}: entry {i}"
+            if not isinstance(e, dict):
+                raise ParameterError(f"{where}: must be an object with keys {', '.join(PLAN_KEYS)}")
+            unknown = sorted(set(e) - set(PLAN_KEYS))
+            missing = [k for k in PLAN_KEYS if k not in e and k != "start"]
+            if unknown or missing:
+                raise ParameterError(f"{where}: {'unknown key ' + repr(unknown[0]) if unknown else 'missing ' + repr(missing[0])};"
+                                     f" keys: {', '.join(PLAN_KEYS)}")
+            j, turns = e["joint"], e["end_turns"]
+            if isinstance(j, bool) or not isinstance(j, int) or j < 1:
+                raise ParameterError(f"{where}: joint must be a joint number >= 1, got {j!r}")
+            if isinstance(turns, bool) or not isinstance(turns, int):
+                raise ParameterError(f"{where}: end_turns must be a whole number of turns, got {turns!r}")
+            start = _number(where, "start", e.get("start", math.pi if j == 1 else 0.0))
+            try:
+                trs.append(Trajectory(*(_number(where, k, e[k]) for k in ("p1", "p2", "p3")), start, TWO_PI * turns))
+            except ParameterError as exc:
+                raise ParameterError(f"{where}: {exc}") from None
+            joints.append(j - 1)
+        if sorted(set(joints)) != joints:
+            raise ParameterError(f"{source}: joints must be distinct and ascending, got {[j + 1 for j in joints]}")
+        return cls(tuple(trs), tuple(joints))
+
+    def dumps(self) -> str:
+        """The JSON text of :meth:`as_dict` (numbers written to round-trip exactly)."""
+        return json.dumps(self.as_dict(), indent=2) + "\n"
+
+    @classmethod
+    def loads(cls, text: str, *, source: str = "plan") -> "Plan":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ParameterError(f"{source}: not JSON ({exc.msg} at line {exc.lineno})") from None
+        return cls.from_dict(data, source=source)
+
+    @classmethod
+    def load(cls, path) -> "Plan":
+        """Read a plan from a JSON file; a missing or bad file is a ParameterError naming it."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ParameterError(f"cannot read the plan {str(path)!r}: {getattr(exc, 'strerror', None) or exc}") from None
+        return cls.loads(text, source=str(path))
+
+    def save(self, path) -> Path:
+        """Write :meth:`dumps` to ``path`` atomically."""
+        from acrobot_mj.sim.runner import atomic_write
+
+        return atomic_write(Path(path), lambda tmp: Path(tmp).write_text(self.dumps(), encoding="utf-8"))
+
+
+# --- kernels ---------------------------------------------------------------------------------------------------
+
+
+@jitable
+def fold_kernel(a, use_rem):
+    """An angle error [rad] folded as (13) folds it: MATLAB ``rem(a, 2 pi)`` (use_rem) or wrapped to [-pi, pi)."""
+    return np.fmod(a, TWO_PI) if use_rem else wrap_angle(a)
+
+
+@jitable
+def box_ratio_kernel(q, qd, qe, alpha, use_rem):
+    """``max_i |e_i| / alpha_i`` over the 2n errors of (13) [-]; the state is in the box iff it is <= 1."""
+    n = q.shape[0]
+    r = 0.0
+    for i in range(n):
+        r = max(r, abs(qd[i]) / alpha[n + i])
+    for i in range(n):
+        r = max(r, abs(fold_kernel(q[i] - qe[i], use_rem)) / alpha[i])
+    return r
+
+
+@jitable
+def tracking_torque_kernel(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork):
+    """The tracking torques (nu,) [N m] into out at time t [s]: PD-corrected planned accelerations made exact.
+
+    plan: (nu, 5) rows (p1, p2, p3, start, end) of :meth:`Plan.table`; v: (nu,) scratch; work, pwork: scratch
+    of :func:`~acrobot_mj.arm.dynamics.work_shape` and :func:`~acrobot_mj.arm.dynamics.active_work_shape`.
+    """
+    for a in range(k.active.shape[0]):
+        j = k.active[a]
+        r, rd, rdd = planned_terms(t, plan[a, 0], plan[a, 1], plan[a, 2], plan[a, 3], plan[a, 4])
+        v[a] = rdd - Kp * (q[j] - r) - Kd * (qd[j] - rd)
+    dynamics.active_torque_kernel(k, q, qd, v, out, work, pwork)
+
+
+@jitable
+def balancing_torque_kernel(K, q, qd, out):
+    """(19) ``tau = -K (z - z*)`` [N m] into out (nu,); K (nu, 2n); z* the nearest upright equilibrium."""
+    n = q.shape[0]
+    for a in range(K.shape[0]):
+        s = 0.0
+        for i in range(n):
+            s = s + K[a, i] * wrap_angle(q[i]) + K[a, n + i] * qd[i]
+        out[a] = -s
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _control(k, t, q, qd, plan, Kp, Kd, K, qe, alpha, use_rem, phase, out, v, work, pwork):
+    """One call of the controller: the phase after this call (1 if (13) holds or held before) and its torques."""
+    if phase == 0 and box_ratio_kernel(q, qd, qe, alpha, use_rem) <= 1.0:
+        phase = 1
+    if phase == 0:
+        tracking_torque_kernel(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork)
+    else:
+        balancing_torque_kernel(K, q, qd, out)
+    return phase
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _tracking(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork):
+    tracking_torque_kernel(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork)
+
+
+# --- the stabilizer --------------------------------------------------------------------------------------------
+
+
+def design_stabilizer(arm: Arm, poles=None) -> tuple[np.ndarray, str, str]:
+    """The gain K (nu, 2n) of (19) for ``arm`` at the upright, the method ("place" or "lqr") and why.
+
+    Pole placement on :func:`~acrobot_mj.arm.dynamics.linearize` with ``poles`` (default :func:`default_poles`);
+    where placement fails or cannot reach the poles to relative 1e-6, LQR with Q = I (2n), R = I (nu).
+    """
+    import control
+
+    n = arm.n
+    poles = default_poles(n) if poles is None else tuple(validate_poles(poles, 2 * n))
+    A, B = dynamics.linearize(arm)
+    try:
+        return place_gain(A, B, poles).reshape(B.shape[1], 2 * n), "place", f"pole placement at {list(poles)}"
+    except ParameterError as exc:
+        reason = str(exc)
+    K, _, _ = control.lqr(A, B, np.eye(2 * n), np.eye(B.shape[1]))
+    return np.asarray(K, dtype=float), "lqr", f"LQR (Q = I, R = I): {reason}"
+
+
+# --- the controller --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class PlannedController:
+    """The paper's method on any arm: track the plan until (13) holds over all joints, then stabilize with (19).
+
+    Args:
+      arm: the arm the controller is designed for (its model, linearization and active joints).
+      plan: a :class:`Plan` driving exactly the arm's active joints.
+      Kp, Kd: PD gains [1/s^2, 1/s], > 0 (the paper's (24) by default).
+      alpha: half-widths of the box (13): n angles [rad] then n rates [rad/s] (default :func:`default_alpha`).
+      poles: closed-loop poles of (19), 2n of them (default :func:`default_poles`).
+      switching: "rem" (the paper's (13), MATLAB rem) or "wrap".
+
+    Calling it as ``controller(t, z)`` returns ``(tau, phase)``: tau (nu,) [N m], phase 0 tracking / 1 balancing.
+    """
+
+    arm: Arm
+    plan: Plan
+    Kp: float = PAPER_KP
+    Kd: float = PAPER_KD
+    alpha: tuple | None = None
+    poles: tuple | None = None
+    switching: str = "rem"
+    switch: SwitchEvent | None = field(default=None, init=False)
+
+    phases = ("tracking", "balancing")
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.arm, Arm):
+            raise ParameterError(f"arm must be an Arm, got {type(self.arm).__name__}")
+        if not isinstance(self.plan, Plan):
+            raise ParameterError(f"plan must be a Plan, got {type(self.plan).__name__}")
+        self.plan.check(self.arm)
+        n = self.arm.n
+        self.Kp = positive_number("Kp", self.Kp)
+        self.Kd = positive_number("Kd", self.Kd)
+        a = default_alpha(n) if self.alpha is None else self.alpha
+        try:
+            a = np.asarray(a, dtype=float)
+        except (TypeError, ValueError):
+            a = np.array([])
+        if a.shape != (2 * n,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
+            raise ParameterError(f"alpha must be {2 * n} finite numbers > 0 ({n} angles, then {n} rates), got {self.alpha!r}")
+        self.alpha = tuple(float(x) for x in a)
+        if self.switching not in SWITCHING_RULES:
+            raise ParameterError(f"switching must be one of {SWITCHING_RULES}, got {self.switching!r}")
+        self.K, self.design, self.design_note = design_stabilizer(self.arm, self.poles)
+        self.poles = default_poles(n) if self.poles is None else tuple(self.poles)
+        self.terms = dynamics.terms(self.arm)
+        self.qe = np.zeros(n)
+        for j, tr in zip(self.plan.joints, self.plan.trajectories):
+            self.qe[j] = tr.q2e
+        self._plan = self.plan.table()
+        self._alpha = np.array(self.alpha)
+        nu = len(self.arm.active)
+        self._out, self._v = np.zeros(nu), np.zeros(nu)
+        self._work = np.zeros(dynamics.work_shape(n))
+        self._pwork = np.zeros(dynamics.active_work_shape(n))
+
+    @property
+    def nu(self) -> int:
+        return len(self.arm.active)
+
+    def reset(self) -> None:
+        """Forget the switch (start a new run in the tracking phase)."""
+        self.switch = None
+
+    @property
+    def phase(self) -> int:
+        return 0 if self.switch is None else 1
+
+    def tracking_torque(self, t: float, z) -> np.ndarray:
+        """The tracking torques (nu,) [N m] at time t [s] and state z, whatever the phase."""
+        z = np.asarray(z, dtype=float)
+        n = self.arm.n
+        _tracking(self.terms, float(t), z[:n], z[n:], self._plan, self.Kp, self.Kd, self._out, self._v, self._work,
+                  self._pwork)
+        return self._out.copy()
+
+    def __call__(self, t: float, z) -> tuple[np.ndarray, int]:
+        z = np.asarray(z, dtype=float)
+        n = self.arm.n
+        phase = _control(self.terms, float(t), z[:n], z[n:], self._plan, self.Kp, self.Kd, self.K, self.qe,
+                         self._alpha, self.switching == "rem", self.phase, self._out, self._v, self._work, self._pwork)
+        if phase and self.switch is None:
+            self.switch = SwitchEvent(float(t), tuple(float(x) for x in z))
+        return self._out.copy(), phase

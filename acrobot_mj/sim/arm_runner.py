@@ -1,0 +1,288 @@
+"""Run a controller on any arm (:class:`~acrobot_mj.arm.description.Arm`) in MuJoCo and log every step.
+
+The n-link counterpart of :func:`acrobot_mj.sim.runner.simulate`, with the same guarantees: the controller is
+MuJoCo's control callback for this run's MjData only (:func:`acrobot_mj.sim.runner.bound`), called at every RK4
+stage; divergence (a MuJoCo warning, non-finite state, or MuJoCo's silent reset to ``qpos = 0``, which is the
+upright target) raises :class:`~acrobot_mj.errors.DivergenceError`. A
+:class:`~acrobot_mj.controllers.planned.PlannedController` runs as a compiled C callback
+(:class:`~acrobot_mj.sim.fastcb.ArmCompiledBinding`) unless ``compiled=False``; both paths log the same numbers.
+
+Controllers: ``controller(t, z) -> (tau, phase)`` with ``reset()``; z = (q, qdot) of length 2n [rad, rad/s],
+tau the nu torques of the active joints [N m] (a scalar is accepted for nu = 1).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from acrobot_mj.arm.description import Arm
+from acrobot_mj.arm.mjcf import names
+from acrobot_mj.arm.model import captured_mujoco_warnings, load_arm
+from acrobot_mj.controllers.paper import wrap_angle
+from acrobot_mj.errors import ParameterError, positive_number
+from acrobot_mj.sim.runner import BALANCE_TOL, MAX_STEPS, _diverged, _divergence_reason, atomic_write, bound
+
+__all__ = ["ArmHandles", "ArmBinding", "ArmLog", "ArmSummary", "ArmResult", "simulate_arm", "column_names"]
+
+
+@dataclass(frozen=True)
+class ArmHandles:
+    """Model addresses of an arm's joints (qpos, dof) and motors (actuator ids, in ``arm.active`` order)."""
+
+    qpos: np.ndarray
+    dof: np.ndarray
+    actuators: np.ndarray
+    tip: int
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, arm: Arm) -> "ArmHandles":
+        nm = names(arm)
+        jnts = [model.joint(j) for j in nm.joints]
+        return cls(qpos=np.array([int(j.qposadr[0]) for j in jnts]), dof=np.array([int(j.dofadr[0]) for j in jnts]),
+                   actuators=np.array([int(model.actuator(m).id) for m in nm.motors]), tip=int(model.site(nm.tip).id))
+
+    def state(self, data: mujoco.MjData) -> np.ndarray:
+        """``z = (q, qdot)`` [rad, rad/s] of ``data``."""
+        return np.concatenate([data.qpos[self.qpos], data.qvel[self.dof]])
+
+    def set_state(self, model: mujoco.MjModel, data: mujoco.MjData, z, *, time: float = 0.0) -> None:
+        """Set ``qpos, qvel`` from z and the time [s], and run ``mj_forward``."""
+        n = self.qpos.shape[0]
+        data.qpos[self.qpos], data.qvel[self.dof], data.time = z[:n], z[n:], time
+        mujoco.mj_forward(model, data)
+
+
+class ArmBinding:
+    """A Python controller bound to one (MjModel, MjData) of an arm (for :func:`acrobot_mj.sim.runner.bound`)."""
+
+    def __init__(self, model, data, controller, handles: ArmHandles):
+        self.model, self.data, self.controller, self.h = model, data, controller, handles
+        self.calls = 0
+        self.pending = None
+        self.record = False
+        self.recorded = (None, 0)
+
+    def __call__(self, model, data) -> None:
+        if self.pending is not None:
+            exc, self.pending = self.pending, None
+            raise exc
+        z = self.h.state(data)
+        tau, phase = self.controller(data.time, z)
+        data.ctrl[self.h.actuators] = tau
+        self.calls += 1
+        if self.record:
+            self.recorded = (np.array(tau, dtype=float).reshape(-1), phase)
+            self.record = False
+
+
+def column_names(arm: Arm) -> tuple:
+    """The log's columns: t, q1..qn, q1dot..qndot, one torque per active joint (tau2 for joint 2), phase."""
+    n = arm.n
+    return (("t",) + tuple(f"q{i + 1}" for i in range(n)) + tuple(f"q{i + 1}dot" for i in range(n))
+            + tuple(f"tau{j + 1}" for j in arm.active) + ("phase",))
+
+
+@dataclass(frozen=True)
+class ArmLog:
+    """Time series of one run on an arm, one sample per physics step (steps + 1 samples).
+
+    Attributes:
+      t: time [s], shape (T,); z: state (q, qdot) [rad, rad/s], (T, 2n); tau: torques of the active joints
+      [N m], (T, nu); phase: phase index, (T,); ref: planned angle, rate, acceleration of each active joint,
+      (T, nu, 3) (NaN without a plan); phases: phase names; columns: :func:`column_names`.
+    """
+
+    t: np.ndarray
+    z: np.ndarray
+    tau: np.ndarray
+    phase: np.ndarray
+    ref: np.ndarray
+    phases: tuple
+    columns: tuple
+
+    def table(self) -> np.ndarray:
+        """t, z, tau, phase as one (T, len(columns)) array."""
+        return np.column_stack([self.t, self.z, self.tau, self.phase])
+
+    def save(self, path) -> Path:
+        """Save as ``.npz`` or ``.csv`` (header row of :attr:`columns`), atomically."""
+        path = Path(path)
+        if path.suffix == ".npz":
+            def write(tmp: Path) -> None:
+                with open(tmp, "wb") as f:
+                    np.savez(f, t=self.t, z=self.z, tau=self.tau, phase=self.phase, ref=self.ref,
+                             phases=np.array(self.phases), columns=np.array(self.columns))
+        elif path.suffix == ".csv":
+            def write(tmp: Path) -> None:
+                with open(tmp, "w", newline="") as f:
+                    w = csv.writer(f)
+                    w.writerow(self.columns)
+                    w.writerows([f"{x:.17g}" for x in row] for row in self.table())
+        else:
+            raise ParameterError(f"log file must end in .npz or .csv, got {str(path)!r}")
+        return atomic_write(path, write)
+
+
+@dataclass(frozen=True)
+class ArmSummary:
+    """What a run achieved: the switch, the peak torque of each motor [N m], whether it ended balanced (every
+    entry of ``final_error``, the final state minus the nearest upright, angles wrapped, within ``balance_tol``)."""
+
+    switched: bool
+    switch_time: float | None
+    peak_torque: tuple
+    balanced: bool
+    final_error: tuple
+    final_torque: tuple
+    balance_tol: float
+
+    def as_dict(self) -> dict:
+        return {"switched": self.switched, "switch_time": self.switch_time, "peak_torque": list(self.peak_torque),
+                "balanced": self.balanced, "final_error": list(self.final_error),
+                "final_torque": list(self.final_torque)}
+
+
+@dataclass(frozen=True)
+class ArmResult:
+    """A run: log, summary, the arm the controller is designed for and the arm MuJoCo simulated."""
+
+    log: ArmLog
+    summary: ArmSummary
+    arm: Arm
+    simulated_arm: Arm
+    callback_calls: int
+
+    def as_dict(self) -> dict:
+        return {**self.summary.as_dict(), "arm": self.arm.name}
+
+
+def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | None = None, initial_state=None,
+                 duration: float = 10.0, timestep: float = 1e-3, integrator: str = "RK4",
+                 compiled: bool | None = None, balance_tol: float = BALANCE_TOL,
+                 progress: bool = False) -> ArmResult:
+    """Run ``controller`` on ``arm`` in MuJoCo for ``duration`` [s] and log every step.
+
+    Args:
+      controller: ``controller(t, z) -> (tau, phase)`` with ``reset()``; reset before the run.
+      arm: the arm the controller is designed for; default ``controller.arm``.
+      simulated_arm: the arm MuJoCo simulates (a model error); default ``arm``. Same joints and motors.
+      initial_state: z at t = 0 (2n values) [rad, rad/s]; default hanging at rest, ``q = (pi, 0, ..., 0)``.
+      duration, timestep: [s], duration a whole number of timesteps; integrator: a MuJoCo integrator name.
+      compiled: the compiled callback (default: whenever the controller supports it).
+
+    Raises:
+      DivergenceError: NaN/inf, a MuJoCo warning, or MuJoCo's silent reset of the state.
+    """
+    from acrobot_mj.controllers.planned import hanging_state
+    from acrobot_mj.sim import fastcb
+
+    arm = getattr(controller, "arm", None) if arm is None else arm
+    if not isinstance(arm, Arm):
+        raise ParameterError("arm must be an Arm (or the controller must carry one as controller.arm)")
+    simulated_arm = arm if simulated_arm is None else simulated_arm
+    if not isinstance(simulated_arm, Arm) or simulated_arm.joints != arm.joints:
+        raise ParameterError("simulated_arm must be an Arm with the same joints as the controller's arm")
+    duration, timestep = positive_number("duration", duration), positive_number("timestep", timestep)
+    balance_tol = positive_number("balance_tol", balance_tol)
+    steps = int(round(duration / timestep))
+    if steps < 1 or abs(steps * timestep - duration) > 1e-9 * max(1.0, duration):
+        raise ParameterError(f"duration ({duration} s) must be a whole, positive number of timesteps ({timestep} s)")
+    if steps > MAX_STEPS:
+        raise ParameterError(f"duration / timestep = {steps} steps; at most {MAX_STEPS} steps per run")
+    n, nu = arm.n, len(arm.active)
+    z0 = hanging_state(arm) if initial_state is None else np.asarray(initial_state, dtype=float)
+    if z0.shape != (2 * n,) or not np.all(np.isfinite(z0)):
+        raise ParameterError(f"initial_state must be {2 * n} finite numbers (q, qdot), got {initial_state!r}")
+    model = load_arm(simulated_arm, timestep=timestep, integrator=integrator)
+    data = mujoco.MjData(model)
+    h = ArmHandles.of(model, simulated_arm)
+    h.set_state(model, data, z0)
+    controller.reset()
+    if compiled is None:
+        compiled = fastcb.supports_arm(controller)
+    if compiled:
+        binding = fastcb.ArmCompiledBinding(model, data, controller, qpos=h.qpos, dof=h.dof, actuators=h.actuators,
+                                            log_capacity=steps)
+    else:
+        binding = ArmBinding(model, data, controller, h)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=steps, desc="simulate", unit="step", unit_scale=True, leave=False)
+    t = np.empty(steps + 1)
+    z = np.empty((steps + 1, 2 * n))
+    tau = np.empty((steps + 1, nu))
+    phase = np.empty(steps + 1, dtype=int)
+    try:
+        with captured_mujoco_warnings(), bound(binding):
+            if compiled:
+                _run_compiled(model, data, h, binding, steps, timestep, bar)
+                cols = binding.log
+                t[:steps], z[:steps] = cols[:steps, 0], cols[:steps, 1:1 + 2 * n]
+                tau[:steps], phase[:steps] = cols[:steps, 1 + 2 * n:1 + 2 * n + nu], cols[:steps, -1].astype(int)
+            else:
+                for i in range(steps):
+                    t[i], z[i] = data.time, h.state(data)
+                    binding.record = True
+                    mujoco.mj_step(model, data)
+                    tau[i], phase[i] = binding.recorded
+                    reason = _divergence_reason(data, (i + 1) * timestep, h)
+                    if reason:
+                        raise _diverged(data, t[i], i + 1, steps, f"{reason}; state at the start of the failing step"
+                                                                  f" z = {z[i].tolist()}")
+                    if bar is not None and (i + 1) % 1000 == 0:
+                        bar.update(1000)
+            calls = binding.calls
+    finally:
+        if bar is not None:
+            bar.close()
+    t[steps], z[steps] = data.time, h.state(data)
+    last, phase[steps] = controller(data.time, z[steps])
+    tau[steps] = np.asarray(last, dtype=float).reshape(-1)
+    plan = getattr(controller, "plan", None)
+    ref = plan.evaluate(t) if plan is not None else np.full((steps + 1, nu, 3), np.nan)
+    log = ArmLog(t, z, tau, phase, ref, tuple(getattr(controller, "phases", ("tracking", "balancing"))),
+                 column_names(arm))
+    switch = getattr(controller, "switch", None)
+    if switch is not None:
+        switched, switch_time = True, float(switch.time)
+    else:
+        later = np.flatnonzero(phase != phase[0])
+        switched, switch_time = bool(later.size), (float(t[later[0]]) if later.size else None)
+    err = np.concatenate([wrap_angle(z[-1, :n]), z[-1, n:]])
+    summary = ArmSummary(switched, switch_time, tuple(float(x) for x in np.max(np.abs(tau), axis=0)),
+                         bool(np.all(np.abs(err) <= balance_tol)), tuple(float(x) for x in err),
+                         tuple(float(x) for x in tau[-1]), balance_tol)
+    return ArmResult(log, summary, arm, simulated_arm, calls)
+
+
+def _run_compiled(model, data, h, b, steps, timestep, bar, chunk: int = 1000) -> None:
+    done = 0
+    while done < steps:
+        k = min(chunk, steps - done)
+        mujoco.mj_step(model, data, nstep=k)
+        done += k
+        reason = _divergence_reason(data, done * timestep, h)
+        if reason is None and b.calls != b.stages * done:
+            reason = f"the callback ran {b.calls} times in {done} steps (expected {b.stages * done})"
+        if reason:
+            rows = b.log[:done]
+            ok = np.all(np.isfinite(rows), axis=1) & (np.abs(rows[:, 0] - np.arange(done) * timestep)
+                                                      <= 1e-6 * max(1.0, done * timestep))
+            bad = np.flatnonzero(~ok)
+            first = int(bad[0]) if bad.size else done - 1
+            if b.bad_torque_time is not None:
+                first = min(first, int(round(b.bad_torque_time / timestep)))
+                reason += f"; the controller's torque was not finite or > 1e10 N m at t = {b.bad_torque_time:.6g} s"
+            last_good = rows[max(first - 1, 0)]
+            n = h.qpos.shape[0]
+            raise _diverged(data, float(last_good[0]), first + 1, steps,
+                            f"{reason}; state at the start of the failing step z = {last_good[1:1 + 2 * n].tolist()}")
+        if bar is not None:
+            bar.update(k)
