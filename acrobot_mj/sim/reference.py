@@ -28,7 +28,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import DOP853, OdeSolution, solve_ivp
 
+from acrobot_mj.arm import dynamics as arm_dynamics
 from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm.description import Arm
+from acrobot_mj.controllers.planned import hanging_state
 from acrobot_mj.controllers.paper import HybridController, box_errors
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.errors import ParameterError, positive_number
@@ -160,9 +163,9 @@ class ReferenceRun:
         return np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.segments) - 1)
 
     def __call__(self, t) -> np.ndarray:
-        """The state z at times ``t`` [s] in [0, t_end] (shape (len(t), 4))."""
+        """The state z at times ``t`` [s] in [0, t_end] (shape (len(t), 2n))."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        out = np.empty((t.size, 4))
+        out = np.empty((t.size, self.segments[0].solution(self.segments[0].t0).shape[0]))
         index = self._segment_index(t)
         for i in np.unique(index):
             out[index == i] = self.segments[i].solution(t[index == i]).T
@@ -188,24 +191,32 @@ class ReferenceRun:
         return SimLog(t, z, tau, phase, ref, self.phases)
 
 
-def reference_run(controller, *, params: AcrobotParams = PAPER, initial_state=INITIAL_STATE, t_end: float = 10.0,
+def reference_run(controller, *, params: AcrobotParams | Arm = PAPER, initial_state=None, t_end: float = 10.0,
                   rtol: float = 1e-12, atol: float = 1e-12, resolution: float = 1e-4,
                   max_changes: int = 100_000) -> ReferenceRun:
     """Integrate the closed loop of any controller ``controller(t, z) -> (tau, phase)`` on the analytic model.
 
     Args:
       controller: reset first; called (and so latched) only at phase changes, probed through copies elsewhere.
-      params: the simulated arm's parameters.
-      initial_state: z at t = 0 [rad, rad/s] (default (22)).
+      params: the simulated arm: an :class:`AcrobotParams` (the model (1)-(8)) or any
+        :class:`~acrobot_mj.arm.description.Arm` (the n-link model :mod:`acrobot_mj.arm.dynamics`; torques (nu,)).
+      initial_state: z at t = 0 [rad, rad/s] (default hanging at rest: (22) for the Acrobot).
       t_end: horizon [s]; rtol, atol: DOP853 tolerances.
       resolution: largest spacing [s] of the phase checks along each accepted step.
       max_changes: the most phase changes allowed (a guard against chattering between phases).
     """
     t_end = positive_number("t_end", t_end)
     resolution = positive_number("resolution", resolution)
-    z = np.asarray(initial_state, dtype=float)
-    if z.shape != (4,) or not np.all(np.isfinite(z)):
-        raise ParameterError(f"initial_state must be 4 finite numbers (q1, q2, q1dot, q2dot), got {initial_state!r}")
+    if isinstance(params, Arm):
+        dim = 2 * params.n
+        z = hanging_state(params) if initial_state is None else np.asarray(initial_state, dtype=float)
+    elif isinstance(params, AcrobotParams):
+        dim = 4
+        z = np.asarray(INITIAL_STATE if initial_state is None else initial_state, dtype=float)
+    else:
+        raise ParameterError(f"params must be an AcrobotParams or an Arm, got {type(params).__name__}")
+    if z.shape != (dim,) or not np.all(np.isfinite(z)):
+        raise ParameterError(f"initial_state must be {dim} finite numbers (q, qdot), got {initial_state!r}")
     controller.reset()
     t = 0.0
     phase = int(controller(t, z)[1])
@@ -242,7 +253,7 @@ class _Probe:
             self.scratch = copy.deepcopy(self.snapshot)
             if self.other is None or t < self.other[0]:
                 self.other = (float(t), np.array(z, dtype=float))
-        return float(tau), int(phase)
+        return (np.asarray(tau, dtype=float) if np.ndim(tau) else float(tau)), int(phase)
 
 
 def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resolution):
@@ -250,8 +261,12 @@ def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resol
     differs from ``phase``; returns the segment and that ``(t, z)`` (None at t_end)."""
     probe = _Probe(snapshot, phase)
 
-    def rhs(t, z):
-        return dynamics.state_derivative(z, probe(t, z)[0], params)
+    if isinstance(params, Arm):
+        def rhs(t, z):
+            return arm_dynamics.state_derivative(params, z, probe(t, z)[0])
+    else:
+        def rhs(t, z):
+            return dynamics.state_derivative(z, probe(t, z)[0], params)
 
     solver = DOP853(rhs, t0, z0, t_end, rtol=rtol, atol=atol)
     times, pieces = [t0], []
