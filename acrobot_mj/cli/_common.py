@@ -298,3 +298,42 @@ def _fail(command: str, message: str) -> int:
     print(f"{PROG} {command}: error: {' '.join(message.split())}", file=sys.stderr)
     return 2
 
+
+
+def add_plan_arg(p: argparse.ArgumentParser) -> None:
+    """--plan FILE.json: one planned trajectory per active joint of --arm (the layout ``search optimize --arm``
+    writes); it replaces --p1 ... --q2e, and runs the paper's method on any arm."""
+    p.add_argument("--plan", metavar="FILE.json", default=None,
+                   help="a plan for the arm's active joints (JSON: {\"joints\": [{\"joint\", \"p1\", \"p2\", \"p3\","
+                   " \"start\", \"end_turns\"}, ...]}, as written by `search optimize --arm`); replaces --p1 ..."
+                   " --q2e and runs the paper's method on any --arm. Needed for arms other than a two-link Acrobot")
+
+
+def planned_from_args(args):
+    """The :class:`~acrobot_mj.controllers.planned.PlannedController` of --arm and --plan, or None when the
+    command runs the paper's two-link controller (no --plan, and --arm absent or a two-link Acrobot)."""
+    from acrobot_mj.errors import ParameterError
+
+    plan_file = getattr(args, "plan", None)
+    if plan_file is None:
+        if not getattr(args, "arm", None):
+            return None
+        arm = arm_from_args(args)
+        if arm.joints == ("passive", "active"):
+            return None
+        raise ParameterError(f"--arm {args.arm}: this arm ({arm.n} links, joints {'-'.join(arm.joints)}) needs"
+                             " --plan FILE.json, one trajectory per active joint (e.g. a plan_1.json written by"
+                             f" `acrobot-mj search optimize --arm {args.arm}`)")
+    if getattr(args, "param", None) or getattr(args, "model_error", None):
+        raise ParameterError("--param and --model-error change the two-link Acrobot's parameters; with --plan,"
+                             " change the arm in its TOML file (--arm FILE.toml)")
+    from acrobot_mj.controllers.planned import Plan, PlannedController
+
+    arm = arm_from_args(args)
+    return PlannedController(arm, Plan.load(plan_file).check(arm))
+
+
+def plan_title(controller) -> str:
+    """A one-line description of a plan: ``joint 2: p = (0.5, 9, 5), -1 turn; ...``."""
+    return "; ".join(f"joint {j + 1}: p = ({t.p1:.4g}, {t.p2:.4g}, {t.p3:.4g}), {round(t.q2e / 6.283185307179586):+d}"
+                     " turn" for j, t in zip(controller.plan.joints, controller.plan.trajectories))

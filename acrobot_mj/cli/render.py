@@ -16,35 +16,47 @@ def _outputs(args) -> list[Path]:
 
 
 def _cmd_render(args) -> int:
-    from acrobot_mj.cli._common import _trajectory_from, model_error_from, params_from, print_arms
+    import numpy as np
+
+    from acrobot_mj.cli._common import _trajectory_from, model_error_from, params_from, plan_title, planned_from_args, print_arms
     from acrobot_mj.controllers.paper import HybridController
     from acrobot_mj.sim.runner import simulate
 
     out = Path(args.out)
     check_options(width=args.width, height=args.height, fps=args.fps, camera=args.camera, path=out)
-    params = params_from(args)
-    controller = HybridController(_trajectory_from(args), params=params)
-    result = simulate(controller, model_error=model_error_from(args, params), duration=args.duration, progress=True)
+    planned = planned_from_args(args)
+    if planned is not None:
+        from acrobot_mj.sim.arm_runner import simulate_arm
+
+        result = simulate_arm(planned, duration=args.duration, progress=True)
+        look = {"arm": planned.arm, "title": plan_title(planned)}
+    else:
+        params = params_from(args)
+        controller = HybridController(_trajectory_from(args), params=params)
+        result = simulate(controller, model_error=model_error_from(args, params), duration=args.duration,
+                          progress=True)
+        look = {"params": result.simulated_params, "title": f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})"}
     stills = {}
     if args.stills is not None:
         stills = {_still_path(args, name): t for name, t in key_times(result.log).items()}
     info = render_video(result.log, out, width=args.width, height=args.height, fps=args.fps, camera=args.camera,
-                        params=result.simulated_params, title=f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})",
-                        stills=stills, progress=True)
+                        stills=stills, progress=True, **look)
     s = result.summary
     switch = f"switched at {s.switch_time:.3f} s" if s.switched else "never switched"
+    peak = ", ".join(f"{x:.1f}" for x in np.atleast_1d(s.peak_torque))
     print(f"wrote {info.path} ({info.frames} frames, {info.width}x{info.height}, {info.fps:g} frames/s,"
           f" {info.duration:g} s, H.264 yuv420p) in {info.render_seconds:.1f} s; {switch},"
-          f" peak torque {s.peak_torque:.1f} N m")
+          f" peak torque {peak} N m")
     for p, t in info.stills.items():
         print(f"wrote {p} (t = {t:.3f} s)")
-    print_arms(result)
+    if planned is None:
+        print_arms(result)
     return 0
 
 
 def register(sub) -> None:
     """Add the ``render`` subcommand to the CLI's subparsers."""
-    from acrobot_mj.cli._common import _float, _int_in, add_param_args, add_trajectory_args
+    from acrobot_mj.cli._common import _float, _int_in, add_param_args, add_plan_arg, add_trajectory_args
 
     size = _int_in(MIN_SIZE, MAX_SIZE)
 
@@ -63,4 +75,5 @@ def register(sub) -> None:
     p.add_argument("--stills", metavar="DIR", default=None,
                    help="also write PNG frames at the start, the switch and the end into DIR")
     add_param_args(p, model_error=True)
+    add_plan_arg(p)
     p.set_defaults(func=_cmd_render, outputs=_outputs)  # the CLI chooses the GL backend first (cli._GL_COMMANDS)

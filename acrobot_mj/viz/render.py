@@ -146,12 +146,10 @@ KEY_TIMES = ("start", "switch", "end")
 def key_times(log: "SimLog") -> dict[str, float]:
     """Times [s] worth a still: ``start``, ``switch`` (first phase change, if any) and ``end`` of the log
     (the names of :data:`KEY_TIMES`)."""
-    from acrobot_mj.sim.runner import summarize
-
     out = {"start": float(log.t[0])}
-    switch = summarize(log).switch_time
-    if switch is not None:
-        out["switch"] = switch
+    later = np.flatnonzero(log.phase != log.phase[0])
+    if later.size:
+        out["switch"] = float(log.t[later[0]])
     out["end"] = float(log.t[-1])
     return out
 
@@ -180,6 +178,8 @@ class FrameRenderer:
       width, height: frame size [pixels] (see :func:`check_options`).
       camera: camera name, one of :data:`acrobot_mj.arm.model.CAMERAS`.
       params: the parameters of the simulated arm (lengths set the picture).
+      arm: instead of ``params``, any :class:`~acrobot_mj.arm.description.Arm` (all links drawn); the log's z
+        then holds its 2n entries and tau one column per motor (:class:`~acrobot_mj.sim.arm_runner.ArmLog`).
       trail: length of the fading endpoint trail [s]; 0 draws none.
       overlay: draw time, phase and torque in the top-left corner.
       title: optional text in the bottom-left corner (e.g. the trajectory parameters).
@@ -190,24 +190,32 @@ class FrameRenderer:
 
     def __init__(self, log: "SimLog", *, width: int = WIDTH, height: int = HEIGHT, camera: str = CAMERA,
                  params: AcrobotParams = PAPER, trail: float = TRAIL, overlay: bool = True,
-                 title: str | None = None):
+                 title: str | None = None, arm=None):
         ensure_backend()
         import mujoco
 
-        from acrobot_mj.arm.model import Handles, load
+        from acrobot_mj.arm.model import Handles, load, load_arm
 
-        self.model = load(None if params == PAPER else params)
+        if arm is None:
+            self.model = load(None if params == PAPER else params)
+            h = Handles.of(self.model)
+            self._qpos, self._tip = h.qpos, h.tip
+        else:
+            from acrobot_mj.sim.arm_runner import ArmHandles
+
+            self.model = load_arm(arm)
+            h = ArmHandles.of(self.model, arm)
+            self._qpos, self._tip = h.qpos, h.tip
         check_options(width=width, height=height, camera=camera, trail=trail, model=self.model)
         self.log, self.width, self.height, self.trail = log, width, height, float(trail)
         self.overlay, self.title = overlay, title
         self._mujoco = mujoco
         self.data = mujoco.MjData(self.model)
-        self.handles = Handles.of(self.model)
         self._camera = camera
         # the cameras are fixed to the world: place them once (mj_kinematics does not, mj_camlight does)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
-        cam = self.handles.cameras[camera]
+        cam = int(self.model.camera(camera).id)
         self._cam_pos = self.data.cam_xpos[cam].copy()
         self._cam_mat = self.data.cam_xmat[cam].copy()
         try:
@@ -229,7 +237,7 @@ class FrameRenderer:
 
     def _pose(self, i: int) -> None:
         """Set the arm to log sample ``i`` (positions only) and run the kinematics."""
-        self.data.qpos[self.handles.qpos] = self.log.z[i, :2]
+        self.data.qpos[self._qpos] = self.log.z[i, :self._qpos.shape[0]]
         self._mujoco.mj_kinematics(self.model, self.data)
 
     def _behind(self, p: np.ndarray) -> np.ndarray:
@@ -244,7 +252,7 @@ class FrameRenderer:
         p = np.empty((len(t), 3))
         for j, i in enumerate(idx):
             self._pose(int(i))
-            p[j] = self.data.site_xpos[self.handles.tip]
+            p[j] = self.data.site_xpos[self._tip]
         return self.log.t[idx], self._behind(p)
 
     def _add_trail(self, t: float, tip: np.ndarray) -> None:
@@ -293,7 +301,7 @@ class FrameRenderer:
         self._renderer.update_scene(self.data, self._camera)
         self._add_backdrop()
         if self.trail > 0:
-            self._add_trail(float(self.log.t[i]), self.data.site_xpos[self.handles.tip].copy())
+            self._add_trail(float(self.log.t[i]), self.data.site_xpos[self._tip].copy())
         pixels = self._renderer.render()
         if self.overlay or self.title:
             pixels = self._draw_text(pixels, i)
@@ -310,18 +318,22 @@ class FrameRenderer:
         if self.overlay:
             name = self.log.phases[int(self.log.phase[i])] if 0 <= self.log.phase[i] < len(self.log.phases) \
                 else str(int(self.log.phase[i]))
-            tau = float(self.log.tau[i])
+            taus = np.atleast_1d(self.log.tau[i])
             x, y = margin, margin
             draw.text((x, y), f"t = {self.log.t[i]:5.2f} s", fill=_TEXT_RGB, font=self._font, **stroke)
             draw.text((x, y + line), PHASE_LABELS.get(name, name), fill=PHASE_RGB.get(name, _TEXT_RGB),
                       font=self._font, **stroke)
-            draw.text((x, y + 2 * line), f"torque {tau:+7.1f} N m", fill=_TEXT_RGB, font=self._font, **stroke)
-            # torque bar: full half-length = the run's peak |torque|
-            half, y0 = round(self.width * 0.12), y + 3 * line + round(line * 0.15)
-            cx, bh = x + half, max(3, round(h / 80))
-            draw.rectangle([x, y0, x + 2 * half, y0 + bh], outline=(170, 170, 170))
-            end = cx + round(half * tau / self._peak_tau)
-            draw.rectangle([min(cx, end), y0, max(cx, end), y0 + bh], fill=(90, 90, 90))
+            text = f"torque {float(taus[0]):+7.1f} N m" if taus.size == 1 else \
+                "torques " + ", ".join(f"{float(v):+.0f}" for v in taus) + " N m"
+            draw.text((x, y + 2 * line), text, fill=_TEXT_RGB, font=self._font, **stroke)
+            # torque bars, one per motor: full half-length = the run's peak |torque|
+            half, bh = round(self.width * 0.12), max(3, round(h / 80))
+            cx = x + half
+            for k, tau in enumerate(taus):
+                y0 = y + 3 * line + round(line * 0.15) + k * 2 * bh
+                draw.rectangle([x, y0, x + 2 * half, y0 + bh], outline=(170, 170, 170))
+                end = cx + round(half * float(tau) / self._peak_tau)
+                draw.rectangle([min(cx, end), y0, max(cx, end), y0 + bh], fill=(90, 90, 90))
         if self.title:
             draw.text((margin, h - margin), self.title, fill=_TEXT_RGB, font=self._small, anchor="ld", **stroke)
         return np.asarray(img)
@@ -474,7 +486,7 @@ def read_frames(path) -> Iterator[np.ndarray]:
 def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGHT, fps: float = FPS,
                  camera: str = CAMERA, params: AcrobotParams = PAPER, trail: float = TRAIL,
                  overlay: bool = True, title: str | None = None, stills: dict | None = None,
-                 progress: bool = False) -> VideoInfo:
+                 progress: bool = False, arm=None) -> VideoInfo:
     """Render ``log`` to an H.264 (yuv420p) MP4 at ``path``, atomically, and optionally PNG stills.
 
     Frames are rendered and piped to ffmpeg (the binary of imageio-ffmpeg) as they are made, so encoding runs
@@ -486,7 +498,7 @@ def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGH
       log: the run to show.
       path: output file ending in ``.mp4``; its folder is created.
       width, height, fps, camera, trail: see :func:`check_options` ([pixels], [frames/s], [s]).
-      params: the simulated arm's parameters.
+      params: the simulated arm's parameters; arm: any :class:`~acrobot_mj.arm.description.Arm` instead.
       overlay, title: see :class:`FrameRenderer`.
       stills: PNG path -> time [s] of frames to save as well, e.g. built from :func:`key_times`.
       progress: show a progress bar (tqdm) on stderr.
@@ -506,7 +518,7 @@ def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGH
     times = frame_times(log, fps)
     start = time.perf_counter()
     with FrameRenderer(log, width=width, height=height, camera=camera, params=params, trail=trail,
-                       overlay=overlay, title=title) as fr:
+                       overlay=overlay, title=title, arm=arm) as fr:
 
         _encode(path, (fr.render(float(t)) for t in times), len(times), width=width, height=height, fps=fps,
                 progress=progress)
