@@ -1,0 +1,194 @@
+"""The paper's method on any arm (acrobot_mj.controllers.planned): tracking law, stabilizer, plan files, and the
+paper's arm through the general code path."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from acrobot_mj.arm import dynamics
+from acrobot_mj.arm.builtin import ARMS
+from acrobot_mj.arm.check import random_arm
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.controllers.planned import Plan, PlannedController, default_poles, hanging_state
+from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory
+from acrobot_mj.errors import ParameterError
+from acrobot_mj.sim.arm_runner import simulate_arm
+from acrobot_mj.sim.runner import simulate
+
+MULTI = ("pendubot", "three-link-passive-first", "three-link-passive-middle", "four-link-mixed")
+
+
+def _plan(arm, rows=None):
+    rows = rows or [[0.5, 9.0, 5.0, -1]] * len(arm.active)
+    return Plan.for_arm(arm, rows)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5])
+def test_tracking_law_gives_the_active_joints_their_commanded_accelerations_exactly(n):
+    """On the model, the tracking torques make every active joint's acceleration equal to the PD-corrected
+    planned acceleration v = qbar'' - Kp e - Kd e' (to round-off), for random arms (damped ones too), states and
+    times; v is computed here from the plan directly."""
+    rng = np.random.default_rng(n)
+    worst = 0.0
+    for _ in range(10):
+        arm = random_arm(n, rng)
+        c = PlannedController(arm, _plan(arm, [[rng.uniform(0.1, 0.9), rng.uniform(1, 15), rng.uniform(1, 10),
+                                                int(rng.integers(-1, 2))] for _ in arm.active]))
+        for _ in range(20):
+            z, t = rng.uniform(-3, 3, 2 * n), rng.uniform(0, 5)
+            tau = c.tracking_torque(t, z)
+            acc = dynamics.qacc(arm, z, tau)
+            for a, j in enumerate(arm.active):
+                r, rd, rdd = c.plan.trajectories[a].evaluate(t)
+                v = rdd - c.Kp * (z[j] - r) - c.Kd * (z[n + j] - rd)
+                worst = max(worst, abs(acc[j] - v) / max(1.0, abs(v)))
+    assert worst < 1e-11
+
+
+def test_tracking_law_for_the_paper_arm_is_16():
+    """For the paper's Acrobot the general law is (16) of the closed-form model (1)-(8), to round-off."""
+    c, h = PlannedController(ARMS["paper"], Plan((PAPER_26,), (1,))), HybridController(PAPER_26)
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        z, t = rng.uniform(-3, 3, 4), rng.uniform(0, 6)
+        assert c.tracking_torque(t, z)[0] == pytest.approx(h.tracking_torque(t, z), rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("name", MULTI + ("paper",))
+def test_stabilizer_places_the_requested_poles(name):
+    """eig(A - B K) of the n-link linearization (an independent complex-step derivative of the model) are the
+    requested poles, for the default ones and for another set."""
+    arm = ARMS[name]
+    A, B = dynamics.linearize(arm)
+    for poles in (None, tuple(-1.5 - 0.7 * i for i in range(2 * arm.n))):
+        c = PlannedController(arm, _plan(arm), poles=poles)
+        assert c.design == "place"
+        want = np.sort(np.array(default_poles(arm.n) if poles is None else poles))
+        got = np.sort(np.linalg.eigvals(A - B @ c.K).real)
+        assert np.allclose(got, want, rtol=1e-6)
+        assert np.max(np.abs(np.linalg.eigvals(A - B @ c.K).imag)) < 1e-6
+
+
+def test_paper_stabilizer_is_25():
+    """For the paper's arm the general design is the paper's gain (25) (the same python-control placement)."""
+    c = PlannedController(ARMS["paper"], Plan((PAPER_26,), (1,)))
+    assert np.allclose(c.K.ravel(), HybridController().K, rtol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    return {name: (simulate_arm(PlannedController(ARMS["paper"], Plan((tr,), (1,)))), simulate(HybridController(tr)))
+            for name, tr in (("26", PAPER_26), ("23", PAPER_23))}
+
+
+def test_paper_arm_through_the_general_path_switches_at_4108_for_26(paper_runs):
+    new, old = paper_runs["26"]
+    assert new.summary.switched and new.summary.balanced
+    assert new.summary.switch_time == pytest.approx(4.108, abs=5e-4)
+    assert new.summary.switch_time == old.summary.switch_time
+    assert np.max(np.abs(new.log.z - old.log.z)) < 1e-9  # round-off of the two models, not of the method
+    assert np.max(np.abs(new.log.tau[:, 0] - old.log.tau)) < 1e-6
+
+
+def test_paper_arm_through_the_general_path_does_not_switch_for_23(paper_runs):
+    new, old = paper_runs["23"]
+    assert not new.summary.switched and not old.summary.switched
+    assert np.max(np.abs(new.log.z - old.log.z)) < 1e-9
+
+
+@pytest.mark.parametrize("name", ["three-link-passive-middle", "four-link-mixed"])
+def test_compiled_and_python_callbacks_log_the_same_run(name):
+    arm = ARMS[name]
+    c = PlannedController(arm, _plan(arm))
+    a, b = simulate_arm(c, duration=1.0, compiled=True), simulate_arm(c, duration=1.0, compiled=False)
+    for x, y in ((a.log.z, b.log.z), (a.log.tau, b.log.tau), (a.log.phase, b.log.phase)):
+        assert np.array_equal(x, y)
+
+
+def test_the_switch_latches_once_and_the_box_covers_all_joints():
+    arm = ARMS["three-link-passive-first"]
+    c = PlannedController(arm, _plan(arm))
+    upright = np.zeros(6)
+    upright[1] = -2 * math.pi  # the plan's end angle of joint 2
+    off = upright.copy()
+    off[0] = 0.2  # the passive joint outside the box
+    assert c(0.0, off)[1] == 0 and c.switch is None
+    assert c(0.1, upright)[1] == 1 and c.switch.time == 0.1
+    assert c(0.2, off)[1] == 1 and c.switch.time == 0.1  # latched
+    c.reset()
+    assert c.switch is None and c(0.3, off)[1] == 0
+
+
+def test_plan_json_round_trip_and_file(tmp_path):
+    arm = ARMS["four-link-mixed"]
+    plan = _plan(arm, [[0.3, 7.25, 4.5, -1], [0.6, 11.0, 2.0, 1]])
+    assert Plan.loads(plan.dumps()) == plan
+    path = plan.save(tmp_path / "p.json")
+    assert Plan.load(path) == plan
+    assert json.loads(path.read_text())["joints"][1] == {"joint": 4, "p1": 0.6, "p2": 11.0, "p3": 2.0, "start": 0.0,
+                                                         "end_turns": 1}
+    assert plan.trajectories[1].q2e == 2 * math.pi and plan.joints == arm.active
+
+
+BAD_PLANS = [
+    ("[]", "a plan is an object"),
+    ('{"joints": [{"joint": 2, "p1": 0.5, "p2": 9, "p3": 5}]}', "entry 1: missing 'end_turns'"),
+    ('{"joints": [{"joint": 2, "p1": 0.5, "p2": 9, "p3": 5, "end_turns": -1, "speed": 1}]}', "entry 1: unknown key 'speed'"),
+    ('{"joints": [{"joint": 2, "p1": 1.5, "p2": 9, "p3": 5, "end_turns": -1}]}', "entry 1: p1 must lie in the open interval"),
+    ('{"joints": [{"joint": 2, "p1": 0.5, "p2": -9, "p3": 5, "end_turns": -1}]}', "entry 1: p2 must be > 0"),
+    ('{"joints": [{"joint": 2, "p1": 0.5, "p2": 9, "p3": 5, "end_turns": 0.5}]}', "end_turns must be a whole number"),
+    ('{"joints": [{"joint": 0, "p1": 0.5, "p2": 9, "p3": 5, "end_turns": -1}]}', "joint must be a joint number >= 1"),
+    ('{"joints": [{"joint": 2, "p1": "a", "p2": 9, "p3": 5, "end_turns": -1}]}', "p1 must be a finite number"),
+    ("{", "not JSON"),
+]
+
+
+@pytest.mark.parametrize("text, message", BAD_PLANS)
+def test_bad_plans_are_refused_naming_the_entry_and_field(text, message):
+    with pytest.raises(ParameterError, match=message.replace("(", r"\(")):
+        Plan.loads(text)
+
+
+def test_a_plan_for_other_joints_is_refused():
+    arm = ARMS["three-link-passive-first"]
+    with pytest.raises(ParameterError, match=r"drives joints \[2\].*active joints \[2, 3\]"):
+        PlannedController(arm, Plan((PAPER_26,), (1,)))
+    with pytest.raises(ParameterError, match="whole number of turns"):
+        Plan((Trajectory(0.5, 9, 5, 0.0, 1.0),), (1,))
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "acrobot_mj.cli", *args], capture_output=True, text=True)
+
+
+def test_cli_simulate_with_a_plan_runs_any_arm_and_refuses_bad_input(tmp_path, capsys):
+    from acrobot_mj.cli import main
+
+    good = Plan((PAPER_26,), (1,)).save(tmp_path / "p.json")
+    r = _cli("simulate", "--plan", str(good), "--json", "--save", str(tmp_path / "log.csv"))
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["switched"] and out["balanced"] and abs(out["switch_time"] - 4.108) < 5e-4
+    assert Plan.from_dict(out["plan"]) == Plan.load(good)
+    header = (tmp_path / "log.csv").read_text().splitlines()[0]
+    assert header == "t,q1,q2,q1dot,q2dot,tau2,phase"
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"joints": [{"joint": 2, "p1": 0.5, "p2": 9, "p3": 5}]}')
+    for args, message in (
+            (("--arm", "three-link-passive-first"), "needs --plan FILE.json"),
+            (("--arm", "three-link-passive-first", "--plan", str(good)), "the plan drives joints [2]"),
+            (("--plan", str(bad)), "entry 1: missing 'end_turns'"),
+            (("--plan", str(tmp_path / "none.json")), "cannot read the plan"),
+            (("--plan", str(good), "--param", "m2=1.1"), "--param and --model-error")):
+        assert main(["simulate", *args]) == 2, args
+        captured = capsys.readouterr()
+        assert message in captured.err and len(captured.err.strip().splitlines()) == 1, (args, captured.err)
+        assert captured.out == ""
+
+
+def test_hanging_state():
+    assert hanging_state(ARMS["four-link-mixed"]).tolist() == [math.pi] + [0.0] * 7
