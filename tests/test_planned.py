@@ -192,3 +192,49 @@ def test_cli_simulate_with_a_plan_runs_any_arm_and_refuses_bad_input(tmp_path, c
 
 def test_hanging_state():
     assert hanging_state(ARMS["four-link-mixed"]).tolist() == [math.pi] + [0.0] * 7
+
+
+#: a three-link plan that swings up and balances (found by a random search over the search box)
+THREE_LINK_PLAN = [[0.496, 6.46, 16.184, 1], [0.585, 19.069, 17.601, 0]]
+
+
+@pytest.fixture(scope="module")
+def three_link_run():
+    arm = ARMS["three-link-passive-first"]
+    c = PlannedController(arm, Plan.for_arm(arm, THREE_LINK_PLAN))
+    return arm, c, simulate_arm(c, duration=4.0)
+
+
+def test_mujoco_agrees_with_the_scipy_reference_for_a_three_link_closed_loop(three_link_run):
+    """MuJoCo (RK4 at 1 ms, the controller at every stage) against DOP853 on the n-link model (no MuJoCo): the
+    switch time within 1 ms and the state before the switch to 1e-5."""
+    from acrobot_mj.sim.reference import reference_run
+
+    arm, c, run = three_link_run
+    assert run.summary.switched and run.summary.balanced
+    ref = reference_run(PlannedController(arm, c.plan), params=arm, t_end=run.summary.switch_time + 0.5)
+    (t_switch, phase), = ref.phase_changes
+    assert phase == 1 and abs(t_switch - run.summary.switch_time) <= 1e-3
+    before = run.log.t < min(t_switch, run.summary.switch_time) - 1e-3
+    assert np.max(np.abs(ref(run.log.t[before]) - run.log.z[before])) < 1e-5
+
+
+def test_render_draws_any_arm_to_an_mp4(three_link_run, tmp_path):
+    """The MP4 of a three-link run has its frames; a frame shows the third link (green: only arms of three or
+    more links have one) and the two-link Acrobot's frame does not."""
+    from acrobot_mj.viz.render import FrameRenderer, probe_video, render_video
+
+    arm, c, run = three_link_run
+    info = render_video(run.log, tmp_path / "three.mp4", width=320, height=240, arm=arm, title="three links")
+    probe = probe_video(info.path)
+    assert probe["codec"] == "h264" and probe["size"] == (320, 240) and probe["frames"] == info.frames
+
+    def green(pixels):
+        p = pixels.astype(int)
+        return int(np.sum((p[..., 1] > p[..., 0] + 40) & (p[..., 1] > p[..., 2] + 40)))
+
+    with FrameRenderer(run.log, width=320, height=240, arm=arm, overlay=False, trail=0) as fr:
+        assert green(fr.render(0.0)) > 20
+    two = simulate_arm(PlannedController(ARMS["paper"], Plan((PAPER_26,), (1,))), duration=0.1)
+    with FrameRenderer(two.log, width=320, height=240, arm=ARMS["paper"], overlay=False, trail=0) as fr:
+        assert green(fr.render(0.0)) == 0
