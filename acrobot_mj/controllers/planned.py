@@ -52,6 +52,7 @@ __all__ = [
     "design_stabilizer",
     "fold_kernel",
     "box_ratio_kernel",
+    "in_box_kernel",
     "tracking_torque_kernel",
     "balancing_torque_kernel",
 ]
@@ -215,7 +216,8 @@ def fold_kernel(a, use_rem):
 
 @jitable
 def box_ratio_kernel(q, qd, qe, alpha, use_rem):
-    """``max_i |e_i| / alpha_i`` over the 2n errors of (13) [-]; the state is in the box iff it is <= 1."""
+    """``max_i |e_i| / alpha_i`` over the 2n errors of (13) [-]: how deep in (< 1) or far outside (> 1) the box a
+    state is (:func:`in_box_kernel` decides membership by the comparisons themselves)."""
     n = q.shape[0]
     r = 0.0
     for i in range(n):
@@ -223,6 +225,20 @@ def box_ratio_kernel(q, qd, qe, alpha, use_rem):
     for i in range(n):
         r = max(r, abs(fold_kernel(q[i] - qe[i], use_rem)) / alpha[i])
     return r
+
+
+@jitable
+def in_box_kernel(q, qd, qe, alpha, use_rem):
+    """(13) over all joints: ``|fold(q_i - qe_i)| <= alpha_i`` and ``|q_i'| <= alpha_{n+i}`` for every i (the rates
+    first: they cost no fmod). Exactly the comparisons of the paper's two-link ``in_box``."""
+    n = q.shape[0]
+    for i in range(n):
+        if not abs(qd[i]) <= alpha[n + i]:
+            return False
+    for i in range(n):
+        if not abs(fold_kernel(q[i] - qe[i], use_rem)) <= alpha[i]:
+            return False
+    return True
 
 
 @jitable
@@ -253,7 +269,7 @@ def balancing_torque_kernel(K, q, qd, out):
 @numba.njit(cache=True, error_model="numpy")
 def _control(k, t, q, qd, plan, Kp, Kd, K, qe, alpha, use_rem, phase, out, v, work, pwork):
     """One call of the controller: the phase after this call (1 if (13) holds or held before) and its torques."""
-    if phase == 0 and box_ratio_kernel(q, qd, qe, alpha, use_rem) <= 1.0:
+    if phase == 0 and in_box_kernel(q, qd, qe, alpha, use_rem):
         phase = 1
     if phase == 0:
         tracking_torque_kernel(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork)

@@ -312,7 +312,7 @@ def _arm_dispatcher(off: dict):
     from numba.extending import intrinsic
 
     from acrobot_mj.arm.dynamics import ArmTerms
-    from acrobot_mj.controllers.planned import balancing_torque_kernel, box_ratio_kernel, tracking_torque_kernel
+    from acrobot_mj.controllers.planned import balancing_torque_kernel, in_box_kernel, tracking_torque_kernel
 
     def pointer_from_int(dtype):
         @intrinsic
@@ -377,7 +377,7 @@ def _arm_dispatcher(off: dict):
         if c[_A_PHASE] == 0.0:
             qe = numba.carray(f64p(int(c[_p_qe])), (n,))
             alpha = numba.carray(f64p(int(c[_p_alpha])), (2 * n,))
-            if box_ratio_kernel(q, qd, qe, alpha, c[_A_REM] != 0.0) <= 1.0:
+            if in_box_kernel(q, qd, qe, alpha, c[_A_REM] != 0.0):
                 c[_A_PHASE] = 1.0
                 c[_A_SWT] = t
                 swz = numba.carray(f64p(int(c[_p_swz])), (2 * n,))

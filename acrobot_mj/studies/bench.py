@@ -111,6 +111,8 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["three_link_bare_steps_per_s"] = nb["bare_mj_steps_per_s"]  # bare mj_step on its MJCF, RK4 1 ms
     out["three_link_batched_state_steps_per_s"] = nb["batched_state_steps_per_s"]  # the n-link model, batched RK4
     out["three_link_batched_ratio"] = nb["ratio"]
+    out["three_link_closed_loop_steps_per_s"] = nb["closed_loop_steps_per_s"]  # the paper's method, compiled
+    out["three_link_closed_loop_ratio"] = nb["closed_loop_ratio"]
     from acrobot_mj.viz.render import benchmark_fps
 
     rb = benchmark_fps(8.0 if size >= 1.0 else 0.5)
