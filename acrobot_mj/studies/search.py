@@ -459,8 +459,8 @@ def verify(samples: int = 200, *, seed: int | None = 0, threshold: float = MARGI
                                                           "interrupted": interrupted, "rows": rows}
 
 
-def agreement_stats(rows: list[dict], *, threshold: float = MARGIN_THRESHOLD) -> dict:
-    """Agreement figures of a list of verified rows (see :func:`verify`)."""
+def agreement_stats(rows: list[dict], *, threshold: float = MARGIN_THRESHOLD, keys=("p1", "p2", "p3")) -> dict:
+    """Agreement figures of a list of verified rows (see :func:`verify`); ``keys`` name a candidate's parameters."""
     def frac(sel):
         return float(np.mean([r["agrees"] for r in sel])) if sel else None
 
@@ -477,7 +477,7 @@ def agreement_stats(rows: list[dict], *, threshold: float = MARGIN_THRESHOLD) ->
         "verdict_agreement_above_threshold": frac(above),
         "switched_above_threshold": sum(r["margin"] >= threshold for r in rows),
         "switched_agreement_above_threshold": frac([r for r in above if r["margin"] > 0]),
-        "disagreements": [{k: r[k] for k in ("p1", "p2", "p3", "margin", "switch_time", "mujoco_switch_time")}
+        "disagreements": [{k: r[k] for k in tuple(keys) + ("margin", "switch_time", "mujoco_switch_time")}
                           for r in rows if not r["agrees"]],
         "max_switch_time_difference": max(dts) if dts else None,
     }
@@ -616,12 +616,14 @@ def grid(p1: float, p2s, p3s) -> np.ndarray:
     return np.column_stack([np.full(P2.size, p1), P2.ravel(), P3.ravel()])
 
 
-def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRESHOLD, marks=None):
+def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRESHOLD, marks=None,
+               axes=("p2", "p3"), title=None, torque_label="peak torque up to the switch [N m]"):
     """Heatmaps of the switch time [s] (left) and the peak torque [N m] (right) over (p2, p3) at fixed p1.
 
     ``ev`` holds the grid of :func:`grid` (possibly only its first rows, after Ctrl-C: the rest stays white).
     Failures are grey and diverged candidates black in both panels; fragile cells (|margin| < threshold) are
-    dotted red; ``marks`` maps a label to (p2, p3) (default the paper's (23) and (26)). Writes a PNG atomically
+    dotted red; ``marks`` maps a label to (p2, p3) (default the paper's (23) and (26)). ``axes`` names the two
+    gridded parameters (any two of p1, p2, p3), ``title`` replaces the default title. Writes a PNG atomically
     and returns its path.
     """
     from matplotlib.colors import ListedColormap, LogNorm
@@ -651,11 +653,12 @@ def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRE
     G2, G3 = np.meshgrid(p2s, p3s)
     fragile = np.isfinite(margin) & (np.abs(margin) < threshold)
     marks = {"(23)": (4.0, 8.0), "(26)": (9.0, 5.0)} if marks is None else marks
-    fig, axes = plt.subplots(1, 2, figsize=(15, 6.2), sharey=True)
+    units = {"p1": r"$p_1$ [-]", "p2": r"$p_2$ [rad/s]", "p3": r"$p_3$ [1/s]"}
+    fig, panels_ = plt.subplots(1, 2, figsize=(15, 6.2), sharey=True)
     panels = ((grid_of(ev.switch_time), "viridis", None, "switch time [s]"),
               (grid_of(np.where(ev.switched, ev.peak_torque, np.nan)), "magma_r", "log",
-               "peak torque up to the switch [N m]"))
-    for ax, (values, cmap, scale, label) in zip(axes, panels):
+               torque_label))
+    for ax, (values, cmap, scale, label) in zip(panels_, panels):
         ax.pcolormesh(X, Y, np.where(status == _FAILED, 1.0, np.nan), cmap=ListedColormap(["0.85"]), vmin=0, vmax=1)
         ax.pcolormesh(X, Y, np.where(status == _DIVERGED, 1.0, np.nan), cmap=ListedColormap(["k"]), vmin=0, vmax=1)
         norm = None
@@ -675,11 +678,12 @@ def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRE
         ax.plot([], [], "s", color="0.85", label="no switch within the horizon")
         if (status == _DIVERGED).any():
             ax.plot([], [], "s", color="k", label="diverged")
-        ax.set(xlabel=r"$p_2$ [rad/s]", xlim=(X[0], X[-1]), ylim=(Y[0], Y[-1]), title=label)
+        ax.set(xlabel=units[axes[0]], xlim=(X[0], X[-1]), ylim=(Y[0], Y[-1]), title=label)
         ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
-    axes[0].set_ylabel(r"$p_3$ [1/s]")
+    panels_[0].set_ylabel(units[axes[1]])
     done = "" if len(ev) == full else f"  [interrupted: {len(ev)} of {full} candidates evaluated]"
-    fig.suptitle(f"Swing-up (16) + switch (13) over (p2, p3) at p1 = {p1:g}, MuJoCo-equivalent RK4 1 ms{done}")
+    fig.suptitle((title or f"Swing-up (16) + switch (13) over (p2, p3) at p1 = {p1:g}, MuJoCo-equivalent RK4 1 ms")
+                 + done)
     fig.tight_layout()
     return _save(fig, path)
 
