@@ -19,7 +19,7 @@ from acrobot_mj.errors import AcrobotError
 
 #: the commands, in the order ``--help`` lists them: each is the module ``acrobot_mj.cli.<name>``
 COMMANDS: tuple[str, ...] = ("check", "gains", "simulate", "reproduce", "render", "search", "compare",
-                             "robustness", "bench")
+                             "robustness", "bench", "claim3")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
 #: commands that render offscreen; for them the OpenGL backend is chosen before the parser is built (mujoco
 #: reads MUJOCO_GL once, at import). Building the parser imports no mujoco, so --help and --version work
 #: whatever MUJOCO_GL holds; every other command checks the variable before its work.
-_GL_COMMANDS = ("render", "reproduce", "compare", "bench")
+_GL_COMMANDS = ("render", "reproduce", "compare", "bench", "claim3")
 
 
 def main(argv=None) -> int:

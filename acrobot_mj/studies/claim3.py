@@ -77,8 +77,8 @@ def _perturbed_arm(arm, rng, rel: float):
     return arm.replace(links=links, name=arm.name + f" (masses and inertias within {rel:.0%})")
 
 
-def study_arm(name: str, *, samples: int = 4000, budget: int = 20000, max_torque: float = MAX_TORQUE,
-              perturbed: int = 32, mujoco_cap: int = 200, horizon: float = arm_search.HORIZON, seed: int = 0,
+def study_arm(name: str, *, samples: int = 1000, budget: int = 6000, max_torque: float = MAX_TORQUE,
+              perturbed: int = 24, mujoco_cap: int = 200, horizon: float = arm_search.HORIZON, seed: int = 0,
               progress: bool = False) -> dict:
     """The figures of the module docstring for the built-in arm ``name``; reproducible with ``seed``."""
     if name not in ARMS:
@@ -136,8 +136,8 @@ def table(report: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
-def run(*, arms=STUDIED, samples: int = 4000, budget: int = 20000, max_torque: float = MAX_TORQUE,
-        perturbed: int = 32, seed: int = 0, progress: bool = False) -> dict:
+def run(*, arms=STUDIED, samples: int = 1000, budget: int = 6000, max_torque: float = MAX_TORQUE,
+        perturbed: int = 24, seed: int = 0, progress: bool = False) -> dict:
     """:func:`study_arm` for every arm of ``arms``; the report the table and the verdict are made from."""
     import mujoco
 

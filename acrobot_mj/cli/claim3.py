@@ -1,0 +1,54 @@
+"""``acrobot-mj claim3``: the paper's claim (3), measured on arms with more links and passive joints."""
+
+from __future__ import annotations
+
+#: the arms studied, as ``acrobot_mj.studies.claim3.STUDIED`` (kept here so that --help imports no MuJoCo)
+_ARMS = ("paper", "pendubot", "three-link-passive-first", "three-link-passive-middle", "four-link-mixed")
+
+
+def _outputs(args) -> list:
+    from pathlib import Path
+
+    out = Path(args.out_dir)
+    return [out / "claim3.json", out / "claim3.md"] + ([] if args.no_video else [out / f"{a}.mp4" for a in args.arms])
+
+
+def _cmd_claim3(args) -> int:
+    from acrobot_mj.cli._common import print_json
+    from acrobot_mj.studies import claim3
+
+    report = claim3.run(arms=tuple(args.arms), samples=args.samples, budget=args.budget, max_torque=args.max_torque,
+                        perturbed=args.perturbed, seed=args.seed, progress=not args.json)
+    paths = claim3.write(report, args.out_dir, video=not args.no_video)
+    if args.json:
+        print_json(report)
+    else:
+        print(claim3.table(report), end="")
+        for p in paths:
+            print(f"wrote {p}")
+    return 0
+
+
+def register(sub) -> None:
+    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in
+
+    p = sub.add_parser("claim3", help="the paper's method on the Pendubot and three- and four-link arms",
+                       description="For each arm: the fraction of random plans (uniform over the search box) that"
+                       " swing up and balance, the fastest swing-up verified in MuJoCo under --max-torque per motor"
+                       " with its peak torques, and how many of --perturbed copies still work with the plan's"
+                       " parameters, or the arm's masses and inertias, changed at random by up to 1 %. Writes"
+                       " claim3.json, claim3.md (the table) and an MP4 of each fastest swing-up.")
+    p.add_argument("--arms", nargs="+", choices=_ARMS, default=list(_ARMS), metavar="ARM",
+                   help=f"arms to study (default all: {', '.join(_ARMS)})")
+    p.add_argument("--samples", type=_int_in(10, 1_000_000), default=1000,
+                   help="random plans per arm, 10 to 1000000 (default 1000)")
+    p.add_argument("--budget", type=_int_in(100, 1_000_000), default=6000,
+                   help="candidates the search evaluates per arm, 100 to 1000000 (default 6000)")
+    p.add_argument("--max-torque", type=_float, default=100.0, help="torque limit per motor [N m] (default 100)")
+    p.add_argument("--perturbed", type=_int_in(1, 10_000), default=24,
+                   help="perturbed copies for each 1 %% robustness figure, 1 to 10000 (default 24)")
+    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=0, help="random seed (default 0)")
+    p.add_argument("--out-dir", default="results/claim3", help="output folder (default results/claim3)")
+    p.add_argument("--no-video", action="store_true", help="skip the MP4s")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    p.set_defaults(func=_cmd_claim3, outputs=_outputs)
