@@ -168,7 +168,12 @@ def test_place_gain_verifies_any_single_input_pair():
         place_gain(np.array([[np.nan, 1.0], [2.0, 0.0]]), B, (-1.0, -2.0))
     with pytest.raises(ParameterError, match="pole placement failed"):  # uncontrollable: B does not reach x1
         place_gain(np.diag([1.0, 2.0]), np.array([0.0, 1.0]), (-1.0, -2.0))
-    assert np.array_equal(place_gain(*dynamics.linearize(PAPER), (-3, -4, -5, -6)), stabilizer_gain(PAPER))
+    from acrobot_mj.arm import dynamics as arm_dynamics
+    from acrobot_mj.arm.builtin import ARMS
+
+    assert np.array_equal(place_gain(*arm_dynamics.linearize(ARMS["paper"]), (-3, -4, -5, -6)), stabilizer_gain(PAPER))
+    # the paper's closed-form (18) gives the same gain to round-off
+    assert np.allclose(place_gain(*dynamics.linearize(PAPER), (-3, -4, -5, -6)), stabilizer_gain(PAPER), rtol=1e-12)
 
 
 def test_an_arm_the_stabilizer_cannot_be_placed_for_is_named_without_blaming_the_poles():

@@ -12,9 +12,7 @@ equilibrium ``(2 n1 pi, 2 n2 pi, 0, 0)``; the switching rule uses MATLAB's ``rem
 
 from __future__ import annotations
 
-import math
-import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -22,6 +20,10 @@ from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj._jit import jitable
 from acrobot_mj.errors import ParameterError, positive_number, positive_vector
 from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.controllers.base import (MAX_POLE, MIN_POLE, PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES,
+                                        SWITCHING_RULES, TWO_PI, SwitchEvent, place_gain, rem, validate_poles,
+                                        wrap_angle)
+from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 
 __all__ = [
@@ -46,25 +48,6 @@ __all__ = [
     "HybridController",
 ]
 
-TWO_PI = 2.0 * math.pi
-PAPER_POLES = (-3.0, -4.0, -5.0, -6.0)  #: closed-loop poles of (19), section 5
-PAPER_ALPHA = (0.05, 0.05, 0.1, 0.1)  #: half-widths of the switching box (13), from (24) [rad, rad, rad/s, rad/s]
-PAPER_KP = 25.0  #: (24) [1/s^2]
-PAPER_KD = 10.0  #: (24) [1/s]
-SWITCHING_RULES = ("rem", "wrap")
-MAX_POLE = 1e4  #: largest pole modulus accepted for (19) [rad/s]
-MIN_POLE = 1e-3  #: smallest distance of a pole from the imaginary axis [rad/s]
-
-
-@jitable
-def wrap_angle(a):
-    """Wrap angles [rad] into [-pi, pi): the signed distance to the nearest multiple of 2 pi."""
-    return (a + math.pi) % TWO_PI - math.pi
-
-
-def rem(a, b: float = TWO_PI):
-    """MATLAB's ``rem(a, b) = a - fix(a / b) b``: the remainder with the sign of ``a`` (as in (13))."""
-    return np.fmod(a, b)
 
 
 @jitable
@@ -124,38 +107,15 @@ def in_box(q1, q2, qd1, qd2, q1e, q2e, a0, a1, a2, a3, use_rem):
     return (np.abs(e1) <= a0) & (np.abs(e2) <= a1) & (np.abs(qd1) <= a2) & (np.abs(qd2) <= a3)
 
 
-def validate_poles(poles, n: int = 4) -> np.ndarray:
-    """Check closed-loop poles for (19): n (4) distinct finite values, real or in conjugate pairs, Re < 0."""
-    try:
-        p = np.asarray(poles, dtype=complex).ravel()
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"poles must be numbers, got {poles!r}") from exc
-    if p.size != n:
-        raise ParameterError(f"need exactly {n} closed-loop poles (one per state), got {p.size}")
-    if not np.all(np.isfinite(p)):
-        raise ParameterError(f"poles must be finite, got {poles!r}")
-    if np.any(p.real >= 0):
-        raise ParameterError(f"poles must lie in the open left half-plane (real part < 0), got {poles!r}")
-    if np.any(np.abs(p) > MAX_POLE) or np.any(p.real > -MIN_POLE):
-        raise ParameterError(f"poles must have modulus <= {MAX_POLE:g} and real part <= -{MIN_POLE:g} rad/s (what"
-                             f" pole placement resolves in double precision), got {poles!r}")
-    gaps = np.abs(p[:, None] - p[None, :]) + np.eye(n)
-    if np.any(gaps <= 1e-9 * np.maximum(1.0, np.abs(p))[:, None]):
-        raise ParameterError(f"poles must be distinct (python-control's place needs it), got {poles!r}")
-    for x in p[np.abs(p.imag) > 0]:
-        if not np.any(np.isclose(p, np.conj(x), rtol=0, atol=1e-12)):
-            raise ParameterError(f"complex poles must come in conjugate pairs; {x} has no partner in {poles!r}")
-    return p
-
-
 def stabilizer_gain(params: AcrobotParams = PAPER, poles=PAPER_POLES) -> np.ndarray:
     """(19)-(20): the gain K (shape (4,)) [N m/rad, N m s/rad] with eig(A - B K) = poles.
 
-    A, B are :func:`acrobot_mj.arm.paper_model.linearize` at the upward target; K is python-control's ``place``
-    (the counterpart of MATLAB's PLACE the paper uses). For :data:`~acrobot_mj.arm.params.PAPER` and
-    :data:`PAPER_POLES` this is (25) to every printed digit.
+    A, B are the n-link model's linearization (:func:`acrobot_mj.arm.dynamics.linearize`, which equals the
+    paper's (18) to round-off) at the upward target; K is python-control's ``place`` (the counterpart of MATLAB's
+    PLACE the paper uses). For :data:`~acrobot_mj.arm.params.PAPER` and :data:`PAPER_POLES` this is (25) to
+    every printed digit.
     """
-    A, B = dynamics.linearize(params)
+    A, B = _linearization(params)
     try:
         return place_gain(A, B, poles)
     except ParameterError as exc:
@@ -171,56 +131,27 @@ def stabilizer_gain(params: AcrobotParams = PAPER, poles=PAPER_POLES) -> np.ndar
             f" controllability matrix of condition number {c:.1e}, and {why}") from None
 
 
-def place_gain(A, B, poles) -> np.ndarray:
-    """The gain K with eig(A - B K) = poles, verified: shape (n,) for a single input, (m, n) for B of shape (n, m).
+def _linearization(params: AcrobotParams):
+    """(18) of ``params`` from the n-link model: (A (4, 4), B (4, 1))."""
+    from acrobot_mj.arm import dynamics as arm_dynamics
+    from acrobot_mj.arm.description import Arm
 
-    python-control's ``place`` (for several inputs, scipy's robust Kautsky-Nichols/Tits-Yang placement); the
-    closed-loop eigenvalues are recomputed and compared with the requested poles (relative 1e-6), so an
-    ill-conditioned placement is an error instead of a silently wrong gain.
-    """
-    import control  # python-control; imported here to keep `import acrobot_mj` light
-
-    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
-    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1 or B.ndim > 2 or B.shape[0] != A.shape[0]:
-        raise ParameterError(f"need a square A (n x n) and a B with n rows, got shapes {A.shape} and {B.shape}")
-    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
-        raise ParameterError("A and B must be finite")
-    n = A.shape[0]
-    p = validate_poles(poles, n)
-    single = B.ndim == 1 or B.shape[1] == 1
-    B = B.reshape(n, -1)
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # scipy's "convergence was not reached": checked below
-        try:
-            K = np.asarray(control.place(A, B, p), dtype=float).reshape(B.shape[1], n)
-        except (ValueError, ArithmeticError, control.ControlArgument, control.ControlDimension) as exc:
-            raise ParameterError(f"pole placement failed for the poles {poles!r}: {exc}") from None
-        ev = np.linalg.eigvals(A - B @ K) if np.all(np.isfinite(K)) else np.full(n, np.nan)
-    got, want = np.sort_complex(ev), np.sort_complex(p)
-    if not np.all(np.abs(got - want) <= 1e-6 * np.maximum(1.0, np.abs(want))):
-        raise ParameterError(f"pole placement cannot reach the poles {poles!r} accurately (eig(A - B K) ="
-                             f" {np.round(got, 6).tolist()}); choose poles of moderate size, e.g. within [-100, -0.1]")
-    return K.ravel() if single else K
+    return arm_dynamics.linearize(Arm.from_params(params))
 
 
 def closed_loop_eigenvalues(params: AcrobotParams, K) -> np.ndarray:
     """Eigenvalues of ``A - B K`` (sorted by real part)."""
-    A, B = dynamics.linearize(params)
+    A, B = _linearization(params)
     ev = np.linalg.eigvals(A - B @ np.asarray(K, dtype=float).reshape(1, 4))
     return ev[np.argsort(ev.real)]
-
-
-@dataclass(frozen=True)
-class SwitchEvent:
-    """The one switch from tracking to balancing: time [s] and state z [rad, rad/s] at which (13) first held."""
-
-    time: float
-    state: tuple
 
 
 @dataclass
 class HybridController:
     """The paper's method: track the planned elbow trajectory with (16) until (13) holds, then stabilize with (19).
+
+    The two-link case of :class:`acrobot_mj.controllers.planned.PlannedController` (which it runs, as
+    :attr:`planned`): the same kernels on the n-link model at n = 2, the same compiled callback.
 
     Args:
       trajectory: the planned trajectory (9) (default the paper's working choice (26)).
@@ -245,11 +176,12 @@ class HybridController:
     poles: tuple = PAPER_POLES
     q1e: float = 0.0
     switching: str = "rem"
-    switch: SwitchEvent | None = field(default=None, init=False)
 
     phases = ("tracking", "balancing")
 
     def __post_init__(self) -> None:
+        from acrobot_mj.arm.description import Arm
+
         if not isinstance(self.trajectory, Trajectory):
             raise ParameterError(f"trajectory must be a Trajectory, got {type(self.trajectory).__name__}")
         if not isinstance(self.params, AcrobotParams):
@@ -259,43 +191,48 @@ class HybridController:
         self.alpha = positive_vector("alpha", self.alpha, 4, "q1, q2, q1dot, q2dot")
         if self.switching not in SWITCHING_RULES:
             raise ParameterError(f"switching must be one of {SWITCHING_RULES}, got {self.switching!r}")
-        self.K = stabilizer_gain(self.params, self.poles)
-        self._k = dynamics.coefficients(self.params)
-        self._K = tuple(float(x) for x in self.K)
+        self.q1e = float(self.q1e)
+        self.K = stabilizer_gain(self.params, self.poles)  # the paper's design, with its error messages
+        self.planned = PlannedController(Arm.from_params(self.params), Plan((self.trajectory,), (1,)), Kp=self.Kp,
+                                         Kd=self.Kd, alpha=self.alpha, poles=self.poles, switching=self.switching,
+                                         gain=self.K.reshape(1, 4), passive_end=(self.q1e,))
+
+    @property
+    def switch(self) -> SwitchEvent | None:
+        """The latched switch (time and state at which (13) first held), or None."""
+        return self.planned.switch
+
+    @switch.setter
+    def switch(self, value: SwitchEvent | None) -> None:
+        self.planned.switch = value
 
     # -- the pieces -------------------------------------------------------------------------------------------
 
     def tracking_torque(self, t: float, z) -> float:
-        """(16) at time t [s] and state z: see :func:`pd_tracking_torque` [N m]."""
-        ref, ref_d, ref_dd = self.trajectory.evaluate(t)
-        return float(pd_tracking_torque(z[0], z[1], z[2], z[3], ref, ref_d, ref_dd, self.Kp, self.Kd, self._k))
+        """(16) at time t [s] and state z [N m]: the elbow torque that makes ``q2ddot = q2bar_dd - Kp e - Kd e_dot``
+        exactly on the model (``e = q2 - q2bar``)."""
+        return float(self.planned.tracking_torque(t, z)[0])
 
     def balancing_torque(self, z) -> float:
         """(19): ``tau = -K (z - z*)`` with z* the nearest upright equilibrium (2 n1 pi, 2 n2 pi, 0, 0) [N m]."""
-        K = self._K
-        return float(pole_placement_torque(z[0], z[1], z[2], z[3], K[0], K[1], K[2], K[3]))
+        return float(self.planned.balancing_torque(z)[0])
 
     def in_switch_box(self, z) -> bool:
         """(13): |rem(q1 - q1e, 2 pi)| <= a1, |rem(q2 - q2e, 2 pi)| <= a2, |q1dot| <= a3, |q2dot| <= a4."""
-        a = self.alpha
-        return bool(in_box(z[0], z[1], z[2], z[3], self.q1e, self.trajectory.q2e, a[0], a[1], a[2], a[3],
-                           self.switching == "rem"))
+        return self.planned.in_box(z)
 
     # -- the controller interface ----------------------------------------------------------------------------
 
     def reset(self) -> None:
         """Forget the switch (start a new run in the tracking phase)."""
-        self.switch = None
+        self.planned.reset()
 
     @property
     def phase(self) -> int:
         """Current phase: 0 tracking, 1 balancing."""
-        return 0 if self.switch is None else 1
+        return self.planned.phase
 
     def __call__(self, t: float, z) -> tuple[float, int]:
         """Torque [N m] and phase at time t [s] and state z; latches the switch when (13) first holds."""
-        if self.switch is None:
-            if not self.in_switch_box(z):
-                return self.tracking_torque(t, z), 0
-            self.switch = SwitchEvent(float(t), tuple(float(x) for x in z))
-        return self.balancing_torque(z), 1
+        tau, phase = self.planned(t, z)
+        return float(tau[0]), phase

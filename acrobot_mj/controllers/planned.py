@@ -38,8 +38,8 @@ import numpy as np
 from acrobot_mj._jit import jitable
 from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.description import Arm
-from acrobot_mj.controllers.paper import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, SWITCHING_RULES, TWO_PI,
-                                          SwitchEvent, place_gain, validate_poles, wrap_angle)
+from acrobot_mj.controllers.base import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, SWITCHING_RULES, TWO_PI,
+                                        SwitchEvent, place_gain, validate_poles, wrap_angle)
 from acrobot_mj.controllers.trajectory import Trajectory, planned_terms
 from acrobot_mj.errors import ParameterError, positive_number
 
@@ -283,6 +283,16 @@ def _tracking(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork):
     tracking_torque_kernel(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork)
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _balancing(K, q, qd, out):
+    balancing_torque_kernel(K, q, qd, out)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _in_box(q, qd, qe, alpha, use_rem):
+    return in_box_kernel(q, qd, qe, alpha, use_rem)
+
+
 # --- the stabilizer --------------------------------------------------------------------------------------------
 
 
@@ -319,6 +329,8 @@ class PlannedController:
       alpha: half-widths of the box (13): n angles [rad] then n rates [rad/s] (default :func:`default_alpha`).
       poles: closed-loop poles of (19), 2n of them (default :func:`default_poles`).
       switching: "rem" (the paper's (13), MATLAB rem) or "wrap".
+      gain: a stabilizer gain K (nu, 2n) to use instead of designing one (:attr:`design` is then "given").
+      passive_end: the passive joints' angles [rad] in (13), in joint order (default 0 each).
 
     Calling it as ``controller(t, z)`` returns ``(tau, phase)``: tau (nu,) [N m], phase 0 tracking / 1 balancing.
     """
@@ -330,6 +342,8 @@ class PlannedController:
     alpha: tuple | None = None
     poles: tuple | None = None
     switching: str = "rem"
+    gain: np.ndarray | None = None
+    passive_end: tuple | None = None
     switch: SwitchEvent | None = field(default=None, init=False)
 
     phases = ("tracking", "balancing")
@@ -353,15 +367,26 @@ class PlannedController:
         self.alpha = tuple(float(x) for x in a)
         if self.switching not in SWITCHING_RULES:
             raise ParameterError(f"switching must be one of {SWITCHING_RULES}, got {self.switching!r}")
-        self.K, self.design, self.design_note = design_stabilizer(self.arm, self.poles)
+        nu = len(self.arm.active)
+        if self.gain is None:
+            self.K, self.design, self.design_note = design_stabilizer(self.arm, self.poles)
+        else:
+            self.K = np.array(self.gain, dtype=float)
+            if self.K.shape != (nu, 2 * n) or not np.all(np.isfinite(self.K)):
+                raise ParameterError(f"gain must be a finite ({nu}, {2 * n}) array, got {self.gain!r}")
+            self.design, self.design_note = "given", "the gain given"
         self.poles = default_poles(n) if self.poles is None else tuple(self.poles)
         self.terms = dynamics.terms(self.arm)
         self.qe = np.zeros(n)
+        ends = (0.0,) * len(self.arm.passive) if self.passive_end is None else tuple(self.passive_end)
+        if len(ends) != len(self.arm.passive) or not all(math.isfinite(float(x)) for x in ends):
+            raise ParameterError(f"passive_end must be {len(self.arm.passive)} finite angles (one per passive joint)")
+        for j, x in zip(self.arm.passive, ends):
+            self.qe[j] = float(x)
         for j, tr in zip(self.plan.joints, self.plan.trajectories):
             self.qe[j] = tr.q2e
         self._plan = self.plan.table()
         self._alpha = np.array(self.alpha)
-        nu = len(self.arm.active)
         self._out, self._v = np.zeros(nu), np.zeros(nu)
         self._work = np.zeros(dynamics.work_shape(n))
         self._pwork = np.zeros(dynamics.active_work_shape(n))
@@ -385,6 +410,19 @@ class PlannedController:
         _tracking(self.terms, float(t), z[:n], z[n:], self._plan, self.Kp, self.Kd, self._out, self._v, self._work,
                   self._pwork)
         return self._out.copy()
+
+    def balancing_torque(self, z) -> np.ndarray:
+        """(19) ``tau = -K (z - z*)`` (nu,) [N m], z* the nearest upright equilibrium, whatever the phase."""
+        z = np.asarray(z, dtype=float)
+        n = self.arm.n
+        _balancing(self.K, z[:n], z[n:], self._out)
+        return self._out.copy()
+
+    def in_box(self, z) -> bool:
+        """Whether z is inside the switching box (13)."""
+        z = np.asarray(z, dtype=float)
+        n = self.arm.n
+        return bool(_in_box(z[:n], z[n:], self.qe, self._alpha, self.switching == "rem"))
 
     def __call__(self, t: float, z) -> tuple[np.ndarray, int]:
         z = np.asarray(z, dtype=float)

@@ -5,7 +5,7 @@ MuJoCo's control callback for this run's MjData only (:func:`acrobot_mj.sim.runn
 stage; divergence (a MuJoCo warning, non-finite state, or MuJoCo's silent reset to ``qpos = 0``, which is the
 upright target) raises :class:`~acrobot_mj.errors.DivergenceError`. A
 :class:`~acrobot_mj.controllers.planned.PlannedController` runs as a compiled C callback
-(:class:`~acrobot_mj.sim.fastcb.ArmCompiledBinding`) unless ``compiled=False``; both paths log the same numbers.
+(:class:`~acrobot_mj.sim.fastcb.CompiledBinding`) unless ``compiled=False``; both paths log the same numbers.
 
 Controllers: ``controller(t, z) -> (tau, phase)`` with ``reset()``; z = (q, qdot) of length 2n [rad, rad/s],
 tau the nu torques of the active joints [N m] (a scalar is accepted for nu = 1).
@@ -204,9 +204,9 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     h.set_state(model, data, z0)
     controller.reset()
     if compiled is None:
-        compiled = fastcb.supports_arm(controller)
+        compiled = fastcb.supports(controller)
     if compiled:
-        binding = fastcb.ArmCompiledBinding(model, data, controller, qpos=h.qpos, dof=h.dof, actuators=h.actuators,
+        binding = fastcb.CompiledBinding(model, data, controller, qpos=h.qpos, dof=h.dof, actuators=h.actuators,
                                             log_capacity=steps)
     else:
         binding = ArmBinding(model, data, controller, h)

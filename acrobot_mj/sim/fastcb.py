@@ -1,20 +1,23 @@
-"""A compiled MuJoCo control callback for :class:`~acrobot_mj.controllers.paper.HybridController` (numba ``cfunc``).
+"""A compiled MuJoCo control callback for the paper's method on any arm (numba ``cfunc``):
+:class:`~acrobot_mj.controllers.planned.PlannedController`, and the paper's
+:class:`~acrobot_mj.controllers.paper.HybridController`, its two-link case.
 
 Why: MuJoCo calls ``mjcb_control`` at each of the 4 RK4 stages. A Python callback pays the Python call, small
 array reads and the controller arithmetic each time, which makes the closed loop ~7x slower than MuJoCo's bare
-step on this model. This module compiles one C-ABI dispatcher from the *same* ``@jitable`` functions the
-Python controller uses (:func:`~acrobot_mj.controllers.trajectory.planned_terms`,
-:func:`~acrobot_mj.controllers.paper.pd_tracking_torque`, :func:`~acrobot_mj.controllers.paper.in_box`,
-:func:`~acrobot_mj.controllers.paper.pole_placement_torque`), so the closed loop runs at nearly the bare rate and computes
-the same numbers (``tests/test_fastcb.py`` compares the logs).
+step on the Acrobot. This module compiles one C-ABI dispatcher from the *same* ``@jitable`` kernels the
+Python controller uses (:func:`~acrobot_mj.controllers.planned.tracking_torque_kernel`,
+:func:`~acrobot_mj.controllers.planned.in_box_kernel`, :func:`~acrobot_mj.controllers.planned.balancing_torque_kernel`
+on the n-link model :mod:`acrobot_mj.arm.dynamics`), so the closed loop runs at nearly the bare rate and computes
+the same numbers (``tests/test_fastcb.py`` and ``tests/test_planned.py`` compare the logs).
 
 How: the dispatcher receives ``(mjModel*, mjData*)``. It looks the ``mjData*`` up in a process-wide table of
-bindings (at most :data:`MAX_BINDINGS`), each pointing to a float64 context array (controller parameters, the
-latched phase and the per-step log). The state and control are read and written at the
-element addresses of ``qpos``, ``qvel`` and ``ctrl`` (fixed for an ``MjData``'s lifetime, stored in the
-context); ``time`` is read at its byte offset inside this MuJoCo build's ``mjData``, found once per process by
-locating a sentinel written to it (:func:`data_offsets`) and verified at every binding. An ``mjData`` that is not in the
-table is left untouched. On the first (stage-1) call of every step the dispatcher logs (t, z, tau, phase).
+bindings (at most :data:`MAX_BINDINGS`), each pointing to a float64 context array (the arm's size, the gains,
+the latched phase, and the addresses of the arrays it reads and writes: the model's terms, the plan, scratch
+space and the per-step log). The state and controls are read and written at the element addresses of
+``qpos``, ``qvel`` and ``ctrl`` (fixed for an ``MjData``'s lifetime, stored in the context); ``time`` is read at
+its byte offset inside this MuJoCo build's ``mjData``, found once per process by locating a sentinel written to
+it (:func:`data_offsets`) and verified at every binding. An ``mjData`` that is not in the table is left
+untouched. On the first (stage-1) call of every step the dispatcher logs (t, z, tau, phase).
 """
 
 from __future__ import annotations
@@ -25,19 +28,10 @@ import threading
 
 import numpy as np
 
-__all__ = ["MAX_BINDINGS", "CompiledBinding", "available", "data_offsets", "supports"]
+__all__ = ["MAX_BINDINGS", "CompiledBinding", "available", "arm_log_columns", "data_offsets", "supports"]
 
 MAX_BINDINGS = 16
 
-# context layout (float64 slots)
-_K0, _KK0, _TR0, _KP, _KD, _AL0, _Q1E, _REM = 0, 5, 9, 14, 15, 16, 20, 21
-_PHASE, _SWT, _SWZ0, _CALLS, _CAP, _LOG, _STAGES = 22, 23, 24, 28, 29, 30, 31
-_BAD = 32  # 1 once the controller produced a torque MuJoCo will refuse (non-finite or > 1e10), then its time
-_ADDR = 34  # addresses of qpos[shoulder], qpos[elbow], qvel[shoulder], qvel[elbow], ctrl[elbow motor]
-CTX_SIZE = 39
-LOG_COLUMNS = 7  # t, q1, q2, q1dot, q2dot, tau, phase
-
-_table = np.zeros((MAX_BINDINGS, 2), dtype=np.int64)  # (mjData address, context address); fixed address
 _lock = threading.Lock()
 _compiled = {}
 
@@ -49,13 +43,6 @@ def available() -> bool:
     except ImportError:  # pragma: no cover
         return False
     return True
-
-
-def supports(controller) -> bool:
-    """Whether ``controller`` has a compiled callback: exactly the paper's HybridController."""
-    from acrobot_mj.controllers.paper import HybridController
-
-    return type(controller) is HybridController and available()
 
 
 _offsets_cache: dict = {}
@@ -108,180 +95,8 @@ def _verify(data, off: dict) -> None:
         raise RuntimeError("mjData.time is not at the expected offset; the compiled callback is unusable")
 
 
-def _dispatcher(off: dict):
-    """Compile (once per process and layout) the C-ABI dispatcher ``void cb(mjModel*, mjData*)``."""
-    key = tuple(sorted(off.items()))
-    if key in _compiled:
-        return _compiled[key]
-    import numba
-    from numba import types
-    from numba.extending import intrinsic
 
-    from acrobot_mj.controllers.paper import in_box, pd_tracking_torque, pole_placement_torque
-    from acrobot_mj.arm.paper_model import Coefficients
-    from acrobot_mj.controllers.trajectory import planned_terms
-
-    def pointer_from_int(dtype):
-        """An intrinsic turning an integer address into a typed pointer (``dtype*``) in compiled code."""
-
-        @intrinsic
-        def to_pointer(typingctx, addr):
-            sig = types.CPointer(dtype)(addr)
-
-            def codegen(context, builder, signature, args):
-                return builder.inttoptr(args[0], context.get_value_type(types.CPointer(dtype)))
-
-            return sig, codegen
-
-        return to_pointer
-
-    f64p = pointer_from_int(types.float64)
-    i64p = pointer_from_int(types.int64)
-
-    table_addr = _table.ctypes.data
-    n_bind = MAX_BINDINGS
-    o_time = off["time"]
-
-    @numba.cfunc(types.void(types.int64, types.int64))
-    def dispatch(mp, dp):
-        table = numba.carray(i64p(table_addr), (n_bind * 2,))
-        ctx_addr = 0
-        for i in range(n_bind):
-            if table[2 * i] == dp:
-                ctx_addr = table[2 * i + 1]
-                break
-        if ctx_addr == 0:
-            return
-        c = numba.carray(f64p(ctx_addr), (CTX_SIZE,))
-        t = f64p(dp + o_time)[0]
-        q1 = f64p(int(c[_ADDR]))[0]  # qpos[shoulder]
-        q2 = f64p(int(c[_ADDR + 1]))[0]  # qpos[elbow]
-        qd1 = f64p(int(c[_ADDR + 2]))[0]  # qvel[shoulder]
-        qd2 = f64p(int(c[_ADDR + 3]))[0]  # qvel[elbow]
-        u = f64p(int(c[_ADDR + 4]))  # ctrl[elbow motor]
-        if c[_PHASE] == 0.0 and in_box(q1, q2, qd1, qd2, c[_Q1E], c[_TR0 + 4], c[_AL0], c[_AL0 + 1], c[_AL0 + 2],
-                                       c[_AL0 + 3], c[_REM] != 0.0):
-            c[_PHASE] = 1.0
-            c[_SWT] = t
-            c[_SWZ0], c[_SWZ0 + 1], c[_SWZ0 + 2], c[_SWZ0 + 3] = q1, q2, qd1, qd2
-        if c[_PHASE] == 0.0:
-            r, rd, rdd = planned_terms(t, c[_TR0], c[_TR0 + 1], c[_TR0 + 2], c[_TR0 + 3], c[_TR0 + 4])
-            k = Coefficients(c[_K0], c[_K0 + 1], c[_K0 + 2], c[_K0 + 3], c[_K0 + 4])
-            tau = pd_tracking_torque(q1, q2, qd1, qd2, r, rd, rdd, c[_KP], c[_KD], k)
-        else:
-            tau = pole_placement_torque(q1, q2, qd1, qd2, c[_KK0], c[_KK0 + 1], c[_KK0 + 2], c[_KK0 + 3])
-        u[0] = tau
-        if not abs(tau) < 1e10 and c[_BAD] == 0.0:  # MuJoCo's mjMAXVAL: it would zero ctrl and warn
-            c[_BAD], c[_BAD + 1] = 1.0, t
-        calls = int(c[_CALLS])
-        c[_CALLS] = calls + 1.0
-        stages = int(c[_STAGES])
-        if calls % stages == 0:  # the first stage of a step: the state at the step's start time
-            row = calls // stages
-            if row < int(c[_CAP]):
-                log = numba.carray(f64p(int(c[_LOG])), (int(c[_CAP]), LOG_COLUMNS))
-                log[row, 0] = t
-                log[row, 1], log[row, 2], log[row, 3], log[row, 4] = q1, q2, qd1, qd2
-                log[row, 5] = tau
-                log[row, 6] = c[_PHASE]
-
-    _compiled[key] = dispatch
-    return dispatch
-
-
-class CompiledBinding:
-    """The compiled callback state of one (controller, MjData) pair; see :func:`acrobot_mj.sim.runner.installed`.
-
-    Attributes:
-      log: (capacity, 7) array filled by the callback, one row per step: t, q1, q2, q1dot, q2dot, tau, phase.
-      address: the C function pointer of the dispatcher (for ``mujoco.set_mjcb_control``).
-    """
-
-    def __init__(self, model, data, controller, *, log_capacity: int):
-        import mujoco
-
-        if not supports(controller):
-            from acrobot_mj.errors import ParameterError
-
-            raise ParameterError(f"no compiled callback for {type(controller).__name__}; only the paper's"
-                                 " HybridController has one (use compiled=False)")
-        off = data_offsets(data)
-        self.dispatch = _dispatcher(off)
-        self.pointer = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(self.dispatch.address)
-        self.model, self.data = model, data
-        self.controller = controller
-        self.pending = None  # never set: the compiled callback does not raise
-        self.log = np.zeros((max(1, log_capacity), LOG_COLUMNS))
-        c = np.zeros(CTX_SIZE)
-        c[_K0:_K0 + 5] = controller._k
-        c[_KK0:_KK0 + 4] = controller._K
-        tr = controller.trajectory
-        c[_TR0:_TR0 + 5] = (tr.p1, tr.p2, tr.p3, tr.q2s, tr.q2e)
-        c[_KP], c[_KD] = controller.Kp, controller.Kd
-        c[_AL0:_AL0 + 4] = controller.alpha
-        c[_Q1E] = controller.q1e
-        c[_REM] = 1.0 if controller.switching == "rem" else 0.0
-        if controller.switch is not None:
-            c[_PHASE], c[_SWT] = 1.0, controller.switch.time
-            c[_SWZ0:_SWZ0 + 4] = controller.switch.state
-        from acrobot_mj.arm.model import Handles
-
-        h = Handles.of(model)
-        item = np.dtype(np.float64).itemsize
-        addresses = [data.qpos.ctypes.data + item * int(h.qpos[0]), data.qpos.ctypes.data + item * int(h.qpos[1]),
-                     data.qvel.ctypes.data + item * int(h.dof[0]), data.qvel.ctypes.data + item * int(h.dof[1]),
-                     data.ctrl.ctypes.data + item * int(h.actuator)]
-        c[_ADDR:_ADDR + 5] = addresses
-        assert [int(x) for x in c[_ADDR:_ADDR + 5]] == addresses  # addresses are < 2**53, exact in float64
-        c[_STAGES] = 4.0 if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 else 1.0
-        self.stages = int(c[_STAGES])
-        c[_CAP] = self.log.shape[0]
-        c[_LOG] = float(self.log.ctypes.data)
-        assert int(c[_LOG]) == self.log.ctypes.data  # addresses are < 2**53, exact in float64
-        self.ctx = c
-        self.slot = None
-
-    @property
-    def bad_torque_time(self) -> float | None:
-        """Time [s] of the first torque that MuJoCo refuses (non-finite or huge), or None."""
-        return float(self.ctx[_BAD + 1]) if self.ctx[_BAD] != 0.0 else None
-
-    @property
-    def calls(self) -> int:
-        return int(self.ctx[_CALLS])
-
-    def register(self) -> None:
-        with _lock:
-            free = np.flatnonzero(_table[:, 0] == 0)
-            if free.size == 0:
-                raise RuntimeError(f"more than {MAX_BINDINGS} compiled controllers installed at once")
-            self.slot = int(free[0])
-            _table[self.slot, 1] = self.ctx.ctypes.data
-            _table[self.slot, 0] = self.data._address
-
-    def unregister(self) -> None:
-        with _lock:
-            if self.slot is not None:
-                _table[self.slot] = 0
-                self.slot = None
-        self.sync()
-
-    def __call__(self, model, data) -> None:
-        """Run the compiled callback from Python (used when a Python dispatcher is installed)."""
-        self.pointer(model._address, data._address)
-
-    def sync(self) -> None:
-        """Copy the latched switch back into the Python controller."""
-        from acrobot_mj.controllers.paper import SwitchEvent
-
-        c = self.ctx
-        if c[_PHASE] != 0.0 and self.controller.switch is None:
-            self.controller.switch = SwitchEvent(float(c[_SWT]), tuple(float(x) for x in c[_SWZ0:_SWZ0 + 4]))
-
-
-# --- the compiled callback of the paper's method on any arm (acrobot_mj.controllers.planned) -------------------
-
-_arm_table = np.zeros((MAX_BINDINGS, 2), dtype=np.int64)  # (mjData address, context address)
+_table = np.zeros((MAX_BINDINGS, 2), dtype=np.int64)  # (mjData address, context address); fixed address
 # context slots: scalars, then the addresses of the arrays the callback reads and writes
 _A_N, _A_NU, _A_PHASE, _A_SWT, _A_CALLS, _A_CAP, _A_STAGES, _A_BAD, _A_BADT, _A_KP, _A_KD, _A_REM = range(12)
 _A_ARRAYS = ("H", "gbeta", "damping", "active", "passive", "K", "plan", "qe", "alpha", "addr", "q", "qd", "out",
@@ -295,16 +110,18 @@ def arm_log_columns(n: int, nu: int) -> int:
     return 2 + 2 * n + nu
 
 
-def supports_arm(controller) -> bool:
-    """Whether ``controller`` has a compiled arm callback: exactly :class:`~acrobot_mj.controllers.planned.PlannedController`."""
+def supports(controller) -> bool:
+    """Whether ``controller`` has a compiled callback: exactly :class:`~acrobot_mj.controllers.planned.PlannedController`
+    or the paper's :class:`~acrobot_mj.controllers.paper.HybridController` (which runs one)."""
+    from acrobot_mj.controllers.paper import HybridController
     from acrobot_mj.controllers.planned import PlannedController
 
-    return type(controller) is PlannedController and available()
+    return type(controller) in (PlannedController, HybridController) and available()
 
 
-def _arm_dispatcher(off: dict):
-    """Compile (once per process and layout) the C-ABI dispatcher of :class:`ArmCompiledBinding`."""
-    key = ("arm",) + tuple(sorted(off.items()))
+def _dispatcher(off: dict):
+    """Compile (once per process and layout) the C-ABI dispatcher ``void cb(mjModel*, mjData*)``."""
+    key = tuple(sorted(off.items()))
     if key in _compiled:
         return _compiled[key]
     import numba
@@ -328,7 +145,7 @@ def _arm_dispatcher(off: dict):
 
     f64p = pointer_from_int(types.float64)
     i64p = pointer_from_int(types.int64)
-    table_addr = _arm_table.ctypes.data
+    table_addr = _table.ctypes.data
     n_bind = MAX_BINDINGS
     o_time = off["time"]
     _p_H = _A_PTR["H"]
@@ -417,22 +234,36 @@ def _arm_dispatcher(off: dict):
     return dispatch
 
 
-class ArmCompiledBinding:
-    """The compiled callback of one (:class:`~acrobot_mj.controllers.planned.PlannedController`, MjData) pair.
+class CompiledBinding:
+    """The compiled callback of one (controller, MjData) pair; see :func:`acrobot_mj.sim.runner.bound`.
+
+    ``controller``: a :class:`~acrobot_mj.controllers.planned.PlannedController` on the arm of the model, whose
+    joints and motors are at ``qpos``, ``dof``, ``actuators``; or the paper's
+    :class:`~acrobot_mj.controllers.paper.HybridController` on the paper's model (its :attr:`planned` runs, at
+    the addresses of :class:`~acrobot_mj.arm.model.Handles`).
 
     Attributes:
-      log: (capacity, :func:`arm_log_columns`) array filled by the callback, one row per step.
-      qpos, dof, actuators: the model addresses of the arm's joints and motors.
+      log: (capacity, :func:`arm_log_columns`) array filled by the callback, one row per step: t, q, qdot, tau,
+        phase (for the Acrobot: t, q1, q2, q1dot, q2dot, tau, phase).
+      controller: the PlannedController that runs; its switch is kept in sync.
     """
 
-    def __init__(self, model, data, controller, *, qpos, dof, actuators, log_capacity: int):
+    def __init__(self, model, data, controller, *, log_capacity: int, qpos=None, dof=None, actuators=None):
         import mujoco
 
-        if not supports_arm(controller):
+        from acrobot_mj.controllers.paper import HybridController
+
+        if not supports(controller):
             from acrobot_mj.errors import ParameterError
 
-            raise ParameterError(f"no compiled arm callback for {type(controller).__name__} (use compiled=False)")
-        self.dispatch = _arm_dispatcher(data_offsets(data))
+            raise ParameterError(f"no compiled callback for {type(controller).__name__}; only the paper's method"
+                                 " (HybridController, PlannedController) has one (use compiled=False)")
+        if isinstance(controller, HybridController):
+            from acrobot_mj.arm.model import Handles
+
+            h = Handles.of(model)
+            controller, qpos, dof, actuators = controller.planned, h.qpos, h.dof, [h.actuator]
+        self.dispatch = _dispatcher(data_offsets(data))
         self.pointer = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(self.dispatch.address)
         self.model, self.data, self.controller = model, data, controller
         self.pending = None
@@ -480,17 +311,17 @@ class ArmCompiledBinding:
 
     def register(self) -> None:
         with _lock:
-            free = np.flatnonzero(_arm_table[:, 0] == 0)
+            free = np.flatnonzero(_table[:, 0] == 0)
             if free.size == 0:
-                raise RuntimeError(f"more than {MAX_BINDINGS} compiled arm controllers installed at once")
+                raise RuntimeError(f"more than {MAX_BINDINGS} compiled controllers installed at once")
             self.slot = int(free[0])
-            _arm_table[self.slot, 1] = self.ctx.ctypes.data
-            _arm_table[self.slot, 0] = self.data._address
+            _table[self.slot, 1] = self.ctx.ctypes.data
+            _table[self.slot, 0] = self.data._address
 
     def unregister(self) -> None:
         with _lock:
             if self.slot is not None:
-                _arm_table[self.slot] = 0
+                _table[self.slot] = 0
                 self.slot = None
         self.sync()
 
