@@ -345,7 +345,9 @@ def active_torque_kernel(k, q, qd, v, out, work, pwork):
     equations of motion give ``N_pp qddot_p = -(h_p + N_pa v)`` and the active rows ``tau = N_ap qddot_p +
     N_aa v + h_a``. N_pp is a principal submatrix of the positive definite N, hence positive definite: the
     solve never fails, for any arm and state. work: scratch of :func:`work_shape`; pwork: of
-    :func:`active_work_shape`.
+    :func:`active_work_shape`. On return ``pwork[n + 1, :n - nu]`` holds the passive joints' accelerations
+    ``qddot_p`` [rad/s^2] (in ``k.passive`` order): with these torques the whole ``qddot`` is known without a
+    forward-dynamics solve (the active joints' are v).
     """
     n = q.shape[0]
     na, npas = k.active.shape[0], k.passive.shape[0]
