@@ -46,8 +46,10 @@ def test_the_paper_commands_take_two_link_acrobots_and_refuse_other_arms(tmp_pat
     assert rc == 0 and json.loads(out)["switched"] is True
     rc, out, err = _run(["gains", "--arm", "paper-printed", "--json"])
     assert rc == 0 and json.loads(out)["params"]["J1"] == 0.083
-    for arm in ("pendubot", "three-link-passive-first"):
+    for arm in ("pendubot", "three-link-passive-first"):  # other arms need a plan for each active joint
         rc, out, err = _run(["simulate", "--arm", arm, "--json"])
+        assert rc == 2 and out == "" and len(err.splitlines()) == 1 and "needs --plan FILE.json" in err, err
+        rc, out, err = _run(["gains", "--arm", arm, "--json"])  # the paper's (25) is the Acrobot's gain
         assert rc == 2 and out == "" and len(err.splitlines()) == 1 and "is not one" in err, err
     rc, out, err = _run(["simulate", "--arm", "papr"])
     assert rc == 2 and "built-in name (paper, paper-printed, pendubot" in err
