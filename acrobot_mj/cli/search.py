@@ -1,4 +1,5 @@
-"""``acrobot-mj search map | optimize | verify``: the batched search over (p1, p2, p3)."""
+"""``acrobot-mj search map | optimize | verify``: the batched search over (p1, p2, p3), for the paper's arm or,
+with ``--arm``, over the plan of any arm (:mod:`acrobot_mj.studies.arm_search`)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,118 @@ _CANDIDATE_KEYS = ("p1", "p2", "p3", "switch_time", "peak_torque", "margin", "mu
 _REPORT_KEYS = _CANDIDATE_KEYS + ("robustness_1pct",)
 
 
+#: the paper's arm runs the 2-link search; any other --arm the search over its plan
+_PAPER_ARM = (None, "paper")
+#: today's defaults of ``search map`` --p1/--p2/--p3 on the paper's arm
+_MAP_DEFAULTS = {"p1": 0.5, "p2": "1:20:96", "p3": "0.5:20:98"}
+#: default grid of each parameter in ``search map --arm`` (--x-range / --y-range)
+_ARM_RANGES = {"p1": "0.05:0.95:46", "p2": "1:20:96", "p3": "0.5:20:98"}
+_ARM_MAP_FLAGS = ("joint", "x", "y", "x_range", "y_range", "plan")
+#: default --max-torque [N m]: the paper's arm, and any other arm (per motor)
+PAPER_MAX_TORQUE = 180.0
+#: default --budget: the paper's arm, and any other arm
+PAPER_BUDGET, ARM_BUDGET = 20000, 2000
+
+
+def _is_paper(args) -> bool:
+    return args.arm in _PAPER_ARM
+
+
+def _slug(args) -> str:
+    """The arm's name in file names: the built-in name, or the TOML file's stem."""
+    from pathlib import Path
+
+    from acrobot_mj.arm.builtin import ARMS
+
+    return args.arm if args.arm in ARMS else Path(args.arm).stem
+
+
+def _paper_map_args(args) -> None:
+    """Refuse the flags of ``map --arm`` on the paper's arm; fill in today's defaults of --p1/--p2/--p3."""
+    from acrobot_mj.errors import ParameterError
+
+    given = [f for f in _ARM_MAP_FLAGS if getattr(args, f) is not None]
+    if given:
+        raise ParameterError(f"--{given[0].replace('_', '-')} is for --arm other than the paper's; on the paper's arm"
+                             " use --p1 (a value) and --p2, --p3 (ranges A:B:N)")
+    for k, v in _MAP_DEFAULTS.items():
+        if getattr(args, k) is None:
+            setattr(args, k, v)
+
+
+def _arm_map_setup(args):
+    """(arm, base plan rows, joint, x, y, xs, ys) of ``search map --arm``; bad input raises ParameterError."""
+    import math
+
+    import numpy as np
+
+    from acrobot_mj.cli._common import arm_from_args
+    from acrobot_mj.controllers.planned import Plan, hanging_state
+    from acrobot_mj.errors import ParameterError
+    from acrobot_mj.studies.arm_search import PARAMS
+
+    given = [k for k in _MAP_DEFAULTS if getattr(args, k) is not None]
+    if given:
+        raise ParameterError(f"--{given[0]} is for the paper's arm; with --arm give the map's parameters with --joint,"
+                             " --x, --y, --x-range, --y-range and the others with --plan")
+    arm = arm_from_args(args)
+    joint = args.joint if args.joint is not None else arm.active[0] + 1
+    if joint - 1 not in arm.active:
+        raise ParameterError(f"--joint {joint}: not an active joint of {arm.name!r}; active joints:"
+                             f" {', '.join(str(j + 1) for j in arm.active)}")
+    x, y = args.x or "p2", args.y or "p3"
+    if x not in PARAMS or y not in PARAMS or x == y:
+        raise ParameterError(f"--x and --y must be two different ones of {', '.join(PARAMS)}, got {x!r} and {y!r}")
+    xs = parse_range(args.x_range or _ARM_RANGES[x], "--x-range")
+    ys = parse_range(args.y_range or _ARM_RANGES[y], "--y-range")
+    if args.plan:
+        plan = Plan.load(args.plan).check(arm)
+        start = hanging_state(arm)
+        for j, t in zip(plan.joints, plan.trajectories):
+            if abs(t.q2s - start[j]) > 1e-12:
+                raise ParameterError(f"--plan {args.plan}: joint {j + 1} starts at {t.q2s!r} rad; the map starts from"
+                                     f" the arm hanging at rest, where it is {start[j]!r} rad")
+        base = [[t.p1, t.p2, t.p3, round(t.q2e / (2 * math.pi))] for t in plan.trajectories]
+    else:
+        base = [[0.5, 9.0, 5.0, -1]] * len(arm.active)  # the paper's (26) on every active joint
+    return arm, np.array(base, dtype=float), joint, x, y, xs, ys
+
+
+def _arm_map_paths(args) -> list:
+    from pathlib import Path
+
+    joint = args.joint if args.joint is not None else "1st"
+    stem = f"search_map_{_slug(args)}_joint{joint}_{args.x or 'p2'}_{args.y or 'p3'}"
+    return [Path(args.out_dir) / f"{stem}.csv", Path(args.out_dir) / f"{stem}.png"]
+
+
+def _cmd_arm_map(args) -> int:
+    from acrobot_mj.cli._common import print_json
+    from acrobot_mj.studies import arm_search
+
+    arm, base, joint, x, y, xs, ys = _arm_map_setup(args)
+    csv_path, png_path = _arm_map_paths(args)
+    rep = arm_search.run_map(arm, base, joint, x, y, xs, ys, csv_path=csv_path, png_path=png_path, progress=True)
+    if args.json:
+        print_json(rep)
+    else:
+        f = rep["fastest"]
+        print(f"{arm.name}, joint {joint}, ({x}, {y}): {rep['switched']} of {rep['evaluated']} candidates switch within"
+              f" {HORIZON:g} s" + (" (interrupted)" if rep["interrupted"] else ""))
+        if f:
+            peaks = ", ".join(f"{v:.1f}" for k, v in f.items() if k.startswith("peak_torque"))
+            print(f"fastest with margin >= {rep['threshold']:g}: {x} = {f[x]:g}, {y} = {f[y]:g}: switch at"
+                  f" {f['switch_time']:.4f} s, peak torques [{peaks}] N m, margin {f['margin']:.3f}")
+        print(f"wrote {rep['png']}\nwrote {rep['csv']}")
+    return 130 if rep["interrupted"] else 0
+
+
 def _cmd_map(args) -> int:
     from acrobot_mj.cli._common import print_json
+
+    if not _is_paper(args):
+        return _cmd_arm_map(args)
+    _paper_map_args(args)
 
     rep = run_map(args.p1, parse_range(args.p2, "--p2"), parse_range(args.p3, "--p3"), out_dir=args.out_dir,
                   progress=True)
@@ -29,25 +140,94 @@ def _cmd_map(args) -> int:
 
 
 def _map_outputs(args) -> list:
-    return list(map_paths(args.p1, args.out_dir))
+    if not _is_paper(args):
+        return _arm_map_paths(args)
+    return list(map_paths(_MAP_DEFAULTS["p1"] if args.p1 is None else args.p1, args.out_dir))
 
 
 def _optimize_outputs(args) -> list:
-    """pareto_front.csv, optimize_candidates.csv, pareto_front.png in --out-dir."""
+    """pareto_front.csv, optimize_candidates.csv, pareto_front.png in --out-dir; with --arm,
+    optimize_candidates_<arm>.csv and plan_1.json ... plan_<top>.json."""
     from pathlib import Path
 
+    if not _is_paper(args):
+        from acrobot_mj.studies.arm_search import optimize as arm_optimize
+
+        top = arm_optimize.__kwdefaults__["top"]
+        return [Path(args.out_dir) / f"optimize_candidates_{_slug(args)}.csv"] + [
+            Path(args.out_dir) / f"plan_{rank}.json" for rank in range(1, top + 1)]
     return [Path(args.out_dir) / name for name in ("pareto_front.csv", "optimize_candidates.csv", "pareto_front.png")]
 
 
 def _verify_outputs(args) -> list:
     from pathlib import Path
 
+    if not _is_paper(args):
+        return [Path(args.out_dir) / f"search_verify_{_slug(args)}.csv"]
     return [Path(args.out_dir) / "search_verify.csv"]
+
+
+_ARM_CANDIDATE_KEYS = ("rank", "params", "switch_time", "peak_torque", "margin", "mujoco_switched",
+                       "mujoco_switch_time", "mujoco_peak_torque", "mujoco_peak_torque_run", "mujoco_balanced",
+                       "robustness_1pct", "plan_file")
+
+
+def _cmd_arm_optimize(args) -> int:
+    from pathlib import Path
+
+    from acrobot_mj.cli._common import arm_from_args, print_json
+    from acrobot_mj.controllers.planned import Plan
+    from acrobot_mj.studies import arm_search
+
+    arm = arm_from_args(args)
+    max_torque = arm_search.DEFAULT_MAX_TORQUE if args.max_torque is None else args.max_torque
+    args.budget = ARM_BUDGET if args.budget is None else args.budget
+    res = arm_search.optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, progress=True)
+    cand_file = _optimize_outputs(args)[0]
+    cands = []
+    for rank, c in enumerate(res.candidates, 1):
+        path = Plan.from_dict(c["plan"]).save(Path(args.out_dir) / f"plan_{rank}.json")
+        cands.append({"rank": rank, "plan": c["plan"]} | {k: c[k] for k in _ARM_CANDIDATE_KEYS[1:-1]}
+                     | {"plan_file": str(path)})
+    cand_csv = write_csv(cand_file, cands, _ARM_CANDIDATE_KEYS)
+    rep = {
+        "arm": arm.name,
+        "max_torque": max_torque,
+        "torque_limit": "per motor, the same for every motor",
+        "margin_threshold": MARGIN_THRESHOLD,
+        "budget": args.budget,
+        "seed": args.seed,
+        "evaluated": len(res.evaluations),
+        "switched": int(res.evaluations.switched.sum()),
+        "interrupted": res.interrupted,
+        "candidates": cands,
+        "rejected_by_mujoco": len(res.rejected),
+        "candidates_csv": str(cand_csv),
+    }
+    if args.json:
+        print_json(rep)
+    else:
+        print(f"{arm.name}: evaluated {rep['evaluated']} plans, {rep['switched']} switch"
+              + (" (interrupted)" if res.interrupted else ""))
+        if not cands:
+            print(f"no plan with every motor's peak torque <= {max_torque:g} N m and margin >= {MARGIN_THRESHOLD:g}"
+                  " was confirmed in MuJoCo")
+        for c in cands:
+            peaks = ", ".join(f"{v:.1f}" for v in c["peak_torque"])
+            print(f"{c['rank']}: switch {c['switch_time']:.4f} s (MuJoCo {c['mujoco_switch_time']:.4f} s), peak torques"
+                  f" [{peaks}] N m, margin {c['margin']:.3f}, still switching under 1 % changes:"
+                  f" {c['robustness_1pct']:.0%}; plan {c['plan_file']}")
+        print(f"wrote {cand_csv}")
+    return 130 if res.interrupted else 0
 
 
 def _cmd_optimize(args) -> int:
     from acrobot_mj.cli._common import print_json
 
+    if not _is_paper(args):
+        return _cmd_arm_optimize(args)
+    args.max_torque = PAPER_MAX_TORQUE if args.max_torque is None else args.max_torque
+    args.budget = PAPER_BUDGET if args.budget is None else args.budget
     res = optimize(max_torque=args.max_torque, budget=args.budget, seed=args.seed, progress=True)
     front_file, cand_file, png_file = _optimize_outputs(args)
     front_csv = write_csv(front_file, res.front, _CANDIDATE_KEYS + ("agrees",))
@@ -82,9 +262,14 @@ def _cmd_optimize(args) -> int:
 
 
 def _cmd_verify(args) -> int:
-    from acrobot_mj.cli._common import print_json
+    from acrobot_mj.cli._common import arm_from_args, print_json
 
-    rep = verify(args.samples, seed=args.seed, progress=True)
+    if _is_paper(args):
+        rep = verify(args.samples, seed=args.seed, progress=True)
+    else:
+        from acrobot_mj.studies import arm_search
+
+        rep = arm_search.verify(arm_from_args(args), args.samples, seed=args.seed, progress=True)
     path = write_csv(_verify_outputs(args)[0], rep["rows"])
     rep = {k: v for k, v in rep.items() if k != "rows"} | {"csv": str(path)}
     if args.json:
@@ -101,7 +286,8 @@ MAX_BUDGET = 1_000_000
 
 def register(subparsers) -> None:
     """Add ``search`` with the subcommands ``map``, ``optimize`` and ``verify`` to the CLI."""
-    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, _Parser
+    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, _Parser, add_arm_arg
+    from acrobot_mj.studies.arm_search import DEFAULT_MAX_TORQUE
 
     seed = _int_in(0, SEED_MAX)
     max_verify = verify.__kwdefaults__["pool"] // 10  # verify() draws at most a tenth of its pool
@@ -115,9 +301,22 @@ def register(subparsers) -> None:
     m = sub.add_parser("map", help="heatmap of the switch time over (p2, p3) at fixed p1, and a CSV",
                        description="Evaluate the grid p2 x p3 at fixed p1; write a heatmap PNG of switch time and"
                        " peak torque (failures grey, (23) and (26) marked) and a CSV of every candidate.")
-    m.add_argument("--p1", type=_float, default=0.5, help="p1 in (0, 1) (default 0.5)")
-    m.add_argument("--p2", default="1:20:96", metavar="A:B:N", help="p2 range [rad/s], A:B:N (default 1:20:96)")
-    m.add_argument("--p3", default="0.5:20:98", metavar="C:D:M", help="p3 range [1/s], C:D:M (default 0.5:20:98)")
+    add_arm_arg(m)
+    m.add_argument("--p1", type=_float, default=None, help="p1 in (0, 1) (default 0.5); the paper's arm only")
+    m.add_argument("--p2", default=None, metavar="A:B:N",
+                   help="p2 range [rad/s], A:B:N (default 1:20:96); the paper's arm only")
+    m.add_argument("--p3", default=None, metavar="C:D:M",
+                   help="p3 range [1/s], C:D:M (default 0.5:20:98); the paper's arm only")
+    m.add_argument("--joint", type=_int_in(1, 64), default=None,
+                   help="with --arm: the active joint whose parameters are mapped (default the first active one)")
+    m.add_argument("--x", choices=("p1", "p2", "p3"), default=None, help="with --arm: the parameter along x (default p2)")
+    m.add_argument("--y", choices=("p1", "p2", "p3"), default=None, help="with --arm: the parameter along y (default p3)")
+    m.add_argument("--x-range", default=None, metavar="A:B:N",
+                   help="with --arm: the grid of --x, A:B:N (default p1 0.05:0.95:46, p2 1:20:96, p3 0.5:20:98)")
+    m.add_argument("--y-range", default=None, metavar="C:D:M", help="with --arm: the grid of --y (defaults as --x-range)")
+    m.add_argument("--plan", default=None, metavar="FILE.json",
+                   help="with --arm: the plan giving every other parameter (default the paper's (26), p = (0.5, 9,"
+                   " 5), end turns -1, on every active joint)")
     m.add_argument("--out-dir", default="results/search", help="output folder (default results/search)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(func=_cmd_map, outputs=_map_outputs)
@@ -126,10 +325,16 @@ def register(subparsers) -> None:
                        description="Latin-hypercube sampling plus local refinement over (p1, p2, p3) for the"
                        f" smallest switch time with peak torque <= --max-torque and margin >= {MARGIN_THRESHOLD:g};"
                        " every reported candidate is re-run in MuJoCo and kept only if MuJoCo agrees. Also writes"
-                       " the Pareto front of switch time against peak torque (PNG, CSV).")
-    o.add_argument("--max-torque", type=_float, default=180.0, help="peak torque limit [N m] (default 180)")
-    o.add_argument("--budget", type=_int_in(100, MAX_BUDGET), default=20000,
-                   help=f"candidates to evaluate, 100 to {MAX_BUDGET} (default 20000)")
+                       " the Pareto front of switch time against peak torque (PNG, CSV). With --arm (not the"
+                       " paper's), the search is over the arm's plan (p1, p2, p3 and the end turns of each active"
+                       " joint); it writes plan_<rank>.json, one per verified plan, for simulate --plan.")
+    add_arm_arg(o)
+    o.add_argument("--max-torque", type=_float, default=None,
+                   help=f"peak torque limit [N m] of every motor (default {PAPER_MAX_TORQUE:g} on the paper's arm,"
+                   f" {DEFAULT_MAX_TORQUE:g} per motor on any other --arm)")
+    o.add_argument("--budget", type=_int_in(100, MAX_BUDGET), default=None,
+                   help=f"candidates to evaluate, 100 to {MAX_BUDGET} (default {PAPER_BUDGET} on the paper's arm,"
+                   f" {ARM_BUDGET} on any other --arm, whose evaluator is about ten times slower per step)")
     o.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     o.add_argument("--out-dir", default="results/search", help="output folder (default results/search)")
     o.add_argument("--json", action="store_true", help="print one JSON object")
@@ -139,6 +344,7 @@ def register(subparsers) -> None:
                        description="Run a stratified random sample of candidates in both the evaluator and"
                        " MuJoCo; print the verdict agreement (all, and above the margin threshold) and the"
                        " largest switch-time difference.")
+    add_arm_arg(v)
     v.add_argument("--samples", type=_int_in(2, max_verify), default=200,
                    help=f"candidates to run in MuJoCo, 2 to {max_verify} (default 200)")
     v.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from acrobot_mj.arm import dynamics
@@ -115,119 +116,110 @@ class ArmEvaluation(NamedTuple):
 # --- the kernel ---------------------------------------------------------------------------------------------
 
 
-def _build_kernel():
-    import numba
+# Module-level functions, not closures: numba's disk cache keys a closure on its cells, which differ per process.
+_FM = {"contract", "reassoc", "nsz", "arcp"}  # as the 2-link evaluator: no 'nnan'/'ninf' (divergence needs them)
 
-    fm = {"contract", "reassoc", "nsz", "arcp"}  # as the 2-link evaluator: no 'nnan'/'ninf' (divergence needs them)
 
-    @numba.njit(cache=True, fastmath=fm, error_model="numpy")
-    def rate_ratio(w, alpha):
-        # the rate half of box_ratio_kernel, the same expression: a lower bound of the ratio that needs no fmod
-        n = w.shape[0]
-        r = 0.0
-        for i in range(n):
-            r = max(r, abs(w[i]) / alpha[n + i])
-        return r
+@numba.njit(cache=True, fastmath=_FM, error_model="numpy")
+def _rate_ratio(w, alpha):
+    # the rate half of box_ratio_kernel, the same expression: a lower bound of the ratio that needs no fmod
+    n = w.shape[0]
+    r = 0.0
+    for i in range(n):
+        r = max(r, abs(w[i]) / alpha[n + i])
+    return r
 
-    @numba.njit(cache=True, fastmath=fm, error_model="numpy")
-    def stage(k, t, y, w, plan, Kp, Kd, tau, v, work, pwork, acc):
-        tracking_torque_kernel(k, t, y, w, plan, Kp, Kd, tau, v, work, pwork)
-        dynamics.qacc_kernel(k, y, w, tau, acc, work)
 
-    @numba.njit(cache=True, fastmath=fm, error_model="numpy")
-    def run_one(c, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, peak):
-        n = z0.shape[0] // 2
-        nu = c.shape[0]
-        plan = np.empty((nu, 5))
-        qe = np.zeros(n)
-        for a in range(nu):
-            j = k.active[a]
-            plan[a, 0], plan[a, 1], plan[a, 2] = c[a, 0], c[a, 1], c[a, 2]
-            plan[a, 3], plan[a, 4] = z0[j], TWO_PI * c[a, 3]
-            qe[j] = plan[a, 4]
-        q, qd = z0[:n].copy(), z0[n:].copy()
-        y, w = np.empty(n), np.empty(n)
-        acc, vel = np.empty((4, n)), np.empty((4, n))  # stage accelerations; stage rates (row 0 unused)
-        tau, v = np.empty(nu), np.empty(nu)
-        work, pwork = np.empty(dynamics.work_shape(n)), np.empty(dynamics.active_work_shape(n))
-        for a in range(nu):
-            peak[a] = 0.0
-        t = 0.0
-        hh = 0.5 * h
-        b0, b1 = 1.0 / 6.0, 1.0 / 3.0  # MuJoCo's RK4 weights (1/6, 1/3, 1/3, 1/6)
-        switched = False
-        ts = np.nan
-        rmin = np.inf
-        stop = nsteps
-        status = _FAILED
-        steps = 0
-        for i in range(nsteps):
-            if i >= stop:
-                break
-            # stage 1 at (t, z)
-            if not switched and rate_ratio(qd, alpha) <= 1.0 and box_ratio_kernel(q, qd, qe, alpha, use_rem) <= 1.0:
-                switched, ts, stop = True, t, i + wsteps
-            if rate_ratio(qd, alpha) < rmin:  # the ratio is >= its rate half: skip the fmod otherwise
-                rmin = min(rmin, box_ratio_kernel(q, qd, qe, alpha, use_rem))
-            stage(k, t, q, qd, plan, Kp, Kd, tau, v, work, pwork, acc[0])
-            if not switched:
-                for a in range(nu):
-                    peak[a] = max(peak[a], abs(tau[a]))
-            # stages 2, 3 at t + h/2 and 4 at t + h
-            for s in range(1, 4):
-                ts_s = t + hh if s < 3 else t + h
-                for j in range(n):
-                    if s == 1:
-                        y[j], w[j] = q[j] + h * (0.5 * qd[j]), qd[j] + h * (0.5 * acc[0, j])
-                    elif s == 2:
-                        y[j], w[j] = q[j] + h * (0.5 * vel[1, j]), qd[j] + h * (0.5 * acc[1, j])
-                    else:
-                        y[j], w[j] = q[j] + h * vel[2, j], qd[j] + h * acc[2, j]
-                    vel[s, j] = w[j]
-                if (not switched and rate_ratio(w, alpha) <= 1.0
-                        and box_ratio_kernel(y, w, qe, alpha, use_rem) <= 1.0):
-                    # the window starts at the next step start for a switch at the step's end
-                    switched, ts, stop = True, ts_s, i + wsteps + (1 if s == 3 else 0)
-                    rmin = min(rmin, box_ratio_kernel(y, w, qe, alpha, use_rem))
-                stage(k, ts_s, y, w, plan, Kp, Kd, tau, v, work, pwork, acc[s])
-            finite = True
-            for j in range(n):
-                q[j] = q[j] + h * (((b0 * qd[j] + b1 * vel[1, j]) + b1 * vel[2, j]) + b0 * vel[3, j])
-                qd[j] = qd[j] + h * (((b0 * acc[0, j] + b1 * acc[1, j]) + b1 * acc[2, j]) + b0 * acc[3, j])
-                if not (abs(qd[j]) < _VMAX and abs(q[j]) < 1e9):
-                    finite = False
-            t = t + h
-            steps += 1
-            if not finite:
-                status = _DIVERGED
-                break
-        if status != _DIVERGED:
-            if not switched and rate_ratio(qd, alpha) <= 1.0 and box_ratio_kernel(q, qd, qe, alpha, use_rem) <= 1.0:
-                switched, ts = True, t  # simulate_arm calls the controller at the final state too
+@numba.njit(cache=True, fastmath=_FM, error_model="numpy")
+def _stage(k, t, y, w, plan, Kp, Kd, tau, v, work, pwork, acc):
+    tracking_torque_kernel(k, t, y, w, plan, Kp, Kd, tau, v, work, pwork)
+    dynamics.qacc_kernel(k, y, w, tau, acc, work)
+
+
+@numba.njit(cache=True, fastmath=_FM, error_model="numpy")
+def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, peak):
+    n = z0.shape[0] // 2
+    nu = c.shape[0]
+    plan = np.empty((nu, 5))
+    qe = np.zeros(n)
+    for a in range(nu):
+        j = k.active[a]
+        plan[a, 0], plan[a, 1], plan[a, 2] = c[a, 0], c[a, 1], c[a, 2]
+        plan[a, 3], plan[a, 4] = z0[j], TWO_PI * c[a, 3]
+        qe[j] = plan[a, 4]
+    q, qd = z0[:n].copy(), z0[n:].copy()
+    y, w = np.empty(n), np.empty(n)
+    acc, vel = np.empty((4, n)), np.empty((4, n))  # stage accelerations; stage rates (row 0 unused)
+    tau, v = np.empty(nu), np.empty(nu)
+    work, pwork = np.empty(dynamics.work_shape(n)), np.empty(dynamics.active_work_shape(n))
+    for a in range(nu):
+        peak[a] = 0.0
+    t = 0.0
+    hh = 0.5 * h
+    b0, b1 = 1.0 / 6.0, 1.0 / 3.0  # MuJoCo's RK4 weights (1/6, 1/3, 1/3, 1/6)
+    switched = False
+    ts = np.nan
+    rmin = np.inf
+    stop = nsteps
+    status = _FAILED
+    steps = 0
+    for i in range(nsteps):
+        if i >= stop:
+            break
+        # stage 1 at (t, z)
+        if not switched and _rate_ratio(qd, alpha) <= 1.0 and box_ratio_kernel(q, qd, qe, alpha, use_rem) <= 1.0:
+            switched, ts, stop = True, t, i + wsteps
+        if _rate_ratio(qd, alpha) < rmin:  # the ratio is >= its rate half: skip the fmod otherwise
             rmin = min(rmin, box_ratio_kernel(q, qd, qe, alpha, use_rem))
-            status = _SWITCHED if switched else _FAILED
-        return ts, 1.0 - rmin, status, steps
+        _stage(k, t, q, qd, plan, Kp, Kd, tau, v, work, pwork, acc[0])
+        if not switched:
+            for a in range(nu):
+                peak[a] = max(peak[a], abs(tau[a]))
+        # stages 2, 3 at t + h/2 and 4 at t + h
+        for s in range(1, 4):
+            ts_s = t + hh if s < 3 else t + h
+            for j in range(n):
+                if s == 1:
+                    y[j], w[j] = q[j] + h * (0.5 * qd[j]), qd[j] + h * (0.5 * acc[0, j])
+                elif s == 2:
+                    y[j], w[j] = q[j] + h * (0.5 * vel[1, j]), qd[j] + h * (0.5 * acc[1, j])
+                else:
+                    y[j], w[j] = q[j] + h * vel[2, j], qd[j] + h * acc[2, j]
+                vel[s, j] = w[j]
+            if (not switched and _rate_ratio(w, alpha) <= 1.0
+                    and box_ratio_kernel(y, w, qe, alpha, use_rem) <= 1.0):
+                # the window starts at the next step start for a switch at the step's end
+                switched, ts, stop = True, ts_s, i + wsteps + (1 if s == 3 else 0)
+                rmin = min(rmin, box_ratio_kernel(y, w, qe, alpha, use_rem))
+            _stage(k, ts_s, y, w, plan, Kp, Kd, tau, v, work, pwork, acc[s])
+        finite = True
+        for j in range(n):
+            q[j] = q[j] + h * (((b0 * qd[j] + b1 * vel[1, j]) + b1 * vel[2, j]) + b0 * vel[3, j])
+            qd[j] = qd[j] + h * (((b0 * acc[0, j] + b1 * acc[1, j]) + b1 * acc[2, j]) + b0 * acc[3, j])
+            if not (abs(qd[j]) < _VMAX and abs(q[j]) < 1e9):
+                finite = False
+        t = t + h
+        steps += 1
+        if not finite:
+            status = _DIVERGED
+            break
+    if status != _DIVERGED:
+        if not switched and _rate_ratio(qd, alpha) <= 1.0 and box_ratio_kernel(q, qd, qe, alpha, use_rem) <= 1.0:
+            switched, ts = True, t  # simulate_arm calls the controller at the final state too
+        rmin = min(rmin, box_ratio_kernel(q, qd, qe, alpha, use_rem))
+        status = _SWITCHED if switched else _FAILED
+    return ts, 1.0 - rmin, status, steps
 
-    @numba.njit(cache=True, parallel=True)
-    def batch(C, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, out_ts, out_peak, out_margin, out_status,
-              out_steps):
-        for m in numba.prange(C.shape[0]):
-            ts, margin, status, steps = run_one(C[m], z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, out_peak[m])
-            out_ts[m] = ts
-            out_margin[m] = margin
-            out_status[m] = status
-            out_steps[m] = steps
 
-    return batch
-
-
-_KERNEL = []
-
-
-def _kernel():
-    if not _KERNEL:
-        _KERNEL.append(_build_kernel())
-    return _KERNEL[0]
+@numba.njit(cache=True, parallel=True)
+def _batch(C, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, out_ts, out_peak, out_margin, out_status,
+           out_steps):
+    for m in numba.prange(C.shape[0]):
+        ts, margin, status, steps = _run_one(C[m], z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, out_peak[m])
+        out_ts[m] = ts
+        out_margin[m] = margin
+        out_status[m] = status
+        out_steps[m] = steps
 
 
 def _arm(arm) -> Arm:
@@ -297,8 +289,6 @@ def evaluate(arm, candidates, *, horizon: float = HORIZON, timestep: float = 1e-
     Returns:
       an :class:`ArmEvaluation`. The first call compiles the kernel (numba, cached on disk).
     """
-    import numba
-
     arm = _arm(arm)
     c = check_plans(arm, candidates)
     horizon, timestep, window, Kp, Kd = (positive_number(name, v) for name, v in (
@@ -316,7 +306,7 @@ def evaluate(arm, candidates, *, horizon: float = HORIZON, timestep: float = 1e-
     status, steps = np.empty(m, np.int8), np.empty(m, np.int64)
     if m:
         with numba.parallel_chunksize(8):  # switched candidates stop early: small chunks balance the threads
-            _kernel()(c, z0, nsteps, float(timestep), wsteps, float(Kp), float(Kd), a, switching == "rem",
+            _batch(c, z0, nsteps, float(timestep), wsteps, float(Kp), float(Kd), a, switching == "rem",
                       dynamics.terms(arm), ts, peak, margin, status, steps)
     return ArmEvaluation(c, status == _SWITCHED, ts, peak, margin, status, steps)
 
@@ -486,7 +476,7 @@ class ArmOptimizeResult(NamedTuple):
       candidates: verified candidates, fastest first: dicts with ``params``, ``plan`` (:meth:`Plan.as_dict`),
         switch_time [s], peak_torque (nu) [N m], margin, the MuJoCo figures of :func:`mujoco_run` and
         ``robustness_1pct`` (fraction of 256 plans changed by up to 1 % that still switch).
-      rejected: proposed candidates MuJoCo did not confirm (same fields).
+      rejected: proposed candidates MuJoCo did not confirm (same fields, ``robustness_1pct`` None).
       evaluations: everything evaluated (an :class:`ArmEvaluation`).
       interrupted: whether Ctrl-C stopped the search or its verification early.
     """
@@ -576,8 +566,8 @@ def optimize(arm, *, max_torque: float = DEFAULT_MAX_TORQUE, budget: int = 20000
                                  and max(row["mujoco_peak_torque"]) <= max_torque)
             row["plan"] = plan.as_dict()
             row["index"] = int(i)
-            row["robustness_1pct"] = robustness(arm, allev.plans[i], rel=0.01, seed=seed,
-                                                horizon=horizon)["switched_fraction"]
+            row["robustness_1pct"] = robustness(arm, allev.plans[i], rel=0.01, seed=seed, horizon=horizon)[
+                "switched_fraction"] if row["agrees"] else None
             (candidates if row["agrees"] else rejected).append(row)
     except KeyboardInterrupt:
         interrupted = True
