@@ -300,7 +300,9 @@ def register(subparsers) -> None:
 
     m = sub.add_parser("map", help="heatmap of the switch time over (p2, p3) at fixed p1, and a CSV",
                        description="Evaluate the grid p2 x p3 at fixed p1; write a heatmap PNG of switch time and"
-                       " peak torque (failures grey, (23) and (26) marked) and a CSV of every candidate.")
+                       " peak torque (failures grey, (23) and (26) marked) and a CSV of every candidate. With --arm"
+                       " (not the paper's): any two of p1, p2, p3 (--x, --y) of one active joint (--joint) on a grid,"
+                       " every other parameter from --plan (default (26) with end turns -1 on every active joint).")
     add_arm_arg(m)
     m.add_argument("--p1", type=_float, default=None, help="p1 in (0, 1) (default 0.5); the paper's arm only")
     m.add_argument("--p2", default=None, metavar="A:B:N",
@@ -309,11 +311,14 @@ def register(subparsers) -> None:
                    help="p3 range [1/s], C:D:M (default 0.5:20:98); the paper's arm only")
     m.add_argument("--joint", type=_int_in(1, 64), default=None,
                    help="with --arm: the active joint whose parameters are mapped (default the first active one)")
-    m.add_argument("--x", choices=("p1", "p2", "p3"), default=None, help="with --arm: the parameter along x (default p2)")
-    m.add_argument("--y", choices=("p1", "p2", "p3"), default=None, help="with --arm: the parameter along y (default p3)")
+    m.add_argument("--x", choices=("p1", "p2", "p3"), default=None,
+                   help="with --arm: the parameter along x (default p2)")
+    m.add_argument("--y", choices=("p1", "p2", "p3"), default=None,
+                   help="with --arm: the parameter along y (default p3)")
     m.add_argument("--x-range", default=None, metavar="A:B:N",
                    help="with --arm: the grid of --x, A:B:N (default p1 0.05:0.95:46, p2 1:20:96, p3 0.5:20:98)")
-    m.add_argument("--y-range", default=None, metavar="C:D:M", help="with --arm: the grid of --y (defaults as --x-range)")
+    m.add_argument("--y-range", default=None, metavar="C:D:M",
+                   help="with --arm: the grid of --y (defaults as --x-range)")
     m.add_argument("--plan", default=None, metavar="FILE.json",
                    help="with --arm: the plan giving every other parameter (default the paper's (26), p = (0.5, 9,"
                    " 5), end turns -1, on every active joint)")
@@ -334,7 +339,7 @@ def register(subparsers) -> None:
                    f" {DEFAULT_MAX_TORQUE:g} per motor on any other --arm)")
     o.add_argument("--budget", type=_int_in(100, MAX_BUDGET), default=None,
                    help=f"candidates to evaluate, 100 to {MAX_BUDGET} (default {PAPER_BUDGET} on the paper's arm,"
-                   f" {ARM_BUDGET} on any other --arm, whose evaluator is about ten times slower per step)")
+                   f" {ARM_BUDGET} on any other --arm, whose evaluator takes about 15 times longer per step)")
     o.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     o.add_argument("--out-dir", default="results/search", help="output folder (default results/search)")
     o.add_argument("--json", action="store_true", help="print one JSON object")
@@ -343,7 +348,9 @@ def register(subparsers) -> None:
     v = sub.add_parser("verify", help="agreement of the batched evaluator with MuJoCo on random candidates",
                        description="Run a stratified random sample of candidates in both the evaluator and"
                        " MuJoCo; print the verdict agreement (all, and above the margin threshold) and the"
-                       " largest switch-time difference.")
+                       " largest switch-time difference. With --arm (not the paper's): random plans of that arm"
+                       " (a pool of 4000; p1, p2, p3 of each active joint uniform in the search box, end turns -1, 0"
+                       " or 1), run with PlannedController in MuJoCo.")
     add_arm_arg(v)
     v.add_argument("--samples", type=_int_in(2, max_verify), default=200,
                    help=f"candidates to run in MuJoCo, 2 to {max_verify} (default 200)")

@@ -1,5 +1,6 @@
 """The batched search of :mod:`acrobot_mj.studies.search` for any arm: plans of
-:class:`~acrobot_mj.controllers.planned.PlannedController`, verified in MuJoCo (:func:`~acrobot_mj.sim.arm_runner.simulate_arm`).
+:class:`~acrobot_mj.controllers.planned.PlannedController`, verified in MuJoCo
+(:func:`~acrobot_mj.sim.arm_runner.simulate_arm`).
 
 A candidate is a plan as an array of shape (nu, 4): one row ``(p1, p2, p3, end_turns)`` per active joint (in
 ``arm.active`` order), the start angles those of the initial state, as :meth:`Plan.for_arm
@@ -37,8 +38,8 @@ from acrobot_mj.controllers.planned import (Plan, PlannedController, box_ratio_k
                                             tracking_torque_kernel)
 from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.studies import search
-from acrobot_mj.studies.search import (HORIZON, MARGIN_THRESHOLD, MAX_BUDGET, MIN_BUDGET, SEARCH_BOUNDS, STATUS,
-                                       SWITCH_TIME_TOL, WINDOW, whole_steps)
+from acrobot_mj.studies.search import (HORIZON, MARGIN_THRESHOLD, MAX_BUDGET, MIN_BUDGET, SEARCH_BOUNDS, STATUS, WINDOW,
+                                       whole_steps)
 
 __all__ = [
     "ArmEvaluation",
@@ -243,8 +244,9 @@ def check_plans(arm: Arm, candidates) -> np.ndarray:
                              f" {[j + 1 for j in arm.active]} a row (p1, p2, p3, end_turns); got shape {c.shape}")
     flat = c.reshape(-1, 4)
     with np.errstate(invalid="ignore"):
-        checks = (("finite", np.all(np.isfinite(flat), axis=1)), ("p1 in the open interval (0, 1)",
-                  (flat[:, 0] > 0) & (flat[:, 0] < 1)), ("p2 > 0 rad/s", flat[:, 1] > 0), ("p3 > 0 1/s", flat[:, 2] > 0),
+        checks = (("finite", np.all(np.isfinite(flat), axis=1)),
+                  ("p1 in the open interval (0, 1)", (flat[:, 0] > 0) & (flat[:, 0] < 1)),
+                  ("p2 > 0 rad/s", flat[:, 1] > 0), ("p3 > 0 1/s", flat[:, 2] > 0),
                   ("a whole number of end turns from -1000 to 1000",
                    (flat[:, 3] == np.round(flat[:, 3])) & (np.abs(flat[:, 3]) <= 1000)))
     for name, ok in checks:
@@ -352,18 +354,21 @@ def mujoco_run(arm, plan: Plan, *, duration: float = HORIZON) -> dict:
     Returns:
       dict with ``mujoco_switched``, ``mujoco_switch_time`` [s] (None if not), ``mujoco_peak_torque`` (nu) [N m]
       (largest logged |tau| of each motor while tracking), ``mujoco_peak_torque_run`` (nu) [N m] (whole run),
-      ``mujoco_balanced``, ``mujoco_duration`` [s] and ``mujoco_diverged``.
+      ``mujoco_balanced``, ``mujoco_duration`` [s] and ``mujoco_diverged`` (a run that diverged, e.g. when the
+      stabilizer does not catch the arm after the switch, keeps its switch and has None for the torques).
     """
     from acrobot_mj.errors import DivergenceError
     from acrobot_mj.sim.arm_runner import simulate_arm
 
     arm = _arm(arm)
+    ctrl = PlannedController(arm, plan)
     try:
-        r = simulate_arm(PlannedController(arm, plan), duration=duration)
-    except DivergenceError:
-        return {"mujoco_switched": False, "mujoco_switch_time": None, "mujoco_peak_torque": None,
-                "mujoco_peak_torque_run": None, "mujoco_balanced": False, "mujoco_duration": duration,
-                "mujoco_diverged": True}
+        r = simulate_arm(ctrl, duration=duration)
+    except DivergenceError:  # the switch, if any, is latched in the controller; the log is lost
+        sw = ctrl.switch
+        return {"mujoco_switched": sw is not None, "mujoco_switch_time": None if sw is None else sw.time,
+                "mujoco_peak_torque": None, "mujoco_peak_torque_run": None, "mujoco_balanced": False,
+                "mujoco_duration": duration, "mujoco_diverged": True}
     s, log = r.summary, r.log
     tracking = log.phase == 0
     peak = np.max(np.abs(log.tau[tracking]), axis=0) if tracking.any() else np.zeros(log.tau.shape[1])
@@ -562,7 +567,7 @@ def optimize(arm, *, max_torque: float = DEFAULT_MAX_TORQUE, budget: int = 20000
             row = allev.row(int(i))
             plan = plan_of(arm, allev.plans[i])
             row.update(mujoco_run(arm, plan, duration=whole_steps(row["switch_time"] + settle)))
-            row["agrees"] = bool(search.agrees(row, row) and row["mujoco_balanced"]
+            row["agrees"] = bool(search.agrees(row, row) and row["mujoco_balanced"]  # balanced: not diverged
                                  and max(row["mujoco_peak_torque"]) <= max_torque)
             row["plan"] = plan.as_dict()
             row["index"] = int(i)
@@ -625,7 +630,8 @@ def run_map(arm, base, joint: int, x: str, y: str, xs, ys, *, csv_path, png_path
     fixed = ", ".join(f"{p} = {base[a, PARAMS.index(p)]:g}" for p in PARAMS if p not in (x, y))
     png = search.map_figure(flat, xs, ys, png_path, threshold=threshold, marks={}, axes=(x, y),
                             title=f"{arm.name}: switch (13) over ({x}, {y}) of joint {joint}, {fixed}, other joints"
-                            " as the base plan; RK4 1 ms", torque_label="largest motor peak torque up to the switch [N m]")
+                            " as the base plan; RK4 1 ms",
+                            torque_label="largest motor peak torque up to the switch [N m]")
     good = np.flatnonzero(ev.switched & (ev.margin >= threshold))
     fastest = rows[int(good[np.argmin(ev.switch_time[good])])] if good.size else None
     return {"arm": arm.name, "joint": joint, "x": x, "y": y, "base": [[float(v) for v in r] for r in base],
