@@ -91,7 +91,9 @@ def _arm_map_setup(args):
 def _arm_map_paths(args) -> list:
     from pathlib import Path
 
-    joint = args.joint if args.joint is not None else "1st"
+    from acrobot_mj.cli._common import arm_from_args
+
+    joint = args.joint if args.joint is not None else arm_from_args(args).active[0] + 1
     stem = f"search_map_{_slug(args)}_joint{joint}_{args.x or 'p2'}_{args.y or 'p3'}"
     return [Path(args.out_dir) / f"{stem}.csv", Path(args.out_dir) / f"{stem}.png"]
 
