@@ -10,9 +10,24 @@ controller, the batched search and the compiled kernels alike.
 from __future__ import annotations
 
 try:  # numba is a dependency; the fallback keeps the pure-Python package importable without it
-    from numba.extending import register_jitable as jitable
+    from numba.extending import register_jitable as _register_jitable
 except ImportError:  # pragma: no cover
-    def jitable(fn):
-        return fn
+    _register_jitable = None
+
+
+def jitable(fn=None, *, inline: bool = False):
+    """Mark ``fn`` numba-callable (``@jitable``), or with ``@jitable(inline=True)`` also inlined into its callers
+    at numba's IR level. A call that is not inlined passes every array as a reference-counted struct, which made
+    the small per-state kernels of :mod:`acrobot_mj.arm.dynamics` several times slower than their arithmetic
+    (two-link mass matrix: 120 ns called, 13 ns inlined). Inline only straight-line kernels: numba 0.6x
+    miscompiles some inlined control flow (a latch inside an inlined controller kernel was lost in a ``cfunc``).
+    """
+    def mark(f):
+        if _register_jitable is None:  # pragma: no cover
+            return f
+        return _register_jitable(inline="always")(f) if inline else _register_jitable(f)
+
+    return mark if fn is None else mark(fn)
+
 
 __all__ = ["jitable"]

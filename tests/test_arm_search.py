@@ -27,7 +27,7 @@ def test_paper_arm_agrees_with_the_two_link_kernel():
     assert new.switched.tolist() == old.switched.tolist() == [True, False]
     assert abs(new.switch_time[0] - old.switch_time[0]) <= 1e-9 and abs(new.switch_time[0] - 4.108) <= 1e-9
     np.testing.assert_allclose(new.peak_torque[:, 0], old.peak_torque, rtol=1e-9)
-    np.testing.assert_allclose(new.margin, old.margin, rtol=1e-9)
+    np.testing.assert_allclose(new.margin, old.margin, rtol=0, atol=1e-9)  # in box half-widths
     assert new.steps.tolist() == old.steps.tolist()
 
 

@@ -127,14 +127,19 @@ def input_matrix(arm: Arm) -> np.ndarray:
 
 @jitable
 def work_shape(n):
-    """Shape of the scratch array ``work`` that every kernel here takes, for n links: (n + 4, n)."""
+    """Shape of the scratch array ``work`` that every kernel here takes, for n links: (n + 4, n).
+
+    Rows 0..n-1 hold a mass matrix, rows n..n+3 the link angles' sines, cosines, the link rates and a
+    right-hand side. (The kernels index these rows and never take views of them: a view costs numba a
+    reference count, which made the two-link kernels several times slower.)
+    """
     return (n + 4, n)
 
 
 # --- single-state kernels: the only place the formulas are written ----------------------------------------
 
 
-@jitable
+@jitable(inline=True)
 def absolute_angles_kernel(q, out):
     """``out_i = q_1 + ... + q_i``: link angles from the upward vertical [rad] (or their rates [rad/s])."""
     out[0] = q[0]
@@ -142,166 +147,184 @@ def absolute_angles_kernel(q, out):
         out[i] = out[i - 1] + q[i]
 
 
-@jitable
-def _link_trig(q, sn, cs):
-    """``sn_i = sin th_i``, ``cs_i = cos th_i`` of the link angles ``th_i = q_1 + ... + q_i``."""
+@jitable(inline=True)
+def _link_trig(q, W):
+    """``W[n, i] = sin th_i``, ``W[n + 1, i] = cos th_i`` of the link angles ``th_i = q_1 + ... + q_i``."""
+    n = q.shape[0]
     th = q[0]
-    for i in range(q.shape[0]):
+    for i in range(n):
         if i > 0:
             th = th + q[i]
-        sn[i] = np.sin(th)
-        cs[i] = np.cos(th)
+        W[n, i] = np.sin(th)
+        W[n + 1, i] = np.cos(th)
 
 
-@jitable
-def _suffix_sum(x):
-    """``x <- T' x``: ``x_i <- x_i + ... + x_n`` (a generalized force in absolute angles to joint coordinates)."""
-    for i in range(x.shape[0] - 2, -1, -1):
-        x[i] = x[i] + x[i + 1]
-
-
-@jitable
-def _absolute_mass_matrix(k, sn, cs, out):
-    """``Nt_ij = H_ij cos(th_i - th_j)`` [kg m^2], the mass matrix in absolute angles, into out (n, n)."""
-    n = sn.shape[0]
+@jitable(inline=True)
+def _link_rates(qd, W):
+    """``W[n + 2, i] = om_i = qdot_1 + ... + qdot_i``, the link rates [rad/s]."""
+    n = qd.shape[0]
+    om = qd[0]
     for i in range(n):
-        out[i, i] = k.H[i, i]
+        if i > 0:
+            om = om + qd[i]
+        W[n + 2, i] = om
+
+
+@jitable(inline=True)
+def _absolute_mass_matrix(k, W, M, r0):
+    """``Nt_ij = H_ij cos(th_i - th_j)`` [kg m^2], the mass matrix in absolute angles, into rows r0..r0+n-1 of
+    M, from the sines and cosines in W (:func:`_link_trig`)."""
+    n = k.H.shape[0]
+    for i in range(n):
+        M[r0 + i, i] = k.H[i, i] + 0.0 * W[n, i]
         for j in range(i + 1, n):
-            v = k.H[i, j] * (cs[i] * cs[j] + sn[i] * sn[j])
-            out[i, j] = v
-            out[j, i] = v
+            v = k.H[i, j] * (W[n + 1, i] * W[n + 1, j] + W[n, i] * W[n, j])
+            M[r0 + i, j] = v
+            M[r0 + j, i] = v
 
 
-@jitable
-def _absolute_bias(k, sn, cs, om, out):
-    """``Ct_i + Gt_i = sum_j H_ij sin(th_i - th_j) om_j^2 - g beta_i sin th_i`` [N m] into out (n,)."""
-    n = sn.shape[0]
-    for i in range(n):
-        a = 0.0 * om[0]  # sum_j H_ij cos th_j om_j^2
-        b = 0.0 * om[0]  # sum_j H_ij sin th_j om_j^2
-        for j in range(n):
-            if j != i:
-                w = k.H[i, j] * (om[j] * om[j])
-                a = a + w * cs[j]
-                b = b + w * sn[j]
-        out[i] = sn[i] * a - cs[i] * b - k.gbeta[i] * sn[i]
-
-
-@jitable
-def _solve_spd(A, x):
-    """Solve ``A y = x`` in place (x <- y) for symmetric positive definite A (n, n), which is overwritten by
-    its LDL' factors (no pivoting, no square roots: complex-step safe)."""
-    n = x.shape[0]
-    for j in range(n):
-        d = A[j, j]
-        for p in range(j):
-            d = d - A[j, p] * A[j, p] * A[p, p]
-        A[j, j] = d
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for p in range(j):
-                s = s - A[i, p] * A[j, p] * A[p, p]
-            A[i, j] = s / d
-    for i in range(n):
-        for p in range(i):
-            x[i] = x[i] - A[i, p] * x[p]
-    for i in range(n):
-        x[i] = x[i] / A[i, i]
-    for i in range(n - 1, -1, -1):
-        for p in range(i + 1, n):
-            x[i] = x[i] - A[p, i] * x[p]
-
-
-@jitable
-def mass_matrix_kernel(k, q, out, work):
-    """N(q) = T' Nt T [kg m^2] into out (n, n); work: scratch of :func:`work_shape`."""
-    n = q.shape[0]
-    sn, cs = work[n], work[n + 1]
-    _link_trig(q, sn, cs)
-    _joint_mass_matrix(k, sn, cs, out)
-
-
-@jitable
-def _joint_mass_matrix(k, sn, cs, out):
-    """N = T' Nt T [kg m^2] into out (n, n), from the link angles' sines and cosines."""
-    n = sn.shape[0]
-    _absolute_mass_matrix(k, sn, cs, out)
-    for j in range(n - 2, -1, -1):  # columns: Nt T
+@jitable(inline=True)
+def _joint_mass_matrix(k, W, M, r0):
+    """N = T' Nt T [kg m^2] into rows r0..r0+n-1 of M, from the sines and cosines in W."""
+    n = k.H.shape[0]
+    _absolute_mass_matrix(k, W, M, r0)
+    for jj in range(n - 1):  # columns: Nt T (suffix sums along each row)
+        j = n - 2 - jj
         for a in range(n):
-            out[a, j] = out[a, j] + out[a, j + 1]
-    for i in range(n - 2, -1, -1):  # rows: T' (Nt T)
+            M[r0 + a, j] = M[r0 + a, j] + M[r0 + a, j + 1]
+    for ii in range(n - 1):  # rows: T' (Nt T)
+        i = n - 2 - ii
         for b in range(n):
-            out[i, b] = out[i, b] + out[i + 1, b]
+            M[r0 + i, b] = M[r0 + i, b] + M[r0 + i + 1, b]
     for i in range(n):  # exactly symmetric (the two sums above round differently)
         for j in range(i + 1, n):
-            out[j, i] = out[i, j]
+            M[r0 + j, i] = M[r0 + i, j]
 
 
-@jitable
+@jitable(inline=True)
+def _absolute_bias(k, W, X, r):
+    """``Ct_i + Gt_i = sum_j H_ij sin(th_i - th_j) om_j^2 - g beta_i sin th_i`` [N m] into row r of X, from the
+    sines, cosines and link rates in W (:func:`_link_trig`, :func:`_link_rates`)."""
+    n = k.H.shape[0]
+    for i in range(n):
+        a = 0.0 * W[n + 2, 0]  # sum_j H_ij cos th_j om_j^2
+        b = 0.0 * W[n + 2, 0]  # sum_j H_ij sin th_j om_j^2
+        for j in range(n):
+            if j != i:
+                w = k.H[i, j] * (W[n + 2, j] * W[n + 2, j])
+                a = a + w * W[n + 1, j]
+                b = b + w * W[n, j]
+        X[r, i] = W[n, i] * a - W[n + 1, i] * b - k.gbeta[i] * W[n, i]
+
+
+@jitable(inline=True)
+def _solve_spd(A, r0, m, X, r):
+    """Solve ``A y = x`` in place (``X[r, :m]`` <- y) for the symmetric positive definite m x m matrix in rows
+    r0..r0+m-1, columns 0..m-1 of A, which is overwritten by its LDL' factors (no pivoting, no square roots:
+    complex-step safe)."""
+    for j in range(m):
+        d = A[r0 + j, j]
+        for p in range(j):
+            d = d - A[r0 + j, p] * A[r0 + j, p] * A[r0 + p, p]
+        A[r0 + j, j] = d
+        for i in range(j + 1, m):
+            s = A[r0 + i, j]
+            for p in range(j):
+                s = s - A[r0 + i, p] * A[r0 + j, p] * A[r0 + p, p]
+            A[r0 + i, j] = s / d
+    for i in range(m):
+        for p in range(i):
+            X[r, i] = X[r, i] - A[r0 + i, p] * X[r, p]
+    for i in range(m):
+        X[r, i] = X[r, i] / A[r0 + i, i]
+    for ii in range(m):
+        i = m - 1 - ii
+        for p in range(i + 1, m):
+            X[r, i] = X[r, i] - A[r0 + p, i] * X[r, p]
+
+
+@jitable(inline=True)
+def mass_matrix_kernel(k, q, out, work):
+    """N(q) = T' Nt T [kg m^2] into out (n, n); work: scratch of :func:`work_shape`."""
+    _link_trig(q, work)
+    _joint_mass_matrix(k, work, out, 0)
+
+
+@jitable(inline=True)
+def _joint_bias(k, q, qd, W):
+    """C + G [N m] into row n + 3 of W (the absolute bias, then its suffix sums T' x)."""
+    n = q.shape[0]
+    _link_trig(q, W)
+    _link_rates(qd, W)
+    _absolute_bias(k, W, W, n + 3)
+    for ii in range(n - 1):
+        i = n - 2 - ii
+        W[n + 3, i] = W[n + 3, i] + W[n + 3, i + 1]
+
+
+@jitable(inline=True)
 def bias_kernel(k, q, qd, out, work):
     """C(q, qdot) + G(q) [N m] into out (n,) (MuJoCo's qfrc_bias); work: scratch of :func:`work_shape`."""
     n = q.shape[0]
-    sn, cs, om = work[n], work[n + 1], work[n + 2]
-    _link_trig(q, sn, cs)
-    absolute_angles_kernel(qd, om)
-    _absolute_bias(k, sn, cs, om, out)
-    _suffix_sum(out)
+    _joint_bias(k, q, qd, work)
+    for i in range(n):
+        out[i] = work[n + 3, i]
 
 
-@jitable
+@jitable(inline=True)
 def kinetic_energy_kernel(k, q, qd, work):
     """Kinetic energy ``qdot' N qdot / 2 = om' Nt om / 2`` [J]; work: scratch of :func:`work_shape`."""
     n = q.shape[0]
-    M, sn, cs, om = work[:n], work[n], work[n + 1], work[n + 2]
-    _link_trig(q, sn, cs)
-    absolute_angles_kernel(qd, om)
-    _absolute_mass_matrix(k, sn, cs, M)
-    e = 0.0 * om[0]
+    _link_trig(q, work)
+    _link_rates(qd, work)
+    _absolute_mass_matrix(k, work, work, 0)
+    e = 0.0 * work[n + 2, 0]
     for i in range(n):
-        s = 0.0 * om[0]
+        s = 0.0 * work[n + 2, 0]
         for j in range(n):
-            s = s + M[i, j] * om[j]
-        e = e + om[i] * s
+            s = s + work[i, j] * work[n + 2, j]
+        e = e + work[n + 2, i] * s
     return 0.5 * e
 
 
-@jitable
+@jitable(inline=True)
 def potential_energy_kernel(k, q, work):
     """Potential energy ``sum_i g beta_i cos th_i`` [J], zero at the base height; work: :func:`work_shape`."""
     n = q.shape[0]
-    sn, cs = work[n], work[n + 1]
-    _link_trig(q, sn, cs)
-    e = 0.0 * cs[0]
+    _link_trig(q, work)
+    e = 0.0 * work[n + 1, 0]
     for i in range(n):
-        e = e + k.gbeta[i] * cs[i]
+        e = e + k.gbeta[i] * work[n + 1, i]
     return e
 
 
-@jitable
+@jitable(inline=True)
 def qacc_kernel(k, q, qd, tau, out, work):
     """Forward dynamics ``qddot = N^-1 (B tau - D qdot - C - G)`` [rad/s^2] into out (n,).
 
     tau (nu,) [N m]: torques of the active joints; work: scratch of :func:`work_shape`.
     """
     n = q.shape[0]
-    M, sn, cs, om, r = work[:n], work[n], work[n + 1], work[n + 2], work[n + 3]
-    _link_trig(q, sn, cs)
-    absolute_angles_kernel(qd, om)
+    _link_trig(q, work)
+    _link_rates(qd, work)
     for i in range(n):  # joint torques u = B tau - D qdot
         out[i] = -k.damping[i] * qd[i]
     for a in range(k.active.shape[0]):
         out[k.active[a]] = out[k.active[a]] + tau[a]
-    _absolute_bias(k, sn, cs, om, r)
+    _absolute_bias(k, work, work, n + 3)
     for i in range(n):  # T^-T u - Ct - Gt: joint i's torque turns link i, its reaction link i - 1
-        r[i] = out[i] - r[i] if i == n - 1 else out[i] - out[i + 1] - r[i]
-    _absolute_mass_matrix(k, sn, cs, M)
-    _solve_spd(M, r)  # r <- omdot
-    out[0] = r[0]
+        if i == n - 1:
+            work[n + 3, i] = out[i] - work[n + 3, i]
+        else:
+            work[n + 3, i] = out[i] - out[i + 1] - work[n + 3, i]
+    _absolute_mass_matrix(k, work, work, 0)
+    _solve_spd(work, 0, n, work, n + 3)  # row n + 3 <- omdot
+    out[0] = work[n + 3, 0]
     for i in range(1, n):
-        out[i] = r[i] - r[i - 1]
+        out[i] = work[n + 3, i] - work[n + 3, i - 1]
 
 
-@jitable
+@jitable(inline=True)
 def rk4_step_kernel(k, q, qd, tau, h, stages, work):
     """One RK4 step of h [s] with constant tau, in place on (q, qd), with MuJoCo's weights (1/6, 1/3, 1/3, 1/6).
 
@@ -317,8 +340,11 @@ def rk4_step_kernel(k, q, qd, tau, h, stages, work):
         w[i] = qd[i] + 0.5 * h * a[i]
     for stage in range(1, 4):  # stages 2, 3 at t + h/2 and 4 at t + h
         qacc_kernel(k, y, w, tau, a, work)
-        weight = 1.0 / 3.0 if stage < 3 else 1.0 / 6.0
-        step = 0.5 * h if stage < 2 else h
+        weight, step = 1.0 / 3.0, h
+        if stage == 3:
+            weight = 1.0 / 6.0
+        if stage == 1:
+            step = 0.5 * h
         for i in range(n):
             sq[i] = sq[i] + weight * w[i]
             sv[i] = sv[i] + weight * a[i]
@@ -330,13 +356,13 @@ def rk4_step_kernel(k, q, qd, tau, h, stages, work):
         qd[i] = qd[i] + h * sv[i]
 
 
-@jitable
+@jitable(inline=True)
 def active_work_shape(n):
     """Shape of the scratch array ``pwork`` of :func:`active_torque_kernel`, for n links: (n + 2, n)."""
     return (n + 2, n)
 
 
-@jitable
+@jitable(inline=True)
 def active_torque_kernel(k, q, qd, v, out, work, pwork):
     """Collocated partial feedback linearization: the torques ``tau`` (nu,) [N m] of the active joints that make
     their accelerations equal ``v`` (nu,) [rad/s^2] exactly on the model, into out.
@@ -351,31 +377,26 @@ def active_torque_kernel(k, q, qd, v, out, work, pwork):
     """
     n = q.shape[0]
     na, npas = k.active.shape[0], k.passive.shape[0]
-    N, sn, cs, om = work[:n], work[n], work[n + 1], work[n + 2]
-    S, hb, r = pwork[:n], pwork[n], pwork[n + 1]
-    _link_trig(q, sn, cs)  # once for N and h
-    _joint_mass_matrix(k, sn, cs, N)
-    absolute_angles_kernel(qd, om)
-    _absolute_bias(k, sn, cs, om, hb)
-    _suffix_sum(hb)
+    _joint_bias(k, q, qd, work)  # h in row n + 3 (the sines and cosines stay in rows n, n + 1)
+    _joint_mass_matrix(k, work, work, 0)  # N in rows 0..n-1
     for i in range(n):
-        hb[i] = hb[i] + k.damping[i] * qd[i]
+        work[n + 3, i] = work[n + 3, i] + k.damping[i] * qd[i]
     for i in range(npas):
         pi = k.passive[i]
-        s = -hb[pi]
+        s = -work[n + 3, pi]
         for a in range(na):
-            s = s - N[pi, k.active[a]] * v[a]
-        r[i] = s
+            s = s - work[pi, k.active[a]] * v[a]
+        pwork[n + 1, i] = s
         for j in range(npas):
-            S[i, j] = N[pi, k.passive[j]]
-    _solve_spd(S[:npas, :npas], r[:npas])  # r <- qddot_p
+            pwork[i, j] = work[pi, k.passive[j]]
+    _solve_spd(pwork, 0, npas, pwork, n + 1)  # pwork[n + 1, :npas] <- qddot_p
     for a in range(na):
         ai = k.active[a]
-        s = hb[ai]
+        s = work[n + 3, ai]
         for i in range(npas):
-            s = s + N[ai, k.passive[i]] * r[i]
+            s = s + work[ai, k.passive[i]] * pwork[n + 1, i]
         for b in range(na):
-            s = s + N[ai, k.active[b]] * v[b]
+            s = s + work[ai, k.active[b]] * v[b]
         out[a] = s
 
 

@@ -211,7 +211,9 @@ class Plan:
 @jitable
 def fold_kernel(a, use_rem):
     """An angle error [rad] folded as (13) folds it: MATLAB ``rem(a, 2 pi)`` (use_rem) or wrapped to [-pi, pi)."""
-    return np.fmod(a, TWO_PI) if use_rem else wrap_angle(a)
+    if use_rem:
+        return np.fmod(a, TWO_PI)
+    return wrap_angle(a)
 
 
 @jitable
@@ -219,26 +221,30 @@ def box_ratio_kernel(q, qd, qe, alpha, use_rem):
     """``max_i |e_i| / alpha_i`` over the 2n errors of (13) [-]: how deep in (< 1) or far outside (> 1) the box a
     state is (:func:`in_box_kernel` decides membership by the comparisons themselves)."""
     n = q.shape[0]
-    r = 0.0
-    for i in range(n):
-        r = max(r, abs(qd[i]) / alpha[n + i])
-    for i in range(n):
-        r = max(r, abs(fold_kernel(q[i] - qe[i], use_rem)) / alpha[i])
-    return r
+    ratio = 0.0
+    for i in range(2 * n):
+        if i >= n:
+            x = abs(qd[i - n]) / alpha[i]
+        else:
+            x = abs(fold_kernel(q[i] - qe[i], use_rem)) / alpha[i]
+        if x > ratio:
+            ratio = x
+    return ratio
 
 
 @jitable
 def in_box_kernel(q, qd, qe, alpha, use_rem):
     """(13) over all joints: ``|fold(q_i - qe_i)| <= alpha_i`` and ``|q_i'| <= alpha_{n+i}`` for every i (the rates
-    first: they cost no fmod). Exactly the comparisons of the paper's two-link ``in_box``."""
+    first: they cost no fmod). Exactly the comparisons of the paper's two-link ``in_box``. (No early return: an
+    early return inside a loop of a function numba inlines is miscompiled in numba 0.6x.)"""
     n = q.shape[0]
+    inside = True
     for i in range(n):
-        if not abs(qd[i]) <= alpha[n + i]:
-            return False
-    for i in range(n):
-        if not abs(fold_kernel(q[i] - qe[i], use_rem)) <= alpha[i]:
-            return False
-    return True
+        inside = inside and abs(qd[i]) <= alpha[n + i]
+    if inside:
+        for i in range(n):
+            inside = inside and abs(fold_kernel(q[i] - qe[i], use_rem)) <= alpha[i]
+    return inside
 
 
 @jitable

@@ -10,8 +10,9 @@ The evaluator (:func:`evaluate`) has the semantics of :func:`acrobot_mj.studies.
 
 * **Same model code.** A numba kernel (``prange`` over candidates) built only from the package's ``@jitable``
   kernels: :func:`~acrobot_mj.controllers.planned.tracking_torque_kernel` (the plan (9)-(11) and the collocated
-  tracking law), :func:`~acrobot_mj.arm.dynamics.qacc_kernel` (the n-link model) and
-  :func:`~acrobot_mj.controllers.planned.box_ratio_kernel` (the box (13) over all 2n entries).
+  tracking law; the accelerations it gives are those of the same solve, see
+  :func:`~acrobot_mj.arm.dynamics.active_torque_kernel`), :func:`~acrobot_mj.controllers.planned.in_box_kernel`
+  (the switch (13) over all joints) and :func:`~acrobot_mj.controllers.planned.box_ratio_kernel` (the margin).
 * **Same integrator as MuJoCo.** RK4 at the fixed step with weights (1/6, 1/3, 1/3, 1/6), the controller called at
   each stage with the stage state and time (t, t + h/2, t + h/2, t + h); the switch latched at the first stage
   state in the box, the state at the horizon checked too.
@@ -35,7 +36,7 @@ from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.description import Arm
 from acrobot_mj.controllers.paper import PAPER_KD, PAPER_KP, SWITCHING_RULES, TWO_PI
 from acrobot_mj.controllers.planned import (Plan, PlannedController, box_ratio_kernel, default_alpha, hanging_state,
-                                            tracking_torque_kernel)
+                                            in_box_kernel, tracking_torque_kernel)
 from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.studies import search
 from acrobot_mj.studies.search import (HORIZON, MARGIN_THRESHOLD, MAX_BUDGET, MIN_BUDGET, SEARCH_BOUNDS, STATUS, WINDOW,
@@ -133,8 +134,14 @@ def _rate_ratio(w, alpha):
 
 @numba.njit(cache=True, fastmath=_FM, error_model="numpy")
 def _stage(k, t, y, w, plan, Kp, Kd, tau, v, work, pwork, acc):
+    # the tracking torques and, from the same solve, the accelerations they give on the model: v on the
+    # active joints, the passive ones left in pwork by active_torque_kernel (no second forward-dynamics solve)
     tracking_torque_kernel(k, t, y, w, plan, Kp, Kd, tau, v, work, pwork)
-    dynamics.qacc_kernel(k, y, w, tau, acc, work)
+    n = y.shape[0]
+    for a in range(k.active.shape[0]):
+        acc[k.active[a]] = v[a]
+    for i in range(k.passive.shape[0]):
+        acc[k.passive[i]] = pwork[n + 1, i]
 
 
 @numba.njit(cache=True, fastmath=_FM, error_model="numpy")
@@ -168,7 +175,7 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, peak):
         if i >= stop:
             break
         # stage 1 at (t, z)
-        if not switched and _rate_ratio(qd, alpha) <= 1.0 and box_ratio_kernel(q, qd, qe, alpha, use_rem) <= 1.0:
+        if not switched and in_box_kernel(q, qd, qe, alpha, use_rem):
             switched, ts, stop = True, t, i + wsteps
         if _rate_ratio(qd, alpha) < rmin:  # the ratio is >= its rate half: skip the fmod otherwise
             rmin = min(rmin, box_ratio_kernel(q, qd, qe, alpha, use_rem))
@@ -187,8 +194,7 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, peak):
                 else:
                     y[j], w[j] = q[j] + h * vel[2, j], qd[j] + h * acc[2, j]
                 vel[s, j] = w[j]
-            if (not switched and _rate_ratio(w, alpha) <= 1.0
-                    and box_ratio_kernel(y, w, qe, alpha, use_rem) <= 1.0):
+            if not switched and in_box_kernel(y, w, qe, alpha, use_rem):
                 # the window starts at the next step start for a switch at the step's end
                 switched, ts, stop = True, ts_s, i + wsteps + (1 if s == 3 else 0)
                 rmin = min(rmin, box_ratio_kernel(y, w, qe, alpha, use_rem))
@@ -205,7 +211,7 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, peak):
             status = _DIVERGED
             break
     if status != _DIVERGED:
-        if not switched and _rate_ratio(qd, alpha) <= 1.0 and box_ratio_kernel(q, qd, qe, alpha, use_rem) <= 1.0:
+        if not switched and in_box_kernel(q, qd, qe, alpha, use_rem):
             switched, ts = True, t  # simulate_arm calls the controller at the final state too
         rmin = min(rmin, box_ratio_kernel(q, qd, qe, alpha, use_rem))
         status = _SWITCHED if switched else _FAILED
