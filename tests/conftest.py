@@ -43,3 +43,30 @@ def gl_backend():
     if GL_ERROR is not None:
         pytest.fail(str(GL_ERROR))
     return GL_BACKEND
+
+
+@pytest.fixture
+def main_cli(capfd, monkeypatch):
+    """``run(*args, cwd=None) -> (exit status, stdout, stderr)``: ``acrobot-mj ARGS`` through its entry point
+    :func:`acrobot_mj.cli.main` in this process (in folder ``cwd``), its output read at file descriptors 1 and 2
+    (so output of MuJoCo's C code counts too).
+
+    The console script and ``python -m acrobot_mj.cli`` are ``sys.exit(main())``: the same status and output
+    (tests/test_cli.py::test_the_console_script_is_main checks it on examples); every command of README.md also
+    runs as a real process (tests/test_readme.py). An exception escaping ``main`` fails the test, as its traceback
+    on stderr would fail the check for one line. Costs no interpreter start, no imports and no compilation.
+    """
+    from acrobot_mj.cli import main
+
+    def run(*args, cwd=None):
+        if cwd is not None:
+            monkeypatch.chdir(cwd)
+        capfd.readouterr()
+        try:
+            rc = main([str(a) for a in args])
+        except SystemExit as exc:  # argparse's usage errors and --help
+            rc = exc.code
+        out = capfd.readouterr()
+        return rc, out.out, out.err
+
+    return run

@@ -12,14 +12,31 @@ from acrobot_mj.cli import main
 PRINTED_K = [-323.2457, -134.7809, -138.2825, -66.1075]
 
 
-def cli(*args):
-    """Run the real console entry point in a subprocess; returns (rc, stdout, stderr)."""
-    p = subprocess.run([sys.executable, "-m", "acrobot_mj.cli", *args], capture_output=True, text=True)
+def cli(*args, cwd=None):
+    """Run the real console entry point in a subprocess; returns (rc, stdout, stderr).
+
+    For what only a process shows: the environment read at start-up, closed or full standard streams, files that
+    MuJoCo's own C code writes. Everything else runs ``main`` in this process (conftest's ``main_cli``): the same
+    status and output (test_the_console_script_is_main), without an interpreter start and a compilation per case.
+    """
+    p = subprocess.run([sys.executable, "-m", "acrobot_mj.cli", *map(str, args)], capture_output=True, text=True,
+                       cwd=cwd)
     return p.returncode, p.stdout, p.stderr
 
 
-def test_check_json():
-    rc, out, _ = cli("check", "--json", "--samples", "1000")
+@pytest.mark.parametrize("args", [["simulate", "--duration", "abc"], ["simulate", "--param", "m1=-1"],
+                                  ["reproduce", "--out-dir", "afile"], ["check", "--json", "--samples", "3", "--seed", "1"]])
+def test_the_console_script_is_main(tmp_path, main_cli, args):
+    """`python -m acrobot_mj.cli ARGS` in a fresh process and ``main(ARGS)`` here: the same exit status, stdout
+    and stderr, for a usage error, a refused value, a refused output and a report."""
+    (tmp_path / "afile").write_text("x")
+    fresh = cli(*args, cwd=tmp_path)
+    assert fresh == main_cli(*args, cwd=tmp_path)
+    assert fresh[0] == (0 if args[0] == "check" else 2)
+
+
+def test_check_json(main_cli):
+    rc, out, _ = main_cli("check", "--json", "--samples", "1000")
     assert rc == 0
     r = json.loads(out)
     for key in ("max_mass_matrix_error", "max_bias_error", "max_qacc_error"):
@@ -31,8 +48,8 @@ def test_check_json():
     assert r["mujoco_version"] == mujoco.__version__
 
 
-def test_gains_json():
-    rc, out, _ = cli("gains", "--json")
+def test_gains_json(main_cli):
+    rc, out, _ = main_cli("gains", "--json")
     assert rc == 0
     r = json.loads(out)
     np.testing.assert_array_equal(np.round(r["K"], 4), PRINTED_K)
@@ -40,14 +57,14 @@ def test_gains_json():
     np.testing.assert_allclose(sorted(r["closed_loop_eigenvalues"]), [-6, -5, -4, -3], atol=1e-6)
 
 
-def test_simulate_23_does_not_switch():
-    rc, out, _ = cli("simulate", "--p1", "0.5", "--p2", "4", "--p3", "8", "--duration", "10", "--json")
+def test_simulate_23_does_not_switch(main_cli):
+    rc, out, _ = main_cli("simulate", "--p1", "0.5", "--p2", "4", "--p3", "8", "--duration", "10", "--json")
     assert rc == 0
     assert json.loads(out)["switched"] is False
 
 
-def test_simulate_26_switches_and_balances(tmp_path):
-    rc, out, _ = cli("simulate", "--p1", "0.5", "--p2", "9", "--p3", "5", "--duration", "10", "--json",
+def test_simulate_26_switches_and_balances(tmp_path, main_cli):
+    rc, out, _ = main_cli("simulate", "--p1", "0.5", "--p2", "9", "--p3", "5", "--duration", "10", "--json",
                      "--save", str(tmp_path / "run.csv"))
     assert rc == 0
     s = json.loads(out)
@@ -81,18 +98,18 @@ def test_simulate_26_switches_and_balances(tmp_path):
     (["simulate", "--param", "m3=1"], r"unknown parameter\(s\) \['m3'\]; allowed: \['m1'"),
     (["simulate", "--param", "m2"], "expected NAME=VALUE"),
 ])
-def test_bad_input_is_one_line_on_stderr_and_exit_2(args, message):
+def test_bad_input_is_one_line_on_stderr_and_exit_2(args, message, main_cli):
     import re
 
-    rc, out, err = cli(*args)
+    rc, out, err = main_cli(*args)
     assert rc == 2
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert re.search(message, err), err
     assert out == ""
 
 
-def test_param_changes_the_arm():
-    rc, out, _ = cli("gains", "--json", "--param", "m2=1.1", "--param", "J2=0.363")
+def test_param_changes_the_arm(main_cli):
+    rc, out, _ = main_cli("gains", "--json", "--param", "m2=1.1", "--param", "J2=0.363")
     assert rc == 0
     r = json.loads(out)
     assert r["params"]["m2"] == 1.1 and r["params"]["J2"] == 0.363
@@ -132,13 +149,13 @@ def test_no_command_prints_help_and_exits_2(capsys):
     (["simulate", "--duration", "0.0006"], "whole number of timesteps"),
     (["search", "verify", "--samples", "30000"], "argument --samples: must be an integer from 2 to 2000"),
 ])
-def test_bad_outputs_and_sizes_are_refused_before_any_work(tmp_path, args, message):
+def test_bad_outputs_and_sizes_are_refused_before_any_work(tmp_path, args, message, main_cli):
     import re
 
     (tmp_path / "afile").write_text("x")
     (tmp_path / "adir").mkdir()
     args = [a.format(file=tmp_path / "afile", dir=tmp_path / "adir") for a in args]
-    rc, out, err = cli(*args)
+    rc, out, err = main_cli(*args)
     assert rc == 2 and "Traceback" not in err, err
     assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
 
@@ -157,10 +174,9 @@ def test_broken_pipe_is_not_a_traceback():
     assert "Traceback" not in p.stderr and p.stdout.startswith("{")
 
 
-def test_a_refused_command_leaves_nothing_behind(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "acrobot_mj.cli", "search", "verify", "--samples", "30000"],
-                       capture_output=True, text=True, cwd=tmp_path)
-    assert p.returncode == 2 and list(tmp_path.iterdir()) == []
+def test_a_refused_command_leaves_nothing_behind(tmp_path, main_cli):
+    rc, _, _ = main_cli("search", "verify", "--samples", "30000", cwd=tmp_path)
+    assert rc == 2 and list(tmp_path.iterdir()) == []
 
 
 # --- hostile input: environment, integer flags, outputs, closed stdout -----------------------------------------
@@ -281,10 +297,10 @@ def test_every_integer_flag_refuses_out_of_range_and_non_integers_in_one_line(ca
     (["robustness", "--controllers", "pd", "--categories", "delay", "--levels", "2", "--jobs", "1"],
      r"unknown controller 'pd'; allowed: paper, search-best, spong, robust, robust2, .*robust2:KEY=VALUE"),
 ])
-def test_hostile_values_are_one_line_naming_the_flag(tmp_path, args, message):
+def test_hostile_values_are_one_line_naming_the_flag(tmp_path, args, message, main_cli):
     import re
 
-    rc, out, err = _run(args, cwd=tmp_path)
+    rc, out, err = main_cli(*args, cwd=tmp_path)
     assert rc == 2 and out == "" and "Traceback" not in err and "Warning" not in err, err
     assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
     assert list(tmp_path.iterdir()) == []
@@ -302,8 +318,8 @@ def test_check_json_fails_with_exit_1_and_mujocos_warning_is_captured_not_printe
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
-def test_check_json_passes_with_exit_0_on_the_paper_arm():
-    rc, out, _ = _run(["check", "--json", "--samples", "20", "--seed", "2"])
+def test_check_json_passes_with_exit_0_on_the_paper_arm(main_cli):
+    rc, out, _ = main_cli("check", "--json", "--samples", "20", "--seed", "2")
     assert rc == 0 and json.loads(out)["mujoco_warnings"] == []
 
 
@@ -334,13 +350,13 @@ def test_closed_stdout_is_an_error_and_a_broken_pipe_is_not():
     (["reproduce", "--out-dir", "res"], ["res/claims.json"], r"cannot write 'res/claims.json': it is a folder"),
     (["reproduce", "--out-dir", "res"], ["res/swingup_p26.png"], r"cannot write 'res/swingup_p26.png': it is a"),
 ])
-def test_every_output_is_checked_before_the_work(tmp_path, args, setup, message):
+def test_every_output_is_checked_before_the_work(tmp_path, args, setup, message, main_cli):
     import re
 
     for folder in setup:
         (tmp_path / folder).mkdir(parents=True)
     before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
-    rc, out, err = _run(args, cwd=tmp_path)
+    rc, out, err = main_cli(*args, cwd=tmp_path)
     assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
     assert re.search(message, err), err
     assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
