@@ -8,6 +8,12 @@ try:
 except RenderError as exc:  # pragma: no cover - CI installs the GL libraries (scripts/setup.sh)
     GL_BACKEND, GL_ERROR = None, exc
 
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -70,3 +76,71 @@ def main_cli(capfd, monkeypatch):
         return rc, out.out, out.err
 
     return run
+
+
+# --- README commands: each run once per session, in its own fresh copy of the checkout ----------------------------
+
+REPO = Path(__file__).resolve().parents[1]
+VENV = REPO / ".venv"
+#: copied into nothing: the checkout's own environment, outputs, caches and the package (the installed one runs)
+NOT_COPIED = (".git", ".venv", "results", "out", "build", "dist", ".pytest_cache", "__pycache__", "*.egg-info",
+              "acrobot_mj", "*.part", "MUJOCO_LOG.TXT")
+TIMEOUT = 1800  # [s] per command: a hang fails instead of blocking the suite
+
+
+def _checkout_copy(parent: Path) -> Path:
+    """A fresh copy of the checkout in ``parent/acrobot-mj`` with .venv linked (see tests/test_readme.py)."""
+    if not (VENV / "bin" / "python").exists():
+        pytest.fail(f"no {VENV}/bin/python: run `bash scripts/setup.sh` first")
+    work = parent / "acrobot-mj"
+    shutil.copytree(REPO, work, ignore=shutil.ignore_patterns(*NOT_COPIED), symlinks=True)
+    (work / ".venv").symlink_to(VENV, target_is_directory=True)
+    # scripts/setup.sh re-installs when its stamp is missing or older than pyproject.toml; the copy must never
+    # install itself into the shared .venv (the copy is deleted after the test)
+    stamp = VENV / ".acrobot-mj-installed"
+    if not stamp.exists():
+        pytest.fail(f"{VENV} was not made by scripts/setup.sh (no {stamp.name}): run `bash scripts/setup.sh`")
+    t = stamp.stat().st_mtime_ns
+    if (work / "pyproject.toml").stat().st_mtime_ns >= t:
+        os.utime(work / "pyproject.toml", ns=(t - 10**9, t - 10**9))
+    return work
+
+
+def _run_timed(argv, cwd, timing_name) -> subprocess.CompletedProcess:
+    """``subprocess.run`` with captured text output and TIMEOUT; prints the wall time (seen with -s or -rP)."""
+    t0 = time.perf_counter()
+    try:
+        run = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{timing_name}: no result within {TIMEOUT} s")
+    print(f"README {timing_name}: {time.perf_counter() - t0:.1f} s")
+    return run
+
+
+class ReadmeRuns:
+    """``runs(command) -> (CompletedProcess, folder)``: a README command run literally (``bash -c COMMAND``) in a
+    fresh copy of the checkout, once per session; tests/test_readme.py checks every such run, and a test of the
+    same command elsewhere makes its own assertions on the same run instead of starting another one."""
+
+    timed = staticmethod(_run_timed)
+
+    def __init__(self, factory):
+        self._factory, self._runs = factory, {}
+
+    def __call__(self, command: str):
+        key = command.partition(" #")[0].strip()
+        if key not in self._runs:
+            work = _checkout_copy(self._factory.mktemp("readme"))
+            self._runs[key] = (_run_timed(["bash", "-c", command], work, key), work)
+        return self._runs[key]
+
+
+@pytest.fixture(scope="session")
+def readme_runs(tmp_path_factory):
+    return ReadmeRuns(tmp_path_factory)
+
+
+@pytest.fixture
+def checkout_copy(tmp_path):
+    """A fresh copy of the checkout (see tests/test_readme.py) with .venv linked; returns its path."""
+    return _checkout_copy(tmp_path)

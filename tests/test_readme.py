@@ -20,30 +20,21 @@ from __future__ import annotations
 
 import ast
 import json
-import os
 import re
 import shlex
-import shutil
-import subprocess
-import time
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
-VENV = REPO / ".venv"
 
 #: file names a command or example may promise (by their extension)
 OUTPUT_SUFFIXES = (".mp4", ".png", ".csv", ".npz", ".json", ".md", ".txt", ".svg", ".pdf")
 #: command-line options whose value is a file / a folder the command writes
 FILE_OPTIONS, FOLDER_OPTIONS = ("--out", "--save"), ("--out-dir", "--stills")
-#: copied into nothing: the checkout's own environment, outputs, caches and the package (the installed one runs)
-NOT_COPIED = (".git", ".venv", "results", "out", "build", "dist", ".pytest_cache", "__pycache__", "*.egg-info",
-              "acrobot_mj", "*.part", "MUJOCO_LOG.TXT")
 #: a command that runs this test suite (not re-run from inside it)
 THE_SUITE = "scripts/test.sh"
-TIMEOUT = 1800  # [s] per command: a hang fails instead of blocking the suite
 
 
 def readme_blocks(text: str) -> list[tuple[str, int, str]]:
@@ -137,36 +128,6 @@ def _exists(cwd: Path, name: str, *, folder: bool) -> str | None:
     return None if p.is_file() and p.stat().st_size > 0 else f"file {name!r} missing or empty"
 
 
-@pytest.fixture
-def checkout_copy(tmp_path):
-    """A fresh copy of the checkout (see the module docstring) with .venv linked; returns its path."""
-    if not (VENV / "bin" / "python").exists():
-        pytest.fail(f"no {VENV}/bin/python: run `bash scripts/setup.sh` first")
-    work = tmp_path / "acrobot-mj"
-    shutil.copytree(REPO, work, ignore=shutil.ignore_patterns(*NOT_COPIED), symlinks=True)
-    (work / ".venv").symlink_to(VENV, target_is_directory=True)
-    # scripts/setup.sh re-installs when its stamp is missing or older than pyproject.toml; the copy must never
-    # install itself into the shared .venv (the copy is deleted after the test)
-    stamp = VENV / ".acrobot-mj-installed"
-    if not stamp.exists():
-        pytest.fail(f"{VENV} was not made by scripts/setup.sh (no {stamp.name}): run `bash scripts/setup.sh`")
-    t = stamp.stat().st_mtime_ns
-    if (work / "pyproject.toml").stat().st_mtime_ns >= t:
-        os.utime(work / "pyproject.toml", ns=(t - 10**9, t - 10**9))
-    return work
-
-
-def _run(argv, cwd, timing_name):
-    t0 = time.perf_counter()
-    try:
-        run = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f"{timing_name}: no result within {TIMEOUT} s")
-    seconds = time.perf_counter() - t0
-    print(f"README {timing_name}: {seconds:.1f} s")  # shown with pytest -s / -rP: the cost of each command
-    return run
-
-
 _TEXT = README.read_text()
 _COMMANDS = readme_commands(_TEXT)
 _EXAMPLES = readme_examples(_TEXT)
@@ -190,22 +151,22 @@ pytestmark = [pytest.mark.render, pytest.mark.usefixtures("gl_backend")]
 
 
 @pytest.mark.parametrize("command", _command_params(_COMMANDS))
-def test_readme_command(command, checkout_copy):
-    run = _run(["bash", "-c", command], checkout_copy, command.partition(" #")[0].strip())
+def test_readme_command(command, readme_runs):
+    run, work = readme_runs(command)  # run once per session, in its own fresh copy (conftest.ReadmeRuns)
     last = run.stderr.strip().splitlines()[-3:]
     assert run.returncode == 0, f"exit {run.returncode}: {' | '.join(last)}"
     files, folders = promised_paths(command)
-    problems = [_exists(checkout_copy, f, folder=False) for f in files + paths_in_output(run.stdout)]
-    problems += [_exists(checkout_copy, f, folder=True) for f in folders]
+    problems = [_exists(work, f, folder=False) for f in files + paths_in_output(run.stdout)]
+    problems += [_exists(work, f, folder=True) for f in folders]
     assert not [p for p in problems if p], problems
 
 
 @pytest.mark.parametrize("code", [pytest.param(c, id=f"line{n}") for n, c in _EXAMPLES])
-def test_readme_python_example(code, checkout_copy, tmp_path):
+def test_readme_python_example(code, checkout_copy, readme_runs, tmp_path):
     script = tmp_path / "example.py"  # outside the copy: the script's folder goes first on sys.path
     script.write_text(code)
-    run = _run([str(checkout_copy / ".venv" / "bin" / "python"), str(script)], checkout_copy,
-               f"python example {code.splitlines()[0][:60]}")
+    run = readme_runs.timed([str(checkout_copy / ".venv" / "bin" / "python"), str(script)], checkout_copy,
+                            f"python example {code.splitlines()[0][:60]}")
     last = run.stderr.strip().splitlines()[-3:]
     assert run.returncode == 0, f"exit {run.returncode}: {' | '.join(last)}"
     problems = [_exists(checkout_copy, f, folder=False) for f in files_named_in(code)]
