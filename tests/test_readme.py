@@ -14,6 +14,10 @@ What is checked: exit status 0, and that the files a command promises exist and 
 ``--out``/``--save`` (files) and ``--out-dir``/``--stills`` (folders), the ``-> PATH`` of the command's comment,
 every ``wrote PATH`` line it prints, every path named in its JSON output, and for a Python example every file
 name among its string literals. ``bash scripts/test.sh`` is not run: it is this test suite.
+
+Each distinct command runs once per session (conftest's ``readme_runs``); a test elsewhere that checks the same
+command reads that run. The command that ``scripts/run.sh`` execs after the set-up is, when the README shows it as
+well, checked on the run of ``bash scripts/run.sh``: it is the same command line, run in the same folder.
 """
 
 from __future__ import annotations
@@ -150,9 +154,26 @@ def _command_params(commands):
 pytestmark = [pytest.mark.render, pytest.mark.usefixtures("gl_backend")]
 
 
+def run_sh_command() -> str | None:
+    """The command line ``scripts/run.sh`` ends in (``exec COMMAND "$@"``, from the repository root), if it does."""
+    m = re.search(r'^exec (.+?) "\$@"\s*$', (REPO / "scripts" / "run.sh").read_text(), re.M)
+    return m.group(1).strip() if m else None
+
+
+def _run_of(command, readme_runs):
+    """(run, folder) that shows what ``command`` does: its own run, or, for the command that the README's
+    ``bash scripts/run.sh`` execs as it stands (after the set-up, which has nothing to do), that run: the same
+    command line, run literally in the same folder, with the same standard output."""
+    code = command.partition(" #")[0].strip()
+    run_sh = [c for _, c in _COMMANDS if c.partition(" #")[0].strip() == "bash scripts/run.sh"]
+    if run_sh and code == run_sh_command():
+        return readme_runs(run_sh[0])
+    return readme_runs(command)
+
+
 @pytest.mark.parametrize("command", _command_params(_COMMANDS))
 def test_readme_command(command, readme_runs):
-    run, work = readme_runs(command)  # run once per session, in its own fresh copy (conftest.ReadmeRuns)
+    run, work = _run_of(command, readme_runs)  # run once per session, in its own fresh copy (conftest.ReadmeRuns)
     last = run.stderr.strip().splitlines()[-3:]
     assert run.returncode == 0, f"exit {run.returncode}: {' | '.join(last)}"
     files, folders = promised_paths(command)
@@ -191,3 +212,12 @@ def test_parser_on_a_made_up_readme():
     assert files_named_in(readme_examples(text)[0][1]) == ["run.npz"]
     assert paths_in_output('{"a": {"png": "x/y.png", "n": "4.0.1"}, "b": ["z.csv"]}') == ["x/y.png", "z.csv"]
     assert paths_in_output("wrote results/a.png\nwrote b.csv (3 rows)\n") == ["results/a.png", "b.csv"]
+
+
+def test_run_sh_is_the_set_up_then_one_command():
+    """scripts/run.sh does nothing but the set-up and then exec one command line (`acrobot-mj reproduce ...`): a
+    README command of that text is checked on the run of `bash scripts/run.sh` (test_readme_command)."""
+    assert run_sh_command() is not None
+    text = (REPO / "scripts" / "run.sh").read_text()
+    assert [line for line in text.splitlines() if line and not line.startswith("#")] == [
+        "set -euo pipefail", 'cd "$(dirname "$0")/.."', "bash scripts/setup.sh", f'exec {run_sh_command()} "$@"']
