@@ -25,7 +25,8 @@ def cli(*args, cwd=None):
 
 
 @pytest.mark.parametrize("args", [["simulate", "--duration", "abc"], ["simulate", "--param", "m1=-1"],
-                                  ["reproduce", "--out-dir", "afile"], ["check", "--json", "--samples", "3", "--seed", "1"]])
+                                  ["reproduce", "--out-dir", "afile"],
+                                  ["check", "--json", "--samples", "3", "--seed", "1"]])
 def test_the_console_script_is_main(tmp_path, main_cli, args):
     """`python -m acrobot_mj.cli ARGS` in a fresh process and ``main(ARGS)`` here: the same exit status, stdout
     and stderr, for a usage error, a refused value, a refused output and a report."""
@@ -168,9 +169,16 @@ def test_divergence_is_one_line_with_mujocos_warning_and_no_log_file(tmp_path):
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
-def test_broken_pipe_is_not_a_traceback():
-    p = subprocess.run(f"{sys.executable} -m acrobot_mj.cli gains --json | head -c 10", shell=True, capture_output=True,
-                       text=True)
+@pytest.fixture(scope="module")
+def gains_into_head():
+    """`acrobot-mj gains --json | head -c 10` with pipefail (the exit status is acrobot-mj's), run once for the two
+    tests of it below."""
+    command = f"set -o pipefail; {sys.executable} -m acrobot_mj.cli gains --json | head -c 10"
+    return subprocess.run(["bash", "-c", command], capture_output=True, text=True)
+
+
+def test_broken_pipe_is_not_a_traceback(gains_into_head):
+    p = gains_into_head
     assert "Traceback" not in p.stderr and p.stdout.startswith("{")
 
 
@@ -323,13 +331,12 @@ def test_check_json_passes_with_exit_0_on_the_paper_arm(main_cli):
     assert rc == 0 and json.loads(out)["mujoco_warnings"] == []
 
 
-def test_closed_stdout_is_an_error_and_a_broken_pipe_is_not():
+def test_closed_stdout_is_an_error_and_a_broken_pipe_is_not(gains_into_head):
     p = subprocess.run(f"{sys.executable} -m acrobot_mj.cli gains --json >&-", shell=True, capture_output=True,
                        text=True)
     assert p.returncode == 2 and p.stderr == "acrobot-mj: error: standard output is closed; redirect it to a file" \
         " or /dev/null\n"
-    p = subprocess.run(["bash", "-c", f"set -o pipefail; {sys.executable} -m acrobot_mj.cli gains --json | head -c 10"],
-                       capture_output=True, text=True)
+    p = gains_into_head
     assert p.returncode == 0 and p.stderr == "" and p.stdout.startswith("{")
 
 

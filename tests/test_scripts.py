@@ -25,9 +25,15 @@ def test_reproduce_paper_script(tmp_path):
         "claims.md", "claims.json", "swingup_p26.mp4", "swingup_p26.png"}
 
 
-def test_custom_run_script_saves_its_log(tmp_path):
-    out = run("custom_run.py", tmp_path / "res", cwd=tmp_path)
-    assert "switched" in out.stdout
+def test_custom_run_script_saves_its_log(tmp_path, monkeypatch, capsys):
+    """Run as ``__main__`` in this process: the script renders nothing, so no fresh process is needed to choose
+    an OpenGL backend before mujoco's import (reproduce_paper.py above needs one)."""
+    import runpy
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [str(SCRIPTS / "custom_run.py"), str(tmp_path / "res")])
+    runpy.run_path(str(SCRIPTS / "custom_run.py"), run_name="__main__")
+    assert "switched" in capsys.readouterr().out
     a, b = SimLog.load(tmp_path / "res" / "custom_run.npz"), SimLog.load(tmp_path / "res" / "custom_run.csv")
     np.testing.assert_array_equal(a.table(), b.table())
     assert a.t[-1] == pytest.approx(10.0, abs=1e-9) and len(a.t) == 10001
