@@ -151,14 +151,18 @@ def run(*, arms=STUDIED, samples: int = 1000, budget: int = 6000, max_torque: fl
 
 
 def write(report: dict, out_dir, *, video: bool = True) -> list:
-    """Write ``claim3.json``, ``claim3.md`` (the table) and, with ``video``, ``<arm>.mp4`` of each fastest
-    swing-up into ``out_dir``, each atomically. Returns the paths written."""
+    """Write ``claim3.json``, ``claim3.md`` (the table), ``plans/<arm>.json`` (each fastest plan) and, with
+    ``video``, ``<arm>.mp4`` of each fastest swing-up into ``out_dir``, each atomically. Returns the paths
+    written."""
     from acrobot_mj.sim.runner import atomic_write
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [atomic_write(out / "claim3.json", lambda t: Path(t).write_text(json.dumps(report, indent=1) + "\n")),
              atomic_write(out / "claim3.md", lambda t: Path(t).write_text(table(report)))]
+    for a in report["arms"]:  # the fastest plans, as files `simulate --plan` and `render --plan` take
+        if a["fastest"]:
+            paths.append(Plan.from_dict(a["fastest"]["plan"]).save(out / "plans" / f"{a['arm']}.json"))
     if video:
         from acrobot_mj.sim.arm_runner import simulate_arm
         from acrobot_mj.viz.render import render_video
