@@ -10,7 +10,8 @@ one planned trajectory (9)-(11) per active joint, exact collocated tracking, pol
   the latter from MuJoCo runs of every plan that switched (up to ``mujoco_cap`` of them; the fraction of those
   that balance scales the switched fraction);
 * ``fastest``: the fastest swing-up that MuJoCo verifies with every motor's peak torque up to the switch within
-  ``max_torque`` (:func:`~acrobot_mj.studies.arm_search.optimize`), its plan and peak torques;
+  ``max_torque`` (:func:`~acrobot_mj.studies.arm_search.optimize`), its plan and peak torques; where there is
+  none, the search is repeated with :data:`FALLBACK` times the limit (the limit used is in the report);
 * ``plan_1pct``: of ``perturbed`` copies of that plan with every p1, p2, p3 multiplied by 1 + U(-1 %, 1 %), the
   fraction that still swing up and balance in MuJoCo;
 * ``model_1pct``: the same plan and controller (designed on the nominal arm) on ``perturbed`` simulated arms
@@ -41,6 +42,7 @@ STUDIED = ("paper", "pendubot", "three-link-passive-first", "three-link-passive-
 #: torque limit per motor for the fastest swing-up [N m]
 MAX_TORQUE = arm_search.DEFAULT_MAX_TORQUE
 SETTLE = 4.0  #: seconds after the switch at which "balanced" is judged [s]
+FALLBACK = 3.0  #: where no swing-up is found within the torque limit, the search is repeated at this many times it
 
 
 def _works(arm, plan: Plan, *, simulated_arm=None, horizon: float, settle: float = SETTLE) -> dict:
@@ -100,14 +102,19 @@ def study_arm(name: str, *, samples: int = 1000, budget: int = 6000, max_torque:
         "search": {"budget": budget, "max_torque": max_torque, "seed": seed},
         "fastest": None, "plan_1pct": None, "model_1pct": None,
     }
-    res = arm_search.optimize(arm, max_torque=max_torque, budget=budget, seed=seed, progress=progress)
+    limit = max_torque
+    res = arm_search.optimize(arm, max_torque=limit, budget=budget, seed=seed, progress=progress)
+    if not res.candidates:  # none within the limit: how much more torque the method needs
+        limit = FALLBACK * max_torque
+        res = arm_search.optimize(arm, max_torque=limit, budget=budget, seed=seed, progress=progress)
     if not res.candidates:
         return out
     best = res.candidates[0]
     plan = Plan.from_dict(best["plan"])
     check = _works(arm, plan, horizon=horizon)
     out["fastest"] = {"plan": best["plan"], "switch_time": check["switch_time"], "peak_torque": check["peak_torque"],
-                      "balanced": check["balanced"], "evaluator_switch_time": best["switch_time"]}
+                      "balanced": check["balanced"], "evaluator_switch_time": best["switch_time"],
+                      "max_torque": limit}
     prng = np.random.default_rng(seed + 1)
     runs = [_works(arm, _perturbed_plan(plan, prng, 0.01), horizon=horizon) for _ in range(perturbed)]
     out["plan_1pct"] = {"samples": perturbed, "works": sum(r["balanced"] for r in runs)}
@@ -127,8 +134,13 @@ def table(report: dict) -> str:
             " plan within 1 % | arm within 1 % |", "|---|---|---|---|---|---|"]
     for a in report["arms"]:
         r, f = a["random"], a["fastest"]
-        fastest = (f"{f['switch_time']:.3f} s, " + ", ".join(f"{x:.0f}" for x in f["peak_torque"]) + " N m"
-                   if f else f"none within {a['search']['max_torque']:g} N m")
+        limit = a["search"]["max_torque"]
+        fastest = f"none within {limit:g} N m" if not f or f["max_torque"] != limit else ""
+        if f:
+            found = f"{f['switch_time']:.3f} s, " + ", ".join(f"{x:.0f}" for x in f["peak_torque"]) + " N m"
+            fastest = found if not fastest else f"{fastest}; {found} within {f['max_torque']:g} N m"
+        if not f:
+            fastest += f" (nor {FALLBACK * limit:g})"
         p1 = f"{a['plan_1pct']['works']}/{a['plan_1pct']['samples']}" if a["plan_1pct"] else "-"
         m1 = f"{a['model_1pct']['works']}/{a['model_1pct']['samples']}" if a["model_1pct"] else "-"
         rows.append(f"| `{a['arm']}` | {a['joints']} | {_pct(r['switched_fraction'])} / {_pct(r['works_fraction'])}"
