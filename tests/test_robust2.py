@@ -106,8 +106,9 @@ def test_abort_hands_a_runaway_swing_up_to_the_recovery():
     """A very slow motor (k = 0.1): the planned swing-up is abandoned once it asks for more than 500 N m, and with
     leave = 3e4 the recovery brings the arm up. With the default leave (1e6) the balancer that catches it is not
     handed back to the recovery while the slow motor makes it run away (the cost-to-go's cheap directions hold
-    speeds of hundreds of rad/s below 1e6): the run diverges -- robust2's one torque-response failure in the
-    benchmark (README)."""
+    speeds of hundreds of rad/s below 1e6): the run fails -- robust2's one torque-response failure in the
+    benchmark (README). How it fails depends on round-off (the runaway is chaotic): it ends far from the upright
+    at tens of rad/s, or overflows first."""
     c = RobustController(leave=3e4)
     r = simulate(Disturbed(c, responsiveness=0.1), duration=10.0, timestep=DT)
     phase = np.asarray(r.log.phase)
@@ -115,8 +116,14 @@ def test_abort_hands_a_runaway_swing_up_to_the_recovery():
     assert phase[first] == 2 and r.log.t[first] < c.t_f
     assert np.max(np.abs(r.log.tau[:first])) <= 500.0 + 1e-9
     assert rb.final_within(r.log.z[-1], rb.DP_EPS)
-    with np.errstate(over="ignore", invalid="ignore"), pytest.raises(DivergenceError):  # the runaway overflows
-        simulate(Disturbed(RobustController(), responsiveness=0.1), duration=10.0, timestep=DT)
+    with np.errstate(over="ignore", invalid="ignore"):
+        try:
+            runaway = simulate(Disturbed(RobustController(), responsiveness=0.1), duration=10.0, timestep=DT)
+        except DivergenceError:
+            pass
+        else:
+            assert not rb.final_within(runaway.log.z[-1], rb.DP_EPS)
+            assert np.max(np.abs(runaway.log.z[-1, 2:])) > 10.0  # still running away at the end
 
 
 def test_reset_and_options():

@@ -200,7 +200,7 @@ class Plan:
 
     def save(self, path) -> Path:
         """Write :meth:`dumps` to ``path`` atomically."""
-        from acrobot_mj.sim.runner import atomic_write
+        from acrobot_mj.files import atomic_write
 
         return atomic_write(Path(path), lambda tmp: Path(tmp).write_text(self.dumps(), encoding="utf-8"))
 
