@@ -25,7 +25,8 @@ from acrobot_mj.arm.mjcf import names
 from acrobot_mj.arm.model import captured_mujoco_warnings, load_arm
 from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import ParameterError, positive_number
-from acrobot_mj.sim.runner import BALANCE_TOL, MAX_STEPS, _diverged, _divergence_reason, atomic_write, bound
+from acrobot_mj.files import atomic_write
+from acrobot_mj.sim.runner import BALANCE_TOL, MAX_STEPS, _diverged, _divergence_reason, bound, step_compiled
 
 __all__ = ["ArmHandles", "ArmBinding", "ArmLog", "ArmSummary", "ArmResult", "simulate_arm", "column_names"]
 
@@ -222,7 +223,7 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     try:
         with captured_mujoco_warnings(), bound(binding):
             if compiled:
-                _run_compiled(model, data, h, binding, steps, timestep, bar)
+                step_compiled(model, data, h, binding, steps, timestep, bar)
                 cols = binding.log
                 t[:steps], z[:steps] = cols[:steps, 0], cols[:steps, 1:1 + 2 * n]
                 tau[:steps], phase[:steps] = cols[:steps, 1 + 2 * n:1 + 2 * n + nu], cols[:steps, -1].astype(int)
@@ -260,29 +261,3 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
                          bool(np.all(np.abs(err) <= balance_tol)), tuple(float(x) for x in err),
                          tuple(float(x) for x in tau[-1]), balance_tol)
     return ArmResult(log, summary, arm, simulated_arm, calls)
-
-
-def _run_compiled(model, data, h, b, steps, timestep, bar, chunk: int = 1000) -> None:
-    done = 0
-    while done < steps:
-        k = min(chunk, steps - done)
-        mujoco.mj_step(model, data, nstep=k)
-        done += k
-        reason = _divergence_reason(data, done * timestep, h)
-        if reason is None and b.calls != b.stages * done:
-            reason = f"the callback ran {b.calls} times in {done} steps (expected {b.stages * done})"
-        if reason:
-            rows = b.log[:done]
-            ok = np.all(np.isfinite(rows), axis=1) & (np.abs(rows[:, 0] - np.arange(done) * timestep)
-                                                      <= 1e-6 * max(1.0, done * timestep))
-            bad = np.flatnonzero(~ok)
-            first = int(bad[0]) if bad.size else done - 1
-            if b.bad_torque_time is not None:
-                first = min(first, int(round(b.bad_torque_time / timestep)))
-                reason += f"; the controller's torque was not finite or > 1e10 N m at t = {b.bad_torque_time:.6g} s"
-            last_good = rows[max(first - 1, 0)]
-            n = h.qpos.shape[0]
-            raise _diverged(data, float(last_good[0]), first + 1, steps,
-                            f"{reason}; state at the start of the failing step z = {last_good[1:1 + 2 * n].tolist()}")
-        if bar is not None:
-            bar.update(k)

@@ -555,32 +555,39 @@ def _run_python(model, data, h, controller, n, timestep, params, check_mass_matr
         return t, z, tau, phase, b.calls, b.mass_matrix_checks, b.max_mass_matrix_error
 
 
-def _run_compiled(model, data, h, controller, n, timestep, params, check_mass_matrix, bar, perturbation,
-                  chunk: int = 1000):
-    """The runner with the compiled callback: mj_step(nstep=chunk) in C, the callback logs every step."""
+def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: int = 1000) -> None:
+    """Step ``n`` steps with the compiled binding ``b`` installed: ``mj_step(nstep=chunk)`` in C (the callback
+    logs every step), divergence checks after each chunk (:class:`~acrobot_mj.errors.DivergenceError` names the
+    first bad step and the state before it). ``h`` gives ``state(data)`` and the joint count (``h.qpos``)."""
+    dim = 2 * len(h.qpos)
+    done = 0
+    while done < n:
+        k = min(chunk, n - done)
+        mujoco.mj_step(model, data, nstep=k)
+        done += k
+        reason = _divergence_reason(data, done * timestep, h)
+        if reason is None and b.calls != b.stages * done:
+            reason = f"the callback ran {b.calls} times in {done} steps (expected {b.stages * done})"
+        if reason:
+            rows = b.log[:done]
+            ok = np.all(np.isfinite(rows), axis=1) & (np.abs(rows[:, 0] - np.arange(done) * timestep)
+                                                      <= 1e-6 * max(1.0, done * timestep))
+            bad = np.flatnonzero(~ok)
+            first = int(bad[0]) if bad.size else done - 1
+            if b.bad_torque_time is not None:
+                first = min(first, int(round(b.bad_torque_time / timestep)))
+                reason += f"; the controller's torque was not finite or > 1e10 N m at t = {b.bad_torque_time:.6g} s"
+            last_good = rows[max(first - 1, 0)]
+            raise _diverged(data, float(last_good[0]), first + 1, n,
+                            f"{reason}; state at the start of the failing step z = {last_good[1:1 + dim].tolist()}")
+        if bar is not None:
+            bar.update(k)
+
+
+def _run_compiled(model, data, h, controller, n, timestep, params, check_mass_matrix, bar, perturbation):
+    """The runner with the compiled callback (:func:`step_compiled`)."""
     with installed(model, data, controller, compiled=True, log_capacity=n) as b:
-        done = 0
-        while done < n:
-            k = min(chunk, n - done)
-            mujoco.mj_step(model, data, nstep=k)
-            done += k
-            reason = _divergence_reason(data, done * timestep, h)
-            if reason is None and b.calls != b.stages * done:
-                reason = f"the callback ran {b.calls} times in {done} steps (expected {b.stages * done})"
-            if reason:
-                rows = b.log[:done]
-                ok = np.all(np.isfinite(rows), axis=1) & (np.abs(rows[:, 0] - np.arange(done) * timestep)
-                                                          <= 1e-6 * max(1.0, done * timestep))
-                bad = np.flatnonzero(~ok)
-                first = int(bad[0]) if bad.size else done - 1
-                if b.bad_torque_time is not None:
-                    first = min(first, int(round(b.bad_torque_time / timestep)))
-                    reason += f"; the controller's torque was not finite or > 1e10 N m at t = {b.bad_torque_time:.6g} s"
-                last_good = rows[max(first - 1, 0)]
-                raise _diverged(data, float(last_good[0]), first + 1, n,
-                                f"{reason}; state at the start of the failing step z = {last_good[1:5].tolist()}")
-            if bar is not None:
-                bar.update(k)
+        step_compiled(model, data, h, b, n, timestep, bar)
         calls = b.calls
     log = b.log
     t = np.empty(n + 1)
