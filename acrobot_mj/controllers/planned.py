@@ -247,29 +247,30 @@ def in_box_kernel(q, qd, qe, alpha, use_rem):
     return inside
 
 
-@jitable
+@jitable(inline=True)
 def tracking_torque_kernel(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork):
     """The tracking torques (nu,) [N m] into out at time t [s]: PD-corrected planned accelerations made exact.
 
     plan: (nu, 5) rows (p1, p2, p3, start, end) of :meth:`Plan.table`; v: (nu,) scratch; work, pwork: scratch
     of :func:`~acrobot_mj.arm.dynamics.work_shape` and :func:`~acrobot_mj.arm.dynamics.active_work_shape`.
     """
-    for a in range(k.active.shape[0]):
-        j = k.active[a]
-        r, rd, rdd = planned_terms(t, plan[a, 0], plan[a, 1], plan[a, 2], plan[a, 3], plan[a, 4])
-        v[a] = rdd - Kp * (q[j] - r) - Kd * (qd[j] - rd)
+    for tk_a in range(k.active.shape[0]):  # (local names unique: the kernel is inlined into its callers)
+        tk_j = k.active[tk_a]
+        tk_r, tk_rd, tk_rdd = planned_terms(t, plan[tk_a, 0], plan[tk_a, 1], plan[tk_a, 2], plan[tk_a, 3],
+                                            plan[tk_a, 4])
+        v[tk_a] = tk_rdd - Kp * (q[tk_j] - tk_r) - Kd * (qd[tk_j] - tk_rd)
     dynamics.active_torque_kernel(k, q, qd, v, out, work, pwork)
 
 
-@jitable
+@jitable(inline=True)
 def balancing_torque_kernel(K, q, qd, out):
     """(19) ``tau = -K (z - z*)`` [N m] into out (nu,); K (nu, 2n); z* the nearest upright equilibrium."""
-    n = q.shape[0]
-    for a in range(K.shape[0]):
-        s = 0.0
-        for i in range(n):
-            s = s + K[a, i] * wrap_angle(q[i]) + K[a, n + i] * qd[i]
-        out[a] = -s
+    bk_n = q.shape[0]  # (local names unique: the kernel is inlined into its callers)
+    for bk_a in range(K.shape[0]):
+        bk_s = 0.0
+        for bk_i in range(bk_n):
+            bk_s = bk_s + K[bk_a, bk_i] * wrap_angle(q[bk_i]) + K[bk_a, bk_n + bk_i] * qd[bk_i]
+        out[bk_a] = -bk_s
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -191,17 +191,32 @@ def _dispatcher(off: dict):
         for i in range(n):
             q[i] = f64p(addr[i])[0]
             qd[i] = f64p(addr[n + i])[0]
-        if c[_A_PHASE] == 0.0:
+        phase = c[_A_PHASE]  # the latch: 0 tracking, 1 balancing
+        if phase == 0.0:
             qe = numba.carray(f64p(int(c[_p_qe])), (n,))
             alpha = numba.carray(f64p(int(c[_p_alpha])), (2 * n,))
             if in_box_kernel(q, qd, qe, alpha, c[_A_REM] != 0.0):
+                phase = 1.0
                 c[_A_PHASE] = 1.0
                 c[_A_SWT] = t
                 swz = numba.carray(f64p(int(c[_p_swz])), (2 * n,))
                 for i in range(n):
                     swz[i] = q[i]
                     swz[n + i] = qd[i]
-        if c[_A_PHASE] == 0.0:
+        calls = int(c[_A_CALLS])
+        c[_A_CALLS] = calls + 1.0
+        stages = int(c[_A_STAGES])
+        row = calls // stages
+        logged = calls % stages == 0 and row < int(c[_A_CAP])  # the first stage of a step: its start state
+        cols = 2 + 2 * n + nu
+        log = numba.carray(f64p(int(c[_p_log])), (int(c[_A_CAP]), cols))
+        if logged:
+            log[row, 0] = t
+            for i in range(n):
+                log[row, 1 + i] = q[i]
+                log[row, 1 + n + i] = qd[i]
+            log[row, cols - 1] = phase
+        if phase == 0.0:
             plan = numba.carray(f64p(int(c[_p_plan])), (nu, 5))
             v = numba.carray(f64p(int(c[_p_v])), (nu,))
             work = numba.carray(f64p(int(c[_p_work])), (n + 4, n))
@@ -214,21 +229,8 @@ def _dispatcher(off: dict):
             f64p(addr[2 * n + a])[0] = out[a]
             if not abs(out[a]) < 1e10 and c[_A_BAD] == 0.0:  # MuJoCo's mjMAXVAL: it would zero ctrl and warn
                 c[_A_BAD], c[_A_BADT] = 1.0, t
-        calls = int(c[_A_CALLS])
-        c[_A_CALLS] = calls + 1.0
-        stages = int(c[_A_STAGES])
-        if calls % stages == 0:  # the first stage of a step: the state at the step's start time
-            row = calls // stages
-            if row < int(c[_A_CAP]):
-                cols = 2 + 2 * n + nu
-                log = numba.carray(f64p(int(c[_p_log])), (int(c[_A_CAP]), cols))
-                log[row, 0] = t
-                for i in range(n):
-                    log[row, 1 + i] = q[i]
-                    log[row, 1 + n + i] = qd[i]
-                for a in range(nu):
-                    log[row, 1 + 2 * n + a] = out[a]
-                log[row, cols - 1] = c[_A_PHASE]
+            if logged:
+                log[row, 1 + 2 * n + a] = out[a]
 
     _compiled[key] = dispatch
     return dispatch
