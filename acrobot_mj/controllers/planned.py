@@ -247,7 +247,7 @@ def in_box_kernel(q, qd, qe, alpha, use_rem):
     return inside
 
 
-@jitable(inline=True)
+@jitable
 def tracking_torque_kernel(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork):
     """The tracking torques (nu,) [N m] into out at time t [s]: PD-corrected planned accelerations made exact.
 
@@ -262,7 +262,7 @@ def tracking_torque_kernel(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork):
     dynamics.active_torque_kernel(k, q, qd, v, out, work, pwork)
 
 
-@jitable(inline=True)
+@jitable
 def balancing_torque_kernel(K, q, qd, out):
     """(19) ``tau = -K (z - z*)`` [N m] into out (nu,); K (nu, 2n); z* the nearest upright equilibrium."""
     bk_n = q.shape[0]  # (local names unique: the kernel is inlined into its callers)

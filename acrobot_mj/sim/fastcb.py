@@ -28,6 +28,8 @@ import threading
 
 import numpy as np
 
+from acrobot_mj.sim._callback import ARRAYS as _A_ARRAYS, CTX_SIZE as ARM_CTX_SIZE, SLOTS
+
 __all__ = ["MAX_BINDINGS", "CompiledBinding", "available", "arm_log_columns", "data_offsets", "supports"]
 
 MAX_BINDINGS = 16
@@ -95,14 +97,10 @@ def _verify(data, off: dict) -> None:
         raise RuntimeError("mjData.time is not at the expected offset; the compiled callback is unusable")
 
 
-
 _table = np.zeros((MAX_BINDINGS, 2), dtype=np.int64)  # (mjData address, context address); fixed address
-# context slots: scalars, then the addresses of the arrays the callback reads and writes
-_A_N, _A_NU, _A_PHASE, _A_SWT, _A_CALLS, _A_CAP, _A_STAGES, _A_BAD, _A_BADT, _A_KP, _A_KD, _A_REM = range(12)
-_A_ARRAYS = ("H", "gbeta", "damping", "active", "passive", "K", "plan", "qe", "alpha", "addr", "q", "qd", "out",
-             "v", "work", "pwork", "swz", "log")
+# context slots (acrobot_mj.sim._callback): scalars, then the addresses of the arrays the callback reads and writes
+(_A_N, _A_NU, _A_PHASE, _A_SWT, _A_CALLS, _A_CAP, _A_STAGES, _A_BAD, _A_BADT, _A_KP, _A_KD, _A_REM) = SLOTS
 _A_PTR = {name: 12 + i for i, name in enumerate(_A_ARRAYS)}
-ARM_CTX_SIZE = 12 + len(_A_ARRAYS)
 
 
 def arm_log_columns(n: int, nu: int) -> int:
@@ -120,117 +118,25 @@ def supports(controller) -> bool:
 
 
 def _dispatcher(off: dict):
-    """Compile (once per process and layout) the C-ABI dispatcher ``void cb(mjModel*, mjData*)``."""
+    """Compile (once per process and layout) the C-ABI dispatcher ``void cb(mjModel*, mjData*)``: a wrapper that
+    calls the cached C function :data:`acrobot_mj.sim._callback.serve_c` with this process's table address and
+    time offset."""
     key = tuple(sorted(off.items()))
     if key in _compiled:
         return _compiled[key]
     import numba
     from numba import types
-    from numba.extending import intrinsic
 
-    from acrobot_mj.arm.dynamics import ArmTerms
-    from acrobot_mj.controllers.planned import balancing_torque_kernel, in_box_kernel, tracking_torque_kernel
+    from acrobot_mj.sim._callback import serve_c
 
-    def pointer_from_int(dtype):
-        @intrinsic
-        def to_pointer(typingctx, addr):
-            sig = types.CPointer(dtype)(addr)
-
-            def codegen(context, builder, signature, args):
-                return builder.inttoptr(args[0], context.get_value_type(types.CPointer(dtype)))
-
-            return sig, codegen
-
-        return to_pointer
-
-    f64p = pointer_from_int(types.float64)
-    i64p = pointer_from_int(types.int64)
+    serve = ctypes.CFUNCTYPE(None, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64)(serve_c.address)
     table_addr = _table.ctypes.data
     n_bind = MAX_BINDINGS
     o_time = off["time"]
-    _p_H = _A_PTR["H"]
-    _p_K = _A_PTR["K"]
-    _p_active = _A_PTR["active"]
-    _p_addr = _A_PTR["addr"]
-    _p_alpha = _A_PTR["alpha"]
-    _p_damping = _A_PTR["damping"]
-    _p_gbeta = _A_PTR["gbeta"]
-    _p_log = _A_PTR["log"]
-    _p_out = _A_PTR["out"]
-    _p_passive = _A_PTR["passive"]
-    _p_plan = _A_PTR["plan"]
-    _p_pwork = _A_PTR["pwork"]
-    _p_q = _A_PTR["q"]
-    _p_qd = _A_PTR["qd"]
-    _p_qe = _A_PTR["qe"]
-    _p_swz = _A_PTR["swz"]
-    _p_v = _A_PTR["v"]
-    _p_work = _A_PTR["work"]
-    size = ARM_CTX_SIZE
 
-    @numba.cfunc(types.void(types.int64, types.int64), error_model="numpy")
+    @numba.cfunc(types.void(types.int64, types.int64))
     def dispatch(mp, dp):
-        table = numba.carray(i64p(table_addr), (n_bind * 2,))
-        ctx_addr = 0
-        for i in range(n_bind):
-            if table[2 * i] == dp:
-                ctx_addr = table[2 * i + 1]
-                break
-        if ctx_addr == 0:
-            return
-        c = numba.carray(f64p(ctx_addr), (size,))
-        n, nu = int(c[_A_N]), int(c[_A_NU])
-        t = f64p(dp + o_time)[0]
-        k = ArmTerms(numba.carray(f64p(int(c[_p_H])), (n, n)), numba.carray(f64p(int(c[_p_gbeta])), (n,)),
-                     numba.carray(f64p(int(c[_p_damping])), (n,)), numba.carray(i64p(int(c[_p_active])), (nu,)),
-                     numba.carray(i64p(int(c[_p_passive])), (n - nu,)))
-        addr = numba.carray(i64p(int(c[_p_addr])), (2 * n + nu,))
-        q = numba.carray(f64p(int(c[_p_q])), (n,))
-        qd = numba.carray(f64p(int(c[_p_qd])), (n,))
-        out = numba.carray(f64p(int(c[_p_out])), (nu,))
-        for i in range(n):
-            q[i] = f64p(addr[i])[0]
-            qd[i] = f64p(addr[n + i])[0]
-        phase = c[_A_PHASE]  # the latch: 0 tracking, 1 balancing
-        if phase == 0.0:
-            qe = numba.carray(f64p(int(c[_p_qe])), (n,))
-            alpha = numba.carray(f64p(int(c[_p_alpha])), (2 * n,))
-            if in_box_kernel(q, qd, qe, alpha, c[_A_REM] != 0.0):
-                phase = 1.0
-                c[_A_PHASE] = 1.0
-                c[_A_SWT] = t
-                swz = numba.carray(f64p(int(c[_p_swz])), (2 * n,))
-                for i in range(n):
-                    swz[i] = q[i]
-                    swz[n + i] = qd[i]
-        calls = int(c[_A_CALLS])
-        c[_A_CALLS] = calls + 1.0
-        stages = int(c[_A_STAGES])
-        row = calls // stages
-        logged = calls % stages == 0 and row < int(c[_A_CAP])  # the first stage of a step: its start state
-        cols = 2 + 2 * n + nu
-        log = numba.carray(f64p(int(c[_p_log])), (int(c[_A_CAP]), cols))
-        if logged:
-            log[row, 0] = t
-            for i in range(n):
-                log[row, 1 + i] = q[i]
-                log[row, 1 + n + i] = qd[i]
-            log[row, cols - 1] = phase
-        if phase == 0.0:
-            plan = numba.carray(f64p(int(c[_p_plan])), (nu, 5))
-            v = numba.carray(f64p(int(c[_p_v])), (nu,))
-            work = numba.carray(f64p(int(c[_p_work])), (n + 4, n))
-            pwork = numba.carray(f64p(int(c[_p_pwork])), (n + 2, n))
-            tracking_torque_kernel(k, t, q, qd, plan, c[_A_KP], c[_A_KD], out, v, work, pwork)
-        else:
-            K = numba.carray(f64p(int(c[_p_K])), (nu, 2 * n))
-            balancing_torque_kernel(K, q, qd, out)
-        for a in range(nu):
-            f64p(addr[2 * n + a])[0] = out[a]
-            if not abs(out[a]) < 1e10 and c[_A_BAD] == 0.0:  # MuJoCo's mjMAXVAL: it would zero ctrl and warn
-                c[_A_BAD], c[_A_BADT] = 1.0, t
-            if logged:
-                log[row, 1 + 2 * n + a] = out[a]
+        serve(dp, table_addr, n_bind, o_time)
 
     _compiled[key] = dispatch
     return dispatch
