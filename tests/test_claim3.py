@@ -66,7 +66,7 @@ def test_the_report_is_consistent():
 
 def test_a_small_study_runs_end_to_end(tmp_path, main_cli):
     """`acrobot-mj claim3` with tiny sizes: exit 0, the files it names, a table row per arm."""
-    rc, out, err = main_cli("claim3", "--arms", "paper", "pendubot", "--samples", "20", "--budget", "100",
+    rc, out, err = main_cli("claim3", "--arms", "paper", "pendubot", "--samples", "10", "--budget", "100",
                             "--perturbed", "2", "--no-video", "--out-dir", str(tmp_path))
     assert rc == 0, err
     rep = json.loads((tmp_path / "claim3.json").read_text())

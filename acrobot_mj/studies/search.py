@@ -48,6 +48,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from acrobot_mj.controllers import paper as control
@@ -147,114 +148,108 @@ class Evaluation(NamedTuple):
 
 # --- the kernel ---------------------------------------------------------------------------------------------
 
-def _build_kernel():
-    import numba
+# fastmath: reassociation and contraction only. They change rounding (~1e-16 per operation), not the physics;
+# verdicts are claimed only for |margin| >= MARGIN_THRESHOLD, far above such differences. No 'nnan'/'ninf':
+# divergence detection needs NaN and inf to behave. The kernels are module-level functions (not closures), so
+# numba's disk cache holds them across processes.
+_FM = {"contract", "reassoc", "nsz", "arcp"}
 
-    # fastmath: reassociation and contraction only. They change rounding (~1e-16 per operation), not the
-    # physics; verdicts are claimed only for |margin| >= MARGIN_THRESHOLD, far above such differences. No
-    # 'nnan'/'ninf': divergence detection needs NaN and inf to behave.
-    fm = {"contract", "reassoc", "nsz", "arcp"}
 
-    @numba.njit(cache=True, fastmath=fm)
-    def enters(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem):
-        # the velocity half of (13) is a necessary condition and costs no fmod; the decision is in_box's
-        if abs(v1) > a2 or abs(v2) > a3:
-            return False
-        return in_box(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem)
+@numba.njit(cache=True, fastmath=_FM)
+def _enters(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem):
+    # the velocity half of (13) is a necessary condition and costs no fmod; the decision is in_box's
+    if abs(v1) > a2 or abs(v2) > a3:
+        return False
+    return in_box(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem)
 
-    @numba.njit(cache=True, fastmath=fm)
-    def run_one(p1, p2, p3, z0, n, h, wsteps, Kp, Kd, a0, a1, a2, a3, q1e, q2s, q2e, use_rem, k):
-        q1, q2, v1, v2 = z0[0], z0[1], z0[2], z0[3]
-        t = 0.0
-        hh = 0.5 * h
-        b0, b1 = 1.0 / 6.0, 1.0 / 3.0  # MuJoCo's RK4 weights (1/6, 1/3, 1/3, 1/6)
-        ref, ref_d, ref_dd = planned_terms(t, p1, p2, p3, q2s, q2e)
-        switched = False
-        ts = np.nan
-        peak = 0.0
-        rmin = np.inf
-        stop = n
-        status = 0
-        steps = 0
-        for i in range(n):
-            if i >= stop:
-                break
-            # stage 1 at (t, z)
-            if not switched and enters(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem):
-                switched, ts, stop = True, t, i + wsteps
-                rmin = min(rmin, box_ratio(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem))
-            if max(abs(v1) / a2, abs(v2) / a3) < rmin:  # r >= the velocity part: skip the fmod otherwise
-                rmin = min(rmin, box_ratio(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem))
-            tau = pd_tracking_torque(q1, q2, v1, v2, ref, ref_d, ref_dd, Kp, Kd, k)
-            if not switched:
-                peak = max(peak, abs(tau))
-            g1, g2, h1, h2 = dynamics.drift_input_terms(q1, q2, v1, v2, k)
-            ka1, ka2 = g1 + h1 * tau, g2 + h2 * tau
-            # stages 2 and 3 at t + h/2 share the plan
-            rh, rh_d, rh_dd = planned_terms(t + hh, p1, p2, p3, q2s, q2e)
-            y1, y2, w1, w2 = q1 + h * (0.5 * v1), q2 + h * (0.5 * v2), v1 + h * (0.5 * ka1), v2 + h * (0.5 * ka2)
-            if not switched and enters(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem):
-                switched, ts, stop = True, t + hh, i + wsteps
-                rmin = min(rmin, box_ratio(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem))
-            tau = pd_tracking_torque(y1, y2, w1, w2, rh, rh_d, rh_dd, Kp, Kd, k)
-            g1, g2, h1, h2 = dynamics.drift_input_terms(y1, y2, w1, w2, k)
-            kb1, kb2, kbv1, kbv2 = g1 + h1 * tau, g2 + h2 * tau, w1, w2
-            y1, y2, w1, w2 = q1 + h * (0.5 * kbv1), q2 + h * (0.5 * kbv2), v1 + h * (0.5 * kb1), v2 + h * (0.5 * kb2)
-            if not switched and enters(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem):
-                switched, ts, stop = True, t + hh, i + wsteps
-                rmin = min(rmin, box_ratio(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem))
-            tau = pd_tracking_torque(y1, y2, w1, w2, rh, rh_d, rh_dd, Kp, Kd, k)
-            g1, g2, h1, h2 = dynamics.drift_input_terms(y1, y2, w1, w2, k)
-            kc1, kc2, kcv1, kcv2 = g1 + h1 * tau, g2 + h2 * tau, w1, w2
-            # stage 4 at t + h; its plan is the next step's stage-1 plan
-            tn = t + h
-            ref, ref_d, ref_dd = planned_terms(tn, p1, p2, p3, q2s, q2e)
-            y1, y2, w1, w2 = q1 + h * kcv1, q2 + h * kcv2, v1 + h * kc1, v2 + h * kc2
-            if not switched and enters(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem):
-                switched, ts, stop = True, tn, i + 1 + wsteps  # the window starts at the next step start
-                rmin = min(rmin, box_ratio(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem))
-            tau = pd_tracking_torque(y1, y2, w1, w2, ref, ref_d, ref_dd, Kp, Kd, k)
-            g1, g2, h1, h2 = dynamics.drift_input_terms(y1, y2, w1, w2, k)
-            kd1, kd2 = g1 + h1 * tau, g2 + h2 * tau
-            q1 = q1 + h * (((b0 * v1 + b1 * kbv1) + b1 * kcv1) + b0 * w1)
-            q2 = q2 + h * (((b0 * v2 + b1 * kbv2) + b1 * kcv2) + b0 * w2)
-            v1 = v1 + h * (((b0 * ka1 + b1 * kb1) + b1 * kc1) + b0 * kd1)
-            v2 = v2 + h * (((b0 * ka2 + b1 * kb2) + b1 * kc2) + b0 * kd2)
-            t = tn
-            steps += 1
-            if not (abs(v1) < _VMAX and abs(v2) < _VMAX and abs(q1) < 1e9 and abs(q2) < 1e9):
-                status = _DIVERGED
-                break
-        if status != _DIVERGED:
-            if not switched and enters(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem):
-                switched, ts = True, t  # simulate() calls the controller at the final state too
-            # the last step-start sample (at the horizon, or at the end of the window)
+
+@numba.njit(cache=True, fastmath=_FM)
+def _run_one(p1, p2, p3, z0, n, h, wsteps, Kp, Kd, a0, a1, a2, a3, q1e, q2s, q2e, use_rem, k):
+    q1, q2, v1, v2 = z0[0], z0[1], z0[2], z0[3]
+    t = 0.0
+    hh = 0.5 * h
+    b0, b1 = 1.0 / 6.0, 1.0 / 3.0  # MuJoCo's RK4 weights (1/6, 1/3, 1/3, 1/6)
+    ref, ref_d, ref_dd = planned_terms(t, p1, p2, p3, q2s, q2e)
+    switched = False
+    ts = np.nan
+    peak = 0.0
+    rmin = np.inf
+    stop = n
+    status = 0
+    steps = 0
+    for i in range(n):
+        if i >= stop:
+            break
+        # stage 1 at (t, z)
+        if not switched and _enters(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem):
+            switched, ts, stop = True, t, i + wsteps
             rmin = min(rmin, box_ratio(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem))
-            status = _SWITCHED if switched else _FAILED
-        return ts, peak, 1.0 - rmin, status, steps
+        if max(abs(v1) / a2, abs(v2) / a3) < rmin:  # r >= the velocity part: skip the fmod otherwise
+            rmin = min(rmin, box_ratio(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem))
+        tau = pd_tracking_torque(q1, q2, v1, v2, ref, ref_d, ref_dd, Kp, Kd, k)
+        if not switched:
+            peak = max(peak, abs(tau))
+        g1, g2, h1, h2 = dynamics.drift_input_terms(q1, q2, v1, v2, k)
+        ka1, ka2 = g1 + h1 * tau, g2 + h2 * tau
+        # stages 2 and 3 at t + h/2 share the plan
+        rh, rh_d, rh_dd = planned_terms(t + hh, p1, p2, p3, q2s, q2e)
+        y1, y2, w1, w2 = q1 + h * (0.5 * v1), q2 + h * (0.5 * v2), v1 + h * (0.5 * ka1), v2 + h * (0.5 * ka2)
+        if not switched and _enters(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem):
+            switched, ts, stop = True, t + hh, i + wsteps
+            rmin = min(rmin, box_ratio(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem))
+        tau = pd_tracking_torque(y1, y2, w1, w2, rh, rh_d, rh_dd, Kp, Kd, k)
+        g1, g2, h1, h2 = dynamics.drift_input_terms(y1, y2, w1, w2, k)
+        kb1, kb2, kbv1, kbv2 = g1 + h1 * tau, g2 + h2 * tau, w1, w2
+        y1, y2, w1, w2 = q1 + h * (0.5 * kbv1), q2 + h * (0.5 * kbv2), v1 + h * (0.5 * kb1), v2 + h * (0.5 * kb2)
+        if not switched and _enters(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem):
+            switched, ts, stop = True, t + hh, i + wsteps
+            rmin = min(rmin, box_ratio(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem))
+        tau = pd_tracking_torque(y1, y2, w1, w2, rh, rh_d, rh_dd, Kp, Kd, k)
+        g1, g2, h1, h2 = dynamics.drift_input_terms(y1, y2, w1, w2, k)
+        kc1, kc2, kcv1, kcv2 = g1 + h1 * tau, g2 + h2 * tau, w1, w2
+        # stage 4 at t + h; its plan is the next step's stage-1 plan
+        tn = t + h
+        ref, ref_d, ref_dd = planned_terms(tn, p1, p2, p3, q2s, q2e)
+        y1, y2, w1, w2 = q1 + h * kcv1, q2 + h * kcv2, v1 + h * kc1, v2 + h * kc2
+        if not switched and _enters(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem):
+            switched, ts, stop = True, tn, i + 1 + wsteps  # the window starts at the next step start
+            rmin = min(rmin, box_ratio(y1, y2, w1, w2, q1e, q2e, a0, a1, a2, a3, use_rem))
+        tau = pd_tracking_torque(y1, y2, w1, w2, ref, ref_d, ref_dd, Kp, Kd, k)
+        g1, g2, h1, h2 = dynamics.drift_input_terms(y1, y2, w1, w2, k)
+        kd1, kd2 = g1 + h1 * tau, g2 + h2 * tau
+        q1 = q1 + h * (((b0 * v1 + b1 * kbv1) + b1 * kcv1) + b0 * w1)
+        q2 = q2 + h * (((b0 * v2 + b1 * kbv2) + b1 * kcv2) + b0 * w2)
+        v1 = v1 + h * (((b0 * ka1 + b1 * kb1) + b1 * kc1) + b0 * kd1)
+        v2 = v2 + h * (((b0 * ka2 + b1 * kb2) + b1 * kc2) + b0 * kd2)
+        t = tn
+        steps += 1
+        if not (abs(v1) < _VMAX and abs(v2) < _VMAX and abs(q1) < 1e9 and abs(q2) < 1e9):
+            status = _DIVERGED
+            break
+    if status != _DIVERGED:
+        if not switched and _enters(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem):
+            switched, ts = True, t  # simulate() calls the controller at the final state too
+        # the last step-start sample (at the horizon, or at the end of the window)
+        rmin = min(rmin, box_ratio(q1, q2, v1, v2, q1e, q2e, a0, a1, a2, a3, use_rem))
+        status = _SWITCHED if switched else _FAILED
+    return ts, peak, 1.0 - rmin, status, steps
 
-    @numba.njit(cache=True, parallel=True)
-    def batch(P, z0, n, h, wsteps, Kp, Kd, a0, a1, a2, a3, q1e, q2s, q2e, use_rem, k,
-              out_ts, out_peak, out_margin, out_status, out_steps):
-        for j in numba.prange(P.shape[0]):
-            ts, peak, margin, status, steps = run_one(P[j, 0], P[j, 1], P[j, 2], z0, n, h, wsteps, Kp, Kd,
-                                                      a0, a1, a2, a3, q1e, q2s, q2e, use_rem, k)
-            out_ts[j] = ts
-            out_peak[j] = peak
-            out_margin[j] = margin
-            out_status[j] = status
-            out_steps[j] = steps
 
-    return batch
-
-
-_KERNEL = []
+@numba.njit(cache=True, parallel=True)
+def _batch(P, z0, n, h, wsteps, Kp, Kd, a0, a1, a2, a3, q1e, q2s, q2e, use_rem, k,
+           out_ts, out_peak, out_margin, out_status, out_steps):
+    for j in numba.prange(P.shape[0]):
+        ts, peak, margin, status, steps = _run_one(P[j, 0], P[j, 1], P[j, 2], z0, n, h, wsteps, Kp, Kd,
+                                                   a0, a1, a2, a3, q1e, q2s, q2e, use_rem, k)
+        out_ts[j] = ts
+        out_peak[j] = peak
+        out_margin[j] = margin
+        out_status[j] = status
+        out_steps[j] = steps
 
 
 def _kernel():
-    if not _KERNEL:
-        _KERNEL.append(_build_kernel())
-    return _KERNEL[0]
+    return _batch
 
 
 def check_candidates(p) -> np.ndarray:
