@@ -13,7 +13,6 @@ tau the nu torques of the active joints [N m] (a scalar is accepted for nu = 1).
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,8 +24,8 @@ from acrobot_mj.arm.mjcf import names
 from acrobot_mj.arm.model import captured_mujoco_warnings, load_arm
 from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import ParameterError, positive_number
-from acrobot_mj.files import atomic_write
-from acrobot_mj.sim.runner import BALANCE_TOL, MAX_STEPS, _diverged, _divergence_reason, bound, step_compiled
+from acrobot_mj.sim.runner import (BALANCE_TOL, MAX_STEPS, _diverged, _divergence_reason, bound, save_log,
+                                   step_compiled)
 
 __all__ = ["ArmHandles", "ArmBinding", "ArmLog", "ArmSummary", "ArmResult", "simulate_arm", "column_names"]
 
@@ -112,21 +111,9 @@ class ArmLog:
 
     def save(self, path) -> Path:
         """Save as ``.npz`` or ``.csv`` (header row of :attr:`columns`), atomically."""
-        path = Path(path)
-        if path.suffix == ".npz":
-            def write(tmp: Path) -> None:
-                with open(tmp, "wb") as f:
-                    np.savez(f, t=self.t, z=self.z, tau=self.tau, phase=self.phase, ref=self.ref,
-                             phases=np.array(self.phases), columns=np.array(self.columns))
-        elif path.suffix == ".csv":
-            def write(tmp: Path) -> None:
-                with open(tmp, "w", newline="") as f:
-                    w = csv.writer(f)
-                    w.writerow(self.columns)
-                    w.writerows([f"{x:.17g}" for x in row] for row in self.table())
-        else:
-            raise ParameterError(f"log file must end in .npz or .csv, got {str(path)!r}")
-        return atomic_write(path, write)
+        return save_log(path, {"t": self.t, "z": self.z, "tau": self.tau, "phase": self.phase, "ref": self.ref,
+                               "phases": np.array(self.phases), "columns": np.array(self.columns)},
+                        self.columns, self.table)
 
 
 @dataclass(frozen=True)

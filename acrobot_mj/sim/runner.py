@@ -231,6 +231,25 @@ def _serving(binding) -> Callable[[], None]:
 # --- logs --------------------------------------------------------------------------------------------------
 
 
+def save_log(path, arrays: dict, columns, table: Callable[[], np.ndarray]) -> Path:
+    """Write a log atomically: ``.npz`` of ``arrays``, or ``.csv`` of ``table()`` under a header of ``columns``
+    (every number to 17 significant digits, so it reads back exactly)."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as f:
+                np.savez(f, **arrays)
+    elif path.suffix == ".csv":
+        def write(tmp: Path) -> None:
+            with open(tmp, "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(columns)
+                w.writerows([f"{x:.17g}" for x in row] for row in table())
+    else:
+        raise ParameterError(f"log file must end in .npz or .csv, got {str(path)!r}")
+    return atomic_write(path, write)
+
+
 @dataclass(frozen=True)
 class SimLog:
     """Time series of one closed-loop run, sampled at every physics step (n + 1 samples).
@@ -260,21 +279,8 @@ class SimLog:
 
     def save(self, path) -> Path:
         """Save as ``.npz`` (arrays and phase names) or ``.csv`` (one row per sample, header row), atomically."""
-        path = Path(path)
-        if path.suffix == ".npz":
-            def write(tmp: Path) -> None:
-                with open(tmp, "wb") as f:
-                    np.savez(f, t=self.t, z=self.z, tau=self.tau, phase=self.phase, ref=self.ref,
-                             phases=np.array(self.phases))
-        elif path.suffix == ".csv":
-            def write(tmp: Path) -> None:
-                with open(tmp, "w", newline="") as f:
-                    w = csv.writer(f)
-                    w.writerow(self.COLUMNS)
-                    w.writerows([f"{x:.17g}" for x in row] for row in self.table())
-        else:
-            raise ParameterError(f"log file must end in .npz or .csv, got {str(path)!r}")
-        return atomic_write(path, write)
+        return save_log(path, {"t": self.t, "z": self.z, "tau": self.tau, "phase": self.phase, "ref": self.ref,
+                               "phases": np.array(self.phases)}, self.COLUMNS, self.table)
 
     @classmethod
     def load(cls, path) -> "SimLog":
