@@ -303,7 +303,7 @@ def test_every_integer_flag_refuses_out_of_range_and_non_integers_in_one_line(ca
     (["gains", "--param", "m2=1e300"], r"m2 \(mass of link 2 \(active\)\) must lie in \[0.001, 1000\] kg"),
     (["simulate", "--param", "g=1e-300"], r"g \(acceleration of gravity\) must lie in \[0.001, 1000\] m/s\^2"),
     (["robustness", "--controllers", "pd", "--categories", "delay", "--levels", "2", "--jobs", "1"],
-     r"unknown controller 'pd'; allowed: paper, search-best, spong, robust, robust2, .*robust2:KEY=VALUE"),
+     r"unknown controller 'pd'; allowed: paper, traj:P1,P2,P3, .*robust2:KEY=VALUE,..., plan:FILE.json, MODULE:NAME"),
 ])
 def test_hostile_values_are_one_line_naming_the_flag(tmp_path, args, message, main_cli):
     import re

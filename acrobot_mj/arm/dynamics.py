@@ -616,6 +616,20 @@ def linearize(arm: Arm, z0=None, tau0=None):
     return A, B
 
 
+def state_space(arm: Arm, z0=None, tau0=None):
+    """The linearization of :func:`linearize` as a python-control ``StateSpace`` (states z [rad, rad/s], inputs
+    the motor torques [N m], outputs the full state: C = I, D = 0), e.g. for ``control.lqr`` or
+    ``control.place``."""
+    import control
+
+    A, B = linearize(arm, z0, tau0)
+    n = A.shape[0]
+    names = [f"q{i + 1}" for i in range(n // 2)] + [f"q{i + 1}dot" for i in range(n // 2)]
+    inputs = [f"tau{j + 1}" for j in terms(arm).active]
+    return control.ss(A, B, np.eye(n), np.zeros((n, B.shape[1])), states=names, inputs=inputs, outputs=names,
+                      name=arm.name.replace(".", "_"))
+
+
 def rollout(arm: Arm, z0, tau=None, *, steps: int, timestep: float = 1e-3) -> np.ndarray:
     """RK4 integration of ``steps`` steps of ``timestep`` [s] from each state, torques held constant.
 

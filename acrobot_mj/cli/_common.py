@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import re
 import signal
 import sys
@@ -337,3 +338,79 @@ def plan_title(controller) -> str:
     """A one-line description of a plan: ``joint 2: p = (0.5, 9, 5), -1 turn; ...``."""
     return "; ".join(f"joint {j + 1}: p = ({t.p1:.4g}, {t.p2:.4g}, {t.p3:.4g}), {round(t.q2e / 6.283185307179586):+d}"
                      " turn" for j, t in zip(controller.plan.joints, controller.plan.trajectories))
+
+
+def add_controller_arg(p: argparse.ArgumentParser) -> None:
+    """--controller SPEC: any controller of :mod:`acrobot_mj.controllers.spec` (a built-in or a user's)."""
+    from acrobot_mj.controllers.spec import BUILTIN_SPECS  # no mujoco: the parser stays light
+
+    p.add_argument("--controller", metavar="SPEC", default=None,
+                   help=f"the controller: a built-in one ({', '.join(BUILTIN_SPECS)}) or your own, MODULE:NAME or"
+                   " PATH.py:NAME with optional :KEY=VALUE,... keywords (a class or factory, given arm= when it"
+                   " takes it, or a function f(t, z) -> tau); see the README's 'Write your own controller'."
+                   " Default: the paper's method with --p1 --p2 --p3 (or --plan)")
+
+
+def controller_from_args(args):
+    """``(controller, arm)``: the controller a run command runs and the Arm it runs on. ``arm`` is None when the
+    two-link Acrobot runner (:func:`acrobot_mj.sim.runner.simulate`, with --param and --model-error) runs it."""
+    from acrobot_mj.errors import ParameterError
+
+    spec = getattr(args, "controller", None)
+    if spec is None:
+        planned = planned_from_args(args)
+        if planned is not None:
+            return planned, planned.arm
+        from acrobot_mj.controllers.paper import HybridController
+
+        return HybridController(_trajectory_from(args), params=params_from(args)), None
+    if getattr(args, "plan", None) is not None:
+        raise ParameterError("give --controller or --plan, not both (a plan as a controller: --controller"
+                             " plan:FILE.json)")
+    if (args.p1, args.p2, args.p3) != (0.5, 9.0, 5.0):
+        raise ParameterError("--p1 --p2 --p3 set the paper's controller; with --controller, give the trajectory"
+                             " in the spec (traj:P1,P2,P3)")
+    from acrobot_mj.arm.description import Arm
+    from acrobot_mj.controllers.spec import build
+
+    arm = arm_from_args(args)
+    two_link = arm.joints == ("passive", "active")
+    if two_link and getattr(args, "param", None):
+        arm = Arm.from_params(params_from(args), name=arm.name)
+    elif getattr(args, "param", None) or getattr(args, "model_error", None):
+        raise ParameterError("--param and --model-error change a two-link Acrobot's parameters; for this arm,"
+                             " change its TOML file (--arm FILE.toml)")
+    controller = build(spec, arm=arm)
+    if two_link and not spec.startswith("plan:"):
+        return controller, None
+    return controller, arm
+
+
+def add_initial_state_arg(p: argparse.ArgumentParser) -> None:
+    """--initial-state Q1,...,QN,Q1DOT,...,QNDOT: the state at t = 0 (default hanging at rest, (22))."""
+    p.add_argument("--initial-state", metavar="Z", default=None, type=_state,
+                   help="the state at t = 0: 2n comma-separated numbers q1,...,qn,q1dot,...,qndot [rad, rad/s],"
+                   " q = 0 upright (default: hanging at rest, q = (pi, 0, ...), (22))")
+
+
+def _state(text: str) -> tuple:
+    try:
+        z = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be comma-separated numbers, got {text!r}") from None
+    if not all(math.isfinite(x) for x in z):
+        raise argparse.ArgumentTypeError(f"must be finite numbers, got {text!r}")
+    return z
+
+
+def initial_state_from(args, size: int):
+    """--initial-state as an array of ``size`` values, or the runner's default (None: hanging at rest)."""
+    from acrobot_mj.errors import ParameterError
+
+    z = getattr(args, "initial_state", None)
+    if z is None:
+        return None
+    if len(z) != size:
+        raise ParameterError(f"--initial-state needs {size} numbers for this arm (q1..q{size // 2}, their"
+                             f" rates), got {len(z)}")
+    return z

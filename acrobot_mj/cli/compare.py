@@ -39,7 +39,8 @@ def register(sub) -> None:
                        " (22) exactly) at several RK4 timesteps and through the scipy DOP853 reference, and writes"
                        " metrics tables (Markdown, JSON), an overlay plot and a side-by-side MP4 of the first two"
                        " controllers. Controllers: paper, search-best, spong (20 N m), spong-peak (the paper's peak"
-                       " torque), traj:P1,P2,P3, spong:LIMIT.")
+                       " torque), traj:P1,P2,P3, spong:LIMIT, robust, robust2[:KEY=VALUE,...], or your own"
+                       " MODULE:NAME or PATH.py:NAME[:KEY=VALUE,...] (see --controller of simulate).")
     p.add_argument("--controllers", nargs="+", default=list(DEFAULT_CONTROLLERS), metavar="SPEC",
                    help="controller specs (default: %(default)s)")
     p.add_argument("--starts", type=_int_in(1, MAX_STARTS), default=STARTS, help=f"number of seeded starts near (22) (1 to {MAX_STARTS};"

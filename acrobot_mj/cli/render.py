@@ -18,24 +18,26 @@ def _outputs(args) -> list[Path]:
 def _cmd_render(args) -> int:
     import numpy as np
 
-    from acrobot_mj.cli._common import _trajectory_from, model_error_from, params_from, plan_title, planned_from_args, print_arms
-    from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.cli._common import controller_from_args, initial_state_from, model_error_from, params_from, plan_title, print_arms
 
     out = Path(args.out)
     check_options(width=args.width, height=args.height, fps=args.fps, camera=args.camera, path=out)
-    planned = planned_from_args(args)
-    if planned is not None:
+    controller, arm = controller_from_args(args)
+    if arm is not None:
         from acrobot_mj.sim.arm_runner import simulate_arm
 
-        result = simulate_arm(planned, duration=args.duration, progress=True)
-        look = {"arm": planned.arm, "title": plan_title(planned)}
+        result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
+                              duration=args.duration, progress=True)
+        title = plan_title(controller) if hasattr(controller, "plan") else args.controller
+        look = {"arm": arm, "title": title}
     else:
+        from acrobot_mj.sim.runner import simulate
+
         params = params_from(args)
-        controller = HybridController(_trajectory_from(args), params=params)
-        result = simulate(controller, model_error=model_error_from(args, params), duration=args.duration,
-                          progress=True)
-        look = {"params": result.simulated_params, "title": f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})"}
+        result = simulate(controller, params=params, model_error=model_error_from(args, params),
+                          initial_state=initial_state_from(args, 4), duration=args.duration, progress=True)
+        title = args.controller or f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})"
+        look = {"params": result.simulated_params, "title": title}
     stills = {}
     if args.stills is not None:
         stills = {_still_path(args, name): t for name, t in key_times(result.log).items()}
@@ -49,14 +51,14 @@ def _cmd_render(args) -> int:
           f" peak torque {peak} N m")
     for p, t in info.stills.items():
         print(f"wrote {p} (t = {t:.3f} s)")
-    if planned is None:
+    if arm is None:
         print_arms(result)
     return 0
 
 
 def register(sub) -> None:
     """Add the ``render`` subcommand to the CLI's subparsers."""
-    from acrobot_mj.cli._common import _float, _int_in, add_param_args, add_plan_arg, add_trajectory_args
+    from acrobot_mj.cli._common import _float, _int_in, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg, add_trajectory_args
 
     size = _int_in(MIN_SIZE, MAX_SIZE)
 
@@ -76,4 +78,6 @@ def register(sub) -> None:
                    help="also write PNG frames at the start, the switch and the end into DIR")
     add_param_args(p, model_error=True)
     add_plan_arg(p)
+    add_controller_arg(p)
+    add_initial_state_arg(p)
     p.set_defaults(func=_cmd_render, outputs=_outputs)  # the CLI chooses the GL backend first (cli._GL_COMMANDS)

@@ -50,8 +50,9 @@ def register(sub) -> None:
     p.add_argument("--controllers", nargs="+", default=["paper", "search-best", "spong", "robust", "robust2"],
                    metavar="NAME",
                    help=f"controllers to run: {', '.join(CONTROLLER_NAMES)}, spong-peak, traj:P1,P2,P3 (the paper's"
-                   " method with that plan), spong:LIMIT, or robust2:KEY=VALUE,... with KEY of "
-                   f"{', '.join(ROBUST2_OPTIONS)} (e.g. robust2:balancer=lqr,identify=false)"
+                   " method with that plan), spong:LIMIT, robust2:KEY=VALUE,... with KEY of "
+                   f"{', '.join(ROBUST2_OPTIONS)} (e.g. robust2:balancer=lqr,identify=false), or your own:"
+                   " MODULE:NAME or PATH.py:NAME[:KEY=VALUE,...] (see --controller of simulate)"
                    " (default: paper search-best spong robust robust2)")
     p.add_argument("--categories", nargs="+", default=list(CATEGORIES), metavar="NAME",
                    help=f"categories to run, of {', '.join(CATEGORIES)} (default: all)")

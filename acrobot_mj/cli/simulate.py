@@ -2,24 +2,24 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import (_float, _trajectory_from, add_param_args, add_plan_arg, add_trajectory_args,
-                                    model_error_from, params_from, planned_from_args, print_arms, print_json)
+from acrobot_mj.cli._common import (_float, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg, add_trajectory_args,
+                                    arm_from_args, controller_from_args, initial_state_from, model_error_from, params_from, print_arms,
+                                    print_json)
 
 
 def _cmd_simulate(args) -> int:
-    from acrobot_mj.controllers.paper import HybridController
     from acrobot_mj.errors import ParameterError
     from acrobot_mj.sim.runner import simulate
 
     if args.save is not None and not args.save.endswith((".npz", ".csv")):
         raise ParameterError(f"--save must name a .npz or .csv file, got {args.save!r}")
-    planned = planned_from_args(args)
-    if planned is not None:
-        return _simulate_planned(args, planned)
+    controller, arm = controller_from_args(args)
+    if arm is not None:
+        return _simulate_arm(args, controller)
     params = params_from(args)
-    controller = HybridController(_trajectory_from(args), params=params)
-    result = simulate(controller, model_error=model_error_from(args, params), duration=args.duration,
-                      timestep=args.timestep, progress=not args.json)
+    result = simulate(controller, params=params, model_error=model_error_from(args, params),
+                      initial_state=initial_state_from(args, 4), duration=args.duration, timestep=args.timestep,
+                      progress=not args.json)
     if args.save:
         result.log.save(args.save)
     if args.json:
@@ -33,20 +33,27 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
-def _simulate_planned(args, controller) -> int:
-    """The paper's method on any arm with a plan (--plan): :func:`acrobot_mj.sim.arm_runner.simulate_arm`."""
+def _simulate_arm(args, controller) -> int:
+    """A run on any arm (--plan, or --controller on an arm other than a two-link Acrobot):
+    :func:`acrobot_mj.sim.arm_runner.simulate_arm`."""
     from acrobot_mj.sim.arm_runner import simulate_arm
 
-    result = simulate_arm(controller, duration=args.duration, timestep=args.timestep, progress=not args.json)
+    arm = arm_from_args(args) if args.controller is not None else controller.arm
+    result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
+                          duration=args.duration, timestep=args.timestep, progress=not args.json)
+    plan = getattr(controller, "plan", None)
     if args.save:
         result.log.save(args.save)
     if args.json:
-        print_json({**result.as_dict(), "plan": controller.plan.as_dict(), "stabilizer": controller.design})
+        extra = {"plan": plan.as_dict(), "stabilizer": controller.design} if plan is not None else {}
+        print_json({**result.as_dict(), **extra})
     else:
         for k, v in result.summary.as_dict().items():
             print(f"{k:>13s}: {v}")
-        print(f"{'arm':>13s}: {controller.arm.name} (joints {'-'.join(controller.arm.joints)})")
-        print(f"{'stabilizer':>13s}: {controller.design_note}")
+        arm = result.arm
+        print(f"{'arm':>13s}: {arm.name} (joints {'-'.join(arm.joints)})")
+        if plan is not None:
+            print(f"{'stabilizer':>13s}: {controller.design_note}")
         if args.save:
             print(f"log written to {args.save}")
     return 0
@@ -63,4 +70,6 @@ def register(sub) -> None:
     p.add_argument("--save", metavar="PATH", default=None, help="save the log as .npz or .csv")
     add_param_args(p, model_error=True)
     add_plan_arg(p)
+    add_controller_arg(p)
+    add_initial_state_arg(p)
     p.set_defaults(func=_cmd_simulate)

@@ -156,7 +156,8 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     """Run ``controller`` on ``arm`` in MuJoCo for ``duration`` [s] and log every step.
 
     Args:
-      controller: ``controller(t, z) -> (tau, phase)`` with ``reset()``; reset before the run.
+      controller: a :class:`~acrobot_mj.controllers.protocol.Controller` (``controller(t, z) -> (tau, phase)``
+        with ``reset()``, reset before the run) or a plain function ``f(t, z) -> tau``.
       arm: the arm the controller is designed for; default ``controller.arm``.
       simulated_arm: the arm MuJoCo simulates (a model error); default ``arm``. Same joints and motors.
       initial_state: z at t = 0 (2n values) [rad, rad/s]; default hanging at rest, ``q = (pi, 0, ..., 0)``.
@@ -169,6 +170,9 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     from acrobot_mj.controllers.planned import hanging_state
     from acrobot_mj.sim import fastcb
 
+    from acrobot_mj.controllers.protocol import as_controller, phases_of
+
+    controller = as_controller(controller)
     arm = getattr(controller, "arm", None) if arm is None else arm
     if not isinstance(arm, Arm):
         raise ParameterError("arm must be an Arm (or the controller must carry one as controller.arm)")
@@ -235,7 +239,7 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     tau[steps] = np.asarray(last, dtype=float).reshape(-1)
     plan = getattr(controller, "plan", None)
     ref = plan.evaluate(t) if plan is not None else np.full((steps + 1, nu, 3), np.nan)
-    log = ArmLog(t, z, tau, phase, ref, tuple(getattr(controller, "phases", ("tracking", "balancing"))),
+    log = ArmLog(t, z, tau, phase, ref, phases_of(controller),
                  column_names(arm))
     switch = getattr(controller, "switch", None)
     if switch is not None:

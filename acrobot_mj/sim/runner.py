@@ -22,6 +22,7 @@ import numpy as np
 
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.controllers.paper import wrap_angle
+from acrobot_mj.controllers.protocol import as_controller, phases_of
 from acrobot_mj.errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
 from acrobot_mj.files import atomic_write, check_writable  # noqa: F401 - part of this module's API
 from acrobot_mj.arm.model import (CALLBACK_LOCK, CCallback, Handles, captured_mujoco_warnings, load,
@@ -43,6 +44,14 @@ __all__ = [
 MAX_STEPS = 20_000_000
 #: Default tolerance for ``balanced``: every entry of the wrapped final error within this [rad, rad/s].
 BALANCE_TOL = 1e-3
+
+
+def _elbow_torque(tau) -> float:
+    """The Acrobot's one motor torque [N m] from a controller's output: a number or an array of one value."""
+    a = np.asarray(tau, dtype=float).reshape(-1)
+    if a.shape != (1,):
+        raise ParameterError(f"the controller returned {a.size} torques; the Acrobot has one motor (the elbow)")
+    return float(a[0])
 
 
 class Binding:
@@ -88,6 +97,8 @@ class Binding:
         if self.record and self._begin_step is not None:
             self._begin_step(data.time, z)  # first call of a physics step: the true state at the step start
         tau, phase = self.controller(data.time, z)
+        if not isinstance(tau, float):  # a user's controller may give an int or a shape-(1,) array
+            tau = _elbow_torque(tau)
         data.ctrl[self._act] = tau
         if self.perturbation is not None:
             f1, f2 = self.perturbation(data.time)
@@ -459,12 +470,13 @@ def simulate(
     """Run ``controller`` on the MuJoCo Acrobot as its control callback and log every step.
 
     Args:
-      controller: ``controller(t, z) -> (tau, phase)`` with ``reset()``; reset before the run.
+      controller: a :class:`~acrobot_mj.controllers.protocol.Controller` (``controller(t, z) -> (tau, phase)``
+        with ``reset()``, reset before the run) or a plain function ``f(t, z) -> tau``.
       params: the arm: the one the controller is designed for and the one simulated; default the controller's
         own ``params`` (else :data:`PAPER`). One that differs from the controller's is refused.
       model_error: the simulated arm differs from the controller's: a mapping name -> value (e.g.
         ``{"m2": 1.1}``) or a whole :class:`AcrobotParams`; default None (no model error).
-      initial_state: z at t = 0 [rad, rad/s]; default (22), the downward position at rest.
+      initial_state: z at t = 0 [rad, rad/s]; default (or None) (22), the downward position at rest.
       duration: simulated time [s], > 0.
       timestep: physics timestep [s], > 0 (1 ms by default).
       integrator: MuJoCo integrator name (RK4 by default).
@@ -492,8 +504,9 @@ def simulate(
     if n > MAX_STEPS:
         raise ParameterError(f"duration / timestep = {n} steps; at most {MAX_STEPS} steps per run (the log keeps"
                              f" every step: about {n * 136 / 2**30:.1f} GiB); split the run or use a larger timestep")
+    controller = as_controller(controller)
     params, simulated = _arms(controller, params, model_error)
-    z0 = np.asarray(initial_state, dtype=float)
+    z0 = np.asarray(INITIAL_STATE if initial_state is None else initial_state, dtype=float)
     if z0.shape != (4,) or not np.all(np.isfinite(z0)):
         raise ParameterError(f"initial_state must be 4 finite numbers (q1, q2, q1dot, q2dot), got {initial_state!r}")
 
@@ -524,7 +537,7 @@ def simulate(
 
     trajectory = getattr(controller, "trajectory", None)
     ref = np.column_stack(trajectory.evaluate(t)) if trajectory is not None else np.full((n + 1, 3), np.nan)
-    log = SimLog(t, z, tau, phase, ref, tuple(getattr(controller, "phases", ("tracking", "balancing"))))
+    log = SimLog(t, z, tau, phase, ref, phases_of(controller))
     return SimResult(log, summarize(log, controller, balance_tol=balance_tol), calls, checks, mm_err, params,
                      simulated)
 
@@ -557,7 +570,8 @@ def _run_python(model, data, h, controller, n, timestep, params, check_mass_matr
                 bar.update(1000)
         t[n] = data.time
         z[n] = h.state(data)
-        tau[n], phase[n] = controller(data.time, z[n])
+        tau_n, phase[n] = controller(data.time, z[n])
+        tau[n] = tau_n if isinstance(tau_n, float) else _elbow_torque(tau_n)
         return t, z, tau, phase, b.calls, b.mass_matrix_checks, b.max_mass_matrix_error
 
 

@@ -11,18 +11,12 @@ elbow still, so that start leaves rest only through round-off, and its outcome i
 are (22) plus independent uniform offsets in [-START_OFFSET, START_OFFSET] of all four states (seeded); the
 tables give the median and the range over them, and the run from (22) exactly as a row of its own.
 
-Controller specs (``--controllers``):
-
-* ``paper``: the paper's hybrid controller with (26);
-* ``search-best``: the paper's controller with the best verified candidate of the parameter search;
-* ``spong``: the baseline (Drake's AcrobotSpongController law, with this arm's parameters) at 20 N m, Drake's limit;
-* ``spong-peak``: the baseline with the torque limit set to the paper's own peak torque with (26);
-* ``traj:P1,P2,P3``: the paper's controller with any trajectory; ``spong:LIMIT``: the baseline at LIMIT N m.
+Controller specs (``--controllers``): any of :mod:`acrobot_mj.controllers.spec`, built-in (``paper``, ``spong``,
+``search-best``, ``spong-peak``, ``traj:P1,P2,P3``, ...) or a user's own (``path/file.py:Class``).
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -80,52 +74,11 @@ def start_states(n: int = STARTS, seed: int = SEED, offset: float = START_OFFSET
     return np.asarray(INITIAL_STATE) + rng.uniform(-offset, offset, size=(n, 4))
 
 
-@functools.lru_cache(maxsize=1)
-def _paper_peak_torque() -> float:
-    from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.sim.runner import simulate
+def make_controller(spec: str, *, arm=None):
+    """``(label, controller)`` for a controller spec: :func:`acrobot_mj.controllers.spec.make`."""
+    from acrobot_mj.controllers.spec import make
 
-    return simulate(HybridController(), duration=10.0).summary.peak_torque
-
-
-def _search_best():
-    try:
-        from acrobot_mj.studies.search import best_known_candidate
-    except ImportError as exc:  # the search module is not installed in this build
-        raise ParameterError("'search-best' needs acrobot_mj.studies.search (the parameter search)") from exc
-    return best_known_candidate()
-
-
-def make_controller(spec: str):
-    """``(label, controller)`` for a controller spec (see the module docstring)."""
-    from acrobot_mj.controllers.energy import SpongController
-    from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
-
-    if spec == "paper":
-        return "paper (26)", HybridController(PAPER_26)
-    if spec == "search-best":
-        tr = _search_best()
-        return f"search best p = ({tr.p1:.3g}, {tr.p2:.4g}, {tr.p3:.4g})", HybridController(tr)
-    if spec == "spong":
-        return "energy baseline, 20 N m", SpongController(torque_limit=20.0)
-    if spec == "spong-peak":
-        peak = _paper_peak_torque()
-        return f"energy baseline, {peak:.0f} N m", SpongController(torque_limit=peak)
-    kind, _, arg = spec.partition(":")
-    try:
-        if kind == "traj":
-            p1, p2, p3 = (float(x) for x in arg.split(","))
-            return f"paper, p = ({p1:g}, {p2:g}, {p3:g})", HybridController(Trajectory(p1, p2, p3))
-        if kind == "spong":
-            limit = float(arg)
-            return f"energy baseline, {limit:g} N m", SpongController(torque_limit=limit)
-    except ValueError as exc:
-        if isinstance(exc, ParameterError):
-            raise
-        raise ParameterError(f"bad controller spec {spec!r}: {exc}") from None
-    raise ParameterError(f"unknown controller {spec!r}; allowed: paper, search-best, spong, spong-peak,"
-                         " traj:P1,P2,P3, spong:LIMIT")
+    return make(spec, arm=arm)
 
 
 @dataclass(frozen=True)

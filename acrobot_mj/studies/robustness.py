@@ -72,6 +72,7 @@ from acrobot_mj.controllers.paper import PAPER_ALPHA, wrap_angle
 from acrobot_mj.sim.disturb import Disturbed, random_pulses
 from acrobot_mj.errors import AcrobotError, ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.controllers.spec import BUILTIN_SPECS as CONTROLLER_SPECS, ROBUST2_OPTIONS, build, parse_options
 
 __all__ = [
     "DP_ARM",
@@ -524,69 +525,19 @@ def _cores() -> int:
 
 # --- controllers by name --------------------------------------------------------------------------------------
 
-#: controllers the CLI knows by name (any spec of :func:`acrobot_mj.studies.compare.make_controller` works too, e.g.
-#: ``traj:P1,P2,P3`` or ``spong:LIMIT``)
+#: controllers the CLI knows by name (any spec of :mod:`acrobot_mj.controllers.spec` works too, e.g.
+#: ``traj:P1,P2,P3``, ``spong:LIMIT`` or a user's ``path/file.py:Class``)
 CONTROLLER_NAMES = ("paper", "search-best", "spong", "robust", "robust2")
-#: every form of controller spec :func:`build_controller` takes
-CONTROLLER_SPECS = (*CONTROLLER_NAMES, "spong-peak", "traj:P1,P2,P3", "spong:LIMIT", "robust2:KEY=VALUE,...")
-
-
-#: options of "robust2:KEY=VALUE,..." and their types
-ROBUST2_OPTIONS = {"balancer": str, "identify": bool, "identify_damping": bool, "retune_every": float,
-                   "estimate": bool, "enter": float, "leave": float, "recovery_limit": float, "abort_torque": float,
-                   "torque_limit": float}
 
 
 def robust2_options(text: str) -> dict:
-    """Keyword arguments of :class:`acrobot_mj.controllers.robust2.RobustController` from ``"KEY=VALUE,KEY=VALUE"`` (keys of
-    :data:`ROBUST2_OPTIONS`; booleans true/false, numbers, or none for the optional limits)."""
-    out: dict = {}
-    for item in filter(None, (x.strip() for x in text.split(","))):
-        key, eq, value = item.partition("=")
-        if not eq or key not in ROBUST2_OPTIONS:
-            raise ParameterError(f"bad robust2 option {item!r}; use KEY=VALUE with KEY one of {list(ROBUST2_OPTIONS)}")
-        kind, v = ROBUST2_OPTIONS[key], value.strip().lower()
-        if kind is bool:
-            if v not in ("true", "false"):
-                raise ParameterError(f"robust2 option {key} must be true or false, got {value!r}")
-            out[key] = v == "true"
-        elif kind is float:
-            if v == "none" and key in ("leave", "abort_torque", "torque_limit", "retune_every"):
-                out[key] = None
-                continue
-            try:
-                out[key] = float(v)
-            except ValueError:
-                raise ParameterError(f"robust2 option {key} must be a number, got {value!r}") from None
-        else:
-            out[key] = v
-    return out
+    """Keyword arguments of :class:`acrobot_mj.controllers.robust2.RobustController` from ``"KEY=VALUE,..."``."""
+    return parse_options(text, ROBUST2_OPTIONS, what="robust2")
 
 
 def build_controller(spec: str):
-    """A controller by spec: "robust" (:class:`acrobot_mj.controllers.tvlqr.TVLQRController` with its defaults), "robust2"
-    (:class:`acrobot_mj.controllers.robust2.RobustController`: estimator, recovery, balancer on the feedback-linearized arm,
-    identification), "robust2:KEY=VALUE,..." (with options, :func:`robust2_options`, e.g.
-    "robust2:balancer=lqr,identify=false", the first robust2), or any spec of
-    :func:`acrobot_mj.studies.compare.make_controller`: "paper" (the paper's (26)), "search-best" (the paper's method with
-    the search's best verified candidate), "spong" (the energy-based baseline at 20 N m), "traj:P1,P2,P3",
-    "spong:LIMIT"."""
-    if spec == "robust":
-        from acrobot_mj.controllers.tvlqr import TVLQRController
-
-        return TVLQRController()
-    if spec == "robust2" or spec.startswith("robust2:"):
-        from acrobot_mj.controllers.robust2 import RobustController
-
-        return RobustController(**robust2_options(spec.partition(":")[2]))
-    from acrobot_mj.studies.compare import make_controller
-
-    try:
-        return make_controller(spec)[1]
-    except ParameterError as exc:
-        if not str(exc).startswith("unknown controller"):
-            raise
-        raise ParameterError(f"unknown controller {spec!r}; allowed: {', '.join(CONTROLLER_SPECS)}") from None
+    """The controller of a spec of :mod:`acrobot_mj.controllers.spec` (:func:`~acrobot_mj.controllers.spec.build`)."""
+    return build(spec)
 
 
 # --- outputs --------------------------------------------------------------------------------------------------

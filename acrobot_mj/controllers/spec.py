@@ -1,0 +1,279 @@
+"""Controllers by name: the one controller-spec grammar of every command (``--controller SPEC``).
+
+Built-in controllers (the Acrobot ones are designed for the two-link passive-active arm, by default the paper's):
+
+* ``paper``: the paper's hybrid controller with the trajectory (26);
+* ``traj:P1,P2,P3``: the paper's controller with the trajectory parameters p1 [s], p2, p3 [1/s] of (9)-(11);
+* ``search-best``: the paper's controller with the parameter search's best verified trajectory;
+* ``spong``: the energy-based baseline (Drake's AcrobotSpongController law) at 20 N m; ``spong:LIMIT`` at LIMIT
+  N m; ``spong-peak`` at the paper's own peak torque with (26);
+* ``robust``: the TVLQR-tracked swing-up; ``robust2`` or ``robust2:KEY=VALUE,...``: the robust variant with
+  estimator, recovery and identification (options :data:`ROBUST2_OPTIONS`);
+* ``plan:FILE.json``: the paper's method on any arm, one planned trajectory per active joint
+  (:class:`~acrobot_mj.controllers.planned.Plan`).
+
+A user's own controller: ``MODULE:NAME`` (an importable module, e.g. ``mypkg.control:Balancer``) or
+``PATH.py:NAME`` (a Python file, e.g. ``examples/lqr_balancer.py:LQRBalancer``), optionally followed by
+``:KEY=VALUE,...`` keyword arguments (numbers, true/false, none, or text). NAME is a class or a factory
+function, called with those keywords and with ``arm=`` (the :class:`~acrobot_mj.arm.description.Arm`) when it
+takes an ``arm`` parameter; or NAME is a plain function ``f(t, z)``, used as it is. What it gives must satisfy
+:class:`~acrobot_mj.controllers.protocol.Controller` or be a plain function (:func:`as_controller`).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import importlib.util
+import inspect
+import sys
+from pathlib import Path
+
+from acrobot_mj.controllers.protocol import Controller, as_controller
+from acrobot_mj.errors import ParameterError
+
+__all__ = ["BUILTIN_SPECS", "ROBUST2_OPTIONS", "parse_options", "make", "build", "label", "is_user_spec"]
+
+#: every form of built-in spec (``--help`` lists these)
+BUILTIN_SPECS = ("paper", "traj:P1,P2,P3", "search-best", "spong", "spong:LIMIT", "spong-peak", "robust",
+                 "robust2", "robust2:KEY=VALUE,...", "plan:FILE.json")
+_ALLOWED = ", ".join(BUILTIN_SPECS) + ", MODULE:NAME[:KEY=VALUE,...] or PATH.py:NAME[:KEY=VALUE,...]"
+_BUILTIN_KINDS = ("paper", "traj", "search-best", "spong", "spong-peak", "robust", "robust2", "plan")
+
+#: options of "robust2:KEY=VALUE,..." and their types
+ROBUST2_OPTIONS = {"balancer": str, "identify": bool, "identify_damping": bool, "retune_every": float,
+                   "estimate": bool, "enter": float, "leave": float, "recovery_limit": float, "abort_torque": float,
+                   "torque_limit": float}
+_ROBUST2_NONE = ("leave", "abort_torque", "torque_limit", "retune_every")
+
+
+def _value(text: str):
+    """A KEY=VALUE value: true/false, none, an int, a float, else the text itself."""
+    v = text.strip()
+    low = v.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if low == "none":
+        return None
+    for kind in (int, float):
+        try:
+            return kind(v)
+        except ValueError:
+            pass
+    return v
+
+
+def parse_options(text: str, types: dict | None = None, *, what: str = "controller") -> dict:
+    """Keyword arguments from ``"KEY=VALUE,KEY=VALUE"``. With ``types`` (key -> bool, float or str) only those
+    keys are allowed and each value must have its type (floats may be none for the keys of ``_ROBUST2_NONE``);
+    without, values are read by :func:`_value`."""
+    out: dict = {}
+    for item in filter(None, (x.strip() for x in text.split(","))):
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if not eq or not key.isidentifier() or (types is not None and key not in types):
+            allowed = f"KEY one of {list(types)}" if types is not None else "KEY a Python identifier"
+            raise ParameterError(f"bad {what} option {item!r}; use KEY=VALUE with {allowed}")
+        if types is None:
+            out[key] = _value(value)
+            continue
+        kind, v = types[key], value.strip().lower()
+        if kind is bool:
+            if v not in ("true", "false"):
+                raise ParameterError(f"{what} option {key} must be true or false, got {value!r}")
+            out[key] = v == "true"
+        elif kind is float:
+            if v == "none" and key in _ROBUST2_NONE:
+                out[key] = None
+                continue
+            try:
+                out[key] = float(v)
+            except ValueError:
+                raise ParameterError(f"{what} option {key} must be a number, got {value!r}") from None
+        else:
+            out[key] = v
+    return out
+
+
+def is_user_spec(spec: str) -> bool:
+    """Whether ``spec`` names a user's controller (``MODULE:NAME`` or ``PATH.py:NAME``), not a built-in one."""
+    head = spec.partition(":")[0]
+    return ":" in spec and head not in _BUILTIN_KINDS
+
+
+@functools.lru_cache(maxsize=1)
+def _paper_peak_torque() -> float:
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.sim.runner import simulate
+
+    return simulate(HybridController(), duration=10.0).summary.peak_torque
+
+
+def _search_best():
+    try:
+        from acrobot_mj.studies.search import best_known_candidate
+    except ImportError as exc:  # the search module is not installed in this build
+        raise ParameterError("'search-best' needs acrobot_mj.studies.search (the parameter search)") from exc
+    return best_known_candidate()
+
+
+def _acrobot_params(arm, spec: str):
+    """The AcrobotParams of a two-link passive-active ``arm`` (None: the paper's), for the Acrobot's controllers."""
+    if arm is None:
+        return None
+    from acrobot_mj.arm.builtin import arm_from
+
+    arm = arm_from(arm)
+    if arm.joints != ("passive", "active"):
+        raise ParameterError(f"controller {spec!r} is designed for a two-link Acrobot (joints passive-active);"
+                             f" arm {arm.name!r} has joints {'-'.join(arm.joints)}: use plan:FILE.json or your own")
+    return arm.to_params()
+
+
+def _load_object(target: str, spec: str):
+    """The object NAME of ``MODULE:NAME`` or ``PATH.py:NAME``."""
+    where, _, name = target.rpartition(":")
+    if where.endswith(".py"):
+        path = Path(where)
+        if not path.is_file():
+            raise ParameterError(f"controller {spec!r}: no Python file {where!r}")
+        mod_name = f"_acrobot_mj_user_{abs(hash(str(path.resolve()))):x}"
+        module = sys.modules.get(mod_name)
+        if module is None:
+            loader_spec = importlib.util.spec_from_file_location(mod_name, path)
+            module = importlib.util.module_from_spec(loader_spec)
+            sys.modules[mod_name] = module
+            try:
+                loader_spec.loader.exec_module(module)
+            except Exception as exc:
+                del sys.modules[mod_name]
+                raise ParameterError(f"controller {spec!r}: {where} failed to load: {type(exc).__name__}: {exc}") from None
+    else:
+        try:
+            module = importlib.import_module(where)
+        except ImportError as exc:
+            raise ParameterError(f"controller {spec!r}: cannot import module {where!r} ({exc}); give an importable"
+                                 " module or a PATH.py file") from None
+    if not name.isidentifier() or not hasattr(module, name):
+        raise ParameterError(f"controller {spec!r}: {where} has no {name!r}")
+    return getattr(module, name)
+
+
+def _takes(fn, name: str) -> bool:
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+    return name in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
+def _is_plain_controller(fn) -> bool:
+    """A function f(t, z) (two positional parameters, no arm): used as the controller itself."""
+    if isinstance(fn, type) or _takes(fn, "arm"):
+        return False
+    try:
+        params = [p for p in inspect.signature(fn).parameters.values()
+                  if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty]
+    except (TypeError, ValueError):
+        return False
+    return len(params) == 2
+
+
+def _user(spec: str, arm):
+    head, sep, rest = spec.partition(":")
+    name, _, opts = rest.partition(":")
+    target = f"{head}:{name}"
+    obj = _load_object(target, spec)
+    options = parse_options(opts, what=f"{target}")
+    if _is_plain_controller(obj):
+        if options:
+            raise ParameterError(f"controller {spec!r}: {name} is a function f(t, z); it takes no options")
+        return as_controller(obj)
+    kwargs = dict(options)
+    if _takes(obj, "arm"):
+        from acrobot_mj.arm.builtin import DEFAULT, arm_from
+
+        kwargs["arm"] = arm_from(DEFAULT if arm is None else arm)
+    try:
+        made = obj(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"controller {spec!r}: {name}({', '.join(kwargs)}) failed: {exc}") from None
+    return as_controller(made)
+
+
+def make(spec: str, *, arm=None) -> tuple[str, Controller]:
+    """``(label, controller)`` of a controller spec (see the module docstring) for ``arm`` (an Arm, a built-in arm
+    name or a TOML path; default the paper's (21)).
+
+    Raises:
+      ParameterError: an unknown or malformed spec, or a built-in Acrobot controller asked for another arm.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise ParameterError(f"controller spec must be a non-empty string; allowed: {_ALLOWED}")
+    spec = spec.strip()
+    if is_user_spec(spec):
+        controller = _user(spec, arm)
+        return getattr(controller, "label", spec), controller
+    kind, _, arg = spec.partition(":")
+    if kind == "plan":
+        from acrobot_mj.arm.builtin import DEFAULT, arm_from
+        from acrobot_mj.controllers.planned import Plan, PlannedController
+
+        the_arm = arm_from(DEFAULT if arm is None else arm)
+        if not arg:
+            raise ParameterError("controller 'plan:FILE.json' needs the plan's file")
+        plan = Plan.load(arg).check(the_arm)
+        return f"plan {Path(arg).name}", PlannedController(the_arm, plan)
+    params = _acrobot_params(arm, spec)
+    kw = {} if params is None else {"params": params}
+    from acrobot_mj.controllers.energy import SpongController
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
+
+    if spec == "paper":
+        return "paper (26)", HybridController(PAPER_26, **kw)
+    if spec == "search-best":
+        tr = _search_best()
+        return f"search best p = ({tr.p1:.3g}, {tr.p2:.4g}, {tr.p3:.4g})", HybridController(tr, **kw)
+    if spec == "spong":
+        return "energy baseline, 20 N m", SpongController(torque_limit=20.0, **kw)
+    if spec == "spong-peak":
+        peak = _paper_peak_torque()
+        return f"energy baseline, {peak:.0f} N m", SpongController(torque_limit=peak, **kw)
+    if spec == "robust":
+        from acrobot_mj.controllers.tvlqr import TVLQRController
+
+        return "TVLQR swing-up", TVLQRController(**kw)
+    if kind == "robust2" and (arg or spec == "robust2"):
+        from acrobot_mj.controllers.robust2 import RobustController
+
+        return "robust2" + (f" ({arg})" if arg else ""), RobustController(
+            **kw, **parse_options(arg, ROBUST2_OPTIONS, what="robust2"))
+    try:
+        if kind == "traj":
+            p1, p2, p3 = (float(x) for x in arg.split(","))
+            return f"paper, p = ({p1:g}, {p2:g}, {p3:g})", HybridController(Trajectory(p1, p2, p3), **kw)
+        if kind == "spong" and arg:
+            limit = float(arg)
+            return f"energy baseline, {limit:g} N m", SpongController(torque_limit=limit, **kw)
+    except ValueError as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        raise ParameterError(f"bad controller spec {spec!r}: {exc}") from None
+    raise ParameterError(f"unknown controller {spec!r}; allowed: {_ALLOWED}")
+
+
+def build(spec: str, *, arm=None) -> Controller:
+    """The controller of ``spec`` (:func:`make` without the label); it carries the spec as ``controller.spec``
+    when it allows attributes."""
+    controller = make(spec, arm=arm)[1]
+    try:
+        controller.spec = spec
+    except (AttributeError, TypeError):
+        pass
+    return controller
+
+
+def label(spec: str, *, arm=None) -> str:
+    """The label of ``spec`` in tables and figures (builds the controller)."""
+    return make(spec, arm=arm)[0]
