@@ -186,3 +186,15 @@ def test_the_readme_lqr_command_balances_as_it_says(readme_runs):
     assert '"balanced: True"' in line
     run, _ = readme_runs(line)
     assert run.returncode == 0 and re.search(r"^\s*balanced: True$", run.stdout, re.M), run.stdout
+
+
+def test_the_reference_solver_takes_plain_functions_and_one_torque_arrays():
+    from acrobot_mj.sim.reference import reference_run
+
+    z0 = (np.pi, 0.3, 0.0, 0.0)
+    a = reference_run(lambda t, z: -30.0 * z[1] - 3.0 * z[3], initial_state=z0, t_end=0.5).log(1e-3)
+    b = reference_run(lambda t, z: (np.array([-30.0 * z[1] - 3.0 * z[3]]), 0), initial_state=z0, t_end=0.5).log(1e-3)
+    np.testing.assert_array_equal(a.z, b.z)
+    np.testing.assert_array_equal(a.tau, b.tau)
+    mujoco = simulate(lambda t, z: -30.0 * z[1] - 3.0 * z[3], initial_state=z0, duration=0.5, timestep=2.5e-4)
+    np.testing.assert_allclose(mujoco.log.z[::4], a.z, rtol=0, atol=1e-6)  # RK4 at 0.25 ms against DOP853

@@ -3,7 +3,8 @@
 A controller is a callable ``controller(t, z) -> (tau, phase)`` with a ``reset()`` method:
 
 * ``t``: simulated time [s] since the start of the run (reset sets it back to 0);
-* ``z``: the state, a float array of 2n values ``(q_1 .. q_n, qdot_1 .. qdot_n)`` [rad, rad/s] in the paper's
+* ``z``: the state, a sequence of 2n floats (a tuple in the two-link runner, an array elsewhere: use
+  ``np.asarray(z)`` for array arithmetic) ``(q_1 .. q_n, qdot_1 .. qdot_n)`` [rad, rad/s] in the paper's
   convention: ``q = 0`` is the upright position, angles grow counterclockwise seen from the camera, ``q_1`` is the
   first link's angle from the vertical and ``q_j`` (j > 1) link j's angle relative to link j-1; for the Acrobot
   ``z = (q1, q2, q1dot, q2dot)`` and the arm hangs at ``(pi, 0, 0, 0)``, (22). Angles are not wrapped.
@@ -28,7 +29,7 @@ import numpy as np
 
 from acrobot_mj.errors import ParameterError
 
-__all__ = ["Controller", "DEFAULT_PHASES", "FunctionController", "as_controller", "phases_of"]
+__all__ = ["Controller", "DEFAULT_PHASES", "FunctionController", "as_controller", "phases_of", "acrobot_torque"]
 
 #: the phase names of a controller that has no ``phases`` attribute (the paper's two)
 DEFAULT_PHASES = ("tracking", "balancing")
@@ -102,3 +103,11 @@ def as_controller(obj) -> Controller:
         return FunctionController(obj)
     raise ParameterError(f"a controller is a callable f(t, z) -> tau or (tau, phase), optionally with reset();"
                          f" got {obj!r}")
+
+
+def acrobot_torque(tau) -> float:
+    """The Acrobot's one motor torque [N m] from a controller's output: a number or an array of one value."""
+    a = np.asarray(tau, dtype=float).reshape(-1)
+    if a.shape != (1,):
+        raise ParameterError(f"the controller returned {a.size} torques; the Acrobot has one motor (the elbow)")
+    return float(a[0])

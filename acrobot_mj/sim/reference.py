@@ -31,6 +31,7 @@ from scipy.integrate import DOP853, OdeSolution, solve_ivp
 from acrobot_mj.arm import dynamics as arm_dynamics
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.arm.description import Arm
+from acrobot_mj.controllers.protocol import acrobot_torque, as_controller
 from acrobot_mj.controllers.planned import hanging_state
 from acrobot_mj.controllers.paper import HybridController, box_errors
 from acrobot_mj.arm.params import PAPER, AcrobotParams
@@ -217,6 +218,7 @@ def reference_run(controller, *, params: AcrobotParams | Arm = PAPER, initial_st
         raise ParameterError(f"params must be an AcrobotParams or an Arm, got {type(params).__name__}")
     if z.shape != (dim,) or not np.all(np.isfinite(z)):
         raise ParameterError(f"initial_state must be {dim} finite numbers (q, qdot), got {initial_state!r}")
+    controller = as_controller(controller)
     controller.reset()
     t = 0.0
     phase = int(controller(t, z)[1])
@@ -253,7 +255,8 @@ class _Probe:
             self.scratch = copy.deepcopy(self.snapshot)
             if self.other is None or t < self.other[0]:
                 self.other = (float(t), np.array(z, dtype=float))
-        return (np.asarray(tau, dtype=float) if np.ndim(tau) else float(tau)), int(phase)
+        one = isinstance(tau, float) or np.size(tau) == 1  # a number, or a one-motor arm's array of one torque
+        return (acrobot_torque(tau) if one else np.asarray(tau, dtype=float)), int(phase)
 
 
 def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resolution):

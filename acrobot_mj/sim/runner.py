@@ -22,7 +22,7 @@ import numpy as np
 
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.controllers.paper import wrap_angle
-from acrobot_mj.controllers.protocol import as_controller, phases_of
+from acrobot_mj.controllers.protocol import acrobot_torque, as_controller, phases_of
 from acrobot_mj.errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
 from acrobot_mj.files import atomic_write, check_writable  # noqa: F401 - part of this module's API
 from acrobot_mj.arm.model import (CALLBACK_LOCK, CCallback, Handles, captured_mujoco_warnings, load,
@@ -44,14 +44,6 @@ __all__ = [
 MAX_STEPS = 20_000_000
 #: Default tolerance for ``balanced``: every entry of the wrapped final error within this [rad, rad/s].
 BALANCE_TOL = 1e-3
-
-
-def _elbow_torque(tau) -> float:
-    """The Acrobot's one motor torque [N m] from a controller's output: a number or an array of one value."""
-    a = np.asarray(tau, dtype=float).reshape(-1)
-    if a.shape != (1,):
-        raise ParameterError(f"the controller returned {a.size} torques; the Acrobot has one motor (the elbow)")
-    return float(a[0])
 
 
 class Binding:
@@ -98,7 +90,7 @@ class Binding:
             self._begin_step(data.time, z)  # first call of a physics step: the true state at the step start
         tau, phase = self.controller(data.time, z)
         if not isinstance(tau, float):  # a user's controller may give an int or a shape-(1,) array
-            tau = _elbow_torque(tau)
+            tau = acrobot_torque(tau)
         data.ctrl[self._act] = tau
         if self.perturbation is not None:
             f1, f2 = self.perturbation(data.time)
@@ -571,7 +563,7 @@ def _run_python(model, data, h, controller, n, timestep, params, check_mass_matr
         t[n] = data.time
         z[n] = h.state(data)
         tau_n, phase[n] = controller(data.time, z[n])
-        tau[n] = tau_n if isinstance(tau_n, float) else _elbow_torque(tau_n)
+        tau[n] = tau_n if isinstance(tau_n, float) else acrobot_torque(tau_n)
         return t, z, tau, phase, b.calls, b.mass_matrix_checks, b.max_mass_matrix_error
 
 
