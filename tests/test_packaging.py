@@ -63,14 +63,31 @@ def _undeclared(dists: dict[str, set[str]], declared: set[str]) -> dict[str, lis
 
 
 DEPENDENCIES = {_req_name(r) for r in PYPROJECT["project"]["dependencies"]}
-TEST_EXTRA = {_req_name(r) for r in PYPROJECT["project"]["optional-dependencies"]["test"]}
+EXTRAS = PYPROJECT["project"]["optional-dependencies"]
+TEST_EXTRA = {_req_name(r) for r in EXTRAS["test"]}
+#: package modules that may also import the packages of an optional extra (module file -> extra)
+EXTRA_MODULES = {"acrobot_mj/gym.py": "gym"}
+
+
+def _package_files():
+    return sorted((ROOT / "acrobot_mj").rglob("*.py"))
 
 
 def test_every_third_party_import_of_the_package_is_declared_and_every_dependency_is_imported():
-    used = _third_party(_imports(sorted((ROOT / "acrobot_mj").rglob("*.py"))))
+    used = _third_party(_imports([p for p in _package_files() if _rel(p) not in EXTRA_MODULES]))
     assert _undeclared(used, DEPENDENCIES) == {}, "imported but not in pyproject's dependencies"
     provided = set().union(*(d.split(" | ") for d in used))
     assert sorted(DEPENDENCIES - provided) == [], "declared in pyproject but never imported by acrobot_mj"
+
+
+@pytest.mark.parametrize("module, extra", EXTRA_MODULES.items())
+def test_a_module_of_an_extra_imports_only_it_and_the_dependencies_and_the_suite_installs_it(module, extra):
+    used = _third_party(_imports([ROOT / module]))
+    declared = {_req_name(r) for r in EXTRAS[extra]}
+    assert _undeclared(used, DEPENDENCIES | declared) == {}
+    provided = set().union(*(d.split(" | ") for d in used))
+    assert declared <= provided, f"the {extra!r} extra declares packages that {module} never imports"
+    assert set(EXTRAS[extra]) <= set(EXTRAS["test"]), f"the test extra must install the {extra!r} extra's packages"
 
 
 def test_tests_and_scripts_import_only_declared_packages():

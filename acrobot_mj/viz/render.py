@@ -228,9 +228,18 @@ class FrameRenderer:
         flags = self._renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False  # shadows cost 2/3 of the frame time in software GL
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False  # the backdrop below is cheaper and exactly white
-        self._peak_tau = max(float(np.max(np.abs(log.tau))), 1e-9)
         self._font = _font(max(10, round(height / 24)))
         self._small = _font(max(9, round(height / 32)))
+        self.set_log(log)
+
+    def set_log(self, log, *, peak_torque: float | None = None) -> None:
+        """Draw from ``log`` from now on (same arm and options), e.g. the latest samples of a live simulation.
+
+        ``peak_torque`` [N m] is the torque a full overlay bar stands for; default the log's peak |torque|.
+        """
+        self.log = log
+        peak = float(np.max(np.abs(log.tau))) if peak_torque is None else float(peak_torque)
+        self._peak_tau = max(peak, 1e-9)
         self._trail_t, self._trail_p = self._trail_points()
 
     # --- geometry -------------------------------------------------------------------------------------
