@@ -30,6 +30,11 @@ relative to link j - 1, angles grow counterclockwise seen from the camera; the a
   registered episode, so ending early never pays.
 * **reset**: seeded, near hanging: ``z = (pi, 0, ..., 0) + U(-reset_noise, reset_noise)`` elementwise (default
   0.01 rad, rad/s), or exactly ``options["initial_state"]``.
+* **the paper's controller as a policy**: ``c = build("paper")`` (:func:`acrobot_mj.controllers.spec.build`),
+  ``c.reset()``, then ``action = c(info["time"], info["state"])[0]`` at every step. With ``frame_skip=1`` it
+  swings the paper's arm up and balances it; held for the default 10 ms it does not balance within 8 s. The
+  runner (:func:`~acrobot_mj.sim.runner.simulate`) calls a controller at every RK4 stage, the env once per step,
+  so their closed loops differ slightly; with ``integrator="Euler"`` (one call per step) they are the same.
 * **render** (``render_mode="rgb_array"``): the current state drawn by the renderer of the package's MP4s
   (:class:`~acrobot_mj.viz.render.FrameRenderer`: side camera, white background, the tip's fading trail, time
   and torque), 640 x 480. It needs an offscreen OpenGL backend, chosen before ``mujoco`` is first imported
@@ -66,7 +71,14 @@ REWARD_WEIGHTS = (1.0, 0.1, 0.001)  #: weights of the squared wrapped angles, ra
 
 
 class VerticalAcrobotEnv(gymnasium.Env):
-    """An underactuated planar arm to swing up and balance at ``q = 0`` (see the module doc for the spaces).
+    """An underactuated planar arm to swing up and balance at ``q = 0`` (q = 0 upright, the paper's convention).
+
+    Action: the active joints' torques [N m] within the arm's limits (or ``torque_bound``). Observation:
+    ``(cos q_1, sin q_1, ..., cos q_n, sin q_n, qdot)`` [-, rad/s]; ``info["state"]`` and ``info["time"]`` give
+    the unwrapped z [rad, rad/s] and t [s] a :class:`~acrobot_mj.controllers.protocol.Controller` takes. Reward:
+    ``-(|wrap(q)|^2 + 0.1 |qdot|^2 + 0.001 |tau / bound|^2)``. Terminated on MuJoCo's divergence or a rate beyond
+    ``max_speed``. Unlike Gymnasium's ``Acrobot-v1``: q = 0 is upright, not hanging, and the torques are
+    continuous. Details in the module doc.
 
     Args:
       arm: an :class:`~acrobot_mj.arm.description.Arm`, a built-in arm name (default ``"paper"``) or the path
