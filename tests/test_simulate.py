@@ -517,20 +517,25 @@ def _small_log(phase=(0, 0, 1, 1, 2), phases=("swing-up", "balancing", "recovery
 
 
 def test_a_csv_log_with_more_phases_than_tracking_and_balancing_loads(tmp_path):
-    _small_log().save(tmp_path / "r.csv")
-    back = SimLog.load(tmp_path / "r.csv")
+    """Both formats keep the phase names; a CSV without its metadata lines numbers the phases past the two."""
+    for name in ("r.csv", "r.npz"):
+        _small_log().save(tmp_path / name)
+        back = SimLog.load(tmp_path / name)
+        assert back.phase.tolist() == [0, 0, 1, 1, 2] and back.phases == ("swing-up", "balancing", "recovery")
+    bare = tmp_path / "bare.csv"
+    bare.write_text("".join(x for x in (tmp_path / "r.csv").read_text().splitlines(True) if not x.startswith("#")))
+    back = SimLog.load(bare)
     assert back.phase.tolist() == [0, 0, 1, 1, 2] and back.phases == ("tracking", "balancing", "phase 2")
-    _small_log().save(tmp_path / "r.npz")
-    assert SimLog.load(tmp_path / "r.npz").phases == ("swing-up", "balancing", "recovery")
 
 
 def _csv_with(tmp_path, row: int, col: int, text: str):
     path = tmp_path / "x.csv"
     _small_log().save(path)
     lines = path.read_text().splitlines()
-    cells = lines[row + 1].split(",")
+    data = [i for i, line in enumerate(lines) if i and not line.startswith("#")]  # after the header and metadata
+    cells = lines[data[row]].split(",")
     cells[col] = text
-    lines[row + 1] = ",".join(cells)
+    lines[data[row]] = ",".join(cells)
     path.write_text("\n".join(lines) + "\n")
     return path
 

@@ -50,6 +50,7 @@ __all__ = [
     "CAMERAS",
     "INTEGRATORS",
     "mjcf",
+    "simulated_arm",
     "packaged_model_path",
     "load",
     "load_arm",
@@ -90,10 +91,18 @@ def mjcf(params: AcrobotParams = PAPER, *, timestep: float = 1e-3, integrator: s
         studies of the *simulated* arm only: the analytic model (1)-(8) has none.
       frictionloss: Coulomb (dry) joint friction (shoulder, elbow) [N m], >= 0; 0 in the paper's arm.
     """
+    return arm_mjcf(simulated_arm(params, damping=damping, frictionloss=frictionloss), timestep=timestep,
+                    integrator=integrator, fixed_cameras=True)
+
+
+def simulated_arm(params: AcrobotParams = PAPER, *, damping=(0.0, 0.0), frictionloss=(0.0, 0.0),
+                  name: str = ARM_NAME) -> Arm:
+    """The :class:`~acrobot_mj.arm.description.Arm` that :func:`mjcf` builds: the two links of ``params`` with
+    the joints' viscous damping [N m s/rad] and Coulomb friction [N m] (shoulder, elbow)."""
     d, f = _joint_values(damping, frictionloss)
-    arm = Arm.from_params(params, name=ARM_NAME)
-    links = tuple(dataclasses.replace(link, damping=d[j], friction=f[j]) for j, link in enumerate(arm.links))
-    return arm_mjcf(arm.replace(links=links), timestep=timestep, integrator=integrator, fixed_cameras=True)
+    arm = Arm.from_params(params, name=name)
+    return arm.replace(links=tuple(dataclasses.replace(link, damping=d[j], friction=f[j])
+                                   for j, link in enumerate(arm.links)))
 
 
 def packaged_model_path() -> Path:

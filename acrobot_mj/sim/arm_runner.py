@@ -13,7 +13,7 @@ tau the nu torques of the active joints [N m] (a scalar is accepted for nu = 1).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
@@ -24,8 +24,8 @@ from acrobot_mj.arm.mjcf import names
 from acrobot_mj.arm.model import captured_mujoco_warnings, load_arm
 from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import ParameterError, positive_number
-from acrobot_mj.sim.runner import (BALANCE_TOL, MAX_STEPS, _diverged, _divergence_reason, bound, save_log,
-                                   step_compiled)
+from acrobot_mj.sim.logfile import arm_columns, build, read_log, run_metadata, save_log
+from acrobot_mj.sim.runner import BALANCE_TOL, MAX_STEPS, _diverged, _divergence_reason, bound, step_compiled
 
 __all__ = ["ArmHandles", "ArmBinding", "ArmLog", "ArmSummary", "ArmResult", "simulate_arm", "column_names"]
 
@@ -82,9 +82,7 @@ class ArmBinding:
 
 def column_names(arm: Arm) -> tuple:
     """The log's columns: t, q1..qn, q1dot..qndot, one torque per active joint (tau2 for joint 2), phase."""
-    n = arm.n
-    return (("t",) + tuple(f"q{i + 1}" for i in range(n)) + tuple(f"q{i + 1}dot" for i in range(n))
-            + tuple(f"tau{j + 1}" for j in arm.active) + ("phase",))
+    return arm_columns(arm.n, arm.active)
 
 
 @dataclass(frozen=True)
@@ -94,7 +92,8 @@ class ArmLog:
     Attributes:
       t: time [s], shape (T,); z: state (q, qdot) [rad, rad/s], (T, 2n); tau: torques of the active joints
       [N m], (T, nu); phase: phase index, (T,); ref: planned angle, rate, acceleration of each active joint,
-      (T, nu, 3) (NaN without a plan); phases: phase names; columns: :func:`column_names`.
+      (T, nu, 3) (NaN without a plan); phases: phase names; columns: :func:`column_names`; meta: what made the
+      run (:func:`acrobot_mj.sim.logfile.run_metadata`), saved and loaded with the log, {} if unknown.
     """
 
     t: np.ndarray
@@ -104,16 +103,35 @@ class ArmLog:
     ref: np.ndarray
     phases: tuple
     columns: tuple
+    meta: dict = field(default_factory=dict, compare=False, repr=False)
 
     def table(self) -> np.ndarray:
         """t, z, tau, phase as one (T, len(columns)) array."""
         return np.column_stack([self.t, self.z, self.tau, self.phase])
 
+    def as_columns(self) -> dict:
+        """Column name -> 1-D array of the samples, e.g. for ``pandas.DataFrame(log.as_columns())``."""
+        return dict(zip(self.columns, self.table().T))
+
     def save(self, path) -> Path:
-        """Save as ``.npz`` or ``.csv`` (header row of :attr:`columns`), atomically."""
+        """Save as ``.npz`` (with the reference and metadata) or ``.csv`` (header row of :attr:`columns`,
+        metadata lines, no reference), atomically (:mod:`acrobot_mj.sim.logfile`)."""
         return save_log(path, {"t": self.t, "z": self.z, "tau": self.tau, "phase": self.phase, "ref": self.ref,
                                "phases": np.array(self.phases), "columns": np.array(self.columns)},
-                        self.columns, self.table)
+                        self.columns, self.table, kind="ArmLog", phases=self.phases, meta=self.meta)
+
+    @classmethod
+    def load(cls, path) -> "ArmLog":
+        """Read a log written by :meth:`save` (either format; a CSV's ``ref`` is NaN), with its metadata.
+
+        Raises:
+          ParameterError: the file is not an ArmLog (one line naming the file and what is wrong).
+        """
+        raw = read_log(path)
+        if raw["kind"] != "ArmLog":
+            raise ParameterError(f"cannot read the log {str(path)!r} as an ArmLog: it is a {raw['kind']}; read it"
+                                 " with acrobot_mj.sim.load_log")
+        return build(cls, raw)
 
 
 @dataclass(frozen=True)
@@ -168,7 +186,7 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
       DivergenceError: NaN/inf, a MuJoCo warning, or MuJoCo's silent reset of the state.
     """
     from acrobot_mj.controllers.planned import hanging_state
-    from acrobot_mj.sim import fastcb
+    import acrobot_mj.sim.fastcb as fastcb
 
     from acrobot_mj.controllers.protocol import as_controller, phases_of
 
@@ -239,8 +257,9 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     tau[steps] = np.asarray(last, dtype=float).reshape(-1)
     plan = getattr(controller, "plan", None)
     ref = plan.evaluate(t) if plan is not None else np.full((steps + 1, nu, 3), np.nan)
-    log = ArmLog(t, z, tau, phase, ref, phases_of(controller),
-                 column_names(arm))
+    meta = run_metadata(controller, arm=arm, simulated_arm=simulated_arm, timestep=timestep, integrator=integrator,
+                        duration=duration, initial_state=z0)
+    log = ArmLog(t, z, tau, phase, ref, phases_of(controller), column_names(arm), meta)
     switch = getattr(controller, "switch", None)
     if switch is not None:
         switched, switch_time = True, float(switch.time)

@@ -10,10 +10,7 @@ restored when the last binding exits -- also when the body raises.
 from __future__ import annotations
 
 import contextlib
-import csv
-import warnings
-import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -25,8 +22,10 @@ from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.controllers.protocol import as_controller, phases_of
 from acrobot_mj.errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
 from acrobot_mj.files import atomic_write, check_writable  # noqa: F401 - part of this module's API
+from acrobot_mj.sim.logfile import (TWO_LINK_COLUMNS, build, qualified_name, read_log, run_metadata,  # noqa: F401
+                                    save_log)
 from acrobot_mj.arm.model import (CALLBACK_LOCK, CCallback, Handles, captured_mujoco_warnings, load,
-                                  served_while_compiling, warning_messages)
+                                  served_while_compiling, simulated_arm, warning_messages)
 from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
 
 __all__ = [
@@ -242,25 +241,6 @@ def _serving(binding) -> Callable[[], None]:
 # --- logs --------------------------------------------------------------------------------------------------
 
 
-def save_log(path, arrays: dict, columns, table: Callable[[], np.ndarray]) -> Path:
-    """Write a log atomically: ``.npz`` of ``arrays``, or ``.csv`` of ``table()`` under a header of ``columns``
-    (every number to 17 significant digits, so it reads back exactly)."""
-    path = Path(path)
-    if path.suffix == ".npz":
-        def write(tmp: Path) -> None:
-            with open(tmp, "wb") as f:
-                np.savez(f, **arrays)
-    elif path.suffix == ".csv":
-        def write(tmp: Path) -> None:
-            with open(tmp, "w", newline="") as f:
-                w = csv.writer(f)
-                w.writerow(columns)
-                w.writerows([f"{x:.17g}" for x in row] for row in table())
-    else:
-        raise ParameterError(f"log file must end in .npz or .csv, got {str(path)!r}")
-    return atomic_write(path, write)
-
-
 @dataclass(frozen=True)
 class SimLog:
     """Time series of one closed-loop run, sampled at every physics step (n + 1 samples).
@@ -273,6 +253,8 @@ class SimLog:
       ref: planned elbow angle, velocity, acceleration (9)-(11) at t [rad, rad/s, rad/s^2], shape (n + 1, 3);
         NaN for controllers without a planned trajectory.
       phases: names of the phase indices.
+      meta: what made the run (:func:`acrobot_mj.sim.logfile.run_metadata`: arm, controller, plan, timestep,
+        versions ...), saved and loaded with the log; {} if unknown.
     """
 
     t: np.ndarray
@@ -281,67 +263,44 @@ class SimLog:
     phase: np.ndarray
     ref: np.ndarray
     phases: tuple
+    meta: dict = field(default_factory=dict, compare=False, repr=False)
 
-    COLUMNS = ("t", "q1", "q2", "q1dot", "q2dot", "tau", "phase", "q2bar", "q2bar_dot", "q2bar_ddot")
+    COLUMNS = TWO_LINK_COLUMNS
+
+    @property
+    def columns(self) -> tuple:
+        """The names of the columns of :meth:`table` (:attr:`COLUMNS`)."""
+        return self.COLUMNS
+
+    def as_columns(self) -> dict:
+        """Column name -> 1-D array of the samples, e.g. for ``pandas.DataFrame(log.as_columns())``."""
+        return dict(zip(self.columns, self.table().T))
 
     def table(self) -> np.ndarray:
         """All columns of :attr:`COLUMNS` as one (n + 1, 10) array."""
         return np.column_stack([self.t, self.z, self.tau, self.phase, self.ref])
 
     def save(self, path) -> Path:
-        """Save as ``.npz`` (arrays and phase names) or ``.csv`` (one row per sample, header row), atomically."""
+        """Save as ``.npz`` (arrays, phase names, metadata) or ``.csv`` (header row, metadata lines, one row per
+        sample), atomically (:mod:`acrobot_mj.sim.logfile`)."""
         return save_log(path, {"t": self.t, "z": self.z, "tau": self.tau, "phase": self.phase, "ref": self.ref,
-                               "phases": np.array(self.phases)}, self.COLUMNS, self.table)
+                               "phases": np.array(self.phases)}, self.COLUMNS, self.table, kind="SimLog",
+                        phases=self.phases, meta=self.meta)
 
     @classmethod
     def load(cls, path) -> "SimLog":
-        """Read a log written by :meth:`save` (either format).
+        """Read a log written by :meth:`save` (either format), with its metadata.
 
         Raises:
-          ParameterError: the file does not end in .npz or .csv, or is not such a log (the message names the
-            file and what is wrong: unreadable, a missing array or column, mismatched lengths, non-finite or
-            non-increasing times, non-finite states or torques, phases that are not indices of ``phases``). A CSV
-            keeps no phase names: phases 0 and 1 are read as tracking and balancing, higher ones as "phase N".
+          ParameterError: the file is not a SimLog (:func:`acrobot_mj.sim.logfile.read_log`: one line naming the
+            file and what is wrong). A CSV written without phase names reads phases 0 and 1 as tracking and
+            balancing, higher ones as "phase N".
         """
-        path = Path(path)
-        if path.suffix not in (".npz", ".csv"):
-            raise ParameterError(f"log file must end in .npz or .csv, got {str(path)!r}")
-        try:
-            if path.suffix == ".npz":
-                if path.is_file() and not zipfile.is_zipfile(path):
-                    raise ValueError("it is not an .npz file (a zip archive of arrays)")
-                with np.load(path, allow_pickle=False) as f:
-                    missing = [k for k in ("t", "z", "tau", "phase", "ref", "phases") if k not in f.files]
-                    if missing:
-                        raise ValueError(f"it has no array {', '.join(missing)}")
-                    t, z, tau, phase, ref = (np.asarray(f[k], dtype=float) for k in ("t", "z", "tau", "phase", "ref"))
-                    phases = tuple(str(x) for x in np.atleast_1d(f["phases"]).tolist())
-            else:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("error")  # numpy warns (instead of raising) on an empty file
-                    a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-                if a.shape[1] != len(cls.COLUMNS):
-                    raise ValueError(f"it has {a.shape[1]} columns, a log has {len(cls.COLUMNS)} ({', '.join(cls.COLUMNS)})")
-                t, z, tau, phase, ref = a[:, 0], a[:, 1:5], a[:, 5], a[:, 6], a[:, 7:10]
-                known = phase[np.isfinite(phase) & (phase < 64)]  # a CSV holds no phase names: number the extra ones
-                phases = ("tracking", "balancing") + tuple(f"phase {i}" for i in range(2, int(known.max(initial=1)) + 1))
-            n = t.shape[0] if t.ndim == 1 else -1
-            shapes = {"t": (t, (n,)), "z": (z, (n, 4)), "tau": (tau, (n,)), "phase": (phase, (n,)), "ref": (ref, (n, 3))}
-            bad = [f"{k} has shape {v.shape}, expected {want}" for k, (v, want) in shapes.items() if v.shape != want]
-            if n < 1 or bad:
-                raise ValueError("; ".join(bad) or "it holds no samples")
-            for k, v in (("t", t), ("z", z), ("tau", tau)):
-                if not np.all(np.isfinite(v)):
-                    raise ValueError(f"{k} is not finite everywhere")
-            if not np.all(np.diff(t) > 0):
-                raise ValueError("the times t do not increase")
-            if not (np.all(np.isfinite(phase)) and np.all(phase == np.round(phase))
-                    and np.all((0 <= phase) & (phase < len(phases)))):
-                raise ValueError(f"the phases must be whole numbers from 0 to {len(phases) - 1} ({', '.join(phases)})")
-        except (OSError, ValueError, KeyError, IndexError, EOFError, Warning, zipfile.BadZipFile) as exc:
-            why = (exc.strerror if isinstance(exc, OSError) else None) or " ".join(str(exc).split()) or type(exc).__name__
-            raise ParameterError(f"cannot read the log {str(path)!r}: {why}") from None
-        return cls(t, z, tau, phase.astype(int), ref, phases)
+        raw = read_log(path)
+        if raw["kind"] != "SimLog":
+            raise ParameterError(f"cannot read the log {str(path)!r} as a SimLog: it is an {raw['kind']}; read it"
+                                 " with acrobot_mj.sim.load_log")
+        return build(cls, raw)
 
 
 @dataclass(frozen=True)
@@ -450,6 +409,17 @@ def _arms(controller, params: AcrobotParams | None = None, model_error=None) -> 
         raise ParameterError(f"model error: {exc}") from None
 
 
+def _described(params: AcrobotParams):
+    """The :class:`~acrobot_mj.arm.description.Arm` of ``params``: the built-in Acrobot it is, if any."""
+    from acrobot_mj.arm.builtin import ARMS
+    from acrobot_mj.arm.description import ACTIVE, PASSIVE, Arm
+
+    for arm in ARMS.values():
+        if arm.joints == (PASSIVE, ACTIVE) and arm.to_params() == params:
+            return arm
+    return Arm.from_params(params, name="two-link Acrobot")
+
+
 def simulate(
     controller,
     *,
@@ -537,7 +507,12 @@ def simulate(
 
     trajectory = getattr(controller, "trajectory", None)
     ref = np.column_stack(trajectory.evaluate(t)) if trajectory is not None else np.full((n + 1, 3), np.nan)
-    log = SimLog(t, z, tau, phase, ref, phases_of(controller))
+    arm = _described(params)
+    meta = run_metadata(controller, arm=arm, timestep=timestep, integrator=integrator, duration=duration,
+                        initial_state=z0, simulated_arm=simulated_arm(simulated, damping=damping,
+                                                                      frictionloss=frictionloss, name=arm.name),
+                        **({} if perturbation is None else {"perturbation": qualified_name(perturbation)}))
+    log = SimLog(t, z, tau, phase, ref, phases_of(controller), meta)
     return SimResult(log, summarize(log, controller, balance_tol=balance_tol), calls, checks, mm_err, params,
                      simulated)
 
