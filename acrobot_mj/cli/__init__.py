@@ -18,7 +18,7 @@ import sys
 from acrobot_mj.errors import AcrobotError
 
 #: the commands, in the order ``--help`` lists them: each is the module ``acrobot_mj.cli.<name>``
-COMMANDS: tuple[str, ...] = ("check", "gains", "simulate", "reproduce", "render", "search", "compare",
+COMMANDS: tuple[str, ...] = ("check", "gains", "arms", "simulate", "reproduce", "render", "search", "compare",
                              "robustness", "bench", "claim3")
 
 
