@@ -123,7 +123,9 @@ def stabilizer_gain(params: AcrobotParams = PAPER, poles=PAPER_POLES) -> np.ndar
             raise
         ours, theirs = params.as_dict(), PAPER.as_dict()
         changed = [k for k in ours if ours[k] != theirs[k]]
-        c = np.linalg.cond(np.column_stack([np.linalg.matrix_power(A, i) @ B for i in range(4)]))
+        import control
+
+        c = np.linalg.cond(control.ctrb(A, B))
         why = str(exc).split("; choose poles")[0]
         raise ParameterError(
             f"the stabilizer (19) cannot be designed for this arm ({', '.join(f'{k} = {ours[k]:g}' for k in changed)};"
