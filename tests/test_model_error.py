@@ -165,4 +165,5 @@ def test_readme_python_example_shows_what_its_comments_say(tmp_path, capsys, mon
     lines = capsys.readouterr().out.strip().splitlines()
     assert re.match(r"Summary\(switched=True, switch_time=4\.13\d*", lines[0])
     assert lines[1] == "False {'m2': 1.1}"
+    assert lines[2] == "1.1 acrobot_mj.controllers.paper.HybridController 9.0"  # the saved log's metadata
     assert (tmp_path / "run.npz").exists()
