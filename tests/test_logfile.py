@@ -102,6 +102,10 @@ def test_both_kinds_of_log_roundtrip_with_their_metadata_in_both_formats(runs, t
         SimLog.load(tmp_path / "ArmLog.npz")
     with pytest.raises(ParameterError, match=r"SimLog\.csv' as an ArmLog: it is a SimLog"):
         ArmLog.load(tmp_path / "SimLog.csv")
+    odd = SimLog(two.t, two.z, two.tau, two.phase, two.ref, two.phases, {"note": float("nan")})
+    with pytest.raises(ParameterError, match="metadata must be JSON data"):
+        odd.save(tmp_path / "odd.npz")
+    assert not (tmp_path / "odd.npz").exists()
 
 
 def test_a_plain_function_is_named_and_a_log_without_metadata_still_loads(tmp_path):

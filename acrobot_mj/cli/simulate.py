@@ -67,7 +67,7 @@ def register(sub) -> None:
     p.add_argument("--duration", type=_float, default=10.0, help="simulated time [s] (default 10)")
     p.add_argument("--timestep", type=_float, default=1e-3, help="physics timestep [s] (default 0.001)")
     p.add_argument("--json", action="store_true", help="print the summary and both arms as one JSON object")
-    p.add_argument("--save", metavar="PATH", default=None, help="save the log as .npz or .csv")
+    p.add_argument("--save", metavar="PATH", default=None, help="save the log as .npz or .csv, with what made it (arm, controller, plan, timestep, versions)")
     add_param_args(p, model_error=True)
     add_plan_arg(p)
     add_controller_arg(p)

@@ -68,9 +68,13 @@ def _json(value) -> str:
             return x.item()
         if isinstance(x, np.ndarray):
             return x.tolist()
-        raise TypeError(f"metadata must be JSON data; got a {type(x).__name__}")
+        raise TypeError(f"a {type(x).__name__}")
 
-    return json.dumps(value, allow_nan=False, default=plain)
+    try:
+        return json.dumps(value, allow_nan=False, default=plain)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"a log's metadata must be JSON data (finite numbers, text, lists, dicts); got {exc}")\
+            from None
 
 
 def save_log(path, arrays: dict, columns, table: Callable[[], np.ndarray], *, kind: str = "SimLog",
