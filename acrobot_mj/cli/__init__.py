@@ -19,7 +19,7 @@ from acrobot_mj.errors import AcrobotError
 
 #: the commands, in the order ``--help`` lists them: each is the module ``acrobot_mj.cli.<name>``
 COMMANDS: tuple[str, ...] = ("check", "gains", "simulate", "reproduce", "render", "search", "compare",
-                             "robustness", "bench", "claim3")
+                             "robustness", "bench", "claim3", "view")
 
 
 def build_parser() -> argparse.ArgumentParser:
