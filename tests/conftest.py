@@ -106,11 +106,11 @@ def _checkout_copy(parent: Path) -> Path:
     return work
 
 
-def _run_timed(argv, cwd, timing_name) -> subprocess.CompletedProcess:
+def _run_timed(argv, cwd, timing_name, env=None) -> subprocess.CompletedProcess:
     """``subprocess.run`` with captured text output and TIMEOUT; prints the wall time (seen with -s or -rP)."""
     t0 = time.perf_counter()
     try:
-        run = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT)
+        run = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT, env=env)
     except subprocess.TimeoutExpired:
         pytest.fail(f"{timing_name}: no result within {TIMEOUT} s")
     print(f"README {timing_name}: {time.perf_counter() - t0:.1f} s")
@@ -127,11 +127,11 @@ class ReadmeRuns:
     def __init__(self, factory):
         self._factory, self._runs = factory, {}
 
-    def __call__(self, command: str):
+    def __call__(self, command: str, env=None):
         key = command.partition(" #")[0].strip()
         if key not in self._runs:
             work = _checkout_copy(self._factory.mktemp("readme"))
-            self._runs[key] = (_run_timed(["bash", "-c", command], work, key), work)
+            self._runs[key] = (_run_timed(["bash", "-c", command], work, key, env), work)
         return self._runs[key]
 
 
@@ -144,3 +144,33 @@ def readme_runs(tmp_path_factory):
 def checkout_copy(tmp_path):
     """A fresh copy of the checkout (see tests/test_readme.py) with .venv linked; returns its path."""
     return _checkout_copy(tmp_path)
+
+
+@pytest.fixture(scope="session")
+def display_env():
+    """The environment for a command that opens a window (``acrobot-mj view``): this one with DISPLAY set to a
+    virtual X server (Xvfb, started on a free display number for the session) and MUJOCO_GL unset (the viewer
+    uses GLFW). Without Xvfb the test is skipped, except in CI (CI=true), where it fails: CI must run it."""
+    xvfb = shutil.which("Xvfb")
+    if xvfb is None:
+        message = "Xvfb is not installed (scripts/setup.sh installs the Debian package xvfb when run as root)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(message)
+        pytest.skip(message)
+    read, write = os.pipe()
+    server = subprocess.Popen([xvfb, "-displayfd", str(write), "-screen", "0", "1280x720x24", "-nolisten", "tcp"],
+                              pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write)
+    with os.fdopen(read) as pipe:
+        number = pipe.readline().strip()  # Xvfb writes the display number once it accepts connections
+    if not number:
+        pytest.fail(f"Xvfb did not start (exit status {server.wait(10)})")
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "WAYLAND_DISPLAY")}
+    env["DISPLAY"] = f":{number}"
+    yield env
+    server.terminate()
+    try:
+        server.wait(10)
+    except subprocess.TimeoutExpired:  # pragma: no cover
+        server.kill()
+        server.wait()

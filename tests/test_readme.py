@@ -171,8 +171,15 @@ def _run_of(command, readme_runs):
     return readme_runs(command)
 
 
+def opens_a_window(command: str) -> bool:
+    """Whether a command opens MuJoCo's viewer (it then runs on conftest's virtual display, ``display_env``)."""
+    return bool(re.search(r"acrobot-mj\s+view\b", command))
+
+
 @pytest.mark.parametrize("command", _command_params(_COMMANDS))
-def test_readme_command(command, readme_runs):
+def test_readme_command(command, readme_runs, request):
+    if opens_a_window(command):
+        readme_runs(command, request.getfixturevalue("display_env"))
     run, work = _run_of(command, readme_runs)  # run once per session, in its own fresh copy (conftest.ReadmeRuns)
     last = run.stderr.strip().splitlines()[-3:]
     assert run.returncode == 0, f"exit {run.returncode}: {' | '.join(last)}"

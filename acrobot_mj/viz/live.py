@@ -21,6 +21,7 @@ import contextlib
 import math
 import os
 import queue
+import threading
 import time as _time
 from dataclasses import dataclass
 
@@ -120,8 +121,9 @@ class LiveRun:
 
     # --- the run ---------------------------------------------------------------------------------------------
 
-    def start(self) -> None:
-        """(Re)start: the initial state at t = 0, the controller reset, a fresh binding installed."""
+    def start(self, *, counted: bool = True) -> None:
+        """(Re)start: the initial state at t = 0, the controller reset, a fresh binding installed. A restart
+        adds one to :attr:`restarts` unless ``counted`` is False."""
         import mujoco
 
         from acrobot_mj.sim import fastcb
@@ -129,7 +131,7 @@ class LiveRun:
         from acrobot_mj.sim.runner import Binding, bound
 
         self._stack.close()
-        if self._started:
+        if self._started and counted:
             self.restarts += 1
         self._started = True
         mujoco.mj_resetData(self.model, self.data)
@@ -323,8 +325,10 @@ def watch(controller, *, arm, initial_state=None, duration: float | None = None,
     from acrobot_mj.arm.model import captured_mujoco_warnings
 
     keys: queue.SimpleQueue = queue.SimpleQueue()
+    before = set(threading.enumerate())
     handle = mujoco.viewer.launch_passive(run.model, run.data, key_callback=keys.put, show_left_ui=False,
                                           show_right_ui=False)
+    viewer_threads = set(threading.enumerate()) - before  # the viewer's render thread
     try:
         with captured_mujoco_warnings():
             if camera and run.model.ncam:
@@ -337,14 +341,21 @@ def watch(controller, *, arm, initial_state=None, duration: float | None = None,
             paused, lagging = False, False
             wall = prev = _time.perf_counter()  # the clock's anchor: at wall time `wall` the run was at `anchor`
             anchor, wall_run = 0, 0.0  # ... steps; wall time of this run so far [s], pauses excluded
+            # backspace is also the viewer's own reset key: it zeroes the data during a sync, which is detected
+            # below; the key and the detected reset, whichever comes first, make one restart
+            BOTH = 0.5  # [s] of wall time
+            backspace_at = reset_at = -math.inf
             while handle.is_running():
                 restart = False
                 while not keys.empty():
                     key = keys.get()
                     if key == _SPACE:
                         paused = not paused
-                    elif key in (_R, _BACKSPACE):
+                    elif key == _R:
                         restart = True
+                    elif key == _BACKSPACE:
+                        backspace_at = _time.perf_counter()
+                        restart = restart or backspace_at - reset_at > BOTH
                     elif key in (_UP, _DOWN):
                         run.select(+1 if key == _UP else -1)
                     elif key in (_RIGHT, _LEFT) and run.diverged is None:
@@ -370,13 +381,16 @@ def watch(controller, *, arm, initial_state=None, duration: float | None = None,
                 if total is not None and (run.steps >= total or run.diverged is not None):
                     break
                 if run.diverged is None and abs(run.data.time - run.time) > 1e-9 * max(1.0, run.time):
-                    run.start()  # the viewer's own reset (backspace, its Reset button) zeroed the data: a restart
-                    wall, anchor, wall_run = _time.perf_counter(), 0, 0.0
+                    reset_at = _time.perf_counter()  # the viewer's own reset (backspace, its Reset button)
+                    run.start(counted=reset_at - backspace_at > BOTH)
+                    wall, anchor, wall_run = reset_at, 0, 0.0
                 _time.sleep(max(0.0, _FRAME - (_time.perf_counter() - now)))
             return run.report(wall_time=wall_run)
     finally:
         run.close()
         handle.close()
+        for thread in viewer_threads:  # let it finish before the interpreter exits: its last steps and GLFW's
+            thread.join(timeout=10.0)  # atexit terminate must not overlap (a crash at exit)
 
 
 def _show(handle, run: LiveRun, paused: bool, speed: float, lagging: bool) -> None:
