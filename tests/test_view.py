@@ -56,3 +56,56 @@ def test_view_refuses_an_unreachable_display(main_cli, monkeypatch):
     rc, out, err = main_cli("view")
     assert rc == 2 and out == "" and err.count("\n") == 1
     assert "cannot open the display" in err and "xvfb-run" in err, err
+
+
+@pytest.fixture(scope="module")
+def paper_arm():
+    from acrobot_mj.arm.builtin import arm_from
+
+    return arm_from("paper")
+
+
+def test_restart_reproduces_the_run_and_a_push_is_a_pulse(paper_arm):
+    """The viewer's loop without a window (LiveRun): a restart is a fresh run (the controller reset), a push
+    moves the arm away from it and ends after its duration."""
+    from acrobot_mj.controllers.spec import build
+    from acrobot_mj.viz.live import LiveRun
+
+    run = LiveRun(build("paper", arm=paper_arm), arm=paper_arm, push_torque=5.0, push_duration=0.1)
+    try:
+        run.start()
+        assert run.advance(700)
+        first = run.state()
+        run.start()
+        assert run.restarts == 1 and run.time == 0.0 and np.array_equal(run.state(), run.z0)
+        assert run.advance(300) and run.advance(400)  # in pieces: the same steps
+        np.testing.assert_array_equal(run.state(), first)
+        run.start()
+        run.advance(300)
+        run.select(+1)  # the elbow
+        run.push(+1)
+        assert run.data.qfrc_applied[run.h.dof[1]] == 5.0
+        run.advance(99)
+        assert run.data.qfrc_applied[run.h.dof[1]] == 5.0  # still on after 99 of its 100 steps
+        run.advance(301)
+        assert not np.any(run.data.qfrc_applied) and run.pushes == 1
+        assert np.max(np.abs(run.state() - first)) > 1e-3
+    finally:
+        run.close()
+
+
+def test_divergence_is_reported_with_the_last_good_state_not_muJoCos_reset(paper_arm):
+    from acrobot_mj.viz.live import LiveRun
+
+    run = LiveRun(lambda t, z: 1e9 if t > 0.05 else 0.0, arm=paper_arm)  # a torque MuJoCo cannot integrate
+    try:
+        run.start()
+        assert not run.advance(200)
+        assert run.diverged.startswith("simulation diverged between t = ") and "Try a smaller timestep" in run.diverged
+        z = run.state()
+        assert np.all(np.isfinite(z)) and abs(z[0] - np.pi) < 0.5  # near hanging, not MuJoCo's q = 0 (upright)
+        assert not run.advance(10)  # stopped until a restart
+        run.start()
+        assert run.diverged is None and run.advance(10)
+    finally:
+        run.close()

@@ -11,9 +11,11 @@ from acrobot_mj.cli._common import (_float, add_controller_arg, add_initial_stat
 
 def _cmd_view(args) -> int:
     from acrobot_mj.arm.description import Arm
-    from acrobot_mj.errors import DivergenceError
+    from acrobot_mj.errors import DivergenceError, ParameterError
     from acrobot_mj.viz.live import KEYS, check_display, watch
 
+    if not args.push > 0:
+        raise ParameterError(f"--push must be a torque > 0 [N m], got {args.push!r}")
     check_display()  # before the work: no display, or an offscreen MUJOCO_GL, is one line
     controller, arm = controller_from_args(args)
     if arm is None:  # a two-link Acrobot: --arm (default the paper's) with --param

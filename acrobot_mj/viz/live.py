@@ -370,7 +370,7 @@ def watch(controller, *, arm, initial_state=None, duration: float | None = None,
                     wall_run += now - prev
                     due = anchor + int((now - wall) * speed / timestep + 1e-9)
                     lagging = due - run.steps > _MAX_LAG * speed / timestep
-                    if lagging:  # the loop cannot keep up: from here on it runs as fast as it can
+                    if lagging:  # the loop cannot keep up: the clock restarts here (slower than real time)
                         due = run.steps + int(_FRAME * speed / timestep) + 1
                         wall, anchor = now, due
                     if total is not None:
