@@ -9,7 +9,9 @@ from test_readme import README, readme_commands
 
 KEYS = {"bare_steps_per_s", "closed_loop_steps_per_s", "closed_loop_ratio", "search_candidates_per_s",
         "search_speedup", "render_fps", "reproduce_s", "three_link_bare_steps_per_s",
-        "three_link_batched_state_steps_per_s", "three_link_batched_ratio"}
+        "three_link_batched_state_steps_per_s", "three_link_batched_ratio", "robustness_runs_per_s",
+        "search_dask_candidates_per_s_1_worker", "search_dask_candidates_per_s_2_workers", "search_parallel_efficiency",
+        "loop_s_per_task", "dask_s_per_task"}
 
 
 def _bench_json(readme_runs) -> str:

@@ -85,6 +85,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP (Terminated)
         signum = getattr(exc, "signum", signal.SIGINT)
         what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"
+        if getattr(exc, "total", None):  # a parallel map (acrobot_mj.studies.parallel) says how far it got
+            what += f" after {len(exc.partial)} of {exc.total} tasks had finished (their results are not written)"
         print(f"{PROG} {args.command}: {what}", file=sys.stderr)
         return 128 + signum
 

@@ -414,3 +414,11 @@ def initial_state_from(args, size: int):
         raise ParameterError(f"--initial-state needs {size} numbers for this arm (q1..q{size // 2}, their"
                              f" rates), got {len(z)}")
     return z
+
+
+def add_scheduler_arg(p: argparse.ArgumentParser) -> None:
+    """--scheduler ADDRESS: run the command's tasks on a running Dask scheduler (:mod:`acrobot_mj.studies.parallel`)."""
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the work on the workers of a running Dask scheduler, e.g. tcp://HOST:8786 (started"
+                   " with `dask scheduler`, workers with `dask worker tcp://HOST:8786`); replaces --jobs. The"
+                   " results are the same as on this machine")

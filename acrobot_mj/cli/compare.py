@@ -18,7 +18,8 @@ def _cmd_compare(args) -> int:
 
         require_rendering()  # the video is the last output: fail before the runs, not after them
     runs = compare(args.controllers, starts=args.starts, seed=args.seed, duration=args.duration,
-                   timesteps=args.timesteps, reference=not args.no_reference, jobs=args.jobs, progress=not args.json)
+                   timesteps=args.timesteps, reference=not args.no_reference, jobs=args.jobs, scheduler=args.scheduler,
+                   progress=not args.json)
     paths = write_outputs(runs, args.out_dir, video=not args.no_video, progress=not args.json)
     if args.json:
         out = json.loads(paths["table_json"].read_text())
@@ -32,7 +33,7 @@ def _cmd_compare(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in
+    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, add_scheduler_arg
 
     p = sub.add_parser("compare", help="the paper's method vs the energy-based baseline, by the field's metrics",
                        description="Runs controllers on the same MuJoCo arm from seeded starts near (22) (and from"
@@ -51,6 +52,7 @@ def register(sub) -> None:
     p.add_argument("--no-reference", action="store_true", help="skip the scipy reference runs")
     p.add_argument("--jobs", type=_int_in(1, 64), default=1,
                    help="worker processes, 1 to 64, never more than the runs (default 1)")
+    add_scheduler_arg(p)
     p.add_argument("--duration", type=_float, default=DURATION, help="simulated time per run [s] (default 20)")
     p.add_argument("--out-dir", default="results/compare", help="output folder (default results/compare)")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side MP4")

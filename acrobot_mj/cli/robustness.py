@@ -20,7 +20,8 @@ def _cmd_robustness(args) -> int:
     for f in factories.values():
         f()  # build once here: a bad controller option fails before any worker starts
     results = run_benchmark(factories, categories=cats, n_levels=args.levels, reps=args.reps,
-                            profiles=args.profiles, seed=args.seed, jobs=args.jobs, progress=not args.no_progress)
+                            profiles=args.profiles, seed=args.seed, jobs=args.jobs, scheduler=args.scheduler,
+                            progress=not args.no_progress)
     paths = write_outputs(results, args.out_dir) if args.out_dir else {}
     if args.json:
         print_json({"settings": next(iter(results.values())).settings,
@@ -38,7 +39,7 @@ MAX_JOBS = 4 * _cores()
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import SEED_MAX, _int_in
+    from acrobot_mj.cli._common import SEED_MAX, _int_in, add_scheduler_arg
 
     p = sub.add_parser("robustness", help="robustness benchmark (double_pendulum leaderboard v2 categories)",
                        description="Success fraction per category and level under a model error, velocity noise,"
@@ -66,6 +67,7 @@ def register(sub) -> None:
     p.add_argument("--jobs", type=_int_in(1, MAX_JOBS), default=None,
                    help=f"worker processes, at most {MAX_JOBS} (4 per core); never more than the runs (default: all"
                    " cores)")
+    add_scheduler_arg(p)
     p.add_argument("--out-dir", default=None, help="write robustness.json, robustness.md and one PNG per category")
     p.add_argument("--json", action="store_true", help="print the scores as one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

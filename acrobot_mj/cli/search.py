@@ -24,6 +24,11 @@ PAPER_MAX_TORQUE = 180.0
 PAPER_BUDGET, ARM_BUDGET = 20000, 2000
 
 
+def _where(args) -> dict:
+    """Where the work runs: --jobs and --scheduler as keywords of the search functions."""
+    return {"jobs": args.jobs, "scheduler": args.scheduler}
+
+
 def _is_paper(args) -> bool:
     return args.arm in _PAPER_ARM
 
@@ -104,7 +109,8 @@ def _cmd_arm_map(args) -> int:
 
     arm, base, joint, x, y, xs, ys = _arm_map_setup(args)
     csv_path, png_path = _arm_map_paths(args)
-    rep = arm_search.run_map(arm, base, joint, x, y, xs, ys, csv_path=csv_path, png_path=png_path, progress=True)
+    rep = arm_search.run_map(arm, base, joint, x, y, xs, ys, csv_path=csv_path, png_path=png_path, progress=True,
+                             **_where(args))
     if args.json:
         print_json(rep)
     else:
@@ -127,7 +133,7 @@ def _cmd_map(args) -> int:
     _paper_map_args(args)
 
     rep = run_map(args.p1, parse_range(args.p2, "--p2"), parse_range(args.p3, "--p3"), out_dir=args.out_dir,
-                  progress=True)
+                  progress=True, **_where(args))
     if args.json:
         print_json(rep)
     else:
@@ -184,7 +190,8 @@ def _cmd_arm_optimize(args) -> int:
     arm = arm_from_args(args)
     max_torque = arm_search.DEFAULT_MAX_TORQUE if args.max_torque is None else args.max_torque
     args.budget = ARM_BUDGET if args.budget is None else args.budget
-    res = arm_search.optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, progress=True)
+    res = arm_search.optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, progress=True,
+                              **_where(args))
     cand_file = _optimize_outputs(args)[0]
     cands = []
     for rank, c in enumerate(res.candidates, 1):
@@ -230,7 +237,7 @@ def _cmd_optimize(args) -> int:
         return _cmd_arm_optimize(args)
     args.max_torque = PAPER_MAX_TORQUE if args.max_torque is None else args.max_torque
     args.budget = PAPER_BUDGET if args.budget is None else args.budget
-    res = optimize(max_torque=args.max_torque, budget=args.budget, seed=args.seed, progress=True)
+    res = optimize(max_torque=args.max_torque, budget=args.budget, seed=args.seed, progress=True, **_where(args))
     front_file, cand_file, png_file = _optimize_outputs(args)
     front_csv = write_csv(front_file, res.front, _CANDIDATE_KEYS + ("agrees",))
     cand_csv = write_csv(cand_file, res.candidates, _REPORT_KEYS)
@@ -267,11 +274,11 @@ def _cmd_verify(args) -> int:
     from acrobot_mj.cli._common import arm_from_args, print_json
 
     if _is_paper(args):
-        rep = verify(args.samples, seed=args.seed, progress=True)
+        rep = verify(args.samples, seed=args.seed, progress=True, **_where(args))
     else:
         from acrobot_mj.studies import arm_search
 
-        rep = arm_search.verify(arm_from_args(args), args.samples, seed=args.seed, progress=True)
+        rep = arm_search.verify(arm_from_args(args), args.samples, seed=args.seed, progress=True, **_where(args))
     path = write_csv(_verify_outputs(args)[0], rep["rows"])
     rep = {k: v for k, v in rep.items() if k != "rows"} | {"csv": str(path)}
     if args.json:
@@ -288,10 +295,16 @@ MAX_BUDGET = 1_000_000
 
 def register(subparsers) -> None:
     """Add ``search`` with the subcommands ``map``, ``optimize`` and ``verify`` to the CLI."""
-    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, _Parser, add_arm_arg
+    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, _Parser, add_arm_arg, add_scheduler_arg
     from acrobot_mj.studies.arm_search import DEFAULT_MAX_TORQUE
 
     seed = _int_in(0, SEED_MAX)
+
+    def add_where(q) -> None:
+        q.add_argument("--jobs", type=_int_in(1, 64), default=1,
+                       help="worker processes of a local Dask cluster, 1 to 64, never more than the chunks of 1024"
+                       " candidates (default 1: this process, whose batched kernel already uses every core)")
+        add_scheduler_arg(q)
     max_verify = verify.__kwdefaults__["pool"] // 10  # verify() draws at most a tenth of its pool
 
     p = subparsers.add_parser("search", help="batched search over the trajectory parameters (p1, p2, p3)",
@@ -326,6 +339,7 @@ def register(subparsers) -> None:
                    " 5), end turns -1, on every active joint)")
     m.add_argument("--out-dir", default="results/search", help="output folder (default results/search)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
+    add_where(m)
     m.set_defaults(func=_cmd_map, outputs=_map_outputs)
 
     o = sub.add_parser("optimize", help="smallest switch time under a torque limit; Pareto front",
@@ -345,6 +359,7 @@ def register(subparsers) -> None:
     o.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     o.add_argument("--out-dir", default="results/search", help="output folder (default results/search)")
     o.add_argument("--json", action="store_true", help="print one JSON object")
+    add_where(o)
     o.set_defaults(func=_cmd_optimize, outputs=_optimize_outputs)
 
     v = sub.add_parser("verify", help="agreement of the batched evaluator with MuJoCo on random candidates",
@@ -359,6 +374,7 @@ def register(subparsers) -> None:
     v.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     v.add_argument("--out-dir", default="results/search", help="output folder for search_verify.csv")
     v.add_argument("--json", action="store_true", help="print one JSON object")
+    add_where(v)
     v.set_defaults(func=_cmd_verify, outputs=_verify_outputs)
 
 

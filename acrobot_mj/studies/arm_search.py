@@ -319,29 +319,25 @@ def evaluate(arm, candidates, *, horizon: float = HORIZON, timestep: float = 1e-
     return ArmEvaluation(c, status == _SWITCHED, ts, peak, margin, status, steps)
 
 
+def _evaluate_chunk(task) -> ArmEvaluation:
+    arm, c, kwargs = task
+    return evaluate(arm, c, **kwargs)
+
+
 def evaluate_chunked(arm, candidates, *, chunk: int = 1024, progress: bool = False, desc: str = "search",
-                     **kwargs) -> tuple[ArmEvaluation, bool]:
-    """:func:`evaluate` in chunks, a tqdm bar when ``progress``; Ctrl-C between chunks keeps what was evaluated.
+                     engine=None, **kwargs) -> tuple[ArmEvaluation, bool]:
+    """:func:`evaluate` in chunks, one task each on ``engine`` (an :class:`~acrobot_mj.studies.parallel.Engine`;
+    None: this process), a tqdm bar when ``progress``; Ctrl-C keeps the chunks evaluated from the first.
 
     Returns ``(evaluation, interrupted)``; the evaluation holds the first ``len(evaluation)`` candidates.
     """
+    from acrobot_mj.studies.parallel import map_prefix
+
     arm = _arm(arm)
     c = check_plans(arm, candidates)
-    parts, bar, interrupted = [], None, False
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(c), desc=desc, unit="cand", unit_scale=True, leave=False)
-    try:
-        for start in range(0, len(c), chunk):
-            parts.append(evaluate(arm, c[start:start + chunk], **kwargs))
-            if bar is not None:
-                bar.update(len(parts[-1]))
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        if bar is not None:
-            bar.close()
+    tasks = [(arm, c[start:start + chunk], kwargs) for start in range(0, len(c), chunk)]
+    parts, interrupted = map_prefix(engine, _evaluate_chunk, tasks, progress=progress, desc=desc, unit="cand",
+                                    weights=[len(t[1]) for t in tasks], what="chunk")
     return ArmEvaluation.concat(parts, c.shape[1]), interrupted
 
 
@@ -409,14 +405,25 @@ def _turns(turns) -> tuple:
     return tuple(int(k) for k in t)
 
 
+def _verified_row(task) -> dict:
+    """One candidate's row with the figures of its MuJoCo run (:func:`mujoco_run`) and ``agrees``."""
+    arm, rows, row, horizon = task
+    row = dict(row)
+    row.update(mujoco_run(arm, plan_of(arm, rows), duration=horizon))
+    row["agrees"] = search.agrees(row, row)
+    return row
+
+
 def verify(arm, samples: int = 200, *, seed: int | None = 0, threshold: float = MARGIN_THRESHOLD,
            bounds=SEARCH_BOUNDS, turns=TURNS, horizon: float = HORIZON, pool: int = 4000,
-           progress: bool = False) -> dict:
+           progress: bool = False, jobs: int = 1, scheduler: str | None = None) -> dict:
     """The evaluator against MuJoCo on a stratified random sample (as :func:`acrobot_mj.studies.search.verify`).
 
     ``pool`` random plans (parameters uniform in ``bounds``, end turns uniform in ``turns``) are evaluated;
     ``samples`` of them, half among those the evaluator says switched (as many as there are), are run in MuJoCo
     for the horizon. Returns the figures of :func:`~acrobot_mj.studies.search.agreement_stats` and ``rows``.
+    ``jobs``, ``scheduler``: where the pool's chunks and the MuJoCo runs are done
+    (:class:`~acrobot_mj.studies.parallel.Engine`); the plans are drawn here, so the result is the same.
     """
     arm = _arm(arm)
     if not (isinstance(samples, int) and samples >= 2):
@@ -424,23 +431,17 @@ def verify(arm, samples: int = 200, *, seed: int | None = 0, threshold: float = 
     if samples > pool // 10:
         raise ParameterError(f"samples must be at most {pool // 10} (a tenth of the pool of {pool} candidates it is"
                              f" drawn from), got {samples}")
-    rng = np.random.default_rng(seed)
-    ev = evaluate(arm, _random_plans(arm, pool, rng, bounds, _turns(turns)), horizon=horizon)
-    rows, interrupted = [], False
-    idx = _stratified(ev, samples, rng)
-    it = idx
-    if progress:
-        from tqdm import tqdm
+    from acrobot_mj.studies.parallel import Engine, map_prefix
 
-        it = tqdm(idx, desc="verify (MuJoCo)", unit="run", leave=False)
-    try:
-        for i in it:
-            row = ev.row(int(i))
-            row.update(mujoco_run(arm, plan_of(arm, ev.plans[i]), duration=horizon))
-            row["agrees"] = search.agrees(row, row)
-            rows.append(row)
-    except KeyboardInterrupt:
-        interrupted = True
+    rng = np.random.default_rng(seed)
+    plans = _random_plans(arm, pool, rng, bounds, _turns(turns))
+    with Engine(jobs=jobs, scheduler=scheduler) as engine:
+        chunks = [(arm, plans[i:i + 1024], {"horizon": horizon}) for i in range(0, pool, 1024)]
+        ev = ArmEvaluation.concat(engine.map(_evaluate_chunk, chunks, what="chunk"), len(arm.active))
+        idx = _stratified(ev, samples, rng)
+        rows, interrupted = map_prefix(engine, _verified_row,
+                                       [(arm, ev.plans[i], ev.row(int(i)), horizon) for i in idx],
+                                       progress=progress, desc="verify (MuJoCo)", unit="run", what="MuJoCo run")
     return search.agreement_stats(rows, threshold=threshold, keys=("params",)) | {
         "arm": arm.name, "seed": seed, "horizon": horizon, "pool": pool, "interrupted": interrupted, "rows": rows}
 
@@ -500,7 +501,8 @@ class ArmOptimizeResult(NamedTuple):
 
 def optimize(arm, *, max_torque: float = DEFAULT_MAX_TORQUE, budget: int = 20000, seed: int | None = 0,
              turns=TURNS, bounds=SEARCH_BOUNDS, top: int = 5, threshold: float = MARGIN_THRESHOLD,
-             horizon: float = HORIZON, settle: float = 4.0, progress: bool = False) -> ArmOptimizeResult:
+             horizon: float = HORIZON, settle: float = 4.0, progress: bool = False, jobs: int = 1,
+             scheduler: str | None = None) -> ArmOptimizeResult:
     """Smallest switch time with every motor's peak torque <= ``max_torque`` [N m] and margin >= threshold.
 
     The method of :func:`acrobot_mj.studies.search.optimize` over the 3 nu continuous parameters (each joint's
@@ -510,8 +512,12 @@ def optimize(arm, *, max_torque: float = DEFAULT_MAX_TORQUE, budget: int = 20000
     cloud; exactly ``budget`` candidates. Every reported candidate is re-run in MuJoCo for switch time +
     ``settle`` [s] (best first, near-duplicates skipped) and kept only if MuJoCo agrees: switched, switch time
     within 10 ms, every motor's peak torque up to the switch <= max_torque, balanced. Ctrl-C keeps what was found.
+    ``jobs``, ``scheduler``: where the chunks of candidates are evaluated
+    (:class:`~acrobot_mj.studies.parallel.Engine`); every candidate is drawn here, so the result is the same.
     """
     from scipy.stats import qmc
+
+    from acrobot_mj.studies.parallel import Engine
 
     arm = _arm(arm)
     max_torque, threshold, horizon = (positive_number(name, v) for name, v in (
@@ -532,29 +538,32 @@ def optimize(arm, *, max_torque: float = DEFAULT_MAX_TORQUE, budget: int = 20000
         c[:, :, 3] = k
         return c
 
-    def run(x, k, desc):
-        return evaluate_chunked(arm, plans(x, k), progress=progress, desc=desc, horizon=horizon)
+    engine = Engine(jobs=jobs, scheduler=scheduler)
 
-    n_global = budget // 2
-    x = lo + width * qmc.LatinHypercube(d=3 * nu, seed=rng).random(n_global)
-    ev, interrupted = run(x, rng.choice(np.asarray(turns, float), size=(n_global, nu)), "optimize: sampling")
-    parts = [ev]
-    rounds, n_elite = 8, 16
-    per_round = (budget - n_global) // rounds
-    per_round -= per_round % min(n_elite, per_round)  # a whole number of points per elite
-    for r in range(rounds + 1):
-        size = per_round if r < rounds else budget - n_global - rounds * per_round
-        if interrupted or size == 0:
-            break
-        allev = ArmEvaluation.concat(parts, nu)
-        elite = np.argsort(_score(allev, max_torque, threshold, horizon), kind="stable")[:n_elite]
-        centres = search._cloud_centres(elite, size)
-        sigma = width * 0.05 * (0.3 / 5.0) ** (min(r, rounds - 1) / max(1, rounds - 1))
-        xc = allev.plans[centres, :, :3].reshape(size, -1)
-        xc = np.clip(xc + rng.normal(size=xc.shape) * sigma, lo, hi)
-        desc = f"optimize: refine {r + 1}/{rounds}" if r < rounds else "optimize: refine, rest of the budget"
-        ev, interrupted = run(xc, allev.plans[centres, :, 3], desc)
-        parts.append(ev)
+    def run(x, k, desc):
+        return evaluate_chunked(arm, plans(x, k), progress=progress, desc=desc, horizon=horizon, engine=engine)
+
+    with engine:
+        n_global = budget // 2
+        x = lo + width * qmc.LatinHypercube(d=3 * nu, seed=rng).random(n_global)
+        ev, interrupted = run(x, rng.choice(np.asarray(turns, float), size=(n_global, nu)), "optimize: sampling")
+        parts = [ev]
+        rounds, n_elite = 8, 16
+        per_round = (budget - n_global) // rounds
+        per_round -= per_round % min(n_elite, per_round)  # a whole number of points per elite
+        for r in range(rounds + 1):
+            size = per_round if r < rounds else budget - n_global - rounds * per_round
+            if interrupted or size == 0:
+                break
+            allev = ArmEvaluation.concat(parts, nu)
+            elite = np.argsort(_score(allev, max_torque, threshold, horizon), kind="stable")[:n_elite]
+            centres = search._cloud_centres(elite, size)
+            sigma = width * 0.05 * (0.3 / 5.0) ** (min(r, rounds - 1) / max(1, rounds - 1))
+            xc = allev.plans[centres, :, :3].reshape(size, -1)
+            xc = np.clip(xc + rng.normal(size=xc.shape) * sigma, lo, hi)
+            desc = f"optimize: refine {r + 1}/{rounds}" if r < rounds else "optimize: refine, rest of the budget"
+            ev, interrupted = run(xc, allev.plans[centres, :, 3], desc)
+            parts.append(ev)
     allev = ArmEvaluation.concat(parts, nu)
 
     score = _score(allev, max_torque, threshold, horizon)
@@ -612,15 +621,21 @@ def map_grid(arm, base, joint: int, x: str, y: str, xs, ys) -> np.ndarray:
 
 
 def run_map(arm, base, joint: int, x: str, y: str, xs, ys, *, csv_path, png_path, progress: bool = False,
-            threshold: float = MARGIN_THRESHOLD, horizon: float = HORIZON) -> dict:
-    """Evaluate the grid of :func:`map_grid`, write its CSV (one row per candidate) and heatmap PNG.
+            threshold: float = MARGIN_THRESHOLD, horizon: float = HORIZON, jobs: int = 1,
+            scheduler: str | None = None) -> dict:
+    """Evaluate the grid of :func:`map_grid`, write its CSV (one row per candidate) and heatmap PNG. ``jobs``,
+    ``scheduler``: where its chunks are evaluated (:class:`~acrobot_mj.studies.parallel.Engine`).
 
     Returns dict with the paths, ``evaluated``, ``grid``, ``switched``, ``interrupted`` and ``fastest`` (the row
     with the smallest switch time and margin >= threshold, or None).
     """
     arm = _arm(arm)
     c = map_grid(arm, base, joint, x, y, xs, ys)
-    ev, interrupted = evaluate_chunked(arm, c, progress=progress, desc="search map", horizon=horizon)
+    from acrobot_mj.studies.parallel import Engine
+
+    with Engine(jobs=jobs, scheduler=scheduler) as engine:
+        ev, interrupted = evaluate_chunked(arm, c, progress=progress, desc="search map", horizon=horizon,
+                                           engine=engine)
     a = arm.active.index(joint - 1)
     rows = []
     for i in range(len(ev)):

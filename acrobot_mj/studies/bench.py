@@ -10,6 +10,13 @@ tests; the suite runs :func:`run` once with a tiny size as a smoke test. Keys of
 * ``search_candidates_per_s``, ``search_candidate_steps_per_s``: the batched evaluator
   (:func:`acrobot_mj.studies.search.benchmark`); ``search_speedup``: its candidate-steps per second over the bare
   ``mj_step`` rate measured interleaved with it;
+* ``robustness_runs_per_s``: closed-loop runs per second of the robustness benchmark (reduced size: the paper's
+  controller, the delay and torque-response categories, in this process);
+* ``search_dask_candidates_per_s_1_worker``, ``..._2_workers``: the batched evaluator's candidates per second
+  on a local Dask cluster of 1 and of 2 worker processes (one numba thread each; the cluster's start is not
+  timed); ``search_parallel_efficiency`` = rate with 2 / (2 x rate with 1);
+* ``loop_s_per_task``, ``dask_s_per_task``: seconds per trivial task of a map of 100 in a plain loop and on the
+  local cluster of 2 workers (the cost of the Dask path for small jobs);
 * ``render_fps``: frames per second of a 640x480 video including the physics and the H.264 encoding
   (``render_only_fps``: rendering alone);
 * ``reproduce_s``: wall time of the reproduction (runs, reference, figures, claims).
@@ -23,7 +30,7 @@ import time
 
 import numpy as np
 
-__all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "run"]
+__all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "robustness_runs_per_s", "dask_figures", "run"]
 
 
 def _median_rate(fn, repeats: int) -> float:
@@ -67,6 +74,68 @@ def closed_loop_steps_per_s(steps: int = 10000, repeats: int = 5, *, compiled: b
     return _median_rate(once, repeats)
 
 
+def robustness_runs_per_s(*, size: float = 1.0) -> float:
+    """Runs per second of :func:`acrobot_mj.studies.robustness.run_benchmark` (the paper's controller, delay and
+    torque response, ``max(2, 5 size)`` levels each, 10 s runs (1 s below size 1); in this process, the
+    controller built before the timing)."""
+    from acrobot_mj.studies import robustness
+
+    n = max(2, int(5 * size))
+    kw = dict(categories=("delay", "torque_response"), jobs=1)
+    factories = {"paper": robustness._Factory("paper")}
+    robustness.run_benchmark(factories, n_levels=2, duration=0.1, **kw)  # builds the controller: not timed
+    t0 = time.perf_counter()
+    res = robustness.run_benchmark(factories, n_levels=n, duration=robustness.DURATION if size >= 1.0 else 1.0, **kw)
+    runs = sum(c.runs for c in res["paper"].categories.values())
+    return runs / (time.perf_counter() - t0)
+
+
+def _noop(x):
+    return x
+
+
+def dask_figures(*, size: float = 1.0, repeats: int = 3) -> dict:
+    """The search on a local Dask cluster of 1 and 2 workers, and the cost per task of Dask against a plain loop.
+
+    Returns dict with ``search_dask_candidates_per_s_1_worker``, ``search_dask_candidates_per_s_2_workers``
+    (medians of ``repeats``), ``search_parallel_efficiency``, ``loop_s_per_task`` and ``dask_s_per_task`` (100
+    trivial tasks).
+    """
+    from acrobot_mj.studies import search
+    from acrobot_mj.studies.parallel import Engine
+
+    rng = np.random.default_rng(0)
+    lo, hi = np.array(search.SEARCH_BOUNDS).T
+    n = max(64, int(2000 * size))
+    horizon = 10.0 if size >= 1.0 else 1.0
+    out = {}
+    for workers in (1, 2):
+        with Engine(jobs=workers, in_process=False) as engine:
+            warm = lo + (hi - lo) * rng.random((2 * workers, 3))
+            search.evaluate_chunked(warm, chunk=1, engine=engine, horizon=0.01)  # starts the workers, loads kernels
+
+            def once() -> float:
+                p = lo + (hi - lo) * rng.random((n, 3))
+                t0 = time.perf_counter()
+                search.evaluate_chunked(p, chunk=max(8, n // 32), engine=engine, horizon=horizon)
+                return n / (time.perf_counter() - t0)
+
+            out[f"search_dask_candidates_per_s_{workers}_worker{'s' if workers > 1 else ''}"] = _median_rate(
+                once, repeats)
+            if workers == 2:
+                engine.map(_noop, range(10))
+                t0 = time.perf_counter()
+                engine.map(_noop, range(100))
+                out["dask_s_per_task"] = (time.perf_counter() - t0) / 100
+    out["search_parallel_efficiency"] = (out["search_dask_candidates_per_s_2_workers"]
+                                         / (2 * out["search_dask_candidates_per_s_1_worker"]))
+    with Engine(jobs=1) as engine:
+        t0 = time.perf_counter()
+        engine.map(_noop, range(100))
+        out["loop_s_per_task"] = (time.perf_counter() - t0) / 100
+    return out
+
+
 def reproduce_seconds() -> float:
     """Wall time of the command ``acrobot-mj reproduce`` (a fresh process: runs, reference, figures, claims, MP4)."""
     import subprocess
@@ -103,6 +172,8 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["search_bare_steps_per_s"] = sb["bare_steps_per_s"]  # the bare rate measured interleaved with the search
     out["search_speedup"] = sb["speedup"]
     out["search_threads"] = sb["threads"]
+    out["robustness_runs_per_s"] = robustness_runs_per_s(size=size)
+    out.update(dask_figures(size=size, repeats=repeats))
     from acrobot_mj.studies.bench_nlink import benchmark as nlink_benchmark
 
     nb = nlink_benchmark(batch=max(16, int(2000 * size)), steps=max(10, int(1000 * size)), bare_steps=steps,
@@ -124,6 +195,6 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
 
 
 def _cores() -> int:
-    import os
+    from acrobot_mj.studies.parallel import cores
 
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return cores()

@@ -163,10 +163,12 @@ def _whole_number(name: str, value, low: int, high: int | None = None) -> int:
 
 def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED, offset: float = START_OFFSET,
             duration: float = DURATION, timesteps=TIMESTEPS, reference: bool = True, exact: bool = True,
-            jobs: int = 1, progress: bool = False) -> list[ComparedRun]:
+            jobs: int = 1, scheduler: str | None = None, progress: bool = False) -> list[ComparedRun]:
     """Run each controller spec from :func:`start_states` ``(starts, seed, offset)`` for ``duration`` s at every
     RK4 timestep of ``timesteps`` [s] and, with ``reference``, through the scipy reference; with ``exact``,
-    also from (22) exactly. ``jobs`` worker processes (1: in this process). Arguments are checked before any run.
+    also from (22) exactly. ``jobs`` worker processes of a local Dask cluster (1: in this process), or the workers
+    of the Dask scheduler at ``scheduler`` (:mod:`acrobot_mj.studies.parallel`). Arguments are checked before any
+    run.
     """
     from acrobot_mj.sim.runner import INITIAL_STATE
 
@@ -189,7 +191,7 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
     tasks = [(spec, tuple(z), duration, timesteps, reference, i == 0) for spec in specs for i, z in enumerate(z0s)]
     if exact:
         tasks += [(spec, INITIAL_STATE, duration, timesteps, reference, False) for spec in specs]
-    out = _run_tasks(tasks, jobs, progress)
+    out = _run_tasks(tasks, jobs, progress, scheduler)
     runs = []
     for j, (spec, label) in enumerate(zip(specs, labels)):
         mine = out[j * starts:(j + 1) * starts]
@@ -205,32 +207,11 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
     return runs
 
 
-def _run_tasks(tasks, jobs: int, progress: bool) -> list:
-    bar = None
-    if progress:
-        from tqdm import tqdm
+def _run_tasks(tasks, jobs: int, progress: bool, scheduler: str | None = None) -> list:
+    from acrobot_mj.studies.parallel import run_tasks
 
-        bar = tqdm(total=len(tasks), desc="compare", unit="start", leave=False)
-    results = [None] * len(tasks)
-    try:
-        if jobs == 1:
-            for k, task in enumerate(tasks):
-                results[k] = _measure(task)
-                if bar is not None:
-                    bar.update(1)
-        else:  # a pool of processes that raises (BrokenProcessPool) if a worker dies, e.g. killed for memory
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
-            with ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=mp.get_context("spawn")) as pool:
-                for k, r in enumerate(pool.map(_measure, tasks)):
-                    results[k] = r
-                    if bar is not None:
-                        bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    return results
+    return run_tasks(_measure, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="compare", unit="start",
+                     what="run")
 
 
 def _fmt(v) -> str:

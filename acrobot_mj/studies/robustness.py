@@ -61,7 +61,6 @@ negative J2 above 1.15 x m2 l2, and scaling the pivot inertia of link 1 by 0.75 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -73,6 +72,7 @@ from acrobot_mj.sim.disturb import Disturbed, random_pulses
 from acrobot_mj.errors import AcrobotError, ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.spec import BUILTIN_SPECS as CONTROLLER_SPECS, ROBUST2_OPTIONS, build, parse_options
+from acrobot_mj.studies.parallel import cores, run_tasks
 
 __all__ = [
     "DP_ARM",
@@ -431,40 +431,34 @@ class BenchmarkResult:
 
 # --- parallel driver ------------------------------------------------------------------------------------------
 
-_WORKER: dict = {}
-
-
-def _init_worker(factories: dict, duration: float, timestep: float) -> None:
-    _WORKER.clear()
-    _WORKER.update(factories=factories, built={}, duration=duration, timestep=timestep)
-
-
-def _controller(name: str):
-    built = _WORKER["built"]
-    if name not in built:
-        built[name] = _WORKER["factories"][name]()
-    return built[name]
+#: controllers built in this process, by factory (a worker builds each controller once and reuses it)
+_BUILT: dict = {}
 
 
 def _work(task):
-    k, name, case = task
-    return k, run_case(_controller(name), case, duration=_WORKER["duration"], timestep=_WORKER["timestep"])
+    factory, case, duration, timestep = task
+    if factory not in _BUILT:
+        _BUILT[factory] = factory()
+    return run_case(_BUILT[factory], case, duration=duration, timestep=timestep)
 
 
 def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES), n_levels: int = 21,
                   reps: int | None = None, profiles: int = 50, seed: int = 0, jobs: int | None = None,
-                  progress: bool = False, duration: float = DURATION, timestep: float = TIMESTEP
-                  ) -> dict[str, BenchmarkResult]:
+                  scheduler: str | None = None, progress: bool = False, duration: float = DURATION,
+                  timestep: float = TIMESTEP) -> dict[str, BenchmarkResult]:
     """Run the benchmark for each controller; returns name -> :class:`BenchmarkResult`.
 
     Args:
-      factories: name -> a picklable zero-argument callable that builds the controller (each worker builds it
-        once), designed for the paper's arm; only the model category simulates another arm (a model error).
+      factories: name -> a picklable, hashable zero-argument callable that builds the controller (each worker
+        process builds it once; :class:`_Factory` of a spec is one), designed for the paper's arm; only the model
+        category simulates another arm (a model error).
       categories: which categories to run (names of :data:`CATEGORIES`).
       n_levels: levels per category (21 in theirs); reps: runs per level of the noise categories (default 10);
         profiles: random perturbation profiles (50).
       seed: root seed; the same seed gives the same runs and scores.
-      jobs: worker processes (default: the cores available); 1 runs in this process.
+      jobs: worker processes of a local Dask cluster (default: the cores available, never more than the runs); 1
+        runs in this process. scheduler: a Dask scheduler's address (``tcp://HOST:PORT``) to run on instead
+        (:mod:`acrobot_mj.studies.parallel`); the runs and scores are the same either way.
       progress: a tqdm progress bar on stderr.
       duration [s], timestep [s]: of every run (10 s at 2 ms, as theirs).
     """
@@ -474,34 +468,9 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
         raise ParameterError(f"need n_levels >= 2, profiles >= 1, reps >= 1; got {n_levels}, {profiles}, {reps}")
     per_cat = {c: cases(c, n_levels=n_levels, reps=reps, profiles=profiles, seed=seed) for c in categories}
     flat = [(name, case) for name in factories for c in categories for case in per_cat[c]]
-    tasks = [(i, name, case) for i, (name, case) in enumerate(flat)]
-    results: list = [None] * len(tasks)
-    jobs = min(jobs or _cores(), max(1, len(tasks)))  # no idle workers (each one costs memory)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(tasks), desc="robustness", unit="run")
-    try:
-        if jobs == 1:
-            _init_worker(factories, duration, timestep)
-            for t in tasks:
-                k, r = _work(t)
-                results[k] = r
-                if bar is not None:
-                    bar.update(1)
-        else:
-            import multiprocessing as mp
-
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(jobs, initializer=_init_worker, initargs=(factories, duration, timestep)) as pool:
-                for k, r in pool.imap_unordered(_work, tasks, chunksize=4):
-                    results[k] = r
-                    if bar is not None:
-                        bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
+    tasks = [(factories[name], case, duration, timestep) for name, case in flat]
+    results = run_tasks(_work, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="robustness",
+                        unit="run", what="run")
     out = {}
     settings = {"n_levels": n_levels, "reps": reps, "profiles": profiles, "seed": seed, "duration_s": duration,
                 "timestep_s": timestep, "torque_scale": TORQUE_SCALE, "damping_scale": DAMPING_SCALE,
@@ -520,7 +489,7 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
 
 
 def _cores() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return cores()
 
 
 # --- controllers by name --------------------------------------------------------------------------------------
@@ -637,11 +606,11 @@ def output_paths(out_dir, categories) -> dict:
 # --- command line ---------------------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
 class _Factory:
-    """A picklable controller factory for the worker processes."""
+    """A picklable, hashable controller factory for the worker processes: the controller of a spec."""
 
-    def __init__(self, spec: str):
-        self.spec = spec
+    spec: str
 
     def __call__(self):
         return build_controller(self.spec)

@@ -339,33 +339,28 @@ def evaluate(
 SEARCH_BOUNDS = ((0.05, 0.95), (0.5, 20.0), (0.5, 20.0))
 
 
-def evaluate_chunked(p, *, chunk: int = 1024, progress: bool = False, desc: str = "search",
-                     **kwargs) -> tuple[Evaluation, bool]:
-    """:func:`evaluate` in chunks of ``chunk`` candidates, with a tqdm bar on stderr when ``progress``.
+def _evaluate_chunk(task) -> Evaluation:
+    p, kwargs = task
+    return evaluate(p, **kwargs)
 
-    Ctrl-C (KeyboardInterrupt) between chunks stops the evaluation and returns what was evaluated so far.
+
+def evaluate_chunked(p, *, chunk: int = 1024, progress: bool = False, desc: str = "search", engine=None,
+                     **kwargs) -> tuple[Evaluation, bool]:
+    """:func:`evaluate` in chunks of ``chunk`` candidates, one task each on ``engine`` (an
+    :class:`~acrobot_mj.studies.parallel.Engine`; None: this process), with a tqdm bar on stderr when ``progress``.
+    The result does not depend on the engine: every candidate is evaluated on its own.
+
+    Ctrl-C (KeyboardInterrupt) stops the evaluation and returns what was evaluated: the chunks finished from the first.
 
     Returns:
       ``(evaluation, interrupted)``; the evaluation holds the first ``len(evaluation)`` rows of ``p``.
     """
-    p = check_candidates(p)
-    parts: list[Evaluation] = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    from acrobot_mj.studies.parallel import map_prefix
 
-        bar = tqdm(total=len(p), desc=desc, unit="cand", unit_scale=True, leave=False)
-    interrupted = False
-    try:
-        for start in range(0, len(p), chunk):
-            parts.append(evaluate(p[start:start + chunk], **kwargs))
-            if bar is not None:
-                bar.update(len(parts[-1]))
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        if bar is not None:
-            bar.close()
+    p = check_candidates(p)
+    tasks = [(p[start:start + chunk], kwargs) for start in range(0, len(p), chunk)]
+    parts, interrupted = map_prefix(engine, _evaluate_chunk, tasks, progress=progress, desc=desc, unit="cand",
+                                    weights=[len(t[0]) for t in tasks], what="chunk")
     return Evaluation.concat(parts), interrupted
 
 
@@ -410,13 +405,26 @@ def agrees(row: dict, mj: dict, *, tol: float = SWITCH_TIME_TOL) -> bool:
     return not row["switched"] or abs(row["switch_time"] - mj["mujoco_switch_time"]) <= tol
 
 
+def _verified_row(task) -> dict:
+    """One candidate's row with the figures of its MuJoCo run (:func:`mujoco_run`) and ``agrees``."""
+    row, horizon = task
+    row = dict(row)
+    row.update(mujoco_run(row["p1"], row["p2"], row["p3"], duration=horizon))
+    row["agrees"] = agrees(row, row)
+    return row
+
+
 def verify(samples: int = 200, *, seed: int | None = 0, threshold: float = MARGIN_THRESHOLD,
-           bounds=SEARCH_BOUNDS, horizon: float = HORIZON, pool: int = 20000, progress: bool = False) -> dict:
+           bounds=SEARCH_BOUNDS, horizon: float = HORIZON, pool: int = 20000, progress: bool = False, jobs: int = 1,
+           scheduler: str | None = None) -> dict:
     """Measure the evaluator's agreement with MuJoCo on a random sample.
 
     A pool of ``pool`` candidates uniform in ``bounds`` is evaluated; ``samples`` of them are drawn at random,
     half among those the evaluator says switched and half among the others (a stratified random sample: a
-    uniform one would hold only ~5 % successes), and each is run in MuJoCo for the full horizon.
+    uniform one would hold only ~5 % successes), and each is run in MuJoCo for the full horizon. ``jobs``,
+    ``scheduler``: where the pool's chunks and the MuJoCo runs are done
+    (:class:`~acrobot_mj.studies.parallel.Engine`); the sample is drawn here, so the result is the same. Ctrl-C
+    keeps the rows verified from the first.
 
     Returns:
       dict with the counts, ``verdict_agreement`` (all), ``verdict_agreement_above_threshold`` (|margin| >=
@@ -429,27 +437,20 @@ def verify(samples: int = 200, *, seed: int | None = 0, threshold: float = MARGI
     if samples > pool // 10:
         raise ParameterError(f"samples must be at most {pool // 10} (a tenth of the pool of {pool} candidates it is"
                              f" drawn from), got {samples}")
+    from acrobot_mj.studies.parallel import Engine, map_prefix
+
     rng = np.random.default_rng(seed)
     lo, hi = np.array(bounds, dtype=float).T
-    ev = evaluate(lo + (hi - lo) * rng.random((pool, 3)), horizon=horizon)
-    ok, bad = np.flatnonzero(ev.switched), np.flatnonzero(~ev.switched)
-    n_ok = min(samples // 2, ok.size)
-    idx = np.concatenate([rng.choice(ok, n_ok, replace=False), rng.choice(bad, samples - n_ok, replace=False)])
-    rng.shuffle(idx)
-    rows, interrupted = [], False
-    it = idx
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(idx, desc="verify (MuJoCo)", unit="run", leave=False)
-    try:
-        for i in it:
-            row = ev.row(int(i))
-            row.update(mujoco_run(row["p1"], row["p2"], row["p3"], duration=horizon))
-            row["agrees"] = agrees(row, row)
-            rows.append(row)
-    except KeyboardInterrupt:
-        interrupted = True
+    cands = lo + (hi - lo) * rng.random((pool, 3))
+    with Engine(jobs=jobs, scheduler=scheduler) as engine:
+        chunks = [(cands[i:i + 1024], {"horizon": horizon}) for i in range(0, pool, 1024)]
+        ev = Evaluation.concat(engine.map(_evaluate_chunk, chunks, what="chunk"))
+        ok, bad = np.flatnonzero(ev.switched), np.flatnonzero(~ev.switched)
+        n_ok = min(samples // 2, ok.size)
+        idx = np.concatenate([rng.choice(ok, n_ok, replace=False), rng.choice(bad, samples - n_ok, replace=False)])
+        rng.shuffle(idx)
+        rows, interrupted = map_prefix(engine, _verified_row, [(ev.row(int(i)), horizon) for i in idx],
+                                       progress=progress, desc="verify (MuJoCo)", unit="run", what="MuJoCo run")
     return agreement_stats(rows, threshold=threshold) | {"seed": seed, "horizon": horizon, "pool": pool,
                                                           "interrupted": interrupted, "rows": rows}
 
@@ -692,8 +693,10 @@ def map_paths(p1: float, out_dir):
 
 
 def run_map(p1: float, p2s, p3s, *, out_dir="results/search", progress: bool = False,
-            threshold: float = MARGIN_THRESHOLD, horizon: float = HORIZON) -> dict:
-    """Evaluate the (p2, p3) grid at p1, write the heatmap PNG and the CSV of every candidate.
+            threshold: float = MARGIN_THRESHOLD, horizon: float = HORIZON, jobs: int = 1,
+            scheduler: str | None = None) -> dict:
+    """Evaluate the (p2, p3) grid at p1, write the heatmap PNG and the CSV of every candidate. ``jobs``,
+    ``scheduler``: where the chunks of candidates are evaluated (:class:`~acrobot_mj.studies.parallel.Engine`).
 
     Returns:
       dict with ``png``, ``csv`` (paths), ``evaluated``, ``grid`` (N x M), ``switched``, ``interrupted``,
@@ -702,8 +705,11 @@ def run_map(p1: float, p2s, p3s, *, out_dir="results/search", progress: bool = F
     """
     from pathlib import Path
 
+    from acrobot_mj.studies.parallel import Engine
+
     P = grid(p1, p2s, p3s)
-    ev, interrupted = evaluate_chunked(P, progress=progress, desc="search map", horizon=horizon)
+    with Engine(jobs=jobs, scheduler=scheduler) as engine:
+        ev, interrupted = evaluate_chunked(P, progress=progress, desc="search map", horizon=horizon, engine=engine)
     csv_file, png_file = map_paths(p1, out_dir)
     rows = [ev.row(i) for i in range(len(ev))]
     csv_path = write_csv(csv_file, rows, CSV_COLUMNS)
@@ -802,7 +808,8 @@ def _cloud_centres(elite: np.ndarray, size: int) -> np.ndarray:
 
 def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None = 0,
              threshold: float = MARGIN_THRESHOLD, horizon: float = HORIZON, bounds=SEARCH_BOUNDS, top: int = 5,
-             front_size: int = 25, settle: float = 4.0, progress: bool = False) -> OptimizeResult:
+             front_size: int = 25, settle: float = 4.0, progress: bool = False, jobs: int = 1,
+             scheduler: str | None = None) -> OptimizeResult:
     """Smallest switch time with peak torque <= max_torque and margin >= threshold, over (p1, p2, p3).
 
     Method (sampling plus refinement, all batched): half the budget is a Latin-hypercube sample of ``bounds``;
@@ -821,8 +828,13 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
     Ctrl-C (KeyboardInterrupt) stops the stage it falls in and keeps what was found: during sampling or
     refinement the rest of the search is skipped and what was evaluated is verified; during verification the
     candidates and front points verified so far are kept and the rest is skipped. ``interrupted`` tells.
+
+    ``jobs``, ``scheduler``: where the chunks of candidates are evaluated
+    (:class:`~acrobot_mj.studies.parallel.Engine`); every candidate is drawn here, so the result is the same.
     """
     from scipy.stats import qmc
+
+    from acrobot_mj.studies.parallel import Engine
 
     max_torque, threshold, horizon = (positive_number(name, v) for name, v in (
         ("max_torque", max_torque), ("threshold", threshold), ("horizon", horizon)))
@@ -834,27 +846,29 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
     rng = np.random.default_rng(seed)
     lo, hi = np.array(bounds, dtype=float).T
     width = hi - lo
-    n_global = budget // 2
-    p = lo + width * qmc.LatinHypercube(d=3, seed=rng).random(n_global)
-    ev, interrupted = evaluate_chunked(p, progress=progress, desc="optimize: sampling", horizon=horizon)
-    parts = [ev]
-    rounds, n_elite = 8, 16
-    per_round = (budget - n_global) // rounds
-    per_round -= per_round % min(n_elite, per_round)  # a whole number of points per elite
-    for k in range(rounds + 1):
-        size = per_round if k < rounds else budget - n_global - rounds * per_round
-        if interrupted or size == 0:
-            break
-        allev = Evaluation.concat(parts)
-        score = _score(allev, max_torque, threshold, horizon)
-        elite = allev.p[np.argsort(score, kind="stable")[:n_elite]]
-        sigma = width * 0.05 * (0.3 / 5.0) ** (min(k, rounds - 1) / max(1, rounds - 1))
-        cloud = _cloud_centres(elite, size)
-        cloud = cloud + rng.normal(size=cloud.shape) * sigma
-        cloud = np.clip(cloud, lo, hi)
-        desc = f"optimize: refine {k + 1}/{rounds}" if k < rounds else "optimize: refine, rest of the budget"
-        ev, interrupted = evaluate_chunked(cloud, progress=progress, desc=desc, horizon=horizon)
-        parts.append(ev)
+    with Engine(jobs=jobs, scheduler=scheduler) as engine:
+        n_global = budget // 2
+        p = lo + width * qmc.LatinHypercube(d=3, seed=rng).random(n_global)
+        ev, interrupted = evaluate_chunked(p, progress=progress, desc="optimize: sampling", horizon=horizon,
+                                           engine=engine)
+        parts = [ev]
+        rounds, n_elite = 8, 16
+        per_round = (budget - n_global) // rounds
+        per_round -= per_round % min(n_elite, per_round)  # a whole number of points per elite
+        for k in range(rounds + 1):
+            size = per_round if k < rounds else budget - n_global - rounds * per_round
+            if interrupted or size == 0:
+                break
+            allev = Evaluation.concat(parts)
+            score = _score(allev, max_torque, threshold, horizon)
+            elite = allev.p[np.argsort(score, kind="stable")[:n_elite]]
+            sigma = width * 0.05 * (0.3 / 5.0) ** (min(k, rounds - 1) / max(1, rounds - 1))
+            cloud = _cloud_centres(elite, size)
+            cloud = cloud + rng.normal(size=cloud.shape) * sigma
+            cloud = np.clip(cloud, lo, hi)
+            desc = f"optimize: refine {k + 1}/{rounds}" if k < rounds else "optimize: refine, rest of the budget"
+            ev, interrupted = evaluate_chunked(cloud, progress=progress, desc=desc, horizon=horizon, engine=engine)
+            parts.append(ev)
     allev = Evaluation.concat(parts)
 
     def verified(i: int, *, limit: float | None):

@@ -1,0 +1,264 @@
+"""The one engine of the parallel studies: a plain loop in this process, or Dask (dask.distributed).
+
+:func:`run_tasks` (or an :class:`Engine` shared by several maps) returns ``[fn(task) for task in tasks]`` in task
+order. Where the tasks run:
+
+* ``jobs == 1`` and no scheduler: a plain loop in this process (Dask is not imported);
+* otherwise a ``distributed.LocalCluster`` of ``min(jobs, tasks)`` worker processes with one thread each (each
+  worker's numba kernels get ``cores // workers`` threads), or, with ``scheduler`` (an address such as
+  ``tcp://HOST:8786``), the workers of a running Dask scheduler.
+
+Results are the same whatever the number and placement of workers as long as a task's result depends on the task
+alone: random numbers are drawn by the caller or seeded per task, never per worker. (One exception outside the
+engine: a numba kernel compiled in a process can differ in the last bits from the same kernel loaded from numba's
+disk cache, so a process that compiled a kernel itself may differ from the others at round-off.) At most
+:data:`IN_FLIGHT` futures per worker thread are pending at a time (a refill loop over ``as_completed``), so
+a million tasks never make a million futures. A task whose worker dies is run again elsewhere (up to the
+scheduler's ``allowed-failures``, and :data:`RETRIES` more times if it raises); a task that raises stops the map
+with a :class:`TaskError` naming its index. Ctrl-C (KeyboardInterrupt, also :class:`acrobot_mj.cli._common.Terminated`)
+cancels the pending tasks, shuts the local cluster down and re-raises the same exception with ``partial``
+(task index -> result of every finished task) and ``total`` (the number of tasks) set on it.
+
+Per-worker set-up (e.g. building a controller once per process) belongs in the task function, cached in a
+module-level dict keyed by something picklable and hashable (a controller spec): remote workers run it too.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from typing import Callable, Iterable
+
+from acrobot_mj.errors import AcrobotError, ParameterError
+
+__all__ = ["CONNECT_TIMEOUT", "WORKER_TIMEOUT", "RETRIES", "IN_FLIGHT", "TaskError", "Engine", "map_prefix", "run_tasks",
+           "cores"]
+
+#: seconds to reach a scheduler before giving up [s]
+CONNECT_TIMEOUT = 5.0
+#: seconds to wait for a scheduler to have at least one worker [s]
+WORKER_TIMEOUT = 30.0
+#: extra runs of a task that raised on a worker (a task whose worker died is rescheduled by Dask itself)
+RETRIES = 1
+#: pending futures per worker thread
+IN_FLIGHT = 4
+
+
+class TaskError(AcrobotError, RuntimeError):
+    """A task raised, or its workers kept dying.
+
+    Attributes:
+      index: the task's index in the list of tasks (0-based); total: the number of tasks.
+      partial: task index -> result of every task that had finished.
+    """
+
+    def __init__(self, index: int, total: int, cause: BaseException, partial: dict, what: str = "task"):
+        self.index, self.total, self.partial = index, total, partial
+        text = " ".join(str(cause).split()) or "(no message)"
+        super().__init__(f"{what} {index} (of {total}, counted from 0) failed: {type(cause).__name__}: {text}")
+
+
+def cores() -> int:
+    """The CPU cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+class Engine:
+    """Where the tasks of one or more maps run (see the module docstring); use it as a context manager.
+
+    Args:
+      jobs: worker processes of the local cluster (default: the cores); 1 without ``scheduler``: this process.
+      scheduler: address of a running Dask scheduler (``tcp://HOST:PORT``); then ``jobs`` is ignored.
+      in_process: run in this process (default: when a map needs no more than one worker and there is no
+        scheduler); False starts a local cluster even for one job (to measure Dask's own cost).
+
+    The local cluster is started by the first map that needs more than one worker, with no more workers than that
+    map has tasks, and shut down by :meth:`close`.
+    """
+
+    def __init__(self, *, jobs: int | None = None, scheduler: str | None = None, in_process: bool | None = None):
+        if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+            raise ParameterError(f"jobs must be an integer >= 1, got {jobs!r}")
+        self.jobs = cores() if jobs is None else jobs
+        self.scheduler = scheduler
+        self.in_process = in_process
+        self._client = self._cluster = None
+
+    def __enter__(self) -> "Engine":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _here(self, n_tasks: int) -> bool:
+        """Whether a map of ``n_tasks`` runs in this process (no cluster yet, and no more than one worker needed)."""
+        if self._client is not None or self.scheduler is not None:
+            return False
+        return min(self.jobs, n_tasks) <= 1 if self.in_process is None else self.in_process
+
+    def close(self) -> None:
+        """Disconnect from the scheduler; shut the local cluster down."""
+        client, cluster, self._client, self._cluster = self._client, self._cluster, None, None
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+    def _start(self, n_tasks: int):
+        if self._client is not None:
+            return self._client
+        from distributed import Client
+
+        if self.scheduler is not None:
+            self._client = connect(self.scheduler)
+            return self._client
+        from distributed import LocalCluster
+
+        n = min(self.jobs, max(1, n_tasks))  # no idle workers: each one costs a process and its memory
+        threads = str(max(1, cores() // n))
+        self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                     silence_logs=logging.CRITICAL, env={"NUMBA_NUM_THREADS": threads})
+        self._client = Client(self._cluster)
+        return self._client
+
+    def map(self, fn: Callable, tasks: Iterable, *, progress: bool = False, desc: str = "tasks",
+            unit: str = "task", weights=None, what: str = "task", on_result: Callable | None = None) -> list:
+        """``[fn(task) for task in tasks]`` in task order (see the module docstring).
+
+        Args:
+          fn: a picklable function of one task (a module-level function; remote workers import its module).
+          tasks: the tasks (picklable), a sequence or an iterable.
+          progress: a tqdm bar on stderr (``desc``, ``unit``), advanced by ``weights[i]`` (default 1) when task i
+            finishes.
+          what: the word for a task in a :class:`TaskError` (e.g. "run").
+          on_result: called as ``on_result(index, result)`` in this process when a task finishes.
+
+        Raises:
+          TaskError: a task raised (the first to be seen); the pending tasks are cancelled.
+          KeyboardInterrupt: Ctrl-C; with ``partial`` and ``total`` set on it (see the module docstring).
+        """
+        tasks = list(tasks)
+        n = len(tasks)
+        results: list = [None] * n
+        finished: dict = {}
+        here = self._here(n)
+        if not here and n:
+            self._start(n)  # a bad scheduler address fails here, before any progress bar
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            total = n if weights is None else sum(weights)
+            bar = tqdm(total=total, desc=desc, unit=unit, unit_scale=weights is not None, leave=False)
+
+        def done(i, r):
+            results[i] = r
+            finished[i] = r
+            if bar is not None:
+                bar.update(1 if weights is None else weights[i])
+            if on_result is not None:
+                on_result(i, r)
+
+        try:
+            if here:
+                for i, task in enumerate(tasks):
+                    try:
+                        r = fn(task)
+                    except Exception as exc:
+                        raise TaskError(i, n, exc, dict(finished), what) from exc
+                    done(i, r)
+            elif n:
+                self._map_dask(fn, tasks, done, finished, what)
+        except KeyboardInterrupt as exc:
+            exc.partial, exc.total = dict(finished), n
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+        return results
+
+    def _map_dask(self, fn, tasks, done, finished, what) -> None:
+        from distributed import as_completed
+
+        client = self._start(len(tasks))
+        n = len(tasks)
+        limit = IN_FLIGHT * max(1, sum(client.nthreads().values()))
+        pending: dict = {}
+        ahead = as_completed()
+        following = iter(range(n))
+
+        def submit_next() -> None:
+            i = next(following, None)
+            if i is not None:
+                f = client.submit(fn, tasks[i], pure=False, retries=RETRIES)
+                pending[f] = i
+                ahead.add(f)
+
+        try:
+            for _ in range(min(limit, n)):
+                submit_next()
+            for f in ahead:
+                i = pending.pop(f)
+                try:
+                    r = f.result()
+                except Exception as exc:
+                    raise TaskError(i, n, _cause(exc), dict(finished), what) from exc
+                f.release()
+                done(i, r)
+                submit_next()
+        except BaseException:
+            if pending:
+                client.cancel(list(pending))
+            raise
+
+
+def _cause(exc: BaseException) -> BaseException:
+    """A readable cause for a task's failure (a worker killed too often says so)."""
+    from distributed import KilledWorker
+
+    if isinstance(exc, KilledWorker):
+        return RuntimeError(f"its worker died each of the times it ran ({exc})")
+    return exc
+
+
+def connect(address: str):
+    """A ``distributed.Client`` of the scheduler at ``address`` with at least one worker; a ParameterError (one
+    line) if it cannot be reached within :data:`CONNECT_TIMEOUT` s or has no worker within
+    :data:`WORKER_TIMEOUT` s."""
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, ValueError, TypeError) as exc:  # refused, timed out, or not an address
+        raise ParameterError(f"--scheduler {address}: cannot reach a Dask scheduler there within"
+                             f" {CONNECT_TIMEOUT:g} s ({type(exc).__name__}: {' '.join(str(exc).split())}); give its"
+                             " address as tcp://HOST:PORT (`dask scheduler` prints it)") from None
+    try:
+        client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
+    except (OSError, TimeoutError):
+        client.close()
+        raise ParameterError(f"--scheduler {address}: the scheduler has no worker after {WORKER_TIMEOUT:g} s; start"
+                             f" some with `dask worker {address}`") from None
+    return client
+
+
+def map_prefix(engine: Engine | None, fn: Callable, tasks, **kwargs) -> tuple[list, bool]:
+    """:meth:`Engine.map` on ``engine`` (None: this process) that turns Ctrl-C into ``(results, True)``: the results
+    of the longest run of finished tasks from the first; else ``(all results, False)``."""
+    engine = Engine(jobs=1) if engine is None else engine
+    try:
+        return engine.map(fn, tasks, **kwargs), False
+    except KeyboardInterrupt as exc:
+        partial = getattr(exc, "partial", {})
+        k = 0
+        while k in partial:
+            k += 1
+        return [partial[i] for i in range(k)], True
+
+
+def run_tasks(fn: Callable, tasks: Iterable, *, jobs: int | None = 1, scheduler: str | None = None,
+              **kwargs) -> list:
+    """``[fn(task) for task in tasks]`` in task order on a fresh :class:`Engine` (``jobs``, ``scheduler``);
+    ``kwargs`` are those of :meth:`Engine.map` (progress, desc, unit, weights, what, on_result)."""
+    with Engine(jobs=jobs, scheduler=scheduler) as engine:
+        return engine.map(fn, tasks, **kwargs)

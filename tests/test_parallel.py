@@ -1,0 +1,170 @@
+"""The parallel engine (acrobot_mj.studies.parallel): the same results in this process, on a local Dask cluster and
+on a Dask scheduler with two workers on localhost (started here as `dask scheduler` and `dask worker` processes)."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acrobot_mj.studies import parallel
+from acrobot_mj.studies.parallel import Engine, TaskError, run_tasks
+
+BIN = Path(sys.executable).parent
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def scheduler(tmp_path_factory):
+    """The address of a Dask scheduler on localhost with two one-thread workers (killed at the end)."""
+    from distributed import Client
+
+    # numba's kernels are written to its disk cache first: every process (workers, CLI runs) then loads the same code
+    subprocess.run([sys.executable, "-c", "from acrobot_mj.studies import search; search.evaluate([[0.5, 9, 5]],"
+                    " horizon=0.01)"], check=True, timeout=300)
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    log = open(tmp_path_factory.mktemp("dask") / "dask.log", "w")
+    env = os.environ | {"PYTHONPATH": str(Path(__file__).parent)}  # both unpickle this module's functions
+    procs = [subprocess.Popen([BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                              stdout=log, stderr=log, env=env)]
+    try:
+        for _ in range(2):
+            procs.append(subprocess.Popen([BIN / "dask", "worker", address, "--nworkers", "1", "--nthreads", "1",
+                                           "--no-dashboard", "--no-nanny"], stdout=log, stderr=log, env=env))
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                client = Client(address, timeout=2)
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the scheduler did not start"
+        client.wait_for_workers(2, timeout=60)
+        client.close()
+        yield address
+    finally:
+        for p in procs:  # no nanny: each worker is the process itself, and nothing is left behind
+            p.kill()
+            p.wait(timeout=20)
+        log.close()
+
+
+def _draw(seed):
+    """A task whose result depends on its own seed alone, and the process that ran it."""
+    return np.random.default_rng(seed).random(3).tolist(), os.getpid()
+
+
+def _fails_at_3(i):
+    if i == 3:
+        raise ValueError("no good")
+    return i
+
+
+def _interrupts_at_3(i):
+    if i == 3:
+        raise KeyboardInterrupt
+    return i
+
+
+def test_local_cluster_gives_the_loop_s_results_in_task_order_with_no_more_workers_than_tasks():
+    seeds = list(range(20, 0, -1))
+    here = run_tasks(_draw, seeds, jobs=1)
+    assert {pid for _, pid in here} == {os.getpid()}
+    assert [r for r, _ in here] == [np.random.default_rng(s).random(3).tolist() for s in seeds]
+    with Engine(jobs=8) as engine:
+        two = engine.map(_draw, seeds[:2])
+        assert len(engine._client.scheduler_info()["workers"]) == 2  # capped by the work
+        out = engine.map(_draw, seeds)
+    assert [r for r, _ in out] == [r for r, _ in here] and [r for r, _ in two] == [r for r, _ in here[:2]]
+    assert os.getpid() not in {pid for _, pid in out} and len({pid for _, pid in out + two}) == 2
+
+
+def test_a_task_that_raises_is_named_by_its_index_in_one_line(scheduler):
+    for kw in ({"jobs": 1}, {"scheduler": scheduler}):
+        with pytest.raises(TaskError) as exc:
+            run_tasks(_fails_at_3, range(6), what="run", **kw)
+        e = exc.value
+        assert e.index == 3 and e.total == 6 and "\n" not in str(e), kw
+        assert str(e) == "run 3 (of 6, counted from 0) failed: ValueError: no good"
+        assert {0, 1, 2} <= set(e.partial) and 3 not in e.partial and all(e.partial[i] == i for i in e.partial)
+
+
+def test_ctrl_c_keeps_what_finished_in_process_and_on_a_scheduler(scheduler):
+    with pytest.raises(KeyboardInterrupt) as exc:
+        run_tasks(_interrupts_at_3, range(10), jobs=1)
+    assert exc.value.partial == {0: 0, 1: 1, 2: 2} and exc.value.total == 10
+
+    seen = []
+
+    def stop_after_3(i, r):  # Ctrl-C arrives in this process while the map waits for results
+        seen.append(i)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt) as exc:
+        run_tasks(_draw, range(200), scheduler=scheduler, on_result=stop_after_3)
+    partial = exc.value.partial
+    assert sorted(partial) == sorted(seen) and exc.value.total == 200
+    assert all(partial[i][0] == np.random.default_rng(i).random(3).tolist() for i in partial)
+    assert len(partial) < 200
+
+
+def _cli(*args, cwd):
+    run = subprocess.run([BIN / "acrobot-mj", *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    return run.stdout
+
+
+def test_search_map_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_path):
+    grid = ["search", "map", "--p2", "8:11:12", "--p3", "4:7:90", "--json"]  # 1080 candidates: 2 chunks
+    here = json.loads(_cli(*grid, "--jobs", "1", "--out-dir", "here", cwd=tmp_path))
+    there = json.loads(_cli(*grid, "--scheduler", scheduler, "--out-dir", "there", cwd=tmp_path))
+    assert (tmp_path / here.pop("csv")).read_bytes() == (tmp_path / there.pop("csv")).read_bytes()
+    here.pop("png"), there.pop("png")
+    assert here == there and here["evaluated"] == 1080
+
+
+def test_robustness_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_path):
+    """The issue's command, with one controller and two categories (the full one runs 400 runs of 10 s)."""
+    args = ["robustness", "--levels", "5", "--reps", "2", "--profiles", "5", "--controllers", "spong",
+            "--categories", "torque_noise", "perturbation", "--json", "--no-progress"]  # 15 runs, each seeded
+    here = json.loads(_cli(*args, "--jobs", "1", cwd=tmp_path))
+    there = json.loads(_cli(*args, "--scheduler", scheduler, cwd=tmp_path))
+    assert here == there and here["controllers"]["spong"]["categories"]["torque_noise"]["runs"] == 10
+    assert here["controllers"]["spong"]["categories"]["perturbation"]["runs"] == 5
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_2(main_cli, monkeypatch, tmp_path):
+    monkeypatch.setattr(parallel, "CONNECT_TIMEOUT", 1.0)
+    t0 = time.monotonic()
+    rc, out, err = main_cli("search", "map", "--p2", "8:9:2", "--p3", "5:6:2", "--scheduler",
+                            f"tcp://127.0.0.1:{_free_port()}", "--out-dir", tmp_path / "o")
+    assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert "--scheduler tcp://127.0.0.1:" in err and "cannot reach a Dask scheduler" in err
+    assert time.monotonic() - t0 < 10 and not (tmp_path / "o").exists()
+
+
+def _dies_once(task):
+    """Kills its worker process the first time it runs (a marker file remembers), then returns its value."""
+    marker, value = task
+    if value == 2 and not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(1)
+    return value
+
+
+def test_a_task_whose_worker_dies_is_run_again(scheduler, tmp_path):
+    marker = str(tmp_path / "died")
+    assert run_tasks(_dies_once, [(marker, v) for v in range(5)], scheduler=scheduler) == list(range(5))
+    assert os.path.exists(marker)
