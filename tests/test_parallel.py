@@ -96,7 +96,8 @@ def test_a_task_that_raises_is_named_by_its_index_in_one_line(scheduler):
         e = exc.value
         assert e.index == 3 and e.total == 6 and "\n" not in str(e), kw
         assert str(e) == "run 3 (of 6, counted from 0) failed: ValueError: no good"
-        assert {0, 1, 2} <= set(e.partial) and 3 not in e.partial and all(e.partial[i] == i for i in e.partial)
+        assert 3 not in e.partial and all(e.partial[i] == i for i in e.partial)
+        assert set(e.partial) == {0, 1, 2} or "scheduler" in kw  # on workers, others may finish first or not at all
 
 
 def test_ctrl_c_keeps_what_finished_in_process_and_on_a_scheduler(scheduler):
@@ -119,17 +120,20 @@ def test_ctrl_c_keeps_what_finished_in_process_and_on_a_scheduler(scheduler):
     assert len(partial) < 200
 
 
-def _cli(*args, cwd):
-    run = subprocess.run([BIN / "acrobot-mj", *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                         timeout=300)
-    assert run.returncode == 0, run.stderr
-    return run.stdout
+def _cli_both(a, b, *, cwd):
+    """stdout of ``acrobot-mj A`` and ``acrobot-mj B``, run at the same time as fresh processes."""
+    procs = [subprocess.Popen([BIN / "acrobot-mj", *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, cwd=cwd) for args in (a, b)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    for p, (_, err) in zip(procs, outs):
+        assert p.returncode == 0, err
+    return [out for out, _ in outs]
 
 
 def test_search_map_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_path):
     grid = ["search", "map", "--p2", "8:11:12", "--p3", "4:7:90", "--json"]  # 1080 candidates: 2 chunks
-    here = json.loads(_cli(*grid, "--jobs", "1", "--out-dir", "here", cwd=tmp_path))
-    there = json.loads(_cli(*grid, "--scheduler", scheduler, "--out-dir", "there", cwd=tmp_path))
+    here, there = map(json.loads, _cli_both([*grid, "--jobs", "1", "--out-dir", "here"],
+                                            [*grid, "--scheduler", scheduler, "--out-dir", "there"], cwd=tmp_path))
     assert (tmp_path / here.pop("csv")).read_bytes() == (tmp_path / there.pop("csv")).read_bytes()
     here.pop("png"), there.pop("png")
     assert here == there and here["evaluated"] == 1080
@@ -139,8 +143,7 @@ def test_robustness_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_pa
     """The issue's command, with one controller and two categories (the full one runs 400 runs of 10 s)."""
     args = ["robustness", "--levels", "5", "--reps", "2", "--profiles", "5", "--controllers", "spong",
             "--categories", "torque_noise", "perturbation", "--json", "--no-progress"]  # 15 runs, each seeded
-    here = json.loads(_cli(*args, "--jobs", "1", cwd=tmp_path))
-    there = json.loads(_cli(*args, "--scheduler", scheduler, cwd=tmp_path))
+    here, there = map(json.loads, _cli_both([*args, "--jobs", "1"], [*args, "--scheduler", scheduler], cwd=tmp_path))
     assert here == there and here["controllers"]["spong"]["categories"]["torque_noise"]["runs"] == 10
     assert here["controllers"]["spong"]["categories"]["perturbation"]["runs"] == 5
 

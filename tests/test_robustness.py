@@ -212,29 +212,22 @@ def test_readme_expected_overall_uses_the_committed_200_profile_run():
 
 
 def test_robustness_starts_no_more_workers_than_runs(monkeypatch):
-    """--jobs 8 for 2 runs: the pool gets 2 workers, not 8 idle ones."""
-    import multiprocessing
-    import types
+    """--jobs 8 for 2 runs: the local Dask cluster gets 2 workers, not 8 idle ones."""
+    import distributed
 
     from acrobot_mj.studies import robustness
 
     started = []
 
-    class Pool:  # runs the tasks in this process, recording how many workers were asked for
-        def __init__(self, n, initializer, initargs):
-            started.append(n)
-            initializer(*initargs)
+    class Asked(Exception):
+        pass
 
-        def __enter__(self):
-            return self
+    def cluster(n_workers, **kw):  # records how many workers were asked for, and starts none
+        started.append(n_workers)
+        raise Asked
 
-        def __exit__(self, *exc):
-            return False
-
-        def imap_unordered(self, f, tasks, chunksize=1):
-            return map(f, tasks)
-
-    monkeypatch.setattr(multiprocessing, "get_context", lambda method: types.SimpleNamespace(Pool=Pool))
-    res = robustness.run_benchmark({"paper": robustness._Factory("paper")}, categories=["delay"], n_levels=2, jobs=8,
-                                   duration=1.0)
-    assert started == [2] and len(res["paper"].categories["delay"].curves) == 1
+    monkeypatch.setattr(distributed, "LocalCluster", cluster)
+    with pytest.raises(Asked):
+        robustness.run_benchmark({"paper": robustness._Factory("paper")}, categories=["delay"], n_levels=2, jobs=8,
+                                 duration=1.0)
+    assert started == [2]
