@@ -48,7 +48,7 @@ _MAX_LAG = 0.25  # largest lag behind the wall clock [s of wall time] before the
 
 @dataclass(frozen=True)
 class LiveReport:
-    """How a viewer session ended.
+    """How a viewer run ended.
 
     Attributes:
       time: simulated time of the last run [s] (``steps * timestep``); steps: its physics steps;
@@ -77,7 +77,7 @@ class LiveReport:
 
 
 class LiveRun:
-    """The closed loop of a viewer session, without the window: an arm's model and data, a controller bound to
+    """The closed loop of a viewer run, without the window: an arm's model and data, a controller bound to
     them, restart, pushes and divergence checks. :func:`watch` drives it; it works without a display.
 
     Args:
@@ -300,7 +300,7 @@ def watch(controller, *, arm, initial_state=None, duration: float | None = None,
     Args:
       controller, arm, initial_state, timestep, push_torque, push_duration: as :class:`LiveRun`.
       duration: simulated time of the run [s], a whole number of timesteps; None: until the window is closed.
-        A run that diverges ends the session when ``duration`` is given, else it waits for a restart.
+        A run that diverges ends the run when ``duration`` is given, else it waits for a restart.
       speed: simulated seconds per wall-clock second (1 = real time).
       camera: start from the model's first camera (the videos' view); Esc frees it.
       on_start: called with no argument once the window is open (e.g. to print the key help).
