@@ -29,7 +29,7 @@ def scheduler(tmp_path_factory):
     """The address of a Dask scheduler on localhost with two one-thread workers (killed at the end)."""
     from distributed import Client
 
-    # numba's kernels are written to its disk cache first: every process (workers, CLI runs) then loads the same code
+    # numba's kernels are written to its disk cache first: the workers and CLI runs load them instead of compiling
     subprocess.run([sys.executable, "-c", "from acrobot_mj.studies import search; search.evaluate([[0.5, 9, 5]],"
                     " horizon=0.01)"], check=True, timeout=300)
     port = _free_port()
@@ -171,3 +171,17 @@ def test_a_task_whose_worker_dies_is_run_again(scheduler, tmp_path):
     marker = str(tmp_path / "died")
     assert run_tasks(_dies_once, [(marker, v) for v in range(5)], scheduler=scheduler) == list(range(5))
     assert os.path.exists(marker)
+
+
+def test_a_search_compiled_afresh_equals_one_loaded_from_numbas_cache(tmp_path):
+    """A worker with a cold numba cache compiles the kernels, one with a warm cache loads them: the same bytes
+    (the kernels use IEEE rounding; with fastmath's reassociation the two differed in the 13th digit)."""
+    env = os.environ | {"NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    outs = []
+    for name in ("fresh", "cached"):
+        run = subprocess.run([BIN / "acrobot-mj", "search", "map", "--p2", "6:12:8", "--p3", "3:8:6", "--out-dir",
+                              name, "--json"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr[-500:]
+        outs.append((tmp_path / json.loads(run.stdout)["csv"]).read_bytes())
+    assert any((tmp_path / "numba").rglob("*.nbc"))  # the second run did load from the cache
+    assert outs[0] == outs[1]

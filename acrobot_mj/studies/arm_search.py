@@ -119,7 +119,7 @@ class ArmEvaluation(NamedTuple):
 
 
 # Module-level functions, not closures: numba's disk cache keys a closure on its cells, which differ per process.
-_FM = {"contract", "reassoc", "nsz", "arcp"}  # as the 2-link evaluator: no 'nnan'/'ninf' (divergence needs them)
+_FM = False  # as the 2-link evaluator: IEEE rounding, the same compiled or loaded from the cache
 
 
 @numba.njit(cache=True, fastmath=_FM, error_model="numpy")

@@ -9,9 +9,9 @@ order. Where the tasks run:
   ``tcp://HOST:8786``), the workers of a running Dask scheduler.
 
 Results are the same whatever the number and placement of workers as long as a task's result depends on the task
-alone: random numbers are drawn by the caller or seeded per task, never per worker. (One exception outside the
-engine: a numba kernel compiled in a process can differ in the last bits from the same kernel loaded from numba's
-disk cache, so a process that compiled a kernel itself may differ from the others at round-off.) At most
+alone: random numbers are drawn by the caller or seeded per task, never per worker; and the numba kernels
+use IEEE rounding (no fastmath), so a worker that compiled them gives the same bits as one that loaded them
+from numba's disk cache (tests/test_parallel.py). At most
 :data:`IN_FLIGHT` futures per worker thread are pending at a time (a refill loop over ``as_completed``), so
 a million tasks never make a million futures. A task whose worker dies is run again elsewhere (up to the
 scheduler's ``allowed-failures``, and :data:`RETRIES` more times if it raises); a task that raises stops the map

@@ -11,8 +11,8 @@ The evaluator (:func:`evaluate`)
   (9)-(11), :func:`~acrobot_mj.controllers.paper.pd_tracking_torque` (16), :func:`~acrobot_mj.controllers.paper.in_box` (13) and
   :func:`~acrobot_mj.controllers.paper.box_errors`. No formula is written here.
 * **Same integrator as MuJoCo.** Classic RK4 on (q, qdot) at the same fixed step (1 ms), with MuJoCo's
-  Butcher table and weights (the sums are written in MuJoCo's order, but the limited fastmath flags let LLVM
-  contract and reassociate them, so agreement is to rounding, not bitwise), time advanced as ``t += h``, and the controller evaluated at each of the
+  Butcher table and weights (the sums written in MuJoCo's order; agreement is to rounding, not bitwise: the
+  physics functions are the closed form, MuJoCo's are its own), time advanced as ``t += h``, and the controller evaluated at each of the
   four stages with the stage state and stage time (t, t + h/2, t + h/2, t + h) -- exactly what MuJoCo's RK4
   does with the control callback. The switch is latched at the first stage whose state is in (13), as in
   :class:`~acrobot_mj.controllers.paper.HybridController`; the state at the horizon is checked too (``simulate`` calls
@@ -148,11 +148,12 @@ class Evaluation(NamedTuple):
 
 # --- the kernel ---------------------------------------------------------------------------------------------
 
-# fastmath: reassociation and contraction only. They change rounding (~1e-16 per operation), not the physics;
-# verdicts are claimed only for |margin| >= MARGIN_THRESHOLD, far above such differences. No 'nnan'/'ninf':
-# divergence detection needs NaN and inf to behave. The kernels are module-level functions (not closures), so
-# numba's disk cache holds them across processes.
-_FM = {"contract", "reassoc", "nsz", "arcp"}
+# No fastmath: with reassociation and contraction allowed, LLVM rounds differently when a kernel is compiled in
+# the process than when it is loaded from numba's disk cache (margins differed in the 13th digit), so a result
+# would depend on the cache's state and on which worker ran it; without them the rounding is IEEE's, the same
+# everywhere, at no measured cost in speed. The kernels are module-level functions (not closures), so numba's
+# disk cache holds them across processes.
+_FM = False
 
 
 @numba.njit(cache=True, fastmath=_FM)
