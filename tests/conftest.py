@@ -11,6 +11,7 @@ except RenderError as exc:  # pragma: no cover - CI installs the GL libraries (s
 import os
 import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -19,6 +20,36 @@ import numpy as np
 import pytest
 
 from acrobot_mj.arm.model import Handles, load
+
+
+# --- pytest-xdist (scripts/test.sh runs the suite with -n CORES --dist loadgroup) -------------------------------
+
+
+def pytest_configure(config):
+    """On the controller of a parallel run, before any worker starts: fill numba's disk cache with the package's
+    kernels (tests/numba_warmup.py, its parts side by side), so that the workers load them instead of compiling
+    the same kernel twice at once. Only a speed-up: if a part fails, its kernels compile where the tests need them."""
+    if (hasattr(config, "workerinput") or config.getoption("dist", "no") == "no"
+            or (config.getoption("numprocesses", 0) or 0) < 2 or config.option.collectonly):
+        return
+    from numba_warmup import RUNS
+
+    t0 = time.perf_counter()
+    parts = [subprocess.Popen([sys.executable, str(Path(__file__).with_name("numba_warmup.py")), str(i)],
+                              cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for i in range(len(RUNS))]
+    outputs = [p.communicate()[0].strip().splitlines() for p in parts]
+    failed = [f"part {i}: {out[-1:]}" for i, (p, out) in enumerate(zip(parts, outputs)) if p.returncode != 0]
+    print(f"numba cache warm-up (tests/numba_warmup.py): {time.perf_counter() - t0:.1f} s"
+          + (f"; FAILED {'; '.join(failed)}" if failed else ""), file=sys.stderr)
+
+
+def pytest_collection_modifyitems(config, items):
+    """On a pytest-xdist worker, the tests marked slow first (in file order; every worker sorts alike): the long
+    ones start early and the short ones fill the end, so that the workers finish together. A serial run keeps the
+    file order."""
+    if hasattr(config, "workerinput"):
+        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 @pytest.fixture
@@ -120,7 +151,10 @@ def _run_timed(argv, cwd, timing_name) -> subprocess.CompletedProcess:
 class ReadmeRuns:
     """``runs(command) -> (CompletedProcess, folder)``: a README command run literally (``bash -c COMMAND``) in a
     fresh copy of the checkout, once per session; tests/test_readme.py checks every such run, and a test of the
-    same command elsewhere makes its own assertions on the same run instead of starting another one."""
+    same command elsewhere makes its own assertions on the same run instead of starting another one.
+
+    Once per session is once per pytest-xdist worker: every test reading a run carries
+    ``pytest.mark.xdist_group(test_readme.run_group(command))``, so that they all run on one worker."""
 
     timed = staticmethod(_run_timed)
 

@@ -5,21 +5,32 @@ import shlex
 import subprocess
 import sys
 
-from test_readme import README, readme_commands
+import pytest
+
+from test_readme import README, readme_commands, run_group
 
 KEYS = {"bare_steps_per_s", "closed_loop_steps_per_s", "closed_loop_ratio", "search_candidates_per_s",
         "search_speedup", "render_fps", "reproduce_s", "three_link_bare_steps_per_s",
         "three_link_batched_state_steps_per_s", "three_link_batched_ratio"}
 
 
-def _bench_json(readme_runs) -> str:
-    """stdout of an `acrobot-mj bench --json` run: the README's own (tests/test_readme.py runs it anyway; the run is
-    shared, not repeated) or, when the README shows none, one at size 0.01 here."""
+def _readme_bench_command() -> str | None:
+    """The README's `acrobot-mj bench --json` command, if it shows one."""
     for _, command in readme_commands(README.read_text()):
         words = shlex.split(command.partition(" #")[0])
         if words[0].endswith("acrobot-mj") and words[1:2] == ["bench"] and "--json" in words:
-            run, _ = readme_runs(command)
-            break
+            return command
+    return None
+
+
+README_BENCH = _readme_bench_command()
+
+
+def _bench_json(readme_runs) -> str:
+    """stdout of an `acrobot-mj bench --json` run: the README's own (tests/test_readme.py runs it anyway; the run is
+    shared, not repeated) or, when the README shows none, one at size 0.01 here."""
+    if README_BENCH is not None:
+        run, _ = readme_runs(README_BENCH)
     else:
         run = subprocess.run([sys.executable, "-m", "acrobot_mj.cli", "bench", "--json", "--size", "0.01",
                               "--repeats", "1"], capture_output=True, text=True, timeout=300)
@@ -27,6 +38,7 @@ def _bench_json(readme_runs) -> str:
     return run.stdout
 
 
+@pytest.mark.xdist_group(run_group(README_BENCH) if README_BENCH else "bench")  # the README run's worker
 def test_bench_json_smoke(readme_runs):
     r = json.loads(_bench_json(readme_runs))
     assert KEYS <= set(r)

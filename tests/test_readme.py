@@ -145,6 +145,7 @@ def _command_params(commands):
     params = []
     for code, (command, *ns) in lines.items():
         marks = [pytest.mark.skip(reason="this is the test suite itself")] if THE_SUITE in code else []
+        marks.append(pytest.mark.xdist_group(run_group(command)))  # defined below
         params.append(pytest.param(command, marks=marks, id=f"line{'+'.join(map(str, ns))}:{code[:80]}"))
     return params
 
@@ -160,15 +161,25 @@ def run_sh_command() -> str | None:
     return m.group(1).strip() if m else None
 
 
-def _run_of(command, readme_runs):
-    """(run, folder) that shows what ``command`` does: its own run, or, for the command that the README's
-    ``bash scripts/run.sh`` execs as it stands (after the set-up, which has nothing to do), that run: the same
-    command line, run literally in the same folder, with the same standard output."""
+def _shown_by(command) -> str:
+    """The README command whose run shows what ``command`` does: itself, or, for the command that the README's
+    ``bash scripts/run.sh`` execs as it stands (after the set-up, which has nothing to do), ``bash scripts/run.sh``:
+    the same command line, run literally in the same folder, with the same standard output."""
     code = command.partition(" #")[0].strip()
     run_sh = [c for _, c in _COMMANDS if c.partition(" #")[0].strip() == "bash scripts/run.sh"]
-    if run_sh and code == run_sh_command():
-        return readme_runs(run_sh[0])
-    return readme_runs(command)
+    return run_sh[0] if run_sh and code == run_sh_command() else command
+
+
+def run_group(command) -> str:
+    """``readme-lineN``, N the README line of the command that is run to show ``command``: the pytest-xdist group
+    of every test that reads that run, so that it is made once, on one worker (conftest.ReadmeRuns)."""
+    key = _shown_by(command).partition(" #")[0].strip()
+    return f"readme-line{next(n for n, c in _COMMANDS if c.partition(' #')[0].strip() == key)}"
+
+
+def _run_of(command, readme_runs):
+    """(run, folder) that shows what ``command`` does (:func:`_shown_by`)."""
+    return readme_runs(_shown_by(command))
 
 
 @pytest.mark.parametrize("command", _command_params(_COMMANDS))

@@ -1,0 +1,95 @@
+"""Fills numba's disk cache with the package's cached kernels before pytest-xdist's workers start.
+
+On a cold cache (a fresh clone) two workers reaching the same kernel at about the same time would both compile it
+(tens of seconds each, most of the suite's time on a fresh clone) and both write its cache entry. conftest.py runs
+the parts below side by side (``python tests/numba_warmup.py PART``) on the controller, before any worker starts;
+no kernel is in two parts. With a warm cache each part only loads. Each part compiles the kernels of
+:data:`PARTS` through the package's own calls, with the argument types the package passes;
+tests/test_parallel.py checks that every cached kernel of the package is in a part.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+#: the cached kernels that the package calls from Python, {module: names} for each part (its process compiles or
+#: loads them); a kernel in no part compiles where a test needs it
+PARTS = (
+    {"acrobot_mj.sim._callback": ("serve_c",),
+     "acrobot_mj.studies.arm_search": ("_batch",),
+     "acrobot_mj.studies.search": ("_batch",),
+     "acrobot_mj.arm.dynamics": ("_rollout_batch",)},
+    {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
+                                 "_active_torque_batch"),
+     "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box")},
+)
+
+#: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
+CALLEES = {"acrobot_mj.sim._callback": ("serve",),
+           "acrobot_mj.studies.arm_search": ("_rate_ratio", "_stage", "_run_one"),
+           "acrobot_mj.studies.search": ("_enters", "_run_one")}
+
+
+def _callback_searches_and_rollout() -> None:
+    import acrobot_mj.sim._callback  # noqa: F401  (serve_c is compiled when the module is imported)
+    from acrobot_mj.arm import ARMS, dynamics
+    from acrobot_mj.studies import arm_search, search
+
+    arm = ARMS["three-link-passive-first"]
+    dynamics.rollout(arm, np.linspace(0.1, 0.9, 2 * arm.n), steps=1)
+    arm_search.evaluate(arm, np.array([[[0.5, 4.0, 8.0, -1.0]] * 2]), horizon=0.01)
+    search.evaluate(np.array([[0.5, 4.0, 8.0]]), horizon=0.01)
+
+
+def _dynamics_and_controller() -> None:
+    from acrobot_mj.arm import ARMS, dynamics
+    from acrobot_mj.controllers.planned import Plan, PlannedController
+
+    arm = ARMS["three-link-passive-first"]
+    z = np.linspace(0.1, 0.9, 2 * arm.n)
+    dynamics.mass_matrix(arm, z[:arm.n])
+    dynamics.bias(arm, z[:arm.n], z[arm.n:])
+    dynamics.active_torques(arm, z, np.zeros(len(arm.active)))
+    for x in (z, z + 0j):  # real and complex states (complex-step derivatives)
+        dynamics.energy(arm, x)
+        dynamics.qacc(arm, x)
+    plan = Plan.for_arm(arm, [(0.5, 4.0, 8.0, -1.0)] * len(arm.active))
+    designed = PlannedController(arm, plan)
+    for controller in (designed, PlannedController(arm, plan, gain=designed.K)):  # K as designed / as given
+        controller(0.0, z)
+        controller.tracking_torque(0.0, z)
+        controller.balancing_torque(z)
+        controller.in_box(z)
+
+
+RUNS = (_callback_searches_and_rollout, _dynamics_and_controller)
+
+
+def cached_kernels(module) -> set[str]:
+    """Names of the numba functions of ``module`` with a disk cache (``cache=True``) defined there."""
+    return {name for name, obj in vars(module).items()
+            if hasattr(obj, "_cache") and type(obj._cache).__name__ != "NullCache"
+            and getattr(getattr(obj, "py_func", None) or getattr(obj, "_pyfunc", None), "__module__", None)
+            == module.__name__}
+
+
+def not_compiled(part: int) -> list[str]:
+    """The kernels of ``PARTS[part]`` that this process has not compiled (or loaded)."""
+    import importlib
+
+    missing = []
+    for module, names in PARTS[part].items():
+        for name in names:
+            f = getattr(importlib.import_module(module), name)
+            if not getattr(f, "signatures", True):  # a cfunc is compiled when it is defined
+                missing.append(f"{module}.{name}")
+    return missing
+
+
+if __name__ == "__main__":
+    part = int(sys.argv[1])
+    RUNS[part]()
+    if missing := not_compiled(part):
+        sys.exit(f"numba warm-up part {part} did not compile {missing}")

@@ -1,0 +1,73 @@
+"""What the parallel run of scripts/test.sh (pytest-xdist, --dist loadgroup) relies on: the numba warm-up covers
+every cached kernel of the package, and tests that read one README run are in one group (one worker)."""
+
+import importlib
+import importlib.util
+import pkgutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import acrobot_mj
+import numba_warmup
+import test_bench
+import test_readme
+
+WARMUP = Path(numba_warmup.__file__)
+
+
+def _listed(*tables) -> set[str]:
+    return {f"{m}.{n}" for table in tables for m, names in table.items() for n in names}
+
+
+def test_every_cached_kernel_of_the_package_is_warmed_up_or_a_callee_of_one():
+    found = set()
+    for info in pkgutil.walk_packages(acrobot_mj.__path__, "acrobot_mj."):
+        if not info.name.endswith("__main__"):
+            module = importlib.import_module(info.name)
+            found |= {f"{info.name}.{name}" for name in numba_warmup.cached_kernels(module)}
+    assert len(found) >= 10
+    parts = [_listed(p) for p in numba_warmup.PARTS]
+    assert not set.intersection(*parts), "a kernel in two parts would be compiled twice at once"
+    assert found == _listed(*numba_warmup.PARTS, numba_warmup.CALLEES)
+
+
+def test_the_cached_kernel_scan_sees_only_disk_cached_functions(tmp_path):
+    """The check above can fail: numba functions with cache=True defined in the module are counted (a cfunc too),
+    one without it or imported from elsewhere is not."""
+    (tmp_path / "probe_kernels.py").write_text(
+        "import numba\nfrom acrobot_mj.studies.search import _batch\n"
+        "@numba.njit(cache=True)\ndef a(x):\n    return x\n\n"
+        "@numba.cfunc('float64(float64)', cache=True)\ndef c(x):\n    return x\n\n"
+        "@numba.njit\ndef b(x):\n    return x\n")
+    spec = importlib.util.spec_from_file_location("probe_kernels", tmp_path / "probe_kernels.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert numba_warmup.cached_kernels(module) == {"a", "c"}
+
+
+@pytest.mark.parametrize("part", range(len(numba_warmup.RUNS)))
+def test_each_warm_up_part_compiles_its_kernels(part):
+    """`python tests/numba_warmup.py PART` (what conftest runs before the workers start) exits 0 only when every
+    kernel of the part has a compiled or loaded signature."""
+    run = subprocess.run([sys.executable, str(WARMUP), str(part)], capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-2000:]
+
+
+def _group(item_marks) -> set[str]:
+    return {m.args[0] for m in item_marks if m.name == "xdist_group"}
+
+
+def test_tests_reading_one_readme_run_are_in_its_group():
+    """The README's bench command and test_bench's smoke test read one run; so do `bash scripts/run.sh` and the
+    command it execs. Each pair is one xdist group, and every command's group names the line of the run it reads."""
+    params = {p.values[0].partition(" #")[0].strip(): _group(p.marks) for p in test_readme._command_params(
+        test_readme._COMMANDS)}
+    assert test_bench.README_BENCH is not None
+    bench_group = _group(test_bench.test_bench_json_smoke.pytestmark)
+    assert bench_group == params[test_bench.README_BENCH.partition(" #")[0].strip()] and len(bench_group) == 1
+    reproduce = test_readme.run_sh_command()
+    assert params[reproduce] == params["bash scripts/run.sh"] and len(params[reproduce]) == 1
+    assert len({g for gs in params.values() for g in gs}) == len(params) - 1  # distinct runs, distinct groups
