@@ -64,6 +64,7 @@ def test_the_report_is_consistent():
     assert any(a["passive_joints"] >= 2 for a in REPORT["arms"])  # the paper's future work is in the study
 
 
+@pytest.mark.slow
 def test_a_small_study_runs_end_to_end(tmp_path, main_cli):
     """`acrobot-mj claim3` with tiny sizes: exit 0, the files it names, a table row per arm."""
     rc, out, err = main_cli("claim3", "--arms", "paper", "pendubot", "--samples", "10", "--budget", "100",

@@ -205,6 +205,7 @@ def three_link_run():
     return arm, c, simulate_arm(c, duration=4.0)
 
 
+@pytest.mark.slow
 def test_mujoco_agrees_with_the_scipy_reference_for_a_three_link_closed_loop(three_link_run):
     """MuJoCo (RK4 at 1 ms, the controller at every stage) against DOP853 on the n-link model (no MuJoCo): the
     switch time within 1 ms and the state before the switch to 1e-5."""

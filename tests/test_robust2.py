@@ -67,6 +67,7 @@ def test_estimator_detects_and_compensates_a_delay(nominal):
     assert np.all(rms(zh[late] - z[late]) < 0.1 * rms(delayed[late] - z[late]))
 
 
+@pytest.mark.slow
 def test_delay_and_noise_runs_succeed_where_the_tvlqr_fails():
     """In MuJoCo through the benchmark's wrapper: 40 ms delay, and 0.5 rad/s velocity noise."""
     for kw in ({"delay_steps": 20}, {"velocity_noise": 0.5, "seed": 1}):

@@ -17,6 +17,7 @@ def run(name, *args, cwd):
                           text=True, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_reproduce_paper_script(tmp_path):
     out = run("reproduce_paper.py", tmp_path / "res", cwd=tmp_path)
     assert "(26) switched at 4.1" in out.stdout
@@ -39,6 +40,7 @@ def test_custom_run_script_saves_its_log(tmp_path, monkeypatch, capsys):
     assert a.t[-1] == pytest.approx(10.0, abs=1e-9) and len(a.t) == 10001
 
 
+@pytest.mark.slow
 def test_robustness_limits_script_backs_the_readme():
     """scripts/robustness_limits.py (full size, about 30 s) gives the numbers the README's "what caps the score"
     quotes: no gain holds all 105 variations (torque law: the best worst case is not stable; robust2's law: 96 of
