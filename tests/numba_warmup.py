@@ -5,7 +5,7 @@ On a cold cache (a fresh clone) two workers reaching the same kernel at about th
 the parts below side by side (``python tests/numba_warmup.py PART``) on the controller, before any worker starts;
 no kernel is in two parts. With a warm cache each part only loads. Each part compiles the kernels of
 :data:`PARTS` through the package's own calls, with the argument types the package passes;
-tests/test_parallel.py checks that every cached kernel of the package is in a part.
+tests/test_xdist.py checks that every cached kernel of the package is in a part.
 """
 
 from __future__ import annotations
