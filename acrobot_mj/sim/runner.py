@@ -10,6 +10,7 @@ restored when the last binding exits -- also when the body raises.
 from __future__ import annotations
 
 import contextlib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
@@ -75,6 +76,7 @@ class Binding:
         self._qadr = tuple(int(i) for i in self.handles.qpos)
         self._dadr = tuple(int(i) for i in self.handles.dof)
         self._act = self.handles.actuator
+        self._qpos, self._qvel, self._ctrl, self._qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
         self._begin_step = getattr(controller, "begin_step", None)
         self.perturbation = perturbation
         self.pending = None  # an exception of a call made while a model compiled, raised at the next call
@@ -83,18 +85,19 @@ class Binding:
         if self.pending is not None:
             exc, self.pending = self.pending, None
             raise exc
-        qpos, qvel = data.qpos, data.qvel
-        z = (qpos[self._qadr[0]], qpos[self._qadr[1]], qvel[self._dadr[0]], qvel[self._dadr[1]])
+        qpos, qvel = self._qpos, self._qvel  # data's own buffers (fixed for its lifetime), read as floats
+        z = (qpos.item(self._qadr[0]), qpos.item(self._qadr[1]), qvel.item(self._dadr[0]), qvel.item(self._dadr[1]))
+        t = data.time
         if self.record and self._begin_step is not None:
-            self._begin_step(data.time, z)  # first call of a physics step: the true state at the step start
-        tau, phase = self.controller(data.time, z)
+            self._begin_step(t, z)  # first call of a physics step: the true state at the step start
+        tau, phase = self.controller(t, z)
         if not isinstance(tau, float):  # a user's controller may give an int or a shape-(1,) array
             tau = acrobot_torque(tau)
-        data.ctrl[self._act] = tau
+        self._ctrl[self._act] = tau
         if self.perturbation is not None:
-            f1, f2 = self.perturbation(data.time)
-            data.qfrc_applied[self._dadr[0]] = f1
-            data.qfrc_applied[self._dadr[1]] = f2
+            f1, f2 = self.perturbation(t)
+            self._qfrc[self._dadr[0]] = f1
+            self._qfrc[self._dadr[1]] = f2
         self.calls += 1
         if self.record:
             self.recorded = (tau, phase)
@@ -522,21 +525,30 @@ def _run_python(model, data, h, controller, n, timestep, params, check_mass_matr
     z = np.empty((n + 1, 4))
     tau = np.empty(n + 1)
     phase = np.empty(n + 1, dtype=int)
+    # the same checks as _divergence_reason, on cached views (their buffers are fixed for the MjData's lifetime);
+    # _divergence_reason itself runs only to word the error
+    warned, clean = data.warning.number, bytes(data.warning.number.nbytes)
+    qpos, qvel, (a1, a2), (v1, v2) = data.qpos, data.qvel, (int(i) for i in h.qpos), (int(i) for i in h.dof)
+    isfinite = math.isfinite
     with installed(model, data, controller, params=params, check_mass_matrix=check_mass_matrix,
                    perturbation=perturbation) as b:
+        zi = (qpos[a1], qpos[a2], qvel[v1], qvel[v2])
         for i in range(n):
             t[i] = data.time
-            z[i] = h.state(data)
+            z[i] = zi
             b.record = True
             mujoco.mj_step(model, data)
             tau[i], phase[i] = b.recorded
-            reason = _divergence_reason(data, (i + 1) * timestep, h)
-            if reason:
+            zi = (qpos[a1], qpos[a2], qvel[v1], qvel[v2])
+            t_expected = (i + 1) * timestep
+            if (warned.tobytes() != clean or abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
+                    or not (isfinite(zi[0]) and isfinite(zi[1]) and isfinite(zi[2]) and isfinite(zi[3]))):
+                reason = _divergence_reason(data, t_expected, h)
                 raise _diverged(data, t[i], i + 1, n, f"{reason}; state at the start of the failing step z = {z[i].tolist()}")
             if bar is not None and (i + 1) % 1000 == 0:
                 bar.update(1000)
         t[n] = data.time
-        z[n] = h.state(data)
+        z[n] = zi
         tau_n, phase[n] = controller(data.time, z[n])
         tau[n] = tau_n if isinstance(tau_n, float) else acrobot_torque(tau_n)
         return t, z, tau, phase, b.calls, b.mass_matrix_checks, b.max_mass_matrix_error
