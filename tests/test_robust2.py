@@ -228,6 +228,35 @@ def test_identifier_recovers_the_simulated_arm():
     assert ModelIdentifier().solve() is None  # too few samples
 
 
+def test_incremental_identifier_equals_the_batch_least_squares():
+    """solve() from the accumulated normal equations (each sample's rows computed once) against the orthogonal
+    least-squares solve of every sample afresh (solve(batch=True)), at fits along a swing-up of m2 l2 x 1.2 with
+    shoulder friction and three spikes in the angles (their samples trimmed), across a gap in the samples: the same samples kept and the same decision,
+    every estimate equal to 1e-10 (relative for the coefficients and residuals, in N m s/rad and N m for the
+    damping and the friction, which are near 0)."""
+    from acrobot_mj.controllers.robust2 import ModelIdentifier
+
+    p, _, _ = rb.model_variation("m2l2", 1.2)
+    r = simulate(RobustController(identify=False), model_error=p, frictionloss=(0.5, 0.0), duration=2.0,
+                 timestep=DT, compiled=False)
+    q = r.log.z[:, :2].copy()
+    q[[220, 500, 800], 0] += 1e-3
+    ident = ModelIdentifier()
+    fits = 0
+    for i, (qi, tau) in enumerate(zip(q, r.log.tau)):
+        if i == 300:
+            ident.gap()
+        ident.add(qi, DT, tau)
+        if i % 150 == 149 and ident.samples >= ident.min_samples:
+            a, b = ident.solve(), ident.solve(batch=True)
+            assert (a.samples, a.accepted) == (b.samples, b.accepted) and a.samples <= ident.samples - 3
+            np.testing.assert_allclose([*a.coefficients, a.residual, a.nominal_residual],
+                                       [*b.coefficients, b.residual, b.nominal_residual], rtol=1e-10, atol=0)
+            np.testing.assert_allclose([*a.damping, *a.friction], [*b.damping, *b.friction], rtol=0, atol=1e-10)
+            fits += 1
+    assert fits >= 5 and ident.samples == len(q) - 4  # two samples at each end of the two segments
+
+
 def test_identification_in_the_controller_pairs_delayed_measurements_with_their_torques():
     """Through RobustController with a 10-step measurement delay (the benchmark's wrapper), on m2 l2 x 1.2: the
     delay is detected and the fit used by the balancer is accepted, its d2 within 1 % and its RMS error below
