@@ -12,8 +12,10 @@ from collections import deque
 from itertools import islice
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
+from acrobot_mj._jit import jitable
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import (PAPER_POLES, SwitchEvent, damped_pfl_torque, place_gain,
@@ -48,26 +50,55 @@ def critical_shoulder_damping(params: AcrobotParams = PAPER) -> tuple[float, flo
     return float((k.d1 + k.d2 - n11 * s * s) / s), float(s)
 
 
-def _accel(z, tau: float, k) -> tuple[float, float]:
+@jitable
+def _accel(z, tau, k):
     """Nominal joint accelerations ``qddot = g + h tau`` (6)-(8) [rad/s^2] at state z under elbow torque tau [N m]."""
     g1, g2, h1, h2 = dynamics.drift_input_terms(z[0], z[1], z[2], z[3], k)
-    return float(g1 + h1 * tau), float(g2 + h2 * tau)
+    return g1 + h1 * tau, g2 + h2 * tau
 
 
-def _rk4_step(z, tau: float, h: float, k) -> tuple:
-    """One RK4 step of length h [s] of the nominal arm (6) under a constant elbow torque tau [N m]."""
-    def f(x):
-        a1, a2 = _accel(x, tau, k)
-        return (x[2], x[3], a1, a2)
+@jitable
+def _rk4_step(z, tau, h, k):
+    """One RK4 step of length h [s] of the nominal arm (6) under a constant elbow torque tau [N m]; z a 4-tuple."""
+    a1, a2 = _accel(z, tau, k)
+    k1 = (z[2], z[3], a1, a2)
+    x = (z[0] + 0.5 * h * k1[0], z[1] + 0.5 * h * k1[1], z[2] + 0.5 * h * k1[2], z[3] + 0.5 * h * k1[3])
+    a1, a2 = _accel(x, tau, k)
+    k2 = (x[2], x[3], a1, a2)
+    x = (z[0] + 0.5 * h * k2[0], z[1] + 0.5 * h * k2[1], z[2] + 0.5 * h * k2[2], z[3] + 0.5 * h * k2[3])
+    a1, a2 = _accel(x, tau, k)
+    k3 = (x[2], x[3], a1, a2)
+    x = (z[0] + h * k3[0], z[1] + h * k3[1], z[2] + h * k3[2], z[3] + h * k3[3])
+    a1, a2 = _accel(x, tau, k)
+    k4 = (x[2], x[3], a1, a2)
+    c = h / 6.0
+    return (z[0] + c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]), z[1] + c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            z[2] + c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]), z[3] + c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]))
 
-    def add(x, d, s):
-        return tuple(xi + s * di for xi, di in zip(x, d))
 
-    k1 = f(z)
-    k2 = f(add(z, k1, 0.5 * h))
-    k3 = f(add(z, k2, 0.5 * h))
-    k4 = f(add(z, k3, h))
-    return tuple(zi + h / 6.0 * (a + 2.0 * b + 2.0 * c + d) for zi, a, b, c, d in zip(z, k1, k2, k3, k4))
+@numba.njit(cache=True, error_model="numpy")
+def _predict(z0, z1, z2, z3, taus, h, k):
+    """The state z after one :func:`_rk4_step` of h [s] under each torque of ``taus`` [N m] in turn."""
+    z = (z0, z1, z2, z3)
+    for tau in taus:
+        z = _rk4_step(z, tau, h, k)
+    return z
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _nominal_rate(z0, z1, z2, z3, tau, k):
+    """``(q1dot, q2dot, q1ddot, q2ddot)``: the state's rate on the nominal model under the torque tau [N m]."""
+    a1, a2 = _accel((z0, z1, z2, z3), tau, k)
+    return z2, z3, a1, a2
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _balancing_torque(q1, q2, qd1, qd2, K0, K1, K2, K3, pfl, k, b1, b2):
+    """:meth:`RobustController.balancing_torque` compiled (the same operations)."""
+    u = pole_placement_torque(q1, q2, qd1, qd2, K0, K1, K2, K3)
+    if not pfl:
+        return u
+    return damped_pfl_torque(q1, q2, qd1, qd2, u, k, b1, b2)
 
 
 @dataclass
@@ -139,12 +170,12 @@ class StateEstimator:
         d = k if self.delay_steps is None else self.delay_steps
         if self.delay_steps is None:
             # nothing has arrived yet: the nominal prediction from the first measurement
-            self.z = _rk4_step(self.z, self._torque_at(1), h, self._k)
+            self.z = _predict(*self.z, np.array([self._torque_at(1)]), h, self._k)
             self._last_q = zm[:2]
             return self.z
         # the delayed estimate: velocities from the angle increment (the torque that acted: d + 1 steps back)
         tau_prev = self._torque_at(d + 1)
-        a1, a2 = _accel(self._delayed, tau_prev, self._k)
+        a1, a2 = _nominal_rate(*self._delayed, tau_prev, self._k)[2:]
         dq1, dq2 = wrap_angle(zm[0] - self._last_q[0]), wrap_angle(zm[1] - self._last_q[1])
         v1, v2 = dq1 / h + 0.5 * h * a1, dq2 / h + 0.5 * h * a2
         w = self.velocity_weight
@@ -153,8 +184,9 @@ class StateEstimator:
         self._delayed = (zm[0], zm[1], v1, v2)
         self._last_q = zm[:2]
         z = self._delayed
-        for back in range(d, 0, -1):
-            z = _rk4_step(z, self._torque_at(back), h, self._k)
+        if d:  # forward over the delay under the torques commanded d, ..., 1 steps back
+            t = self._torques
+            z = _predict(*z, np.array([0.0] * (d - len(t)) + t[-d:]), h, self._k)
         self.z = z
         return z
 
@@ -556,10 +588,9 @@ class RobustController:
     def balancing_torque(self, z) -> float:
         """The balancer's torque [N m] at state z: "pfl" ``tau = (v - g2) / h2`` with ``v = -K (z - z*)``, "lqr"
         ``tau = -K (z - z*)``; z* the nearest upright equilibrium, K = :attr:`K_balance`."""
-        u = float(pole_placement_torque(z[0], z[1], z[2], z[3], *self._Kb))  # -K (z - z*)
-        if self.balancer != "pfl":
-            return u
-        return float(damped_pfl_torque(z[0], z[1], z[2], z[3], u, self._k_bal, *self._damping))
+        K, (b1, b2) = self._Kb, self._damping  # -K (z - z*), then the damped PFL
+        return _balancing_torque(float(z[0]), float(z[1]), float(z[2]), float(z[3]), K[0], K[1], K[2], K[3],
+                                 self.balancer == "pfl", self._k_bal, b1, b2)
 
     def begin_step(self, t: float, z) -> None:
         """Once per physics step with the measured state: update the estimate and the mode."""
@@ -651,6 +682,5 @@ class RobustController:
             self._tau0, self._mode0 = tau, self.mode
             if self.estimate:
                 self.estimator.record_torque(tau)
-                a1, a2 = _accel(self._z0, tau, self._k)
-                self._dz = (self._z0[2], self._z0[3], a1, a2)
+                self._dz = _nominal_rate(*self._z0, tau, self._k)
         return tau, self.mode

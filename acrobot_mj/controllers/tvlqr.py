@@ -31,8 +31,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
+from acrobot_mj._jit import jitable
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent,
@@ -72,6 +74,32 @@ def pfl_linearize(params: AcrobotParams, z0, v0: float, shoulder_damping: float 
     A = (_pfl_derivative(z0 + 1j * _H * np.eye(4), v0 + 0j, params, shoulder_damping).imag / _H).T
     B = (_pfl_derivative(z0 + 0j, v0 + 1j * _H, params, shoulder_damping).imag / _H).reshape(4, 1)
     return A, B
+
+
+@jitable
+def grid_point(t, t_f, dt, n):
+    """``(i, w)``: the plan's grid interval i (0 ... n - 1) holding t [s] (clamped to [0, t_f]) and the weight w of
+    its right end in the linear interpolation, ``t = (i + w) dt``."""
+    x = min(max(t, 0.0), t_f) / dt
+    i = min(int(x), n - 1)
+    return i, x - i
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _swing_up_torque(t, q1, q2, qd1, qd2, plan_z, plan_v, gains, t_f, dt, n, k):
+    """:meth:`TVLQRController.swing_up_torque` compiled: the plan and the gain interpolated as in
+    :meth:`TVLQRController.planned`, the same operations in the same order (the same numbers)."""
+    i, w = grid_point(t, t_f, dt, n)
+    z0, z1 = plan_z[i], plan_z[i + 1]
+    K0, K1 = gains[i], gains[i + 1]
+    zs = (z0[0] + w * (z1[0] - z0[0]), z0[1] + w * (z1[1] - z0[1]), z0[2] + w * (z1[2] - z0[2]),
+          z0[3] + w * (z1[3] - z0[3]))
+    K = (K0[0] + w * (K1[0] - K0[0]), K0[1] + w * (K1[1] - K0[1]), K0[2] + w * (K1[2] - K0[2]),
+         K0[3] + w * (K1[3] - K0[3]))
+    vs = plan_v[i] + w * (plan_v[i + 1] - plan_v[i])
+    e1, e2 = wrap_angle(q1 - zs[0]), wrap_angle(q2 - zs[1])
+    v = vs - (K[0] * e1 + K[1] * e2 + K[2] * (qd1 - zs[2]) + K[3] * (qd2 - zs[3]))
+    return pfl_torque(q1, q2, qd1, qd2, v, k)
 
 
 def _positive(name: str, v) -> float:
@@ -191,18 +219,14 @@ class TVLQRController:
 
     def planned(self, t: float):
         """Planned state z*(t) [rad, rad/s], elbow acceleration v*(t) [rad/s^2] and gain K(t) (interpolated)."""
-        x = min(max(t, 0.0), self.t_f) / self._dt
-        i = min(int(x), self._n - 1)
-        w = x - i
+        i, w = grid_point(t, self.t_f, self._dt, self._n)
         z, v, K = self.plan_z, self.plan_v, self.gains
         return z[i] + w * (z[i + 1] - z[i]), v[i] + w * (v[i + 1] - v[i]), K[i] + w * (K[i + 1] - K[i])
 
     def swing_up_torque(self, t: float, z) -> float:
         """``tau = (v - g2) / h2`` with ``v = v*(t) - K(t) (z - z*(t))`` on the nominal model [N m]."""
-        zs, vs, K = self.planned(t)
-        e1, e2 = wrap_angle(z[0] - zs[0]), wrap_angle(z[1] - zs[1])
-        v = vs - (K[0] * e1 + K[1] * e2 + K[2] * (z[2] - zs[2]) + K[3] * (z[3] - zs[3]))
-        return float(pfl_torque(z[0], z[1], z[2], z[3], v, self._k))
+        return _swing_up_torque(float(t), float(z[0]), float(z[1]), float(z[2]), float(z[3]), self.plan_z,
+                                self.plan_v, self.gains, self.t_f, self._dt, self._n, self._k)
 
     def balancing_torque(self, z) -> float:
         """``tau = -K_b (z - z*)``, z* the nearest upright equilibrium [N m]."""
