@@ -228,6 +228,34 @@ def test_identifier_recovers_the_simulated_arm():
     assert ModelIdentifier().solve() is None  # too few samples
 
 
+def test_compiled_kernels_are_the_python_formulas(rng):
+    """The numba kernels of the estimator and the balancer give, to the last bit, what the jitable formulas give
+    run as Python: d RK4 steps of the nominal model, its rate, and the damped PFL balancer; and one RK4 step
+    agrees with scipy's tight ODE solve of paper_model.state_derivative to 1e-9."""
+    from scipy.integrate import solve_ivp
+
+    from acrobot_mj.arm import paper_model as dynamics
+    from acrobot_mj.controllers import robust2 as r2
+    from acrobot_mj.controllers.paper import damped_pfl_torque, pole_placement_torque
+
+    k = dynamics.coefficients(rb.PAPER)
+    for _ in range(50):
+        z = tuple(float(x) for x in rng.normal(0.0, 2.0, 4))
+        taus = rng.normal(0.0, 50.0, int(rng.integers(1, 21)))
+        py = z
+        for tau in taus:
+            py = r2._rk4_step(py, float(tau), DT, k)
+        assert r2._predict(*z, taus, DT, k) == py
+        assert r2._nominal_rate(*z, float(taus[0]), k) == (z[2], z[3], *r2._accel(z, float(taus[0]), k))
+        K, (b1, b2) = tuple(rng.normal(0.0, 100.0, 4)), rng.uniform(0.0, 2.0, 2)
+        u = pole_placement_torque(*z, *K)
+        assert r2._balancing_torque(*z, *K, True, k, b1, b2) == damped_pfl_torque(*z, u, k, b1, b2)
+        assert r2._balancing_torque(*z, *K, False, k, b1, b2) == u
+    ode = solve_ivp(lambda t, x: dynamics.state_derivative(x, float(taus[-1]), rb.PAPER), (0.0, DT), z, rtol=1e-12,
+                    atol=1e-13)
+    np.testing.assert_allclose(r2._predict(*z, taus[-1:], DT, k), ode.y[:, -1], rtol=0, atol=1e-9)
+
+
 def test_incremental_identifier_equals_the_batch_least_squares():
     """solve() from the accumulated normal equations (each sample's rows computed once) against the orthogonal
     least-squares solve of every sample afresh (solve(batch=True)), at fits along a swing-up of m2 l2 x 1.2 with

@@ -28,6 +28,20 @@ def test_with_pd_gains_it_is_the_papers_tracking_law(tv, rng):
         assert tv2.swing_up_torque(t, z) == pytest.approx(paper.tracking_torque(t, z), rel=1e-9, abs=1e-8)
 
 
+def test_compiled_swing_up_torque_is_the_law_on_the_interpolated_plan(tv, rng):
+    """The compiled swing_up_torque equals, to the last bit, v = v*(t) - K(t) (z - z*(t)) made exact by the
+    Python pfl_torque on planned(t)'s numpy interpolation, at random states and times (before 0 and after t_f
+    too, where the plan is held)."""
+    from acrobot_mj.controllers.paper import pfl_torque, wrap_angle
+
+    for t in np.concatenate([rng.uniform(-0.5, tv.t_f + 0.5, 300), tv.plan_t[[0, 1, -2, -1]]]):
+        z = tuple(rng.normal(0.0, 4.0, 4))
+        zs, vs, K = tv.planned(t)
+        v = vs - (K[0] * wrap_angle(z[0] - zs[0]) + K[1] * wrap_angle(z[1] - zs[1]) + K[2] * (z[2] - zs[2])
+                  + K[3] * (z[3] - zs[3]))
+        assert tv.swing_up_torque(t, z) == float(pfl_torque(*z, v, dynamics.coefficients(PAPER)))
+
+
 def test_final_gain_is_the_lqr_of_the_linearized_arm_at_the_upright(tv):
     import control
 

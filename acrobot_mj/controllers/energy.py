@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from acrobot_mj.arm import paper_model as dynamics
@@ -37,6 +38,21 @@ from acrobot_mj.arm.params import PAPER, AcrobotParams
 __all__ = ["SpongController", "DRAKE_GAINS"]
 
 DRAKE_GAINS = {"k_e": 5.0, "k_p": 50.0, "k_d": 5.0, "balancing_threshold": 1e3}
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _swing_up_torque(q1, q2, qd1, qd2, k, k_e, k_p, k_d, E_desired):
+    """:meth:`SpongController.swing_up_torque` (compiled): energy shaping plus collocated PFL [N m]."""
+    n11, n12, n22 = dynamics.inertia_terms(q2, k)
+    m1, m2 = dynamics.coriolis_terms(q2, qd1, qd2, k)
+    p1, p2 = dynamics.gravity_terms(q1, q2, k)
+    det = n11 * n22 - n12 * n12
+    a2, a3 = -n12 / det, n11 / det  # (N^-1)_12, (N^-1)_22
+    energy = 0.5 * (n11 * qd1 * qd1 + 2.0 * n12 * qd1 * qd2 + n22 * qd2 * qd2) + dynamics.potential_energy(q1, q2, k)
+    u_e = -k_e * (energy - E_desired) * qd2
+    y = -k_p * q2 - k_d * qd2
+    u_p = (a2 * (m1 + p1) + y) / a3 + (m2 + p2)
+    return u_e + u_p
 
 
 @dataclass
@@ -88,18 +104,8 @@ class SpongController:
 
     def swing_up_torque(self, z) -> float:
         """Energy shaping plus collocated PFL (unsaturated) [N m]."""
-        q1, q2, qd1, qd2 = z[0], z[1], z[2], z[3]
-        k = self._k
-        n11, n12, n22 = dynamics.inertia_terms(q2, k)
-        m1, m2 = dynamics.coriolis_terms(q2, qd1, qd2, k)
-        p1, p2 = dynamics.gravity_terms(q1, q2, k)
-        det = n11 * n22 - n12 * n12
-        a2, a3 = -n12 / det, n11 / det  # (N^-1)_12, (N^-1)_22
-        energy = 0.5 * (n11 * qd1 * qd1 + 2.0 * n12 * qd1 * qd2 + n22 * qd2 * qd2) + dynamics.potential_energy(q1, q2, k)
-        u_e = -self.k_e * (energy - self.E_desired) * qd2
-        y = -self.k_p * q2 - self.k_d * qd2
-        u_p = (a2 * (m1 + p1) + y) / a3 + (m2 + p2)
-        return float(u_e + u_p)
+        return _swing_up_torque(float(z[0]), float(z[1]), float(z[2]), float(z[3]), self._k, self.k_e, self.k_p,
+                                self.k_d, self.E_desired)
 
     def __call__(self, t: float, z) -> tuple[float, int]:
         x = (wrap_angle(z[0]), wrap_angle(z[1]), z[2], z[3])
