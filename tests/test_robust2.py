@@ -285,6 +285,31 @@ def test_incremental_identifier_equals_the_batch_least_squares():
     assert fits >= 5 and ident.samples == len(q) - 4  # two samples at each end of the two segments
 
 
+def test_closed_loop_with_the_incremental_identifier_is_the_batch_one(monkeypatch):
+    """A disturbed run (m2 l2 x 1.2, velocity noise) balanced on an identified model: with the incremental solve
+    the log is the log with the batch least squares at every fit, to rounding as the loop carries it (1e-8 rad,
+    rad/s), with the same fits accepted and the same phases. (With a measurement delay the balanced loop
+    amplifies a 1e-12 difference in the fit e-fold every 0.05 s: no tolerance tells rounding from an error.)"""
+    from acrobot_mj.controllers.robust2 import ModelIdentifier
+
+    p, _, _ = rb.model_variation("m2l2", 1.2)
+
+    def run():
+        c = RobustController()
+        r = simulate(Disturbed(c, velocity_noise=0.05, seed=7), model_error=p, duration=5.0, timestep=DT,
+                     compiled=False)
+        return r.log, c.identification
+
+    (log, fit), solve = run(), ModelIdentifier.solve
+    monkeypatch.setattr(ModelIdentifier, "solve", lambda self: solve(self, batch=True))
+    ref, ref_fit = run()
+    assert fit is not None and fit.accepted and ref_fit.samples == fit.samples
+    np.testing.assert_array_equal(log.phase, ref.phase)
+    assert np.max(np.abs(log.z - ref.z)) > 0.0  # the fits differ in rounding
+    np.testing.assert_allclose(log.z, ref.z, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(log.tau, ref.tau, rtol=0, atol=1e-5)
+
+
 def test_identification_in_the_controller_pairs_delayed_measurements_with_their_torques():
     """Through RobustController with a 10-step measurement delay (the benchmark's wrapper), on m2 l2 x 1.2: the
     delay is detected and the fit used by the balancer is accepted, its d2 within 1 % and its RMS error below

@@ -670,8 +670,8 @@ class RobustController:
         elif self._tau0 is None or t == self._t0:
             ze = self._z0
         else:  # a later RK4 stage of the step: the step-start estimate moved on at its nominal rate
-            s = t - self._t0
-            ze = tuple(a + s * b for a, b in zip(self._z0, self._dz))
+            s, z0, dz = t - self._t0, self._z0, self._dz
+            ze = (z0[0] + s * dz[0], z0[1] + s * dz[1], z0[2] + s * dz[2], z0[3] + s * dz[3])
         tau = self._torque(t, ze)
         if self.mode == 0 and self._tau0 is None and self.abort_torque is not None and abs(tau) > self.abort_torque:
             self.mode, self.recoveries = 2, self.recoveries + 1

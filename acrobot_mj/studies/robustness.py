@@ -323,9 +323,11 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
     elif case.category == "perturbation":
         perturbation = random_pulses(np.random.default_rng(seed), t_max=duration,
                                      amplitude_range=(0.5 * TORQUE_SCALE, 5.0 * TORQUE_SCALE))
-    wrapped = Disturbed(controller, seed=seed, **kw)
+    # without a signal disturbance the wrapper would pass every call through unchanged: the plain run is the same
+    # run, and the paper's controllers then run as the compiled callback (the same numbers)
+    wrapped = Disturbed(controller, seed=seed, **kw) if kw else controller
     return simulate(wrapped, model_error=arm, duration=duration, timestep=timestep, damping=damping,
-                    frictionloss=friction, perturbation=perturbation, compiled=False)
+                    frictionloss=friction, perturbation=perturbation)
 
 
 def run_case(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP) -> tuple:
