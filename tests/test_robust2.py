@@ -283,6 +283,10 @@ def test_incremental_identifier_equals_the_batch_least_squares():
             np.testing.assert_allclose([*a.damping, *a.friction], [*b.damping, *b.friction], rtol=0, atol=1e-10)
             fits += 1
     assert fits >= 5 and ident.samples == len(q) - 4  # two samples at each end of the two segments
+    window = ModelIdentifier(max_samples=300)  # samples leave the window: solved afresh, the batch solve
+    for qi, tau in zip(q, r.log.tau):
+        window.add(qi, DT, tau)
+    assert window.samples == 300 and window.solve() == window.solve(batch=True)
 
 
 def test_closed_loop_with_the_incremental_identifier_is_the_batch_one(monkeypatch):
