@@ -229,6 +229,92 @@ def test_identifier_recovers_the_simulated_arm():
     assert ModelIdentifier().solve() is None  # too few samples
 
 
+def test_compiled_kernels_are_the_python_formulas(rng):
+    """The numba kernels of the estimator and the balancer give, to the last bit, what the jitable formulas give
+    run as Python: d RK4 steps of the nominal model, its rate, and the damped PFL balancer; and one RK4 step
+    agrees with scipy's tight ODE solve of paper_model.state_derivative to 1e-9."""
+    from scipy.integrate import solve_ivp
+
+    from acrobot_mj.arm import paper_model as dynamics
+    from acrobot_mj.controllers import robust2 as r2
+    from acrobot_mj.controllers.paper import damped_pfl_torque, pole_placement_torque
+
+    k = dynamics.coefficients(rb.PAPER)
+    for _ in range(50):
+        z = tuple(float(x) for x in rng.normal(0.0, 2.0, 4))
+        taus = rng.normal(0.0, 50.0, int(rng.integers(1, 21)))
+        py = z
+        for tau in taus:
+            py = r2._rk4_step(py, float(tau), DT, k)
+        assert r2._predict(*z, taus, DT, k) == py
+        assert r2._nominal_rate(*z, float(taus[0]), k) == (z[2], z[3], *r2._accel(z, float(taus[0]), k))
+        K, (b1, b2) = tuple(rng.normal(0.0, 100.0, 4)), rng.uniform(0.0, 2.0, 2)
+        u = pole_placement_torque(*z, *K)
+        assert r2._balancing_torque(*z, *K, True, k, b1, b2) == damped_pfl_torque(*z, u, k, b1, b2)
+        assert r2._balancing_torque(*z, *K, False, k, b1, b2) == u
+    ode = solve_ivp(lambda t, x: dynamics.state_derivative(x, float(taus[-1]), rb.PAPER), (0.0, DT), z, rtol=1e-12,
+                    atol=1e-13)
+    np.testing.assert_allclose(r2._predict(*z, taus[-1:], DT, k), ode.y[:, -1], rtol=0, atol=1e-9)
+
+
+def test_incremental_identifier_equals_the_batch_least_squares():
+    """solve() from the accumulated normal equations (each sample's rows computed once) against the orthogonal
+    least-squares solve of every sample afresh (solve(batch=True)), at fits along a swing-up of m2 l2 x 1.2 with
+    shoulder friction and three spikes in the angles (their samples trimmed), across a gap in the samples: the same samples kept and the same decision,
+    every estimate equal to 1e-10 (relative for the coefficients and residuals, in N m s/rad and N m for the
+    damping and the friction, which are near 0)."""
+    from acrobot_mj.controllers.robust2 import ModelIdentifier
+
+    p, _, _ = rb.model_variation("m2l2", 1.2)
+    r = simulate(RobustController(identify=False), model_error=p, frictionloss=(0.5, 0.0), duration=2.0,
+                 timestep=DT, compiled=False)
+    q = r.log.z[:, :2].copy()
+    q[[220, 500, 800], 0] += 1e-3
+    ident = ModelIdentifier()
+    fits = 0
+    for i, (qi, tau) in enumerate(zip(q, r.log.tau)):
+        if i == 300:
+            ident.gap()
+        ident.add(qi, DT, tau)
+        if i % 150 == 149 and ident.samples >= ident.min_samples:
+            a, b = ident.solve(), ident.solve(batch=True)
+            assert (a.samples, a.accepted) == (b.samples, b.accepted) and a.samples <= ident.samples - 3
+            np.testing.assert_allclose([*a.coefficients, a.residual, a.nominal_residual],
+                                       [*b.coefficients, b.residual, b.nominal_residual], rtol=1e-10, atol=0)
+            np.testing.assert_allclose([*a.damping, *a.friction], [*b.damping, *b.friction], rtol=0, atol=1e-10)
+            fits += 1
+    assert fits >= 5 and ident.samples == len(q) - 4  # two samples at each end of the two segments
+    window = ModelIdentifier(max_samples=300)  # samples leave the window: solved afresh, the batch solve
+    for qi, tau in zip(q, r.log.tau):
+        window.add(qi, DT, tau)
+    assert window.samples == 300 and window.solve() == window.solve(batch=True)
+
+
+def test_closed_loop_with_the_incremental_identifier_is_the_batch_one(monkeypatch):
+    """A disturbed run (m2 l2 x 1.2, velocity noise) balanced on an identified model: with the incremental solve
+    the log is the log with the batch least squares at every fit, to rounding as the loop carries it (1e-8 rad,
+    rad/s), with the same fits accepted and the same phases. (With a measurement delay the balanced loop
+    amplifies a 1e-12 difference in the fit e-fold every 0.05 s: no tolerance tells rounding from an error.)"""
+    from acrobot_mj.controllers.robust2 import ModelIdentifier
+
+    p, _, _ = rb.model_variation("m2l2", 1.2)
+
+    def run():
+        c = RobustController()
+        r = simulate(Disturbed(c, velocity_noise=0.05, seed=7), model_error=p, duration=5.0, timestep=DT,
+                     compiled=False)
+        return r.log, c.identification
+
+    (log, fit), solve = run(), ModelIdentifier.solve
+    monkeypatch.setattr(ModelIdentifier, "solve", lambda self: solve(self, batch=True))
+    ref, ref_fit = run()
+    assert fit is not None and fit.accepted and ref_fit.samples == fit.samples
+    np.testing.assert_array_equal(log.phase, ref.phase)
+    assert np.max(np.abs(log.z - ref.z)) > 0.0  # the fits differ in rounding
+    np.testing.assert_allclose(log.z, ref.z, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(log.tau, ref.tau, rtol=0, atol=1e-5)
+
+
 def test_identification_in_the_controller_pairs_delayed_measurements_with_their_torques():
     """Through RobustController with a 10-step measurement delay (the benchmark's wrapper), on m2 l2 x 1.2: the
     delay is detected and the fit used by the balancer is accepted, its d2 within 1 % and its RMS error below
