@@ -24,6 +24,9 @@ PARTS = (
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
                                  "_active_torque_batch"),
      "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box")},
+    {"acrobot_mj.controllers.tvlqr": ("_swing_up_torque",),
+     "acrobot_mj.controllers.robust2": ("_predict", "_nominal_rate", "_balancing_torque"),
+     "acrobot_mj.controllers.energy": ("_swing_up_torque",)},
 )
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
@@ -64,7 +67,26 @@ def _dynamics_and_controller() -> None:
         controller.in_box(z)
 
 
-RUNS = (_callback_searches_and_rollout, _dynamics_and_controller)
+def _robust_and_baseline_controllers() -> None:
+    from acrobot_mj.controllers.spec import build
+    from acrobot_mj.sim.runner import simulate
+
+    z = np.array([np.pi - 0.1, 0.1, 0.0, 0.0])
+    build("robust")(0.01, z)
+    build("spong")(0.0, z)
+    robust2 = build("robust2")
+    simulate(robust2, duration=0.05)
+    robust2.balancing_torque(z)
+    estimator = robust2.estimator
+    estimator.reset()
+    estimator.record_torque(1.0)
+    for _ in range(3):  # the estimator's predictions before and after a measurement arrives
+        estimator.update(z, 1e-3)
+    estimator.update(z + 0.1, 1e-3)
+    estimator.update(z + 0.2, 1e-3)
+
+
+RUNS = (_callback_searches_and_rollout, _dynamics_and_controller, _robust_and_baseline_controllers)
 
 
 def cached_kernels(module) -> set[str]:
