@@ -151,7 +151,8 @@ class Evaluation(NamedTuple):
 # No fastmath: with reassociation and contraction allowed, LLVM rounds differently when a kernel is compiled in
 # the process than when it is loaded from numba's disk cache (margins differed in the 13th digit), so a result
 # would depend on the cache's state and on which worker ran it; without them the rounding is IEEE's, the same
-# everywhere, at no measured cost in speed. The kernels are module-level functions (not closures), so numba's
+# everywhere, for about 11 % of the kernel's speed (1069 against 1194 candidates/s, interleaved on a quiet
+# machine; 'contract' alone was deterministic on one machine but FMA depends on the CPU). The kernels are module-level functions (not closures), so numba's
 # disk cache holds them across processes.
 _FM = False
 
