@@ -548,20 +548,14 @@ def optimize(arm, *, max_torque: float = DEFAULT_MAX_TORQUE, budget: int = 20000
         x = lo + width * qmc.LatinHypercube(d=3 * nu, seed=rng).random(n_global)
         ev, interrupted = run(x, rng.choice(np.asarray(turns, float), size=(n_global, nu)), "optimize: sampling")
         parts = [ev]
-        rounds, n_elite = 8, 16
-        per_round = (budget - n_global) // rounds
-        per_round -= per_round % min(n_elite, per_round)  # a whole number of points per elite
-        for r in range(rounds + 1):
-            size = per_round if r < rounds else budget - n_global - rounds * per_round
+        for size, sigma, desc in search.refinement_rounds(budget, n_global, width):
             if interrupted or size == 0:
                 break
             allev = ArmEvaluation.concat(parts, nu)
-            elite = np.argsort(_score(allev, max_torque, threshold, horizon), kind="stable")[:n_elite]
+            elite = np.argsort(_score(allev, max_torque, threshold, horizon), kind="stable")[:search.N_ELITE]
             centres = search._cloud_centres(elite, size)
-            sigma = width * 0.05 * (0.3 / 5.0) ** (min(r, rounds - 1) / max(1, rounds - 1))
             xc = allev.plans[centres, :, :3].reshape(size, -1)
             xc = np.clip(xc + rng.normal(size=xc.shape) * sigma, lo, hi)
-            desc = f"optimize: refine {r + 1}/{rounds}" if r < rounds else "optimize: refine, rest of the budget"
             ev, interrupted = run(xc, allev.plans[centres, :, 3], desc)
             parts.append(ev)
     allev = ArmEvaluation.concat(parts, nu)

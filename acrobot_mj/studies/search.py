@@ -802,6 +802,22 @@ def whole_steps(duration: float, timestep: float = 1e-3) -> float:
     return n * timestep
 
 
+#: optimize's local refinement: rounds, and the number of best points each round samples around
+ROUNDS, N_ELITE = 8, 16
+
+
+def refinement_rounds(budget: int, n_global: int, width):
+    """``(size, sigma, label)`` of each local round of optimize (this module's and ``arm_search``'s): ROUNDS
+    rounds of a whole number of points per elite, then what they leave of the budget; ``sigma`` the clouds'
+    standard deviation, shrinking from 5 % to 0.3 % of the box's ``width``."""
+    per_round = (budget - n_global) // ROUNDS
+    per_round -= per_round % min(N_ELITE, per_round)  # a whole number of points per elite
+    for k in range(ROUNDS + 1):
+        size = per_round if k < ROUNDS else budget - n_global - ROUNDS * per_round
+        sigma = width * 0.05 * (0.3 / 5.0) ** (min(k, ROUNDS - 1) / max(1, ROUNDS - 1))
+        yield size, sigma, (f"optimize: refine {k + 1}/{ROUNDS}" if k < ROUNDS else "optimize: refine, rest of the budget")
+
+
 def _cloud_centres(elite: np.ndarray, size: int) -> np.ndarray:
     """``size`` centres for a refinement cloud: the elites repeated (best first), the remainder to the best."""
     n = min(len(elite), size)
@@ -854,21 +870,15 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
         ev, interrupted = evaluate_chunked(p, progress=progress, desc="optimize: sampling", horizon=horizon,
                                            engine=engine)
         parts = [ev]
-        rounds, n_elite = 8, 16
-        per_round = (budget - n_global) // rounds
-        per_round -= per_round % min(n_elite, per_round)  # a whole number of points per elite
-        for k in range(rounds + 1):
-            size = per_round if k < rounds else budget - n_global - rounds * per_round
+        for size, sigma, desc in refinement_rounds(budget, n_global, width):
             if interrupted or size == 0:
                 break
             allev = Evaluation.concat(parts)
             score = _score(allev, max_torque, threshold, horizon)
-            elite = allev.p[np.argsort(score, kind="stable")[:n_elite]]
-            sigma = width * 0.05 * (0.3 / 5.0) ** (min(k, rounds - 1) / max(1, rounds - 1))
+            elite = allev.p[np.argsort(score, kind="stable")[:N_ELITE]]
             cloud = _cloud_centres(elite, size)
             cloud = cloud + rng.normal(size=cloud.shape) * sigma
             cloud = np.clip(cloud, lo, hi)
-            desc = f"optimize: refine {k + 1}/{rounds}" if k < rounds else "optimize: refine, rest of the budget"
             ev, interrupted = evaluate_chunked(cloud, progress=progress, desc=desc, horizon=horizon, engine=engine)
             parts.append(ev)
     allev = Evaluation.concat(parts)
