@@ -72,9 +72,9 @@ def test_text_output_names_the_controllers_arm_and_the_model_error(capsys):
     rc, out, _ = run_cli(capsys, "simulate", "--duration", "0.1", "--model-error", "J2=x0.9")
     assert rc == 0
     assert re.search(r"params: m1=1 m2=1 .* J2=0\.33 g=9\.8 \(the arm the controller is designed for\)", out)
-    assert re.search(r"model_error: J2=0\.297 \(in the simulated arm\)", out)
+    assert re.search(r"model error: J2=0\.297 \(in the simulated arm\)", out)
     rc, out, _ = run_cli(capsys, "simulate", "--duration", "0.1", "--param", "J2=0.3")
-    assert rc == 0 and "J2=0.3 g=9.8 (the arm" in out and "model_error: none" in out
+    assert rc == 0 and "J2=0.3 g=9.8 (the arm" in out and "model error: none" in out
 
 
 def test_a_mismatch_has_to_be_asked_for_by_name():
@@ -140,7 +140,7 @@ def test_render_takes_the_same_flags(capsys, tmp_path):
     rc, text, err = run_cli(capsys, "render", "--out", str(out), "--duration", "0.2", "--width", "64", "--height",
                             "48", "--model-error", "m2=x1.1")
     assert rc == 0, err
-    assert out.exists() and "model_error: m2=1.1 (in the simulated arm)" in text
+    assert out.exists() and "model error: m2=1.1 (in the simulated arm)" in text
 
 
 def test_the_robustness_model_category_is_a_model_error():

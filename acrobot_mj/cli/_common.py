@@ -171,12 +171,12 @@ def model_error_from(args, params) -> dict[str, float] | None:
     return out
 
 
-def print_arms(result) -> None:
-    """Two text lines: the arm the controller is designed for, and the model error of the simulated arm."""
+def arm_rows(result) -> list[tuple[str, str]]:
+    """Two ``(label, value)`` rows: the arm the controller is designed for, and the model error of the simulated arm."""
     arm = " ".join(f"{k}={v:g}" for k, v in result.params.as_dict().items())
     error = " ".join(f"{k}={v:g}" for k, v in result.model_error.items())
-    print(f"{'params':>13s}: {arm} (the arm the controller is designed for)")
-    print(f"{'model_error':>13s}: " + (f"{error} (in the simulated arm)" if error else "none (the simulated arm is that arm)"))
+    return [("params", f"{arm} (the arm the controller is designed for)"),
+            ("model error", f"{error} (in the simulated arm)" if error else "none (the simulated arm is that arm)")]
 
 
 def _trajectory_from(args):

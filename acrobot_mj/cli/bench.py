@@ -4,6 +4,24 @@ from __future__ import annotations
 
 from acrobot_mj.studies.bench import run
 
+#: the unit of a figure, by the end of its key (the first pattern that matches)
+_UNITS = ((r"_steps_per_s$", "steps/s"), (r"_candidates_per_s(_\d+_workers?)?$", "candidates/s"),
+          (r"_runs_per_s$", "runs/s"), (r"_fps$", "frames/s"), (r"_s_per_task$", "s per task"), (r"_s$", "s"),
+          (r"_speedup$", "x"))
+
+
+def _row(key: str, value) -> tuple[str, str]:
+    """A figure as ``(key, value with its unit)``, to 3 significant digits (the repeats vary in the 2nd or 3rd)."""
+    import re
+
+    from acrobot_mj.cli._format import quantity
+
+    if not isinstance(value, float):
+        return key, "not measured (--size below 1)" if value is None else str(value)
+    unit = next((u for pattern, u in _UNITS if re.search(pattern, key)), "")
+    return key, quantity(value, unit, sig=3).replace(" x", "x")
+
+
 def _cmd_bench(args) -> int:
     from acrobot_mj.cli._common import print_json
     from acrobot_mj.errors import ParameterError
@@ -14,8 +32,9 @@ def _cmd_bench(args) -> int:
     if args.json:
         print_json(res)
     else:
-        for k, v in res.items():
-            print(f"{k:>42s}: {v:.4g}" if isinstance(v, float) else f"{k:>42s}: {v}")
+        from acrobot_mj.cli._format import fields
+
+        print(fields(_row(k, v) for k, v in res.items()), end="")
     return 0
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from acrobot_mj.cli._format import show_progress
+
 #: the arms studied, as ``acrobot_mj.studies.claim3.STUDIED`` (kept here so that --help imports no MuJoCo)
 _ARMS = ("paper", "pendubot", "three-link-passive-first", "three-link-passive-middle", "four-link-mixed")
 
@@ -18,11 +20,16 @@ def _cmd_claim3(args) -> int:
     from acrobot_mj.studies import claim3
 
     report = claim3.run(arms=tuple(args.arms), samples=args.samples, budget=args.budget, max_torque=args.max_torque,
-                        perturbed=args.perturbed, seed=args.seed, progress=not args.json)
+                        perturbed=args.perturbed, seed=args.seed, progress=show_progress(args))
     paths = claim3.write(report, args.out_dir, video=not args.no_video)
     if args.json:
         print_json(report)
     else:
+        works = [a["arm"] for a in report["arms"] if a["fastest"]
+                 and a["fastest"]["max_torque"] == a["search"]["max_torque"]]
+        print(f"{len(works)} of {len(report['arms'])} arms swing up and balance within {args.max_torque:g} N m per"
+              " motor with a plan the search found and MuJoCo verified" + (f": {', '.join(works)}" if works else "")
+              + "\n")
         print(claim3.table(report), end="")
         for p in paths:
             print(f"wrote {p}")

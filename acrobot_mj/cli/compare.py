@@ -2,12 +2,33 @@
 
 from __future__ import annotations
 
+from acrobot_mj.cli._format import show_progress
+
 from acrobot_mj.studies.compare import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, OUTPUT_FILES, Path, SEED, STARTS, TIMESTEPS, compare, table_markdown, write_outputs
 from acrobot_mj.cli._common import json
 
 def _outputs(args) -> list[Path]:
     """The files ``compare`` will write (checked by the CLI before the runs)."""
     return [Path(args.out_dir) / f for k, f in OUTPUT_FILES.items() if k != "video" or not args.no_video]
+
+
+def _summary(runs) -> str:
+    """One line per controller before the long tables: the starts that reach the box and their median time."""
+    import math
+
+    import numpy as np
+
+    from acrobot_mj.cli._format import quantity
+
+    lines = []
+    for r in runs:
+        t = np.array([math.inf if m["time_to_box"] is None else m["time_to_box"] for m in r.metrics])
+        done = np.isfinite(t)
+        peak = float(np.median([m["peak_torque"] for m in r.metrics]))
+        when = f", median {quantity(float(np.median(t[done])), 's', resolution=1e-3)}" if done.any() else ""
+        lines.append(f"{r.label}: {int(done.sum())} of {t.size} starts reach the box (13) and stay{when};"
+                     f" median peak torque {quantity(peak, 'N m', sig=4)}")
+    return "\n".join(lines)
 
 
 def _cmd_compare(args) -> int:
@@ -19,13 +40,15 @@ def _cmd_compare(args) -> int:
         require_rendering()  # the video is the last output: fail before the runs, not after them
     runs = compare(args.controllers, starts=args.starts, seed=args.seed, duration=args.duration,
                    timesteps=args.timesteps, reference=not args.no_reference, jobs=args.jobs, scheduler=args.scheduler,
-                   progress=not args.json)
-    paths = write_outputs(runs, args.out_dir, video=not args.no_video, progress=not args.json)
+                   progress=show_progress(args))
+    paths = write_outputs(runs, args.out_dir, video=not args.no_video, progress=show_progress(args))
     if args.json:
         out = json.loads(paths["table_json"].read_text())
         out["files"] = {k: str(v) for k, v in paths.items()}
         print_json(out)
     else:
+        print(_summary(runs))
+        print()
         print(table_markdown(runs))
         for name, path in paths.items():
             print(f"wrote {path}")

@@ -4,6 +4,15 @@ from __future__ import annotations
 
 from acrobot_mj.cli._common import _complex, add_param_args, params_from, print_json
 
+def _complex_text(z: complex) -> str:
+    """An eigenvalue to 6 significant digits: ``-3``, ``-1+2j``; an imaginary part below 1e-9 is dropped."""
+    from acrobot_mj.cli._format import number
+
+    if abs(z.imag) < 1e-9:
+        return number(z.real, 6)
+    return f"{number(z.real, 6)}{'+' if z.imag >= 0 else '-'}{number(abs(z.imag), 6)}j"
+
+
 def _cmd_gains(args) -> int:
     from acrobot_mj.controllers.paper import closed_loop_eigenvalues, stabilizer_gain
     from acrobot_mj.arm.params import PAPER_PRINTED
@@ -22,8 +31,8 @@ def _cmd_gains(args) -> int:
     if args.json:
         print_json(out)
     else:
-        print("K =", "[" + ", ".join(f"{x:.4f}" for x in K) + "]")
-        print("eig(A - B K) =", out["closed_loop_eigenvalues"])
+        print("K =", "[" + ", ".join(f"{x:.4f}" for x in K) + "] N m/rad, N m/rad, N m s/rad, N m s/rad (tau = -K (z - z*))")
+        print("eig(A - B K) =", "[" + ", ".join(_complex_text(complex(e)) for e in ev) + "] 1/s")
     return 0
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from acrobot_mj.cli._format import fields, show_progress
+
 from acrobot_mj.viz.render import CAMERA, FPS, HEIGHT, KEY_TIMES, MAX_SIZE, MIN_SIZE, Path, WIDTH, check_options, key_times, render_video
 
 
@@ -18,7 +20,7 @@ def _outputs(args) -> list[Path]:
 def _cmd_render(args) -> int:
     import numpy as np
 
-    from acrobot_mj.cli._common import controller_from_args, initial_state_from, model_error_from, params_from, plan_title, print_arms
+    from acrobot_mj.cli._common import controller_from_args, initial_state_from, model_error_from, params_from, plan_title, arm_rows
 
     out = Path(args.out)
     check_options(width=args.width, height=args.height, fps=args.fps, camera=args.camera, path=out)
@@ -27,7 +29,7 @@ def _cmd_render(args) -> int:
         from acrobot_mj.sim.arm_runner import simulate_arm
 
         result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
-                              duration=args.duration, progress=True)
+                              duration=args.duration, progress=show_progress(args))
         title = plan_title(controller) if hasattr(controller, "plan") else args.controller
         look = {"arm": arm, "title": title}
     else:
@@ -35,14 +37,14 @@ def _cmd_render(args) -> int:
 
         params = params_from(args)
         result = simulate(controller, params=params, model_error=model_error_from(args, params),
-                          initial_state=initial_state_from(args, 4), duration=args.duration, progress=True)
+                          initial_state=initial_state_from(args, 4), duration=args.duration, progress=show_progress(args))
         title = args.controller or f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})"
         look = {"params": result.simulated_params, "title": title}
     stills = {}
     if args.stills is not None:
         stills = {_still_path(args, name): t for name, t in key_times(result.log).items()}
     info = render_video(result.log, out, width=args.width, height=args.height, fps=args.fps, camera=args.camera,
-                        stills=stills, progress=True, **look)
+                        stills=stills, progress=show_progress(args), **look)
     s = result.summary
     switch = f"switched at {s.switch_time:.3f} s" if s.switched else "never switched"
     peak = ", ".join(f"{x:.1f}" for x in np.atleast_1d(s.peak_torque))
@@ -52,7 +54,7 @@ def _cmd_render(args) -> int:
     for p, t in info.stills.items():
         print(f"wrote {p} (t = {t:.3f} s)")
     if arm is None:
-        print_arms(result)
+        print(fields(arm_rows(result)), end="")
     return 0
 
 

@@ -2,16 +2,24 @@
 
 from __future__ import annotations
 
+from acrobot_mj.cli._format import show_progress
+
 def _cmd_reproduce(args) -> int:
     from acrobot_mj.viz.gl import require_rendering
     from acrobot_mj.studies.reproduce import claims_markdown, reproduce, write_outputs
 
     require_rendering()  # the video is written last: fail before the runs, not after them
-    rep = reproduce(check_mass_matrix=args.check_mass_matrix, progress=True)
-    paths = write_outputs(rep, args.out_dir, video=True, progress=True)
-    print(claims_markdown(rep))
+    rep = reproduce(check_mass_matrix=args.check_mass_matrix, progress=show_progress(args))
+    paths = write_outputs(rep, args.out_dir, video=True, progress=show_progress(args))
+    from acrobot_mj.cli._format import quantity
+
     s = rep.run26.summary
-    print(f"(26): switched at {s.switch_time:.4f} s, peak torque {s.peak_torque:.1f} N m, balanced {s.balanced}")
+    verdicts = [c.holds for c in rep.claims]
+    print(f"{verdicts.count(True)} of {len(verdicts)} claims of the paper hold, {verdicts.count(False)} do not,"
+          f" {verdicts.count(None)} have no pass/fail reading. (26): switched at"
+          f" {quantity(s.switch_time, 's', resolution=1e-3)}, peak torque {quantity(s.peak_torque, 'N m', sig=4)},"
+          f" balanced {s.balanced}\n")
+    print(claims_markdown(rep))
     for name, path in paths.items():
         print(f"wrote {path}")
     return 0

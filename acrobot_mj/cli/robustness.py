@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from acrobot_mj.cli._format import show_progress
+
 from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, _Factory, _category, _cores, output_paths, run_benchmark, score_table, write_outputs
 
 def _outputs(args) -> list:
@@ -21,12 +23,17 @@ def _cmd_robustness(args) -> int:
         f()  # build once here: a bad controller option fails before any worker starts
     results = run_benchmark(factories, categories=cats, n_levels=args.levels, reps=args.reps,
                             profiles=args.profiles, seed=args.seed, jobs=args.jobs, scheduler=args.scheduler,
-                            progress=not args.no_progress)
+                            progress=show_progress(args))
     paths = write_outputs(results, args.out_dir) if args.out_dir else {}
     if args.json:
         print_json({"settings": next(iter(results.values())).settings,
                     "controllers": {n: r.as_dict(curves=False) for n, r in results.items()}})
     else:
+        from acrobot_mj.cli._format import number
+
+        best = max(results, key=lambda n: results[n].overall)
+        print(f"{len(results)} controllers, {len(cats)} categories of {args.levels} levels; highest overall score:"
+              f" {best} ({number(results[best].overall, 3)} of 1)\n")
         print(score_table(results))
         for k, v in paths.items():
             print(f"wrote {v}")

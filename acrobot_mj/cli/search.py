@@ -3,6 +3,8 @@ with ``--arm``, over the plan of any arm (:mod:`acrobot_mj.studies.arm_search`).
 
 from __future__ import annotations
 
+from acrobot_mj.cli._format import show_progress
+
 from acrobot_mj.studies.search import HORIZON, MARGIN_THRESHOLD, map_paths, optimize, pareto_figure, parse_range, run_map, verify, write_csv
 
 
@@ -109,7 +111,7 @@ def _cmd_arm_map(args) -> int:
 
     arm, base, joint, x, y, xs, ys = _arm_map_setup(args)
     csv_path, png_path = _arm_map_paths(args)
-    rep = arm_search.run_map(arm, base, joint, x, y, xs, ys, csv_path=csv_path, png_path=png_path, progress=True,
+    rep = arm_search.run_map(arm, base, joint, x, y, xs, ys, csv_path=csv_path, png_path=png_path, progress=show_progress(args),
                              **_where(args))
     if args.json:
         print_json(rep)
@@ -133,7 +135,7 @@ def _cmd_map(args) -> int:
     _paper_map_args(args)
 
     rep = run_map(args.p1, parse_range(args.p2, "--p2"), parse_range(args.p3, "--p3"), out_dir=args.out_dir,
-                  progress=True, **_where(args))
+                  progress=show_progress(args), **_where(args))
     if args.json:
         print_json(rep)
     else:
@@ -190,7 +192,7 @@ def _cmd_arm_optimize(args) -> int:
     arm = arm_from_args(args)
     max_torque = arm_search.DEFAULT_MAX_TORQUE if args.max_torque is None else args.max_torque
     args.budget = ARM_BUDGET if args.budget is None else args.budget
-    res = arm_search.optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, progress=True,
+    res = arm_search.optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, progress=show_progress(args),
                               **_where(args))
     cand_file = _optimize_outputs(args)[0]
     cands = []
@@ -237,7 +239,7 @@ def _cmd_optimize(args) -> int:
         return _cmd_arm_optimize(args)
     args.max_torque = PAPER_MAX_TORQUE if args.max_torque is None else args.max_torque
     args.budget = PAPER_BUDGET if args.budget is None else args.budget
-    res = optimize(max_torque=args.max_torque, budget=args.budget, seed=args.seed, progress=True, **_where(args))
+    res = optimize(max_torque=args.max_torque, budget=args.budget, seed=args.seed, progress=show_progress(args), **_where(args))
     front_file, cand_file, png_file = _optimize_outputs(args)
     front_csv = write_csv(front_file, res.front, _CANDIDATE_KEYS + ("agrees",))
     cand_csv = write_csv(cand_file, res.candidates, _REPORT_KEYS)
@@ -274,19 +276,48 @@ def _cmd_verify(args) -> int:
     from acrobot_mj.cli._common import arm_from_args, print_json
 
     if _is_paper(args):
-        rep = verify(args.samples, seed=args.seed, progress=True, **_where(args))
+        rep = verify(args.samples, seed=args.seed, progress=show_progress(args), **_where(args))
     else:
         from acrobot_mj.studies import arm_search
 
-        rep = arm_search.verify(arm_from_args(args), args.samples, seed=args.seed, progress=True, **_where(args))
+        rep = arm_search.verify(arm_from_args(args), args.samples, seed=args.seed, progress=show_progress(args), **_where(args))
     path = write_csv(_verify_outputs(args)[0], rep["rows"])
     rep = {k: v for k, v in rep.items() if k != "rows"} | {"csv": str(path)}
     if args.json:
         print_json(rep)
     else:
-        for k, v in rep.items():
-            print(f"{k:>36s}: {v}")
+        print(_verify_text(rep), end="")
     return 130 if rep["interrupted"] else 0
+
+
+def _verify_text(rep: dict) -> str:
+    """``search verify`` for a person: the agreement first, then each disagreement, then the file."""
+    from acrobot_mj.cli._format import fields, number, quantity
+
+    def share(x, of) -> str:
+        return "none to compare" if x is None else f"{number(100 * x, 3)} % of {of}"
+
+    dt = rep["max_switch_time_difference"]
+    head = f"{rep['samples']} candidates run in both the evaluator and MuJoCo" + (
+        f" ({rep['arm']})" if "arm" in rep else "") + (" (interrupted)" if rep["interrupted"] else "")
+    rows = [("verdict agreement", share(rep["verdict_agreement"], rep["samples"])),
+            (f"agreement at |margin| >= {rep['threshold']:g}", share(rep["verdict_agreement_above_threshold"],
+                                                         rep["above_threshold"])),
+            ("switched", f"{rep['switched']} in the evaluator, {rep['mujoco_switched']} in MuJoCo"),
+            ("max switch-time difference", "none (no run switched in both)" if dt is None
+             else quantity(1e3 * dt, "ms", sig=3)),
+            ("disagreements", str(len(rep["disagreements"]))),
+            ("seed, pool, horizon", f"{rep['seed']}, {rep['pool']}, {quantity(rep['horizon'], 's')}")]
+    lines = [head + ":\n", fields(rows, indent=2)]
+    for d in rep["disagreements"]:
+        where = ", ".join(f"{k} = {number(v, 5)}" for k, v in d.items() if k in ("p1", "p2", "p3"))
+        if "params" in d:
+            where = f"plan {d['params']}"
+        lines.append(f"  disagrees: {where}; margin {number(d['margin'], 3)}, switch"
+                     f" {quantity(d['switch_time'], 's', resolution=1e-3)} (MuJoCo"
+                     f" {quantity(d['mujoco_switch_time'], 's', resolution=1e-3)})\n")
+    lines.append(f"wrote {rep['csv']}\n")
+    return "".join(lines)
 
 
 #: largest --budget of ``search optimize`` (50 times the default)

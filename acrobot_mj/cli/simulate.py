@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from acrobot_mj.cli._common import (_float, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg, add_trajectory_args,
-                                    arm_from_args, controller_from_args, initial_state_from, model_error_from, params_from, print_arms,
+                                    arm_from_args, arm_rows, controller_from_args, initial_state_from, model_error_from, params_from,
                                     print_json)
+from acrobot_mj.cli._format import fields, run_summary, show_progress
 
 
 def _cmd_simulate(args) -> int:
@@ -19,15 +20,13 @@ def _cmd_simulate(args) -> int:
     params = params_from(args)
     result = simulate(controller, params=params, model_error=model_error_from(args, params),
                       initial_state=initial_state_from(args, 4), duration=args.duration, timestep=args.timestep,
-                      progress=not args.json)
+                      progress=show_progress(args))
     if args.save:
         result.log.save(args.save)
     if args.json:
         print_json(result.as_dict())
     else:
-        for k, v in result.summary.as_dict().items():
-            print(f"{k:>13s}: {v}")
-        print_arms(result)
+        print(fields(run_summary(result.summary.as_dict(), timestep=args.timestep) + arm_rows(result)), end="")
         if args.save:
             print(f"log written to {args.save}")
     return 0
@@ -40,7 +39,7 @@ def _simulate_arm(args, controller) -> int:
 
     arm = arm_from_args(args) if args.controller is not None else controller.arm
     result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
-                          duration=args.duration, timestep=args.timestep, progress=not args.json)
+                          duration=args.duration, timestep=args.timestep, progress=show_progress(args))
     plan = getattr(controller, "plan", None)
     if args.save:
         result.log.save(args.save)
@@ -48,12 +47,12 @@ def _simulate_arm(args, controller) -> int:
         extra = {"plan": plan.as_dict(), "stabilizer": controller.design} if plan is not None else {}
         print_json({**result.as_dict(), **extra})
     else:
-        for k, v in result.summary.as_dict().items():
-            print(f"{k:>13s}: {v}")
         arm = result.arm
-        print(f"{'arm':>13s}: {arm.name} (joints {'-'.join(arm.joints)})")
+        rows = run_summary(result.summary.as_dict(), timestep=args.timestep)
+        rows.append(("arm", f"{arm.name} (joints {'-'.join(arm.joints)})"))
         if plan is not None:
-            print(f"{'stabilizer':>13s}: {controller.design_note}")
+            rows.append(("stabilizer", controller.design_note))
+        print(fields(rows), end="")
         if args.save:
             print(f"log written to {args.save}")
     return 0

@@ -38,11 +38,14 @@ def _cmd_view(args) -> int:
     if args.json:
         print_json(report.as_dict())
     else:
-        print(f"{'time':>9s}: {report.time:.6g} s ({report.steps} steps, {report.wall_time:.3g} s of wall time)")
-        print(f"{'state':>9s}: {list(report.state)}")
-        print(f"{'phase':>9s}: {report.phase}")
-        print(f"{'torque':>9s}: {list(report.torque)} N m")
-        print(f"{'restarts':>9s}: {report.restarts}, pushes: {report.pushes}")
+        from acrobot_mj.cli._format import fields, fixed, quantity, state, vector
+
+        print(fields([("time", f"{fixed(report.time, args.timestep)} s ({report.steps} steps,"
+                               f" {quantity(report.wall_time, 's', sig=3)} of wall time)"),
+                      ("state", state(report.state, sig=4)),
+                      ("phase", report.phase),
+                      ("torque", vector(report.torque, "N m", sig=4)),
+                      ("restarts", f"{report.restarts}, pushes: {report.pushes}")]), end="")
     return 0
 
 
