@@ -122,7 +122,7 @@ def _cmd_arm_map(args) -> int:
         if f:
             peaks = ", ".join(f"{v:.1f}" for k, v in f.items() if k.startswith("peak_torque"))
             print(f"fastest with margin >= {rep['threshold']:g}: {x} = {f[x]:g}, {y} = {f[y]:g}: switch at"
-                  f" {f['switch_time']:.4f} s, peak torques [{peaks}] N m, margin {f['margin']:.3f}")
+                  f" {f['switch_time']:.3f} s, peak torques [{peaks}] N m, margin {f['margin']:.3f}")
         print(f"wrote {rep['png']}\nwrote {rep['csv']}")
     return 130 if rep["interrupted"] else 0
 
@@ -144,7 +144,7 @@ def _cmd_map(args) -> int:
               + (" (interrupted)" if rep["interrupted"] else ""))
         if f:
             print(f"fastest with margin >= {rep['threshold']:g}: p2 = {f['p2']:g}, p3 = {f['p3']:g}: switch at"
-                  f" {f['switch_time']:.4f} s, peak torque {f['peak_torque']:.1f} N m, margin {f['margin']:.3f}")
+                  f" {f['switch_time']:.3f} s, peak torque {f['peak_torque']:.1f} N m, margin {f['margin']:.3f}")
         print(f"wrote {rep['png']}\nwrote {rep['csv']}")
     return 130 if rep["interrupted"] else 0
 
@@ -225,7 +225,7 @@ def _cmd_arm_optimize(args) -> int:
                   " was confirmed in MuJoCo")
         for c in cands:
             peaks = ", ".join(f"{v:.1f}" for v in c["peak_torque"])
-            print(f"{c['rank']}: switch {c['switch_time']:.4f} s (MuJoCo {c['mujoco_switch_time']:.4f} s), peak torques"
+            print(f"{c['rank']}: switch {c['switch_time']:.3f} s (MuJoCo {c['mujoco_switch_time']:.3f} s), peak torques"
                   f" [{peaks}] N m, margin {c['margin']:.3f}, still switching under 1 % changes:"
                   f" {c['robustness_1pct']:.0%}; plan {c['plan_file']}")
         print(f"wrote {cand_csv}")
@@ -265,8 +265,8 @@ def _cmd_optimize(args) -> int:
             print(f"no candidate with peak torque <= {args.max_torque:g} N m and margin >= {MARGIN_THRESHOLD:g}"
                   " was confirmed in MuJoCo")
         for c in res.candidates:
-            print(f"p = ({c['p1']:.6g}, {c['p2']:.6g}, {c['p3']:.6g}): switch {c['switch_time']:.4f} s (MuJoCo"
-                  f" {c['mujoco_switch_time']:.4f} s), peak torque {c['peak_torque']:.1f} N m, margin"
+            print(f"p = ({c['p1']:.6g}, {c['p2']:.6g}, {c['p3']:.6g}): switch {c['switch_time']:.3f} s (MuJoCo"
+                  f" {c['mujoco_switch_time']:.3f} s), peak torque {c['peak_torque']:.1f} N m, margin"
                   f" {c['margin']:.3f}, still switching under 1 % changes of p: {c['robustness_1pct']:.0%}")
         print(f"wrote {png}\nwrote {front_csv}\nwrote {cand_csv}")
     return 130 if res.interrupted else 0
