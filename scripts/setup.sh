@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Set up acrobot-mj on a fresh Debian/Ubuntu machine: the OpenGL libraries for offscreen rendering and a virtual
-# X server for the viewer (when run as root and they are missing), then a virtual environment in .venv with the
-# package and its test tools, at the exact versions of constraints.txt.
+# Set up acrobot-mj on a fresh Debian/Ubuntu machine: the OpenGL libraries for offscreen rendering, a virtual X
+# server for the viewer and headless Chromium for the test of the HTML report (when run as root and they are
+# missing), then a virtual environment in .venv with the package and its test tools, at the exact versions of
+# constraints.txt.
 # Idempotent: a second run only checks. Used by scripts/run.sh, scripts/test.sh and .ci/run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -9,7 +10,9 @@ cd "$(dirname "$0")/.."
 GL_PACKAGES=(libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libglx-mesa0 libosmesa6
              # the viewer (acrobot-mj view) under a virtual X server: Xvfb, xauth (xvfb-run), the X11 libraries
              # that GLFW (bundled in the glfw wheel) loads
-             xvfb xauth libx11-6 libxrandr2 libxinerama1 libxcursor1 libxi6 libxext6 libxrender1)
+             xvfb xauth libx11-6 libxrandr2 libxinerama1 libxcursor1 libxi6 libxext6 libxrender1
+             # headless Chromium, which opens the reproduction's index.html in tests/test_report_html.py
+             chromium)
 missing=()
 if command -v dpkg-query >/dev/null 2>&1; then
   for p in "${GL_PACKAGES[@]}"; do
@@ -18,12 +21,12 @@ if command -v dpkg-query >/dev/null 2>&1; then
 fi
 if [ ${#missing[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
-    echo "setup: installing OpenGL libraries and Xvfb: ${missing[*]}" >&2
+    echo "setup: installing OpenGL libraries, Xvfb and Chromium: ${missing[*]}" >&2
     export DEBIAN_FRONTEND=noninteractive
     apt-get update -qq >/dev/null
     apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
   else
-    echo "setup: warning: missing ${missing[*]} (needed only for videos and the viewer); install them with apt-get as root" >&2
+    echo "setup: warning: missing ${missing[*]} (needed only for videos, the viewer and the browser test); install them with apt-get as root" >&2
   fi
 fi
 

@@ -5,18 +5,22 @@ from __future__ import annotations
 from acrobot_mj.cli._format import show_progress
 
 def _cmd_reproduce(args) -> int:
+    import shlex
+
     from acrobot_mj.viz.gl import require_rendering
     from acrobot_mj.studies.reproduce import claims_markdown, reproduce, write_outputs
 
     require_rendering()  # the video is written last: fail before the runs, not after them
     rep = reproduce(check_mass_matrix=args.check_mass_matrix, progress=show_progress(args))
-    paths = write_outputs(rep, args.out_dir, video=True, progress=show_progress(args))
+    command = f"acrobot-mj reproduce --out-dir {shlex.quote(args.out_dir)}" + (
+        " --check-mass-matrix" if args.check_mass_matrix else "")
+    paths = write_outputs(rep, args.out_dir, video=True, progress=show_progress(args), command=command)
     from acrobot_mj.cli._format import quantity
 
     s = rep.run26.summary
     verdicts = [c.holds for c in rep.claims]
-    print(f"{verdicts.count(True)} of {len(verdicts)} claims of the paper hold, {verdicts.count(False)} do not,"
-          f" {verdicts.count(None)} have no pass/fail reading. (26): switched at"
+    print(f"claims of the paper: {verdicts.count(True)} hold, {verdicts.count(False)} fail, {verdicts.count(None)}"
+          f" without a pass/fail reading (of {len(verdicts)}). (26): switched at"
           f" {quantity(s.switch_time, 's', resolution=1e-3)}, peak torque {quantity(s.peak_torque, 'N m', sig=4)},"
           f" balanced {s.balanced}\n")
     print(claims_markdown(rep))
@@ -37,7 +41,8 @@ def register(sub) -> None:
     p = sub.add_parser("reproduce", help="reproduce the paper: runs (23) and (26), figures, claims table",
                        description="Runs the paper's (23) and (26), the scipy reference, and writes Fig. 2, 4, 5, 6"
                        " (PNG), the claims table (Markdown, JSON) and the video of (26) (swingup_p26.mp4, with its"
-                       " frame at 0.5 s as swingup_p26.png) into --out-dir.")
+                       " frame at 0.5 s as swingup_p26.png) and index.html, one page of them all that opens from disk in a"
+                       " browser, into --out-dir.")
     p.add_argument("--out-dir", default="results", help="output folder (default ./results)")
     p.add_argument("--check-mass-matrix", action="store_true",
                    help="compare MuJoCo's mass matrix with N(q) at every controller call")

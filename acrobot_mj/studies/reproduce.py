@@ -180,15 +180,18 @@ def _write_text(path: Path, text: str) -> Path:
     return atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
-#: the files :func:`write_outputs` writes into its folder, by key (video and still only with ``video``)
+#: the files :func:`write_outputs` writes into its folder, by key (video and still only with ``video``; the report,
+#: index.html, last: the page of everything else)
 OUTPUTS = {"fig2": "fig2_planned_trajectory.png", "fig4": "fig4_response_p23.png", "fig5": "fig5_response_p26.png",
            "fig6": "fig6_endpoint_p26.png", "claims_md": "claims.md", "claims_json": "claims.json",
-           "video": "swingup_p26.mp4", "still": "swingup_p26.png"}
+           "video": "swingup_p26.mp4", "still": "swingup_p26.png", "report": "index.html"}
 OUTPUT_FILES = tuple(OUTPUTS.values())
 
 
-def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: bool = False) -> dict[str, Path]:
-    """Write figures, claims (Markdown, JSON) and summaries into ``out_dir``; returns name -> path.
+def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: bool = False,
+                  command: str | None = None) -> dict[str, Path]:
+    """Write figures, claims (Markdown, JSON) and summaries into ``out_dir``, and last ``index.html``, one page of
+    them all (:mod:`acrobot_mj.viz.report_page`) that names ``command`` as what made it; returns name -> path.
 
     With ``video``, also the MP4 of the (26) swing-up and, as the README's still, its frame at 0.5 s (the arm
     high in its first swing, the trail showing the endpoint's path up from the bottom). That needs an offscreen
@@ -226,4 +229,17 @@ def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: 
         paths["video"] = render_video(rep.run26.log, out / OUTPUTS["video"], title="p = (0.5, 9, 5), (26)",
                                       params=rep.params, stills={still: 0.5}, progress=progress).path
         paths["still"] = still
+    from acrobot_mj.viz.report_page import reproduction_page, write_page
+
+    captions = {"fig2": "Fig. 2  The planned trajectories (9) of (23) and (26)",
+                "fig4": "Fig. 4  Response with (23): the elbow settles, the passive link never arrives",
+                "fig5": "Fig. 5  Response with (26): the switch (13), then the stabilizer (19)",
+                "fig6": "Fig. 6  The endpoint's path with (26)"}
+    s26 = rep.run26.summary
+    summary = (f"(26) switches at {s26.switch_time:.3f} s with a peak torque of {s26.peak_torque:.1f} N m."
+               if s26.switched else "(26) never switches.")
+    page = reproduction_page(rep.claims, {c: (paths[k], c.split("  ")[0]) for k, c in captions.items()},
+                             video=paths.get("video"), poster=paths.get("still"), summary=summary,
+                             command=command or "acrobot_mj.studies.reproduce.write_outputs (Python)")
+    paths["report"] = write_page(out / OUTPUTS["report"], page)
     return paths
