@@ -83,17 +83,22 @@ def _browse(chromium: str, page: Path, profile: Path, *action: str) -> subproces
 
 
 @pytest.fixture(scope="module")
-def results(readme_runs, tmp_path_factory) -> Path:
-    """The folder a reproduce run wrote (the README's `bash scripts/run.sh`, else one made here)."""
+def reproduced(readme_runs, tmp_path_factory) -> tuple[subprocess.CompletedProcess, Path]:
+    """A reproduce run and the folder it wrote (the README's `bash scripts/run.sh`, else one made here)."""
     if README_RUN is not None:
         run, work = readme_runs(README_RUN)
         assert run.returncode == 0, run.stderr[-2000:]
-        return work / "results"
+        return run, work / "results"
     out = tmp_path_factory.mktemp("reproduce") / "results"
     run = subprocess.run([sys.executable, "-m", "acrobot_mj.cli", "reproduce", "--out-dir", str(out)],
                          capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-2000:]
-    return out
+    return run, out
+
+
+@pytest.fixture(scope="module")
+def results(reproduced) -> Path:
+    return reproduced[1]
 
 
 @pytest.fixture(scope="module")
@@ -148,3 +153,17 @@ def test_a_screenshot_of_the_page_is_kept(results, tmp_path):
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copy2(shot, dest / shot.name)
     print(f"screenshot: {dest / shot.name}")
+
+
+def test_reproduce_prints_a_short_summary_before_the_table_and_no_bar_into_a_pipe(reproduced):
+    """The first line counts the claims and gives (26)'s switch time and peak torque rounded, with units, as
+    claims.json has them at full precision; then the table; stderr (a pipe here) has no progress bar."""
+    run, results = reproduced
+    data = json.loads((results / "claims.json").read_text())
+    holds = [c["holds"] for c in data["claims"].values()]
+    first, table = run.stdout.split("\n", 1)
+    assert first.startswith(f"claims of the paper: {holds.count(True)} hold, {holds.count(False)} fail,"
+                            f" {holds.count(None)} without a pass/fail reading (of {len(holds)})")
+    assert f"switched at {data['p26']['switch_time']:.3f} s, peak torque {data['p26']['peak_torque']:.4g} N m" in first
+    assert table.lstrip("\n").startswith("| claim |")
+    assert "\r" not in run.stderr and "it/s" not in run.stderr and "frame/s" not in run.stderr
