@@ -1,0 +1,94 @@
+"""The command line's text output (acrobot_mj/cli/_format.py): numbers to their meaningful digits with units, and
+progress bars only when standard error is a terminal. --json keeps full precision."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+
+import numpy as np
+import pytest
+
+from acrobot_mj.cli import _format as fmt
+from acrobot_mj.cli.bench import _row
+
+
+def test_number_keeps_sig_digits_and_no_more(rng):
+    for x in np.concatenate([10.0 ** rng.uniform(-12, 12, 300), -(10.0 ** rng.uniform(-12, 12, 300))]):
+        for sig in (2, 3, 4, 6):
+            text = fmt.number(x, sig)
+            back = float(text.replace(",", ""))
+            assert abs(back - x) <= 0.5 * 10.0 ** (math.floor(math.log10(abs(x))) - sig + 1) * (1 + 1e-9), (x, sig, text)
+            digits = re.sub(r"e.*$", "", text).replace(",", "").replace("-", "").replace(".", "").lstrip("0")
+            assert len(digits.rstrip("0")) <= sig, (x, sig, text)  # never more digits than asked for
+
+
+def test_number_reads_as_a_person_writes():
+    assert fmt.number(4.1079999999997066) == "4.108"
+    assert fmt.number(282.2194) == "282.2"
+    assert fmt.number(169812.3, 3) == "170,000"
+    assert fmt.number(3.7e-08, 2) == "3.7e-08"
+    assert fmt.number(0.0833) == "0.0833"
+    assert (fmt.number(0), fmt.number(None), fmt.number(True), fmt.number(math.inf)) == ("0", "none", "True", "inf")
+
+
+def test_quantities_vectors_and_states_carry_their_units():
+    assert fmt.quantity(4.1079999999997066, "s", resolution=1e-3) == "4.108 s"
+    assert fmt.quantity(4.1, "s", resolution=5e-4) == "4.1000 s"
+    assert fmt.quantity(None, "s") == "none"
+    assert fmt.vector([1.23456, -2e-9], "N m") == "(1.23, -2.00e-09) N m"
+    assert fmt.state([0.1, -0.2, 0.0, 3.0]) == "q = (0.1, -0.2) rad, qdot = (0, 3) rad/s"
+    assert fmt.fields([("a", "1"), ("long label", "2")]) == "         a: 1\nlong label: 2\n"
+
+
+def test_progress_bars_only_on_a_terminal(monkeypatch):
+    class Stream:
+        def __init__(self, tty):
+            self.tty = tty
+
+        def isatty(self):
+            return self.tty
+
+    class Args:
+        json = False
+
+    monkeypatch.setattr(sys, "stderr", Stream(False))
+    assert fmt.show_progress(Args()) is False
+    monkeypatch.setattr(sys, "stderr", Stream(True))
+    assert fmt.show_progress(Args()) is True and fmt.show_progress() is True
+    Args.json = True
+    assert fmt.show_progress(Args()) is False  # --json: nothing but the JSON
+
+
+def test_simulate_prints_rounded_values_with_units_and_no_bar_into_a_pipe(main_cli):
+    """Standard error is a file here (as in CI logs and pipes): no progress bar. The text is the JSON's numbers
+    rounded: the switch time to the 1 ms step, the peak torque to 4 digits."""
+    rc, out, err = main_cli("simulate", "--duration", "5")
+    assert rc == 0 and err == "", err
+    rc, js, _ = main_cli("simulate", "--duration", "5", "--json")
+    ref = json.loads(js)
+    assert f"switch time: {ref['switch_time']:.3f} s\n" in out
+    assert re.search(rf"^ *peak torque: {ref['peak_torque']:.4g} N m$", out, re.M)
+    assert re.search(r"^ *balanced: (True|False)$", out, re.M)
+    assert re.search(r"^ *final error: q = \(\S+, \S+\) rad, qdot = \(\S+, \S+\) rad/s$", out, re.M)
+    assert not re.search(r"\d\.\d{7,}", out), out  # no raw float anywhere
+
+
+def test_bench_figures_carry_units():
+    assert _row("bare_steps_per_s", 169812.3) == ("bare_steps_per_s", "170,000 steps/s")
+    assert _row("search_dask_candidates_per_s_2_workers", 598.2) == ("search_dask_candidates_per_s_2_workers",
+                                                                     "598 candidates/s")
+    assert _row("render_fps", 4.604) == ("render_fps", "4.6 frames/s")
+    assert _row("search_speedup", 4.846) == ("search_speedup", "4.85x")
+    assert _row("closed_loop_ratio", 0.04279) == ("closed_loop_ratio", "0.0428")
+    assert _row("reproduce_s", None) == ("reproduce_s", "not measured (--size below 1)")
+    assert _row("search_threads", 2) == ("search_threads", "2")
+
+
+def test_gains_prints_the_eigenvalues_rounded(main_cli):
+    rc, out, _ = main_cli("gains", "--poles", "-1+2j", "-1-2j", "-3", "-4")
+    assert rc == 0
+    eig = re.search(r"^eig\(A - B K\) = \[(.*)\] 1/s$", out, re.M).group(1).split(", ")
+    assert sorted(eig) == sorted(["-1+2j", "-1-2j", "-3", "-4"])
