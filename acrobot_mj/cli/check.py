@@ -30,10 +30,14 @@ def _cmd_check(args) -> int:
     if args.json:
         print_json(rep)
         return 0 if passed else 1
-    print(f"MuJoCo {rep['mujoco_version']}: {rep['samples']} random states and torques (seed {rep['seed']})")
+    from acrobot_mj.cli._format import number
+
+    ok = sum(rep[key] <= bound for _, key, bound in rows)
+    print(f"MuJoCo {rep['mujoco_version']}: {rep['samples']} random states and torques (seed {rep['seed']});"
+          f" {ok} of {len(rows)} checks within their bounds. Largest relative errors (dimensionless):")
     for label, key, bound in rows:
-        ok = "ok" if rep[key] <= bound else "FAIL"
-        print(f"  {label:<58s} {rep[key]:10.3e}  (bound {bound:g}) {ok}")
+        verdict = "ok" if rep[key] <= bound else "FAIL"
+        print(f"  {label:<58s} {number(rep[key], 2):>8s}  (bound {bound:g}) {verdict}")
     for message in rep["mujoco_warnings"]:
         print(f"  MuJoCo warned: {' '.join(message.split())} FAIL")
     return 0 if passed else 1

@@ -32,7 +32,8 @@ def _cmd_robustness(args) -> int:
         from acrobot_mj.cli._format import number
 
         best = max(results, key=lambda n: results[n].overall)
-        print(f"{len(results)} controllers, {len(cats)} categories of {args.levels} levels; highest overall score:"
+        print(f"{len(results)} controller{'s' * (len(results) > 1)}, {len(cats)} categor{'ies' if len(cats) > 1 else 'y'}"
+              f" of {args.levels} levels; highest overall score:"
               f" {best} ({number(results[best].overall, 3)} of 1)\n")
         print(score_table(results))
         for k, v in paths.items():
