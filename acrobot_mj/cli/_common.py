@@ -422,3 +422,12 @@ def add_scheduler_arg(p: argparse.ArgumentParser) -> None:
                    help="run the work on the workers of a running Dask scheduler, e.g. tcp://HOST:8786 (started"
                    " with `dask scheduler`, workers with `dask worker tcp://HOST:8786`); replaces --jobs. The"
                    " results are the same as on this machine")
+
+
+def add_format_arg(p: argparse.ArgumentParser) -> None:
+    """--format png|pdf|svg: the file format of the command's figures (:data:`acrobot_mj.viz.style.FIGURE_FORMATS`)."""
+    from acrobot_mj.viz.style import FIGURE_FORMATS
+
+    p.add_argument("--format", choices=FIGURE_FORMATS, default=FIGURE_FORMATS[0], dest="fmt",
+                   help=f"file format of the figures: {', '.join(FIGURE_FORMATS)} (default {FIGURE_FORMATS[0]};"
+                   " pdf and svg are vector graphics)")

@@ -185,10 +185,21 @@ OUTPUTS = {"fig2": "fig2_planned_trajectory.png", "fig4": "fig4_response_p23.png
            "fig6": "fig6_endpoint_p26.png", "claims_md": "claims.md", "claims_json": "claims.json",
            "video": "swingup_p26.mp4", "still": "swingup_p26.png"}
 OUTPUT_FILES = tuple(OUTPUTS.values())
+#: the keys of :data:`OUTPUTS` that are figures (written in the format asked for; the still is a video frame, PNG)
+FIGURES = ("fig2", "fig4", "fig5", "fig6")
 
 
-def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: bool = False) -> dict[str, Path]:
-    """Write figures, claims (Markdown, JSON) and summaries into ``out_dir``; returns name -> path.
+def output_names(fmt: str = "png") -> dict[str, str]:
+    """:data:`OUTPUTS` with the figures in format ``fmt`` (png, pdf or svg)."""
+    from acrobot_mj.viz.figures import figure_file
+
+    return {k: (figure_file(Path(v).stem, fmt).name if k in FIGURES else v) for k, v in OUTPUTS.items()}
+
+
+def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: bool = False,
+                  fmt: str = "png") -> dict[str, Path]:
+    """Write figures (in format ``fmt``: png, pdf or svg), claims (Markdown, JSON) and summaries into ``out_dir``;
+    returns name -> path (the files of :func:`output_names`).
 
     With ``video``, also the MP4 of the (26) swing-up and, as the README's still, its frame at 0.5 s (the arm
     high in its first swing, the trail showing the endpoint's path up from the bottom). That needs an offscreen
@@ -196,21 +207,22 @@ def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: 
     """
     from acrobot_mj.viz import figures
 
+    names = output_names(fmt)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {
         "fig2": figures.planned_trajectory_figure({"(23) p = (0.5, 4, 8)": PAPER_23, "(26) p = (0.5, 9, 5)": PAPER_26},
-                                                  out / OUTPUTS["fig2"]),
-        "fig4": figures.response_figure(rep.run23.log, out / OUTPUTS["fig4"],
+                                                  out / names["fig2"]),
+        "fig4": figures.response_figure(rep.run23.log, out / names["fig4"],
                                         title="Fig. 4  Simulation with (23): p = (0.5, 4, 8)",
                                         switch_time=rep.run23.summary.switch_time),
-        "fig5": figures.response_figure(rep.run26.log, out / OUTPUTS["fig5"],
+        "fig5": figures.response_figure(rep.run26.log, out / names["fig5"],
                                         title="Fig. 5  Simulation with (26): p = (0.5, 9, 5)",
                                         switch_time=rep.run26.summary.switch_time),
-        "fig6": figures.endpoint_figure(rep.run26.log, out / OUTPUTS["fig6"], params=rep.params,
+        "fig6": figures.endpoint_figure(rep.run26.log, out / names["fig6"], params=rep.params,
                                         switch_time=rep.run26.summary.switch_time),
     }
-    paths["claims_md"] = _write_text(out / OUTPUTS["claims_md"], claims_markdown(rep))
+    paths["claims_md"] = _write_text(out / names["claims_md"], claims_markdown(rep))
     summary = {
         "params": rep.params.as_dict(),
         "K": [float(x) for x in rep.K],
@@ -218,12 +230,12 @@ def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: 
         "p26": rep.run26.summary.as_dict(),
         "claims": rep.claims_dict(),
     }
-    paths["claims_json"] = _write_text(out / OUTPUTS["claims_json"], json.dumps(summary, indent=2) + "\n")
+    paths["claims_json"] = _write_text(out / names["claims_json"], json.dumps(summary, indent=2) + "\n")
     if video:
         from acrobot_mj.viz.render import render_video
 
-        still = out / OUTPUTS["still"]
-        paths["video"] = render_video(rep.run26.log, out / OUTPUTS["video"], title="p = (0.5, 9, 5), (26)",
+        still = out / names["still"]
+        paths["video"] = render_video(rep.run26.log, out / names["video"], title="p = (0.5, 9, 5), (26)",
                                       params=rep.params, stills={still: 0.5}, progress=progress).path
         paths["still"] = still
     return paths

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import zlib
 
-__all__ = ["CONTROLLER_COLORS", "controller_color", "REFERENCE_GREY"]
+__all__ = ["CONTROLLER_COLORS", "controller_color", "REFERENCE_GREY", "FIGURE_FORMATS"]
 
 #: The built-in controllers' colours (Okabe-Ito palette, readable by colour-blind readers), by spec and label.
 CONTROLLER_COLORS: dict[str, tuple[float, float, float]] = {
@@ -28,6 +28,9 @@ _OTHERS: tuple[tuple[float, float, float], ...] = (
 
 #: Reference lines (planned trajectory, targets, limits).
 REFERENCE_GREY = (0.45, 0.45, 0.45)
+
+#: The file formats of every figure, the first the default (vector PDF and SVG for papers).
+FIGURE_FORMATS = ("png", "pdf", "svg")
 
 
 def controller_color(name: str, *, others: list[str] | None = None) -> tuple[float, float, float]:
