@@ -46,7 +46,7 @@ def main(argv=None) -> int:
     if sys.stdout is None:  # started with stdout closed (`>&-`): whatever is printed would be lost
         print(f"{PROG}: error: standard output is closed; redirect it to a file or /dev/null", file=sys.stderr)
         return 2
-    renders = command in _GL_COMMANDS and not {"-h", "--help", "--no-video"} & set(argv)
+    renders = command in _GL_COMMANDS and not {"-h", "--help", "--no-video", "--replot"} & set(argv)
     if renders:
         from acrobot_mj.viz.gl import ensure_backend
 

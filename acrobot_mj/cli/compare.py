@@ -2,17 +2,24 @@
 
 from __future__ import annotations
 
-from acrobot_mj.studies.compare import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, OUTPUT_FILES, Path, SEED, STARTS, TIMESTEPS, compare, table_markdown, write_outputs
+from acrobot_mj.studies.compare import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, Path, SEED, STARTS, TIMESTEPS, compare, output_names, replot, table_markdown, write_outputs
 from acrobot_mj.cli._common import json
 
 def _outputs(args) -> list[Path]:
     """The files ``compare`` will write (checked by the CLI before the runs)."""
-    return [Path(args.out_dir) / f for k, f in OUTPUT_FILES.items() if k != "video" or not args.no_video]
+    names = output_names(args.fmt)
+    if args.replot is not None:
+        return [Path(args.replot) / names["overlay"]]
+    return [Path(args.out_dir) / f for k, f in names.items() if k != "video" or not args.no_video]
 
 
 def _cmd_compare(args) -> int:
     from acrobot_mj.cli._common import print_json
 
+    if args.replot is not None:
+        path = replot(args.replot, fmt=args.fmt)
+        print(f"wrote {path}")
+        return 0
     if not args.no_video:
         from acrobot_mj.viz.gl import require_rendering
 
@@ -20,7 +27,7 @@ def _cmd_compare(args) -> int:
     runs = compare(args.controllers, starts=args.starts, seed=args.seed, duration=args.duration,
                    timesteps=args.timesteps, reference=not args.no_reference, jobs=args.jobs, scheduler=args.scheduler,
                    progress=not args.json)
-    paths = write_outputs(runs, args.out_dir, video=not args.no_video, progress=not args.json)
+    paths = write_outputs(runs, args.out_dir, video=not args.no_video, progress=not args.json, fmt=args.fmt)
     if args.json:
         out = json.loads(paths["table_json"].read_text())
         out["files"] = {k: str(v) for k, v in paths.items()}
@@ -33,7 +40,7 @@ def _cmd_compare(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, add_scheduler_arg
+    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, add_format_arg, add_scheduler_arg
 
     p = sub.add_parser("compare", help="the paper's method vs the energy-based baseline, by the field's metrics",
                        description="Runs controllers on the same MuJoCo arm from seeded starts near (22) (and from"
@@ -57,4 +64,8 @@ def register(sub) -> None:
     p.add_argument("--out-dir", default="results/compare", help="output folder (default results/compare)")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side MP4")
     p.add_argument("--json", action="store_true", help="print one JSON object with every metric per controller")
+    add_format_arg(p)
+    p.add_argument("--replot", metavar="DIR", default=None,
+                   help="only redraw the overlay figure of the compare.json in DIR, into DIR (re-simulates the one"
+                   " run per controller that it shows, not the comparison); the other options are ignored")
     p.set_defaults(func=_cmd_compare, outputs=_outputs)

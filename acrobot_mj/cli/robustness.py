@@ -2,16 +2,25 @@
 
 from __future__ import annotations
 
-from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, _Factory, _category, _cores, output_paths, run_benchmark, score_table, write_outputs
+from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, _Factory, _category, _cores, output_paths, replot, run_benchmark, score_table, write_outputs
 
 def _outputs(args) -> list:
-    """The files ``robustness --out-dir`` writes (checked by the CLI before the runs)."""
-    return list(output_paths(args.out_dir, dict.fromkeys(args.categories)).values()) if args.out_dir else []
+    """The files ``robustness --out-dir`` (or ``--replot``) writes (checked by the CLI before the runs)."""
+    if args.replot is not None:
+        files = output_paths(args.replot, ("model",), fmt=args.fmt)  # the model figure only if the JSON has it
+        return [files["figure"], files["model_figure"]]
+    if not args.out_dir:
+        return []
+    return list(output_paths(args.out_dir, dict.fromkeys(args.categories), fmt=args.fmt).values())
 
 
 def _cmd_robustness(args) -> int:
     from acrobot_mj.cli._common import print_json
 
+    if args.replot is not None:
+        for path in replot(args.replot, fmt=args.fmt).values():
+            print(f"wrote {path}")
+        return 0
     names = list(dict.fromkeys(args.controllers))
     cats = list(dict.fromkeys(args.categories))
     for c in cats:
@@ -22,7 +31,7 @@ def _cmd_robustness(args) -> int:
     results = run_benchmark(factories, categories=cats, n_levels=args.levels, reps=args.reps,
                             profiles=args.profiles, seed=args.seed, jobs=args.jobs, scheduler=args.scheduler,
                             progress=not args.no_progress)
-    paths = write_outputs(results, args.out_dir) if args.out_dir else {}
+    paths = write_outputs(results, args.out_dir, fmt=args.fmt) if args.out_dir else {}
     if args.json:
         print_json({"settings": next(iter(results.values())).settings,
                     "controllers": {n: r.as_dict(curves=False) for n, r in results.items()}})
@@ -39,7 +48,7 @@ MAX_JOBS = 4 * _cores()
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import SEED_MAX, _int_in, add_scheduler_arg
+    from acrobot_mj.cli._common import SEED_MAX, _int_in, add_format_arg, add_scheduler_arg
 
     p = sub.add_parser("robustness", help="robustness benchmark (double_pendulum leaderboard v2 categories)",
                        description="Success fraction per category and level under a model error, velocity noise,"
@@ -68,7 +77,12 @@ def register(sub) -> None:
                    help=f"worker processes, at most {MAX_JOBS} (4 per core); never more than the runs (default: all"
                    " cores)")
     add_scheduler_arg(p)
-    p.add_argument("--out-dir", default=None, help="write robustness.json, robustness.md and one PNG per category")
+    p.add_argument("--out-dir", default=None, help="write robustness.json, robustness.md, robustness.png (a heatmap"
+                   " per category) and, with the model category, robustness_model.png (a heatmap per quantity)")
+    add_format_arg(p)
+    p.add_argument("--replot", metavar="DIR", default=None,
+                   help="only redraw the figures of the robustness.json in DIR, into DIR, without running anything;"
+                   " the other options are ignored")
     p.add_argument("--json", action="store_true", help="print the scores as one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_robustness, outputs=_outputs)

@@ -100,7 +100,7 @@ def _arm_map_paths(args) -> list:
 
     joint = args.joint if args.joint is not None else arm_from_args(args).active[0] + 1
     stem = f"search_map_{_slug(args)}_joint{joint}_{args.x or 'p2'}_{args.y or 'p3'}"
-    return [Path(args.out_dir) / f"{stem}.csv", Path(args.out_dir) / f"{stem}.png"]
+    return [Path(args.out_dir) / f"{stem}.csv", Path(args.out_dir) / f"{stem}.{args.fmt}"]
 
 
 def _cmd_arm_map(args) -> int:
@@ -133,7 +133,7 @@ def _cmd_map(args) -> int:
     _paper_map_args(args)
 
     rep = run_map(args.p1, parse_range(args.p2, "--p2"), parse_range(args.p3, "--p3"), out_dir=args.out_dir,
-                  progress=True, **_where(args))
+                  progress=True, fmt=args.fmt, **_where(args))
     if args.json:
         print_json(rep)
     else:
@@ -150,7 +150,7 @@ def _cmd_map(args) -> int:
 def _map_outputs(args) -> list:
     if not _is_paper(args):
         return _arm_map_paths(args)
-    return list(map_paths(_MAP_DEFAULTS["p1"] if args.p1 is None else args.p1, args.out_dir))
+    return list(map_paths(_MAP_DEFAULTS["p1"] if args.p1 is None else args.p1, args.out_dir, fmt=args.fmt))
 
 
 def _optimize_outputs(args) -> list:
@@ -164,7 +164,8 @@ def _optimize_outputs(args) -> list:
         top = arm_optimize.__kwdefaults__["top"]
         return [Path(args.out_dir) / f"optimize_candidates_{_slug(args)}.csv"] + [
             Path(args.out_dir) / f"plan_{rank}.json" for rank in range(1, top + 1)]
-    return [Path(args.out_dir) / name for name in ("pareto_front.csv", "optimize_candidates.csv", "pareto_front.png")]
+    return [Path(args.out_dir) / name for name in ("pareto_front.csv", "optimize_candidates.csv",
+                                                    f"pareto_front.{args.fmt}")]
 
 
 def _verify_outputs(args) -> list:
@@ -295,7 +296,7 @@ MAX_BUDGET = 1_000_000
 
 def register(subparsers) -> None:
     """Add ``search`` with the subcommands ``map``, ``optimize`` and ``verify`` to the CLI."""
-    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, _Parser, add_arm_arg, add_scheduler_arg
+    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, _Parser, add_arm_arg, add_format_arg, add_scheduler_arg
     from acrobot_mj.studies.arm_search import DEFAULT_MAX_TORQUE
 
     seed = _int_in(0, SEED_MAX)
@@ -314,7 +315,7 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="search_command", metavar="SUBCOMMAND", parser_class=_Parser, required=True)
 
     m = sub.add_parser("map", help="heatmap of the switch time over (p2, p3) at fixed p1, and a CSV",
-                       description="Evaluate the grid p2 x p3 at fixed p1; write a heatmap PNG of switch time and"
+                       description="Evaluate the grid p2 x p3 at fixed p1; write a heatmap of switch time and"
                        " peak torque (failures grey, (23) and (26) marked) and a CSV of every candidate. With --arm"
                        " (not the paper's): any two of p1, p2, p3 (--x, --y) of one active joint (--joint) on a grid,"
                        " every other parameter from --plan (default (26) with end turns -1 on every active joint).")
@@ -339,6 +340,7 @@ def register(subparsers) -> None:
                    " 5), end turns -1, on every active joint)")
     m.add_argument("--out-dir", default="results/search", help="output folder (default results/search)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
+    add_format_arg(m)
     add_where(m)
     m.set_defaults(func=_cmd_map, outputs=_map_outputs)
 
@@ -346,7 +348,7 @@ def register(subparsers) -> None:
                        description="Latin-hypercube sampling plus local refinement over (p1, p2, p3) for the"
                        f" smallest switch time with peak torque <= --max-torque and margin >= {MARGIN_THRESHOLD:g};"
                        " every reported candidate is re-run in MuJoCo and kept only if MuJoCo agrees. Also writes"
-                       " the Pareto front of switch time against peak torque (PNG, CSV). With --arm (not the"
+                       " the Pareto front of switch time against peak torque (a figure, a CSV). With --arm (not the"
                        " paper's), the search is over the arm's plan (p1, p2, p3 and the end turns of each active"
                        " joint); it writes plan_<rank>.json, one per verified plan, for simulate --plan.")
     add_arm_arg(o)
@@ -359,6 +361,7 @@ def register(subparsers) -> None:
     o.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     o.add_argument("--out-dir", default="results/search", help="output folder (default results/search)")
     o.add_argument("--json", action="store_true", help="print one JSON object")
+    add_format_arg(o)
     add_where(o)
     o.set_defaults(func=_cmd_optimize, outputs=_optimize_outputs)
 

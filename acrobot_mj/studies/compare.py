@@ -65,6 +65,13 @@ OUTPUT_FILES = {"table_md": "compare.md", "table_json": "compare.json", "overlay
                 "video": "compare_side_by_side.mp4"}
 
 
+def output_names(fmt: str = "png") -> dict[str, str]:
+    """:data:`OUTPUT_FILES` with the overlay figure in format ``fmt`` (png, pdf or svg)."""
+    from acrobot_mj.viz.figures import figure_file
+
+    return {**OUTPUT_FILES, "overlay": figure_file("compare_overlay", fmt).name}
+
+
 def start_states(n: int = STARTS, seed: int = SEED, offset: float = START_OFFSET) -> np.ndarray:
     """The starts of the comparison, shape (n, 4): (22) plus uniform offsets in [-offset, offset] [rad, rad/s]
     of every state, from ``numpy.random.default_rng(seed)``."""
@@ -290,43 +297,67 @@ def table_markdown(runs: list[ComparedRun]) -> str:
     return "\n".join(rows) + "\n"
 
 
+def overlay_data(runs: list[ComparedRun]) -> list[dict]:
+    """What :func:`overlay_figure` plots, per controller: ``label``, ``spec``, ``t`` [s], ``q1``, ``q2`` (the
+    distance to the upright [rad] in (-pi, pi], with NaN breaks: :func:`acrobot_mj.viz.figures.upright_distance`,
+    each with its own times ``t1``, ``t2``), ``tau`` [N m] and ``arrival`` (time to the box [s] or None)."""
+    from acrobot_mj.viz.figures import upright_distance
+
+    out = []
+    for r in runs:
+        log = r.result.log
+        (t1, q1), (t2, q2) = upright_distance(log.t, log.z[:, 0]), upright_distance(log.t, log.z[:, 1])
+        out.append({"label": r.label, "spec": r.spec, "t": log.t, "t1": t1, "q1": q1, "t2": t2, "q2": q2,
+                    "tau": log.tau, "arrival": r.metrics[0]["time_to_box"]})
+    return out
+
+
 def overlay_figure(runs: list[ComparedRun], path) -> Path:
-    """Angles q1, q2 and torque of every controller's run from the first start (one colour per controller)."""
-    from acrobot_mj.viz.figures import _plt, _save
+    """Angles q1, q2 (as the distance to the upright) and torque of every controller's run from the first start,
+    one colour per controller (:func:`acrobot_mj.viz.style.controller_color`); the format is the suffix of
+    ``path`` (png, pdf or svg)."""
+    import math
+
+    from acrobot_mj.viz.figures import _plt, _save, figure_legend, pi_axis
+    from acrobot_mj.viz.style import CONTROLLER_COLORS, controller_color
 
     plt = _plt()
-    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
-    for i, r in enumerate(runs):
-        log = r.result.log
-        colour = f"C{i}"
-        axes[0].plot(log.t, log.z[:, 0], color=colour, label=r.label)
-        axes[1].plot(log.t, log.z[:, 1], color=colour, label=r.label)
-        axes[2].plot(log.t, log.tau, color=colour, label=r.label, lw=1)
-        arrival = r.metrics[0]["time_to_box"]
-        if arrival is not None:
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True)
+    others = [r.spec for r in runs if r.spec.split(":", 1)[0] not in CONTROLLER_COLORS]
+    for d in overlay_data(runs):
+        colour = controller_color(d["spec"], others=others)
+        axes[0].plot(d["t1"], d["q1"], color=colour, label=d["label"])
+        axes[1].plot(d["t2"], d["q2"], color=colour)
+        axes[2].plot(d["t"], d["tau"], color=colour, lw=1)
+        if d["arrival"] is not None:
             for ax in axes:
-                ax.axvline(arrival, color=colour, ls=":", lw=0.8)
-    axes[0].set(ylabel="q1 [rad]", title="(a) passive link angle")
-    axes[1].set(ylabel="q2 [rad]", title="(b) active link angle")
-    axes[2].set(ylabel="tau [N m]", xlabel="t [s]", title="(c) torque (symlog)")
+                ax.axvline(d["arrival"], color=colour, ls=":", lw=1)
+    axes[0].set(ylabel="q1 from upright [rad]", title="(a) passive link: distance to the upright")
+    axes[1].set(ylabel="q2 from upright [rad]", title="(b) active link: distance to the upright")
+    for ax in axes[:2]:
+        ax.set_ylim(-1.08 * math.pi, 1.08 * math.pi)
+        pi_axis(ax.yaxis, step=0.5)
+    axes[2].set(ylabel="tau [N m]", xlabel="t [s]", title="(c) elbow torque (linear within 20 N m, log beyond)")
     axes[2].set_yscale("symlog", linthresh=20)
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
-    z0 = ", ".join(f"{x:.6g}" for x in runs[0].starts[0])
-    fig.suptitle("Paper's method vs energy-based swing-up from z(0) = (" + z0 + f"), RK4 at {_ms(runs[0].timestep)}\n"
-                 "(dotted: time to reach the box (13) and stay)")
+    axes[0].plot([], [], color="0.3", ls=":", lw=1, label="time to reach the box (13) and stay")
+    z0 = ", ".join(f"{x:.4g}" for x in runs[0].starts[0])
+    fig.suptitle("Controllers on the same arm from z(0) = (" + z0 + f"), RK4 at {_ms(runs[0].timestep)}")
+    fig.tight_layout()
+    figure_legend(fig, axes, ncol=min(len(runs) + 1, 3))
     return _save(fig, path)
 
 
-def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progress: bool = False) -> dict[str, Path]:
-    """Write compare.md, compare.json, compare_overlay.png and (with ``video``) compare_side_by_side.mp4 of the
-    first two controllers, all from the first start at the finest timestep."""
+def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progress: bool = False,
+                  fmt: str = "png") -> dict[str, Path]:
+    """Write compare.md, compare.json, compare_overlay.<fmt> (png, pdf or svg) and (with ``video``)
+    compare_side_by_side.mp4 of the first two controllers, all from the first start at the finest timestep."""
     from acrobot_mj.sim.runner import atomic_write
 
+    name = output_names(fmt)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    name = OUTPUT_FILES
     paths = {"table_md": atomic_write(out / name["table_md"], lambda tmp: tmp.write_text(table_markdown(runs)))}
     first = runs[0]
     data = {"settings": {"starts": len(first.metrics), "seed": first.seed, "start_offset": first.offset,
@@ -354,3 +385,33 @@ def load_json(path) -> list[ComparedRun]:
     """The runs of a compare.json written by :func:`write_outputs` (without their logs)."""
     data = json.loads(Path(path).read_text())
     return [ComparedRun.from_dict(c) for c in data["controllers"]]
+
+
+def replot(folder, *, fmt: str = "png", out_dir=None) -> Path:
+    """Redraw the overlay figure of the compare.json in ``folder`` into ``out_dir`` (default ``folder``), in
+    format ``fmt``, without re-running the comparison: compare.json holds the metrics, not the time series, so
+    the one run per controller that the figure shows (the first start, at the finest timestep, for the JSON's
+    duration) is simulated again; that run is deterministic, so the figure is the one :func:`write_outputs`
+    drew. Returns the figure's path.
+
+    Raises:
+      ParameterError: ``folder`` holds no compare.json, or one without the settings the runs need.
+    """
+    import dataclasses
+
+    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.viz.figures import check_format
+
+    check_format(fmt)
+    source = Path(folder) / OUTPUT_FILES["table_json"]
+    if not source.is_file():
+        raise ParameterError(f"no {OUTPUT_FILES['table_json']} in {str(folder)!r}; give the --out-dir of a compare run")
+    duration = json.loads(source.read_text())["settings"].get("duration_s")
+    if duration is None:
+        raise ParameterError(f"{str(source)!r} does not record the runs' duration; run compare again")
+    runs = []
+    for r in load_json(source):
+        result = simulate(make_controller(r.spec)[1], duration=duration, timestep=r.timestep,
+                          initial_state=r.starts[0])
+        runs.append(dataclasses.replace(r, result=result))
+    return overlay_figure(runs, Path(out_dir or folder) / output_names(fmt)["overlay"])

@@ -94,6 +94,13 @@ __all__ = [
     "score_category",
     "run_benchmark",
     "BenchmarkResult",
+    "heatmap_data",
+    "robustness_figure",
+    "model_figure",
+    "write_outputs",
+    "write_figures",
+    "load_results",
+    "replot",
 ]
 
 #: double_pendulum design C.1, model 1.0 (``model_parameters.yml``): masses [kg], lengths and COM distances r [m],
@@ -514,46 +521,146 @@ def build_controller(spec: str):
 # --- outputs --------------------------------------------------------------------------------------------------
 
 
-def category_figure(results: dict[str, BenchmarkResult], category: str, path, *, strict: bool = False):
-    """One PNG per category: success fraction per level for each controller (model: one panel per variable)."""
-    from acrobot_mj.viz.figures import _plt, _save
+#: the quantities of the model category as the figures name them, with their units
+_MODEL_AXIS = {"m1l1": "m1 l1 factor", "J1": "J1 factor", "m2l2": "m2 l2 factor", "m2": "m2 factor", "J2": "J2 factor",
+               "b1": "b1 [N m s/rad]", "b2": "b2 [N m s/rad]", "c1": "c1 [N m]", "c2": "c2 [N m]"}
 
-    plt = _plt()
-    cat = _category(category)
+
+def heatmap_data(results: dict[str, BenchmarkResult], category: str, *, variable: str | None = None,
+                 strict: bool = False) -> tuple[list, list, np.ndarray]:
+    """The success fractions the robustness heatmaps show: ``(controllers, columns, values)``, ``values`` of shape
+    (controllers, columns) in [0, 1].
+
+    The columns are the levels' values (a category with one curve, or the model category's ``variable``), or,
+    for the model category without ``variable``, its varied quantities (:data:`MODEL_VARIABLES`), each with the
+    fraction of its levels that succeed. With ``strict``, success is the box (13) instead of double_pendulum's
+    tolerance.
+    """
+    key = "strict" if strict else "success"
     names = [n for n in results if category in results[n].categories]
     if not names:
         raise ParameterError(f"no results for category {category!r}")
-    variables = list(results[names[0]].categories[category].curves)
-    ncol = 3 if len(variables) > 1 else 1
+    curves = [results[n].categories[category].curves for n in names]
+    variables = list(curves[0])
+    if variable is None and len(variables) > 1:
+        return names, variables, np.array([[np.mean(c[v][key]) for v in variables] for c in curves])
+    v = variables[0] if variable is None else variable
+    if v not in curves[0]:
+        raise ParameterError(f"no variable {v!r} in category {category!r}; it has {variables}")
+    return names, list(curves[0][v]["values"]), np.array([c[v][key] for c in curves], dtype=float)
+
+
+def _cell(value: float) -> str:
+    """A success fraction as a cell's label: 0, 1, or two digits without the leading zero (.35)."""
+    return f"{value:.2g}" if value in (0.0, 1.0) else f"{value:.2f}".lstrip("0").rstrip("0")
+
+
+def _heatmap(ax, names, columns, values, *, scores=None, xlabel: str, ticks: int = 6, annotate: bool = True):
+    """Draw one heatmap panel (controllers as rows) on ``ax``; returns the image. Each row starts with the
+    controller's colour (:func:`acrobot_mj.viz.style.controller_color`) and ends with its ``scores`` entry."""
+    from matplotlib.patches import Rectangle
+
+    from acrobot_mj.viz.style import CONTROLLER_COLORS, controller_color
+
+    rows, cols = values.shape
+    image = ax.imshow(values, cmap="viridis", vmin=0.0, vmax=1.0, aspect="auto", interpolation="nearest")
+    if annotate and cols <= 25:
+        size = 7 if cols <= 12 else 6
+        for (i, j), v in np.ndenumerate(values):
+            ax.text(j, i, _cell(v), ha="center", va="center", fontsize=size, color="k" if v > 0.6 else "w")
+    others = [n for n in names if n.split(":", 1)[0] not in CONTROLLER_COLORS]
+    across = ax.get_yaxis_transform()  # x in axes fractions, y in rows
+    for i, name in enumerate(names):
+        ax.add_patch(Rectangle((-0.028, i - 0.4), 0.018, 0.8, transform=across, clip_on=False,
+                               color=controller_color(name, others=others)))
+        if scores is not None:
+            ax.text(1.008, i, f"{scores[i]:.2f}", transform=across, va="center", fontsize=8)
+    if scores is not None:
+        ax.text(1.008, rows - 0.45, "score", transform=across, va="top", fontsize=8, style="italic")
+    ax.set_yticks(range(rows), names, fontsize=8)
+    ax.tick_params(axis="y", pad=16, length=0)
+    if all(isinstance(c, str) for c in columns):
+        ax.set_xticks(range(cols), columns, fontsize=8)
+    else:
+        step = max(1, round((cols - 1) / (ticks - 1)))
+        at = list(range(0, cols, step))
+        ax.set_xticks(at, [f"{columns[k]:.4g}" for k in at], fontsize=8)
+    ax.set_xlabel(xlabel, fontsize=9)
+    ax.set_xticks(np.arange(-0.5, cols, 1), minor=True)
+    ax.set_yticks(np.arange(-0.5, rows, 1), minor=True)
+    ax.grid(which="minor", color="w", lw=0.6 if cols <= 60 else 0.0)
+    ax.tick_params(which="minor", length=0)
+    return image
+
+
+def _category_title(results, category: str) -> str:
+    cat = _category(category)
+    first = next(r for r in results.values() if category in r.categories)
+    runs = first.categories[category].runs
+    if category == "perturbation":
+        return f"{cat.label}: {runs} random pulse profiles, one run each"
+    if category == "model":
+        return f"{cat.label}: fraction of each quantity's levels that succeed ({runs} runs)"
+    per = runs // len(first.categories[category].curves[""]["values"])
+    rule = f", {per} runs per level; a level passes when more than half succeed" if cat.scoring == "majority" else ""
+    return f"{cat.label}{rule}"
+
+
+#: the x label of the model category's panel in :func:`robustness_figure`
+_MODEL_XLABEL = "varied quantity of the simulated arm (m1 l1, J1, m2 l2, m2, J2 x 0.75 ... 1.25; damping b, friction c from 0)"
+
+
+def robustness_figure(results: dict[str, BenchmarkResult], path, *, strict: bool = False):
+    """All categories in one figure: a heatmap per category, controllers as rows, levels as columns, success
+    fraction as colour and as the cell's number, each row's category score at its end. The format is the suffix
+    of ``path`` (png, pdf or svg)."""
+    from acrobot_mj.viz.figures import _plt, _save
+
+    plt = _plt()
+    cats = [c for c in CATEGORIES if any(c in r.categories for r in results.values())]
+    if not cats:
+        raise ParameterError("no results to draw")
+    height = [0.42 * len(results) + 1.1] * len(cats)
+    fig, axes = plt.subplots(len(cats), 1, figsize=(11, sum(height) + 0.6), squeeze=False, layout="constrained",
+                             gridspec_kw={"height_ratios": height})
+    image = None
+    for ax, c in zip(axes[:, 0], cats):
+        names, columns, values = heatmap_data(results, c, strict=strict)
+        scores = [results[n].categories[c].strict_score if strict else results[n].categories[c].score for n in names]
+        cat = CATEGORIES[c]
+        xlabel = _MODEL_XLABEL if c == "model" else ("profile" if c == "perturbation" else cat.unit)
+        image = _heatmap(ax, names, columns, values, scores=scores, xlabel=xlabel)
+        ax.set_title(_category_title(results, c), fontsize=10, loc="left")
+    tol = "inside the box (13)" if strict else "final state within (0.35 rad, 0.35 rad, 1 rad/s, 1 rad/s) of upright"
+    fig.suptitle(f"Robustness (double_pendulum leaderboard v2 categories): success = {tol}", fontsize=11)
+    fig.colorbar(image, ax=axes[:, 0].tolist(), label="success fraction", shrink=min(1.0, 4.0 / sum(height)),
+                 pad=0.05, aspect=30)
+    return _save(fig, path)
+
+
+def model_figure(results: dict[str, BenchmarkResult], path, *, strict: bool = False):
+    """The model category in detail: one heatmap per varied quantity, controllers as rows, its levels as columns.
+    The format is the suffix of ``path`` (png, pdf or svg)."""
+    from acrobot_mj.viz.figures import _plt, _save
+
+    plt = _plt()
+    names, variables, _ = heatmap_data(results, "model", strict=strict)
+    ncol = 3
     nrow = math.ceil(len(variables) / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.0 * nrow + 0.6), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(17, nrow * (0.42 * len(names) + 1.3) + 0.6), squeeze=False,
+                             layout="constrained")
+    image = None
     for ax, var in zip(axes.ravel(), variables):
-        for j, name in enumerate(names):
-            cs = results[name].categories[category]
-            cv = cs.curves[var]
-            x = np.asarray(cv["values"])
-            y = np.asarray(cv["strict" if strict else "success"])
-            label = f"{name} ({cs.score:.2f})"
-            if category == "perturbation":
-                ax.bar(j, y.mean(), color=f"C{j}", label=label)
-            else:
-                ax.plot(x, y, "o-", ms=3, color=f"C{j}", label=label)
-        if category == "perturbation":
-            ax.set(xticks=range(len(names)), xticklabels=names, ylabel="success fraction over profiles")
-        else:
-            unit = {"b1": "b1 [N m s/rad]", "b2": "b2 [N m s/rad]", "c1": "c1 [N m]", "c2": "c2 [N m]"}
-            ax.set(xlabel=unit.get(var, f"{var} factor [-]") if category == "model" else cat.unit,
-                   ylabel="success fraction")
-        if cat.scoring == "majority":
-            ax.axhline(0.5, color="0.5", lw=0.8, ls=":")
-        ax.set_ylim(-0.05, 1.05)
-        ax.grid(alpha=0.3)
+        n, columns, values = heatmap_data(results, "model", variable=var, strict=strict)
+        image = _heatmap(ax, n, columns, values, xlabel=_MODEL_AXIS.get(var, var), ticks=5, annotate=False)
+        ax.set_title(var, fontsize=10, loc="left")
     for ax in axes.ravel()[len(variables):]:
         ax.axis("off")
-    axes.ravel()[0].legend(fontsize=7, loc="best")
-    tol = "box (13)" if strict else "final state within (0.35, 0.35, 1, 1)"
-    fig.suptitle(f"Robustness: {cat.label} (success = {tol}; score in the legend)")
-    fig.tight_layout()
+    for ax in axes[:, 1:].ravel():
+        ax.set_yticklabels([])
+    tol = "inside the box (13)" if strict else "final state within (0.35, 0.35, 1, 1) of upright"
+    fig.suptitle(f"Robustness to model error: one run per level, success (yellow) = {tol}", fontsize=11)
+    fig.colorbar(image, ax=axes.ravel().tolist(), label="success", shrink=0.6, pad=0.02, aspect=30)
     return _save(fig, path)
 
 
@@ -571,13 +678,13 @@ def score_table(results: dict[str, BenchmarkResult]) -> str:
     return "\n".join([head, sep, *rows])
 
 
-def write_outputs(results: dict[str, BenchmarkResult], out_dir) -> dict:
-    """Write ``robustness.json``, ``robustness.md`` and ``robustness_<category>.png`` into out_dir; returns paths."""
+def write_outputs(results: dict[str, BenchmarkResult], out_dir, *, fmt: str = "png") -> dict:
+    """Write ``robustness.json``, ``robustness.md`` and the figures of :func:`write_figures` (format ``fmt``: png,
+    pdf or svg) into out_dir; returns name -> path."""
     import json
 
     from acrobot_mj.sim.runner import atomic_write
 
-    paths = {}
     payload = {"settings": next(iter(results.values())).settings,
                "controllers": {n: r.as_dict() for n, r in results.items()}}
 
@@ -587,22 +694,74 @@ def write_outputs(results: dict[str, BenchmarkResult], out_dir) -> dict:
     def write_md(tmp):
         tmp.write_text(score_table(results) + "\n")
 
-    categories = next(iter(results.values())).categories
-    files = output_paths(out_dir, categories)
-    paths["json"] = atomic_write(files["json"], write_json)
-    paths["markdown"] = atomic_write(files["markdown"], write_md)
-    for c in categories:
-        paths[c] = category_figure(results, c, files[c])
+    files = output_paths(out_dir, next(iter(results.values())).categories, fmt=fmt)
+    paths = {"json": atomic_write(files["json"], write_json), "markdown": atomic_write(files["markdown"], write_md)}
+    return paths | write_figures(results, out_dir, fmt=fmt)
+
+
+def write_figures(results: dict[str, BenchmarkResult], out_dir, *, fmt: str = "png") -> dict:
+    """Write ``robustness.<fmt>`` (:func:`robustness_figure`) and, with the model category,
+    ``robustness_model.<fmt>`` (:func:`model_figure`) into ``out_dir``; returns name -> path."""
+    files = output_paths(out_dir, next(iter(results.values())).categories, fmt=fmt)
+    paths = {"figure": robustness_figure(results, files["figure"])}
+    if "model_figure" in files:
+        paths["model_figure"] = model_figure(results, files["model_figure"])
     return paths
 
 
-def output_paths(out_dir, categories) -> dict:
-    """The files :func:`write_outputs` writes into ``out_dir``: json, markdown, and one PNG per category."""
+def output_paths(out_dir, categories, *, fmt: str = "png") -> dict:
+    """The files :func:`write_outputs` writes into ``out_dir``: json, markdown, the figure of every category and,
+    with the model category, its detailed figure."""
     from pathlib import Path
 
+    from acrobot_mj.viz.figures import figure_file
+
     out = Path(out_dir)
-    return {"json": out / "robustness.json", "markdown": out / "robustness.md",
-            **{c: out / f"robustness_{c}.png" for c in categories}}
+    files = {"json": out / "robustness.json", "markdown": out / "robustness.md",
+             "figure": figure_file(out / "robustness", fmt)}
+    if "model" in categories:
+        files["model_figure"] = figure_file(out / "robustness_model", fmt)
+    return files
+
+
+def load_results(path) -> dict[str, BenchmarkResult]:
+    """The results in a robustness.json written by :func:`write_outputs` (scores, curves and the peak torques'
+    median and max; not each success's peak)."""
+    import json
+    from pathlib import Path
+
+    data = json.loads(Path(path).read_text())
+    out = {}
+    for name, r in data["controllers"].items():
+        cats = {c: CategoryScore(c, v["score"], v["strict_score"], v["curves"], v["runs"], tuple(v["peak_torque"]))
+                for c, v in r["categories"].items()}
+        out[name] = BenchmarkResult(name, cats, r["overall"], r["strict_overall"], data.get("settings", {}))
+    return out
+
+
+def replot(folder, *, fmt: str = "png", out_dir=None) -> dict:
+    """Redraw the figures of the robustness.json in ``folder`` (:func:`write_figures`) into ``out_dir`` (default
+    ``folder``) in format ``fmt``, without running anything; returns name -> path.
+
+    Raises:
+      ParameterError: ``folder`` holds no robustness.json, or one without curves.
+    """
+    from pathlib import Path
+
+    from acrobot_mj.viz.figures import check_format
+
+    check_format(fmt)
+    source = Path(folder) / "robustness.json"
+    if not source.is_file():
+        raise ParameterError(f"no robustness.json in {str(folder)!r}; give the --out-dir of a robustness run")
+    try:
+        results = load_results(source)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ParameterError(f"{str(source)!r} is not a robustness.json with curves ({type(exc).__name__}: {exc})"
+                             ) from None
+    if not results:
+        raise ParameterError(f"{str(source)!r} holds no controllers")
+    return write_figures(results, out_dir or folder, fmt=fmt)
 
 
 # --- command line ---------------------------------------------------------------------------------------------

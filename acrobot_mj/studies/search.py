@@ -621,12 +621,12 @@ def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRE
     ``ev`` holds the grid of :func:`grid` (possibly only its first rows, after Ctrl-C: the rest stays white).
     Failures are grey and diverged candidates black in both panels; fragile cells (|margin| < threshold) are
     dotted red; ``marks`` maps a label to (p2, p3) (default the paper's (23) and (26)). ``axes`` names the two
-    gridded parameters (any two of p1, p2, p3), ``title`` replaces the default title. Writes a PNG atomically
-    and returns its path.
+    gridded parameters (any two of p1, p2, p3), ``title`` replaces the default title. Writes the figure
+    atomically in the format of the suffix of ``path`` (png, pdf or svg) and returns its path.
     """
     from matplotlib.colors import ListedColormap, LogNorm
 
-    from acrobot_mj.viz.figures import _plt, _save
+    from acrobot_mj.viz.figures import _plt, _save, figure_legend
 
     plt = _plt()
     p2s, p3s = np.asarray(p2s, float), np.asarray(p3s, float)
@@ -677,28 +677,32 @@ def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRE
         if (status == _DIVERGED).any():
             ax.plot([], [], "s", color="k", label="diverged")
         ax.set(xlabel=units[axes[0]], xlim=(X[0], X[-1]), ylim=(Y[0], Y[-1]), title=label)
-        ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
     panels_[0].set_ylabel(units[axes[1]])
     done = "" if len(ev) == full else f"  [interrupted: {len(ev)} of {full} candidates evaluated]"
     fig.suptitle((title or f"Swing-up (16) + switch (13) over (p2, p3) at p1 = {p1:g}, MuJoCo-equivalent RK4 1 ms")
                  + done)
     fig.tight_layout()
+    figure_legend(fig, panels_)
     return _save(fig, path)
 
 
-def map_paths(p1: float, out_dir):
-    """The CSV and PNG that :func:`run_map` writes for ``p1`` into ``out_dir``."""
+def map_paths(p1: float, out_dir, *, fmt: str = "png"):
+    """The CSV and the figure (format ``fmt``: png, pdf or svg) that :func:`run_map` writes for ``p1`` into
+    ``out_dir``."""
     from pathlib import Path
 
+    from acrobot_mj.viz.figures import figure_file
+
     stem = Path(out_dir) / f"search_map_p1_{float(p1):g}"
-    return stem.with_name(stem.name + ".csv"), stem.with_name(stem.name + ".png")
+    return stem.with_name(stem.name + ".csv"), figure_file(stem, fmt)
 
 
 def run_map(p1: float, p2s, p3s, *, out_dir="results/search", progress: bool = False,
             threshold: float = MARGIN_THRESHOLD, horizon: float = HORIZON, jobs: int = 1,
-            scheduler: str | None = None) -> dict:
-    """Evaluate the (p2, p3) grid at p1, write the heatmap PNG and the CSV of every candidate. ``jobs``,
-    ``scheduler``: where the chunks of candidates are evaluated (:class:`~acrobot_mj.studies.parallel.Engine`).
+            scheduler: str | None = None, fmt: str = "png") -> dict:
+    """Evaluate the (p2, p3) grid at p1, write the heatmap (format ``fmt``: png, pdf or svg) and the CSV of every
+    candidate. ``jobs``, ``scheduler``: where the chunks of candidates are evaluated
+    (:class:`~acrobot_mj.studies.parallel.Engine`).
 
     Returns:
       dict with ``png``, ``csv`` (paths), ``evaluated``, ``grid`` (N x M), ``switched``, ``interrupted``,
@@ -712,7 +716,7 @@ def run_map(p1: float, p2s, p3s, *, out_dir="results/search", progress: bool = F
     P = grid(p1, p2s, p3s)
     with Engine(jobs=jobs, scheduler=scheduler) as engine:
         ev, interrupted = evaluate_chunked(P, progress=progress, desc="search map", horizon=horizon, engine=engine)
-    csv_file, png_file = map_paths(p1, out_dir)
+    csv_file, png_file = map_paths(p1, out_dir, fmt=fmt)
     rows = [ev.row(i) for i in range(len(ev))]
     csv_path = write_csv(csv_file, rows, CSV_COLUMNS)
     png = map_figure(ev, p2s, p3s, png_file, threshold=threshold)
@@ -919,8 +923,10 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
 
 
 def pareto_figure(result: OptimizeResult, path, *, max_torque: float, threshold: float = MARGIN_THRESHOLD):
-    """Switch time [s] against peak torque [N m]: all robust successes, the verified Pareto front, (26)."""
-    from acrobot_mj.viz.figures import _plt, _save
+    """Switch time [s] against peak torque [N m]: all robust successes, the verified Pareto front, (26). Writes the
+    figure atomically in the format of the suffix of ``path`` (png, pdf or svg) and returns its path."""
+    from acrobot_mj.viz.figures import _plt, _save, figure_legend
+    from acrobot_mj.viz.style import controller_color
 
     plt = _plt()
     ev = result.evaluations
@@ -930,24 +936,26 @@ def pareto_figure(result: OptimizeResult, path, *, max_torque: float, threshold:
                label=f"evaluated, switched, margin >= {threshold:g} ({int(ok.sum())})")
     f = result.front
     if f:
-        ax.step([r["switch_time"] for r in f], [r["peak_torque"] for r in f], where="post", color="C0", lw=1)
+        ax.step([r["switch_time"] for r in f], [r["peak_torque"] for r in f], where="post", color="0.2", lw=1)
         for agreed, style, lab in ((True, "o", "Pareto front, confirmed in MuJoCo"),
                                    (False, "x", "Pareto front, not confirmed")):
             sel = [r for r in f if r["agrees"] == agreed]
             if sel:
-                ax.plot([r["switch_time"] for r in sel], [r["peak_torque"] for r in sel], style, color="C0",
+                ax.plot([r["switch_time"] for r in sel], [r["peak_torque"] for r in sel], style, color="0.2",
                         label=lab)
     if result.candidates:
         b = result.candidates[0]
-        ax.plot(b["switch_time"], b["peak_torque"], "D", ms=9, color="C3", mec="k",
+        ax.plot(b["switch_time"], b["peak_torque"], "D", ms=9, color=controller_color("search-best"), mec="k",
                 label=f"best verified: p = ({b['p1']:.3f}, {b['p2']:.3f}, {b['p3']:.3f})")
     p26 = evaluate([[0.5, 9.0, 5.0]])
-    ax.plot(p26.switch_time[0], p26.peak_torque[0], "*", ms=15, color="gold", mec="k", label="paper (26)")
-    ax.axhline(max_torque, color="C3", ls=":", lw=1, label=f"torque limit {max_torque:g} N m")
+    ax.plot(p26.switch_time[0], p26.peak_torque[0], "*", ms=15, color=controller_color("paper"), mec="k",
+            label="paper (26)")
+    ax.axhline(max_torque, color="k", ls=":", lw=1, label=f"torque limit {max_torque:g} N m")
     ax.set(xlabel="switch time [s]", ylabel="peak torque up to the switch [N m]", yscale="log",
            title="Pareto front: switch time vs peak torque")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    fig.tight_layout()
+    figure_legend(fig, [ax], ncol=2)
     return _save(fig, path)
 
 
