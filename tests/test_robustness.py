@@ -118,7 +118,8 @@ def test_cli_robustness_json(capsys, tmp_path):
     s = out["controllers"]["spong"]
     assert set(s["categories"]) == {"delay", "torque_response"}
     assert s["overall"] == pytest.approx(np.mean([v["score"] for v in s["categories"].values()]))
-    assert (tmp_path / "robustness_delay.png").stat().st_size > 1000
+    assert (tmp_path / "robustness.png").read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+    assert not (tmp_path / "robustness_model.png").exists()  # no model category run, no model figure
     saved = json.loads((tmp_path / "robustness.json").read_text())
     assert saved["controllers"]["spong"]["overall"] == s["overall"]
 

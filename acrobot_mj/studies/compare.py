@@ -32,7 +32,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from acrobot_mj.sim.runner import SimResult
 
 __all__ = ["DEFAULT_CONTROLLERS", "STARTS", "SEED", "START_OFFSET", "TIMESTEPS", "start_states", "make_controller",
-           "ComparedRun", "compare", "table_markdown", "write_outputs", "load_json"]
+           "ComparedRun", "compare", "table_markdown", "write_outputs", "load_json", "overlay_data",
+           "overlay_figure", "output_names", "rerun_shown", "replot"]
 
 DEFAULT_CONTROLLERS = ("paper", "spong", "search-best", "spong-peak")
 DURATION = 20.0  #: simulated time of each run [s]: the baseline needs longer than the paper's method
@@ -387,31 +388,39 @@ def load_json(path) -> list[ComparedRun]:
     return [ComparedRun.from_dict(c) for c in data["controllers"]]
 
 
-def replot(folder, *, fmt: str = "png", out_dir=None) -> Path:
-    """Redraw the overlay figure of the compare.json in ``folder`` into ``out_dir`` (default ``folder``), in
-    format ``fmt``, without re-running the comparison: compare.json holds the metrics, not the time series, so
-    the one run per controller that the figure shows (the first start, at the finest timestep, for the JSON's
-    duration) is simulated again; that run is deterministic, so the figure is the one :func:`write_outputs`
-    drew. Returns the figure's path.
+def rerun_shown(path) -> list[ComparedRun]:
+    """The runs of a compare.json (:func:`load_json`) with the one run per controller that the overlay figure shows
+    (the first start, at the finest timestep, for the JSON's duration) simulated again as their ``result``; the
+    runs are deterministic, so these are the runs :func:`compare` made.
 
     Raises:
-      ParameterError: ``folder`` holds no compare.json, or one without the settings the runs need.
+      ParameterError: the JSON does not record the runs' duration.
     """
     import dataclasses
 
     from acrobot_mj.sim.runner import simulate
+
+    duration = json.loads(Path(path).read_text())["settings"].get("duration_s")
+    if duration is None:
+        raise ParameterError(f"{str(path)!r} does not record the runs' duration; run compare again")
+    return [dataclasses.replace(r, result=simulate(make_controller(r.spec)[1], duration=duration, timestep=r.timestep,
+                                                   initial_state=r.starts[0]))
+            for r in load_json(path)]
+
+
+def replot(folder, *, fmt: str = "png", out_dir=None) -> Path:
+    """Redraw the overlay figure of the compare.json in ``folder`` into ``out_dir`` (default ``folder``) in format
+    ``fmt`` (png, pdf or svg), without re-running the comparison: compare.json holds the metrics, not the time
+    series, so the runs the figure shows are simulated again (:func:`rerun_shown`, one per controller). Returns
+    the figure's path.
+
+    Raises:
+      ParameterError: ``folder`` holds no compare.json, or one without the runs' duration.
+    """
     from acrobot_mj.viz.figures import check_format
 
     check_format(fmt)
     source = Path(folder) / OUTPUT_FILES["table_json"]
     if not source.is_file():
         raise ParameterError(f"no {OUTPUT_FILES['table_json']} in {str(folder)!r}; give the --out-dir of a compare run")
-    duration = json.loads(source.read_text())["settings"].get("duration_s")
-    if duration is None:
-        raise ParameterError(f"{str(source)!r} does not record the runs' duration; run compare again")
-    runs = []
-    for r in load_json(source):
-        result = simulate(make_controller(r.spec)[1], duration=duration, timestep=r.timestep,
-                          initial_state=r.starts[0])
-        runs.append(dataclasses.replace(r, result=result))
-    return overlay_figure(runs, Path(out_dir or folder) / output_names(fmt)["overlay"])
+    return overlay_figure(rerun_shown(source), Path(out_dir or folder) / output_names(fmt)["overlay"])
