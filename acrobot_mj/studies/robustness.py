@@ -558,27 +558,27 @@ def _cell(value: float) -> str:
 def _heatmap(ax, names, columns, values, *, scores=None, xlabel: str, ticks: int = 6, annotate: bool = True):
     """Draw one heatmap panel (controllers as rows) on ``ax``; returns the image. Each row starts with the
     controller's colour (:func:`acrobot_mj.viz.style.controller_color`) and ends with its ``scores`` entry."""
-    from matplotlib.patches import Rectangle
+    from matplotlib.transforms import ScaledTranslation
 
     from acrobot_mj.viz.style import CONTROLLER_COLORS, controller_color
 
     rows, cols = values.shape
     image = ax.imshow(values, cmap="viridis", vmin=0.0, vmax=1.0, aspect="auto", interpolation="nearest")
     if annotate and cols <= 25:
-        size = 7 if cols <= 12 else 6
+        size = 8 if cols <= 12 else 7
         for (i, j), v in np.ndenumerate(values):
             ax.text(j, i, _cell(v), ha="center", va="center", fontsize=size, color="k" if v > 0.6 else "w")
     others = [n for n in names if n.split(":", 1)[0] not in CONTROLLER_COLORS]
     across = ax.get_yaxis_transform()  # x in axes fractions, y in rows
+    swatch = across + ScaledTranslation(-8 / 72, 0, ax.figure.dpi_scale_trans)  # 8 pt left of the axes
     for i, name in enumerate(names):
-        ax.add_patch(Rectangle((-0.028, i - 0.4), 0.018, 0.8, transform=across, clip_on=False,
-                               color=controller_color(name, others=others)))
+        ax.plot([0], [i], "s", ms=9, color=controller_color(name, others=others), transform=swatch, clip_on=False)
         if scores is not None:
             ax.text(1.008, i, f"{scores[i]:.2f}", transform=across, va="center", fontsize=8)
     if scores is not None:
         ax.text(1.008, rows - 0.45, "score", transform=across, va="top", fontsize=8, style="italic")
     ax.set_yticks(range(rows), names, fontsize=8)
-    ax.tick_params(axis="y", pad=16, length=0)
+    ax.tick_params(axis="y", pad=17, length=0)
     if all(isinstance(c, str) for c in columns):
         ax.set_xticks(range(cols), columns, fontsize=8)
     else:
