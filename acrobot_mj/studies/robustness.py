@@ -555,9 +555,11 @@ def _cell(value: float) -> str:
     return f"{value:.2g}" if value in (0.0, 1.0) else f"{value:.2f}".lstrip("0").rstrip("0")
 
 
-def _heatmap(ax, names, columns, values, *, scores=None, xlabel: str, ticks: int = 6, annotate: bool = True):
-    """Draw one heatmap panel (controllers as rows) on ``ax``; returns the image. Each row starts with the
-    controller's colour (:func:`acrobot_mj.viz.style.controller_color`) and ends with its ``scores`` entry."""
+def _heatmap(ax, names, columns, values, *, scores=None, xlabel: str, ticks: int = 6, annotate: bool = True,
+             row_labels: bool = True):
+    """Draw one heatmap panel (controllers as rows) on ``ax``; returns the image. With ``row_labels``, each row
+    starts with the controller's name and colour (:func:`acrobot_mj.viz.style.controller_color`); it ends with
+    its ``scores`` entry."""
     from matplotlib.transforms import ScaledTranslation
 
     from acrobot_mj.viz.style import CONTROLLER_COLORS, controller_color
@@ -572,19 +574,21 @@ def _heatmap(ax, names, columns, values, *, scores=None, xlabel: str, ticks: int
     across = ax.get_yaxis_transform()  # x in axes fractions, y in rows
     swatch = across + ScaledTranslation(-8 / 72, 0, ax.figure.dpi_scale_trans)  # 8 pt left of the axes
     for i, name in enumerate(names):
-        ax.plot([0], [i], "s", ms=9, color=controller_color(name, others=others), transform=swatch, clip_on=False)
+        if row_labels:
+            ax.plot([0], [i], "s", ms=9, color=controller_color(name, others=others), transform=swatch,
+                    clip_on=False)
         if scores is not None:
             ax.text(1.008, i, f"{scores[i]:.2f}", transform=across, va="center", fontsize=8)
     if scores is not None:
         ax.text(1.008, rows - 0.45, "score", transform=across, va="top", fontsize=8, style="italic")
-    ax.set_yticks(range(rows), names, fontsize=8)
+    ax.set_yticks(range(rows), names if row_labels else [], fontsize=8)
     ax.tick_params(axis="y", pad=17, length=0)
     if all(isinstance(c, str) for c in columns):
         ax.set_xticks(range(cols), columns, fontsize=8)
     else:
         step = max(1, round((cols - 1) / (ticks - 1)))
         at = list(range(0, cols, step))
-        ax.set_xticks(at, [f"{columns[k]:.4g}" for k in at], fontsize=8)
+        ax.set_xticks(at, [f"{round(columns[k], 3):g}" for k in at], fontsize=8)
     ax.set_xlabel(xlabel, fontsize=9)
     ax.set_xticks(np.arange(-0.5, cols, 1), minor=True)
     ax.set_yticks(np.arange(-0.5, rows, 1), minor=True)
@@ -650,14 +654,13 @@ def model_figure(results: dict[str, BenchmarkResult], path, *, strict: bool = Fa
     fig, axes = plt.subplots(nrow, ncol, figsize=(17, nrow * (0.42 * len(names) + 1.3) + 0.6), squeeze=False,
                              layout="constrained")
     image = None
-    for ax, var in zip(axes.ravel(), variables):
+    for k, (ax, var) in enumerate(zip(axes.ravel(), variables)):
         n, columns, values = heatmap_data(results, "model", variable=var, strict=strict)
-        image = _heatmap(ax, n, columns, values, xlabel=_MODEL_AXIS.get(var, var), ticks=5, annotate=False)
+        image = _heatmap(ax, n, columns, values, xlabel=_MODEL_AXIS.get(var, var), ticks=5, annotate=False,
+                         row_labels=k % ncol == 0)
         ax.set_title(var, fontsize=10, loc="left")
     for ax in axes.ravel()[len(variables):]:
         ax.axis("off")
-    for ax in axes[:, 1:].ravel():
-        ax.set_yticklabels([])
     tol = "inside the box (13)" if strict else "final state within (0.35, 0.35, 1, 1) of upright"
     fig.suptitle(f"Robustness to model error: one run per level, success (yellow) = {tol}", fontsize=11)
     fig.colorbar(image, ax=axes.ravel().tolist(), label="success", shrink=0.6, pad=0.02, aspect=30)
