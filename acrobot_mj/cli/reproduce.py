@@ -14,7 +14,7 @@ def _cmd_reproduce(args) -> int:
     rep = reproduce(check_mass_matrix=args.check_mass_matrix, progress=show_progress(args))
     command = f"acrobot-mj reproduce --out-dir {shlex.quote(args.out_dir)}" + (
         " --check-mass-matrix" if args.check_mass_matrix else "")
-    paths = write_outputs(rep, args.out_dir, video=True, progress=show_progress(args), command=command)
+    paths = write_outputs(rep, args.out_dir, video=True, progress=show_progress(args), command=command, fmt=args.fmt)
     from acrobot_mj.cli._format import quantity
 
     s = rep.run26.summary
@@ -32,18 +32,21 @@ def _cmd_reproduce(args) -> int:
 def _reproduce_outputs(args) -> list:
     from pathlib import Path
 
-    from acrobot_mj.studies.reproduce import OUTPUT_FILES
+    from acrobot_mj.studies.reproduce import output_names
 
-    return [Path(args.out_dir) / name for name in OUTPUT_FILES]
+    return [Path(args.out_dir) / name for name in output_names(args.fmt).values()]
 
 
 def register(sub) -> None:
+    from acrobot_mj.cli._common import add_format_arg
+
     p = sub.add_parser("reproduce", help="reproduce the paper: runs (23) and (26), figures, claims table",
                        description="Runs the paper's (23) and (26), the scipy reference, and writes Fig. 2, 4, 5, 6"
-                       " (PNG), the claims table (Markdown, JSON) and the video of (26) (swingup_p26.mp4, with its"
+                       " (PNG, PDF or SVG: --format), the claims table (Markdown, JSON) and the video of (26) (swingup_p26.mp4, with its"
                        " frame at 0.5 s as swingup_p26.png) and index.html, one page of them all that opens from disk in a"
                        " browser, into --out-dir.")
     p.add_argument("--out-dir", default="results", help="output folder (default ./results)")
     p.add_argument("--check-mass-matrix", action="store_true",
                    help="compare MuJoCo's mass matrix with N(q) at every controller call")
+    add_format_arg(p)
     p.set_defaults(func=_cmd_reproduce, outputs=_reproduce_outputs)
