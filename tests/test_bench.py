@@ -1,13 +1,12 @@
 """The benchmark runs end to end (a smoke test at a tiny size; no timing is asserted)."""
 
 import json
-import shlex
 import subprocess
 import sys
 
 import pytest
 
-from test_readme import README, readme_commands, run_group
+from test_readme import run_group, shown_command
 
 KEYS = {"bare_steps_per_s", "closed_loop_steps_per_s", "closed_loop_ratio", "search_candidates_per_s",
         "search_speedup", "render_fps", "reproduce_s", "three_link_bare_steps_per_s",
@@ -16,21 +15,14 @@ KEYS = {"bare_steps_per_s", "closed_loop_steps_per_s", "closed_loop_ratio", "sea
         "loop_s_per_task", "dask_s_per_task"}
 
 
-def _readme_bench_command() -> str | None:
-    """The README's `acrobot-mj bench --json` command, if it shows one."""
-    for _, command in readme_commands(README.read_text()):
-        words = shlex.split(command.partition(" #")[0])
-        if words[0].endswith("acrobot-mj") and words[1:2] == ["bench"] and "--json" in words:
-            return command
-    return None
-
-
-README_BENCH = _readme_bench_command()
+#: the pages' `acrobot-mj bench --json` command (README.md or docs/*.md), if they show one
+README_BENCH = shown_command(lambda words: words[0].endswith("acrobot-mj") and words[1:2] == ["bench"]
+                             and "--json" in words)
 
 
 def _bench_json(readme_runs) -> str:
-    """stdout of an `acrobot-mj bench --json` run: the README's own (tests/test_readme.py runs it anyway; the run is
-    shared, not repeated) or, when the README shows none, one at size 0.01 here."""
+    """stdout of an `acrobot-mj bench --json` run: the pages' own (tests/test_readme.py runs it anyway; the run is
+    shared, not repeated) or, when no page shows one, one at size 0.01 here."""
     if README_BENCH is not None:
         run, _ = readme_runs(README_BENCH)
     else:

@@ -1,5 +1,6 @@
 """The study of the paper's claim (3) (acrobot_mj.studies.claim3): the committed outputs are the command's, the
-README shows them, and the committed fastest plans reproduce in MuJoCo."""
+pages show them (docs/more-links.md; the front page's headline rows are checked in tests/test_readme.py), and the
+committed fastest plans reproduce in MuJoCo."""
 
 import json
 import re
@@ -14,22 +15,25 @@ from acrobot_mj.sim.arm_runner import simulate_arm
 from acrobot_mj.studies import claim3
 from acrobot_mj.studies.search import whole_steps
 
+from test_readme import marked_block
+
 REPO = Path(__file__).resolve().parents[1]
+PAGE = REPO / "docs" / "more-links.md"
 DOCS = REPO / "docs" / "claim3"
 REPORT = json.loads((DOCS / "claim3.json").read_text())
 
 
 def test_the_committed_table_is_the_reports_and_the_readme_shows_it():
     """docs/claim3/claim3.md is table() of docs/claim3/claim3.json (both written by `acrobot-mj claim3 --out-dir
-    docs/claim3`), and README.md holds that table verbatim."""
+    docs/claim3`), and docs/more-links.md holds that table verbatim."""
     table = (DOCS / "claim3.md").read_text()
     assert table == claim3.table(REPORT)
-    assert table in (REPO / "README.md").read_text()
+    assert marked_block(PAGE, "claim3") == table
     assert [a["arm"] for a in REPORT["arms"]] == list(claim3.STUDIED)
 
 
 def test_the_readme_verdict_quotes_only_numbers_of_the_table():
-    readme = (REPO / "README.md").read_text()
+    readme = PAGE.read_text()
     verdict = readme.split("**Verdict on claim (3).**", 1)[1].split("\n\n", 1)[0]
     table = (DOCS / "claim3.md").read_text()
     for number in re.findall(r"\d+\.\d+ s|\d+/\d+|\d+(?:\.\d+)? %", verdict):

@@ -49,13 +49,13 @@ def test_the_paper_commands_take_two_link_acrobots_and_refuse_other_arms(tmp_pat
 
 
 def test_the_readme_arm_file_is_the_built_in_arm_it_names():
-    """The README's TOML example loads, and is the built-in three-link arm with a passive middle joint."""
+    """docs/conventions.md's TOML example loads, and is the built-in three-link arm with a passive middle joint."""
     import re
     from pathlib import Path
 
     from acrobot_mj.arm import loads_toml
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "conventions.md").read_text()
     blocks = re.findall(r"```toml\n(.*?)```", readme, re.S)
     assert len(blocks) == 1
     arm = loads_toml(blocks[0])

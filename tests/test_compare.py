@@ -110,16 +110,16 @@ def test_side_by_side_video(tmp_path, gl_backend):
 
 
 def test_readme_holds_the_committed_comparison_and_a_rerun_reproduces_it():
-    """The README's comparison tables are docs/compare/compare.md, the output of the full run
+    """docs/comparison.md's tables are docs/compare/compare.md, the output of the full run
     (`acrobot-mj compare --jobs 2 --no-video --out-dir docs/compare`, about 8 min on 2 free cores), and that table is
     the rendering of its JSON; a reduced rerun (the first start and (22) exactly, the baseline and the paper's
     method, one timestep) reproduces the committed numbers exactly."""
     from pathlib import Path
 
+    from test_readme import marked_block
+
     root = Path(__file__).resolve().parents[1]
-    readme = (root / "README.md").read_text()
-    start, end = "<!-- compare:start -->\n", "<!-- compare:end -->"
-    table = readme.split(start, 1)[1].split(end, 1)[0]
+    table = marked_block(root / "docs" / "comparison.md", "compare")
     md = (root / "docs" / "compare" / "compare.md").read_text()
     assert table.strip() == md.strip()
     committed = load_json(root / "docs" / "compare" / "compare.json")

@@ -145,7 +145,7 @@ def test_parse_options_reads_numbers_booleans_none_and_text():
 
 def test_the_example_lqr_balancer_is_lqr_on_the_linearization():
     """K of examples/lqr_balancer.py against scipy's Riccati solution on linearize's (A, B), for every arm, and the
-    README shows the file as it is."""
+    docs/controllers.md shows the file as it is."""
     for name in ("paper", "pendubot", "three-link-passive-middle", "four-link-mixed"):
         arm = ARMS[name]
         c = build(f"{EXAMPLE}:LQRBalancer:q=3,r=0.5", arm=arm)
@@ -154,7 +154,7 @@ def test_the_example_lqr_balancer_is_lqr_on_the_linearization():
         np.testing.assert_allclose(c.K, B.T @ P / 0.5, rtol=1e-7, atol=1e-9)
         assert np.linalg.eigvals(A - B @ c.K).real.max() < 0
         np.testing.assert_array_equal(state_space(arm).A, A)
-    assert EXAMPLE.read_text().strip() in (REPO / "README.md").read_text()
+    assert EXAMPLE.read_text().strip() in (REPO / "docs" / "controllers.md").read_text()
 
 
 def test_the_commands_run_a_users_controller(user_file, main_cli, tmp_path):
@@ -180,8 +180,9 @@ def test_the_commands_run_a_users_controller(user_file, main_cli, tmp_path):
 @pytest.mark.render
 @pytest.mark.usefixtures("gl_backend")
 def test_the_readme_lqr_command_balances_as_it_says(readme_runs):
-    """The README's first LQR command says it balances: its own run (shared with tests/test_readme.py) prints so."""
-    text = (REPO / "README.md").read_text()
+    """docs/controllers.md's first LQR command says it balances: its own run (shared with tests/test_readme.py)
+    prints so."""
+    text = (REPO / "docs" / "controllers.md").read_text()
     line = next(x.strip() for x in text.splitlines() if "LQRBalancer --initial-state 0.1,-0.1,0,0" in x)
     assert '"balanced: True"' in line
     run, _ = readme_runs(line)

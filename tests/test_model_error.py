@@ -156,12 +156,12 @@ def test_the_robustness_model_category_is_a_model_error():
 
 
 def test_readme_python_example_shows_what_its_comments_say(tmp_path, capsys, monkeypatch):
-    """The README's 'From Python' example: the arm run switches at 4.13 s (as --param m2=1.1), the model error
+    """docs/cli.md's 'From Python' example: the arm run switches at 4.13 s (as --param m2=1.1), the model error
     run never switches and reports {'m2': 1.1}."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
     block = next(b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "model_error=" in b)
     monkeypatch.chdir(tmp_path)
-    exec(compile(block, "README.md", "exec"), {})
+    exec(compile(block, "docs/cli.md", "exec"), {})
     lines = capsys.readouterr().out.strip().splitlines()
     assert re.match(r"Summary\(switched=True, switch_time=4\.13\d*", lines[0])
     assert lines[1] == "False {'m2': 1.1}"

@@ -175,3 +175,17 @@ def test_the_history_check_finds_such_words(tmp_path, line):
     probe = tmp_path / "probe.md"
     probe.write_text(f"A line.\n{line}\n")
     assert _history_hits([probe]) == [f"{probe}:2: {line}"]
+
+
+def test_the_metadata_names_the_authors_the_licence_and_only_real_urls():
+    """pyproject names the authors and the MIT licence of LICENSE, and the installed metadata carries them; its
+    URLs are the paper's DOI (a repository URL is added only once one exists)."""
+    project = PYPROJECT["project"]
+    licence = (ROOT / "LICENSE").read_text()
+    assert project["license"] == "MIT" and project["license-files"] == ["LICENSE"]
+    assert licence.startswith("MIT License") and "Copyright (c) 2026 the acrobot-mj authors" in licence
+    assert project["authors"] == [{"name": "the acrobot-mj authors"}]
+    assert project["urls"] == {"Paper": "https://doi.org/10.3390/act10120308"}
+    meta = md.metadata("acrobot-mj")
+    assert meta["License-Expression"] == "MIT" and meta.get_all("Project-URL") == [
+        "Paper, https://doi.org/10.3390/act10120308"]

@@ -1,7 +1,8 @@
-"""Every command and code example of README.md runs, literally, and writes what it promises.
+"""Every command and code example of README.md and of the docs pages runs, literally, and writes what it promises.
 
-The README is parsed when the tests are collected: every line of a ```bash block is one command, every
-```python block one script, so an edited README is covered as it stands. No command is listed here.
+The pages (README.md and docs/*.md, :data:`PAGES`) are parsed when the tests are collected: every line of a
+```bash block is one command, every ```python block one script, so an edited page is covered as it stands. No
+command is listed here; ```text blocks are not run. A command shown on several pages runs once.
 
 Where they run: in a fresh temporary copy of this checkout (scripts, docs, models, pyproject.toml; not the
 package sources, not .git, .venv or results), with ``.venv`` a symlink to this checkout's ``.venv``. The README's
@@ -32,6 +33,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
+#: the pages whose commands and examples run: the front page and the docs pages (not docs/research/)
+PAGES = (README, *sorted((REPO / "docs").glob("*.md")))
 
 #: file names a command or example may promise (by their extension)
 OUTPUT_SUFFIXES = (".mp4", ".png", ".csv", ".npz", ".json", ".md", ".txt", ".svg", ".pdf")
@@ -79,6 +82,68 @@ def readme_commands(text: str) -> list[tuple[int, str]]:
 def readme_examples(text: str) -> list[tuple[int, str]]:
     """(line number, code) of every ```python block."""
     return [(start, code) for lang, start, code in readme_blocks(text) if lang in ("python", "py", "python3")]
+
+
+def page_name(path: Path) -> str:
+    """A page's path relative to the repository root (``README.md``, ``docs/search.md``)."""
+    return path.relative_to(REPO).as_posix()
+
+
+def marked_block(path: Path, name: str) -> str:
+    """The text between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` of a page (a generated or checked
+    table); fails naming the page when the markers are missing."""
+    text = Path(path).read_text()
+    start, end = f"<!-- {name}:start -->\n", f"<!-- {name}:end -->"
+    assert text.count(start) == 1 and text.count(end) == 1, f"{page_name(Path(path))}: no single {name!r} block"
+    return text.split(start, 1)[1].split(end, 1)[0]
+
+
+def marked_names(text: str) -> list[str]:
+    """The names of the marked blocks of a page, in order."""
+    return re.findall(r"^<!-- ([\w-]+):start -->$", text, re.M)
+
+
+def markdown_tables(text: str) -> list[tuple[list[str], list[list[str]]]]:
+    """The pipe tables of a Markdown text: (header cells, rows of cells), cells stripped."""
+    tables, lines = [], text.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("|") and (i == 0 or not lines[i - 1].startswith("|")) and i + 1 < len(lines) \
+                and re.fullmatch(r"\|(\s*:?-+:?\s*\|)+", lines[i + 1].strip()):
+            rows = []
+            for row in lines[i + 2:]:
+                if not row.startswith("|"):
+                    break
+                rows.append(_cells(row))
+            tables.append((_cells(line), rows))
+    return tables
+
+
+def _cells(row: str) -> list[str]:
+    return [c.strip() for c in re.split(r"(?<!\\)\|", row.strip())[1:-1]]
+
+
+def rows_not_in(short: str, full: str) -> list[str]:
+    """The rows of the tables of ``short`` that are not a row of a table of ``full`` restricted to the short
+    table's columns (same header names); [] when every short row is one (a headline table made of the full
+    table's rows)."""
+    missing = []
+    for header, rows in markdown_tables(short):
+        sources = [(h, r) for h, r in markdown_tables(full) if set(header) <= set(h)]
+        projected = [[row[h.index(c)] for c in header] for h, r in sources for row in r]
+        missing += [" | ".join(row) for row in rows if row not in projected] or ([] if rows else ["(no rows)"])
+        if not sources:
+            missing.append(f"no table with the columns {header}")
+    return missing
+
+
+def page_commands() -> list[tuple[str, str]]:
+    """(``PAGE:LINE``, command) of every command of every page, in page order."""
+    return [(f"{page_name(p)}:{n}", c) for p in PAGES for n, c in readme_commands(p.read_text())]
+
+
+def page_examples() -> list[tuple[str, str]]:
+    """(``PAGE:LINE``, code) of every Python example of every page."""
+    return [(f"{page_name(p)}:{n}", c) for p in PAGES for n, c in readme_examples(p.read_text())]
 
 
 def promised_paths(command: str) -> tuple[list[str], list[str]]:
@@ -133,12 +198,12 @@ def _exists(cwd: Path, name: str, *, folder: bool) -> str | None:
 
 
 _TEXT = README.read_text()
-_COMMANDS = readme_commands(_TEXT)
-_EXAMPLES = readme_examples(_TEXT)
+_COMMANDS = page_commands()
+_EXAMPLES = page_examples()
 
 
 def _command_params(commands):
-    """One test per distinct command (a command shown twice runs once), named by its README lines."""
+    """One test per distinct command (a command shown twice runs once), named by its pages and lines."""
     lines: dict[str, list] = {}
     for n, c in commands:
         lines.setdefault(c.partition(" #")[0].strip(), [c]).append(n)
@@ -146,7 +211,7 @@ def _command_params(commands):
     for code, (command, *ns) in lines.items():
         marks = [pytest.mark.skip(reason="this is the test suite itself")] if THE_SUITE in code else []
         marks.append(pytest.mark.xdist_group(run_group(command)))  # defined below
-        params.append(pytest.param(command, marks=marks, id=f"line{'+'.join(map(str, ns))}:{code[:80]}"))
+        params.append(pytest.param(command, marks=marks, id=f"{'+'.join(ns)}:{code[:80]}"))
     return params
 
 
@@ -171,10 +236,18 @@ def _shown_by(command) -> str:
 
 
 def run_group(command) -> str:
-    """``readme-lineN``, N the README line of the command that is run to show ``command``: the pytest-xdist group
-    of every test that reads that run, so that it is made once, on one worker (conftest.ReadmeRuns)."""
+    """``readme-PAGE-lineN``, the page and line of the command that is run to show ``command`` (its first
+    showing): the pytest-xdist group of every test that reads that run, so that it is made once, on one worker
+    (conftest.ReadmeRuns)."""
     key = _shown_by(command).partition(" #")[0].strip()
-    return f"readme-line{next(n for n, c in _COMMANDS if c.partition(' #')[0].strip() == key)}"
+    where = next(w for w, c in _COMMANDS if c.partition(" #")[0].strip() == key)
+    page, _, line = where.rpartition(":")
+    return f"readme-{page.replace('/', '-')}-line{line}"
+
+
+def shown_command(predicate) -> str | None:
+    """The first command of the pages whose words (comment left off) satisfy ``predicate``, or None."""
+    return next((c for _, c in _COMMANDS if predicate(shlex.split(c.partition(" #")[0]))), None)
 
 
 def _run_of(command, readme_runs):
@@ -200,7 +273,7 @@ def test_readme_command(command, readme_runs, request):
     assert not [p for p in problems if p], problems
 
 
-@pytest.mark.parametrize("code", [pytest.param(c, id=f"line{n}") for n, c in _EXAMPLES])
+@pytest.mark.parametrize("code", [pytest.param(c, id=w) for w, c in _EXAMPLES])
 def test_readme_python_example(code, checkout_copy, readme_runs, tmp_path):
     script = tmp_path / "example.py"  # outside the copy: the script's folder goes first on sys.path
     script.write_text(code)
@@ -212,11 +285,47 @@ def test_readme_python_example(code, checkout_copy, readme_runs, tmp_path):
     assert not [p for p in problems if p], problems
 
 
-def test_readme_has_commands_and_examples():
-    """The parser finds the README's blocks (a broken parser must not pass by finding nothing)."""
-    fences = len(re.findall(r"^\s*```\s*bash\s*$", _TEXT, re.M)), len(re.findall(r"^\s*```\s*python\s*$", _TEXT, re.M))
-    assert fences[0] >= 1 and fences[1] >= 1
-    assert len({n for n, _ in _COMMANDS}) >= fences[0] and len(_EXAMPLES) == fences[1]
+@pytest.mark.parametrize("page", PAGES, ids=page_name)
+def test_readme_has_commands_and_examples(page):
+    """The parser finds every page's blocks (a broken parser must not pass by finding nothing)."""
+    text, name = page.read_text(), page_name(page)
+    fences = len(re.findall(r"^\s*```\s*bash\s*$", text, re.M)), len(re.findall(r"^\s*```\s*python\s*$", text, re.M))
+    if page == README:
+        assert fences[0] >= 1
+    commands = [w for w, _ in _COMMANDS if w.startswith(name + ":")]
+    assert len(commands) >= fences[0] and len([w for w, _ in _EXAMPLES if w.startswith(name + ":")]) == fences[1]
+
+
+def test_every_docs_page_is_linked_from_the_readme():
+    linked = set(re.findall(r"\]\((docs/[\w.-]+\.md)\)", _TEXT))
+    assert {page_name(p) for p in PAGES[1:]} <= linked, "README.md links every docs page"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=page_name)
+def test_the_relative_links_of_a_page_exist(page):
+    """Every relative link and image of a page names a file of the checkout (anchors and URLs left aside)."""
+    targets = re.findall(r"\]\(([^)\s]+)\)", page.read_text())
+    missing = [t for t in targets if not re.match(r"[a-z]+:", t) and not t.startswith("#")
+               and not (page.parent / t.split("#")[0]).exists()]
+    assert missing == []
+
+
+@pytest.mark.parametrize("name", marked_names(_TEXT))
+def test_a_readme_headline_table_is_made_of_rows_of_its_docs_table(name):
+    """Each marked table of README.md is a headline: its rows are rows of the table of the same name on a docs page
+    (the table the tests check against its command's output), restricted to the headline's columns
+    (scripts/update_readme.py writes both)."""
+    full = [p for p in PAGES[1:] if name in marked_names(p.read_text())]
+    assert len(full) == 1, f"README block {name!r}: one docs page must hold the full table, found {full}"
+    assert rows_not_in(marked_block(README, name), marked_block(full[0], name)) == []
+
+
+def test_rows_not_in_finds_a_row_that_is_not_there():
+    full = "| a | b | c |\n|---|---|---|\n| x | 1 | 2 |\n| y | 3 | 4 |\n"
+    assert rows_not_in("| a | c |\n|---|---|\n| y | 4 |\n", full) == []
+    assert rows_not_in("| a | c |\n|---|---|\n| y | 3 |\n", full) == ["y | 3"]
+    assert rows_not_in("| a | d |\n|---|---|\n| y | 4 |\n", full) == ["y | 4", "no table with the columns ['a', 'd']"]
+    assert rows_not_in("| a |\n|---|\n", full) == ["(no rows)"]
 
 
 def test_parser_on_a_made_up_readme():

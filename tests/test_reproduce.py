@@ -95,9 +95,9 @@ def test_outputs_written(rep, tmp_path):
 
 
 def test_readme_holds_the_generated_claims_table(rep):
-    """The README's table is the output of the code (regenerate with scripts/update_readme.py)."""
-    readme = (REPO / "README.md").read_text()
-    start, end = "<!-- claims:start -->\n", "<!-- claims:end -->"
-    assert start in readme and end in readme
-    table = readme.split(start, 1)[1].split(end, 1)[0]
+    """docs/reproduction.md's claims table is the output of the code (regenerate with scripts/update_readme.py;
+    the front page's headline rows of it are checked in tests/test_readme.py)."""
+    from test_readme import marked_block
+
+    table = marked_block(REPO / "docs" / "reproduction.md", "claims")
     assert table.strip() == claims_markdown(rep).strip()

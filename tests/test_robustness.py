@@ -144,7 +144,7 @@ def test_controllers_by_name():
 
 
 def test_readme_robustness_table_is_the_committed_full_run():
-    """The README's robustness tables are docs/robustness/{,seed1/,variants/,torque_limit/,torque_limit_280/,
+    """docs/robustness.md's tables are docs/robustness/{,seed1/,variants/,torque_limit/,torque_limit_280/,
     leave_sweep/}robustness.md, the outputs of the
     full-size runs (`acrobot-mj robustness --jobs 2 --out-dir docs/robustness`; with `--seed 1 --controllers
     robust2 --out-dir docs/robustness/seed1`; with `--controllers robust2:balancer=lqr,identify=false,leave=3e4
@@ -158,15 +158,16 @@ def test_readme_robustness_table_is_the_committed_full_run():
     import json
     from pathlib import Path
 
+    from test_readme import marked_block
+
     root = Path(__file__).resolve().parents[1]
-    readme = (root / "README.md").read_text()
     for block, folder in (("robustness", root / "docs" / "robustness"),
                           ("robustness-seed1", root / "docs" / "robustness" / "seed1"),
                           ("robustness-variants", root / "docs" / "robustness" / "variants"),
                           ("robustness-torque-limit", root / "docs" / "robustness" / "torque_limit"),
                           ("robustness-torque-limit-280", root / "docs" / "robustness" / "torque_limit_280"),
                           ("robustness-leave-sweep", root / "docs" / "robustness" / "leave_sweep")):
-        table = readme.split(f"<!-- {block}:start -->\n", 1)[1].split(f"<!-- {block}:end -->", 1)[0]
+        table = marked_block(root / "docs" / "robustness.md", block)
         md = (folder / "robustness.md").read_text()
         assert table.strip() == md.strip()
         payload = json.loads((folder / "robustness.json").read_text())
@@ -190,7 +191,7 @@ def test_readme_robustness_table_is_the_committed_full_run():
 
 
 def test_readme_expected_overall_uses_the_committed_200_profile_run():
-    """The README's expected overall score of robust2: the perturbation score of the committed 200-profile run
+    """docs/robustness.md's expected overall score of robust2: the perturbation score of the committed 200-profile run
     (`acrobot-mj robustness --controllers robust2 --categories perturbation --profiles 200 --seed 12 --out-dir
     docs/robustness/perturbation_seed12`; seed 12 was not used to choose anything, seed 11 chose the leave
     threshold) in place of the main run's, with the main run's other categories."""
@@ -198,7 +199,7 @@ def test_readme_expected_overall_uses_the_committed_200_profile_run():
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    readme = " ".join((root / "README.md").read_text().split())
+    readme = " ".join((root / "docs" / "robustness.md").read_text().split())
     extra = json.loads((root / "docs" / "robustness" / "perturbation_seed12" / "robustness.json").read_text())
     assert extra["settings"]["profiles"] == 200 and extra["settings"]["seed"] == 12
     p = extra["controllers"]["robust2"]["categories"]["perturbation"]

@@ -42,7 +42,7 @@ def test_custom_run_script_saves_its_log(tmp_path, monkeypatch, capsys):
 
 @pytest.mark.slow
 def test_robustness_limits_script_backs_the_readme():
-    """scripts/robustness_limits.py (full size, about 30 s) gives the numbers the README's "what caps the score"
+    """scripts/robustness_limits.py (full size, about 30 s) gives the numbers docs/robustness.md's "what caps the score"
     quotes: no gain holds all 105 variations (torque law: the best worst case is not stable; robust2's law: 96 of
     495 pole sets' best), a 7 N m, 70 ms shoulder pulse needs 1.7 to 2.3 rad of elbow swing, the nominal
     balancer's and the critical shoulder damping, and the friction limit cycle's size."""
@@ -52,7 +52,7 @@ def test_robustness_limits_script_backs_the_readme():
     rl = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(rl)
     out = rl.measure()
-    readme = " ".join((SCRIPTS.parent / "README.md").read_text().split())  # line breaks as spaces
+    readme = " ".join((SCRIPTS.parent / "docs" / "robustness.md").read_text().split())  # line breaks as spaces
     assert out["variations"] == 105
     t = out["torque_law"]
     assert t["gains"] == 90000 and t["most_stable"] < 105 and t["best_worst_abscissa"] > 0

@@ -204,7 +204,8 @@ def test_robustness_separates_the_paper_choices():
 
 
 def test_best_known_candidate_is_confirmed_by_mujoco():
-    """The README's answer: a verified candidate that switches sooner than (26) with less torque than [11]."""
+    """The search's answer (docs/search.md): a verified candidate that switches sooner than (26) with less torque
+    than [11]."""
     from acrobot_mj.controllers.paper import HybridController
     from acrobot_mj.studies.search import BEST_KNOWN, best_known_candidate
     from acrobot_mj.sim.runner import simulate
@@ -402,16 +403,26 @@ def test_map_refuses_an_oversized_axis_before_allocating(tmp_path, capsys):
 @pytest.mark.slow
 def test_readme_optimize_result_reproduces():
     """`acrobot-mj search optimize --max-torque 180 --seed 0` (budget 20000) finds BEST_KNOWN again, with the
-    figures the README quotes (about 30 s on 2 cores)."""
+    figures docs/search.md quotes and its table, whose (26) row is the evaluator's on (26) (about 30 s on 2 cores)."""
     from pathlib import Path
+
+    from test_readme import marked_block
 
     r = search.optimize(max_torque=180.0, seed=0)
     best = r.candidates[0]
     assert (best["p1"], best["p2"], best["p3"]) == search.BEST_KNOWN and len(r.evaluations) == 20000
-    readme = " ".join((Path(__file__).resolve().parents[1] / "README.md").read_text().split())
+    page = Path(__file__).resolve().parents[1] / "docs" / "search.md"
+    readme = " ".join(page.read_text().split())
     p = f"p = ({best['p1']:.4f}, {best['p2']:.3f}, {best['p3']:.3f})"
     assert p in readme and f"switch at **{best['switch_time']:.3f} s**" in readme
     assert f"margin {best['margin']:.2f}" in readme and f"**{best['peak_torque']:.0f} N m**" in readme
     assert f"MuJoCo confirms it (switch {best['mujoco_switch_time']:.3f} s, {best['mujoco_peak_torque']:.1f} N m" \
         in readme
     assert f"only {best['robustness_1pct']:.0%} of the variants".replace("%", " %") in readme
+    paper = search.evaluate(np.array([[0.5, 9.0, 5.0]])).row(0)
+    paper["robustness_1pct"] = search.robustness([0.5, 9.0, 5.0], rel=0.01, seed=0)["switched_fraction"]
+    rows = [f"| {name} | {p} | {c['switch_time']:.3f} s | {c['peak_torque']:.0f} N m | {c['margin']:.2f} |"
+            f" {c['robustness_1pct']:.0%} |".replace("%", " %")
+            for name, p, c in (("the paper's (26)", "(0.5, 9, 5)", paper),
+                               ("search best", f"({best['p1']:.4f}, {best['p2']:.3f}, {best['p3']:.3f})", best))]
+    assert marked_block(page, "search").strip().splitlines()[2:] == rows  # the page's table, row by row

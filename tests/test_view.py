@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "controllers.md"
 
-#: the README's command (its run is shared with tests/test_readme.py: one run per session)
+#: the command of docs/controllers.md (its run is shared with tests/test_readme.py: one run per session)
 VIEW = ".venv/bin/acrobot-mj view --controller paper --duration 2 --json"
 
 
@@ -20,7 +20,7 @@ def test_view_runs_the_controller_as_simulate_does(readme_runs, display_env):
     from acrobot_mj.controllers.spec import build
     from acrobot_mj.sim.arm_runner import simulate_arm
 
-    assert VIEW in README.read_text(), "tests/test_view.py checks the README's view command: keep them equal"
+    assert VIEW in PAGE.read_text(), "tests/test_view.py checks docs/controllers.md's view command: keep them equal"
     run, _ = readme_runs(VIEW, display_env)
     assert run.returncode == 0, run.stderr[-500:]
     report = json.loads(run.stdout)
