@@ -89,9 +89,10 @@ def main_cli(capfd, monkeypatch):
     (so output of MuJoCo's C code counts too).
 
     The console script and ``python -m acrobot_mj.cli`` are ``sys.exit(main())``: the same status and output
-    (tests/test_cli.py::test_the_console_script_is_main checks it on examples); every command of README.md also
-    runs as a real process (tests/test_readme.py). An exception escaping ``main`` fails the test, as its traceback
-    on stderr would fail the check for one line. Costs no interpreter start, no imports and no compilation.
+    (tests/test_cli.py::test_the_console_script_is_main checks it on examples); every command of README.md and
+    of the docs pages also runs as a real process (tests/test_readme.py). An exception escaping ``main`` fails the
+    test, as its traceback on stderr would fail the check for one line. Costs no interpreter start, no imports and
+    no compilation.
     """
     from acrobot_mj.cli import main
 
