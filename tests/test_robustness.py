@@ -231,3 +231,117 @@ def test_robustness_starts_no_more_workers_than_runs(monkeypatch):
         robustness.run_benchmark({"paper": robustness._Factory("paper")}, categories=["delay"], n_levels=2, jobs=8,
                                  duration=1.0)
     assert started == [2]
+
+
+# --- other arms, their unscaled levels ----------------------------------------------------------------------------
+
+
+def test_the_default_setup_is_the_paper_arm_scaled():
+    s = rb.Setup.of("paper")
+    assert s == rb.DEFAULT_SETUP and s.params == PAPER and s.torque_limit is None
+    assert (s.torque_scale, s.damping_scale) == (rb.TORQUE_SCALE, rb.DAMPING_SCALE)
+    for cat in rb.CATEGORIES:
+        for var in (rb.MODEL_VARIABLES if cat == "model" else (None,)):
+            np.testing.assert_array_equal(rb.levels(cat, 21, variable=var, setup=s), rb.levels(cat, 21, variable=var))
+    np.testing.assert_array_equal(rb.levels("model", 21, variable="b2"), np.linspace(0.0, rb.DAMPING_MAX, 21))
+    np.testing.assert_array_equal(rb.levels("torque_noise", 21), np.linspace(0.0, 1.1 * rb.TORQUE_SCALE, 21))
+
+
+def test_unscaled_levels_are_theirs():
+    u = rb.Setup.of("paper", unscaled=True)
+    n = 21  # benchmark_controller.py @ 699c9349: every list is np.linspace(..., N_var = 21)
+    theirs = {("model", "b1"): (-0.1, 0.1), ("model", "c2"): (-0.2, 0.2), ("model", "m2"): (0.75, 1.25),
+              ("velocity_noise", None): (0.0, 0.5), ("torque_noise", None): (0.0, 1.1),
+              ("torque_response", None): (0.1, 2.0), ("delay", None): (0.0, 0.04)}
+    for (cat, var), (lo, hi) in theirs.items():
+        np.testing.assert_array_equal(rb.levels(cat, n, variable=var, setup=u), np.linspace(lo, hi, n))
+    assert (u.torque_scale, u.damping_scale) == (1.0, 1.0)
+    # their delay: int(delay / dt) steps, truncated; at their 21 levels and 2 ms the same as rounded
+    assert rb.delay_steps(0.0059, 0.002, unscaled=True) == 2 and rb.delay_steps(0.0059, 0.002) == 3
+    for d in rb.levels("delay", n, setup=u):
+        assert rb.delay_steps(d, 0.002, unscaled=True) == rb.delay_steps(d, 0.002)
+
+
+class _Sum:
+    """Two friction laws on two joints as one state-dependent perturbation."""
+
+    needs_state = True
+
+    def __init__(self, *laws):
+        self.laws = laws
+
+    def __call__(self, t, z):
+        return tuple(sum(x) for x in zip(*(law(t, z) for law in self.laws)))
+
+
+def test_their_friction_law_matches_mujoco_damping_and_is_signed():
+    from acrobot_mj.sim.disturb import JointFriction
+    from acrobot_mj.sim.runner import simulate
+
+    f = JointFriction(1, damping=-0.1, coulomb=0.2)
+    assert f(0.0, (0.0, 0.0, 5.0, 0.3)) == (0.0, pytest.approx(0.1 * 0.3 - 0.2 * math.atan(30.0), rel=1e-15))
+
+    def free(t, z):
+        return 0.0
+
+    kw = dict(params=PAPER, initial_state=(math.pi - 0.5, 0.3, 0.0, 0.0), duration=1.0, timestep=0.002)
+    mujoco_damping = simulate(free, damping=(0.3, 0.2), **kw).log.z
+    law = simulate(free, perturbation=_Sum(JointFriction(0, damping=0.3), JointFriction(1, damping=0.2)), **kw).log.z
+    undamped = simulate(free, **kw).log.z
+    assert np.max(np.abs(law - undamped)) > 1e-3  # the damping acts
+    np.testing.assert_allclose(law, mujoco_damping, atol=1e-9)  # as MuJoCo's own joint damping, stage by stage
+
+
+def test_an_arm_with_a_torque_limit_clips_the_applied_torque(tmp_path):
+    from acrobot_mj.arm.builtin import ARMS
+    from acrobot_mj.arm.description import to_toml
+
+    path = tmp_path / "limited.toml"
+    path.write_text(to_toml(ARMS["paper"]).replace('joint = "active"', 'joint = "active"\ntorque_limit = 7.5'))
+    s = rb.Setup.of(str(path))
+    assert s.torque_limit == 7.5 and s.params == PAPER and s != rb.DEFAULT_SETUP
+
+    def push(t, z):
+        return 100.0
+
+    r = rb.disturbed_run(push, rb.Case("delay", "", 0, 0.0, 0, ()), duration=0.2, setup=s)
+    np.testing.assert_array_equal(r.log.tau[:-1], 7.5)  # clipped, as their simulator clips to the limit
+
+
+def test_model_friction_unscaled_uses_their_law_on_the_named_joint():
+    from acrobot_mj.controllers.energy import SpongController
+
+    u = rb.Setup.of("paper", unscaled=True)
+    c = SpongController()
+    runs = {v: rb.disturbed_run(c, rb.Case("model", "c1", 0, v, 0, ()), duration=1.0, setup=u).log.z
+            for v in (-0.2, 0.0, 0.2)}
+    assert np.max(np.abs(runs[0.2] - runs[0.0])) > 1e-4 and np.max(np.abs(runs[-0.2] - runs[0.0])) > 1e-4
+    np.testing.assert_array_equal(runs[0.0], rb.disturbed_run(c, rb.Case("delay", "", 0, 0.0, 0, ()),
+                                                               duration=1.0).log.z)  # cf = 0: the nominal run
+
+
+def test_cli_robustness_on_another_arm_unscaled(capsys, tmp_path):
+    from acrobot_mj.arm.builtin import ARMS
+    from acrobot_mj.arm.description import to_toml
+
+    path = tmp_path / "copy.toml"
+    path.write_text(to_toml(ARMS["paper"].replace(name="a copy of the paper's arm")))
+    assert main(["robustness", "--arm", str(path), "--unscaled", "--controllers", "spong", "--categories", "delay",
+                 "--levels", "2", "--jobs", "1", "--json", "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    st = out["settings"]
+    assert st["arm"] == "a copy of the paper's arm" and st["unscaled"] is True and st["torque_scale"] == 1.0
+    assert out["controllers"]["spong"]["categories"]["delay"]["runs"] == 2
+    for argv, what in ((["--arm", "three-link-passive-first"], "two-link Acrobot"),
+                       (["--arm", "nosuch"], "built-in name"),
+                       (["--arm", "pendubot", "--unscaled"], "two-link Acrobot")):
+        assert main(["robustness", *argv, "--controllers", "spong", "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "\n" not in err and what in err, err
+
+
+def test_a_controller_for_another_arm_is_refused():
+    s = rb.Setup.of("paper-printed")
+    with pytest.raises(ParameterError, match="designed for another arm"):
+        rb.check_controller(rb.build_controller("spong"), "spong", s)
+    rb.check_controller(rb.build_controller("spong", s.arm), "spong", s)

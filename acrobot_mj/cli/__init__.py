@@ -19,7 +19,7 @@ from acrobot_mj.errors import AcrobotError
 
 #: the commands, in the order ``--help`` lists them: each is the module ``acrobot_mj.cli.<name>``
 COMMANDS: tuple[str, ...] = ("check", "gains", "arms", "simulate", "reproduce", "render", "view", "search",
-                             "compare", "robustness", "bench", "claim3")
+                             "compare", "robustness", "score", "bench", "claim3")
 
 
 def build_parser() -> argparse.ArgumentParser:

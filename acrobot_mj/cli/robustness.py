@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, _Factory, _category, _cores, output_paths, run_benchmark, score_table, write_outputs
+from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, Setup, _Factory, check_controller, _category, _cores, output_paths, run_benchmark, score_table, write_outputs
+
 
 def _outputs(args) -> list:
     """The files ``robustness --out-dir`` writes (checked by the CLI before the runs)."""
@@ -16,12 +17,14 @@ def _cmd_robustness(args) -> int:
     cats = list(dict.fromkeys(args.categories))
     for c in cats:
         _category(c)
-    factories = {n: _Factory(n) for n in names}
+    setup = Setup.of(args.arm, unscaled=args.unscaled)
+    arm = None if args.arm is None else setup.arm
+    factories = {n: _Factory(n, arm) for n in names}
     for f in factories.values():
-        f()  # build once here: a bad controller option fails before any worker starts
+        check_controller(f(), f.spec, setup)  # build once here: a bad controller fails before any worker starts
     results = run_benchmark(factories, categories=cats, n_levels=args.levels, reps=args.reps,
                             profiles=args.profiles, seed=args.seed, jobs=args.jobs, scheduler=args.scheduler,
-                            progress=not args.no_progress)
+                            progress=not args.no_progress, setup=setup)
     paths = write_outputs(results, args.out_dir) if args.out_dir else {}
     if args.json:
         print_json({"settings": next(iter(results.values())).settings,
@@ -55,6 +58,14 @@ def register(sub) -> None:
                    f"{', '.join(ROBUST2_OPTIONS)} (e.g. robust2:balancer=lqr,identify=false), or your own:"
                    " MODULE:NAME or PATH.py:NAME[:KEY=VALUE,...] (see --controller of simulate)"
                    " (default: paper search-best spong robust robust2)")
+    p.add_argument("--arm", default=None, metavar="NAME|FILE.toml",
+                   help="the two-link Acrobot to run on: a built-in arm (see `acrobot-mj arms`) or a TOML file; the"
+                   " controllers are built for it and its elbow torque limit clips the applied torque (default: the"
+                   " paper's arm)")
+    p.add_argument("--unscaled", action="store_true",
+                   help="double_pendulum's levels exactly (torque noise 0-1.1 N m, pulses 0.5-5 N m, damping -0.1-0.1"
+                   " N m s/rad and friction -0.2-0.2 N m with their friction law, delay truncated to whole steps)"
+                   " instead of levels scaled to the arm's gravity torque")
     p.add_argument("--categories", nargs="+", default=list(CATEGORIES), metavar="NAME",
                    help=f"categories to run, of {', '.join(CATEGORIES)} (default: all)")
     p.add_argument("--levels", type=_int_in(2, MAX_LEVELS), default=21,

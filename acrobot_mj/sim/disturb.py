@@ -21,7 +21,7 @@ import numpy as np
 
 from acrobot_mj.errors import ParameterError
 
-__all__ = ["Disturbed", "GaussPulses", "random_pulses"]
+__all__ = ["Disturbed", "GaussPulses", "random_pulses", "JointFriction"]
 
 
 def _nonneg(name: str, value, unit: str) -> float:
@@ -47,14 +47,15 @@ class Disturbed:
       responsiveness: k of the first-order torque response ``tau_applied = tau_last + k (tau - tau_last)``,
         where tau_last is the torque applied in the previous step (0 before the first) [-], > 0; 1 = ideal.
       seed: seed of the noise generator (``numpy.random.default_rng``); :meth:`reset` restarts it.
+      torque_limit: the motor's limit [N m], > 0: the applied torque is clipped to +-limit; None: no limit.
 
     Order, as in double_pendulum's ``get_real_applied_u``: delay, then measurement noise, then the controller,
-    then the torque response, then the torque noise. No torque limit is applied here (the controller has its
-    own, if any).
+    then the torque response, then the torque noise, then the clip to the torque limit; the torque response's
+    tau_last is the torque applied (clipped).
     """
 
     def __init__(self, controller, *, delay_steps: int = 0, velocity_noise: float = 0.0,
-                 torque_noise: float = 0.0, responsiveness: float = 1.0, seed=None):
+                 torque_noise: float = 0.0, responsiveness: float = 1.0, seed=None, torque_limit=None):
         if isinstance(delay_steps, bool) or not isinstance(delay_steps, (int, np.integer)) or delay_steps < 0:
             raise ParameterError(f"delay_steps must be an integer >= 0 (physics steps), got {delay_steps!r}")
         self.controller = controller
@@ -64,6 +65,9 @@ class Disturbed:
         self.responsiveness = _nonneg("responsiveness", responsiveness, "-")
         if self.responsiveness == 0:
             raise ParameterError("responsiveness must be > 0 (1 = ideal torque response), got 0")
+        self.torque_limit = None if torque_limit is None else _nonneg("torque_limit", torque_limit, "N m")
+        if self.torque_limit == 0:
+            raise ParameterError("torque_limit must be > 0 N m (None: no limit), got 0")
         self.seed = seed
         self.reset()
 
@@ -129,6 +133,8 @@ class Disturbed:
             tau = self._tau_last + self.responsiveness * (tau - self._tau_last)
         if self.torque_noise:
             tau = tau + self._noise_u
+        if self.torque_limit is not None:
+            tau = min(max(tau, -self.torque_limit), self.torque_limit)
         if self._first:
             self._tau_step = tau
             self._first = False
@@ -192,3 +198,31 @@ def random_pulses(rng, *, t_max: float = 10.0, per_joint: int = 3, min_gap: floa
     joints = tuple([0] * per_joint + [1] * per_joint)
     return GaussPulses(tuple(float(x) for x in mu), tuple(float(x) for x in sigma), tuple(float(x) for x in a),
                        joints)
+
+
+@dataclass(frozen=True)
+class JointFriction:
+    """double_pendulum's joint friction law on one joint, as an external torque: ``-(b qdot + cf atan(100 qdot))``.
+
+    Their plant (``model/plant.py``, ``coulomb_vector``) subtracts ``b_i qdot_i + cf_i arctan(100 qdot_i)`` from
+    the joint torques; b [N m s/rad] and cf [N m] may be negative (an energy source), as their robustness benchmark
+    sets them. Usable as the ``perturbation`` of :func:`acrobot_mj.sim.runner.simulate` (``needs_state``: called
+    with the true state at every RK4 stage, as their friction enters their equations of motion).
+
+    Attributes:
+      joint: 0 shoulder or 1 elbow; damping: b [N m s/rad]; coulomb: cf [N m].
+    """
+
+    joint: int
+    damping: float = 0.0
+    coulomb: float = 0.0
+    needs_state = True
+
+    def __post_init__(self) -> None:
+        if self.joint not in (0, 1):
+            raise ParameterError(f"joint must be 0 (shoulder) or 1 (elbow), got {self.joint!r}")
+
+    def __call__(self, t: float, z) -> tuple[float, float]:
+        qd = z[2 + self.joint]
+        f = -(self.damping * qd + self.coulomb * math.atan(100.0 * qd))
+        return (f, 0.0) if self.joint == 0 else (0.0, f)

@@ -52,7 +52,8 @@ class Binding:
     Optional hooks: a controller with a method ``begin_step(t, z)`` has it called once per physics step, on the
     step's first callback, with the true state at the step's start (the runner marks it) -- for controllers
     and wrappers with discrete-time state (delays, filters, sampled noise). ``perturbation(t) -> (f1, f2)``
-    gives external joint torques [N m] applied to (shoulder, elbow) through ``qfrc_applied`` at every call.
+    gives external joint torques [N m] applied to (shoulder, elbow) through ``qfrc_applied`` at every call; one
+    with ``needs_state = True`` is called as ``perturbation(t, z)`` with the true state z (e.g. a friction law).
 
     Attributes:
       calls: number of callback invocations so far.
@@ -79,6 +80,7 @@ class Binding:
         self._qpos, self._qvel, self._ctrl, self._qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
         self._begin_step = getattr(controller, "begin_step", None)
         self.perturbation = perturbation
+        self._stateful = bool(getattr(perturbation, "needs_state", False))
         self.pending = None  # an exception of a call made while a model compiled, raised at the next call
 
     def __call__(self, model, data) -> None:
@@ -95,7 +97,7 @@ class Binding:
             tau = acrobot_torque(tau)
         self._ctrl[self._act] = tau
         if self.perturbation is not None:
-            f1, f2 = self.perturbation(t)
+            f1, f2 = self.perturbation(t, z) if self._stateful else self.perturbation(t)
             self._qfrc[self._dadr[0]] = f1
             self._qfrc[self._dadr[1]] = f2
         self.calls += 1
@@ -453,7 +455,8 @@ def simulate(
         same log.
       damping, frictionloss: viscous [N m s/rad] and Coulomb [N m] friction of (shoulder, elbow) in the
         simulated arm only (a model error too: the controllers' arms have none; see :func:`acrobot_mj.arm.model.mjcf`).
-      perturbation: ``perturbation(t) -> (f1, f2)``, external torques [N m] on (shoulder, elbow), or None.
+      perturbation: ``perturbation(t) -> (f1, f2)``, external torques [N m] on (shoulder, elbow), or None; with
+        an attribute ``needs_state = True`` it is called as ``perturbation(t, z)`` (z the true state).
 
     Raises:
       DivergenceError: NaN/inf, a MuJoCo warning (bad qacc etc.) or MuJoCo's silent reset of the state.

@@ -44,7 +44,8 @@ Departures from theirs (each also in the docstring of the piece it concerns):
 * timestep 2 ms and 10 s like theirs, but MuJoCo RK4 calls the controller at each stage; noise and delayed
   measurements are held over the step (see :mod:`acrobot_mj.sim.disturb`); the pulses are evaluated at the stage
   times (theirs: held over the step);
-* the delay is rounded to whole steps (theirs truncates ``int(delay / dt)``, which turns 0.006 / 0.002 into 2);
+* the delay is rounded to whole steps (theirs truncates, ``int(delay / dt)``; at their 21 levels and 2 ms the
+  steps are the same);
 * their random numbers come from an unseeded global generator; ours from ``numpy.random.SeedSequence(seed)``,
   one child per run, so that a benchmark is reproducible run by run.
 
@@ -56,6 +57,16 @@ coefficients -- e.g. their m2 r2 scales ``b`` and ``d2`` and leaves the pivot in
 the simulated arm is a physically valid arm (every mass, distance and inertia > 0, lengths unchanged) with exactly
 those coefficients (:func:`equivalent_arm`). Moving the centre of mass with the pivot inertia fixed would need a
 negative J2 above 1.15 x m2 l2, and scaling the pivot inertia of link 1 by 0.75 would need J1 < 0 at l1 = 0.5.
+
+Other arms (:class:`Setup`): any two-link Acrobot (a built-in arm or a TOML file); the controllers are built for it
+(:func:`acrobot_mj.controllers.spec.build` with ``arm=``), its elbow ``torque_limit`` clips the applied torque (as
+their simulator does, after the torque noise), and its joint damping and friction are the nominal simulated
+arm's. Scaled (the default), the torque and damping scales are this arm's (its largest gravity torque over
+theirs); ``unscaled=True`` takes their levels exactly: torque-noise sigma 0 ... 1.1 N m, pulses 0.5 ... 5 N m,
+damping b1, b2 in -0.1 ... 0.1 N m s/rad and Coulomb friction cf1, cf2 in -0.2 ... 0.2 N m applied with their
+friction law ``-(b qdot + cf atan(100 qdot))`` (:class:`acrobot_mj.sim.disturb.JointFriction`), and the delay
+truncated to whole steps as theirs. Their model category also varies the motor inertia Ir (0 ... 1e-4 kg m^2,
+21 runs); an arm here has no motor inertia, so the model score is over the other 9 x 21 runs.
 """
 
 from __future__ import annotations
@@ -68,7 +79,7 @@ import numpy as np
 
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.controllers.paper import PAPER_ALPHA, wrap_angle
-from acrobot_mj.sim.disturb import Disturbed, random_pulses
+from acrobot_mj.sim.disturb import Disturbed, JointFriction, random_pulses
 from acrobot_mj.errors import AcrobotError, ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.spec import BUILTIN_SPECS as CONTROLLER_SPECS, ROBUST2_OPTIONS, build, parse_options
@@ -84,6 +95,9 @@ __all__ = [
     "MODEL_VARIABLES",
     "DURATION",
     "TIMESTEP",
+    "Setup",
+    "DEFAULT_SETUP",
+    "scales",
     "equivalent_arm",
     "model_variation",
     "levels",
@@ -94,6 +108,8 @@ __all__ = [
     "score_category",
     "run_benchmark",
     "BenchmarkResult",
+    "check_controller",
+    "delay_steps",
 ]
 
 #: double_pendulum design C.1, model 1.0 (``model_parameters.yml``): masses [kg], lengths and COM distances r [m],
@@ -110,6 +126,14 @@ def _largest_gravity_torque_dp() -> float:
 def _largest_gravity_torque(params: AcrobotParams = PAPER) -> float:
     k = dynamics.coefficients(params)
     return k.d1 + k.d2
+
+
+def scales(params: AcrobotParams) -> tuple[float, float, float]:
+    """``(torque, time, damping)`` scales from their arm to ``params``: the ratio of the largest gravity torques,
+    sqrt of the ratio of the reaches L1 + L2, and their product (a torque per angular velocity) [-]."""
+    torque = _largest_gravity_torque(params) / _largest_gravity_torque_dp()
+    time = math.sqrt((params.L1 + params.L2) / (DP_ARM["l1"] + DP_ARM["l2"]))
+    return torque, time, torque * time
 
 
 #: torque scale from their arm to ours: ratio of the largest gravity torques, 24.5 / 3.8235 = 6.408 [-]
@@ -129,6 +153,93 @@ MODEL_VARIABLES = ("m1l1", "J1", "m2l2", "m2", "J2", "b1", "c1", "b2", "c2")
 REL_RANGE = (0.75, 1.25)
 DAMPING_MAX = 0.1 * DAMPING_SCALE
 FRICTION_MAX = 0.2 * TORQUE_SCALE
+#: their damping and friction ranges in the unscaled benchmark: b [N m s/rad], cf [N m]
+DP_DAMPING_RANGE = (-0.1, 0.1)
+DP_FRICTION_RANGE = (-0.2, 0.2)
+
+
+@dataclass(frozen=True)
+class Setup:
+    """The arm a benchmark runs on and how its disturbance levels are set.
+
+    Attributes:
+      arm: the two-link Acrobot (:class:`~acrobot_mj.arm.description.Arm`, passive shoulder, active elbow) the
+        controllers are built for and the nominal simulated arm.
+      unscaled: their levels exactly (True), or torques and damping scaled to this arm (False).
+
+    Derived: :attr:`params` (the arm as :class:`AcrobotParams`, without its torque limit, damping and friction),
+    :attr:`torque_limit` (the elbow's [N m] or None), :attr:`damping` and :attr:`friction` (nominal, per joint),
+    :attr:`torque_scale` and :attr:`damping_scale` (1 when unscaled).
+    """
+
+    arm: object
+    unscaled: bool = False
+
+    @classmethod
+    def of(cls, arm=None, *, unscaled: bool = False) -> "Setup":
+        """The setup of ``arm``: an Arm, a built-in arm's name or a TOML path (default the paper's).
+
+        Raises:
+          ParameterError: an unknown arm, or one that is not a two-link Acrobot.
+        """
+        from acrobot_mj.arm.builtin import DEFAULT, arm_from
+
+        the_arm = arm_from(DEFAULT if arm is None else arm)
+        if the_arm.joints != ("passive", "active"):
+            raise ParameterError(f"the robustness benchmark runs a two-link Acrobot (joints passive-active); arm"
+                                 f" {the_arm.name!r} has joints {'-'.join(the_arm.joints)}")
+        setup = cls(the_arm, bool(unscaled))
+        setup.params  # noqa: B018 - validates the arm as AcrobotParams
+        return setup
+
+    @property
+    def params(self) -> AcrobotParams:
+        import dataclasses
+
+        links = tuple(dataclasses.replace(k, torque_limit=None, damping=0.0, friction=0.0) for k in self.arm.links)
+        return self.arm.replace(links=links).to_params()
+
+    @property
+    def torque_limit(self):
+        return self.arm.links[1].torque_limit
+
+    @property
+    def damping(self) -> tuple:
+        return tuple(float(k.damping) for k in self.arm.links)
+
+    @property
+    def friction(self) -> tuple:
+        return tuple(float(k.friction) for k in self.arm.links)
+
+    @property
+    def torque_scale(self) -> float:
+        return 1.0 if self.unscaled else scales(self.params)[0]
+
+    @property
+    def damping_scale(self) -> float:
+        return 1.0 if self.unscaled else scales(self.params)[2]
+
+    def limited(self, controller):
+        """``controller`` with the arm's torque limit applied to its torque (itself without a limit)."""
+        if self.torque_limit is None:
+            return controller
+        return Disturbed(controller, torque_limit=self.torque_limit)
+
+    def settings(self) -> dict:
+        """What a result records of this setup beyond the paper arm's scaled benchmark."""
+        return {"arm": self.arm.name, "unscaled": self.unscaled, "torque_limit": self.torque_limit,
+                "delay": "int(delay / dt) steps" if self.unscaled else "round(delay / dt) steps",
+                "model_variables": list(MODEL_VARIABLES)}
+
+
+def _default_setup() -> Setup:
+    from acrobot_mj.arm.builtin import ARMS
+
+    return Setup(ARMS["paper"])
+
+
+#: the paper's arm, scaled levels: the benchmark of ``docs/robustness``
+DEFAULT_SETUP = _default_setup()
 
 
 @dataclass(frozen=True)
@@ -228,17 +339,21 @@ def model_variation(variable: str, value: float, base: AcrobotParams = PAPER):
     return equivalent_arm((a, b, c, d1, d2), p, m2=m2), (0.0, 0.0), (0.0, 0.0)
 
 
-def levels(category: str, n: int = 21, *, variable: str | None = None) -> np.ndarray:
-    """The n level values of a category (``np.linspace`` over its range; for the model category per variable)."""
+def levels(category: str, n: int = 21, *, variable: str | None = None, setup: Setup | None = None) -> np.ndarray:
+    """The n level values of a category (``np.linspace`` over its range; for the model category per variable) for
+    ``setup`` (default :data:`DEFAULT_SETUP`)."""
     cat = _category(category)
+    s = DEFAULT_SETUP if setup is None else setup
     if category == "model":
         if variable in ("b1", "b2"):
-            return np.linspace(0.0, DAMPING_MAX, n)
+            return np.linspace(*DP_DAMPING_RANGE, n) if s.unscaled else np.linspace(0.0, 0.1 * s.damping_scale, n)
         if variable in ("c1", "c2"):
-            return np.linspace(0.0, FRICTION_MAX, n)
+            return np.linspace(*DP_FRICTION_RANGE, n) if s.unscaled else np.linspace(0.0, 0.2 * s.torque_scale, n)
         return np.linspace(REL_RANGE[0], REL_RANGE[1], n)
     if category == "perturbation":
         return np.arange(n, dtype=float)
+    if category == "torque_noise":
+        return np.linspace(cat.lo, 1.1 * s.torque_scale, n)
     return np.linspace(cat.lo, cat.hi, n)
 
 
@@ -270,15 +385,16 @@ class Case:
 
 
 def cases(category: str, *, n_levels: int = 21, reps: int | None = None, profiles: int = 50,
-          seed: int = 0) -> list[Case]:
-    """Every run of one category; random runs get independent seeds spawned from ``SeedSequence((seed, index))``."""
+          seed: int = 0, setup: Setup | None = None) -> list[Case]:
+    """Every run of one category; random runs get independent seeds spawned from ``SeedSequence((seed, index))``
+    (the same for every setup)."""
     cat = _category(category)
     index = list(CATEGORIES).index(category)
     root = np.random.SeedSequence((int(seed), index))
     out: list[Case] = []
     if category == "model":
         for variable in MODEL_VARIABLES:
-            for i, v in enumerate(levels(category, n_levels, variable=variable)):
+            for i, v in enumerate(levels(category, n_levels, variable=variable, setup=setup)):
                 out.append(Case(category, variable, i, float(v), 0, ()))
         return out
     if category == "perturbation":
@@ -289,7 +405,7 @@ def cases(category: str, *, n_levels: int = 21, reps: int | None = None, profile
     random = cat.scoring == "majority"
     r = r if random else 1
     children = root.spawn(n_levels * r)
-    for i, v in enumerate(levels(category, n_levels)):
+    for i, v in enumerate(levels(category, n_levels, setup=setup)):
         for j in range(r):
             ch = children[i * r + j]
             out.append(Case(category, "", i, float(v), j, tuple(int(x) for x in ch.generate_state(4))))
@@ -302,16 +418,39 @@ def final_within(z, tol) -> bool:
     return bool(np.all(np.abs(e) < np.asarray(tol)))
 
 
-def disturbed_run(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP):
-    """Simulate ``controller`` under the disturbance of ``case``; returns the :class:`~acrobot_mj.sim.runner.SimResult`."""
+def delay_steps(delay: float, timestep: float, *, unscaled: bool = False) -> int:
+    """A measurement delay [s] in whole physics steps of ``timestep`` [s]: rounded, or truncated as theirs
+    (``int(delay / dt)``) when ``unscaled`` (at their 21 levels and 2 ms both give the same steps)."""
+    steps = delay / timestep
+    return int(steps) if unscaled else int(round(steps))
+
+
+def disturbed_run(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP,
+                  setup: Setup | None = None):
+    """Simulate ``controller`` (built for ``setup.arm``) under the disturbance of ``case`` on the arm of ``setup``
+    (default :data:`DEFAULT_SETUP`); returns the :class:`~acrobot_mj.sim.runner.SimResult`."""
+    from acrobot_mj.controllers.protocol import as_controller
     from acrobot_mj.sim.runner import simulate
 
-    arm, damping, friction = None, (0.0, 0.0), (0.0, 0.0)
+    controller = as_controller(controller)
+    s = DEFAULT_SETUP if setup is None else setup
+    arm, damping, friction = None, s.damping, s.friction
     kw: dict = {}
     perturbation = None
     seed = np.random.SeedSequence(case.seed) if case.seed else None
-    if case.category == "model":
-        arm, damping, friction = model_variation(case.variable, case.value)
+    if case.category == "model" and case.variable in ("b1", "b2", "c1", "c2"):
+        j = int(case.variable[1]) - 1
+        if s.unscaled:  # their friction law, signed levels; the MuJoCo joint's own value is 0 for that joint
+            b, cf = (case.value, 0.0) if case.variable[0] == "b" else (0.0, case.value)
+            perturbation = JointFriction(j, damping=b, coulomb=cf)
+            damping = tuple(0.0 if i == j and b else x for i, x in enumerate(damping))
+            friction = tuple(0.0 if i == j and cf else x for i, x in enumerate(friction))
+        elif case.variable[0] == "b":
+            damping = tuple(case.value if i == j else x for i, x in enumerate(damping))
+        else:
+            friction = tuple(case.value if i == j else x for i, x in enumerate(friction))
+    elif case.category == "model":
+        arm = model_variation(case.variable, case.value, s.params)[0]
     elif case.category == "velocity_noise":
         kw["velocity_noise"] = case.value
     elif case.category == "torque_noise":
@@ -319,22 +458,26 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
     elif case.category == "torque_response":
         kw["responsiveness"] = case.value
     elif case.category == "delay":
-        kw["delay_steps"] = int(round(case.value / timestep))
+        kw["delay_steps"] = delay_steps(case.value, timestep, unscaled=s.unscaled)
     elif case.category == "perturbation":
         perturbation = random_pulses(np.random.default_rng(seed), t_max=duration,
-                                     amplitude_range=(0.5 * TORQUE_SCALE, 5.0 * TORQUE_SCALE))
+                                     amplitude_range=(0.5 * s.torque_scale, 5.0 * s.torque_scale))
+    if s.torque_limit is not None:
+        kw["torque_limit"] = s.torque_limit
     # without a signal disturbance the wrapper would pass every call through unchanged: the plain run is the same
     # run, and the paper's controllers then run as the compiled callback (the same numbers)
     wrapped = Disturbed(controller, seed=seed, **kw) if kw else controller
-    return simulate(wrapped, model_error=arm, duration=duration, timestep=timestep, damping=damping,
-                    frictionloss=friction, perturbation=perturbation)
+    own = isinstance(getattr(controller, "params", None), AcrobotParams)
+    return simulate(wrapped, params=None if own else s.params, model_error=arm, duration=duration,
+                    timestep=timestep, damping=damping, frictionloss=friction, perturbation=perturbation)
 
 
-def run_case(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP) -> tuple:
+def run_case(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP,
+             setup: Setup | None = None) -> tuple:
     """``(success, strict_success, final_error, peak_torque)`` of one case: the final error [rad, rad/s] and the
     largest |elbow torque| the controller applied [N m]; a diverged run fails (final_error, peak None)."""
     try:
-        r = disturbed_run(controller, case, duration=duration, timestep=timestep)
+        r = disturbed_run(controller, case, duration=duration, timestep=timestep, setup=setup)
     except AcrobotError:
         return False, False, None, None
     z = r.log.z[-1]
@@ -438,16 +581,16 @@ _BUILT: dict = {}
 
 
 def _work(task):
-    factory, case, duration, timestep = task
+    factory, case, duration, timestep, setup = task
     if factory not in _BUILT:
         _BUILT[factory] = factory()
-    return run_case(_BUILT[factory], case, duration=duration, timestep=timestep)
+    return run_case(_BUILT[factory], case, duration=duration, timestep=timestep, setup=setup)
 
 
 def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES), n_levels: int = 21,
                   reps: int | None = None, profiles: int = 50, seed: int = 0, jobs: int | None = None,
                   scheduler: str | None = None, progress: bool = False, duration: float = DURATION,
-                  timestep: float = TIMESTEP) -> dict[str, BenchmarkResult]:
+                  timestep: float = TIMESTEP, setup: Setup | None = None) -> dict[str, BenchmarkResult]:
     """Run the benchmark for each controller; returns name -> :class:`BenchmarkResult`.
 
     Args:
@@ -463,20 +606,25 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
         (:mod:`acrobot_mj.studies.parallel`); the runs and scores are the same either way.
       progress: a tqdm progress bar on stderr.
       duration [s], timestep [s]: of every run (10 s at 2 ms, as theirs).
+      setup: the arm and the levels (:class:`Setup`; default :data:`DEFAULT_SETUP`, the paper's arm, scaled); the
+        factories must build controllers for ``setup.arm``.
     """
     for c in categories:
         _category(c)
     if n_levels < 2 or profiles < 1 or (reps is not None and reps < 1):
         raise ParameterError(f"need n_levels >= 2, profiles >= 1, reps >= 1; got {n_levels}, {profiles}, {reps}")
-    per_cat = {c: cases(c, n_levels=n_levels, reps=reps, profiles=profiles, seed=seed) for c in categories}
+    s = DEFAULT_SETUP if setup is None else setup
+    per_cat = {c: cases(c, n_levels=n_levels, reps=reps, profiles=profiles, seed=seed, setup=s) for c in categories}
     flat = [(name, case) for name in factories for c in categories for case in per_cat[c]]
-    tasks = [(factories[name], case, duration, timestep) for name, case in flat]
+    tasks = [(factories[name], case, duration, timestep, s) for name, case in flat]
     results = run_tasks(_work, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="robustness",
                         unit="run", what="run")
     out = {}
     settings = {"n_levels": n_levels, "reps": reps, "profiles": profiles, "seed": seed, "duration_s": duration,
-                "timestep_s": timestep, "torque_scale": TORQUE_SCALE, "damping_scale": DAMPING_SCALE,
+                "timestep_s": timestep, "torque_scale": s.torque_scale, "damping_scale": s.damping_scale,
                 "success_eps": list(DP_EPS), "strict_box": list(PAPER_ALPHA)}
+    if s != DEFAULT_SETUP:
+        settings.update(s.settings())
     pos = 0
     for name in factories:
         scores = {}
@@ -501,14 +649,27 @@ def _cores() -> int:
 CONTROLLER_NAMES = ("paper", "search-best", "spong", "robust", "robust2")
 
 
+def check_controller(controller, spec: str, setup: Setup) -> None:
+    """Refuse a controller designed for another arm than ``setup``'s (its ``params``, if it has them).
+
+    Raises:
+      ParameterError: ``controller.params`` differs from ``setup.params``.
+    """
+    own = getattr(controller, "params", None)
+    if isinstance(own, AcrobotParams) and own != setup.params:
+        raise ParameterError(f"controller {spec!r} is designed for another arm than {setup.arm.name!r}"
+                             f" ({own} != {setup.params})")
+
+
 def robust2_options(text: str) -> dict:
     """Keyword arguments of :class:`acrobot_mj.controllers.robust2.RobustController` from ``"KEY=VALUE,..."``."""
     return parse_options(text, ROBUST2_OPTIONS, what="robust2")
 
 
-def build_controller(spec: str):
-    """The controller of a spec of :mod:`acrobot_mj.controllers.spec` (:func:`~acrobot_mj.controllers.spec.build`)."""
-    return build(spec)
+def build_controller(spec: str, arm=None):
+    """The controller of a spec of :mod:`acrobot_mj.controllers.spec` (:func:`~acrobot_mj.controllers.spec.build`)
+    for ``arm`` (default the paper's)."""
+    return build(spec) if arm is None else build(spec, arm=arm)
 
 
 # --- outputs --------------------------------------------------------------------------------------------------
@@ -610,9 +771,11 @@ def output_paths(out_dir, categories) -> dict:
 
 @dataclass(frozen=True)
 class _Factory:
-    """A picklable, hashable controller factory for the worker processes: the controller of a spec."""
+    """A picklable, hashable controller factory for the worker processes: the controller of a spec for ``arm``
+    (an Arm; None: the paper's)."""
 
     spec: str
+    arm: object = None
 
     def __call__(self):
-        return build_controller(self.spec)
+        return build_controller(self.spec, self.arm)

@@ -1,0 +1,79 @@
+"""``acrobot-mj score``: the double_pendulum simulation leaderboard v2 criteria and score of controllers on an arm."""
+
+from __future__ import annotations
+
+
+def _outputs(args) -> list:
+    return [args.table] if args.table else []
+
+
+def _robustness_rows(path) -> dict:
+    """The ``controllers`` of a ``robustness.json`` written by ``acrobot-mj robustness --out-dir``."""
+    import json
+
+    from acrobot_mj.errors import ParameterError
+
+    try:
+        data = json.loads(open(path, encoding="utf-8").read())
+        rows = data["controllers"]
+        for r in rows.values():
+            float(r["overall"])
+            {c: float(v["score"]) for c, v in r["categories"].items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ParameterError(f"--robustness-json {path}: not a robustness.json of acrobot-mj robustness"
+                             f" ({type(exc).__name__}: {exc})") from None
+    return rows
+
+
+def _cmd_score(args) -> int:
+    from acrobot_mj.cli._common import print_json
+    from acrobot_mj.files import atomic_write
+    from acrobot_mj.studies.leaderboard import leaderboard_markdown, score_runs, their_entries
+    from acrobot_mj.studies.robustness import Setup
+
+    setup = Setup.of(args.arm)
+    robustness = _robustness_rows(args.robustness_json) if args.robustness_json else None
+    specs = list(dict.fromkeys(args.controllers))
+    results = score_runs(specs, arm=setup.arm)
+    if args.table:
+        text = leaderboard_markdown(their_entries(), ours_simulation=results, ours_robustness=robustness,
+                                    arm_name=args.arm or "paper")
+        atomic_write(args.table, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    if args.json:
+        print_json({"arm": setup.arm.name, "torque_limit": setup.torque_limit, "controllers": results})
+        return 0
+    limit = "none" if setup.torque_limit is None else f"{setup.torque_limit:g} N m"
+    print(f"arm: {setup.arm.name}; elbow torque limit: {limit}; 10 s at 2 ms from hanging at rest")
+    print("| controller | success | swing-up time [s] | energy [J] | torque cost | smoothness [N m] | velocity cost"
+          " | max torque [N m] | score v2 |")
+    print("|---" * 9 + "|")
+    for e in results.values():
+        c = e["criteria"]
+        if c is None:
+            print(f"| {e['label']} | diverged | - | - | - | - | - | - | 0.000 |")
+            continue
+        print(f"| {e['label']} | {int(c['success'])} | {c['swingup_time']:.3f} | {c['energy']:.2f} | {c['tau_cost']:.2f}"
+              f" | {c['tau_smoothness']:.4f} | {c['velocity_cost']:.1f} | {c['max_tau']:.1f} | {e['score']:.3f} |")
+    if args.table:
+        print(f"wrote {args.table}")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("score", help="double_pendulum simulation leaderboard v2 criteria and score",
+                       description="Run each controller for 10 s at a 2 ms step from hanging at rest on the arm (its"
+                       " elbow torque limit clips the applied torque) and compute the double_pendulum simulation"
+                       " leaderboard v2 criteria (swing-up time with the tip above 0.9 (L1 + L2) to the end, energy,"
+                       " torque cost, torque smoothness, velocity cost) and their score v2. --table writes their"
+                       " published acrobot entries and these rows as Markdown.")
+    p.add_argument("--arm", default=None, metavar="NAME|FILE.toml",
+                   help="the two-link Acrobot: a built-in arm or a TOML file (default: the paper's)")
+    p.add_argument("--controllers", nargs="+", default=["paper", "spong", "robust", "robust2"], metavar="SPEC",
+                   help="controller specs, as --controller of simulate (default: paper spong robust robust2)")
+    p.add_argument("--json", action="store_true", help="print the criteria and scores as one JSON object")
+    p.add_argument("--table", default=None, metavar="FILE.md",
+                   help="write their published leaderboard entries with these rows beside them (Markdown)")
+    p.add_argument("--robustness-json", default=None, metavar="FILE",
+                   help="a robustness.json (acrobot-mj robustness --out-dir) whose scores join the robustness"
+                   " table of --table")
+    p.set_defaults(func=_cmd_score, outputs=_outputs)

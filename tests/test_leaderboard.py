@@ -1,0 +1,96 @@
+"""The double_pendulum simulation leaderboard v2 criteria and score: a hand computation, their published scores,
+the formula's limits, the table beside theirs and the ``score`` command."""
+
+import json
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from acrobot_mj.arm.params import PAPER
+from acrobot_mj.cli import main
+from acrobot_mj.studies import leaderboard as lb
+
+
+def synthetic_log(n=1001, dt=0.002, m=300, a=2.0, s=0.01):
+    """n + 1 samples: hanging (q1 = pi) before sample m, upright after; q2 = s t; rates (1, s); elbow torque
+    a (-1)^k."""
+    t = dt * np.arange(n + 1)
+    z = np.zeros((n + 1, 4))
+    z[:m, 0] = math.pi
+    z[:, 1] = s * t
+    z[:, 2], z[:, 3] = 1.0, s
+    tau = a * (-1.0) ** np.arange(n + 1)
+    return SimpleNamespace(t=t, z=z, tau=tau)
+
+
+def test_criteria_of_a_synthetic_log_match_a_hand_computation():
+    n, dt, m, a, s = 1001, 0.002, 300, 2.0, 0.01
+    c = lb.log_criteria(synthetic_log(n, dt, m, a, s), PAPER)
+    # their rows: samples 0 .. n - 1; sums over rows 0 .. n - 2 (n - 1 intervals of dt)
+    intervals = n - 1
+    assert c.success and c.swingup_time == pytest.approx(m * dt, abs=1e-12)  # the tip is above 2.7 m from m on
+    assert c.energy == pytest.approx(a * s * dt * intervals, rel=1e-12)  # |dq2 u| each interval, dq1 u1 = 0
+    assert c.max_tau == a
+    assert c.integ_tau == pytest.approx(a * dt * intervals, rel=1e-12)
+    assert c.tau_cost == pytest.approx(a * a * dt * intervals, rel=1e-12)
+    # torque changes +-2a, as many of each (n - 1 even): population std 2a; the shoulder's is 0
+    assert c.tau_smoothness == pytest.approx(2 * a, rel=1e-12)
+    assert c.velocity_cost == pytest.approx((1.0 + s * s) * dt * intervals, rel=1e-12)
+
+
+def test_swingup_time_skips_the_last_sample_and_needs_the_tip_to_stay_up():
+    t = np.arange(6.0)
+    assert lb.swingup_time(t, [0, 0, 1, 1, 1, 0], 0.5) == 2.0  # the last sample is never tested
+    assert lb.swingup_time(t, [0, 1, 1, 1, 0, 1], 0.5) == 5.0  # down at the second-to-last: never up (T[-1])
+    assert lb.swingup_time(t, [1, 1, 0, 1, 1, 1], 0.5) == 3.0  # the final stretch only
+    assert lb.swingup_time(t, [1, 1, 1, 1, 1, 1], 0.5) == 1.0  # the first sample is never reached
+
+
+def test_score_v2_reproduces_their_published_scores():
+    entries = lb.their_entries()["simulation"]
+    assert len(entries) == 7
+    for e in entries:
+        c = lb.Criteria(True, e["swingup_time"], e["energy"], 0.0, 0.0, e["tau_cost"], e["tau_smoothness"],
+                        e["velocity_cost"])
+        assert lb.score_v2(c) == pytest.approx(e["score"], rel=1e-12, abs=1e-15), e["name"]
+
+
+def test_score_v2_limits():
+    zero = lb.Criteria(True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert lb.score_v2(zero) == 1.0  # a success at no cost
+    assert lb.score_v2(lb.Criteria(False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)) == 0.0  # a failure scores 0
+    huge = lb.Criteria(True, *[1e300] * 7)
+    assert lb.score_v2(huge) == 0.0  # every tanh -> 1: 1 - 5/5
+    one = lb.Criteria(True, 1e300, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert lb.score_v2(one) == pytest.approx(0.8)  # each of the 5 weighted criteria costs at most 1/5
+    # max_tau and integ_tau have weight 0: they do not count
+    assert lb.score_v2(lb.Criteria(True, 0.0, 0.0, 1e300, 1e300, 0.0, 0.0, 0.0)) == 1.0
+    # a criterion at its normaliser costs tanh(pi) / 5
+    at_norm = lb.Criteria(True, 20.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert lb.score_v2(at_norm) == pytest.approx(1 - math.tanh(math.pi) / 5, rel=1e-15)
+
+
+def test_table_puts_our_rows_beside_theirs_sorted_by_score():
+    ours = {"spong": {"label": "ours", "score": 0.6, "criteria": {"success": True, "swingup_time": 1.0, "energy": 1.0,
+                                                                 "tau_cost": 1.0, "tau_smoothness": 0.01,
+                                                                 "velocity_cost": 10.0}}}
+    rob = {"robust2": {"overall": 0.7, "categories": {"model": {"score": 0.5}, "delay": {"score": 1.0}}}}
+    text = lb.leaderboard_markdown(lb.their_entries(), ours_simulation=ours, ours_robustness=rob, arm_name="c1")
+    sim, robust = text.split("### Robustness")
+    rows = [r for r in sim.splitlines() if r.startswith("| ") and "controller" not in r]
+    assert len(rows) == 8 and "ours (acrobot-mj, c1)" in rows[2]  # below 0.655 and 0.633, above 0.524
+    assert "| robust2 (acrobot-mj, c1) | 50.0 | - | - | - | 100.0 | - | **0.700** |" in robust
+    assert robust.index("History SAC") < robust.index("robust2") < robust.index("evolsac")
+
+
+def test_cli_score_json_and_bad_arm(capsys):
+    assert main(["score", "--controllers", "spong", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    e = out["controllers"]["spong"]
+    assert e["criteria"]["success"] and 0.0 < e["score"] < 1.0
+    assert e["score"] == pytest.approx(lb.score_v2(lb.Criteria(**e["criteria"])))
+    assert main(["score", "--arm", "pendubot", "--controllers", "spong"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "two-link Acrobot" in err
