@@ -94,3 +94,22 @@ def test_cli_score_json_and_bad_arm(capsys):
     assert main(["score", "--arm", "pendubot", "--controllers", "spong"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "two-link Acrobot" in err
+
+
+def test_splice_replaces_only_the_generated_block():
+    page = f"intro\n\n{lb.TABLE_BEGIN}\n\nold\n\n{lb.TABLE_END}\n\nafter\n"
+    new = lb.splice_table(page, "| new |")
+    assert new == f"intro\n\n{lb.TABLE_BEGIN}\n\n| new |\n\n{lb.TABLE_END}\n\nafter\n"
+    assert lb.splice_table(None, "| t |") == f"{lb.TABLE_BEGIN}\n\n| t |\n\n{lb.TABLE_END}\n"
+
+
+def test_docs_page_lists_every_published_entry():
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "double-pendulum-leaderboard.md").read_text()
+    block = page.partition(lb.TABLE_BEGIN)[2].partition(lb.TABLE_END)[0]
+    theirs = lb.their_entries()
+    for e in theirs["simulation"]:
+        assert f"| {e['name']} |" in block and f"**{e['score']:.3f}**" in block
+    for e in theirs["robustness"]:
+        assert f"| {e['name']} |" in block and f"**{e['overall']:.3f}**" in block

@@ -28,7 +28,9 @@ def _robustness_rows(path) -> dict:
 def _cmd_score(args) -> int:
     from acrobot_mj.cli._common import print_json
     from acrobot_mj.files import atomic_write
-    from acrobot_mj.studies.leaderboard import leaderboard_markdown, score_runs, their_entries
+    from pathlib import Path
+
+    from acrobot_mj.studies.leaderboard import leaderboard_markdown, score_runs, splice_table, their_entries
     from acrobot_mj.studies.robustness import Setup
 
     setup = Setup.of(args.arm)
@@ -36,8 +38,10 @@ def _cmd_score(args) -> int:
     specs = list(dict.fromkeys(args.controllers))
     results = score_runs(specs, arm=setup.arm)
     if args.table:
-        text = leaderboard_markdown(their_entries(), ours_simulation=results, ours_robustness=robustness,
-                                    arm_name=args.arm or "paper")
+        table = leaderboard_markdown(their_entries(), ours_simulation=results, ours_robustness=robustness,
+                                     arm_name=args.arm or "paper")
+        page = Path(args.table).read_text(encoding="utf-8") if Path(args.table).is_file() else None
+        text = splice_table(page, table)
         atomic_write(args.table, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     if args.json:
         print_json({"arm": setup.arm.name, "torque_limit": setup.torque_limit, "controllers": results})
@@ -72,7 +76,8 @@ def register(sub) -> None:
                    help="controller specs, as --controller of simulate (default: paper spong robust robust2)")
     p.add_argument("--json", action="store_true", help="print the criteria and scores as one JSON object")
     p.add_argument("--table", default=None, metavar="FILE.md",
-                   help="write their published leaderboard entries with these rows beside them (Markdown)")
+                   help="write their published leaderboard entries with these rows beside them (Markdown); in an"
+                   " existing page, only the block between its generated-table markers is replaced")
     p.add_argument("--robustness-json", default=None, metavar="FILE",
                    help="a robustness.json (acrobot-mj robustness --out-dir) whose scores join the robustness"
                    " table of --table")
