@@ -85,7 +85,7 @@ def test_table_puts_our_rows_beside_theirs_sorted_by_score():
     assert robust.index("History SAC") < robust.index("robust2") < robust.index("evolsac")
 
 
-def test_cli_score_json_and_bad_arm(capsys):
+def test_cli_score_json_and_bad_input(capsys, tmp_path):
     assert main(["score", "--controllers", "spong", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     e = out["controllers"]["spong"]
@@ -94,6 +94,11 @@ def test_cli_score_json_and_bad_arm(capsys):
     assert main(["score", "--arm", "pendubot", "--controllers", "spong"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "two-link Acrobot" in err
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"controllers": {"x": {"overall": 1}}}')
+    assert main(["score", "--controllers", "spong", "--robustness-json", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "not a robustness.json" in err
 
 
 def test_splice_replaces_only_the_generated_block():

@@ -49,8 +49,9 @@ def register(sub) -> None:
                        " torque noise, torque response, time delay and torque pulses, in the form of the"
                        " double_pendulum robustness leaderboard v2; overall score = mean over the categories;"
                        " and the peak torque the successful runs needed (median / max)."
-                       " The controllers are designed for the paper's arm (21); the model error category simulates"
-                       " other arms (m1 l1, J1, m2 l2, m2, J2 x0.75 ... 1.25, joint damping and friction).")
+                       " The controllers are built for the arm (--arm, default the paper's (21)); the model error"
+                       " category simulates other arms (m1 l1, J1, m2 l2, m2, J2 x0.75 ... 1.25, joint damping and"
+                       " friction). Torque levels are scaled to the arm's gravity torque unless --unscaled.")
     p.add_argument("--controllers", nargs="+", default=["paper", "search-best", "spong", "robust", "robust2"],
                    metavar="NAME",
                    help=f"controllers to run: {', '.join(CONTROLLER_NAMES)}, spong-peak, traj:P1,P2,P3 (the paper's"

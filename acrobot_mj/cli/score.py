@@ -10,11 +10,12 @@ def _outputs(args) -> list:
 def _robustness_rows(path) -> dict:
     """The ``controllers`` of a ``robustness.json`` written by ``acrobot-mj robustness --out-dir``."""
     import json
+    from pathlib import Path
 
     from acrobot_mj.errors import ParameterError
 
     try:
-        data = json.loads(open(path, encoding="utf-8").read())
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
         rows = data["controllers"]
         for r in rows.values():
             float(r["overall"])
