@@ -118,3 +118,16 @@ def test_docs_page_lists_every_published_entry():
         assert f"| {e['name']} |" in block and f"**{e['score']:.3f}**" in block
     for e in theirs["robustness"]:
         assert f"| {e['name']} |" in block and f"**{e['overall']:.3f}**" in block
+
+
+def test_score_runs_clip_to_the_arms_torque_limit(tmp_path):
+    from acrobot_mj.arm.builtin import ARMS
+    from acrobot_mj.arm.description import to_toml
+
+    arm = tmp_path / "limited.toml"
+    arm.write_text(to_toml(ARMS["paper"]).replace('joint = "active"', 'joint = "active"\ntorque_limit = 7.5'))
+    user = tmp_path / "push.py"
+    user.write_text("def push(t, z):\n    return 100.0\n")
+    e = lb.score_runs([f"{user}:push"], arm=str(arm), duration=0.2)[f"{user}:push"]
+    assert e["criteria"]["max_tau"] == 7.5 and e["peak_torque"] == 7.5
+    assert not e["criteria"]["success"] and e["score"] == 0.0

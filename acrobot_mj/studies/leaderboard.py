@@ -137,20 +137,23 @@ def score_v2(c: Criteria, *, weights=V2_WEIGHTS, normalize=V2_NORMALIZE) -> floa
 
 def score_runs(specs, *, arm=None, duration: float = DURATION, timestep: float = TIMESTEP) -> dict:
     """Run each controller spec of :mod:`acrobot_mj.controllers.spec`, built for ``arm`` (a built-in name, a TOML
-    path or an Arm; default the paper's), for ``duration`` [s] at ``timestep`` [s] from hanging at rest on that arm,
-    with the arm's elbow torque limit applied to the torque (clipped, as their simulator does); returns
+    path or an Arm; default the paper's), for ``duration`` [s] at ``timestep`` [s] from hanging at rest on that arm
+    (:func:`acrobot_mj.studies.robustness.nominal_run`: its damping and friction, and its elbow torque limit clipping
+    the applied torque, as their simulator does); returns
     spec -> ``{"label", "criteria", "score", "peak_torque"}``. A run that diverges scores 0 (criteria None)."""
     from acrobot_mj.controllers.spec import make
     from acrobot_mj.errors import AcrobotError
-    from acrobot_mj.sim.runner import simulate
-    from acrobot_mj.studies.robustness import Setup
+    from acrobot_mj.studies.robustness import Setup, check_controller, nominal_run
 
     setup = Setup.of(arm)
+    built = {}
+    for spec in specs:  # every controller is built (and checked) before the first run
+        built[spec] = make(spec, arm=setup.arm)
+        check_controller(built[spec][1], spec, setup)
     out = {}
-    for spec in specs:
-        label, controller = make(spec, arm=setup.arm)
+    for spec, (label, controller) in built.items():
         try:
-            r = simulate(setup.limited(controller), duration=duration, timestep=timestep)
+            r = nominal_run(controller, duration=duration, timestep=timestep, setup=setup)
         except AcrobotError:
             out[spec] = {"label": label, "criteria": None, "score": 0.0, "peak_torque": None}
             continue

@@ -110,6 +110,7 @@ __all__ = [
     "BenchmarkResult",
     "check_controller",
     "delay_steps",
+    "nominal_run",
 ]
 
 #: double_pendulum design C.1, model 1.0 (``model_parameters.yml``): masses [kg], lengths and COM distances r [m],
@@ -218,12 +219,6 @@ class Setup:
     @property
     def damping_scale(self) -> float:
         return 1.0 if self.unscaled else scales(self.params)[2]
-
-    def limited(self, controller):
-        """``controller`` with the arm's torque limit applied to its torque (itself without a limit)."""
-        if self.torque_limit is None:
-            return controller
-        return Disturbed(controller, torque_limit=self.torque_limit)
 
     def settings(self) -> dict:
         """What a result records of this setup beyond the paper arm's scaled benchmark."""
@@ -470,6 +465,13 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
     own = isinstance(getattr(controller, "params", None), AcrobotParams)
     return simulate(wrapped, params=None if own else s.params, model_error=arm, duration=duration,
                     timestep=timestep, damping=damping, frictionloss=friction, perturbation=perturbation)
+
+
+def nominal_run(controller, *, duration: float = DURATION, timestep: float = TIMESTEP, setup: Setup | None = None):
+    """:func:`disturbed_run` without a disturbance: ``controller`` on the nominal arm of ``setup`` (its damping,
+    friction and torque limit) for ``duration`` [s] at ``timestep`` [s] from hanging at rest."""
+    return disturbed_run(controller, Case("nominal", "", 0, 0.0, 0, ()), duration=duration, timestep=timestep,
+                         setup=setup)
 
 
 def run_case(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP,
