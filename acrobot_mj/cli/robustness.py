@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from acrobot_mj.cli._format import show_progress
 
-from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, _Factory, _category, _cores, output_paths, replot, run_benchmark, score_table, write_outputs
+from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, Setup, _Factory, check_controller, _category, _cores, output_paths, replot, run_benchmark, score_table, write_outputs
 
 def _outputs(args) -> list:
     """The files ``robustness --out-dir`` (or ``--replot``) writes (checked by the CLI before the runs)."""
@@ -27,12 +27,14 @@ def _cmd_robustness(args) -> int:
     cats = list(dict.fromkeys(args.categories))
     for c in cats:
         _category(c)
-    factories = {n: _Factory(n) for n in names}
+    setup = Setup.of(args.arm, unscaled=args.unscaled)
+    arm = None if args.arm is None else setup.arm
+    factories = {n: _Factory(n, arm) for n in names}
     for f in factories.values():
-        f()  # build once here: a bad controller option fails before any worker starts
+        check_controller(f(), f.spec, setup)  # build once here: a bad controller fails before any worker starts
     results = run_benchmark(factories, categories=cats, n_levels=args.levels, reps=args.reps,
                             profiles=args.profiles, seed=args.seed, jobs=args.jobs, scheduler=args.scheduler,
-                            progress=show_progress(args))
+                            progress=show_progress(args), setup=setup)
     paths = write_outputs(results, args.out_dir, fmt=args.fmt) if args.out_dir else {}
     if args.json:
         print_json({"settings": next(iter(results.values())).settings,
@@ -63,8 +65,9 @@ def register(sub) -> None:
                        " torque noise, torque response, time delay and torque pulses, in the form of the"
                        " double_pendulum robustness leaderboard v2; overall score = mean over the categories;"
                        " and the peak torque the successful runs needed (median / max)."
-                       " The controllers are designed for the paper's arm (21); the model error category simulates"
-                       " other arms (m1 l1, J1, m2 l2, m2, J2 x0.75 ... 1.25, joint damping and friction).")
+                       " The controllers are built for the arm (--arm, default the paper's (21)); the model error"
+                       " category simulates other arms (m1 l1, J1, m2 l2, m2, J2 x0.75 ... 1.25, joint damping and"
+                       " friction). Torque levels are scaled to the arm's gravity torque unless --unscaled.")
     p.add_argument("--controllers", nargs="+", default=["paper", "search-best", "spong", "robust", "robust2"],
                    metavar="NAME",
                    help=f"controllers to run: {', '.join(CONTROLLER_NAMES)}, spong-peak, traj:P1,P2,P3 (the paper's"
@@ -72,6 +75,14 @@ def register(sub) -> None:
                    f"{', '.join(ROBUST2_OPTIONS)} (e.g. robust2:balancer=lqr,identify=false), or your own:"
                    " MODULE:NAME or PATH.py:NAME[:KEY=VALUE,...] (see --controller of simulate)"
                    " (default: paper search-best spong robust robust2)")
+    p.add_argument("--arm", default=None, metavar="NAME|FILE.toml",
+                   help="the two-link Acrobot to run on: a built-in arm (see `acrobot-mj arms`) or a TOML file; the"
+                   " controllers are built for it and its elbow torque limit clips the applied torque (default: the"
+                   " paper's arm)")
+    p.add_argument("--unscaled", action="store_true",
+                   help="double_pendulum's levels exactly (torque noise 0-1.1 N m, pulses 0.5-5 N m, damping -0.1-0.1"
+                   " N m s/rad and friction -0.2-0.2 N m with their friction law, delay truncated to whole steps)"
+                   " instead of levels scaled to the arm's gravity torque")
     p.add_argument("--categories", nargs="+", default=list(CATEGORIES), metavar="NAME",
                    help=f"categories to run, of {', '.join(CATEGORIES)} (default: all)")
     p.add_argument("--levels", type=_int_in(2, MAX_LEVELS), default=21,
