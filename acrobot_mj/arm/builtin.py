@@ -3,6 +3,8 @@
 * ``paper``: the paper's Acrobot (21), :data:`acrobot_mj.arm.params.PAPER` (J1 = 0.0833, g = 9.8);
 * ``paper-printed``: (21) as printed, :data:`acrobot_mj.arm.params.PAPER_PRINTED` (J1 = 0.083);
 * ``pendubot``: the paper's two links with the shoulder active and the elbow passive;
+* ``double-pendulum-c1``: the double_pendulum project's design C.1 acrobot as their benchmarks simulate it (6 N m
+  elbow), converted by :mod:`acrobot_mj.arm.double_pendulum`;
 * ``three-link-passive-first``, ``three-link-passive-middle``, ``four-link-mixed``: the TOML files
   ``models/<name>.toml`` (shipped as ``acrobot_mj.models``, beside each arm's MJCF), whose comments give the
   source of their numbers (uniform rods: com = L/2, J = m L^2 / 12).
@@ -17,6 +19,7 @@ from types import MappingProxyType
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.arm.params import PAPER, PAPER_PRINTED
 from .description import ACTIVE, PASSIVE, Arm, load_toml, loads_toml
+from .double_pendulum import benchmark_arm
 
 __all__ = ["ARMS", "DEFAULT", "arm_from", "builtin_toml_path"]
 
@@ -43,6 +46,7 @@ ARMS = MappingProxyType({
     "paper-printed": Arm.from_params(PAPER_PRINTED, name="the paper's Acrobot (21) as printed, J1 = 0.083"),
     "pendubot": Arm.from_params(PAPER, joints=(ACTIVE, PASSIVE),
                                 name="Pendubot: the paper's links (21), shoulder active, elbow passive"),
+    "double-pendulum-c1": benchmark_arm(),
     **{name: _shipped(name) for name in _TOML_ARMS},
 })
 

@@ -381,7 +381,9 @@ def controller_from_args(args):
         raise ParameterError("--param and --model-error change a two-link Acrobot's parameters; for this arm,"
                              " change its TOML file (--arm FILE.toml)")
     controller = build(spec, arm=arm)
-    if two_link and not spec.startswith("plan:"):
+    # an arm with a torque limit, damping or friction (which AcrobotParams cannot hold) runs on its own MJCF
+    plain = not any(link.damping or link.friction or link.torque_limit is not None for link in arm.links)
+    if two_link and plain and not spec.startswith("plan:"):
         return controller, None
     return controller, arm
 

@@ -22,6 +22,7 @@ takes an ``arm`` parameter; or NAME is a plain function ``f(t, z)``, used as it 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import importlib
 import importlib.util
@@ -127,7 +128,8 @@ def _acrobot_params(arm, spec: str):
     if arm.joints != ("passive", "active"):
         raise ParameterError(f"controller {spec!r} is designed for a two-link Acrobot (joints passive-active);"
                              f" arm {arm.name!r} has joints {'-'.join(arm.joints)}: use plan:FILE.json or your own")
-    return arm.to_params()
+    # a motor's torque limit belongs to the simulated arm (MuJoCo's ctrlrange saturates it), not to the model
+    return arm.replace(links=tuple(dataclasses.replace(link, torque_limit=None) for link in arm.links)).to_params()
 
 
 def _load_object(target: str, spec: str):
