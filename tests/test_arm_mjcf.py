@@ -95,7 +95,10 @@ def test_motor_on_each_active_joint_and_none_on_passive_ones(name):
     for k in range(m.nu):
         act = m.actuator(nm.motors[k])
         assert act.gear[0] == 1.0 and act.gainprm[0] == 1.0 and not act.biasprm.any()
-    assert not m.actuator_ctrllimited.any() and not m.actuator_forcelimited.any()
+        limit = arm.links[arm.active[k]].torque_limit  # unlimited unless the link sets one
+        assert bool(m.actuator_ctrllimited[k]) == bool(m.actuator_forcelimited[k]) == (limit is not None)
+        if limit is not None:
+            assert list(act.ctrlrange) == list(act.forcerange) == [-limit, limit]
 
 
 def test_qpos_zero_is_upright_and_the_tip_is_at_the_reach():

@@ -23,7 +23,7 @@ from acrobot_mj.arm.double_pendulum import (BENCHMARK_NOMINAL, C1_MODEL_1_0, arm
                                             state_to_theirs)
 from acrobot_mj.arm.mjcf import load
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.sim.arm_runner import ArmHandles, simulate_arm
+from acrobot_mj.sim.arm_runner import ArmHandles, ArmLog, simulate_arm
 
 DT = 0.002  # their benchmarks' step [s]
 
@@ -197,3 +197,20 @@ def test_runner_with_control_at_every_stage_stays_close(lqr_runs):
     # the 6 N m motor; within 5 % of each coordinate's excursion, not a different physics
     excursion = np.abs(theirs - theirs[-1]).max(axis=0)
     assert np.all(np.abs(ours - theirs).max(axis=0) < 0.05 * excursion)
+
+
+# --- the Acrobot's controllers on an arm with a torque limit ------------------------------------------------------
+
+
+def test_energy_baseline_runs_on_the_arm_and_its_motor_saturates(tmp_path, main_cli):
+    """`simulate --arm double-pendulum-c1 --controller spong[:LIMIT]` runs the arm's own MJCF, whose 6 N m
+    ctrlrange saturates what the controller commands: at 20 N m and at 6 N m the motion is the same."""
+    logs = {}
+    for spec in ("spong", "spong:6"):
+        path = tmp_path / f"{spec.replace(':', '_')}.npz"
+        rc, out, err = main_cli("simulate", "--arm", "double-pendulum-c1", "--controller", spec, "--duration", "0.5",
+                                "--timestep", "0.002", "--save", path, "--json")
+        assert rc == 0, err
+        logs[spec] = ArmLog.load(path)
+    assert np.abs(logs["spong"].tau).max() > 6.0 and np.abs(logs["spong:6"].tau).max() == 6.0
+    np.testing.assert_array_equal(logs["spong"].z, logs["spong:6"].z)
