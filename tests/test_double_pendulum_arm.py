@@ -60,23 +60,26 @@ def their_lqr_gain(p, Q, R):
     b2 = their_rhs(p, xd + 0j, 1j * h).imag / h
     B = np.stack([np.zeros(4), b2], axis=1)
     X = scipy.linalg.solve_continuous_are(A, B, Q, R)
-    return np.linalg.solve(R, B.T @ X)  # (2, 4)
+    return np.linalg.solve(R, B.T @ X), X  # K (2, 4), S (4, 4)
 
 
-def their_lqr_torque(K, x, limit):
-    """Their LQRController.get_control_output_ for the goal (pi, 0, 0, 0): the elbow torque, clipped."""
+def their_lqr_torque(KS, x, limit, cost_to_go_cut=1000.0, failure_value=0.0):
+    """Their LQRController.get_control_output_ for the goal (pi, 0, 0, 0): the elbow torque, clipped; the
+    failure value where the cost-to-go exceeds the cut (their leaderboard entries' set_parameters)."""
+    K, S = KS
     y = np.array(x, dtype=float)
     y[0] = (y[0] + math.pi - math.pi) % (2 * math.pi) - (math.pi - math.pi)
     y[1] = (y[1] + math.pi) % (2 * math.pi) - math.pi
     y -= np.array([math.pi, 0.0, 0.0, 0.0])
-    return float(np.clip(-(K @ y)[1], -limit, limit))
+    u = failure_value if y @ S @ y > cost_to_go_cut else -(K @ y)[1]
+    return float(np.clip(u, -limit, limit))
 
 
-def their_simulation(p, K, x0, steps, limit):
+def their_simulation(p, KS, x0, steps, limit):
     """Their Simulator.simulate with runge_kutta: torque from the state at the step start, clipped, held."""
     xs, x = [np.array(x0, dtype=float)], np.array(x0, dtype=float)
     for _ in range(steps):
-        u = float(np.clip(their_lqr_torque(K, x, limit), -limit, limit))
+        u = their_lqr_torque(KS, x, limit)  # clipped again by their Simulator.step: the same value
         k1 = their_rhs(p, x, u)
         k2 = their_rhs(p, x + 0.5 * DT * k1, u)
         k3 = their_rhs(p, x + 0.5 * DT * k2, u)
@@ -160,8 +163,8 @@ STEPS = 5000  # 10 s
 @pytest.fixture(scope="module")
 def lqr_runs():
     p, arm = BENCHMARK_NOMINAL, ARMS["double-pendulum-c1"]
-    K = their_lqr_gain(p, Q_LQR, R_LQR)
-    theirs = their_simulation(p, K, X0_NEAR_UPRIGHT, STEPS, 6.0)
+    KS = their_lqr_gain(p, Q_LQR, R_LQR)
+    theirs = their_simulation(p, KS, X0_NEAR_UPRIGHT, STEPS, 6.0)
     # MuJoCo RK4 at 2 ms with their zero-order hold: ctrl set once per step, no control callback
     model = load(arm, timestep=DT)
     data = mujoco.MjData(model)
@@ -169,17 +172,17 @@ def lqr_runs():
     h.set_state(model, data, state_from_theirs(X0_NEAR_UPRIGHT))
     held = [state_from_theirs(X0_NEAR_UPRIGHT)]
     for _ in range(STEPS):
-        data.ctrl[h.actuators] = their_lqr_torque(K, state_to_theirs(h.state(data)), 6.0)
+        data.ctrl[h.actuators] = their_lqr_torque(KS, state_to_theirs(h.state(data)), 6.0)
         mujoco.mj_step(model, data)
         held.append(h.state(data))
     # this package's runner: the controller at every RK4 stage
-    run = simulate_arm(lambda t, z: their_lqr_torque(K, state_to_theirs(z), 6.0), arm=arm, duration=STEPS * DT,
+    run = simulate_arm(lambda t, z: their_lqr_torque(KS, state_to_theirs(z), 6.0), arm=arm, duration=STEPS * DT,
                        timestep=DT, initial_state=state_from_theirs(X0_NEAR_UPRIGHT))
-    return K, theirs, state_to_theirs(np.array(held)), state_to_theirs(run.log.z), run
+    return KS, theirs, state_to_theirs(np.array(held)), state_to_theirs(run.log.z), run
 
 
 def test_their_lqr_gain_is_single_input(lqr_runs):
-    K = lqr_runs[0]
+    K = lqr_runs[0][0]
     assert np.all(K[0] == 0.0) and np.all(np.abs(K[1]) > 0.0)  # B's shoulder column is zero: no shoulder torque
 
 
