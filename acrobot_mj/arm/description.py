@@ -178,6 +178,11 @@ class Arm:
         return tuple(i for i, link in enumerate(self.links) if not link.active)
 
     @property
+    def lossless(self) -> bool:
+        """Whether no link sets damping, friction or a torque limit (what :class:`AcrobotParams` cannot hold)."""
+        return not any(link.damping or link.friction or link.torque_limit is not None for link in self.links)
+
+    @property
     def reach(self) -> float:
         """Sum of the link lengths [m]: the distance of the tip from the base when the arm is straight."""
         return math.fsum(link.length for link in self.links)
@@ -244,7 +249,7 @@ class Arm:
         if self.joints != (PASSIVE, ACTIVE):
             raise ParameterError(f"only a two-link arm with joints (passive, active) is an Acrobot; this arm has"
                                  f" joints {self.joints}")
-        if any(link.damping or link.friction or link.torque_limit is not None for link in self.links):
+        if not self.lossless:
             raise ParameterError("AcrobotParams has no damping, friction or torque limit; this arm sets one")
         a, b = self.links
         try:

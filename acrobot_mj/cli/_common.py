@@ -382,8 +382,7 @@ def controller_from_args(args):
                              " change its TOML file (--arm FILE.toml)")
     controller = build(spec, arm=arm)
     # an arm with a torque limit, damping or friction (which AcrobotParams cannot hold) runs on its own MJCF
-    plain = not any(link.damping or link.friction or link.torque_limit is not None for link in arm.links)
-    if two_link and plain and not spec.startswith("plan:"):
+    if two_link and arm.lossless and not spec.startswith("plan:"):
         return controller, None
     return controller, arm
 

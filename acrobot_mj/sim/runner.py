@@ -410,7 +410,7 @@ def _described(params: AcrobotParams):
     from acrobot_mj.arm.description import ACTIVE, PASSIVE, Arm
 
     for arm in ARMS.values():
-        if arm.joints == (PASSIVE, ACTIVE) and arm.to_params() == params:
+        if arm.joints == (PASSIVE, ACTIVE) and arm.lossless and arm.to_params() == params:
             return arm
     return Arm.from_params(params, name="two-link Acrobot")
 
