@@ -229,3 +229,17 @@ def test_the_two_link_runner_still_runs_arms_that_are_no_builtin_acrobot():
     params = PAPER.replace(m2=1.1)
     r = simulate(HybridController(params=params), params=params, duration=0.01)
     assert r.log.t[-1] == pytest.approx(0.01)
+
+
+def test_the_viewer_runs_the_energy_baseline_on_the_arm():
+    from acrobot_mj.controllers.spec import build
+    from acrobot_mj.viz.live import LiveRun
+
+    arm = ARMS["double-pendulum-c1"]
+    run = LiveRun(build("spong:6", arm=arm), arm=arm, timestep=DT)
+    try:
+        run.start()
+        run.advance(50)
+        assert run.time == pytest.approx(50 * DT) and np.all(np.isfinite(run.state()))
+    finally:
+        run.close()

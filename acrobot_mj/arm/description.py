@@ -243,13 +243,14 @@ class Arm:
                  Link(mass=p.m2, length=p.L2, com=p.l2, inertia=p.J2, joint=j2))
         return cls(links=links, gravity=p.g, name=name)
 
-    def to_params(self) -> AcrobotParams:
+    def to_params(self, *, inertial_only: bool = False) -> AcrobotParams:
         """The :class:`AcrobotParams` of a two-link Acrobot (passive shoulder, active elbow, no damping, friction
-        or torque limit: AcrobotParams has none); any other arm raises ParameterError."""
+        or torque limit: AcrobotParams has none); any other arm raises ParameterError. With ``inertial_only`` the
+        links' damping, friction and torque limit are left out instead of refused (masses, lengths, inertias)."""
         if self.joints != (PASSIVE, ACTIVE):
             raise ParameterError(f"only a two-link arm with joints (passive, active) is an Acrobot; this arm has"
                                  f" joints {self.joints}")
-        if not self.lossless:
+        if not (self.lossless or inertial_only):
             raise ParameterError("AcrobotParams has no damping, friction or torque limit; this arm sets one")
         a, b = self.links
         try:

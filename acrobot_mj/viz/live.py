@@ -141,7 +141,7 @@ class LiveRun:
             binding = fastcb.CompiledBinding(self.model, self.data, self.controller, qpos=self.h.qpos,
                                              dof=self.h.dof, actuators=self.h.actuators, log_capacity=1)
         elif self.arm.joints == ("passive", "active"):  # the two-link runner's binding (it serves begin_step)
-            binding = Binding(self.model, self.data, self.controller, params=self.arm.to_params())
+            binding = Binding(self.model, self.data, self.controller, params=self.arm.to_params(inertial_only=True))
         else:
             binding = ArmBinding(self.model, self.data, self.controller, self.h)
         self._binding = self._stack.enter_context(bound(binding))
