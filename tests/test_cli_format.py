@@ -92,3 +92,13 @@ def test_gains_prints_the_eigenvalues_rounded(main_cli):
     assert rc == 0
     eig = re.search(r"^eig\(A - B K\) = \[(.*)\] 1/s$", out, re.M).group(1).split(", ")
     assert sorted(eig) == sorted(["-1+2j", "-1-2j", "-3", "-4"])
+
+
+def test_one_motors_torque_is_a_number_and_several_a_vector():
+    from acrobot_mj.cli._format import run_summary
+
+    base = {"switched": True, "switch_time": 1.9465, "balanced": True, "final_error": [0.0] * 4}
+    one = dict(run_summary({**base, "peak_torque": [6.0], "final_torque": [-1.9e-11]}, timestep=2e-3))
+    assert one["peak torque"] == "6 N m" and one["final torque"] == "-1.9e-11 N m"
+    two = dict(run_summary({**base, "final_error": [0.0] * 6, "peak_torque": [6.0, 3.5], "final_torque": [0, 0]}))
+    assert two["peak torque"] == "(6, 3.5) N m"

@@ -199,3 +199,29 @@ def test_the_reference_solver_takes_plain_functions_and_one_torque_arrays():
     np.testing.assert_array_equal(a.tau, b.tau)
     mujoco = simulate(lambda t, z: -30.0 * z[1] - 3.0 * z[3], initial_state=z0, duration=0.5, timestep=2.5e-4)
     np.testing.assert_allclose(mujoco.log.z[::4], a.z, rtol=0, atol=1e-6)  # RK4 at 0.25 ms against DOP853
+
+
+def test_the_robust_controllers_take_an_elbow_plan_file_for_another_arm(tmp_path):
+    """robust:plan=FILE and robust2:plan=FILE replan the robust variants on the plan's trajectory (here the double
+    pendulum C.1 arm's 6 N m plan), and keep its file name's case; a plan of several joints is refused."""
+    import json
+    from pathlib import Path
+
+    from acrobot_mj.controllers import spec
+    from acrobot_mj.controllers.planned import Plan
+
+    root = Path(__file__).resolve().parents[1]
+    path = root / "docs" / "double-pendulum" / "plan-6Nm.json"
+    want = Plan.load(path).trajectories[0]
+    robust = spec.build(f"robust:plan={path},torque_limit=6", arm="double-pendulum-c1")
+    assert robust.trajectory == want and robust.torque_limit == 6.0
+    robust2 = spec.build(f"robust2:plan={path},torque_limit=6,recovery_limit=6", arm="double-pendulum-c1")
+    assert robust2.plan.trajectory == want and robust2.torque_limit == 6.0
+    assert spec.build("robust").trajectory != want
+    two = tmp_path / "two.json"
+    two.write_text(json.dumps({"joints": [{"joint": 2, "p1": 0.5, "p2": 9, "p3": 5, "start": 0.0, "end_turns": -1},
+                                          {"joint": 3, "p1": 0.5, "p2": 9, "p3": 5, "start": 0.0, "end_turns": 0}]}))
+    with pytest.raises(ParameterError):
+        spec.build(f"robust:plan={two}", arm="three-link-passive-first")
+    with pytest.raises(ParameterError, match="robust option"):
+        spec.build("robust:leave=3")

@@ -70,6 +70,8 @@ def run_summary(summary: dict, *, timestep: float = 1e-3) -> list[tuple[str, str
     """The ``(label, value)`` rows of a run's summary (``Summary.as_dict()`` of the two-link or any arm's run):
     the switch time to the timestep's digits, peak and final torque [N m], the final error [rad, rad/s]."""
     def torque(x, sig):  # one motor: a number; several: a vector
+        if isinstance(x, (list, tuple)) and len(x) == 1:
+            x = x[0]
         return vector(x, "N m", sig=sig) if isinstance(x, (list, tuple)) else quantity(x, "N m", sig=sig)
 
     return [("switched", str(summary["switched"])),

@@ -7,8 +7,9 @@ Built-in controllers (the Acrobot ones are designed for the two-link passive-act
 * ``search-best``: the paper's controller with the parameter search's best verified trajectory;
 * ``spong``: the energy-based baseline (Drake's AcrobotSpongController law) at 20 N m; ``spong:LIMIT`` at LIMIT
   N m; ``spong-peak`` at the paper's own peak torque with (26);
-* ``robust``: the TVLQR-tracked swing-up; ``robust2`` or ``robust2:KEY=VALUE,...``: the robust variant with
-  estimator, recovery and identification (options :data:`ROBUST2_OPTIONS`);
+* ``robust`` or ``robust:KEY=VALUE,...``: the TVLQR-tracked swing-up (options :data:`ROBUST_OPTIONS`);
+  ``robust2`` or ``robust2:KEY=VALUE,...``: the robust variant with estimator, recovery and identification
+  (options :data:`ROBUST2_OPTIONS`); both take ``plan=FILE.json``, a plan of the elbow in place of (26);
 * ``plan:FILE.json``: the paper's method on any arm, one planned trajectory per active joint
   (:class:`~acrobot_mj.controllers.planned.Plan`).
 
@@ -37,14 +38,16 @@ __all__ = ["BUILTIN_SPECS", "ROBUST2_OPTIONS", "parse_options", "make", "build",
 
 #: every form of built-in spec (``--help`` lists these)
 BUILTIN_SPECS = ("paper", "traj:P1,P2,P3", "search-best", "spong", "spong:LIMIT", "spong-peak", "robust",
-                 "robust2", "robust2:KEY=VALUE,...", "plan:FILE.json")
+                 "robust:KEY=VALUE,...", "robust2", "robust2:KEY=VALUE,...", "plan:FILE.json")
 _ALLOWED = ", ".join(BUILTIN_SPECS) + ", MODULE:NAME[:KEY=VALUE,...] or PATH.py:NAME[:KEY=VALUE,...]"
 _BUILTIN_KINDS = ("paper", "traj", "search-best", "spong", "spong-peak", "robust", "robust2", "plan")
 
 #: options of "robust2:KEY=VALUE,..." and their types
 ROBUST2_OPTIONS = {"balancer": str, "identify": bool, "identify_damping": bool, "retune_every": float,
                    "estimate": bool, "enter": float, "leave": float, "recovery_limit": float, "abort_torque": float,
-                   "torque_limit": float}
+                   "torque_limit": float, "plan": str}
+#: options of "robust:KEY=VALUE,...": the plan (a plan file of the arm's elbow, default (26)) and the saturation
+ROBUST_OPTIONS = {"plan": str, "torque_limit": float}
 _ROBUST2_NONE = ("leave", "abort_torque", "torque_limit", "retune_every")
 
 
@@ -92,7 +95,7 @@ def parse_options(text: str, types: dict | None = None, *, what: str = "controll
             except ValueError:
                 raise ParameterError(f"{what} option {key} must be a number, got {value!r}") from None
         else:
-            out[key] = v
+            out[key] = value.strip() if key == "plan" else v  # a file name keeps its case
     return out
 
 
@@ -130,6 +133,18 @@ def _acrobot_params(arm, spec: str):
                              f" arm {arm.name!r} has joints {'-'.join(arm.joints)}: use plan:FILE.json or your own")
     # a motor's torque limit belongs to the simulated arm (MuJoCo's ctrlrange saturates it), not to the model
     return arm.replace(links=tuple(dataclasses.replace(link, torque_limit=None) for link in arm.links)).to_params()
+
+
+def _elbow_plan(path: str, arm):
+    """The elbow trajectory of plan file ``path`` (:class:`~acrobot_mj.controllers.planned.Plan`) for the
+    two-link passive-active ``arm`` (default the paper's)."""
+    from acrobot_mj.arm.builtin import DEFAULT, arm_from
+    from acrobot_mj.controllers.planned import Plan
+
+    plan = Plan.load(path).check(arm_from(DEFAULT if arm is None else arm))
+    if tuple(plan.joints) != (1,):
+        raise ParameterError(f"plan {path}: the robust controllers need a plan of the elbow (joint 2) alone")
+    return plan.trajectories[0]
 
 
 def _load_object(target: str, spec: str):
@@ -242,15 +257,20 @@ def make(spec: str, *, arm=None) -> tuple[str, Controller]:
     if spec == "spong-peak":
         peak = _paper_peak_torque()
         return f"energy baseline, {peak:.0f} N m", SpongController(torque_limit=peak, **kw)
-    if spec == "robust":
+    if kind == "robust" and (arg or spec == "robust"):
         from acrobot_mj.controllers.tvlqr import TVLQRController
 
-        return "TVLQR swing-up", TVLQRController(**kw)
+        options = parse_options(arg, ROBUST_OPTIONS, what="robust")
+        if "plan" in options:
+            options["trajectory"] = _elbow_plan(options.pop("plan"), arm)
+        return "TVLQR swing-up" + (f" ({arg})" if arg else ""), TVLQRController(**kw, **options)
     if kind == "robust2" and (arg or spec == "robust2"):
         from acrobot_mj.controllers.robust2 import RobustController
 
-        return "robust2" + (f" ({arg})" if arg else ""), RobustController(
-            **kw, **parse_options(arg, ROBUST2_OPTIONS, what="robust2"))
+        options = parse_options(arg, ROBUST2_OPTIONS, what="robust2")
+        if "plan" in options:
+            options["tvlqr"] = {"trajectory": _elbow_plan(options.pop("plan"), arm)}
+        return "robust2" + (f" ({arg})" if arg else ""), RobustController(**kw, **options)
     try:
         if kind == "traj":
             p1, p2, p3 = (float(x) for x in arg.split(","))
