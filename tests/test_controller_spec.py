@@ -225,3 +225,14 @@ def test_the_robust_controllers_take_an_elbow_plan_file_for_another_arm(tmp_path
         spec.build(f"robust:plan={two}", arm="three-link-passive-first")
     with pytest.raises(ParameterError, match="robust option"):
         spec.build("robust:leave=3")
+
+
+def test_simulate_runs_robust2_replanned_on_the_c1_arm(main_cli):
+    """robust2 carries a TVLQR plan in ``.plan``: simulate on another arm must not read it as a PlannedController's
+    Plan (it raised AttributeError), and the replanned variant swings the C.1 arm up within its 6 N m."""
+    plan = REPO / "docs" / "double-pendulum" / "plan-6Nm.json"
+    rc, out, err = main_cli("simulate", "--arm", "double-pendulum-c1", "--timestep", "0.002", "--json", "--controller",
+                            f"robust2:plan={plan},torque_limit=6,recovery_limit=6,identify=false")
+    assert rc == 0, err
+    res = json.loads(out)
+    assert res["balanced"] and max(abs(x) for x in np.ravel(res["peak_torque"])) <= 6.0

@@ -35,12 +35,13 @@ def _cmd_simulate(args) -> int:
 def _simulate_arm(args, controller) -> int:
     """A run on any arm (--plan, or --controller on an arm other than a two-link Acrobot):
     :func:`acrobot_mj.sim.arm_runner.simulate_arm`."""
+    from acrobot_mj.controllers.planned import PlannedController
     from acrobot_mj.sim.arm_runner import simulate_arm
 
     arm = arm_from_args(args) if args.controller is not None else controller.arm
     result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
                           duration=args.duration, timestep=args.timestep, progress=show_progress(args))
-    plan = getattr(controller, "plan", None)
+    plan = controller.plan if isinstance(controller, PlannedController) else None
     if args.save:
         result.log.save(args.save)
     if args.json:

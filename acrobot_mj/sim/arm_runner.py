@@ -255,8 +255,10 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     t[steps], z[steps] = data.time, h.state(data)
     last, phase[steps] = controller(data.time, z[steps])
     tau[steps] = np.asarray(last, dtype=float).reshape(-1)
-    plan = getattr(controller, "plan", None)
-    ref = plan.evaluate(t) if plan is not None else np.full((steps + 1, nu, 3), np.nan)
+    from acrobot_mj.controllers.planned import Plan
+
+    plan = getattr(controller, "plan", None)  # a PlannedController's Plan (robust2's .plan is its TVLQR plan)
+    ref = plan.evaluate(t) if isinstance(plan, Plan) else np.full((steps + 1, nu, 3), np.nan)
     meta = run_metadata(controller, arm=arm, simulated_arm=simulated_arm, timestep=timestep, integrator=integrator,
                         duration=duration, initial_state=z0)
     log = ArmLog(t, z, tau, phase, ref, phases_of(controller), column_names(arm), meta)
