@@ -36,7 +36,7 @@ relative to link j - 1, angles grow counterclockwise seen from the camera; the a
   runner (:func:`~acrobot_mj.sim.runner.simulate`) calls a controller at every RK4 stage, the env once per step,
   so their closed loops differ slightly; with ``integrator="Euler"`` (one call per step) they are the same.
 * **render** (``render_mode="rgb_array"``): the current state drawn by the renderer of the package's MP4s
-  (:class:`~acrobot_mj.viz.render.FrameRenderer`: side camera, white background, the tip's fading trail, time
+  (:class:`~acrobot_mj.viz.render.FrameRenderer`: side camera, the videos' scene, the tip's fading trail, time
   and torque), 640 x 480. It needs an offscreen OpenGL backend, chosen before ``mujoco`` is first imported
   (:func:`acrobot_mj.viz.gl.ensure_backend`); this module therefore imports ``mujoco`` only inside the env.
 

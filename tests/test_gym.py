@@ -249,7 +249,7 @@ def test_render_draws_the_current_state_like_the_videos():
     env.reset(options={"initial_state": [0.0, 0.0, 0.0, 0.0]})
     upright = env.render()
     assert hanging.shape == upright.shape == (240, 320, 3) and hanging.dtype == np.uint8
-    assert np.all(hanging[-1, -1] == 255)  # the videos' white background
+    assert np.array_equal(hanging[0, -1], upright[0, -1]) and hanging[0, -1].min() > 150  # the videos' light wall
     rows_h, rows_u = link1_rows(hanging), link1_rows(upright)
     assert rows_h.size > 10 and rows_u.size > 10
     assert rows_u.mean() + 20 < rows_h.mean()  # link 1 above the shoulder when upright, below it when hanging

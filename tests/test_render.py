@@ -25,7 +25,7 @@ from acrobot_mj.controllers.trajectory import PAPER_26
 
 pytestmark = [pytest.mark.render, pytest.mark.usefixtures("gl_backend")]
 
-W, H = 640, 480
+W, H = render.WIDTH, render.HEIGHT
 LINK1_RGB, LINK2_RGB = (0.12, 0.35, 0.80), (0.90, 0.40, 0.08)  # the model's materials
 
 
@@ -457,3 +457,114 @@ def test_a_signal_during_render_stops_ffmpeg_and_leaves_no_file(tmp_path, signam
     assert err.replace("\r", "\n").strip().splitlines()[-1] == f"acrobot-mj render: terminated by {signame}"
     assert ffmpeg and not any(_alive(c) for c in ffmpeg)
     assert list(tmp_path.iterdir()) == []
+
+
+# --- the look: 16:9, one torque scale, the controller's phases, the physics untouched ----------------------
+
+
+def test_frames_are_16_9_by_default(log1):
+    assert render.WIDTH * 9 == render.HEIGHT * 16
+    assert 2 * render.PANEL_WIDTH * 9 == render.PANEL_HEIGHT * 16  # two side-by-side panels make a 16:9 frame
+    px = next(render.frames(log1, times=[0.5]))
+    assert px.shape == (render.HEIGHT, render.WIDTH, 3)
+
+
+def test_nice_ceiling_rounds_up_to_1_2_2_5_5_times_a_power_of_ten():
+    for x, want in [(20.0, 20.0), (20.5, 25.0), (282.2, 500.0), (3.1, 5.0), (0.07, 0.1), (1000.0, 1000.0)]:
+        assert render.nice_ceiling(x) == pytest.approx(want)
+    x = np.random.default_rng(3).uniform(0.01, 1e4, 200)
+    c = np.array([render.nice_ceiling(v) for v in x])
+    assert np.all(c >= x) and np.all(c < 2.5 * x)
+
+
+def test_side_by_side_torque_bars_are_proportional_to_torque_on_one_scale(log1, monkeypatch):
+    """Two panels, the second with a tenth of the first's torque: with the common scale the first bar is ten times
+    the second (measured in the frames render_side_by_side encodes); scaled per panel they would look alike."""
+    import dataclasses
+
+    weak = dataclasses.replace(log1, tau=log1.tau * 0.1)
+    scale = render.common_torque_scale([log1, weak])
+    assert scale == render.nice_ceiling(float(np.max(np.abs(log1.tau))))
+    t = 0.1
+    i = int(render._nearest(log1.t, t))
+    tau = float(log1.tau[i])
+    assert abs(tau) > 0.2 * scale  # a frame where the bar is long enough to measure
+    half = 100
+    strong_len, weak_len = (int(render.bar_lengths(v, scale, half)[0]) for v in (tau, 0.1 * tau))
+    assert strong_len == round(half * tau / scale) and abs(strong_len - 10 * weak_len) <= 10
+
+    captured = []
+    monkeypatch.setattr(render, "_encode", lambda path, frames_iter, n, **kw: captured.extend(frames_iter))
+    colours = [(0.8, 0.1, 0.6), (0.1, 0.7, 0.2)]
+    w, h = 320, 360
+    render.render_side_by_side([log1, weak], ["strong", "weak"], "sbs.mp4", width=w, height=h, fps=1 / t,
+                               colors=colours)
+    frame = captured[1]  # the frame at t = 0.1 s (fps = 1 / 0.1)
+    with render.FrameRenderer(log1, width=w, height=h, torque_scale=scale) as layout:
+        x0, y0 = layout._box[:2]
+        row, left, half = y0 + layout._bars_y + layout._bar_h // 2, x0 + layout._pad, layout._half
+    got = []
+    for k, colour in enumerate(colours):
+        panel = frame[:, k * w:(k + 1) * w].astype(int)
+        bar = np.all(np.abs(panel[row, left:left + 2 * half + 1] - 255 * np.array(colour)) < 3, axis=-1)
+        got.append(int(bar.sum()))  # the filled rectangle spans |length| + 1 pixels, one under the zero tick
+    want = [abs(int(render.bar_lengths(v, scale, half)[0])) for v in (tau, 0.1 * tau)]
+    assert got == want and got[0] > 5 * got[1] > 0
+
+
+def test_phase_labels_are_the_controllers_own_phase_names(log5):
+    """The energy baseline's phases are ("swing-up", "balancing"): its log keeps them and the overlay shows them,
+    not the paper's equation names."""
+    import dataclasses
+
+    from acrobot_mj.controllers.protocol import phases_of
+    from acrobot_mj.controllers.spec import build
+
+    spong = build("spong")
+    run = simulate(spong, duration=0.02)
+    assert run.log.phases == phases_of(spong) == ("swing-up", "balancing")
+    assert render.phase_label(run.log, 0) == "swing-up"
+    i_track, i_bal = int(np.searchsorted(log5.t, 1.0)), int(np.searchsorted(log5.t, 4.6))
+    assert log5.phase[i_track] == 0 and log5.phase[i_bal] == 1
+    renamed = dataclasses.replace(log5, phases=("alpha", "beta"))
+    assert [render.phase_label(renamed, i) for i in (i_track, i_bal)] == ["alpha", "beta"]
+    # the drawn phase row changes with the names alone
+    with render.FrameRenderer(log5, width=320, height=180) as a, render.FrameRenderer(renamed, width=320,
+                                                                                      height=180) as b:
+        box = a._box
+        rows = slice(box[1] + a._pad + a._line, box[1] + a._pad + 2 * a._line)
+        pa, pb = a.render(float(log5.t[i_bal])), b.render(float(log5.t[i_bal]))
+        assert np.abs(pa[rows].astype(int) - pb[rows]).sum() > 0
+        others = np.ones(pa.shape[0], bool)
+        others[rows] = False
+        assert np.array_equal(pa[others], pb[others])  # nothing else differs
+
+
+@pytest.mark.parametrize("arm_name", ["paper", "three-link-passive-first"])
+def test_the_scene_model_has_the_physics_models_dynamics_bit_for_bit(arm_name):
+    """The scenery of the videos (floor, wall, stand, ghost) is static and collision-free: at random states and
+    torques the render model's mass matrix, bias forces and accelerations equal the physics model's exactly."""
+    import mujoco
+
+    from acrobot_mj.arm.builtin import ARMS
+    from acrobot_mj.arm.model import load_arm
+
+    arm = ARMS[arm_name]
+    phys, scene = load_arm(arm), render.scene_model(arm)
+    assert (phys.nq, phys.nv, phys.nu, phys.nbody) == (scene.nq, scene.nv, scene.nu, scene.nbody)
+    for name in ("body_mass", "body_inertia", "body_ipos", "dof_damping", "jnt_range", "actuator_gear"):
+        assert np.array_equal(getattr(phys, name), getattr(scene, name)), name
+    added = [i for i in range(scene.ngeom) if scene.geom_bodyid[i] == 0]
+    assert len(added) >= 4 and all(scene.geom_contype[i] == scene.geom_conaffinity[i] == 0 for i in added)
+    rng = np.random.default_rng(7)
+    dp, ds = mujoco.MjData(phys), mujoco.MjData(scene)
+    for _ in range(50):
+        q, v, u = rng.uniform(-np.pi, np.pi, phys.nq), rng.uniform(-5, 5, phys.nv), rng.uniform(-50, 50, phys.nu)
+        for m, d in ((phys, dp), (scene, ds)):
+            d.qpos[:], d.qvel[:], d.ctrl[:] = q, v, u
+            mujoco.mj_forward(m, d)
+        full = [np.zeros((m.nv, m.nv)) for m in (phys, scene)]
+        mujoco.mj_fullM(phys, dp, full[0])
+        mujoco.mj_fullM(scene, ds, full[1])
+        assert np.array_equal(full[0], full[1]) and np.array_equal(dp.qfrc_bias, ds.qfrc_bias)
+        assert np.array_equal(dp.qacc, ds.qacc)

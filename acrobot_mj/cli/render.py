@@ -41,6 +41,10 @@ def _cmd_render(args) -> int:
     stills = {}
     if args.stills is not None:
         stills = {_still_path(args, name): t for name, t in key_times(result.log).items()}
+    if args.controller:
+        from acrobot_mj.viz.style import controller_color
+
+        look["color"] = controller_color(args.controller)
     info = render_video(result.log, out, width=args.width, height=args.height, fps=args.fps, camera=args.camera,
                         stills=stills, progress=True, **look)
     s = result.summary
@@ -65,7 +69,8 @@ def register(sub) -> None:
     p = sub.add_parser("render", help="render the closed-loop swing-up to an MP4 video (offscreen, EGL/OSMesa)",
                        description="Simulates the paper's controller (RK4 at 1 ms) and renders the run offscreen"
                        " (EGL, else OSMesa; MUJOCO_GL is respected) to an H.264 yuv420p MP4 in real time: the"
-                       " arm from the side, the endpoint's fading trail, time, phase and torque.")
+                       " arm from the side on its stand with the upright target drawn faintly, the endpoint's fading"
+                       " trail, time, the controller's phase and the torque on a labelled scale [N m].")
     p.add_argument("--out", required=True, metavar="FILE.mp4", help="output video file (.mp4)")
     add_trajectory_args(p)
     p.add_argument("--duration", type=_float, default=8.0, help="simulated and video time [s] (default 8)")

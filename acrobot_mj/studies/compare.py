@@ -345,8 +345,11 @@ def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progr
         from acrobot_mj.viz.render import render_side_by_side
 
         first, other = runs[0], runs[1]
+        from acrobot_mj.viz.style import controller_color
+
         paths["video"] = render_side_by_side([first.result.log, other.result.log], [first.label, other.label],
-                                             out / name["video"], progress=progress).path
+                                             out / name["video"], progress=progress,
+                                             colors=[controller_color(r.spec) for r in (first, other)]).path
     return paths
 
 

@@ -2,9 +2,11 @@
 
 The physics runs at its own timestep (:func:`~acrobot_mj.sim.runner.simulate`); the video samples the log at its
 frame rate: frame ``k`` shows the log sample nearest to ``t = k / fps`` [s], so the video plays in real time.
-Each frame shows the whole arm from the side camera on a plain white background, the path of the endpoint
-over the last ``trail`` seconds as a trail that fades into the background (like the paper's Fig. 6), and an
-overlay with the time, the controller phase and the elbow torque.
+Each frame shows the whole arm from the side camera in a render-only scene (:func:`scene_model`: a gradient sky,
+a floor with a faint grid, a stand at the shoulder and a faint ghost of the arm at ``q = 0``, the upright target),
+the path of the endpoint over the last ``trail`` seconds as a trail that fades out (like the paper's Fig. 6), and
+an overlay with the time, the controller's phase (its own ``phases`` names) and the motor torque [N m] as a
+number and a bar on a labelled scale (one scale for every panel of :func:`render_side_by_side`).
 
 Use it from Python or a notebook::
 
@@ -14,9 +16,9 @@ Use it from Python or a notebook::
     from acrobot_mj.controllers.trajectory import PAPER_26
 
     log = simulate(HybridController(PAPER_26), duration=8.0).log
-    render.render_video(log, "swingup.mp4")             # H.264, yuv420p, 640x480, 30 frames/s
-    first = next(render.frames(log, width=320, height=240))  # (240, 320, 3) uint8
-    render.show_video(log, width=320, height=240)       # in a Jupyter notebook: the video inline
+    render.render_video(log, "swingup.mp4")             # H.264, yuv420p, 960x540, 30 frames/s
+    first = next(render.frames(log, width=320, height=180))  # (180, 320, 3) uint8
+    render.show_video(log, width=320, height=180)       # in a Jupyter notebook: the video inline
 
 Videos are written and shown with mediapy and read back with imageio, both through ffmpeg: the ``ffmpeg`` on
 the PATH if there is one, else the binary that imageio-ffmpeg installs with pip. Stills are PNG files written by
@@ -50,8 +52,15 @@ __all__ = [
     "WIDTH",
     "HEIGHT",
     "FPS",
+    "PANEL_WIDTH",
+    "PANEL_HEIGHT",
     "CAMERA",
     "TRAIL",
+    "scene_model",
+    "common_torque_scale",
+    "nice_ceiling",
+    "bar_lengths",
+    "phase_label",
     "check_options",
     "frame_times",
     "key_times",
@@ -63,11 +72,13 @@ __all__ = [
     "show_video",
     "VideoInfo",
     "render_video",
+    "render_side_by_side",
     "BenchResult",
     "benchmark_fps",
 ]
 
-WIDTH, HEIGHT = 640, 480  #: default frame size [pixels]
+WIDTH, HEIGHT = 960, 540  #: default frame size [pixels] (16:9)
+PANEL_WIDTH, PANEL_HEIGHT = 480, 540  #: default panel size of :func:`render_side_by_side` [pixels] (two: 16:9)
 FPS = 30.0  #: default frame rate [frames/s]
 CAMERA = "side"  #: default camera (frames the whole 3 m arm in every pose)
 TRAIL = 1.5  #: default length of the endpoint trail [s]
@@ -77,11 +88,26 @@ MAX_FPS = 240.0  #: largest frame rate [frames/s]
 TRAIL_DT = 0.01  #: spacing of the trail's points [s]
 TRAIL_DEPTH = 0.3  #: the trail is pushed this far behind the tip along the camera ray [m] (same image point)
 
-BACKGROUND = (1.0, 1.0, 1.0)  #: plain white background (an unlit backdrop; shadows and skybox are off)
-TRAIL_RGB = (0.80, 0.10, 0.10)  #: colour of the newest trail segment (the tip site's red)
-PHASE_LABELS = {"tracking": "tracking: PD (16)", "balancing": "balancing: pole placement (19)"}
-PHASE_RGB = {"tracking": (25, 80, 190), "balancing": (20, 135, 60)}
+# the render-only scene (scene_model); colours are sRGB in [0, 1]
+WALL_RGB = (0.70, 0.72, 0.76)  #: the back wall's material (lit by the model's lights; no texture, no skybox: in software
+#: OpenGL either costs more than the whole arm)
+WALL_BEHIND = 0.7  #: the wall is this many camera distances behind the arm's plane
+WALL_ASPECT = 3.0  #: the wall fills frames up to this width / height
+FLOOR_RGB = (0.90, 0.91, 0.92)  #: floor colour
+GRID_RGB = (0.74, 0.76, 0.80)  #: floor grid lines, every GRID_STEP
+GRID_STEP = 0.5  #: floor grid spacing [m]
+FLOOR_EMISSION = 0.3  #: the floor's own light (a grazing view of a lit plane is dark otherwise)
+FLOOR_GAP = 0.4  #: the floor is this far below the lowest point the arm can reach [m]
+STAND_RGB = (0.36, 0.38, 0.42)  #: the stand that holds the shoulder
+GHOST_ALPHA = 0.25  #: opacity of the ghost of the arm at q = 0 (the upright target), in the links' colours
+GHOST_DEPTH = 0.35  #: the ghost is drawn this far behind the arm's plane [m] (never in front of a link)
+
+TRAIL_RGB = (0.80, 0.10, 0.10)  #: colour of the trail (the tip site's red); it fades out by transparency
+#: colours of the phase names, by phase index (the controller's ``phases`` name them)
+PHASE_RGB = ((25, 80, 190), (20, 135, 60), (185, 70, 20), (120, 60, 160))
 _TEXT_RGB = (30, 30, 30)
+_TICK_RGB = (90, 90, 90)
+_PANEL_ALPHA = 0.6  #: opacity of the white panel behind the overlay text
 X264_CRF = 20  #: H.264 quality: libx264's constant rate factor (0 = lossless .. 51)
 #: further ffmpeg options for libx264: speed preset, MP4 index at the front (plays while loading)
 X264_OPTIONS = ("-preset", "veryfast", "-movflags", "+faststart")
@@ -170,6 +196,95 @@ def _font(size: int):
         return ImageFont.load_default()
 
 
+def scene_model(arm, *, fixed_cameras: bool = False) -> "mujoco.MjModel":
+    """The model the videos draw: :func:`acrobot_mj.arm.mjcf.mjcf` of ``arm`` with render-only scenery.
+
+    Added to the world body (none of it moves, has mass or collides: ``contype = conaffinity = 0``): a plain back
+    wall WALL_BEHIND x the camera distance behind the arm, a floor FLOOR_GAP [m] below the arm's reach with a faint
+    grid every GRID_STEP [m] up to the wall, a stand from the floor up to the shoulder behind the arm, and a faint
+    ghost of the arm at ``q = 0`` (the upright target) GHOST_DEPTH [m] behind the arm's plane. The arm's bodies,
+    joints and inertias are those of the physics model, so its mass matrix, bias forces and accelerations are the
+    same bit for bit. The wall replaces the skybox, which costs more than the whole arm in software OpenGL.
+    ``fixed_cameras`` as in :func:`~acrobot_mj.arm.mjcf.mjcf` (the two-link models of
+    :func:`acrobot_mj.arm.model.mjcf` keep the paper's framing).
+    """
+    import mujoco
+
+    from acrobot_mj.arm.mjcf import mjcf
+
+    spec = mujoco.MjSpec.from_string(mjcf(arm, fixed_cameras=fixed_cameras))
+    cam = spec.camera(CAMERA)
+    distance = float(np.linalg.norm(cam.pos))  # [m] from the camera to the arm's plane
+    wall_y = WALL_BEHIND * distance  # [m]
+    half_h = 1.1 * (distance + wall_y) * math.tan(math.radians(cam.fovy) / 2)  # the wall fills the view ...
+    half_w = WALL_ASPECT * half_h  # ... up to this aspect ratio
+    floor = -(arm.reach + FLOOR_GAP)  # [m]
+    tex2d, builtin = mujoco.mjtTexture.mjTEXTURE_2D, mujoco.mjtBuiltin
+    spec.add_texture(name="grid", type=tex2d, builtin=builtin.mjBUILTIN_CHECKER, mark=mujoco.mjtMark.mjMARK_EDGE,
+                     rgb1=FLOOR_RGB, rgb2=FLOOR_RGB, markrgb=GRID_RGB, width=256, height=256)
+    rgb = mujoco.mjtTextureRole.mjTEXROLE_RGB
+    spec.add_material(name="wall", rgba=[*WALL_RGB, 1.0], specular=0.0, shininess=0.0)
+    grid = spec.add_material(name="floor", texuniform=True, texrepeat=[0.5 / GRID_STEP] * 2, emission=FLOOR_EMISSION,
+                             specular=0.0, shininess=0.0)
+    grid.textures[rgb] = "grid"
+    spec.add_material(name="stand", rgba=[*STAND_RGB, 1.0], specular=0.2)
+    world, plane, box = spec.worldbody, mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_BOX
+    static = {"contype": 0, "conaffinity": 0, "group": 0}
+    # plane size[2] is the spacing of the quads a plane is drawn with: a few large quads are the fastest
+    world.add_geom(name="wall", type=plane, size=[half_w, half_h, half_h], pos=[0, wall_y, 0],
+                   euler=[math.pi / 2, 0, 0], material="wall", **static)
+    near = -0.5 * distance  # [m]: the floor starts behind the camera
+    world.add_geom(name="floor", type=plane, size=[half_w, (wall_y - near) / 2, half_w / 4],
+                   pos=[0, (wall_y + near) / 2, floor], material="floor", **static)
+    world.add_geom(name="stand_post", type=box, size=[0.05, 0.05, -floor / 2], pos=[0, 0.22, floor / 2],
+                   material="stand", **static)
+    world.add_geom(name="stand_foot", type=box, size=[0.45, 0.3, 0.04], pos=[0, 0.22, floor + 0.04],
+                   material="stand", **static)
+    z = 0.0
+    for i, link in enumerate(arm.links):  # each link's capsule, in its own colour made faint, stacked upright
+        geom = spec.geom(f"link{i + 1}")
+        ghost = spec.add_material(name=f"ghost{i + 1}", rgba=[*spec.material(geom.material).rgba[:3], GHOST_ALPHA],
+                                  specular=0.0)
+        world.add_geom(name=ghost.name, type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=geom.size,
+                       fromto=[0, GHOST_DEPTH, z, 0, GHOST_DEPTH, z + link.length], material=ghost.name, **static)
+        z += link.length
+    return spec.compile()
+
+
+def common_torque_scale(logs) -> float:
+    """The torque [N m] a full half-bar stands for, one for all ``logs``: their peak |torque| rounded up to
+    1, 2, 2.5 or 5 x 10^k N m (see :func:`nice_ceiling`)."""
+    return nice_ceiling(max(float(np.max(np.abs(lg.tau))) for lg in logs))
+
+
+def nice_ceiling(x: float) -> float:
+    """The smallest of 1, 2, 2.5, 5 x 10^k that is >= x (x > 0; 1 for x <= 0 or not finite)."""
+    if not (x > 0 and math.isfinite(x)):
+        return 1.0
+    k = math.floor(math.log10(x))
+    for step in (1.0, 2.0, 2.5, 5.0, 10.0):
+        if step * 10.0 ** k >= x * (1 - 1e-12):
+            return step * 10.0 ** k
+    return 10.0 ** (k + 1)  # pragma: no cover - the loop returns at 10 x 10^k
+
+
+def bar_lengths(tau, scale: float, half: int) -> np.ndarray:
+    """Signed lengths [pixels] of the torque bars of torques ``tau`` [N m]: ``half`` pixels stand for ``scale``
+    [N m], so a bar's length is proportional to its torque (clipped at +-half)."""
+    frac = np.clip(np.atleast_1d(np.asarray(tau, dtype=float)) / float(scale), -1.0, 1.0)
+    return np.rint(half * frac).astype(int)
+
+
+def phase_label(log: "SimLog", i: int) -> str:
+    """The name of the phase of log sample ``i``: the controller's own ``phases`` name, as the log keeps it."""
+    k = int(log.phase[i])
+    return str(log.phases[k]) if 0 <= k < len(log.phases) else f"phase {k}"
+
+
+def _format_torque(tau: float) -> str:
+    return f"{tau:+.1f}" if abs(tau) < 1000 else f"{tau:+.0f}"
+
+
 class FrameRenderer:
     """Draws frames of one logged run; reuses one MuJoCo offscreen renderer. Close it (or use ``with``).
 
@@ -182,7 +297,11 @@ class FrameRenderer:
         then holds its 2n entries and tau one column per motor (:class:`~acrobot_mj.sim.arm_runner.ArmLog`).
       trail: length of the fading endpoint trail [s]; 0 draws none.
       overlay: draw time, phase and torque in the top-left corner.
-      title: optional text in the bottom-left corner (e.g. the trajectory parameters).
+      title: optional text in the bottom-left corner (e.g. the controller), in ``color``.
+      color: the controller's colour, sRGB in [0, 1], for the title and the torque bar (default the paper's
+        method's, :func:`acrobot_mj.viz.style.controller_color`).
+      torque_scale: the torque [N m] a full half-bar stands for (default: the log's peak |torque| rounded up by
+        :func:`nice_ceiling`); give panels shown together one scale (:func:`common_torque_scale`).
 
     Raises:
       RenderError: no offscreen OpenGL backend (see :func:`acrobot_mj.viz.gl.ensure_backend`).
@@ -190,25 +309,27 @@ class FrameRenderer:
 
     def __init__(self, log: "SimLog", *, width: int = WIDTH, height: int = HEIGHT, camera: str = CAMERA,
                  params: AcrobotParams = PAPER, trail: float = TRAIL, overlay: bool = True,
-                 title: str | None = None, arm=None):
+                 title: str | None = None, arm=None, color=None, torque_scale: float | None = None):
         ensure_backend()
         import mujoco
 
-        from acrobot_mj.arm.model import Handles, load, load_arm
+        from acrobot_mj.arm.model import simulated_arm
+        from acrobot_mj.sim.arm_runner import ArmHandles
+        from acrobot_mj.viz.style import controller_color
 
-        if arm is None:
-            self.model = load(None if params == PAPER else params)
-            h = Handles.of(self.model)
-            self._qpos, self._tip = h.qpos, h.tip
-        else:
-            from acrobot_mj.sim.arm_runner import ArmHandles
-
-            self.model = load_arm(arm)
-            h = ArmHandles.of(self.model, arm)
-            self._qpos, self._tip = h.qpos, h.tip
+        self.model = scene_model(simulated_arm(params), fixed_cameras=True) if arm is None else scene_model(arm)
+        arm = simulated_arm(params) if arm is None else arm
+        h = ArmHandles.of(self.model, arm)
+        self._qpos, self._tip = h.qpos, h.tip
         check_options(width=width, height=height, camera=camera, trail=trail, model=self.model)
+        if torque_scale is not None and not (isinstance(torque_scale, (int, float, np.number))
+                                             and 0 < torque_scale < math.inf):
+            raise ParameterError(f"torque_scale must be a finite number > 0 N m, got {torque_scale!r}")
         self.log, self.width, self.height, self.trail = log, width, height, float(trail)
         self.overlay, self.title = overlay, title
+        rgb = controller_color("paper") if color is None else tuple(float(c) for c in color)
+        self.color = tuple(int(round(255 * c)) for c in rgb)
+        self._fixed_scale = None if torque_scale is None else float(torque_scale)
         self._mujoco = mujoco
         self.data = mujoco.MjData(self.model)
         self._camera = camera
@@ -227,19 +348,22 @@ class FrameRenderer:
                               " a working backend automatically") from exc
         flags = self._renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False  # shadows cost 2/3 of the frame time in software GL
-        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False  # the backdrop below is cheaper and exactly white
-        self._font = _font(max(10, round(height / 24)))
-        self._small = _font(max(9, round(height / 32)))
+        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False  # hidden by the wall (scene_model)
+        self._layout(len(arm.active))
         self.set_log(log)
 
     def set_log(self, log, *, peak_torque: float | None = None) -> None:
         """Draw from ``log`` from now on (same arm and options), e.g. the latest samples of a live simulation.
 
-        ``peak_torque`` [N m] is the torque a full overlay bar stands for; default the log's peak |torque|.
+        The torque bar's scale stays the ``torque_scale`` the renderer was made with, if any; else it is
+        ``peak_torque`` [N m] (default the log's peak |torque|) rounded up by :func:`nice_ceiling`.
         """
         self.log = log
-        peak = float(np.max(np.abs(log.tau))) if peak_torque is None else float(peak_torque)
-        self._peak_tau = max(peak, 1e-9)
+        if self._fixed_scale is not None:
+            self.torque_scale = self._fixed_scale
+        else:
+            self.torque_scale = nice_ceiling(float(np.max(np.abs(log.tau))) if peak_torque is None
+                                             else float(peak_torque))
         self._trail_t, self._trail_p = self._trail_points()
 
     # --- geometry -------------------------------------------------------------------------------------
@@ -265,7 +389,7 @@ class FrameRenderer:
         return self.log.t[idx], self._behind(p)
 
     def _add_trail(self, t: float, tip: np.ndarray) -> None:
-        """Line segments through the tip's positions of the last ``trail`` seconds, paler and thinner with age."""
+        """Line segments through the tip's positions of the last ``trail`` seconds, fainter and thinner with age."""
         mujoco, scene = self._mujoco, self._renderer.scene
         lo, hi = np.searchsorted(self._trail_t, [t - self.trail, t], side="right")
         pts = np.vstack([self._trail_p[lo:hi], self._behind(tip)[None]])
@@ -275,9 +399,8 @@ class FrameRenderer:
             return
         pts, times = pts[-n - 1:], times[-n - 1:]
         fade = np.clip(1.0 - (t - 0.5 * (times[:-1] + times[1:])) / self.trail, 0.0, 1.0)
-        bg = np.array(BACKGROUND)
-        rgba = np.ones((n, 4), np.float32)
-        rgba[:, :3] = bg + (np.array(TRAIL_RGB) - bg) * fade[:, None]
+        rgba = np.empty((n, 4), np.float32)
+        rgba[:, :3], rgba[:, 3] = TRAIL_RGB, fade
         width = 1.0 + (max(1.0, 3.0 * self.height / 480) - 1.0) * fade  # [pixels]
         line, zeros, eye = mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.eye(3).ravel()
         for k in range(n):
@@ -286,21 +409,6 @@ class FrameRenderer:
             mujoco.mjv_initGeom(g, line, zeros, zeros, eye, rgba[k])
             mujoco.mjv_connector(g, line, width[k], pts[k], pts[k + 1])
 
-    def _add_backdrop(self) -> None:
-        """A large unlit (saturated) box behind the arm: a plain background, cheaper than the skybox."""
-        mujoco, scene = self._mujoco, self._renderer.scene
-        if scene.ngeom >= scene.maxgeom:  # pragma: no cover - the scene holds 10000 geoms
-            return
-        g = scene.geoms[scene.ngeom]
-        scene.ngeom += 1
-        ahead = -self._cam_mat.reshape(3, 3)[:, 2]  # a camera looks along its -z axis
-        extent = float(self.model.stat.extent)
-        size = 20.0 * max(1.0, extent)
-        pos = self._cam_pos + ahead * (np.linalg.norm(self._cam_pos - self.model.stat.center) + 3.0 * extent)
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_BOX, np.array([size, size, 0.01]), pos, self._cam_mat,
-                            np.array([*BACKGROUND, 1.0], np.float32))
-        g.emission, g.specular = 1.0, 0.0  # emission 1 saturates every channel: exactly the background colour
-
     # --- frames ---------------------------------------------------------------------------------------
 
     def render(self, t: float) -> np.ndarray:
@@ -308,44 +416,87 @@ class FrameRenderer:
         i = int(_nearest(self.log.t, t))
         self._pose(i)
         self._renderer.update_scene(self.data, self._camera)
-        self._add_backdrop()
         if self.trail > 0:
             self._add_trail(float(self.log.t[i]), self.data.site_xpos[self._tip].copy())
         pixels = self._renderer.render()
-        if self.overlay or self.title:
-            pixels = self._draw_text(pixels, i)
+        if self.overlay:
+            self._draw_overlay(pixels, i)
+        if self.title:
+            self._draw_title(pixels)
         return pixels
 
-    def _draw_text(self, pixels: np.ndarray, i: int) -> np.ndarray:
-        from PIL import Image, ImageDraw
-
-        img = Image.fromarray(pixels)
-        draw = ImageDraw.Draw(img)
+    def _layout(self, n_motors: int) -> None:
+        """Fonts and the overlay's box [pixels], from the frame height and the number of motors."""
         h = self.height
-        margin, line = round(h / 40), round(h / 24 * 1.35)
-        stroke = {"stroke_width": max(1, round(h / 240)), "stroke_fill": (255, 255, 255)}
-        if self.overlay:
-            name = self.log.phases[int(self.log.phase[i])] if 0 <= self.log.phase[i] < len(self.log.phases) \
-                else str(int(self.log.phase[i]))
-            taus = np.atleast_1d(self.log.tau[i])
-            x, y = margin, margin
-            draw.text((x, y), f"t = {self.log.t[i]:5.2f} s", fill=_TEXT_RGB, font=self._font, **stroke)
-            draw.text((x, y + line), PHASE_LABELS.get(name, name), fill=PHASE_RGB.get(name, _TEXT_RGB),
-                      font=self._font, **stroke)
-            text = f"torque {float(taus[0]):+7.1f} N m" if taus.size == 1 else \
-                "torques " + ", ".join(f"{float(v):+.0f}" for v in taus) + " N m"
-            draw.text((x, y + 2 * line), text, fill=_TEXT_RGB, font=self._font, **stroke)
-            # torque bars, one per motor: full half-length = the run's peak |torque|
-            half, bh = round(self.width * 0.12), max(3, round(h / 80))
-            cx = x + half
-            for k, tau in enumerate(taus):
-                y0 = y + 3 * line + round(line * 0.15) + k * 2 * bh
-                draw.rectangle([x, y0, x + 2 * half, y0 + bh], outline=(170, 170, 170))
-                end = cx + round(half * float(tau) / self._peak_tau)
-                draw.rectangle([min(cx, end), y0, max(cx, end), y0 + bh], fill=(90, 90, 90))
-        if self.title:
-            draw.text((margin, h - margin), self.title, fill=_TEXT_RGB, font=self._small, anchor="ld", **stroke)
-        return np.asarray(img)
+        self._font = _font(max(10, round(h / 24)))
+        self._small = _font(max(9, round(h / 34)))
+        size = self._font.size if hasattr(self._font, "size") else 11
+        self._margin, self._line, self._pad = round(h / 40), round(size * 1.3), max(2, round(size * 0.45))
+        self._stroke = max(1, round(h / 360))
+        label = "torque" if n_motors == 1 else "torques"
+        sample = f"{label} " + ", ".join(["+888.8"] * n_motors) + " N m"
+        inner = max(self._font.getlength(sample), self._small.getlength("-2500      0     +2500 N m"))
+        self._inner = min(int(math.ceil(inner)), self.width - 2 * (self._margin + self._pad))
+        self._half = self._inner // 2
+        self._bar_h = max(3, round(h / 70))
+        bars = n_motors * self._bar_h + (n_motors - 1) * max(1, self._bar_h // 2)
+        self._bars_y = self._pad + 3 * self._line + round(0.2 * self._line)
+        self._ticks_y = self._bars_y + bars + max(2, round(0.25 * self._line))
+        box_h = self._ticks_y + round(self._small.size * 1.25 if hasattr(self._small, "size") else 12) + self._pad
+        self._box = (self._margin, self._margin, min(self.width, self._margin + self._inner + 2 * self._pad),
+                     min(h, self._margin + box_h))
+
+    def _panel(self, pixels: np.ndarray, box) -> "Image.Image":
+        """The region ``box`` = (x0, y0, x1, y1) of ``pixels`` lightened by a white panel, as a PIL image."""
+        from PIL import Image
+
+        x0, y0, x1, y1 = box
+        region = pixels[y0:y1, x0:x1].astype(np.float32)
+        region += (255.0 - region) * _PANEL_ALPHA
+        return Image.fromarray(region.astype(np.uint8))
+
+    def _draw_overlay(self, pixels: np.ndarray, i: int) -> None:
+        """Time, phase name and torques with their bars, in place in the top-left box of ``pixels``."""
+        from PIL import ImageDraw
+
+        x0, y0, x1, y1 = self._box
+        img = self._panel(pixels, self._box)
+        draw = ImageDraw.Draw(img)
+        pad, line, font = self._pad, self._line, self._font
+        taus = np.atleast_1d(np.asarray(self.log.tau[i], dtype=float))
+        k = int(self.log.phase[i])
+        draw.text((pad, pad), f"t = {self.log.t[i]:5.2f} s", fill=_TEXT_RGB, font=font)
+        draw.text((pad, pad + line), phase_label(self.log, i), fill=PHASE_RGB[k % len(PHASE_RGB)], font=font)
+        text = (f"torque {_format_torque(float(taus[0]))} N m" if taus.size == 1 else
+                "torques " + ", ".join(f"{float(v):+.0f}" for v in taus) + " N m")
+        draw.text((pad, pad + 2 * line), text, fill=_TEXT_RGB, font=font)
+        # one bar per motor, zero in the middle; half the bar's width stands for torque_scale
+        cx, bh = pad + self._half, self._bar_h
+        for j, length in enumerate(bar_lengths(taus, self.torque_scale, self._half)):
+            y = self._bars_y + j * (bh + max(1, bh // 2))
+            draw.rectangle([pad, y, pad + 2 * self._half, y + bh - 1], fill=(232, 232, 232))
+            if length:
+                draw.rectangle([min(cx, cx + length), y, max(cx, cx + length), y + bh - 1], fill=self.color)
+            draw.line([cx, y - 1, cx, y + bh], fill=_TICK_RGB)
+        s = f"{self.torque_scale:g}"
+        ty = self._ticks_y
+        draw.text((pad, ty), f"-{s}", fill=_TICK_RGB, font=self._small)
+        draw.text((cx, ty), "0", fill=_TICK_RGB, font=self._small, anchor="ma")
+        draw.text((pad + 2 * self._half, ty), f"+{s} N m", fill=_TICK_RGB, font=self._small, anchor="ra")
+        pixels[y0:y1, x0:x1] = np.asarray(img)
+
+    def _draw_title(self, pixels: np.ndarray) -> None:
+        """The title in the controller's colour, in place in the bottom-left corner of ``pixels``."""
+        from PIL import ImageDraw
+
+        m, pad = self._margin, self._pad
+        width = int(math.ceil(self._font.getlength(self.title))) + 2 * pad
+        top = self.height - m - self._line - 2 * pad
+        box = (m, max(0, top), min(self.width, m + width), self.height - m)
+        img = self._panel(pixels, box)
+        ImageDraw.Draw(img).text((pad, img.height - pad), self.title, fill=self.color, font=self._font, anchor="ld",
+                                 stroke_width=self._stroke, stroke_fill=(255, 255, 255))
+        pixels[box[1]:box[3], box[0]:box[2]] = np.asarray(img)
 
     def close(self) -> None:
         """Free the OpenGL context (idempotent)."""
@@ -363,7 +514,7 @@ class FrameRenderer:
 def frames(log: "SimLog", *, fps: float = FPS, times=None, **options) -> Iterator[np.ndarray]:
     """Frames of ``log`` at :func:`frame_times` (or at ``times`` [s]), each (height, width, 3) uint8 RGB.
 
-    ``options`` go to :class:`FrameRenderer` (width, height, camera, params, trail, overlay, title). The
+    ``options`` go to :class:`FrameRenderer` (width, height, camera, params, trail, overlay, title, color). The
     renderer is closed when the generator is exhausted or closed.
     """
     if times is None:
@@ -495,7 +646,7 @@ def read_frames(path) -> Iterator[np.ndarray]:
 def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGHT, fps: float = FPS,
                  camera: str = CAMERA, params: AcrobotParams = PAPER, trail: float = TRAIL,
                  overlay: bool = True, title: str | None = None, stills: dict | None = None,
-                 progress: bool = False, arm=None) -> VideoInfo:
+                 progress: bool = False, arm=None, color=None) -> VideoInfo:
     """Render ``log`` to an H.264 (yuv420p) MP4 at ``path``, atomically, and optionally PNG stills.
 
     Frames are rendered and piped to ffmpeg (the binary of imageio-ffmpeg) as they are made, so encoding runs
@@ -508,7 +659,7 @@ def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGH
       path: output file ending in ``.mp4``; its folder is created.
       width, height, fps, camera, trail: see :func:`check_options` ([pixels], [frames/s], [s]).
       params: the simulated arm's parameters; arm: any :class:`~acrobot_mj.arm.description.Arm` instead.
-      overlay, title: see :class:`FrameRenderer`.
+      overlay, title, color: see :class:`FrameRenderer`.
       stills: PNG path -> time [s] of frames to save as well, e.g. built from :func:`key_times`.
       progress: show a progress bar (tqdm) on stderr.
 
@@ -527,7 +678,7 @@ def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGH
     times = frame_times(log, fps)
     start = time.perf_counter()
     with FrameRenderer(log, width=width, height=height, camera=camera, params=params, trail=trail,
-                       overlay=overlay, title=title, arm=arm) as fr:
+                       overlay=overlay, title=title, arm=arm, color=color) as fr:
 
         _encode(path, (fr.render(float(t)) for t in times), len(times), width=width, height=height, fps=fps,
                 progress=progress)
@@ -597,24 +748,35 @@ def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, 
     atomic_write(path, write)
 
 
-def render_side_by_side(logs, labels, path, *, width: int = 480, height: int = 480, fps: float = FPS,
-                        camera: str = CAMERA, params: AcrobotParams = PAPER, trail: float = TRAIL,
-                        progress: bool = False) -> VideoInfo:
-    """Two (or more) runs side by side in one MP4, each panel ``width`` x ``height`` with its label as title.
+def render_side_by_side(logs, labels, path, *, width: int = PANEL_WIDTH, height: int = PANEL_HEIGHT,
+                        fps: float = FPS, camera: str = CAMERA, params: AcrobotParams = PAPER, trail: float = TRAIL,
+                        colors=None, progress: bool = False) -> VideoInfo:
+    """Two (or more) runs side by side in one MP4, each panel ``width`` x ``height`` [pixels] with its label as title.
 
-    The panels share the clock: frame k shows every run at t = k / fps, up to the shortest run's end.
+    The panels share the clock: frame k shows every run at t = k / fps, up to the shortest run's end. They share
+    the torque scale too (:func:`common_torque_scale`), so equal bars are equal torques. ``colors``: one sRGB
+    colour per run for its title and torque bar (default :func:`acrobot_mj.viz.style.controller_color` of the
+    labels). Two default panels make a 960 x 540 (16:9) frame.
     """
+    from acrobot_mj.viz.style import controller_color
+
     path = Path(path)
     if len(logs) != len(labels) or len(logs) < 2:
         raise ParameterError(f"need two or more logs with one label each, got {len(logs)} logs, {len(labels)} labels")
+    colors = [controller_color(lb, others=list(labels)) for lb in labels] if colors is None else list(colors)
+    if len(colors) != len(logs):
+        raise ParameterError(f"need one colour per log, got {len(colors)} colours for {len(logs)} logs")
     check_options(width=width * len(logs), height=height, fps=fps, camera=camera, trail=trail, path=path)
     check_options(width=width, height=height, fps=fps, camera=camera, trail=trail)
     shortest = min(logs, key=lambda lg: lg.t[-1])
     times = frame_times(shortest, fps)
+    scale = common_torque_scale(logs)
     start = time.perf_counter()
-    renderers = [FrameRenderer(lg, width=width, height=height, camera=camera, params=params, trail=trail,
-                               title=label) for lg, label in zip(logs, labels)]
+    renderers = []
     try:
+        for lg, label, colour in zip(logs, labels, colors):
+            renderers.append(FrameRenderer(lg, width=width, height=height, camera=camera, params=params, trail=trail,
+                                           title=label, color=colour, torque_scale=scale))
         frames_iter = (np.concatenate([r.render(float(t)) for r in renderers], axis=1) for t in times)
         _encode(path, frames_iter, len(times), width=width * len(logs), height=height, fps=fps, progress=progress)
     finally:
