@@ -107,6 +107,7 @@ TRAIL_RGB = (0.80, 0.10, 0.10)  #: colour of the trail (the tip site's red); it 
 PHASE_RGB = ((25, 80, 190), (20, 135, 60), (185, 70, 20), (120, 60, 160))
 _TEXT_RGB = (30, 30, 30)
 _TICK_RGB = (90, 90, 90)
+TITLE_WIDTH = 0.42  #: the title is broken into lines no wider than this fraction of the frame
 _PANEL_ALPHA = 0.6  #: opacity of the white panel behind the overlay text
 X264_CRF = 20  #: H.264 quality: libx264's constant rate factor (0 = lossless .. 51)
 #: further ffmpeg options for libx264: speed preset, MP4 index at the front (plays while loading)
@@ -282,6 +283,8 @@ def phase_label(log: "SimLog", i: int) -> str:
 
 
 def _format_torque(tau: float) -> str:
+    """A torque [N m] with its sign and one decimal (none from 1000 N m on); never "-0.0"."""
+    tau = 0.0 if round(tau, 1) == 0 else tau
     return f"{tau:+.1f}" if abs(tau) < 1000 else f"{tau:+.0f}"
 
 
@@ -430,7 +433,9 @@ class FrameRenderer:
         h = self.height
         self._font = _font(max(10, round(h / 24)))
         self._small = _font(max(9, round(h / 34)))
-        size = self._font.size if hasattr(self._font, "size") else 11
+        self._font_px = getattr(self._font, "size", 11)  # [pixels]; 11: Pillow's bitmap font
+        small_px = getattr(self._small, "size", 11)
+        size = self._font_px
         self._margin, self._line, self._pad = round(h / 40), round(size * 1.3), max(2, round(size * 0.45))
         self._stroke = max(1, round(h / 360))
         label = "torque" if n_motors == 1 else "torques"
@@ -442,7 +447,7 @@ class FrameRenderer:
         bars = n_motors * self._bar_h + (n_motors - 1) * max(1, self._bar_h // 2)
         self._bars_y = self._pad + 3 * self._line + round(0.2 * self._line)
         self._ticks_y = self._bars_y + bars + max(2, round(0.25 * self._line))
-        box_h = self._ticks_y + round(self._small.size * 1.25 if hasattr(self._small, "size") else 12) + self._pad
+        box_h = self._ticks_y + round(small_px * 1.25) + self._pad
         self._box = (self._margin, self._margin, min(self.width, self._margin + self._inner + 2 * self._pad),
                      min(h, self._margin + box_h))
 
@@ -468,7 +473,7 @@ class FrameRenderer:
         draw.text((pad, pad), f"t = {self.log.t[i]:5.2f} s", fill=_TEXT_RGB, font=font)
         draw.text((pad, pad + line), phase_label(self.log, i), fill=PHASE_RGB[k % len(PHASE_RGB)], font=font)
         text = (f"torque {_format_torque(float(taus[0]))} N m" if taus.size == 1 else
-                "torques " + ", ".join(f"{float(v):+.0f}" for v in taus) + " N m")
+                "torques " + ", ".join(_format_torque(float(v)) for v in taus) + " N m")
         draw.text((pad, pad + 2 * line), text, fill=_TEXT_RGB, font=font)
         # one bar per motor, zero in the middle; half the bar's width stands for torque_scale
         cx, bh = pad + self._half, self._bar_h
@@ -485,17 +490,30 @@ class FrameRenderer:
         draw.text((pad + 2 * self._half, ty), f"+{s} N m", fill=_TICK_RGB, font=self._small, anchor="ra")
         pixels[y0:y1, x0:x1] = np.asarray(img)
 
+    def _title_lines(self) -> list:
+        """The title broken at spaces into lines of at most TITLE_WIDTH x the frame width (the stand stays clear)."""
+        words, lines = self.title.split(" "), []
+        limit = TITLE_WIDTH * self.width - 2 * self._pad
+        for word in words:
+            if lines and self._font.getlength(f"{lines[-1]} {word}") <= limit:
+                lines[-1] = f"{lines[-1]} {word}"
+            else:
+                lines.append(word)
+        return lines
+
     def _draw_title(self, pixels: np.ndarray) -> None:
         """The title in the controller's colour, in place in the bottom-left corner of ``pixels``."""
         from PIL import ImageDraw
 
         m, pad = self._margin, self._pad
-        width = int(math.ceil(self._font.getlength(self.title))) + 2 * pad
-        top = self.height - m - self._line - 2 * pad
+        lines = self._title_lines()
+        width = int(math.ceil(max(self._font.getlength(line) for line in lines))) + 2 * pad
+        top = self.height - m - len(lines) * self._line - 2 * pad
         box = (m, max(0, top), min(self.width, m + width), self.height - m)
         img = self._panel(pixels, box)
-        ImageDraw.Draw(img).text((pad, img.height - pad), self.title, fill=self.color, font=self._font, anchor="ld",
-                                 stroke_width=self._stroke, stroke_fill=(255, 255, 255))
+        ImageDraw.Draw(img).multiline_text((pad, img.height - pad), "\n".join(lines), fill=self.color, font=self._font,
+                                           anchor="ld", spacing=self._line - self._font_px, stroke_width=self._stroke,
+                                           stroke_fill=(255, 255, 255))
         pixels[box[1]:box[3], box[0]:box[2]] = np.asarray(img)
 
     def close(self) -> None:
