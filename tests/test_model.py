@@ -134,7 +134,7 @@ def test_side_camera_frames_the_whole_arm_in_every_pose(mj, rng):
     """Project the shoulder, elbow and tip through the 'side' camera at 2000 random poses: all inside the image."""
     m, d, h = mj
     cam = m.camera("side")
-    aspect = 8 / 9  # the narrowest frame we render (a 480x540 side-by-side panel); wider frames see more
+    aspect = 8 / 9  # the narrowest frame we render (a 384x432 side-by-side panel); wider frames see more
     half_h = np.tan(np.deg2rad(m.cam_fovy[cam.id]) / 2)
     for z in rng.uniform(-np.pi, np.pi, size=(2000, 2)):
         h.set_state(m, d, [z[0], z[1], 0, 0])

@@ -17,9 +17,8 @@ tests; the suite runs :func:`run` once with a tiny size as a smoke test. Keys of
   timed); ``search_parallel_efficiency`` = rate with 2 / (2 x rate with 1);
 * ``loop_s_per_task``, ``dask_s_per_task``: seconds per trivial task of a map of 100 in a plain loop and on the
   local cluster of 2 workers (the cost of the Dask path for small jobs);
-* ``render_fps``: frames per second of a 640x480 video including the physics and the H.264 encoding
-  (``render_only_fps``: rendering alone); the size stays 640x480 whatever the videos' default, so the figure
-  compares across versions;
+* ``render_fps``: frames per second of a video at the default size (``render_size``, 768x432, 16:9) including
+  the physics and the H.264 encoding (``render_only_fps``: rendering alone);
 * ``reproduce_s``: wall time of the reproduction (runs, reference, figures, claims).
 """
 
@@ -187,8 +186,11 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["three_link_closed_loop_ratio"] = nb["closed_loop_ratio"]
     from acrobot_mj.viz.render import benchmark_fps
 
-    rb = benchmark_fps(8.0 if size >= 1.0 else 0.5, width=640, height=480)
-    out["render_fps"] = rb.total_fps  # physics + rendering + H.264 encoding, 640x480
+    rb = benchmark_fps(8.0 if size >= 1.0 else 0.5)
+    from acrobot_mj.viz.render import HEIGHT, WIDTH
+
+    out["render_size"] = f"{WIDTH}x{HEIGHT}"
+    out["render_fps"] = rb.total_fps  # physics + rendering + H.264 encoding, the default size
     out["render_only_fps"] = rb.render_fps
     out["render_backend"] = rb.backend
     out["reproduce_s"] = reproduce_seconds() if size >= 1.0 else None

@@ -16,7 +16,7 @@ Use it from Python or a notebook::
     from acrobot_mj.controllers.trajectory import PAPER_26
 
     log = simulate(HybridController(PAPER_26), duration=8.0).log
-    render.render_video(log, "swingup.mp4")             # H.264, yuv420p, 960x540, 30 frames/s
+    render.render_video(log, "swingup.mp4")             # H.264, yuv420p, 768x432, 30 frames/s
     first = next(render.frames(log, width=320, height=180))  # (180, 320, 3) uint8
     render.show_video(log, width=320, height=180)       # in a Jupyter notebook: the video inline
 
@@ -77,8 +77,8 @@ __all__ = [
     "benchmark_fps",
 ]
 
-WIDTH, HEIGHT = 960, 540  #: default frame size [pixels] (16:9)
-PANEL_WIDTH, PANEL_HEIGHT = 480, 540  #: default panel size of :func:`render_side_by_side` [pixels] (two: 16:9)
+WIDTH, HEIGHT = 768, 432  #: default frame size [pixels] (16:9; the pixels of 640 x 480 within 8 %, so the render speed is kept)
+PANEL_WIDTH, PANEL_HEIGHT = 384, 432  #: default panel size of :func:`render_side_by_side` [pixels] (two: 16:9)
 FPS = 30.0  #: default frame rate [frames/s]
 CAMERA = "side"  #: default camera (frames the whole 3 m arm in every pose)
 TRAIL = 1.5  #: default length of the endpoint trail [s]
@@ -774,7 +774,7 @@ def render_side_by_side(logs, labels, path, *, width: int = PANEL_WIDTH, height:
     The panels share the clock: frame k shows every run at t = k / fps, up to the shortest run's end. They share
     the torque scale too (:func:`common_torque_scale`), so equal bars are equal torques. ``colors``: one sRGB
     colour per run for its title and torque bar (default :func:`acrobot_mj.viz.style.controller_color` of the
-    labels). Two default panels make a 960 x 540 (16:9) frame.
+    labels). Two default panels make a 768 x 432 (16:9) frame.
     """
     from acrobot_mj.viz.style import controller_color
 
