@@ -89,6 +89,25 @@ def test_local_cluster_gives_the_loop_s_results_in_task_order_with_no_more_worke
     assert os.getpid() not in {pid for _, pid in out} and len({pid for _, pid in out + two}) == 2
 
 
+def test_a_local_cluster_starts_while_another_holds_the_default_dashboard_port():
+    """Two commands at once: the second local cluster's dashboard must not need port 8787 (a busy 8787 made the
+    cluster fail to start under warnings-as-errors, and printed a warning otherwise)."""
+    import warnings
+
+    held = socket.socket()
+    try:
+        held.bind(("", 8787))
+        held.listen()
+    except OSError:
+        pass  # already taken by something else: the same situation
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert [r for r, _ in run_tasks(_draw, [1, 2], jobs=2)] == [r for r, _ in run_tasks(_draw, [1, 2])]
+    finally:
+        held.close()
+
+
 def test_a_task_that_raises_is_named_by_its_index_in_one_line(scheduler):
     for kw in ({"jobs": 1}, {"scheduler": scheduler}):
         with pytest.raises(TaskError) as exc:

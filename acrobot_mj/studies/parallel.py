@@ -116,7 +116,8 @@ class Engine:
 
         n = min(self.jobs, max(1, n_tasks))  # no idle workers: each one costs a process and its memory
         threads = str(max(1, cores() // n))
-        self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+        # the dashboard on a free port: the default 8787 may be taken by another local cluster (a second command)
+        self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                      silence_logs=logging.CRITICAL, env={"NUMBA_NUM_THREADS": threads})
         self._client = Client(self._cluster)
         return self._client
