@@ -71,6 +71,9 @@ def full_tables() -> dict:
             "robustness-torque-limit-280": (ROBUSTNESS / "torque_limit_280" / "robustness.md").read_text(),
             "robustness-leave-sweep": (ROBUSTNESS / "leave_sweep" / "robustness.md").read_text(),  # seed 11
         },
+        # `acrobot-mj robustness --arm double-pendulum-c1 --unscaled ...` (docs/double-pendulum.md gives it)
+        DOCS / "double-pendulum.md": {
+            "double-pendulum-robustness": (DOCS / "double-pendulum" / "robustness" / "robustness.md").read_text()},
     }
 
 

@@ -131,3 +131,42 @@ def test_score_runs_clip_to_the_arms_torque_limit(tmp_path):
     e = lb.score_runs([f"{user}:push"], arm=str(arm), duration=0.2)[f"{user}:push"]
     assert e["criteria"]["max_tau"] == 7.5 and e["peak_torque"] == 7.5
     assert not e["criteria"]["success"] and e["score"] == 0.0
+
+
+def test_the_docs_leaderboard_is_the_committed_c1_runs_and_the_plan_row_reproduces():
+    """docs/double-pendulum-leaderboard.md's generated block is their entries with our rows from the committed
+    outputs (`acrobot-mj score --arm double-pendulum-c1 ... --json > docs/double-pendulum/score.json` and the
+    full-size `acrobot-mj robustness --arm double-pendulum-c1 --unscaled ... --out-dir
+    docs/double-pendulum/robustness`; docs/double-pendulum.md gives both commands), and a fresh score run of the
+    paper's method (the 6 N m plan) gives the committed criteria."""
+    import json
+    from pathlib import Path
+
+    from acrobot_mj.cli.score import _robustness_rows
+    from acrobot_mj.studies.leaderboard import leaderboard_markdown, score_runs, splice_table, their_entries
+
+    root = Path(__file__).resolve().parents[1]
+    page = (root / "docs" / "double-pendulum-leaderboard.md").read_text(encoding="utf-8")
+    score = json.loads((root / "docs" / "double-pendulum" / "score.json").read_text())
+    rob = _robustness_rows(root / "docs" / "double-pendulum" / "robustness" / "robustness.json")
+    assert set(score["controllers"]) == set(rob) and score["torque_limit"] == 6.0
+    table = leaderboard_markdown(their_entries(), ours_simulation=score["controllers"], ours_robustness=rob,
+                                 arm_name="double-pendulum-c1")
+    assert splice_table(page, table) == page
+    from test_readme import marked_block
+
+    shown = marked_block(root / "docs" / "double-pendulum.md", "double-pendulum-robustness")
+    assert shown.strip() == (root / "docs" / "double-pendulum" / "robustness" / "robustness.md").read_text().strip()
+    spec = "plan:docs/double-pendulum/plan-6Nm.json"
+    import os
+
+    cwd = os.getcwd()
+    os.chdir(root)  # the spec names the plan by its path in the repository
+    try:
+        fresh = score_runs([spec], arm="double-pendulum-c1")[spec]
+    finally:
+        os.chdir(cwd)
+    committed = score["controllers"][spec]
+    assert fresh["score"] == pytest.approx(committed["score"], abs=1e-9)
+    for k, v in committed["criteria"].items():
+        assert fresh["criteria"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
