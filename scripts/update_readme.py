@@ -10,6 +10,9 @@ tests/test_robustness.py, tests/test_claim3.py and tests/test_readme.py fail unt
 import re
 from pathlib import Path
 
+import json
+
+from acrobot_mj.studies.bench import performance_markdown
 from acrobot_mj.studies.reproduce import claims_markdown, reproduce
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -71,6 +74,9 @@ def full_tables() -> dict:
             "robustness-torque-limit-280": (ROBUSTNESS / "torque_limit_280" / "robustness.md").read_text(),
             "robustness-leave-sweep": (ROBUSTNESS / "leave_sweep" / "robustness.md").read_text(),  # seed 11
         },
+        # `acrobot-mj bench --json > docs/performance/bench.json` on a quiet machine (tests/test_bench.py)
+        DOCS / "performance.md": {
+            "performance": performance_markdown(json.loads((DOCS / "performance" / "bench.json").read_text()))},
     }
 
 

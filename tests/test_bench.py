@@ -45,3 +45,20 @@ def test_bench_json_smoke(readme_runs):
 def test_bench_rejects_bad_size(main_cli):
     rc, _, err = main_cli("bench", "--size", "0")
     assert rc == 2 and "--size must be in (0, 100]" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.xdist_group(run_group(README_BENCH) if README_BENCH else "bench")
+def test_the_performance_page_is_the_committed_bench_run(readme_runs):
+    """docs/performance.md's table is `performance_markdown` of docs/performance/bench.json, the committed output
+    of a full-size `acrobot-mj bench --json`, and that file has every figure today's bench reports."""
+    from pathlib import Path
+
+    from acrobot_mj.studies.bench import performance_markdown
+    from test_readme import marked_block
+
+    root = Path(__file__).resolve().parents[1]
+    committed = json.loads((root / "docs" / "performance" / "bench.json").read_text())
+    assert set(json.loads(_bench_json(readme_runs))) == set(committed)
+    assert committed["reproduce_s"] is not None  # a full-size run
+    assert marked_block(root / "docs" / "performance.md", "performance").strip() == \
+        performance_markdown(committed).strip()

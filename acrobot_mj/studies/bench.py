@@ -30,7 +30,8 @@ import time
 
 import numpy as np
 
-__all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "robustness_runs_per_s", "dask_figures", "run"]
+__all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "robustness_runs_per_s", "dask_figures", "run",
+           "performance_markdown"]
 
 
 def _median_rate(fn, repeats: int) -> float:
@@ -192,6 +193,48 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["render_backend"] = rb.backend
     out["reproduce_s"] = reproduce_seconds() if size >= 1.0 else None
     return out
+
+
+def performance_markdown(res: dict) -> str:
+    """The docs' performance table of one :func:`run` result (``bench --json``), figures to 2-3 digits."""
+
+    def k(x):  # thousands, as "183 k"
+        return f"{x / 1e3:.0f} k"
+
+    def m(x):
+        return f"{x / 1e6:.1f} M"
+
+    reproduce = "not measured" if res.get("reproduce_s") is None else f"{res['reproduce_s']:.1f} s"
+    rows = [
+        ("bare `mj_step` (Python loop, RK4, 1 ms, no controller)", f"{k(res['bare_steps_per_s'])} steps/s"),
+        ("closed loop, `simulate()` with the paper's controller, compiled callback, logging every step",
+         f"{k(res['closed_loop_steps_per_s'])} steps/s (ratio **{res['closed_loop_ratio']:.2f}**)"),
+        ("the same with the plain Python callback",
+         f"{k(res['closed_loop_python_callback_steps_per_s'])} steps/s (ratio"
+         f" {res['closed_loop_python_callback_ratio']:.2f})"),
+        ("batched search evaluator (the Acrobot's kernel, IEEE rounding: no fastmath)",
+         f"{m(res['search_candidate_steps_per_s'])} candidate-steps/s, {res['search_candidates_per_s']:.0f}"
+         f" candidates/s (**{res['search_speedup']:.0f}x** the bare rate)"),
+        ("the search on a local Dask cluster, 1 worker / 2 workers",
+         f"{res['search_dask_candidates_per_s_1_worker']:.0f} / {res['search_dask_candidates_per_s_2_workers']:.0f}"
+         f" candidates/s (parallel efficiency {res['search_parallel_efficiency']:.2f})"),
+        ("a trivial task on the Dask path / in the plain loop",
+         f"{res['dask_s_per_task'] * 1e3:.1f} ms / {res['loop_s_per_task'] * 1e6:.2f} us"),
+        ("robustness benchmark, reduced size (the paper's controller, 10 runs of 10 s, one process)",
+         f"{res['robustness_runs_per_s']:.1f} runs/s"),
+        (f"three-link arm ({res['three_link_arm']}): bare `mj_step` on its MJCF",
+         f"{k(res['three_link_bare_steps_per_s'])} steps/s"),
+        ("three-link arm: closed loop of the paper's method, compiled callback (`simulate_arm`)",
+         f"{k(res['three_link_closed_loop_steps_per_s'])} steps/s (ratio {res['three_link_closed_loop_ratio']:.2f})"),
+        ("three-link arm: the batched n-link model (RK4 rollout of 2000 states)",
+         f"{m(res['three_link_batched_state_steps_per_s'])} state-steps/s ({res['three_link_batched_ratio']:.0f}x)"),
+        ("video at the default size, physics + rendering + H.264 encoding",
+         f"{res['render_fps']:.0f} frames/s (rendering alone {res['render_only_fps']:.0f})"),
+        ("`acrobot-mj reproduce` (fresh process, everything including the MP4)", reproduce),
+    ]
+    head = (f"Measured on {res['machine']}, Python {res['python']}, MuJoCo {res['mujoco_version']},"
+            f" {res['render_backend']} rendering.\n\n")
+    return head + "| figure | value |\n|---|---|\n" + "".join(f"| {a} | {b} |\n" for a, b in rows)
 
 
 def _cores() -> int:
