@@ -10,6 +10,9 @@ tests/test_robustness.py, tests/test_claim3.py and tests/test_readme.py fail unt
 import re
 from pathlib import Path
 
+import json
+
+from acrobot_mj.studies.bench import performance_markdown
 from acrobot_mj.studies.reproduce import claims_markdown, reproduce
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -74,6 +77,9 @@ def full_tables() -> dict:
         # `acrobot-mj robustness --arm double-pendulum-c1 --unscaled ...` (docs/double-pendulum.md gives it)
         DOCS / "double-pendulum.md": {
             "double-pendulum-robustness": (DOCS / "double-pendulum" / "robustness" / "robustness.md").read_text()},
+        # `acrobot-mj bench --json > docs/performance/bench.json` on a quiet machine (tests/test_bench.py)
+        DOCS / "performance.md": {
+            "performance": performance_markdown(json.loads((DOCS / "performance" / "bench.json").read_text()))},
     }
 
 
