@@ -170,3 +170,37 @@ def test_the_docs_leaderboard_is_the_committed_c1_runs_and_the_plan_row_reproduc
     assert fresh["score"] == pytest.approx(committed["score"], abs=1e-9)
     for k, v in committed["criteria"].items():
         assert fresh["criteria"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+
+
+def test_the_readme_verdict_on_the_c1_arm_is_the_committed_runs():
+    """The README's paragraph on the double_pendulum arm: each score and rank it gives is that of the committed
+    runs (docs/double-pendulum/score.json, robustness/robustness.json) among their published entries."""
+    import json
+    from pathlib import Path
+
+    from acrobot_mj.studies.leaderboard import their_entries
+
+    root = Path(__file__).resolve().parents[1]
+    readme = " ".join((root / "README.md").read_text().split())
+    ours_sim = json.loads((root / "docs" / "double-pendulum" / "score.json").read_text())["controllers"]
+    ours_rob = json.loads((root / "docs" / "double-pendulum" / "robustness" / "robustness.json").read_text())[
+        "controllers"]
+    theirs = their_entries()
+    sim = sorted([e["score"] for e in theirs["simulation"]] + [e["score"] for e in ours_sim.values()], reverse=True)
+    rob = sorted([e["overall"] for e in theirs["robustness"]] + [e["overall"] for e in ours_rob.values()],
+                 reverse=True)
+    plan = "plan:docs/double-pendulum/plan-6Nm.json"
+    robust2 = next(k for k in ours_sim if k.startswith("robust2"))
+    ordinal = {4: "4th", 5: "5th", 10: "10th"}
+    p_sim, p_rob = ours_sim[plan]["score"], ours_rob[plan]["overall"]
+    assert (f"scores {p_sim:.3f} in their simulation score v2, {ordinal[sim.index(p_sim) + 1]} of the {len(sim)}"
+            f" entries beside their {len(theirs['simulation'])} published ones") in readme
+    assert f"and {p_rob:.3f} in their robustness benchmark v2, {ordinal[rob.index(p_rob) + 1]} of {len(rob)}" in readme
+    r_rob = ours_rob[robust2]["overall"]
+    assert (f"scores {r_rob:.3f} in robustness, level with evolsac and {ordinal[rob.index(r_rob) + 1]} of"
+            f" {len(rob)}, but {ours_sim[robust2]['score']:.3f} in the simulation score") in readme
+    spong = ours_sim["spong:6"]
+    assert (f"swings it up fastest ({spong['criteria']['swingup_time']:.2f} s) but scores {spong['score']:.3f} and"
+            f" {ours_rob['spong:6']['overall']:.3f}") in readme
+    evolsac = next(e["overall"] for e in theirs["robustness"] if e["name"] == "evolsac")
+    assert round(evolsac, 3) == round(r_rob, 3)

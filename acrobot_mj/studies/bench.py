@@ -96,7 +96,8 @@ def _noop(x):
 
 
 def dask_figures(*, size: float = 1.0, repeats: int = 3) -> dict:
-    """The search on a local Dask cluster of 1 and 2 workers, and the cost per task of Dask against a plain loop.
+    """The search on a local Dask cluster of 1 and 2 workers of one numba thread each, and the cost per task of
+    Dask against a plain loop.
 
     Returns dict with ``search_dask_candidates_per_s_1_worker``, ``search_dask_candidates_per_s_2_workers``
     (medians of ``repeats``), ``search_parallel_efficiency``, ``loop_s_per_task`` and ``dask_s_per_task`` (100
@@ -111,7 +112,7 @@ def dask_figures(*, size: float = 1.0, repeats: int = 3) -> dict:
     horizon = 10.0 if size >= 1.0 else 1.0
     out = {}
     for workers in (1, 2):
-        with Engine(jobs=workers, in_process=False) as engine:
+        with Engine(jobs=workers, in_process=False, threads=1) as engine:  # one thread each: scaling by workers
             warm = lo + (hi - lo) * rng.random((2 * workers, 3))
             search.evaluate_chunked(warm, chunk=1, engine=engine, horizon=0.01)  # starts the workers, loads kernels
 
@@ -218,7 +219,7 @@ def performance_markdown(res: dict) -> str:
         ("batched search evaluator (the Acrobot's kernel, IEEE rounding: no fastmath)",
          f"{m(res['search_candidate_steps_per_s'])} candidate-steps/s, {res['search_candidates_per_s']:.0f}"
          f" candidates/s (**{res['search_speedup']:.0f}x** the bare rate)"),
-        ("the search on a local Dask cluster, 1 worker / 2 workers",
+        ("the search on a local Dask cluster, 1 worker / 2 workers of one thread each",
          f"{res['search_dask_candidates_per_s_1_worker']:.0f} / {res['search_dask_candidates_per_s_2_workers']:.0f}"
          f" candidates/s (parallel efficiency {res['search_parallel_efficiency']:.2f})"),
         ("a trivial task on the Dask path / in the plain loop",

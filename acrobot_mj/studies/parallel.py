@@ -71,17 +71,20 @@ class Engine:
       scheduler: address of a running Dask scheduler (``tcp://HOST:PORT``); then ``jobs`` is ignored.
       in_process: run in this process (default: when a map needs no more than one worker and there is no
         scheduler); False starts a local cluster even for one job (to measure Dask's own cost).
+      threads: numba threads of each local worker (default: the cores shared out among the workers).
 
     The local cluster is started by the first map that needs more than one worker, with no more workers than that
     map has tasks, and shut down by :meth:`close`.
     """
 
-    def __init__(self, *, jobs: int | None = None, scheduler: str | None = None, in_process: bool | None = None):
+    def __init__(self, *, jobs: int | None = None, scheduler: str | None = None, in_process: bool | None = None,
+                 threads: int | None = None):
         if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
             raise ParameterError(f"jobs must be an integer >= 1, got {jobs!r}")
         self.jobs = cores() if jobs is None else jobs
         self.scheduler = scheduler
         self.in_process = in_process
+        self.threads = threads
         self._client = self._cluster = None
 
     def __enter__(self) -> "Engine":
@@ -115,7 +118,7 @@ class Engine:
         from distributed import LocalCluster
 
         n = min(self.jobs, max(1, n_tasks))  # no idle workers: each one costs a process and its memory
-        threads = str(max(1, cores() // n))
+        threads = str(self.threads or max(1, cores() // n))
         # the dashboard on a free port: the default 8787 may be taken by another local cluster (a second command)
         self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                      silence_logs=logging.CRITICAL, env={"NUMBA_NUM_THREADS": threads})
