@@ -86,7 +86,6 @@ from acrobot_mj.controllers.spec import BUILTIN_SPECS as CONTROLLER_SPECS, ROBUS
 from acrobot_mj.studies.parallel import cores, run_tasks
 
 __all__ = [
-    "DP_ARM",
     "TORQUE_SCALE",
     "TIME_SCALE",
     "DAMPING_SCALE",
@@ -120,15 +119,11 @@ __all__ = [
     "nominal_run",
 ]
 
-#: double_pendulum design C.1, model 1.0 (``model_parameters.yml``): masses [kg], lengths and COM distances r [m],
-#: pivot inertias I [kg m^2], g [m/s^2]
-DP_ARM = {"m1": 0.5234602302310271, "m2": 0.6255677234174437, "l1": 0.2, "l2": 0.3, "r1": 0.2,
-          "r2": 0.25569305436052964, "I1": 0.031887199591513114, "I2": 0.05086984812807257, "g": 9.81}
+def _dp_params() -> AcrobotParams:
+    """Their design C.1 arm (:func:`acrobot_mj.arm.double_pendulum.benchmark_arm`) as AcrobotParams."""
+    from acrobot_mj.arm.double_pendulum import benchmark_arm
 
-
-def _largest_gravity_torque_dp() -> float:
-    p = DP_ARM
-    return ((p["m1"] * p["r1"] + p["m2"] * p["l1"]) + p["m2"] * p["r2"]) * p["g"]
+    return benchmark_arm().to_params(inertial_only=True)
 
 
 def _largest_gravity_torque(params: AcrobotParams = PAPER) -> float:
@@ -139,17 +134,16 @@ def _largest_gravity_torque(params: AcrobotParams = PAPER) -> float:
 def scales(params: AcrobotParams) -> tuple[float, float, float]:
     """``(torque, time, damping)`` scales from their arm to ``params``: the ratio of the largest gravity torques,
     sqrt of the ratio of the reaches L1 + L2, and their product (a torque per angular velocity) [-]."""
-    torque = _largest_gravity_torque(params) / _largest_gravity_torque_dp()
-    time = math.sqrt((params.L1 + params.L2) / (DP_ARM["l1"] + DP_ARM["l2"]))
+    dp = _dp_params()
+    torque = _largest_gravity_torque(params) / _largest_gravity_torque(dp)
+    time = math.sqrt((params.L1 + params.L2) / (dp.L1 + dp.L2))
     return torque, time, torque * time
 
 
-#: torque scale from their arm to ours: ratio of the largest gravity torques, 24.5 / 3.8235 = 6.408 [-]
-TORQUE_SCALE = _largest_gravity_torque() / _largest_gravity_torque_dp()
-#: time scale: sqrt of the ratio of the arm lengths L1 + L2, sqrt(3.0 / 0.5) = 2.449 [-]
-TIME_SCALE = math.sqrt((PAPER.L1 + PAPER.L2) / (DP_ARM["l1"] + DP_ARM["l2"]))
-#: damping scale: a torque per angular velocity, TORQUE_SCALE x TIME_SCALE = 15.70 [-]
-DAMPING_SCALE = TORQUE_SCALE * TIME_SCALE
+#: their arm to ours (:func:`scales` of the paper's): the torque scale, the ratio of the largest gravity torques
+#: 24.5 / 3.8235 = 6.408; the time scale, sqrt of the ratio of the arm lengths L1 + L2, sqrt(3.0 / 0.5) = 2.449;
+#: the damping scale (a torque per angular velocity), their product 15.70 [-]
+TORQUE_SCALE, TIME_SCALE, DAMPING_SCALE = scales(PAPER)
 #: double_pendulum's success tolerance on the final state (|q1|, |q2| [rad], |q1dot|, |q2dot| [rad/s])
 DP_EPS = (0.35, 0.35, 1.0, 1.0)
 #: simulated time of a run [s] and physics timestep [s] (theirs: t_final = 10, dt = 0.002)
