@@ -15,6 +15,8 @@ relative to link j - 1, angles grow counterclockwise seen from the camera; the a
   each motor's ``torque_limit`` (:class:`~acrobot_mj.arm.description.Link`), or by ``torque_bound`` (default
   :data:`TORQUE_BOUND` = 1000 N m, above the paper's peak of about 282 N m) where the arm sets none; actions
   outside the Box are clipped to it. For learning, rescale with ``gymnasium.wrappers.RescaleAction(env, -1, 1)``.
+  An action that is not real numbers (a string, complex numbers, None) raises :class:`SpaceTypeError` (a
+  ``TypeError``), one of another size or not finite a :class:`~acrobot_mj.errors.ParameterError` (a ``ValueError``).
 * **observation**: float64, 3n values ``(cos q_1, sin q_1, ..., cos q_n, sin q_n, qdot_1, ..., qdot_n)``
   [-, rad/s]; the rates are bounded by ``max_speed`` (default :data:`MAX_SPEED` = 100 rad/s).
 * **info**: ``state`` = z = (q, qdot), unwrapped [rad, rad/s] (the input of a
@@ -29,7 +31,11 @@ relative to link j - 1, angles grow counterclockwise seen from the camera; the a
   then put back to the one before the step, and the reward is ``-max_step_cost * 1000``: worse than any whole
   registered episode, so ending early never pays.
 * **reset**: seeded, near hanging: ``z = (pi, 0, ..., 0) + U(-reset_noise, reset_noise)`` elementwise (default
-  0.01 rad, rad/s), or exactly ``options["initial_state"]``.
+  0.01 rad, rad/s), or exactly ``options["initial_state"]``, the only option (options that are not a dict raise
+  :class:`SpaceTypeError`, another key or a bad state a ``ParameterError``).
+* **copies**: ``pickle`` and ``copy.deepcopy`` copy an env whole (the MuJoCo state, the random generator, the step
+  count, the render trail), so a copy given the same actions continues the original's trajectory bit for bit;
+  the renderer is not copied, a copy makes its own when it first renders.
 * **the paper's controller as a policy**: ``c = build("paper")`` (:func:`acrobot_mj.controllers.spec.build`),
   ``c.reset()``, then ``action = c(info["time"], info["state"])[0]`` at every step. With ``frame_skip=1`` it
   swings the paper's arm up and balances it; held for the default 10 ms it does not balance within 8 s. The
@@ -37,8 +43,13 @@ relative to link j - 1, angles grow counterclockwise seen from the camera; the a
   so their closed loops differ slightly; with ``integrator="Euler"`` (one call per step) they are the same.
 * **render** (``render_mode="rgb_array"``): the current state drawn by the renderer of the package's MP4s
   (:class:`~acrobot_mj.viz.render.FrameRenderer`: side camera, the videos' scene, the tip's fading trail, time
-  and torque), 640 x 480. It needs an offscreen OpenGL backend, chosen before ``mujoco`` is first imported
-  (:func:`acrobot_mj.viz.gl.ensure_backend`); this module therefore imports ``mujoco`` only inside the env.
+  and torque), 640 x 480. It needs an offscreen OpenGL backend, chosen before ``mujoco`` is first imported, since
+  MuJoCo reads ``MUJOCO_GL`` then. So the first env of a process chooses one, whatever its ``render_mode``, as an
+  env made later may render (``check_env`` makes one): :func:`acrobot_mj.viz.gl.ensure_backend`, a probe in a
+  subprocess of a second or two (this module imports ``mujoco`` only inside the env). A set ``MUJOCO_GL`` is
+  respected; if ``mujoco`` was imported first, rendering needs a display or ``MUJOCO_GL``. Without a working
+  backend the envs that do not render work, and one that renders raises :class:`~acrobot_mj.errors.RenderError`
+  saying what to install.
 
 Gymnasium's ``Acrobot-v1`` differs: its angles are measured from hanging down (theta = 0 hangs; ours q = 0
 stands upright), its action is one of three elbow torques {-1, 0, +1} N m (ours: continuous torques on the
@@ -50,16 +61,18 @@ rewards closeness to the upright at rest and never ends on success).
 from __future__ import annotations
 
 import math
+import sys
 from collections import deque
+from collections.abc import Mapping
 
 import gymnasium
 import numpy as np
 
 from acrobot_mj.arm.builtin import DEFAULT, arm_from
-from acrobot_mj.errors import ParameterError, positive_number
+from acrobot_mj.errors import AcrobotError, ParameterError, RenderError, positive_number
 
 __all__ = ["ENV_ID", "TORQUE_BOUND", "MAX_SPEED", "RESET_NOISE", "FRAME_SKIP", "MAX_EPISODE_STEPS",
-           "REWARD_WEIGHTS", "VerticalAcrobotEnv"]
+           "REWARD_WEIGHTS", "SpaceTypeError", "VerticalAcrobotEnv"]
 
 ENV_ID = "acrobot_mj/VerticalAcrobot-v0"
 TORQUE_BOUND = 1000.0  #: action bound [N m] of a motor whose link sets no torque_limit
@@ -68,6 +81,36 @@ RESET_NOISE = 0.01  #: half-width of the uniform reset offset of every angle [ra
 FRAME_SKIP = 10  #: MuJoCo steps per env step
 MAX_EPISODE_STEPS = 1000  #: env steps per episode of the registered env (10 s at the defaults)
 REWARD_WEIGHTS = (1.0, 0.1, 0.001)  #: weights of the squared wrapped angles, rates and normalized torques
+_OPTIONS = ("initial_state",)  #: the keys ``reset(options=...)`` takes
+_NO_BACKEND: list = []  # why no offscreen backend could be chosen before mujoco's first import, if none could
+
+
+class SpaceTypeError(AcrobotError, TypeError):
+    """An action that is not real numbers, or reset options that are not a dict."""
+
+
+def _choose_backend() -> None:
+    """Choose the offscreen OpenGL backend (:func:`acrobot_mj.viz.gl.ensure_backend`) while MuJoCo, which reads
+    ``MUJOCO_GL`` at its first import, is not imported yet and ``MUJOCO_GL`` is unset: an env made later in the
+    process may render. A failure is kept for the first env that renders; the others do not need a backend."""
+    from acrobot_mj.viz.gl import check_variable, ensure_backend
+
+    if "mujoco" in sys.modules or check_variable():
+        return
+    try:
+        ensure_backend()
+    except RenderError as exc:
+        _NO_BACKEND.append(str(exc))
+
+
+def _real_numbers(value) -> np.ndarray | None:
+    """``value`` as a float array if it holds only real numbers (int or float), else None; a ragged sequence
+    gives an empty array."""
+    try:
+        a = np.asarray(value)
+    except ValueError:  # ragged: not an array of any shape
+        return np.empty(0)
+    return a.astype(float) if a.dtype.kind in "iuf" else None
 
 
 class VerticalAcrobotEnv(gymnasium.Env):
@@ -110,17 +153,19 @@ class VerticalAcrobotEnv(gymnasium.Env):
             raise ParameterError(f"reset_noise must be a finite number >= 0 [rad, rad/s], got {reset_noise!r}")
         self.arm = arm_from(arm)
         self.render_mode = render_mode
+        _choose_backend()
         if render_mode is not None:
+            if _NO_BACKEND:
+                raise RenderError(_NO_BACKEND[0])
             from acrobot_mj.viz.gl import require_rendering
 
-            require_rendering()  # before mujoco's first import: it reads MUJOCO_GL then
+            require_rendering()
         import mujoco
 
         from acrobot_mj.arm.model import load_arm
         from acrobot_mj.controllers.planned import hanging_state
         from acrobot_mj.sim.arm_runner import ArmHandles
 
-        self._mujoco = mujoco
         self.frame_skip, self.timestep = int(frame_skip), positive_number("timestep", timestep)
         self.dt = self.frame_skip * self.timestep
         self.max_speed, self.reset_noise = positive_number("max_speed", max_speed), float(reset_noise)
@@ -142,6 +187,14 @@ class VerticalAcrobotEnv(gymnasium.Env):
         self._steps = 0
         self._history: deque = deque()  # (t, z, tau) of the last TRAIL seconds, for render()
         self._h.set_state(self.model, self.data, self._hanging)
+
+    def __getstate__(self) -> dict:
+        """Everything but the renderer (an OpenGL context): a copy makes its own when it first renders."""
+        return {**self.__dict__, "_renderer": None}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.model = self.data.model  # one MjModel, the one the copied MjData was made for, as in the original
 
     # --- the state -----------------------------------------------------------------------------------------
 
@@ -166,17 +219,25 @@ class VerticalAcrobotEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start near hanging (module doc); ``options={"initial_state": z}`` starts at z [rad, rad/s] instead."""
+        import mujoco
+
+        if options is not None and not isinstance(options, Mapping):
+            raise SpaceTypeError(f"options must be None or a dict with the key 'initial_state', got {options!r}")
+        unknown = [key for key in options or {} if key not in _OPTIONS]
+        if unknown:
+            raise ParameterError(f"unknown option {', '.join(map(repr, unknown))}; the only option is 'initial_state'")
         super().reset(seed=seed)
         n = self.arm.n
         given = (options or {}).get("initial_state")
         if given is None:
             z0 = self._hanging + self.np_random.uniform(-self.reset_noise, self.reset_noise, size=2 * n)
         else:
-            z0 = np.asarray(given, dtype=float)
-            if z0.shape != (2 * n,) or not np.all(np.isfinite(z0)) or np.any(np.abs(z0[n:]) > self.max_speed):
-                raise ParameterError(f"initial_state must be {2 * n} finite numbers (q, qdot), rates within max_speed"
-                                     f" = {self.max_speed:g} rad/s, got {given!r}")
-        self._mujoco.mj_resetData(self.model, self.data)  # also clears MuJoCo's warning counters
+            z0 = _real_numbers(given)
+            if (z0 is None or z0.shape != (2 * n,) or not np.all(np.isfinite(z0))
+                    or np.any(np.abs(z0[n:]) > self.max_speed)):
+                raise ParameterError(f"initial_state must be {2 * n} finite numbers (q, qdot) [rad, rad/s],"
+                                     f" rates within max_speed = {self.max_speed:g} rad/s, got {given!r}")
+        mujoco.mj_resetData(self.model, self.data)  # also clears MuJoCo's warning counters
         self._h.set_state(self.model, self.data, z0)
         self._steps = 0
         z, tau = self._h.state(self.data), np.zeros(len(self.arm.active))
@@ -186,26 +247,32 @@ class VerticalAcrobotEnv(gymnasium.Env):
 
     def step(self, action):
         """Hold the torques ``action`` [N m] (clipped to the Box) for ``frame_skip`` MuJoCo steps."""
+        import mujoco
+
         from acrobot_mj.arm.model import captured_mujoco_warnings
         from acrobot_mj.controllers.base import wrap_angle
         from acrobot_mj.sim.runner import _divergence_reason
 
         nu, n = len(self.arm.active), self.arm.n
-        a = np.asarray(action, dtype=float).reshape(-1)
+        a = _real_numbers(action)
+        if a is None:
+            raise SpaceTypeError("action must be real numbers (int or float), one torque [N m] per active joint"
+                                 f" ({nu} in all), got {action!r}")
+        a = a.reshape(-1)
         if a.shape != (nu,) or not np.all(np.isfinite(a)):
             raise ParameterError(f"action must be {nu} finite torques [N m] (one per active joint), got {action!r}")
         tau = np.clip(a, -self.torque_limits, self.torque_limits)
         before, t_before = self._h.state(self.data), float(self.data.time)
         self.data.ctrl[self._h.actuators] = tau
         with captured_mujoco_warnings():
-            self._mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+            mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
             self._steps += 1
             reason = _divergence_reason(self.data, self._steps * self.dt, self._h)
         z = self._h.state(self.data)
         if reason is None and np.any(np.abs(z[n:]) > self.max_speed):
             reason = f"a joint rate exceeds max_speed = {self.max_speed:g} rad/s: qdot = {z[n:].tolist()}"
         if reason is not None:
-            self._mujoco.mj_resetData(self.model, self.data)
+            mujoco.mj_resetData(self.model, self.data)
             self._h.set_state(self.model, self.data, before, time=t_before)
             self._steps -= 1
             info = {**self._info(before, tau), "termination": reason}
@@ -214,7 +281,7 @@ class VerticalAcrobotEnv(gymnasium.Env):
         cost = (w_q * float(np.sum(wrap_angle(z[:n]) ** 2)) + w_v * float(np.sum(z[n:] ** 2))
                 + w_u * float(np.sum((tau / self.torque_limits) ** 2)))
         self._remember(z, tau)
-        self._mujoco.mj_kinematics(self.model, self.data)  # mj_step leaves the positions of its last stage start
+        mujoco.mj_kinematics(self.model, self.data)  # mj_step leaves the positions of its last stage start
         return self._observation(z), -cost, False, False, self._info(z, tau)
 
     def render(self):

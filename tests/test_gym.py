@@ -1,9 +1,11 @@
 """The Gymnasium environment acrobot_mj.gym: Gymnasium's checker, the spaces of any arm, seeded resets, the reward
-and observation against the state, the physics against the runner, divergence, and the picture."""
+and observation against the state, the physics against the runner, divergence, copies, and the picture."""
 
+import copy
 import dataclasses
 import math
 import os
+import pickle
 import subprocess
 import sys
 
@@ -60,6 +62,54 @@ def test_make_without_importing_the_module_first():
                          env={**os.environ, "MUJOCO_GL": "disable"})
     assert run.returncode == 0, run.stderr
     assert run.stdout.split() == ["1000", "(9,)", "(2,)"]
+
+
+def _headless_python(code):
+    """Run ``code`` in a fresh Python with neither MUJOCO_GL nor a display; returns the finished process."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
+
+
+@pytest.mark.render
+@pytest.mark.usefixtures("gl_backend")
+def test_check_env_passes_without_a_display_or_mujoco_gl():
+    """The env chooses the offscreen backend itself before MuJoCo's first import, as the CLI does: check_env,
+    which makes a second env with render_mode="rgb_array" after the first has imported mujoco, renders."""
+    code = ("import os, warnings, gymnasium\n"
+            "from gymnasium.utils.env_checker import check_env\n"
+            "import acrobot_mj.gym\n"
+            "env = gymnasium.make('acrobot_mj/VerticalAcrobot-v0')\n"
+            "with warnings.catch_warnings(record=True) as seen:\n"
+            "    warnings.simplefilter('always')\n"
+            "    check_env(env.unwrapped)\n"
+            "assert all('symmetric and normalized' in str(w.message) for w in seen), [str(w.message) for w in seen]\n"
+            "frame = gymnasium.make('acrobot_mj/VerticalAcrobot-v0', render_mode='rgb_array', width=64, height=48)\n"
+            "frame.reset(seed=0)\n"
+            "print(os.environ['MUJOCO_GL'], frame.render().shape)\n")
+    run = _headless_python(code)
+    assert run.returncode == 0, run.stderr
+    backend, shape = run.stdout.split(maxsplit=1)
+    assert backend in ("egl", "osmesa") and shape.strip() == "(48, 64, 3)"
+
+
+def test_without_an_offscreen_backend_only_rendering_is_refused():
+    """No backend renders (here: every probe fails, as without the OpenGL libraries): an env without render_mode
+    steps, one with render_mode="rgb_array" raises the RenderError that says what was tried and what to install."""
+    code = ("import acrobot_mj.viz.gl as gl\n"
+            "gl.probe = lambda backend, **kw: 'libEGL.so.1: cannot open shared object file'\n"
+            "from acrobot_mj.errors import RenderError\n"
+            "import acrobot_mj.gym as agym\n"
+            "env = agym.VerticalAcrobotEnv()\n"
+            "env.reset(seed=0)\n"
+            "assert env.step([1.0])[4]['time'] > 0\n"
+            "try:\n"
+            "    agym.VerticalAcrobotEnv(render_mode='rgb_array')\n"
+            "except RenderError as exc:\n"
+            "    print(exc)\n")
+    run = _headless_python(code)
+    assert run.returncode == 0, run.stderr
+    assert "no offscreen OpenGL backend works (tried egl: libEGL.so.1: cannot open" in run.stdout
+    assert "apt-get install" in run.stdout
 
 
 # --- spaces, resets, observation and reward -------------------------------------------------------------
@@ -151,6 +201,62 @@ def test_bad_arguments_are_refused_with_what_is_allowed():
         agym.VerticalAcrobotEnv(frame_skip=0)
     with pytest.raises(ParameterError, match="arm must be a built-in name .*paper.* or a .toml file"):
         agym.VerticalAcrobotEnv("no-such-arm")
+
+
+def test_bad_action_and_option_types_are_refused_with_what_is_allowed():
+    """Gymnasium's builtin types: a TypeError for a value that is not real numbers or options that are not a
+    dict, a ValueError for an unknown option or a bad initial_state; each message names what is allowed."""
+    env = agym.VerticalAcrobotEnv()
+    env.reset(seed=0)
+    refusal = r"action must be real numbers \(int or float\), one torque \[N m\] per active joint \(1 in all\)"
+    for action in ("abc", ["1.0"], [1.0 + 2.0j], np.array([1.0 + 0.0j]), [None], [True]):
+        with pytest.raises(TypeError, match=refusal):
+            env.step(action)
+    assert env.step(np.array([3], dtype=np.int64))[4]["torque"].tolist() == [3.0]  # integers are real numbers
+    for options in ([1, 2], "initial_state", 3):
+        with pytest.raises(TypeError, match=r"options must be None or a dict with the key 'initial_state'"):
+            env.reset(options=options)
+    with pytest.raises(ValueError, match=r"unknown option 'initial_sate'; the only option is 'initial_state'"):
+        env.reset(options={"initial_sate": [0.0] * 4})
+    for z in ("abc", [0.0, 0.0, 0.0, 1j], [[0.0] * 4]):
+        with pytest.raises(ValueError, match=r"initial_state must be 4 finite numbers \(q, qdot\) \[rad, rad/s\]"):
+            env.reset(options={"initial_state": z})
+    assert env.reset(options={})[1]["time"] == 0.0 and env.reset(options=None)[1]["time"] == 0.0
+
+
+# --- copies ---------------------------------------------------------------------------------------------
+
+
+def _trajectory(env, actions):
+    """The observations, rewards, terminations, states and times of ``env`` stepped with ``actions``, and the
+    state of the unseeded reset after them."""
+    steps = [env.step(a) for a in actions]
+    after_reset = env.reset()[1]["state"]
+    return (np.array([s[0] for s in steps]), np.array([s[1] for s in steps]), np.array([s[2] for s in steps]),
+            np.array([s[4]["state"] for s in steps]), np.array([s[4]["time"] for s in steps]), after_reset)
+
+
+@pytest.mark.parametrize("duplicate", [lambda e: pickle.loads(pickle.dumps(e)), copy.deepcopy],
+                         ids=["pickle", "deepcopy"])
+def test_a_copy_continues_the_same_trajectory_bit_for_bit(duplicate, rng):
+    """A copy taken mid-episode, given the same actions, repeats the original's observations, rewards, states and
+    times exactly, and its unseeded reset draws the same start (the generator is copied too). The original runs
+    first and alone, so a copy that shared state with it would start elsewhere. The wrapped env of
+    gymnasium.make copies too, with its step count."""
+    env = gymnasium.make(agym.ENV_ID, arm=THREE, max_episode_steps=500)
+    env.reset(seed=4)
+    for a in rng.uniform(-300, 300, (30, 2)):
+        env.step(a)
+    twin = duplicate(env)
+    assert twin.unwrapped is not env.unwrapped and twin.unwrapped.data is not env.unwrapped.data
+    assert twin.unwrapped.data.model is twin.unwrapped.model is not env.unwrapped.model
+    assert twin.get_wrapper_attr("_elapsed_steps") == 30
+    actions = rng.uniform(-300, 300, (200, 2))
+    ours = _trajectory(env, actions)
+    theirs = _trajectory(twin, actions)
+    for a, b in zip(ours, theirs):
+        assert np.array_equal(a, b)
+    assert ours[4][-1] > ours[4][0] + 1.5 and not np.array_equal(ours[3][0], ours[3][-1])  # the arm moved on
 
 
 # --- failure ends the episode ---------------------------------------------------------------------------
@@ -255,6 +361,10 @@ def test_render_draws_the_current_state_like_the_videos():
     assert rows_u.mean() + 20 < rows_h.mean()  # link 1 above the shoulder when upright, below it when hanging
     for _ in range(20):
         env.step([200.0])
-    assert np.abs(env.render().astype(int) - upright).mean() > 0.1  # the picture follows the state
+    moved = env.render()
+    assert np.abs(moved.astype(int) - upright).mean() > 0.1  # the picture follows the state
+    twin = pickle.loads(pickle.dumps(env))  # with its own renderer, made when it first renders
+    assert np.array_equal(twin.render(), moved)
+    twin.close()
     env.close()
     env.close()
