@@ -7,7 +7,7 @@ Prints one JSON object (medians over the repeats); see acrobot_mj.studies.search
 
 import argparse
 
-from acrobot_mj.cli import print_json
+from acrobot_mj.cli._common import print_json
 from acrobot_mj.studies.search import benchmark
 
 if __name__ == "__main__":

@@ -76,3 +76,14 @@ def test_robustness_limits_script_backs_the_readme():
     assert len(q2) == 4 and all(a < b for a, b in zip(q2, q2[1:]))  # grows with the friction
     quoted = ", ".join(f"{v['max_q2']:.2f} rad at {c} N m" for c, v in cyc.items())
     assert quoted in readme
+
+
+def test_bench_search_script_prints_its_measurements(tmp_path):
+    """scripts/bench_search.py at a tiny size: one JSON object of the sizes asked for, every rate positive."""
+    import json
+
+    out = json.loads(run("bench_search.py", "--candidates", 16, "--repeats", 2, "--bare-steps", 200,
+                         cwd=tmp_path).stdout)
+    assert out["candidates"] == 16 and out["repeats"] == 2
+    assert all(len(v) == 2 for v in out["per_repeat"].values())
+    assert min(out["candidate_steps_per_s"], out["candidates_per_s"], out["bare_steps_per_s"], out["speedup"]) > 0
