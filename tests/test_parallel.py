@@ -1,11 +1,14 @@
 """The parallel engine (acrobot_mj.studies.parallel): the same results in this process, on a local Dask cluster and
 on a Dask scheduler with two workers on localhost (started here as `dask scheduler` and `dask worker` processes)."""
 
+import contextlib
+import http.server
 import json
 import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -175,6 +178,72 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(main_cli, monkeypatch, 
     assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1, err
     assert "--scheduler tcp://127.0.0.1:" in err and "cannot reach a Dask scheduler" in err
     assert time.monotonic() - t0 < 10 and not (tmp_path / "o").exists()
+
+
+@contextlib.contextmanager
+def _not_a_scheduler(kind):
+    """The port of a server on localhost that accepts connections but does not speak Dask: ``silent`` (never
+    replies), ``http`` (python's http.server) or ``garbage`` (answers every connection with 0xff bytes)."""
+    if kind == "http":
+        class Quiet(http.server.SimpleHTTPRequestHandler):
+            def log_message(self, *args):
+                pass
+
+        server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
+        thread = threading.Thread(target=server.serve_forever, daemon=True)
+        thread.start()
+        try:
+            yield server.server_address[1]
+        finally:
+            server.shutdown()
+            server.server_close()
+        return
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+    held = []
+
+    def serve():
+        while True:
+            try:
+                conn, _ = listener.accept()
+            except OSError:  # closed at the end
+                return
+            held.append(conn)
+            if kind == "garbage":
+                with contextlib.suppress(OSError):
+                    conn.sendall(b"\xff" * 4096)
+
+    threading.Thread(target=serve, daemon=True).start()
+    try:
+        yield listener.getsockname()[1]
+    finally:
+        listener.close()
+        for conn in held:
+            conn.close()
+
+
+@pytest.mark.parametrize("kind, command", [
+    ("silent", ["robustness", "--controllers", "spong", "--categories", "torque_noise", "--levels", "2", "--reps", "1"]),
+    ("http", ["robustness", "--controllers", "spong", "--categories", "torque_noise", "--levels", "2", "--reps", "1"]),
+    ("garbage", ["robustness", "--controllers", "spong", "--categories", "torque_noise", "--levels", "2", "--reps", "1"]),
+    ("silent", ["search", "optimize", "--arm", "three-link-passive-first", "--budget", "100"]),
+    ("http", ["search", "optimize", "--arm", "three-link-passive-first", "--budget", "100"]),
+])
+def test_an_address_that_does_not_speak_dask_is_one_line_and_exit_2(kind, command, tmp_path):
+    """A port that accepts connections but never answers, or answers as something else (a web server, noise):
+    the command stops with one line naming the address, within seconds, and writes nothing."""
+    with _not_a_scheduler(kind) as port:
+        address = f"tcp://127.0.0.1:{port}"
+        t0 = time.monotonic()
+        run = subprocess.run([BIN / "acrobot-mj", *command, "--scheduler", address, "--out-dir", "o"],
+                             capture_output=True, text=True, cwd=tmp_path, timeout=120)
+        elapsed = time.monotonic() - t0
+    assert run.returncode == 2 and run.stdout == "", (run.returncode, run.stdout, run.stderr[-2000:])
+    assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr, run.stderr[-2000:]
+    assert f"--scheduler {address}" in run.stderr and "memory" not in run.stderr
+    assert "does not answer as a Dask scheduler" in run.stderr
+    assert elapsed < 30 and not (tmp_path / "o").exists()
 
 
 def _dies_once(task):

@@ -227,16 +227,17 @@ def _cause(exc: BaseException) -> BaseException:
 
 def connect(address: str):
     """A ``distributed.Client`` of the scheduler at ``address`` with at least one worker; a ParameterError (one
-    line) if it cannot be reached within :data:`CONNECT_TIMEOUT` s or has no worker within
+    line) if it cannot be reached within :data:`CONNECT_TIMEOUT` s, does not answer as a Dask scheduler within
+    that time (a server of something else, a port that never replies), or has no worker within
     :data:`WORKER_TIMEOUT` s."""
     from distributed import Client
 
+    _check_is_scheduler(address)
     try:
         client = Client(address, timeout=CONNECT_TIMEOUT)
-    except (OSError, ValueError, TypeError) as exc:  # refused, timed out, or not an address
-        raise ParameterError(f"--scheduler {address}: cannot reach a Dask scheduler there within"
-                             f" {CONNECT_TIMEOUT:g} s ({type(exc).__name__}: {' '.join(str(exc).split())}); give its"
-                             " address as tcp://HOST:PORT (`dask scheduler` prints it)") from None
+    except Exception as exc:  # it answered the probe, then went away
+        raise ParameterError(f"--scheduler {address}: cannot connect to the Dask scheduler there"
+                             f" ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
     try:
         client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
     except (OSError, TimeoutError):
@@ -244,6 +245,75 @@ def connect(address: str):
         raise ParameterError(f"--scheduler {address}: the scheduler has no worker after {WORKER_TIMEOUT:g} s; start"
                              f" some with `dask worker {address}`") from None
     return client
+
+
+def _check_is_scheduler(address: str) -> None:
+    """Ask ``address`` who it is (Dask's handshake, then its ``identity`` message); a ParameterError (one line)
+    unless a Dask scheduler answers: the connection must open within :data:`CONNECT_TIMEOUT` s and the answer
+    come within as many more. (``distributed.Client``'s timeout does not cover its handshake: a server that
+    accepts the connection and never replies holds it forever, and one that sends other bytes is read as frames
+    of any size.)"""
+    import asyncio
+    import threading
+
+    from distributed.comm import parse_address, registry
+
+    stage, outcome = ["connect"], {}
+
+    async def ask():
+        scheme, loc = parse_address(address)
+        connector = registry.get_backend(scheme).get_connector()
+        comm = await asyncio.wait_for(connector.connect(loc, deserialize=True), CONNECT_TIMEOUT)
+        stage[0] = "answer"
+        try:
+            return await asyncio.wait_for(_identity(comm), CONNECT_TIMEOUT)
+        finally:
+            comm.abort()
+
+    def run():  # in a thread of its own: this works whether or not the caller runs an event loop
+        try:
+            outcome["reply"] = asyncio.run(ask())
+        except BaseException as exc:  # noqa: BLE001 - reported below, in the caller's thread
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=run, name="acrobot-mj scheduler probe", daemon=True)
+    thread.start()
+    thread.join(2 * CONNECT_TIMEOUT + 5)  # the timeouts of ask() end the thread first
+    exc = outcome.get("error", None if "reply" in outcome else TimeoutError())
+    if stage[0] == "connect" and exc is not None:
+        if not isinstance(exc, (OSError, ValueError, TypeError)):  # refused, timed out, or not an address
+            raise exc
+        while exc.__cause__ is not None:  # distributed's CommClosedError wraps the socket's error
+            exc = exc.__cause__
+        why = (f"no connection within {CONNECT_TIMEOUT:g} s" if isinstance(exc, TimeoutError)
+               else f"{type(exc).__name__}: {' '.join(str(exc).split())}")
+        raise ParameterError(f"--scheduler {address}: cannot reach a Dask scheduler there ({why}); give its address"
+                             " as tcp://HOST:PORT (`dask scheduler` prints it)") from None
+    if exc is not None and not isinstance(exc, Exception):  # e.g. Ctrl-C
+        raise exc
+    reply = outcome.get("reply")
+    kind = reply.get("type") if isinstance(reply, dict) else None
+    if kind == "Scheduler":
+        return
+    what = (f"it answers as a Dask {kind}, not as the scheduler" if isinstance(kind, str) and kind
+            else f"no answer within {CONNECT_TIMEOUT:g} s" if isinstance(exc, TimeoutError)
+            else "it closed the connection without answering" if isinstance(exc, OSError)
+            else "it accepts connections but answers something else")
+    raise ParameterError(f"--scheduler {address}: {address} does not answer as a Dask scheduler ({what}); give the"
+                         " address that `dask scheduler` prints, as tcp://HOST:PORT") from None
+
+
+async def _identity(comm):
+    """The ``identity`` reply of the Dask server at the other end of ``comm``, after Dask's handshake (as
+    ``distributed.comm.connect`` does it)."""
+    local = comm.handshake_info()
+    await comm.write(local)
+    comm.remote_info = await comm.read()
+    comm.remote_info["address"], local["address"] = comm.peer_address, comm.local_address
+    comm.local_info = local
+    comm.handshake_options = comm.handshake_configuration(comm.local_info, comm.remote_info)
+    await comm.write({"op": "identity", "reply": True})
+    return await comm.read()
 
 
 def map_prefix(engine: Engine | None, fn: Callable, tasks, **kwargs) -> tuple[list, bool]:
