@@ -5,6 +5,7 @@ import contextlib
 import http.server
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import background
 from acrobot_mj.studies import parallel
 from acrobot_mj.studies.parallel import Engine, TaskError, run_tasks
 
@@ -29,7 +31,8 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def scheduler(tmp_path_factory):
-    """The address of a Dask scheduler on localhost with two one-thread workers (killed at the end)."""
+    """The address of a Dask scheduler on localhost with two one-thread workers (killed at the end, also when
+    the run is interrupted: tests/background.py)."""
     from distributed import Client
 
     # numba's kernels are written to its disk cache first: the workers and CLI runs load them instead of compiling
@@ -39,11 +42,11 @@ def scheduler(tmp_path_factory):
     address = f"tcp://127.0.0.1:{port}"
     log = open(tmp_path_factory.mktemp("dask") / "dask.log", "w")
     env = os.environ | {"PYTHONPATH": str(Path(__file__).parent)}  # both unpickle this module's functions
-    procs = [subprocess.Popen([BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                              stdout=log, stderr=log, env=env)]
+    procs = [background.start([BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], stdout=log, stderr=log, env=env)]
     try:
         for _ in range(2):
-            procs.append(subprocess.Popen([BIN / "dask", "worker", address, "--nworkers", "1", "--nthreads", "1",
+            procs.append(background.start([BIN / "dask", "worker", address, "--nworkers", "1", "--nthreads", "1",
                                            "--no-dashboard", "--no-nanny"], stdout=log, stderr=log, env=env))
         deadline = time.monotonic() + 60
         while True:
@@ -57,9 +60,32 @@ def scheduler(tmp_path_factory):
         yield address
     finally:
         for p in procs:  # no nanny: each worker is the process itself, and nothing is left behind
-            p.kill()
-            p.wait(timeout=20)
+            background.stop(p)
         log.close()
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process groups from /proc")
+@pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGKILL])
+def test_a_background_process_dies_with_an_interrupted_or_killed_test_run(how):
+    """What the scheduler fixture starts (tests/background.py) is gone when the test run is stopped: by Ctrl-C
+    (at-exit cleanup) or killed outright (Linux's parent-death signal)."""
+    code = ("import sys, time; sys.path.insert(0, sys.argv[1]); import background;"
+            " p = background.start([sys.executable, '-c', 'import time; time.sleep(120)']);"
+            " print(p.pid, flush=True); time.sleep(120)")
+    run = subprocess.Popen([sys.executable, "-c", code, str(Path(__file__).parent)], stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(run.stdout.readline())
+        assert _group(child) == [child]
+        run.send_signal(how)
+        run.wait(timeout=30)
+        deadline = time.monotonic() + 10
+        while _group(child) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _group(child) == []
+    finally:
+        run.kill()
+        run.wait()
+        run.stdout.close()
 
 
 def _draw(seed):
@@ -182,18 +208,25 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(main_cli, monkeypatch, 
 
 @contextlib.contextmanager
 def _not_a_scheduler(kind):
-    """The port of a server on localhost that accepts connections but does not speak Dask: ``silent`` (never
-    replies), ``http`` (python's http.server) or ``garbage`` (answers every connection with 0xff bytes)."""
+    """``(port, accepted)`` of a server on localhost that accepts connections but does not speak Dask: ``silent``
+    (never replies), ``http`` (python's http.server) or ``garbage`` (answers every connection with 0xff bytes);
+    ``accepted`` gets the time.monotonic() of each connection it accepts."""
+    accepted = []
     if kind == "http":
         class Quiet(http.server.SimpleHTTPRequestHandler):
             def log_message(self, *args):
                 pass
 
-        server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
+        class Server(http.server.ThreadingHTTPServer):
+            def verify_request(self, request, client_address):
+                accepted.append(time.monotonic())
+                return True
+
+        server = Server(("127.0.0.1", 0), Quiet)
         thread = threading.Thread(target=server.serve_forever, daemon=True)
         thread.start()
         try:
-            yield server.server_address[1]
+            yield server.server_address[1], accepted
         finally:
             server.shutdown()
             server.server_close()
@@ -209,6 +242,7 @@ def _not_a_scheduler(kind):
                 conn, _ = listener.accept()
             except OSError:  # closed at the end
                 return
+            accepted.append(time.monotonic())
             held.append(conn)
             if kind == "garbage":
                 with contextlib.suppress(OSError):
@@ -216,34 +250,79 @@ def _not_a_scheduler(kind):
 
     threading.Thread(target=serve, daemon=True).start()
     try:
-        yield listener.getsockname()[1]
+        yield listener.getsockname()[1], accepted
     finally:
         listener.close()
         for conn in held:
             conn.close()
 
 
-@pytest.mark.parametrize("kind, command", [
-    ("silent", ["robustness", "--controllers", "spong", "--categories", "torque_noise", "--levels", "2", "--reps", "1"]),
-    ("http", ["robustness", "--controllers", "spong", "--categories", "torque_noise", "--levels", "2", "--reps", "1"]),
-    ("garbage", ["robustness", "--controllers", "spong", "--categories", "torque_noise", "--levels", "2", "--reps", "1"]),
-    ("silent", ["search", "optimize", "--arm", "three-link-passive-first", "--budget", "100"]),
-    ("http", ["search", "optimize", "--arm", "three-link-passive-first", "--budget", "100"]),
-])
+_ROBUSTNESS = ["robustness", "--controllers", "spong", "--categories", "torque_noise", "--levels", "2", "--reps", "1"]
+_OPTIMIZE = ["search", "optimize", "--arm", "three-link-passive-first", "--budget", "100"]
+
+
+@pytest.mark.parametrize("kind, command", [("silent", _ROBUSTNESS), ("http", _ROBUSTNESS), ("garbage", _ROBUSTNESS),
+                                           ("silent", _OPTIMIZE), ("http", _OPTIMIZE)])
 def test_an_address_that_does_not_speak_dask_is_one_line_and_exit_2(kind, command, tmp_path):
     """A port that accepts connections but never answers, or answers as something else (a web server, noise):
-    the command stops with one line naming the address, within seconds, and writes nothing."""
-    with _not_a_scheduler(kind) as port:
+    the command stops with one line naming the address, at most two connect timeouts after it connected (the
+    connection, then the answer), and writes nothing."""
+    with _not_a_scheduler(kind) as (port, accepted):
         address = f"tcp://127.0.0.1:{port}"
         t0 = time.monotonic()
         run = subprocess.run([BIN / "acrobot-mj", *command, "--scheduler", address, "--out-dir", "o"],
                              capture_output=True, text=True, cwd=tmp_path, timeout=120)
-        elapsed = time.monotonic() - t0
+        end = time.monotonic()
     assert run.returncode == 2 and run.stdout == "", (run.returncode, run.stdout, run.stderr[-2000:])
     assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr, run.stderr[-2000:]
     assert f"--scheduler {address}" in run.stderr and "memory" not in run.stderr
     assert "does not answer as a Dask scheduler" in run.stderr
-    assert elapsed < 30 and not (tmp_path / "o").exists()
+    assert accepted and end - accepted[0] < 2 * parallel.CONNECT_TIMEOUT + 5, (end - accepted[0], end - t0)
+    assert end - t0 < 60 and not (tmp_path / "o").exists()
+
+
+def _group(pgid: int) -> list[int]:
+    """The live processes (not zombies) of process group ``pgid``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat.rsplit(")", 1)[1].split()  # after "pid (name)": state, ppid, pgrp, ...
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                found.append(int(entry.name))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process groups from /proc")
+@pytest.mark.parametrize("after", [1.0, 6.0])  # while the workers start, and while they run
+def test_ctrl_c_on_robustness_is_one_line_and_leaves_no_process(after, tmp_path):
+    """Ctrl-C at a terminal signals the whole process group: the command's local Dask workers too. The command
+    stops with its one line, no worker prints a traceback, and no process of the group is left."""
+    cmd = [BIN / "acrobot-mj", "robustness", "--controllers", "spong", "--categories", "torque_noise", "--levels",
+           "3", "--reps", "1", "--jobs", "2"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                         start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(_group(p.pid)) < 3:  # the command and at least two more: its worker processes have started
+            assert p.poll() is None and time.monotonic() < deadline, "no worker started"
+            time.sleep(0.1)
+        time.sleep(after)
+        os.killpg(p.pid, signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+        deadline = time.monotonic() + 20
+        while _group(p.pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        left = _group(p.pid)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err[-3000:]
+    assert err.startswith("acrobot-mj robustness: interrupted") and out == ""
+    assert left == []
 
 
 def _dies_once(task):

@@ -85,7 +85,7 @@ class Engine:
         self.scheduler = scheduler
         self.in_process = in_process
         self.threads = threads
-        self._client = self._cluster = None
+        self._client = self._cluster = self._loop = None
 
     def __enter__(self) -> "Engine":
         return self
@@ -101,11 +101,16 @@ class Engine:
 
     def close(self) -> None:
         """Disconnect from the scheduler; shut the local cluster down."""
-        client, cluster, self._client, self._cluster = self._client, self._cluster, None, None
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        client, cluster, loop = self._client, self._cluster, self._loop
+        self._client = self._cluster = self._loop = None
+        try:
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+        finally:
+            if loop is not None:
+                loop.stop()
 
     def _start(self, n_tasks: int):
         if self._client is not None:
@@ -120,9 +125,14 @@ class Engine:
         n = min(self.jobs, max(1, n_tasks))  # no idle workers: each one costs a process and its memory
         threads = str(self.threads or max(1, cores() // n))
         # the dashboard on a free port: the default 8787 may be taken by another local cluster (a second command)
-        self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                     silence_logs=logging.CRITICAL, env={"NUMBA_NUM_THREADS": threads})
-        self._client = Client(self._cluster)
+        from acrobot_mj._deferred import signals_deferred
+
+        with signals_deferred():  # an interrupted start would leave the cluster half made, to fail at exit
+            self._loop = _loop_deaf_to_ctrl_c()
+            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                         silence_logs=logging.CRITICAL, env={"NUMBA_NUM_THREADS": threads},
+                                         loop=self._loop.loop)
+            self._client = Client(self._cluster)
         return self._client
 
     def map(self, fn: Callable, tasks: Iterable, *, progress: bool = False, desc: str = "tasks",
@@ -214,6 +224,30 @@ class Engine:
             if pending:
                 client.cancel(list(pending))
             raise
+
+
+def _loop_deaf_to_ctrl_c():
+    """A started ``distributed.utils.LoopRunner`` whose event-loop thread blocks SIGINT, for a local cluster.
+
+    The threads that thread starts, and the worker processes they spawn, inherit the blocked signal: Ctrl-C at a
+    terminal, sent to the whole process group, reaches this process alone, which cancels the tasks and shuts
+    the cluster down (its workers would otherwise each die printing a KeyboardInterrupt traceback)."""
+    import signal
+    from multiprocessing import resource_tracker
+
+    from distributed.utils import LoopRunner
+
+    runner = LoopRunner()
+    if not hasattr(signal, "pthread_sigmask"):  # Windows: no signal masks (and no process groups to signal)
+        runner.start()
+        return runner
+    resource_tracker.ensure_running()  # started later, from the loop, it would unblock SIGINT in that thread
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        runner.start()  # the thread is created here, with this thread's mask
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+    return runner
 
 
 def _cause(exc: BaseException) -> BaseException:
