@@ -3,6 +3,7 @@
 import csv
 import functools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -426,3 +427,43 @@ def test_readme_optimize_result_reproduces():
             for name, p, c in (("the paper's (26)", "(0.5, 9, 5)", paper),
                                ("search best", f"({best['p1']:.4f}, {best['p2']:.3f}, {best['p3']:.3f})", best))]
     assert marked_block(page, "search").strip().splitlines()[2:] == rows  # the page's table, row by row
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="finds the worker processes in /proc")
+def test_sigterm_stops_search_optimize_as_every_command_stops(tmp_path):
+    """SIGTERM (or SIGHUP) is not Ctrl-C: the search does not keep and write what it found, it stops with the one
+    line and exit status 128 + 15 of every command, and writes nothing. Sent while the candidates are evaluated
+    (on two local Dask workers: their processes show that the evaluation has begun)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    def workers(pid):
+        found = []
+        for entry in Path("/proc").iterdir():
+            try:
+                stat = (entry / "stat").read_text()
+                if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"spawn_main" in (entry / "cmdline").read_bytes():
+                    found.append(entry.name)
+            except (OSError, ValueError):
+                continue
+        return found
+
+    p = subprocess.Popen([Path(sys.executable).parent / "acrobot-mj", "search", "optimize", "--arm",
+                          "three-link-passive-first", "--budget", "4000", "--jobs", "2", "--out-dir", "o"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 120
+        while len(workers(p.pid)) < 2:
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+            time.sleep(0.1)
+        time.sleep(1.0)
+        p.send_signal(signal.SIGTERM)
+        out, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+        p.wait()
+    assert p.returncode == 128 + signal.SIGTERM, (p.returncode, out, err[-2000:])
+    assert len(err.strip().splitlines()) == 1 and err.startswith("acrobot-mj search: terminated by SIGTERM"), err
+    assert out == "" and not list((tmp_path / "o").glob("*"))

@@ -511,13 +511,14 @@ def optimize(arm, *, max_torque: float = DEFAULT_MAX_TORQUE, budget: int = 20000
     so far keeping their turns, spread shrinking from 5 % to 0.3 % of the box, the rest of the budget a last
     cloud; exactly ``budget`` candidates. Every reported candidate is re-run in MuJoCo for switch time +
     ``settle`` [s] (best first, near-duplicates skipped) and kept only if MuJoCo agrees: switched, switch time
-    within 10 ms, every motor's peak torque up to the switch <= max_torque, balanced. Ctrl-C keeps what was found.
+    within 10 ms, every motor's peak torque up to the switch <= max_torque, balanced. Ctrl-C keeps what was found;
+    SIGTERM and SIGHUP propagate (:func:`~acrobot_mj.studies.parallel.is_ctrl_c`).
     ``jobs``, ``scheduler``: where the chunks of candidates are evaluated
     (:class:`~acrobot_mj.studies.parallel.Engine`); every candidate is drawn here, so the result is the same.
     """
     from scipy.stats import qmc
 
-    from acrobot_mj.studies.parallel import Engine
+    from acrobot_mj.studies.parallel import Engine, is_ctrl_c
 
     arm = _arm(arm)
     max_torque, threshold, horizon = (positive_number(name, v) for name, v in (
@@ -583,7 +584,9 @@ def optimize(arm, *, max_torque: float = DEFAULT_MAX_TORQUE, budget: int = 20000
             row["robustness_1pct"] = robustness(arm, allev.plans[i], rel=0.01, seed=seed, horizon=horizon)[
                 "switched_fraction"] if row["agrees"] else None
             (candidates if row["agrees"] else rejected).append(row)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        if not is_ctrl_c(exc):  # SIGTERM, SIGHUP: the command stops
+            raise
         interrupted = True
     return ArmOptimizeResult(candidates, rejected, allev, interrupted)
 

@@ -32,7 +32,7 @@ from typing import Callable, Iterable
 from acrobot_mj.errors import AcrobotError, ParameterError
 
 __all__ = ["CONNECT_TIMEOUT", "WORKER_TIMEOUT", "RETRIES", "IN_FLIGHT", "TaskError", "Engine", "map_prefix", "run_tasks",
-           "cores"]
+           "cores", "is_ctrl_c"]
 
 #: seconds to reach a scheduler before giving up [s]
 CONNECT_TIMEOUT = 5.0
@@ -350,13 +350,25 @@ async def _identity(comm):
     return await comm.read()
 
 
+def is_ctrl_c(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is Ctrl-C (SIGINT), after which a search stops and keeps what it found, rather
+    than SIGTERM or SIGHUP (:class:`acrobot_mj.cli._common.Terminated`, with its ``signum``), which stop the
+    command as every command stops."""
+    import signal
+
+    return isinstance(exc, KeyboardInterrupt) and getattr(exc, "signum", signal.SIGINT) == signal.SIGINT
+
+
 def map_prefix(engine: Engine | None, fn: Callable, tasks, **kwargs) -> tuple[list, bool]:
     """:meth:`Engine.map` on ``engine`` (None: this process) that turns Ctrl-C into ``(results, True)``: the results
-    of the longest run of finished tasks from the first; else ``(all results, False)``."""
+    of the longest run of finished tasks from the first; else ``(all results, False)``. SIGTERM and SIGHUP
+    (:func:`is_ctrl_c`) propagate."""
     engine = Engine(jobs=1) if engine is None else engine
     try:
         return engine.map(fn, tasks, **kwargs), False
     except KeyboardInterrupt as exc:
+        if not is_ctrl_c(exc):
+            raise
         partial = getattr(exc, "partial", {})
         k = 0
         while k in partial:

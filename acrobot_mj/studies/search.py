@@ -850,13 +850,14 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
     Ctrl-C (KeyboardInterrupt) stops the stage it falls in and keeps what was found: during sampling or
     refinement the rest of the search is skipped and what was evaluated is verified; during verification the
     candidates and front points verified so far are kept and the rest is skipped. ``interrupted`` tells.
+    SIGTERM and SIGHUP (:func:`~acrobot_mj.studies.parallel.is_ctrl_c`) propagate.
 
     ``jobs``, ``scheduler``: where the chunks of candidates are evaluated
     (:class:`~acrobot_mj.studies.parallel.Engine`); every candidate is drawn here, so the result is the same.
     """
     from scipy.stats import qmc
 
-    from acrobot_mj.studies.parallel import Engine
+    from acrobot_mj.studies.parallel import Engine, is_ctrl_c
 
     max_torque, threshold, horizon = (positive_number(name, v) for name, v in (
         ("max_torque", max_torque), ("threshold", threshold), ("horizon", horizon)))
@@ -917,7 +918,9 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
             (candidates if row["agrees"] else rejected).append(row)
         for i in front_idx:
             front.append(verified(int(i), limit=None))
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        if not is_ctrl_c(exc):  # SIGTERM, SIGHUP: the command stops
+            raise
         interrupted = True
     return OptimizeResult(candidates, rejected, front, allev, interrupted)
 
