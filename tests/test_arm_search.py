@@ -197,3 +197,27 @@ def test_bad_arm_search_input_is_one_line(argv, message, capsys, tmp_path, monke
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
     assert not list(tmp_path.iterdir())
+
+
+def test_optimize_in_a_used_folder_leaves_exactly_this_run_s_plans(tmp_path):
+    """A folder holding a previous run's plan_1.json ... plan_5.json: after a run that confirms no plan (a torque
+    limit nothing meets), no plan file is left to pass for this run's; files the command does not write stay."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    old = {"joints": [{"joint": j, "p1": 0.5, "p2": 9.0, "p3": 5.0, "start": 0.0, "end_turns": -1} for j in (2, 3)]}
+    for rank in range(1, 6):
+        (tmp_path / f"plan_{rank}.json").write_text(json.dumps(old))
+    mine = {"plan_final.json": json.dumps(old), "plan_x.json": "mine", "notes.json": "{}"}
+    for name, text in mine.items():
+        (tmp_path / name).write_text(text)
+    run = subprocess.run([Path(sys.executable).parent / "acrobot-mj", "search", "optimize", "--arm", THREE,
+                          "--budget", "100", "--max-torque", "0.001", "--json", "--out-dir", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    rep = json.loads(run.stdout)
+    written = {Path(c["plan_file"]).name for c in rep["candidates"]}
+    left = {p.name for p in tmp_path.glob("plan_*.json")} - set(mine)
+    assert left == written == set()
+    assert all((tmp_path / name).read_text() == text for name, text in mine.items())

@@ -161,13 +161,40 @@ def _optimize_outputs(args) -> list:
     from pathlib import Path
 
     if not _is_paper(args):
-        from acrobot_mj.studies.arm_search import optimize as arm_optimize
-
-        top = arm_optimize.__kwdefaults__["top"]
-        return [Path(args.out_dir) / f"optimize_candidates_{_slug(args)}.csv"] + [
-            Path(args.out_dir) / f"plan_{rank}.json" for rank in range(1, top + 1)]
+        return [Path(args.out_dir) / f"optimize_candidates_{_slug(args)}.csv"] + _plan_paths(args)
     return [Path(args.out_dir) / name for name in ("pareto_front.csv", "optimize_candidates.csv",
                                                     f"pareto_front.{args.fmt}")]
+
+
+def _plan_paths(args) -> list:
+    """plan_1.json ... plan_<top>.json in --out-dir: the plan files ``search optimize --arm`` may write."""
+    from pathlib import Path
+
+    from acrobot_mj.studies.arm_search import optimize as arm_optimize
+
+    return [Path(args.out_dir) / f"plan_{rank}.json" for rank in range(1, arm_optimize.__kwdefaults__["top"] + 1)]
+
+
+def _write_plans(args, plans: list, write_candidates) -> tuple[list, object]:
+    """Write ``plans`` (one :class:`Plan` per rank) as plan_<rank>.json and the candidates file
+    (``write_candidates(paths) -> path``), and remove the plan files of a previous run that this run did not
+    replace (plan_<rank>.json of a higher rank that hold a plan; any other file stays): the folder's plans are
+    exactly this run's. Signals wait until all is done. Returns (plan paths, candidates path)."""
+    from acrobot_mj._deferred import signals_deferred
+    from acrobot_mj.controllers.planned import Plan
+    from acrobot_mj.errors import ParameterError
+
+    names = _plan_paths(args)
+    with signals_deferred():  # an interrupted write would leave this run's plans beside the last one's
+        paths = [plan.save(path) for path, plan in zip(names, plans)]
+        written = write_candidates(paths)
+        for stale in names[len(plans):]:
+            try:
+                Plan.load(stale)
+            except ParameterError:  # missing, or not a plan: not a file of this command
+                continue
+            stale.unlink()
+    return paths, written
 
 
 def _verify_outputs(args) -> list:
@@ -184,8 +211,6 @@ _ARM_CANDIDATE_KEYS = ("rank", "params", "switch_time", "peak_torque", "margin",
 
 
 def _cmd_arm_optimize(args) -> int:
-    from pathlib import Path
-
     from acrobot_mj.cli._common import arm_from_args, print_json
     from acrobot_mj.controllers.planned import Plan
     from acrobot_mj.studies import arm_search
@@ -196,12 +221,15 @@ def _cmd_arm_optimize(args) -> int:
     res = arm_search.optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, progress=show_progress(args),
                               **_where(args))
     cand_file = _optimize_outputs(args)[0]
-    cands = []
-    for rank, c in enumerate(res.candidates, 1):
-        path = Plan.from_dict(c["plan"]).save(Path(args.out_dir) / f"plan_{rank}.json")
-        cands.append({"rank": rank, "plan": c["plan"]} | {k: c[k] for k in _ARM_CANDIDATE_KEYS[1:-1]}
-                     | {"plan_file": str(path)})
-    cand_csv = write_csv(cand_file, cands, _ARM_CANDIDATE_KEYS)
+    cands = [{"rank": rank, "plan": c["plan"]} | {k: c[k] for k in _ARM_CANDIDATE_KEYS[1:-1]}
+             for rank, c in enumerate(res.candidates, 1)]
+
+    def write_candidates(paths):
+        for c, path in zip(cands, paths):
+            c["plan_file"] = str(path)
+        return write_csv(cand_file, cands, _ARM_CANDIDATE_KEYS)
+
+    _, cand_csv = _write_plans(args, [Plan.from_dict(c["plan"]) for c in cands], write_candidates)
     rep = {
         "arm": arm.name,
         "max_torque": max_torque,
