@@ -17,7 +17,10 @@ a million tasks never make a million futures. A task whose worker dies is run ag
 scheduler's ``allowed-failures``, and :data:`RETRIES` more times if it raises); a task that raises stops the map
 with a :class:`TaskError` naming its index. Ctrl-C (KeyboardInterrupt, also :class:`acrobot_mj.cli._common.Terminated`)
 cancels the pending tasks, shuts the local cluster down and re-raises the same exception with ``partial``
-(task index -> result of every finished task) and ``total`` (the number of tasks) set on it.
+(task index -> result of every finished task) and ``total`` (the number of tasks) set on it; the local cluster's
+workers block SIGINT, so a Ctrl-C sent to the whole process group reaches this process alone. A scheduler
+address is asked who it is before a ``Client`` connects (:func:`connect`): whatever does not answer as a Dask
+scheduler within :data:`CONNECT_TIMEOUT` s is refused in one line.
 
 Per-worker set-up (e.g. building a controller once per process) belongs in the task function, cached in a
 module-level dict keyed by something picklable and hashable (a controller spec): remote workers run it too.
