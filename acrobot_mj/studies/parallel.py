@@ -293,6 +293,7 @@ def _check_is_scheduler(address: str) -> None:
     import asyncio
     import threading
 
+    from distributed import Security
     from distributed.comm import parse_address, registry
 
     stage, outcome = ["connect"], {}
@@ -300,7 +301,8 @@ def _check_is_scheduler(address: str) -> None:
     async def ask():
         scheme, loc = parse_address(address)
         connector = registry.get_backend(scheme).get_connector()
-        comm = await asyncio.wait_for(connector.connect(loc, deserialize=True), CONNECT_TIMEOUT)
+        security = Security().get_connection_args("client")  # as a Client's: TLS from Dask's configuration
+        comm = await asyncio.wait_for(connector.connect(loc, deserialize=True, **security), CONNECT_TIMEOUT)
         stage[0] = "answer"
         try:
             return await asyncio.wait_for(_identity(comm), CONNECT_TIMEOUT)
