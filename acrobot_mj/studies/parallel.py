@@ -17,7 +17,10 @@ a million tasks never make a million futures. A task whose worker dies is run ag
 scheduler's ``allowed-failures``, and :data:`RETRIES` more times if it raises); a task that raises stops the map
 with a :class:`TaskError` naming its index. Ctrl-C (KeyboardInterrupt, also :class:`acrobot_mj.cli._common.Terminated`)
 cancels the pending tasks, shuts the local cluster down and re-raises the same exception with ``partial``
-(task index -> result of every finished task) and ``total`` (the number of tasks) set on it.
+(task index -> result of every finished task) and ``total`` (the number of tasks) set on it; the local cluster's
+workers block SIGINT, so a Ctrl-C sent to the whole process group reaches this process alone. A scheduler
+address is asked who it is before a ``Client`` connects (:func:`connect`): whatever does not answer as a Dask
+scheduler within :data:`CONNECT_TIMEOUT` s is refused in one line.
 
 Per-worker set-up (e.g. building a controller once per process) belongs in the task function, cached in a
 module-level dict keyed by something picklable and hashable (a controller spec): remote workers run it too.
@@ -32,7 +35,7 @@ from typing import Callable, Iterable
 from acrobot_mj.errors import AcrobotError, ParameterError
 
 __all__ = ["CONNECT_TIMEOUT", "WORKER_TIMEOUT", "RETRIES", "IN_FLIGHT", "TaskError", "Engine", "map_prefix", "run_tasks",
-           "cores"]
+           "cores", "is_ctrl_c"]
 
 #: seconds to reach a scheduler before giving up [s]
 CONNECT_TIMEOUT = 5.0
@@ -85,7 +88,7 @@ class Engine:
         self.scheduler = scheduler
         self.in_process = in_process
         self.threads = threads
-        self._client = self._cluster = None
+        self._client = self._cluster = self._loop = None
 
     def __enter__(self) -> "Engine":
         return self
@@ -101,11 +104,16 @@ class Engine:
 
     def close(self) -> None:
         """Disconnect from the scheduler; shut the local cluster down."""
-        client, cluster, self._client, self._cluster = self._client, self._cluster, None, None
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        client, cluster, loop = self._client, self._cluster, self._loop
+        self._client = self._cluster = self._loop = None
+        try:
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+        finally:
+            if loop is not None:
+                loop.stop()
 
     def _start(self, n_tasks: int):
         if self._client is not None:
@@ -120,9 +128,14 @@ class Engine:
         n = min(self.jobs, max(1, n_tasks))  # no idle workers: each one costs a process and its memory
         threads = str(self.threads or max(1, cores() // n))
         # the dashboard on a free port: the default 8787 may be taken by another local cluster (a second command)
-        self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                     silence_logs=logging.CRITICAL, env={"NUMBA_NUM_THREADS": threads})
-        self._client = Client(self._cluster)
+        from acrobot_mj._deferred import signals_deferred
+
+        with signals_deferred():  # an interrupted start would leave the cluster half made, to fail at exit
+            self._loop = _loop_deaf_to_ctrl_c()
+            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                         silence_logs=logging.CRITICAL, env={"NUMBA_NUM_THREADS": threads},
+                                         loop=self._loop.loop)
+            self._client = Client(self._cluster)
         return self._client
 
     def map(self, fn: Callable, tasks: Iterable, *, progress: bool = False, desc: str = "tasks",
@@ -216,6 +229,30 @@ class Engine:
             raise
 
 
+def _loop_deaf_to_ctrl_c():
+    """A started ``distributed.utils.LoopRunner`` whose event-loop thread blocks SIGINT, for a local cluster.
+
+    The threads that thread starts, and the worker processes they spawn, inherit the blocked signal: Ctrl-C at a
+    terminal, sent to the whole process group, reaches this process alone, which cancels the tasks and shuts
+    the cluster down (its workers would otherwise each die printing a KeyboardInterrupt traceback)."""
+    import signal
+    from multiprocessing import resource_tracker
+
+    from distributed.utils import LoopRunner
+
+    runner = LoopRunner()
+    if not hasattr(signal, "pthread_sigmask"):  # Windows: no signal masks (and no process groups to signal)
+        runner.start()
+        return runner
+    resource_tracker.ensure_running()  # started later, from the loop, it would unblock SIGINT in that thread
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        runner.start()  # the thread is created here, with this thread's mask
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+    return runner
+
+
 def _cause(exc: BaseException) -> BaseException:
     """A readable cause for a task's failure (a worker killed too often says so)."""
     from distributed import KilledWorker
@@ -227,16 +264,17 @@ def _cause(exc: BaseException) -> BaseException:
 
 def connect(address: str):
     """A ``distributed.Client`` of the scheduler at ``address`` with at least one worker; a ParameterError (one
-    line) if it cannot be reached within :data:`CONNECT_TIMEOUT` s or has no worker within
+    line) if it cannot be reached within :data:`CONNECT_TIMEOUT` s, does not answer as a Dask scheduler within
+    that time (a server of something else, a port that never replies), or has no worker within
     :data:`WORKER_TIMEOUT` s."""
     from distributed import Client
 
+    _check_is_scheduler(address)
     try:
         client = Client(address, timeout=CONNECT_TIMEOUT)
-    except (OSError, ValueError, TypeError) as exc:  # refused, timed out, or not an address
-        raise ParameterError(f"--scheduler {address}: cannot reach a Dask scheduler there within"
-                             f" {CONNECT_TIMEOUT:g} s ({type(exc).__name__}: {' '.join(str(exc).split())}); give its"
-                             " address as tcp://HOST:PORT (`dask scheduler` prints it)") from None
+    except Exception as exc:  # it answered the probe, then went away
+        raise ParameterError(f"--scheduler {address}: cannot connect to the Dask scheduler there"
+                             f" ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
     try:
         client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
     except (OSError, TimeoutError):
@@ -246,13 +284,96 @@ def connect(address: str):
     return client
 
 
+def _check_is_scheduler(address: str) -> None:
+    """Ask ``address`` who it is (Dask's handshake, then its ``identity`` message); a ParameterError (one line)
+    unless a Dask scheduler answers: the connection must open within :data:`CONNECT_TIMEOUT` s and the answer
+    come within as many more. (``distributed.Client``'s timeout does not cover its handshake: a server that
+    accepts the connection and never replies holds it forever, and one that sends other bytes is read as frames
+    of any size.)"""
+    import asyncio
+    import threading
+
+    from distributed import Security
+    from distributed.comm import parse_address, registry
+
+    stage, outcome = ["connect"], {}
+
+    async def ask():
+        scheme, loc = parse_address(address)
+        connector = registry.get_backend(scheme).get_connector()
+        security = Security().get_connection_args("client")  # as a Client's: TLS from Dask's configuration
+        comm = await asyncio.wait_for(connector.connect(loc, deserialize=True, **security), CONNECT_TIMEOUT)
+        stage[0] = "answer"
+        try:
+            return await asyncio.wait_for(_identity(comm), CONNECT_TIMEOUT)
+        finally:
+            comm.abort()
+
+    def run():  # in a thread of its own: this works whether or not the caller runs an event loop
+        try:
+            outcome["reply"] = asyncio.run(ask())
+        except BaseException as exc:  # noqa: BLE001 - reported below, in the caller's thread
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=run, name="acrobot-mj scheduler probe", daemon=True)
+    thread.start()
+    thread.join(2 * CONNECT_TIMEOUT + 5)  # the timeouts of ask() end the thread first
+    exc = outcome.get("error", None if "reply" in outcome else TimeoutError())
+    if stage[0] == "connect" and exc is not None:
+        if not isinstance(exc, (OSError, ValueError, TypeError)):  # refused, timed out, or not an address
+            raise exc
+        while exc.__cause__ is not None:  # distributed's CommClosedError wraps the socket's error
+            exc = exc.__cause__
+        why = (f"no connection within {CONNECT_TIMEOUT:g} s" if isinstance(exc, TimeoutError)
+               else f"{type(exc).__name__}: {' '.join(str(exc).split())}")
+        raise ParameterError(f"--scheduler {address}: cannot reach a Dask scheduler there ({why}); give its address"
+                             " as tcp://HOST:PORT (`dask scheduler` prints it)") from None
+    if exc is not None and not isinstance(exc, Exception):  # e.g. Ctrl-C
+        raise exc
+    reply = outcome.get("reply")
+    kind = reply.get("type") if isinstance(reply, dict) else None
+    if kind == "Scheduler":
+        return
+    what = (f"it answers as a Dask {kind}, not as the scheduler" if isinstance(kind, str) and kind
+            else f"no answer within {CONNECT_TIMEOUT:g} s" if isinstance(exc, TimeoutError)
+            else "it closed the connection without answering" if isinstance(exc, OSError)
+            else "it accepts connections but answers something else")
+    raise ParameterError(f"--scheduler {address}: {address} does not answer as a Dask scheduler ({what}); give the"
+                         " address that `dask scheduler` prints, as tcp://HOST:PORT") from None
+
+
+async def _identity(comm):
+    """The ``identity`` reply of the Dask server at the other end of ``comm``, after Dask's handshake (as
+    ``distributed.comm.connect`` does it)."""
+    local = comm.handshake_info()
+    await comm.write(local)
+    comm.remote_info = await comm.read()
+    comm.remote_info["address"], local["address"] = comm.peer_address, comm.local_address
+    comm.local_info = local
+    comm.handshake_options = comm.handshake_configuration(comm.local_info, comm.remote_info)
+    await comm.write({"op": "identity", "reply": True})
+    return await comm.read()
+
+
+def is_ctrl_c(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is Ctrl-C (SIGINT), after which a search stops and keeps what it found, rather
+    than SIGTERM or SIGHUP (:class:`acrobot_mj.cli._common.Terminated`, with its ``signum``), which stop the
+    command as every command stops."""
+    import signal
+
+    return isinstance(exc, KeyboardInterrupt) and getattr(exc, "signum", signal.SIGINT) == signal.SIGINT
+
+
 def map_prefix(engine: Engine | None, fn: Callable, tasks, **kwargs) -> tuple[list, bool]:
     """:meth:`Engine.map` on ``engine`` (None: this process) that turns Ctrl-C into ``(results, True)``: the results
-    of the longest run of finished tasks from the first; else ``(all results, False)``."""
+    of the longest run of finished tasks from the first; else ``(all results, False)``. SIGTERM and SIGHUP
+    (:func:`is_ctrl_c`) propagate."""
     engine = Engine(jobs=1) if engine is None else engine
     try:
         return engine.map(fn, tasks, **kwargs), False
     except KeyboardInterrupt as exc:
+        if not is_ctrl_c(exc):
+            raise
         partial = getattr(exc, "partial", {})
         k = 0
         while k in partial:
