@@ -24,7 +24,8 @@ from acrobot_mj.arm.mjcf import names
 from acrobot_mj.arm.model import captured_mujoco_warnings, load_arm
 from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import ParameterError, positive_number
-from acrobot_mj.sim.logfile import arm_columns, build, read_log, run_metadata, save_log
+from acrobot_mj.sim.actuation import applied_torque
+from acrobot_mj.sim.logfile import arm_columns, build, command_columns, read_log, run_metadata, save_log
 from acrobot_mj.sim.runner import BALANCE_TOL, MAX_STEPS, _diverged, _divergence_reason, bound, step_compiled
 
 __all__ = ["ArmHandles", "ArmBinding", "ArmLog", "ArmSummary", "ArmResult", "simulate_arm", "column_names"]
@@ -90,10 +91,14 @@ class ArmLog:
     """Time series of one run on an arm, one sample per physics step (steps + 1 samples).
 
     Attributes:
-      t: time [s], shape (T,); z: state (q, qdot) [rad, rad/s], (T, 2n); tau: torques of the active joints
-      [N m], (T, nu); phase: phase index, (T,); ref: planned angle, rate, acceleration of each active joint,
-      (T, nu, 3) (NaN without a plan); phases: phase names; columns: :func:`column_names`; meta: what made the
-      run (:func:`acrobot_mj.sim.logfile.run_metadata`), saved and loaded with the log, {} if unknown.
+      t: time [s], shape (T,); z: state (q, qdot) [rad, rad/s], (T, 2n); tau: torques applied to the active
+      joints [N m], (T, nu): the motors' forces (MuJoCo's ``actuator_force``: the commands after each motor's
+      ``ctrlrange``/``forcerange`` clamp, :func:`acrobot_mj.sim.actuation.applied_torque`) at each step's first
+      control call (its first RK4 stage), the last sample's for the controller's output at the final state;
+      phase: phase index, (T,); ref: planned angle, rate, acceleration of each active joint, (T, nu, 3) (NaN
+      without a plan); phases: phase names; columns: :func:`column_names`; meta: what made the run
+      (:func:`acrobot_mj.sim.logfile.run_metadata`), saved and loaded with the log, {} if unknown; tau_cmd: the
+      commands the callback wrote at the same calls [N m], (T, nu), or None if not recorded.
     """
 
     t: np.ndarray
@@ -104,21 +109,28 @@ class ArmLog:
     phases: tuple
     columns: tuple
     meta: dict = field(default_factory=dict, compare=False, repr=False)
+    tau_cmd: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    def _all_columns(self) -> tuple:
+        return self.columns + (() if self.tau_cmd is None else command_columns(self.columns))
 
     def table(self) -> np.ndarray:
-        """t, z, tau, phase as one (T, len(columns)) array."""
-        return np.column_stack([self.t, self.z, self.tau, self.phase])
+        """t, z, tau, phase (then tau_cmd, if the log has it) as one array, a column per name of
+        :attr:`columns` (then of the commanded torques, ``tau2_cmd`` ...)."""
+        extra = [] if self.tau_cmd is None else [self.tau_cmd]
+        return np.column_stack([self.t, self.z, self.tau, self.phase, *extra])
 
     def as_columns(self) -> dict:
         """Column name -> 1-D array of the samples, e.g. for ``pandas.DataFrame(log.as_columns())``."""
-        return dict(zip(self.columns, self.table().T))
+        return dict(zip(self._all_columns(), self.table().T))
 
     def save(self, path) -> Path:
-        """Save as ``.npz`` (with the reference and metadata) or ``.csv`` (header row of :attr:`columns`,
-        metadata lines, no reference), atomically (:mod:`acrobot_mj.sim.logfile`)."""
+        """Save as ``.npz`` (with the reference and metadata) or ``.csv`` (header row of :attr:`columns` and the
+        commanded torques' columns, metadata lines, no reference), atomically (:mod:`acrobot_mj.sim.logfile`)."""
+        extra = {} if self.tau_cmd is None else {"tau_cmd": self.tau_cmd}
         return save_log(path, {"t": self.t, "z": self.z, "tau": self.tau, "phase": self.phase, "ref": self.ref,
-                               "phases": np.array(self.phases), "columns": np.array(self.columns)},
-                        self.columns, self.table, kind="ArmLog", phases=self.phases, meta=self.meta)
+                               "phases": np.array(self.phases), "columns": np.array(self.columns), **extra},
+                        self._all_columns(), self.table, kind="ArmLog", phases=self.phases, meta=self.meta)
 
     @classmethod
     def load(cls, path) -> "ArmLog":
@@ -136,7 +148,7 @@ class ArmLog:
 
 @dataclass(frozen=True)
 class ArmSummary:
-    """What a run achieved: the switch, the peak torque of each motor [N m], whether it ended balanced (every
+    """What a run achieved: the switch, the peak applied torque of each motor [N m] (of :attr:`ArmLog.tau`), whether it ended balanced (every
     entry of ``final_error``, the final state minus the nearest upright, angles wrapped, within ``balance_tol``)."""
 
     switched: bool
@@ -255,13 +267,14 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     t[steps], z[steps] = data.time, h.state(data)
     last, phase[steps] = controller(data.time, z[steps])
     tau[steps] = np.asarray(last, dtype=float).reshape(-1)
+    tau_cmd, tau = tau, applied_torque(model, h.actuators, tau)
     from acrobot_mj.controllers.planned import Plan
 
     plan = getattr(controller, "plan", None)  # a PlannedController's Plan (robust2's .plan is its TVLQR plan)
     ref = plan.evaluate(t) if isinstance(plan, Plan) else np.full((steps + 1, nu, 3), np.nan)
     meta = run_metadata(controller, arm=arm, simulated_arm=simulated_arm, timestep=timestep, integrator=integrator,
                         duration=duration, initial_state=z0)
-    log = ArmLog(t, z, tau, phase, ref, phases_of(controller), column_names(arm), meta)
+    log = ArmLog(t, z, tau, phase, ref, phases_of(controller), column_names(arm), meta, tau_cmd)
     switch = getattr(controller, "switch", None)
     if switch is not None:
         switched, switch_time = True, float(switch.time)

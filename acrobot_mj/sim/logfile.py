@@ -3,11 +3,12 @@
 A log is a :class:`~acrobot_mj.sim.runner.SimLog` (the Acrobot runner) or an
 :class:`~acrobot_mj.sim.arm_runner.ArmLog` (any arm), in one of two formats:
 
-* ``.npz``: the arrays ``t, z, tau, phase, ref, phases`` (an ArmLog also ``columns``) and ``meta``, a JSON
-  string ``{"log": "SimLog" | "ArmLog", ...metadata}``;
+* ``.npz``: the arrays ``t, z, tau, phase, ref, phases`` (an ArmLog also ``columns``), ``tau_cmd`` when the
+  log has it, and ``meta``, a JSON string ``{"log": "SimLog" | "ArmLog", ...metadata}``;
 * ``.csv``: a header row of the column names, then ``# key: value`` lines (each value JSON): ``log``,
   ``phases`` and the metadata, then one row per sample (every number to 17 significant digits, so it reads back
-  exactly). ``numpy.loadtxt(path, delimiter=",", skiprows=1)`` and ``pandas.read_csv(path, comment="#")`` read
+  exactly). The commanded torques ``tau_cmd``, when the log has them, are the last columns, named after the
+  applied ones with ``_cmd`` (``tau_cmd``; ``tau2_cmd`` for joint 2 of an ArmLog). ``numpy.loadtxt(path, delimiter=",", skiprows=1)`` and ``pandas.read_csv(path, comment="#")`` read
   the table. An ArmLog's CSV holds no reference ``ref`` (it reads back as NaN; the plan is in the metadata).
 
 The metadata of a run (:func:`run_metadata`): ``arm`` (:meth:`Arm.as_dict
@@ -34,7 +35,7 @@ import numpy as np
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.files import atomic_write
 
-__all__ = ["TWO_LINK_COLUMNS", "KINDS", "arm_columns", "save_log", "read_log", "build", "run_metadata",
+__all__ = ["TWO_LINK_COLUMNS", "KINDS", "arm_columns", "command_columns", "save_log", "read_log", "build", "run_metadata",
            "controller_name", "plan_of", "qualified_name"]
 
 #: the columns of a SimLog: time [s], state [rad, rad/s], elbow torque [N m], phase, planned q2 (9)-(11)
@@ -49,6 +50,23 @@ def arm_columns(n: int, active) -> tuple:
     joint 2), phase."""
     return (("t",) + tuple(f"q{i + 1}" for i in range(n)) + tuple(f"q{i + 1}dot" for i in range(n))
             + tuple(f"tau{j + 1}" for j in active) + ("phase",))
+
+
+def command_columns(columns) -> tuple:
+    """The names of the commanded torques' columns, after a log's columns: ``_cmd`` after each torque's name."""
+    return tuple(f"{c}_cmd" for c in columns if re.fullmatch(r"tau\d*", c))
+
+
+def _split_commands(header) -> tuple[tuple, int]:
+    """``(columns, number of commanded-torque columns)`` of a CSV header: the trailing ``tau*_cmd`` columns, if
+    any, must be :func:`command_columns` of the others."""
+    header = tuple(header)
+    k = sum(1 for c in header if c.endswith("_cmd"))
+    columns = header[:len(header) - k]
+    if k and header[len(columns):] != command_columns(columns):
+        raise ValueError(f"its commanded-torque columns ({', '.join(header[len(columns):])}) are not"
+                         f" {', '.join(command_columns(columns))}, last")
+    return columns, k
 
 
 def _arm_layout(columns) -> tuple[int, tuple]:
@@ -126,6 +144,7 @@ def _read_npz(path: Path) -> dict:
         if missing:
             raise ValueError(f"it has no array {', '.join(missing)}")
         out = {k: np.asarray(f[k], dtype=float) for k in ("t", "z", "tau", "phase", "ref")}
+        out["tau_cmd"] = np.asarray(f["tau_cmd"], dtype=float) if "tau_cmd" in f.files else None
         out["phases"] = tuple(str(x) for x in np.atleast_1d(f["phases"]).tolist())
         out["columns"] = tuple(str(x) for x in np.atleast_1d(f["columns"]).tolist()) if kind == "ArmLog" else None
     return {**out, "kind": kind, "meta": meta}
@@ -140,7 +159,7 @@ def _numbered_phases(phase) -> tuple:
 def _read_csv(path: Path) -> dict:
     meta: dict = {}
     with open(path, newline="") as f:
-        header = next(csv.reader([f.readline()]), [])
+        header, n_cmd = _split_commands(next(csv.reader([f.readline()]), []))
         for number, line in enumerate(f, 2):
             if not line.startswith("#"):
                 break
@@ -165,8 +184,9 @@ def _read_csv(path: Path) -> dict:
     columns = TWO_LINK_COLUMNS if kind == "SimLog" else tuple(header)
     if kind == "ArmLog":
         n, active = _arm_layout(columns)
-    if a.shape[1] != len(columns):
-        raise ValueError(f"it has {a.shape[1]} columns, a log has {len(columns)} ({', '.join(columns)})")
+    if a.shape[1] != len(columns) + n_cmd:
+        raise ValueError(f"it has {a.shape[1]} columns, its header {len(columns) + n_cmd}")
+    a, commanded = a[:, :len(columns)], (a[:, len(columns):] if n_cmd else None)
     if tuple(header) != columns:
         raise ValueError(f"its header ({', '.join(header)}) is not a log's ({', '.join(columns)})")
     if kind == "SimLog":
@@ -175,6 +195,7 @@ def _read_csv(path: Path) -> dict:
         nu = len(active)
         out = {"t": a[:, 0], "z": a[:, 1:1 + 2 * n], "tau": a[:, 1 + 2 * n:1 + 2 * n + nu], "phase": a[:, -1],
                "ref": np.full((a.shape[0], nu, 3), np.nan), "columns": columns}
+    out["tau_cmd"] = None if commanded is None else commanded.reshape(out["tau"].shape)
     out["phases"] = tuple(phases) if phases is not None else _numbered_phases(out["phase"])
     return {**out, "kind": kind, "meta": meta}
 
@@ -189,7 +210,8 @@ def _is_arm_header(header) -> bool:
 
 def read_log(path) -> dict:
     """The content of a log file written by :func:`save_log`, checked: a dict with ``kind`` (one of
-    :data:`KINDS`), the log's fields ``t, z, tau, phase, ref, phases``, ``columns`` (an ArmLog's; None for a
+    :data:`KINDS`), the log's fields ``t, z, tau, phase, ref, phases``, ``tau_cmd`` (None for a log without the
+    commanded torques), ``columns`` (an ArmLog's; None for a
     SimLog) and ``meta`` (the metadata, {} for a file written without it).
 
     Raises:
@@ -226,7 +248,10 @@ def _check(raw: dict) -> None:
     bad = [f"{k} has shape {v.shape}, expected {w}" for k, (v, w) in shapes.items() if v.shape != w]
     if n < 1 or bad:
         raise ValueError("; ".join(bad) or "it holds no samples")
-    for k, v in (("t", t), ("z", z), ("tau", tau)):
+    commanded = raw.get("tau_cmd")
+    if commanded is not None and commanded.shape != tau.shape:
+        raise ValueError(f"tau_cmd has shape {commanded.shape}, expected {tau.shape} (as tau)")
+    for k, v in (("t", t), ("z", z), ("tau", tau), ("tau_cmd", tau if commanded is None else commanded)):
         if not np.all(np.isfinite(v)):
             raise ValueError(f"{k} is not finite everywhere")
     if not np.all(np.diff(t) > 0):

@@ -23,8 +23,9 @@ from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.controllers.protocol import acrobot_torque, as_controller, phases_of
 from acrobot_mj.errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
 from acrobot_mj.files import atomic_write, check_writable  # noqa: F401 - part of this module's API
-from acrobot_mj.sim.logfile import (TWO_LINK_COLUMNS, build, qualified_name, read_log, run_metadata,  # noqa: F401
-                                    save_log)
+from acrobot_mj.sim.actuation import applied_torque
+from acrobot_mj.sim.logfile import (TWO_LINK_COLUMNS, build, command_columns, qualified_name, read_log,  # noqa: F401
+                                    run_metadata, save_log)
 from acrobot_mj.arm.model import (CALLBACK_LOCK, CCallback, Handles, captured_mujoco_warnings, load,
                                   served_while_compiling, simulated_arm, warning_messages)
 from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
@@ -245,13 +246,17 @@ class SimLog:
     Attributes:
       t: time [s], shape (n + 1,).
       z: state (q1, q2, q1dot, q2dot) [rad, rad/s], shape (n + 1, 4).
-      tau: elbow torque applied from each sample on (the first RK4 stage) [N m], shape (n + 1,).
+      tau: elbow torque applied from each sample on [N m], shape (n + 1,): the motor's force (MuJoCo's
+        ``actuator_force``, the command after the motor's clamps) at the step's first control call (its first RK4
+        stage); the last sample's is what the controller gives at the final state, clamped alike.
       phase: controller phase index per sample, shape (n + 1,); names in ``phases``.
       ref: planned elbow angle, velocity, acceleration (9)-(11) at t [rad, rad/s, rad/s^2], shape (n + 1, 3);
         NaN for controllers without a planned trajectory.
       phases: names of the phase indices.
       meta: what made the run (:func:`acrobot_mj.sim.logfile.run_metadata`: arm, controller, plan, timestep,
         versions ...), saved and loaded with the log; {} if unknown.
+      tau_cmd: the elbow control the callback wrote at the same calls (the controller's output, after any wrapper
+        such as :class:`~acrobot_mj.sim.disturb.Disturbed`) [N m], shape (n + 1,); None if not recorded.
     """
 
     t: np.ndarray
@@ -261,27 +266,30 @@ class SimLog:
     ref: np.ndarray
     phases: tuple
     meta: dict = field(default_factory=dict, compare=False, repr=False)
+    tau_cmd: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     COLUMNS = TWO_LINK_COLUMNS
 
     @property
     def columns(self) -> tuple:
-        """The names of the columns of :meth:`table` (:attr:`COLUMNS`)."""
-        return self.COLUMNS
+        """The names of the columns of :meth:`table`: :attr:`COLUMNS`, then ``tau_cmd`` if the log has it."""
+        return self.COLUMNS + (() if self.tau_cmd is None else command_columns(self.COLUMNS))
 
     def as_columns(self) -> dict:
         """Column name -> 1-D array of the samples, e.g. for ``pandas.DataFrame(log.as_columns())``."""
         return dict(zip(self.columns, self.table().T))
 
     def table(self) -> np.ndarray:
-        """All columns of :attr:`COLUMNS` as one (n + 1, 10) array."""
-        return np.column_stack([self.t, self.z, self.tau, self.phase, self.ref])
+        """All :attr:`columns` as one (n + 1, 10 or 11) array."""
+        extra = [] if self.tau_cmd is None else [self.tau_cmd]
+        return np.column_stack([self.t, self.z, self.tau, self.phase, self.ref, *extra])
 
     def save(self, path) -> Path:
         """Save as ``.npz`` (arrays, phase names, metadata) or ``.csv`` (header row, metadata lines, one row per
         sample), atomically (:mod:`acrobot_mj.sim.logfile`)."""
+        extra = {} if self.tau_cmd is None else {"tau_cmd": self.tau_cmd}
         return save_log(path, {"t": self.t, "z": self.z, "tau": self.tau, "phase": self.phase, "ref": self.ref,
-                               "phases": np.array(self.phases)}, self.COLUMNS, self.table, kind="SimLog",
+                               "phases": np.array(self.phases), **extra}, self.columns, self.table, kind="SimLog",
                         phases=self.phases, meta=self.meta)
 
     @classmethod
@@ -307,7 +315,7 @@ class Summary:
     Attributes:
       switched: whether the controller left its first phase (for the paper's: whether (13) was reached).
       switch_time: time of the switch [s], or None.
-      peak_torque: largest |tau| over the run [N m].
+      peak_torque: largest |tau| over the run [N m] (the applied torque, :attr:`SimLog.tau`).
       balanced: whether every entry of ``final_error`` is within ``balance_tol``.
       final_error: final state minus the nearest upright equilibrium, angles wrapped to [-pi, pi)
         [rad, rad, rad/s, rad/s].
@@ -503,6 +511,7 @@ def simulate(
         if bar is not None:
             bar.close()
 
+    tau_cmd, tau = tau, applied_torque(model, [h.actuator], tau[:, None])[:, 0]
     trajectory = getattr(controller, "trajectory", None)
     ref = np.column_stack(trajectory.evaluate(t)) if trajectory is not None else np.full((n + 1, 3), np.nan)
     arm = _described(params)
@@ -510,7 +519,7 @@ def simulate(
                         initial_state=z0, simulated_arm=simulated_arm(simulated, damping=damping,
                                                                       frictionloss=frictionloss, name=arm.name),
                         **({} if perturbation is None else {"perturbation": qualified_name(perturbation)}))
-    log = SimLog(t, z, tau, phase, ref, phases_of(controller), meta)
+    log = SimLog(t, z, tau, phase, ref, phases_of(controller), meta, tau_cmd)
     return SimResult(log, summarize(log, controller, balance_tol=balance_tol), calls, checks, mm_err, params,
                      simulated)
 

@@ -1,0 +1,112 @@
+"""The torque a run reports and logs is the one that reaches the plant: the motor's command after MuJoCo's
+``ctrlrange`` / ``forcerange`` clamp, as MuJoCo's own ``data.actuator_force`` gives it."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from acrobot_mj.arm.builtin import ARMS
+from acrobot_mj.arm.description import to_toml
+from acrobot_mj.arm.model import load_arm
+from acrobot_mj.controllers.energy import SpongController
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.sim.arm_runner import ArmHandles, ArmLog, simulate_arm
+from acrobot_mj.sim.runner import simulate
+
+from test_cli import cli
+
+C1 = ARMS["double-pendulum-c1"]
+LIMIT = C1.links[1].torque_limit  # 6 N m
+RIGID = C1.to_params(inertial_only=True)
+
+
+def _mujoco_forces(controller, arm, *, duration: float, timestep: float) -> np.ndarray:
+    """The elbow motor's ``data.actuator_force`` after each explicit-Euler step of ``controller`` on ``arm``, from
+    MuJoCo alone (a bare control callback): one control call per step, so the force is that step's."""
+    model = load_arm(arm, timestep=timestep, integrator="Euler")
+    data = mujoco.MjData(model)
+    h = ArmHandles.of(model, arm)
+    h.set_state(model, data, np.array([np.pi, 0.0, 0.0, 0.0]))
+    controller.reset()
+
+    def control(m, d):
+        d.ctrl[h.actuators] = controller(d.time, h.state(d))[0]
+
+    forces = []
+    previous = mujoco.get_mjcb_control()
+    mujoco.set_mjcb_control(control)
+    try:
+        for _ in range(int(round(duration / timestep))):
+            mujoco.mj_step(model, data)
+            forces.append(float(data.actuator_force[h.actuators[0]]))
+    finally:
+        mujoco.set_mjcb_control(previous)
+    return np.array(forces)
+
+
+def test_the_logged_torque_is_mujocos_actuator_force():
+    """On the 6 N m C.1 elbow the 20 N m energy law saturates; the log holds what MuJoCo applied, step by step."""
+    dt, duration = 1e-3, 1.5
+    r = simulate_arm(SpongController(params=RIGID), arm=C1, duration=duration, timestep=dt, integrator="Euler",
+                     compiled=False)
+    forces = _mujoco_forces(SpongController(params=RIGID), C1, duration=duration, timestep=dt)
+    assert np.max(np.abs(forces)) == LIMIT  # the run saturates: the command exceeds the limit
+    np.testing.assert_array_equal(r.log.tau[:-1, 0], forces)
+    assert r.summary.peak_torque[0] == np.max(np.abs(r.log.tau)) <= LIMIT
+
+
+def test_the_compiled_and_python_callbacks_log_the_same_applied_torque():
+    """The paper's controller on C.1 (its command peaks above 6 N m) through both callbacks: the same log, within
+    the limit, and the commanded torque beside it."""
+    c = HybridController(params=RIGID)
+    runs = [simulate_arm(c, arm=C1, duration=1.0, compiled=compiled) for compiled in (True, False)]
+    fast, slow = (r.log for r in runs)
+    np.testing.assert_allclose(fast.tau, slow.tau, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.tau_cmd, slow.tau_cmd, rtol=0, atol=1e-9)
+    assert np.max(np.abs(slow.tau_cmd)) > LIMIT
+    np.testing.assert_array_equal(slow.tau, np.clip(slow.tau_cmd, -LIMIT, LIMIT))
+    for r in runs:
+        assert r.summary.peak_torque[0] == LIMIT
+        assert abs(r.summary.final_torque[0]) <= LIMIT
+
+
+def test_the_two_link_runner_logs_the_applied_torque():
+    """The two-link runner's log (its ``tau`` and the commanded ``tau_cmd``) on an arm without a limit: equal."""
+    r = simulate(HybridController(), duration=0.5)
+    np.testing.assert_array_equal(r.log.tau, r.log.tau_cmd)
+    assert r.summary.peak_torque == np.max(np.abs(r.log.tau))
+
+
+def test_simulate_reports_and_logs_the_applied_torque(tmp_path):
+    """``simulate --arm double-pendulum-c1 --controller spong``: the summary's and the log's peak are at most the
+    motor's 6 N m, though the controller commands up to 20 N m; the log keeps the command as ``tau_cmd``."""
+    saved = {}
+    for suffix in (".npz", ".csv"):
+        path = tmp_path / f"run{suffix}"
+        rc, out, err = cli("simulate", "--arm", "double-pendulum-c1", "--controller", "spong", "--duration", "1.5",
+                           "--json", "--save", path)
+        assert rc == 0, err
+        summary = json.loads(out)
+        assert summary["peak_torque"] == [LIMIT]
+        assert abs(summary["final_torque"][0]) <= LIMIT
+        saved[suffix] = ArmLog.load(path)
+    for log in saved.values():
+        assert np.max(np.abs(log.tau)) == LIMIT
+        assert np.max(np.abs(log.tau_cmd)) == 20.0
+        np.testing.assert_array_equal(log.tau, np.clip(log.tau_cmd, -LIMIT, LIMIT))
+    np.testing.assert_array_equal(saved[".npz"].tau, saved[".csv"].tau)
+
+
+def test_a_tiny_torque_limit_is_the_peak(tmp_path):
+    """An arm file whose motor gives at most 1e-300 N m: the reported peak is at most that."""
+    tiny = dataclasses.replace(C1.links[1], torque_limit=1e-300)
+    path = tmp_path / "tiny.toml"
+    path.write_text(to_toml(C1.replace(links=(C1.links[0], tiny))), encoding="utf-8")
+    rc, out, err = cli("simulate", "--arm", path, "--controller", "spong", "--duration", "0.2", "--json")
+    assert rc == 0, err
+    assert 0.0 < json.loads(out)["peak_torque"][0] <= 1e-300
