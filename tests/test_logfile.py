@@ -93,6 +93,7 @@ def test_both_kinds_of_log_roundtrip_with_their_metadata_in_both_formats(runs, t
             for back in (load_log(path), cls.load(path)):
                 assert type(back) is cls and back.meta == log.meta and back.phases == log.phases
                 np.testing.assert_array_equal(back.table(), log.table())
+                np.testing.assert_array_equal(back.tau_cmd, log.tau_cmd)
                 assert back.columns == log.columns
                 if cls is SimLog or suffix == ".npz":
                     np.testing.assert_array_equal(back.ref, log.ref)
@@ -119,7 +120,8 @@ def test_a_plain_function_is_named_and_a_log_without_metadata_still_loads(tmp_pa
     np.savez(bare, t=log.t, z=log.z, tau=log.tau, phase=log.phase, ref=log.ref, phases=np.array(log.phases))
     back = load_log(bare)
     assert type(back) is SimLog and back.meta == {}
-    np.testing.assert_array_equal(back.table(), log.table())
+    assert back.tau_cmd is None  # nor the commanded torques
+    np.testing.assert_array_equal(back.table(), log.table()[:, :-1])
 
 
 def test_numpy_and_pandas_read_the_csv_as_a_table(runs, tmp_path):

@@ -13,6 +13,7 @@ from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.arm.model import Handles, load
 from acrobot_mj.sim.reference import reference_swingup
 from acrobot_mj.sim.runner import SimLog, atomic_write, installed, simulate
+from acrobot_mj.sim.logfile import TWO_LINK_COLUMNS
 from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26
 
 
@@ -550,7 +551,8 @@ def _csv_with(tmp_path, row: int, col: int, text: str):
                         phase=np.array([0, 1, 5]), ref=np.zeros((3, 3)), phases=np.array(["a", "b"])),
      "the phases must be whole numbers from 0 to 1"),
     (lambda d: (d / "x.csv").write_text(""), "input contained no data"),
-    (lambda d: (d / "x.csv").write_text("t,q1\n1,2\n"), "it has 2 columns, a log has 10"),
+    (lambda d: (d / "x.csv").write_text("t,q1\n1,2\n"), r"its header \(t, q1\) is not a log's"),
+    (lambda d: (d / "x.csv").write_text(",".join(TWO_LINK_COLUMNS) + "\n1,2\n"), "it has 2 columns, its header 10"),
     (lambda d: (d / "x.csv").write_text("t,q1\nfoo,bar\n"), "could not convert string 'foo'"),
     (lambda d: _csv_with(d, 2, 6, "nan"), "the phases must be whole numbers from 0 to 2"),
     (lambda d: _csv_with(d, 2, 6, "0.5"), "the phases must be whole numbers"),

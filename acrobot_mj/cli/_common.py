@@ -139,9 +139,12 @@ def arm_from_args(args):
     return arm_from(getattr(args, "arm", None) or DEFAULT)
 
 
-def params_from(args):
+def params_from(args, *, rigid: bool = False):
     """The arm selected by --arm and --param as AcrobotParams (validated; a bad name or value raises
-    ParameterError). The paper's controllers need a two-link Acrobot: any other --arm is refused by name."""
+    ParameterError). The paper's controllers need a two-link Acrobot: any other --arm is refused by name. An arm
+    whose joints have damping or friction or whose motor has a torque limit gives, with ``rigid``, its
+    rigid-body model (what the controllers are designed on); without, it is refused (AcrobotParams cannot hold
+    those: such an arm runs on its own MJCF, :func:`controller_from_args`)."""
     from acrobot_mj.arm.params import PAPER
     from acrobot_mj.errors import ParameterError
 
@@ -149,11 +152,20 @@ def params_from(args):
     if getattr(args, "arm", None):
         arm = arm_from_args(args)
         try:
-            base = arm.to_params()
+            base = arm.to_params(inertial_only=True)
         except ParameterError as exc:
             raise ParameterError(f"--arm {args.arm}: this command runs the paper's two-link Acrobot (passive shoulder,"
                                  f" active elbow) and this arm is not one: {exc}") from None
+        if not (arm.lossless or rigid):
+            raise ParameterError(_lossy_refusal(args))
     return base.replace(**dict(args.param)) if args.param else base
+
+
+def _lossy_refusal(args) -> str:
+    """Why --param / --model-error cannot change an arm with damping, friction or a torque limit."""
+    return (f"--arm {args.arm}: --param and --model-error change a two-link Acrobot without joint damping, friction"
+            " or motor torque limit, and this arm sets one; change its parameters in a TOML file (--arm FILE.toml,"
+            " docs/arm-format.md)")
 
 
 def model_error_from(args, params) -> dict[str, float] | None:
@@ -363,7 +375,13 @@ def controller_from_args(args):
             return planned, planned.arm
         from acrobot_mj.controllers.paper import HybridController
 
-        return HybridController(_trajectory_from(args), params=params_from(args)), None
+        arm = arm_from_args(args)
+        if arm.lossless:
+            return HybridController(_trajectory_from(args), params=params_from(args)), None
+        if getattr(args, "param", None) or getattr(args, "model_error", None):
+            raise ParameterError(_lossy_refusal(args))
+        # the paper's method designed on the rigid-body model, run on the arm's own MJCF (its losses and limit)
+        return HybridController(_trajectory_from(args), params=params_from(args, rigid=True)), arm
     if getattr(args, "plan", None) is not None:
         raise ParameterError("give --controller or --plan, not both (a plan as a controller: --controller"
                              " plan:FILE.json)")
@@ -375,6 +393,8 @@ def controller_from_args(args):
 
     arm = arm_from_args(args)
     two_link = arm.joints == ("passive", "active")
+    if two_link and not arm.lossless and (getattr(args, "param", None) or getattr(args, "model_error", None)):
+        raise ParameterError(_lossy_refusal(args))
     if two_link and getattr(args, "param", None):
         arm = Arm.from_params(params_from(args), name=arm.name)
     elif getattr(args, "param", None) or getattr(args, "model_error", None):

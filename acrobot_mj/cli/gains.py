@@ -17,7 +17,7 @@ def _cmd_gains(args) -> int:
     from acrobot_mj.controllers.paper import closed_loop_eigenvalues, stabilizer_gain
     from acrobot_mj.arm.params import PAPER_PRINTED
 
-    params = params_from(args)
+    params = params_from(args, rigid=True)  # K is designed on the rigid-body model (no damping, friction, limit)
     if args.printed_params:
         params = PAPER_PRINTED.replace(**dict(args.param))
     K = stabilizer_gain(params, args.poles)

@@ -16,7 +16,7 @@ def _cmd_simulate(args) -> int:
         raise ParameterError(f"--save must name a .npz or .csv file, got {args.save!r}")
     controller, arm = controller_from_args(args)
     if arm is not None:
-        return _simulate_arm(args, controller)
+        return _simulate_arm(args, controller, arm)
     params = params_from(args)
     result = simulate(controller, params=params, model_error=model_error_from(args, params),
                       initial_state=initial_state_from(args, 4), duration=args.duration, timestep=args.timestep,
@@ -32,13 +32,12 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
-def _simulate_arm(args, controller) -> int:
-    """A run on any arm (--plan, or --controller on an arm other than a two-link Acrobot):
-    :func:`acrobot_mj.sim.arm_runner.simulate_arm`."""
+def _simulate_arm(args, controller, arm) -> int:
+    """A run on ``arm`` (--plan, or an arm other than a two-link Acrobot without damping, friction or torque
+    limit): :func:`acrobot_mj.sim.arm_runner.simulate_arm`."""
     from acrobot_mj.controllers.planned import PlannedController
     from acrobot_mj.sim.arm_runner import simulate_arm
 
-    arm = arm_from_args(args) if args.controller is not None else controller.arm
     result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
                           duration=args.duration, timestep=args.timestep, progress=show_progress(args))
     plan = controller.plan if isinstance(controller, PlannedController) else None

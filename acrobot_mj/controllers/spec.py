@@ -23,7 +23,6 @@ takes an ``arm`` parameter; or NAME is a plain function ``f(t, z)``, used as it 
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import importlib
 import importlib.util
@@ -131,8 +130,9 @@ def _acrobot_params(arm, spec: str):
     if arm.joints != ("passive", "active"):
         raise ParameterError(f"controller {spec!r} is designed for a two-link Acrobot (joints passive-active);"
                              f" arm {arm.name!r} has joints {'-'.join(arm.joints)}: use plan:FILE.json or your own")
-    # a motor's torque limit belongs to the simulated arm (MuJoCo's ctrlrange saturates it), not to the model
-    return arm.replace(links=tuple(dataclasses.replace(link, torque_limit=None) for link in arm.links)).to_params()
+    # the controllers are designed on the rigid-body model; the joints' damping and friction and the motor's torque
+    # limit belong to the simulated arm (MuJoCo's joints and ctrlrange)
+    return arm.to_params(inertial_only=True)
 
 
 def _elbow_plan(path: str, arm):

@@ -175,8 +175,9 @@ class TVLQRController:
         if plan.switch_time is None:
             tr = self.trajectory
             raise ParameterError(f"the plan (p1, p2, p3) = ({tr.p1:g}, {tr.p2:g}, {tr.p3:g}) does not reach the box"
-                                 f" (13) within {self.horizon:g} s at the nominal model; choose one that does,"
-                                 " e.g. the paper's (26)")
+                                 f" (13) within {self.horizon:g} s at the nominal model of this arm; give a"
+                                 " trajectory of the elbow that does (in a controller spec: plan=FILE.json, e.g."
+                                 " robust:plan=FILE.json; the paper's (26) does on the paper's arm)")
         t_f = float(plan.switch_time)
         n = max(2, int(math.ceil(t_f / self.grid_step)))
         tg = np.linspace(0.0, t_f, n + 1)

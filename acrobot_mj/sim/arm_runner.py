@@ -96,7 +96,8 @@ class ArmLog:
       ``ctrlrange``/``forcerange`` clamp, :func:`acrobot_mj.sim.actuation.applied_torque`) at each step's first
       control call (its first RK4 stage), the last sample's for the controller's output at the final state;
       phase: phase index, (T,); ref: planned angle, rate, acceleration of each active joint, (T, nu, 3) (NaN
-      without a plan); phases: phase names; columns: :func:`column_names`; meta: what made the run
+      without a plan); phases: phase names; columns: :func:`column_names` (then the commanded torques'
+      ``tau2_cmd`` ..., when the log has ``tau_cmd``); meta: what made the run
       (:func:`acrobot_mj.sim.logfile.run_metadata`), saved and loaded with the log, {} if unknown; tau_cmd: the
       commands the callback wrote at the same calls [N m], (T, nu), or None if not recorded.
     """
@@ -111,26 +112,22 @@ class ArmLog:
     meta: dict = field(default_factory=dict, compare=False, repr=False)
     tau_cmd: np.ndarray | None = field(default=None, compare=False, repr=False)
 
-    def _all_columns(self) -> tuple:
-        return self.columns + (() if self.tau_cmd is None else command_columns(self.columns))
-
     def table(self) -> np.ndarray:
-        """t, z, tau, phase (then tau_cmd, if the log has it) as one array, a column per name of
-        :attr:`columns` (then of the commanded torques, ``tau2_cmd`` ...)."""
+        """t, z, tau, phase (then tau_cmd, if the log has it) as one (T, len(columns)) array."""
         extra = [] if self.tau_cmd is None else [self.tau_cmd]
         return np.column_stack([self.t, self.z, self.tau, self.phase, *extra])
 
     def as_columns(self) -> dict:
         """Column name -> 1-D array of the samples, e.g. for ``pandas.DataFrame(log.as_columns())``."""
-        return dict(zip(self._all_columns(), self.table().T))
+        return dict(zip(self.columns, self.table().T))
 
     def save(self, path) -> Path:
-        """Save as ``.npz`` (with the reference and metadata) or ``.csv`` (header row of :attr:`columns` and the
-        commanded torques' columns, metadata lines, no reference), atomically (:mod:`acrobot_mj.sim.logfile`)."""
+        """Save as ``.npz`` (with the reference and metadata) or ``.csv`` (header row of :attr:`columns`,
+        metadata lines, no reference), atomically (:mod:`acrobot_mj.sim.logfile`)."""
         extra = {} if self.tau_cmd is None else {"tau_cmd": self.tau_cmd}
         return save_log(path, {"t": self.t, "z": self.z, "tau": self.tau, "phase": self.phase, "ref": self.ref,
                                "phases": np.array(self.phases), "columns": np.array(self.columns), **extra},
-                        self._all_columns(), self.table, kind="ArmLog", phases=self.phases, meta=self.meta)
+                        self.columns, self.table, kind="ArmLog", phases=self.phases, meta=self.meta)
 
     @classmethod
     def load(cls, path) -> "ArmLog":
@@ -274,7 +271,8 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     ref = plan.evaluate(t) if isinstance(plan, Plan) else np.full((steps + 1, nu, 3), np.nan)
     meta = run_metadata(controller, arm=arm, simulated_arm=simulated_arm, timestep=timestep, integrator=integrator,
                         duration=duration, initial_state=z0)
-    log = ArmLog(t, z, tau, phase, ref, phases_of(controller), column_names(arm), meta, tau_cmd)
+    columns = column_names(arm)
+    log = ArmLog(t, z, tau, phase, ref, phases_of(controller), columns + command_columns(columns), meta, tau_cmd)
     switch = getattr(controller, "switch", None)
     if switch is not None:
         switched, switch_time = True, float(switch.time)

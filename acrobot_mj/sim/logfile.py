@@ -70,8 +70,9 @@ def _split_commands(header) -> tuple[tuple, int]:
 
 
 def _arm_layout(columns) -> tuple[int, tuple]:
-    """``(n, active)`` of an ArmLog's columns; ValueError if they are not :func:`arm_columns` of any arm."""
-    columns = tuple(columns)
+    """``(n, active)`` of an ArmLog's columns (the commanded torques' columns aside); ValueError if they are not
+    :func:`arm_columns` of any arm."""
+    columns = _split_commands(columns)[0]
     n = sum(1 for c in columns if re.fullmatch(r"q\d+", c))
     active = tuple(int(c[3:]) - 1 for c in columns if re.fullmatch(r"tau\d+", c))
     if n < 2 or not active or columns != arm_columns(n, active):
@@ -184,17 +185,18 @@ def _read_csv(path: Path) -> dict:
     columns = TWO_LINK_COLUMNS if kind == "SimLog" else tuple(header)
     if kind == "ArmLog":
         n, active = _arm_layout(columns)
+    if tuple(header) != columns:
+        raise ValueError(f"its header ({', '.join(header)}) is not a log's ({', '.join(columns)})")
     if a.shape[1] != len(columns) + n_cmd:
         raise ValueError(f"it has {a.shape[1]} columns, its header {len(columns) + n_cmd}")
     a, commanded = a[:, :len(columns)], (a[:, len(columns):] if n_cmd else None)
-    if tuple(header) != columns:
-        raise ValueError(f"its header ({', '.join(header)}) is not a log's ({', '.join(columns)})")
     if kind == "SimLog":
         out = {"t": a[:, 0], "z": a[:, 1:5], "tau": a[:, 5], "phase": a[:, 6], "ref": a[:, 7:10], "columns": None}
     else:
         nu = len(active)
         out = {"t": a[:, 0], "z": a[:, 1:1 + 2 * n], "tau": a[:, 1 + 2 * n:1 + 2 * n + nu], "phase": a[:, -1],
-               "ref": np.full((a.shape[0], nu, 3), np.nan), "columns": columns}
+               "ref": np.full((a.shape[0], nu, 3), np.nan),
+               "columns": columns + (command_columns(columns) if n_cmd else ())}
     out["tau_cmd"] = None if commanded is None else commanded.reshape(out["tau"].shape)
     out["phases"] = tuple(phases) if phases is not None else _numbered_phases(out["phase"])
     return {**out, "kind": kind, "meta": meta}
@@ -251,6 +253,8 @@ def _check(raw: dict) -> None:
     commanded = raw.get("tau_cmd")
     if commanded is not None and commanded.shape != tau.shape:
         raise ValueError(f"tau_cmd has shape {commanded.shape}, expected {tau.shape} (as tau)")
+    if raw["kind"] == "ArmLog" and _split_commands(raw["columns"])[1] != (0 if commanded is None else tau.shape[1]):
+        raise ValueError("its columns name commanded torques (tau*_cmd) if and only if it has tau_cmd")
     for k, v in (("t", t), ("z", z), ("tau", tau), ("tau_cmd", tau if commanded is None else commanded)):
         if not np.all(np.isfinite(v)):
             raise ValueError(f"{k} is not finite everywhere")

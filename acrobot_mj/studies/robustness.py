@@ -196,10 +196,7 @@ class Setup:
 
     @property
     def params(self) -> AcrobotParams:
-        import dataclasses
-
-        links = tuple(dataclasses.replace(k, torque_limit=None, damping=0.0, friction=0.0) for k in self.arm.links)
-        return self.arm.replace(links=links).to_params()
+        return self.arm.to_params(inertial_only=True)
 
     @property
     def torque_limit(self):
