@@ -110,3 +110,18 @@ def test_a_tiny_torque_limit_is_the_peak(tmp_path):
     rc, out, err = cli("simulate", "--arm", path, "--controller", "spong", "--duration", "0.2", "--json")
     assert rc == 0, err
     assert 0.0 < json.loads(out)["peak_torque"][0] <= 1e-300
+
+
+def test_the_arm_search_verifies_the_commanded_tracking_torque():
+    """A plan that needs 3.5 N m, on a 2 N m motor: the search's MuJoCo check sees the need (the command), the run's
+    peak is the applied torque."""
+    from pathlib import Path
+
+    from acrobot_mj.controllers.planned import Plan
+    from acrobot_mj.studies.arm_search import mujoco_run
+
+    plan = Plan.load(Path(__file__).resolve().parents[1] / "docs" / "double-pendulum" / "plan-6Nm.json")
+    weak = C1.replace(links=(C1.links[0], dataclasses.replace(C1.links[1], torque_limit=2.0)))
+    row = mujoco_run(weak, plan.check(weak), duration=1.0)
+    assert row["mujoco_peak_torque"][0] > 3.0
+    assert row["mujoco_peak_torque_run"][0] == 2.0

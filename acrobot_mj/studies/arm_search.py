@@ -355,7 +355,8 @@ def mujoco_run(arm, plan: Plan, *, duration: float = HORIZON) -> dict:
 
     Returns:
       dict with ``mujoco_switched``, ``mujoco_switch_time`` [s] (None if not), ``mujoco_peak_torque`` (nu) [N m]
-      (largest logged |tau| of each motor while tracking), ``mujoco_peak_torque_run`` (nu) [N m] (whole run),
+      (largest commanded |tau| of each motor while tracking, the log's ``tau_cmd``: what the plan needs, also
+      where a motor's limit clamps it), ``mujoco_peak_torque_run`` (nu) [N m] (the applied torque, whole run),
       ``mujoco_balanced``, ``mujoco_duration`` [s] and ``mujoco_diverged`` (a run that diverged, e.g. when the
       stabilizer does not catch the arm after the switch, keeps its switch and has None for the torques).
     """
@@ -373,7 +374,7 @@ def mujoco_run(arm, plan: Plan, *, duration: float = HORIZON) -> dict:
                 "mujoco_duration": duration, "mujoco_diverged": True}
     s, log = r.summary, r.log
     tracking = log.phase == 0
-    peak = np.max(np.abs(log.tau[tracking]), axis=0) if tracking.any() else np.zeros(log.tau.shape[1])
+    peak = np.max(np.abs(log.tau_cmd[tracking]), axis=0) if tracking.any() else np.zeros(log.tau.shape[1])
     return {"mujoco_switched": s.switched, "mujoco_switch_time": s.switch_time,
             "mujoco_peak_torque": [float(x) for x in peak], "mujoco_peak_torque_run": list(s.peak_torque),
             "mujoco_balanced": s.balanced, "mujoco_duration": duration, "mujoco_diverged": False}
