@@ -207,7 +207,8 @@ def test_runner_with_control_at_every_stage_stays_close(lqr_runs):
 
 def test_energy_baseline_runs_on_the_arm_and_its_motor_saturates(tmp_path, main_cli):
     """`simulate --arm double-pendulum-c1 --controller spong[:LIMIT]` runs the arm's own MJCF, whose 6 N m
-    ctrlrange saturates what the controller commands: at 20 N m and at 6 N m the motion is the same."""
+    ctrlrange saturates what the controller commands: at 20 N m and at 6 N m the applied torque and the motion
+    are the same."""
     logs = {}
     for spec in ("spong", "spong:6"):
         path = tmp_path / f"{spec.replace(':', '_')}.npz"
@@ -215,7 +216,8 @@ def test_energy_baseline_runs_on_the_arm_and_its_motor_saturates(tmp_path, main_
                                 "--timestep", "0.002", "--save", path, "--json")
         assert rc == 0, err
         logs[spec] = ArmLog.load(path)
-    assert np.abs(logs["spong"].tau).max() > 6.0 and np.abs(logs["spong:6"].tau).max() == 6.0
+    assert np.abs(logs["spong"].tau_cmd).max() > 6.0 and np.abs(logs["spong:6"].tau_cmd).max() == 6.0
+    np.testing.assert_array_equal(logs["spong"].tau, logs["spong:6"].tau)
     np.testing.assert_array_equal(logs["spong"].z, logs["spong:6"].z)
 
 
