@@ -25,12 +25,13 @@ def _cmd_render(args) -> int:
     out = Path(args.out)
     check_options(width=args.width, height=args.height, fps=args.fps, camera=args.camera, path=out)
     controller, arm = controller_from_args(args)
+    named = args.controller or f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})"  # the title of a run without a plan
     if arm is not None:
         from acrobot_mj.sim.arm_runner import simulate_arm
 
         result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
                               duration=args.duration, progress=show_progress(args))
-        title = plan_title(controller) if hasattr(controller, "plan") else args.controller
+        title = plan_title(controller) if hasattr(controller, "plan") else named
         look = {"arm": arm, "title": title}
     else:
         from acrobot_mj.sim.runner import simulate
@@ -38,8 +39,7 @@ def _cmd_render(args) -> int:
         params = params_from(args)
         result = simulate(controller, params=params, model_error=model_error_from(args, params),
                           initial_state=initial_state_from(args, 4), duration=args.duration, progress=show_progress(args))
-        title = args.controller or f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})"
-        look = {"params": result.simulated_params, "title": title}
+        look = {"params": result.simulated_params, "title": named}
     stills = {}
     if args.stills is not None:
         stills = {_still_path(args, name): t for name, t in key_times(result.log).items()}
