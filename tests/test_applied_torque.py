@@ -125,3 +125,15 @@ def test_the_arm_search_verifies_the_commanded_tracking_torque():
     row = mujoco_run(weak, plan.check(weak), duration=1.0)
     assert row["mujoco_peak_torque"][0] > 3.0
     assert row["mujoco_peak_torque_run"][0] == 2.0
+
+
+def test_a_disturbed_run_logs_the_torque_after_the_wrapper():
+    """Torque noise and a 5 N m clip between the controller and the plant: the log holds what reaches the plant,
+    the noisy clipped torque (it differs from the undisturbed run's), within the clip."""
+    from acrobot_mj.sim.disturb import Disturbed
+
+    plain = simulate(HybridController(), duration=0.5).log
+    noisy = simulate(Disturbed(HybridController(), torque_noise=0.5, torque_limit=5.0, seed=1), duration=0.5)
+    assert noisy.summary.peak_torque == np.max(np.abs(noisy.log.tau)) == 5.0
+    assert np.max(np.abs(plain.tau)) > 5.0
+    assert not np.array_equal(np.clip(plain.tau, -5.0, 5.0), noisy.log.tau)
