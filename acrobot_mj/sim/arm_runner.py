@@ -145,8 +145,9 @@ class ArmLog:
 
 @dataclass(frozen=True)
 class ArmSummary:
-    """What a run achieved: the switch, the peak applied torque of each motor [N m] (of :attr:`ArmLog.tau`), whether it ended balanced (every
-    entry of ``final_error``, the final state minus the nearest upright, angles wrapped, within ``balance_tol``)."""
+    """What a run achieved: the switch, the peak applied torque of each motor [N m] (of :attr:`ArmLog.tau`),
+    whether it ended balanced (every entry of ``final_error``, the final state minus the nearest upright, angles
+    wrapped, within ``balance_tol``)."""
 
     switched: bool
     switch_time: float | None

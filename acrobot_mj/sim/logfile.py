@@ -8,8 +8,9 @@ A log is a :class:`~acrobot_mj.sim.runner.SimLog` (the Acrobot runner) or an
 * ``.csv``: a header row of the column names, then ``# key: value`` lines (each value JSON): ``log``,
   ``phases`` and the metadata, then one row per sample (every number to 17 significant digits, so it reads back
   exactly). The commanded torques ``tau_cmd``, when the log has them, are the last columns, named after the
-  applied ones with ``_cmd`` (``tau_cmd``; ``tau2_cmd`` for joint 2 of an ArmLog). ``numpy.loadtxt(path, delimiter=",", skiprows=1)`` and ``pandas.read_csv(path, comment="#")`` read
-  the table. An ArmLog's CSV holds no reference ``ref`` (it reads back as NaN; the plan is in the metadata).
+  applied ones with ``_cmd`` (``tau_cmd``; ``tau2_cmd`` for joint 2 of an ArmLog).
+  ``numpy.loadtxt(path, delimiter=",", skiprows=1)`` and ``pandas.read_csv(path, comment="#")`` read the table.
+  An ArmLog's CSV holds no reference ``ref`` (it reads back as NaN; the plan is in the metadata).
 
 The metadata of a run (:func:`run_metadata`): ``arm`` (:meth:`Arm.as_dict
 <acrobot_mj.arm.description.Arm.as_dict>`; ``Arm.from_dict`` restores it), ``simulated_arm`` (only when MuJoCo
@@ -35,8 +36,8 @@ import numpy as np
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.files import atomic_write
 
-__all__ = ["TWO_LINK_COLUMNS", "KINDS", "arm_columns", "command_columns", "save_log", "read_log", "build", "run_metadata",
-           "controller_name", "plan_of", "qualified_name"]
+__all__ = ["TWO_LINK_COLUMNS", "KINDS", "arm_columns", "command_columns", "save_log", "read_log", "build",
+           "run_metadata", "controller_name", "plan_of", "qualified_name"]
 
 #: the columns of a SimLog: time [s], state [rad, rad/s], elbow torque [N m], phase, planned q2 (9)-(11)
 TWO_LINK_COLUMNS = ("t", "q1", "q2", "q1dot", "q2dot", "tau", "phase", "q2bar", "q2bar_dot", "q2bar_ddot")
@@ -213,8 +214,8 @@ def _is_arm_header(header) -> bool:
 def read_log(path) -> dict:
     """The content of a log file written by :func:`save_log`, checked: a dict with ``kind`` (one of
     :data:`KINDS`), the log's fields ``t, z, tau, phase, ref, phases``, ``tau_cmd`` (None for a log without the
-    commanded torques), ``columns`` (an ArmLog's; None for a
-    SimLog) and ``meta`` (the metadata, {} for a file written without it).
+    commanded torques), ``columns`` (an ArmLog's; None for a SimLog) and ``meta`` (the metadata, {} for a file
+    written without it).
 
     Raises:
       ParameterError: one line naming the file and what is wrong: not .npz or .csv, unreadable, not a log (a
