@@ -3,7 +3,8 @@ committed outputs.
 
 Run after a change that alters a measured number: `python scripts/update_readme.py`. The docs pages hold the full
 tables; each marked table of README.md is a headline of the docs table of the same name: its columns, and the rows
-whose first cell it already lists, copied from the full table. tests/test_reproduce.py, tests/test_compare.py,
+whose first cell it already lists, copied from the full table (or, for a row it lacks, from another table of the
+same page with those columns: a run beside it). tests/test_reproduce.py, tests/test_compare.py,
 tests/test_robustness.py, tests/test_claim3.py and tests/test_readme.py fail until the pages match.
 """
 
@@ -96,7 +97,8 @@ def main() -> None:
         source = [t for t in pages.values() if f"<!-- {name}:start -->" in t]
         if len(source) != 1:
             raise SystemExit(f"README block {name!r}: no docs page holds its full table")
-        text = replace_block(text, name, headline(block(text, name), block(source[0], name)))
+        # the rows of the docs table of the same name, then rows of the page's other tables (a run beside it)
+        text = replace_block(text, name, headline(block(text, name), block(source[0], name) + source[0]))
     pages[README] = text
     for page, text in pages.items():
         if page.read_text() != text:

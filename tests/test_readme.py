@@ -313,11 +313,19 @@ def test_the_relative_links_of_a_page_exist(page):
 @pytest.mark.parametrize("name", marked_names(_TEXT))
 def test_a_readme_headline_table_is_made_of_rows_of_its_docs_table(name):
     """Each marked table of README.md is a headline: its rows are rows of the table of the same name on a docs page
-    (the table the tests check against its command's output), restricted to the headline's columns
-    (scripts/update_readme.py writes both)."""
+    (the table the tests check against its command's output), restricted to the headline's columns; a row whose
+    first cell that table lacks is a row of another table of the same page (scripts/update_readme.py writes both)."""
     full = [p for p in PAGES[1:] if name in marked_names(p.read_text())]
     assert len(full) == 1, f"README block {name!r}: one docs page must hold the full table, found {full}"
-    assert rows_not_in(marked_block(README, name), marked_block(full[0], name)) == []
+    named, page = marked_block(full[0], name), full[0].read_text()
+    keys = {row[0] for _, rows in markdown_tables(named) for row in rows}
+    head, *rows = [line for line in marked_block(README, name).splitlines() if line.startswith("|")]
+    own = [r for r in rows[1:] if _cells(r)[0] in keys]
+    beside = [r for r in rows[1:] if _cells(r)[0] not in keys]
+    assert own, f"README block {name!r}: no row of the docs table of the same name"
+    assert rows_not_in("\n".join([head, rows[0], *own]), named) == []
+    if beside:
+        assert rows_not_in("\n".join([head, rows[0], *beside]), page) == []
 
 
 def test_rows_not_in_finds_a_row_that_is_not_there():

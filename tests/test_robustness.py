@@ -347,3 +347,28 @@ def test_a_controller_for_another_arm_is_refused():
     with pytest.raises(ParameterError, match="designed for another arm"):
         rb.check_controller(rb.build_controller("spong"), "spong", s)
     rb.check_controller(rb.build_controller("spong", s.arm), "spong", s)
+
+
+def test_the_readme_robustness_paragraph_quotes_the_committed_runs():
+    """The front page's paragraph on the price in torque: robust2's largest peak over all successes and over the
+    pushes, the paper's nominal peak (the claims table's run), and the 280 N m limit's overall score and peak, each
+    from the committed JSON of its run (docs/robustness/, docs/robustness/torque_limit_280/)."""
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    text = " ".join((root / "README.md").read_text().split("**Robustness**", 1)[1].split("<!--", 1)[0].split())
+    main = json.loads((root / "docs" / "robustness" / "robustness.json").read_text())["controllers"]
+    r2 = main["robust2"]
+    limited = json.loads((root / "docs" / "robustness" / "torque_limit_280" / "robustness.json").read_text())
+    lim = limited["controllers"]["robust2:torque_limit=280"]
+    assert max(lim["categories"], key=lambda c: lim["categories"][c]["peak_torque"][1]) == "torque_response"
+    nominal = rb.build_controller("paper")
+    from acrobot_mj.sim.runner import simulate
+
+    peak = simulate(nominal, duration=10.0).summary.peak_torque
+    assert (f"robust2 applies up to {r2['peak_torque'][1]:,.0f} N m on a varied arm and"
+            f" {r2['categories']['perturbation']['peak_torque'][1]:,.0f} N m against the pushes, where the paper's"
+            f" nominal run peaks at {peak:.0f} N m. With every torque limited to 280 N m, robust2 still scores"
+            f" {lim['overall']:.3f} (its {lim['peak_torque'][1]:.0f} N m is the torque response's overshoot") in text
+    assert max(main[c]["peak_torque"][1] for c in main) == main["robust"]["peak_torque"][1]  # robust: the largest
