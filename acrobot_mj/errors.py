@@ -17,6 +17,19 @@ class ParameterError(AcrobotError, ValueError):
     """A physical, trajectory, controller or simulation parameter is out of its allowed range."""
 
 
+class ControllerError(ParameterError):
+    """A user's controller failed: it raised (the exception is the ``__cause__``) or returned what is not a
+    controller's output. The message names the controller, the time or the call, and what it raised or returned;
+    ``context`` holds the traceback frames of the user's own code (no frames of acrobot-mj), "" if none."""
+
+    def __init__(self, message: str, context: str = ""):
+        super().__init__(message)
+        self.context = context
+
+    def __reduce__(self):  # picklable with its context (Dask sends it from the workers)
+        return type(self), (self.args[0], self.context)
+
+
 class ModelMismatchError(AcrobotError, RuntimeError):
     """MuJoCo's model disagrees with the analytic model (a consistency check failed)."""
 
@@ -27,6 +40,16 @@ class DivergenceError(AcrobotError, RuntimeError):
 
 class RenderError(AcrobotError, RuntimeError):
     """Offscreen rendering is not available or failed."""
+
+
+def shown(value, limit: int = 80) -> str:
+    """``repr(value)`` for an error message, shortened to about ``limit`` characters (its start, its end and the
+    length of the whole) when it is longer."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    size = f"{len(value)} characters" if isinstance(value, str) else f"{len(text)} characters shown"
+    return f"{text[:limit * 2 // 3]}...{text[-(limit // 6):]} ({size})"
 
 
 def positive_number(name: str, value) -> float:

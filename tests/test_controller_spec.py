@@ -100,7 +100,7 @@ def test_a_controller_with_two_torques_on_the_acrobot_is_refused():
     def two(t, z):
         return np.zeros(2)
 
-    with pytest.raises(ParameterError, match="2 torques; the Acrobot has one motor"):
+    with pytest.raises(ParameterError, match="returned 2 torques at t = 0 s; the arm has 1 motor"):
         simulate(two, duration=0.01)
 
 
@@ -119,8 +119,8 @@ def test_a_users_class_from_a_file_gets_its_options_and_the_arm(user_file):
     ("nofile.py:X", "no Python file 'nofile.py'"),
     ("{f}:Nope", "has no 'Nope'"),
     ("{f}:Traj:p2", "bad {f}:Traj option 'p2'; use KEY=VALUE"),
-    ("{f}:Traj:speed=3", "Traj(speed, arm) failed"),
-    ("{f}:broken", "broken() failed: no gain given"),
+    ("{f}:Traj:speed=3", "raised TypeError in Traj(speed, arm)"),
+    ("{f}:broken", "raised ValueError in broken(): no gain given"),
     ("{f}:pd:k=1", "is a function f(t, z); it takes no options"),
     ("no_such_module_xyz:C", "cannot import module 'no_such_module_xyz'"),
     ("spong:abc", "bad controller spec 'spong:abc'"),

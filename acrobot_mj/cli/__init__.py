@@ -3,12 +3,14 @@
 One module per command (:data:`COMMANDS`), each with ``register(subparsers)``, which adds its parser and sets
 ``func`` to a handler ``handler(args) -> int`` that parses nothing itself, calls the library and prints. What the
 commands share is in :mod:`acrobot_mj.cli._common`. Errors of the package (bad input, a diverged run, a missing
-renderer) are printed as one line on stderr with exit status 2; so are usage errors.
+renderer) are printed as one line on stderr with exit status 2; so are usage errors; an error a user's controller
+raised is followed by the traceback frames of the user's own code. With ``--json``, standard output carries the
+JSON alone: whatever else a command, a controller or a child process writes there goes to standard error.
 """
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import PROG, _Parser, _check_outputs, _fail, _named_stdout, _signals_interrupt
+from acrobot_mj.cli._common import PROG, _Parser, _check_outputs, _fail, _json_alone, _named_stdout, _signals_interrupt
 
 import argparse
 import importlib
@@ -65,11 +67,12 @@ def main(argv=None) -> int:
         with _signals_interrupt(), _named_stdout():
             check_variable()
             _check_outputs(args)
-            status = int(args.func(args) or 0)
+            with _json_alone(getattr(args, "json", False)):
+                status = int(args.func(args) or 0)
             sys.stdout.flush()  # a full disk or a closed pipe is reported here, not lost at exit
         return status
     except AcrobotError as exc:
-        return _fail(args.command, str(exc))
+        return _fail(args.command, str(exc), getattr(exc, "context", ""))
     except OSError as exc:
         if isinstance(exc, BrokenPipeError):  # e.g. `acrobot-mj gains --json | head -3`
             import os

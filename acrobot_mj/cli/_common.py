@@ -7,6 +7,7 @@ import argparse
 import contextlib
 import json
 import math
+import os
 import re
 import signal
 import sys
@@ -44,9 +45,72 @@ def _json_default(x):
     raise TypeError(f"not JSON serializable: {type(x).__name__}")
 
 
+#: the JSON texts of the running --json command, written to standard output when it ends (:func:`_json_alone`)
+_held_json: list[list[str]] = []
+
+
 def print_json(obj) -> None:
-    """Print one JSON object on stdout (NaN/inf are refused: they are not JSON)."""
-    print(json.dumps(obj, indent=2, default=_json_default, allow_nan=False))
+    """Print one JSON object on stdout (NaN/inf are refused: they are not JSON); in a --json command, when the
+    command ends (:func:`_json_alone`)."""
+    text = json.dumps(obj, indent=2, default=_json_default, allow_nan=False)
+    if _held_json:
+        _held_json[-1].append(text)
+    else:
+        print(text)
+
+
+def _flush_c_stdio() -> None:
+    """Flush the C library's output buffers (what C code printed is written to its file descriptor now)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):  # no C library to load by name (Windows)
+        pass
+
+
+@contextlib.contextmanager
+def _json_alone(active: bool):
+    """For the ``with`` block of a --json command (``active``): whatever is written to standard output -- Python's
+    prints, and at file descriptor 1 C code and child processes such as Dask workers, which inherit it -- goes
+    to standard error, and the JSON of :func:`print_json` alone is written to standard output at the end (not
+    when the block raises)."""
+    if not active:
+        yield
+        return
+    real = sys.stdout
+    for stream in (real, sys.stderr):
+        if stream is not None:
+            stream.flush()
+    _flush_c_stdio()
+    saved = None
+    try:
+        saved = os.dup(1)
+        os.dup2(2, 1)
+    except OSError:  # file descriptor 1 or 2 is closed: only Python's prints are redirected
+        if saved is not None:
+            os.close(saved)
+            saved = None
+    held: list[str] = []
+    _held_json.append(held)
+    sys.stdout = sys.stderr if sys.stderr is not None else open(os.devnull, "w")
+    try:
+        yield
+    finally:
+        sys.stdout = real
+        _held_json.remove(held)
+        for stream in (sys.__stdout__, real, sys.stderr):
+            if stream is not None:
+                try:
+                    stream.flush()
+                except (OSError, ValueError):
+                    pass
+        _flush_c_stdio()
+        if saved is not None:
+            os.dup2(saved, 1)
+            os.close(saved)
+    for text in held:
+        print(text)
 
 
 def _complex(text: str) -> complex:
@@ -127,9 +191,17 @@ def add_arm_arg(p: argparse.ArgumentParser) -> None:
     """--arm NAME|FILE.toml: a built-in arm or an arm file (docs/arm-format.md); default the paper's (21)."""
     from acrobot_mj.arm.builtin import ARMS  # no mujoco: the parser stays light
 
-    p.add_argument("--arm", metavar="NAME|FILE.toml", default=None,
+    p.add_argument("--arm", metavar="NAME|FILE.toml", default=None, type=arm_name,
                    help=f"the arm: a built-in one ({', '.join(ARMS)}) or a TOML file (docs/arm-format.md);"
                    " default the paper's (21)")
+
+
+def arm_name(text: str) -> str:
+    """An argparse ``type`` for --arm: a non-empty name or path (which arm it names is checked when it is read)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name an arm: a built-in one (see `acrobot-mj arms`) or a .toml file,"
+                                         f" got {text!r}")
+    return text
 
 
 def arm_from_args(args):
@@ -294,9 +366,12 @@ def _check_outputs(args) -> None:
                                      " give the outputs different names")
 
 
-def _fail(command: str, message: str) -> int:
-    """Print the one-line error of a command and return the exit status 2."""
+def _fail(command: str, message: str, context: str = "") -> int:
+    """Print the one-line error of a command, then ``context`` if any (the traceback frames of a user's code),
+    and return the exit status 2."""
     print(f"{PROG} {command}: error: {' '.join(message.split())}", file=sys.stderr)
+    if context:
+        print(context, file=sys.stderr)
     return 2
 
 

@@ -7,7 +7,8 @@ A controller is a callable ``controller(t, z) -> (tau, phase)`` with a ``reset()
   ``np.asarray(z)`` for array arithmetic) ``(q_1 .. q_n, qdot_1 .. qdot_n)`` [rad, rad/s] in the paper's
   convention: ``q = 0`` is the upright position, angles grow counterclockwise seen from the camera, ``q_1`` is the
   first link's angle from the vertical and ``q_j`` (j > 1) link j's angle relative to link j-1; for the Acrobot
-  ``z = (q1, q2, q1dot, q2dot)`` and the arm hangs at ``(pi, 0, 0, 0)``, (22). Angles are not wrapped.
+  ``z = (q1, q2, q1dot, q2dot)`` and the arm hangs at ``(pi, 0, 0, 0)``, (22). Angles are not wrapped. ``z`` is
+  the controller's own: writing into it changes nothing in the run.
 * ``tau``: the torques of the arm's motors [N m], one per active joint in joint order (a float for the Acrobot's
   elbow, or an array of shape (nu,));
 * ``phase``: an int, an index into the controller's ``phases`` (names, e.g. ``("tracking", "balancing")``);
@@ -17,19 +18,25 @@ A controller is a callable ``controller(t, z) -> (tau, phase)`` with a ``reset()
 every run. The runner calls the controller at every MuJoCo control callback, which with RK4 is every stage of
 every step: a controller must be a function of its arguments and of state it updates deliberately.
 
-A plain function ``f(t, z)`` that returns ``tau`` or ``(tau, phase)`` is a controller too once wrapped by
-:func:`as_controller` (its phase is 0, "control", unless it returns one).
+A user's controller, a plain function ``f(t, z)`` or an object with ``reset()``, may return ``tau`` alone (its
+phase is then 0, "control") or ``(tau, phase)``. The runners call it as a :class:`UserController`
+(:func:`as_controller`): what it returns is checked, and what it raises or returns wrongly is a
+:class:`~acrobot_mj.errors.ControllerError` naming it, the time and the exception or the value.
 """
 
 from __future__ import annotations
 
+import numbers
+import os
+import traceback
 from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from acrobot_mj.errors import ParameterError
+from acrobot_mj.errors import ControllerError, ParameterError, shown
 
-__all__ = ["Controller", "DEFAULT_PHASES", "FunctionController", "as_controller", "phases_of", "acrobot_torque"]
+__all__ = ["Controller", "DEFAULT_PHASES", "UserController", "FunctionController", "as_controller", "phases_of",
+           "acrobot_torque", "user_frames", "controller_raised"]
 
 #: the phase names of a controller that has no ``phases`` attribute (the paper's two)
 DEFAULT_PHASES = ("tracking", "balancing")
@@ -53,20 +60,71 @@ def phases_of(controller) -> tuple[str, ...]:
     return tuple(getattr(controller, "phases", DEFAULT_PHASES))
 
 
-class FunctionController:
-    """A plain function ``f(t, z) -> tau`` or ``-> (tau, phase)`` as a :class:`Controller` (reset does nothing).
+#: the package's own source folder: traceback frames there are not a user's code
+_PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
 
-    A function that returns only ``tau`` runs in the single phase "control"; one that returns ``(tau, phase)``
-    names its phases with ``phases`` (default :data:`DEFAULT_PHASES`).
+
+def user_frames(exc: BaseException) -> str:
+    """The traceback frames of ``exc`` in a user's code (outside acrobot-mj's own files), formatted as Python
+    prints them; "" if there are none."""
+    frames = [f for f in traceback.extract_tb(exc.__traceback__)
+              if not f.filename.startswith(_PACKAGE) and not f.filename.startswith("<frozen ")]
+    return "".join(traceback.format_list(frames)).rstrip("\n")
+
+
+def controller_raised(name: str, exc: Exception, where: str) -> ControllerError:
+    """The :class:`~acrobot_mj.errors.ControllerError` of controller ``name`` raising ``exc`` ``where`` (e.g.
+    "at t = 1.2 s", "in reset()"), with the user's own frames as its context."""
+    message = " ".join(str(exc).split())
+    return ControllerError(f"controller {name} raised {type(exc).__name__} {where}: {shown(message, 400)[1:-1]}",
+                           user_frames(exc))
+
+
+def _at(t) -> str:
+    try:
+        return f"at t = {float(t):.6g} s"
+    except (TypeError, ValueError):
+        return f"at t = {shown(t)}"
+
+
+#: attributes of a UserController itself; every other attribute is the wrapped controller's
+_OWN = frozenset({"fn", "name", "motors", "spec", "_phases", "_pairs"})
+
+
+class UserController:
+    """A user's controller as the runners call it: ``fn`` is a plain function ``f(t, z)`` or an object with
+    ``reset()``, returning ``tau`` or ``(tau, phase)``; a call returns ``(tau, phase)``, checked.
+
+    ``tau``: a real number (returned as a float), or one real number per motor (a float array; exactly
+    ``motors`` of them when ``motors`` is given). ``phase``: an int index into :attr:`phases`, which are ``fn``'s
+    own ``phases`` (a non-empty sequence of names), else ("control",) while it returns tau alone and
+    :data:`DEFAULT_PHASES` once it returns (tau, phase). An exception of ``fn`` (in the call, ``reset()`` or
+    ``begin_step()``) and any other output are a :class:`~acrobot_mj.errors.ControllerError` naming ``name``, the
+    time and what it raised or returned. Every other attribute is ``fn``'s (read and set).
     """
 
-    def __init__(self, fn: Callable, *, phases: tuple[str, ...] | None = None, name: str | None = None):
-        if not callable(fn):
-            raise ParameterError(f"a controller must be callable as f(t, z), got {type(fn).__name__}")
-        self.fn = fn
-        self._phases = None if phases is None else tuple(phases)
-        self.name = name or getattr(fn, "__qualname__", type(fn).__name__)
-        self._pairs: bool | None = None
+    def __init__(self, fn: Callable, *, phases: tuple[str, ...] | None = None, name: str | None = None,
+                 motors: int | None = None):
+        if not callable(fn) or isinstance(fn, type):
+            raise ParameterError(f"a controller is a callable f(t, z) -> tau or (tau, phase), optionally with"
+                                 f" reset(); got {shown(fn)}")
+        own = self.__dict__
+        own["fn"] = fn
+        own["name"] = name or getattr(fn, "__qualname__", None) or type(fn).__qualname__
+        own["motors"] = motors
+        own["_pairs"] = None
+        if phases is None:
+            try:
+                phases = getattr(fn, "phases", None)
+            except Exception as exc:
+                raise controller_raised(own["name"], exc, "reading its phases") from exc
+        if phases is not None:
+            if (not isinstance(phases, (tuple, list)) or not phases
+                    or not all(isinstance(p, str) for p in phases)):
+                raise ControllerError(f"controller {own['name']}: phases must be a non-empty tuple of names"
+                                      f" (strings), got {shown(phases)}")
+            phases = tuple(phases)
+        own["_phases"] = phases
 
     @property
     def phases(self) -> tuple[str, ...]:
@@ -74,35 +132,119 @@ class FunctionController:
             return self._phases
         return DEFAULT_PHASES if self._pairs else ("control",)
 
+    def for_motors(self, motors: int | None) -> "UserController":
+        """This controller for an arm of ``motors`` motors (the same ``fn``, name and spec)."""
+        if motors == self.motors:
+            return self
+        other = object.__new__(UserController)
+        other.__dict__.update(self.__dict__, motors=motors)
+        return other
+
     def reset(self) -> None:
         reset = getattr(self.fn, "reset", None)
         if callable(reset):
-            reset()
+            try:
+                reset()
+            except ControllerError:
+                raise
+            except Exception as exc:
+                raise controller_raised(self.name, exc, "in reset()") from exc
 
     def __call__(self, t, z):
-        out = self.fn(t, z)
-        if isinstance(out, tuple):
+        try:
+            out = self.fn(t, z)
+        except ControllerError:
+            raise
+        except Exception as exc:
+            raise controller_raised(self.name, exc, _at(t)) from exc
+        if out.__class__ is tuple:
             if len(out) != 2:
-                raise ParameterError(f"controller {self.name} returned a tuple of {len(out)}; return tau or"
-                                     " (tau, phase)")
-            self._pairs = True
-            return out[0], int(out[1])
-        self._pairs = False if self._pairs is None else self._pairs
-        return out, 0
+                raise ControllerError(f"controller {self.name} returned a tuple of {len(out)} {_at(t)}; return tau"
+                                      " or (tau, phase)")
+            tau, phase = out
+            if not self._pairs:
+                self.__dict__["_pairs"] = True
+        else:
+            tau, phase = out, 0
+            if self._pairs is None:
+                self.__dict__["_pairs"] = False
+        if not (isinstance(tau, float) and (self.motors is None or self.motors == 1)):
+            tau = self._torque(t, tau, out)
+        if phase.__class__ is not int or (phase != 0 and not 0 <= phase < len(self.phases)):
+            phase = self._phase(t, phase)
+        return tau, phase
+
+    def _torque(self, t, tau, out):
+        """``tau`` checked: a float, or a float array of one value per motor."""
+        try:
+            a = None if isinstance(tau, (str, bytes)) else np.asarray(tau)
+        except (TypeError, ValueError):  # e.g. a ragged sequence
+            a = None
+        motors = self.motors
+        if a is None or a.dtype.kind not in "iuf" or a.ndim > 1:
+            count = "" if motors == 1 else ", or one per motor"
+            raise ControllerError(f"controller {self.name} returned {shown(out)} {_at(t)}; return tau (a real"
+                                  f" number{count} [N m]) or (tau, phase)")
+        if motors is not None and a.size != motors:
+            raise ControllerError(f"controller {self.name} returned {a.size} torque{'s' if a.size != 1 else ''}"
+                                  f" {_at(t)}; the arm has {motors} motor{'s' if motors != 1 else ''}")
+        if a.ndim == 0 or motors == 1:
+            return float(a.reshape(-1)[0])
+        return a.astype(float, copy=False)
+
+    def _phase(self, t, phase) -> int:
+        """``phase`` checked: an int index into :attr:`phases`."""
+        phases = self.phases
+        if isinstance(phase, numbers.Integral) and not isinstance(phase, bool) and 0 <= phase < len(phases):
+            return int(phase)
+        allowed = "0" if len(phases) == 1 else f"0 to {len(phases) - 1}"
+        raise ControllerError(f"controller {self.name} returned the phase {shown(phase)} {_at(t)}; its phases are"
+                              f" {phases}: return an index {allowed} (name more with a phases attribute)")
+
+    def __getattr__(self, attr):
+        if attr.startswith("__") or attr in _OWN:
+            raise AttributeError(attr)
+        value = getattr(self.fn, attr)
+        if attr == "begin_step" and callable(value):
+            name = self.name
+
+            def begin_step(t, z):
+                try:
+                    value(t, z)
+                except ControllerError:
+                    raise
+                except Exception as exc:
+                    raise controller_raised(name, exc, f"in begin_step() {_at(t)}") from exc
+            return begin_step
+        return value
+
+    def __setattr__(self, attr, value):
+        if attr in _OWN:
+            self.__dict__[attr] = value
+        else:
+            setattr(self.fn, attr, value)
 
     def __repr__(self) -> str:
-        return f"FunctionController({self.name})"
+        return f"UserController({self.name})"
 
 
-def as_controller(obj) -> Controller:
-    """``obj`` if it is a :class:`Controller` (callable with ``reset``), else a plain function wrapped in
-    :class:`FunctionController`; anything else is refused with :class:`~acrobot_mj.errors.ParameterError`."""
-    if callable(obj) and callable(getattr(obj, "reset", None)):
+#: the name of :class:`UserController` for a plain function
+FunctionController = UserController
+
+
+def _is_package_controller(obj) -> bool:
+    return type(obj).__module__.partition(".")[0] == "acrobot_mj" and callable(getattr(obj, "reset", None))
+
+
+def as_controller(obj, *, motors: int | None = None, name: str | None = None) -> Controller:
+    """``obj`` as a :class:`Controller`: one of acrobot-mj's own controllers as it is, a user's (a plain function,
+    or an object with ``reset()``) as a :class:`UserController` for ``motors`` motors (None: any number) named
+    ``name``; anything else is refused with :class:`~acrobot_mj.errors.ParameterError`."""
+    if isinstance(obj, UserController):
+        return obj.for_motors(motors) if motors is not None else obj
+    if _is_package_controller(obj) and callable(obj):
         return obj
-    if callable(obj) and not isinstance(obj, type):
-        return FunctionController(obj)
-    raise ParameterError(f"a controller is a callable f(t, z) -> tau or (tau, phase), optionally with reset();"
-                         f" got {obj!r}")
+    return UserController(obj, motors=motors, name=name)
 
 
 def acrobot_torque(tau) -> float:

@@ -31,8 +31,8 @@ import inspect
 import sys
 from pathlib import Path
 
-from acrobot_mj.controllers.protocol import Controller, as_controller
-from acrobot_mj.errors import ParameterError
+from acrobot_mj.controllers.protocol import Controller, as_controller, controller_raised
+from acrobot_mj.errors import ControllerError, ParameterError, shown
 
 __all__ = ["BUILTIN_SPECS", "ROBUST2_OPTIONS", "parse_options", "make", "build", "label", "is_user_spec"]
 
@@ -70,21 +70,23 @@ def _value(text: str):
 def parse_options(text: str, types: dict | None = None, *, what: str = "controller") -> dict:
     """Keyword arguments from ``"KEY=VALUE,KEY=VALUE"``. With ``types`` (key -> bool, float or str) only those
     keys are allowed and each value must have its type (floats may be none for the keys of ``_ROBUST2_NONE``);
-    without, values are read by :func:`_value`."""
+    without, values are read by :func:`_value`. A key given twice is refused."""
     out: dict = {}
     for item in filter(None, (x.strip() for x in text.split(","))):
         key, eq, value = item.partition("=")
         key = key.strip()
         if not eq or not key.isidentifier() or (types is not None and key not in types):
             allowed = f"KEY one of {list(types)}" if types is not None else "KEY a Python identifier"
-            raise ParameterError(f"bad {what} option {item!r}; use KEY=VALUE with {allowed}")
+            raise ParameterError(f"bad {what} option {shown(item)}; use KEY=VALUE with {allowed}")
+        if key in out:
+            raise ParameterError(f"{what} option {key} given twice; give each KEY once")
         if types is None:
             out[key] = _value(value)
             continue
         kind, v = types[key], value.strip().lower()
         if kind is bool:
             if v not in ("true", "false"):
-                raise ParameterError(f"{what} option {key} must be true or false, got {value!r}")
+                raise ParameterError(f"{what} option {key} must be true or false, got {shown(value)}")
             out[key] = v == "true"
         elif kind is float:
             if v == "none" and key in _ROBUST2_NONE:
@@ -93,7 +95,7 @@ def parse_options(text: str, types: dict | None = None, *, what: str = "controll
             try:
                 out[key] = float(v)
             except ValueError:
-                raise ParameterError(f"{what} option {key} must be a number, got {value!r}") from None
+                raise ParameterError(f"{what} option {key} must be a number, got {shown(value)}") from None
         else:
             out[key] = value.strip() if key == "plan" else v  # a file name keeps its case
     return out
@@ -129,7 +131,7 @@ def _acrobot_params(arm, spec: str):
 
     arm = arm_from(arm)
     if arm.joints != ("passive", "active"):
-        raise ParameterError(f"controller {spec!r} is designed for a two-link Acrobot (joints passive-active);"
+        raise ParameterError(f"controller {shown(spec)} is designed for a two-link Acrobot (joints passive-active);"
                              f" arm {arm.name!r} has joints {'-'.join(arm.joints)}: use plan:FILE.json or your own")
     # a motor's torque limit belongs to the simulated arm (MuJoCo's ctrlrange saturates it), not to the model
     return arm.replace(links=tuple(dataclasses.replace(link, torque_limit=None) for link in arm.links)).to_params()
@@ -147,13 +149,18 @@ def _elbow_plan(path: str, arm):
     return plan.trajectories[0]
 
 
+def _brief(text: str) -> str:
+    """``text`` as it is, or shortened by :func:`~acrobot_mj.errors.shown` when it is very long."""
+    return text if len(text) <= 300 else shown(text)
+
+
 def _load_object(target: str, spec: str):
     """The object NAME of ``MODULE:NAME`` or ``PATH.py:NAME``."""
     where, _, name = target.rpartition(":")
     if where.endswith(".py"):
         path = Path(where)
         if not path.is_file():
-            raise ParameterError(f"controller {spec!r}: no Python file {where!r}")
+            raise ParameterError(f"controller {shown(spec)}: no Python file {shown(where)}")
         mod_name = f"_acrobot_mj_user_{abs(hash(str(path.resolve()))):x}"
         module = sys.modules.get(mod_name)
         if module is None:
@@ -164,15 +171,20 @@ def _load_object(target: str, spec: str):
                 loader_spec.loader.exec_module(module)
             except Exception as exc:
                 del sys.modules[mod_name]
-                raise ParameterError(f"controller {spec!r}: {where} failed to load: {type(exc).__name__}: {exc}") from None
+                raise controller_raised(_brief(target), exc, f"while {shown(where)} loaded") from exc
     else:
+        if not where or not all(part.isidentifier() for part in where.split(".")):
+            raise ParameterError(f"controller {shown(spec)}: {shown(where)} is not a module name; give MODULE:NAME"
+                                 " (an importable module, e.g. mypkg.control:Balancer) or PATH.py:NAME")
         try:
             module = importlib.import_module(where)
         except ImportError as exc:
-            raise ParameterError(f"controller {spec!r}: cannot import module {where!r} ({exc}); give an importable"
-                                 " module or a PATH.py file") from None
+            raise ParameterError(f"controller {shown(spec)}: cannot import module {shown(where)} ({exc}); give an"
+                                 " importable module or a PATH.py file") from None
+        except Exception as exc:
+            raise controller_raised(_brief(target), exc, f"while {shown(where)} was imported") from exc
     if not name.isidentifier() or not hasattr(module, name):
-        raise ParameterError(f"controller {spec!r}: {where} has no {name!r}")
+        raise ParameterError(f"controller {shown(spec)}: {shown(where)} has no {shown(name)}")
     return getattr(module, name)
 
 
@@ -201,11 +213,12 @@ def _user(spec: str, arm):
     name, _, opts = rest.partition(":")
     target = f"{head}:{name}"
     obj = _load_object(target, spec)
-    options = parse_options(opts, what=f"{target}")
+    target = _brief(target)
+    options = parse_options(opts, what=target)
     if _is_plain_controller(obj):
         if options:
-            raise ParameterError(f"controller {spec!r}: {name} is a function f(t, z); it takes no options")
-        return as_controller(obj)
+            raise ParameterError(f"controller {shown(spec)}: {name} is a function f(t, z); it takes no options")
+        return as_controller(obj, name=target)
     kwargs = dict(options)
     if _takes(obj, "arm"):
         from acrobot_mj.arm.builtin import DEFAULT, arm_from
@@ -213,9 +226,11 @@ def _user(spec: str, arm):
         kwargs["arm"] = arm_from(DEFAULT if arm is None else arm)
     try:
         made = obj(**kwargs)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"controller {spec!r}: {name}({', '.join(kwargs)}) failed: {exc}") from None
-    return as_controller(made)
+    except ControllerError:
+        raise
+    except Exception as exc:
+        raise controller_raised(target, exc, f"in {name}({', '.join(kwargs)})") from exc
+    return as_controller(made, name=target)
 
 
 def make(spec: str, *, arm=None) -> tuple[str, Controller]:
@@ -271,18 +286,19 @@ def make(spec: str, *, arm=None) -> tuple[str, Controller]:
         if "plan" in options:
             options["tvlqr"] = {"trajectory": _elbow_plan(options.pop("plan"), arm)}
         return "robust2" + (f" ({arg})" if arg else ""), RobustController(**kw, **options)
-    try:
-        if kind == "traj":
+    if kind == "traj":
+        try:
             p1, p2, p3 = (float(x) for x in arg.split(","))
-            return f"paper, p = ({p1:g}, {p2:g}, {p3:g})", HybridController(Trajectory(p1, p2, p3), **kw)
-        if kind == "spong" and arg:
+        except ValueError:
+            raise ParameterError(f"bad controller spec {shown(spec)}: use traj:P1,P2,P3, three numbers") from None
+        return f"paper, p = ({p1:g}, {p2:g}, {p3:g})", HybridController(Trajectory(p1, p2, p3), **kw)
+    if kind == "spong" and arg:
+        try:
             limit = float(arg)
-            return f"energy baseline, {limit:g} N m", SpongController(torque_limit=limit, **kw)
-    except ValueError as exc:
-        if isinstance(exc, ParameterError):
-            raise
-        raise ParameterError(f"bad controller spec {spec!r}: {exc}") from None
-    raise ParameterError(f"unknown controller {spec!r}; allowed: {_ALLOWED}")
+        except ValueError:
+            raise ParameterError(f"bad controller spec {shown(spec)}: use spong:LIMIT, a number [N m]") from None
+        return f"energy baseline, {limit:g} N m", SpongController(torque_limit=limit, **kw)
+    raise ParameterError(f"unknown controller {shown(spec)}; allowed: {_ALLOWED}")
 
 
 def build(spec: str, *, arm=None) -> Controller:

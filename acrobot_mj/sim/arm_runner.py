@@ -194,6 +194,7 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     arm = getattr(controller, "arm", None) if arm is None else arm
     if not isinstance(arm, Arm):
         raise ParameterError("arm must be an Arm (or the controller must carry one as controller.arm)")
+    controller = as_controller(controller, motors=len(arm.active))
     simulated_arm = arm if simulated_arm is None else simulated_arm
     if not isinstance(simulated_arm, Arm) or simulated_arm.joints != arm.joints:
         raise ParameterError("simulated_arm must be an Arm with the same joints as the controller's arm")
@@ -253,7 +254,7 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
         if bar is not None:
             bar.close()
     t[steps], z[steps] = data.time, h.state(data)
-    last, phase[steps] = controller(data.time, z[steps])
+    last, phase[steps] = controller(data.time, z[steps].copy())  # a copy, as at every call: z stays the log's
     tau[steps] = np.asarray(last, dtype=float).reshape(-1)
     from acrobot_mj.controllers.planned import Plan
 

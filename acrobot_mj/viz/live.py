@@ -100,7 +100,7 @@ class LiveRun:
 
         if not isinstance(arm, Arm):
             raise ParameterError("arm must be an Arm")
-        self.controller = as_controller(controller)
+        self.controller = as_controller(controller, motors=len(arm.active))
         self.arm = arm
         self.phases = phases_of(self.controller)
         self.timestep = positive_number("timestep", timestep)
