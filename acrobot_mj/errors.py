@@ -17,10 +17,11 @@ class ParameterError(AcrobotError, ValueError):
     """A physical, trajectory, controller or simulation parameter is out of its allowed range."""
 
 
-class ControllerError(ParameterError):
+class ControllerError(ParameterError, RuntimeError):
     """A user's controller failed: it raised (the exception is the ``__cause__``) or returned what is not a
-    controller's output. The message names the controller, the time or the call, and what it raised or returned;
-    ``context`` holds the traceback frames of the user's own code (no frames of acrobot-mj), "" if none."""
+    controller's output; a bad input and a failed run, hence both a ValueError and a RuntimeError. The message
+    names the controller, the time or the call, and what it raised or returned; ``context`` holds the traceback
+    frames of the user's own code (no frames of acrobot-mj), "" if none."""
 
     def __init__(self, message: str, context: str = ""):
         super().__init__(message)

@@ -327,3 +327,20 @@ def test_a_huge_spec_is_shown_once_and_shortened(hostile, spec):
 def test_an_empty_arm_is_refused():
     rc, out, err = cli("simulate", "--arm", "", "--duration", "0.1")
     assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1 and "--arm" in err, err
+
+
+@pytest.mark.parametrize("arm", ["paper", THREE])
+def test_the_viewers_closed_loop_reports_a_raising_or_miscounting_controller(hostile, arm):
+    """LiveRun (acrobot-mj view without the window) runs a user's controller as the runners do."""
+    from acrobot_mj.viz.live import LiveRun
+
+    the_arm = ARMS[arm]
+    for name, message in [("MidRun", r"raised RuntimeError at t = 0\.05\d* s: lost track"),
+                          ("torques_3", "returned 3 torques at t = 0 s; the arm has")]:
+        run = LiveRun(build(f"{hostile}:{name}", arm=the_arm), arm=the_arm)
+        try:
+            run.start()
+            with pytest.raises(errors.ControllerError, match=message):
+                run.advance(200)
+        finally:
+            run.close()

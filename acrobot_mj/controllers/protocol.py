@@ -88,7 +88,8 @@ def _at(t) -> str:
 
 
 #: attributes of a UserController itself; every other attribute is the wrapped controller's
-_OWN = frozenset({"fn", "name", "motors", "spec", "_phases", "_pairs"})
+_OWN = frozenset({"fn", "name", "motors", "spec", "_phases", "_pairs", "_count", "_scalar", "_shape"})
+_FLOAT = np.dtype(float)
 
 
 class UserController:
@@ -108,10 +109,10 @@ class UserController:
         if not callable(fn) or isinstance(fn, type):
             raise ParameterError(f"a controller is a callable f(t, z) -> tau or (tau, phase), optionally with"
                                  f" reset(); got {shown(fn)}")
-        own = self.__dict__
+        own = self.__dict__  # set directly: __setattr__ passes other names on to fn
         own["fn"] = fn
         own["name"] = name or getattr(fn, "__qualname__", None) or type(fn).__qualname__
-        own["motors"] = motors
+        own.update(self._motors(motors))
         own["_pairs"] = None
         if phases is None:
             try:
@@ -125,6 +126,7 @@ class UserController:
                                       f" (strings), got {shown(phases)}")
             phases = tuple(phases)
         own["_phases"] = phases
+        own["_count"] = len(self.phases)  # how many phase indices are allowed
 
     @property
     def phases(self) -> tuple[str, ...]:
@@ -137,8 +139,14 @@ class UserController:
         if motors == self.motors:
             return self
         other = object.__new__(UserController)
-        other.__dict__.update(self.__dict__, motors=motors)
+        other.__dict__.update(self.__dict__, **self._motors(motors))
         return other
+
+    @staticmethod
+    def _motors(motors: int | None) -> dict:
+        """The attributes that follow from the number of motors."""
+        return {"motors": motors, "_scalar": motors is None or motors == 1,
+                "_shape": None if motors is None else (motors,)}
 
     def reset(self) -> None:
         reset = getattr(self.fn, "reset", None)
@@ -151,35 +159,47 @@ class UserController:
                 raise controller_raised(self.name, exc, "in reset()") from exc
 
     def __call__(self, t, z):
+        own = self.__dict__  # one attribute lookup: this class's own are slow (it has __getattr__)
         try:
-            out = self.fn(t, z)
+            out = own["fn"](t, z)
         except ControllerError:
             raise
         except Exception as exc:
-            raise controller_raised(self.name, exc, _at(t)) from exc
+            raise controller_raised(own["name"], exc, _at(t)) from exc
         if out.__class__ is tuple:
             if len(out) != 2:
-                raise ControllerError(f"controller {self.name} returned a tuple of {len(out)} {_at(t)}; return tau"
-                                      " or (tau, phase)")
+                raise ControllerError(f"controller {own['name']} returned a tuple of {len(out)} {_at(t)}; return"
+                                      " tau or (tau, phase)")
             tau, phase = out
-            if not self._pairs:
-                self.__dict__["_pairs"] = True
+            if not own["_pairs"]:
+                self._returns_pairs(True)
         else:
             tau, phase = out, 0
-            if self._pairs is None:
-                self.__dict__["_pairs"] = False
-        if not (isinstance(tau, float) and (self.motors is None or self.motors == 1)):
-            tau = self._torque(t, tau, out)
-        if phase.__class__ is not int or (phase != 0 and not 0 <= phase < len(self.phases)):
+            if own["_pairs"] is None:
+                self._returns_pairs(False)
+        if not (own["_scalar"] and isinstance(tau, float)):
+            if tau.__class__ is np.ndarray and tau.dtype is _FLOAT and tau.shape == own["_shape"]:
+                tau = tau.item() if own["_scalar"] else tau  # one float per motor, as given
+            else:
+                tau = self._torque(t, tau, out)
+        if phase.__class__ is not int or not 0 <= phase < own["_count"]:
             phase = self._phase(t, phase)
         return tau, phase
 
+    def _returns_pairs(self, pairs: bool) -> None:
+        own = self.__dict__
+        own["_pairs"] = pairs
+        own["_count"] = len(self.phases)
+
     def _torque(self, t, tau, out):
         """``tau`` checked: a float, or a float array of one value per motor."""
-        try:
-            a = None if isinstance(tau, (str, bytes)) else np.asarray(tau)
-        except (TypeError, ValueError):  # e.g. a ragged sequence
-            a = None
+        if tau.__class__ is np.ndarray:
+            a = tau
+        else:
+            try:
+                a = None if isinstance(tau, (str, bytes)) else np.asarray(tau)
+            except (TypeError, ValueError):  # e.g. a ragged sequence
+                a = None
         motors = self.motors
         if a is None or a.dtype.kind not in "iuf" or a.ndim > 1:
             count = "" if motors == 1 else ", or one per motor"
@@ -189,8 +209,8 @@ class UserController:
             raise ControllerError(f"controller {self.name} returned {a.size} torque{'s' if a.size != 1 else ''}"
                                   f" {_at(t)}; the arm has {motors} motor{'s' if motors != 1 else ''}")
         if a.ndim == 0 or motors == 1:
-            return float(a.reshape(-1)[0])
-        return a.astype(float, copy=False)
+            return float(a.item() if a.ndim == 0 else a[0])
+        return a if a.dtype.kind == "f" and a.dtype.itemsize == 8 else a.astype(float)
 
     def _phase(self, t, phase) -> int:
         """``phase`` checked: an int index into :attr:`phases`."""

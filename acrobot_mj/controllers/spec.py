@@ -18,7 +18,9 @@ A user's own controller: ``MODULE:NAME`` (an importable module, e.g. ``mypkg.con
 ``:KEY=VALUE,...`` keyword arguments (numbers, true/false, none, or text). NAME is a class or a factory
 function, called with those keywords and with ``arm=`` (the :class:`~acrobot_mj.arm.description.Arm`) when it
 takes an ``arm`` parameter; or NAME is a plain function ``f(t, z)``, used as it is. What it gives must satisfy
-:class:`~acrobot_mj.controllers.protocol.Controller` or be a plain function (:func:`as_controller`).
+:class:`~acrobot_mj.controllers.protocol.Controller` or be a plain function; it is built as a
+:class:`~acrobot_mj.controllers.protocol.UserController` named ``MODULE:NAME`` (:func:`as_controller`). A KEY given
+twice is refused; what an error message repeats of a spec is shortened when it is long.
 """
 
 from __future__ import annotations
