@@ -344,3 +344,11 @@ def test_the_viewers_closed_loop_reports_a_raising_or_miscounting_controller(hos
                 run.advance(200)
         finally:
             run.close()
+
+
+def test_robustness_stops_with_one_line_when_a_users_controller_raises(hostile):
+    """A controller that raises is a failed command, not a failed run of the benchmark (a score of 0)."""
+    rc, out, err = cli("robustness", "--controllers", f"{hostile}:MidRun", "--categories", "delay", "--levels", "2",
+                       "--reps", "1", "--jobs", "1", "--json")
+    assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1, (rc, out, err)
+    assert f"controller {hostile}:MidRun raised RuntimeError at t = 0.05" in err, err

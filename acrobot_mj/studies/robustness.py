@@ -80,7 +80,7 @@ import numpy as np
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.controllers.paper import PAPER_ALPHA, wrap_angle
 from acrobot_mj.sim.disturb import Disturbed, JointFriction, random_pulses
-from acrobot_mj.errors import AcrobotError, ParameterError
+from acrobot_mj.errors import AcrobotError, ControllerError, ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.spec import BUILTIN_SPECS as CONTROLLER_SPECS, ROBUST2_OPTIONS, build, parse_options
 from acrobot_mj.studies.parallel import cores, run_tasks
@@ -478,9 +478,12 @@ def nominal_run(controller, *, duration: float = DURATION, timestep: float = TIM
 def run_case(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP,
              setup: Setup | None = None) -> tuple:
     """``(success, strict_success, final_error, peak_torque)`` of one case: the final error [rad, rad/s] and the
-    largest |elbow torque| the controller applied [N m]; a diverged run fails (final_error, peak None)."""
+    largest |elbow torque| the controller applied [N m]; a diverged run fails (final_error, peak None). A
+    user's controller that raises or returns no controller output raises its ControllerError."""
     try:
         r = disturbed_run(controller, case, duration=duration, timestep=timestep, setup=setup)
+    except ControllerError:
+        raise
     except AcrobotError:
         return False, False, None, None
     z = r.log.z[-1]
