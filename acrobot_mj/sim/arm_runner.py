@@ -254,7 +254,7 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
         if bar is not None:
             bar.close()
     t[steps], z[steps] = data.time, h.state(data)
-    last, phase[steps] = controller(data.time, z[steps].copy())  # a copy, as at every call: z stays the log's
+    last, phase[steps] = controller(data.time, z[steps].copy())  # a copy: z stays the log's
     tau[steps] = np.asarray(last, dtype=float).reshape(-1)
     from acrobot_mj.controllers.planned import Plan
 

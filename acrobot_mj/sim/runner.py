@@ -552,7 +552,7 @@ def _run_python(model, data, h, controller, n, timestep, params, check_mass_matr
                 bar.update(1000)
         t[n] = data.time
         z[n] = zi
-        tau_n, phase[n] = controller(data.time, zi)  # a tuple, as at every call: z stays the log's
+        tau_n, phase[n] = controller(data.time, z[n].copy())  # a copy: z stays the log's
         tau[n] = tau_n if isinstance(tau_n, float) else acrobot_torque(tau_n)
         return t, z, tau, phase, b.calls, b.mass_matrix_checks, b.max_mass_matrix_error
 
@@ -599,7 +599,7 @@ def _run_compiled(model, data, h, controller, n, timestep, params, check_mass_ma
     t[:n], z[:n], tau[:n], phase[:n] = log[:, 0], log[:, 1:5], log[:, 5], log[:, 6].astype(int)
     t[n] = data.time
     z[n] = h.state(data)
-    tau[n], phase[n] = controller(data.time, tuple(z[n].tolist()))
+    tau[n], phase[n] = controller(data.time, z[n].copy())  # a copy: z stays the log's
     return t, z, tau, phase, calls, 0, 0.0
 
 
