@@ -352,3 +352,25 @@ def test_robustness_stops_with_one_line_when_a_users_controller_raises(hostile):
                        "--reps", "1", "--jobs", "1", "--json")
     assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1, (rc, out, err)
     assert f"controller {hostile}:MidRun raised RuntimeError at t = 0.05" in err, err
+
+
+def test_a_built_users_controller_drives_the_gymnasium_env_with_checked_output(hostile):
+    """In a Gymnasium loop the user calls the controller: build() gives (tau, phase) for a class that returns tau
+    alone, and names a raising one, as the runners do."""
+    gymnasium = pytest.importorskip("gymnasium")
+    import acrobot_mj.gym  # noqa: F401 - registers the env
+
+    env = gymnasium.make("acrobot_mj/VerticalAcrobot-v0", arm="paper", frame_skip=1)
+    try:
+        obs, info = env.reset(seed=0)
+        bare = build(f"{hostile}:Bare")
+        bare.reset()
+        for _ in range(5):
+            tau, phase = bare(info["time"], info["state"])
+            assert isinstance(tau, float) and phase == 0
+            obs, reward, terminated, truncated, info = env.step(np.array([tau]))
+        late = build(f"{hostile}:MidRun")
+        with pytest.raises(errors.ControllerError, match="raised RuntimeError at t = 0.06 s"):
+            late(0.06, info["state"])
+    finally:
+        env.close()

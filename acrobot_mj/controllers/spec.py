@@ -173,7 +173,7 @@ def _load_object(target: str, spec: str):
                 loader_spec.loader.exec_module(module)
             except Exception as exc:
                 del sys.modules[mod_name]
-                raise controller_raised(_brief(target), exc, f"while {shown(where)} loaded") from exc
+                raise controller_raised(_brief(target), exc, f"while loading {shown(where)}") from exc
     else:
         if not where or not all(part.isidentifier() for part in where.split(".")):
             raise ParameterError(f"controller {shown(spec)}: {shown(where)} is not a module name; give MODULE:NAME"
@@ -184,7 +184,7 @@ def _load_object(target: str, spec: str):
             raise ParameterError(f"controller {shown(spec)}: cannot import module {shown(where)} ({exc}); give an"
                                  " importable module or a PATH.py file") from None
         except Exception as exc:
-            raise controller_raised(_brief(target), exc, f"while {shown(where)} was imported") from exc
+            raise controller_raised(_brief(target), exc, f"while importing {shown(where)}") from exc
     if not name.isidentifier() or not hasattr(module, name):
         raise ParameterError(f"controller {shown(spec)}: {shown(where)} has no {shown(name)}")
     return getattr(module, name)
