@@ -76,8 +76,9 @@ def controller_raised(name: str, exc: Exception, where: str) -> ControllerError:
     """The :class:`~acrobot_mj.errors.ControllerError` of controller ``name`` raising ``exc`` ``where`` (e.g.
     "at t = 1.2 s", "in reset()"), with the user's own frames as its context."""
     message = " ".join(str(exc).split())
-    return ControllerError(f"controller {name} raised {type(exc).__name__} {where}: {shown(message, 400)[1:-1]}",
-                           user_frames(exc))
+    if len(message) > 400:
+        message = f"{message[:300]}... ({len(message)} characters)"
+    return ControllerError(f"controller {name} raised {type(exc).__name__} {where}: {message}", user_frames(exc))
 
 
 def _at(t) -> str:
