@@ -162,9 +162,11 @@ class CompiledBinding:
         from acrobot_mj.controllers.paper import HybridController
 
         if not supports(controller):
+            from acrobot_mj.controllers.protocol import UserController
             from acrobot_mj.errors import ParameterError
 
-            raise ParameterError(f"no compiled callback for {type(controller).__name__}; only the paper's method"
+            what = controller.name if isinstance(controller, UserController) else type(controller).__name__
+            raise ParameterError(f"no compiled callback for {what}; only the paper's method"
                                  " (HybridController, PlannedController) has one (use compiled=False)")
         if isinstance(controller, HybridController):
             from acrobot_mj.arm.model import Handles
