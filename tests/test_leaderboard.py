@@ -204,3 +204,63 @@ def test_the_readme_verdict_on_the_c1_arm_is_the_committed_runs():
             f" {ours_rob['spong:6']['overall']:.3f}") in readme
     evolsac = next(e["overall"] for e in theirs["robustness"] if e["name"] == "evolsac")
     assert round(evolsac, 3) == round(r_rob, 3)
+
+
+# --- score --table and --robustness-json: bad inputs are refused before any run -------------------------------
+
+_TRACER = '''
+from pathlib import Path
+
+
+def traced(arm=None):
+    Path(__file__).with_name("ran").write_text("a controller was built")
+    return lambda t, z: [0.0]
+'''
+
+
+@pytest.fixture
+def traced_controller(tmp_path):
+    """A controller spec that leaves a file ``ran`` beside it when it is built: a run started."""
+    (tmp_path / "tracer.py").write_text(_TRACER)
+    return f"{tmp_path / 'tracer.py'}:traced", tmp_path / "ran"
+
+
+@pytest.mark.parametrize("content", [
+    "# My notes\n\nwritten by hand; no generated table here.\n".encode(),
+    f"only the end marker\n{lb.TABLE_END}\n".encode(),
+    f"markers the wrong way round\n{lb.TABLE_END}\n\n{lb.TABLE_BEGIN}\n".encode(),
+    "caf\xe9 latin-1, not UTF-8\n".encode("latin-1"),
+    b"\xff\xfe\x00\x00binary",
+], ids=["no-markers", "one-marker", "reversed-markers", "latin-1", "binary"])
+def test_score_table_refuses_a_page_it_cannot_splice_and_leaves_it_unchanged(tmp_path, traced_controller, content):
+    from test_cli import cli
+
+    spec, ran = traced_controller
+    page = tmp_path / "notes.md"
+    page.write_bytes(content)
+    rc, out, err = cli("score", "--controllers", spec, "--table", page, cwd=tmp_path)
+    assert rc == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err and "notes.md" in err
+    assert page.read_bytes() == content
+    assert not ran.exists()  # refused before any run
+
+
+@pytest.mark.parametrize("rows", [
+    {"x": {"overall": "0.5", "categories": {"model": {"score": 0.5}}}},
+    {"x": {"overall": 0.5, "categories": {"model": {"score": "0.5"}}}},
+    {"x": {"overall": 0.5, "categories": {"model": {"score": True}}}},
+    {"x": {"overall": 0.5, "categories": {"model": {"score": 1e400}}}},
+    {"x": {"overall": 0.5, "categories": ["model"]}},
+    ["x"],
+], ids=["overall-string", "score-string", "score-bool", "score-inf", "categories-list", "controllers-list"])
+def test_score_refuses_a_robustness_json_without_numbers_before_any_run(tmp_path, traced_controller, rows):
+    from test_cli import cli
+
+    spec, ran = traced_controller
+    bad = tmp_path / "robustness.json"
+    bad.write_text(json.dumps({"controllers": rows}).replace("Infinity", "1e400"))
+    rc, out, err = cli("score", "--controllers", spec, "--table", tmp_path / "new.md", "--robustness-json", bad,
+                       cwd=tmp_path)
+    assert rc == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err and "robustness.json" in err
+    assert not ran.exists() and not (tmp_path / "new.md").exists()

@@ -7,20 +7,36 @@ def _outputs(args) -> list:
     return [args.table] if args.table else []
 
 
+def _score(where: str, value) -> float:
+    """``value`` if it is a finite number (a JSON number, not a string or a bool), else a TypeError naming it."""
+    import math
+    import numbers
+
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise TypeError(f"{where} must be a finite number, got {value!r}")
+    return value
+
+
 def _robustness_rows(path) -> dict:
-    """The ``controllers`` of a ``robustness.json`` written by ``acrobot-mj robustness --out-dir``."""
+    """The ``controllers`` of a ``robustness.json`` written by ``acrobot-mj robustness --out-dir``: name ->
+    ``{"overall": number, "categories": {category: {"score": number}}}`` (other keys are kept, unread)."""
     import json
     from pathlib import Path
 
     from acrobot_mj.errors import ParameterError
 
     try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        data = json.loads(Path(path).read_bytes().decode("utf-8"))
         rows = data["controllers"]
-        for r in rows.values():
-            float(r["overall"])
-            {c: float(v["score"]) for c, v in r["categories"].items()}
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        if not isinstance(rows, dict):
+            raise TypeError("'controllers' must be an object, name -> scores")
+        for name, r in rows.items():
+            _score(f"{name}: overall", r["overall"])
+            if not isinstance(r["categories"], dict):
+                raise TypeError(f"{name}: categories must be an object, category -> scores")
+            for c, v in r["categories"].items():
+                _score(f"{name}: {c}: score", v["score"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
         raise ParameterError(f"--robustness-json {path}: not a robustness.json of acrobot-mj robustness"
                              f" ({type(exc).__name__}: {exc})") from None
     return rows
@@ -29,19 +45,18 @@ def _robustness_rows(path) -> dict:
 def _cmd_score(args) -> int:
     from acrobot_mj.cli._common import print_json
     from acrobot_mj.files import atomic_write
-    from pathlib import Path
 
-    from acrobot_mj.studies.leaderboard import leaderboard_markdown, score_runs, splice_table, their_entries
+    from acrobot_mj.studies.leaderboard import leaderboard_markdown, read_page, score_runs, splice_table, their_entries
     from acrobot_mj.studies.robustness import Setup
 
     setup = Setup.of(args.arm)
     robustness = _robustness_rows(args.robustness_json) if args.robustness_json else None
+    page = read_page(args.table) if args.table else None  # checked before the runs
     specs = list(dict.fromkeys(args.controllers))
     results = score_runs(specs, arm=setup.arm)
     if args.table:
         table = leaderboard_markdown(their_entries(), ours_simulation=results, ours_robustness=robustness,
                                      arm_name=args.arm or "paper")
-        page = Path(args.table).read_text(encoding="utf-8") if Path(args.table).is_file() else None
         text = splice_table(page, table)
         atomic_write(args.table, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     if args.json:
@@ -78,7 +93,8 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the criteria and scores as one JSON object")
     p.add_argument("--table", default=None, metavar="FILE.md",
                    help="write their published leaderboard entries with these rows beside them (Markdown); in an"
-                   " existing page, only the block between its generated-table markers is replaced")
+                   " existing page, only the block between its generated-table markers is replaced (a page without them is"
+                   " refused)")
     p.add_argument("--robustness-json", default=None, metavar="FILE",
                    help="a robustness.json (acrobot-mj robustness --out-dir) whose scores join the robustness"
                    " table of --table")
