@@ -180,7 +180,7 @@ def test_cli_simulate_with_a_plan_runs_any_arm_and_refuses_bad_input(tmp_path, c
     bad.write_text('{"joints": [{"joint": 2, "p1": 0.5, "p2": 9, "p3": 5}]}')
     for args, message in (
             (("--arm", "three-link-passive-first"), "needs --plan FILE.json"),
-            (("--arm", "three-link-passive-first", "--plan", str(good)), "the plan drives joints [2]"),
+            (("--arm", "three-link-passive-first", "--plan", str(good)), "p.json' drives joints [2]"),
             (("--plan", str(bad)), "entry 1: missing 'end_turns'"),
             (("--plan", str(tmp_path / "none.json")), "cannot read the plan"),
             (("--plan", str(good), "--param", "m2=1.1"), "--param and --model-error")):
@@ -239,3 +239,50 @@ def test_render_draws_any_arm_to_an_mp4(three_link_run, tmp_path):
     two = simulate_arm(PlannedController(ARMS["paper"], Plan((PAPER_26,), (1,))), duration=0.1)
     with FrameRenderer(two.log, width=320, height=240, arm=ARMS["paper"], overlay=False, trail=0) as fr:
         assert green(fr.render(0.0)) == 0
+
+
+_ENTRY = '"joint": 2, "p1": 0.5, "p2": 9, "p3": 5'
+HOSTILE_PLANS = {
+    "end-turns-10**400": '{"joints": [{%s, "end_turns": 1%s}]}' % (_ENTRY, "0" * 400),
+    "end-turns-5000-digits": '{"joints": [{%s, "end_turns": %s}]}' % (_ENTRY, "1" * 5000),
+    "end-turns-beyond-range": '{"joints": [{%s, "end_turns": 1001}]}' % _ENTRY,
+    "p1-10**400": '{"joints": [{"joint": 2, "p1": 1%s, "p2": 9, "p3": 5, "end_turns": 0}]}' % ("0" * 400),
+    "start-10**400": '{"joints": [{%s, "start": 1%s, "end_turns": 0}]}' % (_ENTRY, "0" * 400),
+    "nested-100000-deep": "[" * 100_000 + "]" * 100_000,
+    "nested-objects": '{"joints": ' + '{"a": ' * 50_000 + "1" + "}" * 50_001,
+    "no-joints": '{"joints": []}',
+}
+
+
+@pytest.mark.parametrize("text", HOSTILE_PLANS.values(), ids=HOSTILE_PLANS.keys())
+def test_hostile_plans_are_refused_in_one_line_naming_the_file(text):
+    with pytest.raises(ParameterError) as info:
+        Plan.loads(text, source="hostile.json")
+    message = str(info.value)
+    assert message.startswith("hostile.json: ") and message.count("hostile.json") == 1
+    assert len(message.splitlines()) == 1 and len(message) < 400
+
+
+@pytest.mark.parametrize("how, name", [(("--plan", "{}"), "end-turns-10**400"),
+                                       (("--plan", "{}"), "nested-100000-deep"),
+                                       (("--controller", "plan:{}"), "end-turns-5000-digits"),
+                                       (("--controller", "robust2:plan={}"), "end-turns-10**400"),
+                                       (("--controller", "robust:plan={}"), "nested-100000-deep")],
+                         ids=["--plan", "--plan-nested", "plan:", "robust2:plan=", "robust:plan="])
+def test_cli_refuses_hostile_plans_every_way_a_plan_is_given(tmp_path, how, name):
+    from test_cli import cli
+
+    path = tmp_path / "hostile.json"
+    path.write_text(HOSTILE_PLANS[name])
+    rc, out, err = cli("simulate", how[0], how[1].format(path), "--duration", "0.1", cwd=tmp_path)
+    assert rc == 2 and out == "" and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1 and "hostile.json" in err
+
+
+@pytest.mark.parametrize("spec", ["plan:{}", "robust2:plan={}", "robust:plan={}"])
+def test_a_plan_for_other_joints_names_its_file(tmp_path, spec):
+    from acrobot_mj.controllers.spec import build
+
+    path = Plan((Trajectory(0.5, 9, 5, math.pi, 0.0),), (0,)).save(tmp_path / "shoulder.json")
+    with pytest.raises(ParameterError, match=r"shoulder\.json.*drives joints \[1\]"):
+        build(spec.format(path))

@@ -331,7 +331,7 @@ def planned_from_args(args):
     from acrobot_mj.controllers.planned import Plan, PlannedController
 
     arm = arm_from_args(args)
-    return PlannedController(arm, Plan.load(plan_file).check(arm))
+    return PlannedController(arm, Plan.load(plan_file, arm=arm))
 
 
 def plan_title(controller) -> str:

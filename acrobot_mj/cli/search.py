@@ -83,7 +83,7 @@ def _arm_map_setup(args):
     xs = parse_range(args.x_range or _ARM_RANGES[x], "--x-range")
     ys = parse_range(args.y_range or _ARM_RANGES[y], "--y-range")
     if args.plan:
-        plan = Plan.load(args.plan).check(arm)
+        plan = Plan.load(args.plan, arm=arm)
         start = hanging_state(arm)
         for j, t in zip(plan.joints, plan.trajectories):
             if abs(t.q2s - start[j]) > 1e-12:

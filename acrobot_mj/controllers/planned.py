@@ -58,6 +58,8 @@ __all__ = [
 ]
 
 PLAN_KEYS = ("joint", "p1", "p2", "p3", "start", "end_turns")
+#: largest |end_turns| of a plan: the end angle 2 pi k [rad] of a joint, k from -MAX_END_TURNS to MAX_END_TURNS
+MAX_END_TURNS = 1000
 
 
 def hanging_state(arm: Arm) -> np.ndarray:
@@ -81,9 +83,21 @@ def default_poles(n: int) -> tuple:
 
 
 def _number(where: str, name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
-        raise ParameterError(f"{where}: {name} must be a finite number, got {value!r}")
+    try:
+        finite = not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(float(value))
+    except OverflowError:  # an integer beyond the float range
+        finite = False
+    if not finite:
+        raise ParameterError(f"{where}: {name} must be a finite number, got {_short(value)}")
     return float(value)
+
+
+def _short(value) -> str:
+    """``repr(value)``, cut to 40 characters (a JSON number may have thousands of digits)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**30:
+        return f"an integer of {len(str(abs(value)))} digits"
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 @dataclass(frozen=True)
@@ -107,6 +121,9 @@ class Plan:
             if not isinstance(t, Trajectory):
                 raise ParameterError(f"joint {j + 1}: the plan must be a Trajectory, got {type(t).__name__}")
             turns = t.q2e / TWO_PI
+            if abs(turns) > MAX_END_TURNS:
+                raise ParameterError(f"joint {j + 1}: the end angle must be 2 pi k with k from -{MAX_END_TURNS} to"
+                                     f" {MAX_END_TURNS}, got {t.q2e!r} rad")
             if abs(turns - round(turns)) > 1e-9:
                 raise ParameterError(f"joint {j + 1}: the end angle must be a whole number of turns (2 pi k) from"
                                      f" the upright, got {t.q2e!r} rad")
@@ -125,10 +142,11 @@ class Plan:
         return cls(tuple(Trajectory(r[0], r[1], r[2], float(z0[j]), TWO_PI * round(r[3]))
                          for j, r in zip(arm.active, rows)), arm.active)
 
-    def check(self, arm: Arm) -> "Plan":
-        """Self if it drives exactly ``arm``'s active joints, else a ParameterError naming what differs."""
+    def check(self, arm: Arm, *, source: str = "the plan") -> "Plan":
+        """Self if it drives exactly ``arm``'s active joints, else a ParameterError naming ``source`` and what
+        differs."""
         if self.joints != tuple(arm.active):
-            raise ParameterError(f"the plan drives joints {[j + 1 for j in self.joints]}, but the arm"
+            raise ParameterError(f"{source} drives joints {[j + 1 for j in self.joints]}, but the arm"
                                  f" {arm.name!r} has active joints {[j + 1 for j in arm.active]}")
         return self
 
@@ -149,8 +167,10 @@ class Plan:
     @classmethod
     def from_dict(cls, data, *, source: str = "plan") -> "Plan":
         """The plan of :meth:`as_dict`'s layout; a bad entry raises ParameterError naming the entry and field."""
-        if not isinstance(data, dict) or set(data) != {"joints"} or not isinstance(data["joints"], list):
-            raise ParameterError(f"{source}: a plan is an object {{\"joints\": [...]}}, one entry per active joint")
+        if (not isinstance(data, dict) or set(data) != {"joints"} or not isinstance(data["joints"], list)
+                or not data["joints"]):
+            raise ParameterError(f"{source}: a plan is an object {{\"joints\": [...]}}, one entry per active joint"
+                                 " (at least one)")
         trs, joints = [], []
         for i, e in enumerate(data["joints"], 1):
             where = f"{source}: entry {i}"
@@ -163,12 +183,14 @@ class Plan:
                                      f" keys: {', '.join(PLAN_KEYS)}")
             j, turns = e["joint"], e["end_turns"]
             if isinstance(j, bool) or not isinstance(j, int) or j < 1:
-                raise ParameterError(f"{where}: joint must be a joint number >= 1, got {j!r}")
-            if isinstance(turns, bool) or not isinstance(turns, int):
-                raise ParameterError(f"{where}: end_turns must be a whole number of turns, got {turns!r}")
+                raise ParameterError(f"{where}: joint must be a joint number >= 1, got {_short(j)}")
+            if isinstance(turns, bool) or not isinstance(turns, int) or abs(turns) > MAX_END_TURNS:
+                raise ParameterError(f"{where}: end_turns must be a whole number of turns from -{MAX_END_TURNS} to"
+                                     f" {MAX_END_TURNS}, got {_short(turns)}")
             start = _number(where, "start", e.get("start", math.pi if j == 1 else 0.0))
+            shape = [_number(where, k, e[k]) for k in ("p1", "p2", "p3")]
             try:
-                trs.append(Trajectory(*(_number(where, k, e[k]) for k in ("p1", "p2", "p3")), start, TWO_PI * turns))
+                trs.append(Trajectory(*shape, start, TWO_PI * turns))
             except ParameterError as exc:
                 raise ParameterError(f"{where}: {exc}") from None
             joints.append(j - 1)
@@ -182,21 +204,29 @@ class Plan:
 
     @classmethod
     def loads(cls, text: str, *, source: str = "plan") -> "Plan":
+        """The plan of JSON ``text``; anything else is a one-line ParameterError starting ``source: ``."""
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ParameterError(f"{source}: not JSON ({exc.msg} at line {exc.lineno})") from None
+        except RecursionError:
+            raise ParameterError(f"{source}: not a plan: its JSON is nested too deeply (a plan is"
+                                 " {\"joints\": [{...}, ...]})") from None
+        except ValueError as exc:  # e.g. an integer of more digits than Python converts
+            raise ParameterError(f"{source}: not a plan: {str(exc).split(';')[0]}") from None
         return cls.from_dict(data, source=source)
 
     @classmethod
-    def load(cls, path) -> "Plan":
-        """Read a plan from a JSON file; a missing or bad file is a ParameterError naming it."""
+    def load(cls, path, *, arm: Arm | None = None) -> "Plan":
+        """Read a plan from a JSON file (checked to drive ``arm``'s active joints when given, :meth:`check`); a
+        missing or bad file is a ParameterError naming it."""
         path = Path(path)
         try:
             text = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise ParameterError(f"cannot read the plan {str(path)!r}: {getattr(exc, 'strerror', None) or exc}") from None
-        return cls.loads(text, source=str(path))
+        plan = cls.loads(text, source=str(path))
+        return plan if arm is None else plan.check(arm, source=f"the plan {str(path)!r}")
 
     def save(self, path) -> Path:
         """Write :meth:`dumps` to ``path`` atomically."""

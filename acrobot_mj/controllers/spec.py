@@ -141,7 +141,7 @@ def _elbow_plan(path: str, arm):
     from acrobot_mj.arm.builtin import DEFAULT, arm_from
     from acrobot_mj.controllers.planned import Plan
 
-    plan = Plan.load(path).check(arm_from(DEFAULT if arm is None else arm))
+    plan = Plan.load(path, arm=arm_from(DEFAULT if arm is None else arm))
     if tuple(plan.joints) != (1,):
         raise ParameterError(f"plan {path}: the robust controllers need a plan of the elbow (joint 2) alone")
     return plan.trajectories[0]
@@ -239,7 +239,7 @@ def make(spec: str, *, arm=None) -> tuple[str, Controller]:
         the_arm = arm_from(DEFAULT if arm is None else arm)
         if not arg:
             raise ParameterError("controller 'plan:FILE.json' needs the plan's file")
-        plan = Plan.load(arg).check(the_arm)
+        plan = Plan.load(arg, arm=the_arm)
         return f"plan {Path(arg).name}", PlannedController(the_arm, plan)
     params = _acrobot_params(arm, spec)
     kw = {} if params is None else {"params": params}

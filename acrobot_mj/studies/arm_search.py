@@ -35,8 +35,8 @@ import numpy as np
 from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.description import Arm
 from acrobot_mj.controllers.paper import PAPER_KD, PAPER_KP, SWITCHING_RULES, TWO_PI
-from acrobot_mj.controllers.planned import (Plan, PlannedController, box_ratio_kernel, default_alpha, hanging_state,
-                                            in_box_kernel, tracking_torque_kernel)
+from acrobot_mj.controllers.planned import (MAX_END_TURNS, Plan, PlannedController, box_ratio_kernel, default_alpha,
+                                            hanging_state, in_box_kernel, tracking_torque_kernel)
 from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.studies import search
 from acrobot_mj.studies.search import (HORIZON, MARGIN_THRESHOLD, MAX_BUDGET, MIN_BUDGET, SEARCH_BOUNDS, STATUS, WINDOW,
@@ -253,8 +253,8 @@ def check_plans(arm: Arm, candidates) -> np.ndarray:
         checks = (("finite", np.all(np.isfinite(flat), axis=1)),
                   ("p1 in the open interval (0, 1)", (flat[:, 0] > 0) & (flat[:, 0] < 1)),
                   ("p2 > 0 rad/s", flat[:, 1] > 0), ("p3 > 0 1/s", flat[:, 2] > 0),
-                  ("a whole number of end turns from -1000 to 1000",
-                   (flat[:, 3] == np.round(flat[:, 3])) & (np.abs(flat[:, 3]) <= 1000)))
+                  (f"a whole number of end turns from -{MAX_END_TURNS} to {MAX_END_TURNS}",
+                   (flat[:, 3] == np.round(flat[:, 3])) & (np.abs(flat[:, 3]) <= MAX_END_TURNS)))
     for name, ok in checks:
         if not np.all(ok):
             i = int(np.flatnonzero(~ok)[0])
