@@ -201,7 +201,7 @@ def test_robustness_replot_refuses_a_folder_without_its_json(tmp_path, main_cli)
     assert not list(tmp_path.iterdir())
     (tmp_path / "robustness.json").write_text("{}")
     rc, out, err = main_cli("robustness", "--replot", str(tmp_path))
-    assert rc == 2 and err.count("\n") == 1 and "is not a robustness.json with curves" in err
+    assert rc == 2 and err.count("\n") == 1 and "is not a robustness.json" in err
 
 
 # --- command line -------------------------------------------------------------------------------------------
@@ -272,3 +272,57 @@ def test_compare_replot_reruns_the_runs_of_its_json(compared, tmp_path, main_cli
     assert_format(tmp_path / "compare_overlay.pdf", "pdf")
     rc, stdout, err = main_cli("compare", "--replot", str(tmp_path / "none"))
     assert rc == 2 and err.count("\n") == 1 and "no compare.json in" in err
+
+
+def _seed1():
+    return json.loads((ROBUSTNESS_JSON.parent / "seed1" / "robustness.json").read_text())
+
+
+def _first_curve(data):
+    category = next(iter(next(iter(data["controllers"].values()))["categories"].values()))
+    return next(iter(category["curves"].values()))
+
+
+def _hostile_robustness_jsons():
+    """name -> the bytes of a robustness.json that cannot be drawn."""
+    cases = {"controllers-a-number": json.dumps({"controllers": 5}), "no-controllers": json.dumps({"controllers": {}}),
+             "truncated-file": json.dumps(_seed1())[:5000], "empty-file": "", "not-utf-8": "\xff\xfe{}".encode("latin-1"),
+             "nested-deep": "[" * 100_000 + "]" * 100_000}
+    for name, change in {
+            "truncated-curve": lambda c: c["success"].pop(),
+            "empty-curve": lambda c: (c["values"].clear(), c["success"].clear(), c["strict"].clear()),
+            "string-in-curve": lambda c: c["success"].__setitem__(0, "1"),
+            "string-value": lambda c: c["values"].__setitem__(0, "0.75"),
+            "success-above-1": lambda c: c["success"].__setitem__(0, 7.0),
+            "curve-a-list": lambda c: c.clear() or c.update({"values": 1, "success": [], "strict": []}),
+    }.items():
+        data = _seed1()
+        change(_first_curve(data))
+        cases[name] = json.dumps(data)
+    data = _seed1()
+    for category in next(iter(data["controllers"].values()))["categories"].values():
+        category["curves"] = {}
+    cases["no-curves"] = json.dumps(data)
+    data = _seed1()
+    list(next(iter(data["controllers"].values()))["categories"].values())[-1]["score"] = "0.5"
+    cases["score-a-string"] = json.dumps(data)
+    data = json.loads(ROBUSTNESS_JSON.read_text())  # several controllers: the second's levels differ from the first's
+    curve = _first_curve({"controllers": dict(list(data["controllers"].items())[1:])})
+    for key in ("values", "success", "strict"):
+        curve[key].pop()
+    cases["levels-differ-between-controllers"] = json.dumps(data)
+    return {k: v if isinstance(v, bytes) else v.encode() for k, v in cases.items()}
+
+
+HOSTILE_ROBUSTNESS = _hostile_robustness_jsons()
+
+
+@pytest.mark.parametrize("content", HOSTILE_ROBUSTNESS.values(), ids=HOSTILE_ROBUSTNESS.keys())
+def test_robustness_replot_refuses_a_json_it_cannot_draw_in_one_line(tmp_path, content):
+    from test_cli import cli
+
+    (tmp_path / "robustness.json").write_bytes(content)
+    rc, out, err = cli("robustness", "--replot", tmp_path, cwd=tmp_path)
+    assert rc == 2 and out == "" and "Traceback" not in err, err[-2000:]
+    assert len(err.strip().splitlines()) == 1 and "robustness.json" in err and len(err) < 500
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["robustness.json"]  # no figure drawn

@@ -7,39 +7,12 @@ def _outputs(args) -> list:
     return [args.table] if args.table else []
 
 
-def _score(where: str, value) -> float:
-    """``value`` if it is a finite number (a JSON number, not a string or a bool), else a TypeError naming it."""
-    import math
-    import numbers
-
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise TypeError(f"{where} must be a finite number, got {value!r}")
-    return value
-
-
 def _robustness_rows(path) -> dict:
-    """The ``controllers`` of a ``robustness.json`` written by ``acrobot-mj robustness --out-dir``: name ->
-    ``{"overall": number, "categories": {category: {"score": number}}}`` (other keys are kept, unread)."""
-    import json
-    from pathlib import Path
+    """The ``controllers`` of a ``robustness.json`` written by ``acrobot-mj robustness --out-dir``
+    (:func:`acrobot_mj.studies.robustness.read_json`): name -> ``{"overall", "categories": {c: {"score"}}}``."""
+    from acrobot_mj.studies.robustness import read_json
 
-    from acrobot_mj.errors import ParameterError
-
-    try:
-        data = json.loads(Path(path).read_bytes().decode("utf-8"))
-        rows = data["controllers"]
-        if not isinstance(rows, dict):
-            raise TypeError("'controllers' must be an object, name -> scores")
-        for name, r in rows.items():
-            _score(f"{name}: overall", r["overall"])
-            if not isinstance(r["categories"], dict):
-                raise TypeError(f"{name}: categories must be an object, category -> scores")
-            for c, v in r["categories"].items():
-                _score(f"{name}: {c}: score", v["score"])
-    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
-        raise ParameterError(f"--robustness-json {path}: not a robustness.json of acrobot-mj robustness"
-                             f" ({type(exc).__name__}: {exc})") from None
-    return rows
+    return read_json(path)["controllers"]
 
 
 def _cmd_score(args) -> int:

@@ -884,13 +884,85 @@ def output_paths(out_dir, categories, *, fmt: str = "png") -> dict:
     return files
 
 
-def load_results(path) -> dict[str, BenchmarkResult]:
-    """The results in a robustness.json written by :func:`write_outputs` (scores, curves and the peak torques'
-    median and max; not each success's peak)."""
+def _check_json(data) -> None:
+    """Raise ValueError("WHERE: what is wrong") unless ``data`` is the layout :func:`write_outputs` writes, with
+    finite scores in [0, 1] and, per category, the same curves (variables and level values) for every controller."""
+    def number(where, x, lo=-math.inf, hi=math.inf):
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not lo <= x <= hi:
+            span = "a finite number" if lo == -math.inf else f"a number from {lo:g} to {hi:g}"
+            raise ValueError(f"{where} must be {span}, got {str(x)[:40]!r}")
+
+    def table(where, x):
+        if not isinstance(x, dict):
+            raise ValueError(f"{where}: missing" if x is None else f"{where} must be an object, got {type(x).__name__}")
+        return x
+
+    controllers = table("controllers", table("the file", data).get("controllers"))
+    if not controllers:
+        raise ValueError("controllers: no controller")
+    first: dict = {}
+    for name, r in controllers.items():
+        table(name, r)
+        for key in ("overall", "strict_overall"):
+            number(f"{name}: {key}", r.get(key), 0.0, 1.0)
+        for c, v in table(f"{name}: categories", r.get("categories")).items():
+            where = f"{name}: {c}"
+            if c not in CATEGORIES:
+                raise ValueError(f"{where}: unknown category; known: {', '.join(CATEGORIES)}")
+            for key in ("score", "strict_score"):
+                number(f"{where}: {key}", table(where, v).get(key), 0.0, 1.0)
+            if isinstance(v.get("runs"), bool) or not isinstance(v.get("runs"), int) or v["runs"] < 1:
+                raise ValueError(f"{where}: runs must be a whole number >= 1, got {str(v.get('runs'))[:40]!r}")
+            peak = v.get("peak_torque")
+            if not isinstance(peak, list) or len(peak) != 2:
+                raise ValueError(f"{where}: peak_torque must be [median, max] [N m] or [null, null]")
+            for x in peak:
+                if x is not None:
+                    number(f"{where}: peak_torque", x)
+            curves = table(f"{where}: curves", v.get("curves"))
+            if not curves or (c != "model" and "" not in curves):
+                raise ValueError(f"{where}: curves: no curve")
+            for var, curve in curves.items():
+                cw = f"{where}: curve {var!r}" if var else f"{where}: curve"
+                levels = None
+                for key in ("values", "success", "strict"):
+                    xs = table(cw, curve).get(key)
+                    if not isinstance(xs, list) or not xs:
+                        raise ValueError(f"{cw}: {key} must be a non-empty list of numbers")
+                    if levels is not None and len(xs) != levels:
+                        raise ValueError(f"{cw}: {key} has {len(xs)} entries, values {levels}")
+                    levels = len(xs)
+                    for x in xs:
+                        number(f"{cw}: {key}", x, *((0.0, 1.0) if key != "values" else ()))
+            shape = {var: curve["values"] for var, curve in curves.items()}
+            if first.setdefault(c, shape) != shape:
+                raise ValueError(f"{where}: its curves' levels differ from those of the first controller with"
+                                 " this category; one figure draws controllers run on the same levels")
+
+
+def read_json(path) -> dict:
+    """The content of a robustness.json written by :func:`write_outputs`; anything else (not UTF-8, not JSON,
+    another layout, a score that is not a number in [0, 1], curves that cannot be drawn) raises ParameterError
+    naming the file and the entry at fault."""
     import json
     from pathlib import Path
 
-    data = json.loads(Path(path).read_text())
+    try:
+        data = json.loads(Path(path).read_bytes().decode("utf-8"))
+        _check_json(data)
+    except RecursionError:
+        raise ParameterError(f"{str(path)!r} is not a robustness.json: nested too deeply") from None
+    except ValueError as exc:  # not UTF-8, not JSON, or not the layout
+        what = f"not JSON ({exc.msg} at line {exc.lineno})" if isinstance(exc, json.JSONDecodeError) else (
+            "not UTF-8 text" if isinstance(exc, UnicodeDecodeError) else str(exc))
+        raise ParameterError(f"{str(path)!r} is not a robustness.json of acrobot-mj robustness: {what}") from None
+    return data
+
+
+def load_results(path) -> dict[str, BenchmarkResult]:
+    """The results in a robustness.json (:func:`read_json`): scores, curves and the peak torques' median and max;
+    not each success's peak."""
+    data = read_json(path)
     out = {}
     for name, r in data["controllers"].items():
         cats = {c: CategoryScore(c, v["score"], v["strict_score"], v["curves"], v["runs"], tuple(v["peak_torque"]))
@@ -904,7 +976,7 @@ def replot(folder, *, fmt: str = "png", out_dir=None) -> dict:
     ``folder``) in format ``fmt``, without running anything; returns name -> path.
 
     Raises:
-      ParameterError: ``folder`` holds no robustness.json, or one without curves.
+      ParameterError: ``folder`` holds no robustness.json, or one that :func:`load_results` refuses.
     """
     from pathlib import Path
 
@@ -914,14 +986,7 @@ def replot(folder, *, fmt: str = "png", out_dir=None) -> dict:
     source = Path(folder) / "robustness.json"
     if not source.is_file():
         raise ParameterError(f"no robustness.json in {str(folder)!r}; give the --out-dir of a robustness run")
-    try:
-        results = load_results(source)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ParameterError(f"{str(source)!r} is not a robustness.json with curves ({type(exc).__name__}: {exc})"
-                             ) from None
-    if not results:
-        raise ParameterError(f"{str(source)!r} holds no controllers")
-    return write_figures(results, out_dir or folder, fmt=fmt)
+    return write_figures(load_results(source), out_dir or folder, fmt=fmt)
 
 
 # --- command line ---------------------------------------------------------------------------------------------
