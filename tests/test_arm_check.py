@@ -92,3 +92,22 @@ def test_random_arm_draws_every_joint_pattern_kind():
 def test_bench_smoke():
     r = benchmark("three-link-passive-first", batch=4, steps=5, bare_steps=10, repeats=1)
     assert r["links"] == 3 and r["batched_state_steps_per_s"] > 0 and r["bare_mj_steps_per_s"] > 0
+
+
+def test_mujoco_warnings_are_reported_once_per_kind_with_their_count():
+    from acrobot_mj.arm.paper_check import distinct_warnings
+
+    flood = [f"Nan, Inf or huge value in QACC at DOF 0. The simulation is unstable. Time = {0.001 * i:.4f}."
+             for i in range(40_000)] + ["Nan, Inf or huge value in QVEL at DOF 1. Time = 0.0000."]
+    kinds, count = distinct_warnings(flood)
+    assert count == 40_001 and kinds == (flood[0], flood[-1])
+
+
+def test_the_report_is_standard_json_even_for_a_non_finite_error():
+    import json
+
+    report = run_arm_checks(ARMS["paper"], samples=5, seed=0, energy_duration=0.1)
+    broken = dataclasses.replace(report, max_bias_error=float("nan"), energy_drift=float("inf"))
+    rep = broken.as_dict()
+    json.dumps(rep, allow_nan=False)
+    assert rep["max_bias_error"] is None and rep["energy_drift"] is None and rep["passed"] is False

@@ -179,6 +179,27 @@ REFUSED = {
                                         " passive"),
     "zero torque limit": (GOOD.replace("torque_limit = 50", "torque_limit = 0"),
                           "arm.toml: link 3: torque_limit must be > 0 [N m], got 0"),
+    "overflowing length": (_with_link2(LINK2.replace("length = 1.0", "length = 1e200")),
+                           "arm.toml: link 2: length must lie in [0.001, 1000] m, the range of arms this package"
+                           " models, got 1e+200"),
+    "huge mass": (_with_link2(LINK2.replace("mass = 1.0", "mass = 1e300")),
+                  "arm.toml: link 2: mass must lie in [0.001, 1000] kg, the range of arms this package models,"
+                  " got 1e+300"),
+    "tiny inertia": (_with_link2(LINK2.replace("inertia = 0.0833", "inertia = 1e-300")),
+                     "arm.toml: link 2: inertia must lie in [0.001, 1000] kg m^2, the range of arms this package"
+                     " models, got 1e-300"),
+    "huge gravity": (GOOD.replace("gravity = 9.8", "gravity = 1e200"),
+                     "arm.toml: gravity must lie in [0.001, 1000] m/s^2, the range of arms this package models,"
+                     " got 1e+200"),
+    "huge damping": (_with_link2(LINK2 + "damping = 1e300\n"),
+                     "arm.toml: link 2: damping must lie in [0, 1000] N m s/rad, the range of arms this package"
+                     " models, got 1e+300"),
+    "huge torque limit": (GOOD.replace("torque_limit = 50", "torque_limit = 1e300"),
+                          "arm.toml: link 3: torque_limit must lie in (0, 1000] N m, the range of arms this"
+                          " package models, got 1e+300"),
+    "byte-order mark": ("\ufeff" + GOOD,
+                        "arm.toml: not valid TOML: the file starts with a UTF-8 byte-order mark (BOM), which TOML"
+                        " does not allow; save it as UTF-8 without BOM"),
     "TOML syntax error": (GOOD.replace("mass = 1.0", "mass 1.0", 1),
                           "arm.toml: not valid TOML: Expected '=' after a key in a key/value pair (at line 4,"
                           " column 6)"),
@@ -189,7 +210,7 @@ REFUSED = {
 def test_bad_file_is_refused_with_one_line_naming_file_link_and_field(tmp_path, case):
     text, message = REFUSED[case]
     path = tmp_path / "arm.toml"
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     with pytest.raises(ParameterError) as err:
         load_toml(path)
     got = str(err.value).replace(str(tmp_path) + "/", "")

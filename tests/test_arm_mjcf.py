@@ -152,7 +152,5 @@ def test_bad_options_are_refused():
         arm_mjcf.mjcf(model.PAPER)
     with pytest.raises(ParameterError, match="unknown built-in arm"):
         arm_mjcf.model_file("nope")
-    tiny = Arm(links=(Link(mass=1.0, length=1.0, com=0.5, inertia=1e-20, joint="passive"),
-                      Link(mass=1.0, length=1.0, com=0.5, inertia=0.08, joint="active")))
-    with pytest.raises(ParameterError, match="MuJoCo cannot compile the arm"):
-        arm_mjcf.load(tiny)
+    with pytest.raises(ParameterError, match=r"inertia must lie in \[0.001, 1000\] kg m\^2"):
+        Link(mass=1.0, length=1.0, com=0.5, inertia=1e-20, joint="passive")  # below what MuJoCo compiles

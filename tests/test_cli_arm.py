@@ -29,7 +29,7 @@ def test_check_of_an_arm_file_passes_at_the_two_link_bounds(tmp_path, name, main
 @pytest.mark.parametrize("case", sorted(REFUSED))
 def test_a_refused_arm_file_is_one_line_exit_2(tmp_path, case, main_cli):
     text, message = REFUSED[case]
-    (tmp_path / "arm.toml").write_text(text)
+    (tmp_path / "arm.toml").write_text(text, encoding="utf-8")
     rc, out, err = main_cli("check", "--arm", "arm.toml", "--json", cwd=tmp_path)
     assert rc == 2 and out == "" and err == f"acrobot-mj check: error: {message}\n", err
 
@@ -60,3 +60,62 @@ def test_the_readme_arm_file_is_the_built_in_arm_it_names():
     assert len(blocks) == 1
     arm = loads_toml(blocks[0])
     assert arm == ARMS["three-link-passive-middle"]
+
+
+def _strict_json(text: str) -> dict:
+    """JSON as the standard defines it: NaN and Infinity are refused."""
+    def refuse(name):
+        raise AssertionError(f"not JSON: {name}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def _chain(n: int, **link) -> str:
+    """The TOML of an n-link arm, joints alternating passive, active, with the given link fields."""
+    from acrobot_mj.arm import Arm, Link
+
+    fields = {"mass": 1.0, "length": 1.0, "com": 0.5, "inertia": 0.0833, **link}
+    return to_toml(Arm(links=tuple(Link(**fields, joint=("passive", "active")[i % 2]) for i in range(n)),
+                       name=f"{n}-link chain"))
+
+
+@pytest.mark.parametrize("json_flag", [[], ["--json"]])
+def test_check_refuses_an_arm_whose_numbers_overflow_in_one_line(tmp_path, json_flag):
+    from test_cli import cli
+
+    (tmp_path / "arm.toml").write_text(_chain(2).replace("length = 1.0", "length = 1e200", 1))
+    rc, out, err = cli("check", "--arm", "arm.toml", "--samples", "10", *json_flag, cwd=tmp_path)
+    assert rc == 2 and out == "" and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1 and "length must lie in" in err and "1e+200" in err
+
+
+@pytest.mark.parametrize("arm", [{"n": 20}, {"n": 6, "mass": 1000.0, "inertia": 0.001}], ids=["20-link", "heavy-thin"])
+def test_check_of_an_ill_conditioned_arm_reports_the_conditioning(tmp_path, arm):
+    """A 20-link chain and a 6-link chain of heavy links of tiny inertia (mass matrix condition numbers ~1e4 to
+    1e5): the report gives the condition number, the bound each check was held to, scaled where round-off
+    allows no more, and says so; the JSON is standard JSON."""
+    from test_cli import cli
+
+    (tmp_path / "arm.toml").write_text(_chain(**arm))
+    args = ("check", "--arm", "arm.toml", "--samples", "100", "--seed", "2")
+    rc, out, err = cli(*args, "--json", cwd=tmp_path)
+    rep = _strict_json(out)
+    assert rc in (0, 1) and err == ""
+    assert rep["mass_matrix_condition"] >= 1.0
+    for key, bound in BOUNDS.items():
+        assert rep["bounds"][key] >= bound  # never tighter than the paper's arm's
+    assert rep["bounds"] != BOUNDS  # some bound scaled to the round-off of this arm
+    assert rc == (0 if all(rep[k] <= rep["bounds"][k] for k in BOUNDS if k not in rep["not_checkable"]) else 1)
+    rc_text, text, _ = cli(*args, cwd=tmp_path)
+    assert rc_text == rc
+    assert "condition number" in text and "round-off" in text
+    assert len(text.splitlines()) < 20
+
+
+def test_check_of_a_well_conditioned_arm_keeps_the_paper_bounds(tmp_path):
+    from test_cli import cli
+
+    rc, out, err = cli("check", "--samples", "50", "--seed", "2", "--json")
+    rep = _strict_json(out)
+    assert rc == 0 and rep["bounds"] == BOUNDS and rep["not_checkable"] == []
+    assert 1.0 <= rep["mass_matrix_condition"] < 100

@@ -18,7 +18,8 @@ import mujoco
 import numpy as np
 
 from acrobot_mj.arm.paper_check import (ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, VELOCITY_RANGE, CheckReport, _rel,
-                                        linearization_error, unforced_energy_drift)
+                                        finished, linearization_error, linearization_round_off,
+                                        unforced_energy_drift)
 from acrobot_mj.errors import ParameterError
 from . import dynamics
 from .description import ACTIVE, JOINT_KINDS, Arm, Link
@@ -133,8 +134,8 @@ def run_arm_checks(arm: Arm, *, samples: int = 1000, seed: int | None = None,
     from acrobot_mj.arm.model import captured_mujoco_warnings
 
     with captured_mujoco_warnings() as messages:
-        report = _run_arm_checks(arm, samples=samples, seed=seed, energy_duration=energy_duration)
-        return dataclasses.replace(report, mujoco_warnings=tuple(messages))
+        report, *conditioning = _run_arm_checks(arm, samples=samples, seed=seed, energy_duration=energy_duration)
+        return finished(report, messages, *conditioning)
 
 
 def _run_arm_checks(arm: Arm, *, samples: int, seed: int | None, energy_duration: float) -> ArmCheckReport:
@@ -171,13 +172,20 @@ def _run_arm_checks(arm: Arm, *, samples: int, seed: int | None, energy_duration
     euler.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
     edata = mujoco.MjData(euler)
 
-    def lin_error(z0, tau0) -> float:
-        A_mj, B_mj = mujoco_linearization(euler, edata, rigid, z0, tau0)
-        return linearization_error(A_mj, B_mj, *dynamics.linearize(rigid, z0, tau0))
-
-    lin_random = max(lin_error(z[i], tau[i]) for i in range(max(1, samples // 10)))
-    E = dynamics.energy(rigid, z)
     q, qd = z[:, :n], z[:, n:]
+    M_ana = dynamics.mass_matrix(rigid, q)
+    condition = float(np.max(np.linalg.cond(M_ana)))
+
+    def lin_error(z0, tau0) -> tuple[float, float]:
+        A_mj, B_mj = mujoco_linearization(euler, edata, rigid, z0, tau0)
+        A, B = dynamics.linearize(rigid, z0, tau0)
+        a = dynamics.qacc(rigid, z0, tau0)
+        return (linearization_error(A_mj, B_mj, A, B),
+                linearization_round_off(z0[n:], a, condition, A, B, h=euler.opt.timestep))
+
+    lin_random, round_off = np.max([lin_error(z[i], tau[i]) for i in range(max(1, samples // 10))], axis=0)
+    lin_upright, round_off_upright = lin_error(np.zeros(2 * n), np.zeros(len(arm.active)))
+    E = dynamics.energy(rigid, z)
     return ArmCheckReport(
         arm=arm.name,
         links=n,
@@ -185,14 +193,14 @@ def _run_arm_checks(arm: Arm, *, samples: int, seed: int | None, energy_duration
         mujoco_version=mujoco.__version__,
         samples=samples,
         seed=seed,
-        max_mass_matrix_error=float(_rel(M, dynamics.mass_matrix(rigid, q)).max()),
+        max_mass_matrix_error=float(_rel(M, M_ana).max()),
         max_bias_error=float(_rel(bias, dynamics.bias(rigid, q, qd)).max()),
         max_qacc_error=float(_rel(acc, dynamics.qacc(rigid, z, tau)).max()),
         max_energy_error=float(np.max(np.abs(mj_energy - E)) / np.max(np.abs(E))),
-        max_linearization_error=lin_error(np.zeros(2 * n), np.zeros(len(arm.active))),
-        max_linearization_error_random_states=lin_random,
+        max_linearization_error=lin_upright,
+        max_linearization_error_random_states=float(lin_random),
         **energy_drift(arm, duration=energy_duration),
-    )
+    ), condition, float(round_off), round_off_upright
 
 
 def random_arm(n: int, rng: np.random.Generator, *, damping: bool = True, limits: bool = True) -> Arm:

@@ -23,7 +23,7 @@ from pathlib import Path
 import tomllib
 
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.arm.params import AcrobotParams
+from acrobot_mj.arm.params import MAX_VALUE, MIN_VALUE, AcrobotParams
 
 __all__ = ["PASSIVE", "ACTIVE", "JOINT_KINDS", "Link", "Arm", "load_toml", "loads_toml", "to_toml"]
 
@@ -44,16 +44,31 @@ LINK_FIELDS = {
 }
 REQUIRED_LINK_FIELDS = ("mass", "length", "com", "inertia", "joint")
 ARM_FIELDS = ("name", "gravity", "links")
+#: every mass, length, inertia and gravity lies in [MIN_VALUE, MAX_VALUE] of its SI unit, and every damping,
+#: friction and torque limit is at most MAX_VALUE: the range of :class:`AcrobotParams`, the arms this package
+#: models. Within it no quantity of the model (mass matrix, gravity torques, energies) overflows or falls below
+#: what MuJoCo resolves; the mass matrix can still be ill-conditioned (``acrobot-mj check`` reports it).
 
 
 def _real(field: str, value, unit: str) -> float:
     """``value`` as a finite float (Python or numpy real scalar), else a ParameterError naming ``field``."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ParameterError(f"{field} must be a number [{unit}], got {value!r}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond the float range
+        x = math.inf
     if not math.isfinite(x):
-        raise ParameterError(f"{field} must be a finite number [{unit}], got {value!r}")
+        raise ParameterError(f"{field} must be a finite number [{unit}], got {x!r}")
     return x
+
+
+def _in_range(field: str, x: float, unit: str, *, lowest: float) -> float:
+    """``x`` if it lies in [lowest, MAX_VALUE] (``(0, MAX_VALUE]`` for lowest None), else a ParameterError."""
+    if (x > 0 if lowest is None else x >= lowest) and x <= MAX_VALUE:
+        return x
+    span = f"(0, {MAX_VALUE:g}]" if lowest is None else f"[{lowest:g}, {MAX_VALUE:g}]"
+    raise ParameterError(f"{field} must lie in {span} {unit}, the range of arms this package models, got {x!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,12 +100,12 @@ class Link:
             x = _real(name, getattr(self, name), LINK_FIELDS[name][1])
             if x <= 0:
                 raise ParameterError(f"{name} must be > 0 [{LINK_FIELDS[name][1]}], got {getattr(self, name)!r}")
-            object.__setattr__(self, name, x)
+            object.__setattr__(self, name, _in_range(name, x, LINK_FIELDS[name][1], lowest=MIN_VALUE))
         for name in ("damping", "friction"):
             x = _real(name, getattr(self, name), LINK_FIELDS[name][1])
             if x < 0:
                 raise ParameterError(f"{name} must be >= 0 [{LINK_FIELDS[name][1]}], got {getattr(self, name)!r}")
-            object.__setattr__(self, name, x)
+            object.__setattr__(self, name, _in_range(name, x, LINK_FIELDS[name][1], lowest=0))
         com = _real("com", self.com, "m")
         if not 0.0 <= com <= self.length:
             raise ParameterError(f"com must lie on the link, in [0, length] = [0, {self.length!r}] m, got {self.com!r}")
@@ -103,7 +118,7 @@ class Link:
             limit = _real("torque_limit", self.torque_limit, "N m")
             if limit <= 0:
                 raise ParameterError(f"torque_limit must be > 0 [N m], got {self.torque_limit!r}")
-            object.__setattr__(self, "torque_limit", limit)
+            object.__setattr__(self, "torque_limit", _in_range("torque_limit", limit, "N m", lowest=None))
 
     @property
     def active(self) -> bool:
@@ -146,7 +161,7 @@ class Arm:
         g = _real("gravity", self.gravity, "m/s^2")
         if g <= 0:
             raise ParameterError(f"gravity must be > 0 [m/s^2], got {self.gravity!r}")
-        object.__setattr__(self, "gravity", g)
+        object.__setattr__(self, "gravity", _in_range("gravity", g, "m/s^2", lowest=MIN_VALUE))
         if not isinstance(self.name, str):
             raise ParameterError(f"name must be a string, got {self.name!r}")
         if len(links) < 2:
@@ -265,6 +280,9 @@ class Arm:
 
 def loads_toml(text: str, *, source: str = "<string>") -> Arm:
     """The arm of TOML text; errors are ParameterError("``source``: ...") on one line."""
+    if text.startswith("\ufeff"):
+        raise ParameterError(f"{source}: not valid TOML: the file starts with a UTF-8 byte-order mark (BOM), which"
+                             " TOML does not allow; save it as UTF-8 without BOM")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -36,6 +36,44 @@ MAX_SAMPLES = 1_000_000  #: largest sample of run_checks (memory and minutes)
 #: RK4's): ``acrobot-mj check`` fails above them, for the paper's arm and for any arm
 BOUNDS = {"max_mass_matrix_error": 1e-9, "max_bias_error": 1e-9, "max_qacc_error": 1e-9, "max_energy_error": 1e-9,
           "max_linearization_error": 1e-5, "max_linearization_error_random_states": 1e-5, "energy_drift": 1e-6}
+#: machine epsilon of float64 [-]; the step of the finite differences of :func:`mujoco_linearization`
+EPS, FD_STEP = float(np.finfo(float).eps), 1e-6
+#: how many times EPS * cond(M) an acceleration of MuJoCo may differ from the analytic one by round-off alone
+SOLVE_ROUND_OFF = 100.0
+#: a bound this large or larger leaves no digit to compare: the check is reported as not checkable
+NOT_CHECKABLE = 0.1
+
+
+def linearization_round_off(v, a, condition: float, A, B, *, h: float = 1.0, eps: float = FD_STEP) -> float:
+    """The relative error [-] that round-off alone can put into a centred-difference linearization (step ``eps``)
+    of MuJoCo's Euler step (timestep ``h`` [s]) at velocities ``v`` [rad/s] and accelerations ``a`` [rad/s^2]
+    of a mass matrix of condition number ``condition``: the velocity after the step, ``|v| + h cond |a|``, is
+    known to EPS of itself; divided by ``2 eps h``, over the largest entry of (A, B) (:func:`linearization_error`)."""
+    scale = EPS * (np.max(np.abs(v)) + h * condition * np.max(np.abs(a))) / (2 * eps * h)
+    return float(scale * max(1 / np.max(np.abs(A)), 1 / np.max(np.abs(B))))
+
+
+def scaled_bounds(condition: float, round_off: float, round_off_upright: float) -> dict:
+    """The bound of each check for an arm whose mass matrix has condition number up to ``condition`` and whose
+    linearizations carry the round-off ``round_off`` (random states) and ``round_off_upright``
+    (:func:`linearization_round_off`): :data:`BOUNDS`, each raised to what round-off alone can reach where that
+    is more (the accelerations to ``SOLVE_ROUND_OFF * EPS * condition``); the other checks are not scaled."""
+    b = dict(BOUNDS)
+    b["max_qacc_error"] = max(b["max_qacc_error"], SOLVE_ROUND_OFF * EPS * condition)
+    b["max_linearization_error"] = max(b["max_linearization_error"], round_off_upright)
+    b["max_linearization_error_random_states"] = max(b["max_linearization_error_random_states"], round_off)
+    return b
+
+
+def distinct_warnings(messages) -> tuple[tuple, int]:
+    """``(first of each kind, count of all)`` of MuJoCo's warning messages; messages that differ only in their
+    ``Time = ...`` are of one kind."""
+    import re
+
+    kinds: dict = {}
+    for m in messages:
+        kinds.setdefault(re.sub(r"\s*Time = [-+.\deE]+\.?\s*$", "", m), m)
+    return tuple(kinds.values()), len(messages)
 
 
 def random_states(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -133,8 +171,11 @@ def energy_drift(params: AcrobotParams = PAPER, *, z0=(math.pi - 1.0, 1.0, 0.0, 
 
 @dataclass(frozen=True)
 class CheckReport:
-    """Largest relative errors of MuJoCo against the analytic model (see :func:`run_checks`), and
-    ``mujoco_warnings``: the messages of MuJoCo's warnings during the checks (empty when there were none)."""
+    """Largest relative errors of MuJoCo against the analytic model (see :func:`run_checks`);
+    ``mass_matrix_condition``, the largest condition number of the mass matrix over the samples, and
+    ``bounds``, the bound each error is held to (:func:`scaled_bounds`; a bound of :data:`NOT_CHECKABLE` or more
+    names the check in ``not_checkable``); ``mujoco_warnings``: the first message of each kind of MuJoCo's
+    warnings during the checks (empty when there were none), ``mujoco_warning_count`` all of them."""
 
     mujoco_version: str
     samples: int
@@ -149,12 +190,39 @@ class CheckReport:
     max_energy_error: float
     energy_duration_s: float
     energy_timestep_s: float
+    mass_matrix_condition: float = 1.0
+    bounds: dict = dataclasses.field(default_factory=lambda: dict(BOUNDS))
     mujoco_warnings: tuple = ()
+    mujoco_warning_count: int = 0
+
+    @property
+    def not_checkable(self) -> tuple:
+        """The checks whose bound leaves no digit to compare (:data:`NOT_CHECKABLE`)."""
+        return tuple(k for k, b in self.bounds.items() if b >= NOT_CHECKABLE)
+
+    @property
+    def passed(self) -> bool:
+        """Every checkable error within its bound and no MuJoCo warning."""
+        return not self.mujoco_warnings and all(
+            math.isfinite(getattr(self, k)) and getattr(self, k) <= b for k, b in self.bounds.items()
+            if k not in self.not_checkable)
 
     def as_dict(self) -> dict:
+        """The fields as JSON data, with ``not_checkable`` and ``passed``; a non-finite number is None."""
         d = asdict(self)
         d["mujoco_warnings"] = list(self.mujoco_warnings)
-        return d
+        d["not_checkable"] = list(self.not_checkable)
+        d["passed"] = self.passed
+        return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in d.items()}
+
+
+def finished(report: CheckReport, messages, condition: float, round_off: float, round_off_upright: float):
+    """``report`` with the mass matrix's condition number, the bounds of :func:`scaled_bounds` and MuJoCo's
+    warnings (:func:`distinct_warnings`)."""
+    warnings, count = distinct_warnings(messages)
+    return dataclasses.replace(report, mass_matrix_condition=float(condition), mujoco_warnings=warnings,
+                               mujoco_warning_count=count,
+                               bounds=scaled_bounds(condition, round_off, round_off_upright))
 
 
 def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int | None = None,
@@ -174,8 +242,8 @@ def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int 
     from acrobot_mj.arm.model import captured_mujoco_warnings
 
     with captured_mujoco_warnings() as messages:
-        report = _run_checks(params, samples, seed, energy_duration, analytic_params)
-        return dataclasses.replace(report, mujoco_warnings=tuple(messages))
+        report, *conditioning = _run_checks(params, samples, seed, energy_duration, analytic_params)
+        return finished(report, messages, *conditioning)
 
 
 def _run_checks(params, samples, seed, energy_duration, analytic_params) -> CheckReport:
@@ -212,22 +280,29 @@ def _run_checks(params, samples, seed, energy_duration, analytic_params) -> Chec
     edata = mujoco.MjData(euler)
     eh = Handles.of(euler)
 
-    def lin_error(z0, tau0) -> float:
-        A_mj, B_mj = mujoco_linearization(euler, edata, eh, z0, tau0)
-        return linearization_error(A_mj, B_mj, *dynamics.linearize(ana, z0, tau0))
+    M_ana = dynamics.mass_matrix(z[:, :2], ana)
+    condition = float(np.max(np.linalg.cond(M_ana)))
 
-    lin_random = max(lin_error(z[i], tau[i]) for i in range(max(1, samples // 10)))
+    def lin_error(z0, tau0) -> tuple[float, float]:
+        A_mj, B_mj = mujoco_linearization(euler, edata, eh, z0, tau0)
+        A, B = dynamics.linearize(ana, z0, tau0)
+        a = dynamics.qacc(np.asarray(z0, dtype=float)[None], np.atleast_1d(tau0), ana)[0]
+        return (linearization_error(A_mj, B_mj, A, B),
+                linearization_round_off(np.asarray(z0)[2:], a, condition, A, B, h=euler.opt.timestep))
+
+    lin_random, round_off = np.max([lin_error(z[i], tau[i]) for i in range(max(1, samples // 10))], axis=0)
+    lin_upright, round_off_upright = lin_error(np.zeros(4), 0.0)
     energy = energy_drift(params, duration=energy_duration)
     E = dynamics.energy(z, ana)
     return CheckReport(
         mujoco_version=mujoco.__version__,
         samples=samples,
         seed=seed,
-        max_mass_matrix_error=float(_rel(M, dynamics.mass_matrix(z[:, :2], ana)).max()),
+        max_mass_matrix_error=float(_rel(M, M_ana).max()),
         max_bias_error=float(_rel(bias, dynamics.bias(z[:, :2], z[:, 2:], ana)).max()),
         max_qacc_error=float(_rel(acc, dynamics.qacc(z, tau, ana)).max()),
         max_energy_error=float(np.max(np.abs(mj_energy - E)) / np.max(np.abs(E))),
-        max_linearization_error=lin_error(np.zeros(4), 0.0),
-        max_linearization_error_random_states=lin_random,
+        max_linearization_error=lin_upright,
+        max_linearization_error_random_states=float(lin_random),
         **energy,
-    )
+    ), condition, float(round_off), round_off_upright
