@@ -1,5 +1,6 @@
 """The batched evaluator for any arm against the 2-link evaluator and MuJoCo; optimize, robustness, map, verify, CLI."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -197,3 +198,22 @@ def test_bad_arm_search_input_is_one_line(argv, message, capsys, tmp_path, monke
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
     assert not list(tmp_path.iterdir())
+
+
+def test_optimize_cli_takes_the_arm_files_torque_limit_as_its_default(tmp_path):
+    """`search optimize --arm FILE` without --max-torque: the search's torque limit is the smallest torque_limit of
+    the file's motors (every motor's peak is held to it), not the default for arms without one."""
+    from test_cli import cli
+
+    from acrobot_mj.arm.description import to_toml
+
+    arm = ARMS["three-link-passive-first"]
+    links = [dataclasses.replace(link, torque_limit=limit) if link.active else link
+             for link, limit in zip(arm.links, (None, 60.0, 45.0))]
+    (tmp_path / "arm.toml").write_text(to_toml(arm.replace(links=tuple(links))))
+    rc, out, err = cli("search", "optimize", "--arm", "arm.toml", "--json", "--budget", "100", "--out-dir", "o",
+                       cwd=tmp_path)
+    assert rc == 0, err
+    rep = json.loads(out)
+    assert rep["max_torque"] == 45.0
+    assert all(max(c["mujoco_peak_torque"]) <= 45.0 for c in rep["candidates"])

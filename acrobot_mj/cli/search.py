@@ -191,7 +191,9 @@ def _cmd_arm_optimize(args) -> int:
     from acrobot_mj.studies import arm_search
 
     arm = arm_from_args(args)
-    max_torque = arm_search.DEFAULT_MAX_TORQUE if args.max_torque is None else args.max_torque
+    limits = [arm.links[j].torque_limit for j in arm.active if arm.links[j].torque_limit is not None]
+    max_torque = (args.max_torque if args.max_torque is not None else min(limits) if limits
+                  else arm_search.DEFAULT_MAX_TORQUE)
     args.budget = ARM_BUDGET if args.budget is None else args.budget
     res = arm_search.optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, progress=show_progress(args),
                               **_where(args))
@@ -384,8 +386,9 @@ def register(subparsers) -> None:
                        " joint); it writes plan_<rank>.json, one per verified plan, for simulate --plan.")
     add_arm_arg(o)
     o.add_argument("--max-torque", type=_float, default=None,
-                   help=f"peak torque limit [N m] of every motor (default {PAPER_MAX_TORQUE:g} on the paper's arm,"
-                   f" {DEFAULT_MAX_TORQUE:g} per motor on any other --arm)")
+                   help=f"peak torque limit [N m] of every motor (default {PAPER_MAX_TORQUE:g} on the paper's arm;"
+                   " on any other --arm the smallest torque_limit of its motors, or"
+                   f" {DEFAULT_MAX_TORQUE:g} where none sets one)")
     o.add_argument("--budget", type=_int_in(100, MAX_BUDGET), default=None,
                    help=f"candidates to evaluate, 100 to {MAX_BUDGET} (default {PAPER_BUDGET} on the paper's arm,"
                    f" {ARM_BUDGET} on any other --arm, whose evaluator takes about 15 times longer per step)")
