@@ -102,3 +102,123 @@ def test_one_motors_torque_is_a_number_and_several_a_vector():
     assert one["peak torque"] == "6 N m" and one["final torque"] == "-1.9e-11 N m"
     two = dict(run_summary({**base, "final_error": [0.0] * 6, "peak_torque": [6.0, 3.5], "final_torque": [0, 0]}))
     assert two["peak torque"] == "(6, 3.5) N m"
+
+
+# --- the help texts -------------------------------------------------------------------------------------------
+
+#: each equation number of the paper the help texts cite, and the words that must stand beside it (within 80
+#: characters) so that a reader without the paper knows what it is
+EQUATION_WORDS = {"1": "equations of motion", "9": "trajectory", "13": "switching box", "16": "tracking",
+                  "19": "stabilizer", "21": "parameters", "22": "hanging at rest", "23": "p = (0.5, 4, 8)",
+                  "26": "p = (0.5, 9, 5)"}
+
+
+def _help_texts():
+    """(command, where, text) of every description and help string of the command line."""
+    import argparse
+
+    from acrobot_mj.cli import build_parser
+
+    def walk(parser, path):
+        yield path, "description", parser.description or ""
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for choice in action._choices_actions:
+                    yield path, f"help of {choice.dest}", choice.help or ""
+                for name, sub in action.choices.items():
+                    yield from walk(sub, f"{path} {name}")
+            else:
+                yield path, "/".join(action.option_strings) or action.dest, action.help or ""
+
+    return list(walk(build_parser(), "acrobot-mj"))
+
+
+def _options():
+    import argparse
+
+    from acrobot_mj.cli import build_parser
+
+    found = set()
+
+    def walk(parser):
+        for action in parser._actions:
+            found.update(action.option_strings)
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    walk(sub)
+
+    walk(build_parser())
+    return found
+
+
+def test_every_equation_number_in_the_help_is_said_in_words():
+    import re
+
+    for command, where, text in _help_texts():
+        text = " ".join(text.split())
+        for m in re.finditer(r"\((\d+)\)", text):
+            near = text[max(0, m.start() - 80):m.end() + 80]
+            if m.group(1) in ("8", "25") and text[max(0, m.start() - 5):m.start()].endswith(")-"):
+                continue  # the end of a range (1)-(8), (19)-(25)
+            assert EQUATION_WORDS[m.group(1)] in near, (command, where, near)
+
+
+def test_the_help_names_only_options_and_docs_that_exist():
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    options = _options()
+    for command, where, text in _help_texts():
+        text = " ".join(text.split())
+        for option in re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", text):
+            assert option in options, (command, where, option)
+        for page in re.findall(r"docs/[\w./-]+\.md", text):
+            assert (root / page).is_file(), (command, where, page)
+        for section, page in re.findall(r"'([^']+)' in (docs/[\w./-]+\.md)", text):
+            assert f"## {section}\n" in (root / page).read_text(), (command, where, section, page)
+        assert "the README's" not in text or "README.md" in text, (command, where)
+
+
+def test_simulate_help_defines_balanced_with_the_runners_tolerance():
+    from test_cli import cli
+
+    from acrobot_mj.sim.runner import BALANCE_TOL
+
+    rc, out, _ = cli("simulate", "--help")
+    assert rc == 0
+    text = " ".join(out.split())
+    assert f"'balanced' means every entry of the final error (wrapped angles, rates) is within {BALANCE_TOL:g}" in text
+
+
+@pytest.mark.parametrize("argv", [["simulate", "--save", "run.csv"], ["reproduce"], ["render", "--out", "v.mp4", "--stills", "s"],
+                                  ["compare"], ["compare", "--replot", "c"], ["robustness", "--out-dir", "r"],
+                                  ["robustness", "--replot", "r"], ["score", "--table", "t.md"], ["search", "map"],
+                                  ["search", "optimize"], ["search", "optimize", "--arm", "four-link-mixed"],
+                                  ["search", "verify"], ["claim3"]])
+def test_docs_cli_lists_the_files_each_command_writes(argv):
+    """Each file a command declares it writes (what the CLI checks before the work) is named in docs/cli.md's
+    table, in the row of that command."""
+    import re
+    from pathlib import Path
+
+    from acrobot_mj.cli import build_parser
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
+    rows = {}
+    for m in re.finditer(r"^\| `([^`]+)`[^|]*\| (.*) \|$", page, re.M):
+        words = []
+        for w in m.group(1).split():
+            if w.startswith(("-", "[")):
+                break
+            words.append(w)
+        rows[" ".join(words)] = m.group(2)
+    command = " ".join(argv[:2]) if argv[0] == "search" else argv[0]
+    args = build_parser().parse_args(argv)
+    given = {Path(a).name for a in argv}
+    for name in {Path(f).name for f in getattr(args, "outputs", lambda a: [])(args)} - given:
+        generic = name.replace("p1_0.5", "p1_P1").replace("four-link-mixed", "ARM").replace("v_", "FILE_")
+        if command == "claim3" and name.endswith(".mp4"):
+            generic = "ARM.mp4"
+        generic = re.sub(r"plan_\d\.json", "plan_1.json", generic)
+        assert any(f"`{n}`" in rows[command] for n in (name, generic, generic.replace(".png", ".FMT"))), (command, name)

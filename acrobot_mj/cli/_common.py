@@ -115,7 +115,7 @@ def add_param_args(p: argparse.ArgumentParser, *, model_error: bool = False) -> 
     role = " the controller is designed for it and it is simulated (see --model-error);" if model_error else ""
     p.add_argument("--param", type=_param_assignment, action="append", default=[], metavar="NAME=VALUE",
                    help=f"change a parameter of the arm (repeatable):{role} {_PARAM_NAMES}; default the paper's"
-                   " (21) with J1 = 0.0833, g = 9.8")
+                   " parameters (21) with J1 = 0.0833, g = 9.8")
     if model_error:
         p.add_argument("--model-error", type=_model_error_assignment, action="append", default=[],
                        metavar="NAME=VALUE|NAME=xFACTOR",
@@ -129,7 +129,7 @@ def add_arm_arg(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--arm", metavar="NAME|FILE.toml", default=None,
                    help=f"the arm: a built-in one ({', '.join(ARMS)}) or a TOML file (docs/arm-format.md);"
-                   " default the paper's (21)")
+                   " default the paper's arm, its parameters (21)")
 
 
 def arm_from_args(args):
@@ -187,10 +187,13 @@ def _trajectory_from(args):
 
 def add_trajectory_args(p: argparse.ArgumentParser) -> None:
     """--p1 --p2 --p3 with the paper's (26) as defaults (shared by simulate and render)."""
-    p.add_argument("--p1", type=_float, default=0.5, help="trajectory parameter p1 in (0, 1) (default 0.5, (26))")
-    p.add_argument("--p2", type=_float, default=9.0, help="trajectory parameter p2 > 0 [rad/s] (default 9, (26))")
+    p.add_argument("--p1", type=_float, default=0.5, help="trajectory parameter p1 in (0, 1) (default 0.5, the paper's"
+                   " p = (0.5, 9, 5) (26))")
+    p.add_argument("--p2", type=_float, default=9.0, help="trajectory parameter p2 > 0 [rad/s] (default 9, the paper's"
+                   " p = (0.5, 9, 5) (26))")
     p.add_argument("--p3", type=_float, default=5.0,
-                   help="trajectory parameter p3 > 0 [1/s] (default 5, (26); the paper asks p3 > 5 but uses 5)")
+                   help="trajectory parameter p3 > 0 [1/s] (default 5, the paper's p = (0.5, 9, 5) (26); the paper"
+                   " asks p3 > 5 but uses 5)")
 
 
 class _NamedStdout:
@@ -303,11 +306,11 @@ def _fail(command: str, message: str) -> int:
 
 def add_plan_arg(p: argparse.ArgumentParser) -> None:
     """--plan FILE.json: one planned trajectory per active joint of --arm (the layout ``search optimize --arm``
-    writes); it replaces --p1 ... --q2e, and runs the paper's method on any arm."""
+    writes); it replaces --p1 --p2 --p3, and runs the paper's method on any arm."""
     p.add_argument("--plan", metavar="FILE.json", default=None,
                    help="a plan for the arm's active joints (JSON: {\"joints\": [{\"joint\", \"p1\", \"p2\", \"p3\","
-                   " \"start\", \"end_turns\"}, ...]}, as written by `search optimize --arm`); replaces --p1 ..."
-                   " --q2e and runs the paper's method on any --arm. Needed for arms other than a two-link Acrobot")
+                   " \"start\", \"end_turns\"}, ...]}, as written by `search optimize --arm`); replaces --p1 --p2"
+                   " --p3 and runs the paper's method on any --arm. Needed for arms other than a two-link Acrobot")
 
 
 def planned_from_args(args):
@@ -347,7 +350,7 @@ def add_controller_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", metavar="SPEC", default=None,
                    help=f"the controller: a built-in one ({', '.join(BUILTIN_SPECS)}) or your own, MODULE:NAME or"
                    " PATH.py:NAME with optional :KEY=VALUE,... keywords (a class or factory, given arm= when it"
-                   " takes it, or a function f(t, z) -> tau); see the README's 'Write your own controller'."
+                   " takes it, or a function f(t, z) -> tau); see 'Write your own controller' in docs/controllers.md."
                    " Default: the paper's method with --p1 --p2 --p3 (or --plan)")
 
 
@@ -391,7 +394,7 @@ def add_initial_state_arg(p: argparse.ArgumentParser) -> None:
     """--initial-state Q1,...,QN,Q1DOT,...,QNDOT: the state at t = 0 (default hanging at rest, (22))."""
     p.add_argument("--initial-state", metavar="Z", default=None, type=_state,
                    help="the state at t = 0: 2n comma-separated numbers q1,...,qn,q1dot,...,qndot [rad, rad/s],"
-                   " q = 0 upright (default: hanging at rest, q = (pi, 0, ...), (22))")
+                   " q = 0 upright (default: hanging at rest, q = (pi, 0, ...), the paper's (22))")
 
 
 def _state(text: str) -> tuple:

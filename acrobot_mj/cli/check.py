@@ -61,10 +61,10 @@ def _cmd_check(args) -> int:
 def register(sub) -> None:
     from acrobot_mj.arm.paper_check import MAX_SAMPLES
 
-    p = sub.add_parser("check", help="cross-check MuJoCo against the analytic model (1)-(8), or any arm's",
+    p = sub.add_parser("check", help="cross-check MuJoCo against the equations of motion (1)-(8), or any arm's",
                        description="Cross-check MuJoCo's mass matrix, bias forces, accelerations, linearization and"
                        " energy against the analytic model at fresh random states; prints the largest errors. The"
-                       " paper's arm (and --param variants) against the paper's closed form (1)-(8); any --arm"
+                       " paper's arm (and --param variants) against the paper's equations of motion (1)-(8); any --arm"
                        " against the n-link model. Exit status 1 if a bound is exceeded or MuJoCo warned.")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--samples", type=_int_in(1, MAX_SAMPLES), default=1000,

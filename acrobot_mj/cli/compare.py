@@ -66,15 +66,15 @@ def register(sub) -> None:
     from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, add_format_arg, add_scheduler_arg
 
     p = sub.add_parser("compare", help="the paper's method vs the energy-based baseline, by the field's metrics",
-                       description="Runs controllers on the same MuJoCo arm from seeded starts near (22) (and from"
-                       " (22) exactly) at several RK4 timesteps and through the scipy DOP853 reference, and writes"
+                       description="Runs controllers on the same MuJoCo arm from seeded starts near hanging at rest"
+                       " (22) (and from hanging at rest (22) exactly) at several RK4 timesteps and through the scipy DOP853 reference, and writes"
                        " metrics tables (Markdown, JSON), an overlay plot and a side-by-side MP4 of the first two"
                        " controllers. Controllers: paper, search-best, spong (20 N m), spong-peak (the paper's peak"
                        " torque), traj:P1,P2,P3, spong:LIMIT, robust, robust2[:KEY=VALUE,...], or your own"
                        " MODULE:NAME or PATH.py:NAME[:KEY=VALUE,...] (see --controller of simulate).")
     p.add_argument("--controllers", nargs="+", default=list(DEFAULT_CONTROLLERS), metavar="SPEC",
                    help="controller specs (default: %(default)s)")
-    p.add_argument("--starts", type=_int_in(1, MAX_STARTS), default=STARTS, help=f"number of seeded starts near (22) (1 to {MAX_STARTS};"
+    p.add_argument("--starts", type=_int_in(1, MAX_STARTS), default=STARTS, help=f"number of seeded starts near hanging at rest (22) (1 to {MAX_STARTS};"
                    f" default {STARTS})")
     p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=SEED, help=f"seed of the starts (>= 0; default {SEED})")
     p.add_argument("--timesteps", type=_float, nargs="+", default=list(TIMESTEPS), metavar="H",

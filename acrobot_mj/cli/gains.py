@@ -42,7 +42,7 @@ def register(sub) -> None:
                        " -3 -4 -5 -6); tau = -K (z - z*).")
     p.add_argument("--poles", type=_complex, nargs=4, default=[-3.0, -4.0, -5.0, -6.0], metavar="P",
                    help="4 distinct poles with negative real part, complex ones in conjugate pairs")
-    p.add_argument("--printed-params", action="store_true", help="use (21) exactly as printed (J1 = 0.083)")
+    p.add_argument("--printed-params", action="store_true", help="use the paper's parameters (21) exactly as printed (J1 = 0.083)")
     add_param_args(p)
     p.add_argument("--json", action="store_true", help="print one JSON object with K, poles, closed_loop_eigenvalues")
     p.set_defaults(func=_cmd_gains)

@@ -65,7 +65,7 @@ def register(sub) -> None:
                        " torque noise, torque response, time delay and torque pulses, in the form of the"
                        " double_pendulum robustness leaderboard v2; overall score = mean over the categories;"
                        " and the peak torque the successful runs needed (median / max)."
-                       " The controllers are built for the arm (--arm, default the paper's (21)); the model error"
+                       " The controllers are built for the arm (--arm, default the paper's parameters (21)); the model error"
                        " category simulates other arms (m1 l1, J1, m2 l2, m2, J2 x0.75 ... 1.25, joint damping and"
                        " friction). Torque levels are scaled to the arm's gravity torque unless --unscaled.")
     p.add_argument("--controllers", nargs="+", default=["paper", "search-best", "spong", "robust", "robust2"],

@@ -342,16 +342,16 @@ def register(subparsers) -> None:
     max_verify = verify.__kwdefaults__["pool"] // 10  # verify() draws at most a tenth of its pool
 
     p = subparsers.add_parser("search", help="batched search over the trajectory parameters (p1, p2, p3)",
-                              description="Evaluate thousands of (p1, p2, p3) candidates of (9) at once (RK4 at"
+                              description="Evaluate thousands of (p1, p2, p3) candidates of the planned trajectory (9) at once (RK4 at"
                               " 1 ms, the same closed loop and integrator as MuJoCo) and verify reported ones in"
                               " MuJoCo. Ctrl-C stops a long search and keeps what was found.")
     sub = p.add_subparsers(dest="search_command", metavar="SUBCOMMAND", parser_class=_Parser, required=True)
 
     m = sub.add_parser("map", help="heatmap of the switch time over (p2, p3) at fixed p1, and a CSV",
                        description="Evaluate the grid p2 x p3 at fixed p1; write a heatmap of switch time and"
-                       " peak torque (failures grey, (23) and (26) marked) and a CSV of every candidate. With --arm"
+                       " peak torque (failures grey, the paper's p = (0.5, 4, 8) (23) and p = (0.5, 9, 5) (26) marked) and a CSV of every candidate. With --arm"
                        " (not the paper's): any two of p1, p2, p3 (--x, --y) of one active joint (--joint) on a grid,"
-                       " every other parameter from --plan (default (26) with end turns -1 on every active joint).")
+                       " every other parameter from --plan (default the paper's p = (0.5, 9, 5) (26) with end turns -1 on every active joint).")
     add_arm_arg(m)
     m.add_argument("--p1", type=_float, default=None, help="p1 in (0, 1) (default 0.5); the paper's arm only")
     m.add_argument("--p2", default=None, metavar="A:B:N",

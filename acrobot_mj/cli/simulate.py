@@ -61,8 +61,10 @@ def _simulate_arm(args, controller) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="run the paper's swing-up in MuJoCo and print its summary",
-                       description="Closed-loop run from the downward position (22): PD tracking (16) of the planned"
-                       " trajectory (9), switch (13), pole-placement stabilizer (19). RK4 at 1 ms by default.")
+                       description="Closed-loop run from hanging at rest (22): PD tracking (16) of the planned"
+                       " trajectory (9), switch to balancing when the state enters the switching box (13), then the"
+                       " pole-placement stabilizer (19). RK4 at 1 ms by default. The summary's 'balanced' means"
+                       " every entry of the final error (wrapped angles, rates) is within 0.001 rad, rad/s.")
     add_trajectory_args(p)
     p.add_argument("--duration", type=_float, default=10.0, help="simulated time [s] (default 10)")
     p.add_argument("--timestep", type=_float, default=1e-3, help="physics timestep [s] (default 0.001)")

@@ -172,7 +172,7 @@ def endpoint_figure(log: SimLog, path, *, params: AcrobotParams = PAPER, title: 
     if switch_time is not None:
         k = int(np.searchsorted(log.t, switch_time))
         ax.plot(*tip[k], "o", color="C3", label=f"switch at {switch_time:.2f} s")
-    for idx, label in ((0, "start (DIP)"), (-1, "end")):
+    for idx, label in ((0, "start, hanging at rest"), (-1, "end")):
         q1, q2 = log.z[idx, :2]
         elbow = (params.L1 * np.sin(q1), params.L1 * np.cos(q1))
         ax.plot([0, elbow[0], tip[idx, 0]], [0, elbow[1], tip[idx, 1]], "-", lw=3, alpha=0.6,
