@@ -222,3 +222,16 @@ def test_docs_cli_lists_the_files_each_command_writes(argv):
             generic = "ARM.mp4"
         generic = re.sub(r"plan_\d\.json", "plan_1.json", generic)
         assert any(f"`{n}`" in rows[command] for n in (name, generic, generic.replace(".png", ".FMT"))), (command, name)
+
+
+@pytest.mark.parametrize("xs", [[96880.0, 140600.0], [1234567.0, -2.5, 1e-5], [0.0, 1000.0]])
+def test_a_vector_separates_its_entries_by_commas_and_nothing_else(xs):
+    from acrobot_mj.cli._format import number, vector
+
+    text = vector(xs, "N m")
+    assert text.endswith(") N m")
+    entries = text[1:-len(") N m")].split(", ")
+    assert len(entries) == len(xs)
+    for got, x in zip(entries, xs):
+        assert float(got) == pytest.approx(x, rel=1e-2, abs=1e-12)  # each entry one number, not split at a ","
+        assert got == number(x, 3).replace(",", "")

@@ -180,3 +180,22 @@ def test_a_malformed_or_foreign_log_is_one_parameter_error_naming_the_file(runs,
     with pytest.raises(ParameterError, match=rf"^cannot read the log '{re.escape(str(path))}': {message}") as info:
         load_log(path)
     assert "\n" not in str(info.value)
+
+
+def test_the_csv_writes_each_number_in_its_shortest_exact_form(tmp_path):
+    """Every cell of a saved CSV reads back as the logged float, and no cell is longer than Python's shortest
+    round-trip text of it (``0.003``, not ``0.0030000000000000001``); integral values without ``.0``."""
+    import csv
+
+    from test_cli import cli
+
+    rc, _, err = cli("simulate", "--duration", "0.05", "--save", tmp_path / "run.csv")
+    assert rc == 0, err
+    rows = [r for r in csv.reader((tmp_path / "run.csv").read_text().splitlines()) if r and not r[0].startswith("#")]
+    for row in rows[1:]:
+        for cell in row:
+            x = float(cell)
+            shortest = repr(x)[:-2] if repr(x).endswith(".0") else repr(x)
+            assert cell == shortest, (row, cell)
+    log = np.loadtxt(tmp_path / "run.csv", delimiter=",", skiprows=1, comments="#")
+    assert log[3, 0] == 0.003

@@ -11,9 +11,10 @@ import sys
 from typing import Iterable, Sequence
 
 
-def number(x, sig: int = 4) -> str:
+def number(x, sig: int = 4, *, group: bool = True) -> str:
     """``x`` with ``sig`` significant digits: ``281.9``, ``0.0833``, ``1.2e-09``; 1000 and more grouped by
-    thousands (``152,000``); None as ``none``, a bool as ``True``/``False``, a non-finite value as ``inf``/``nan``."""
+    thousands (``152,000``) unless not ``group``; None as ``none``, a bool as ``True``/``False``, a non-finite
+    value as ``inf``/``nan``."""
     if x is None:
         return "none"
     if isinstance(x, bool):
@@ -25,7 +26,7 @@ def number(x, sig: int = 4) -> str:
         return "0"
     exponent = math.floor(math.log10(abs(x)))
     if exponent >= sig - 1 and exponent < 15:  # an integer part that holds every meaningful digit
-        return f"{round(x, sig - 1 - exponent):,.0f}"
+        return f"{round(x, sig - 1 - exponent):{',' if group else ''}.0f}"
     if exponent < -3:
         return f"{x:.{sig - 1}e}"
     return f"{x:.{sig}g}"
@@ -48,8 +49,9 @@ def quantity(x, unit: str = "", *, sig: int = 4, resolution: float | None = None
 
 
 def vector(xs: Iterable, unit: str = "", *, sig: int = 3) -> str:
-    """A vector with its unit: ``(0.1, -0.2) rad``, each entry to ``sig`` significant digits."""
-    text = "(" + ", ".join(number(x, sig) for x in xs) + ")"
+    """A vector with its unit: ``(0.1, -0.2) rad``, each entry to ``sig`` significant digits, not grouped by
+    thousands (the commas separate the entries: ``(96900, 141000) N m``)."""
+    text = "(" + ", ".join(number(x, sig, group=False) for x in xs) + ")"
     return f"{text} {unit}" if unit else text
 
 

@@ -99,10 +99,16 @@ def save_log(path, arrays: dict, columns, table: Callable[[], np.ndarray], *, ki
                 w = csv.writer(f)
                 w.writerow(columns)
                 f.writelines(lines)
-                w.writerows([f"{x:.17g}" for x in row] for row in table())
+                w.writerows([_cell(x) for x in row] for row in table())
     else:
         raise ParameterError(f"log file must end in .npz or .csv, got {str(path)!r}")
     return atomic_write(path, write)
+
+
+def _cell(x) -> str:
+    """A CSV cell: the shortest text that reads back as the float ``x`` (``0.003``), integral values without ``.0``."""
+    text = repr(float(x))
+    return text[:-2] if text.endswith(".0") else text
 
 
 def _meta_object(text: str) -> dict:
