@@ -568,3 +568,21 @@ def test_the_scene_model_has_the_physics_models_dynamics_bit_for_bit(arm_name):
         mujoco.mj_fullM(scene, ds, full[1])
         assert np.array_equal(full[0], full[1]) and np.array_equal(dp.qfrc_bias, ds.qfrc_bias)
         assert np.array_equal(dp.qacc, ds.qacc)
+
+
+@pytest.mark.parametrize("size", [(768, 432), (384, 432), (320, 240)])
+@pytest.mark.parametrize("motors", [1, 2, 10])
+def test_the_overlay_leaves_most_of_the_frame_to_the_arm(size, motors):
+    """The top-left overlay (time, phase, torques and one bar per motor) stays within 60 % of the frame's width
+    and 40 % of its height, and its torque line fits its box, for one motor and for the 10 of a 20-link arm."""
+    from types import SimpleNamespace
+
+    from acrobot_mj.viz.render import FrameRenderer
+
+    width, height = size
+    r = SimpleNamespace(width=width, height=height)
+    FrameRenderer._layout(r, motors)
+    x0, y0, x1, y1 = r._box
+    assert x1 - x0 <= 0.6 * width and y1 - y0 <= 0.4 * height, (r._box, size, motors)
+    widest = FrameRenderer._torque_text(r, [-888.8] * motors)
+    assert r._torque_font.getlength(widest) <= x1 - x0 - 2 * r._pad

@@ -77,6 +77,10 @@ __all__ = [
     "benchmark_fps",
 ]
 
+#: the overlay lists every motor's torque up to this many motors, else the largest (the bars show each)
+TORQUES_LISTED = 3
+#: the overlay's box takes at most this fraction of the frame's width
+OVERLAY_WIDTH = 0.6
 WIDTH, HEIGHT = 768, 432  #: default frame size [pixels] (16:9; the pixels of 640 x 480 within 8 %, so the render speed is kept)
 PANEL_WIDTH, PANEL_HEIGHT = 384, 432  #: default panel size of :func:`render_side_by_side` [pixels] (two: 16:9)
 FPS = 30.0  #: default frame rate [frames/s]
@@ -438,18 +442,34 @@ class FrameRenderer:
         size = self._font_px
         self._margin, self._line, self._pad = round(h / 40), round(size * 1.3), max(2, round(size * 0.45))
         self._stroke = max(1, round(h / 360))
-        label = "torque" if n_motors == 1 else "torques"
-        sample = f"{label} " + ", ".join(["+888.8"] * n_motors) + " N m"
-        inner = max(self._font.getlength(sample), self._small.getlength("-2500      0     +2500 N m"))
-        self._inner = min(int(math.ceil(inner)), self.width - 2 * (self._margin + self._pad))
+        # the box takes at most OVERLAY_WIDTH of the frame's width: the torques are listed where they fit
+        cap = int(OVERLAY_WIDTH * self.width) - 2 * (self._margin + self._pad)
+        self._list_torques = True
+        self._list_torques = self._font.getlength(FrameRenderer._torque_text(self, [-888.8] * n_motors)) <= cap
+        sample = FrameRenderer._torque_text(self, [-888.8] * n_motors)
+        self._torque_font = self._font if self._font.getlength(sample) <= cap else self._small
+        inner = max(self._torque_font.getlength(sample), self._small.getlength("-2500      0     +2500 N m"))
+        self._inner = min(int(math.ceil(inner)), cap)
         self._half = self._inner // 2
-        self._bar_h = max(3, round(h / 70))
+        # the bars take at most a seventh of the frame's height, however many motors
+        self._bar_h = max(1, min(max(3, round(h / 70)), int(h / 7 / (1.5 * n_motors))))
         bars = n_motors * self._bar_h + (n_motors - 1) * max(1, self._bar_h // 2)
         self._bars_y = self._pad + 3 * self._line + round(0.2 * self._line)
         self._ticks_y = self._bars_y + bars + max(2, round(0.25 * self._line))
         box_h = self._ticks_y + round(small_px * 1.25) + self._pad
         self._box = (self._margin, self._margin, min(self.width, self._margin + self._inner + 2 * self._pad),
                      min(h, self._margin + box_h))
+
+    def _torque_text(self, taus) -> str:
+        """The overlay's torque line [N m]: every motor's torque for up to :data:`TORQUES_LISTED` motors where the
+        line fits the box, else the largest in magnitude and its motor (the bars show every one)."""
+        taus = [float(v) for v in taus]
+        if len(taus) == 1:
+            return f"torque {_format_torque(taus[0])} N m"
+        if len(taus) <= TORQUES_LISTED and getattr(self, "_list_torques", True):
+            return "torques " + ", ".join(_format_torque(v) for v in taus) + " N m"
+        k = max(range(len(taus)), key=lambda j: abs(taus[j]))
+        return f"max {_format_torque(taus[k])} N m (motor {k + 1}/{len(taus)})"
 
     def _panel(self, pixels: np.ndarray, box) -> "Image.Image":
         """The region ``box`` = (x0, y0, x1, y1) of ``pixels`` lightened by a white panel, as a PIL image."""
@@ -472,9 +492,8 @@ class FrameRenderer:
         k = int(self.log.phase[i])
         draw.text((pad, pad), f"t = {self.log.t[i]:5.2f} s", fill=_TEXT_RGB, font=font)
         draw.text((pad, pad + line), phase_label(self.log, i), fill=PHASE_RGB[k % len(PHASE_RGB)], font=font)
-        text = (f"torque {_format_torque(float(taus[0]))} N m" if taus.size == 1 else
-                "torques " + ", ".join(_format_torque(float(v)) for v in taus) + " N m")
-        draw.text((pad, pad + 2 * line), text, fill=_TEXT_RGB, font=font)
+        text = self._torque_text(taus)
+        draw.text((pad, pad + 2 * line), text, fill=_TEXT_RGB, font=self._torque_font)
         # one bar per motor, zero in the middle; half the bar's width stands for torque_scale
         cx, bh = pad + self._half, self._bar_h
         for j, length in enumerate(bar_lengths(taus, self.torque_scale, self._half)):
