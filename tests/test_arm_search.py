@@ -1,5 +1,6 @@
 """The batched evaluator for any arm against the 2-link evaluator and MuJoCo; optimize, robustness, map, verify, CLI."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -221,3 +222,22 @@ def test_optimize_in_a_used_folder_leaves_exactly_this_run_s_plans(tmp_path):
     left = {p.name for p in tmp_path.glob("plan_*.json")} - set(mine)
     assert left == written == set()
     assert all((tmp_path / name).read_text() == text for name, text in mine.items())
+
+
+def test_optimize_cli_takes_the_arm_files_torque_limit_as_its_default(tmp_path):
+    """`search optimize --arm FILE` without --max-torque: the search's torque limit is the smallest torque_limit of
+    the file's motors (every motor's peak is held to it), not the default for arms without one."""
+    from test_cli import cli
+
+    from acrobot_mj.arm.description import to_toml
+
+    arm = ARMS["three-link-passive-first"]
+    links = [dataclasses.replace(link, torque_limit=limit) if link.active else link
+             for link, limit in zip(arm.links, (None, 60.0, 45.0))]
+    (tmp_path / "arm.toml").write_text(to_toml(arm.replace(links=tuple(links))))
+    rc, out, err = cli("search", "optimize", "--arm", "arm.toml", "--json", "--budget", "100", "--out-dir", "o",
+                       cwd=tmp_path)
+    assert rc == 0, err
+    rep = json.loads(out)
+    assert rep["max_torque"] == 45.0
+    assert all(max(c["mujoco_peak_torque"]) <= 45.0 for c in rep["candidates"])

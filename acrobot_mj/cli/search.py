@@ -83,7 +83,7 @@ def _arm_map_setup(args):
     xs = parse_range(args.x_range or _ARM_RANGES[x], "--x-range")
     ys = parse_range(args.y_range or _ARM_RANGES[y], "--y-range")
     if args.plan:
-        plan = Plan.load(args.plan).check(arm)
+        plan = Plan.load(args.plan, arm=arm)
         start = hanging_state(arm)
         for j, t in zip(plan.joints, plan.trajectories):
             if abs(t.q2s - start[j]) > 1e-12:
@@ -216,7 +216,9 @@ def _cmd_arm_optimize(args) -> int:
     from acrobot_mj.studies import arm_search
 
     arm = arm_from_args(args)
-    max_torque = arm_search.DEFAULT_MAX_TORQUE if args.max_torque is None else args.max_torque
+    limits = [arm.links[j].torque_limit for j in arm.active if arm.links[j].torque_limit is not None]
+    max_torque = (args.max_torque if args.max_torque is not None else min(limits) if limits
+                  else arm_search.DEFAULT_MAX_TORQUE)
     args.budget = ARM_BUDGET if args.budget is None else args.budget
     res = arm_search.optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, progress=show_progress(args),
                               **_where(args))
@@ -368,16 +370,16 @@ def register(subparsers) -> None:
     max_verify = verify.__kwdefaults__["pool"] // 10  # verify() draws at most a tenth of its pool
 
     p = subparsers.add_parser("search", help="batched search over the trajectory parameters (p1, p2, p3)",
-                              description="Evaluate thousands of (p1, p2, p3) candidates of (9) at once (RK4 at"
+                              description="Evaluate thousands of (p1, p2, p3) candidates of the planned trajectory (9) at once (RK4 at"
                               " 1 ms, the same closed loop and integrator as MuJoCo) and verify reported ones in"
                               " MuJoCo. Ctrl-C stops a long search and keeps what was found.")
     sub = p.add_subparsers(dest="search_command", metavar="SUBCOMMAND", parser_class=_Parser, required=True)
 
     m = sub.add_parser("map", help="heatmap of the switch time over (p2, p3) at fixed p1, and a CSV",
                        description="Evaluate the grid p2 x p3 at fixed p1; write a heatmap of switch time and"
-                       " peak torque (failures grey, (23) and (26) marked) and a CSV of every candidate. With --arm"
+                       " peak torque (failures grey, the paper's p = (0.5, 4, 8) (23) and p = (0.5, 9, 5) (26) marked) and a CSV of every candidate. With --arm"
                        " (not the paper's): any two of p1, p2, p3 (--x, --y) of one active joint (--joint) on a grid,"
-                       " every other parameter from --plan (default (26) with end turns -1 on every active joint).")
+                       " every other parameter from --plan (default the paper's p = (0.5, 9, 5) (26) with end turns -1 on every active joint).")
     add_arm_arg(m)
     m.add_argument("--p1", type=_float, default=None, help="p1 in (0, 1) (default 0.5); the paper's arm only")
     m.add_argument("--p2", default=None, metavar="A:B:N",
@@ -412,8 +414,9 @@ def register(subparsers) -> None:
                        " joint); it writes plan_<rank>.json, one per verified plan, for simulate --plan.")
     add_arm_arg(o)
     o.add_argument("--max-torque", type=_float, default=None,
-                   help=f"peak torque limit [N m] of every motor (default {PAPER_MAX_TORQUE:g} on the paper's arm,"
-                   f" {DEFAULT_MAX_TORQUE:g} per motor on any other --arm)")
+                   help=f"peak torque limit [N m] of every motor (default {PAPER_MAX_TORQUE:g} on the paper's arm;"
+                   " on any other --arm the smallest torque_limit of its motors, or"
+                   f" {DEFAULT_MAX_TORQUE:g} where none sets one)")
     o.add_argument("--budget", type=_int_in(100, MAX_BUDGET), default=None,
                    help=f"candidates to evaluate, 100 to {MAX_BUDGET} (default {PAPER_BUDGET} on the paper's arm,"
                    f" {ARM_BUDGET} on any other --arm, whose evaluator takes about 15 times longer per step)")
