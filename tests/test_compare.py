@@ -113,7 +113,8 @@ def test_readme_holds_the_committed_comparison_and_a_rerun_reproduces_it():
     """docs/comparison.md's tables are docs/compare/compare.md, the output of the full run
     (`acrobot-mj compare --jobs 2 --no-video --out-dir docs/compare`, about 8 min on 2 free cores), and that table is
     the rendering of its JSON; a reduced rerun (the first start and (22) exactly, the baseline and the paper's
-    method, one timestep) reproduces the committed numbers exactly."""
+    method, one timestep) reproduces the committed numbers: exactly for the paper's method, to round-off for the
+    energy baseline (its balancing gains go through the CPU's BLAS kernel)."""
     from pathlib import Path
 
     from test_readme import marked_block
@@ -130,8 +131,14 @@ def test_readme_holds_the_committed_comparison_and_a_rerun_reproduces_it():
         assert sorted(r.runs, reverse=True) == list(TIMESTEPS) and r.reference is not None
         assert set(r.exact) == {*TIMESTEPS, "reference"}
     rerun = compare(["paper", "spong"], starts=1, timesteps=(TIMESTEPS[-1],), reference=False, exact=False)
-    for new, old in zip(rerun, committed):
-        assert new.label == old.label and new.metrics[0] == old.metrics[0]
+    paper, spong_run = rerun
+    assert paper.label == committed[0].label and paper.metrics[0] == committed[0].metrics[0]
+    # the energy baseline's LQR products (numpy's @) run through the machine's BLAS, whose kernel is chosen per CPU
+    # and sums in its own order: its numbers reproduce to round-off, its time to the box exactly
+    assert spong_run.label == committed[1].label and set(spong_run.metrics[0]) == set(committed[1].metrics[0])
+    for key, value in committed[1].metrics[0].items():
+        assert spong_run.metrics[0][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+    assert spong_run.metrics[0]["time_to_box"] == committed[1].metrics[0]["time_to_box"]
     spong = simulate(SpongController(), duration=20.0, timestep=TIMESTEPS[0]).log
     assert time_to_box(spong) == committed[1].exact[TIMESTEPS[0]]
 
