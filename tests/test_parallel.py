@@ -64,6 +64,12 @@ def scheduler(tmp_path_factory):
         log.close()
 
 
+def _as_at_a_terminal():
+    """In the child, before exec: SIGINT at its default, as a shell gives it. A pytest-xdist worker ignores SIGINT,
+    and an ignored signal stays ignored across exec (Python then installs no KeyboardInterrupt handler)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process groups from /proc")
 @pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGKILL])
 def test_a_background_process_dies_with_an_interrupted_or_killed_test_run(how):
@@ -72,7 +78,8 @@ def test_a_background_process_dies_with_an_interrupted_or_killed_test_run(how):
     code = ("import sys, time; sys.path.insert(0, sys.argv[1]); import background;"
             " p = background.start([sys.executable, '-c', 'import time; time.sleep(120)']);"
             " print(p.pid, flush=True); time.sleep(120)")
-    run = subprocess.Popen([sys.executable, "-c", code, str(Path(__file__).parent)], stdout=subprocess.PIPE, text=True)
+    run = subprocess.Popen([sys.executable, "-c", code, str(Path(__file__).parent)], stdout=subprocess.PIPE, text=True,
+                           preexec_fn=_as_at_a_terminal)
     try:
         child = int(run.stdout.readline())
         assert _group(child) == [child]
@@ -304,7 +311,7 @@ def test_ctrl_c_on_robustness_is_one_line_and_leaves_no_process(after, tmp_path)
     cmd = [BIN / "acrobot-mj", "robustness", "--controllers", "spong", "--categories", "torque_noise", "--levels",
            "3", "--reps", "1", "--jobs", "2"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=_as_at_a_terminal)
     try:
         deadline = time.monotonic() + 120
         while len(_group(p.pid)) < 3:  # the command and at least two more: its worker processes have started
