@@ -36,7 +36,7 @@ relative to link j - 1, angles grow counterclockwise seen from the camera; the a
 * **copies**: ``pickle`` and ``copy.deepcopy`` copy an env whole (the MuJoCo state, the random generator, the step
   count, the render trail), so a copy given the same actions continues the original's trajectory bit for bit;
   the renderer is not copied, a copy makes its own when it first renders.
-* **the paper's controller as a policy**: ``c = build("paper")`` (:func:`acrobot_mj.controllers.spec.build`),
+* **the paper's controller as a policy**: ``c = build("paper")`` (:func:`acrobot_mj.studies.spec.build`),
   ``c.reset()``, then ``action = c(info["time"], info["state"])[0]`` at every step. With ``frame_skip=1`` it
   swings the paper's arm up and balances it; held for the default 10 ms it does not balance within 8 s. The
   runner (:func:`~acrobot_mj.sim.runner.simulate`) calls a controller at every RK4 stage, the env once per step,
@@ -251,7 +251,7 @@ class VerticalAcrobotEnv(gymnasium.Env):
 
         from acrobot_mj.arm.model import captured_mujoco_warnings
         from acrobot_mj.controllers.base import wrap_angle
-        from acrobot_mj.sim.runner import _divergence_reason
+        from acrobot_mj.sim.runner import divergence_reason
 
         nu, n = len(self.arm.active), self.arm.n
         a = _real_numbers(action)
@@ -267,7 +267,7 @@ class VerticalAcrobotEnv(gymnasium.Env):
         with captured_mujoco_warnings():
             mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
             self._steps += 1
-            reason = _divergence_reason(self.data, self._steps * self.dt, self._h)
+            reason = divergence_reason(self.data, self._steps * self.dt, self._h)
         z = self._h.state(self.data)
         if reason is None and np.any(np.abs(z[n:]) > self.max_speed):
             reason = f"a joint rate exceeds max_speed = {self.max_speed:g} rad/s: qdot = {z[n:].tolist()}"

@@ -68,7 +68,7 @@ def _dynamics_and_controller() -> None:
 
 
 def _robust_and_baseline_controllers() -> None:
-    from acrobot_mj.controllers.spec import build
+    from acrobot_mj.studies.spec import build
     from acrobot_mj.sim.runner import simulate
 
     z = np.array([np.pi - 0.1, 0.1, 0.0, 0.0])

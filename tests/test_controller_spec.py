@@ -1,4 +1,4 @@
-"""The controller interface (controllers.protocol) and the one spec grammar (controllers.spec): built-ins, plain
+"""The controller interface (controllers.protocol) and the one spec grammar (studies.spec): built-ins, plain
 functions and a user's own classes from a file, through Python and every command that runs controllers."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import scipy.linalg
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.arm.dynamics import linearize, state_space
 from acrobot_mj.controllers.protocol import Controller, FunctionController, as_controller
-from acrobot_mj.controllers.spec import build, make, parse_options
+from acrobot_mj.studies.spec import build, make, parse_options
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.sim.arm_runner import simulate_arm
 from acrobot_mj.sim.runner import simulate
@@ -207,7 +207,7 @@ def test_the_robust_controllers_take_an_elbow_plan_file_for_another_arm(tmp_path
     import json
     from pathlib import Path
 
-    from acrobot_mj.controllers import spec
+    from acrobot_mj.studies import spec
     from acrobot_mj.controllers.planned import Plan
 
     root = Path(__file__).resolve().parents[1]

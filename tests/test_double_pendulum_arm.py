@@ -234,7 +234,7 @@ def test_the_two_link_runner_still_runs_arms_that_are_no_builtin_acrobot():
 
 
 def test_the_viewer_runs_the_energy_baseline_on_the_arm():
-    from acrobot_mj.controllers.spec import build
+    from acrobot_mj.studies.spec import build
     from acrobot_mj.viz.live import LiveRun
 
     arm = ARMS["double-pendulum-c1"]

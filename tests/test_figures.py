@@ -82,7 +82,7 @@ def test_upright_distance_is_the_wrapped_angle_with_breaks_at_the_jumps():
 
 
 def test_angles_are_labelled_in_multiples_of_pi():
-    plt = figures._plt()
+    plt = figures.load_pyplot()
     fig, ax = plt.subplots()
     ax.plot([0, 1], [-2 * np.pi, 1.6 * np.pi])
     figures.pi_axis(ax.yaxis, step=0.5)
@@ -94,7 +94,7 @@ def test_angles_are_labelled_in_multiples_of_pi():
 
 
 def test_one_legend_per_figure_below_the_axes():
-    plt = figures._plt()
+    plt = figures.load_pyplot()
     fig, axes = plt.subplots(2, 1)
     for ax in axes:
         ax.plot([0, 1], [0, 1], label="paper")
@@ -162,7 +162,7 @@ def test_the_heatmap_draws_the_data_it_is_given(committed, monkeypatch):
         return image
 
     monkeypatch.setattr(rb, "_heatmap", spy)
-    monkeypatch.setattr(figures, "_save", lambda fig, path: figures._plt().close(fig))
+    monkeypatch.setattr(figures, "save_figure", lambda fig, path: figures.load_pyplot().close(fig))
     rb.robustness_figure(results, "unused.png")
     assert len(shown) == len(rb.CATEGORIES)
     for array, category in zip(shown, rb.CATEGORIES):

@@ -19,7 +19,7 @@ import acrobot_mj.gym as agym
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.arm.model import load_arm
 from acrobot_mj.controllers.planned import hanging_state
-from acrobot_mj.controllers.spec import build
+from acrobot_mj.studies.spec import build
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.sim.arm_runner import ArmHandles
 from acrobot_mj.sim.runner import simulate

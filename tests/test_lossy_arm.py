@@ -13,7 +13,7 @@ from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.arm.description import to_toml
 from acrobot_mj.arm.double_pendulum import BENCHMARK_NOMINAL, arm_from_parameters
 from acrobot_mj.controllers.paper import stabilizer_gain
-from acrobot_mj.controllers.spec import make
+from acrobot_mj.studies.spec import make
 from acrobot_mj.sim.arm_runner import ArmLog
 
 from test_cli import cli

@@ -281,7 +281,7 @@ def test_cli_refuses_hostile_plans_every_way_a_plan_is_given(tmp_path, how, name
 
 @pytest.mark.parametrize("spec", ["plan:{}", "robust2:plan={}", "robust:plan={}"])
 def test_a_plan_for_other_joints_names_its_file(tmp_path, spec):
-    from acrobot_mj.controllers.spec import build
+    from acrobot_mj.studies.spec import build
 
     path = Plan((Trajectory(0.5, 9, 5, math.pi, 0.0),), (0,)).save(tmp_path / "shoulder.json")
     with pytest.raises(ParameterError, match=r"shoulder\.json.*drives joints \[1\]"):

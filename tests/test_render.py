@@ -518,7 +518,7 @@ def test_phase_labels_are_the_controllers_own_phase_names(log5):
     import dataclasses
 
     from acrobot_mj.controllers.protocol import phases_of
-    from acrobot_mj.controllers.spec import build
+    from acrobot_mj.studies.spec import build
 
     spong = build("spong")
     run = simulate(spong, duration=0.02)

@@ -230,7 +230,7 @@ def test_robustness_starts_no_more_workers_than_runs(monkeypatch):
 
     monkeypatch.setattr(distributed, "LocalCluster", cluster)
     with pytest.raises(Asked):
-        robustness.run_benchmark({"paper": robustness._Factory("paper")}, categories=["delay"], n_levels=2, jobs=8,
+        robustness.run_benchmark({"paper": robustness.ControllerFactory("paper")}, categories=["delay"], n_levels=2, jobs=8,
                                  duration=1.0)
     assert started == [2]
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from acrobot_mj.arm.builtin import ARMS
-from acrobot_mj.controllers.spec import build
+from acrobot_mj.studies.spec import build
 from acrobot_mj import errors
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.sim.arm_runner import simulate_arm

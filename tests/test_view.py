@@ -17,7 +17,7 @@ VIEW = ".venv/bin/acrobot-mj view --controller paper --duration 2 --json"
 
 def test_view_runs_the_controller_as_simulate_does(readme_runs, display_env):
     from acrobot_mj.arm.builtin import arm_from
-    from acrobot_mj.controllers.spec import build
+    from acrobot_mj.studies.spec import build
     from acrobot_mj.sim.arm_runner import simulate_arm
 
     assert VIEW in PAGE.read_text(), "tests/test_view.py checks docs/controllers.md's view command: keep them equal"
@@ -68,7 +68,7 @@ def paper_arm():
 def test_restart_reproduces_the_run_and_a_push_is_a_pulse(paper_arm):
     """The viewer's loop without a window (LiveRun): a restart is a fresh run (the controller reset), a push
     moves the arm away from it and ends after its duration."""
-    from acrobot_mj.controllers.spec import build
+    from acrobot_mj.studies.spec import build
     from acrobot_mj.viz.live import LiveRun
 
     run = LiveRun(build("paper", arm=paper_arm), arm=paper_arm, push_torque=5.0, push_duration=0.1)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from acrobot_mj.arm.paper_check import (ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, VELOCITY_RANGE, CheckReport, _rel,
+from acrobot_mj.arm.paper_check import (ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, VELOCITY_RANGE, CheckReport, rel_error,
                                         finished, linearization_error, linearization_round_off,
                                         unforced_energy_drift)
 from acrobot_mj.errors import ParameterError
@@ -193,9 +193,9 @@ def _run_arm_checks(arm: Arm, *, samples: int, seed: int | None, energy_duration
         mujoco_version=mujoco.__version__,
         samples=samples,
         seed=seed,
-        max_mass_matrix_error=float(_rel(M, M_ana).max()),
-        max_bias_error=float(_rel(bias, dynamics.bias(rigid, q, qd)).max()),
-        max_qacc_error=float(_rel(acc, dynamics.qacc(rigid, z, tau)).max()),
+        max_mass_matrix_error=float(rel_error(M, M_ana).max()),
+        max_bias_error=float(rel_error(bias, dynamics.bias(rigid, q, qd)).max()),
+        max_qacc_error=float(rel_error(acc, dynamics.qacc(rigid, z, tau)).max()),
         max_energy_error=float(np.max(np.abs(mj_energy - E)) / np.max(np.abs(E))),
         max_linearization_error=lin_upright,
         max_linearization_error_random_states=float(lin_random),

@@ -82,7 +82,7 @@ def random_states(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndar
     return rng.uniform(-lim, lim, size=(n, 4)), rng.uniform(-TORQUE_RANGE, TORQUE_RANGE, size=n)
 
 
-def _rel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def rel_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Per-sample relative error of a against the reference b: max-abs difference over max-abs of b."""
     axes = tuple(range(1, a.ndim))
     return np.max(np.abs(a - b), axis=axes) / np.max(np.abs(b), axis=axes)
@@ -298,9 +298,9 @@ def _run_checks(params, samples, seed, energy_duration, analytic_params) -> Chec
         mujoco_version=mujoco.__version__,
         samples=samples,
         seed=seed,
-        max_mass_matrix_error=float(_rel(M, M_ana).max()),
-        max_bias_error=float(_rel(bias, dynamics.bias(z[:, :2], z[:, 2:], ana)).max()),
-        max_qacc_error=float(_rel(acc, dynamics.qacc(z, tau, ana)).max()),
+        max_mass_matrix_error=float(rel_error(M, M_ana).max()),
+        max_bias_error=float(rel_error(bias, dynamics.bias(z[:, :2], z[:, 2:], ana)).max()),
+        max_qacc_error=float(rel_error(acc, dynamics.qacc(z, tau, ana)).max()),
         max_energy_error=float(np.max(np.abs(mj_energy - E)) / np.max(np.abs(E))),
         max_linearization_error=lin_upright,
         max_linearization_error_random_states=float(lin_random),

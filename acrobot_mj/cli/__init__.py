@@ -10,7 +10,7 @@ JSON alone: whatever else a command, a controller or a child process writes ther
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import PROG, _Parser, _check_outputs, _fail, _json_alone, _named_stdout, _signals_interrupt
+from acrobot_mj.cli._common import PROG, Parser, check_outputs, report_failure, json_alone, named_stdout, signals_interrupt
 
 import argparse
 import importlib
@@ -25,12 +25,12 @@ COMMANDS: tuple[str, ...] = ("check", "gains", "arms", "simulate", "reproduce", 
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description="The vertical Acrobot in MuJoCo with the trajectory-planning swing-up of"
+    parser = Parser(prog=PROG, description="The vertical Acrobot in MuJoCo with the trajectory-planning swing-up of"
                      " 'A Simple Control Strategy Based on Trajectory Planning for Vertical Acrobot'.")
     from acrobot_mj import __version__
 
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for name in COMMANDS:
         importlib.import_module(f"acrobot_mj.cli.{name}").register(sub)
     return parser
@@ -55,7 +55,7 @@ def main(argv=None) -> int:
         try:
             ensure_backend()
         except AcrobotError as exc:
-            return _fail(command, str(exc))
+            return report_failure(command, str(exc))
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
@@ -64,15 +64,15 @@ def main(argv=None) -> int:
     try:
         from acrobot_mj.viz.gl import check_variable
 
-        with _signals_interrupt(), _named_stdout():
+        with signals_interrupt(), named_stdout():
             check_variable()
-            _check_outputs(args)
-            with _json_alone(getattr(args, "json", False)):
+            check_outputs(args)
+            with json_alone(getattr(args, "json", False)):
                 status = int(args.func(args) or 0)
             sys.stdout.flush()  # a full disk or a closed pipe is reported here, not lost at exit
         return status
     except AcrobotError as exc:
-        return _fail(args.command, str(exc), getattr(exc, "context", ""))
+        return report_failure(args.command, str(exc), getattr(exc, "context", ""))
     except OSError as exc:
         if isinstance(exc, BrokenPipeError):  # e.g. `acrobot-mj gains --json | head -3`
             import os
@@ -80,11 +80,11 @@ def main(argv=None) -> int:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 0
         if exc.filename == "standard output":
-            return _fail(args.command, f"cannot write standard output: {exc.strerror or exc}")
+            return report_failure(args.command, f"cannot write standard output: {exc.strerror or exc}")
         where = f" {exc.filename!r}" if exc.filename else ""
-        return _fail(args.command, f"cannot write or read{where}: {exc.strerror or exc}")
+        return report_failure(args.command, f"cannot write or read{where}: {exc.strerror or exc}")
     except MemoryError:
-        return _fail(args.command, "not enough memory for this size; ask for a smaller run")
+        return report_failure(args.command, "not enough memory for this size; ask for a smaller run")
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP (Terminated)
         signum = getattr(exc, "signum", signal.SIGINT)
         what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"

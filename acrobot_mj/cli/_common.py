@@ -17,7 +17,7 @@ import threading
 PROG = "acrobot-mj"
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are one line on stderr and exit status 2.
 
     Arguments such as ``-1+2j``, ``-3e-1`` or ``-inf`` are read as (negative) numbers, not as options, so that
@@ -45,13 +45,13 @@ def _json_default(x):
     raise TypeError(f"not JSON serializable: {type(x).__name__}")
 
 
-#: the JSON texts of the running --json command, written to standard output when it ends (:func:`_json_alone`)
+#: the JSON texts of the running --json command, written to standard output when it ends (:func:`json_alone`)
 _held_json: list[list[str]] = []
 
 
 def print_json(obj) -> None:
     """Print one JSON object on stdout (NaN/inf are refused: they are not JSON); in a --json command, when the
-    command ends (:func:`_json_alone`)."""
+    command ends (:func:`json_alone`)."""
     text = json.dumps(obj, indent=2, default=_json_default, allow_nan=False)
     if _held_json:
         _held_json[-1].append(text)
@@ -70,7 +70,7 @@ def _flush_c_stdio() -> None:
 
 
 @contextlib.contextmanager
-def _json_alone(active: bool):
+def json_alone(active: bool):
     """For the ``with`` block of a --json command (``active``): whatever is written to standard output -- Python's
     prints, and at file descriptor 1 C code and child processes such as Dask workers, which inherit it -- goes
     to standard error, and the JSON of :func:`print_json` alone is written to standard output at the end (not
@@ -113,7 +113,7 @@ def _json_alone(active: bool):
         print(text)
 
 
-def _complex(text: str) -> complex:
+def complex_arg(text: str) -> complex:
     try:
         value = complex(text.replace(" ", ""))
     except ValueError:
@@ -125,7 +125,7 @@ def _complex(text: str) -> complex:
 SEED_MAX = 2**32 - 1
 
 
-def _int_in(lo: int, hi: int):
+def int_in(lo: int, hi: int):
     """An argparse ``type`` for an integer in [lo, hi]; argparse names the flag in front of its message."""
 
     def parse(text: str) -> int:
@@ -142,7 +142,7 @@ def _int_in(lo: int, hi: int):
     return parse
 
 
-def _float(text: str) -> float:
+def float_arg(text: str) -> float:
     try:
         return float(text)
     except ValueError:
@@ -153,7 +153,7 @@ def _param_assignment(text: str) -> tuple[str, float]:
     name, sep, value = text.partition("=")
     if not sep:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE (e.g. m2=1.1), got {text!r}")
-    return name.strip(), _float(value)
+    return name.strip(), float_arg(value)
 
 
 def _model_error_assignment(text: str) -> tuple[str, float, bool]:
@@ -163,7 +163,7 @@ def _model_error_assignment(text: str) -> tuple[str, float, bool]:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE or NAME=xFACTOR (e.g. m2=1.1 or m2=x1.1), got {text!r}")
     value = value.strip()
     factor = value[:1] in ("x", "X")
-    return name.strip(), _float(value[1:] if factor else value), factor
+    return name.strip(), float_arg(value[1:] if factor else value), factor
 
 
 _PARAM_NAMES = "m1, m2 [kg], L1, L2, l1, l2 [m], J1, J2 [kg m^2], g [m/s^2]"
@@ -271,11 +271,11 @@ def _trajectory_from(args):
 
 def add_trajectory_args(p: argparse.ArgumentParser) -> None:
     """--p1 --p2 --p3 with the paper's (26) as defaults (shared by simulate and render)."""
-    p.add_argument("--p1", type=_float, default=0.5, help="trajectory parameter p1 in (0, 1) (default 0.5, the paper's"
+    p.add_argument("--p1", type=float_arg, default=0.5, help="trajectory parameter p1 in (0, 1) (default 0.5, the paper's"
                    " p = (0.5, 9, 5) (26))")
-    p.add_argument("--p2", type=_float, default=9.0, help="trajectory parameter p2 > 0 [rad/s] (default 9, the paper's"
+    p.add_argument("--p2", type=float_arg, default=9.0, help="trajectory parameter p2 > 0 [rad/s] (default 9, the paper's"
                    " p = (0.5, 9, 5) (26))")
-    p.add_argument("--p3", type=_float, default=5.0,
+    p.add_argument("--p3", type=float_arg, default=5.0,
                    help="trajectory parameter p3 > 0 [1/s] (default 5, the paper's p = (0.5, 9, 5) (26); the paper"
                    " asks p3 > 5 but uses 5)")
 
@@ -305,7 +305,7 @@ class _NamedStdout:
 
 
 @contextlib.contextmanager
-def _named_stdout():
+def named_stdout():
     stream = sys.stdout
     sys.stdout = _NamedStdout(stream)
     try:
@@ -323,7 +323,7 @@ class Terminated(KeyboardInterrupt):
 
 
 @contextlib.contextmanager
-def _signals_interrupt():
+def signals_interrupt():
     """For the ``with`` block: SIGTERM and SIGHUP raise :class:`Terminated` (once) in the main thread; signals
     that were ignored (e.g. SIGHUP under ``nohup``) stay ignored; the previous handlers are restored on exit."""
     if threading.current_thread() is not threading.main_thread():
@@ -352,7 +352,7 @@ _OUTPUT_FILES = ("out", "save")
 _OUTPUT_FOLDERS = ("out_dir", "stills")
 
 
-def _check_outputs(args) -> None:
+def check_outputs(args) -> None:
     """Refuse unwritable outputs before the work: the named files and folders and the files a command declares
     with ``set_defaults(outputs=fn)`` (``fn(args)`` -> paths, e.g. the files it writes into its folder); also
     a file named twice, and a file that is also the folder of another output."""
@@ -381,7 +381,7 @@ def _check_outputs(args) -> None:
                                      " give the outputs different names")
 
 
-def _fail(command: str, message: str, context: str = "") -> int:
+def report_failure(command: str, message: str, context: str = "") -> int:
     """Print the one-line error of a command, then ``context`` if any (the traceback frames of a user's code),
     and return the exit status 2."""
     print(f"{PROG} {command}: error: {' '.join(message.split())}", file=sys.stderr)
@@ -431,8 +431,8 @@ def plan_title(controller) -> str:
 
 
 def add_controller_arg(p: argparse.ArgumentParser) -> None:
-    """--controller SPEC: any controller of :mod:`acrobot_mj.controllers.spec` (a built-in or a user's)."""
-    from acrobot_mj.controllers.spec import BUILTIN_SPECS  # no mujoco: the parser stays light
+    """--controller SPEC: any controller of :mod:`acrobot_mj.studies.spec` (a built-in or a user's)."""
+    from acrobot_mj.studies.spec import BUILTIN_SPECS  # no mujoco: the parser stays light
 
     p.add_argument("--controller", metavar="SPEC", default=None,
                    help=f"the controller: a built-in one ({', '.join(BUILTIN_SPECS)}) or your own, MODULE:NAME or"
@@ -467,7 +467,7 @@ def controller_from_args(args):
         raise ParameterError("--p1 --p2 --p3 set the paper's controller; with --controller, give the trajectory"
                              " in the spec (traj:P1,P2,P3)")
     from acrobot_mj.arm.description import Arm
-    from acrobot_mj.controllers.spec import build
+    from acrobot_mj.studies.spec import build
 
     arm = arm_from_args(args)
     two_link = arm.joints == ("passive", "active")

@@ -39,7 +39,7 @@ def _cmd_bench(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import _int_in
+    from acrobot_mj.cli._common import int_in
 
     p = sub.add_parser("bench", help="benchmarks: bare MuJoCo step vs closed loop, search, render, reproduce",
                        description="Measures, in one process and side by side (median of --repeats), MuJoCo's bare"
@@ -48,6 +48,6 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--size", type=float, default=1.0, help="scale of the work (default 1; 0.01 for a smoke test,"
                    " which also skips the reproduce timing)")
-    p.add_argument("--repeats", type=_int_in(1, 100), default=5,
+    p.add_argument("--repeats", type=int_in(1, 100), default=5,
                    help="repeats per figure, at most 100; the median is reported (default 5)")
     p.set_defaults(func=_cmd_bench)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import SEED_MAX, _int_in, add_param_args, arm_from_args, params_from, print_json
+from acrobot_mj.cli._common import SEED_MAX, int_in, add_param_args, arm_from_args, params_from, print_json
 
 
 def _cmd_check(args) -> int:
@@ -67,8 +67,8 @@ def register(sub) -> None:
                        " paper's arm (and --param variants) against the paper's equations of motion (1)-(8); any --arm"
                        " against the n-link model. Exit status 1 if a bound is exceeded or MuJoCo warned.")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--samples", type=_int_in(1, MAX_SAMPLES), default=1000,
+    p.add_argument("--samples", type=int_in(1, MAX_SAMPLES), default=1000,
                    help=f"random states and torques, at most {MAX_SAMPLES} (default 1000)")
-    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=None, help="random seed (default: fresh)")
+    p.add_argument("--seed", type=int_in(0, SEED_MAX), default=None, help="random seed (default: fresh)")
     add_param_args(p)
     p.set_defaults(func=_cmd_check)

@@ -37,7 +37,7 @@ def _cmd_claim3(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in
+    from acrobot_mj.cli._common import SEED_MAX, float_arg, int_in
 
     p = sub.add_parser("claim3", help="the paper's method on the Pendubot and three- and four-link arms",
                        description="For each arm: the fraction of random plans (uniform over the search box) that"
@@ -47,14 +47,14 @@ def register(sub) -> None:
                        " claim3.json, claim3.md (the table) and an MP4 of each fastest swing-up.")
     p.add_argument("--arms", nargs="+", choices=_ARMS, default=list(_ARMS), metavar="ARM",
                    help=f"arms to study (default all: {', '.join(_ARMS)})")
-    p.add_argument("--samples", type=_int_in(10, 1_000_000), default=1000,
+    p.add_argument("--samples", type=int_in(10, 1_000_000), default=1000,
                    help="random plans per arm, 10 to 1000000 (default 1000)")
-    p.add_argument("--budget", type=_int_in(100, 1_000_000), default=6000,
+    p.add_argument("--budget", type=int_in(100, 1_000_000), default=6000,
                    help="candidates the search evaluates per arm, 100 to 1000000 (default 6000)")
-    p.add_argument("--max-torque", type=_float, default=100.0, help="torque limit per motor [N m] (default 100)")
-    p.add_argument("--perturbed", type=_int_in(1, 10_000), default=24,
+    p.add_argument("--max-torque", type=float_arg, default=100.0, help="torque limit per motor [N m] (default 100)")
+    p.add_argument("--perturbed", type=int_in(1, 10_000), default=24,
                    help="perturbed copies for each 1 %% robustness figure, 1 to 10000 (default 24)")
-    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=int_in(0, SEED_MAX), default=0, help="random seed (default 0)")
     p.add_argument("--out-dir", default="results/claim3", help="output folder (default results/claim3)")
     p.add_argument("--no-video", action="store_true", help="skip the MP4s")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")

@@ -63,7 +63,7 @@ def _cmd_compare(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, add_format_arg, add_scheduler_arg
+    from acrobot_mj.cli._common import SEED_MAX, float_arg, int_in, add_format_arg, add_scheduler_arg
 
     p = sub.add_parser("compare", help="the paper's method vs the energy-based baseline, by the field's metrics",
                        description="Runs controllers on the same MuJoCo arm from seeded starts near hanging at rest"
@@ -74,16 +74,16 @@ def register(sub) -> None:
                        " MODULE:NAME or PATH.py:NAME[:KEY=VALUE,...] (see --controller of simulate).")
     p.add_argument("--controllers", nargs="+", default=list(DEFAULT_CONTROLLERS), metavar="SPEC",
                    help="controller specs (default: %(default)s)")
-    p.add_argument("--starts", type=_int_in(1, MAX_STARTS), default=STARTS, help=f"number of seeded starts near hanging at rest (22) (1 to {MAX_STARTS};"
+    p.add_argument("--starts", type=int_in(1, MAX_STARTS), default=STARTS, help=f"number of seeded starts near hanging at rest (22) (1 to {MAX_STARTS};"
                    f" default {STARTS})")
-    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=SEED, help=f"seed of the starts (>= 0; default {SEED})")
-    p.add_argument("--timesteps", type=_float, nargs="+", default=list(TIMESTEPS), metavar="H",
+    p.add_argument("--seed", type=int_in(0, SEED_MAX), default=SEED, help=f"seed of the starts (>= 0; default {SEED})")
+    p.add_argument("--timesteps", type=float_arg, nargs="+", default=list(TIMESTEPS), metavar="H",
                    help="RK4 timesteps [s]; the tables use the finest (default: %(default)s)")
     p.add_argument("--no-reference", action="store_true", help="skip the scipy reference runs")
-    p.add_argument("--jobs", type=_int_in(1, 64), default=1,
+    p.add_argument("--jobs", type=int_in(1, 64), default=1,
                    help="worker processes, 1 to 64, never more than the runs (default 1)")
     add_scheduler_arg(p)
-    p.add_argument("--duration", type=_float, default=DURATION, help="simulated time per run [s] (default 20)")
+    p.add_argument("--duration", type=float_arg, default=DURATION, help="simulated time per run [s] (default 20)")
     p.add_argument("--out-dir", default="results/compare", help="output folder (default results/compare)")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side MP4")
     p.add_argument("--json", action="store_true", help="print one JSON object with every metric per controller")

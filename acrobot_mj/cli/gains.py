@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import _complex, add_param_args, params_from, print_json
+from acrobot_mj.cli._common import complex_arg, add_param_args, params_from, print_json
 
 def _complex_text(z: complex) -> str:
     """An eigenvalue to 6 significant digits: ``-3``, ``-1+2j``; an imaginary part below 1e-9 is dropped."""
@@ -40,7 +40,7 @@ def register(sub) -> None:
     p = sub.add_parser("gains", help="the stabilizer gain K of (19)-(25) by pole placement",
                        description="K from python-control's place such that eig(A - B K) = poles (default the paper's"
                        " -3 -4 -5 -6); tau = -K (z - z*).")
-    p.add_argument("--poles", type=_complex, nargs=4, default=[-3.0, -4.0, -5.0, -6.0], metavar="P",
+    p.add_argument("--poles", type=complex_arg, nargs=4, default=[-3.0, -4.0, -5.0, -6.0], metavar="P",
                    help="4 distinct poles with negative real part, complex ones in conjugate pairs")
     p.add_argument("--printed-params", action="store_true", help="use the paper's parameters (21) exactly as printed (J1 = 0.083)")
     add_param_args(p)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from acrobot_mj.cli._format import show_progress
 
-from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, Setup, _Factory, check_controller, _category, _cores, output_paths, replot, run_benchmark, score_table, write_outputs
+from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, Setup, ControllerFactory, check_controller, category_named, default_cores, output_paths, replot, run_benchmark, score_table, write_outputs
 
 def _outputs(args) -> list:
     """The files ``robustness --out-dir`` (or ``--replot``) writes (checked by the CLI before the runs)."""
@@ -26,10 +26,10 @@ def _cmd_robustness(args) -> int:
     names = list(dict.fromkeys(args.controllers))
     cats = list(dict.fromkeys(args.categories))
     for c in cats:
-        _category(c)
+        category_named(c)
     setup = Setup.of(args.arm, unscaled=args.unscaled)
     arm = None if args.arm is None else setup.arm
-    factories = {n: _Factory(n, arm) for n in names}
+    factories = {n: ControllerFactory(n, arm) for n in names}
     for f in factories.values():
         check_controller(f(), f.spec, setup)  # build once here: a bad controller fails before any worker starts
     results = run_benchmark(factories, categories=cats, n_levels=args.levels, reps=args.reps,
@@ -54,11 +54,11 @@ def _cmd_robustness(args) -> int:
 
 #: largest --levels, --reps and --profiles (ten times theirs) and --jobs (4 worker processes per core)
 MAX_LEVELS, MAX_REPS, MAX_PROFILES = 201, 100, 500
-MAX_JOBS = 4 * _cores()
+MAX_JOBS = 4 * default_cores()
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import SEED_MAX, _int_in, add_format_arg, add_scheduler_arg
+    from acrobot_mj.cli._common import SEED_MAX, int_in, add_format_arg, add_scheduler_arg
 
     p = sub.add_parser("robustness", help="robustness benchmark (double_pendulum leaderboard v2 categories)",
                        description="Success fraction per category and level under a model error, velocity noise,"
@@ -85,14 +85,14 @@ def register(sub) -> None:
                    " instead of levels scaled to the arm's gravity torque")
     p.add_argument("--categories", nargs="+", default=list(CATEGORIES), metavar="NAME",
                    help=f"categories to run, of {', '.join(CATEGORIES)} (default: all)")
-    p.add_argument("--levels", type=_int_in(2, MAX_LEVELS), default=21,
+    p.add_argument("--levels", type=int_in(2, MAX_LEVELS), default=21,
                    help=f"levels per category, 2 to {MAX_LEVELS} (default 21, as theirs)")
-    p.add_argument("--reps", type=_int_in(1, MAX_REPS), default=None,
+    p.add_argument("--reps", type=int_in(1, MAX_REPS), default=None,
                    help=f"runs per level of the noise categories, at most {MAX_REPS} (default 10)")
-    p.add_argument("--profiles", type=_int_in(1, MAX_PROFILES), default=50,
+    p.add_argument("--profiles", type=int_in(1, MAX_PROFILES), default=50,
                    help=f"random pulse profiles, at most {MAX_PROFILES} (default 50, as theirs)")
-    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=0, help="root seed of every random run (default 0)")
-    p.add_argument("--jobs", type=_int_in(1, MAX_JOBS), default=None,
+    p.add_argument("--seed", type=int_in(0, SEED_MAX), default=0, help="root seed of every random run (default 0)")
+    p.add_argument("--jobs", type=int_in(1, MAX_JOBS), default=None,
                    help=f"worker processes, at most {MAX_JOBS} (4 per core); never more than the runs (default: all"
                    " cores)")
     add_scheduler_arg(p)

@@ -357,13 +357,13 @@ MAX_BUDGET = 1_000_000
 
 def register(subparsers) -> None:
     """Add ``search`` with the subcommands ``map``, ``optimize`` and ``verify`` to the CLI."""
-    from acrobot_mj.cli._common import SEED_MAX, _float, _int_in, _Parser, add_arm_arg, add_format_arg, add_scheduler_arg
+    from acrobot_mj.cli._common import SEED_MAX, float_arg, int_in, Parser, add_arm_arg, add_format_arg, add_scheduler_arg
     from acrobot_mj.studies.arm_search import DEFAULT_MAX_TORQUE
 
-    seed = _int_in(0, SEED_MAX)
+    seed = int_in(0, SEED_MAX)
 
     def add_where(q) -> None:
-        q.add_argument("--jobs", type=_int_in(1, 64), default=1,
+        q.add_argument("--jobs", type=int_in(1, 64), default=1,
                        help="worker processes of a local Dask cluster, 1 to 64, never more than the chunks of 1024"
                        " candidates (default 1: this process, whose batched kernel already uses every core)")
         add_scheduler_arg(q)
@@ -373,7 +373,7 @@ def register(subparsers) -> None:
                               description="Evaluate thousands of (p1, p2, p3) candidates of the planned trajectory (9) at once (RK4 at"
                               " 1 ms, the same closed loop and integrator as MuJoCo) and verify reported ones in"
                               " MuJoCo. Ctrl-C stops a long search and keeps what was found.")
-    sub = p.add_subparsers(dest="search_command", metavar="SUBCOMMAND", parser_class=_Parser, required=True)
+    sub = p.add_subparsers(dest="search_command", metavar="SUBCOMMAND", parser_class=Parser, required=True)
 
     m = sub.add_parser("map", help="heatmap of the switch time over (p2, p3) at fixed p1, and a CSV",
                        description="Evaluate the grid p2 x p3 at fixed p1; write a heatmap of switch time and"
@@ -381,12 +381,12 @@ def register(subparsers) -> None:
                        " (not the paper's): any two of p1, p2, p3 (--x, --y) of one active joint (--joint) on a grid,"
                        " every other parameter from --plan (default the paper's p = (0.5, 9, 5) (26) with end turns -1 on every active joint).")
     add_arm_arg(m)
-    m.add_argument("--p1", type=_float, default=None, help="p1 in (0, 1) (default 0.5); the paper's arm only")
+    m.add_argument("--p1", type=float_arg, default=None, help="p1 in (0, 1) (default 0.5); the paper's arm only")
     m.add_argument("--p2", default=None, metavar="A:B:N",
                    help="p2 range [rad/s], A:B:N (default 1:20:96); the paper's arm only")
     m.add_argument("--p3", default=None, metavar="C:D:M",
                    help="p3 range [1/s], C:D:M (default 0.5:20:98); the paper's arm only")
-    m.add_argument("--joint", type=_int_in(1, 64), default=None,
+    m.add_argument("--joint", type=int_in(1, 64), default=None,
                    help="with --arm: the active joint whose parameters are mapped (default the first active one)")
     m.add_argument("--x", choices=("p1", "p2", "p3"), default=None,
                    help="with --arm: the parameter along x (default p2)")
@@ -413,11 +413,11 @@ def register(subparsers) -> None:
                        " paper's), the search is over the arm's plan (p1, p2, p3 and the end turns of each active"
                        " joint); it writes plan_<rank>.json, one per verified plan, for simulate --plan.")
     add_arm_arg(o)
-    o.add_argument("--max-torque", type=_float, default=None,
+    o.add_argument("--max-torque", type=float_arg, default=None,
                    help=f"peak torque limit [N m] of every motor (default {PAPER_MAX_TORQUE:g} on the paper's arm;"
                    " on any other --arm the smallest torque_limit of its motors, or"
                    f" {DEFAULT_MAX_TORQUE:g} where none sets one)")
-    o.add_argument("--budget", type=_int_in(100, MAX_BUDGET), default=None,
+    o.add_argument("--budget", type=int_in(100, MAX_BUDGET), default=None,
                    help=f"candidates to evaluate, 100 to {MAX_BUDGET} (default {PAPER_BUDGET} on the paper's arm,"
                    f" {ARM_BUDGET} on any other --arm, whose evaluator takes about 15 times longer per step)")
     o.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
@@ -434,7 +434,7 @@ def register(subparsers) -> None:
                        " (a pool of 4000; p1, p2, p3 of each active joint uniform in the search box, end turns -1, 0"
                        " or 1), run with PlannedController in MuJoCo.")
     add_arm_arg(v)
-    v.add_argument("--samples", type=_int_in(2, max_verify), default=200,
+    v.add_argument("--samples", type=int_in(2, max_verify), default=200,
                    help=f"candidates to run in MuJoCo, 2 to {max_verify} (default 200)")
     v.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     v.add_argument("--out-dir", default="results/search", help="output folder for search_verify.csv")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import (_float, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg, add_trajectory_args,
+from acrobot_mj.cli._common import (float_arg, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg, add_trajectory_args,
                                     arm_from_args, arm_rows, controller_from_args, initial_state_from, model_error_from, params_from,
                                     print_json)
 from acrobot_mj.cli._format import fields, run_summary, show_progress
@@ -65,8 +65,8 @@ def register(sub) -> None:
                        " pole-placement stabilizer (19). RK4 at 1 ms by default. The summary's 'balanced' means"
                        " every entry of the final error (wrapped angles, rates) is within 0.001 rad, rad/s.")
     add_trajectory_args(p)
-    p.add_argument("--duration", type=_float, default=10.0, help="simulated time [s] (default 10)")
-    p.add_argument("--timestep", type=_float, default=1e-3, help="physics timestep [s] (default 0.001)")
+    p.add_argument("--duration", type=float_arg, default=10.0, help="simulated time [s] (default 10)")
+    p.add_argument("--timestep", type=float_arg, default=1e-3, help="physics timestep [s] (default 0.001)")
     p.add_argument("--json", action="store_true", help="print the summary and both arms as one JSON object")
     p.add_argument("--save", metavar="PATH", default=None, help="save the log as .npz or .csv, with what made it (arm, controller, plan, timestep, versions)")
     add_param_args(p, model_error=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from acrobot_mj.cli._common import (_float, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg,
+from acrobot_mj.cli._common import (float_arg, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg,
                                     add_trajectory_args, arm_from_args, controller_from_args, initial_state_from,
                                     params_from, print_json)
 
@@ -58,12 +58,12 @@ def register(sub) -> None:
                        f" (RK4). Keys: {keys}. The overlay shows the time, the phase and the motor torques. Needs a"
                        " display (or a virtual X server: xvfb-run -a acrobot-mj view ...).")
     add_trajectory_args(p)
-    p.add_argument("--duration", type=_float, default=None,
+    p.add_argument("--duration", type=float_arg, default=None,
                    help="simulated time [s], then the window closes (default: run until the window is closed)")
-    p.add_argument("--timestep", type=_float, default=1e-3, help="physics timestep [s] (default 0.001)")
-    p.add_argument("--speed", type=_float, default=1.0,
+    p.add_argument("--timestep", type=float_arg, default=1e-3, help="physics timestep [s] (default 0.001)")
+    p.add_argument("--speed", type=float_arg, default=1.0,
                    help="simulated seconds per wall-clock second (default 1: real time; 0.25 is slow motion)")
-    p.add_argument("--push", type=_float, default=PUSH_TORQUE,
+    p.add_argument("--push", type=float_arg, default=PUSH_TORQUE,
                    help=f"torque of a push [N m], applied for {PUSH_DURATION:g} s (default {PUSH_TORQUE:g})")
     p.add_argument("--json", action="store_true",
                    help="at exit, print the final time, state, phase and torques as one JSON object")

@@ -20,7 +20,7 @@ from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import (PAPER_POLES, SwitchEvent, damped_pfl_torque, place_gain,
                                           pole_placement_torque, validate_poles, wrap_angle)
-from acrobot_mj.controllers.tvlqr import TVLQRController, _diag, _positive, pfl_linearize
+from acrobot_mj.controllers.tvlqr import TVLQRController, diag_weights, positive_value, pfl_linearize
 from acrobot_mj.errors import ParameterError
 
 __all__ = ["RobustController", "StateEstimator", "ModelIdentifier", "Identification", "regressor",
@@ -523,10 +523,10 @@ class RobustController:
         from acrobot_mj.controllers.energy import SpongController
 
         for name in ("R_balance", "enter", "recovery_limit", "k_e", "k_p", "k_d", "timestep"):
-            setattr(self, name, _positive(name, getattr(self, name)))
+            setattr(self, name, positive_value(name, getattr(self, name)))
         for name in ("leave", "abort_torque", "torque_limit", "retune_every"):
             if getattr(self, name) is not None:
-                setattr(self, name, _positive(name, getattr(self, name)))
+                setattr(self, name, positive_value(name, getattr(self, name)))
         if not 0.0 <= float(self.velocity_weight) <= 1.0:
             raise ParameterError(f"velocity_weight must be in [0, 1], got {self.velocity_weight!r}")
         for name in ("estimate", "identify", "identify_damping"):
@@ -537,7 +537,7 @@ class RobustController:
         self.plan = TVLQRController(params=self.params, **self.tvlqr)
         # the recovery law's LQR (Q_balance, R_balance) is the balancer; its cost-to-go decides the mode
         self.recovery = SpongController(params=self.params, torque_limit=self.recovery_limit, k_e=self.k_e,
-                                        k_p=self.k_p, k_d=self.k_d, Q=tuple(_diag("Q_balance", self.Q_balance)),
+                                        k_p=self.k_p, k_d=self.k_d, Q=tuple(diag_weights("Q_balance", self.Q_balance)),
                                         R=self.R_balance)
         self.S = self.recovery.S
         if self.balancer not in ROBUST_BALANCERS:

@@ -7,7 +7,7 @@ planned path and (13) is never reached (with (26), link 1 one percent lighter is
 the plan and adds the missing feedback:
 
 1. Plan (nominal model, offline): the paper's closed loop with (16) and (26) is integrated on the controller's
-   nominal model (:func:`acrobot_mj.sim.reference.reference_swingup`) up to the time t_f where it enters (13).
+   nominal model (:func:`acrobot_mj.controllers.paper_reference.reference_swingup`) up to the time t_f where it enters (13).
    That gives the planned state z*(t) (the elbow follows (9)) and the planned elbow acceleration v*(t).
 2. Swing-up, t < t_f: the elbow acceleration command ``v = v*(t) - K(t) (z - z*(t))`` (angle errors wrapped
    to [-pi, pi)) is made exact on the nominal model as in (16): ``tau = (v - g2(z)) / h2(z)``. With the input v
@@ -39,6 +39,7 @@ from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent,
                                           pfl_torque, wrap_angle)
+from acrobot_mj.controllers.paper_reference import reference_swingup
 from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 from acrobot_mj.errors import ParameterError
 
@@ -102,14 +103,14 @@ def _swing_up_torque(t, q1, q2, qd1, qd2, plan_z, plan_v, gains, t_f, dt, n, k):
     return pfl_torque(q1, q2, qd1, qd2, v, k)
 
 
-def _positive(name: str, v) -> float:
+def positive_value(name: str, v) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v) \
             or v <= 0:
         raise ParameterError(f"{name} must be a finite number > 0, got {v!r}")
     return float(v)
 
 
-def _diag(name: str, q) -> np.ndarray:
+def diag_weights(name: str, q) -> np.ndarray:
     a = np.asarray(q, dtype=float)
     if a.shape != (4,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
         raise ParameterError(f"{name} must be 4 finite numbers > 0 (weights of q1, q2, q1dot, q2dot), got {q!r}")
@@ -158,16 +159,15 @@ class TVLQRController:
         import control
         from scipy.integrate import solve_ivp
 
-        from acrobot_mj.sim.reference import reference_swingup
 
         if self.balance not in BALANCERS:
             raise ParameterError(f"balance must be one of {BALANCERS}, got {self.balance!r}")
-        self.R = _positive("R", self.R)
-        self.R_balance = _positive("R_balance", self.R_balance)
-        self.grid_step = _positive("grid_step", self.grid_step)
+        self.R = positive_value("R", self.R)
+        self.R_balance = positive_value("R_balance", self.R_balance)
+        self.grid_step = positive_value("grid_step", self.grid_step)
         if self.torque_limit is not None:
-            self.torque_limit = _positive("torque_limit", self.torque_limit)
-        Q, Qb = _diag("Q", self.Q), _diag("Q_balance", self.Q_balance)
+            self.torque_limit = positive_value("torque_limit", self.torque_limit)
+        Q, Qb = diag_weights("Q", self.Q), diag_weights("Q_balance", self.Q_balance)
         self.Q, self.Q_balance = tuple(Q), tuple(Qb)
         paper = HybridController(self.trajectory, params=self.params, Kp=self.Kp, Kd=self.Kd, alpha=self.alpha,
                                  poles=self.poles)

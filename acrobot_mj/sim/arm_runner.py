@@ -26,7 +26,7 @@ from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.sim.actuation import applied_torque
 from acrobot_mj.sim.logfile import arm_columns, build, command_columns, read_log, run_metadata, save_log
-from acrobot_mj.sim.runner import BALANCE_TOL, MAX_STEPS, _diverged, _divergence_reason, bound, step_compiled
+from acrobot_mj.sim.runner import BALANCE_TOL, MAX_STEPS, divergence_error, divergence_reason, bound, step_compiled
 
 __all__ = ["ArmHandles", "ArmBinding", "ArmLog", "ArmSummary", "ArmResult", "simulate_arm", "column_names"]
 
@@ -253,9 +253,9 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
                     binding.record = True
                     mujoco.mj_step(model, data)
                     tau[i], phase[i] = binding.recorded
-                    reason = _divergence_reason(data, (i + 1) * timestep, h)
+                    reason = divergence_reason(data, (i + 1) * timestep, h)
                     if reason:
-                        raise _diverged(data, t[i], i + 1, steps, f"{reason}; state at the start of the failing step"
+                        raise divergence_error(data, t[i], i + 1, steps, f"{reason}; state at the start of the failing step"
                                                                   f" z = {z[i].tolist()}")
                     if bar is not None and (i + 1) % 1000 == 0:
                         bar.update(1000)

@@ -287,7 +287,7 @@ def qualified_name(obj) -> str:
 
 def controller_name(controller) -> str:
     """What made a run: the controller's spec (``controller.spec``, set by
-    :func:`acrobot_mj.controllers.spec.build`), else the qualified name of its class (of the function, for a
+    :func:`acrobot_mj.studies.spec.build`), else the qualified name of its class (of the function, for a
     plain function)."""
     from acrobot_mj.controllers.protocol import FunctionController
 

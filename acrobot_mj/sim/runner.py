@@ -373,7 +373,7 @@ class SimResult:
 
 
 
-def _divergence_reason(data, t_expected: float, h: Handles) -> str | None:
+def divergence_reason(data, t_expected: float, h: Handles) -> str | None:
     warnings = {mujoco.mjtWarning(i).name: int(data.warning[i].number) for i in range(len(data.warning))
                 if data.warning[i].number > 0}
     if warnings:
@@ -524,7 +524,7 @@ def simulate(
                      simulated)
 
 
-def _diverged(data, t_last: float, i: int, n: int, reason: str):
+def divergence_error(data, t_last: float, i: int, n: int, reason: str):
     return DivergenceError(
         f"simulation diverged at t = {t_last:.6g} s (step {i} of {n}): {reason}. Try a smaller timestep or check"
         " the controller's torque."
@@ -537,8 +537,8 @@ def _run_python(model, data, h, controller, n, timestep, params, check_mass_matr
     z = np.empty((n + 1, 4))
     tau = np.empty(n + 1)
     phase = np.empty(n + 1, dtype=int)
-    # the same checks as _divergence_reason, on cached views (their buffers are fixed for the MjData's lifetime);
-    # _divergence_reason itself runs only to word the error
+    # the same checks as divergence_reason, on cached views (their buffers are fixed for the MjData's lifetime);
+    # divergence_reason itself runs only to word the error
     warned, clean = data.warning.number, bytes(data.warning.number.nbytes)
     qpos, qvel, (a1, a2), (v1, v2) = data.qpos, data.qvel, (int(i) for i in h.qpos), (int(i) for i in h.dof)
     isfinite = math.isfinite
@@ -555,8 +555,8 @@ def _run_python(model, data, h, controller, n, timestep, params, check_mass_matr
             t_expected = (i + 1) * timestep
             if (warned.tobytes() != clean or abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
                     or not (isfinite(zi[0]) and isfinite(zi[1]) and isfinite(zi[2]) and isfinite(zi[3]))):
-                reason = _divergence_reason(data, t_expected, h)
-                raise _diverged(data, t[i], i + 1, n, f"{reason}; state at the start of the failing step z = {z[i].tolist()}")
+                reason = divergence_reason(data, t_expected, h)
+                raise divergence_error(data, t[i], i + 1, n, f"{reason}; state at the start of the failing step z = {z[i].tolist()}")
             if bar is not None and (i + 1) % 1000 == 0:
                 bar.update(1000)
         t[n] = data.time
@@ -576,7 +576,7 @@ def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: i
         k = min(chunk, n - done)
         mujoco.mj_step(model, data, nstep=k)
         done += k
-        reason = _divergence_reason(data, done * timestep, h)
+        reason = divergence_reason(data, done * timestep, h)
         if reason is None and b.calls != b.stages * done:
             reason = f"the callback ran {b.calls} times in {done} steps (expected {b.stages * done})"
         if reason:
@@ -589,7 +589,7 @@ def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: i
                 first = min(first, int(round(b.bad_torque_time / timestep)))
                 reason += f"; the controller's torque was not finite or > 1e10 N m at t = {b.bad_torque_time:.6g} s"
             last_good = rows[max(first - 1, 0)]
-            raise _diverged(data, float(last_good[0]), first + 1, n,
+            raise divergence_error(data, float(last_good[0]), first + 1, n,
                             f"{reason}; state at the start of the failing step z = {last_good[1:1 + dim].tolist()}")
         if bar is not None:
             bar.update(k)

@@ -83,7 +83,7 @@ def robustness_runs_per_s(*, size: float = 1.0) -> float:
 
     n = max(2, int(5 * size))
     kw = dict(categories=("delay", "torque_response"), jobs=1)
-    factories = {"paper": robustness._Factory("paper")}
+    factories = {"paper": robustness.ControllerFactory("paper")}
     robustness.run_benchmark(factories, n_levels=2, duration=0.1, **kw)  # builds the controller: not timed
     t0 = time.perf_counter()
     res = robustness.run_benchmark(factories, n_levels=n, duration=robustness.DURATION if size >= 1.0 else 1.0, **kw)

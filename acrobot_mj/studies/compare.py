@@ -11,7 +11,7 @@ elbow still, so that start leaves rest only through round-off, and its outcome i
 are (22) plus independent uniform offsets in [-START_OFFSET, START_OFFSET] of all four states (seeded); the
 tables give the median and the range over them, and the run from (22) exactly as a row of its own.
 
-Controller specs (``--controllers``): any of :mod:`acrobot_mj.controllers.spec`, built-in (``paper``, ``spong``,
+Controller specs (``--controllers``): any of :mod:`acrobot_mj.studies.spec`, built-in (``paper``, ``spong``,
 ``search-best``, ``spong-peak``, ``traj:P1,P2,P3``, ...) or a user's own (``path/file.py:Class``).
 """
 
@@ -83,8 +83,8 @@ def start_states(n: int = STARTS, seed: int = SEED, offset: float = START_OFFSET
 
 
 def make_controller(spec: str, *, arm=None):
-    """``(label, controller)`` for a controller spec: :func:`acrobot_mj.controllers.spec.make`."""
-    from acrobot_mj.controllers.spec import make
+    """``(label, controller)`` for a controller spec: :func:`acrobot_mj.studies.spec.make`."""
+    from acrobot_mj.studies.spec import make
 
     return make(spec, arm=arm)
 
@@ -319,10 +319,10 @@ def overlay_figure(runs: list[ComparedRun], path) -> Path:
     ``path`` (png, pdf or svg)."""
     import math
 
-    from acrobot_mj.viz.figures import _plt, _save, figure_legend, pi_axis
+    from acrobot_mj.viz.figures import load_pyplot, save_figure, figure_legend, pi_axis
     from acrobot_mj.viz.style import CONTROLLER_COLORS, controller_color
 
-    plt = _plt()
+    plt = load_pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True)
     others = [r.spec for r in runs if r.spec.split(":", 1)[0] not in CONTROLLER_COLORS]
     for d in overlay_data(runs):
@@ -347,7 +347,7 @@ def overlay_figure(runs: list[ComparedRun], path) -> Path:
     fig.suptitle("Controllers on the same arm from z(0) = (" + z0 + f"), RK4 at {_ms(runs[0].timestep)}")
     fig.tight_layout()
     figure_legend(fig, axes, ncol=min(len(runs) + 1, 3))
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progress: bool = False,

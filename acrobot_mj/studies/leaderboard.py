@@ -136,12 +136,12 @@ def score_v2(c: Criteria, *, weights=V2_WEIGHTS, normalize=V2_NORMALIZE) -> floa
 
 
 def score_runs(specs, *, arm=None, duration: float = DURATION, timestep: float = TIMESTEP) -> dict:
-    """Run each controller spec of :mod:`acrobot_mj.controllers.spec`, built for ``arm`` (a built-in name, a TOML
+    """Run each controller spec of :mod:`acrobot_mj.studies.spec`, built for ``arm`` (a built-in name, a TOML
     path or an Arm; default the paper's), for ``duration`` [s] at ``timestep`` [s] from hanging at rest on that arm
     (:func:`acrobot_mj.studies.robustness.nominal_run`: its damping and friction, and its elbow torque limit clipping
     the applied torque, as their simulator does); returns
     spec -> ``{"label", "criteria", "score", "peak_torque"}``. A run that diverges scores 0 (criteria None)."""
-    from acrobot_mj.controllers.spec import make
+    from acrobot_mj.studies.spec import make
     from acrobot_mj.errors import AcrobotError
     from acrobot_mj.studies.robustness import Setup, check_controller, nominal_run
 

@@ -59,7 +59,7 @@ those coefficients (:func:`equivalent_arm`). Moving the centre of mass with the 
 negative J2 above 1.15 x m2 l2, and scaling the pivot inertia of link 1 by 0.75 would need J1 < 0 at l1 = 0.5.
 
 Other arms (:class:`Setup`): any two-link Acrobot (a built-in arm or a TOML file); the controllers are built for it
-(:func:`acrobot_mj.controllers.spec.build` with ``arm=``), its elbow ``torque_limit`` clips the applied torque (as
+(:func:`acrobot_mj.studies.spec.build` with ``arm=``), its elbow ``torque_limit`` clips the applied torque (as
 their simulator does, after the torque noise), and its joint damping and friction are the nominal simulated
 arm's. Scaled (the default), the torque and damping scales are this arm's (its largest gravity torque over
 theirs); ``unscaled=True`` takes their levels exactly: torque-noise sigma 0 ... 1.1 N m, pulses 0.5 ... 5 N m,
@@ -82,7 +82,7 @@ from acrobot_mj.controllers.paper import PAPER_ALPHA, wrap_angle
 from acrobot_mj.sim.disturb import Disturbed, JointFriction, random_pulses
 from acrobot_mj.errors import AcrobotError, ControllerError, ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
-from acrobot_mj.controllers.spec import BUILTIN_SPECS as CONTROLLER_SPECS, ROBUST2_OPTIONS, build, parse_options
+from acrobot_mj.studies.spec import BUILTIN_SPECS as CONTROLLER_SPECS, ROBUST2_OPTIONS, build, parse_options
 from acrobot_mj.studies.parallel import cores, run_tasks
 
 __all__ = [
@@ -335,7 +335,7 @@ def model_variation(variable: str, value: float, base: AcrobotParams = PAPER):
 def levels(category: str, n: int = 21, *, variable: str | None = None, setup: Setup | None = None) -> np.ndarray:
     """The n level values of a category (``np.linspace`` over its range; for the model category per variable) for
     ``setup`` (default :data:`DEFAULT_SETUP`)."""
-    cat = _category(category)
+    cat = category_named(category)
     s = DEFAULT_SETUP if setup is None else setup
     if category == "model":
         if variable in ("b1", "b2"):
@@ -350,7 +350,7 @@ def levels(category: str, n: int = 21, *, variable: str | None = None, setup: Se
     return np.linspace(cat.lo, cat.hi, n)
 
 
-def _category(name: str) -> Category:
+def category_named(name: str) -> Category:
     if name not in CATEGORIES:
         raise ParameterError(f"unknown category {name!r}; allowed: {list(CATEGORIES)}")
     return CATEGORIES[name]
@@ -381,7 +381,7 @@ def cases(category: str, *, n_levels: int = 21, reps: int | None = None, profile
           seed: int = 0, setup: Setup | None = None) -> list[Case]:
     """Every run of one category; random runs get independent seeds spawned from ``SeedSequence((seed, index))``
     (the same for every setup)."""
-    cat = _category(category)
+    cat = category_named(category)
     index = list(CATEGORIES).index(category)
     root = np.random.SeedSequence((int(seed), index))
     out: list[Case] = []
@@ -521,7 +521,7 @@ class CategoryScore:
 
 def score_category(category: str, cs: list[Case], results: list[tuple]) -> CategoryScore:
     """Score one category from its cases and their :func:`run_case` results (their scoring rule)."""
-    cat = _category(category)
+    cat = category_named(category)
     groups: dict = {}
     for c, (ok, strict, *_) in zip(cs, results):
         groups.setdefault(c.variable, {}).setdefault(c.level, (c.value, [], []))
@@ -598,7 +598,7 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
 
     Args:
       factories: name -> a picklable, hashable zero-argument callable that builds the controller (each worker
-        process builds it once; :class:`_Factory` of a spec is one), designed for the paper's arm; only the model
+        process builds it once; :class:`ControllerFactory` of a spec is one), designed for the paper's arm; only the model
         category simulates another arm (a model error).
       categories: which categories to run (names of :data:`CATEGORIES`).
       n_levels: levels per category (21 in theirs); reps: runs per level of the noise categories (default 10);
@@ -613,7 +613,7 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
         factories must build controllers for ``setup.arm``.
     """
     for c in categories:
-        _category(c)
+        category_named(c)
     if n_levels < 2 or profiles < 1 or (reps is not None and reps < 1):
         raise ParameterError(f"need n_levels >= 2, profiles >= 1, reps >= 1; got {n_levels}, {profiles}, {reps}")
     s = DEFAULT_SETUP if setup is None else setup
@@ -641,13 +641,13 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
     return out
 
 
-def _cores() -> int:
+def default_cores() -> int:
     return cores()
 
 
 # --- controllers by name --------------------------------------------------------------------------------------
 
-#: controllers the CLI knows by name (any spec of :mod:`acrobot_mj.controllers.spec` works too, e.g.
+#: controllers the CLI knows by name (any spec of :mod:`acrobot_mj.studies.spec` works too, e.g.
 #: ``traj:P1,P2,P3``, ``spong:LIMIT`` or a user's ``path/file.py:Class``)
 CONTROLLER_NAMES = ("paper", "search-best", "spong", "robust", "robust2")
 
@@ -670,7 +670,7 @@ def robust2_options(text: str) -> dict:
 
 
 def build_controller(spec: str, arm=None):
-    """The controller of a spec of :mod:`acrobot_mj.controllers.spec` (:func:`~acrobot_mj.controllers.spec.build`)
+    """The controller of a spec of :mod:`acrobot_mj.studies.spec` (:func:`~acrobot_mj.studies.spec.build`)
     for ``arm`` (default the paper's)."""
     return build(spec) if arm is None else build(spec, arm=arm)
 
@@ -755,7 +755,7 @@ def _heatmap(ax, names, columns, values, *, scores=None, xlabel: str, ticks: int
 
 
 def _category_title(results, category: str) -> str:
-    cat = _category(category)
+    cat = category_named(category)
     first = next(r for r in results.values() if category in r.categories)
     runs = first.categories[category].runs
     if category == "perturbation":
@@ -775,9 +775,9 @@ def robustness_figure(results: dict[str, BenchmarkResult], path, *, strict: bool
     """All categories in one figure: a heatmap per category, controllers as rows, levels as columns, success
     fraction as colour and as the cell's number, each row's category score at its end. The format is the suffix
     of ``path`` (png, pdf or svg)."""
-    from acrobot_mj.viz.figures import _plt, _save
+    from acrobot_mj.viz.figures import load_pyplot, save_figure
 
-    plt = _plt()
+    plt = load_pyplot()
     cats = [c for c in CATEGORIES if any(c in r.categories for r in results.values())]
     if not cats:
         raise ParameterError("no results to draw")
@@ -796,15 +796,15 @@ def robustness_figure(results: dict[str, BenchmarkResult], path, *, strict: bool
     fig.suptitle(f"Robustness (double_pendulum leaderboard v2 categories): success = {tol}", fontsize=11)
     fig.colorbar(image, ax=axes[:, 0].tolist(), label="success fraction", shrink=min(1.0, 4.0 / sum(height)),
                  pad=0.05, aspect=30)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def model_figure(results: dict[str, BenchmarkResult], path, *, strict: bool = False):
     """The model category in detail: one heatmap per varied quantity, controllers as rows, its levels as columns.
     The format is the suffix of ``path`` (png, pdf or svg)."""
-    from acrobot_mj.viz.figures import _plt, _save
+    from acrobot_mj.viz.figures import load_pyplot, save_figure
 
-    plt = _plt()
+    plt = load_pyplot()
     names, variables, _ = heatmap_data(results, "model", strict=strict)
     ncol = 3
     nrow = math.ceil(len(variables) / ncol)
@@ -821,7 +821,7 @@ def model_figure(results: dict[str, BenchmarkResult], path, *, strict: bool = Fa
     tol = "inside the box (13)" if strict else "final state within (0.35, 0.35, 1, 1) of upright"
     fig.suptitle(f"Robustness to model error: one run per level, success (yellow) = {tol}", fontsize=11)
     fig.colorbar(image, ax=axes.ravel().tolist(), label="success", shrink=0.6, pad=0.02, aspect=30)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def score_table(results: dict[str, BenchmarkResult]) -> str:
@@ -993,7 +993,7 @@ def replot(folder, *, fmt: str = "png", out_dir=None) -> dict:
 
 
 @dataclass(frozen=True)
-class _Factory:
+class ControllerFactory:
     """A picklable, hashable controller factory for the worker processes: the controller of a spec for ``arm``
     (an Arm; None: the paper's)."""
 

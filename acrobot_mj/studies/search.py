@@ -626,9 +626,9 @@ def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRE
     """
     from matplotlib.colors import ListedColormap, LogNorm
 
-    from acrobot_mj.viz.figures import _plt, _save, figure_legend
+    from acrobot_mj.viz.figures import load_pyplot, save_figure, figure_legend
 
-    plt = _plt()
+    plt = load_pyplot()
     p2s, p3s = np.asarray(p2s, float), np.asarray(p3s, float)
     shape, full = (p2s.size, p3s.size), p2s.size * p3s.size
 
@@ -683,7 +683,7 @@ def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRE
                  + done)
     fig.tight_layout()
     figure_legend(fig, panels_)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def map_paths(p1: float, out_dir, *, fmt: str = "png"):
@@ -928,10 +928,10 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
 def pareto_figure(result: OptimizeResult, path, *, max_torque: float, threshold: float = MARGIN_THRESHOLD):
     """Switch time [s] against peak torque [N m]: all robust successes, the verified Pareto front, (26). Writes the
     figure atomically in the format of the suffix of ``path`` (png, pdf or svg) and returns its path."""
-    from acrobot_mj.viz.figures import _plt, _save, figure_legend
+    from acrobot_mj.viz.figures import load_pyplot, save_figure, figure_legend
     from acrobot_mj.viz.style import controller_color
 
-    plt = _plt()
+    plt = load_pyplot()
     ev = result.evaluations
     ok = ev.switched & (ev.margin >= threshold)
     fig, ax = plt.subplots(figsize=(8, 5.5))
@@ -959,7 +959,7 @@ def pareto_figure(result: OptimizeResult, path, *, max_torque: float, threshold:
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
     figure_legend(fig, [ax], ncol=2)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 #: The best verified candidate found by ``acrobot-mj search optimize --max-torque 180 --budget 20000 --seed 0``

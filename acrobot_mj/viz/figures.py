@@ -41,7 +41,7 @@ def figure_file(stem, fmt: str = DEFAULT_FORMAT) -> Path:
     return stem.with_name(f"{stem.name}.{check_format(fmt)}")
 
 
-def _plt():
+def load_pyplot():
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -52,9 +52,9 @@ def _plt():
     return plt
 
 
-def _save(fig, path) -> Path:
+def save_figure(fig, path) -> Path:
     """Write ``fig`` atomically in the format of the suffix of ``path`` (one of :data:`FORMATS`)."""
-    plt = _plt()
+    plt = load_pyplot()
     fmt = check_format(Path(path).suffix.lstrip(".").lower())
 
     def write(tmp: Path) -> None:
@@ -113,7 +113,7 @@ def figure_legend(fig, axes, *, ncol: int | None = None, where: str = "below") -
 
 def planned_trajectory_figure(trajectories: dict[str, Trajectory], path, *, t_end: float = 3.0) -> Path:
     """Fig. 2: planned angle (a) and angular velocity (b) of the active link for each labelled trajectory."""
-    plt = _plt()
+    plt = load_pyplot()
     t = np.linspace(0.0, t_end, 1501)
     fig, (ax_q, ax_v) = plt.subplots(1, 2, figsize=(10, 3.6))
     for label, tr in trajectories.items():
@@ -130,13 +130,13 @@ def planned_trajectory_figure(trajectories: dict[str, Trajectory], path, *, t_en
     fig.suptitle("Fig. 2  Planned trajectory (9)-(10), self-consistent reading")
     fig.tight_layout()
     figure_legend(fig, (ax_q, ax_v))
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def response_figure(log: SimLog, path, *, title: str, switch_time: float | None = None) -> Path:
     """Fig. 4 / Fig. 5: angles (a) [rad, ticks at multiples of pi], angular velocities (b) and torque (c) of a
     closed-loop run (q = 0 upright)."""
-    plt = _plt()
+    plt = load_pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True)
     t = log.t
     axes[0].plot(t, log.z[:, 0], label=r"$q_1$, $\dot q_1$ (passive link)")
@@ -159,13 +159,13 @@ def response_figure(log: SimLog, path, *, title: str, switch_time: float | None 
     fig.suptitle(title)
     fig.tight_layout()
     figure_legend(fig, axes, ncol=2)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def endpoint_figure(log: SimLog, path, *, params: AcrobotParams = PAPER, title: str = "Fig. 6  Endpoint trajectory",
                     switch_time: float | None = None) -> Path:
     """Fig. 6: the path of the end of link 2 in the vertical plane [m], with the arm drawn at start and end."""
-    plt = _plt()
+    plt = load_pyplot()
     tip = dynamics.tip_position(log.z[:, :2], params)
     fig, ax = plt.subplots(figsize=(6, 6))
     ax.plot(tip[:, 0], tip[:, 1], color="C0", lw=1, label="endpoint path")
@@ -183,4 +183,4 @@ def endpoint_figure(log: SimLog, path, *, params: AcrobotParams = PAPER, title: 
     ax.grid(alpha=0.3)
     fig.tight_layout()
     figure_legend(fig, [ax], ncol=2)
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -23,7 +23,7 @@ BACKENDS = ("egl", "osmesa")
 DEBIAN_PACKAGES = {"egl": ("libegl1", "libegl-mesa0", "libgl1-mesa-dri"), "osmesa": ("libosmesa6",)}
 #: values of MUJOCO_GL that mujoco 4.0 accepts on Linux besides the offscreen ones (glfw/glx need a display)
 _OTHER_VALUES = ("glfw", "glx", "enable", "enabled", "on", "true", "1")
-_DISABLED = ("disable", "disabled", "off", "false", "0")
+DISABLED_VALUES = ("disable", "disabled", "off", "false", "0")
 _RENDERS: set = set()  # backends that rendered a probe frame in this process's environment
 
 _PROBE = (
@@ -77,7 +77,7 @@ def check_variable() -> str:
     first. "disable" and its synonyms are accepted here: they only forbid rendering.
     """
     value = os.environ.get("MUJOCO_GL", "").strip().lower()
-    if value and value not in BACKENDS + _OTHER_VALUES + _DISABLED:
+    if value and value not in BACKENDS + _OTHER_VALUES + DISABLED_VALUES:
         raise RenderError(f"MUJOCO_GL={value!r} is not a value MuJoCo accepts; set it to one of"
                           f" {', '.join(BACKENDS + _OTHER_VALUES[:2])} (egl and osmesa render offscreen) or"
                           " disable, or unset it to pick one automatically")
@@ -99,7 +99,7 @@ def ensure_backend() -> str:
     """
     value = check_variable()
     if value:
-        if value in _DISABLED:
+        if value in DISABLED_VALUES:
             raise RenderError(f"rendering is disabled by MUJOCO_GL={value!r}; set MUJOCO_GL to one of"
                               f" {', '.join(BACKENDS)} or unset it to pick one automatically")
         return value

@@ -182,7 +182,7 @@ class LiveRun:
         A push ends exactly after its steps. Divergence is checked after every batch of steps, as the runners do;
         on divergence the controller is unbound and the last good state is put back (MuJoCo has reset it).
         """
-        from acrobot_mj.sim.runner import _divergence_reason
+        from acrobot_mj.sim.runner import divergence_reason
 
         if self.diverged is not None:
             return False
@@ -194,7 +194,7 @@ class LiveRun:
                 self._push_left -= k
                 if self._push_left == 0:
                     self.data.qfrc_applied[:] = 0.0
-            reason = _divergence_reason(self.data, self.time, self.h)
+            reason = divergence_reason(self.data, self.time, self.h)
             if reason is None and hasattr(self._binding, "stages") and self._binding.calls != self._binding.stages * self.steps:
                 reason = (f"the callback ran {self._binding.calls} times in {self.steps} steps (expected"
                           f" {self._binding.stages * self.steps})")
@@ -259,10 +259,10 @@ def check_display() -> None:
     Raises:
       RenderError: the message says what is missing and what to do instead.
     """
-    from acrobot_mj.viz.gl import BACKENDS, _DISABLED, check_variable
+    from acrobot_mj.viz.gl import BACKENDS, DISABLED_VALUES, check_variable
 
     value = check_variable()
-    if value in BACKENDS or value in _DISABLED:
+    if value in BACKENDS or value in DISABLED_VALUES:
         raise RenderError(f"MUJOCO_GL={value!r} selects offscreen or no rendering; the viewer opens a window: unset"
                           " MUJOCO_GL or set it to glfw (for a video without a display use `acrobot-mj render`)")
     hint = ("the viewer needs a display: run it on a desktop, over `ssh -X`, or under a virtual X server"
