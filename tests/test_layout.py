@@ -146,9 +146,15 @@ def package_imports(path: Path):
                 found = [(a.name, []) for a in child.names]
             elif isinstance(child, ast.ImportFrom):
                 mod = from_module(child, package)
+                names = []
                 for a in child.names:
                     sub = f"{mod}.{a.name}"
-                    found.append((sub, []) if sub in files else (mod, [a.name]))
+                    if sub in files:
+                        found.append((sub, []))
+                    else:
+                        names.append(a.name)
+                if names:
+                    found.append((mod, names))
             for target, names in found:
                 if target == PKG.name or target.startswith(PKG.name + "."):
                     source = " ".join(lines[child.lineno - 1: child.end_lineno])

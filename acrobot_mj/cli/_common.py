@@ -359,7 +359,7 @@ def check_outputs(args) -> None:
     from pathlib import Path
 
     from acrobot_mj.errors import ParameterError
-    from acrobot_mj.sim.runner import check_writable
+    from acrobot_mj.files import check_writable
 
     for name in _OUTPUT_FOLDERS:
         if getattr(args, name, None):

@@ -43,7 +43,7 @@ def bare_steps_per_s(steps: int = 20000, repeats: int = 5, *, timestep: float = 
     import mujoco
 
     from acrobot_mj.arm.model import Handles, load
-    from acrobot_mj.sim.runner import INITIAL_STATE
+    from acrobot_mj.arm.params import INITIAL_STATE
 
     m = load(timestep=timestep)
     d = mujoco.MjData(m)

@@ -166,7 +166,7 @@ def write(report: dict, out_dir, *, video: bool = True) -> list:
     """Write ``claim3.json``, ``claim3.md`` (the table), ``plans/<arm>.json`` (each fastest plan) and, with
     ``video``, ``<arm>.mp4`` of each fastest swing-up into ``out_dir``, each atomically. Returns the paths
     written."""
-    from acrobot_mj.sim.runner import atomic_write
+    from acrobot_mj.files import atomic_write
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -76,7 +76,7 @@ def output_names(fmt: str = "png") -> dict[str, str]:
 def start_states(n: int = STARTS, seed: int = SEED, offset: float = START_OFFSET) -> np.ndarray:
     """The starts of the comparison, shape (n, 4): (22) plus uniform offsets in [-offset, offset] [rad, rad/s]
     of every state, from ``numpy.random.default_rng(seed)``."""
-    from acrobot_mj.sim.runner import INITIAL_STATE
+    from acrobot_mj.arm.params import INITIAL_STATE
 
     rng = np.random.default_rng(seed)
     return np.asarray(INITIAL_STATE) + rng.uniform(-offset, offset, size=(n, 4))
@@ -178,7 +178,7 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
     of the Dask scheduler at ``scheduler`` (:mod:`acrobot_mj.studies.parallel`). Arguments are checked before any
     run.
     """
-    from acrobot_mj.sim.runner import INITIAL_STATE
+    from acrobot_mj.arm.params import INITIAL_STATE
 
     if not specs:
         raise ParameterError("give at least one controller")
@@ -354,7 +354,7 @@ def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progr
                   fmt: str = "png") -> dict[str, Path]:
     """Write compare.md, compare.json, compare_overlay.<fmt> (png, pdf or svg) and (with ``video``)
     compare_side_by_side.mp4 of the first two controllers, all from the first start at the finest timestep."""
-    from acrobot_mj.sim.runner import atomic_write
+    from acrobot_mj.files import atomic_write
 
     name = output_names(fmt)
     out = Path(out_dir)

@@ -843,7 +843,7 @@ def write_outputs(results: dict[str, BenchmarkResult], out_dir, *, fmt: str = "p
     pdf or svg) into out_dir; returns name -> path."""
     import json
 
-    from acrobot_mj.sim.runner import atomic_write
+    from acrobot_mj.files import atomic_write
 
     payload = {"settings": next(iter(results.values())).settings,
                "controllers": {n: r.as_dict() for n, r in results.items()}}

@@ -551,7 +551,7 @@ def write_csv(path, rows: list[dict], columns=None):
     """Write dict rows as CSV (header row; None as empty; floats with 17 significant digits), atomically."""
     import csv
 
-    from acrobot_mj.sim.runner import atomic_write
+    from acrobot_mj.files import atomic_write
 
     columns = list(columns or (rows[0].keys() if rows else CSV_COLUMNS))
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,9 +18,12 @@ from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.base import wrap_angle
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.sim.runner import SimLog, atomic_write
+from acrobot_mj.files import atomic_write
 from acrobot_mj.controllers.trajectory import Trajectory
 from acrobot_mj.viz.style import FIGURE_FORMATS as FORMATS, REFERENCE_GREY
+
+if TYPE_CHECKING:  # pragma: no cover
+    from acrobot_mj.sim.runner import SimLog
 
 __all__ = ["FORMATS", "DEFAULT_FORMAT", "check_format", "figure_file", "upright_distance", "pi_axis",
            "figure_legend", "planned_trajectory_figure", "response_figure", "endpoint_figure"]

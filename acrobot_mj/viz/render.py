@@ -566,7 +566,7 @@ def write_png(path, pixels: np.ndarray) -> Path:
     """Write an RGB frame (height, width, 3) uint8 as a PNG file (imageio), atomically; returns the path."""
     import imageio.v3 as iio
 
-    from acrobot_mj.sim.runner import atomic_write
+    from acrobot_mj.files import atomic_write
 
     return atomic_write(path, lambda tmp: iio.imwrite(tmp, pixels, extension=".png"))
 
@@ -743,7 +743,7 @@ def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, 
     frames, and its last frame is the last one rendered."""
     import mediapy
 
-    from acrobot_mj.sim.runner import atomic_write
+    from acrobot_mj.files import atomic_write
 
     _use_ffmpeg()
     last: list = [None]
