@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
@@ -74,6 +73,8 @@ def reference_swingup(controller: HybridController | None = None, *, params: Acr
       initial_state: z at t = 0 (default (22)).
       t_end: horizon [s]; rtol, atol: solve_ivp tolerances.
     """
+    from scipy.integrate import solve_ivp  # scipy.integrate takes a second to import; the CLI's parser needs none
+
     c = controller or HybridController()
 
     def tracking(t, z):
