@@ -70,6 +70,10 @@ import numpy as np
 
 from acrobot_mj.arm.builtin import DEFAULT, arm_from
 from acrobot_mj.errors import AcrobotError, ParameterError, RenderError, positive_number
+from acrobot_mj.controllers.base import wrap_angle
+from acrobot_mj.controllers.planned import hanging_state
+from acrobot_mj.viz.gl import check_variable, ensure_backend, require_rendering
+from acrobot_mj.viz.render import TRAIL, FrameRenderer
 
 __all__ = ["ENV_ID", "TORQUE_BOUND", "MAX_SPEED", "RESET_NOISE", "FRAME_SKIP", "MAX_EPISODE_STEPS",
            "REWARD_WEIGHTS", "SpaceTypeError", "VerticalAcrobotEnv"]
@@ -93,8 +97,6 @@ def _choose_backend() -> None:
     """Choose the offscreen OpenGL backend (:func:`acrobot_mj.viz.gl.ensure_backend`) while MuJoCo, which reads
     ``MUJOCO_GL`` at its first import, is not imported yet and ``MUJOCO_GL`` is unset: an env made later in the
     process may render. A failure is kept for the first env that renders; the others do not need a backend."""
-    from acrobot_mj.viz.gl import check_variable, ensure_backend
-
     if "mujoco" in sys.modules or check_variable():
         return
     try:
@@ -157,14 +159,11 @@ class VerticalAcrobotEnv(gymnasium.Env):
         if render_mode is not None:
             if _NO_BACKEND:
                 raise RenderError(_NO_BACKEND[0])
-            from acrobot_mj.viz.gl import require_rendering
-
             require_rendering()
         import mujoco
 
-        from acrobot_mj.arm.model import load_arm
-        from acrobot_mj.controllers.planned import hanging_state
-        from acrobot_mj.sim.arm_runner import ArmHandles
+        from acrobot_mj.arm.model import load_arm  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
+        from acrobot_mj.sim.arm_runner import ArmHandles  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
         self.frame_skip, self.timestep = int(frame_skip), positive_number("timestep", timestep)
         self.dt = self.frame_skip * self.timestep
@@ -209,8 +208,6 @@ class VerticalAcrobotEnv(gymnasium.Env):
                 "tip_height": float(self.data.site_xpos[self._h.tip][2])}
 
     def _remember(self, z: np.ndarray, tau: np.ndarray) -> None:
-        from acrobot_mj.viz.render import TRAIL
-
         self._history.append((float(self.data.time), z.copy(), tau.copy()))
         while self._history and self._history[0][0] < self.data.time - TRAIL - 1e-9:
             self._history.popleft()
@@ -249,9 +246,8 @@ class VerticalAcrobotEnv(gymnasium.Env):
         """Hold the torques ``action`` [N m] (clipped to the Box) for ``frame_skip`` MuJoCo steps."""
         import mujoco
 
-        from acrobot_mj.arm.model import captured_mujoco_warnings
-        from acrobot_mj.controllers.base import wrap_angle
-        from acrobot_mj.sim.runner import divergence_reason
+        from acrobot_mj.arm.model import captured_mujoco_warnings  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
+        from acrobot_mj.sim.runner import divergence_reason  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
         nu, n = len(self.arm.active), self.arm.n
         a = _real_numbers(action)
@@ -288,9 +284,7 @@ class VerticalAcrobotEnv(gymnasium.Env):
         """The current state as a (height, width, 3) uint8 RGB frame (``render_mode="rgb_array"``), else None."""
         if self.render_mode != "rgb_array":
             return None
-        from acrobot_mj.sim.arm_runner import ArmLog, column_names
-        from acrobot_mj.viz.render import FrameRenderer
-
+        from acrobot_mj.sim.arm_runner import ArmLog, column_names  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
         t = np.array([h[0] for h in self._history])
         z = np.array([h[1] for h in self._history])
         tau = np.array([h[2] for h in self._history])

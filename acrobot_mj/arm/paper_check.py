@@ -158,7 +158,7 @@ def energy_drift(params: AcrobotParams = PAPER, *, z0=(math.pi - 1.0, 1.0, 0.0, 
     """
     import mujoco
 
-    from acrobot_mj.arm.model import Handles, load
+    from acrobot_mj.arm.model import Handles, load  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     model = load(params, timestep=timestep, integrator="RK4")
     data = mujoco.MjData(model)
@@ -239,7 +239,7 @@ def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int 
     MuJoCo's warnings (e.g. an unstable unforced run for an extreme arm, after which MuJoCo resets the state)
     are returned in ``mujoco_warnings``; a report with any warning does not pass.
     """
-    from acrobot_mj.arm.model import captured_mujoco_warnings
+    from acrobot_mj.arm.model import captured_mujoco_warnings  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     with captured_mujoco_warnings() as messages:
         report, *conditioning = _run_checks(params, samples, seed, energy_duration, analytic_params)
@@ -249,7 +249,7 @@ def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int 
 def _run_checks(params, samples, seed, energy_duration, analytic_params) -> CheckReport:
     import mujoco
 
-    from acrobot_mj.arm.model import Handles, load
+    from acrobot_mj.arm.model import Handles, load  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     ana = params if analytic_params is None else analytic_params
     if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:

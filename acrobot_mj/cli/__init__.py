@@ -18,6 +18,8 @@ import signal
 import sys
 
 from acrobot_mj.errors import AcrobotError
+from acrobot_mj import __version__
+from acrobot_mj.viz.gl import check_variable, ensure_backend
 
 #: the commands, in the order ``--help`` lists them: each is the module ``acrobot_mj.cli.<name>``
 COMMANDS: tuple[str, ...] = ("check", "gains", "arms", "simulate", "reproduce", "render", "view", "search",
@@ -27,8 +29,6 @@ COMMANDS: tuple[str, ...] = ("check", "gains", "arms", "simulate", "reproduce", 
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog=PROG, description="The vertical Acrobot in MuJoCo with the trajectory-planning swing-up of"
                      " 'A Simple Control Strategy Based on Trajectory Planning for Vertical Acrobot'.")
-    from acrobot_mj import __version__
-
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for name in COMMANDS:
@@ -50,8 +50,6 @@ def main(argv=None) -> int:
         return 2
     renders = command in _GL_COMMANDS and not {"-h", "--help", "--no-video", "--replot"} & set(argv)
     if renders:
-        from acrobot_mj.viz.gl import ensure_backend
-
         try:
             ensure_backend()
         except AcrobotError as exc:
@@ -62,8 +60,6 @@ def main(argv=None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        from acrobot_mj.viz.gl import check_variable
-
         with signals_interrupt(), named_stdout():
             check_variable()
             check_outputs(args)

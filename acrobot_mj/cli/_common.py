@@ -12,6 +12,16 @@ import re
 import signal
 import sys
 import threading
+from acrobot_mj.arm.builtin import DEFAULT, arm_from
+from acrobot_mj.arm.description import Arm
+from acrobot_mj.arm.params import PAPER
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.controllers.planned import Plan, PlannedController
+from acrobot_mj.controllers.trajectory import Trajectory
+from acrobot_mj.errors import ParameterError
+from acrobot_mj.files import check_writable
+from acrobot_mj.studies.spec import build
+from acrobot_mj.viz.style import FIGURE_FORMATS
 
 
 PROG = "acrobot-mj"
@@ -206,8 +216,6 @@ def arm_name(text: str) -> str:
 
 def arm_from_args(args):
     """The :class:`~acrobot_mj.arm.description.Arm` of --arm (the paper's without it)."""
-    from acrobot_mj.arm.builtin import DEFAULT, arm_from
-
     return arm_from(getattr(args, "arm", None) or DEFAULT)
 
 
@@ -217,9 +225,6 @@ def params_from(args, *, rigid: bool = False):
     whose joints have damping or friction or whose motor has a torque limit gives, with ``rigid``, its
     rigid-body model (what the controllers are designed on); without, it is refused (AcrobotParams cannot hold
     those: such an arm runs on its own MJCF, :func:`controller_from_args`)."""
-    from acrobot_mj.arm.params import PAPER
-    from acrobot_mj.errors import ParameterError
-
     base = PAPER
     if getattr(args, "arm", None):
         arm = arm_from_args(args)
@@ -242,8 +247,6 @@ def _lossy_refusal(args) -> str:
 
 def model_error_from(args, params) -> dict[str, float] | None:
     """The simulated arm's values from --model-error (factors applied to ``params``), or None without the flag."""
-    from acrobot_mj.errors import ParameterError
-
     if not getattr(args, "model_error", None):
         return None
     allowed = params.as_dict()
@@ -264,8 +267,6 @@ def arm_rows(result) -> list[tuple[str, str]]:
 
 
 def _trajectory_from(args):
-    from acrobot_mj.controllers.trajectory import Trajectory
-
     return Trajectory(p1=args.p1, p2=args.p2, p3=args.p3)
 
 
@@ -358,9 +359,6 @@ def check_outputs(args) -> None:
     a file named twice, and a file that is also the folder of another output."""
     from pathlib import Path
 
-    from acrobot_mj.errors import ParameterError
-    from acrobot_mj.files import check_writable
-
     for name in _OUTPUT_FOLDERS:
         if getattr(args, name, None):
             check_writable(getattr(args, name), folder=True)
@@ -403,8 +401,6 @@ def add_plan_arg(p: argparse.ArgumentParser) -> None:
 def planned_from_args(args):
     """The :class:`~acrobot_mj.controllers.planned.PlannedController` of --arm and --plan, or None when the
     command runs the paper's two-link controller (no --plan, and --arm absent or a two-link Acrobot)."""
-    from acrobot_mj.errors import ParameterError
-
     plan_file = getattr(args, "plan", None)
     if plan_file is None:
         if not getattr(args, "arm", None):
@@ -418,8 +414,6 @@ def planned_from_args(args):
     if getattr(args, "param", None) or getattr(args, "model_error", None):
         raise ParameterError("--param and --model-error change the two-link Acrobot's parameters; with --plan,"
                              " change the arm in its TOML file (--arm FILE.toml)")
-    from acrobot_mj.controllers.planned import Plan, PlannedController
-
     arm = arm_from_args(args)
     return PlannedController(arm, Plan.load(plan_file, arm=arm))
 
@@ -444,15 +438,11 @@ def add_controller_arg(p: argparse.ArgumentParser) -> None:
 def controller_from_args(args):
     """``(controller, arm)``: the controller a run command runs and the Arm it runs on. ``arm`` is None when the
     two-link Acrobot runner (:func:`acrobot_mj.sim.runner.simulate`, with --param and --model-error) runs it."""
-    from acrobot_mj.errors import ParameterError
-
     spec = getattr(args, "controller", None)
     if spec is None:
         planned = planned_from_args(args)
         if planned is not None:
             return planned, planned.arm
-        from acrobot_mj.controllers.paper import HybridController
-
         arm = arm_from_args(args)
         if arm.lossless:
             return HybridController(_trajectory_from(args), params=params_from(args)), None
@@ -466,9 +456,6 @@ def controller_from_args(args):
     if (args.p1, args.p2, args.p3) != (0.5, 9.0, 5.0):
         raise ParameterError("--p1 --p2 --p3 set the paper's controller; with --controller, give the trajectory"
                              " in the spec (traj:P1,P2,P3)")
-    from acrobot_mj.arm.description import Arm
-    from acrobot_mj.studies.spec import build
-
     arm = arm_from_args(args)
     two_link = arm.joints == ("passive", "active")
     if two_link and not arm.lossless and (getattr(args, "param", None) or getattr(args, "model_error", None)):
@@ -504,8 +491,6 @@ def _state(text: str) -> tuple:
 
 def initial_state_from(args, size: int):
     """--initial-state as an array of ``size`` values, or the runner's default (None: hanging at rest)."""
-    from acrobot_mj.errors import ParameterError
-
     z = getattr(args, "initial_state", None)
     if z is None:
         return None
@@ -525,8 +510,6 @@ def add_scheduler_arg(p: argparse.ArgumentParser) -> None:
 
 def add_format_arg(p: argparse.ArgumentParser) -> None:
     """--format png|pdf|svg: the file format of the command's figures (:data:`acrobot_mj.viz.style.FIGURE_FORMATS`)."""
-    from acrobot_mj.viz.style import FIGURE_FORMATS
-
     p.add_argument("--format", choices=FIGURE_FORMATS, default=FIGURE_FORMATS[0], dest="fmt",
                    help=f"file format of the figures: {', '.join(FIGURE_FORMATS)} (default {FIGURE_FORMATS[0]};"
                    " pdf and svg are vector graphics)")

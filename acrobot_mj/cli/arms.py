@@ -1,13 +1,12 @@
 """``acrobot-mj arms``: the built-in arms, and the TOML description of one (``--show NAME``)."""
 
 from __future__ import annotations
+from acrobot_mj.arm.builtin import ARMS
+from acrobot_mj.arm.description import to_toml
+from acrobot_mj.errors import ParameterError
 
 
 def _cmd_arms(args) -> int:
-    from acrobot_mj.arm.builtin import ARMS
-    from acrobot_mj.arm.description import to_toml
-    from acrobot_mj.errors import ParameterError
-
     if args.show is not None:
         if args.show not in ARMS:
             raise ParameterError(f"no built-in arm {args.show!r}; built-in: {', '.join(ARMS)}")

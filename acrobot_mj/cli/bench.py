@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 from acrobot_mj.studies.bench import run
+from acrobot_mj.cli._common import print_json, int_in
+from acrobot_mj.cli._format import quantity, fields
+from acrobot_mj.errors import ParameterError
 
 #: the unit of a figure, by the end of its key (the first pattern that matches)
 _UNITS = ((r"_steps_per_s$", "steps/s"), (r"_candidates_per_s(_\d+_workers?)?$", "candidates/s"),
@@ -14,8 +17,6 @@ def _row(key: str, value) -> tuple[str, str]:
     """A figure as ``(key, value with its unit)``, to 3 significant digits (the repeats vary in the 2nd or 3rd)."""
     import re
 
-    from acrobot_mj.cli._format import quantity
-
     if not isinstance(value, float):
         return key, "not measured (--size below 1)" if value is None else str(value)
     unit = next((u for pattern, u in _UNITS if re.search(pattern, key)), "")
@@ -23,24 +24,17 @@ def _row(key: str, value) -> tuple[str, str]:
 
 
 def _cmd_bench(args) -> int:
-    from acrobot_mj.cli._common import print_json
-    from acrobot_mj.errors import ParameterError
-
     if not (0 < args.size <= 100):
         raise ParameterError(f"--size must be in (0, 100], got {args.size}")
     res = run(size=args.size, repeats=args.repeats)
     if args.json:
         print_json(res)
     else:
-        from acrobot_mj.cli._format import fields
-
         print(fields(_row(k, v) for k, v in res.items()), end="")
     return 0
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import int_in
-
     p = sub.add_parser("bench", help="benchmarks: bare MuJoCo step vs closed loop, search, render, reproduce",
                        description="Measures, in one process and side by side (median of --repeats), MuJoCo's bare"
                        " mj_step rate, the closed-loop rate with the paper's controller and their ratio, and the wall"

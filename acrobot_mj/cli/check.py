@@ -3,23 +3,20 @@
 from __future__ import annotations
 
 from acrobot_mj.cli._common import SEED_MAX, int_in, add_param_args, arm_from_args, params_from, print_json
+from acrobot_mj.arm.paper_check import run_checks, BOUNDS, FD_STEP, NOT_CHECKABLE, MAX_SAMPLES
+from acrobot_mj.cli._format import number
 
 
 def _cmd_check(args) -> int:
     if args.arm and not args.param:  # any arm: MuJoCo against the n-link model
-        from acrobot_mj.arm.check import run_arm_checks
+        from acrobot_mj.arm.check import run_arm_checks  # CLI start-up: mujoco loads when the command runs, not for --help
 
         rep = run_arm_checks(arm_from_args(args), samples=args.samples, seed=args.seed).as_dict()
     else:  # the paper's arm (or --param variants of it): MuJoCo against the paper's closed form (1)-(8)
-        from acrobot_mj.arm.paper_check import run_checks
-
         rep = run_checks(params_from(args), samples=args.samples, seed=args.seed).as_dict()
     if args.json:
         print_json(rep)
         return 0 if rep["passed"] else 1
-    from acrobot_mj.arm.paper_check import BOUNDS, FD_STEP, NOT_CHECKABLE
-    from acrobot_mj.cli._format import number
-
     rows = [("mass matrix", "mj_fullM vs the model's N(q)", "max_mass_matrix_error"),
             ("bias force", "qfrc_bias vs the model's Coriolis and gravity", "max_bias_error"),
             ("accelerations", "qacc vs the model's forward dynamics", "max_qacc_error"),
@@ -59,8 +56,6 @@ def _cmd_check(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.arm.paper_check import MAX_SAMPLES
-
     p = sub.add_parser("check", help="cross-check MuJoCo against the equations of motion (1)-(8), or any arm's",
                        description="Cross-check MuJoCo's mass matrix, bias forces, accelerations, linearization and"
                        " energy against the analytic model at fresh random states; prints the largest errors. The"

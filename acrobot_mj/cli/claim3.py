@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from acrobot_mj.cli._format import show_progress
+from acrobot_mj.cli._common import print_json, SEED_MAX, float_arg, int_in
 
 #: the arms studied, as ``acrobot_mj.studies.claim3.STUDIED`` (kept here so that --help imports no MuJoCo)
 _ARMS = ("paper", "pendubot", "three-link-passive-first", "three-link-passive-middle", "four-link-mixed")
@@ -16,8 +17,7 @@ def _outputs(args) -> list:
 
 
 def _cmd_claim3(args) -> int:
-    from acrobot_mj.cli._common import print_json
-    from acrobot_mj.studies import claim3
+    from acrobot_mj.studies import claim3  # CLI start-up: mujoco loads when the command runs, not for --help
 
     report = claim3.run(arms=tuple(args.arms), samples=args.samples, budget=args.budget, max_torque=args.max_torque,
                         perturbed=args.perturbed, seed=args.seed, progress=show_progress(args))
@@ -37,8 +37,6 @@ def _cmd_claim3(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import SEED_MAX, float_arg, int_in
-
     p = sub.add_parser("claim3", help="the paper's method on the Pendubot and three- and four-link arms",
                        description="For each arm: the fraction of random plans (uniform over the search box) that"
                        " swing up and balance, the fastest swing-up verified in MuJoCo under --max-torque per motor"

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._format import show_progress
+from acrobot_mj.cli._format import show_progress, quantity
 
 from acrobot_mj.studies.compare import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, Path, SEED, STARTS, TIMESTEPS, compare, output_names, replot, table_markdown, write_outputs
-from acrobot_mj.cli._common import json
+from acrobot_mj.cli._common import json, print_json, SEED_MAX, float_arg, int_in, add_format_arg, add_scheduler_arg
+from acrobot_mj.viz.gl import require_rendering
 
 def _outputs(args) -> list[Path]:
     """The files ``compare`` will write (checked by the CLI before the runs)."""
@@ -21,8 +22,6 @@ def _summary(runs) -> str:
 
     import numpy as np
 
-    from acrobot_mj.cli._format import quantity
-
     lines = []
     for r in runs:
         t = np.array([math.inf if m["time_to_box"] is None else m["time_to_box"] for m in r.metrics])
@@ -35,15 +34,11 @@ def _summary(runs) -> str:
 
 
 def _cmd_compare(args) -> int:
-    from acrobot_mj.cli._common import print_json
-
     if args.replot is not None:
         path = replot(args.replot, fmt=args.fmt)
         print(f"wrote {path}")
         return 0
     if not args.no_video:
-        from acrobot_mj.viz.gl import require_rendering
-
         require_rendering()  # the video is the last output: fail before the runs, not after them
     runs = compare(args.controllers, starts=args.starts, seed=args.seed, duration=args.duration,
                    timesteps=args.timesteps, reference=not args.no_reference, jobs=args.jobs, scheduler=args.scheduler,
@@ -63,8 +58,6 @@ def _cmd_compare(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import SEED_MAX, float_arg, int_in, add_format_arg, add_scheduler_arg
-
     p = sub.add_parser("compare", help="the paper's method vs the energy-based baseline, by the field's metrics",
                        description="Runs controllers on the same MuJoCo arm from seeded starts near hanging at rest"
                        " (22) (and from hanging at rest (22) exactly) at several RK4 timesteps and through the scipy DOP853 reference, and writes"

@@ -3,20 +3,18 @@
 from __future__ import annotations
 
 from acrobot_mj.cli._common import complex_arg, add_param_args, params_from, print_json
+from acrobot_mj.arm.params import PAPER_PRINTED
+from acrobot_mj.cli._format import number
+from acrobot_mj.controllers.paper import closed_loop_eigenvalues, stabilizer_gain
 
 def _complex_text(z: complex) -> str:
     """An eigenvalue to 6 significant digits: ``-3``, ``-1+2j``; an imaginary part below 1e-9 is dropped."""
-    from acrobot_mj.cli._format import number
-
     if abs(z.imag) < 1e-9:
         return number(z.real, 6)
     return f"{number(z.real, 6)}{'+' if z.imag >= 0 else '-'}{number(abs(z.imag), 6)}j"
 
 
 def _cmd_gains(args) -> int:
-    from acrobot_mj.controllers.paper import closed_loop_eigenvalues, stabilizer_gain
-    from acrobot_mj.arm.params import PAPER_PRINTED
-
     params = params_from(args, rigid=True)  # K is designed on the rigid-body model (no damping, friction, limit)
     if args.printed_params:
         params = PAPER_PRINTED.replace(**dict(args.param))

@@ -5,6 +5,10 @@ from __future__ import annotations
 from acrobot_mj.cli._format import fields, show_progress
 
 from acrobot_mj.viz.render import CAMERA, FPS, HEIGHT, KEY_TIMES, MAX_SIZE, MIN_SIZE, Path, WIDTH, check_options, key_times, render_video
+from acrobot_mj.cli._common import (controller_from_args, initial_state_from, model_error_from, params_from, plan_title,
+                                    arm_rows, float_arg, int_in, add_controller_arg, add_initial_state_arg,
+                                    add_param_args, add_plan_arg, add_trajectory_args)
+from acrobot_mj.viz.style import controller_color
 
 
 def _still_path(args, name: str) -> Path:
@@ -20,21 +24,19 @@ def _outputs(args) -> list[Path]:
 def _cmd_render(args) -> int:
     import numpy as np
 
-    from acrobot_mj.cli._common import controller_from_args, initial_state_from, model_error_from, params_from, plan_title, arm_rows
-
     out = Path(args.out)
     check_options(width=args.width, height=args.height, fps=args.fps, camera=args.camera, path=out)
     controller, arm = controller_from_args(args)
     named = args.controller or f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})"  # the title of a run without a plan
     if arm is not None:
-        from acrobot_mj.sim.arm_runner import simulate_arm
+        from acrobot_mj.sim.arm_runner import simulate_arm  # CLI start-up: mujoco loads when the command runs, not for --help
 
         result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
                               duration=args.duration, progress=show_progress(args))
         title = plan_title(controller) if hasattr(controller, "plan") else named
         look = {"arm": arm, "title": title}
     else:
-        from acrobot_mj.sim.runner import simulate
+        from acrobot_mj.sim.runner import simulate  # CLI start-up: mujoco loads when the command runs, not for --help
 
         params = params_from(args)
         result = simulate(controller, params=params, model_error=model_error_from(args, params),
@@ -44,8 +46,6 @@ def _cmd_render(args) -> int:
     if args.stills is not None:
         stills = {_still_path(args, name): t for name, t in key_times(result.log).items()}
     if args.controller:
-        from acrobot_mj.viz.style import controller_color
-
         look["color"] = controller_color(args.controller)
     info = render_video(result.log, out, width=args.width, height=args.height, fps=args.fps, camera=args.camera,
                         stills=stills, progress=show_progress(args), **look)
@@ -64,8 +64,6 @@ def _cmd_render(args) -> int:
 
 def register(sub) -> None:
     """Add the ``render`` subcommand to the CLI's subparsers."""
-    from acrobot_mj.cli._common import float_arg, int_in, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg, add_trajectory_args
-
     size = int_in(MIN_SIZE, MAX_SIZE)
 
     p = sub.add_parser("render", help="render the closed-loop swing-up to an MP4 video (offscreen, EGL/OSMesa)",

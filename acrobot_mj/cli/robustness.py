@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._format import show_progress
+from acrobot_mj.cli._format import show_progress, number
 
 from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, Setup, ControllerFactory, check_controller, category_named, default_cores, output_paths, replot, run_benchmark, score_table, write_outputs
+from acrobot_mj.cli._common import print_json, SEED_MAX, int_in, add_format_arg, add_scheduler_arg
 
 def _outputs(args) -> list:
     """The files ``robustness --out-dir`` (or ``--replot``) writes (checked by the CLI before the runs)."""
@@ -17,8 +18,6 @@ def _outputs(args) -> list:
 
 
 def _cmd_robustness(args) -> int:
-    from acrobot_mj.cli._common import print_json
-
     if args.replot is not None:
         for path in replot(args.replot, fmt=args.fmt).values():
             print(f"wrote {path}")
@@ -40,8 +39,6 @@ def _cmd_robustness(args) -> int:
         print_json({"settings": next(iter(results.values())).settings,
                     "controllers": {n: r.as_dict(curves=False) for n, r in results.items()}})
     else:
-        from acrobot_mj.cli._format import number
-
         best = max(results, key=lambda n: results[n].overall)
         print(f"{len(results)} controller{'s' * (len(results) > 1)}, {len(cats)} categor{'ies' if len(cats) > 1 else 'y'}"
               f" of {args.levels} levels; highest overall score:"
@@ -58,8 +55,6 @@ MAX_JOBS = 4 * default_cores()
 
 
 def register(sub) -> None:
-    from acrobot_mj.cli._common import SEED_MAX, int_in, add_format_arg, add_scheduler_arg
-
     p = sub.add_parser("robustness", help="robustness benchmark (double_pendulum leaderboard v2 categories)",
                        description="Success fraction per category and level under a model error, velocity noise,"
                        " torque noise, torque response, time delay and torque pulses, in the form of the"

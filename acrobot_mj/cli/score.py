@@ -1,6 +1,10 @@
 """``acrobot-mj score``: the double_pendulum simulation leaderboard v2 criteria and score of controllers on an arm."""
 
 from __future__ import annotations
+from acrobot_mj.cli._common import print_json
+from acrobot_mj.files import atomic_write
+from acrobot_mj.studies.leaderboard import leaderboard_markdown, read_page, score_runs, splice_table, their_entries
+from acrobot_mj.studies.robustness import read_json, Setup
 
 
 def _outputs(args) -> list:
@@ -10,18 +14,10 @@ def _outputs(args) -> list:
 def _robustness_rows(path) -> dict:
     """The ``controllers`` of a ``robustness.json`` written by ``acrobot-mj robustness --out-dir``
     (:func:`acrobot_mj.studies.robustness.read_json`): name -> ``{"overall", "categories": {c: {"score"}}}``."""
-    from acrobot_mj.studies.robustness import read_json
-
     return read_json(path)["controllers"]
 
 
 def _cmd_score(args) -> int:
-    from acrobot_mj.cli._common import print_json
-    from acrobot_mj.files import atomic_write
-
-    from acrobot_mj.studies.leaderboard import leaderboard_markdown, read_page, score_runs, splice_table, their_entries
-    from acrobot_mj.studies.robustness import Setup
-
     setup = Setup.of(args.arm)
     robustness = _robustness_rows(args.robustness_json) if args.robustness_json else None
     page = read_page(args.table) if args.table else None  # checked before the runs

@@ -3,9 +3,17 @@ with ``--arm``, over the plan of any arm (:mod:`acrobot_mj.studies.arm_search`).
 
 from __future__ import annotations
 
-from acrobot_mj.cli._format import show_progress
+from acrobot_mj.cli._format import show_progress, fields, number, quantity
 
 from acrobot_mj.studies.search import HORIZON, MARGIN_THRESHOLD, map_paths, optimize, pareto_figure, parse_range, run_map, verify, write_csv
+from acrobot_mj._deferred import signals_deferred
+from acrobot_mj.arm.builtin import ARMS
+from acrobot_mj.cli._common import (arm_from_args, print_json, SEED_MAX, float_arg, int_in, Parser, add_arm_arg,
+                                    add_format_arg, add_scheduler_arg)
+from acrobot_mj.controllers.planned import Plan, hanging_state
+from acrobot_mj.errors import ParameterError
+from acrobot_mj.studies import arm_search
+from acrobot_mj.studies.arm_search import PARAMS, optimize as arm_optimize, DEFAULT_MAX_TORQUE
 
 
 _CANDIDATE_KEYS = ("p1", "p2", "p3", "switch_time", "peak_torque", "margin", "mujoco_switched",
@@ -39,15 +47,11 @@ def _slug(args) -> str:
     """The arm's name in file names: the built-in name, or the TOML file's stem."""
     from pathlib import Path
 
-    from acrobot_mj.arm.builtin import ARMS
-
     return args.arm if args.arm in ARMS else Path(args.arm).stem
 
 
 def _paper_map_args(args) -> None:
     """Refuse the flags of ``map --arm`` on the paper's arm; fill in today's defaults of --p1/--p2/--p3."""
-    from acrobot_mj.errors import ParameterError
-
     given = [f for f in _ARM_MAP_FLAGS if getattr(args, f) is not None]
     if given:
         raise ParameterError(f"--{given[0].replace('_', '-')} is for --arm other than the paper's; on the paper's arm"
@@ -62,11 +66,6 @@ def _arm_map_setup(args):
     import math
 
     import numpy as np
-
-    from acrobot_mj.cli._common import arm_from_args
-    from acrobot_mj.controllers.planned import Plan, hanging_state
-    from acrobot_mj.errors import ParameterError
-    from acrobot_mj.studies.arm_search import PARAMS
 
     given = [k for k in _MAP_DEFAULTS if getattr(args, k) is not None]
     if given:
@@ -98,17 +97,12 @@ def _arm_map_setup(args):
 def _arm_map_paths(args) -> list:
     from pathlib import Path
 
-    from acrobot_mj.cli._common import arm_from_args
-
     joint = args.joint if args.joint is not None else arm_from_args(args).active[0] + 1
     stem = f"search_map_{_slug(args)}_joint{joint}_{args.x or 'p2'}_{args.y or 'p3'}"
     return [Path(args.out_dir) / f"{stem}.csv", Path(args.out_dir) / f"{stem}.{args.fmt}"]
 
 
 def _cmd_arm_map(args) -> int:
-    from acrobot_mj.cli._common import print_json
-    from acrobot_mj.studies import arm_search
-
     arm, base, joint, x, y, xs, ys = _arm_map_setup(args)
     csv_path, png_path = _arm_map_paths(args)
     rep = arm_search.run_map(arm, base, joint, x, y, xs, ys, csv_path=csv_path, png_path=png_path, progress=show_progress(args),
@@ -128,8 +122,6 @@ def _cmd_arm_map(args) -> int:
 
 
 def _cmd_map(args) -> int:
-    from acrobot_mj.cli._common import print_json
-
     if not _is_paper(args):
         return _cmd_arm_map(args)
     _paper_map_args(args)
@@ -170,8 +162,6 @@ def _plan_paths(args) -> list:
     """plan_1.json ... plan_<top>.json in --out-dir: the plan files ``search optimize --arm`` may write."""
     from pathlib import Path
 
-    from acrobot_mj.studies.arm_search import optimize as arm_optimize
-
     return [Path(args.out_dir) / f"plan_{rank}.json" for rank in range(1, arm_optimize.__kwdefaults__["top"] + 1)]
 
 
@@ -180,10 +170,6 @@ def _write_plans(args, plans: list, write_candidates) -> tuple[list, object]:
     (``write_candidates(paths) -> path``), and remove the plan files of a previous run that this run did not
     replace (plan_<rank>.json of a higher rank that hold a plan; any other file stays): the folder's plans are
     exactly this run's. Signals wait until all is done. Returns (plan paths, candidates path)."""
-    from acrobot_mj._deferred import signals_deferred
-    from acrobot_mj.controllers.planned import Plan
-    from acrobot_mj.errors import ParameterError
-
     names = _plan_paths(args)
     with signals_deferred():  # an interrupted write would leave this run's plans beside the last one's
         paths = [plan.save(path) for path, plan in zip(names, plans)]
@@ -211,10 +197,6 @@ _ARM_CANDIDATE_KEYS = ("rank", "params", "switch_time", "peak_torque", "margin",
 
 
 def _cmd_arm_optimize(args) -> int:
-    from acrobot_mj.cli._common import arm_from_args, print_json
-    from acrobot_mj.controllers.planned import Plan
-    from acrobot_mj.studies import arm_search
-
     arm = arm_from_args(args)
     limits = [arm.links[j].torque_limit for j in arm.active if arm.links[j].torque_limit is not None]
     max_torque = (args.max_torque if args.max_torque is not None else min(limits) if limits
@@ -264,8 +246,6 @@ def _cmd_arm_optimize(args) -> int:
 
 
 def _cmd_optimize(args) -> int:
-    from acrobot_mj.cli._common import print_json
-
     if not _is_paper(args):
         return _cmd_arm_optimize(args)
     args.max_torque = PAPER_MAX_TORQUE if args.max_torque is None else args.max_torque
@@ -304,13 +284,9 @@ def _cmd_optimize(args) -> int:
 
 
 def _cmd_verify(args) -> int:
-    from acrobot_mj.cli._common import arm_from_args, print_json
-
     if _is_paper(args):
         rep = verify(args.samples, seed=args.seed, progress=show_progress(args), **_where(args))
     else:
-        from acrobot_mj.studies import arm_search
-
         rep = arm_search.verify(arm_from_args(args), args.samples, seed=args.seed, progress=show_progress(args), **_where(args))
     path = write_csv(_verify_outputs(args)[0], rep["rows"])
     rep = {k: v for k, v in rep.items() if k != "rows"} | {"csv": str(path)}
@@ -323,8 +299,6 @@ def _cmd_verify(args) -> int:
 
 def _verify_text(rep: dict) -> str:
     """``search verify`` for a person: the agreement first, then each disagreement, then the file."""
-    from acrobot_mj.cli._format import fields, number, quantity
-
     def share(x, of) -> str:
         return "none to compare" if x is None else f"{number(100 * x, 3)} % of {of}"
 
@@ -357,9 +331,6 @@ MAX_BUDGET = 1_000_000
 
 def register(subparsers) -> None:
     """Add ``search`` with the subcommands ``map``, ``optimize`` and ``verify`` to the CLI."""
-    from acrobot_mj.cli._common import SEED_MAX, float_arg, int_in, Parser, add_arm_arg, add_format_arg, add_scheduler_arg
-    from acrobot_mj.studies.arm_search import DEFAULT_MAX_TORQUE
-
     seed = int_in(0, SEED_MAX)
 
     def add_where(q) -> None:

@@ -6,11 +6,12 @@ from acrobot_mj.cli._common import (float_arg, add_controller_arg, add_initial_s
                                     arm_from_args, arm_rows, controller_from_args, initial_state_from, model_error_from, params_from,
                                     print_json)
 from acrobot_mj.cli._format import fields, run_summary, show_progress
+from acrobot_mj.controllers.planned import PlannedController
+from acrobot_mj.errors import ParameterError
 
 
 def _cmd_simulate(args) -> int:
-    from acrobot_mj.errors import ParameterError
-    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.sim.runner import simulate  # CLI start-up: mujoco loads when the command runs, not for --help
 
     if args.save is not None and not args.save.endswith((".npz", ".csv")):
         raise ParameterError(f"--save must name a .npz or .csv file, got {args.save!r}")
@@ -35,8 +36,7 @@ def _cmd_simulate(args) -> int:
 def _simulate_arm(args, controller, arm) -> int:
     """A run on ``arm`` (--plan, or an arm other than a two-link Acrobot without damping, friction or torque
     limit): :func:`acrobot_mj.sim.arm_runner.simulate_arm`."""
-    from acrobot_mj.controllers.planned import PlannedController
-    from acrobot_mj.sim.arm_runner import simulate_arm
+    from acrobot_mj.sim.arm_runner import simulate_arm  # CLI start-up: mujoco loads when the command runs, not for --help
 
     result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
                           duration=args.duration, timestep=args.timestep, progress=show_progress(args))

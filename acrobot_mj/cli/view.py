@@ -7,12 +7,13 @@ import sys
 from acrobot_mj.cli._common import (float_arg, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg,
                                     add_trajectory_args, arm_from_args, controller_from_args, initial_state_from,
                                     params_from, print_json)
+from acrobot_mj.arm.description import Arm
+from acrobot_mj.cli._format import fields, fixed, quantity, state, vector
+from acrobot_mj.errors import DivergenceError, ParameterError
+from acrobot_mj.viz.live import KEYS, PUSH_DURATION, PUSH_TORQUE, check_display, watch
 
 
 def _cmd_view(args) -> int:
-    from acrobot_mj.arm.description import Arm
-    from acrobot_mj.errors import DivergenceError, ParameterError
-    from acrobot_mj.viz.live import KEYS, check_display, watch
 
     if not args.push > 0:
         raise ParameterError(f"--push must be a torque > 0 [N m], got {args.push!r}")
@@ -38,8 +39,6 @@ def _cmd_view(args) -> int:
     if args.json:
         print_json(report.as_dict())
     else:
-        from acrobot_mj.cli._format import fields, fixed, quantity, state, vector
-
         print(fields([("time", f"{fixed(report.time, args.timestep)} s ({report.steps} steps,"
                                f" {quantity(report.wall_time, 's', sig=3)} of wall time)"),
                       ("state", state(report.state, sig=4)),
@@ -50,8 +49,6 @@ def _cmd_view(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.viz.live import KEYS, PUSH_DURATION, PUSH_TORQUE
-
     keys = "; ".join(f"{k}: {v}" for k, v in KEYS)
     p = sub.add_parser("view", help="watch a controller on an arm live in MuJoCo's viewer (needs a display)",
                        description="MuJoCo's interactive viewer running the controller on the arm in real time"

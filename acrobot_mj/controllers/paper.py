@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model as dynamics, dynamics as arm_dynamics
 from acrobot_mj._jit import jitable
 from acrobot_mj.errors import ParameterError, positive_number, positive_vector
 from acrobot_mj.arm.params import PAPER, AcrobotParams
@@ -25,6 +25,7 @@ from acrobot_mj.controllers.base import (MAX_POLE, MIN_POLE, PAPER_ALPHA, PAPER_
                                         wrap_angle)
 from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
+from acrobot_mj.arm.description import Arm
 
 __all__ = [
     "PAPER_POLES",
@@ -135,9 +136,6 @@ def stabilizer_gain(params: AcrobotParams = PAPER, poles=PAPER_POLES) -> np.ndar
 
 def _linearization(params: AcrobotParams):
     """(18) of ``params`` from the n-link model: (A (4, 4), B (4, 1))."""
-    from acrobot_mj.arm import dynamics as arm_dynamics
-    from acrobot_mj.arm.description import Arm
-
     return arm_dynamics.linearize(Arm.from_params(params))
 
 
@@ -182,8 +180,6 @@ class HybridController:
     phases = ("tracking", "balancing")
 
     def __post_init__(self) -> None:
-        from acrobot_mj.arm.description import Arm
-
         if not isinstance(self.trajectory, Trajectory):
             raise ParameterError(f"trajectory must be a Trajectory, got {type(self.trajectory).__name__}")
         if not isinstance(self.params, AcrobotParams):

@@ -42,6 +42,7 @@ from acrobot_mj.controllers.base import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_
                                         SwitchEvent, place_gain, validate_poles, wrap_angle)
 from acrobot_mj.controllers.trajectory import Trajectory, planned_terms
 from acrobot_mj.errors import ParameterError, positive_number
+from acrobot_mj.files import atomic_write
 
 __all__ = [
     "Plan",
@@ -230,8 +231,6 @@ class Plan:
 
     def save(self, path) -> Path:
         """Write :meth:`dumps` to ``path`` atomically."""
-        from acrobot_mj.files import atomic_write
-
         return atomic_write(Path(path), lambda tmp: Path(tmp).write_text(self.dumps(), encoding="utf-8"))
 
 

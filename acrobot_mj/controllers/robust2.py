@@ -22,6 +22,7 @@ from acrobot_mj.controllers.paper import (PAPER_POLES, SwitchEvent, damped_pfl_t
                                           pole_placement_torque, validate_poles, wrap_angle)
 from acrobot_mj.controllers.tvlqr import TVLQRController, diag_weights, positive_value, pfl_linearize
 from acrobot_mj.errors import ParameterError
+from acrobot_mj.controllers.energy import SpongController
 
 __all__ = ["RobustController", "StateEstimator", "ModelIdentifier", "Identification", "regressor",
            "critical_shoulder_damping", "ROBUST_BALANCERS"]
@@ -520,8 +521,6 @@ class RobustController:
     phases = ("swing-up", "balancing", "recovery")
 
     def __post_init__(self) -> None:
-        from acrobot_mj.controllers.energy import SpongController
-
         for name in ("R_balance", "enter", "recovery_limit", "k_e", "k_p", "k_d", "timestep"):
             setattr(self, name, positive_value(name, getattr(self, name)))
         for name in ("leave", "abort_torque", "torque_limit", "retune_every"):

@@ -13,9 +13,9 @@ def load_log(path):
     Raises:
       ParameterError: one line naming the file and what is wrong (not a log, malformed, unreadable).
     """
-    from acrobot_mj.sim.arm_runner import ArmLog
-    from acrobot_mj.sim.logfile import build, read_log
-    from acrobot_mj.sim.runner import SimLog
+    from acrobot_mj.sim.arm_runner import ArmLog  # mujoco loads with a log, not with every acrobot_mj.sim module (the CLI's parser reads sim.disturb)
+    from acrobot_mj.sim.logfile import build, read_log  # mujoco loads with a log, not with every acrobot_mj.sim module (the CLI's parser reads sim.disturb)
+    from acrobot_mj.sim.runner import SimLog  # mujoco loads with a log, not with every acrobot_mj.sim module (the CLI's parser reads sim.disturb)
 
     raw = read_log(path)
     return build({"SimLog": SimLog, "ArmLog": ArmLog}[raw["kind"]], raw)

@@ -27,6 +27,9 @@ from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.sim.actuation import applied_torque
 from acrobot_mj.sim.logfile import arm_columns, build, command_columns, read_log, run_metadata, save_log
 from acrobot_mj.sim.runner import BALANCE_TOL, MAX_STEPS, divergence_error, divergence_reason, bound, step_compiled
+import acrobot_mj.sim.fastcb as fastcb
+from acrobot_mj.controllers.planned import hanging_state, Plan
+from acrobot_mj.controllers.protocol import as_controller, phases_of
 
 __all__ = ["ArmHandles", "ArmBinding", "ArmLog", "ArmSummary", "ArmResult", "simulate_arm", "column_names"]
 
@@ -195,11 +198,6 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     Raises:
       DivergenceError: NaN/inf, a MuJoCo warning, or MuJoCo's silent reset of the state.
     """
-    from acrobot_mj.controllers.planned import hanging_state
-    import acrobot_mj.sim.fastcb as fastcb
-
-    from acrobot_mj.controllers.protocol import as_controller, phases_of
-
     controller = as_controller(controller)
     arm = getattr(controller, "arm", None) if arm is None else arm
     if not isinstance(arm, Arm):
@@ -267,8 +265,6 @@ def simulate_arm(controller, *, arm: Arm | None = None, simulated_arm: Arm | Non
     last, phase[steps] = controller(data.time, z[steps].copy())  # a copy: z stays the log's
     tau[steps] = np.asarray(last, dtype=float).reshape(-1)
     tau_cmd, tau = tau, applied_torque(model, h.actuators, tau)
-    from acrobot_mj.controllers.planned import Plan
-
     plan = getattr(controller, "plan", None)  # a PlannedController's Plan (robust2's .plan is its TVLQR plan)
     ref = plan.evaluate(t) if isinstance(plan, Plan) else np.full((steps + 1, nu, 3), np.nan)
     meta = run_metadata(controller, arm=arm, simulated_arm=simulated_arm, timestep=timestep, integrator=integrator,

@@ -28,7 +28,12 @@ import threading
 
 import numpy as np
 
-from acrobot_mj.sim._callback import ARRAYS as _A_ARRAYS, CTX_SIZE as ARM_CTX_SIZE, SLOTS
+from acrobot_mj.sim._callback import ARRAYS as _A_ARRAYS, CTX_SIZE as ARM_CTX_SIZE, SLOTS, serve_c
+from acrobot_mj.arm.model import Handles
+from acrobot_mj.controllers.paper import HybridController, SwitchEvent
+from acrobot_mj.controllers.planned import PlannedController
+from acrobot_mj.controllers.protocol import UserController
+from acrobot_mj.errors import ParameterError
 
 __all__ = ["MAX_BINDINGS", "CompiledBinding", "available", "arm_log_columns", "data_offsets", "supports"]
 
@@ -111,9 +116,6 @@ def arm_log_columns(n: int, nu: int) -> int:
 def supports(controller) -> bool:
     """Whether ``controller`` has a compiled callback: exactly :class:`~acrobot_mj.controllers.planned.PlannedController`
     or the paper's :class:`~acrobot_mj.controllers.paper.HybridController` (which runs one)."""
-    from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.controllers.planned import PlannedController
-
     return type(controller) in (PlannedController, HybridController) and available()
 
 
@@ -126,8 +128,6 @@ def _dispatcher(off: dict):
         return _compiled[key]
     import numba
     from numba import types
-
-    from acrobot_mj.sim._callback import serve_c
 
     serve = ctypes.CFUNCTYPE(None, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64)(serve_c.address)
     table_addr = _table.ctypes.data
@@ -159,18 +159,11 @@ class CompiledBinding:
     def __init__(self, model, data, controller, *, log_capacity: int, qpos=None, dof=None, actuators=None):
         import mujoco
 
-        from acrobot_mj.controllers.paper import HybridController
-
         if not supports(controller):
-            from acrobot_mj.controllers.protocol import UserController
-            from acrobot_mj.errors import ParameterError
-
             what = controller.name if isinstance(controller, UserController) else type(controller).__name__
             raise ParameterError(f"no compiled callback for {what}; only the paper's method"
                                  " (HybridController, PlannedController) has one (use compiled=False)")
         if isinstance(controller, HybridController):
-            from acrobot_mj.arm.model import Handles
-
             h = Handles.of(model)
             controller, qpos, dof, actuators = controller.planned, h.qpos, h.dof, [h.actuator]
         self.dispatch = _dispatcher(data_offsets(data))
@@ -241,8 +234,6 @@ class CompiledBinding:
 
     def sync(self) -> None:
         """Copy the latched switch back into the Python controller."""
-        from acrobot_mj.controllers.paper import SwitchEvent
-
         c = self.ctx
         if c[_A_PHASE] != 0.0 and self.controller.switch is None:
             self.controller.switch = SwitchEvent(float(c[_A_SWT]), tuple(float(x) for x in self.arrays["swz"]))

@@ -35,6 +35,9 @@ import numpy as np
 
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.files import atomic_write
+from acrobot_mj import __version__
+from acrobot_mj.controllers.protocol import FunctionController
+from acrobot_mj.controllers.trajectory import Trajectory
 
 __all__ = ["TWO_LINK_COLUMNS", "KINDS", "arm_columns", "command_columns", "save_log", "read_log", "build",
            "run_metadata", "controller_name", "plan_of", "qualified_name"]
@@ -289,8 +292,6 @@ def controller_name(controller) -> str:
     """What made a run: the controller's spec (``controller.spec``, set by
     :func:`acrobot_mj.studies.spec.build`), else the qualified name of its class (of the function, for a
     plain function)."""
-    from acrobot_mj.controllers.protocol import FunctionController
-
     spec = getattr(controller, "spec", None)
     if isinstance(spec, str):
         return spec
@@ -302,8 +303,6 @@ def controller_name(controller) -> str:
 def plan_of(controller) -> dict | None:
     """The controller's plan (:meth:`Plan.as_dict <acrobot_mj.controllers.planned.Plan.as_dict>`), else its
     trajectory's parameters ``{"p1", "p2", "p3", "q2s", "q2e"}`` of (9), else None."""
-    from acrobot_mj.controllers.trajectory import Trajectory
-
     plan = getattr(controller, "plan", None)
     if callable(getattr(plan, "as_dict", None)):
         return plan.as_dict()
@@ -317,8 +316,6 @@ def run_metadata(controller, *, arm, simulated_arm, timestep: float, integrator:
                  initial_state, **extra) -> dict:
     """The metadata of one run (keys: the module docstring; ``extra`` entries are added as they are)."""
     import mujoco
-
-    from acrobot_mj import __version__
 
     meta = {"arm": arm.as_dict()}
     if simulated_arm != arm:

@@ -29,6 +29,9 @@ from acrobot_mj.sim.logfile import (TWO_LINK_COLUMNS, build, command_columns, qu
 from acrobot_mj.arm.model import (CALLBACK_LOCK, CCallback, Handles, captured_mujoco_warnings, load,
                                   served_while_compiling, simulated_arm, warning_messages)
 from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
+from acrobot_mj.arm.builtin import ARMS
+from acrobot_mj.arm.description import ACTIVE, PASSIVE, Arm
+from acrobot_mj.sim.fastcb import CompiledBinding, supports
 
 __all__ = [
     "INITIAL_STATE",
@@ -169,8 +172,6 @@ def installed(model, data, controller, *, params: AcrobotParams | None = None, c
     if compiled:
         if check_mass_matrix:
             raise ParameterError("check_mass_matrix needs the Python callback (compiled=False)")
-        from acrobot_mj.sim.fastcb import CompiledBinding
-
         binding = CompiledBinding(model, data, controller, log_capacity=log_capacity)
     else:
         binding = Binding(model, data, controller, params=params or PAPER, check_mass_matrix=check_mass_matrix,
@@ -416,9 +417,6 @@ def _arms(controller, params: AcrobotParams | None = None, model_error=None) -> 
 
 def _described(params: AcrobotParams):
     """The :class:`~acrobot_mj.arm.description.Arm` of ``params``: the built-in Acrobot it is, if any."""
-    from acrobot_mj.arm.builtin import ARMS
-    from acrobot_mj.arm.description import ACTIVE, PASSIVE, Arm
-
     for arm in ARMS.values():
         if arm.joints == (PASSIVE, ACTIVE) and arm.lossless and arm.to_params() == params:
             return arm
@@ -492,8 +490,6 @@ def simulate(
     h.set_state(model, data, z0)  # runs mj_forward before any controller is installed
     controller.reset()
     if compiled is None:
-        from acrobot_mj.sim.fastcb import supports
-
         compiled = supports(controller) and not check_mass_matrix and perturbation is None
     elif compiled and perturbation is not None:
         raise ParameterError("perturbation needs the Python callback (compiled=False)")

@@ -37,10 +37,12 @@ from acrobot_mj.arm.description import Arm
 from acrobot_mj.controllers.paper import PAPER_KD, PAPER_KP, SWITCHING_RULES, TWO_PI
 from acrobot_mj.controllers.planned import (MAX_END_TURNS, Plan, PlannedController, box_ratio_kernel, default_alpha,
                                             hanging_state, in_box_kernel, tracking_torque_kernel)
-from acrobot_mj.errors import ParameterError, positive_number
+from acrobot_mj.errors import ParameterError, positive_number, DivergenceError
 from acrobot_mj.studies import search
 from acrobot_mj.studies.search import (HORIZON, MARGIN_THRESHOLD, MAX_BUDGET, MIN_BUDGET, SEARCH_BOUNDS, STATUS, WINDOW,
                                        whole_steps)
+from acrobot_mj.arm.builtin import arm_from
+from acrobot_mj.studies.parallel import map_prefix, Engine, is_ctrl_c
 
 __all__ = [
     "ArmEvaluation",
@@ -230,8 +232,6 @@ def _batch(C, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, out_ts, out_peak
 
 
 def _arm(arm) -> Arm:
-    from acrobot_mj.arm.builtin import arm_from
-
     return arm_from(arm)
 
 
@@ -331,8 +331,6 @@ def evaluate_chunked(arm, candidates, *, chunk: int = 1024, progress: bool = Fal
 
     Returns ``(evaluation, interrupted)``; the evaluation holds the first ``len(evaluation)`` candidates.
     """
-    from acrobot_mj.studies.parallel import map_prefix
-
     arm = _arm(arm)
     c = check_plans(arm, candidates)
     tasks = [(arm, c[start:start + chunk], kwargs) for start in range(0, len(c), chunk)]
@@ -360,8 +358,7 @@ def mujoco_run(arm, plan: Plan, *, duration: float = HORIZON) -> dict:
       ``mujoco_balanced``, ``mujoco_duration`` [s] and ``mujoco_diverged`` (a run that diverged, e.g. when the
       stabilizer does not catch the arm after the switch, keeps its switch and has None for the torques).
     """
-    from acrobot_mj.errors import DivergenceError
-    from acrobot_mj.sim.arm_runner import simulate_arm
+    from acrobot_mj.sim.arm_runner import simulate_arm  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     arm = _arm(arm)
     ctrl = PlannedController(arm, plan)
@@ -432,8 +429,6 @@ def verify(arm, samples: int = 200, *, seed: int | None = 0, threshold: float = 
     if samples > pool // 10:
         raise ParameterError(f"samples must be at most {pool // 10} (a tenth of the pool of {pool} candidates it is"
                              f" drawn from), got {samples}")
-    from acrobot_mj.studies.parallel import Engine, map_prefix
-
     rng = np.random.default_rng(seed)
     plans = _random_plans(arm, pool, rng, bounds, _turns(turns))
     with Engine(jobs=jobs, scheduler=scheduler) as engine:
@@ -518,8 +513,6 @@ def optimize(arm, *, max_torque: float = DEFAULT_MAX_TORQUE, budget: int = 20000
     (:class:`~acrobot_mj.studies.parallel.Engine`); every candidate is drawn here, so the result is the same.
     """
     from scipy.stats import qmc
-
-    from acrobot_mj.studies.parallel import Engine, is_ctrl_c
 
     arm = _arm(arm)
     max_torque, threshold, horizon = (positive_number(name, v) for name, v in (
@@ -629,8 +622,6 @@ def run_map(arm, base, joint: int, x: str, y: str, xs, ys, *, csv_path, png_path
     """
     arm = _arm(arm)
     c = map_grid(arm, base, joint, x, y, xs, ys)
-    from acrobot_mj.studies.parallel import Engine
-
     with Engine(jobs=jobs, scheduler=scheduler) as engine:
         ev, interrupted = evaluate_chunked(arm, c, progress=progress, desc="search map", horizon=horizon,
                                            engine=engine)

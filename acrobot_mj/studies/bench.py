@@ -29,6 +29,11 @@ import statistics
 import time
 
 import numpy as np
+from acrobot_mj.arm.params import INITIAL_STATE
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.studies import robustness, search
+from acrobot_mj.studies.parallel import Engine, cores
+from acrobot_mj.viz.render import benchmark_fps, HEIGHT, WIDTH
 
 __all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "robustness_runs_per_s", "dask_figures", "run",
            "performance_markdown"]
@@ -42,9 +47,7 @@ def bare_steps_per_s(steps: int = 20000, repeats: int = 5, *, timestep: float = 
     """MuJoCo's bare step rate on the paper's model: a Python loop of ``mj_step`` (RK4, no controller)."""
     import mujoco
 
-    from acrobot_mj.arm.model import Handles, load
-    from acrobot_mj.arm.params import INITIAL_STATE
-
+    from acrobot_mj.arm.model import Handles, load  # CLI start-up: the parser reads this module; mujoco loads when it runs
     m = load(timestep=timestep)
     d = mujoco.MjData(m)
     h = Handles.of(m)
@@ -62,8 +65,7 @@ def bare_steps_per_s(steps: int = 20000, repeats: int = 5, *, timestep: float = 
 
 def closed_loop_steps_per_s(steps: int = 10000, repeats: int = 5, *, compiled: bool | None = None) -> float:
     """Rate of :func:`acrobot_mj.sim.runner.simulate` with the paper's controller (26), logging every step."""
-    from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     simulate(HybridController(), duration=0.01, compiled=compiled)  # warm-up: compiles the callback once
 
@@ -79,8 +81,6 @@ def robustness_runs_per_s(*, size: float = 1.0) -> float:
     """Runs per second of :func:`acrobot_mj.studies.robustness.run_benchmark` (the paper's controller, delay and
     torque response, ``max(2, 5 size)`` levels each, 10 s runs (1 s below size 1); in this process, the
     controller built before the timing)."""
-    from acrobot_mj.studies import robustness
-
     n = max(2, int(5 * size))
     kw = dict(categories=("delay", "torque_response"), jobs=1)
     factories = {"paper": robustness.ControllerFactory("paper")}
@@ -103,9 +103,6 @@ def dask_figures(*, size: float = 1.0, repeats: int = 3) -> dict:
     (medians of ``repeats``), ``search_parallel_efficiency``, ``loop_s_per_task`` and ``dask_s_per_task`` (100
     trivial tasks).
     """
-    from acrobot_mj.studies import search
-    from acrobot_mj.studies.parallel import Engine
-
     rng = np.random.default_rng(0)
     lo, hi = np.array(search.SEARCH_BOUNDS).T
     n = max(64, int(2000 * size))
@@ -165,8 +162,6 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
                                                                              compiled=False)
     out["closed_loop_ratio"] = out["closed_loop_steps_per_s"] / out["bare_steps_per_s"]
     out["closed_loop_python_callback_ratio"] = out["closed_loop_python_callback_steps_per_s"] / out["bare_steps_per_s"]
-    from acrobot_mj.studies import search
-
     sb = search.benchmark(candidates=max(16, int(2000 * size)), repeats=repeats, bare_steps=steps,
                           horizon=10.0 if size >= 1.0 else 1.0)
     out["search_candidate_steps_per_s"] = sb["candidate_steps_per_s"]
@@ -176,7 +171,7 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["search_threads"] = sb["threads"]
     out["robustness_runs_per_s"] = robustness_runs_per_s(size=size)
     out.update(dask_figures(size=size, repeats=repeats))
-    from acrobot_mj.studies.bench_nlink import benchmark as nlink_benchmark
+    from acrobot_mj.studies.bench_nlink import benchmark as nlink_benchmark  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     nb = nlink_benchmark(batch=max(16, int(2000 * size)), steps=max(10, int(1000 * size)), bare_steps=steps,
                          repeats=repeats)
@@ -186,11 +181,7 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["three_link_batched_ratio"] = nb["ratio"]
     out["three_link_closed_loop_steps_per_s"] = nb["closed_loop_steps_per_s"]  # the paper's method, compiled
     out["three_link_closed_loop_ratio"] = nb["closed_loop_ratio"]
-    from acrobot_mj.viz.render import benchmark_fps
-
     rb = benchmark_fps(8.0 if size >= 1.0 else 0.5)
-    from acrobot_mj.viz.render import HEIGHT, WIDTH
-
     out["render_size"] = f"{WIDTH}x{HEIGHT}"
     out["render_fps"] = rb.total_fps  # physics + rendering + H.264 encoding, the default size
     out["render_only_fps"] = rb.render_fps
@@ -242,6 +233,4 @@ def performance_markdown(res: dict) -> str:
 
 
 def _cores() -> int:
-    from acrobot_mj.studies.parallel import cores
-
     return cores()

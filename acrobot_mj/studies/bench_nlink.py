@@ -15,6 +15,8 @@ import numba
 from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.builtin import arm_from
 from acrobot_mj.arm.mjcf import load
+from acrobot_mj.controllers.planned import Plan, PlannedController
+from acrobot_mj.sim.arm_runner import simulate_arm
 
 __all__ = ["benchmark", "SWING_UP_PLANS"]
 
@@ -51,9 +53,6 @@ def benchmark(arm="three-link-passive-first", *, batch: int = 2000, steps: int =
     controller = None
     rows = next((p for name, p in SWING_UP_PLANS.items() if arm_from(name) == arm), None)
     if rows is not None:
-        from acrobot_mj.controllers.planned import Plan, PlannedController
-        from acrobot_mj.sim.arm_runner import simulate_arm
-
         controller = PlannedController(arm, Plan.for_arm(arm, rows))
         simulate_arm(controller, duration=0.01, timestep=timestep)  # warm-up: compiles the callback once
     batched, bare, closed = [], [], []

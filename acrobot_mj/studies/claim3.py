@@ -34,6 +34,10 @@ from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.errors import DivergenceError, ParameterError
 from acrobot_mj.studies import arm_search
 from acrobot_mj.studies.search import SEARCH_BOUNDS, whole_steps
+from acrobot_mj import __version__
+from acrobot_mj.files import atomic_write
+from acrobot_mj.sim.arm_runner import simulate_arm
+from acrobot_mj.viz.render import render_video
 
 __all__ = ["STUDIED", "MAX_TORQUE", "study_arm", "run", "table", "write"]
 
@@ -47,8 +51,6 @@ FALLBACK = 3.0  #: where no swing-up is found within the torque limit, the searc
 
 def _works(arm, plan: Plan, *, simulated_arm=None, horizon: float, settle: float = SETTLE) -> dict:
     """MuJoCo run of ``plan`` on ``arm`` (or on ``simulated_arm``): switched, switch time, balanced, peaks."""
-    from acrobot_mj.sim.arm_runner import simulate_arm
-
     c = PlannedController(arm, plan)
     try:
         r = simulate_arm(c, simulated_arm=simulated_arm, duration=horizon)
@@ -153,8 +155,6 @@ def run(*, arms=STUDIED, samples: int = 1000, budget: int = 6000, max_torque: fl
     """:func:`study_arm` for every arm of ``arms``; the report the table and the verdict are made from."""
     import mujoco
 
-    from acrobot_mj import __version__
-
     return {"acrobot_mj_version": __version__, "mujoco_version": mujoco.__version__, "samples": samples,
             "budget": budget, "max_torque": max_torque, "perturbed": perturbed, "seed": seed,
             "bounds": [list(b) for b in SEARCH_BOUNDS], "turns": list(arm_search.TURNS),
@@ -166,8 +166,6 @@ def write(report: dict, out_dir, *, video: bool = True) -> list:
     """Write ``claim3.json``, ``claim3.md`` (the table), ``plans/<arm>.json`` (each fastest plan) and, with
     ``video``, ``<arm>.mp4`` of each fastest swing-up into ``out_dir``, each atomically. Returns the paths
     written."""
-    from acrobot_mj.files import atomic_write
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [atomic_write(out / "claim3.json", lambda t: Path(t).write_text(json.dumps(report, indent=1) + "\n")),
@@ -176,9 +174,6 @@ def write(report: dict, out_dir, *, video: bool = True) -> list:
         if a["fastest"]:
             paths.append(Plan.from_dict(a["fastest"]["plan"]).save(out / "plans" / f"{a['arm']}.json"))
     if video:
-        from acrobot_mj.sim.arm_runner import simulate_arm
-        from acrobot_mj.viz.render import render_video
-
         for a in report["arms"]:
             f = a["fastest"]
             if not f:

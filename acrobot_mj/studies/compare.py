@@ -27,6 +27,14 @@ import numpy as np
 
 from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.studies.metrics import all_metrics
+from acrobot_mj.arm.params import INITIAL_STATE
+from acrobot_mj.files import atomic_write
+from acrobot_mj.studies.parallel import run_tasks
+from acrobot_mj.studies.spec import make
+from acrobot_mj.viz.figures import (figure_file, upright_distance, load_pyplot, save_figure, figure_legend, pi_axis,
+                                    check_format)
+from acrobot_mj.viz.render import render_side_by_side
+from acrobot_mj.viz.style import CONTROLLER_COLORS, controller_color
 
 if TYPE_CHECKING:  # pragma: no cover
     from acrobot_mj.sim.runner import SimResult
@@ -68,24 +76,18 @@ OUTPUT_FILES = {"table_md": "compare.md", "table_json": "compare.json", "overlay
 
 def output_names(fmt: str = "png") -> dict[str, str]:
     """:data:`OUTPUT_FILES` with the overlay figure in format ``fmt`` (png, pdf or svg)."""
-    from acrobot_mj.viz.figures import figure_file
-
     return {**OUTPUT_FILES, "overlay": figure_file("compare_overlay", fmt).name}
 
 
 def start_states(n: int = STARTS, seed: int = SEED, offset: float = START_OFFSET) -> np.ndarray:
     """The starts of the comparison, shape (n, 4): (22) plus uniform offsets in [-offset, offset] [rad, rad/s]
     of every state, from ``numpy.random.default_rng(seed)``."""
-    from acrobot_mj.arm.params import INITIAL_STATE
-
     rng = np.random.default_rng(seed)
     return np.asarray(INITIAL_STATE) + rng.uniform(-offset, offset, size=(n, 4))
 
 
 def make_controller(spec: str, *, arm=None):
     """``(label, controller)`` for a controller spec: :func:`acrobot_mj.studies.spec.make`."""
-    from acrobot_mj.studies.spec import make
-
     return make(spec, arm=arm)
 
 
@@ -142,7 +144,7 @@ class ComparedRun:
 
 def _measure(task):
     """Every run of one controller spec from one start: (metrics per timestep, reference metrics, first result)."""
-    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     spec, z0, duration, timesteps, reference, keep = task
     controller = make_controller(spec)[1]
@@ -154,7 +156,7 @@ def _measure(task):
             kept = result
     ref = None
     if reference:
-        from acrobot_mj.sim.reference import reference_run
+        from acrobot_mj.sim.reference import reference_run  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
         ref = all_metrics(reference_run(controller, initial_state=z0, t_end=duration).log(min(timesteps)))
     controller.reset()
@@ -178,8 +180,6 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
     of the Dask scheduler at ``scheduler`` (:mod:`acrobot_mj.studies.parallel`). Arguments are checked before any
     run.
     """
-    from acrobot_mj.arm.params import INITIAL_STATE
-
     if not specs:
         raise ParameterError("give at least one controller")
     labels = [make_controller(spec)[0] for spec in specs]
@@ -216,8 +216,6 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
 
 
 def _run_tasks(tasks, jobs: int, progress: bool, scheduler: str | None = None) -> list:
-    from acrobot_mj.studies.parallel import run_tasks
-
     return run_tasks(_measure, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="compare", unit="start",
                      what="run")
 
@@ -302,8 +300,6 @@ def overlay_data(runs: list[ComparedRun]) -> list[dict]:
     """What :func:`overlay_figure` plots, per controller: ``label``, ``spec``, ``t`` [s], ``q1``, ``q2`` (the
     distance to the upright [rad] in (-pi, pi], with NaN breaks: :func:`acrobot_mj.viz.figures.upright_distance`,
     each with its own times ``t1``, ``t2``), ``tau`` [N m] and ``arrival`` (time to the box [s] or None)."""
-    from acrobot_mj.viz.figures import upright_distance
-
     out = []
     for r in runs:
         log = r.result.log
@@ -318,9 +314,6 @@ def overlay_figure(runs: list[ComparedRun], path) -> Path:
     one colour per controller (:func:`acrobot_mj.viz.style.controller_color`); the format is the suffix of
     ``path`` (png, pdf or svg)."""
     import math
-
-    from acrobot_mj.viz.figures import load_pyplot, save_figure, figure_legend, pi_axis
-    from acrobot_mj.viz.style import CONTROLLER_COLORS, controller_color
 
     plt = load_pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True)
@@ -354,8 +347,6 @@ def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progr
                   fmt: str = "png") -> dict[str, Path]:
     """Write compare.md, compare.json, compare_overlay.<fmt> (png, pdf or svg) and (with ``video``)
     compare_side_by_side.mp4 of the first two controllers, all from the first start at the finest timestep."""
-    from acrobot_mj.files import atomic_write
-
     name = output_names(fmt)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -374,11 +365,7 @@ def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progr
                                        lambda tmp: tmp.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n"))
     paths["overlay"] = overlay_figure(runs, out / name["overlay"])
     if video and len(runs) >= 2:
-        from acrobot_mj.viz.render import render_side_by_side
-
         first, other = runs[0], runs[1]
-        from acrobot_mj.viz.style import controller_color
-
         paths["video"] = render_side_by_side([first.result.log, other.result.log], [first.label, other.label],
                                              out / name["video"], progress=progress,
                                              colors=[controller_color(r.spec) for r in (first, other)]).path
@@ -401,7 +388,7 @@ def rerun_shown(path) -> list[ComparedRun]:
     """
     import dataclasses
 
-    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     duration = json.loads(Path(path).read_text())["settings"].get("duration_s")
     if duration is None:
@@ -420,8 +407,6 @@ def replot(folder, *, fmt: str = "png", out_dir=None) -> Path:
     Raises:
       ParameterError: ``folder`` holds no compare.json, or one without the runs' duration.
     """
-    from acrobot_mj.viz.figures import check_format
-
     check_format(fmt)
     source = Path(folder) / OUTPUT_FILES["table_json"]
     if not source.is_file():

@@ -27,7 +27,10 @@ from types import MappingProxyType
 
 import numpy as np
 
-from acrobot_mj.errors import ParameterError
+from acrobot_mj.errors import ParameterError, AcrobotError
+from acrobot_mj.arm.paper_model import tip_position
+from acrobot_mj.studies.robustness import Setup, check_controller, nominal_run
+from acrobot_mj.studies.spec import make
 
 __all__ = ["V2_WEIGHTS", "V2_NORMALIZE", "SWINGUP_HEIGHT", "DURATION", "TIMESTEP", "Criteria", "swingup_time",
            "criteria", "log_criteria", "score_v2", "score_runs", "their_entries", "leaderboard_markdown",
@@ -112,8 +115,6 @@ def log_criteria(log, params, *, height: float = SWINGUP_HEIGHT) -> Criteria:
     """The criteria of one of our runs (a :class:`~acrobot_mj.sim.runner.SimLog` of the two-link Acrobot, whose
     ``tau`` is the elbow torque applied; the shoulder's is 0), on their rows (the last sample dropped), with the
     line at ``height`` (L1 + L2) of ``params`` (the arm's :class:`~acrobot_mj.arm.params.AcrobotParams`)."""
-    from acrobot_mj.arm.paper_model import tip_position
-
     z = np.asarray(log.z)[:-1]
     tau = np.asarray(log.tau, dtype=float).reshape(len(log.t), -1)[:-1, -1]
     u = np.column_stack([np.zeros_like(tau), tau])
@@ -141,10 +142,6 @@ def score_runs(specs, *, arm=None, duration: float = DURATION, timestep: float =
     (:func:`acrobot_mj.studies.robustness.nominal_run`: its damping and friction, and its elbow torque limit clipping
     the applied torque, as their simulator does); returns
     spec -> ``{"label", "criteria", "score", "peak_torque"}``. A run that diverges scores 0 (criteria None)."""
-    from acrobot_mj.studies.spec import make
-    from acrobot_mj.errors import AcrobotError
-    from acrobot_mj.studies.robustness import Setup, check_controller, nominal_run
-
     setup = Setup.of(arm)
     built = {}
     for spec in specs:  # every controller is built (and checked) before the first run

@@ -33,6 +33,7 @@ import os
 from typing import Callable, Iterable
 
 from acrobot_mj.errors import AcrobotError, ParameterError
+from acrobot_mj._deferred import signals_deferred
 
 __all__ = ["CONNECT_TIMEOUT", "WORKER_TIMEOUT", "RETRIES", "IN_FLIGHT", "TaskError", "Engine", "map_prefix", "run_tasks",
            "cores", "is_ctrl_c"]
@@ -128,8 +129,6 @@ class Engine:
         n = min(self.jobs, max(1, n_tasks))  # no idle workers: each one costs a process and its memory
         threads = str(self.threads or max(1, cores() // n))
         # the dashboard on a free port: the default 8787 may be taken by another local cluster (a second command)
-        from acrobot_mj._deferred import signals_deferred
-
         with signals_deferred():  # an interrupted start would leave the cluster half made, to fail at exit
             self._loop = _loop_deaf_to_ctrl_c()
             self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",

@@ -21,6 +21,10 @@ from acrobot_mj.arm.params import PAPER, PAPER_PRINTED, AcrobotParams
 from acrobot_mj.sim.reference import ReferenceSolution, reference_swingup
 from acrobot_mj.sim.runner import SimResult, atomic_write, simulate
 from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory
+from acrobot_mj.viz import figures
+from acrobot_mj.viz.figures import figure_file
+from acrobot_mj.viz.render import render_video
+from acrobot_mj.viz.report_page import reproduction_page, write_page
 
 __all__ = ["PAPER_K", "REF11_TIME", "REF11_TORQUE", "Claim", "Reproduction", "reproduce", "settle_time",
            "write_outputs"]
@@ -192,8 +196,6 @@ FIGURES = ("fig2", "fig4", "fig5", "fig6")
 
 def output_names(fmt: str = "png") -> dict[str, str]:
     """:data:`OUTPUTS` with the figures in format ``fmt`` (png, pdf or svg)."""
-    from acrobot_mj.viz.figures import figure_file
-
     return {k: (figure_file(Path(v).stem, fmt).name if k in FIGURES else v) for k, v in OUTPUTS.items()}
 
 
@@ -207,8 +209,6 @@ def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: 
     high in its first swing, the trail showing the endpoint's path up from the bottom). That needs an offscreen
     GL backend chosen before mujoco was imported (:func:`acrobot_mj.viz.gl.ensure_backend`).
     """
-    from acrobot_mj.viz import figures
-
     names = output_names(fmt)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -234,14 +234,10 @@ def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: 
     }
     paths["claims_json"] = _write_text(out / names["claims_json"], json.dumps(summary, indent=2) + "\n")
     if video:
-        from acrobot_mj.viz.render import render_video
-
         still = out / names["still"]
         paths["video"] = render_video(rep.run26.log, out / names["video"], title="p = (0.5, 9, 5), (26)",
                                       params=rep.params, stills={still: 0.5}, progress=progress).path
         paths["still"] = still
-    from acrobot_mj.viz.report_page import reproduction_page, write_page
-
     captions = {"fig2": "Fig. 2  The planned trajectories (9) of (23) and (26)",
                 "fig4": "Fig. 4  Response with (23): the elbow settles, the passive link never arrives",
                 "fig5": "Fig. 5  Response with (26): the switch (13), then the stabilizer (19)",

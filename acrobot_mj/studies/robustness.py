@@ -84,6 +84,12 @@ from acrobot_mj.errors import AcrobotError, ControllerError, ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.studies.spec import BUILTIN_SPECS as CONTROLLER_SPECS, ROBUST2_OPTIONS, build, parse_options
 from acrobot_mj.studies.parallel import cores, run_tasks
+from acrobot_mj.arm.builtin import DEFAULT, arm_from, ARMS
+from acrobot_mj.arm.double_pendulum import benchmark_arm
+from acrobot_mj.controllers.protocol import as_controller
+from acrobot_mj.files import atomic_write
+from acrobot_mj.viz.figures import load_pyplot, save_figure, figure_file, check_format
+from acrobot_mj.viz.style import CONTROLLER_COLORS, controller_color
 
 __all__ = [
     "TORQUE_SCALE",
@@ -121,8 +127,6 @@ __all__ = [
 
 def _dp_params() -> AcrobotParams:
     """Their design C.1 arm (:func:`acrobot_mj.arm.double_pendulum.benchmark_arm`) as AcrobotParams."""
-    from acrobot_mj.arm.double_pendulum import benchmark_arm
-
     return benchmark_arm().to_params(inertial_only=True)
 
 
@@ -184,8 +188,6 @@ class Setup:
         Raises:
           ParameterError: an unknown arm, or one that is not a two-link Acrobot.
         """
-        from acrobot_mj.arm.builtin import DEFAULT, arm_from
-
         the_arm = arm_from(DEFAULT if arm is None else arm)
         if the_arm.joints != ("passive", "active"):
             raise ParameterError(f"the robustness benchmark runs a two-link Acrobot (joints passive-active); arm"
@@ -226,8 +228,6 @@ class Setup:
 
 
 def _default_setup() -> Setup:
-    from acrobot_mj.arm.builtin import ARMS
-
     return Setup(ARMS["paper"])
 
 
@@ -422,8 +422,7 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
                   setup: Setup | None = None):
     """Simulate ``controller`` (built for ``setup.arm``) under the disturbance of ``case`` on the arm of ``setup``
     (default :data:`DEFAULT_SETUP`); returns the :class:`~acrobot_mj.sim.runner.SimResult`."""
-    from acrobot_mj.controllers.protocol import as_controller
-    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     controller = as_controller(controller)
     s = DEFAULT_SETUP if setup is None else setup
@@ -719,8 +718,6 @@ def _heatmap(ax, names, columns, values, *, scores=None, xlabel: str, ticks: int
     its ``scores`` entry."""
     from matplotlib.transforms import ScaledTranslation
 
-    from acrobot_mj.viz.style import CONTROLLER_COLORS, controller_color
-
     rows, cols = values.shape
     image = ax.imshow(values, cmap="viridis", vmin=0.0, vmax=1.0, aspect="auto", interpolation="nearest")
     if annotate and cols <= 25:
@@ -775,8 +772,6 @@ def robustness_figure(results: dict[str, BenchmarkResult], path, *, strict: bool
     """All categories in one figure: a heatmap per category, controllers as rows, levels as columns, success
     fraction as colour and as the cell's number, each row's category score at its end. The format is the suffix
     of ``path`` (png, pdf or svg)."""
-    from acrobot_mj.viz.figures import load_pyplot, save_figure
-
     plt = load_pyplot()
     cats = [c for c in CATEGORIES if any(c in r.categories for r in results.values())]
     if not cats:
@@ -802,8 +797,6 @@ def robustness_figure(results: dict[str, BenchmarkResult], path, *, strict: bool
 def model_figure(results: dict[str, BenchmarkResult], path, *, strict: bool = False):
     """The model category in detail: one heatmap per varied quantity, controllers as rows, its levels as columns.
     The format is the suffix of ``path`` (png, pdf or svg)."""
-    from acrobot_mj.viz.figures import load_pyplot, save_figure
-
     plt = load_pyplot()
     names, variables, _ = heatmap_data(results, "model", strict=strict)
     ncol = 3
@@ -843,8 +836,6 @@ def write_outputs(results: dict[str, BenchmarkResult], out_dir, *, fmt: str = "p
     pdf or svg) into out_dir; returns name -> path."""
     import json
 
-    from acrobot_mj.files import atomic_write
-
     payload = {"settings": next(iter(results.values())).settings,
                "controllers": {n: r.as_dict() for n, r in results.items()}}
 
@@ -873,8 +864,6 @@ def output_paths(out_dir, categories, *, fmt: str = "png") -> dict:
     """The files :func:`write_outputs` writes into ``out_dir``: json, markdown, the figure of every category and,
     with the model category, its detailed figure."""
     from pathlib import Path
-
-    from acrobot_mj.viz.figures import figure_file
 
     out = Path(out_dir)
     files = {"json": out / "robustness.json", "markdown": out / "robustness.md",
@@ -979,8 +968,6 @@ def replot(folder, *, fmt: str = "png", out_dir=None) -> dict:
       ParameterError: ``folder`` holds no robustness.json, or one that :func:`load_results` refuses.
     """
     from pathlib import Path
-
-    from acrobot_mj.viz.figures import check_format
 
     check_format(fmt)
     source = Path(folder) / "robustness.json"

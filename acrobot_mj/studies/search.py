@@ -54,10 +54,15 @@ import numpy as np
 from acrobot_mj.controllers import paper as control
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj._jit import jitable
-from acrobot_mj.controllers.paper import PAPER_ALPHA, PAPER_KD, PAPER_KP, box_errors, in_box, pd_tracking_torque
-from acrobot_mj.errors import ParameterError, positive_number, positive_vector
+from acrobot_mj.controllers.paper import (PAPER_ALPHA, PAPER_KD, PAPER_KP, box_errors, in_box, pd_tracking_torque,
+                                          HybridController)
+from acrobot_mj.errors import ParameterError, positive_number, positive_vector, DivergenceError
 from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
-from acrobot_mj.controllers.trajectory import planned_terms
+from acrobot_mj.controllers.trajectory import planned_terms, Trajectory
+from acrobot_mj.files import atomic_write
+from acrobot_mj.studies.parallel import map_prefix, Engine, is_ctrl_c
+from acrobot_mj.viz.figures import load_pyplot, save_figure, figure_legend, figure_file
+from acrobot_mj.viz.style import controller_color
 
 __all__ = [
     "MARGIN_THRESHOLD",
@@ -357,8 +362,6 @@ def evaluate_chunked(p, *, chunk: int = 1024, progress: bool = False, desc: str 
     Returns:
       ``(evaluation, interrupted)``; the evaluation holds the first ``len(evaluation)`` rows of ``p``.
     """
-    from acrobot_mj.studies.parallel import map_prefix
-
     p = check_candidates(p)
     tasks = [(p[start:start + chunk], kwargs) for start in range(0, len(p), chunk)]
     parts, interrupted = map_prefix(engine, _evaluate_chunk, tasks, progress=progress, desc=desc, unit="cand",
@@ -381,11 +384,7 @@ def mujoco_run(p1: float, p2: float, p3: float, *, duration: float = HORIZON) ->
       ``mujoco_peak_torque_run`` [N m] (over the whole run, stabilizer included), ``mujoco_balanced``
       (final state within 1e-3 of upright) and ``mujoco_duration`` [s]; ``mujoco_diverged`` if MuJoCo diverged.
     """
-    from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.errors import DivergenceError
-    from acrobot_mj.sim.runner import simulate
-    from acrobot_mj.controllers.trajectory import Trajectory
-
+    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
     try:
         r = simulate(HybridController(Trajectory(p1, p2, p3)), duration=duration)
     except DivergenceError:
@@ -439,8 +438,6 @@ def verify(samples: int = 200, *, seed: int | None = 0, threshold: float = MARGI
     if samples > pool // 10:
         raise ParameterError(f"samples must be at most {pool // 10} (a tenth of the pool of {pool} candidates it is"
                              f" drawn from), got {samples}")
-    from acrobot_mj.studies.parallel import Engine, map_prefix
-
     rng = np.random.default_rng(seed)
     lo, hi = np.array(bounds, dtype=float).T
     cands = lo + (hi - lo) * rng.random((pool, 3))
@@ -503,7 +500,7 @@ def benchmark(*, candidates: int = 2000, repeats: int = 5, bare_steps: int = 200
     import mujoco
     import numba
 
-    from acrobot_mj.arm.model import INTEGRATORS, load
+    from acrobot_mj.arm.model import INTEGRATORS, load  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     rng = np.random.default_rng(seed)
     lo, hi = np.array(SEARCH_BOUNDS).T
@@ -550,8 +547,6 @@ CSV_COLUMNS = ("p1", "p2", "p3", "status", "switched", "switch_time", "peak_torq
 def write_csv(path, rows: list[dict], columns=None):
     """Write dict rows as CSV (header row; None as empty; floats with 17 significant digits), atomically."""
     import csv
-
-    from acrobot_mj.files import atomic_write
 
     columns = list(columns or (rows[0].keys() if rows else CSV_COLUMNS))
 
@@ -626,8 +621,6 @@ def map_figure(ev: Evaluation, p2s, p3s, path, *, threshold: float = MARGIN_THRE
     """
     from matplotlib.colors import ListedColormap, LogNorm
 
-    from acrobot_mj.viz.figures import load_pyplot, save_figure, figure_legend
-
     plt = load_pyplot()
     p2s, p3s = np.asarray(p2s, float), np.asarray(p3s, float)
     shape, full = (p2s.size, p3s.size), p2s.size * p3s.size
@@ -691,8 +684,6 @@ def map_paths(p1: float, out_dir, *, fmt: str = "png"):
     ``out_dir``."""
     from pathlib import Path
 
-    from acrobot_mj.viz.figures import figure_file
-
     stem = Path(out_dir) / f"search_map_p1_{float(p1):g}"
     return stem.with_name(stem.name + ".csv"), figure_file(stem, fmt)
 
@@ -710,8 +701,6 @@ def run_map(p1: float, p2s, p3s, *, out_dir="results/search", progress: bool = F
       of (23) and (26) evaluated on their own).
     """
     from pathlib import Path
-
-    from acrobot_mj.studies.parallel import Engine
 
     P = grid(p1, p2s, p3s)
     with Engine(jobs=jobs, scheduler=scheduler) as engine:
@@ -857,8 +846,6 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
     """
     from scipy.stats import qmc
 
-    from acrobot_mj.studies.parallel import Engine, is_ctrl_c
-
     max_torque, threshold, horizon = (positive_number(name, v) for name, v in (
         ("max_torque", max_torque), ("threshold", threshold), ("horizon", horizon)))
     if not (isinstance(budget, (int, np.integer)) and not isinstance(budget, bool)
@@ -928,9 +915,6 @@ def optimize(*, max_torque: float = 180.0, budget: int = 20000, seed: int | None
 def pareto_figure(result: OptimizeResult, path, *, max_torque: float, threshold: float = MARGIN_THRESHOLD):
     """Switch time [s] against peak torque [N m]: all robust successes, the verified Pareto front, (26). Writes the
     figure atomically in the format of the suffix of ``path`` (png, pdf or svg) and returns its path."""
-    from acrobot_mj.viz.figures import load_pyplot, save_figure, figure_legend
-    from acrobot_mj.viz.style import controller_color
-
     plt = load_pyplot()
     ev = result.evaluations
     ok = ev.switched & (ev.margin >= threshold)
@@ -970,6 +954,4 @@ BEST_KNOWN = (0.9063872621968516, 10.516559149039741, 13.482405738115451)
 
 def best_known_candidate():
     """:data:`BEST_KNOWN` as a :class:`~acrobot_mj.controllers.trajectory.Trajectory` (used by ``compare``, ``robustness``)."""
-    from acrobot_mj.controllers.trajectory import Trajectory
-
     return Trajectory(*BEST_KNOWN)

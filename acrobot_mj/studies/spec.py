@@ -34,6 +34,14 @@ from pathlib import Path
 
 from acrobot_mj.controllers.protocol import Controller, as_controller, controller_raised
 from acrobot_mj.errors import ControllerError, ParameterError, shown
+from acrobot_mj.studies.search import best_known_candidate
+from acrobot_mj.arm.builtin import arm_from, DEFAULT
+from acrobot_mj.controllers.energy import SpongController
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.controllers.planned import Plan, PlannedController
+from acrobot_mj.controllers.robust2 import RobustController
+from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
+from acrobot_mj.controllers.tvlqr import TVLQRController
 
 __all__ = ["BUILTIN_SPECS", "ROBUST2_OPTIONS", "parse_options", "make", "build", "label", "is_user_spec"]
 
@@ -110,17 +118,12 @@ def is_user_spec(spec: str) -> bool:
 
 @functools.lru_cache(maxsize=1)
 def _paper_peak_torque() -> float:
-    from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     return simulate(HybridController(), duration=10.0).summary.peak_torque
 
 
 def _search_best():
-    try:
-        from acrobot_mj.studies.search import best_known_candidate
-    except ImportError as exc:  # the search module is not installed in this build
-        raise ParameterError("'search-best' needs acrobot_mj.studies.search (the parameter search)") from exc
     return best_known_candidate()
 
 
@@ -128,8 +131,6 @@ def _acrobot_params(arm, spec: str):
     """The AcrobotParams of a two-link passive-active ``arm`` (None: the paper's), for the Acrobot's controllers."""
     if arm is None:
         return None
-    from acrobot_mj.arm.builtin import arm_from
-
     arm = arm_from(arm)
     if arm.joints != ("passive", "active"):
         raise ParameterError(f"controller {shown(spec)} is designed for a two-link Acrobot (joints passive-active);"
@@ -142,9 +143,6 @@ def _acrobot_params(arm, spec: str):
 def _elbow_plan(path: str, arm):
     """The elbow trajectory of plan file ``path`` (:class:`~acrobot_mj.controllers.planned.Plan`) for the
     two-link passive-active ``arm`` (default the paper's)."""
-    from acrobot_mj.arm.builtin import DEFAULT, arm_from
-    from acrobot_mj.controllers.planned import Plan
-
     plan = Plan.load(path, arm=arm_from(DEFAULT if arm is None else arm))
     if tuple(plan.joints) != (1,):
         raise ParameterError(f"plan {path}: the robust controllers need a plan of the elbow (joint 2) alone")
@@ -223,8 +221,6 @@ def _user(spec: str, arm):
         return as_controller(obj, name=target)
     kwargs = dict(options)
     if _takes(obj, "arm"):
-        from acrobot_mj.arm.builtin import DEFAULT, arm_from
-
         kwargs["arm"] = arm_from(DEFAULT if arm is None else arm)
     try:
         made = obj(**kwargs)
@@ -250,9 +246,6 @@ def make(spec: str, *, arm=None) -> tuple[str, Controller]:
         return getattr(controller, "label", spec), controller
     kind, _, arg = spec.partition(":")
     if kind == "plan":
-        from acrobot_mj.arm.builtin import DEFAULT, arm_from
-        from acrobot_mj.controllers.planned import Plan, PlannedController
-
         the_arm = arm_from(DEFAULT if arm is None else arm)
         if not arg:
             raise ParameterError("controller 'plan:FILE.json' needs the plan's file")
@@ -260,10 +253,6 @@ def make(spec: str, *, arm=None) -> tuple[str, Controller]:
         return f"plan {Path(arg).name}", PlannedController(the_arm, plan)
     params = _acrobot_params(arm, spec)
     kw = {} if params is None else {"params": params}
-    from acrobot_mj.controllers.energy import SpongController
-    from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
-
     if spec == "paper":
         return "paper (26)", HybridController(PAPER_26, **kw)
     if spec == "search-best":
@@ -275,15 +264,11 @@ def make(spec: str, *, arm=None) -> tuple[str, Controller]:
         peak = _paper_peak_torque()
         return f"energy baseline, {peak:.0f} N m", SpongController(torque_limit=peak, **kw)
     if kind == "robust" and (arg or spec == "robust"):
-        from acrobot_mj.controllers.tvlqr import TVLQRController
-
         options = parse_options(arg, ROBUST_OPTIONS, what="robust")
         if "plan" in options:
             options["trajectory"] = _elbow_plan(options.pop("plan"), arm)
         return "TVLQR swing-up" + (f" ({arg})" if arg else ""), TVLQRController(**kw, **options)
     if kind == "robust2" and (arg or spec == "robust2"):
-        from acrobot_mj.controllers.robust2 import RobustController
-
         options = parse_options(arg, ROBUST2_OPTIONS, what="robust2")
         if "plan" in options:
             options["tvlqr"] = {"trajectory": _elbow_plan(options.pop("plan"), arm)}

@@ -28,6 +28,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from acrobot_mj.errors import ParameterError, RenderError, positive_number
+from acrobot_mj.arm.description import Arm
+from acrobot_mj.controllers.planned import hanging_state
+from acrobot_mj.controllers.protocol import as_controller, phases_of
+from acrobot_mj.viz.gl import BACKENDS, DISABLED_VALUES, check_variable
 
 __all__ = ["KEYS", "PUSH_TORQUE", "PUSH_DURATION", "LiveReport", "LiveRun", "check_display", "watch"]
 
@@ -92,11 +96,8 @@ class LiveRun:
                  push_torque: float = PUSH_TORQUE, push_duration: float = PUSH_DURATION):
         import mujoco
 
-        from acrobot_mj.arm.description import Arm
-        from acrobot_mj.arm.model import load_arm
-        from acrobot_mj.controllers.planned import hanging_state
-        from acrobot_mj.controllers.protocol import as_controller, phases_of
-        from acrobot_mj.sim.arm_runner import ArmHandles
+        from acrobot_mj.arm.model import load_arm  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
+        from acrobot_mj.sim.arm_runner import ArmHandles  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
         if not isinstance(arm, Arm):
             raise ParameterError("arm must be an Arm")
@@ -126,9 +127,9 @@ class LiveRun:
         adds one to :attr:`restarts` unless ``counted`` is False."""
         import mujoco
 
-        from acrobot_mj.sim import fastcb
-        from acrobot_mj.sim.arm_runner import ArmBinding
-        from acrobot_mj.sim.runner import Binding, bound
+        from acrobot_mj.sim import fastcb  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
+        from acrobot_mj.sim.arm_runner import ArmBinding  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
+        from acrobot_mj.sim.runner import Binding, bound  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
         self._stack.close()
         if self._started and counted:
@@ -182,7 +183,7 @@ class LiveRun:
         A push ends exactly after its steps. Divergence is checked after every batch of steps, as the runners do;
         on divergence the controller is unbound and the last good state is put back (MuJoCo has reset it).
         """
-        from acrobot_mj.sim.runner import divergence_reason
+        from acrobot_mj.sim.runner import divergence_reason  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
         if self.diverged is not None:
             return False
@@ -259,8 +260,6 @@ def check_display() -> None:
     Raises:
       RenderError: the message says what is missing and what to do instead.
     """
-    from acrobot_mj.viz.gl import BACKENDS, DISABLED_VALUES, check_variable
-
     value = check_variable()
     if value in BACKENDS or value in DISABLED_VALUES:
         raise RenderError(f"MUJOCO_GL={value!r} selects offscreen or no rendering; the viewer opens a window: unset"
@@ -322,7 +321,7 @@ def watch(controller, *, arm, initial_state=None, duration: float | None = None,
     import mujoco
     import mujoco.viewer
 
-    from acrobot_mj.arm.model import captured_mujoco_warnings
+    from acrobot_mj.arm.model import captured_mujoco_warnings  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
     keys: queue.SimpleQueue = queue.SimpleQueue()
     before = set(threading.enumerate())

@@ -44,6 +44,10 @@ import numpy as np
 from acrobot_mj.errors import ParameterError, RenderError
 from acrobot_mj.viz.gl import ensure_backend, install_hint
 from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.controllers.trajectory import PAPER_26
+from acrobot_mj.files import atomic_write
+from acrobot_mj.viz.style import controller_color
 
 if TYPE_CHECKING:  # pragma: no cover
     from acrobot_mj.sim.runner import SimLog
@@ -141,7 +145,7 @@ def check_options(*, width: int = WIDTH, height: int = HEIGHT, fps: float = FPS,
       path: the output file, which must end in ``.mp4`` (None: not checked).
       model: the compiled model whose buffer size is the limit (default: the shipped model).
     """
-    from acrobot_mj.arm import model as model_mod
+    from acrobot_mj.arm import model as model_mod  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
     m = model_mod.load() if model is None else model
     _positive_int("width", width, MIN_SIZE, int(m.vis.global_.offwidth), even=True)
@@ -215,7 +219,7 @@ def scene_model(arm, *, fixed_cameras: bool = False) -> "mujoco.MjModel":
     """
     import mujoco
 
-    from acrobot_mj.arm.mjcf import mjcf
+    from acrobot_mj.arm.mjcf import mjcf  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
     spec = mujoco.MjSpec.from_string(mjcf(arm, fixed_cameras=fixed_cameras))
     cam = spec.camera(CAMERA)
@@ -320,10 +324,8 @@ class FrameRenderer:
         ensure_backend()
         import mujoco
 
-        from acrobot_mj.arm.model import simulated_arm
-        from acrobot_mj.sim.arm_runner import ArmHandles
-        from acrobot_mj.viz.style import controller_color
-
+        from acrobot_mj.arm.model import simulated_arm  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
+        from acrobot_mj.sim.arm_runner import ArmHandles  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
         self.model = scene_model(simulated_arm(params), fixed_cameras=True) if arm is None else scene_model(arm)
         arm = simulated_arm(params) if arm is None else arm
         h = ArmHandles.of(self.model, arm)
@@ -566,8 +568,6 @@ def write_png(path, pixels: np.ndarray) -> Path:
     """Write an RGB frame (height, width, 3) uint8 as a PNG file (imageio), atomically; returns the path."""
     import imageio.v3 as iio
 
-    from acrobot_mj.files import atomic_write
-
     return atomic_write(path, lambda tmp: iio.imwrite(tmp, pixels, extension=".png"))
 
 
@@ -743,8 +743,6 @@ def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, 
     frames, and its last frame is the last one rendered."""
     import mediapy
 
-    from acrobot_mj.files import atomic_write
-
     _use_ffmpeg()
     last: list = [None]
 
@@ -795,8 +793,6 @@ def render_side_by_side(logs, labels, path, *, width: int = PANEL_WIDTH, height:
     colour per run for its title and torque bar (default :func:`acrobot_mj.viz.style.controller_color` of the
     labels). Two default panels make a 768 x 432 (16:9) frame.
     """
-    from acrobot_mj.viz.style import controller_color
-
     path = Path(path)
     if len(logs) != len(labels) or len(logs) < 2:
         raise ParameterError(f"need two or more logs with one label each, got {len(logs)} logs, {len(labels)} labels")
@@ -863,10 +859,7 @@ def benchmark_fps(seconds: float = 8.0, *, width: int = WIDTH, height: int = HEI
     """
     import tempfile
 
-    from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.sim.runner import simulate
-    from acrobot_mj.controllers.trajectory import PAPER_26
-
+    from acrobot_mj.sim.runner import simulate  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
     backend = ensure_backend()
     check_options(width=width, height=height, fps=fps, camera=camera)
     simulate(HybridController(PAPER_26), duration=min(seconds, 0.1))  # warm up (imports, compiled kernels)

@@ -14,6 +14,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from acrobot_mj.files import atomic_write
+from acrobot_mj import __version__
 
 __all__ = ["versions", "reproduction_page", "write_page"]
 
@@ -43,8 +44,6 @@ def versions() -> dict[str, str]:
     import control
     import mujoco
     import numpy
-
-    from acrobot_mj import __version__
 
     return {"acrobot-mj": __version__, "MuJoCo": mujoco.__version__, "numpy": numpy.__version__,
             "python-control": control.__version__, "Python": platform.python_version(),
