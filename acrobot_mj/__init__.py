@@ -1,7 +1,8 @@
 """acrobot-mj: the vertical Acrobot in MuJoCo, with the trajectory-planning swing-up of the paper
 "A Simple Control Strategy Based on Trajectory Planning for Vertical Acrobot".
 
-Layers, with data flowing one way (each a subpackage):
+Layers, with data flowing one way (each a subpackage; a module imports only its own layer and those above it
+here, which ``tests/test_layout.py`` checks):
 
 * :mod:`acrobot_mj.arm`: the arm and its physics: parameters, arm descriptions (any number of links), MJCF,
   the analytic models (the paper's closed form (1)-(8) and the n-link model) and their checks against MuJoCo;
@@ -9,8 +10,8 @@ Layers, with data flowing one way (each a subpackage):
   the robust variants);
 * :mod:`acrobot_mj.sim`: the runner, the callback installation, the compiled callback, the ODE reference,
   disturbances, logs;
-* :mod:`acrobot_mj.studies`: reproduction of the paper, parameter search, comparison, robustness, benchmarks;
 * :mod:`acrobot_mj.viz`: offscreen rendering, videos, figures;
+* :mod:`acrobot_mj.studies`: reproduction of the paper, parameter search, comparison, robustness, benchmarks;
 * :mod:`acrobot_mj.cli`: the ``acrobot-mj`` command, the only code that knows argparse.
 """
 
