@@ -12,12 +12,22 @@ import re
 import signal
 import sys
 import threading
+from acrobot_mj.arm.builtin import DEFAULT, arm_from
+from acrobot_mj.arm.description import Arm
+from acrobot_mj.arm.params import PAPER
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.controllers.planned import Plan, PlannedController
+from acrobot_mj.controllers.trajectory import Trajectory
+from acrobot_mj.errors import ParameterError
+from acrobot_mj.files import check_writable
+from acrobot_mj.studies.spec import build
+from acrobot_mj.viz.style import FIGURE_FORMATS
 
 
 PROG = "acrobot-mj"
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are one line on stderr and exit status 2.
 
     Arguments such as ``-1+2j``, ``-3e-1`` or ``-inf`` are read as (negative) numbers, not as options, so that
@@ -45,13 +55,13 @@ def _json_default(x):
     raise TypeError(f"not JSON serializable: {type(x).__name__}")
 
 
-#: the JSON texts of the running --json command, written to standard output when it ends (:func:`_json_alone`)
+#: the JSON texts of the running --json command, written to standard output when it ends (:func:`json_alone`)
 _held_json: list[list[str]] = []
 
 
 def print_json(obj) -> None:
     """Print one JSON object on stdout (NaN/inf are refused: they are not JSON); in a --json command, when the
-    command ends (:func:`_json_alone`)."""
+    command ends (:func:`json_alone`)."""
     text = json.dumps(obj, indent=2, default=_json_default, allow_nan=False)
     if _held_json:
         _held_json[-1].append(text)
@@ -70,7 +80,7 @@ def _flush_c_stdio() -> None:
 
 
 @contextlib.contextmanager
-def _json_alone(active: bool):
+def json_alone(active: bool):
     """For the ``with`` block of a --json command (``active``): whatever is written to standard output -- Python's
     prints, and at file descriptor 1 C code and child processes such as Dask workers, which inherit it -- goes
     to standard error, and the JSON of :func:`print_json` alone is written to standard output at the end (not
@@ -113,7 +123,7 @@ def _json_alone(active: bool):
         print(text)
 
 
-def _complex(text: str) -> complex:
+def complex_arg(text: str) -> complex:
     try:
         value = complex(text.replace(" ", ""))
     except ValueError:
@@ -125,7 +135,7 @@ def _complex(text: str) -> complex:
 SEED_MAX = 2**32 - 1
 
 
-def _int_in(lo: int, hi: int):
+def int_in(lo: int, hi: int):
     """An argparse ``type`` for an integer in [lo, hi]; argparse names the flag in front of its message."""
 
     def parse(text: str) -> int:
@@ -142,7 +152,7 @@ def _int_in(lo: int, hi: int):
     return parse
 
 
-def _float(text: str) -> float:
+def float_arg(text: str) -> float:
     try:
         return float(text)
     except ValueError:
@@ -153,7 +163,7 @@ def _param_assignment(text: str) -> tuple[str, float]:
     name, sep, value = text.partition("=")
     if not sep:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE (e.g. m2=1.1), got {text!r}")
-    return name.strip(), _float(value)
+    return name.strip(), float_arg(value)
 
 
 def _model_error_assignment(text: str) -> tuple[str, float, bool]:
@@ -163,7 +173,7 @@ def _model_error_assignment(text: str) -> tuple[str, float, bool]:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE or NAME=xFACTOR (e.g. m2=1.1 or m2=x1.1), got {text!r}")
     value = value.strip()
     factor = value[:1] in ("x", "X")
-    return name.strip(), _float(value[1:] if factor else value), factor
+    return name.strip(), float_arg(value[1:] if factor else value), factor
 
 
 _PARAM_NAMES = "m1, m2 [kg], L1, L2, l1, l2 [m], J1, J2 [kg m^2], g [m/s^2]"
@@ -206,8 +216,6 @@ def arm_name(text: str) -> str:
 
 def arm_from_args(args):
     """The :class:`~acrobot_mj.arm.description.Arm` of --arm (the paper's without it)."""
-    from acrobot_mj.arm.builtin import DEFAULT, arm_from
-
     return arm_from(getattr(args, "arm", None) or DEFAULT)
 
 
@@ -217,9 +225,6 @@ def params_from(args, *, rigid: bool = False):
     whose joints have damping or friction or whose motor has a torque limit gives, with ``rigid``, its
     rigid-body model (what the controllers are designed on); without, it is refused (AcrobotParams cannot hold
     those: such an arm runs on its own MJCF, :func:`controller_from_args`)."""
-    from acrobot_mj.arm.params import PAPER
-    from acrobot_mj.errors import ParameterError
-
     base = PAPER
     if getattr(args, "arm", None):
         arm = arm_from_args(args)
@@ -242,8 +247,6 @@ def _lossy_refusal(args) -> str:
 
 def model_error_from(args, params) -> dict[str, float] | None:
     """The simulated arm's values from --model-error (factors applied to ``params``), or None without the flag."""
-    from acrobot_mj.errors import ParameterError
-
     if not getattr(args, "model_error", None):
         return None
     allowed = params.as_dict()
@@ -264,18 +267,16 @@ def arm_rows(result) -> list[tuple[str, str]]:
 
 
 def _trajectory_from(args):
-    from acrobot_mj.controllers.trajectory import Trajectory
-
     return Trajectory(p1=args.p1, p2=args.p2, p3=args.p3)
 
 
 def add_trajectory_args(p: argparse.ArgumentParser) -> None:
     """--p1 --p2 --p3 with the paper's (26) as defaults (shared by simulate and render)."""
-    p.add_argument("--p1", type=_float, default=0.5, help="trajectory parameter p1 in (0, 1) (default 0.5, the paper's"
+    p.add_argument("--p1", type=float_arg, default=0.5, help="trajectory parameter p1 in (0, 1) (default 0.5, the paper's"
                    " p = (0.5, 9, 5) (26))")
-    p.add_argument("--p2", type=_float, default=9.0, help="trajectory parameter p2 > 0 [rad/s] (default 9, the paper's"
+    p.add_argument("--p2", type=float_arg, default=9.0, help="trajectory parameter p2 > 0 [rad/s] (default 9, the paper's"
                    " p = (0.5, 9, 5) (26))")
-    p.add_argument("--p3", type=_float, default=5.0,
+    p.add_argument("--p3", type=float_arg, default=5.0,
                    help="trajectory parameter p3 > 0 [1/s] (default 5, the paper's p = (0.5, 9, 5) (26); the paper"
                    " asks p3 > 5 but uses 5)")
 
@@ -305,7 +306,7 @@ class _NamedStdout:
 
 
 @contextlib.contextmanager
-def _named_stdout():
+def named_stdout():
     stream = sys.stdout
     sys.stdout = _NamedStdout(stream)
     try:
@@ -323,7 +324,7 @@ class Terminated(KeyboardInterrupt):
 
 
 @contextlib.contextmanager
-def _signals_interrupt():
+def signals_interrupt():
     """For the ``with`` block: SIGTERM and SIGHUP raise :class:`Terminated` (once) in the main thread; signals
     that were ignored (e.g. SIGHUP under ``nohup``) stay ignored; the previous handlers are restored on exit."""
     if threading.current_thread() is not threading.main_thread():
@@ -352,14 +353,11 @@ _OUTPUT_FILES = ("out", "save")
 _OUTPUT_FOLDERS = ("out_dir", "stills")
 
 
-def _check_outputs(args) -> None:
+def check_outputs(args) -> None:
     """Refuse unwritable outputs before the work: the named files and folders and the files a command declares
     with ``set_defaults(outputs=fn)`` (``fn(args)`` -> paths, e.g. the files it writes into its folder); also
     a file named twice, and a file that is also the folder of another output."""
     from pathlib import Path
-
-    from acrobot_mj.errors import ParameterError
-    from acrobot_mj.sim.runner import check_writable
 
     for name in _OUTPUT_FOLDERS:
         if getattr(args, name, None):
@@ -381,7 +379,7 @@ def _check_outputs(args) -> None:
                                      " give the outputs different names")
 
 
-def _fail(command: str, message: str, context: str = "") -> int:
+def report_failure(command: str, message: str, context: str = "") -> int:
     """Print the one-line error of a command, then ``context`` if any (the traceback frames of a user's code),
     and return the exit status 2."""
     print(f"{PROG} {command}: error: {' '.join(message.split())}", file=sys.stderr)
@@ -403,8 +401,6 @@ def add_plan_arg(p: argparse.ArgumentParser) -> None:
 def planned_from_args(args):
     """The :class:`~acrobot_mj.controllers.planned.PlannedController` of --arm and --plan, or None when the
     command runs the paper's two-link controller (no --plan, and --arm absent or a two-link Acrobot)."""
-    from acrobot_mj.errors import ParameterError
-
     plan_file = getattr(args, "plan", None)
     if plan_file is None:
         if not getattr(args, "arm", None):
@@ -418,8 +414,6 @@ def planned_from_args(args):
     if getattr(args, "param", None) or getattr(args, "model_error", None):
         raise ParameterError("--param and --model-error change the two-link Acrobot's parameters; with --plan,"
                              " change the arm in its TOML file (--arm FILE.toml)")
-    from acrobot_mj.controllers.planned import Plan, PlannedController
-
     arm = arm_from_args(args)
     return PlannedController(arm, Plan.load(plan_file, arm=arm))
 
@@ -431,8 +425,8 @@ def plan_title(controller) -> str:
 
 
 def add_controller_arg(p: argparse.ArgumentParser) -> None:
-    """--controller SPEC: any controller of :mod:`acrobot_mj.controllers.spec` (a built-in or a user's)."""
-    from acrobot_mj.controllers.spec import BUILTIN_SPECS  # no mujoco: the parser stays light
+    """--controller SPEC: any controller of :mod:`acrobot_mj.studies.spec` (a built-in or a user's)."""
+    from acrobot_mj.studies.spec import BUILTIN_SPECS  # no mujoco: the parser stays light
 
     p.add_argument("--controller", metavar="SPEC", default=None,
                    help=f"the controller: a built-in one ({', '.join(BUILTIN_SPECS)}) or your own, MODULE:NAME or"
@@ -444,15 +438,11 @@ def add_controller_arg(p: argparse.ArgumentParser) -> None:
 def controller_from_args(args):
     """``(controller, arm)``: the controller a run command runs and the Arm it runs on. ``arm`` is None when the
     two-link Acrobot runner (:func:`acrobot_mj.sim.runner.simulate`, with --param and --model-error) runs it."""
-    from acrobot_mj.errors import ParameterError
-
     spec = getattr(args, "controller", None)
     if spec is None:
         planned = planned_from_args(args)
         if planned is not None:
             return planned, planned.arm
-        from acrobot_mj.controllers.paper import HybridController
-
         arm = arm_from_args(args)
         if arm.lossless:
             return HybridController(_trajectory_from(args), params=params_from(args)), None
@@ -466,9 +456,6 @@ def controller_from_args(args):
     if (args.p1, args.p2, args.p3) != (0.5, 9.0, 5.0):
         raise ParameterError("--p1 --p2 --p3 set the paper's controller; with --controller, give the trajectory"
                              " in the spec (traj:P1,P2,P3)")
-    from acrobot_mj.arm.description import Arm
-    from acrobot_mj.controllers.spec import build
-
     arm = arm_from_args(args)
     two_link = arm.joints == ("passive", "active")
     if two_link and not arm.lossless and (getattr(args, "param", None) or getattr(args, "model_error", None)):
@@ -504,8 +491,6 @@ def _state(text: str) -> tuple:
 
 def initial_state_from(args, size: int):
     """--initial-state as an array of ``size`` values, or the runner's default (None: hanging at rest)."""
-    from acrobot_mj.errors import ParameterError
-
     z = getattr(args, "initial_state", None)
     if z is None:
         return None
@@ -525,8 +510,6 @@ def add_scheduler_arg(p: argparse.ArgumentParser) -> None:
 
 def add_format_arg(p: argparse.ArgumentParser) -> None:
     """--format png|pdf|svg: the file format of the command's figures (:data:`acrobot_mj.viz.style.FIGURE_FORMATS`)."""
-    from acrobot_mj.viz.style import FIGURE_FORMATS
-
     p.add_argument("--format", choices=FIGURE_FORMATS, default=FIGURE_FORMATS[0], dest="fmt",
                    help=f"file format of the figures: {', '.join(FIGURE_FORMATS)} (default {FIGURE_FORMATS[0]};"
                    " pdf and svg are vector graphics)")

@@ -2,24 +2,21 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import SEED_MAX, _int_in, add_param_args, arm_from_args, params_from, print_json
+from acrobot_mj.cli._common import SEED_MAX, int_in, add_param_args, arm_from_args, params_from, print_json
+from acrobot_mj.arm.paper_check import run_checks, BOUNDS, FD_STEP, NOT_CHECKABLE, MAX_SAMPLES
+from acrobot_mj.cli._format import number
 
 
 def _cmd_check(args) -> int:
     if args.arm and not args.param:  # any arm: MuJoCo against the n-link model
-        from acrobot_mj.arm.check import run_arm_checks
+        from acrobot_mj.arm.check import run_arm_checks  # CLI start-up: mujoco loads when the command runs, not for --help
 
         rep = run_arm_checks(arm_from_args(args), samples=args.samples, seed=args.seed).as_dict()
     else:  # the paper's arm (or --param variants of it): MuJoCo against the paper's closed form (1)-(8)
-        from acrobot_mj.arm.paper_check import run_checks
-
         rep = run_checks(params_from(args), samples=args.samples, seed=args.seed).as_dict()
     if args.json:
         print_json(rep)
         return 0 if rep["passed"] else 1
-    from acrobot_mj.arm.paper_check import BOUNDS, FD_STEP, NOT_CHECKABLE
-    from acrobot_mj.cli._format import number
-
     rows = [("mass matrix", "mj_fullM vs the model's N(q)", "max_mass_matrix_error"),
             ("bias force", "qfrc_bias vs the model's Coriolis and gravity", "max_bias_error"),
             ("accelerations", "qacc vs the model's forward dynamics", "max_qacc_error"),
@@ -59,16 +56,14 @@ def _cmd_check(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.arm.paper_check import MAX_SAMPLES
-
     p = sub.add_parser("check", help="cross-check MuJoCo against the equations of motion (1)-(8), or any arm's",
                        description="Cross-check MuJoCo's mass matrix, bias forces, accelerations, linearization and"
                        " energy against the analytic model at fresh random states; prints the largest errors. The"
                        " paper's arm (and --param variants) against the paper's equations of motion (1)-(8); any --arm"
                        " against the n-link model. Exit status 1 if a bound is exceeded or MuJoCo warned.")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--samples", type=_int_in(1, MAX_SAMPLES), default=1000,
+    p.add_argument("--samples", type=int_in(1, MAX_SAMPLES), default=1000,
                    help=f"random states and torques, at most {MAX_SAMPLES} (default 1000)")
-    p.add_argument("--seed", type=_int_in(0, SEED_MAX), default=None, help="random seed (default: fresh)")
+    p.add_argument("--seed", type=int_in(0, SEED_MAX), default=None, help="random seed (default: fresh)")
     add_param_args(p)
     p.set_defaults(func=_cmd_check)

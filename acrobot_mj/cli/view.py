@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import sys
 
-from acrobot_mj.cli._common import (_float, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg,
+from acrobot_mj.cli._common import (float_arg, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg,
                                     add_trajectory_args, arm_from_args, controller_from_args, initial_state_from,
                                     params_from, print_json)
+from acrobot_mj.arm.description import Arm
+from acrobot_mj.cli._format import fields, fixed, quantity, state, vector
+from acrobot_mj.errors import DivergenceError, ParameterError
+from acrobot_mj.viz.live import KEYS, PUSH_DURATION, PUSH_TORQUE, check_display, watch
 
 
 def _cmd_view(args) -> int:
-    from acrobot_mj.arm.description import Arm
-    from acrobot_mj.errors import DivergenceError, ParameterError
-    from acrobot_mj.viz.live import KEYS, check_display, watch
 
     if not args.push > 0:
         raise ParameterError(f"--push must be a torque > 0 [N m], got {args.push!r}")
@@ -38,8 +39,6 @@ def _cmd_view(args) -> int:
     if args.json:
         print_json(report.as_dict())
     else:
-        from acrobot_mj.cli._format import fields, fixed, quantity, state, vector
-
         print(fields([("time", f"{fixed(report.time, args.timestep)} s ({report.steps} steps,"
                                f" {quantity(report.wall_time, 's', sig=3)} of wall time)"),
                       ("state", state(report.state, sig=4)),
@@ -50,20 +49,18 @@ def _cmd_view(args) -> int:
 
 
 def register(sub) -> None:
-    from acrobot_mj.viz.live import KEYS, PUSH_DURATION, PUSH_TORQUE
-
     keys = "; ".join(f"{k}: {v}" for k, v in KEYS)
     p = sub.add_parser("view", help="watch a controller on an arm live in MuJoCo's viewer (needs a display)",
                        description="MuJoCo's interactive viewer running the controller on the arm in real time"
                        f" (RK4). Keys: {keys}. The overlay shows the time, the phase and the motor torques. Needs a"
                        " display (or a virtual X server: xvfb-run -a acrobot-mj view ...).")
     add_trajectory_args(p)
-    p.add_argument("--duration", type=_float, default=None,
+    p.add_argument("--duration", type=float_arg, default=None,
                    help="simulated time [s], then the window closes (default: run until the window is closed)")
-    p.add_argument("--timestep", type=_float, default=1e-3, help="physics timestep [s] (default 0.001)")
-    p.add_argument("--speed", type=_float, default=1.0,
+    p.add_argument("--timestep", type=float_arg, default=1e-3, help="physics timestep [s] (default 0.001)")
+    p.add_argument("--speed", type=float_arg, default=1.0,
                    help="simulated seconds per wall-clock second (default 1: real time; 0.25 is slow motion)")
-    p.add_argument("--push", type=_float, default=PUSH_TORQUE,
+    p.add_argument("--push", type=float_arg, default=PUSH_TORQUE,
                    help=f"torque of a push [N m], applied for {PUSH_DURATION:g} s (default {PUSH_TORQUE:g})")
     p.add_argument("--json", action="store_true",
                    help="at exit, print the final time, state, phase and torques as one JSON object")
