@@ -87,3 +87,21 @@ def test_bench_search_script_prints_its_measurements(tmp_path):
     assert out["candidates"] == 16 and out["repeats"] == 2
     assert all(len(v) == 2 for v in out["per_repeat"].values())
     assert min(out["candidate_steps_per_s"], out["candidates_per_s"], out["bare_steps_per_s"], out["speedup"]) > 0
+
+
+@pytest.mark.slow
+def test_update_readme_script_finds_the_pages_as_it_would_write_them(tmp_path):
+    """scripts/update_readme.py on a copy of the checkout's pages and committed outputs writes nothing: every
+    generated table of README.md and the docs pages is already what the script makes of them."""
+    import shutil
+
+    root = SCRIPTS.parent
+    shutil.copytree(root / "docs", tmp_path / "docs")
+    shutil.copy(root / "README.md", tmp_path / "README.md")
+    (tmp_path / "scripts").mkdir()
+    shutil.copy(SCRIPTS / "update_readme.py", tmp_path / "scripts" / "update_readme.py")
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*.md")}
+    out = subprocess.run([sys.executable, str(tmp_path / "scripts" / "update_readme.py")], check=True,
+                         capture_output=True, text=True, cwd=tmp_path).stdout
+    assert out == ""
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*.md")} == before
