@@ -268,22 +268,29 @@ _ROBUSTNESS = ["robustness", "--controllers", "spong", "--categories", "torque_n
 _OPTIMIZE = ["search", "optimize", "--arm", "three-link-passive-first", "--budget", "100"]
 
 
-@pytest.mark.parametrize("kind, command", [("silent", _ROBUSTNESS), ("http", _ROBUSTNESS), ("garbage", _ROBUSTNESS),
-                                           ("silent", _OPTIMIZE), ("http", _OPTIMIZE)])
-def test_an_address_that_does_not_speak_dask_is_one_line_and_exit_2(kind, command, tmp_path):
+@pytest.mark.parametrize("kind, command, process", [("silent", _ROBUSTNESS, True), ("http", _ROBUSTNESS, False),
+                                                    ("garbage", _ROBUSTNESS, False), ("silent", _OPTIMIZE, False),
+                                                    ("http", _OPTIMIZE, True)])
+def test_an_address_that_does_not_speak_dask_is_one_line_and_exit_2(kind, command, process, tmp_path, main_cli):
     """A port that accepts connections but never answers, or answers as something else (a web server, noise):
     the command stops with one line naming the address, at most two connect timeouts after it connected (the
-    connection, then the answer), and writes nothing."""
+    connection, then the answer), and writes nothing. Two cases run the console script as a fresh process, the
+    others ``main`` in this process (conftest's ``main_cli``: the same status and output)."""
     with _not_a_scheduler(kind) as (port, accepted):
         address = f"tcp://127.0.0.1:{port}"
+        argv = [*command, "--scheduler", address, "--out-dir", "o"]
         t0 = time.monotonic()
-        run = subprocess.run([BIN / "acrobot-mj", *command, "--scheduler", address, "--out-dir", "o"],
-                             capture_output=True, text=True, cwd=tmp_path, timeout=120)
+        if process:
+            run = subprocess.run([BIN / "acrobot-mj", *argv], capture_output=True, text=True, cwd=tmp_path,
+                                 timeout=120)
+            rc, out, err = run.returncode, run.stdout, run.stderr
+        else:
+            rc, out, err = main_cli(*argv, cwd=tmp_path)
         end = time.monotonic()
-    assert run.returncode == 2 and run.stdout == "", (run.returncode, run.stdout, run.stderr[-2000:])
-    assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr, run.stderr[-2000:]
-    assert f"--scheduler {address}" in run.stderr and "memory" not in run.stderr
-    assert "does not answer as a Dask scheduler" in run.stderr
+    assert rc == 2 and out == "", (rc, out, err[-2000:])
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err[-2000:]
+    assert f"--scheduler {address}" in err and "memory" not in err
+    assert "does not answer as a Dask scheduler" in err
     assert accepted and end - accepted[0] < 2 * parallel.CONNECT_TIMEOUT + 5, (end - accepted[0], end - t0)
     assert end - t0 < 60 and not (tmp_path / "o").exists()
 
