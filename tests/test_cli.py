@@ -387,7 +387,9 @@ def test_compare_without_a_working_gl_backend_refuses_before_the_runs(tmp_path):
 
 
 def test_a_full_disk_on_standard_output_is_one_line_naming_it():
-    p = subprocess.run(f"{sys.executable} -m acrobot_mj.cli gains --json > /dev/full", shell=True,
+    """With --json (its JSON is written at the end); `check --samples 1` builds no controller (python-control's
+    import is most of `gains`' time), and the write's failure is main's, whatever the command."""
+    p = subprocess.run(f"{sys.executable} -m acrobot_mj.cli check --json --samples 1 > /dev/full", shell=True,
                        capture_output=True, text=True)
-    assert p.returncode == 2 and p.stderr == "acrobot-mj gains: error: cannot write standard output: No space left" \
+    assert p.returncode == 2 and p.stderr == "acrobot-mj check: error: cannot write standard output: No space left" \
         " on device\n", p.stderr
