@@ -317,12 +317,18 @@ def _hostile_robustness_jsons():
 HOSTILE_ROBUSTNESS = _hostile_robustness_jsons()
 
 
-@pytest.mark.parametrize("content", HOSTILE_ROBUSTNESS.values(), ids=HOSTILE_ROBUSTNESS.keys())
-def test_robustness_replot_refuses_a_json_it_cannot_draw_in_one_line(tmp_path, content):
+#: the cases run with the console script as a fresh process (the others run ``main`` here, conftest's ``main_cli``):
+#: a recursion as deep as the interpreter allows, and a file cut short
+IN_A_PROCESS = ("nested-deep", "truncated-file")
+
+
+@pytest.mark.parametrize("name", HOSTILE_ROBUSTNESS)
+def test_robustness_replot_refuses_a_json_it_cannot_draw_in_one_line(tmp_path, name, main_cli):
     from test_cli import cli
 
-    (tmp_path / "robustness.json").write_bytes(content)
-    rc, out, err = cli("robustness", "--replot", tmp_path, cwd=tmp_path)
+    (tmp_path / "robustness.json").write_bytes(HOSTILE_ROBUSTNESS[name])
+    run = cli if name in IN_A_PROCESS else main_cli
+    rc, out, err = run("robustness", "--replot", tmp_path, cwd=tmp_path)
     assert rc == 2 and out == "" and "Traceback" not in err, err[-2000:]
     assert len(err.strip().splitlines()) == 1 and "robustness.json" in err and len(err) < 500
     assert sorted(p.name for p in tmp_path.iterdir()) == ["robustness.json"]  # no figure drawn

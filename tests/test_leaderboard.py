@@ -232,13 +232,16 @@ def traced_controller(tmp_path):
     "caf\xe9 latin-1, not UTF-8\n".encode("latin-1"),
     b"\xff\xfe\x00\x00binary",
 ], ids=["no-markers", "one-marker", "reversed-markers", "latin-1", "binary"])
-def test_score_table_refuses_a_page_it_cannot_splice_and_leaves_it_unchanged(tmp_path, traced_controller, content):
+def test_score_table_refuses_a_page_it_cannot_splice_and_leaves_it_unchanged(tmp_path, traced_controller, content,
+                                                                             main_cli, request):
+    """The binary page runs the console script as a fresh process, the others ``main`` here (``main_cli``)."""
     from test_cli import cli
 
     spec, ran = traced_controller
     page = tmp_path / "notes.md"
     page.write_bytes(content)
-    rc, out, err = cli("score", "--controllers", spec, "--table", page, cwd=tmp_path)
+    run = cli if request.node.callspec.id == "binary" else main_cli
+    rc, out, err = run("score", "--controllers", spec, "--table", page, cwd=tmp_path)
     assert rc == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err and "notes.md" in err
     assert page.read_bytes() == content
@@ -253,13 +256,16 @@ def test_score_table_refuses_a_page_it_cannot_splice_and_leaves_it_unchanged(tmp
     {"x": {"overall": 0.5, "categories": ["model"]}},
     ["x"],
 ], ids=["overall-string", "score-string", "score-bool", "score-inf", "categories-list", "controllers-list"])
-def test_score_refuses_a_robustness_json_without_numbers_before_any_run(tmp_path, traced_controller, rows):
+def test_score_refuses_a_robustness_json_without_numbers_before_any_run(tmp_path, traced_controller, rows, main_cli,
+                                                                        request):
+    """The infinite score runs the console script as a fresh process, the others ``main`` here (``main_cli``)."""
     from test_cli import cli
 
     spec, ran = traced_controller
     bad = tmp_path / "robustness.json"
     bad.write_text(json.dumps({"controllers": rows}).replace("Infinity", "1e400"))
-    rc, out, err = cli("score", "--controllers", spec, "--table", tmp_path / "new.md", "--robustness-json", bad,
+    run = cli if request.node.callspec.id == "score-inf" else main_cli
+    rc, out, err = run("score", "--controllers", spec, "--table", tmp_path / "new.md", "--robustness-json", bad,
                        cwd=tmp_path)
     assert rc == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err and "robustness.json" in err
