@@ -90,15 +90,13 @@ def test_check_refuses_an_arm_whose_numbers_overflow_in_one_line(tmp_path, json_
 
 
 @pytest.mark.parametrize("arm", [{"n": 20}, {"n": 6, "mass": 1000.0, "inertia": 0.001}], ids=["20-link", "heavy-thin"])
-def test_check_of_an_ill_conditioned_arm_reports_the_conditioning(tmp_path, arm):
+def test_check_of_an_ill_conditioned_arm_reports_the_conditioning(tmp_path, arm, main_cli):
     """A 20-link chain and a 6-link chain of heavy links of tiny inertia (mass matrix condition numbers ~1e4 to
     1e5): the report gives the condition number, the bound each check was held to, scaled where round-off
-    allows no more, and says so; the JSON is standard JSON."""
-    from test_cli import cli
-
+    allows no more, and says so; the JSON is standard JSON. (``main`` in this process: conftest's ``main_cli``.)"""
     (tmp_path / "arm.toml").write_text(_chain(**arm))
     args = ("check", "--arm", "arm.toml", "--samples", "100", "--seed", "2")
-    rc, out, err = cli(*args, "--json", cwd=tmp_path)
+    rc, out, err = main_cli(*args, "--json", cwd=tmp_path)
     rep = _strict_json(out)
     assert rc in (0, 1) and err == ""
     assert rep["mass_matrix_condition"] >= 1.0
@@ -106,16 +104,14 @@ def test_check_of_an_ill_conditioned_arm_reports_the_conditioning(tmp_path, arm)
         assert rep["bounds"][key] >= bound  # never tighter than the paper's arm's
     assert rep["bounds"] != BOUNDS  # some bound scaled to the round-off of this arm
     assert rc == (0 if all(rep[k] <= rep["bounds"][k] for k in BOUNDS if k not in rep["not_checkable"]) else 1)
-    rc_text, text, _ = cli(*args, cwd=tmp_path)
+    rc_text, text, _ = main_cli(*args, cwd=tmp_path)
     assert rc_text == rc
     assert "condition number" in text and "round-off" in text
     assert len(text.splitlines()) < 20
 
 
-def test_check_of_a_well_conditioned_arm_keeps_the_paper_bounds(tmp_path):
-    from test_cli import cli
-
-    rc, out, err = cli("check", "--samples", "50", "--seed", "2", "--json")
+def test_check_of_a_well_conditioned_arm_keeps_the_paper_bounds(tmp_path, main_cli):
+    rc, out, err = main_cli("check", "--samples", "50", "--seed", "2", "--json")
     rep = _strict_json(out)
     assert rc == 0 and rep["bounds"] == BOUNDS and rep["not_checkable"] == []
     assert 1.0 <= rep["mass_matrix_condition"] < 100

@@ -180,12 +180,10 @@ def test_the_help_names_only_options_and_docs_that_exist():
         assert "the README's" not in text or "README.md" in text, (command, where)
 
 
-def test_simulate_help_defines_balanced_with_the_runners_tolerance():
-    from test_cli import cli
-
+def test_simulate_help_defines_balanced_with_the_runners_tolerance(main_cli):
     from acrobot_mj.sim.runner import BALANCE_TOL
 
-    rc, out, _ = cli("simulate", "--help")
+    rc, out, _ = main_cli("simulate", "--help")
     assert rc == 0
     text = " ".join(out.split())
     assert f"'balanced' means every entry of the final error (wrapped angles, rates) is within {BALANCE_TOL:g}" in text
