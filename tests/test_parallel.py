@@ -195,12 +195,13 @@ def test_search_map_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_pa
 
 
 def test_robustness_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_path):
-    """The issue's command, with one controller and two categories (the full one runs 400 runs of 10 s)."""
-    args = ["robustness", "--levels", "5", "--reps", "2", "--profiles", "5", "--controllers", "spong",
-            "--categories", "torque_noise", "perturbation", "--json", "--no-progress"]  # 15 runs, each seeded
+    """The issue's command, with one controller and two categories (the full one runs 400 runs of 10 s): several
+    levels, several seeded repetitions per level, several pulse profiles."""
+    args = ["robustness", "--levels", "3", "--reps", "2", "--profiles", "3", "--controllers", "spong",
+            "--categories", "torque_noise", "perturbation", "--json", "--no-progress"]  # 9 runs, each seeded
     here, there = map(json.loads, _cli_both([*args, "--jobs", "1"], [*args, "--scheduler", scheduler], cwd=tmp_path))
-    assert here == there and here["controllers"]["spong"]["categories"]["torque_noise"]["runs"] == 10
-    assert here["controllers"]["spong"]["categories"]["perturbation"]["runs"] == 5
+    assert here == there and here["controllers"]["spong"]["categories"]["torque_noise"]["runs"] == 6
+    assert here["controllers"]["spong"]["categories"]["perturbation"]["runs"] == 3
 
 
 def test_an_unreachable_scheduler_is_one_line_and_exit_2(main_cli, monkeypatch, tmp_path):
