@@ -42,6 +42,9 @@ OUTPUT_SUFFIXES = (".mp4", ".png", ".csv", ".npz", ".json", ".md", ".txt", ".svg
 FILE_OPTIONS, FOLDER_OPTIONS = ("--out", "--save"), ("--out-dir", "--stills")
 #: a command that runs this test suite (not re-run from inside it)
 THE_SUITE = "scripts/test.sh"
+#: words of a command that runs a study or writes a video (tens of seconds): it is marked slow, so that a parallel
+#: run starts it early and the short tests fill the end (conftest.py)
+LONG_RUNNING = ("scripts/run.sh", "reproduce", "render", "search", "compare", "robustness", "bench", "claim3", "view")
 
 
 def readme_blocks(text: str) -> list[tuple[str, int, str]]:
@@ -210,6 +213,8 @@ def _command_params(commands):
     params = []
     for code, (command, *ns) in lines.items():
         marks = [pytest.mark.skip(reason="this is the test suite itself")] if THE_SUITE in code else []
+        if set(LONG_RUNNING) & set(shlex.split(code)):
+            marks.append(pytest.mark.slow)
         marks.append(pytest.mark.xdist_group(run_group(command)))  # defined below
         params.append(pytest.param(command, marks=marks, id=f"{'+'.join(ns)}:{code[:80]}"))
     return params
@@ -273,7 +278,8 @@ def test_readme_command(command, readme_runs, request):
     assert not [p for p in problems if p], problems
 
 
-@pytest.mark.parametrize("code", [pytest.param(c, id=w) for w, c in _EXAMPLES])
+@pytest.mark.parametrize("code", [pytest.param(c, id=w, marks=[pytest.mark.slow] if "render" in c else [])
+                                  for w, c in _EXAMPLES])
 def test_readme_python_example(code, checkout_copy, readme_runs, tmp_path):
     script = tmp_path / "example.py"  # outside the copy: the script's folder goes first on sys.path
     script.write_text(code)
