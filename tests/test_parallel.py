@@ -311,6 +311,7 @@ def _group(pgid: int) -> list[int]:
     return found
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process groups from /proc")
 @pytest.mark.parametrize("after", [1.0, 6.0])  # while the workers start, and while they run
 def test_ctrl_c_on_robustness_is_one_line_and_leaves_no_process(after, tmp_path):
@@ -355,6 +356,7 @@ def test_a_task_whose_worker_dies_is_run_again(scheduler, tmp_path):
     assert os.path.exists(marker)
 
 
+@pytest.mark.slow
 def test_a_search_compiled_afresh_equals_one_loaded_from_numbas_cache(tmp_path):
     """A worker with a cold numba cache compiles the kernels, one with a warm cache loads them: the same bytes
     (the kernels use IEEE rounding; with fastmath's reassociation the two differed in the 13th digit)."""
