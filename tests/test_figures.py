@@ -186,8 +186,14 @@ def test_robustness_replot_from_the_json(tmp_path, main_cli):
 
 @pytest.mark.parametrize("fmt", FIGURE_FORMATS)
 def test_robustness_figures_in_every_format(committed, tmp_path, fmt):
+    """Two controllers, the delay category and three of the model category's quantities: both figures, one row
+    of the detailed one (matplotlib's layout of the nine panels of all quantities is most of the time)."""
+    import dataclasses
+
     _, results = committed
-    some = {n: rb.BenchmarkResult(n, {c: r.categories[c] for c in ("delay", "model")}, r.overall, r.strict_overall)
+    some = {n: rb.BenchmarkResult(n, {"delay": r.categories["delay"], "model": dataclasses.replace(
+                r.categories["model"], curves=dict(list(r.categories["model"].curves.items())[:3]))},
+                                  r.overall, r.strict_overall)
             for n, r in list(results.items())[:2]}
     paths = rb.write_figures(some, tmp_path, fmt=fmt)
     assert set(paths) == {"figure", "model_figure"}
