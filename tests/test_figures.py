@@ -162,7 +162,7 @@ def test_the_heatmap_draws_the_data_it_is_given(committed, monkeypatch):
         return image
 
     monkeypatch.setattr(rb, "_heatmap", spy)
-    monkeypatch.setattr(figures, "save_figure", lambda fig, path: figures.load_pyplot().close(fig))
+    monkeypatch.setattr(rb, "save_figure", lambda fig, path: figures.load_pyplot().close(fig))  # the name rb calls
     rb.robustness_figure(results, "unused.png")
     assert len(shown) == len(rb.CATEGORIES)
     for array, category in zip(shown, rb.CATEGORIES):
