@@ -8,6 +8,7 @@ try:
 except RenderError as exc:  # pragma: no cover - CI installs the GL libraries (scripts/setup.sh)
     GL_BACKEND, GL_ERROR = None, exc
 
+import json
 import os
 import shutil
 import subprocess
@@ -42,6 +43,19 @@ def pytest_configure(config):
     failed = [f"part {i}: {out[-1:]}" for i, (p, out) in enumerate(zip(parts, outputs)) if p.returncode != 0]
     print(f"numba cache warm-up (tests/numba_warmup.py): {time.perf_counter() - t0:.1f} s"
           + (f"; FAILED {'; '.join(failed)}" if failed else ""), file=sys.stderr)
+    # the workers (started after this hook, with this environment) read the parts' outcome in tests/test_xdist.py
+    os.environ[WARMUP_RESULT] = json.dumps([[p.returncode, "\n".join(out[-20:])] for p, out in zip(parts, outputs)])
+
+
+#: environment variable holding, in a parallel run, [exit status, last output lines] of each warm-up part
+WARMUP_RESULT = "ACROBOT_MJ_TEST_NUMBA_WARMUP"
+
+
+def warmup_result(part: int):
+    """(exit status, last output lines) of warm-up part ``part`` as run before this run's workers started, or
+    None in a run without the warm-up (serial, or a single worker)."""
+    result = os.environ.get(WARMUP_RESULT)
+    return None if result is None else tuple(json.loads(result)[part])
 
 
 def pytest_collection_modifyitems(config, items):

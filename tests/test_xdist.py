@@ -51,9 +51,15 @@ def test_the_cached_kernel_scan_sees_only_disk_cached_functions(tmp_path):
 @pytest.mark.parametrize("part", range(len(numba_warmup.RUNS)))
 def test_each_warm_up_part_compiles_its_kernels(part):
     """`python tests/numba_warmup.py PART` (what conftest runs before the workers start) exits 0 only when every
-    kernel of the part has a compiled or loaded signature."""
-    run = subprocess.run([sys.executable, str(WARMUP), str(part)], capture_output=True, text=True, timeout=900)
-    assert run.returncode == 0, run.stderr[-2000:]
+    kernel of the part has a compiled or loaded signature. In a parallel run, that run of it is the one checked
+    (conftest passes its outcome to the workers); otherwise it runs here."""
+    from conftest import warmup_result
+
+    result = warmup_result(part)
+    if result is None:
+        run = subprocess.run([sys.executable, str(WARMUP), str(part)], capture_output=True, text=True, timeout=900)
+        result = run.returncode, run.stdout + run.stderr
+    assert result[0] == 0, result[1][-2000:]
 
 
 def _group(item_marks) -> set[str]:
