@@ -62,10 +62,19 @@ def user_file(tmp_path):
     return path
 
 
+@pytest.fixture(scope="module")
+def built():
+    """``build`` with each spec's controller built once for this module (the TVLQR design of ``robust`` takes
+    seconds): the tests below that only read a default controller share it."""
+    import functools
+
+    return functools.cache(build)
+
+
 @pytest.mark.parametrize("spec", ["paper", "traj:0.5,8,6", "search-best", "spong", "spong:55", "robust",
                                   "robust2", "robust2:balancer=lqr,identify=false"])
-def test_every_builtin_spec_is_a_controller(spec):
-    c = build(spec)
+def test_every_builtin_spec_is_a_controller(spec, built):
+    c = built(spec)
     assert isinstance(c, Controller) and c.spec == spec
     c.reset()
     tau, phase = c(0.0, np.array([np.pi, 0.0, 0.0, 0.0]))
@@ -201,7 +210,7 @@ def test_the_reference_solver_takes_plain_functions_and_one_torque_arrays():
     np.testing.assert_allclose(mujoco.log.z[::4], a.z, rtol=0, atol=1e-6)  # RK4 at 0.25 ms against DOP853
 
 
-def test_the_robust_controllers_take_an_elbow_plan_file_for_another_arm(tmp_path):
+def test_the_robust_controllers_take_an_elbow_plan_file_for_another_arm(tmp_path, built):
     """robust:plan=FILE and robust2:plan=FILE replan the robust variants on the plan's trajectory (here the double
     pendulum C.1 arm's 6 N m plan), and keep its file name's case; a plan of several joints is refused."""
     import json
@@ -217,7 +226,7 @@ def test_the_robust_controllers_take_an_elbow_plan_file_for_another_arm(tmp_path
     assert robust.trajectory == want and robust.torque_limit == 6.0
     robust2 = spec.build(f"robust2:plan={path},torque_limit=6,recovery_limit=6", arm="double-pendulum-c1")
     assert robust2.plan.trajectory == want and robust2.torque_limit == 6.0
-    assert spec.build("robust").trajectory != want
+    assert built("robust").trajectory != want
     two = tmp_path / "two.json"
     two.write_text(json.dumps({"joints": [{"joint": 2, "p1": 0.5, "p2": 9, "p3": 5, "start": 0.0, "end_turns": -1},
                                           {"joint": 3, "p1": 0.5, "p2": 9, "p3": 5, "start": 0.0, "end_turns": 0}]}))
