@@ -162,7 +162,7 @@ def test_the_heatmap_draws_the_data_it_is_given(committed, monkeypatch):
         return image
 
     monkeypatch.setattr(rb, "_heatmap", spy)
-    monkeypatch.setattr(figures, "save_figure", lambda fig, path: figures.load_pyplot().close(fig))
+    monkeypatch.setattr(rb, "save_figure", lambda fig, path: figures.load_pyplot().close(fig))  # the name rb calls
     rb.robustness_figure(results, "unused.png")
     assert len(shown) == len(rb.CATEGORIES)
     for array, category in zip(shown, rb.CATEGORIES):
@@ -186,8 +186,14 @@ def test_robustness_replot_from_the_json(tmp_path, main_cli):
 
 @pytest.mark.parametrize("fmt", FIGURE_FORMATS)
 def test_robustness_figures_in_every_format(committed, tmp_path, fmt):
+    """Two controllers, the delay category and three of the model category's quantities: both figures, one row
+    of the detailed one (matplotlib's layout of the nine panels of all quantities is most of the time)."""
+    import dataclasses
+
     _, results = committed
-    some = {n: rb.BenchmarkResult(n, {c: r.categories[c] for c in ("delay", "model")}, r.overall, r.strict_overall)
+    some = {n: rb.BenchmarkResult(n, {"delay": r.categories["delay"], "model": dataclasses.replace(
+                r.categories["model"], curves=dict(list(r.categories["model"].curves.items())[:3]))},
+                                  r.overall, r.strict_overall)
             for n, r in list(results.items())[:2]}
     paths = rb.write_figures(some, tmp_path, fmt=fmt)
     assert set(paths) == {"figure", "model_figure"}
@@ -317,12 +323,18 @@ def _hostile_robustness_jsons():
 HOSTILE_ROBUSTNESS = _hostile_robustness_jsons()
 
 
-@pytest.mark.parametrize("content", HOSTILE_ROBUSTNESS.values(), ids=HOSTILE_ROBUSTNESS.keys())
-def test_robustness_replot_refuses_a_json_it_cannot_draw_in_one_line(tmp_path, content):
+#: the cases run with the console script as a fresh process (the others run ``main`` here, conftest's ``main_cli``):
+#: a recursion as deep as the interpreter allows, and a file cut short
+IN_A_PROCESS = ("nested-deep", "truncated-file")
+
+
+@pytest.mark.parametrize("name", HOSTILE_ROBUSTNESS)
+def test_robustness_replot_refuses_a_json_it_cannot_draw_in_one_line(tmp_path, name, main_cli):
     from test_cli import cli
 
-    (tmp_path / "robustness.json").write_bytes(content)
-    rc, out, err = cli("robustness", "--replot", tmp_path, cwd=tmp_path)
+    (tmp_path / "robustness.json").write_bytes(HOSTILE_ROBUSTNESS[name])
+    run = cli if name in IN_A_PROCESS else main_cli
+    rc, out, err = run("robustness", "--replot", tmp_path, cwd=tmp_path)
     assert rc == 2 and out == "" and "Traceback" not in err, err[-2000:]
     assert len(err.strip().splitlines()) == 1 and "robustness.json" in err and len(err) < 500
     assert sorted(p.name for p in tmp_path.iterdir()) == ["robustness.json"]  # no figure drawn

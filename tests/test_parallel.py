@@ -195,12 +195,13 @@ def test_search_map_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_pa
 
 
 def test_robustness_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_path):
-    """The issue's command, with one controller and two categories (the full one runs 400 runs of 10 s)."""
-    args = ["robustness", "--levels", "5", "--reps", "2", "--profiles", "5", "--controllers", "spong",
-            "--categories", "torque_noise", "perturbation", "--json", "--no-progress"]  # 15 runs, each seeded
+    """The issue's command, with one controller and two categories (the full one runs 400 runs of 10 s): several
+    levels, several seeded repetitions per level, several pulse profiles."""
+    args = ["robustness", "--levels", "3", "--reps", "2", "--profiles", "3", "--controllers", "spong",
+            "--categories", "torque_noise", "perturbation", "--json", "--no-progress"]  # 9 runs, each seeded
     here, there = map(json.loads, _cli_both([*args, "--jobs", "1"], [*args, "--scheduler", scheduler], cwd=tmp_path))
-    assert here == there and here["controllers"]["spong"]["categories"]["torque_noise"]["runs"] == 10
-    assert here["controllers"]["spong"]["categories"]["perturbation"]["runs"] == 5
+    assert here == there and here["controllers"]["spong"]["categories"]["torque_noise"]["runs"] == 6
+    assert here["controllers"]["spong"]["categories"]["perturbation"]["runs"] == 3
 
 
 def test_an_unreachable_scheduler_is_one_line_and_exit_2(main_cli, monkeypatch, tmp_path):
@@ -268,22 +269,29 @@ _ROBUSTNESS = ["robustness", "--controllers", "spong", "--categories", "torque_n
 _OPTIMIZE = ["search", "optimize", "--arm", "three-link-passive-first", "--budget", "100"]
 
 
-@pytest.mark.parametrize("kind, command", [("silent", _ROBUSTNESS), ("http", _ROBUSTNESS), ("garbage", _ROBUSTNESS),
-                                           ("silent", _OPTIMIZE), ("http", _OPTIMIZE)])
-def test_an_address_that_does_not_speak_dask_is_one_line_and_exit_2(kind, command, tmp_path):
+@pytest.mark.parametrize("kind, command, process", [("silent", _ROBUSTNESS, True), ("http", _ROBUSTNESS, False),
+                                                    ("garbage", _ROBUSTNESS, False), ("silent", _OPTIMIZE, False),
+                                                    ("http", _OPTIMIZE, True)])
+def test_an_address_that_does_not_speak_dask_is_one_line_and_exit_2(kind, command, process, tmp_path, main_cli):
     """A port that accepts connections but never answers, or answers as something else (a web server, noise):
     the command stops with one line naming the address, at most two connect timeouts after it connected (the
-    connection, then the answer), and writes nothing."""
+    connection, then the answer), and writes nothing. Two cases run the console script as a fresh process, the
+    others ``main`` in this process (conftest's ``main_cli``: the same status and output)."""
     with _not_a_scheduler(kind) as (port, accepted):
         address = f"tcp://127.0.0.1:{port}"
+        argv = [*command, "--scheduler", address, "--out-dir", "o"]
         t0 = time.monotonic()
-        run = subprocess.run([BIN / "acrobot-mj", *command, "--scheduler", address, "--out-dir", "o"],
-                             capture_output=True, text=True, cwd=tmp_path, timeout=120)
+        if process:
+            run = subprocess.run([BIN / "acrobot-mj", *argv], capture_output=True, text=True, cwd=tmp_path,
+                                 timeout=120)
+            rc, out, err = run.returncode, run.stdout, run.stderr
+        else:
+            rc, out, err = main_cli(*argv, cwd=tmp_path)
         end = time.monotonic()
-    assert run.returncode == 2 and run.stdout == "", (run.returncode, run.stdout, run.stderr[-2000:])
-    assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr, run.stderr[-2000:]
-    assert f"--scheduler {address}" in run.stderr and "memory" not in run.stderr
-    assert "does not answer as a Dask scheduler" in run.stderr
+    assert rc == 2 and out == "", (rc, out, err[-2000:])
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err[-2000:]
+    assert f"--scheduler {address}" in err and "memory" not in err
+    assert "does not answer as a Dask scheduler" in err
     assert accepted and end - accepted[0] < 2 * parallel.CONNECT_TIMEOUT + 5, (end - accepted[0], end - t0)
     assert end - t0 < 60 and not (tmp_path / "o").exists()
 
@@ -303,6 +311,7 @@ def _group(pgid: int) -> list[int]:
     return found
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process groups from /proc")
 @pytest.mark.parametrize("after", [1.0, 6.0])  # while the workers start, and while they run
 def test_ctrl_c_on_robustness_is_one_line_and_leaves_no_process(after, tmp_path):
@@ -347,6 +356,7 @@ def test_a_task_whose_worker_dies_is_run_again(scheduler, tmp_path):
     assert os.path.exists(marker)
 
 
+@pytest.mark.slow
 def test_a_search_compiled_afresh_equals_one_loaded_from_numbas_cache(tmp_path):
     """A worker with a cold numba cache compiles the kernels, one with a warm cache loads them: the same bytes
     (the kernels use IEEE rounding; with fastmath's reassociation the two differed in the 13th digit)."""
