@@ -42,7 +42,7 @@ relative to link j - 1, angles grow counterclockwise seen from the camera; the a
   runner (:func:`~acrobot_mj.sim.runner.simulate`) calls a controller at every RK4 stage, the env once per step,
   so their closed loops differ slightly; with ``integrator="Euler"`` (one call per step) they are the same.
 * **render** (``render_mode="rgb_array"``): the current state drawn by the renderer of the package's MP4s
-  (:class:`~acrobot_mj.viz.render.FrameRenderer`: side camera, the videos' scene, the tip's fading trail, time
+  (:class:`~acrobot_mj.viz.frames.FrameRenderer`: side camera, the videos' scene, the tip's fading trail, time
   and torque), 640 x 480. It needs an offscreen OpenGL backend, chosen before ``mujoco`` is first imported, since
   MuJoCo reads ``MUJOCO_GL`` then. So the first env of a process chooses one, whatever its ``render_mode``, as an
   env made later may render (``check_env`` makes one): :func:`acrobot_mj.viz.gl.ensure_backend`, a probe in a
@@ -73,7 +73,8 @@ from acrobot_mj.errors import AcrobotError, ParameterError, RenderError, positiv
 from acrobot_mj.controllers.base import wrap_angle
 from acrobot_mj.controllers.planned import hanging_state
 from acrobot_mj.viz.gl import check_variable, ensure_backend, require_rendering
-from acrobot_mj.viz.render import TRAIL, FrameRenderer
+from acrobot_mj.viz.frames import FrameRenderer
+from acrobot_mj.viz.options import TRAIL
 
 __all__ = ["ENV_ID", "TORQUE_BOUND", "MAX_SPEED", "RESET_NOISE", "FRAME_SKIP", "MAX_EPISODE_STEPS",
            "REWARD_WEIGHTS", "SpaceTypeError", "VerticalAcrobotEnv"]

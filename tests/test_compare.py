@@ -99,7 +99,7 @@ def test_a_user_written_controller_runs_through_simulate_unchanged():
 
 @pytest.mark.render
 def test_side_by_side_video(tmp_path, gl_backend):
-    from acrobot_mj.viz.render import probe_video, render_side_by_side
+    from acrobot_mj.viz.video import probe_video, render_side_by_side
 
     logs = [simulate(HybridController(), duration=1.0).log, simulate(SpongController(), duration=1.5).log]
     info = render_side_by_side(logs, ["paper", "baseline"], tmp_path / "sbs.mp4", width=160, height=120, fps=10)
@@ -145,7 +145,7 @@ def test_readme_holds_the_committed_comparison_and_a_rerun_reproduces_it():
 
 @pytest.mark.render
 def test_a_user_written_controller_renders_unchanged(tmp_path, gl_backend):
-    from acrobot_mj.viz.render import probe_video, render_video
+    from acrobot_mj.viz.video import probe_video, render_video
 
     log = simulate(Damper(), duration=1.0, initial_state=(2.5, 0.3, 0, 0)).log
     info = render_video(log, tmp_path / "user.mp4", width=160, height=120, fps=10)

@@ -223,7 +223,8 @@ def test_mujoco_agrees_with_the_scipy_reference_for_a_three_link_closed_loop(thr
 def test_render_draws_any_arm_to_an_mp4(three_link_run, tmp_path):
     """The MP4 of a three-link run has its frames; a frame shows the third link (green: only arms of three or
     more links have one) and the two-link Acrobot's frame does not."""
-    from acrobot_mj.viz.render import FrameRenderer, probe_video, render_video
+    from acrobot_mj.viz.frames import FrameRenderer
+    from acrobot_mj.viz.video import probe_video, render_video
 
     arm, c, run = three_link_run
     info = render_video(run.log, tmp_path / "three.mp4", width=320, height=240, arm=arm, title="three links")

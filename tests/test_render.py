@@ -16,7 +16,11 @@ import numpy as np
 import pytest
 
 from acrobot_mj import PAPER, ParameterError, RenderError
-from acrobot_mj.viz import gl, render
+from acrobot_mj.viz import gl, video
+from acrobot_mj.viz.frames import (FrameRenderer, _nearest, bar_lengths, common_torque_scale, frames, nice_ceiling,
+                                   phase_label)
+from acrobot_mj.viz.options import HEIGHT, PANEL_HEIGHT, PANEL_WIDTH, WIDTH, frame_times, key_times
+from acrobot_mj.viz.scene import scene_model
 from acrobot_mj.cli import main
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.arm.model import load
@@ -25,7 +29,7 @@ from acrobot_mj.controllers.trajectory import PAPER_26
 
 pytestmark = [pytest.mark.render, pytest.mark.usefixtures("gl_backend")]
 
-W, H = render.WIDTH, render.HEIGHT
+W, H = WIDTH, HEIGHT
 LINK1_RGB, LINK2_RGB = (0.12, 0.35, 0.80), (0.90, 0.40, 0.08)  # the model's materials
 
 
@@ -87,7 +91,7 @@ def _near(mask, uv, r=4):
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_clip_is_h264_yuv420p_with_duration_times_fps_frames_of_the_rendered_pictures(log1, tmp_path):
     path = tmp_path / "clip.mp4"
-    info = render.render_video(log1, path, width=160, height=120, fps=20)
+    info = video.render_video(log1, path, width=160, height=120, fps=20)
     assert info.path == path and info.frames == 20 and info.duration == pytest.approx(1.0)
     reader = imageio_ffmpeg.read_frames(str(path))
     meta = next(reader)
@@ -95,9 +99,9 @@ def test_clip_is_h264_yuv420p_with_duration_times_fps_frames_of_the_rendered_pic
     assert meta["codec"].split()[0] == "h264" and meta["pix_fmt"].startswith("yuv420p")
     assert tuple(meta["size"]) == (160, 120) and meta["fps"] == pytest.approx(20)
     assert len(decoded) == 20 == imageio_ffmpeg.count_frames_and_secs(str(path))[0]
-    assert render.probe_video(path) == {"codec": "h264", "pix_fmt": "yuv420p", "size": (160, 120), "frames": 20}
+    assert video.probe_video(path) == {"codec": "h264", "pix_fmt": "yuv420p", "size": (160, 120), "frames": 20}
     # frame k of the file is the picture at t = k / fps: closer to it than to any other frame of the clip
-    rendered = list(render.frames(log1, fps=20, width=160, height=120))
+    rendered = list(frames(log1, fps=20, width=160, height=120))
     err = np.array([[np.abs(d.astype(int) - r).mean() for r in rendered] for d in decoded])
     assert np.all(np.argmin(err, axis=1) == np.arange(20)) and np.all(np.diag(err) < 4)
     assert not list(tmp_path.glob(".*part"))
@@ -106,23 +110,23 @@ def test_clip_is_h264_yuv420p_with_duration_times_fps_frames_of_the_rendered_pic
 # imageio-ffmpeg's read_frames leaves two pipe objects to the garbage collector (its bug, not ours)
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_read_frames_decodes_what_imageio_ffmpeg_decodes(log1, tmp_path):
-    path = render.render_video(log1, tmp_path / "clip.mp4", width=96, height=64, fps=10).path
+    path = video.render_video(log1, tmp_path / "clip.mp4", width=96, height=64, fps=10).path
     reader = imageio_ffmpeg.read_frames(str(path))
     next(reader)
     reference = [np.frombuffer(b, np.uint8).reshape(64, 96, 3) for b in reader]
-    ours = list(render.read_frames(path))
+    ours = list(video.read_frames(path))
     assert len(ours) == len(reference) == 10
     assert all(a.shape == (64, 96, 3) and a.dtype == np.uint8 and np.array_equal(a, b) for a, b in zip(ours, reference))
 
 
 def test_a_video_that_reads_back_wrong_is_refused_and_not_written(log1, tmp_path, monkeypatch):
-    real = render.read_frames
-    monkeypatch.setattr(render, "read_frames", lambda path: (255 - f for f in real(path)))  # negated pictures
+    real = video.read_frames
+    monkeypatch.setattr(video, "read_frames", lambda path: (255 - f for f in real(path)))  # negated pictures
     with pytest.raises(RenderError, match="the last frame read back from .* differs from the one rendered"):
-        render.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
-    monkeypatch.setattr(render, "read_frames", lambda path: iter(list(real(path))[:-1]))  # one frame short
+        video.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
+    monkeypatch.setattr(video, "read_frames", lambda path: iter(list(real(path))[:-1]))  # one frame short
     with pytest.raises(RenderError, match=r"ffmpeg wrote .* = \('h264', 'yuv420p', \(64, 48\), 9\), expected"):
-        render.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
+        video.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
     assert not list(tmp_path.iterdir())
 
 
@@ -143,35 +147,35 @@ def test_an_ffmpeg_that_fails_is_one_line_exit_2_and_no_file(tmp_path):
 def test_unreadable_video_is_one_line_naming_the_file(tmp_path):
     bad = tmp_path / "bad.mp4"
     bad.write_bytes(b"not a video")
-    for read in (render.probe_video, lambda p: list(render.read_frames(p))):
+    for read in (video.probe_video, lambda p: list(video.read_frames(p))):
         with pytest.raises(RenderError, match="ffmpeg cannot read '.*bad.mp4' as a video") as err:
             read(bad)
         assert "\n" not in str(err.value)
 
 
 def test_show_video_embeds_a_browser_playable_h264_mp4_of_the_frames(log1, tmp_path):
-    html = render.show_video(log1, width=96, height=64, fps=10, title="(26)", return_html=True)
+    html = video.show_video(log1, width=96, height=64, fps=10, title="(26)", return_html=True)
     assert mediapy.video_is_available()  # pointed at imageio-ffmpeg's binary when no ffmpeg is on the PATH
     assert "<video" in html and "(26)" in html
     data = html.split("data:video/mp4;base64,", 1)[1].split('"', 1)[0]
     path = tmp_path / "shown.mp4"
     path.write_bytes(base64.b64decode(data))
-    assert render.probe_video(path) == {"codec": "h264", "pix_fmt": "yuv420p", "size": (96, 64), "frames": 10}
-    rendered = list(render.frames(log1, fps=10, width=96, height=64))
-    shown = list(render.read_frames(path))
+    assert video.probe_video(path) == {"codec": "h264", "pix_fmt": "yuv420p", "size": (96, 64), "frames": 10}
+    rendered = list(frames(log1, fps=10, width=96, height=64))
+    shown = list(video.read_frames(path))
     assert max(np.abs(a.astype(int) - b).mean() for a, b in zip(shown, rendered)) < 4
 
 
 def test_frame_times_sample_the_log_at_the_video_rate(log1, log5):
-    np.testing.assert_allclose(render.frame_times(log1, 20), np.arange(20) / 20)
-    assert len(render.frame_times(log5, 30)) == 150 and len(render.frame_times(log5, 7.5)) == 37
-    kt = render.key_times(log5)
+    np.testing.assert_allclose(frame_times(log1, 20), np.arange(20) / 20)
+    assert len(frame_times(log5, 30)) == 150 and len(frame_times(log5, 7.5)) == 37
+    kt = key_times(log5)
     assert kt["start"] == 0 and kt["end"] == pytest.approx(5.0) and 4.0 < kt["switch"] < 4.2
     assert log5.phase[np.searchsorted(log5.t, kt["switch"]) - 1] == 0 == log5.phase[0]
 
 
 def test_interrupted_render_leaves_no_file_and_keeps_an_old_one(log1, tmp_path, monkeypatch):
-    real, calls = render.FrameRenderer.render, []
+    real, calls = FrameRenderer.render, []
 
     def failing(self, t):
         calls.append(t)
@@ -179,16 +183,16 @@ def test_interrupted_render_leaves_no_file_and_keeps_an_old_one(log1, tmp_path, 
             raise KeyboardInterrupt  # what Ctrl-C raises between frames
         return real(self, t)
 
-    monkeypatch.setattr(render.FrameRenderer, "render", failing)
+    monkeypatch.setattr(FrameRenderer, "render", failing)
     new = tmp_path / "new.mp4"
     with pytest.raises(KeyboardInterrupt):
-        render.render_video(log1, new, width=64, height=48, fps=20)
+        video.render_video(log1, new, width=64, height=48, fps=20)
     assert not new.exists() and len(calls) == 5
     old = tmp_path / "old.mp4"
     old.write_bytes(b"a good old video")
     calls.clear()
     with pytest.raises(KeyboardInterrupt):
-        render.render_video(log1, old, width=64, height=48, fps=20)
+        video.render_video(log1, old, width=64, height=48, fps=20)
     assert old.read_bytes() == b"a good old video"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old.mp4"]  # no temporary file left behind
 
@@ -205,15 +209,15 @@ def test_interrupted_render_leaves_no_file_and_keeps_an_old_one(log1, tmp_path, 
 ])
 def test_bad_options_are_refused_with_what_is_allowed(log1, tmp_path, options, message):
     with pytest.raises(ParameterError, match=message):
-        render.render_video(log1, tmp_path / "x.mp4", **options)
+        video.render_video(log1, tmp_path / "x.mp4", **options)
     assert not list(tmp_path.iterdir())
 
 
 def test_only_mp4_and_png_names(log1, tmp_path):
     with pytest.raises(ParameterError, match="must end in .mp4, got"):
-        render.render_video(log1, tmp_path / "x.avi")
+        video.render_video(log1, tmp_path / "x.avi")
     with pytest.raises(ParameterError, match="still files must end in .png"):
-        render.render_video(log1, tmp_path / "x.mp4", stills={tmp_path / "a.jpg": 0.0})
+        video.render_video(log1, tmp_path / "x.mp4", stills={tmp_path / "a.jpg": 0.0})
     assert not list(tmp_path.iterdir())
 
 
@@ -224,7 +228,7 @@ def test_links_are_drawn_where_the_pose_puts_them_and_the_arm_stays_in_frame(log
     times = np.arange(0.0, 5.0, 0.25)
     idx = np.searchsorted(log5.t, times)
     masks = []
-    for t, i, px in zip(times, idx, render.frames(log5, times=times, overlay=False, trail=0)):
+    for t, i, px in zip(times, idx, frames(log5, times=times, overlay=False, trail=0)):
         blue, orange = _is_colour(px, LINK1_RGB), _is_colour(px, LINK2_RGB)
         assert blue.sum() > 100 and orange.sum() > 200, f"links missing at t = {t}"
         for frac in (0.3, 0.6, 0.9):
@@ -244,7 +248,7 @@ def test_links_are_drawn_where_the_pose_puts_them_and_the_arm_stays_in_frame(log
 
 def test_trail_follows_the_tip_and_fades(log5):
     t = 1.4
-    with render.FrameRenderer(log5, overlay=False) as on, render.FrameRenderer(log5, overlay=False, trail=0) as off:
+    with FrameRenderer(log5, overlay=False) as on, FrameRenderer(log5, overlay=False, trail=0) as off:
         with_trail, without = on.render(t).astype(int), off.render(t).astype(int)
         assert np.array_equal(on.render(0.0), off.render(0.0))  # no trail before the first step
     added = np.abs(with_trail - without).sum(-1) > 30
@@ -263,7 +267,7 @@ def test_trail_follows_the_tip_and_fades(log5):
 
 
 def test_overlay_shows_time_phase_and_torque_in_its_corner(log5):
-    with render.FrameRenderer(log5) as on, render.FrameRenderer(log5, overlay=False) as off:
+    with FrameRenderer(log5) as on, FrameRenderer(log5, overlay=False) as off:
         frames = {t: (on.render(t).astype(int), off.render(t).astype(int)) for t in (1.0, 3.9, 4.5)}
     for t, (a, b) in frames.items():
         diff = np.abs(a - b).sum(-1) > 0
@@ -281,11 +285,11 @@ def test_overlay_shows_time_phase_and_torque_in_its_corner(log5):
 
 
 def test_stills_are_pngs_of_the_frames_at_start_switch_and_end(log5, tmp_path):
-    kt = render.key_times(log5)
+    kt = key_times(log5)
     stills = {tmp_path / "stills" / f"s_{k}.png": t for k, t in kt.items()}
-    info = render.render_video(log5, tmp_path / "v.mp4", width=320, height=240, fps=10, stills=stills)
+    info = video.render_video(log5, tmp_path / "v.mp4", width=320, height=240, fps=10, stills=stills)
     assert info.stills == stills
-    with render.FrameRenderer(log5, width=320, height=240) as fr:
+    with FrameRenderer(log5, width=320, height=240) as fr:
         for path, t in stills.items():
             png = iio.imread(path)
             assert png.shape == (240, 320, 3) and np.array_equal(png, fr.render(t))
@@ -366,11 +370,11 @@ def test_osmesa_is_the_fallback_and_draws_the_arm(tmp_path):
             "real = gl.probe\n"
             "gl.probe = lambda b, **kw: 'no EGL (test)' if b == 'egl' else real(b, **kw)\n"
             "print(gl.ensure_backend())\n"
-            "from acrobot_mj.viz import render\n"
+            "from acrobot_mj.viz.frames import FrameRenderer\n"
             "from acrobot_mj.sim.runner import SimLog\n"
             "z = np.array([[np.pi, 0, 0, 0], [np.pi, 0, 0, 0]])\n"
             "log = SimLog(np.array([0, 1e-3]), z, np.zeros(2), np.zeros(2, int), np.zeros((2, 3)), ('tracking',))\n"
-            f"np.save({str(tmp_path / 'f.npy')!r}, render.FrameRenderer(log, overlay=False).render(0.0))\n")
+            f"np.save({str(tmp_path / 'f.npy')!r}, FrameRenderer(log, overlay=False).render(0.0))\n")
     run = _run(code)
     assert run.returncode == 0 and run.stdout == "osmesa\n", run.stderr
     osmesa = np.load(tmp_path / "f.npy")
@@ -411,7 +415,7 @@ def test_cli_render_chooses_a_backend_itself_on_a_headless_machine(tmp_path):
                           "--width", "64", "--height", "48", "--fps", "10"], env=_env_without_gl(),
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    assert render.probe_video(out) == {"codec": "h264", "pix_fmt": "yuv420p", "size": (64, 48), "frames": 2}
+    assert video.probe_video(out) == {"codec": "h264", "pix_fmt": "yuv420p", "size": (64, 48), "frames": 2}
 
 
 def _children(pid):
@@ -463,17 +467,17 @@ def test_a_signal_during_render_stops_ffmpeg_and_leaves_no_file(tmp_path, signam
 
 
 def test_frames_are_16_9_by_default(log1):
-    assert render.WIDTH * 9 == render.HEIGHT * 16
-    assert 2 * render.PANEL_WIDTH * 9 == render.PANEL_HEIGHT * 16  # two side-by-side panels make a 16:9 frame
-    px = next(render.frames(log1, times=[0.5]))
-    assert px.shape == (render.HEIGHT, render.WIDTH, 3)
+    assert WIDTH * 9 == HEIGHT * 16
+    assert 2 * PANEL_WIDTH * 9 == PANEL_HEIGHT * 16  # two side-by-side panels make a 16:9 frame
+    px = next(frames(log1, times=[0.5]))
+    assert px.shape == (HEIGHT, WIDTH, 3)
 
 
 def test_nice_ceiling_rounds_up_to_1_2_2_5_5_times_a_power_of_ten():
     for x, want in [(20.0, 20.0), (20.5, 25.0), (282.2, 500.0), (3.1, 5.0), (0.07, 0.1), (1000.0, 1000.0)]:
-        assert render.nice_ceiling(x) == pytest.approx(want)
+        assert nice_ceiling(x) == pytest.approx(want)
     x = np.random.default_rng(3).uniform(0.01, 1e4, 200)
-    c = np.array([render.nice_ceiling(v) for v in x])
+    c = np.array([nice_ceiling(v) for v in x])
     assert np.all(c >= x) and np.all(c < 2.5 * x)
 
 
@@ -483,24 +487,24 @@ def test_side_by_side_torque_bars_are_proportional_to_torque_on_one_scale(log1, 
     import dataclasses
 
     weak = dataclasses.replace(log1, tau=log1.tau * 0.1)
-    scale = render.common_torque_scale([log1, weak])
-    assert scale == render.nice_ceiling(float(np.max(np.abs(log1.tau))))
+    scale = common_torque_scale([log1, weak])
+    assert scale == nice_ceiling(float(np.max(np.abs(log1.tau))))
     t = 0.1
-    i = int(render._nearest(log1.t, t))
+    i = int(_nearest(log1.t, t))
     tau = float(log1.tau[i])
     assert abs(tau) > 0.2 * scale  # a frame where the bar is long enough to measure
     half = 100
-    strong_len, weak_len = (int(render.bar_lengths(v, scale, half)[0]) for v in (tau, 0.1 * tau))
+    strong_len, weak_len = (int(bar_lengths(v, scale, half)[0]) for v in (tau, 0.1 * tau))
     assert strong_len == round(half * tau / scale) and abs(strong_len - 10 * weak_len) <= 10
 
     captured = []
-    monkeypatch.setattr(render, "_encode", lambda path, frames_iter, n, **kw: captured.extend(frames_iter))
+    monkeypatch.setattr(video, "_encode", lambda path, frames_iter, n, **kw: captured.extend(frames_iter))
     colours = [(0.8, 0.1, 0.6), (0.1, 0.7, 0.2)]
     w, h = 320, 360
-    render.render_side_by_side([log1, weak], ["strong", "weak"], "sbs.mp4", width=w, height=h, fps=1 / t,
+    video.render_side_by_side([log1, weak], ["strong", "weak"], "sbs.mp4", width=w, height=h, fps=1 / t,
                                colors=colours)
     frame = captured[1]  # the frame at t = 0.1 s (fps = 1 / 0.1)
-    with render.FrameRenderer(log1, width=w, height=h, torque_scale=scale) as layout:
+    with FrameRenderer(log1, width=w, height=h, torque_scale=scale) as layout:
         x0, y0 = layout._box[:2]
         row, left, half = y0 + layout._bars_y + layout._bar_h // 2, x0 + layout._pad, layout._half
     got = []
@@ -508,7 +512,7 @@ def test_side_by_side_torque_bars_are_proportional_to_torque_on_one_scale(log1, 
         panel = frame[:, k * w:(k + 1) * w].astype(int)
         bar = np.all(np.abs(panel[row, left:left + 2 * half + 1] - 255 * np.array(colour)) < 3, axis=-1)
         got.append(int(bar.sum()))  # the filled rectangle spans |length| + 1 pixels, one under the zero tick
-    want = [abs(int(render.bar_lengths(v, scale, half)[0])) for v in (tau, 0.1 * tau)]
+    want = [abs(int(bar_lengths(v, scale, half)[0])) for v in (tau, 0.1 * tau)]
     assert got == want and got[0] > 5 * got[1] > 0
 
 
@@ -523,13 +527,13 @@ def test_phase_labels_are_the_controllers_own_phase_names(log5):
     spong = build("spong")
     run = simulate(spong, duration=0.02)
     assert run.log.phases == phases_of(spong) == ("swing-up", "balancing")
-    assert render.phase_label(run.log, 0) == "swing-up"
+    assert phase_label(run.log, 0) == "swing-up"
     i_track, i_bal = int(np.searchsorted(log5.t, 1.0)), int(np.searchsorted(log5.t, 4.6))
     assert log5.phase[i_track] == 0 and log5.phase[i_bal] == 1
     renamed = dataclasses.replace(log5, phases=("alpha", "beta"))
-    assert [render.phase_label(renamed, i) for i in (i_track, i_bal)] == ["alpha", "beta"]
+    assert [phase_label(renamed, i) for i in (i_track, i_bal)] == ["alpha", "beta"]
     # the drawn phase row changes with the names alone
-    with render.FrameRenderer(log5, width=320, height=180) as a, render.FrameRenderer(renamed, width=320,
+    with FrameRenderer(log5, width=320, height=180) as a, FrameRenderer(renamed, width=320,
                                                                                       height=180) as b:
         box = a._box
         rows = slice(box[1] + a._pad + a._line, box[1] + a._pad + 2 * a._line)
@@ -550,7 +554,7 @@ def test_the_scene_model_has_the_physics_models_dynamics_bit_for_bit(arm_name):
     from acrobot_mj.arm.model import load_arm
 
     arm = ARMS[arm_name]
-    phys, scene = load_arm(arm), render.scene_model(arm)
+    phys, scene = load_arm(arm), scene_model(arm)
     assert (phys.nq, phys.nv, phys.nu, phys.nbody) == (scene.nq, scene.nv, scene.nu, scene.nbody)
     for name in ("body_mass", "body_inertia", "body_ipos", "dof_damping", "jnt_range", "actuator_gear"):
         assert np.array_equal(getattr(phys, name), getattr(scene, name)), name
@@ -576,8 +580,6 @@ def test_the_overlay_leaves_most_of_the_frame_to_the_arm(size, motors):
     """The top-left overlay (time, phase, torques and one bar per motor) stays within 60 % of the frame's width
     and 40 % of its height, and its torque line fits its box, for one motor and for the 10 of a 20-link arm."""
     from types import SimpleNamespace
-
-    from acrobot_mj.viz.render import FrameRenderer
 
     width, height = size
     r = SimpleNamespace(width=width, height=height)

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from acrobot_mj.cli._format import fields, show_progress
 
-from acrobot_mj.viz.render import CAMERA, FPS, HEIGHT, KEY_TIMES, MAX_SIZE, MIN_SIZE, Path, WIDTH, check_options, key_times, render_video
+from acrobot_mj.viz.options import CAMERA, FPS, HEIGHT, KEY_TIMES, MAX_SIZE, MIN_SIZE, WIDTH, check_options, key_times
+from acrobot_mj.viz.video import render_video
 from acrobot_mj.cli._common import (controller_from_args, initial_state_from, model_error_from, params_from, plan_title,
                                     arm_rows, float_arg, int_in, add_controller_arg, add_initial_state_arg,
                                     add_param_args, add_plan_arg, add_trajectory_args)

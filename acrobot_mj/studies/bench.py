@@ -33,7 +33,8 @@ from acrobot_mj.arm.params import INITIAL_STATE
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.studies import robustness, search
 from acrobot_mj.studies.parallel import Engine, cores
-from acrobot_mj.viz.render import benchmark_fps, HEIGHT, WIDTH
+from acrobot_mj.viz.options import HEIGHT, WIDTH
+from acrobot_mj.viz.video_speed import benchmark_fps
 
 __all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "robustness_runs_per_s", "dask_figures", "run",
            "performance_markdown"]

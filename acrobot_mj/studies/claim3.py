@@ -37,7 +37,7 @@ from acrobot_mj.studies.search import SEARCH_BOUNDS, whole_steps
 from acrobot_mj import __version__
 from acrobot_mj.files import atomic_write
 from acrobot_mj.sim.arm_runner import simulate_arm
-from acrobot_mj.viz.render import render_video
+from acrobot_mj.viz.video import render_video
 
 __all__ = ["STUDIED", "MAX_TORQUE", "study_arm", "run", "table", "write"]
 

@@ -33,7 +33,7 @@ from acrobot_mj.studies.parallel import run_tasks
 from acrobot_mj.studies.spec import make
 from acrobot_mj.viz.figures import (figure_file, upright_distance, load_pyplot, save_figure, figure_legend, pi_axis,
                                     check_format)
-from acrobot_mj.viz.render import render_side_by_side
+from acrobot_mj.viz.video import render_side_by_side
 from acrobot_mj.viz.style import CONTROLLER_COLORS, controller_color
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -23,7 +23,7 @@ from acrobot_mj.sim.runner import SimResult, atomic_write, simulate
 from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory
 from acrobot_mj.viz import figures
 from acrobot_mj.viz.figures import figure_file
-from acrobot_mj.viz.render import render_video
+from acrobot_mj.viz.video import render_video
 from acrobot_mj.viz.report_page import reproduction_page, write_page
 
 __all__ = ["PAPER_K", "REF11_TIME", "REF11_TORQUE", "Claim", "Reproduction", "reproduce", "settle_time",
