@@ -3,7 +3,7 @@
 Run: ``.venv/bin/python scripts/robustness_limits.py [--quick] [--json]`` (full size about 1 minute).
 
 1. Simultaneous stabilization: how many of the 105 variations of the model category (m1 l1, J1, m2 l2, m2, J2 x
-   0.75 ... 1.25, 21 levels each; ``acrobot_mj.studies.robustness.model_variation``) one balancing gain designed on the
+   0.75 ... 1.25, 21 levels each; ``acrobot_mj.studies.robustness.cases.model_variation``) one balancing gain designed on the
    nominal model keeps stable at the upright, (a) for the torque law ``tau = -K z`` over random gains around the
    nominal LQR gain, (b) for the law of robust2 (``v = q2ddot = -K z`` made exact on the nominal model, then
    applied to the true arm) over a grid of real pole sets.
@@ -17,7 +17,7 @@ Run: ``.venv/bin/python scripts/robustness_limits.py [--quick] [--json]`` (full 
    7 N m, 70 ms Gaussian pulse (``a sigma sqrt(2 pi)`` [N m s]) on the shoulder, for several balancers.
 5. Shoulder damping: the damping at which the nominal "pfl" balancer (the paper's poles) turns unstable on the
    damped arm (bisection on the linearization), and the critical damping of
-   ``acrobot_mj.controllers.robust2.critical_shoulder_damping`` where no gain is stable (the unstable mode meets the
+   ``acrobot_mj.controllers.adaptive.critical_shoulder_damping`` where no gain is stable (the unstable mode meets the
    right-half-plane zero sqrt(d2 / N12) of the elbow-to-shoulder transfer).
 6. Shoulder Coulomb friction: robust2 runs of the model category at four friction levels; the largest |q2| and
    |q2dot| over the last 2 s (a limit cycle whose size grows in proportion to the friction; the success test
@@ -37,14 +37,15 @@ from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.arm.params import PAPER
 from acrobot_mj.controllers.paper import pfl_torque, place_gain
 from acrobot_mj.controllers.tvlqr import pfl_linearize
-from acrobot_mj.studies import robustness as rb
+from acrobot_mj.studies.robustness.cases import cases, model_variation
+from acrobot_mj.studies.robustness.runs import disturbed_run
 
 VARIABLES = ("m1l1", "J1", "m2l2", "m2", "J2")
 POLE_VALUES = (1, 1.5, 2, 2.5, 3, 4, 5, 6, 8, 10, 15, 20)
 
 
 def variations(levels: int = 21):
-    return [rb.model_variation(v, f)[0] for v in VARIABLES for f in np.linspace(0.75, 1.25, levels)]
+    return [model_variation(v, f)[0] for v in VARIABLES for f in np.linspace(0.75, 1.25, levels)]
 
 
 def torque_law_search(arms, samples: int, seed: int = 0) -> dict:
@@ -97,7 +98,7 @@ def swingup_runaway(factor: float = 0.75, limit: float = 1e4) -> dict:
     from acrobot_mj.controllers.tvlqr import TVLQRController
     from acrobot_mj.sim.runner import simulate
 
-    arm = rb.model_variation("J2", factor)[0]
+    arm = model_variation("J2", factor)[0]
     out = {}
     for dt in (2e-3, 5e-4):
         log = simulate(TVLQRController(), model_error=arm, duration=0.2, timestep=dt, compiled=False).log
@@ -129,7 +130,7 @@ def impulse_elbow_swing(amplitude: float = 7.0, width: float = 0.07) -> dict:
 
 def shoulder_damping() -> dict:
     """Damping [N m s/rad] where the nominal pfl balancer turns unstable; the critical damping and its mode."""
-    from acrobot_mj.controllers.robust2 import RobustController, critical_shoulder_damping
+    from acrobot_mj.controllers.adaptive import RobustController, critical_shoulder_damping
 
     K = np.asarray(RobustController().K_balance, dtype=float).reshape(1, 4)
 
@@ -151,11 +152,11 @@ def shoulder_damping() -> dict:
 def friction_limit_cycle(levels=(4, 8, 12, 16)) -> dict:
     """robust2 at shoulder friction levels of the model category: the largest |q2|, |q2dot| in the last 2 s."""
     from acrobot_mj.controllers.paper import wrap_angle
-    from acrobot_mj.controllers.robust2 import RobustController
+    from acrobot_mj.controllers.adaptive import RobustController
 
     out = {}
-    for case in (c for c in rb.cases("model") if c.variable == "c1" and c.level in levels):
-        r = rb.disturbed_run(RobustController(), case)
+    for case in (c for c in cases("model") if c.variable == "c1" and c.level in levels):
+        r = disturbed_run(RobustController(), case)
         late = r.log.t >= r.log.t[-1] - 2.0
         z = r.log.z[late]
         out[f"{case.value:.3f}"] = {"max_q2": float(np.max(np.abs(wrap_angle(z[:, 1])))),

@@ -25,7 +25,8 @@ PARTS = (
                                  "_active_torque_batch"),
      "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box")},
     {"acrobot_mj.controllers.tvlqr": ("_swing_up_torque",),
-     "acrobot_mj.controllers.robust2": ("_predict", "_nominal_rate", "_balancing_torque"),
+     "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate"),
+     "acrobot_mj.controllers.adaptive": ("_balancing_torque",),
      "acrobot_mj.controllers.energy": ("_swing_up_torque",)},
 )
 

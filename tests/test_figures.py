@@ -10,8 +10,12 @@ import pytest
 
 from acrobot_mj import ParameterError
 from acrobot_mj.sim.runner import SimLog
-from acrobot_mj.studies import robustness as rb
-from acrobot_mj.viz import figures
+from acrobot_mj.studies.robustness.cases import CATEGORIES
+from acrobot_mj.studies.robustness.report import load_results, write_figures
+from acrobot_mj.studies.robustness.scores import BenchmarkResult
+from acrobot_mj.studies.robustness.setup import MODEL_VARIABLES
+from acrobot_mj.viz.robustness_figures import heatmap_data, robustness_figure
+from acrobot_mj.viz import figures, robustness_figures
 from acrobot_mj.viz.style import FIGURE_FORMATS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -115,58 +119,58 @@ def test_one_legend_per_figure_below_the_axes():
 @pytest.fixture(scope="module")
 def committed():
     """The committed robustness.json as plain JSON (the independent reading) and as results."""
-    return json.loads(ROBUSTNESS_JSON.read_text()), rb.load_results(ROBUSTNESS_JSON)
+    return json.loads(ROBUSTNESS_JSON.read_text()), load_results(ROBUSTNESS_JSON)
 
 
 def test_heatmap_data_are_the_json_success_fractions(committed):
     data, results = committed
     controllers = list(data["controllers"])
-    for category in rb.CATEGORIES:
-        names, columns, values = rb.heatmap_data(results, category)
+    for category in CATEGORIES:
+        names, columns, values = heatmap_data(results, category)
         assert names == controllers and values.shape == (len(controllers), len(columns))
         for i, name in enumerate(controllers):
             curves = data["controllers"][name]["categories"][category]["curves"]
             if category == "model":
-                assert columns == list(rb.MODEL_VARIABLES)
+                assert columns == list(MODEL_VARIABLES)
                 expected = [sum(curves[v]["success"]) / len(curves[v]["success"]) for v in columns]
             else:
                 assert columns == curves[""]["values"]
                 expected = curves[""]["success"]
             np.testing.assert_allclose(values[i], expected, rtol=0, atol=1e-15)
-    for variable in rb.MODEL_VARIABLES:
-        names, columns, values = rb.heatmap_data(results, "model", variable=variable)
+    for variable in MODEL_VARIABLES:
+        names, columns, values = heatmap_data(results, "model", variable=variable)
         for i, name in enumerate(controllers):
             curve = data["controllers"][name]["categories"]["model"]["curves"][variable]
             assert columns == curve["values"] and list(values[i]) == curve["success"]
-    _, _, strict = rb.heatmap_data(results, "delay", strict=True)
+    _, _, strict = heatmap_data(results, "delay", strict=True)
     assert list(strict[0]) == data["controllers"][controllers[0]]["categories"]["delay"]["curves"][""]["strict"]
 
 
 def test_heatmap_data_refuses_what_is_not_there(committed):
     _, results = committed
     with pytest.raises(ParameterError, match="no variable 'm3'"):
-        rb.heatmap_data(results, "model", variable="m3")
+        heatmap_data(results, "model", variable="m3")
     with pytest.raises(ParameterError, match="no results for category 'delay'"):
-        rb.heatmap_data({}, "delay")
+        heatmap_data({}, "delay")
 
 
 def test_the_heatmap_draws_the_data_it_is_given(committed, monkeypatch):
     """The arrays robustness_figure passes to imshow are heatmap_data's, panel by panel."""
     _, results = committed
     shown = []
-    real = rb._heatmap
+    real = robustness_figures._heatmap
 
     def spy(ax, names, columns, values, **kw):
         image = real(ax, names, columns, values, **kw)
         shown.append(np.asarray(image.get_array()))
         return image
 
-    monkeypatch.setattr(rb, "_heatmap", spy)
-    monkeypatch.setattr(figures, "save_figure", lambda fig, path: figures.load_pyplot().close(fig))
-    rb.robustness_figure(results, "unused.png")
-    assert len(shown) == len(rb.CATEGORIES)
-    for array, category in zip(shown, rb.CATEGORIES):
-        np.testing.assert_array_equal(array, rb.heatmap_data(results, category)[2])
+    monkeypatch.setattr(robustness_figures, "_heatmap", spy)
+    monkeypatch.setattr(robustness_figures, "save_figure", lambda fig, path: figures.load_pyplot().close(fig))
+    robustness_figure(results, "unused.png", categories=CATEGORIES)
+    assert len(shown) == len(CATEGORIES)
+    for array, category in zip(shown, CATEGORIES):
+        np.testing.assert_array_equal(array, heatmap_data(results, category)[2])
 
 
 def test_robustness_replot_from_the_json(tmp_path, main_cli):
@@ -187,9 +191,9 @@ def test_robustness_replot_from_the_json(tmp_path, main_cli):
 @pytest.mark.parametrize("fmt", FIGURE_FORMATS)
 def test_robustness_figures_in_every_format(committed, tmp_path, fmt):
     _, results = committed
-    some = {n: rb.BenchmarkResult(n, {c: r.categories[c] for c in ("delay", "model")}, r.overall, r.strict_overall)
+    some = {n: BenchmarkResult(n, {c: r.categories[c] for c in ("delay", "model")}, r.overall, r.strict_overall)
             for n, r in list(results.items())[:2]}
-    paths = rb.write_figures(some, tmp_path, fmt=fmt)
+    paths = write_figures(some, tmp_path, fmt=fmt)
     assert set(paths) == {"figure", "model_figure"}
     for path in paths.values():
         assert_format(path, fmt)

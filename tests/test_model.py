@@ -51,10 +51,10 @@ def test_generated_paper_model_compiles_to_the_models_file():
 def _variants():
     """Every simulated arm of the robustness study's model category, lengths x 0.75 .. 1.25, and joint damping
     and friction on either joint: ``(params, damping, frictionloss)``."""
-    from acrobot_mj.studies import robustness
+    from acrobot_mj.studies.robustness.cases import levels, model_variation
+    from acrobot_mj.studies.robustness.setup import MODEL_VARIABLES
 
-    cases = [robustness.model_variation(var, v) for var in robustness.MODEL_VARIABLES
-             for v in robustness.levels("model", variable=var)]
+    cases = [model_variation(var, v) for var in MODEL_VARIABLES for v in levels("model", variable=var)]
     for name in ("m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "g"):
         cases += [(PAPER.replace(**{name: getattr(PAPER, name) * f}), (0.0, 0.0), (0.0, 0.0)) for f in (0.75, 1.25)]
     cases.append((PAPER.replace(L1=1.25 * PAPER.L1, L2=1.25 * PAPER.L2, l2=1.25 * PAPER.l2), (0.0, 0.0), (0.0, 0.0)))

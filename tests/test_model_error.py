@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from acrobot_mj import PAPER
-from acrobot_mj.studies import robustness as rb
+from acrobot_mj.studies.robustness.cases import CATEGORIES, cases, model_variation
+from acrobot_mj.studies.robustness.runs import disturbed_run
 from acrobot_mj.cli import main
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.sim.disturb import Disturbed
@@ -146,13 +147,13 @@ def test_render_takes_the_same_flags(capsys, tmp_path):
 def test_the_robustness_model_category_is_a_model_error():
     """Its runs keep the controller designed for (21) and simulate the varied arm; the other categories simulate
     the controller's arm; the category is labelled with the same term."""
-    assert rb.CATEGORIES["model"].label == "model error"
-    case = next(c for c in rb.cases("model", n_levels=3) if c.variable == "m2" and c.value == 1.25)
-    r = rb.disturbed_run(HybridController(), case, duration=0.1)
-    assert r.params == PAPER and r.simulated_params == rb.model_variation("m2", 1.25)[0]
+    assert CATEGORIES["model"].label == "model error"
+    case = next(c for c in cases("model", n_levels=3) if c.variable == "m2" and c.value == 1.25)
+    r = disturbed_run(HybridController(), case, duration=0.1)
+    assert r.params == PAPER and r.simulated_params == model_variation("m2", 1.25)[0]
     assert r.model_error and r.model_error["m2"] == pytest.approx(1.25)
-    delay = rb.cases("delay", n_levels=2)[1]
-    assert rb.disturbed_run(HybridController(), delay, duration=0.1).model_error == {}
+    delay = cases("delay", n_levels=2)[1]
+    assert disturbed_run(HybridController(), delay, duration=0.1).model_error == {}
 
 
 def test_readme_python_example_shows_what_its_comments_say(tmp_path, capsys, monkeypatch):

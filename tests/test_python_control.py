@@ -15,7 +15,7 @@ from acrobot_mj.arm.description import Arm
 from acrobot_mj.arm.dynamics import linearize, state_space
 from acrobot_mj.arm.params import PAPER
 from acrobot_mj.controllers.paper import stabilizer_gain
-from acrobot_mj.controllers.robust2 import critical_shoulder_damping
+from acrobot_mj.controllers.adaptive import critical_shoulder_damping
 from acrobot_mj.controllers.tvlqr import pfl_linearize
 from acrobot_mj.errors import ParameterError
 

@@ -1,14 +1,20 @@
-"""robust2: the TVLQR swing-up fed by a state estimator, with a recovery swing-up (acrobot_mj.controllers.robust2)."""
+"""robust2: the TVLQR swing-up fed by a state estimator, with a recovery swing-up (acrobot_mj.controllers.adaptive,
+acrobot_mj.controllers.estimator, acrobot_mj.controllers.identifier)."""
 
 import numpy as np
 import pytest
 
 from acrobot_mj import ParameterError
 from acrobot_mj.errors import DivergenceError
-from acrobot_mj.studies import robustness as rb
+from acrobot_mj.arm.params import PAPER
+from acrobot_mj.controllers.paper import PAPER_ALPHA
+from acrobot_mj.studies.robustness.cases import Case, model_variation
+from acrobot_mj.studies.robustness.runs import build_controller, disturbed_run, run_case
+from acrobot_mj.studies.robustness.scores import DP_EPS, final_within
 from acrobot_mj.sim.disturb import Disturbed, GaussPulses
 from acrobot_mj.studies.metrics import time_to_box
-from acrobot_mj.controllers.robust2 import RobustController, StateEstimator
+from acrobot_mj.controllers.adaptive import RobustController
+from acrobot_mj.controllers.estimator import StateEstimator
 from acrobot_mj.controllers.tvlqr import TVLQRController
 from acrobot_mj.sim.runner import simulate
 
@@ -72,10 +78,10 @@ def test_delay_and_noise_runs_succeed_where_the_tvlqr_fails():
     """In MuJoCo through the benchmark's wrapper: 40 ms delay, and 0.5 rad/s velocity noise."""
     for kw in ({"delay_steps": 20}, {"velocity_noise": 0.5, "seed": 1}):
         r = simulate(Disturbed(RobustController(), **kw), duration=10.0, timestep=DT)
-        assert rb.final_within(r.log.z[-1], rb.PAPER_ALPHA), kw
+        assert final_within(r.log.z[-1], PAPER_ALPHA), kw
         try:
             old = simulate(Disturbed(TVLQRController(), **kw), duration=10.0, timestep=DT)
-            assert not rb.final_within(old.log.z[-1], rb.DP_EPS), kw
+            assert not final_within(old.log.z[-1], DP_EPS), kw
         except DivergenceError:
             pass
 
@@ -91,16 +97,16 @@ def test_recovery_reenters_balancing_after_a_push():
     phase = np.asarray(r.log.phase)
     after = r.log.t > 5.0
     assert c.recoveries >= 1 and np.any(phase[after] == 2)
-    assert phase[-1] == 1 and rb.final_within(r.log.z[-1], rb.DP_EPS)
+    assert phase[-1] == 1 and final_within(r.log.z[-1], DP_EPS)
     assert max(c.cost_to_go(z) for z in r.log.z[after]) > c.leave
     d = RobustController()
     assert d.leave == 1e6
     r = simulate(d, duration=10.0, timestep=DT, perturbation=push)
     assert d.recoveries == 0 and np.all(np.asarray(r.log.phase)[after] == 1)
     assert 3e4 < max(d.cost_to_go(z) for z in r.log.z[after]) < d.leave
-    assert rb.final_within(r.log.z[-1], rb.DP_EPS)
+    assert final_within(r.log.z[-1], DP_EPS)
     old = simulate(TVLQRController(), duration=10.0, timestep=DT, perturbation=push)
-    assert not rb.final_within(old.log.z[-1], rb.DP_EPS)
+    assert not final_within(old.log.z[-1], DP_EPS)
 
 
 def test_abort_hands_a_runaway_swing_up_to_the_recovery():
@@ -116,14 +122,14 @@ def test_abort_hands_a_runaway_swing_up_to_the_recovery():
     first = int(np.argmax(phase == 2))
     assert phase[first] == 2 and r.log.t[first] < c.t_f
     assert np.max(np.abs(r.log.tau[:first])) <= 500.0 + 1e-9
-    assert rb.final_within(r.log.z[-1], rb.DP_EPS)
+    assert final_within(r.log.z[-1], DP_EPS)
     with np.errstate(over="ignore", invalid="ignore"):
         try:
             runaway = simulate(Disturbed(RobustController(), responsiveness=0.1), duration=10.0, timestep=DT)
         except DivergenceError:
             pass
         else:
-            assert not rb.final_within(runaway.log.z[-1], rb.DP_EPS)
+            assert not final_within(runaway.log.z[-1], DP_EPS)
             assert np.max(np.abs(runaway.log.z[-1, 2:])) > 10.0  # still running away at the end
 
 
@@ -132,7 +138,7 @@ def test_reset_and_options():
     simulate(c, duration=5.0, timestep=DT)
     c.reset()
     assert c.mode == 0 and c.recoveries == 0 and c.estimator.delay_steps is None and c.switch is None
-    assert isinstance(rb.build_controller("robust2"), RobustController)
+    assert isinstance(build_controller("robust2"), RobustController)
     with pytest.raises(ParameterError, match="enter must be a finite number > 0"):
         RobustController(enter=0.0)
     with pytest.raises(ParameterError, match="velocity_weight"):
@@ -181,7 +187,7 @@ def test_regressor_is_the_equations_of_motion(rng):
     damping / friction columns add b qdot + c sign(qdot) (independent of how Y is built)."""
     from acrobot_mj.arm import paper_model as dynamics
     from acrobot_mj.arm.params import PAPER
-    from acrobot_mj.controllers.robust2 import regressor
+    from acrobot_mj.controllers.identifier import regressor
 
     p = PAPER.replace(m2=1.3, l2=0.8, J1=0.1)
     z = rng.uniform([-4, -4, -8, -8], [4, 4, 8, 8], (500, 4))
@@ -201,10 +207,10 @@ def test_identifier_recovers_the_simulated_arm():
     0.5 N m of shoulder friction, the fit recovers (a, b, c, d1, d2) to 1 % and the friction to 5 %; it is accepted
     (far better than the nominal model). On the nominal arm it is not (no better than the nominal model)."""
     from acrobot_mj.arm import paper_model as dynamics
-    from acrobot_mj.controllers.robust2 import ModelIdentifier
+    from acrobot_mj.controllers.identifier import ModelIdentifier
 
-    p, _, _ = rb.model_variation("m2l2", 1.2)
-    for params, friction, accept in ((p, (0.5, 0.0), True), (rb.PAPER, (0.0, 0.0), False)):
+    p, _, _ = model_variation("m2l2", 1.2)
+    for params, friction, accept in ((p, (0.5, 0.0), True), (PAPER, (0.0, 0.0), False)):
         r = simulate(RobustController(identify=False), model_error=params, frictionloss=friction, duration=4.0,
                      timestep=DT, compiled=False)
         ident = ModelIdentifier()
@@ -236,25 +242,25 @@ def test_compiled_kernels_are_the_python_formulas(rng):
     from scipy.integrate import solve_ivp
 
     from acrobot_mj.arm import paper_model as dynamics
-    from acrobot_mj.controllers import robust2 as r2
+    from acrobot_mj.controllers import adaptive, estimator
     from acrobot_mj.controllers.paper import damped_pfl_torque, pole_placement_torque
 
-    k = dynamics.coefficients(rb.PAPER)
+    k = dynamics.coefficients(PAPER)
     for _ in range(50):
         z = tuple(float(x) for x in rng.normal(0.0, 2.0, 4))
         taus = rng.normal(0.0, 50.0, int(rng.integers(1, 21)))
         py = z
         for tau in taus:
-            py = r2._rk4_step(py, float(tau), DT, k)
-        assert r2._predict(*z, taus, DT, k) == py
-        assert r2._nominal_rate(*z, float(taus[0]), k) == (z[2], z[3], *r2._accel(z, float(taus[0]), k))
+            py = estimator._rk4_step(py, float(tau), DT, k)
+        assert estimator._predict(*z, taus, DT, k) == py
+        assert estimator.nominal_rate(*z, float(taus[0]), k) == (z[2], z[3], *estimator._accel(z, float(taus[0]), k))
         K, (b1, b2) = tuple(rng.normal(0.0, 100.0, 4)), rng.uniform(0.0, 2.0, 2)
         u = pole_placement_torque(*z, *K)
-        assert r2._balancing_torque(*z, *K, True, k, b1, b2) == damped_pfl_torque(*z, u, k, b1, b2)
-        assert r2._balancing_torque(*z, *K, False, k, b1, b2) == u
-    ode = solve_ivp(lambda t, x: dynamics.state_derivative(x, float(taus[-1]), rb.PAPER), (0.0, DT), z, rtol=1e-12,
+        assert adaptive._balancing_torque(*z, *K, True, k, b1, b2) == damped_pfl_torque(*z, u, k, b1, b2)
+        assert adaptive._balancing_torque(*z, *K, False, k, b1, b2) == u
+    ode = solve_ivp(lambda t, x: dynamics.state_derivative(x, float(taus[-1]), PAPER), (0.0, DT), z, rtol=1e-12,
                     atol=1e-13)
-    np.testing.assert_allclose(r2._predict(*z, taus[-1:], DT, k), ode.y[:, -1], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(estimator._predict(*z, taus[-1:], DT, k), ode.y[:, -1], rtol=0, atol=1e-9)
 
 
 def test_incremental_identifier_equals_the_batch_least_squares():
@@ -263,9 +269,9 @@ def test_incremental_identifier_equals_the_batch_least_squares():
     shoulder friction and three spikes in the angles (their samples trimmed), across a gap in the samples: the same samples kept and the same decision,
     every estimate equal to 1e-10 (relative for the coefficients and residuals, in N m s/rad and N m for the
     damping and the friction, which are near 0)."""
-    from acrobot_mj.controllers.robust2 import ModelIdentifier
+    from acrobot_mj.controllers.identifier import ModelIdentifier
 
-    p, _, _ = rb.model_variation("m2l2", 1.2)
+    p, _, _ = model_variation("m2l2", 1.2)
     r = simulate(RobustController(identify=False), model_error=p, frictionloss=(0.5, 0.0), duration=2.0,
                  timestep=DT, compiled=False)
     q = r.log.z[:, :2].copy()
@@ -295,9 +301,9 @@ def test_closed_loop_with_the_incremental_identifier_is_the_batch_one(monkeypatc
     the log is the log with the batch least squares at every fit, to rounding as the loop carries it (1e-8 rad,
     rad/s), with the same fits accepted and the same phases. (With a measurement delay the balanced loop
     amplifies a 1e-12 difference in the fit e-fold every 0.05 s: no tolerance tells rounding from an error.)"""
-    from acrobot_mj.controllers.robust2 import ModelIdentifier
+    from acrobot_mj.controllers.identifier import ModelIdentifier
 
-    p, _, _ = rb.model_variation("m2l2", 1.2)
+    p, _, _ = model_variation("m2l2", 1.2)
 
     def run():
         c = RobustController()
@@ -322,7 +328,7 @@ def test_identification_in_the_controller_pairs_delayed_measurements_with_their_
     more)."""
     from acrobot_mj.arm import paper_model as dynamics
 
-    p, _, _ = rb.model_variation("m2l2", 1.2)
+    p, _, _ = model_variation("m2l2", 1.2)
     c = RobustController()
     simulate(Disturbed(c, delay_steps=10), model_error=p, duration=5.0, timestep=DT, compiled=False)
     fit = c.identification
@@ -336,14 +342,14 @@ def test_identified_balancer_holds_an_arm_the_nominal_one_cannot():
     on the model identified during the run balances. Without identification the same run fails."""
     from acrobot_mj.arm import paper_model as dynamics
 
-    case = rb.Case("model", "m2l2", 18, 1.2, 0, ())
-    p, _, _ = rb.model_variation("m2l2", 1.2)
+    case = Case("model", "m2l2", 18, 1.2, 0, ())
+    p, _, _ = model_variation("m2l2", 1.2)
     c = RobustController()
-    ok, _, err, _ = rb.run_case(c, case)
+    ok, _, err, _ = run_case(c, case)
     assert ok and c.identification is not None and c.identification.accepted
     assert c.identification.coefficients.d2 == pytest.approx(dynamics.coefficients(p).d2, rel=0.02)
     plain = RobustController(identify=False)
-    assert not rb.run_case(plain, case)[0]
+    assert not run_case(plain, case)[0]
     # the reason: the nominal balancer on the true arm is unstable at the upright
 
     def closed(z):
@@ -355,15 +361,15 @@ def test_identified_balancer_holds_an_arm_the_nominal_one_cannot():
 
 def test_robust2_options_by_name():
     """"robust2:KEY=VALUE,..." builds the variants the README compares; bad options are one clear error each."""
-    old = rb.build_controller("robust2:balancer=lqr,identify=false")
+    old = build_controller("robust2:balancer=lqr,identify=false")
     assert old.balancer == "lqr" and old.identify is False
-    c = rb.build_controller("robust2:torque_limit=1000, leave=none, enter=2e3")
+    c = build_controller("robust2:torque_limit=1000, leave=none, enter=2e3")
     assert c.torque_limit == 1000.0 and c.leave is None and c.enter == 2000.0 and c.balancer == "pfl"
     for spec, msg in (("robust2:identify=maybe", "must be true or false"), ("robust2:colour=red", "KEY one of"),
                       ("robust2:enter=lots", "must be a number"), ("robust2:enter", "KEY=VALUE"),
                       ("robust2:enter=none", "must be a number")):
         with pytest.raises(ParameterError, match=msg):
-            rb.build_controller(spec)
+            build_controller(spec)
 
 
 def test_damped_pfl_torque_makes_the_elbow_acceleration_exact_in_mujoco(rng):
@@ -436,9 +442,9 @@ def test_balancer_designed_on_the_identified_damping_holds_a_damped_shoulder():
     from acrobot_mj.controllers.tvlqr import pfl_linearize
 
     b1 = 1.2
-    case = rb.Case("model", "b1", 16, b1, 0, ())
+    case = Case("model", "b1", 16, b1, 0, ())
     c = RobustController()
-    r = rb.disturbed_run(c, case)
+    r = disturbed_run(c, case)
     assert c.identification is not None and c.identification.accepted
     assert c.identification.damping[0] == pytest.approx(b1, rel=0.05)
     assert c._damping[0] == pytest.approx(c.identification.damping[0])
@@ -447,7 +453,7 @@ def test_balancer_designed_on_the_identified_damping_holds_a_damped_shoulder():
     err = np.abs(np.column_stack([wrap_angle(z[:, 0]), wrap_angle(z[:, 1]), z[:, 2], z[:, 3]])).max()
     assert err < 1e-3
     plain = RobustController(identify_damping=False)
-    assert not rb.run_case(plain, case)[0]
+    assert not run_case(plain, case)[0]
     # the reason: a gain placed without the damping is unstable on the damped feedback-linearized arm
     A, B = pfl_linearize(c.params, np.zeros(4), 0.0, b1)
     for K in (np.array(plain._Kb_nominal), np.array(plain._Kb)):
@@ -458,7 +464,7 @@ def test_balancer_designed_on_the_identified_damping_holds_a_damped_shoulder():
     with pytest.raises(ParameterError, match="retune_every"):
         RobustController(retune_every=-1.0)
     assert RobustController(retune_every=None).retune_every is None
-    from acrobot_mj.controllers.robust2 import ModelIdentifier
+    from acrobot_mj.controllers.identifier import ModelIdentifier
     with pytest.raises(ParameterError, match="floor must be a finite number > 0"):
         ModelIdentifier(floor=0.0)
 
@@ -469,7 +475,7 @@ def test_critical_shoulder_damping_leaves_an_uncontrollable_unstable_mode():
     the mode is controllable, and gains placed at the paper's poles grow without bound as beta approaches it;
     a gain placed below it is unstable above it and vice versa."""
     from acrobot_mj.controllers.paper import PAPER_POLES, place_gain
-    from acrobot_mj.controllers.robust2 import critical_shoulder_damping
+    from acrobot_mj.controllers.adaptive import critical_shoulder_damping
     from acrobot_mj.controllers.tvlqr import pfl_linearize
 
     p = RobustController().params

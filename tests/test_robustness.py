@@ -8,7 +8,12 @@ import pytest
 
 from acrobot_mj import ParameterError
 from acrobot_mj.arm import paper_model as dynamics
-from acrobot_mj.studies import robustness as rb
+from acrobot_mj.studies.robustness.cases import CATEGORIES, DAMPING_MAX, Case, cases, levels, model_variation
+from acrobot_mj.studies.robustness.report import score_table
+from acrobot_mj.studies.robustness.runs import (ControllerFactory, build_controller, check_controller, delay_steps,
+                                                disturbed_run, run_benchmark, run_case)
+from acrobot_mj.studies.robustness.scores import DP_EPS, BenchmarkResult, final_within, score_category
+from acrobot_mj.studies.robustness.setup import DAMPING_SCALE, DEFAULT_SETUP, MODEL_VARIABLES, TORQUE_SCALE, Setup
 from acrobot_mj.cli import main
 from acrobot_mj.arm.params import PAPER
 
@@ -17,9 +22,9 @@ def test_torque_scale_is_the_ratio_of_the_largest_gravity_torques():
     # ours: (m1 l1 + m2 L1 + m2 l2) g = (0.5 + 1 + 1) 9.8; theirs (design C.1): (m1 r1 + m2 l1 + m2 r2) g
     theirs = (0.5234602302310271 * 0.2 + 0.6255677234174437 * (0.2 + 0.25569305436052964)) * 9.81
     assert theirs == pytest.approx(3.8235, abs=1e-4)
-    assert rb.TORQUE_SCALE == pytest.approx(24.5 / theirs, rel=1e-12)
-    assert round(rb.TORQUE_SCALE, 3) == 6.408
-    assert rb.DAMPING_SCALE == pytest.approx(rb.TORQUE_SCALE * math.sqrt(6.0))
+    assert TORQUE_SCALE == pytest.approx(24.5 / theirs, rel=1e-12)
+    assert round(TORQUE_SCALE, 3) == 6.408
+    assert DAMPING_SCALE == pytest.approx(TORQUE_SCALE * math.sqrt(6.0))
 
 
 @pytest.mark.parametrize("f", [0.75, 0.9, 1.1, 1.25])
@@ -35,77 +40,77 @@ def test_model_variations_change_the_equations_of_motion_as_stated(f):
         "J2": (a + (f - 1) * pivot2, b, c + (f - 1) * pivot2, d1, d2),
     }
     for var, coeffs in expected.items():
-        p, damping, friction = rb.model_variation(var, f)
+        p, damping, friction = model_variation(var, f)
         np.testing.assert_allclose(dynamics.coefficients(p), coeffs, rtol=1e-12, err_msg=var)
         assert (p.L1, p.L2, p.g) == (PAPER.L1, PAPER.L2, PAPER.g)
         assert damping == (0.0, 0.0) and friction == (0.0, 0.0)
     # m1 l1 is the mass of link 1 (l1 kept) and m2 is the mass of link 2 (l2 kept) where that is a valid arm
-    assert rb.model_variation("m1l1", f)[0].m1 == pytest.approx(f) and rb.model_variation("m1l1", f)[0].l1 == 0.5
-    assert rb.model_variation("m2", f)[0].m2 == pytest.approx(f) and rb.model_variation("m2", f)[0].l2 == pytest.approx(1.0)
+    assert model_variation("m1l1", f)[0].m1 == pytest.approx(f) and model_variation("m1l1", f)[0].l1 == 0.5
+    assert model_variation("m2", f)[0].m2 == pytest.approx(f) and model_variation("m2", f)[0].l2 == pytest.approx(1.0)
 
 
 def test_damping_and_friction_go_to_the_named_joint_only():
-    assert rb.model_variation("b1", 0.5) == (PAPER, (0.5, 0.0), (0.0, 0.0))
-    assert rb.model_variation("c2", 0.7) == (PAPER, (0.0, 0.0), (0.0, 0.7))
-    np.testing.assert_allclose(rb.levels("model", 21, variable="b2")[[0, -1]], [0.0, 0.1 * rb.DAMPING_SCALE])
-    np.testing.assert_allclose(rb.levels("model", 21, variable="c1")[[0, -1]], [0.0, 0.2 * rb.TORQUE_SCALE])
+    assert model_variation("b1", 0.5) == (PAPER, (0.5, 0.0), (0.0, 0.0))
+    assert model_variation("c2", 0.7) == (PAPER, (0.0, 0.0), (0.0, 0.7))
+    np.testing.assert_allclose(levels("model", 21, variable="b2")[[0, -1]], [0.0, 0.1 * DAMPING_SCALE])
+    np.testing.assert_allclose(levels("model", 21, variable="c1")[[0, -1]], [0.0, 0.2 * TORQUE_SCALE])
     with pytest.raises(ParameterError, match="unknown model variable 'I1'; allowed"):
-        rb.model_variation("I1", 1.0)
+        model_variation("I1", 1.0)
 
 
 def test_cases_count_and_seed_like_the_leaderboard():
-    assert len(rb.cases("model")) == 9 * 21
-    vel = rb.cases("velocity_noise")
+    assert len(cases("model")) == 9 * 21
+    vel = cases("velocity_noise")
     assert len(vel) == 21 * 10 and len({c.seed for c in vel}) == 210
-    assert len(rb.cases("torque_noise", n_levels=5, reps=3)) == 15
-    assert len(rb.cases("delay")) == 21 and len(rb.cases("perturbation")) == 50
-    np.testing.assert_allclose([c.value for c in rb.cases("torque_response")], np.linspace(0.1, 2.0, 21))
-    assert [c.seed for c in rb.cases("perturbation", seed=3)] == [c.seed for c in rb.cases("perturbation", seed=3)]
-    assert rb.cases("perturbation", seed=3)[0].seed != rb.cases("perturbation", seed=4)[0].seed
+    assert len(cases("torque_noise", n_levels=5, reps=3)) == 15
+    assert len(cases("delay")) == 21 and len(cases("perturbation")) == 50
+    np.testing.assert_allclose([c.value for c in cases("torque_response")], np.linspace(0.1, 2.0, 21))
+    assert [c.seed for c in cases("perturbation", seed=3)] == [c.seed for c in cases("perturbation", seed=3)]
+    assert cases("perturbation", seed=3)[0].seed != cases("perturbation", seed=4)[0].seed
     with pytest.raises(ParameterError, match="unknown category 'noise'; allowed"):
-        rb.cases("noise")
+        cases("noise")
 
 
 def test_success_is_strict_and_wraps_angles():
-    eps = rb.DP_EPS
-    assert rb.final_within((2 * math.pi + 0.3, -2 * math.pi, 0.9, -0.9), eps)
-    assert not rb.final_within((0.35, 0.0, 0.0, 0.0), eps)  # strict, as theirs
-    assert not rb.final_within((0.0, 0.0, 0.0, 1.0), eps)
-    assert not rb.final_within((math.pi, 0.0, 0.0, 0.0), eps)
+    eps = DP_EPS
+    assert final_within((2 * math.pi + 0.3, -2 * math.pi, 0.9, -0.9), eps)
+    assert not final_within((0.35, 0.0, 0.0, 0.0), eps)  # strict, as theirs
+    assert not final_within((0.0, 0.0, 0.0, 1.0), eps)
+    assert not final_within((math.pi, 0.0, 0.0, 0.0), eps)
 
 
 def test_scoring_rules():
-    cs = rb.cases("velocity_noise", n_levels=3, reps=4)
+    cs = cases("velocity_noise", n_levels=3, reps=4)
     # level 0: 4/4, level 1: 2/4 (not > half), level 2: 3/4
     ok = [True] * 4 + [True, True, False, False] + [True, False, True, True]
-    s = rb.score_category("velocity_noise", cs, [(x, False, None, None) for x in ok])
+    s = score_category("velocity_noise", cs, [(x, False, None, None) for x in ok])
     assert s.score == pytest.approx(2 / 3) and s.strict_score == 0.0
     assert s.curves[""]["success"] == [1.0, 0.5, 0.75]
-    cs = rb.cases("delay", n_levels=4)
-    s = rb.score_category("delay", cs, [(x, x, None, None) for x in (True, True, True, False)])
+    cs = cases("delay", n_levels=4)
+    s = score_category("delay", cs, [(x, x, None, None) for x in (True, True, True, False)])
     assert s.score == 0.75 and s.strict_score == 0.75
     # the peak torques: median and max over the successful runs (a failure's or a divergence's left out)
-    s = rb.score_category("delay", cs, [(True, True, [0.0] * 4, 10.0), (True, True, [0.0] * 4, 30.0),
+    s = score_category("delay", cs, [(True, True, [0.0] * 4, 10.0), (True, True, [0.0] * 4, 30.0),
                                         (False, False, [1.0] * 4, 900.0), (False, False, None, None)])
     assert s.peak_torque == (20.0, 30.0) and s.as_dict()["peak_torque"] == [20.0, 30.0]
-    none = rb.score_category("delay", cs, [(False, False, None, None)] * 4)
+    none = score_category("delay", cs, [(False, False, None, None)] * 4)
     assert none.peak_torque == (None, None)
-    both = rb.BenchmarkResult("x", {"delay": s, "torque_response": none}, 0.0, 0.0)
-    assert both.peak_torque == (20.0, 30.0) and "| 20 / 30 |" in rb.score_table({"x": both})
-    assert rb.score_table({"y": rb.BenchmarkResult("y", {"delay": none}, 0.0, 0.0)}).endswith("| - |")
+    both = BenchmarkResult("x", {"delay": s, "torque_response": none}, 0.0, 0.0)
+    assert both.peak_torque == (20.0, 30.0) and "| 20 / 30 |" in score_table({"x": both})
+    assert score_table({"y": BenchmarkResult("y", {"delay": none}, 0.0, 0.0)}).endswith("| - |")
 
 
 def test_nominal_and_delayed_runs_of_the_baseline():
     from acrobot_mj.controllers.energy import SpongController
 
     c = SpongController()
-    nominal = rb.Case("delay", "", 0, 0.0, 0, ())
-    ok, strict, err, peak = rb.run_case(c, nominal)
+    nominal = Case("delay", "", 0, 0.0, 0, ())
+    ok, strict, err, peak = run_case(c, nominal)
     assert ok and strict and max(abs(x) for x in err) < 1e-3
     assert 19.0 < peak <= c.torque_limit  # the baseline saturates at its 20 N m during the swing-up
     # a delayed run differs from the nominal one only after the delay has acted
-    r0 = rb.disturbed_run(c, nominal, duration=1.0)
-    r1 = rb.disturbed_run(c, rb.Case("delay", "", 1, 0.02, 0, ()), duration=1.0)
+    r0 = disturbed_run(c, nominal, duration=1.0)
+    r1 = disturbed_run(c, Case("delay", "", 1, 0.02, 0, ()), duration=1.0)
     diff = np.flatnonzero(np.any(r0.log.z != r1.log.z, axis=1))
     assert diff.size and r0.log.t[diff[0]] > 0.0
 
@@ -138,8 +143,8 @@ def test_controllers_by_name():
     from acrobot_mj.controllers.tvlqr import TVLQRController
     from acrobot_mj.studies.search import BEST_KNOWN
 
-    assert isinstance(rb.build_controller("robust"), TVLQRController)
-    best = rb.build_controller("search-best")
+    assert isinstance(build_controller("robust"), TVLQRController)
+    best = build_controller("search-best")
     assert isinstance(best, HybridController)
     assert (best.trajectory.p1, best.trajectory.p2, best.trajectory.p3) == pytest.approx(BEST_KNOWN)
 
@@ -185,7 +190,7 @@ def test_readme_robustness_table_is_the_committed_full_run():
                 assert (median, top) == tuple(round(x) for x in data[name]["peak_torque"])
     sweep = json.loads((root / "docs" / "robustness" / "leave_sweep" / "robustness.json").read_text())["controllers"]
     assert max(sweep, key=lambda name: sweep[name]["overall"]) == "robust2"  # the default is the sweep's best
-    assert rb.build_controller("robust2").leave == 1e6 and "robust2:leave=3e4" in sweep
+    assert build_controller("robust2").leave == 1e6 and "robust2:leave=3e4" in sweep
     main = (root / "docs" / "robustness" / "robustness.md").read_text().strip().splitlines()
     variants = (root / "docs" / "robustness" / "variants" / "robustness.md").read_text().strip().splitlines()
     assert variants[-1] == [row for row in main if row.startswith("| robust2 |")][0]
@@ -217,8 +222,6 @@ def test_robustness_starts_no_more_workers_than_runs(monkeypatch):
     """--jobs 8 for 2 runs: the local Dask cluster gets 2 workers, not 8 idle ones."""
     import distributed
 
-    from acrobot_mj.studies import robustness
-
     started = []
 
     class Asked(Exception):
@@ -230,8 +233,8 @@ def test_robustness_starts_no_more_workers_than_runs(monkeypatch):
 
     monkeypatch.setattr(distributed, "LocalCluster", cluster)
     with pytest.raises(Asked):
-        robustness.run_benchmark({"paper": robustness.ControllerFactory("paper")}, categories=["delay"], n_levels=2, jobs=8,
-                                 duration=1.0)
+        run_benchmark({"paper": ControllerFactory("paper")}, categories=["delay"], n_levels=2, jobs=8,
+                      duration=1.0)
     assert started == [2]
 
 
@@ -239,29 +242,29 @@ def test_robustness_starts_no_more_workers_than_runs(monkeypatch):
 
 
 def test_the_default_setup_is_the_paper_arm_scaled():
-    s = rb.Setup.of("paper")
-    assert s == rb.DEFAULT_SETUP and s.params == PAPER and s.torque_limit is None
-    assert (s.torque_scale, s.damping_scale) == (rb.TORQUE_SCALE, rb.DAMPING_SCALE)
-    for cat in rb.CATEGORIES:
-        for var in (rb.MODEL_VARIABLES if cat == "model" else (None,)):
-            np.testing.assert_array_equal(rb.levels(cat, 21, variable=var, setup=s), rb.levels(cat, 21, variable=var))
-    np.testing.assert_array_equal(rb.levels("model", 21, variable="b2"), np.linspace(0.0, rb.DAMPING_MAX, 21))
-    np.testing.assert_array_equal(rb.levels("torque_noise", 21), np.linspace(0.0, 1.1 * rb.TORQUE_SCALE, 21))
+    s = Setup.of("paper")
+    assert s == DEFAULT_SETUP and s.params == PAPER and s.torque_limit is None
+    assert (s.torque_scale, s.damping_scale) == (TORQUE_SCALE, DAMPING_SCALE)
+    for cat in CATEGORIES:
+        for var in (MODEL_VARIABLES if cat == "model" else (None,)):
+            np.testing.assert_array_equal(levels(cat, 21, variable=var, setup=s), levels(cat, 21, variable=var))
+    np.testing.assert_array_equal(levels("model", 21, variable="b2"), np.linspace(0.0, DAMPING_MAX, 21))
+    np.testing.assert_array_equal(levels("torque_noise", 21), np.linspace(0.0, 1.1 * TORQUE_SCALE, 21))
 
 
 def test_unscaled_levels_are_theirs():
-    u = rb.Setup.of("paper", unscaled=True)
+    u = Setup.of("paper", unscaled=True)
     n = 21  # benchmark_controller.py @ 699c9349: every list is np.linspace(..., N_var = 21)
     theirs = {("model", "b1"): (-0.1, 0.1), ("model", "c2"): (-0.2, 0.2), ("model", "m2"): (0.75, 1.25),
               ("velocity_noise", None): (0.0, 0.5), ("torque_noise", None): (0.0, 1.1),
               ("torque_response", None): (0.1, 2.0), ("delay", None): (0.0, 0.04)}
     for (cat, var), (lo, hi) in theirs.items():
-        np.testing.assert_array_equal(rb.levels(cat, n, variable=var, setup=u), np.linspace(lo, hi, n))
+        np.testing.assert_array_equal(levels(cat, n, variable=var, setup=u), np.linspace(lo, hi, n))
     assert (u.torque_scale, u.damping_scale) == (1.0, 1.0)
     # their delay: int(delay / dt) steps, truncated; at their 21 levels and 2 ms the same as rounded
-    assert rb.delay_steps(0.0059, 0.002, unscaled=True) == 2 and rb.delay_steps(0.0059, 0.002) == 3
-    for d in rb.levels("delay", n, setup=u):
-        assert rb.delay_steps(d, 0.002, unscaled=True) == rb.delay_steps(d, 0.002)
+    assert delay_steps(0.0059, 0.002, unscaled=True) == 2 and delay_steps(0.0059, 0.002) == 3
+    for d in levels("delay", n, setup=u):
+        assert delay_steps(d, 0.002, unscaled=True) == delay_steps(d, 0.002)
 
 
 class _Sum:
@@ -300,25 +303,25 @@ def test_an_arm_with_a_torque_limit_clips_the_applied_torque(tmp_path):
 
     path = tmp_path / "limited.toml"
     path.write_text(to_toml(ARMS["paper"]).replace('joint = "active"', 'joint = "active"\ntorque_limit = 7.5'))
-    s = rb.Setup.of(str(path))
-    assert s.torque_limit == 7.5 and s.params == PAPER and s != rb.DEFAULT_SETUP
+    s = Setup.of(str(path))
+    assert s.torque_limit == 7.5 and s.params == PAPER and s != DEFAULT_SETUP
 
     def push(t, z):
         return 100.0
 
-    r = rb.disturbed_run(push, rb.Case("delay", "", 0, 0.0, 0, ()), duration=0.2, setup=s)
+    r = disturbed_run(push, Case("delay", "", 0, 0.0, 0, ()), duration=0.2, setup=s)
     np.testing.assert_array_equal(r.log.tau[:-1], 7.5)  # clipped, as their simulator clips to the limit
 
 
 def test_model_friction_unscaled_uses_their_law_on_the_named_joint():
     from acrobot_mj.controllers.energy import SpongController
 
-    u = rb.Setup.of("paper", unscaled=True)
+    u = Setup.of("paper", unscaled=True)
     c = SpongController()
-    runs = {v: rb.disturbed_run(c, rb.Case("model", "c1", 0, v, 0, ()), duration=1.0, setup=u).log.z
+    runs = {v: disturbed_run(c, Case("model", "c1", 0, v, 0, ()), duration=1.0, setup=u).log.z
             for v in (-0.2, 0.0, 0.2)}
     assert np.max(np.abs(runs[0.2] - runs[0.0])) > 1e-4 and np.max(np.abs(runs[-0.2] - runs[0.0])) > 1e-4
-    np.testing.assert_array_equal(runs[0.0], rb.disturbed_run(c, rb.Case("delay", "", 0, 0.0, 0, ()),
+    np.testing.assert_array_equal(runs[0.0], disturbed_run(c, Case("delay", "", 0, 0.0, 0, ()),
                                                                duration=1.0).log.z)  # cf = 0: the nominal run
 
 
@@ -343,10 +346,10 @@ def test_cli_robustness_on_another_arm_unscaled(capsys, tmp_path):
 
 
 def test_a_controller_for_another_arm_is_refused():
-    s = rb.Setup.of("paper-printed")
+    s = Setup.of("paper-printed")
     with pytest.raises(ParameterError, match="designed for another arm"):
-        rb.check_controller(rb.build_controller("spong"), "spong", s)
-    rb.check_controller(rb.build_controller("spong", s.arm), "spong", s)
+        check_controller(build_controller("spong"), "spong", s)
+    check_controller(build_controller("spong", s.arm), "spong", s)
 
 
 def test_the_readme_robustness_paragraph_quotes_the_committed_runs():
@@ -363,7 +366,7 @@ def test_the_readme_robustness_paragraph_quotes_the_committed_runs():
     limited = json.loads((root / "docs" / "robustness" / "torque_limit_280" / "robustness.json").read_text())
     lim = limited["controllers"]["robust2:torque_limit=280"]
     assert max(lim["categories"], key=lambda c: lim["categories"][c]["peak_torque"][1]) == "torque_response"
-    nominal = rb.build_controller("paper")
+    nominal = build_controller("paper")
     from acrobot_mj.sim.runner import simulate
 
     peak = simulate(nominal, duration=10.0).summary.peak_torque

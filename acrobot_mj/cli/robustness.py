@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from acrobot_mj.cli._format import show_progress, number
 
-from acrobot_mj.studies.robustness import CATEGORIES, CONTROLLER_NAMES, ROBUST2_OPTIONS, Setup, ControllerFactory, check_controller, category_named, default_cores, output_paths, replot, run_benchmark, score_table, write_outputs
+from acrobot_mj.studies.spec import ROBUST2_OPTIONS
+from acrobot_mj.studies.robustness.cases import CATEGORIES, category_named
+from acrobot_mj.studies.robustness.report import output_paths, replot, score_table, write_outputs
+from acrobot_mj.studies.robustness.runs import CONTROLLER_NAMES, ControllerFactory, check_controller, default_cores, run_benchmark
+from acrobot_mj.studies.robustness.setup import Setup
 from acrobot_mj.cli._common import print_json, SEED_MAX, int_in, add_format_arg, add_scheduler_arg
 
 def _outputs(args) -> list:

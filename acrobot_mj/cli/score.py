@@ -4,7 +4,8 @@ from __future__ import annotations
 from acrobot_mj.cli._common import print_json
 from acrobot_mj.files import atomic_write
 from acrobot_mj.studies.leaderboard import leaderboard_markdown, read_page, score_runs, splice_table, their_entries
-from acrobot_mj.studies.robustness import read_json, Setup
+from acrobot_mj.studies.robustness.report import read_json
+from acrobot_mj.studies.robustness.setup import Setup
 
 
 def _outputs(args) -> list:
@@ -13,7 +14,7 @@ def _outputs(args) -> list:
 
 def _robustness_rows(path) -> dict:
     """The ``controllers`` of a ``robustness.json`` written by ``acrobot-mj robustness --out-dir``
-    (:func:`acrobot_mj.studies.robustness.read_json`): name -> ``{"overall", "categories": {c: {"score"}}}``."""
+    (:func:`acrobot_mj.studies.robustness.report.read_json`): name -> ``{"overall", "categories": {c: {"score"}}}``."""
     return read_json(path)["controllers"]
 
 

@@ -19,7 +19,7 @@ the plan and adds the missing feedback:
    placement (19).
 
 The measurements behind the defaults, and what was tried and dropped, are in ``docs/research/log.md``. The
-second robust variant, built on this one, is :mod:`acrobot_mj.controllers.robust2`.
+second robust variant, built on this one, is :mod:`acrobot_mj.controllers.adaptive`.
 
 At the nominal model the closed loop follows the paper's (26) run (switch at t_f = 4.108 s, the same peak torque).
 The switch is taken at the planned time t_f (latched, recorded in :attr:`TVLQRController.switch`), not by the box

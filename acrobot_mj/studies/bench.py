@@ -31,7 +31,8 @@ import time
 import numpy as np
 from acrobot_mj.arm.params import INITIAL_STATE
 from acrobot_mj.controllers.paper import HybridController
-from acrobot_mj.studies import robustness, search
+from acrobot_mj.studies import search
+from acrobot_mj.studies.robustness import runs as robustness
 from acrobot_mj.studies.parallel import Engine, cores
 from acrobot_mj.viz.options import HEIGHT, WIDTH
 from acrobot_mj.viz.video_speed import benchmark_fps
@@ -79,7 +80,7 @@ def closed_loop_steps_per_s(steps: int = 10000, repeats: int = 5, *, compiled: b
 
 
 def robustness_runs_per_s(*, size: float = 1.0) -> float:
-    """Runs per second of :func:`acrobot_mj.studies.robustness.run_benchmark` (the paper's controller, delay and
+    """Runs per second of :func:`acrobot_mj.studies.robustness.runs.run_benchmark` (the paper's controller, delay and
     torque response, ``max(2, 5 size)`` levels each, 10 s runs (1 s below size 1); in this process, the
     controller built before the timing)."""
     n = max(2, int(5 * size))

@@ -29,7 +29,8 @@ import numpy as np
 
 from acrobot_mj.errors import ParameterError, AcrobotError
 from acrobot_mj.arm.paper_model import tip_position
-from acrobot_mj.studies.robustness import Setup, check_controller, nominal_run
+from acrobot_mj.studies.robustness.runs import check_controller, nominal_run
+from acrobot_mj.studies.robustness.setup import Setup
 from acrobot_mj.studies.spec import make
 
 __all__ = ["V2_WEIGHTS", "V2_NORMALIZE", "SWINGUP_HEIGHT", "DURATION", "TIMESTEP", "Criteria", "swingup_time",
@@ -139,7 +140,7 @@ def score_v2(c: Criteria, *, weights=V2_WEIGHTS, normalize=V2_NORMALIZE) -> floa
 def score_runs(specs, *, arm=None, duration: float = DURATION, timestep: float = TIMESTEP) -> dict:
     """Run each controller spec of :mod:`acrobot_mj.studies.spec`, built for ``arm`` (a built-in name, a TOML
     path or an Arm; default the paper's), for ``duration`` [s] at ``timestep`` [s] from hanging at rest on that arm
-    (:func:`acrobot_mj.studies.robustness.nominal_run`: its damping and friction, and its elbow torque limit clipping
+    (:func:`acrobot_mj.studies.robustness.runs.nominal_run`: its damping and friction, and its elbow torque limit clipping
     the applied torque, as their simulator does); returns
     spec -> ``{"label", "criteria", "score", "peak_torque"}``. A run that diverges scores 0 (criteria None)."""
     setup = Setup.of(arm)

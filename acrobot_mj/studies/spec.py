@@ -39,7 +39,7 @@ from acrobot_mj.arm.builtin import arm_from, DEFAULT
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.planned import Plan, PlannedController
-from acrobot_mj.controllers.robust2 import RobustController
+from acrobot_mj.controllers.adaptive import RobustController
 from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 from acrobot_mj.controllers.tvlqr import TVLQRController
 
