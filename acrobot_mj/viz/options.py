@@ -23,7 +23,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["WIDTH", "HEIGHT", "FPS", "PANEL_WIDTH", "PANEL_HEIGHT", "CAMERA", "TRAIL", "MIN_SIZE", "MAX_SIZE",
            "MAX_FPS", "KEY_TIMES", "check_options", "frame_times", "key_times"]
 
-WIDTH, HEIGHT = 768, 432  #: default frame size [pixels] (16:9; the pixels of 640 x 480 within 8 %, so the render speed is kept)
+WIDTH, HEIGHT = 768, 432  #: default frame size [pixels] (16:9)
 PANEL_WIDTH, PANEL_HEIGHT = 384, 432  #: default panel size of :func:`render_side_by_side` [pixels] (two: 16:9)
 FPS = 30.0  #: default frame rate [frames/s]
 CAMERA = "side"  #: default camera (frames the whole 3 m arm in every pose)

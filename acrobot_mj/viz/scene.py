@@ -16,8 +16,7 @@ from acrobot_mj.viz.options import CAMERA
 __all__ = ["scene_model"]
 
 # the render-only scene (scene_model); colours are sRGB in [0, 1]
-WALL_RGB = (0.70, 0.72, 0.76)  #: the back wall's material (lit by the model's lights; no texture, no skybox: in software
-#: OpenGL either costs more than the whole arm)
+WALL_RGB = (0.70, 0.72, 0.76)  #: the back wall's material (lit by the model's lights; no texture, no skybox)
 WALL_BEHIND = 0.7  #: the wall is this many camera distances behind the arm's plane
 WALL_ASPECT = 3.0  #: the wall fills frames up to this width / height
 FLOOR_RGB = (0.90, 0.91, 0.92)  #: floor colour
@@ -38,7 +37,7 @@ def scene_model(arm, *, fixed_cameras: bool = False) -> "mujoco.MjModel":
     grid every GRID_STEP [m] up to the wall, a stand from the floor up to the shoulder behind the arm, and a faint
     ghost of the arm at ``q = 0`` (the upright target) GHOST_DEPTH [m] behind the arm's plane. The arm's bodies,
     joints and inertias are those of the physics model, so its mass matrix, bias forces and accelerations are the
-    same bit for bit. The wall replaces the skybox, which costs more than the whole arm in software OpenGL.
+    same bit for bit. The wall replaces the skybox.
     ``fixed_cameras`` as in :func:`~acrobot_mj.arm.mjcf.mjcf` (the two-link models of
     :func:`acrobot_mj.arm.model.mjcf` keep the paper's framing).
     """

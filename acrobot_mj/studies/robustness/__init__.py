@@ -14,13 +14,13 @@ simulates another arm (a model error), the others change the signal path:
   runs over all 9 x 21.
 * ``velocity_noise``: Gaussian noise on the measured q1dot, q2dot, sigma = 0 ... 0.5 rad/s; 10 runs per level;
   a level passes when more than half its runs succeed; score = passing levels / levels.
-* ``torque_noise``: Gaussian noise on the applied torque, sigma = 0 ... 1.1 N m x :data:`TORQUE_SCALE`; 10 runs
+* ``torque_noise``: Gaussian noise on the applied torque, sigma = 0 ... 1.1 N m x ``TORQUE_SCALE``; 10 runs
   per level; scored like velocity noise.
 * ``torque_response``: first-order response ``tau = tau_last + k (tau_c - tau_last)``, k = 0.1 ... 2.0; 1 run per
   level; score = successes / runs.
 * ``delay``: measurement delay 0 ... 0.04 s (whole physics steps); 1 run per level; successes / runs.
 * ``perturbation``: 50 random profiles of 6 Gaussian torque pulses (3 on each joint, the passive one too),
-  |a| = 0.5 ... 5 N m x :data:`TORQUE_SCALE`, sigma = 0.05 ... 0.1 s; successes / runs.
+  |a| = 0.5 ... 5 N m x ``TORQUE_SCALE``, sigma = 0.05 ... 0.1 s; successes / runs.
 
 Departures from theirs (each also in the docstring of the piece it concerns):
 

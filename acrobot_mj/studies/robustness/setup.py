@@ -33,6 +33,7 @@ from acrobot_mj.arm.double_pendulum import benchmark_arm
 
 __all__ = ["TORQUE_SCALE", "TIME_SCALE", "DAMPING_SCALE", "MODEL_VARIABLES", "scales", "Setup", "DEFAULT_SETUP"]
 
+
 def _dp_params() -> AcrobotParams:
     """Their design C.1 arm (:func:`acrobot_mj.arm.double_pendulum.benchmark_arm`) as AcrobotParams."""
     return benchmark_arm().to_params(inertial_only=True)
