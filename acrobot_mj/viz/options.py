@@ -24,7 +24,7 @@ __all__ = ["WIDTH", "HEIGHT", "FPS", "PANEL_WIDTH", "PANEL_HEIGHT", "CAMERA", "T
            "MAX_FPS", "KEY_TIMES", "check_options", "frame_times", "key_times"]
 
 WIDTH, HEIGHT = 768, 432  #: default frame size [pixels] (16:9)
-PANEL_WIDTH, PANEL_HEIGHT = 384, 432  #: default panel size of :func:`render_side_by_side` [pixels] (two: 16:9)
+PANEL_WIDTH, PANEL_HEIGHT = 384, 432  #: default panel size of a side-by-side video [pixels] (two: 16:9)
 FPS = 30.0  #: default frame rate [frames/s]
 CAMERA = "side"  #: default camera (frames the whole 3 m arm in every pose)
 TRAIL = 1.5  #: default length of the endpoint trail [s]
