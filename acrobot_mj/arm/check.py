@@ -23,7 +23,8 @@ from acrobot_mj.arm.paper_check import (ANGLE_RANGE, MAX_SAMPLES, TORQUE_RANGE, 
 from acrobot_mj.errors import ParameterError
 from . import dynamics
 from .description import ACTIVE, JOINT_KINDS, Arm, Link
-from .mjcf import load, names
+from .mjcf import names
+from .model import load
 
 __all__ = ["ArmCheckReport", "run_arm_checks", "random_states", "energy_drift", "mujoco_linearization",
            "random_arm"]

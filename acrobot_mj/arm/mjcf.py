@@ -27,7 +27,7 @@ from acrobot_mj.errors import ParameterError
 from .builtin import ARMS
 from .description import Arm
 
-__all__ = ["INTEGRATORS", "Names", "names", "mjcf", "load", "model_file", "packaged_model_path", "write_models"]
+__all__ = ["INTEGRATORS", "Names", "names", "mjcf", "model_file", "packaged_model_path", "write_models"]
 
 INTEGRATORS = {
     "RK4": mujoco.mjtIntegrator.mjINT_RK4,
@@ -214,11 +214,3 @@ def write_models(folder) -> list:
             paths.append(path)
     return paths
 
-
-def load(arm: Arm, *, timestep: float = 1e-3, integrator: str = "RK4") -> mujoco.MjModel:
-    """Compile :func:`mjcf` of ``arm``; MuJoCo's refusal becomes a ParameterError (one line)."""
-    xml = mjcf(arm, timestep=timestep, integrator=integrator)
-    try:
-        return mujoco.MjModel.from_xml_string(xml)
-    except ValueError as exc:  # e.g. an inertia below MuJoCo's mjMINVAL
-        raise ParameterError(f"MuJoCo cannot compile the arm {arm.name!r}: {str(exc).splitlines()[0]}") from None

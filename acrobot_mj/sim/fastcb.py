@@ -146,9 +146,9 @@ class CompiledBinding:
     """The compiled callback of one (controller, MjData) pair; see :func:`acrobot_mj.sim.runner.bound`.
 
     ``controller``: a :class:`~acrobot_mj.controllers.planned.PlannedController` on the arm of the model, whose
-    joints and motors are at ``qpos``, ``dof``, ``actuators``; or the paper's
-    :class:`~acrobot_mj.controllers.paper.HybridController` on the paper's model (its :attr:`planned` runs, at
-    the addresses of :class:`~acrobot_mj.arm.model.Handles`).
+    joints and motors are at ``qpos``, ``dof``, ``actuators`` (default: :class:`~acrobot_mj.arm.model.Handles`
+    of the model and the controller's arm); or the paper's :class:`~acrobot_mj.controllers.paper.HybridController`
+    (its :attr:`planned` runs).
 
     Attributes:
       log: (capacity, :func:`arm_log_columns`) array filled by the callback, one row per step: t, q, qdot, tau,
@@ -164,8 +164,10 @@ class CompiledBinding:
             raise ParameterError(f"no compiled callback for {what}; only the paper's method"
                                  " (HybridController, PlannedController) has one (use compiled=False)")
         if isinstance(controller, HybridController):
-            h = Handles.of(model)
-            controller, qpos, dof, actuators = controller.planned, h.qpos, h.dof, [h.actuator]
+            controller = controller.planned
+        if qpos is None:
+            h = Handles.of(model, controller.arm)
+            qpos, dof, actuators = h.qpos, h.dof, h.actuators
         self.dispatch = _dispatcher(data_offsets(data))
         self.pointer = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(self.dispatch.address)
         self.model, self.data, self.controller = model, data, controller

@@ -1,8 +1,9 @@
-"""Run a controller as MuJoCo's control callback, safely, and log the closed loop.
+"""Run a controller on any arm as MuJoCo's control callback, safely, and log the closed loop.
 
-``mujoco.set_mjcb_control`` is process-global and MuJoCo calls it at every RK4 stage (with ``d.time`` at the
-stage time) and at every ``mj_forward``. :func:`installed` therefore registers a controller for one
-``MjData`` only: a single dispatcher routes each call to the controller bound to the ``MjData`` it is called
+One runner for every :class:`~acrobot_mj.arm.description.Arm` (the paper's Acrobot is its n = 2 case):
+:func:`simulate`. ``mujoco.set_mjcb_control`` is process-global and MuJoCo calls it at every RK4 stage (with
+``d.time`` at the stage time) and at every ``mj_forward``. :func:`installed` therefore registers a controller for
+one ``MjData`` only: a single dispatcher routes each call to the controller bound to the ``MjData`` it is called
 for (other ``MjData`` fall through to whatever callback was installed before), and the previous callback is
 restored when the last binding exits -- also when the body raises.
 """
@@ -10,66 +11,61 @@ restored when the last binding exits -- also when the body raises.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Iterator
 
 import mujoco
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
-from acrobot_mj.controllers.paper import wrap_angle
-from acrobot_mj.controllers.protocol import acrobot_torque, as_controller, phases_of
-from acrobot_mj.errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
-from acrobot_mj.files import atomic_write, check_writable  # noqa: F401 - part of this module's API
-from acrobot_mj.sim.actuation import applied_torque
-from acrobot_mj.sim.logfile import (TWO_LINK_COLUMNS, build, command_columns, qualified_name, read_log,  # noqa: F401
-                                    run_metadata, save_log)
-from acrobot_mj.arm.model import (CALLBACK_LOCK, CCallback, Handles, captured_mujoco_warnings, load,
-                                  served_while_compiling, simulated_arm, warning_messages)
-from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
+from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.arm.description import ACTIVE, PASSIVE, Arm
+from acrobot_mj.arm.model import (CALLBACK_LOCK, CCallback, Handles, captured_mujoco_warnings, load,
+                                  served_while_compiling, warning_messages, with_losses)
+from acrobot_mj.arm.params import AcrobotParams
+from acrobot_mj.controllers.planned import Plan, hanging_state
+from acrobot_mj.controllers.protocol import acrobot_torque, as_controller, phases_of
+from acrobot_mj.errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
+from acrobot_mj.files import atomic_write  # noqa: F401 - part of this module's API
+from acrobot_mj.sim.actuation import applied_torque
 from acrobot_mj.sim.fastcb import CompiledBinding, supports
+from acrobot_mj.sim.logfile import SimLog, log_columns, qualified_name, run_metadata
+from acrobot_mj.sim.result import BALANCE_TOL, SimResult, Summary, final_error, summarize
 
-__all__ = [
-    "INITIAL_STATE",
-    "Binding",
-    "installed",
-    "SimLog",
-    "Summary",
-    "SimResult",
-    "simulate",
-    "atomic_write",
-]
+__all__ = ["Binding", "installed", "bound", "SimLog", "Summary", "SimResult", "simulate", "arm_of", "described",
+           "final_error", "summarize", "atomic_write", "BALANCE_TOL", "MAX_STEPS"]
 
-#: Largest number of physics steps of one run (every step is logged: ~136 bytes a step).
+#: Largest number of physics steps of one run (every step is logged).
 MAX_STEPS = 20_000_000
-#: Default tolerance for ``balanced``: every entry of the wrapped final error within this [rad, rad/s].
-BALANCE_TOL = 1e-3
 
 
 class Binding:
-    """One controller bound to one (MjModel, MjData): what the dispatcher calls for that MjData.
+    """One controller bound to one (MjModel, MjData) of an arm: what the dispatcher calls for that MjData.
+
+    The controller gets ``z = (q, qdot)`` as a new float array of 2n values at every call and writes the nu
+    torques of the motors (a float for one motor).
 
     Optional hooks: a controller with a method ``begin_step(t, z)`` has it called once per physics step, on the
     step's first callback, with the true state at the step's start (the runner marks it) -- for controllers
-    and wrappers with discrete-time state (delays, filters, sampled noise). ``perturbation(t) -> (f1, f2)``
-    gives external joint torques [N m] applied to (shoulder, elbow) through ``qfrc_applied`` at every call; one
-    with ``needs_state = True`` is called as ``perturbation(t, z)`` with the true state z (e.g. a friction law).
+    and wrappers with discrete-time state (delays, filters, sampled noise). ``perturbation(t)`` gives n external
+    joint torques [N m] (from the base; ``(f1, f2)`` on the Acrobot's shoulder and elbow) applied through
+    ``qfrc_applied`` at every call; one with ``needs_state = True`` is called as ``perturbation(t, z)`` with the
+    true state z (e.g. a friction law).
 
     Attributes:
       calls: number of callback invocations so far.
       mass_matrix_checks, max_mass_matrix_error: with ``check_mass_matrix``, how often MuJoCo's ``mj_fullM``
-        was compared with N(q) of (3), and the largest relative difference seen.
+        was compared with N(q) of :func:`acrobot_mj.arm.dynamics.mass_matrix` (the paper's (3) for the Acrobot),
+        and the largest relative difference seen.
     """
 
-    def __init__(self, model, data, controller, *, params: AcrobotParams, check_mass_matrix: bool = False,
-                 mass_matrix_rtol: float = 1e-12, perturbation=None):
+    def __init__(self, model, data, controller, *, arm: Arm | AcrobotParams | None = None,
+                 check_mass_matrix: bool = False, mass_matrix_rtol: float = 1e-12, perturbation=None):
+        arm = None if arm is None else arm_of(arm)
         self.model, self.data, self.controller = model, data, controller
-        self.handles = Handles.of(model)
-        self.params = params
+        self.handles = h = Handles.of(model, arm)
+        self.arm = ARMS["paper"] if arm is None and check_mass_matrix else arm
         self.check_mass_matrix = check_mass_matrix
         self.mass_matrix_rtol = mass_matrix_rtol
         self.calls = 0
@@ -78,51 +74,59 @@ class Binding:
         self.record = False  # set by the runner before a step: store the first call's output
         self.recorded = (0.0, 0)
         self._full = np.empty((model.nv, model.nv))
-        self._qadr = tuple(int(i) for i in self.handles.qpos)
-        self._dadr = tuple(int(i) for i in self.handles.dof)
-        self._act = self.handles.actuator
-        self._qpos, self._qvel, self._ctrl, self._qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
+        self._n = len(h.qpos)
+        # data's own buffers (fixed for its lifetime); whole views when the joints are all of qpos and qvel in order
+        whole = h.qpos.tolist() == list(range(model.nq)) and h.dof.tolist() == list(range(model.nv))
+        self._qpos = data.qpos if whole else None
+        self._qvel = data.qvel
+        self._one = len(h.actuators) == 1
+        self._act = int(h.actuators[0]) if self._one else h.actuators
+        self._ctrl, self._qfrc = data.ctrl, data.qfrc_applied
         self._begin_step = getattr(controller, "begin_step", None)
         self.perturbation = perturbation
         self._stateful = bool(getattr(perturbation, "needs_state", False))
         self.pending = None  # an exception of a call made while a model compiled, raised at the next call
 
+    def state(self) -> np.ndarray:
+        """z = (q, qdot) [rad, rad/s] of the data now, a new array."""
+        if self._qpos is not None:
+            return np.concatenate((self._qpos, self._qvel))
+        return self.handles.state(self.data)
+
     def __call__(self, model, data) -> None:
         if self.pending is not None:
             exc, self.pending = self.pending, None
             raise exc
-        qpos, qvel = self._qpos, self._qvel  # data's own buffers (fixed for its lifetime), read as floats
-        z = (qpos.item(self._qadr[0]), qpos.item(self._qadr[1]), qvel.item(self._dadr[0]), qvel.item(self._dadr[1]))
+        z = self.state()
         t = data.time
         if self.record and self._begin_step is not None:
-            self._begin_step(t, z)  # first call of a physics step: the true state at the step start
+            self._begin_step(t, z.copy())  # first call of a physics step: the true state at the step start
         tau, phase = self.controller(t, z)
-        if not isinstance(tau, float):  # a user's controller may give an int or a shape-(1,) array
+        if self._one and tau.__class__ is not float:  # a user's controller may give an int or a shape-(1,) array
             tau = acrobot_torque(tau)
         self._ctrl[self._act] = tau
         if self.perturbation is not None:
-            f1, f2 = self.perturbation(t, z) if self._stateful else self.perturbation(t)
-            self._qfrc[self._dadr[0]] = f1
-            self._qfrc[self._dadr[1]] = f2
+            f = self.perturbation(t, self.state()) if self._stateful else self.perturbation(t)
+            self._qfrc[self.handles.dof] = f
         self.calls += 1
         if self.record:
             self.recorded = (tau, phase)
             self.record = False
         if self.check_mass_matrix:
-            self._check_mass_matrix(z)
+            self._check_mass_matrix(self.state()[:self._n])
 
-    def _check_mass_matrix(self, z) -> None:
+    def _check_mass_matrix(self, q) -> None:
         mujoco.mj_fullM(self.model, self.data, self._full)
-        ours = dynamics.mass_matrix(np.array(z[:2]), self.params)
+        ours = dynamics.mass_matrix(self.arm, q)
         theirs = self._full[np.ix_(self.handles.dof, self.handles.dof)]
         err = float(np.max(np.abs(theirs - ours)) / np.max(np.abs(ours)))
         self.mass_matrix_checks += 1
         self.max_mass_matrix_error = max(self.max_mass_matrix_error, err)
         if not err <= self.mass_matrix_rtol:
             raise ModelMismatchError(
-                f"MuJoCo's mass matrix differs from N(q) of (3) by {err:.3e} (relative) at q = {z[:2]}, t ="
-                f" {self.data.time}; allowed {self.mass_matrix_rtol:g}. Does the simulated arm use other"
-                " parameters than the ones given for the check?"
+                f"MuJoCo's mass matrix differs from N(q) of the arm's model (3) by {err:.3e} (relative) at q ="
+                f" {q.tolist()}, t = {self.data.time}; allowed {self.mass_matrix_rtol:g}. Does the simulated arm"
+                " use other parameters than the ones given for the check?"
             )
 
 
@@ -155,12 +159,13 @@ def _install_dispatcher() -> None:
 
 
 @contextlib.contextmanager
-def installed(model, data, controller, *, params: AcrobotParams | None = None, check_mass_matrix: bool = False,
+def installed(model, data, controller, *, arm: Arm | AcrobotParams | None = None, check_mass_matrix: bool = False,
               compiled: bool = False, log_capacity: int = 0, perturbation=None) -> Iterator:
     """Install ``controller`` as MuJoCo's control callback for ``data`` only, for the ``with`` block.
 
-    ``params`` are the parameters the simulated arm is built with (for ``check_mass_matrix``, which compares
-    MuJoCo's ``mj_fullM`` with N(q) at every call). Bindings nest and interleave, also across threads: two
+    ``arm`` is the arm the model is compiled from (its joint and motor names; for ``check_mass_matrix``, which
+    compares MuJoCo's ``mj_fullM`` with N(q) at every call; default the model's joints and motors in order and,
+    for the check, the paper's arm). Bindings nest and interleave, also across threads: two
     simulations in one process each see only their own controller; on exit (normal or by exception) the
     callback that was installed before is restored once no binding is left. If the binding cannot be made
     (e.g. the compiled table is full), nothing is changed. :func:`acrobot_mj.arm.model.load` works inside the block.
@@ -174,7 +179,7 @@ def installed(model, data, controller, *, params: AcrobotParams | None = None, c
             raise ParameterError("check_mass_matrix needs the Python callback (compiled=False)")
         binding = CompiledBinding(model, data, controller, log_capacity=log_capacity)
     else:
-        binding = Binding(model, data, controller, params=params or PAPER, check_mass_matrix=check_mass_matrix,
+        binding = Binding(model, data, controller, arm=arm, check_mass_matrix=check_mass_matrix,
                           perturbation=perturbation)
     with bound(binding) as b:
         yield b
@@ -184,8 +189,8 @@ def installed(model, data, controller, *, params: AcrobotParams | None = None, c
 def bound(binding) -> Iterator:
     """Install a binding (an object with ``model``, ``data``, ``pending`` and ``__call__(model, data)``; compiled
     ones also ``register``/``unregister`` and ``dispatch``) as the control callback of its MjData: see
-    :func:`installed`, which builds the bindings of the 2-link controllers; :mod:`acrobot_mj.sim.arm_runner`
-    builds those of any arm."""
+    :func:`installed`, which builds the bindings of :class:`Binding` and
+    :class:`~acrobot_mj.sim.fastcb.CompiledBinding`."""
     data = binding.data
     key = id(data)
     compiled = hasattr(binding, "register")
@@ -237,141 +242,88 @@ def _serving(binding) -> Callable[[], None]:
     return serve
 
 
-# --- logs --------------------------------------------------------------------------------------------------
+def described(params: AcrobotParams) -> Arm:
+    """The :class:`~acrobot_mj.arm.description.Arm` of ``params``: the built-in Acrobot it is, if any."""
+    for arm in ARMS.values():
+        if arm.joints == (PASSIVE, ACTIVE) and arm.lossless and arm.to_params() == params:
+            return arm
+    return Arm.from_params(params, name="two-link Acrobot")
 
 
-@dataclass(frozen=True)
-class SimLog:
-    """Time series of one closed-loop run, sampled at every physics step (n + 1 samples).
+def arm_of(arm) -> Arm:
+    """``arm`` as an :class:`~acrobot_mj.arm.description.Arm`: an Arm as it is, an AcrobotParams as
+    :func:`described` of it; anything else is refused."""
+    if isinstance(arm, Arm):
+        return arm
+    if isinstance(arm, AcrobotParams):
+        return described(arm)
+    raise ParameterError(f"arm must be an Arm or an AcrobotParams, got {type(arm).__name__}")
 
-    Attributes:
-      t: time [s], shape (n + 1,).
-      z: state (q1, q2, q1dot, q2dot) [rad, rad/s], shape (n + 1, 4).
-      tau: elbow torque applied from each sample on [N m], shape (n + 1,): the motor's force (MuJoCo's
-        ``actuator_force``, the command after the motor's clamps) at the step's first control call (its first RK4
-        stage); the last sample's is what the controller gives at the final state, clamped alike.
-      phase: controller phase index per sample, shape (n + 1,); names in ``phases``.
-      ref: planned elbow angle, velocity, acceleration (9)-(11) at t [rad, rad/s, rad/s^2], shape (n + 1, 3);
-        NaN for controllers without a planned trajectory.
-      phases: names of the phase indices.
-      meta: what made the run (:func:`acrobot_mj.sim.logfile.run_metadata`: arm, controller, plan, timestep,
-        versions ...), saved and loaded with the log; {} if unknown.
-      tau_cmd: the elbow control the callback wrote at the same calls (the controller's output, after any wrapper
-        such as :class:`~acrobot_mj.sim.disturb.Disturbed`) [N m], shape (n + 1,); None if not recorded.
+
+def _own_arm(controller) -> Arm | None:
+    """The arm the controller is designed for: its ``arm``, else (two-link controllers) its ``params``."""
+    own = getattr(controller, "arm", None)
+    if isinstance(own, Arm):
+        return own
+    params = getattr(controller, "params", None)
+    return described(params) if isinstance(params, AcrobotParams) else None
+
+
+def _same_physics(a: Arm, b: Arm) -> bool:
+    return a.links == b.links and a.gravity == b.gravity
+
+
+def _arms(controller, arm, model_error, simulated_arm) -> tuple[Arm, Arm]:
+    """``(arm, simulated arm)`` of a run: the arm the controller is designed for, and the one to simulate.
+
+    The arm is ``arm``, else the controller's own (every controller of the package carries the arm it is designed
+    for), else the paper's; an ``arm`` other than the controller's is refused. The simulated arm is the arm,
+    unless ``model_error`` (a mapping name -> value of the AcrobotParams that differ, e.g. ``{"m2": 1.1}``, or a
+    whole AcrobotParams or Arm) or ``simulated_arm`` asks for another with the same joints.
     """
-
-    t: np.ndarray
-    z: np.ndarray
-    tau: np.ndarray
-    phase: np.ndarray
-    ref: np.ndarray
-    phases: tuple
-    meta: dict = field(default_factory=dict, compare=False, repr=False)
-    tau_cmd: np.ndarray | None = field(default=None, compare=False, repr=False)
-
-    COLUMNS = TWO_LINK_COLUMNS
-
-    @property
-    def columns(self) -> tuple:
-        """The names of the columns of :meth:`table`: :attr:`COLUMNS`, then ``tau_cmd`` if the log has it."""
-        return self.COLUMNS + (() if self.tau_cmd is None else command_columns(self.COLUMNS))
-
-    def as_columns(self) -> dict:
-        """Column name -> 1-D array of the samples, e.g. for ``pandas.DataFrame(log.as_columns())``."""
-        return dict(zip(self.columns, self.table().T))
-
-    def table(self) -> np.ndarray:
-        """All :attr:`columns` as one (n + 1, 10 or 11) array."""
-        extra = [] if self.tau_cmd is None else [self.tau_cmd]
-        return np.column_stack([self.t, self.z, self.tau, self.phase, self.ref, *extra])
-
-    def save(self, path) -> Path:
-        """Save as ``.npz`` (arrays, phase names, metadata) or ``.csv`` (header row, metadata lines, one row per
-        sample), atomically (:mod:`acrobot_mj.sim.logfile`)."""
-        extra = {} if self.tau_cmd is None else {"tau_cmd": self.tau_cmd}
-        return save_log(path, {"t": self.t, "z": self.z, "tau": self.tau, "phase": self.phase, "ref": self.ref,
-                               "phases": np.array(self.phases), **extra}, self.columns, self.table, kind="SimLog",
-                        phases=self.phases, meta=self.meta)
-
-    @classmethod
-    def load(cls, path) -> "SimLog":
-        """Read a log written by :meth:`save` (either format), with its metadata.
-
-        Raises:
-          ParameterError: the file is not a SimLog (:func:`acrobot_mj.sim.logfile.read_log`: one line naming the
-            file and what is wrong). A CSV written without phase names reads phases 0 and 1 as tracking and
-            balancing, higher ones as "phase N".
-        """
-        raw = read_log(path)
-        if raw["kind"] != "SimLog":
-            raise ParameterError(f"cannot read the log {str(path)!r} as a SimLog: it is an {raw['kind']}; read it"
-                                 " with acrobot_mj.sim.load_log")
-        return build(cls, raw)
+    own = _own_arm(controller)
+    if arm is None:
+        arm = own or ARMS["paper"]
+    else:
+        arm = arm_of(arm)
+        if own is not None and not _same_physics(own, arm):
+            raise ParameterError("arm differs from the arm the controller is designed for (controller.arm or"
+                                 " controller.params); build the controller for that arm, or pass model_error= to"
+                                 " simulate a different arm")
+    if model_error is not None and simulated_arm is not None:
+        raise ParameterError("give model_error or simulated_arm, not both")
+    if model_error is not None:
+        if isinstance(model_error, (Arm, AcrobotParams)):
+            simulated_arm = model_error
+        elif hasattr(model_error, "items"):
+            simulated_arm = _with_params(arm, model_error)
+        else:
+            raise ParameterError("model_error must be a mapping name -> value (e.g. {'m2': 1.1}), an AcrobotParams"
+                                 f" or an Arm, got {type(model_error).__name__}")
+    if simulated_arm is None:
+        return arm, arm
+    if isinstance(simulated_arm, AcrobotParams):
+        simulated_arm = Arm.from_params(simulated_arm, joints=arm.joints, name=arm.name)
+    if not isinstance(simulated_arm, Arm) or simulated_arm.joints != arm.joints:
+        raise ParameterError("the simulated arm (model_error, simulated_arm) must be an Arm with the same joints as"
+                             " the controller's arm")
+    return arm, simulated_arm
 
 
-@dataclass(frozen=True)
-class Summary:
-    """What a run achieved.
-
-    Attributes:
-      switched: whether the controller left its first phase (for the paper's: whether (13) was reached).
-      switch_time: time of the switch [s], or None.
-      peak_torque: largest |tau| over the run [N m] (the applied torque, :attr:`SimLog.tau`).
-      balanced: whether every entry of ``final_error`` is within ``balance_tol``.
-      final_error: final state minus the nearest upright equilibrium, angles wrapped to [-pi, pi)
-        [rad, rad, rad/s, rad/s].
-      final_torque: torque at the final state [N m].
-      balance_tol: the tolerance used for ``balanced`` [rad, rad/s].
-    """
-
-    switched: bool
-    switch_time: float | None
-    peak_torque: float
-    balanced: bool
-    final_error: tuple
-    final_torque: float
-    balance_tol: float
-
-    def as_dict(self) -> dict:
-        return {
-            "switched": self.switched,
-            "switch_time": self.switch_time,
-            "peak_torque": self.peak_torque,
-            "balanced": self.balanced,
-            "final_error": list(self.final_error),
-            "final_torque": self.final_torque,
-        }
-
-
-@dataclass(frozen=True)
-class SimResult:
-    """A run: its :class:`SimLog`, its :class:`Summary`, the callback statistics and the two arms.
-
-    Attributes:
-      params: the arm the controller is designed for.
-      simulated_params: the arm MuJoCo simulated; it differs from ``params`` only under a model error.
-    """
-
-    log: SimLog
-    summary: Summary
-    callback_calls: int
-    mass_matrix_checks: int
-    max_mass_matrix_error: float
-    params: AcrobotParams = PAPER
-    simulated_params: AcrobotParams = PAPER
-
-    @property
-    def model_error(self) -> dict[str, float]:
-        """The simulated arm's parameters that differ from the controller's arm, name -> simulated value ({}: none)."""
-        design = self.params.as_dict()
-        return {k: v for k, v in self.simulated_params.as_dict().items() if v != design[k]}
-
-    def as_dict(self) -> dict:
-        """:meth:`Summary.as_dict` with ``params`` (the controller's arm), ``model_error`` and ``simulated_params``."""
-        return {**self.summary.as_dict(), "params": self.params.as_dict(), "model_error": self.model_error,
-                "simulated_params": self.simulated_params.as_dict()}
-
-
+def _with_params(arm: Arm, changes) -> Arm:
+    """``arm`` with the AcrobotParams values ``changes`` (two-link arms only), its joints' losses kept."""
+    try:
+        params = arm.to_params(inertial_only=True)
+    except ParameterError:
+        raise ParameterError(f"model_error as a mapping names AcrobotParams values (m1, ..., g) of a two-link"
+                             f" Acrobot; for the arm {arm.name!r} pass a whole Arm (simulated_arm=)") from None
+    try:
+        other = Arm.from_params(params.replace(**dict(changes)), joints=arm.joints, name=arm.name)
+    except ParameterError as exc:
+        raise ParameterError(f"model error: {exc}") from None
+    return other.replace(links=tuple(dataclasses.replace(new, damping=old.damping, friction=old.friction,
+                                                         torque_limit=old.torque_limit)
+                                     for new, old in zip(other.links, arm.links)))
 
 
 def divergence_reason(data, t_expected: float, h: Handles) -> str | None:
@@ -387,48 +339,13 @@ def divergence_reason(data, t_expected: float, h: Handles) -> str | None:
     return None
 
 
-def _arms(controller, params: AcrobotParams | None = None, model_error=None) -> tuple[AcrobotParams, AcrobotParams]:
-    """``(arm, simulated arm)`` of a run: the arm the controller is designed for, and the one to simulate.
-
-    The arm is ``params``, else the controller's own ``params`` (every controller of the package carries the arm
-    it is designed for), else :data:`PAPER`; a ``params`` other than the controller's is refused. The simulated
-    arm is the arm, unless ``model_error`` asks for another: a mapping name -> value of the parameters that differ
-    (e.g. ``{"m2": 1.1}``) or a whole :class:`AcrobotParams`.
-    """
-    own = getattr(controller, "params", None)
-    own = own if isinstance(own, AcrobotParams) else None
-    if params is None:
-        params = own or PAPER
-    elif not isinstance(params, AcrobotParams):
-        raise ParameterError(f"params must be an AcrobotParams, got {type(params).__name__}")
-    elif own is not None and params != own:
-        raise ParameterError("params differs from the arm the controller is designed for (controller.params); build"
-                             " the controller for that arm, or pass model_error= to simulate a different arm")
-    if model_error is None or isinstance(model_error, AcrobotParams):
-        return params, params if model_error is None else model_error
-    if not hasattr(model_error, "items"):
-        raise ParameterError("model_error must be a mapping name -> value (e.g. {'m2': 1.1}) or an AcrobotParams,"
-                             f" got {type(model_error).__name__}")
-    try:
-        return params, params.replace(**dict(model_error))
-    except ParameterError as exc:
-        raise ParameterError(f"model error: {exc}") from None
-
-
-def _described(params: AcrobotParams):
-    """The :class:`~acrobot_mj.arm.description.Arm` of ``params``: the built-in Acrobot it is, if any."""
-    for arm in ARMS.values():
-        if arm.joints == (PASSIVE, ACTIVE) and arm.lossless and arm.to_params() == params:
-            return arm
-    return Arm.from_params(params, name="two-link Acrobot")
-
-
 def simulate(
     controller,
+    arm: Arm | AcrobotParams | None = None,
     *,
-    params: AcrobotParams | None = None,
+    simulated_arm: Arm | AcrobotParams | None = None,
     model_error=None,
-    initial_state=INITIAL_STATE,
+    initial_state=None,
     duration: float = 10.0,
     timestep: float = 1e-3,
     integrator: str = "RK4",
@@ -436,57 +353,67 @@ def simulate(
     balance_tol: float = BALANCE_TOL,
     progress: bool = False,
     compiled: bool | None = None,
-    damping=(0.0, 0.0),
-    frictionloss=(0.0, 0.0),
+    damping=None,
+    frictionloss=None,
     perturbation=None,
 ) -> SimResult:
-    """Run ``controller`` on the MuJoCo Acrobot as its control callback and log every step.
+    """Run ``controller`` on an arm in MuJoCo as its control callback and log every step.
 
     Args:
       controller: a :class:`~acrobot_mj.controllers.protocol.Controller` (``controller(t, z) -> (tau, phase)``
-        with ``reset()``, reset before the run) or a plain function ``f(t, z) -> tau``.
-      params: the arm: the one the controller is designed for and the one simulated; default the controller's
-        own ``params`` (else :data:`PAPER`). One that differs from the controller's is refused.
-      model_error: the simulated arm differs from the controller's: a mapping name -> value (e.g.
-        ``{"m2": 1.1}``) or a whole :class:`AcrobotParams`; default None (no model error).
-      initial_state: z at t = 0 [rad, rad/s]; default (or None) (22), the downward position at rest.
-      duration: simulated time [s], > 0.
+        with ``reset()``, reset before the run; z an array of 2n values) or a plain function ``f(t, z) -> tau``.
+      arm: the arm the controller is designed for and the one simulated: an
+        :class:`~acrobot_mj.arm.description.Arm` or an AcrobotParams (the two-link Acrobot); default the
+        controller's own (``controller.arm``, or ``controller.params`` of the two-link controllers), else the
+        paper's. One that differs from the controller's is refused.
+      simulated_arm, model_error: the simulated arm differs from the controller's (one of the two): a whole Arm
+        or AcrobotParams, or (model_error, two-link arms) a mapping name -> value, e.g. ``{"m2": 1.1}``.
+      initial_state: z at t = 0 (2n values) [rad, rad/s]; default (None) hanging at rest, q = (pi, 0, ..., 0)
+        ((22) for the Acrobot).
+      duration: simulated time [s], > 0, a whole number of timesteps.
       timestep: physics timestep [s], > 0 (1 ms by default).
       integrator: MuJoCo integrator name (RK4 by default).
-      check_mass_matrix: compare MuJoCo's mass matrix with N(q) at every callback (raises on mismatch).
+      check_mass_matrix: compare MuJoCo's mass matrix with N(q) of :func:`acrobot_mj.arm.dynamics.mass_matrix`
+        at every callback (raises ModelMismatchError on mismatch).
       balance_tol: tolerance of ``Summary.balanced`` [rad, rad/s].
       progress: show a progress bar (tqdm) on stderr.
       compiled: run the controller as a compiled C callback (:mod:`acrobot_mj.sim.fastcb`); default: whenever the
         controller supports it and ``check_mass_matrix`` and ``perturbation`` are off. Both paths compute the
         same log.
-      damping, frictionloss: viscous [N m s/rad] and Coulomb [N m] friction of (shoulder, elbow) in the
-        simulated arm only (a model error too: the controllers' arms have none; see :func:`acrobot_mj.arm.model.mjcf`).
-      perturbation: ``perturbation(t) -> (f1, f2)``, external torques [N m] on (shoulder, elbow), or None; with
-        an attribute ``needs_state = True`` it is called as ``perturbation(t, z)`` (z the true state).
+      damping, frictionloss: viscous [N m s/rad] and Coulomb [N m] friction of the n joints (from the base) in
+        the simulated arm only (a model error too), replacing its own; None keeps them.
+      perturbation: ``perturbation(t) -> n`` external joint torques [N m] (``(f1, f2)`` for the Acrobot), or
+        None; with an attribute ``needs_state = True`` it is called as ``perturbation(t, z)`` (z the true state).
 
     Raises:
+      ParameterError: bad arguments (one line).
       DivergenceError: NaN/inf, a MuJoCo warning (bad qacc etc.) or MuJoCo's silent reset of the state.
     """
     duration = positive_number("duration", duration)
     timestep = positive_number("timestep", timestep)
     balance_tol = positive_number("balance_tol", balance_tol)
-    n = int(round(duration / timestep))
-    if n < 1:
+    steps = int(round(duration / timestep))
+    if steps < 1:
         raise ParameterError(f"duration ({duration} s) must be at least one timestep ({timestep} s)")
-    if abs(n * timestep - duration) > 1e-9 * max(1.0, duration):
+    if abs(steps * timestep - duration) > 1e-9 * max(1.0, duration):
         raise ParameterError(f"duration ({duration} s) must be a whole number of timesteps ({timestep} s)")
-    if n > MAX_STEPS:
-        raise ParameterError(f"duration / timestep = {n} steps; at most {MAX_STEPS} steps per run (the log keeps"
-                             f" every step: about {n * 136 / 2**30:.1f} GiB); split the run or use a larger timestep")
-    controller = as_controller(controller, motors=1)
-    params, simulated = _arms(controller, params, model_error)
-    z0 = np.asarray(INITIAL_STATE if initial_state is None else initial_state, dtype=float)
-    if z0.shape != (4,) or not np.all(np.isfinite(z0)):
-        raise ParameterError(f"initial_state must be 4 finite numbers (q1, q2, q1dot, q2dot), got {initial_state!r}")
+    controller = as_controller(controller)
+    arm, simulated = _arms(controller, arm, model_error, simulated_arm)
+    simulated = with_losses(simulated, damping=damping, frictionloss=frictionloss)
+    n, nu = arm.n, len(arm.active)
+    if steps > MAX_STEPS:
+        size = steps * 8 * (3 + 2 * n + 5 * nu) / 2**30
+        raise ParameterError(f"duration / timestep = {steps} steps; at most {MAX_STEPS} steps per run (the log keeps"
+                             f" every step: about {size:.1f} GiB); split the run or use a larger timestep")
+    controller = as_controller(controller, motors=nu)
+    z0 = hanging_state(arm) if initial_state is None else np.asarray(initial_state, dtype=float)
+    if z0.shape != (2 * n,) or not np.all(np.isfinite(z0)):
+        what = "q1, q2, q1dot, q2dot" if n == 2 else "q, qdot"
+        raise ParameterError(f"initial_state must be {2 * n} finite numbers ({what}), got {initial_state!r}")
 
-    model = load(simulated, timestep=timestep, integrator=integrator, damping=damping, frictionloss=frictionloss)
+    model = load(simulated, timestep=timestep, integrator=integrator)
     data = mujoco.MjData(model)
-    h = Handles.of(model)
+    h = Handles.of(model, simulated)
     h.set_state(model, data, z0)  # runs mj_forward before any controller is installed
     controller.reset()
     if compiled is None:
@@ -497,27 +424,45 @@ def simulate(
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=n, desc="simulate", unit="step", unit_scale=True, leave=False)
+        bar = tqdm(total=steps, desc="simulate", unit="step", unit_scale=True, leave=False)
     try:
-        run = _run_compiled if compiled else _run_python
         with captured_mujoco_warnings():
-            t, z, tau, phase, calls, checks, mm_err = run(model, data, h, controller, n, timestep, simulated,
-                                                          check_mass_matrix, bar, perturbation)
+            if compiled:
+                if check_mass_matrix:
+                    raise ParameterError("check_mass_matrix needs the Python callback (compiled=False)")
+                t, z, tau, phase, calls = _run_compiled(model, data, h, controller, steps, timestep, bar)
+                checks, mm_err = 0, 0.0
+            else:
+                t, z, tau, phase, calls, checks, mm_err = _run_python(
+                    model, data, h, simulated, controller, steps, timestep, check_mass_matrix, bar, perturbation)
     finally:
         if bar is not None:
             bar.close()
 
-    tau_cmd, tau = tau, applied_torque(model, [h.actuator], tau[:, None])[:, 0]
-    trajectory = getattr(controller, "trajectory", None)
-    ref = np.column_stack(trajectory.evaluate(t)) if trajectory is not None else np.full((n + 1, 3), np.nan)
-    arm = _described(params)
-    meta = run_metadata(controller, arm=arm, timestep=timestep, integrator=integrator, duration=duration,
-                        initial_state=z0, simulated_arm=simulated_arm(simulated, damping=damping,
-                                                                      frictionloss=frictionloss, name=arm.name),
+    tau_cmd, tau = tau, applied_torque(model, h.actuators, tau)
+    meta = run_metadata(controller, arm=arm, simulated_arm=simulated, timestep=timestep, integrator=integrator,
+                        duration=duration, initial_state=z0,
                         **({} if perturbation is None else {"perturbation": qualified_name(perturbation)}))
-    log = SimLog(t, z, tau, phase, ref, phases_of(controller), meta, tau_cmd)
-    return SimResult(log, summarize(log, controller, balance_tol=balance_tol), calls, checks, mm_err, params,
-                     simulated)
+    log = SimLog(t, z, tau, phase, _reference(controller, t, nu), phases_of(controller),
+                 log_columns(n, arm.active), meta, tau_cmd)
+    return SimResult(log, summarize(log, controller, balance_tol=balance_tol), arm, simulated, calls, checks, mm_err)
+
+
+def _reference(controller, t: np.ndarray, nu: int) -> np.ndarray:
+    """The planned angle, rate, acceleration of each motor at the times t, shape (T, nu, 3): a
+    :class:`~acrobot_mj.controllers.planned.Plan`'s, else a two-link ``trajectory``'s (9)-(11), else NaN."""
+    plan = getattr(controller, "plan", None)  # a PlannedController's Plan (robust2's .plan is its TVLQR plan)
+    if isinstance(plan, Plan):
+        return plan.evaluate(t)
+    trajectory = getattr(controller, "trajectory", None)
+    if trajectory is not None and nu == 1:
+        return np.column_stack(trajectory.evaluate(t))[:, None, :]
+    return np.full((t.shape[0], nu, 3), np.nan)
+
+
+def _torques(tau, nu: int) -> np.ndarray:
+    """A controller's output as nu torques [N m]."""
+    return np.array([acrobot_torque(tau)]) if nu == 1 else np.asarray(tau, dtype=float).reshape(nu)
 
 
 def divergence_error(data, t_last: float, i: int, n: int, reason: str):
@@ -527,38 +472,37 @@ def divergence_error(data, t_last: float, i: int, n: int, reason: str):
     )
 
 
-def _run_python(model, data, h, controller, n, timestep, params, check_mass_matrix, bar, perturbation):
-    """The runner with the Python callback: one mj_step per logged step."""
+def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix, bar, perturbation):
+    """The runner with the Python callback (:class:`Binding`): one mj_step per logged step."""
+    k, nu = len(h.qpos), len(h.actuators)
     t = np.empty(n + 1)
-    z = np.empty((n + 1, 4))
-    tau = np.empty(n + 1)
+    z = np.empty((n + 1, 2 * k))
+    tau = np.empty((n + 1, nu))
     phase = np.empty(n + 1, dtype=int)
     # the same checks as divergence_reason, on cached views (their buffers are fixed for the MjData's lifetime);
     # divergence_reason itself runs only to word the error
     warned, clean = data.warning.number, bytes(data.warning.number.nbytes)
-    qpos, qvel, (a1, a2), (v1, v2) = data.qpos, data.qvel, (int(i) for i in h.qpos), (int(i) for i in h.dof)
     isfinite = math.isfinite
-    with installed(model, data, controller, params=params, check_mass_matrix=check_mass_matrix,
+    with installed(model, data, controller, arm=arm, check_mass_matrix=check_mass_matrix,
                    perturbation=perturbation) as b:
-        zi = (qpos[a1], qpos[a2], qvel[v1], qvel[v2])
+        state = b.state
+        z[0] = state()
         for i in range(n):
             t[i] = data.time
-            z[i] = zi
             b.record = True
             mujoco.mj_step(model, data)
             tau[i], phase[i] = b.recorded
-            zi = (qpos[a1], qpos[a2], qvel[v1], qvel[v2])
+            zi = z[i + 1] = state()
             t_expected = (i + 1) * timestep
             if (warned.tobytes() != clean or abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
-                    or not (isfinite(zi[0]) and isfinite(zi[1]) and isfinite(zi[2]) and isfinite(zi[3]))):
-                reason = divergence_reason(data, t_expected, h)
+                    or not isfinite(zi.sum())):
+                reason = divergence_reason(data, t_expected, h) or "the state is not finite"
                 raise divergence_error(data, t[i], i + 1, n, f"{reason}; state at the start of the failing step z = {z[i].tolist()}")
             if bar is not None and (i + 1) % 1000 == 0:
                 bar.update(1000)
         t[n] = data.time
-        z[n] = zi
-        tau_n, phase[n] = controller(data.time, z[n].copy())  # a copy: z stays the log's
-        tau[n] = tau_n if isinstance(tau_n, float) else acrobot_torque(tau_n)
+        last, phase[n] = controller(data.time, z[n].copy())  # a copy: z stays the log's
+        tau[n] = _torques(last, nu)
         return t, z, tau, phase, b.calls, b.mass_matrix_checks, b.max_mass_matrix_error
 
 
@@ -591,45 +535,23 @@ def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: i
             bar.update(k)
 
 
-def _run_compiled(model, data, h, controller, n, timestep, params, check_mass_matrix, bar, perturbation):
+def _run_compiled(model, data, h, controller, n, timestep, bar):
     """The runner with the compiled callback (:func:`step_compiled`)."""
-    with installed(model, data, controller, compiled=True, log_capacity=n) as b:
+    k, nu = len(h.qpos), len(h.actuators)
+    binding = CompiledBinding(model, data, controller, qpos=h.qpos, dof=h.dof, actuators=h.actuators,
+                              log_capacity=n)
+    with bound(binding) as b:
         step_compiled(model, data, h, b, n, timestep, bar)
         calls = b.calls
     log = b.log
     t = np.empty(n + 1)
-    z = np.empty((n + 1, 4))
-    tau = np.empty(n + 1)
+    z = np.empty((n + 1, 2 * k))
+    tau = np.empty((n + 1, nu))
     phase = np.empty(n + 1, dtype=int)
-    t[:n], z[:n], tau[:n], phase[:n] = log[:, 0], log[:, 1:5], log[:, 5], log[:, 6].astype(int)
+    t[:n], z[:n] = log[:n, 0], log[:n, 1:1 + 2 * k]
+    tau[:n], phase[:n] = log[:n, 1 + 2 * k:1 + 2 * k + nu], log[:n, -1].astype(int)
     t[n] = data.time
     z[n] = h.state(data)
-    tau[n], phase[n] = controller(data.time, z[n].copy())  # a copy: z stays the log's
-    return t, z, tau, phase, calls, 0, 0.0
-
-
-def final_error(z) -> np.ndarray:
-    """State minus the nearest upright equilibrium (2 n1 pi, 2 n2 pi, 0, 0), angles wrapped [rad, rad/s]."""
-    z = np.asarray(z, dtype=float)
-    return np.concatenate([wrap_angle(z[..., :2]), z[..., 2:]], axis=-1)
-
-
-def summarize(log: SimLog, controller=None, *, balance_tol: float = BALANCE_TOL) -> Summary:
-    """The :class:`Summary` of a log (switch from the controller's record if it has one, else from the phases)."""
-    switch = getattr(controller, "switch", None)
-    if switch is not None:
-        switched, switch_time = True, float(switch.time)
-    else:
-        later = np.flatnonzero(log.phase != log.phase[0])
-        switched = later.size > 0
-        switch_time = float(log.t[later[0]]) if switched else None
-    err = final_error(log.z[-1])
-    return Summary(
-        switched=bool(switched),
-        switch_time=switch_time,
-        peak_torque=float(np.max(np.abs(log.tau))),
-        balanced=bool(np.all(np.abs(err) <= balance_tol)),
-        final_error=tuple(float(x) for x in err),
-        final_torque=float(log.tau[-1]),
-        balance_tol=balance_tol,
-    )
+    last, phase[n] = controller(data.time, z[n].copy())  # a copy: z stays the log's
+    tau[n] = _torques(last, nu)
+    return t, z, tau, phase, calls

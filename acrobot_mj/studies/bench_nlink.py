@@ -14,9 +14,9 @@ import numba
 
 from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.builtin import arm_from
-from acrobot_mj.arm.mjcf import load
+from acrobot_mj.arm.model import load
 from acrobot_mj.controllers.planned import Plan, PlannedController
-from acrobot_mj.sim.arm_runner import simulate_arm
+from acrobot_mj.sim.runner import simulate
 
 __all__ = ["benchmark", "SWING_UP_PLANS"]
 
@@ -30,7 +30,7 @@ def benchmark(arm="three-link-passive-first", *, batch: int = 2000, steps: int =
     """State-steps per second of :func:`dynamics.rollout` (RK4, ``timestep`` [s], tau = 0) over ``batch``
     random states beside a Python loop of ``bare_steps`` ``mujoco.mj_step`` on the arm's MJCF (RK4, same
     timestep, no controller), and, for an arm of :data:`SWING_UP_PLANS`, the closed loop of the paper's method
-    (:func:`~acrobot_mj.sim.arm_runner.simulate_arm`, compiled callback, ``bare_steps`` steps from hanging: the
+    (:func:`~acrobot_mj.sim.runner.simulate`, compiled callback, ``bare_steps`` steps from hanging: the
     swing-up, then balancing), interleaved for ``repeats`` repeats; medians.
 
     Args:
@@ -54,7 +54,7 @@ def benchmark(arm="three-link-passive-first", *, batch: int = 2000, steps: int =
     rows = next((p for name, p in SWING_UP_PLANS.items() if arm_from(name) == arm), None)
     if rows is not None:
         controller = PlannedController(arm, Plan.for_arm(arm, rows))
-        simulate_arm(controller, duration=0.01, timestep=timestep)  # warm-up: compiles the callback once
+        simulate(controller, duration=0.01, timestep=timestep)  # warm-up: compiles the callback once
     batched, bare, closed = [], [], []
     for _ in range(repeats):
         mujoco.mj_resetData(model, data)
@@ -69,7 +69,7 @@ def benchmark(arm="three-link-passive-first", *, batch: int = 2000, steps: int =
         batched.append(batch * steps / (time.perf_counter() - t0))
         if controller is not None:
             t0 = time.perf_counter()
-            simulate_arm(controller, duration=bare_steps * timestep, timestep=timestep)
+            simulate(controller, duration=bare_steps * timestep, timestep=timestep)
             closed.append(bare_steps / (time.perf_counter() - t0))
     ratios = [b / m for b, m in zip(batched, bare)]
     closed_ratios = [c / m for c, m in zip(closed, bare)]
