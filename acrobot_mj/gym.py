@@ -6,7 +6,7 @@ module named before the colon; it has no plugin entry points). Registered with `
 at the default ``frame_skip`` of 10 steps of 1 ms; pass ``max_episode_steps=`` to ``gymnasium.make`` with another
 ``frame_skip``, since Gymnasium's ``TimeLimit`` counts steps (it then sets ``truncated``).
 
-The physics is the package's MuJoCo model of the arm (:func:`acrobot_mj.arm.model.load_arm`, RK4, 1 ms); one env
+The physics is the package's MuJoCo model of the arm (:func:`acrobot_mj.arm.model.load`, RK4, 1 ms); one env
 step holds the action for ``frame_skip`` MuJoCo steps. Conventions (the paper's, :mod:`acrobot_mj.controllers.protocol`):
 ``q = 0`` is the upright position, q_1 is link 1's angle from the upward vertical, q_j (j > 1) link j's angle
 relative to link j - 1, angles grow counterclockwise seen from the camera; the arm hangs at ``q = (pi, 0, ...)``.
@@ -162,17 +162,16 @@ class VerticalAcrobotEnv(gymnasium.Env):
             require_rendering()
         import mujoco
 
-        from acrobot_mj.arm.model import load_arm  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
-        from acrobot_mj.sim.arm_runner import ArmHandles  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
+        from acrobot_mj.arm.model import Handles, load  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
         self.frame_skip, self.timestep = int(frame_skip), positive_number("timestep", timestep)
         self.dt = self.frame_skip * self.timestep
         self.max_speed, self.reset_noise = positive_number("max_speed", max_speed), float(reset_noise)
         bound = positive_number("torque_bound", torque_bound)
         self.torque_limits = np.array([self.arm.links[j].torque_limit or bound for j in self.arm.active])
-        self.model = load_arm(self.arm, timestep=self.timestep, integrator=integrator)
+        self.model = load(self.arm, timestep=self.timestep, integrator=integrator)
         self.data = mujoco.MjData(self.model)
-        self._h = ArmHandles.of(self.model, self.arm)
+        self._h = Handles.of(self.model, self.arm)
         self._hanging = hanging_state(self.arm)
         n, nu = self.arm.n, len(self.arm.active)
         w_q, w_v, w_u = REWARD_WEIGHTS
@@ -284,13 +283,13 @@ class VerticalAcrobotEnv(gymnasium.Env):
         """The current state as a (height, width, 3) uint8 RGB frame (``render_mode="rgb_array"``), else None."""
         if self.render_mode != "rgb_array":
             return None
-        from acrobot_mj.sim.arm_runner import ArmLog, column_names  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
+        from acrobot_mj.sim.logfile import SimLog, log_columns  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
         t = np.array([h[0] for h in self._history])
         z = np.array([h[1] for h in self._history])
         tau = np.array([h[2] for h in self._history])
         nu = tau.shape[1]
-        log = ArmLog(t, z, tau, np.zeros(len(t), dtype=int), np.full((len(t), nu, 3), np.nan), ("policy",),
-                     column_names(self.arm))
+        log = SimLog(t, z, tau, np.zeros(len(t), dtype=int), np.full((len(t), nu, 3), np.nan), ("policy",),
+                     log_columns(self.arm.n, self.arm.active, commanded=False))
         if self._renderer is None:
             self._renderer = FrameRenderer(log, width=self.width, height=self.height, arm=self.arm)
         self._renderer.set_log(log, peak_torque=float(np.max(self.torque_limits)))

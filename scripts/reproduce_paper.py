@@ -19,7 +19,7 @@ def main(out_dir: str = "results") -> None:
     print(claims_markdown(rep))
     s = rep.run26.summary
     print(f"(26) switched at {s.switch_time:.4f} s (scipy reference: {rep.reference26.switch_time:.4f} s),"
-          f" peak torque {s.peak_torque:.1f} N m")
+          f" peak torque {s.peak_torque[0]:.1f} N m")
 
 
 if __name__ == "__main__":

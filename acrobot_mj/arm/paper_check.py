@@ -105,7 +105,7 @@ def mujoco_linearization(model, data, handles: Handles, z0, tau0: float, *, eps:
 
     nv = model.nv
     handles.set_state(model, data, z0)
-    data.ctrl[handles.actuator] = tau0
+    data.ctrl[handles.actuators[0]] = tau0
     mujoco.mj_forward(model, data)
     Ad = np.zeros((2 * nv, 2 * nv))
     Bd = np.zeros((2 * nv, model.nu))
@@ -118,7 +118,7 @@ def mujoco_linearization(model, data, handles: Handles, z0, tau0: float, *, eps:
     A[2:, :] = Ad[np.ix_(rows, cols)] / h
     A[2:, 2:] -= np.eye(2) / h
     B = np.zeros((4, 1))
-    B[2:, 0] = Bd[rows, handles.actuator] / h
+    B[2:, 0] = Bd[rows, handles.actuators[0]] / h
     return A, B
 
 
@@ -267,7 +267,7 @@ def _run_checks(params, samples, seed, energy_duration, analytic_params) -> Chec
     mj_energy = np.empty(samples)
     for i in range(samples):
         h.set_state(model, data, z[i])
-        data.ctrl[h.actuator] = tau[i]
+        data.ctrl[h.actuators[0]] = tau[i]
         mujoco.mj_forward(model, data)
         M[i] = h.mass_matrix(model, data)
         bias[i] = data.qfrc_bias[h.dof]

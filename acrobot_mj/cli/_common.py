@@ -260,7 +260,7 @@ def model_error_from(args, params) -> dict[str, float] | None:
 
 def arm_rows(result) -> list[tuple[str, str]]:
     """Two ``(label, value)`` rows: the arm the controller is designed for, and the model error of the simulated arm."""
-    arm = " ".join(f"{k}={v:g}" for k, v in result.params.as_dict().items())
+    arm = " ".join(f"{k}={v:g}" for k, v in result.arm.to_params(inertial_only=True).as_dict().items())
     error = " ".join(f"{k}={v:g}" for k, v in result.model_error.items())
     return [("params", f"{arm} (the arm the controller is designed for)"),
             ("model error", f"{error} (in the simulated arm)" if error else "none (the simulated arm is that arm)")]

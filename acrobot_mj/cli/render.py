@@ -22,26 +22,22 @@ def _outputs(args) -> list[Path]:
 
 
 def _cmd_render(args) -> int:
-    import numpy as np
-
     out = Path(args.out)
     check_options(width=args.width, height=args.height, fps=args.fps, camera=args.camera, path=out)
     controller, arm = controller_from_args(args)
     named = args.controller or f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})"  # the title of a run without a plan
-    if arm is not None:
-        from acrobot_mj.sim.arm_runner import simulate_arm  # CLI start-up: mujoco loads when the command runs, not for --help
+    from acrobot_mj.sim.runner import simulate  # MUJOCO_GL: mujoco loads after check_options chose the OpenGL backend
 
-        result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
-                              duration=args.duration, progress=show_progress(args))
+    if arm is not None:
+        result = simulate(controller, arm, initial_state=initial_state_from(args, 2 * arm.n), duration=args.duration,
+                          progress=show_progress(args))
         title = plan_title(controller) if hasattr(controller, "plan") else named
         look = {"arm": arm, "title": title}
     else:
-        from acrobot_mj.sim.runner import simulate  # CLI start-up: mujoco loads when the command runs, not for --help
-
         params = params_from(args)
-        result = simulate(controller, params=params, model_error=model_error_from(args, params),
+        result = simulate(controller, params, model_error=model_error_from(args, params),
                           initial_state=initial_state_from(args, 4), duration=args.duration, progress=show_progress(args))
-        look = {"params": result.simulated_params, "title": named}
+        look = {"params": result.simulated_arm.to_params(inertial_only=True), "title": named}
     stills = {}
     if args.stills is not None:
         stills = {_still_path(args, name): t for name, t in key_times(result.log).items()}
@@ -51,7 +47,7 @@ def _cmd_render(args) -> int:
                         stills=stills, progress=show_progress(args), **look)
     s = result.summary
     switch = f"switched at {s.switch_time:.3f} s" if s.switched else "never switched"
-    peak = ", ".join(f"{x:.1f}" for x in np.atleast_1d(s.peak_torque))
+    peak = ", ".join(f"{x:.1f}" for x in s.peak_torque)
     print(f"wrote {info.path} ({info.frames} frames, {info.width}x{info.height}, {info.fps:g} frames/s,"
           f" {info.duration:g} s, H.264 yuv420p) in {info.render_seconds:.1f} s; {switch},"
           f" peak torque {peak} N m")

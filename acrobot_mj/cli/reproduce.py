@@ -20,7 +20,7 @@ def _cmd_reproduce(args) -> int:
     verdicts = [c.holds for c in rep.claims]
     print(f"claims of the paper: {verdicts.count(True)} hold, {verdicts.count(False)} fail, {verdicts.count(None)}"
           f" without a pass/fail reading (of {len(verdicts)}). (26): switched at"
-          f" {quantity(s.switch_time, 's', resolution=1e-3)}, peak torque {quantity(s.peak_torque, 'N m', sig=4)},"
+          f" {quantity(s.switch_time, 's', resolution=1e-3)}, peak torque {quantity(s.peak_torque[0], 'N m', sig=4)},"
           f" balanced {s.balanced}\n")
     print(claims_markdown(rep))
     for name, path in paths.items():

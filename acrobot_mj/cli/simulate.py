@@ -16,30 +16,14 @@ def _cmd_simulate(args) -> int:
     if args.save is not None and not args.save.endswith((".npz", ".csv")):
         raise ParameterError(f"--save must name a .npz or .csv file, got {args.save!r}")
     controller, arm = controller_from_args(args)
-    if arm is not None:
-        return _simulate_arm(args, controller, arm)
-    params = params_from(args)
-    result = simulate(controller, params=params, model_error=model_error_from(args, params),
-                      initial_state=initial_state_from(args, 4), duration=args.duration, timestep=args.timestep,
-                      progress=show_progress(args))
-    if args.save:
-        result.log.save(args.save)
-    if args.json:
-        print_json(result.as_dict())
+    acrobot = arm is None  # the two-link Acrobot of --param / --model-error
+    if acrobot:
+        params = params_from(args)
+        arm, model_error, links = params, model_error_from(args, params), 2
     else:
-        print(fields(run_summary(result.summary.as_dict(), timestep=args.timestep) + arm_rows(result)), end="")
-        if args.save:
-            print(f"log written to {args.save}")
-    return 0
-
-
-def _simulate_arm(args, controller, arm) -> int:
-    """A run on ``arm`` (--plan, or an arm other than a two-link Acrobot without damping, friction or torque
-    limit): :func:`acrobot_mj.sim.arm_runner.simulate_arm`."""
-    from acrobot_mj.sim.arm_runner import simulate_arm  # CLI start-up: mujoco loads when the command runs, not for --help
-
-    result = simulate_arm(controller, arm=arm, initial_state=initial_state_from(args, 2 * arm.n),
-                          duration=args.duration, timestep=args.timestep, progress=show_progress(args))
+        model_error, links = None, arm.n
+    result = simulate(controller, arm, model_error=model_error, initial_state=initial_state_from(args, 2 * links),
+                      duration=args.duration, timestep=args.timestep, progress=show_progress(args))
     plan = controller.plan if isinstance(controller, PlannedController) else None
     if args.save:
         result.log.save(args.save)
@@ -47,9 +31,11 @@ def _simulate_arm(args, controller, arm) -> int:
         extra = {"plan": plan.as_dict(), "stabilizer": controller.design} if plan is not None else {}
         print_json({**result.as_dict(), **extra})
     else:
-        arm = result.arm
         rows = run_summary(result.summary.as_dict(), timestep=args.timestep)
-        rows.append(("arm", f"{arm.name} (joints {'-'.join(arm.joints)})"))
+        if acrobot:
+            rows += arm_rows(result)
+        else:
+            rows.append(("arm", f"{result.arm.name} (joints {'-'.join(result.arm.joints)})"))
         if plan is not None:
             rows.append(("stabilizer", controller.design_note))
         print(fields(rows), end="")

@@ -105,7 +105,7 @@ class Disturbed:
         if self._tau_step is not None:
             self._tau_last = self._tau_step
         if self.delay_steps:
-            self._history.append(tuple(float(x) for x in z))
+            self._history.append(np.array(z, dtype=float))  # a copy: z is the caller's
             if len(self._history) > self.delay_steps + 1:
                 del self._history[0]
         if self.velocity_noise:
@@ -119,12 +119,14 @@ class Disturbed:
             begin(t, self.measure(z))
 
     def measure(self, z):
-        """What the controller sees for the true state z (delay, then velocity noise)."""
+        """What the controller sees for the true state z (delay, then velocity noise), a float array of 4 values."""
         if self.delay_steps:
             h = self._history
-            z = h[0] if len(h) <= self.delay_steps else h[-1 - self.delay_steps]
+            z = (h[0] if len(h) <= self.delay_steps else h[-1 - self.delay_steps]).copy()
         if self.velocity_noise:
-            z = (z[0], z[1], z[2] + self._noise_v[0], z[3] + self._noise_v[1])
+            z = np.array(z, dtype=float)
+            z[2] += self._noise_v[0]
+            z[3] += self._noise_v[1]
         return z
 
     def __call__(self, t: float, z) -> tuple[float, int]:

@@ -33,10 +33,11 @@ from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.arm.description import Arm
 from acrobot_mj.controllers.protocol import acrobot_torque, as_controller
 from acrobot_mj.controllers.planned import hanging_state
-from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
 from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.controllers.paper_reference import ReferenceSolution, reference_swingup
-from acrobot_mj.sim.runner import INITIAL_STATE, SimLog
+from acrobot_mj.sim.logfile import SimLog, log_columns
+from acrobot_mj.sim.runner import planned_reference
 
 __all__ = ["ReferenceSolution", "reference_swingup", "ReferenceSegment", "ReferenceRun", "reference_run"]
 
@@ -106,15 +107,18 @@ class ReferenceRun:
             raise ParameterError(f"dt ({dt} s) must divide the horizon ({self.t_end} s) into whole steps")
         t = np.arange(n + 1) * dt
         z = self(t)
-        tau, phase = np.empty(n + 1), np.empty(n + 1, dtype=int)
+        taus, phase = [None] * (n + 1), np.empty(n + 1, dtype=int)
         index = self._segment_index(t)
         for i in np.unique(index):
             probe = _Probe(self.segments[i].controller, self.segments[i].phase)
             for k in np.flatnonzero(index == i):
-                tau[k], phase[k] = probe(t[k], z[k])
-        trajectory = getattr(self.segments[0].controller, "trajectory", None)
-        ref = np.column_stack(trajectory.evaluate(t)) if trajectory is not None else np.full((n + 1, 3), np.nan)
-        return SimLog(t, z, tau, phase, ref, self.phases)
+                taus[k], phase[k] = probe(t[k], z[k])
+        tau = np.array(taus, dtype=float).reshape(n + 1, -1)
+        controller = self.segments[0].controller
+        arm = getattr(controller, "arm", None)  # an n-link controller's arm; the two-link ones drive the elbow
+        active = (1,) if arm is None else tuple(arm.active)
+        return SimLog(t, z, tau, phase, planned_reference(controller, t, tau.shape[1]), self.phases,
+                      log_columns(z.shape[1] // 2, active, commanded=False))
 
 
 def reference_run(controller, *, params: AcrobotParams | Arm = PAPER, initial_state=None, t_end: float = 10.0,

@@ -34,7 +34,7 @@ from acrobot_mj.sim.logfile import SimLog, log_columns, qualified_name, run_meta
 from acrobot_mj.sim.result import BALANCE_TOL, SimResult, Summary, final_error, summarize
 
 __all__ = ["Binding", "installed", "bound", "SimLog", "Summary", "SimResult", "simulate", "arm_of", "described",
-           "final_error", "summarize", "atomic_write", "BALANCE_TOL", "MAX_STEPS"]
+           "final_error", "summarize", "planned_reference", "atomic_write", "BALANCE_TOL", "MAX_STEPS"]
 
 #: Largest number of physics steps of one run (every step is logged).
 MAX_STEPS = 20_000_000
@@ -443,12 +443,12 @@ def simulate(
     meta = run_metadata(controller, arm=arm, simulated_arm=simulated, timestep=timestep, integrator=integrator,
                         duration=duration, initial_state=z0,
                         **({} if perturbation is None else {"perturbation": qualified_name(perturbation)}))
-    log = SimLog(t, z, tau, phase, _reference(controller, t, nu), phases_of(controller),
+    log = SimLog(t, z, tau, phase, planned_reference(controller, t, nu), phases_of(controller),
                  log_columns(n, arm.active), meta, tau_cmd)
     return SimResult(log, summarize(log, controller, balance_tol=balance_tol), arm, simulated, calls, checks, mm_err)
 
 
-def _reference(controller, t: np.ndarray, nu: int) -> np.ndarray:
+def planned_reference(controller, t: np.ndarray, nu: int) -> np.ndarray:
     """The planned angle, rate, acceleration of each motor at the times t, shape (T, nu, 3): a
     :class:`~acrobot_mj.controllers.planned.Plan`'s, else a two-link ``trajectory``'s (9)-(11), else NaN."""
     plan = getattr(controller, "plan", None)  # a PlannedController's Plan (robust2's .plan is its TVLQR plan)

@@ -1,6 +1,6 @@
 """The batched search of :mod:`acrobot_mj.studies.search` for any arm: plans of
 :class:`~acrobot_mj.controllers.planned.PlannedController`, verified in MuJoCo
-(:func:`~acrobot_mj.sim.arm_runner.simulate_arm`).
+(:func:`~acrobot_mj.sim.runner.simulate`).
 
 A candidate is a plan as an array of shape (nu, 4): one row ``(p1, p2, p3, end_turns)`` per active joint (in
 ``arm.active`` order), the start angles those of the initial state, as :meth:`Plan.for_arm
@@ -214,7 +214,7 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, peak):
             break
     if status != _DIVERGED:
         if not switched and in_box_kernel(q, qd, qe, alpha, use_rem):
-            switched, ts = True, t  # simulate_arm calls the controller at the final state too
+            switched, ts = True, t  # simulate calls the controller at the final state too
         rmin = min(rmin, box_ratio_kernel(q, qd, qe, alpha, use_rem))
         status = _SWITCHED if switched else _FAILED
     return ts, 1.0 - rmin, status, steps
@@ -349,7 +349,7 @@ def plan_of(arm, rows, *, initial_state=None) -> Plan:
 
 
 def mujoco_run(arm, plan: Plan, *, duration: float = HORIZON) -> dict:
-    """Run ``plan`` with :class:`PlannedController` in MuJoCo (:func:`~acrobot_mj.sim.arm_runner.simulate_arm`).
+    """Run ``plan`` with :class:`PlannedController` in MuJoCo (:func:`~acrobot_mj.sim.runner.simulate`).
 
     Returns:
       dict with ``mujoco_switched``, ``mujoco_switch_time`` [s] (None if not), ``mujoco_peak_torque`` (nu) [N m]
@@ -358,12 +358,12 @@ def mujoco_run(arm, plan: Plan, *, duration: float = HORIZON) -> dict:
       ``mujoco_balanced``, ``mujoco_duration`` [s] and ``mujoco_diverged`` (a run that diverged, e.g. when the
       stabilizer does not catch the arm after the switch, keeps its switch and has None for the torques).
     """
-    from acrobot_mj.sim.arm_runner import simulate_arm  # CLI start-up: the parser reads this module; mujoco loads when it runs
+    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     arm = _arm(arm)
     ctrl = PlannedController(arm, plan)
     try:
-        r = simulate_arm(ctrl, duration=duration)
+        r = simulate(ctrl, duration=duration)
     except DivergenceError:  # the switch, if any, is latched in the controller; the log is lost
         sw = ctrl.switch
         return {"mujoco_switched": sw is not None, "mujoco_switch_time": None if sw is None else sw.time,

@@ -219,7 +219,7 @@ def performance_markdown(res: dict) -> str:
          f"{res['robustness_runs_per_s']:.1f} runs/s"),
         (f"three-link arm ({res['three_link_arm']}): bare `mj_step` on its MJCF",
          f"{k(res['three_link_bare_steps_per_s'])} steps/s"),
-        ("three-link arm: closed loop of the paper's method, compiled callback (`simulate_arm`)",
+        ("three-link arm: closed loop of the paper's method, compiled callback (`simulate`)",
          f"{k(res['three_link_closed_loop_steps_per_s'])} steps/s (ratio {res['three_link_closed_loop_ratio']:.2f})"),
         ("three-link arm: the batched n-link model (RK4 rollout of 2000 states)",
          f"{m(res['three_link_batched_state_steps_per_s'])} state-steps/s ({res['three_link_batched_ratio']:.0f}x)"),

@@ -17,7 +17,7 @@ one planned trajectory (9)-(11) per active joint, exact collocated tracking, pol
 * ``model_1pct``: the same plan and controller (designed on the nominal arm) on ``perturbed`` simulated arms
   whose every mass and inertia is multiplied by 1 + U(-1 %, 1 %): the fraction that swing up and balance.
 
-"Balance" is :attr:`~acrobot_mj.sim.arm_runner.ArmSummary.balanced` ``settle`` seconds after the switch.
+"Balance" is :attr:`~acrobot_mj.sim.result.Summary.balanced` ``settle`` seconds after the switch.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from acrobot_mj.studies import arm_search
 from acrobot_mj.studies.search import SEARCH_BOUNDS, whole_steps
 from acrobot_mj import __version__
 from acrobot_mj.files import atomic_write
-from acrobot_mj.sim.arm_runner import simulate_arm
+from acrobot_mj.sim.runner import simulate
 from acrobot_mj.viz.render import render_video
 
 __all__ = ["STUDIED", "MAX_TORQUE", "study_arm", "run", "table", "write"]
@@ -53,11 +53,11 @@ def _works(arm, plan: Plan, *, simulated_arm=None, horizon: float, settle: float
     """MuJoCo run of ``plan`` on ``arm`` (or on ``simulated_arm``): switched, switch time, balanced, peaks."""
     c = PlannedController(arm, plan)
     try:
-        r = simulate_arm(c, simulated_arm=simulated_arm, duration=horizon)
+        r = simulate(c, simulated_arm=simulated_arm, duration=horizon)
         if r.summary.switched and r.summary.switch_time + settle > horizon:
             pass  # judged at the horizon
         elif r.summary.switched:
-            r = simulate_arm(c, simulated_arm=simulated_arm, duration=whole_steps(r.summary.switch_time + settle))
+            r = simulate(c, simulated_arm=simulated_arm, duration=whole_steps(r.summary.switch_time + settle))
     except DivergenceError:
         return {"switched": False, "balanced": False, "switch_time": None, "peak_torque": None, "diverged": True}
     s = r.summary
@@ -180,7 +180,7 @@ def write(report: dict, out_dir, *, video: bool = True) -> list:
                 continue
             arm = ARMS[a["arm"]]
             c = PlannedController(arm, Plan.from_dict(f["plan"]))
-            r = simulate_arm(c, duration=whole_steps(math.ceil(f["switch_time"] + 2.0)))
+            r = simulate(c, duration=whole_steps(math.ceil(f["switch_time"] + 2.0)))
             title = f"{a['arm']}: the paper's method, switch at {f['switch_time']:.2f} s"
             paths.append(render_video(r.log, out / f"{a['arm']}.mp4", arm=arm, title=title).path)
     return paths

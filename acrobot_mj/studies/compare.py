@@ -305,7 +305,7 @@ def overlay_data(runs: list[ComparedRun]) -> list[dict]:
         log = r.result.log
         (t1, q1), (t2, q2) = upright_distance(log.t, log.z[:, 0]), upright_distance(log.t, log.z[:, 1])
         out.append({"label": r.label, "spec": r.spec, "t": log.t, "t1": t1, "q1": q1, "t2": t2, "q2": q2,
-                    "tau": log.tau, "arrival": r.metrics[0]["time_to_box"]})
+                    "tau": log.tau[:, 0], "arrival": r.metrics[0]["time_to_box"]})
     return out
 
 

@@ -156,7 +156,7 @@ def score_runs(specs, *, arm=None, duration: float = DURATION, timestep: float =
             continue
         c = log_criteria(r.log, setup.params)
         out[spec] = {"label": label, "criteria": c.as_dict(), "score": score_v2(c),
-                     "peak_torque": float(r.summary.peak_torque)}
+                     "peak_torque": max(r.summary.peak_torque)}
     return out
 
 

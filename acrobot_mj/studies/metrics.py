@@ -64,6 +64,11 @@ def time_to_box(log, alpha=PAPER_ALPHA) -> float | None:
     return settle_time(log.t, final_error(log.z), np.zeros(4), alpha)
 
 
+def elbow_torque(log) -> np.ndarray:
+    """The applied torque of the Acrobot's one motor (the elbow) [N m], shape (T,): ``log.tau[:, 0]``."""
+    return log.tau[:, 0]
+
+
 def peak_torque(log) -> float:
     """``max_k |tau_k|`` [N m]."""
     return float(np.max(np.abs(log.tau)))
@@ -71,23 +76,23 @@ def peak_torque(log) -> float:
 
 def integrated_torque(log) -> float:
     """``sum_k |tau_k| (t_{k+1} - t_k)`` [N m s] (the torque held over each step; the last sample has no step)."""
-    return float(np.sum(np.abs(log.tau[:-1]) * np.diff(log.t)))
+    return float(np.sum(np.abs(elbow_torque(log)[:-1]) * np.diff(log.t)))
 
 
 def torque_cost(log) -> float:
     """``sum_k tau_k^2 (t_{k+1} - t_k)`` [N^2 m^2 s] (double_pendulum's ``get_torque_cost`` with R = 1)."""
-    return float(np.sum(log.tau[:-1] ** 2 * np.diff(log.t)))
+    return float(np.sum(elbow_torque(log)[:-1] ** 2 * np.diff(log.t)))
 
 
 def mechanical_work(log) -> float:
     """``sum_k |(q2_{k+1} - q2_k) tau_k|`` [J]: the work of the elbow motor counted unsigned (double_pendulum's
     ``get_energy``; the shoulder has no torque)."""
-    return float(np.sum(np.abs(np.diff(log.z[:, 1]) * log.tau[:-1])))
+    return float(np.sum(np.abs(np.diff(log.z[:, 1]) * elbow_torque(log)[:-1])))
 
 
 def torque_smoothness(log) -> float:
     """Population standard deviation of ``tau_{k+1} - tau_k`` [N m] (double_pendulum's ``get_tau_smoothness``)."""
-    return float(np.std(np.diff(log.tau)))
+    return float(np.std(np.diff(elbow_torque(log))))
 
 
 def velocity_cost(log) -> float:

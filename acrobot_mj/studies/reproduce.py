@@ -132,13 +132,13 @@ def _claims(params: AcrobotParams, K, K_printed, run23, c23, run26, c26, ref: Re
     err = float(np.max(np.abs(s26.final_error)))
     claims.append(Claim(
         "p26_balanced", "Sec. 5, Fig. 5", "with (26), (q1, q2, q1dot, q2dot) -> (0, -2 pi, 0, 0) and tau -> 0",
-        "goal reached, tau -> 0", f"at {DURATION:g} s: max |wrapped error| = {err:.2e}, tau = {s26.final_torque:.2e} N m",
-        bool(s26.balanced and abs(s26.final_torque) < 1e-3),
-        {"final_error": list(s26.final_error), "final_torque": s26.final_torque, "balanced": s26.balanced}))
+        "goal reached, tau -> 0", f"at {DURATION:g} s: max |wrapped error| = {err:.2e}, tau = {s26.final_torque[0]:.2e} N m",
+        bool(s26.balanced and abs(s26.final_torque[0]) < 1e-3),
+        {"final_error": list(s26.final_error), "final_torque": s26.final_torque[0], "balanced": s26.balanced}))
     claims.append(Claim(
         "p26_peak_torque", "Sec. 5", "peak torque higher than the 180 N m of the energy-based method [11]",
-        f"> {REF11_TORQUE:g} N m (no number given)", f"{s26.peak_torque:.1f} N m",
-        s26.peak_torque > REF11_TORQUE, {"peak_torque": s26.peak_torque}))
+        f"> {REF11_TORQUE:g} N m (no number given)", f"{s26.peak_torque[0]:.1f} N m",
+        s26.peak_torque[0] > REF11_TORQUE, {"peak_torque": s26.peak_torque[0]}))
     claims.append(Claim(
         "p26_faster_than_ref11", "Sec. 5", "the goal is reached much sooner than the 7 s of [11]",
         f"< {REF11_TIME:g} s", f"switch at {s26.switch_time:.2f} s" if s26.switched else "never",
@@ -160,8 +160,8 @@ def reproduce(params: AcrobotParams = PAPER, *, check_mass_matrix: bool = False,
     """Run the paper's (23) and (26) in MuJoCo and (26) in scipy, and evaluate every claim."""
     c23 = HybridController(PAPER_23, params=params)
     c26 = HybridController(PAPER_26, params=params)
-    run23 = simulate(c23, params=params, duration=DURATION, check_mass_matrix=check_mass_matrix, progress=progress)
-    run26 = simulate(c26, params=params, duration=DURATION, check_mass_matrix=check_mass_matrix, progress=progress)
+    run23 = simulate(c23, params, duration=DURATION, check_mass_matrix=check_mass_matrix, progress=progress)
+    run26 = simulate(c26, params, duration=DURATION, check_mass_matrix=check_mass_matrix, progress=progress)
     ref = reference_swingup(HybridController(PAPER_26, params=params), params=params, t_end=DURATION)
     K = stabilizer_gain(params)
     K_printed = stabilizer_gain(PAPER_PRINTED)
@@ -243,7 +243,7 @@ def write_outputs(rep: Reproduction, out_dir, *, video: bool = False, progress: 
                 "fig5": "Fig. 5  Response with (26): the switch (13), then the stabilizer (19)",
                 "fig6": "Fig. 6  The endpoint's path with (26)"}
     s26 = rep.run26.summary
-    summary = (f"(26) switches at {s26.switch_time:.3f} s with a peak torque of {s26.peak_torque:.1f} N m."
+    summary = (f"(26) switches at {s26.switch_time:.3f} s with a peak torque of {s26.peak_torque[0]:.1f} N m."
                if s26.switched else "(26) never switches.")
     page = reproduction_page(rep.claims, {c: (paths[k], c.split("  ")[0]) for k, c in captions.items()},
                              video=paths.get("video"), poster=paths.get("still"), summary=summary,

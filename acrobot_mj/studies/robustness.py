@@ -460,7 +460,7 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
     # run, and the paper's controllers then run as the compiled callback (the same numbers)
     wrapped = Disturbed(controller, seed=seed, **kw) if kw else controller
     own = isinstance(getattr(controller, "params", None), AcrobotParams)
-    return simulate(wrapped, params=None if own else s.params, model_error=arm, duration=duration,
+    return simulate(wrapped, None if own else s.params, model_error=arm, duration=duration,
                     timestep=timestep, damping=damping, frictionloss=friction, perturbation=perturbation)
 
 
@@ -484,7 +484,7 @@ def run_case(controller, case: Case, *, duration: float = DURATION, timestep: fl
         return False, False, None, None
     z = r.log.z[-1]
     return (final_within(z, DP_EPS), final_within(z, PAPER_ALPHA), [float(x) for x in r.summary.final_error],
-            float(r.summary.peak_torque))
+            max(r.summary.peak_torque))
 
 
 # --- scores --------------------------------------------------------------------------------------------------

@@ -395,7 +395,7 @@ def mujoco_run(p1: float, p2: float, p3: float, *, duration: float = HORIZON) ->
     tracking = log.phase == 0
     return {"mujoco_switched": s.switched, "mujoco_switch_time": s.switch_time,
             "mujoco_peak_torque": float(np.max(np.abs(log.tau[tracking]))) if tracking.any() else 0.0,
-            "mujoco_peak_torque_run": s.peak_torque, "mujoco_balanced": s.balanced,
+            "mujoco_peak_torque_run": max(s.peak_torque), "mujoco_balanced": s.balanced,
             "mujoco_duration": duration, "mujoco_diverged": False}
 
 

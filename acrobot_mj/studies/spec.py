@@ -120,7 +120,7 @@ def is_user_spec(spec: str) -> bool:
 def _paper_peak_torque() -> float:
     from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
-    return simulate(HybridController(), duration=10.0).summary.peak_torque
+    return max(simulate(HybridController(), duration=10.0).summary.peak_torque)
 
 
 def _search_best():

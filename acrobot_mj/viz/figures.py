@@ -145,16 +145,16 @@ def response_figure(log: SimLog, path, *, title: str, switch_time: float | None 
     t = log.t
     axes[0].plot(t, log.z[:, 0], label=r"$q_1$, $\dot q_1$ (passive link)")
     axes[0].plot(t, log.z[:, 1], label=r"$q_2$, $\dot q_2$ (active link)")
-    if np.all(np.isfinite(log.ref[:, 0])):
+    if np.all(np.isfinite(log.ref[:, 0, 0])):
         tracking = log.phase == 0
-        axes[0].plot(t[tracking], log.ref[tracking, 0], "--", color=REFERENCE_GREY, lw=1,
+        axes[0].plot(t[tracking], log.ref[tracking, 0, 0], "--", color=REFERENCE_GREY, lw=1,
                      label=r"$\bar q_2$ (planned)")
     axes[0].set(ylabel="angle [rad]", title="(a) angle")
     pi_axis(axes[0].yaxis)
     axes[1].plot(t, log.z[:, 2])
     axes[1].plot(t, log.z[:, 3])
     axes[1].set(ylabel="angular velocity [rad/s]", title="(b) angular velocity")
-    axes[2].plot(t, log.tau, color="C3", label=r"$\tau_2$ (elbow torque)")
+    axes[2].plot(t, log.tau[:, 0], color="C3", label=r"$\tau_2$ (elbow torque)")
     axes[2].set(ylabel="torque [N m]", xlabel="t [s]", title="(c) torque")
     for ax in axes:
         if switch_time is not None:

@@ -96,8 +96,7 @@ class LiveRun:
                  push_torque: float = PUSH_TORQUE, push_duration: float = PUSH_DURATION):
         import mujoco
 
-        from acrobot_mj.arm.model import load_arm  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
-        from acrobot_mj.sim.arm_runner import ArmHandles  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
+        from acrobot_mj.arm.model import Handles, load  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
         if not isinstance(arm, Arm):
             raise ParameterError("arm must be an Arm")
@@ -111,9 +110,9 @@ class LiveRun:
         if z0.shape != (2 * arm.n,) or not np.all(np.isfinite(z0)):
             raise ParameterError(f"initial_state must be {2 * arm.n} finite numbers (q, qdot), got {initial_state!r}")
         self.z0 = z0
-        self.model = load_arm(arm, timestep=self.timestep, integrator="RK4")
+        self.model = load(arm, timestep=self.timestep, integrator="RK4")
         self.data = mujoco.MjData(self.model)
-        self.h = ArmHandles.of(self.model, arm)
+        self.h = Handles.of(self.model, arm)
         self.joint = 0  # the joint that pushes act on (0-based)
         self.restarts = self.pushes = 0
         self._stack = contextlib.ExitStack()
@@ -128,7 +127,6 @@ class LiveRun:
         import mujoco
 
         from acrobot_mj.sim import fastcb  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
-        from acrobot_mj.sim.arm_runner import ArmBinding  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
         from acrobot_mj.sim.runner import Binding, bound  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
         self._stack.close()
@@ -141,10 +139,8 @@ class LiveRun:
         if fastcb.supports(self.controller):
             binding = fastcb.CompiledBinding(self.model, self.data, self.controller, qpos=self.h.qpos,
                                              dof=self.h.dof, actuators=self.h.actuators, log_capacity=1)
-        elif self.arm.joints == ("passive", "active"):  # the two-link runner's binding (it serves begin_step)
-            binding = Binding(self.model, self.data, self.controller, params=self.arm.to_params(inertial_only=True))
         else:
-            binding = ArmBinding(self.model, self.data, self.controller, self.h)
+            binding = Binding(self.model, self.data, self.controller, arm=self.arm)
         self._binding = self._stack.enter_context(bound(binding))
         self.steps = 0
         self.diverged = None

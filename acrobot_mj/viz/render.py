@@ -305,7 +305,7 @@ class FrameRenderer:
       camera: camera name, one of :data:`acrobot_mj.arm.model.CAMERAS`.
       params: the parameters of the simulated arm (lengths set the picture).
       arm: instead of ``params``, any :class:`~acrobot_mj.arm.description.Arm` (all links drawn); the log's z
-        then holds its 2n entries and tau one column per motor (:class:`~acrobot_mj.sim.arm_runner.ArmLog`).
+        then holds its 2n entries and tau one column per motor.
       trail: length of the fading endpoint trail [s]; 0 draws none.
       overlay: draw time, phase and torque in the top-left corner.
       title: optional text in the bottom-left corner (e.g. the controller), in ``color``.
@@ -324,11 +324,10 @@ class FrameRenderer:
         ensure_backend()
         import mujoco
 
-        from acrobot_mj.arm.model import simulated_arm  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
-        from acrobot_mj.sim.arm_runner import ArmHandles  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
+        from acrobot_mj.arm.model import Handles, simulated_arm  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
         self.model = scene_model(simulated_arm(params), fixed_cameras=True) if arm is None else scene_model(arm)
         arm = simulated_arm(params) if arm is None else arm
-        h = ArmHandles.of(self.model, arm)
+        h = Handles.of(self.model, arm)
         self._qpos, self._tip = h.qpos, h.tip
         check_options(width=width, height=height, camera=camera, trail=trail, model=self.model)
         if torque_scale is not None and not (isinstance(torque_scale, (int, float, np.number))
