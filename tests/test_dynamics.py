@@ -65,7 +65,7 @@ def test_printed_7_has_the_wrong_sign(mj, rng):
     mj_acc = np.empty_like(ours)
     for i in range(len(z)):
         h.set_state(m, d, z[i])
-        d.ctrl[h.actuator] = tau[i]
+        d.ctrl[h.actuators[0]] = tau[i]
         mujoco.mj_forward(m, d)
         mj_acc[i] = d.qacc[h.dof]
     assert np.max(np.abs(mj_acc - ours)) <= 1e-10 * np.max(np.abs(ours))

@@ -88,7 +88,7 @@ def test_compiled_callback_uses_the_named_elements_of_a_model_with_other_layout(
                                                             ' joint="slider"/>', 1)
     m = mujoco.MjModel.from_xml_string(xml)
     h = Handles.of(m)
-    assert h.qpos.tolist() == [1, 2] and h.actuator == 1
+    assert h.qpos.tolist() == [1, 2] and h.actuators[0] == 1
     results = {}
     for compiled in (False, True):
         d = mujoco.MjData(m)
@@ -115,10 +115,10 @@ def test_compiled_and_python_bindings_interleave_without_crosstalk():
         with installed(m, d_py, Constant(7.0)):
             mujoco.mj_step(m, d_py)
             mujoco.mj_step(m, d_fast)
-            assert d_py.ctrl[h.actuator] == 7.0
+            assert d_py.ctrl[h.actuators[0]] == 7.0
         d_py.ctrl[:] = 0
         mujoco.mj_step(m, d_py)  # no binding for d_py any more: untouched by the compiled dispatcher
-        assert d_py.ctrl[h.actuator] == 0.0
+        assert d_py.ctrl[h.actuators[0]] == 0.0
         mujoco.mj_step(m, d_fast)
         assert b.calls == 12
     # the same 3 steps with the Python controller give the same state

@@ -1,6 +1,7 @@
-"""Logs that travel (acrobot_mj.sim.logfile, acrobot_mj.sim.load_log): a saved run carries what made it -- arm,
-controller, plan, timestep, integrator, versions -- in both formats, reloads as the class that wrote it, and is
-read by numpy and pandas as a plain table; a malformed or foreign file is one ParameterError naming the file."""
+"""Logs that travel (acrobot_mj.sim.logfile, acrobot_mj.sim.load_log): a saved run of any arm carries what made it
+-- arm, controller, plan, timestep, integrator, versions -- in both formats, reloads as a SimLog (also the files of
+the earlier two-link "SimLog" and n-link "ArmLog" layouts, tests/data), and is read by numpy and pandas as a plain
+table; a malformed or foreign file is one ParameterError naming the file."""
 
 from __future__ import annotations
 
@@ -21,11 +22,12 @@ from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.sim import load_log
-from acrobot_mj.sim.arm_runner import ArmLog, simulate_arm
+from acrobot_mj.sim.logfile import log_columns
 from acrobot_mj.sim.runner import SimLog, simulate
 
 REPO = Path(__file__).resolve().parents[1]
 PLAN = REPO / "docs" / "claim3" / "plans" / "three-link-passive-first.json"
+DATA = Path(__file__).resolve().parent / "data"
 
 _LOADER = """
 import json, sys
@@ -59,7 +61,7 @@ def test_a_saved_log_tells_in_a_fresh_process_which_arm_controller_and_plan_made
         assert m["initial_state"] == [np.pi, 0.0, 0.0, 0.0]
     y = got[str(y_npz)]
     m = y["meta"]
-    assert y["class"] == "ArmLog" and y["samples"] == 501
+    assert y["class"] == "SimLog" and y["samples"] == 501
     assert Arm.from_dict(m["arm"]) == ARMS["three-link-passive-first"]
     assert m["controller"] == "acrobot_mj.controllers.planned.PlannedController"
     assert Plan.from_dict(m["plan"]) == Plan.load(PLAN)
@@ -76,34 +78,38 @@ def runs():
     two = simulate(HybridController(), model_error={"m2": 1.1}, damping=(0.1, 0.0), frictionloss=(0.0, 0.2),
                    duration=0.2, initial_state=(3.0, 0.1, 0.0, 0.0))
     arm = ARMS["three-link-passive-first"]
-    three = simulate_arm(PlannedController(arm, Plan.load(PLAN)), duration=0.2)
+    three = simulate(PlannedController(arm, Plan.load(PLAN)), duration=0.2)
     return two.log, three.log
 
 
-def test_both_kinds_of_log_roundtrip_with_their_metadata_in_both_formats(runs, tmp_path):
-    two, three = runs
+def test_the_runs_metadata_names_both_arms(runs):
+    two, _ = runs
     assert two.meta["initial_state"] == [3.0, 0.1, 0.0, 0.0] and two.meta["duration"] == 0.2
     simulated = Arm.from_dict(two.meta["simulated_arm"])  # the model error and the friction MuJoCo simulated
     assert simulated.links[1].mass == 1.1 and simulated.links[0].damping == 0.1 and simulated.links[1].friction == 0.2
     assert Arm.from_dict(two.meta["arm"]) == ARMS["paper"]
     assert two.meta["controller"] == "acrobot_mj.controllers.paper.HybridController"
-    for log, cls in ((two, SimLog), (three, ArmLog)):
-        for suffix in (".npz", ".csv"):
-            path = log.save(tmp_path / f"{cls.__name__}{suffix}")
-            for back in (load_log(path), cls.load(path)):
-                assert type(back) is cls and back.meta == log.meta and back.phases == log.phases
-                np.testing.assert_array_equal(back.table(), log.table())
-                np.testing.assert_array_equal(back.tau_cmd, log.tau_cmd)
-                assert back.columns == log.columns
-                if cls is SimLog or suffix == ".npz":
-                    np.testing.assert_array_equal(back.ref, log.ref)
-                else:  # an ArmLog's CSV holds no reference
-                    assert back.ref.shape == log.ref.shape and np.isnan(back.ref).all()
-    with pytest.raises(ParameterError, match=r"ArmLog\.npz' as a SimLog: it is an ArmLog"):
-        SimLog.load(tmp_path / "ArmLog.npz")
-    with pytest.raises(ParameterError, match=r"SimLog\.csv' as an ArmLog: it is a SimLog"):
-        ArmLog.load(tmp_path / "SimLog.csv")
-    odd = SimLog(two.t, two.z, two.tau, two.phase, two.ref, two.phases, {"note": float("nan")})
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["two-link", "three-link"])
+@pytest.mark.parametrize("suffix", [".npz", ".csv"])
+def test_a_log_roundtrips_with_its_metadata_in_both_formats(runs, tmp_path, which, suffix):
+    log = runs[which]
+    n, nu = log.z.shape[1] // 2, log.tau.shape[1]
+    assert log.tau.shape == log.tau_cmd.shape == (len(log.t), nu) and log.ref.shape == (len(log.t), nu, 3)
+    assert len(log.columns) == log.table().shape[1] == 1 + 2 * n + 5 * nu + 1
+    path = log.save(tmp_path / f"log{suffix}")
+    for back in (load_log(path), SimLog.load(path)):
+        assert type(back) is SimLog and back.meta == log.meta and back.phases == log.phases
+        np.testing.assert_array_equal(back.table(), log.table())
+        np.testing.assert_array_equal(back.tau_cmd, log.tau_cmd)
+        np.testing.assert_array_equal(back.ref, log.ref)
+        assert back.columns == log.columns
+
+
+def test_a_log_with_metadata_that_is_not_json_is_refused(runs, tmp_path):
+    two = runs[0]
+    odd = SimLog(two.t, two.z, two.tau, two.phase, two.ref, two.phases, two.columns, {"note": float("nan")})
     with pytest.raises(ParameterError, match="metadata must be JSON data"):
         odd.save(tmp_path / "odd.npz")
     assert not (tmp_path / "odd.npz").exists()
@@ -116,12 +122,36 @@ def test_a_plain_function_is_named_and_a_log_without_metadata_still_loads(tmp_pa
     log = simulate(hold, duration=0.01, compiled=False).log
     assert log.meta["controller"].endswith("test_logfile.test_a_plain_function_is_named_and_a_log_without_"
                                            "metadata_still_loads.<locals>.hold") and log.meta["plan"] is None
-    bare = tmp_path / "old.npz"  # a log saved before logs carried metadata
-    np.savez(bare, t=log.t, z=log.z, tau=log.tau, phase=log.phase, ref=log.ref, phases=np.array(log.phases))
+    bare = tmp_path / "old.npz"  # a two-link log saved before logs carried metadata: one torque per sample
+    np.savez(bare, t=log.t, z=log.z, tau=log.tau[:, 0], phase=log.phase, ref=log.ref[:, 0], phases=np.array(log.phases))
     back = load_log(bare)
     assert type(back) is SimLog and back.meta == {}
     assert back.tau_cmd is None  # nor the commanded torques
     np.testing.assert_array_equal(back.table(), log.table()[:, :-1])
+
+
+def _push(t, z):
+    """The controller of the three-link fixture (tests/data/old-armlog.*): 0.5 N m on both motors."""
+    return np.full(2, 0.5)
+
+
+@pytest.mark.parametrize("name", ["old-simlog.npz", "old-simlog.csv", "old-armlog.npz", "old-armlog.csv"])
+def test_files_of_the_earlier_layouts_load_as_the_same_run(name):
+    """tests/data holds files written by the earlier runners (two-link ``SimLog``: one torque column ``tau`` and
+    ``tau_cmd``; n-link ``ArmLog``: no planned columns in its CSV) of 5 steps: the paper's controller on the
+    paper's arm, and :func:`_push` on the three-link arm. They load as a SimLog equal to the same run today."""
+    old = load_log(DATA / name)
+    if name.startswith("old-simlog"):
+        new = simulate(HybridController(), duration=0.005).log
+    else:
+        new = simulate(_push, ARMS["three-link-passive-first"], duration=0.005).log
+        if name.endswith(".csv"):  # that layout's CSV has no reference
+            assert np.isnan(old.ref).all()
+            old = SimLog(old.t, old.z, old.tau, old.phase, new.ref, old.phases, old.columns, old.meta, old.tau_cmd)
+    assert type(old) is SimLog and old.columns == new.columns and old.phases == new.phases
+    assert Arm.from_dict(old.meta["arm"]) == Arm.from_dict(new.meta["arm"])
+    np.testing.assert_array_equal(old.tau_cmd, new.tau_cmd)
+    np.testing.assert_allclose(old.table(), new.table(), rtol=0, atol=1e-12, equal_nan=True)
 
 
 def test_numpy_and_pandas_read_the_csv_as_a_table(runs, tmp_path):
@@ -166,9 +196,9 @@ def _savez(d: Path, log, **changes) -> Path:
     (lambda log, d: _edit_csv(log, d, lambda x: [x[0], x[1], '# phases: "tracking"'] + x[3:]),
      "its phases are not a list of names"),
     (lambda log, d: _edit_csv(log, d, lambda x: [x[0].replace("q3dot", "q3rate")] + x[1:]),
-     r"its columns \(t, q1, q2, q3, q1dot, q2dot, q3rate, .*\) are not a log's"),
+     r"its header \(t, q1, q2, q3, q1dot, q2dot, q3rate, .*\) is not a log's"),
     (lambda log, d: _edit_csv(log, d, lambda x: [",".join(f"c{i}" for i in range(8))] + x[3:]),
-     r"its header \(c0, .*\) is not a log.s \(t, q1, q2, q1dot"),
+     r"its header \(c0, .*\) is not a log.s: t, q1..qn"),
     (lambda log, d: _savez(d, log, meta=np.array("{'log': 'ArmLog'}")), "its meta entry is not a JSON object"),
     (lambda log, d: _savez(d, log, meta=np.array('["ArmLog"]')), "its meta entry is not a JSON object"),
     (lambda log, d: _savez(d, log, columns=np.array(["t", "x"])), r"its columns \(t, x\) are not a log's"),

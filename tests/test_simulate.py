@@ -13,7 +13,7 @@ from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.arm.model import Handles, load
 from acrobot_mj.sim.reference import reference_swingup
 from acrobot_mj.sim.runner import SimLog, atomic_write, installed, simulate
-from acrobot_mj.sim.logfile import TWO_LINK_COLUMNS
+from acrobot_mj.sim.logfile import log_columns
 from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26
 
 
@@ -49,13 +49,13 @@ def test_paper_26_switches_at_about_4_s_and_balances(run26):
     c, r = run26
     s = r.summary
     assert s.switched and 3.5 < s.switch_time < 4.5
-    assert s.balanced and np.max(np.abs(s.final_error)) < 1e-6 and abs(s.final_torque) < 1e-5
+    assert s.balanced and np.max(np.abs(s.final_error)) < 1e-6 and abs(s.final_torque[0]) < 1e-5
     assert s.switch_time == c.switch.time
     assert c.in_switch_box(c.switch.state)
     # the phase log switches once, at the logged switch step
     changes = np.flatnonzero(np.diff(r.log.phase))
     assert changes.size == 1 and abs(r.log.t[changes[0] + 1] - s.switch_time) <= 1e-3
-    assert s.peak_torque == pytest.approx(np.max(np.abs(r.log.tau)))
+    assert s.peak_torque[0] == pytest.approx(np.max(np.abs(r.log.tau)))
 
 
 def test_mass_matrix_checked_at_every_callback(run26):
@@ -83,7 +83,7 @@ def test_mujoco_agrees_with_scipy_reference(run26):
     err = np.abs(r.log.z[pre] - ref(r.log.t[pre]))
     assert err.max() < 1e-6  # RK4 at 1 ms: measured 5e-8
     # the tracked reference: the logged q2bar is (9) at the logged times
-    np.testing.assert_array_equal(r.log.ref[:, 0], PAPER_26.evaluate(r.log.t)[0])
+    np.testing.assert_array_equal(r.log.ref[:, 0, 0], PAPER_26.evaluate(r.log.t)[0])
 
 
 def test_reference_also_finds_no_switch_for_23():
@@ -99,15 +99,15 @@ def test_two_simulations_in_one_process_see_only_their_own_controller():
         with installed(m, d2, c2):
             for _ in range(5):
                 mujoco.mj_step(m, d1)
-                assert d1.ctrl[h.actuator] == 1.5
+                assert d1.ctrl[h.actuators[0]] == 1.5
                 mujoco.mj_step(m, d2)
-                assert d2.ctrl[h.actuator] == -2.5
+                assert d2.ctrl[h.actuators[0]] == -2.5
         n1 = len(c1.calls)
         mujoco.mj_step(m, d1)  # d2's binding is gone; d1's still works
         assert len(c1.calls) == n1 + 4
         d2.ctrl[:] = 0
         mujoco.mj_step(m, d2)
-        assert d2.ctrl[h.actuator] == 0 and len(c2.calls) == 20
+        assert d2.ctrl[h.actuators[0]] == 0 and len(c2.calls) == 20
     assert mujoco.get_mjcb_control() is None
 
 
@@ -181,7 +181,7 @@ def test_the_mass_matrix_check_catches_a_model_that_disagrees():
 
         m = load(PAPER.replace(m2=1.01))
         d = mujoco.MjData(m)
-        with sim_module.installed(m, d, c, params=PAPER, check_mass_matrix=True):
+        with sim_module.installed(m, d, c, arm=PAPER, check_mass_matrix=True):
             mujoco.mj_step(m, d)
 
 
@@ -304,7 +304,7 @@ def test_load_inside_an_installed_block():
         assert load().nq == 2
         assert mujoco.get_mjcb_control() is not None
         mujoco.mj_step(m, d)
-        assert d.ctrl[Handles.of(m).actuator] == 1.5 and b.calls == 4
+        assert d.ctrl[Handles.of(m).actuators[0]] == 1.5 and b.calls == 4
     assert other.body("link2").mass[0] == 1.1
     assert mujoco.get_mjcb_control() is None
 
@@ -513,8 +513,8 @@ def test_a_symlink_is_written_through_and_stays_a_link(tmp_path):
 
 def _small_log(phase=(0, 0, 1, 1, 2), phases=("swing-up", "balancing", "recovery")):
     n = len(phase)
-    return SimLog(np.arange(n) * 1e-3, np.linspace(0, 1, 4 * n).reshape(n, 4), np.arange(n, dtype=float),
-                  np.array(phase), np.full((n, 3), np.nan), phases)
+    return SimLog(np.arange(n) * 1e-3, np.linspace(0, 1, 4 * n).reshape(n, 4), np.arange(n, dtype=float)[:, None],
+                  np.array(phase), np.full((n, 1, 3), np.nan), phases, log_columns(2, (1,), commanded=False))
 
 
 def test_a_csv_log_with_more_phases_than_tracking_and_balancing_loads(tmp_path):
@@ -552,7 +552,7 @@ def _csv_with(tmp_path, row: int, col: int, text: str):
      "the phases must be whole numbers from 0 to 1"),
     (lambda d: (d / "x.csv").write_text(""), "input contained no data"),
     (lambda d: (d / "x.csv").write_text("t,q1\n1,2\n"), r"its header \(t, q1\) is not a log's"),
-    (lambda d: (d / "x.csv").write_text(",".join(TWO_LINK_COLUMNS) + "\n1,2\n"), "it has 2 columns, its header 10"),
+    (lambda d: (d / "x.csv").write_text(",".join(log_columns(2, (1,))) + "\n1,2\n"), "it has 2 columns, its header 11"),
     (lambda d: (d / "x.csv").write_text("t,q1\nfoo,bar\n"), "could not convert string 'foo'"),
     (lambda d: _csv_with(d, 2, 6, "nan"), "the phases must be whole numbers from 0 to 2"),
     (lambda d: _csv_with(d, 2, 6, "0.5"), "the phases must be whole numbers"),

@@ -75,8 +75,9 @@ def log_columns(n: int, active, *, commanded: bool = True) -> tuple:
     return base + ref_columns(active) + (command_columns(base) if commanded else ())
 
 
-def _layout(columns) -> tuple[int, tuple, bool, int]:
-    """``(n, active, has_ref, commanded)`` of a log's columns; ValueError if they are none of the layouts."""
+def _layout(columns, what: str = "columns") -> tuple[int, tuple, bool, int]:
+    """``(n, active, has_ref, commanded)`` of a log's columns (``what``: "columns", or a CSV's "header");
+    ValueError if they are none of the layouts."""
     columns = tuple(columns)
     if columns[:len(_TWO_LINK_COLUMNS)] == _TWO_LINK_COLUMNS and columns[len(_TWO_LINK_COLUMNS):] in ((), ("tau_cmd",)):
         return 2, (1,), True, len(columns) - len(_TWO_LINK_COLUMNS)
@@ -87,7 +88,8 @@ def _layout(columns) -> tuple[int, tuple, bool, int]:
     has_ref = rest[:3 * len(active)] == ref_columns(active) and bool(active)
     rest = rest[3 * len(active):] if has_ref else rest
     if n < 2 or not active or columns[:len(base)] != base or rest not in ((), command_columns(base)):
-        raise ValueError(f"its columns ({', '.join(columns)}) are not a log's: t, q1..qn, q1dot..qndot, one"
+        raise ValueError(f"its {what} ({', '.join(columns)}) {'is' if what == 'header' else 'are'} not a log's: t,"
+                         " q1..qn, q1dot..qndot, one"
                          " tau per active joint, phase, the planned q, qdot, qddot of each, the commanded taus")
     return n, active, has_ref, len(rest)
 
@@ -243,7 +245,6 @@ def _read_csv(path: Path) -> dict:
     meta: dict = {}
     with open(path, newline="") as f:
         header = tuple(next(csv.reader([f.readline()]), []))
-        n, active, has_ref, n_cmd = _layout(header)
         for number, line in enumerate(f, 2):
             if not line.startswith("#"):
                 break
@@ -263,6 +264,7 @@ def _read_csv(path: Path) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # numpy warns (instead of raising) on an empty file
         a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    n, active, has_ref, n_cmd = _layout(header, "header")
     if a.shape[1] != len(header):
         raise ValueError(f"it has {a.shape[1]} columns, its header {len(header)}")
     nu, T = len(active), a.shape[0]
