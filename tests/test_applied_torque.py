@@ -12,11 +12,10 @@ import pytest
 
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.arm.description import to_toml
-from acrobot_mj.arm.model import load_arm
+from acrobot_mj.arm.model import Handles, load
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController
-from acrobot_mj.sim.arm_runner import ArmHandles, ArmLog, simulate_arm
-from acrobot_mj.sim.runner import simulate
+from acrobot_mj.sim.runner import SimLog, simulate
 
 from test_cli import cli
 
@@ -28,9 +27,9 @@ RIGID = C1.to_params(inertial_only=True)
 def _mujoco_forces(controller, arm, *, duration: float, timestep: float) -> np.ndarray:
     """The elbow motor's ``data.actuator_force`` after each explicit-Euler step of ``controller`` on ``arm``, from
     MuJoCo alone (a bare control callback): one control call per step, so the force is that step's."""
-    model = load_arm(arm, timestep=timestep, integrator="Euler")
+    model = load(arm, timestep=timestep, integrator="Euler")
     data = mujoco.MjData(model)
-    h = ArmHandles.of(model, arm)
+    h = Handles.of(model, arm)
     h.set_state(model, data, np.array([np.pi, 0.0, 0.0, 0.0]))
     controller.reset()
 
@@ -52,7 +51,7 @@ def _mujoco_forces(controller, arm, *, duration: float, timestep: float) -> np.n
 def test_the_logged_torque_is_mujocos_actuator_force():
     """On the 6 N m C.1 elbow the 20 N m energy law saturates; the log holds what MuJoCo applied, step by step."""
     dt, duration = 1e-3, 1.5
-    r = simulate_arm(SpongController(params=RIGID), arm=C1, duration=duration, timestep=dt, integrator="Euler",
+    r = simulate(SpongController(params=RIGID), arm=C1, duration=duration, timestep=dt, integrator="Euler",
                      compiled=False)
     forces = _mujoco_forces(SpongController(params=RIGID), C1, duration=duration, timestep=dt)
     assert np.max(np.abs(forces)) == LIMIT  # the run saturates: the command exceeds the limit
@@ -64,7 +63,7 @@ def test_the_compiled_and_python_callbacks_log_the_same_applied_torque():
     """The paper's controller on C.1 (its command peaks above 6 N m) through both callbacks: the same log, within
     the limit, and the commanded torque beside it."""
     c = HybridController(params=RIGID)
-    runs = [simulate_arm(c, arm=C1, duration=1.0, compiled=compiled) for compiled in (True, False)]
+    runs = [simulate(c, arm=C1, duration=1.0, compiled=compiled) for compiled in (True, False)]
     fast, slow = (r.log for r in runs)
     np.testing.assert_allclose(fast.tau, slow.tau, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.tau_cmd, slow.tau_cmd, rtol=0, atol=1e-9)
@@ -75,11 +74,11 @@ def test_the_compiled_and_python_callbacks_log_the_same_applied_torque():
         assert abs(r.summary.final_torque[0]) <= LIMIT
 
 
-def test_the_two_link_runner_logs_the_applied_torque():
-    """The two-link runner's log (its ``tau`` and the commanded ``tau_cmd``) on an arm without a limit: equal."""
+def test_the_runner_logs_the_applied_torque_of_an_arm_without_a_limit():
+    """The log's ``tau`` and the commanded ``tau_cmd`` on the paper's arm (no limit): equal."""
     r = simulate(HybridController(), duration=0.5)
     np.testing.assert_array_equal(r.log.tau, r.log.tau_cmd)
-    assert r.summary.peak_torque == np.max(np.abs(r.log.tau))
+    assert r.summary.peak_torque == (np.max(np.abs(r.log.tau)),)
 
 
 def test_simulate_reports_and_logs_the_applied_torque(tmp_path):
@@ -94,7 +93,7 @@ def test_simulate_reports_and_logs_the_applied_torque(tmp_path):
         summary = json.loads(out)
         assert summary["peak_torque"] == [LIMIT]
         assert abs(summary["final_torque"][0]) <= LIMIT
-        saved[suffix] = ArmLog.load(path)
+        saved[suffix] = SimLog.load(path)
     for log in saved.values():
         assert np.max(np.abs(log.tau)) == LIMIT
         assert np.max(np.abs(log.tau_cmd)) == 20.0
@@ -134,6 +133,6 @@ def test_a_disturbed_run_logs_the_torque_after_the_wrapper():
 
     plain = simulate(HybridController(), duration=0.5).log
     noisy = simulate(Disturbed(HybridController(), torque_noise=0.5, torque_limit=5.0, seed=1), duration=0.5)
-    assert noisy.summary.peak_torque == np.max(np.abs(noisy.log.tau)) == 5.0
+    assert noisy.summary.peak_torque == (np.max(np.abs(noisy.log.tau)),) == (5.0,)
     assert np.max(np.abs(plain.tau)) > 5.0
     assert not np.array_equal(np.clip(plain.tau, -5.0, 5.0), noisy.log.tau)

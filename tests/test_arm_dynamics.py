@@ -12,7 +12,7 @@ from acrobot_mj.arm import paper_model as paper
 from acrobot_mj.arm import ARMS
 from acrobot_mj.arm import dynamics as nlink
 from acrobot_mj.arm.check import random_arm, random_states
-from acrobot_mj.arm.mjcf import load
+from acrobot_mj.arm.model import load
 
 ROUND_OFF = 1e-12  # largest relative difference allowed where both sides compute the same quantity
 

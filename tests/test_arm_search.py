@@ -9,7 +9,7 @@ import pytest
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.cli import main
 from acrobot_mj.controllers.planned import Plan, PlannedController
-from acrobot_mj.sim.arm_runner import simulate_arm
+from acrobot_mj.sim.runner import simulate
 from acrobot_mj.studies import arm_search, search
 
 THREE = "three-link-passive-first"
@@ -64,7 +64,7 @@ def test_three_link_evaluator_agrees_with_mujoco(three_link_sample):
         plan = Plan.for_arm(arm, ev.plans[i])
         # a switched run stops just after the switch: the stabilizer (19) does not catch every switch state
         duration = search.whole_steps(ev.switch_time[i] + 0.01) if ev.switched[i] else 4.0
-        s = simulate_arm(PlannedController(arm, plan), duration=duration).summary
+        s = simulate(PlannedController(arm, plan), duration=duration).summary
         assert s.switched == bool(ev.switched[i])
         if s.switched:
             assert abs(s.switch_time - ev.switch_time[i]) <= 1e-3
@@ -89,7 +89,7 @@ def test_three_link_peak_torque_and_margin_are_those_of_the_tracking_only_mujoco
             return ctrl.tracking_torque(t, z), 0
 
     ts = ev.switch_time[i]
-    log = simulate_arm(TrackingOnly(), duration=search.whole_steps(ts + search.WINDOW + 0.1)).log
+    log = simulate(TrackingOnly(), duration=search.whole_steps(ts + search.WINDOW + 0.1)).log
     before = log.t < ts - 1e-9
     np.testing.assert_allclose(np.abs(log.tau[before]).max(axis=0), ev.peak_torque[i], rtol=1e-9)
     win = (log.t >= ts - 1e-9) & (log.t <= ts + search.WINDOW + 1e-9)
@@ -136,7 +136,7 @@ def test_optimize_cli_finds_plans_that_simulate_switches_and_balances(tmp_path, 
     plan = Plan.load(path)
     assert plan == Plan.load(tmp_path / "plan_1.json") == Plan.load(first["plan_file"])
     arm = ARMS[THREE]
-    s = simulate_arm(PlannedController(arm, plan), duration=search.whole_steps(first["switch_time"] + 4.0)).summary
+    s = simulate(PlannedController(arm, plan), duration=search.whole_steps(first["switch_time"] + 4.0)).summary
     assert s.switched and s.balanced and abs(s.switch_time - first["switch_time"]) <= search.SWITCH_TIME_TOL
     assert max(s.peak_torque) < 1e3
     assert (tmp_path / "optimize_candidates_three-link-passive-first.csv").is_file()

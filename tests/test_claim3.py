@@ -11,7 +11,7 @@ import pytest
 
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.controllers.planned import Plan, PlannedController
-from acrobot_mj.sim.arm_runner import simulate_arm
+from acrobot_mj.sim.runner import simulate
 from acrobot_mj.studies import claim3
 from acrobot_mj.studies.search import whole_steps
 
@@ -48,7 +48,7 @@ def test_each_committed_fastest_plan_reproduces_in_mujoco(entry):
     f = entry["fastest"]
     plan = Plan.load(DOCS / "plans" / f"{entry['arm']}.json")
     assert plan.as_dict() == f["plan"]
-    r = simulate_arm(PlannedController(arm, plan), duration=whole_steps(f["switch_time"] + claim3.SETTLE))
+    r = simulate(PlannedController(arm, plan), duration=whole_steps(f["switch_time"] + claim3.SETTLE))
     s = r.summary
     assert s.switched and s.balanced and s.switch_time == pytest.approx(f["switch_time"], abs=1e-9)
     tracking = r.log.phase == 0

@@ -16,7 +16,6 @@ from acrobot_mj.arm.dynamics import linearize, state_space
 from acrobot_mj.controllers.protocol import Controller, FunctionController, as_controller
 from acrobot_mj.studies.spec import build, make, parse_options
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.sim.arm_runner import simulate_arm
 from acrobot_mj.sim.runner import simulate
 
 REPO = Path(__file__).resolve().parents[1]
@@ -79,7 +78,7 @@ def test_a_plain_function_is_a_controller_in_both_runners():
     assert isinstance(as_controller(pd), FunctionController) and as_controller(pd).phases == ("control",)
     z0 = (np.pi, 0.3, 0.0, 0.0)
     a = simulate(pd, initial_state=z0, duration=0.5)
-    b = simulate_arm(pd, arm=ARMS["paper"], initial_state=z0, duration=0.5)
+    b = simulate(pd, arm=ARMS["paper"], initial_state=z0, duration=0.5)
     # the two runners step the same MuJoCo model with the same callback (python path): the same states
     np.testing.assert_allclose(a.log.z, b.log.z, rtol=0, atol=1e-12)
     np.testing.assert_allclose(a.log.tau, -30.0 * a.log.z[:, 1] - 3.0 * a.log.z[:, 3], rtol=1e-12, atol=1e-12)

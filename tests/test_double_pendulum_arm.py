@@ -21,9 +21,9 @@ from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.arm.double_pendulum import (BENCHMARK_NOMINAL, C1_MODEL_1_0, arm_from_parameters, state_from_theirs,
                                             state_to_theirs)
-from acrobot_mj.arm.mjcf import load
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.sim.arm_runner import ArmHandles, ArmLog, simulate_arm
+from acrobot_mj.arm.model import Handles, load
+from acrobot_mj.sim.runner import SimLog, simulate
 
 DT = 0.002  # their benchmarks' step [s]
 
@@ -102,7 +102,7 @@ def _random_states(rng, n):
 def _mujoco_qacc(arm, z, tau):
     model = load(arm, timestep=DT)
     data = mujoco.MjData(model)
-    h = ArmHandles.of(model, arm)
+    h = Handles.of(model, arm)
     out = np.empty_like(z[:, :2])
     for i in range(z.shape[0]):
         data.ctrl[h.actuators] = tau[i]
@@ -168,7 +168,7 @@ def lqr_runs():
     # MuJoCo RK4 at 2 ms with their zero-order hold: ctrl set once per step, no control callback
     model = load(arm, timestep=DT)
     data = mujoco.MjData(model)
-    h = ArmHandles.of(model, arm)
+    h = Handles.of(model, arm)
     h.set_state(model, data, state_from_theirs(X0_NEAR_UPRIGHT))
     held = [state_from_theirs(X0_NEAR_UPRIGHT)]
     for _ in range(STEPS):
@@ -176,7 +176,7 @@ def lqr_runs():
         mujoco.mj_step(model, data)
         held.append(h.state(data))
     # this package's runner: the controller at every RK4 stage
-    run = simulate_arm(lambda t, z: their_lqr_torque(KS, state_to_theirs(z), 6.0), arm=arm, duration=STEPS * DT,
+    run = simulate(lambda t, z: their_lqr_torque(KS, state_to_theirs(z), 6.0), arm=arm, duration=STEPS * DT,
                        timestep=DT, initial_state=state_from_theirs(X0_NEAR_UPRIGHT))
     return KS, theirs, state_to_theirs(np.array(held)), state_to_theirs(run.log.z), run
 
@@ -215,7 +215,7 @@ def test_energy_baseline_runs_on_the_arm_and_its_motor_saturates(tmp_path, main_
         rc, out, err = main_cli("simulate", "--arm", "double-pendulum-c1", "--controller", spec, "--duration", "0.5",
                                 "--timestep", "0.002", "--save", path, "--json")
         assert rc == 0, err
-        logs[spec] = ArmLog.load(path)
+        logs[spec] = SimLog.load(path)
     assert np.abs(logs["spong"].tau_cmd).max() > 6.0 and np.abs(logs["spong:6"].tau_cmd).max() == 6.0
     np.testing.assert_array_equal(logs["spong"].tau, logs["spong:6"].tau)
     np.testing.assert_array_equal(logs["spong"].z, logs["spong:6"].z)

@@ -17,11 +17,10 @@ from gymnasium.utils.env_checker import check_env
 
 import acrobot_mj.gym as agym
 from acrobot_mj.arm.builtin import ARMS
-from acrobot_mj.arm.model import load_arm
+from acrobot_mj.arm.model import Handles, load
 from acrobot_mj.controllers.planned import hanging_state
 from acrobot_mj.studies.spec import build
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.sim.arm_runner import ArmHandles
 from acrobot_mj.sim.runner import simulate
 
 THREE = "three-link-passive-first"
@@ -175,9 +174,9 @@ def test_an_env_step_holds_the_torque_for_frame_skip_mujoco_steps():
     env = agym.VerticalAcrobotEnv(arm, frame_skip=7)
     z0 = np.array([2.0, 0.5, -1.0, 3.0])
     env.reset(options={"initial_state": z0})
-    model = load_arm(arm)
+    model = load(arm)
     data = mujoco.MjData(model)
-    h = ArmHandles.of(model, arm)
+    h = Handles.of(model, arm)
     h.set_state(model, data, z0)
     for tau in (120.0, -35.0, 0.0):
         info = env.step([tau])[4]

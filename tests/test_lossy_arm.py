@@ -14,7 +14,7 @@ from acrobot_mj.arm.description import to_toml
 from acrobot_mj.arm.double_pendulum import BENCHMARK_NOMINAL, arm_from_parameters
 from acrobot_mj.controllers.paper import stabilizer_gain
 from acrobot_mj.studies.spec import make
-from acrobot_mj.sim.arm_runner import ArmLog
+from acrobot_mj.sim.logfile import SimLog
 
 from test_cli import cli
 
@@ -63,7 +63,7 @@ def test_simulate_runs_the_damped_arm_with_its_damping(damped_file, tmp_path):
                        "--save", path)
     assert rc == 0, err
     assert json.loads(out)["peak_torque"][0] <= DAMPED.links[1].torque_limit
-    joints = ArmLog.load(path).meta["arm"]["links"]
+    joints = SimLog.load(path).meta["arm"]["links"]
     assert [link.get("damping") for link in joints] == [0.001, 0.001]
 
 
@@ -75,7 +75,7 @@ def test_simulate_without_a_controller_runs_the_papers_method_on_the_arm(tmp_pat
     summary = json.loads(out)
     assert summary["arm"] == C1.name
     assert summary["peak_torque"][0] <= C1.links[1].torque_limit
-    meta = ArmLog.load(path).meta
+    meta = SimLog.load(path).meta
     assert meta["arm"] == C1.as_dict()
     assert (meta["plan"]["p1"], meta["plan"]["p2"], meta["plan"]["p3"]) == (0.5, 9.0, 5.0)
 

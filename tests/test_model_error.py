@@ -1,5 +1,5 @@
 """The two ways a run changes the arm, named alike in the CLI, the Python API, the README and the robustness
-benchmark: the arm (``--param``, ``params=``: the controller is designed for it and it is simulated) and a model
+benchmark: the arm (``--param``, ``arm``: the controller is designed for it and it is simulated) and a model
 error (``--model-error``, ``model_error=``: the simulated arm differs from the controller's)."""
 
 import json
@@ -17,6 +17,11 @@ from acrobot_mj.errors import ParameterError
 from acrobot_mj.sim.runner import simulate
 
 HEAVY = PAPER.replace(m2=1.1)
+
+
+def P(arm):
+    """The AcrobotParams of a two-link arm (its masses, lengths, inertias, g)."""
+    return arm.to_params(inertial_only=True)
 DURATION = 6.0  # (26) switches at about 4.1 s on the paper's arm and on HEAVY
 
 
@@ -41,7 +46,7 @@ def test_the_arm_is_the_same_run_from_the_cli_and_from_python(capsys):
     designed for the heavier arm and MuJoCo simulates it; both say so."""
     cli = cli_json(capsys, "--param", "m2=1.1")
     py = simulate(HybridController(params=HEAVY), duration=DURATION)
-    assert py.params == HEAVY and py.simulated_params == HEAVY and py.model_error == {}
+    assert P(py.arm) == HEAVY and P(py.simulated_arm) == HEAVY and py.model_error == {}
     assert cli["switched"] and cli["switch_time"] == py.summary.switch_time
     assert cli["final_error"] == list(py.summary.final_error)
     assert cli["params"] == HEAVY.as_dict() == cli["simulated_params"] and cli["model_error"] == {}
@@ -57,7 +62,7 @@ def test_a_model_error_is_the_same_run_from_the_cli_and_from_python(capsys):
     by_factor = cli_json(capsys, "--model-error", "m2=x1.1")
     py = simulate(HybridController(), model_error={"m2": 1.1}, duration=DURATION)
     whole = simulate(HybridController(), model_error=HEAVY, duration=DURATION)
-    assert py.params == PAPER and py.simulated_params == HEAVY and py.model_error == {"m2": 1.1}
+    assert P(py.arm) == PAPER and P(py.simulated_arm) == HEAVY and py.model_error == {"m2": 1.1}
     assert by_value == by_factor
     assert by_value["final_error"] == list(py.summary.final_error) == list(whole.summary.final_error)
     assert by_value["switched"] is py.summary.switched is False  # (26) never reaches (13) with this model error
@@ -78,13 +83,13 @@ def test_text_output_names_the_controllers_arm_and_the_model_error(capsys):
 
 
 def test_a_mismatch_has_to_be_asked_for_by_name():
-    """simulate() defaults to the controller's arm (also through a wrapper); a params= that differs from it is
-    refused instead of simulating another arm silently; controllers that carry no arm simulate params=."""
+    """simulate() defaults to the controller's arm (also through a wrapper); an arm that differs from it is
+    refused instead of simulating another arm silently; controllers that carry no arm simulate the arm given."""
     with pytest.raises(ParameterError, match="model_error"):
-        simulate(HybridController(), params=HEAVY, duration=0.01)
-    assert simulate(HybridController(params=HEAVY), params=HEAVY, duration=0.01).simulated_params == HEAVY
+        simulate(HybridController(), HEAVY, duration=0.01)
+    assert P(simulate(HybridController(params=HEAVY), arm=HEAVY, duration=0.01).simulated_arm) == HEAVY
     wrapped = simulate(Disturbed(HybridController(params=HEAVY)), duration=0.01, compiled=False)
-    assert wrapped.params == HEAVY == wrapped.simulated_params
+    assert P(wrapped.arm) == HEAVY == P(wrapped.simulated_arm)
 
     class Zero:
         phases = ("zero",)
@@ -95,9 +100,9 @@ def test_a_mismatch_has_to_be_asked_for_by_name():
         def __call__(self, t, z):
             return 0.0, 0
 
-    r = simulate(Zero(), params=HEAVY, duration=0.01)
-    assert r.params == HEAVY == r.simulated_params
-    assert simulate(Zero(), duration=0.01).simulated_params == PAPER
+    r = simulate(Zero(), HEAVY, duration=0.01)
+    assert P(r.arm) == HEAVY == P(r.simulated_arm)
+    assert P(simulate(Zero(), duration=0.01).simulated_arm) == PAPER
 
 
 @pytest.mark.parametrize("model_error, match", [
@@ -149,7 +154,7 @@ def test_the_robustness_model_category_is_a_model_error():
     assert rb.CATEGORIES["model"].label == "model error"
     case = next(c for c in rb.cases("model", n_levels=3) if c.variable == "m2" and c.value == 1.25)
     r = rb.disturbed_run(HybridController(), case, duration=0.1)
-    assert r.params == PAPER and r.simulated_params == rb.model_variation("m2", 1.25)[0]
+    assert P(r.arm) == PAPER and P(r.simulated_arm) == rb.model_variation("m2", 1.25)[0]
     assert r.model_error and r.model_error["m2"] == pytest.approx(1.25)
     delay = rb.cases("delay", n_levels=2)[1]
     assert rb.disturbed_run(HybridController(), delay, duration=0.1).model_error == {}

@@ -16,7 +16,6 @@ from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.planned import Plan, PlannedController, default_poles, hanging_state
 from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.sim.arm_runner import simulate_arm
 from acrobot_mj.sim.runner import simulate
 
 MULTI = ("pendubot", "three-link-passive-first", "three-link-passive-middle", "four-link-mixed")
@@ -81,7 +80,7 @@ def test_paper_stabilizer_is_25():
 
 @pytest.fixture(scope="module")
 def paper_runs():
-    return {name: (simulate_arm(PlannedController(ARMS["paper"], Plan((tr,), (1,)))), simulate(HybridController(tr)))
+    return {name: (simulate(PlannedController(ARMS["paper"], Plan((tr,), (1,)))), simulate(HybridController(tr)))
             for name, tr in (("26", PAPER_26), ("23", PAPER_23))}
 
 
@@ -91,7 +90,7 @@ def test_paper_arm_through_the_general_path_switches_at_4108_for_26(paper_runs):
     assert new.summary.switch_time == pytest.approx(4.108, abs=5e-4)
     assert new.summary.switch_time == old.summary.switch_time
     assert np.max(np.abs(new.log.z - old.log.z)) < 1e-9  # round-off of the two models, not of the method
-    assert np.max(np.abs(new.log.tau[:, 0] - old.log.tau)) < 1e-6
+    assert np.max(np.abs(new.log.tau - old.log.tau)) < 1e-6
 
 
 def test_paper_arm_through_the_general_path_does_not_switch_for_23(paper_runs):
@@ -104,7 +103,7 @@ def test_paper_arm_through_the_general_path_does_not_switch_for_23(paper_runs):
 def test_compiled_and_python_callbacks_log_the_same_run(name):
     arm = ARMS[name]
     c = PlannedController(arm, _plan(arm))
-    a, b = simulate_arm(c, duration=1.0, compiled=True), simulate_arm(c, duration=1.0, compiled=False)
+    a, b = simulate(c, duration=1.0, compiled=True), simulate(c, duration=1.0, compiled=False)
     for x, y in ((a.log.z, b.log.z), (a.log.tau, b.log.tau), (a.log.phase, b.log.phase)):
         assert np.array_equal(x, y)
 
@@ -202,7 +201,7 @@ THREE_LINK_PLAN = [[0.496, 6.46, 16.184, 1], [0.585, 19.069, 17.601, 0]]
 def three_link_run():
     arm = ARMS["three-link-passive-first"]
     c = PlannedController(arm, Plan.for_arm(arm, THREE_LINK_PLAN))
-    return arm, c, simulate_arm(c, duration=4.0)
+    return arm, c, simulate(c, duration=4.0)
 
 
 @pytest.mark.slow
@@ -236,7 +235,7 @@ def test_render_draws_any_arm_to_an_mp4(three_link_run, tmp_path):
 
     with FrameRenderer(run.log, width=320, height=240, arm=arm, overlay=False, trail=0) as fr:
         assert green(fr.render(0.0)) > 20
-    two = simulate_arm(PlannedController(ARMS["paper"], Plan((PAPER_26,), (1,))), duration=0.1)
+    two = simulate(PlannedController(ARMS["paper"], Plan((PAPER_26,), (1,))), duration=0.1)
     with FrameRenderer(two.log, width=320, height=240, arm=ARMS["paper"], overlay=False, trail=0) as fr:
         assert green(fr.render(0.0)) == 0
 

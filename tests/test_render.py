@@ -547,10 +547,9 @@ def test_the_scene_model_has_the_physics_models_dynamics_bit_for_bit(arm_name):
     import mujoco
 
     from acrobot_mj.arm.builtin import ARMS
-    from acrobot_mj.arm.model import load_arm
 
     arm = ARMS[arm_name]
-    phys, scene = load_arm(arm), render.scene_model(arm)
+    phys, scene = load(arm), render.scene_model(arm)
     assert (phys.nq, phys.nv, phys.nu, phys.nbody) == (scene.nq, scene.nv, scene.nu, scene.nbody)
     for name in ("body_mass", "body_inertia", "body_ipos", "dof_damping", "jnt_range", "actuator_gear"):
         assert np.array_equal(getattr(phys, name), getattr(scene, name)), name

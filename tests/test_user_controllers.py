@@ -15,7 +15,6 @@ from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.studies.spec import build
 from acrobot_mj import errors
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.sim.arm_runner import simulate_arm
 from acrobot_mj.sim.runner import simulate
 from test_cli import cli
 
@@ -255,7 +254,7 @@ def test_a_class_may_return_the_torque_alone_as_a_function_may(hostile):
     z0 = (np.pi, 0.3, 0.0, 0.0)
     c = build(f"{hostile}:Bare")
     a = simulate(c, initial_state=z0, duration=0.3)
-    b = simulate_arm(c, arm=ARMS["paper"], initial_state=z0, duration=0.3)
+    b = simulate(c, arm=ARMS["paper"], initial_state=z0, duration=0.3)
     np.testing.assert_allclose(a.log.tau, -30.0 * a.log.z[:, 1] - 3.0 * a.log.z[:, 3], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(a.log.z, b.log.z, rtol=0, atol=1e-12)
     assert a.log.phases == b.log.phases == ("control",) and set(a.log.phase) == {0}
@@ -269,7 +268,7 @@ def test_python_callers_get_a_controller_error_with_the_users_exception_as_cause
         simulate(c, duration=0.2)
     assert isinstance(info.value, ParameterError) and isinstance(info.value.__cause__, RuntimeError)
     with pytest.raises(errors.ControllerError, match="returned None at t = 0 s"):
-        simulate_arm(lambda t, z: None, arm=ARMS["paper"], duration=0.1)
+        simulate(lambda t, z: None, arm=ARMS["paper"], duration=0.1)
 
 
 @pytest.mark.parametrize("runner", ["two-link", "arm"])
@@ -278,7 +277,7 @@ def test_a_controller_that_writes_into_its_state_argument_leaves_the_log_alone(h
     log of the same law that does not write."""
     z0 = (np.pi, 0.3, 0.0, 0.0)
     run = (lambda c: simulate(c, initial_state=z0, duration=0.3)) if runner == "two-link" else (
-        lambda c: simulate_arm(c, arm=ARMS["paper"], initial_state=z0, duration=0.3))
+        lambda c: simulate(c, arm=ARMS["paper"], initial_state=z0, duration=0.3))
     mine, clean = run(build(f"{hostile}:Writer")).log, run(build(f"{hostile}:Clean")).log
     np.testing.assert_array_equal(mine.z, clean.z)
     np.testing.assert_array_equal(mine.tau, clean.tau)

@@ -1,5 +1,5 @@
 """``acrobot-mj view`` (acrobot_mj.viz.live, acrobot_mj.cli.view): the viewer under a virtual X server runs the
-controller as ``simulate_arm`` does, in real time, and closes; without a display it refuses in one line."""
+controller as ``simulate`` does, in real time, and closes; without a display it refuses in one line."""
 
 from __future__ import annotations
 
@@ -18,14 +18,14 @@ VIEW = ".venv/bin/acrobot-mj view --controller paper --duration 2 --json"
 def test_view_runs_the_controller_as_simulate_does(readme_runs, display_env):
     from acrobot_mj.arm.builtin import arm_from
     from acrobot_mj.studies.spec import build
-    from acrobot_mj.sim.arm_runner import simulate_arm
+    from acrobot_mj.sim.runner import simulate
 
     assert VIEW in PAGE.read_text(), "tests/test_view.py checks docs/controllers.md's view command: keep them equal"
     run, _ = readme_runs(VIEW, display_env)
     assert run.returncode == 0, run.stderr[-500:]
     report = json.loads(run.stdout)
     arm = arm_from("paper")
-    ref = simulate_arm(build("paper", arm=arm), arm=arm, duration=2.0).log  # the independent run: no viewer
+    ref = simulate(build("paper", arm=arm), arm=arm, duration=2.0).log  # the independent run: no viewer
     assert report["time"] == 2.0 and report["steps"] == 2000 and report["diverged"] is None
     assert report["restarts"] == report["pushes"] == 0
     np.testing.assert_allclose(report["state"], ref.z[-1], rtol=0, atol=1e-12)  # same callback, same numbers

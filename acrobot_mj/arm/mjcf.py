@@ -27,7 +27,7 @@ from acrobot_mj.errors import ParameterError
 from .builtin import ARMS
 from .description import Arm
 
-__all__ = ["INTEGRATORS", "Names", "names", "mjcf", "model_file", "packaged_model_path", "write_models"]
+__all__ = ["INTEGRATORS", "Names", "joint_name", "names", "mjcf", "model_file", "packaged_model_path", "write_models"]
 
 INTEGRATORS = {
     "RK4": mujoco.mjtIntegrator.mjINT_RK4,
@@ -52,9 +52,14 @@ class Names(NamedTuple):
     cameras: tuple  #: fixed side cameras
 
 
+def joint_name(i: int) -> str:
+    """The name of joint i (0-based, from the base) in :func:`mjcf`: shoulder, elbow, joint3, ..."""
+    return {0: "shoulder", 1: "elbow"}.get(i, f"joint{i + 1}")
+
+
 def names(arm: Arm) -> Names:
     """The element names of :func:`mjcf` of ``arm``."""
-    joints = tuple({0: "shoulder", 1: "elbow"}.get(i, f"joint{i + 1}") for i in range(arm.n))
+    joints = tuple(joint_name(i) for i in range(arm.n))
     return Names(bodies=tuple(f"link{i + 1}" for i in range(arm.n)), joints=joints,
                  motors=tuple(f"{joints[i]}_motor" for i in arm.active), tip="tip", cameras=("side", "side_close"))
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.arm.description import Arm
-from acrobot_mj.arm.mjcf import INTEGRATORS, names
+from acrobot_mj.arm.mjcf import INTEGRATORS, joint_name, names
 from acrobot_mj.arm.mjcf import mjcf as arm_mjcf
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 
@@ -237,15 +237,21 @@ class Handles:
 
     @classmethod
     def of(cls, model: mujoco.MjModel, arm: Arm | None = None) -> "Handles":
-        """The handles of ``model``, compiled from ``arm`` (:func:`acrobot_mj.arm.mjcf.names`); without ``arm``,
-        the model's joints and motors in the order they are declared (the generated models' order)."""
+        """The handles of ``model``, compiled from ``arm`` (the names of :func:`acrobot_mj.arm.mjcf.names`);
+        without ``arm``, the model's joints of those names (shoulder, elbow, joint3, ... as far as they go) and the
+        motors of the ones that have one."""
         if arm is None:
-            jnts = [model.joint(i) for i in range(model.njnt)]
-            motors = list(range(model.nu))
+            joints = []
+            while len(joints) < model.njnt and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                                   joint_name(len(joints))) >= 0:
+                joints.append(joint_name(len(joints)))
+            motors = [f"{j}_motor" for j in joints
+                      if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{j}_motor") >= 0]
         else:
             nm = names(arm)
-            jnts = [model.joint(j) for j in nm.joints]
-            motors = [int(model.actuator(m).id) for m in nm.motors]
+            joints, motors = nm.joints, nm.motors
+        jnts = [model.joint(j) for j in joints]
+        motors = [int(model.actuator(m).id) for m in motors]
         return cls(qpos=np.array([int(j.qposadr[0]) for j in jnts]), dof=np.array([int(j.dofadr[0]) for j in jnts]),
                    actuators=np.array(motors, dtype=int), tip=int(model.site(TIP).id),
                    cameras={name: int(model.camera(name).id) for name in CAMERAS})

@@ -269,8 +269,11 @@ def _own_arm(controller) -> Arm | None:
     return described(params) if isinstance(params, AcrobotParams) else None
 
 
-def _same_physics(a: Arm, b: Arm) -> bool:
-    return a.links == b.links and a.gravity == b.gravity
+def _same_body(a: Arm, b: Arm) -> bool:
+    """Whether two arms have the same joints, links (masses, lengths, centres of mass, inertias) and gravity: a
+    controller's arm beside the arm of a run (joint losses and torque limits aside, which AcrobotParams lacks)."""
+    inertial = [(k.mass, k.length, k.com, k.inertia, k.joint) for k in a.links]
+    return inertial == [(k.mass, k.length, k.com, k.inertia, k.joint) for k in b.links] and a.gravity == b.gravity
 
 
 def _arms(controller, arm, model_error, simulated_arm) -> tuple[Arm, Arm]:
@@ -286,7 +289,7 @@ def _arms(controller, arm, model_error, simulated_arm) -> tuple[Arm, Arm]:
         arm = own or ARMS["paper"]
     else:
         arm = arm_of(arm)
-        if own is not None and not _same_physics(own, arm):
+        if own is not None and not _same_body(own, arm):
             raise ParameterError("arm differs from the arm the controller is designed for (controller.arm or"
                                  " controller.params); build the controller for that arm, or pass model_error= to"
                                  " simulate a different arm")
