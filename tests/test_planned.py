@@ -174,7 +174,7 @@ def test_cli_simulate_with_a_plan_runs_any_arm_and_refuses_bad_input(tmp_path, c
     assert out["switched"] and out["balanced"] and abs(out["switch_time"] - 4.108) < 5e-4
     assert Plan.from_dict(out["plan"]) == Plan.load(good)
     header = (tmp_path / "log.csv").read_text().splitlines()[0]
-    assert header == "t,q1,q2,q1dot,q2dot,tau2,phase,tau2_cmd"  # applied, then commanded torque
+    assert header == "t,q1,q2,q1dot,q2dot,tau2,phase,q2bar,q2bar_dot,q2bar_ddot,tau2_cmd"  # applied torque, plan, command
     bad = tmp_path / "bad.json"
     bad.write_text('{"joints": [{"joint": 2, "p1": 0.5, "p2": 9, "p3": 5}]}')
     for args, message in (

@@ -1,5 +1,6 @@
 """The MuJoCo closed loop: callback safety, divergence detection, logs, and the paper's two runs."""
 
+import dataclasses
 import math
 import os
 from pathlib import Path
@@ -570,3 +571,29 @@ def test_a_malformed_log_is_a_parameter_error_naming_the_file(tmp_path, make, me
 
     with pytest.raises(ParameterError, match=rf"^cannot read the log '{re.escape(str(path))}': .*({message})"):
         SimLog.load(path)
+
+
+def test_the_mass_matrix_check_holds_mujoco_against_the_n_link_model_on_any_arm(run26):
+    """The per-step check compares MuJoCo's mj_fullM with acrobot_mj.arm.dynamics.mass_matrix, which on the
+    Acrobot is the paper's N(q) (3) at the run's states; on a three-link arm with two motors it passes on the arm
+    simulated and catches a heavier simulated link."""
+    from acrobot_mj.arm import dynamics, paper_model
+    from acrobot_mj.arm.builtin import ARMS
+
+    _, r = run26
+    assert r.mass_matrix_checks == r.callback_calls > 0 and r.max_mass_matrix_error <= 1e-12
+    q = r.log.z[::500, :2]
+    np.testing.assert_allclose(dynamics.mass_matrix(ARMS["paper"], q), paper_model.mass_matrix(q), rtol=1e-13,
+                               atol=0)
+    arm = ARMS["three-link-passive-middle"]
+    z0 = np.array([2.5, -0.4, 0.3, 0.5, -1.0, 2.0])
+    r3 = simulate(lambda t, z: np.array([0.5, -0.2]), arm, initial_state=z0, duration=0.05, check_mass_matrix=True)
+    assert r3.mass_matrix_checks == r3.callback_calls == 4 * 50 and r3.max_mass_matrix_error <= 1e-12
+    assert r3.log.tau.shape == (51, 2) and np.all(r3.log.tau == [0.5, -0.2])
+    heavier = arm.replace(links=(arm.links[0], dataclasses.replace(arm.links[1], mass=1.01), arm.links[2]))
+    m = load(heavier)
+    d = mujoco.MjData(m)
+    Handles.of(m, heavier).set_state(m, d, z0)
+    with pytest.raises(ModelMismatchError, match="mass matrix differs from N"):
+        with installed(m, d, lambda t, z: (np.zeros(2), 0), arm=arm, check_mass_matrix=True):
+            mujoco.mj_step(m, d)

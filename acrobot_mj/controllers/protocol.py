@@ -3,12 +3,11 @@
 A controller is a callable ``controller(t, z) -> (tau, phase)`` with a ``reset()`` method:
 
 * ``t``: simulated time [s] since the start of the run (reset sets it back to 0);
-* ``z``: the state, a sequence of 2n floats (a tuple in the two-link runner, an array elsewhere: use
-  ``np.asarray(z)`` for array arithmetic) ``(q_1 .. q_n, qdot_1 .. qdot_n)`` [rad, rad/s] in the paper's
-  convention: ``q = 0`` is the upright position, angles grow counterclockwise seen from the camera, ``q_1`` is the
-  first link's angle from the vertical and ``q_j`` (j > 1) link j's angle relative to link j-1; for the Acrobot
-  ``z = (q1, q2, q1dot, q2dot)`` and the arm hangs at ``(pi, 0, 0, 0)``, (22). Angles are not wrapped. ``z`` is
-  the controller's own: writing into it changes nothing in the run.
+* ``z``: the state, a float numpy array of 2n values ``(q_1 .. q_n, qdot_1 .. qdot_n)`` [rad, rad/s] (from every
+  runner) in the paper's convention: ``q = 0`` is the upright position, angles grow counterclockwise seen from the
+  camera, ``q_1`` is the first link's angle from the vertical and ``q_j`` (j > 1) link j's angle relative to link
+  j-1; for the Acrobot ``z = (q1, q2, q1dot, q2dot)`` and the arm hangs at ``(pi, 0, 0, 0)``, (22). Angles are
+  not wrapped. ``z`` is the controller's own: writing into it changes nothing in the run.
 * ``tau``: the torques of the arm's motors [N m], one per active joint in joint order (a float for the Acrobot's
   elbow, or an array of shape (nu,));
 * ``phase``: an int, an index into the controller's ``phases`` (names, e.g. ``("tracking", "balancing")``);

@@ -109,8 +109,8 @@ class Binding:
             f = self.perturbation(t, self.state()) if self._stateful else self.perturbation(t)
             self._qfrc[self.handles.dof] = f
         self.calls += 1
-        if self.record:
-            self.recorded = (tau, phase)
+        if self.record:  # a copy: a controller may return the same array at every call
+            self.recorded = (tau if self._one else np.array(tau, dtype=float), phase)
             self.record = False
         if self.check_mass_matrix:
             self._check_mass_matrix(self.state()[:self._n])
@@ -500,7 +500,8 @@ def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix,
             if (warned.tobytes() != clean or abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
                     or not isfinite(zi.sum())):
                 reason = divergence_reason(data, t_expected, h) or "the state is not finite"
-                raise divergence_error(data, t[i], i + 1, n, f"{reason}; state at the start of the failing step z = {z[i].tolist()}")
+                raise divergence_error(data, t[i], i + 1, n,
+                                       f"{reason}; state at the start of the failing step z = {z[i].tolist()}")
             if bar is not None and (i + 1) % 1000 == 0:
                 bar.update(1000)
         t[n] = data.time
