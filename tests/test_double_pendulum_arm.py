@@ -221,15 +221,15 @@ def test_energy_baseline_runs_on_the_arm_and_its_motor_saturates(tmp_path, main_
     np.testing.assert_array_equal(logs["spong"].z, logs["spong:6"].z)
 
 
-def test_the_two_link_runner_still_runs_arms_that_are_no_builtin_acrobot():
-    """simulate() names its arm after the built-in Acrobot it is; the built-in arms it cannot be (this one has a
-    torque limit, which AcrobotParams has not) are skipped, not an error."""
+def test_the_runner_still_runs_two_link_arms_that_are_no_builtin_acrobot():
+    """simulate() names a two-link arm after the built-in Acrobot it is; the built-in arms it cannot be (this one
+    has a torque limit, which AcrobotParams has not) are skipped, not an error."""
     from acrobot_mj.arm.params import PAPER
     from acrobot_mj.controllers.paper import HybridController
     from acrobot_mj.sim.runner import simulate
 
     params = PAPER.replace(m2=1.1)
-    r = simulate(HybridController(params=params), params=params, duration=0.01)
+    r = simulate(HybridController(params=params), params, duration=0.01)
     assert r.log.t[-1] == pytest.approx(0.01)
 
 

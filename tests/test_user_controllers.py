@@ -250,12 +250,13 @@ def test_an_empty_or_malformed_module_is_one_line(spec):
 
 
 def test_a_class_may_return_the_torque_alone_as_a_function_may(hostile):
-    """Bare(): tau alone, in both runners, through Python and the CLI; its phase is the one "control"."""
+    """Bare(): tau alone, on the default arm and on the arm given, through Python and the CLI; its phase is the one
+    "control"."""
     z0 = (np.pi, 0.3, 0.0, 0.0)
     c = build(f"{hostile}:Bare")
     a = simulate(c, initial_state=z0, duration=0.3)
     b = simulate(c, arm=ARMS["paper"], initial_state=z0, duration=0.3)
-    np.testing.assert_allclose(a.log.tau, -30.0 * a.log.z[:, 1] - 3.0 * a.log.z[:, 3], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.log.tau[:, 0], -30.0 * a.log.z[:, 1] - 3.0 * a.log.z[:, 3], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(a.log.z, b.log.z, rtol=0, atol=1e-12)
     assert a.log.phases == b.log.phases == ("control",) and set(a.log.phase) == {0}
     rc, out, err = cli("simulate", "--controller", f"{hostile}:Bare", "--duration", "0.3", "--json")
@@ -271,12 +272,12 @@ def test_python_callers_get_a_controller_error_with_the_users_exception_as_cause
         simulate(lambda t, z: None, arm=ARMS["paper"], duration=0.1)
 
 
-@pytest.mark.parametrize("runner", ["two-link", "arm"])
+@pytest.mark.parametrize("runner", ["default arm", "arm given"])
 def test_a_controller_that_writes_into_its_state_argument_leaves_the_log_alone(hostile, runner):
     """Writer writes into z wherever it can (the last call of a run gets the final state); the log equals the
     log of the same law that does not write."""
     z0 = (np.pi, 0.3, 0.0, 0.0)
-    run = (lambda c: simulate(c, initial_state=z0, duration=0.3)) if runner == "two-link" else (
+    run = (lambda c: simulate(c, initial_state=z0, duration=0.3)) if runner == "default arm" else (
         lambda c: simulate(c, arm=ARMS["paper"], initial_state=z0, duration=0.3))
     mine, clean = run(build(f"{hostile}:Writer")).log, run(build(f"{hostile}:Clean")).log
     np.testing.assert_array_equal(mine.z, clean.z)

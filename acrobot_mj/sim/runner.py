@@ -480,22 +480,26 @@ def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix,
     k, nu = len(h.qpos), len(h.actuators)
     t = np.empty(n + 1)
     z = np.empty((n + 1, 2 * k))
-    tau = np.empty((n + 1, nu))
+    tau = np.empty(n + 1) if nu == 1 else np.empty((n + 1, nu))  # one motor: scalar stores, reshaped at the end
     phase = np.empty(n + 1, dtype=int)
     # the same checks as divergence_reason, on cached views (their buffers are fixed for the MjData's lifetime);
     # divergence_reason itself runs only to word the error
     warned, clean = data.warning.number, bytes(data.warning.number.nbytes)
     isfinite = math.isfinite
+    q, v = (slice(0, k), slice(k, 2 * k))
+    whole = h.qpos.tolist() == list(range(model.nq)) and h.dof.tolist() == list(range(model.nv))
+    qa, da = (slice(None), slice(None)) if whole else (h.qpos, h.dof)  # views are faster than index arrays
+    qpos, qvel = data.qpos, data.qvel
     with installed(model, data, controller, arm=arm, check_mass_matrix=check_mass_matrix,
                    perturbation=perturbation) as b:
-        state = b.state
-        z[0] = state()
+        z[0, q], z[0, v] = qpos[qa], qvel[da]
         for i in range(n):
             t[i] = data.time
             b.record = True
             mujoco.mj_step(model, data)
             tau[i], phase[i] = b.recorded
-            zi = z[i + 1] = state()
+            zi = z[i + 1]
+            zi[q], zi[v] = qpos[qa], qvel[da]
             t_expected = (i + 1) * timestep
             if (warned.tobytes() != clean or abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
                     or not isfinite(zi.sum())):
@@ -506,6 +510,7 @@ def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix,
                 bar.update(1000)
         t[n] = data.time
         last, phase[n] = controller(data.time, z[n].copy())  # a copy: z stays the log's
+        tau = tau.reshape(n + 1, nu)
         tau[n] = _torques(last, nu)
         return t, z, tau, phase, b.calls, b.mass_matrix_checks, b.max_mass_matrix_error
 
