@@ -1,6 +1,6 @@
 """Logs that travel (acrobot_mj.sim.logfile, acrobot_mj.sim.load_log): a saved run of any arm carries what made it
 -- arm, controller, plan, timestep, integrator, versions -- in both formats, reloads as a SimLog (also the files of
-the earlier two-link "SimLog" and n-link "ArmLog" layouts, tests/data), and is read by numpy and pandas as a plain
+the two-link "SimLog" layout of one torque column and the n-link "ArmLog" layout, tests/data), and is read by numpy and pandas as a plain
 table; a malformed or foreign file is one ParameterError naming the file."""
 
 from __future__ import annotations
@@ -136,10 +136,11 @@ def _push(t, z):
 
 
 @pytest.mark.parametrize("name", ["old-simlog.npz", "old-simlog.csv", "old-armlog.npz", "old-armlog.csv"])
-def test_files_of_the_earlier_layouts_load_as_the_same_run(name):
-    """tests/data holds files written by the earlier runners (two-link ``SimLog``: one torque column ``tau`` and
-    ``tau_cmd``; n-link ``ArmLog``: no planned columns in its CSV) of 5 steps: the paper's controller on the
-    paper's arm, and :func:`_push` on the three-link arm. They load as a SimLog equal to the same run today."""
+def test_files_of_the_other_layouts_load_as_the_same_run(name):
+    """tests/data holds files of the two other layouts, written by acrobot-mj 335a92d (two-link ``SimLog``: one
+    torque column ``tau`` and ``tau_cmd``; n-link ``ArmLog``: no planned columns in its CSV) of 5 steps: the
+    paper's controller on the paper's arm, and :func:`_push` on the three-link arm. They load as a SimLog equal to
+    the same run simulated now."""
     old = load_log(DATA / name)
     if name.startswith("old-simlog"):
         new = simulate(HybridController(), duration=0.005).log

@@ -1,4 +1,4 @@
-"""A user's own controller in every path it runs through (both runners, render, the CLI's --json): what it
+"""A user's own controller in every path it runs through (the runner, render, the CLI's --json): what it
 prints stays off the JSON, what it raises or returns wrongly is one line naming it, the time and the value, and
 what it does to its arguments does not reach the log."""
 
@@ -122,11 +122,8 @@ class Writer:
 
     def __call__(self, t, z):
         tau = pd(z)
-        try:
-            z[0] = 99.0
-            z[-1] = -99.0
-        except TypeError:  # the two-link runner gives a tuple
-            pass
+        z[0] = 99.0
+        z[-1] = -99.0
         return tau, 0
 
 

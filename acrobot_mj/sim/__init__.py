@@ -6,7 +6,7 @@ __all__ = ["load_log"]
 
 
 def load_log(path):
-    """The log saved at ``path`` (``.npz`` or ``.csv``, :mod:`acrobot_mj.sim.logfile`, also the earlier layouts) as a
+    """The log saved at ``path`` (``.npz`` or ``.csv``, any layout of :mod:`acrobot_mj.sim.logfile`) as a
     :class:`~acrobot_mj.sim.logfile.SimLog`, with its metadata in ``meta`` (arm, controller, plan, timestep,
     integrator, versions ...; {} for a log saved without).
 

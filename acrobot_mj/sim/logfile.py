@@ -11,7 +11,7 @@ A log is written in one of two formats:
   q2bar_ddot``), then the commanded torques ``tau2_cmd`` ..., when the log has them.
   ``numpy.loadtxt(path, delimiter=",", skiprows=1)`` and ``pandas.read_csv(path, comment="#")`` read the table.
 
-Files of the two earlier layouts read as a :class:`SimLog` too: kind ``SimLog`` of the two-link Acrobot
+Files of two other layouts read as a :class:`SimLog` too: kind ``SimLog`` of the two-link Acrobot
 (columns ``t, q1, q2, q1dot, q2dot, tau, phase, q2bar, q2bar_dot, q2bar_ddot[, tau_cmd]``, ``tau`` one value per
 sample) and kind ``ArmLog`` of any arm (no planned columns in its CSV: ``ref`` reads back as NaN).
 
@@ -45,9 +45,9 @@ from acrobot_mj.controllers.trajectory import Trajectory
 __all__ = ["SimLog", "KINDS", "arm_columns", "ref_columns", "command_columns", "log_columns", "read_log",
            "run_metadata", "controller_name", "plan_of", "qualified_name"]
 
-#: the columns of the earlier two-link layout (kind "SimLog" without ``columns``), which still reads
+#: the columns of the two-link layout of kind "SimLog" without ``columns`` (one torque ``tau``), which reads too
 _TWO_LINK_COLUMNS = ("t", "q1", "q2", "q1dot", "q2dot", "tau", "phase", "q2bar", "q2bar_dot", "q2bar_ddot")
-#: the kinds of log a file may name: "SimLog", and "ArmLog" of the earlier n-link layout (read as a SimLog)
+#: the kinds of log a file may name: "SimLog", and "ArmLog" of the n-link layout without planned columns
 KINDS = ("SimLog", "ArmLog")
 _META_LINE = re.compile(r"#\s*([A-Za-z_][\w.-]*):\s?(.*)")
 
@@ -182,7 +182,7 @@ class SimLog:
 
     @classmethod
     def load(cls, path) -> "SimLog":
-        """Read a log written by :meth:`save` (either format), or one of the earlier layouts (the module doc),
+        """Read a log written by :meth:`save` (either format), or of one of the other layouts (the module doc),
         with its metadata.
 
         Raises:
@@ -218,7 +218,7 @@ def _read_npz(path: Path) -> dict:
         kind = meta.pop("log", "ArmLog" if "columns" in f.files else "SimLog")
         if kind not in KINDS:
             raise ValueError(f"it is a log of kind {kind!r}; known kinds: {', '.join(KINDS)}")
-        two_link = "columns" not in f.files and kind == "SimLog"  # the earlier two-link layout
+        two_link = "columns" not in f.files and kind == "SimLog"  # the two-link layout of one torque
         names = ("t", "z", "tau", "phase", "ref", "phases") + (() if two_link else ("columns",))
         missing = [k for k in names if k not in f.files]
         if missing:
@@ -280,7 +280,7 @@ def _read_csv(path: Path) -> dict:
 
 
 def read_log(path) -> dict:
-    """The content of a log file (:meth:`SimLog.save`, or an earlier layout), checked: a dict of
+    """The content of a log file (:meth:`SimLog.save`, or another layout of the module doc), checked: a dict of
     :class:`SimLog`'s fields ``t, z, tau, phase, ref, phases, columns, tau_cmd`` (None for a log without the
     commanded torques) and ``meta`` (the metadata, {} for a file written without it).
 

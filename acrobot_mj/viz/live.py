@@ -3,8 +3,8 @@
 :func:`watch` opens ``mujoco.viewer.launch_passive`` on the arm's model and steps the closed loop itself, paced
 to the wall clock (``speed`` simulated seconds per second), with the controller as MuJoCo's control callback of
 this run's MjData only (:func:`acrobot_mj.sim.runner.bound`), called at every RK4 stage, through the same
-binding :func:`acrobot_mj.sim.arm_runner.simulate_arm` uses (the compiled one for the paper's method), so a run
-of ``duration`` seconds ends in the state ``simulate_arm`` logs at that time. Keys (:data:`KEYS`): pause, restart
+binding :func:`acrobot_mj.sim.runner.simulate` uses (the compiled one for the paper's method), so a run
+of ``duration`` seconds ends in the state ``simulate`` logs at that time. Keys (:data:`KEYS`): pause, restart
 from the initial state, select a joint and push it (a torque pulse through ``qfrc_applied``). The overlay shows
 the time, the phase, the motor torques and the selected joint.
 
