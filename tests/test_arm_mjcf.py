@@ -8,6 +8,7 @@ import pytest
 
 from acrobot_mj import ParameterError
 from acrobot_mj.arm import model
+from acrobot_mj.arm.model import load
 from acrobot_mj.arm import ARMS, Arm, Link
 from acrobot_mj.arm import mjcf as arm_mjcf
 from acrobot_mj.arm.check import random_arm
@@ -51,8 +52,8 @@ def test_fixed_cameras_keep_the_paper_framing_and_change_nothing_else():
     short = Arm.from_params(model.PAPER.replace(m1=1.7, L2=1.3, l2=0.4, J2=0.05, g=9.81))
     assert arm_mjcf.mjcf(short) == arm_mjcf.mjcf(short, fixed_cameras=True)
     long = Arm.from_params(model.PAPER.replace(L2=3.0, l2=1.5))  # reach 4 m
-    paper = arm_mjcf.load(ARMS["paper"])
-    scaled = arm_mjcf.load(long)
+    paper = load(ARMS["paper"])
+    scaled = load(long)
     fixed = mujoco.MjModel.from_xml_string(arm_mjcf.mjcf(long, fixed_cameras=True))
     np.testing.assert_array_equal(fixed.cam_pos, paper.cam_pos)
     np.testing.assert_allclose(scaled.cam_pos, paper.cam_pos * 4.0 / 3.0, rtol=1e-5)
@@ -64,7 +65,7 @@ def test_fixed_cameras_keep_the_paper_framing_and_change_nothing_else():
 @pytest.mark.parametrize("name", list(ARMS))
 def test_every_element_is_named_and_inertials_are_the_arms(name):
     arm = ARMS[name]
-    m = arm_mjcf.load(arm)
+    m = load(arm)
     nm = arm_mjcf.names(arm)
     assert m.nq == m.nv == m.njnt == arm.n and m.nu == len(arm.active) and m.na == 0
     for kind, count in (("body", m.nbody), ("joint", m.njnt), ("actuator", m.nu), ("geom", m.ngeom),
@@ -88,7 +89,7 @@ def test_every_element_is_named_and_inertials_are_the_arms(name):
 @pytest.mark.parametrize("name", list(ARMS))
 def test_motor_on_each_active_joint_and_none_on_passive_ones(name):
     arm = ARMS[name]
-    m = arm_mjcf.load(arm)
+    m = load(arm)
     nm = arm_mjcf.names(arm)
     driven = [m.joint(int(t)).name for t in m.actuator_trnid[:, 0]]
     assert driven == [nm.joints[j] for j in arm.active]
@@ -103,7 +104,7 @@ def test_motor_on_each_active_joint_and_none_on_passive_ones(name):
 
 def test_qpos_zero_is_upright_and_the_tip_is_at_the_reach():
     for arm in ARMS.values():
-        m = arm_mjcf.load(arm)
+        m = load(arm)
         d = mujoco.MjData(m)
         mujoco.mj_forward(m, d)
         np.testing.assert_allclose(d.site("tip").xpos[[0, 2]], [0, arm.reach], atol=1e-12)
@@ -116,7 +117,7 @@ def test_damping_friction_and_torque_limits_reach_the_model():
     links = (Link(mass=1.0, length=1.0, com=0.5, inertia=0.08, joint="passive", damping=0.2, friction=0.1),
              Link(mass=1.0, length=1.0, com=0.5, inertia=0.08, joint="active", torque_limit=7.5),
              Link(mass=1.0, length=1.0, com=0.5, inertia=0.08, joint="active", damping=0.05))
-    m = arm_mjcf.load(Arm(links=links))
+    m = load(Arm(links=links))
     np.testing.assert_array_equal(m.dof_damping, [0.2, 0.0, 0.05])
     np.testing.assert_array_equal(m.dof_frictionloss, [0.1, 0.0, 0.0])
     np.testing.assert_array_equal(m.actuator_ctrllimited, [1, 0])
@@ -132,7 +133,7 @@ def test_damping_friction_and_torque_limits_reach_the_model():
 def test_random_arms_compile_and_cameras_frame_the_reach(rng):
     for n in range(2, 9):
         arm = random_arm(n, rng)
-        m = arm_mjcf.load(arm)
+        m = load(arm)
         half_height = -m.cam_pos[m.camera("side").id][1] * np.tan(np.deg2rad(m.cam_fovy[0]) / 2)
         assert half_height > arm.reach  # the 'side' camera sees the arm in every pose
 

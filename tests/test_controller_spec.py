@@ -71,7 +71,7 @@ def test_every_builtin_spec_is_a_controller(spec):
     assert np.isfinite(np.asarray(tau, dtype=float)).all() and 0 <= phase < len(c.phases)
 
 
-def test_a_plain_function_is_a_controller_in_both_runners():
+def test_a_plain_function_is_a_controller_on_the_default_arm_and_on_the_arm_given():
     def pd(t, z):
         return -30.0 * z[1] - 3.0 * z[3]
 
@@ -79,9 +79,9 @@ def test_a_plain_function_is_a_controller_in_both_runners():
     z0 = (np.pi, 0.3, 0.0, 0.0)
     a = simulate(pd, initial_state=z0, duration=0.5)
     b = simulate(pd, arm=ARMS["paper"], initial_state=z0, duration=0.5)
-    # the two runners step the same MuJoCo model with the same callback (python path): the same states
+    # the default arm and the arm given are the same MuJoCo model and the same callback (python path)
     np.testing.assert_allclose(a.log.z, b.log.z, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(a.log.tau, -30.0 * a.log.z[:, 1] - 3.0 * a.log.z[:, 3], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.log.tau[:, 0], -30.0 * a.log.z[:, 1] - 3.0 * a.log.z[:, 3], rtol=1e-12, atol=1e-12)
     assert set(a.log.phase) == {0}
 
     def with_phase(t, z):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from acrobot_mj import ParameterError
+from acrobot_mj.sim.logfile import log_columns
 from acrobot_mj.sim.runner import SimLog
 from acrobot_mj.studies import robustness as rb
 from acrobot_mj.viz import figures
@@ -37,7 +38,8 @@ def synthetic_log(n=400):
     """A log whose angles turn several times (q1 from pi over 4 turns, q2 back one turn)."""
     t = np.linspace(0.0, 4.0, n)
     z = np.column_stack([math.pi + 2 * math.pi * t, -math.pi / 2 * t, 2 * math.pi * np.ones(n), -np.ones(n)])
-    return SimLog(t, z, 100 * np.sin(3 * t), (t > 3).astype(int), np.full((n, 3), np.nan), ("swing-up", "balance"))
+    return SimLog(t, z, 100 * np.sin(3 * t)[:, None], (t > 3).astype(int), np.full((n, 1, 3), np.nan),
+                  ("swing-up", "balance"), log_columns(2, (1,), commanded=False))
 
 
 def test_the_formats_are_png_pdf_svg_and_others_are_refused():
@@ -253,7 +255,7 @@ def test_the_overlay_plots_wrapped_angles(compared):
     for d, r in zip(overlay_data(runs), runs):
         for key in ("q1", "q2"):
             assert np.nanmax(np.abs(d[key])) <= np.pi and np.nanmin(d[key]) > -np.pi
-        assert d["t1"].shape == d["q1"].shape and np.array_equal(d["tau"], r.result.log.tau)
+        assert d["t1"].shape == d["q1"].shape and np.array_equal(d["tau"], r.result.log.tau[:, 0])
 
 
 def test_compare_replot_reruns_the_runs_of_its_json(compared, tmp_path, main_cli):

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 
 from acrobot_mj.studies import metrics
+from acrobot_mj.sim.logfile import log_columns
 from acrobot_mj.sim.runner import SimLog
 
 
 def make_log(t, z, tau):
     t = np.asarray(t, dtype=float)
-    return SimLog(t, np.asarray(z, dtype=float), np.asarray(tau, dtype=float), np.zeros(len(t), dtype=int),
-                  np.full((len(t), 3), np.nan), ("only",))
+    return SimLog(t, np.asarray(z, dtype=float), np.asarray(tau, dtype=float)[:, None], np.zeros(len(t), dtype=int),
+                  np.full((len(t), 1, 3), np.nan), ("only",), log_columns(2, (1,), commanded=False))
 
 
 # four samples, steps of 0.5 s and 1.0 s and 0.5 s
