@@ -91,7 +91,7 @@ def test_a_user_written_controller_runs_through_simulate_unchanged():
     c = Damper()
     r = simulate(c, duration=2.0, initial_state=(2.5, 0.3, 0, 0))
     assert c.calls == 4 * 2000 + 1 and r.log.phases == ("damping",)  # 4 RK4 stages per step, + the final sample
-    np.testing.assert_allclose(r.log.tau[:-1], -2.0 * r.log.z[:-1, 3], rtol=1e-12)
+    np.testing.assert_allclose(r.log.tau[:-1, 0], -2.0 * r.log.z[:-1, 3], rtol=1e-12)
     assert not r.summary.switched
     m = all_metrics(r.log)
     assert m["time_to_box"] is None and m["peak_torque"] == pytest.approx(np.max(np.abs(r.log.tau)))

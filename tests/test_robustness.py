@@ -286,7 +286,7 @@ def test_their_friction_law_matches_mujoco_damping_and_is_signed():
     def free(t, z):
         return 0.0
 
-    kw = dict(params=PAPER, initial_state=(math.pi - 0.5, 0.3, 0.0, 0.0), duration=1.0, timestep=0.002)
+    kw = dict(arm=PAPER, initial_state=(math.pi - 0.5, 0.3, 0.0, 0.0), duration=1.0, timestep=0.002)
     mujoco_damping = simulate(free, damping=(0.3, 0.2), **kw).log.z
     law = simulate(free, perturbation=_Sum(JointFriction(0, damping=0.3), JointFriction(1, damping=0.2)), **kw).log.z
     undamped = simulate(free, **kw).log.z
@@ -366,7 +366,7 @@ def test_the_readme_robustness_paragraph_quotes_the_committed_runs():
     nominal = rb.build_controller("paper")
     from acrobot_mj.sim.runner import simulate
 
-    peak = simulate(nominal, duration=10.0).summary.peak_torque
+    peak = simulate(nominal, duration=10.0).summary.peak_torque[0]
     assert (f"robust2 applies up to {r2['peak_torque'][1]:,.0f} N m on a varied arm and"
             f" {r2['categories']['perturbation']['peak_torque'][1]:,.0f} N m against the pushes, where the paper's"
             f" nominal run peaks at {peak:.0f} N m. With every torque limited to 280 N m, robust2 still scores"

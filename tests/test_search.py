@@ -72,7 +72,7 @@ def test_paper_runs_agree_with_mujoco(paper_eval, mujoco26):
     assert row["peak_torque"] == pytest.approx(np.max(np.abs(r.log.tau[tracking])), rel=1e-9)
     r23 = simulate(HybridController(PAPER_23), duration=10.0)
     assert not r23.summary.switched and not paper_eval.switched[1] and paper_eval.status[1] == 0
-    assert paper_eval.peak_torque[1] == pytest.approx(r23.summary.peak_torque, rel=1e-9)
+    assert paper_eval.peak_torque[1] == pytest.approx(r23.summary.peak_torque[0], rel=1e-9)
     # early stop: (26) integrated up to the switch plus the margin window; (23) to the horizon
     # (26) switches at a stage-4 time, 4.108 s = the start of step 4108: the window runs from there
     assert paper_eval.steps[0] == round(4.108 / 1e-3) + round(search.WINDOW / 1e-3)
