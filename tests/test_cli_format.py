@@ -70,7 +70,7 @@ def test_simulate_prints_rounded_values_with_units_and_no_bar_into_a_pipe(main_c
     rc, js, _ = main_cli("simulate", "--duration", "5", "--json")
     ref = json.loads(js)
     assert f"switch time: {ref['switch_time']:.3f} s\n" in out
-    assert re.search(rf"^ *peak torque: {ref['peak_torque']:.4g} N m$", out, re.M)
+    assert re.search(rf"^ *peak torque: {ref['peak_torque'][0]:.4g} N m$", out, re.M)
     assert re.search(r"^ *balanced: (True|False)$", out, re.M)
     assert re.search(r"^ *final error: q = \(\S+, \S+\) rad, qdot = \(\S+, \S+\) rad/s$", out, re.M)
     assert not re.search(r"\d\.\d{7,}", out), out  # no raw float anywhere

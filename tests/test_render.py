@@ -369,7 +369,8 @@ def test_osmesa_is_the_fallback_and_draws_the_arm(tmp_path):
             "from acrobot_mj.viz import render\n"
             "from acrobot_mj.sim.runner import SimLog\n"
             "z = np.array([[np.pi, 0, 0, 0], [np.pi, 0, 0, 0]])\n"
-            "log = SimLog(np.array([0, 1e-3]), z, np.zeros(2), np.zeros(2, int), np.zeros((2, 3)), ('tracking',))\n"
+            "log = SimLog(np.array([0, 1e-3]), z, np.zeros((2, 1)), np.zeros(2, int), np.zeros((2, 1, 3)), ('tracking',),"
+            " ('t', 'q1', 'q2', 'q1dot', 'q2dot', 'tau2', 'phase', 'q2bar', 'q2bar_dot', 'q2bar_ddot'))\n"
             f"np.save({str(tmp_path / 'f.npy')!r}, render.FrameRenderer(log, overlay=False).render(0.0))\n")
     run = _run(code)
     assert run.returncode == 0 and run.stdout == "osmesa\n", run.stderr
@@ -487,7 +488,7 @@ def test_side_by_side_torque_bars_are_proportional_to_torque_on_one_scale(log1, 
     assert scale == render.nice_ceiling(float(np.max(np.abs(log1.tau))))
     t = 0.1
     i = int(render._nearest(log1.t, t))
-    tau = float(log1.tau[i])
+    tau = float(log1.tau[i, 0])
     assert abs(tau) > 0.2 * scale  # a frame where the bar is long enough to measure
     half = 100
     strong_len, weak_len = (int(render.bar_lengths(v, scale, half)[0]) for v in (tau, 0.1 * tau))
