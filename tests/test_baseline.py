@@ -52,7 +52,7 @@ def test_torque_is_saturated():
 
 def test_baseline_swings_up_and_balances_from_22():
     r = simulate(SpongController(torque_limit=20.0), duration=20.0)
-    assert r.summary.balanced and r.summary.peak_torque <= 20.0
+    assert r.summary.balanced and max(r.summary.peak_torque) <= 20.0
     t_box = time_to_box(r.log)
     assert t_box is not None and t_box < 15.0
     assert np.max(np.abs(r.summary.final_error)) < 1e-6

@@ -164,6 +164,6 @@ def test_reproduce_prints_a_short_summary_before_the_table_and_no_bar_into_a_pip
     first, table = run.stdout.split("\n", 1)
     assert first.startswith(f"claims of the paper: {holds.count(True)} hold, {holds.count(False)} fail,"
                             f" {holds.count(None)} without a pass/fail reading (of {len(holds)})")
-    assert f"switched at {data['p26']['switch_time']:.3f} s, peak torque {data['p26']['peak_torque']:.4g} N m" in first
+    assert f"switched at {data['p26']['switch_time']:.3f} s, peak torque {data['p26']['peak_torque'][0]:.4g} N m" in first
     assert table.lstrip("\n").startswith("| claim |")
     assert "\r" not in run.stderr and "it/s" not in run.stderr and "frame/s" not in run.stderr

@@ -27,7 +27,7 @@ def test_nominal_run_is_the_papers_swing_up():
     s = r.summary
     assert s.switch_time == pytest.approx(4.108, abs=2e-3)
     assert time_to_box(r.log) < 6.0
-    assert s.peak_torque <= 283.0
+    assert max(s.peak_torque) <= 283.0
     assert c.recoveries == 0 and c.mode == 1
     assert np.max(np.abs(s.final_error)) < 1e-4
     assert c.identification is None  # the fit is no better than the nominal model: the nominal balancer stays
@@ -47,7 +47,7 @@ def _feed(est, z, tau, delay=0, noise=0.0, rng=None):
 
 def test_estimator_removes_velocity_noise(nominal, rng):
     """0.5 rad/s of velocity noise: the estimated velocities stay within 1 % of that spread of the true ones."""
-    z, tau = nominal.log.z[:-1], nominal.log.tau[:-1]
+    z, tau = nominal.log.z[:-1], nominal.log.tau[:-1, 0]
     zh = _feed(StateEstimator(), z, tau, noise=0.5, rng=rng)
     err = zh[5:, 2:] - z[5:, 2:]
     assert np.std(err) < 5e-3
@@ -57,7 +57,7 @@ def test_estimator_removes_velocity_noise(nominal, rng):
 def test_estimator_detects_and_compensates_a_delay(nominal):
     """A 20-step (40 ms) delay is detected exactly; the prediction is over 10x closer (RMS, each component) to the
     current state than the delayed measurement is."""
-    z, tau = nominal.log.z[:-1], nominal.log.tau[:-1]
+    z, tau = nominal.log.z[:-1], nominal.log.tau[:-1, 0]
     est = StateEstimator()
     zh = _feed(est, z, tau, delay=20)
     assert est.delay_steps == 20
@@ -208,7 +208,7 @@ def test_identifier_recovers_the_simulated_arm():
         r = simulate(RobustController(identify=False), model_error=params, frictionloss=friction, duration=4.0,
                      timestep=DT, compiled=False)
         ident = ModelIdentifier()
-        for q, tau in zip(r.log.z[:, :2], r.log.tau):
+        for q, tau in zip(r.log.z[:, :2], r.log.tau[:, 0]):
             ident.add(q, DT, tau)
         fit = ident.solve()
         assert fit.accepted is accept and fit.samples > 1800
@@ -216,7 +216,7 @@ def test_identifier_recovers_the_simulated_arm():
         assert fit.friction[0] == pytest.approx(friction[0], abs=0.025)
     # a fit that is not a physical arm is refused: the same motion with the torque's sign flipped
     flipped = ModelIdentifier()
-    for q, tau in zip(r.log.z[:, :2], r.log.tau):
+    for q, tau in zip(r.log.z[:, :2], r.log.tau[:, 0]):
         flipped.add(q, DT, -tau)
     bad = flipped.solve()
     assert bad.coefficients.d1 < 0 and not bad.accepted
@@ -272,7 +272,7 @@ def test_incremental_identifier_equals_the_batch_least_squares():
     q[[220, 500, 800], 0] += 1e-3
     ident = ModelIdentifier()
     fits = 0
-    for i, (qi, tau) in enumerate(zip(q, r.log.tau)):
+    for i, (qi, tau) in enumerate(zip(q, r.log.tau[:, 0])):
         if i == 300:
             ident.gap()
         ident.add(qi, DT, tau)
@@ -285,7 +285,7 @@ def test_incremental_identifier_equals_the_batch_least_squares():
             fits += 1
     assert fits >= 5 and ident.samples == len(q) - 4  # two samples at each end of the two segments
     window = ModelIdentifier(max_samples=300)  # samples leave the window: solved afresh, the batch solve
-    for qi, tau in zip(q, r.log.tau):
+    for qi, tau in zip(q, r.log.tau[:, 0]):
         window.add(qi, DT, tau)
     assert window.samples == 300 and window.solve() == window.solve(batch=True)
 
