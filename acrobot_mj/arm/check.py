@@ -24,7 +24,7 @@ from acrobot_mj.errors import ParameterError
 from . import dynamics
 from .description import ACTIVE, JOINT_KINDS, Arm, Link
 from .mjcf import names
-from .model import load
+from .model import captured_mujoco_warnings, load
 
 __all__ = ["ArmCheckReport", "run_arm_checks", "random_states", "energy_drift", "mujoco_linearization",
            "random_arm"]
@@ -132,7 +132,6 @@ def run_arm_checks(arm: Arm, *, samples: int = 1000, seed: int | None = None,
     * linearization: ``mjd_transitionFD`` (see :func:`mujoco_linearization`) vs :func:`dynamics.linearize` at
       the upright (tau = 0) and at ``samples // 10`` random states and torques.
     """
-    from acrobot_mj.arm.model import captured_mujoco_warnings  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     with captured_mujoco_warnings() as messages:
         report, *conditioning = _run_arm_checks(arm, samples=samples, seed=seed, energy_duration=energy_duration)

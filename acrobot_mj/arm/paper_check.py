@@ -4,8 +4,7 @@ Each check draws fresh random states (and torques), evaluates MuJoCo's quantity 
 the analytic one from :mod:`acrobot_mj.arm.paper_model`, and returns the largest relative error
 ``max |mujoco - analytic| / max |analytic|`` over the components of one sample, maximised over samples.
 MuJoCo's warnings during the checks are collected into the report (none reaches the terminal or writes
-``MUJOCO_LOG.TXT``). ``mujoco`` is imported inside the functions, so that the command line can read
-:data:`MAX_SAMPLES` without importing it.
+``MUJOCO_LOG.TXT``). The sampling box and the bounds are :mod:`acrobot_mj.arm.check_bounds` (re-exported here).
 """
 
 from __future__ import annotations
@@ -14,34 +13,17 @@ import dataclasses
 import math
 from dataclasses import asdict, dataclass
 
-from typing import TYPE_CHECKING
-
+import mujoco
 import numpy as np
 
 from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm.check_bounds import (ANGLE_RANGE, BOUNDS, EPS, FD_STEP, MAX_SAMPLES, NOT_CHECKABLE,
+                                       SOLVE_ROUND_OFF, TORQUE_RANGE, VELOCITY_RANGE)
+from acrobot_mj.arm.model import Handles, captured_mujoco_warnings, load
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 
-if TYPE_CHECKING:  # pragma: no cover
-    from acrobot_mj.arm.model import Handles
-
 __all__ = ["BOUNDS", "CheckReport", "random_states", "run_checks", "energy_drift", "mujoco_linearization"]
-
-#: Sampling box of the random states: angles [rad], velocities [rad/s], torques [N m].
-ANGLE_RANGE = 2.0 * math.pi
-VELOCITY_RANGE = 10.0
-TORQUE_RANGE = 300.0
-MAX_SAMPLES = 1_000_000  #: largest sample of run_checks (memory and minutes)
-#: the largest error each check may show (relative; the linearizations carry finite-difference error, the drift
-#: RK4's): ``acrobot-mj check`` fails above them, for the paper's arm and for any arm
-BOUNDS = {"max_mass_matrix_error": 1e-9, "max_bias_error": 1e-9, "max_qacc_error": 1e-9, "max_energy_error": 1e-9,
-          "max_linearization_error": 1e-5, "max_linearization_error_random_states": 1e-5, "energy_drift": 1e-6}
-#: machine epsilon of float64 [-]; the step of the finite differences of :func:`mujoco_linearization`
-EPS, FD_STEP = float(np.finfo(float).eps), 1e-6
-#: how many times EPS * cond(M) an acceleration of MuJoCo may differ from the analytic one by round-off alone
-SOLVE_ROUND_OFF = 100.0
-#: a bound this large or larger leaves no digit to compare: the check is reported as not checkable
-NOT_CHECKABLE = 0.1
 
 
 def linearization_round_off(v, a, condition: float, A, B, *, h: float = 1.0, eps: float = FD_STEP) -> float:
@@ -101,8 +83,6 @@ def mujoco_linearization(model, data, handles: Handles, z0, tau0: float, *, eps:
     ``v' = v + h a(q, v, u), q' = q + h v'`` gives the continuous derivatives exactly from the velocity rows:
     ``da/dq = Ad[v, q] / h``, ``da/dv = (Ad[v, v] - I) / h``, ``da/du = Bd[v] / h``.
     """
-    import mujoco
-
     nv = model.nv
     handles.set_state(model, data, z0)
     data.ctrl[handles.actuators[0]] = tau0
@@ -128,8 +108,6 @@ def unforced_energy_drift(model, data, state, energy, e_min: float, *, duration:
     ``state(data)``: ``max_t |E(t) - E(0)| / (E(0) - e_min)`` and the same at the end, with e_min the lowest
     possible energy [J]. The one energy-drift measurement of this check and of :mod:`acrobot_mj.arm.check`.
     """
-    import mujoco
-
     timestep = model.opt.timestep
     steps = int(round(duration / timestep))
     z = state(data)
@@ -156,10 +134,6 @@ def energy_drift(params: AcrobotParams = PAPER, *, z0=(math.pi - 1.0, 1.0, 0.0, 
     and measured from its lowest possible value ``-(d1 + d2)`` (both links hanging down), so the relative
     drift ``max_t |E(t) - E(0)| / (E(0) + d1 + d2)`` is well defined.
     """
-    import mujoco
-
-    from acrobot_mj.arm.model import Handles, load  # CLI start-up: the parser reads this module; mujoco loads when it runs
-
     model = load(params, timestep=timestep, integrator="RK4")
     data = mujoco.MjData(model)
     h = Handles.of(model)
@@ -239,7 +213,6 @@ def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int 
     MuJoCo's warnings (e.g. an unstable unforced run for an extreme arm, after which MuJoCo resets the state)
     are returned in ``mujoco_warnings``; a report with any warning does not pass.
     """
-    from acrobot_mj.arm.model import captured_mujoco_warnings  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     with captured_mujoco_warnings() as messages:
         report, *conditioning = _run_checks(params, samples, seed, energy_duration, analytic_params)
@@ -247,10 +220,6 @@ def run_checks(params: AcrobotParams = PAPER, *, samples: int = 1000, seed: int 
 
 
 def _run_checks(params, samples, seed, energy_duration, analytic_params) -> CheckReport:
-    import mujoco
-
-    from acrobot_mj.arm.model import Handles, load  # CLI start-up: the parser reads this module; mujoco loads when it runs
-
     ana = params if analytic_params is None else analytic_params
     if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:
         raise ParameterError(f"samples must be an integer in [1, {MAX_SAMPLES}], got {samples!r}")

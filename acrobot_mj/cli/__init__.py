@@ -1,8 +1,14 @@
 """The ``acrobot-mj`` command line: the only code of the package that knows argparse.
 
-One module per command (:data:`COMMANDS`), each with ``register(subparsers)``, which adds its parser and sets
-``func`` to a handler ``handler(args) -> int`` that parses nothing itself, calls the library and prints. What the
-commands share is in :mod:`acrobot_mj.cli._common`. Errors of the package (bad input, a diverged run, a missing
+Each command is two modules. Its parser, ``acrobot_mj.cli.<name>`` (:data:`COMMANDS`), has ``register(subparsers)``,
+which adds the parser and names its handler module with ``set_defaults(handler="<name>")``; a parser imports no
+mujoco (only light modules of the library: defaults, choices, help numbers), so ``--help`` and ``--version`` work
+whatever MUJOCO_GL holds. Its handler, ``acrobot_mj.cli.run.<name>``, has ``run(args) -> int``, which parses
+nothing itself, calls the library and prints, and, for a command that writes files into a folder,
+``outputs(args)`` (those paths, checked before the work); it imports the library at its top. :func:`main` imports
+the handler module by name, once the command is parsed and MUJOCO_GL is settled (a render command's OpenGL backend
+chosen): mujoco reads MUJOCO_GL once, at its import. What the parsers share is in :mod:`acrobot_mj.cli._common`,
+what the handlers share in :mod:`acrobot_mj.cli.run`. Errors of the package (bad input, a diverged run, a missing
 renderer) are printed as one line on stderr with exit status 2; so are usage errors; an error a user's controller
 raised is followed by the traceback frames of the user's own code. With ``--json``, standard output carries the
 JSON alone: whatever else a command, a controller or a child process writes there goes to standard error.
@@ -38,8 +44,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: commands that render offscreen; for them the OpenGL backend is chosen before the parser is built (mujoco
 #: reads MUJOCO_GL once, at import). Building the parser imports no mujoco, so --help and --version work
-#: whatever MUJOCO_GL holds; every other command checks the variable before its work.
+#: whatever MUJOCO_GL holds; every other command checks the variable before its handler is imported.
 _GL_COMMANDS = ("render", "reproduce", "compare", "bench", "claim3")
+
+
+def handler(args):
+    """``(run, outputs)`` of the parsed command: from its handler module ``acrobot_mj.cli.run.<handler>``, imported
+    here and only here, after MUJOCO_GL is settled, because importing it loads mujoco; ``outputs`` is None for a
+    command that declares no files. A parser that sets ``func`` (and ``outputs``) itself names its functions."""
+    if hasattr(args, "func"):
+        return args.func, getattr(args, "outputs", None)
+    module = importlib.import_module(f"acrobot_mj.cli.run.{args.handler}")
+    return module.run, getattr(module, "outputs", None)
 
 
 def main(argv=None) -> int:
@@ -62,9 +78,10 @@ def main(argv=None) -> int:
     try:
         with signals_interrupt(), named_stdout():
             check_variable()
-            check_outputs(args)
+            run, outputs = handler(args)
+            check_outputs(args, outputs)
             with json_alone(getattr(args, "json", False)):
-                status = int(args.func(args) or 0)
+                status = int(run(args) or 0)
             sys.stdout.flush()  # a full disk or a closed pipe is reported here, not lost at exit
         return status
     except AcrobotError as exc:

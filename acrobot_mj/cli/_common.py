@@ -12,15 +12,13 @@ import re
 import signal
 import sys
 import threading
-from acrobot_mj.arm.builtin import DEFAULT, arm_from
-from acrobot_mj.arm.description import Arm
+from acrobot_mj.arm.builtin import ARMS, DEFAULT, arm_from
 from acrobot_mj.arm.params import PAPER
-from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.controllers.trajectory import Trajectory
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.files import check_writable
-from acrobot_mj.studies.spec import build
+from acrobot_mj.studies.spec_names import BUILTIN_SPECS
 from acrobot_mj.viz.style import FIGURE_FORMATS
 
 
@@ -199,8 +197,6 @@ def add_param_args(p: argparse.ArgumentParser, *, model_error: bool = False) -> 
 
 def add_arm_arg(p: argparse.ArgumentParser) -> None:
     """--arm NAME|FILE.toml: a built-in arm or an arm file (docs/arm-format.md); default the paper's (21)."""
-    from acrobot_mj.arm.builtin import ARMS  # no mujoco: the parser stays light
-
     p.add_argument("--arm", metavar="NAME|FILE.toml", default=None, type=arm_name,
                    help=f"the arm: a built-in one ({', '.join(ARMS)}) or a TOML file (docs/arm-format.md);"
                    " default the paper's arm, its parameters (21)")
@@ -234,11 +230,11 @@ def params_from(args, *, rigid: bool = False):
             raise ParameterError(f"--arm {args.arm}: this command runs the paper's two-link Acrobot (passive shoulder,"
                                  f" active elbow) and this arm is not one: {exc}") from None
         if not (arm.lossless or rigid):
-            raise ParameterError(_lossy_refusal(args))
+            raise ParameterError(lossy_refusal(args))
     return base.replace(**dict(args.param)) if args.param else base
 
 
-def _lossy_refusal(args) -> str:
+def lossy_refusal(args) -> str:
     """Why --param / --model-error cannot change an arm with damping, friction or a torque limit."""
     return (f"--arm {args.arm}: --param and --model-error change a two-link Acrobot without joint damping, friction"
             " or motor torque limit, and this arm sets one; change its parameters in a TOML file (--arm FILE.toml,"
@@ -266,7 +262,7 @@ def arm_rows(result) -> list[tuple[str, str]]:
             ("model error", f"{error} (in the simulated arm)" if error else "none (the simulated arm is that arm)")]
 
 
-def _trajectory_from(args):
+def trajectory_from(args):
     return Trajectory(p1=args.p1, p2=args.p2, p3=args.p3)
 
 
@@ -353,17 +349,17 @@ _OUTPUT_FILES = ("out", "save")
 _OUTPUT_FOLDERS = ("out_dir", "stills")
 
 
-def check_outputs(args) -> None:
+def check_outputs(args, outputs=None) -> None:
     """Refuse unwritable outputs before the work: the named files and folders and the files a command declares
-    with ``set_defaults(outputs=fn)`` (``fn(args)`` -> paths, e.g. the files it writes into its folder); also
-    a file named twice, and a file that is also the folder of another output."""
+    with ``outputs`` (``outputs(args)`` -> paths, e.g. the files it writes into its folder); also a file named
+    twice, and a file that is also the folder of another output."""
     from pathlib import Path
 
     for name in _OUTPUT_FOLDERS:
         if getattr(args, name, None):
             check_writable(getattr(args, name), folder=True)
     files = [getattr(args, name) for name in _OUTPUT_FILES if getattr(args, name, None)]
-    files += list(getattr(args, "outputs", lambda a: [])(args))
+    files += list(outputs(args)) if outputs is not None else []
     for path in files:
         check_writable(path)
     seen: dict = {}
@@ -426,50 +422,11 @@ def plan_title(controller) -> str:
 
 def add_controller_arg(p: argparse.ArgumentParser) -> None:
     """--controller SPEC: any controller of :mod:`acrobot_mj.studies.spec` (a built-in or a user's)."""
-    from acrobot_mj.studies.spec import BUILTIN_SPECS  # no mujoco: the parser stays light
-
     p.add_argument("--controller", metavar="SPEC", default=None,
                    help=f"the controller: a built-in one ({', '.join(BUILTIN_SPECS)}) or your own, MODULE:NAME or"
                    " PATH.py:NAME with optional :KEY=VALUE,... keywords (a class or factory, given arm= when it"
                    " takes it, or a function f(t, z) -> tau); see 'Write your own controller' in docs/controllers.md."
                    " Default: the paper's method with --p1 --p2 --p3 (or --plan)")
-
-
-def controller_from_args(args):
-    """``(controller, arm)``: the controller a run command runs and the Arm it runs on. ``arm`` is None when the
-    two-link Acrobot runner (:func:`acrobot_mj.sim.runner.simulate`, with --param and --model-error) runs it."""
-    spec = getattr(args, "controller", None)
-    if spec is None:
-        planned = planned_from_args(args)
-        if planned is not None:
-            return planned, planned.arm
-        arm = arm_from_args(args)
-        if arm.lossless:
-            return HybridController(_trajectory_from(args), params=params_from(args)), None
-        if getattr(args, "param", None) or getattr(args, "model_error", None):
-            raise ParameterError(_lossy_refusal(args))
-        # the paper's method designed on the rigid-body model, run on the arm's own MJCF (its losses and limit)
-        return HybridController(_trajectory_from(args), params=params_from(args, rigid=True)), arm
-    if getattr(args, "plan", None) is not None:
-        raise ParameterError("give --controller or --plan, not both (a plan as a controller: --controller"
-                             " plan:FILE.json)")
-    if (args.p1, args.p2, args.p3) != (0.5, 9.0, 5.0):
-        raise ParameterError("--p1 --p2 --p3 set the paper's controller; with --controller, give the trajectory"
-                             " in the spec (traj:P1,P2,P3)")
-    arm = arm_from_args(args)
-    two_link = arm.joints == ("passive", "active")
-    if two_link and not arm.lossless and (getattr(args, "param", None) or getattr(args, "model_error", None)):
-        raise ParameterError(_lossy_refusal(args))
-    if two_link and getattr(args, "param", None):
-        arm = Arm.from_params(params_from(args), name=arm.name)
-    elif getattr(args, "param", None) or getattr(args, "model_error", None):
-        raise ParameterError("--param and --model-error change a two-link Acrobot's parameters; for this arm,"
-                             " change its TOML file (--arm FILE.toml)")
-    controller = build(spec, arm=arm)
-    # an arm with a torque limit, damping or friction (which AcrobotParams cannot hold) runs on its own MJCF
-    if two_link and arm.lossless and not spec.startswith("plan:"):
-        return controller, None
-    return controller, arm
 
 
 def add_initial_state_arg(p: argparse.ArgumentParser) -> None:

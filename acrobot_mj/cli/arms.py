@@ -1,21 +1,8 @@
 """``acrobot-mj arms``: the built-in arms, and the TOML description of one (``--show NAME``)."""
 
 from __future__ import annotations
-from acrobot_mj.arm.builtin import ARMS
-from acrobot_mj.arm.description import to_toml
-from acrobot_mj.errors import ParameterError
 
 
-def _cmd_arms(args) -> int:
-    if args.show is not None:
-        if args.show not in ARMS:
-            raise ParameterError(f"no built-in arm {args.show!r}; built-in: {', '.join(ARMS)}")
-        print(to_toml(ARMS[args.show]), end="")
-        return 0
-    width, joints = max(map(len, ARMS)), max(len("-".join(arm.joints)) for arm in ARMS.values())
-    for name, arm in ARMS.items():
-        print(f"{name:<{width}s}  {arm.n} links  {'-'.join(arm.joints):<{joints}s}  {arm.name}")
-    return 0
 
 
 def register(sub) -> None:
@@ -23,4 +10,4 @@ def register(sub) -> None:
                        description="The built-in arms (--arm NAME) with their links and joints. --show NAME prints"
                        " the arm as the TOML of docs/arm-format.md, to edit and load with --arm FILE.toml.")
     p.add_argument("--show", metavar="NAME", default=None, help="print this built-in arm's TOML description")
-    p.set_defaults(func=_cmd_arms)
+    p.set_defaults(handler="arms")  # acrobot_mj.cli.run.arms runs it

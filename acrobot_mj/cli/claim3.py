@@ -2,38 +2,8 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._format import show_progress
-from acrobot_mj.cli._common import print_json, SEED_MAX, float_arg, int_in
-
-#: the arms studied, as ``acrobot_mj.studies.claim3.STUDIED`` (kept here so that --help imports no MuJoCo)
-_ARMS = ("paper", "pendubot", "three-link-passive-first", "three-link-passive-middle", "four-link-mixed")
-
-
-def _outputs(args) -> list:
-    from pathlib import Path
-
-    out = Path(args.out_dir)
-    return [out / "claim3.json", out / "claim3.md"] + ([] if args.no_video else [out / f"{a}.mp4" for a in args.arms])
-
-
-def _cmd_claim3(args) -> int:
-    from acrobot_mj.studies import claim3  # CLI start-up: mujoco loads when the command runs, not for --help
-
-    report = claim3.run(arms=tuple(args.arms), samples=args.samples, budget=args.budget, max_torque=args.max_torque,
-                        perturbed=args.perturbed, seed=args.seed, progress=show_progress(args))
-    paths = claim3.write(report, args.out_dir, video=not args.no_video)
-    if args.json:
-        print_json(report)
-    else:
-        works = [a["arm"] for a in report["arms"] if a["fastest"]
-                 and a["fastest"]["max_torque"] == a["search"]["max_torque"]]
-        print(f"{len(works)} of {len(report['arms'])} arms swing up and balance within {args.max_torque:g} N m per"
-              " motor with a plan the search found and MuJoCo verified" + (f": {', '.join(works)}" if works else "")
-              + "\n")
-        print(claim3.table(report), end="")
-        for p in paths:
-            print(f"wrote {p}")
-    return 0
+from acrobot_mj.cli._common import SEED_MAX, float_arg, int_in
+from acrobot_mj.studies.claim3_defaults import STUDIED
 
 
 def register(sub) -> None:
@@ -43,8 +13,8 @@ def register(sub) -> None:
                        " with its peak torques, and how many of --perturbed copies still work with the plan's"
                        " parameters, or the arm's masses and inertias, changed at random by up to 1 %. Writes"
                        " claim3.json, claim3.md (the table) and an MP4 of each fastest swing-up.")
-    p.add_argument("--arms", nargs="+", choices=_ARMS, default=list(_ARMS), metavar="ARM",
-                   help=f"arms to study (default all: {', '.join(_ARMS)})")
+    p.add_argument("--arms", nargs="+", choices=STUDIED, default=list(STUDIED), metavar="ARM",
+                   help=f"arms to study (default all: {', '.join(STUDIED)})")
     p.add_argument("--samples", type=int_in(10, 1_000_000), default=1000,
                    help="random plans per arm, 10 to 1000000 (default 1000)")
     p.add_argument("--budget", type=int_in(100, 1_000_000), default=6000,
@@ -56,4 +26,4 @@ def register(sub) -> None:
     p.add_argument("--out-dir", default="results/claim3", help="output folder (default results/claim3)")
     p.add_argument("--no-video", action="store_true", help="skip the MP4s")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    p.set_defaults(func=_cmd_claim3, outputs=_outputs)
+    p.set_defaults(handler="claim3")  # acrobot_mj.cli.run.claim3 runs it

@@ -2,60 +2,15 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._format import show_progress, number
-
-from acrobot_mj.studies.spec import ROBUST2_OPTIONS
-from acrobot_mj.studies.robustness.cases import CATEGORIES, category_named
-from acrobot_mj.studies.robustness.report import output_paths, replot, score_table, write_outputs
-from acrobot_mj.studies.robustness.runs import CONTROLLER_NAMES, ControllerFactory, check_controller, default_cores, run_benchmark
-from acrobot_mj.studies.robustness.setup import Setup
-from acrobot_mj.cli._common import print_json, SEED_MAX, int_in, add_format_arg, add_scheduler_arg
-
-def _outputs(args) -> list:
-    """The files ``robustness --out-dir`` (or ``--replot``) writes (checked by the CLI before the runs)."""
-    if args.replot is not None:
-        files = output_paths(args.replot, ("model",), fmt=args.fmt)  # the model figure only if the JSON has it
-        return [files["figure"], files["model_figure"]]
-    if not args.out_dir:
-        return []
-    return list(output_paths(args.out_dir, dict.fromkeys(args.categories), fmt=args.fmt).values())
-
-
-def _cmd_robustness(args) -> int:
-    if args.replot is not None:
-        for path in replot(args.replot, fmt=args.fmt).values():
-            print(f"wrote {path}")
-        return 0
-    names = list(dict.fromkeys(args.controllers))
-    cats = list(dict.fromkeys(args.categories))
-    for c in cats:
-        category_named(c)
-    setup = Setup.of(args.arm, unscaled=args.unscaled)
-    arm = None if args.arm is None else setup.arm
-    factories = {n: ControllerFactory(n, arm) for n in names}
-    for f in factories.values():
-        check_controller(f(), f.spec, setup)  # build once here: a bad controller fails before any worker starts
-    results = run_benchmark(factories, categories=cats, n_levels=args.levels, reps=args.reps,
-                            profiles=args.profiles, seed=args.seed, jobs=args.jobs, scheduler=args.scheduler,
-                            progress=show_progress(args), setup=setup)
-    paths = write_outputs(results, args.out_dir, fmt=args.fmt) if args.out_dir else {}
-    if args.json:
-        print_json({"settings": next(iter(results.values())).settings,
-                    "controllers": {n: r.as_dict(curves=False) for n, r in results.items()}})
-    else:
-        best = max(results, key=lambda n: results[n].overall)
-        print(f"{len(results)} controller{'s' * (len(results) > 1)}, {len(cats)} categor{'ies' if len(cats) > 1 else 'y'}"
-              f" of {args.levels} levels; highest overall score:"
-              f" {best} ({number(results[best].overall, 3)} of 1)\n")
-        print(score_table(results))
-        for k, v in paths.items():
-            print(f"wrote {v}")
-    return 0
+from acrobot_mj.cli._common import SEED_MAX, int_in, add_format_arg, add_scheduler_arg
+from acrobot_mj.studies.parallel import cores
+from acrobot_mj.studies.robustness.cases import CATEGORIES, CONTROLLER_NAMES
+from acrobot_mj.studies.spec_names import ROBUST2_OPTIONS
 
 
 #: largest --levels, --reps and --profiles (ten times theirs) and --jobs (4 worker processes per core)
 MAX_LEVELS, MAX_REPS, MAX_PROFILES = 201, 100, 500
-MAX_JOBS = 4 * default_cores()
+MAX_JOBS = 4 * cores()
 
 
 def register(sub) -> None:
@@ -67,13 +22,13 @@ def register(sub) -> None:
                        " The controllers are built for the arm (--arm, default the paper's parameters (21)); the model error"
                        " category simulates other arms (m1 l1, J1, m2 l2, m2, J2 x0.75 ... 1.25, joint damping and"
                        " friction). Torque levels are scaled to the arm's gravity torque unless --unscaled.")
-    p.add_argument("--controllers", nargs="+", default=["paper", "search-best", "spong", "robust", "robust2"],
+    p.add_argument("--controllers", nargs="+", default=list(CONTROLLER_NAMES),
                    metavar="NAME",
                    help=f"controllers to run: {', '.join(CONTROLLER_NAMES)}, spong-peak, traj:P1,P2,P3 (the paper's"
                    " method with that plan), spong:LIMIT, robust2:KEY=VALUE,... with KEY of "
                    f"{', '.join(ROBUST2_OPTIONS)} (e.g. robust2:balancer=lqr,identify=false), or your own:"
                    " MODULE:NAME or PATH.py:NAME[:KEY=VALUE,...] (see --controller of simulate)"
-                   " (default: paper search-best spong robust robust2)")
+                   f" (default: {' '.join(CONTROLLER_NAMES)})")
     p.add_argument("--arm", default=None, metavar="NAME|FILE.toml",
                    help="the two-link Acrobot to run on: a built-in arm (see `acrobot-mj arms`) or a TOML file; the"
                    " controllers are built for it and its elbow torque limit clips the applied torque (default: the"
@@ -103,4 +58,4 @@ def register(sub) -> None:
                    " the other options are ignored")
     p.add_argument("--json", action="store_true", help="print the scores as one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_robustness, outputs=_outputs)
+    p.set_defaults(handler="robustness")  # acrobot_mj.cli.run.robustness runs it

@@ -33,6 +33,7 @@ from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.errors import DivergenceError, ParameterError
 from acrobot_mj.studies import arm_search
+from acrobot_mj.studies.claim3_defaults import STUDIED
 from acrobot_mj.studies.search import SEARCH_BOUNDS, whole_steps
 from acrobot_mj import __version__
 from acrobot_mj.files import atomic_write
@@ -41,8 +42,6 @@ from acrobot_mj.viz.video import render_video
 
 __all__ = ["STUDIED", "MAX_TORQUE", "study_arm", "run", "table", "write"]
 
-#: the arms studied, the paper's Acrobot first (the reference row)
-STUDIED = ("paper", "pendubot", "three-link-passive-first", "three-link-passive-middle", "four-link-mixed")
 #: torque limit per motor for the fastest swing-up [N m]
 MAX_TORQUE = arm_search.DEFAULT_MAX_TORQUE
 SETTLE = 4.0  #: seconds after the switch at which "balanced" is judged [s]

@@ -26,7 +26,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from acrobot_mj.errors import ParameterError, positive_number
+from acrobot_mj.studies.compare_defaults import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, SEED, STARTS, TIMESTEPS
 from acrobot_mj.studies.metrics import all_metrics
+from acrobot_mj.sim.reference import reference_run
+from acrobot_mj.sim.runner import simulate
 from acrobot_mj.arm.params import INITIAL_STATE
 from acrobot_mj.files import atomic_write
 from acrobot_mj.studies.parallel import run_tasks
@@ -43,17 +46,11 @@ __all__ = ["DEFAULT_CONTROLLERS", "STARTS", "SEED", "START_OFFSET", "TIMESTEPS",
            "ComparedRun", "compare", "table_markdown", "write_outputs", "load_json", "overlay_data",
            "overlay_figure", "output_names", "rerun_shown", "replot"]
 
-DEFAULT_CONTROLLERS = ("paper", "spong", "search-best", "spong-peak")
-DURATION = 20.0  #: simulated time of each run [s]: the baseline needs longer than the paper's method
-STARTS = 20  #: number of seeded starts near (22)
-SEED = 0  #: seed of the starts
 #: half-width of the uniform offsets of (q1, q2, q1dot, q2dot) from (22) [rad, rad/s]: a million million times
 #: the round-off, so the start leaves the baseline's invariant set by its own offset, and a tenth of the
 #: smallest half-width of the box (13), so every start is still "hanging at rest" for the paper's method
 START_OFFSET = 1e-3
-TIMESTEPS = (1e-3, 5e-4, 2.5e-4)  #: MuJoCo RK4 timesteps of every run [s]; the tables use the finest
 AGREE = 0.01  #: a time to the box agrees with the reference's when within this [s]
-MAX_STARTS = 1000
 
 METRIC_DOC = {
     "time_to_box": ("time to reach the box (13) and stay", "s"),
@@ -144,8 +141,6 @@ class ComparedRun:
 
 def _measure(task):
     """Every run of one controller spec from one start: (metrics per timestep, reference metrics, first result)."""
-    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
-
     spec, z0, duration, timesteps, reference, keep = task
     controller = make_controller(spec)[1]
     runs, kept = {}, None
@@ -156,8 +151,6 @@ def _measure(task):
             kept = result
     ref = None
     if reference:
-        from acrobot_mj.sim.reference import reference_run  # CLI start-up: the parser reads this module; mujoco loads when it runs
-
         ref = all_metrics(reference_run(controller, initial_state=z0, t_end=duration).log(min(timesteps)))
     controller.reset()
     return runs, ref, kept
@@ -387,8 +380,6 @@ def rerun_shown(path) -> list[ComparedRun]:
       ParameterError: the JSON does not record the runs' duration.
     """
     import dataclasses
-
-    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
     duration = json.loads(Path(path).read_text())["settings"].get("duration_s")
     if duration is None:

@@ -18,6 +18,7 @@ import numpy as np
 from acrobot_mj.arm import paper_model as dynamics
 from acrobot_mj.controllers.paper import PAPER_ALPHA
 from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.sim.runner import final_error
 
 __all__ = [
     "settle_time",
@@ -59,8 +60,6 @@ def time_to_box(log, alpha=PAPER_ALPHA) -> float | None:
     The box is taken around the nearest upright equilibrium (angles wrapped to [-pi, pi), half-widths
     ``alpha`` = (0.05 rad, 0.05 rad, 0.1 rad/s, 0.1 rad/s) by default). None if the run does not end inside.
     """
-    from acrobot_mj.sim.runner import final_error  # CLI start-up: the parser reads this module; mujoco loads when it runs
-
     return settle_time(log.t, final_error(log.z), np.zeros(4), alpha)
 
 

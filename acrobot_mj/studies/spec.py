@@ -42,19 +42,13 @@ from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.controllers.adaptive import RobustController
 from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 from acrobot_mj.controllers.tvlqr import TVLQRController
+from acrobot_mj.studies.spec_names import BUILTIN_SPECS, ROBUST2_OPTIONS
 
 __all__ = ["BUILTIN_SPECS", "ROBUST2_OPTIONS", "parse_options", "make", "build", "label", "is_user_spec"]
 
-#: every form of built-in spec (``--help`` lists these)
-BUILTIN_SPECS = ("paper", "traj:P1,P2,P3", "search-best", "spong", "spong:LIMIT", "spong-peak", "robust",
-                 "robust:KEY=VALUE,...", "robust2", "robust2:KEY=VALUE,...", "plan:FILE.json")
 _ALLOWED = ", ".join(BUILTIN_SPECS) + ", MODULE:NAME[:KEY=VALUE,...] or PATH.py:NAME[:KEY=VALUE,...]"
 _BUILTIN_KINDS = ("paper", "traj", "search-best", "spong", "spong-peak", "robust", "robust2", "plan")
 
-#: options of "robust2:KEY=VALUE,..." and their types
-ROBUST2_OPTIONS = {"balancer": str, "identify": bool, "identify_damping": bool, "retune_every": float,
-                   "estimate": bool, "enter": float, "leave": float, "recovery_limit": float, "abort_torque": float,
-                   "torque_limit": float, "plan": str}
 #: options of "robust:KEY=VALUE,...": the plan (a plan file of the arm's elbow, default (26)) and the saturation
 ROBUST_OPTIONS = {"plan": str, "torque_limit": float}
 _ROBUST2_NONE = ("leave", "abort_torque", "torque_limit", "retune_every")
@@ -118,7 +112,7 @@ def is_user_spec(spec: str) -> bool:
 
 @functools.lru_cache(maxsize=1)
 def _paper_peak_torque() -> float:
-    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
+    from acrobot_mj.sim.runner import simulate  # CLI start-up: the bench parser reads studies.bench, which imports this module; mujoco loads when it runs
 
     return max(simulate(HybridController(), duration=10.0).summary.peak_torque)
 

@@ -23,7 +23,7 @@ from acrobot_mj.errors import ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.studies.robustness.setup import DAMPING_SCALE, DEFAULT_SETUP, MODEL_VARIABLES, TORQUE_SCALE, Setup
 
-__all__ = ["Category", "CATEGORIES", "category_named", "equivalent_arm", "model_variation", "levels", "Case",
+__all__ = ["CONTROLLER_NAMES", "Category", "CATEGORIES", "category_named", "equivalent_arm", "model_variation", "levels", "Case",
            "cases"]
 
 #: relative range of the parameter variations and absolute maxima of damping [N m s/rad] and friction [N m]
@@ -46,6 +46,11 @@ class Category:
     hi: float
     reps: int
     scoring: str  # "fraction": successes / runs; "majority": fraction of levels with mean success > 0.5
+
+
+#: the controllers the benchmark runs by default and knows by name (any spec of :mod:`acrobot_mj.studies.spec`
+#: works too, e.g. ``traj:P1,P2,P3``, ``spong:LIMIT`` or a user's ``path/file.py:Class``)
+CONTROLLER_NAMES = ("paper", "search-best", "spong", "robust", "robust2")
 
 
 CATEGORIES = {

@@ -18,7 +18,7 @@ from acrobot_mj.studies.spec import ROBUST2_OPTIONS, build, parse_options
 from acrobot_mj.studies.parallel import cores, run_tasks
 from acrobot_mj.controllers.protocol import as_controller
 from acrobot_mj.studies.robustness.setup import DEFAULT_SETUP, Setup
-from acrobot_mj.studies.robustness.cases import CATEGORIES, Case, cases, category_named, model_variation
+from acrobot_mj.studies.robustness.cases import CATEGORIES, CONTROLLER_NAMES, Case, cases, category_named, model_variation
 from acrobot_mj.studies.robustness.scores import DP_EPS, BenchmarkResult, final_within, score_category
 
 __all__ = ["DURATION", "TIMESTEP", "delay_steps", "disturbed_run", "nominal_run", "run_case", "run_benchmark",
@@ -40,7 +40,7 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
                   setup: Setup | None = None):
     """Simulate ``controller`` (built for ``setup.arm``) under the disturbance of ``case`` on the arm of ``setup``
     (default :data:`DEFAULT_SETUP`); returns the :class:`~acrobot_mj.sim.runner.SimResult`."""
-    from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
+    from acrobot_mj.sim.runner import simulate  # CLI start-up: the bench parser reads studies.bench, which imports this module; mujoco loads when it runs
 
     controller = as_controller(controller)
     s = DEFAULT_SETUP if setup is None else setup
@@ -174,10 +174,6 @@ def default_cores() -> int:
 
 
 # --- controllers by name --------------------------------------------------------------------------------------
-
-#: controllers the CLI knows by name (any spec of :mod:`acrobot_mj.studies.spec` works too, e.g.
-#: ``traj:P1,P2,P3``, ``spong:LIMIT`` or a user's ``path/file.py:Class``)
-CONTROLLER_NAMES = ("paper", "search-best", "spong", "robust", "robust2")
 
 
 def check_controller(controller, spec: str, setup: Setup) -> None:
