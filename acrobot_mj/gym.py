@@ -72,6 +72,7 @@ from acrobot_mj.arm.builtin import DEFAULT, arm_from
 from acrobot_mj.errors import AcrobotError, ParameterError, RenderError, positive_number
 from acrobot_mj.controllers.base import wrap_angle
 from acrobot_mj.controllers.planned import hanging_state
+from acrobot_mj.sim.logfile import SimLog, log_columns
 from acrobot_mj.viz.gl import check_variable, ensure_backend, require_rendering
 from acrobot_mj.viz.frames import FrameRenderer
 from acrobot_mj.viz.options import TRAIL
@@ -284,7 +285,6 @@ class VerticalAcrobotEnv(gymnasium.Env):
         """The current state as a (height, width, 3) uint8 RGB frame (``render_mode="rgb_array"``), else None."""
         if self.render_mode != "rgb_array":
             return None
-        from acrobot_mj.sim.logfile import SimLog, log_columns  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
         t = np.array([h[0] for h in self._history])
         z = np.array([h[1] for h in self._history])
         tau = np.array([h[2] for h in self._history])

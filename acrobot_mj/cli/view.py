@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from acrobot_mj.cli._common import (float_arg, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg,
                                     add_trajectory_args)
-from acrobot_mj.viz.live import KEYS, PUSH_DURATION, PUSH_TORQUE
+from acrobot_mj.viz.live_keys import KEYS, PUSH_DURATION, PUSH_TORQUE
 
 
 def register(sub) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from acrobot_mj.sim.logfile import SimLog
+
 __all__ = ["load_log"]
 
 
@@ -13,6 +15,4 @@ def load_log(path):
     Raises:
       ParameterError: one line naming the file and what is wrong (not a log, malformed, unreadable).
     """
-    from acrobot_mj.sim.logfile import SimLog  # CLI start-up: the parser reads sim.disturb; the log module loads with a log
-
     return SimLog.load(path)

@@ -12,7 +12,8 @@ Divergence (a MuJoCo warning, a non-finite state, or MuJoCo's silent reset to ``
 stops the run and is reported (:attr:`LiveReport.diverged`), with the last good state on screen.
 
 The viewer needs a window: :func:`check_display` refuses, with a one-line :class:`~acrobot_mj.errors.RenderError`,
-a missing display and an offscreen ``MUJOCO_GL``. This module imports ``mujoco`` only inside its functions.
+a missing display and an offscreen ``MUJOCO_GL``. This module imports ``mujoco`` (only the ``acrobot-mj view``
+handler imports it; its keys and default push are :mod:`acrobot_mj.viz.live_keys`, re-exported here).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import threading
 import time as _time
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from acrobot_mj.errors import ParameterError, RenderError, positive_number
@@ -32,20 +34,15 @@ from acrobot_mj.arm.description import Arm
 from acrobot_mj.controllers.planned import hanging_state
 from acrobot_mj.controllers.protocol import as_controller, phases_of
 from acrobot_mj.viz.gl import BACKENDS, DISABLED_VALUES, check_variable
+from acrobot_mj.viz.live_keys import KEYS, PUSH_DURATION, PUSH_TORQUE
+from acrobot_mj.arm.model import Handles, captured_mujoco_warnings, load
+from acrobot_mj.sim import fastcb
+from acrobot_mj.sim.runner import Binding, bound, divergence_reason
 
 __all__ = ["KEYS", "PUSH_TORQUE", "PUSH_DURATION", "LiveReport", "LiveRun", "check_display", "watch"]
 
 #: GLFW key codes (``glfw.KEY_*``) of the viewer's actions
 _SPACE, _R, _BACKSPACE, _RIGHT, _LEFT, _DOWN, _UP = 32, 82, 259, 262, 263, 264, 265
-#: the keys and what they do, as printed at start and shown by ``--help``
-KEYS = (("space", "pause / resume"),
-        ("R or backspace", "restart from the initial state (the controller is reset)"),
-        ("up / down", "select the joint to push (shown on screen)"),
-        ("right / left", "push the selected joint: a torque pulse, + or -"),
-        ("Esc, [ ]", "free camera, the model's cameras (MuJoCo's keys; Tab and Shift-Tab show the panels)"))
-#: default torque [N m] and length [s] of a push
-PUSH_TORQUE = 5.0
-PUSH_DURATION = 0.1
 _FRAME = 1.0 / 60.0  # wall time between viewer syncs [s]
 _MAX_LAG = 0.25  # largest lag behind the wall clock [s of wall time] before the clock is reset (slower than real time)
 
@@ -94,10 +91,6 @@ class LiveRun:
 
     def __init__(self, controller, *, arm, initial_state=None, timestep: float = 1e-3,
                  push_torque: float = PUSH_TORQUE, push_duration: float = PUSH_DURATION):
-        import mujoco
-
-        from acrobot_mj.arm.model import Handles, load  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
-
         if not isinstance(arm, Arm):
             raise ParameterError("arm must be an Arm")
         self.controller = as_controller(controller, motors=len(arm.active))
@@ -124,11 +117,6 @@ class LiveRun:
     def start(self, *, counted: bool = True) -> None:
         """(Re)start: the initial state at t = 0, the controller reset, a fresh binding installed. A restart
         adds one to :attr:`restarts` unless ``counted`` is False."""
-        import mujoco
-
-        from acrobot_mj.sim import fastcb  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
-        from acrobot_mj.sim.runner import Binding, bound  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
-
         self._stack.close()
         if self._started and counted:
             self.restarts += 1
@@ -179,7 +167,6 @@ class LiveRun:
         A push ends exactly after its steps. Divergence is checked after every batch of steps, as the runners do;
         on divergence the controller is unbound and the last good state is put back (MuJoCo has reset it).
         """
-        from acrobot_mj.sim.runner import divergence_reason  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
         if self.diverged is not None:
             return False
@@ -208,8 +195,6 @@ class LiveRun:
         return True
 
     def _step(self, k: int) -> None:
-        import mujoco
-
         b = self._binding
         if hasattr(b, "stages"):  # compiled: k steps in C; the torques are in ctrl, the latched phase is synced
             mujoco.mj_step(self.model, self.data, nstep=k)
@@ -314,10 +299,8 @@ def watch(controller, *, arm, initial_state=None, duration: float | None = None,
     run = LiveRun(controller, arm=arm, initial_state=initial_state, timestep=timestep, push_torque=push_torque,
                   push_duration=push_duration)
     check_display()
-    import mujoco
-    import mujoco.viewer
+    import mujoco.viewer  # GLFW's window: loaded by the viewer only
 
-    from acrobot_mj.arm.model import captured_mujoco_warnings  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
     keys: queue.SimpleQueue = queue.SimpleQueue()
     before = set(threading.enumerate())
@@ -390,8 +373,6 @@ def watch(controller, *, arm, initial_state=None, duration: float | None = None,
 
 def _show(handle, run: LiveRun, paused: bool, speed: float, lagging: bool) -> None:
     """Send the state and the overlay to the viewer."""
-    import mujoco
-
     names, values = run.status(paused=paused, speed=speed, lagging=lagging)
     handle.set_texts([(mujoco.mjtFontScale.mjFONTSCALE_150, mujoco.mjtGridPos.mjGRID_TOPLEFT, names, values)])
     handle.sync()
