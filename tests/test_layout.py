@@ -120,8 +120,9 @@ def test_the_checks_find_a_cycle_and_a_command_line_import(tmp_path, monkeypatch
 LAYERS: dict[str, int] = {"arm": 1, "controllers": 2, "sim": 3, "viz": 4, "studies": 5, "gym": 5, "cli": 6}
 
 #: at most this many imports of the package's own modules inside functions, each with its reason on its line: the
-#: ones that keep mujoco out of the CLI's --help and out of the modules that must choose MUJOCO_GL before it
-MAX_LOCAL_IMPORTS = 46
+#: ones that keep mujoco out of the modules that must choose MUJOCO_GL before it (the pictures, the environment)
+#: and out of the modules the CLI's parsers read
+MAX_LOCAL_IMPORTS = 15
 
 
 def layer(module: str) -> int:
