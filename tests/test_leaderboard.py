@@ -142,7 +142,7 @@ def test_the_docs_leaderboard_is_the_committed_c1_runs_and_the_plan_row_reproduc
     import json
     from pathlib import Path
 
-    from acrobot_mj.cli.score import _robustness_rows
+    from acrobot_mj.cli.run.score import _robustness_rows
     from acrobot_mj.studies.leaderboard import leaderboard_markdown, score_runs, splice_table, their_entries
 
     root = Path(__file__).resolve().parents[1]
