@@ -48,10 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
 _GL_COMMANDS = ("render", "reproduce", "compare", "bench", "claim3")
 
 
-def handler(args):
+def handler_of(args):
     """``(run, outputs)`` of the parsed command: from its handler module ``acrobot_mj.cli.run.<handler>``, imported
     here and only here, after MUJOCO_GL is settled, because importing it loads mujoco; ``outputs`` is None for a
-    command that declares no files. A parser that sets ``func`` (and ``outputs``) itself names its functions."""
+    command that declares no files. A parser that sets ``func`` (and ``outputs``) instead names the functions themselves."""
     if hasattr(args, "func"):
         return args.func, getattr(args, "outputs", None)
     module = importlib.import_module(f"acrobot_mj.cli.run.{args.handler}")
@@ -78,7 +78,7 @@ def main(argv=None) -> int:
     try:
         with signals_interrupt(), named_stdout():
             check_variable()
-            run, outputs = handler(args)
+            run, outputs = handler_of(args)
             check_outputs(args, outputs)
             with json_alone(getattr(args, "json", False)):
                 status = int(run(args) or 0)

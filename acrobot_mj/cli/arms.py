@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 
-
-
 def register(sub) -> None:
     p = sub.add_parser("arms", help="list the built-in arms; --show NAME prints one as a TOML file",
                        description="The built-in arms (--arm NAME) with their links and joints. --show NAME prints"

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 
-
-
 def register(sub) -> None:
     p = sub.add_parser("score", help="double_pendulum simulation leaderboard v2 criteria and score",
                        description="Run each controller for 10 s at a 2 ms step from hanging at rest on the arm (its"
