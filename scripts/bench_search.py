@@ -2,13 +2,13 @@
 """Benchmark of the batched search evaluator against bare mj_step, side by side.
 
 Usage: .venv/bin/python scripts/bench_search.py [--candidates 2000] [--repeats 5]
-Prints one JSON object (medians over the repeats); see acrobot_mj.studies.search.benchmark.
+Prints one JSON object (medians over the repeats); see acrobot_mj.studies.bench.search_benchmark.
 """
 
 import argparse
 
 from acrobot_mj.cli._common import print_json
-from acrobot_mj.studies.search import benchmark
+from acrobot_mj.studies.bench import search_benchmark as benchmark
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

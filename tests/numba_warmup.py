@@ -18,8 +18,7 @@ import numpy as np
 #: loads them); a kernel in no part compiles where a test needs it
 PARTS = (
     {"acrobot_mj.sim._callback": ("serve_c",),
-     "acrobot_mj.studies.arm_search": ("_batch",),
-     "acrobot_mj.studies.search": ("_batch",),
+     "acrobot_mj.studies.search.evaluator": ("_batch",),
      "acrobot_mj.arm.dynamics": ("_rollout_batch",)},
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
                                  "_active_torque_batch"),
@@ -31,19 +30,18 @@ PARTS = (
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
 CALLEES = {"acrobot_mj.sim._callback": ("serve",),
-           "acrobot_mj.studies.arm_search": ("_rate_ratio", "_stage", "_run_one"),
-           "acrobot_mj.studies.search": ("_enters", "_run_one")}
+           "acrobot_mj.studies.search.evaluator": ("_run_one",)}
 
 
 def _callback_searches_and_rollout() -> None:
     import acrobot_mj.sim._callback  # noqa: F401  (serve_c is compiled when the module is imported)
     from acrobot_mj.arm import ARMS, dynamics
-    from acrobot_mj.studies import arm_search, search
+    from acrobot_mj.studies import search
 
     arm = ARMS["three-link-passive-first"]
     dynamics.rollout(arm, np.linspace(0.1, 0.9, 2 * arm.n), steps=1)
-    arm_search.evaluate(arm, np.array([[[0.5, 4.0, 8.0, -1.0]] * 2]), horizon=0.01)
-    search.evaluate(np.array([[0.5, 4.0, 8.0]]), horizon=0.01)
+    search.evaluate(arm, np.array([[[0.5, 4.0, 8.0, -1.0]] * 2]), horizon=0.01)
+    search.evaluate("paper", search.paper_candidates([0.5, 4.0, 8.0]), horizon=0.01)
 
 
 def _dynamics_and_controller() -> None:

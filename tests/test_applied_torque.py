@@ -118,7 +118,7 @@ def test_the_arm_search_verifies_the_commanded_tracking_torque():
     from pathlib import Path
 
     from acrobot_mj.controllers.planned import Plan
-    from acrobot_mj.studies.arm_search import mujoco_run
+    from acrobot_mj.studies.search import mujoco_run
 
     plan = Plan.load(Path(__file__).resolve().parents[1] / "docs" / "double-pendulum" / "plan-6Nm.json")
     weak = C1.replace(links=(C1.links[0], dataclasses.replace(C1.links[1], torque_limit=2.0)))

@@ -8,7 +8,7 @@ import pytest
 
 from acrobot_mj import ParameterError
 from acrobot_mj.arm import ARMS
-from acrobot_mj.studies.bench_nlink import benchmark
+from acrobot_mj.studies.bench import nlink_benchmark as benchmark
 from acrobot_mj.arm.check import ArmCheckReport, mujoco_linearization, random_arm, run_arm_checks
 from acrobot_mj.arm.mjcf import load
 from acrobot_mj.arm.paper_check import BOUNDS, CheckReport, run_checks

@@ -219,15 +219,22 @@ def test_every_figure_command_refuses_a_bad_format_in_one_line(tmp_path, command
 @pytest.mark.parametrize("fmt", ["svg", "pdf"])
 def test_search_map_and_pareto_front_in_the_format_asked_for(tmp_path, fmt):
     from acrobot_mj.studies import search
+    from acrobot_mj.viz.search_figures import pareto_figure
 
-    rep = search.run_map(0.5, [8.0, 9.0], [4.0, 5.0], out_dir=tmp_path, fmt=fmt)
+    csv_path, fig_path = search.map_paths(0.5, tmp_path, fmt=fmt)
+    base = search.paper_candidates([0.5, 1.0, 1.0])[0]
+    rep = search.run_map("paper", base, 2, "p2", "p3", [8.0, 9.0], [4.0, 5.0], csv_path=csv_path, png_path=fig_path,
+                         paper=True)
     assert_format(rep["png"], fmt)
     assert Path(rep["png"]).name == f"search_map_p1_0.5.{fmt}"
-    ev = search.evaluate([[0.5, 9.0, 5.0], [0.5, 4.0, 8.0], list(search.BEST_KNOWN)])
+    ev = search.evaluate("paper", search.paper_candidates([[0.5, 9.0, 5.0], [0.5, 4.0, 8.0], list(search.BEST_KNOWN)]))
     assert ev.switched[0] and ev.switched[2]
-    front = [dict(ev.row(i), agrees=bool(i)) for i in (2, 0)]
-    result = search.OptimizeResult([ev.row(2)], [], front, ev, False)
-    assert_format(search.pareto_figure(result, tmp_path / f"pareto_front.{fmt}", max_torque=180.0), fmt)
+    front = [dict(ev.row(i, flat=True), agrees=bool(i)) for i in (2, 0)]
+    ok = ev.switched
+    path = pareto_figure(ev.switch_time[ok], ev.peak_torque[ok, 0], front, ev.row(2, flat=True),
+                         (ev.switch_time[0], ev.peak_torque[0, 0]), tmp_path / f"pareto_front.{fmt}", max_torque=180.0,
+                         threshold=search.MARGIN_THRESHOLD)
+    assert_format(path, fmt)
 
 
 # --- comparison ---------------------------------------------------------------------------------------------

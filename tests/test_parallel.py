@@ -36,7 +36,7 @@ def scheduler(tmp_path_factory):
     from distributed import Client
 
     # numba's kernels are written to its disk cache first: the workers and CLI runs load them instead of compiling
-    subprocess.run([sys.executable, "-c", "from acrobot_mj.studies import search; search.evaluate([[0.5, 9, 5]],"
+    subprocess.run([sys.executable, "-c", "from acrobot_mj.studies import search; search.evaluate('paper', [[[0.5, 9, 5, -1]]],"
                     " horizon=0.01)"], check=True, timeout=300)
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"

@@ -1,4 +1,6 @@
-"""The batched search evaluator against MuJoCo (simulate + HybridController), its margin, map, optimize, CLI."""
+"""The search, one engine for every arm: the evaluator against MuJoCo (the paper's arm with simulate +
+HybridController, any arm with PlannedController), its closed form against its n-link model, the margin, map,
+optimize, verify, robustness, the CLI."""
 
 import csv
 import functools
@@ -9,9 +11,17 @@ import numpy as np
 import pytest
 
 from acrobot_mj import ParameterError
+import dataclasses
+import json
+
+from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.studies import search
+from acrobot_mj.studies.search import evaluator, verification
+from acrobot_mj.studies.search.common import flat_row, paper_candidates
 from acrobot_mj.cli import main
 from acrobot_mj.controllers.paper import PAPER_ALPHA, HybridController, in_box
+from acrobot_mj.controllers.planned import Plan, PlannedController, box_ratio_kernel
+from acrobot_mj.sim.arm_runner import simulate_arm
 from acrobot_mj.sim.runner import simulate
 from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory
 
@@ -37,9 +47,25 @@ def ratio_of_log(z, alpha=PAPER_ALPHA):
     return np.max(np.abs(e) / np.asarray(alpha), axis=1)
 
 
+THREE = "three-link-passive-first"
+PAPER_26_P, PAPER_23_P = (0.5, 9.0, 5.0), (0.5, 4.0, 8.0)
+
+
+def paper_eval_of(p, **kw):
+    """The one engine on the paper's arm for the paper's candidates (m, 3)."""
+    return search.evaluate("paper", paper_candidates(p), **kw)
+
+
+def n_link_paper_arm():
+    """The paper's arm with a torque limit nothing reaches: the same dynamics, evaluated by the n-link branch
+    (the closed form serves only lossless two-link Acrobots)."""
+    arm = ARMS["paper"]
+    return arm.replace(links=(arm.links[0], dataclasses.replace(arm.links[1], torque_limit=1e9)))
+
+
 @pytest.fixture(scope="module")
 def paper_eval():
-    return search.evaluate([[0.5, 9.0, 5.0], [0.5, 4.0, 8.0]])
+    return paper_eval_of([[0.5, 9.0, 5.0], [0.5, 4.0, 8.0]])
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +83,8 @@ def test_box_ratio_is_the_box(rng):
                          rng.normal(0, 0.12, n), rng.normal(0, 0.12, n)])
     for use_rem in (True, False):
         box = in_box(z[:, 0], z[:, 1], z[:, 2], z[:, 3], 0.0, -2 * math.pi, *a, use_rem)
-        r = np.array([search.box_ratio(*row, 0.0, -2 * math.pi, *a, use_rem) for row in z])
+        qe = np.array([0.0, -2 * math.pi])
+        r = np.array([box_ratio_kernel(row[:2], row[2:], qe, a, use_rem) for row in z])
         assert 300 < box.sum() < n - 300  # both sides of the boundary are exercised
         np.testing.assert_array_equal(box, r <= 1.0)
 
@@ -65,14 +92,14 @@ def test_box_ratio_is_the_box(rng):
 def test_paper_runs_agree_with_mujoco(paper_eval, mujoco26):
     """(26) switches at MuJoCo's stage time with MuJoCo's peak torque; (23) never switches (as in MuJoCo)."""
     c, r = mujoco26
-    row = paper_eval.row(0)
+    row = paper_eval.row(0, flat=True)
     assert row["switched"] and row["switch_time"] == pytest.approx(c.switch.time, abs=1e-9)
     assert row["switch_time"] == pytest.approx(4.108, abs=5e-4) and row["peak_torque"] == pytest.approx(282, abs=1)
     tracking = r.log.phase == 0
     assert row["peak_torque"] == pytest.approx(np.max(np.abs(r.log.tau[tracking])), rel=1e-9)
     r23 = simulate(HybridController(PAPER_23), duration=10.0)
     assert not r23.summary.switched and not paper_eval.switched[1] and paper_eval.status[1] == 0
-    assert paper_eval.peak_torque[1] == pytest.approx(r23.summary.peak_torque, rel=1e-9)
+    assert paper_eval.peak_torque[1, 0] == pytest.approx(r23.summary.peak_torque, rel=1e-9)
     # early stop: (26) integrated up to the switch plus the margin window; (23) to the horizon
     # (26) switches at a stage-4 time, 4.108 s = the start of step 4108: the window runs from there
     assert paper_eval.steps[0] == round(4.108 / 1e-3) + round(search.WINDOW / 1e-3)
@@ -97,7 +124,7 @@ def test_verdicts_and_switch_times_agree_with_mujoco_on_random_candidates():
     rng = np.random.default_rng(7)
     lo, hi = np.array(search.SEARCH_BOUNDS).T
     horizon = 6.0
-    ev = search.evaluate(lo + (hi - lo) * rng.random((3000, 3)), horizon=horizon)
+    ev = paper_eval_of(lo + (hi - lo) * rng.random((3000, 3)), horizon=horizon)
     pick = np.concatenate([rng.choice(np.flatnonzero(ev.switched), 6, replace=False),
                            rng.choice(np.flatnonzero(~ev.switched), 4, replace=False)])
     robust = 0
@@ -106,19 +133,24 @@ def test_verdicts_and_switch_times_agree_with_mujoco_on_random_candidates():
         s = simulate(c, duration=horizon).summary
         if abs(ev.margin[i]) >= search.MARGIN_THRESHOLD:
             robust += 1
-            assert s.switched == ev.switched[i], ev.row(i)
+            assert s.switched == ev.switched[i], ev.row(i, flat=True)
             if s.switched:
                 assert abs(s.switch_time - ev.switch_time[i]) <= search.SWITCH_TIME_TOL
                 assert abs(s.switch_time - ev.switch_time[i]) <= 1e-9  # the same integrator: the same stage
     assert robust >= 7
 
 
-def test_verify_reports_agreement():
-    rep = search.verify(4, seed=3, horizon=3.0, pool=1500)
-    assert rep["samples"] == 4 and rep["switched"] == 2 and len(rep["rows"]) == 4
-    assert rep["verdict_agreement_above_threshold"] == 1.0 and rep["max_switch_time_difference"] <= 1e-9
+@pytest.mark.parametrize("arm, pool, seed", [("paper", 1500, 3), (THREE, 40, 1)])
+def test_verify_reports_agreement(arm, pool, seed):
+    rep = search.verify(arm, 4, seed=seed, horizon=3.0, pool=pool)
+    assert rep["samples"] == 4 and len(rep["rows"]) == 4
     for row in rep["rows"]:
-        assert row["switched"] == row["mujoco_switched"] and row["agrees"]
+        if abs(row["margin"]) >= search.MARGIN_THRESHOLD:
+            assert row["switched"] == row["mujoco_switched"] and row["agrees"], row
+    if arm == "paper":
+        assert rep["switched"] == 2 and rep["verdict_agreement_above_threshold"] == 1.0
+        assert rep["max_switch_time_difference"] <= 1e-9
+        assert all(row["switched"] == row["mujoco_switched"] and row["agrees"] for row in rep["rows"])
 
 
 @pytest.mark.parametrize("p, match", [
@@ -130,7 +162,7 @@ def test_verify_reports_agreement():
 ])
 def test_bad_candidates_are_refused(p, match):
     with pytest.raises(ParameterError, match=match):
-        search.evaluate(p)
+        paper_eval_of(p)
 
 
 def test_pareto_front_is_the_non_dominated_set(rng):
@@ -143,30 +175,30 @@ def test_pareto_front_is_the_non_dominated_set(rng):
 
 
 def test_interrupt_keeps_what_was_evaluated(monkeypatch):
-    real, calls = search.evaluate, []
+    real, calls = evaluator.evaluate, []
 
-    def flaky(p, **kw):
+    def flaky(arm, p, **kw):
         calls.append(len(p))
         if len(calls) == 2:
             raise KeyboardInterrupt
-        return real(p, **kw)
+        return real(arm, p, **kw)
 
-    monkeypatch.setattr(search, "evaluate", flaky)
-    p = search.grid(0.5, [8.0, 9.0, 10.0], [5.0, 6.0])
-    ev, interrupted = search.evaluate_chunked(p, chunk=2, horizon=5.0)
-    assert interrupted and len(ev) == 2 and np.array_equal(ev.p, p[:2])
+    monkeypatch.setattr(evaluator, "evaluate", flaky)
+    p = search.paper_grid(0.5, [8.0, 9.0, 10.0], [5.0, 6.0])
+    ev, interrupted = search.evaluate_chunked("paper", p, chunk=2, horizon=5.0)
+    assert interrupted and len(ev) == 2 and np.array_equal(ev.plans, p[:2])
 
 
 def test_optimize_is_reproducible_and_reports_only_mujoco_confirmed():
     kw = dict(max_torque=300.0, budget=600, seed=11, top=1, front_size=2, horizon=6.0)
-    a, b = search.optimize(**kw), search.optimize(**kw)
+    a, b = search.optimize("paper", **kw), search.optimize("paper", **kw)
     assert np.array_equal(a.evaluations.p, b.evaluations.p) and a.candidates == b.candidates
     assert a.candidates, "600 candidates should find a robust swing-up under 300 N m"
-    best = a.candidates[0]
+    best = flat_row(a.candidates[0])
     s = simulate(HybridController(Trajectory(best["p1"], best["p2"], best["p3"])), duration=6.0).summary
     assert s.switched and abs(s.switch_time - best["switch_time"]) <= 1e-9
     assert best["peak_torque"] <= 300 and best["margin"] >= search.MARGIN_THRESHOLD
-    feasible = a.evaluations.switched & (a.evaluations.peak_torque <= 300) & (a.evaluations.margin >= 0.05)
+    feasible = a.evaluations.switched & (a.evaluations.peak_torque[:, 0] <= 300) & (a.evaluations.margin >= 0.05)
     assert best["switch_time"] == pytest.approx(np.min(a.evaluations.switch_time[feasible]))
 
 
@@ -193,15 +225,21 @@ def test_map_cli_writes_png_and_csv(tmp_path, capsys, paper_eval):
 
 
 def test_benchmark_reports_side_by_side_figures():
-    b = search.benchmark(candidates=16, repeats=1, bare_steps=200, horizon=1.0)
+    from acrobot_mj.studies.bench import search_benchmark
+
+    b = search_benchmark(candidates=16, repeats=1, bare_steps=200, horizon=1.0)
     assert b["speedup"] == pytest.approx(b["candidate_steps_per_s"] / b["bare_steps_per_s"])
     assert b["model"] == {"integrator": "RK4", "timestep": 0.001} and b["threads"] >= 1
 
 
 def test_robustness_separates_the_paper_choices():
     """(26) survives 1 % changes of p; (23) fails for all of them (it misses the box by far)."""
-    assert search.robustness([0.5, 9.0, 5.0], rel=0.01, samples=64)["switched_fraction"] == 1.0
-    assert search.robustness([0.5, 4.0, 8.0], rel=0.01, samples=64, horizon=6.0)["switched_fraction"] == 0.0
+    r26, r23 = (paper_candidates(p)[0] for p in (PAPER_26_P, PAPER_23_P))
+    assert search.robustness("paper", r26, rel=0.01, samples=64)["switched_fraction"] == 1.0
+    assert search.robustness("paper", r23, rel=0.01, samples=64, horizon=6.0)["switched_fraction"] == 0.0
+    # the same for any arm: a Plan and its rows are the same candidate
+    plan = Plan.for_arm(ARMS["paper"], [list(PAPER_26_P) + [-1]])
+    assert search.robustness("paper", plan, samples=64) == search.robustness("paper", r26, samples=64)
 
 
 def test_best_known_candidate_is_confirmed_by_mujoco():
@@ -218,7 +256,7 @@ def test_best_known_candidate_is_confirmed_by_mujoco():
     assert s.switched and s.switch_time < 4.108 - 0.3 and s.balanced
     pre = r.log.t < s.switch_time
     assert np.max(np.abs(r.log.tau[pre])) <= 180.0
-    ev = search.evaluate(np.array([BEST_KNOWN]))
+    ev = paper_eval_of(np.array([BEST_KNOWN]))
     assert abs(ev.switch_time[0] - s.switch_time) <= 1e-9 and ev.margin[0] >= search.MARGIN_THRESHOLD
 
 
@@ -253,7 +291,9 @@ def test_simulate_accepts_round_off_but_not_a_half_step():
 
 @functools.lru_cache(maxsize=None)
 def _optimized(seed, budget):
-    return search.optimize(max_torque=180.0, budget=budget, seed=seed, top=2, front_size=4)
+    r = search.optimize("paper", max_torque=180.0, budget=budget, seed=seed, top=2, front_size=4)
+    return r._replace(candidates=[flat_row(c) for c in r.candidates], rejected=[flat_row(c) for c in r.rejected],
+                      front=[flat_row(c) for c in r.front])
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -295,7 +335,7 @@ def test_optimize_cli_writes_its_outputs(tmp_path, capsys, seed):
 
 @pytest.mark.parametrize("budget", [100, 101, 200, 255, 257, 999, 20000])
 def test_optimize_evaluates_exactly_its_budget(budget):
-    r = search.optimize(budget=budget, seed=3, horizon=0.3, front_size=1)  # short runs: a cheap count
+    r = search.optimize("paper", budget=budget, seed=3, horizon=0.3, front_size=1)  # short runs: a cheap count
     assert len(r.evaluations) == budget
     assert len(np.unique(r.evaluations.p, axis=0)) == budget
 
@@ -303,7 +343,7 @@ def test_optimize_evaluates_exactly_its_budget(budget):
 @pytest.mark.parametrize("budget", [99, 0, -5, 1_000_001, 2.5, True, "200"])
 def test_optimize_refuses_budgets_it_cannot_honour(budget):
     with pytest.raises(ParameterError, match="budget must be an integer from 100 to 1000000"):
-        search.optimize(budget=budget)
+        search.optimize("paper", budget=budget)
 
 
 def test_optimize_cli_refuses_a_small_budget_in_one_line(tmp_path, capsys):
@@ -316,8 +356,10 @@ def test_optimize_cli_refuses_a_small_budget_in_one_line(tmp_path, capsys):
 
 
 def _interrupt_after(monkeypatch, name, calls):
-    """Make search.<name> raise KeyboardInterrupt at its ``calls``-th call (once); returns the call counter."""
-    real, count = getattr(search, name), []
+    """Make <name> (the evaluator's evaluate, verification's mujoco_run) raise KeyboardInterrupt at its
+    ``calls``-th call (once); returns the call counter."""
+    module = evaluator if name == "evaluate" else verification
+    real, count = getattr(module, name), []
 
     def flaky(*args, **kw):
         count.append(1)
@@ -325,7 +367,7 @@ def _interrupt_after(monkeypatch, name, calls):
             raise KeyboardInterrupt
         return real(*args, **kw)
 
-    monkeypatch.setattr(search, name, flaky)
+    monkeypatch.setattr(module, name, flaky)
     return count
 
 
@@ -369,16 +411,16 @@ def test_ctrl_c_keeps_what_was_found_and_writes_the_outputs(monkeypatch, tmp_pat
 
 def test_ctrl_c_during_sampling_keeps_the_chunks_evaluated(monkeypatch):
     _interrupt_after(monkeypatch, "evaluate", 2)  # the 2nd chunk of 1024 of the Latin-hypercube sample
-    r = search.optimize(max_torque=180.0, budget=2100, seed=1, top=2, front_size=4, horizon=5.0)
+    r = search.optimize("paper", max_torque=180.0, budget=2100, seed=1, top=2, front_size=4, horizon=5.0)
     assert r.interrupted and len(r.evaluations) == 1024 and r.candidates and r.front
 
 
 def test_ctrl_c_during_the_front_keeps_the_candidates_and_the_front_so_far(monkeypatch):
     kw = dict(max_torque=180.0, budget=600, seed=0, top=2, front_size=6, horizon=5.0)
-    full = search.optimize(**kw)
+    full = search.optimize("paper", **kw)
     n = len(full.candidates) + len(full.rejected)
     _interrupt_after(monkeypatch, "mujoco_run", n + 3)
-    r = search.optimize(**kw)
+    r = search.optimize("paper", **kw)
     assert r.interrupted and r.candidates == full.candidates and r.front == full.front[:2]
 
 
@@ -409,8 +451,8 @@ def test_readme_optimize_result_reproduces():
 
     from test_readme import marked_block
 
-    r = search.optimize(max_torque=180.0, seed=0)
-    best = r.candidates[0]
+    r = search.optimize("paper", max_torque=180.0, seed=0)
+    best = flat_row(r.candidates[0])
     assert (best["p1"], best["p2"], best["p3"]) == search.BEST_KNOWN and len(r.evaluations) == 20000
     page = Path(__file__).resolve().parents[1] / "docs" / "search.md"
     readme = " ".join(page.read_text().split())
@@ -420,8 +462,9 @@ def test_readme_optimize_result_reproduces():
     assert f"MuJoCo confirms it (switch {best['mujoco_switch_time']:.3f} s, {best['mujoco_peak_torque']:.1f} N m" \
         in readme
     assert f"only {best['robustness_1pct']:.0%} of the variants".replace("%", " %") in readme
-    paper = search.evaluate(np.array([[0.5, 9.0, 5.0]])).row(0)
-    paper["robustness_1pct"] = search.robustness([0.5, 9.0, 5.0], rel=0.01, seed=0)["switched_fraction"]
+    paper = paper_eval_of(np.array([[0.5, 9.0, 5.0]])).row(0, flat=True)
+    paper["robustness_1pct"] = search.robustness("paper", paper_candidates(PAPER_26_P)[0], rel=0.01,
+                                                 seed=0)["switched_fraction"]
     rows = [f"| {name} | {p} | {c['switch_time']:.3f} s | {c['peak_torque']:.0f} N m | {c['margin']:.2f} |"
             f" {c['robustness_1pct']:.0%} |".replace("%", " %")
             for name, p, c in (("the paper's (26)", "(0.5, 9, 5)", paper),
@@ -467,3 +510,207 @@ def test_sigterm_stops_search_optimize_as_every_command_stops(tmp_path):
     assert p.returncode == 128 + signal.SIGTERM, (p.returncode, out, err[-2000:])
     assert len(err.strip().splitlines()) == 1 and err.startswith("acrobot-mj search: terminated by SIGTERM"), err
     assert out == "" and not list((tmp_path / "o").glob("*"))
+
+
+# --- any arm: the three-link arm beside the paper's ---------------------------------------------------------
+
+def test_the_closed_form_agrees_with_the_n_link_model_on_the_paper_arm():
+    """The engine's two models of the paper's arm: its closed form (1)-(8) and the n-link model."""
+    p = np.array([PAPER_26_P, PAPER_23_P])
+    new, old = search.evaluate(n_link_paper_arm(), paper_candidates(p)), paper_eval_of(p)
+    assert new.switched.tolist() == old.switched.tolist() == [True, False]
+    assert abs(new.switch_time[0] - old.switch_time[0]) <= 1e-9 and abs(new.switch_time[0] - 4.108) <= 1e-9
+    np.testing.assert_allclose(new.peak_torque, old.peak_torque, rtol=1e-9)
+    np.testing.assert_allclose(new.margin, old.margin, rtol=0, atol=1e-9)  # in box half-widths
+    assert new.steps.tolist() == old.steps.tolist()
+
+
+def test_the_closed_form_verdicts_agree_with_the_n_link_model_on_random_candidates():
+    rng = np.random.default_rng(7)
+    lo, hi = np.array(search.SEARCH_BOUNDS).T
+    p = lo + (hi - lo) * rng.random((200, 3))
+    new, old = search.evaluate(n_link_paper_arm(), paper_candidates(p)), paper_eval_of(p)
+    sure = np.abs(new.margin) >= 1e-6
+    assert sure.sum() >= 190 and new.switched.sum() >= 3 and (~new.switched).sum() >= 100
+    assert (new.switched[sure] == old.switched[sure]).all()
+    both = new.switched & old.switched
+    np.testing.assert_allclose(new.switch_time[both], old.switch_time[both], atol=1e-9, rtol=0)
+    np.testing.assert_allclose(new.peak_torque[both], old.peak_torque[both], rtol=1e-9)
+    assert (new.status == old.status)[sure].all()
+
+
+@pytest.fixture(scope="module")
+def three_link_sample():
+    """A small random search on the three-link arm: candidates the evaluator calls sure successes and failures."""
+    arm = ARMS[THREE]
+    ev = search.optimize(arm, budget=200, top=0, front_size=0, horizon=4.0, max_torque=1e3).evaluations  # no MuJoCo
+    return arm, ev
+
+
+def test_three_link_evaluator_agrees_with_mujoco(three_link_sample):
+    arm, ev = three_link_sample
+    ok = np.flatnonzero(ev.switched & (ev.margin >= search.MARGIN_THRESHOLD))
+    bad = np.flatnonzero(~ev.switched & (ev.margin <= -search.MARGIN_THRESHOLD))
+    assert ok.size >= 10 and bad.size >= 10
+    ok, bad = ok[np.linspace(0, ok.size - 1, 4).astype(int)], bad[:2]
+    for i in np.concatenate([ok, bad]):
+        plan = Plan.for_arm(arm, ev.plans[i])
+        # a switched run stops just after the switch: the stabilizer (19) does not catch every switch state
+        duration = search.whole_steps(ev.switch_time[i] + 0.01) if ev.switched[i] else 4.0
+        s = simulate_arm(PlannedController(arm, plan), duration=duration).summary
+        assert s.switched == bool(ev.switched[i])
+        if s.switched:
+            assert abs(s.switch_time - ev.switch_time[i]) <= 1e-3
+
+
+def test_three_link_peak_torque_and_margin_are_those_of_the_tracking_only_mujoco_run(three_link_sample):
+    """peak = max |tau| of each motor up to the switch; margin = 1 - min box ratio over the window, both read
+    off a MuJoCo run of the tracker alone."""
+    arm, ev = three_link_sample
+    i = int(np.flatnonzero(ev.switched & (ev.margin >= search.MARGIN_THRESHOLD))[0])
+    ctrl = PlannedController(arm, Plan.for_arm(arm, ev.plans[i]))
+
+    class TrackingOnly:
+        arm, plan = ctrl.arm, ctrl.plan
+
+        def reset(self):
+            pass
+
+        def __call__(self, t, z):
+            return ctrl.tracking_torque(t, z), 0
+
+    ts = ev.switch_time[i]
+    log = simulate_arm(TrackingOnly(), duration=search.whole_steps(ts + search.WINDOW + 0.1)).log
+    before = log.t < ts - 1e-9
+    np.testing.assert_allclose(np.abs(log.tau[before]).max(axis=0), ev.peak_torque[i], rtol=1e-9)
+    win = (log.t >= ts - 1e-9) & (log.t <= ts + search.WINDOW + 1e-9)
+    n = arm.n
+    r = [box_ratio_kernel(z[:n], z[n:], ctrl.qe, np.array(ctrl.alpha), True) for z in log.z[win]]
+    # the entry state may be a mid-step stage state, which the log does not hold: the log's minimum is an upper bound
+    assert 1.0 - min(r) <= ev.margin[i] + 1e-9 and 1.0 - min(r) >= ev.margin[i] - 0.05
+
+
+@pytest.mark.parametrize("cands, match", [
+    (np.ones((2, 1, 4)), r"candidate 0, joint 2: .* must be p1 in the open interval"),
+    ([[[0.5, 9.0, 5.0, -0.5]]], r"whole number of end turns"),
+    ([[[0.5, -9.0, 5.0, -1]]], r"p2 > 0"),
+    (np.ones((2, 2, 4)), r"shape \(m, 1, 4\)"),
+])
+def test_bad_plans_are_refused(cands, match):
+    with pytest.raises(ParameterError, match=match):
+        search.evaluate("paper", cands)
+
+
+def test_optimize_cli_finds_plans_that_simulate_switches_and_balances(tmp_path, capsys):
+    # measured: budget 300, limit 100 N m gives 5 verified plans (switch ~1.57 s, peaks ~86 and ~22 N m) in ~30 s
+    assert main(["search", "optimize", "--arm", THREE, "--json", "--budget", "300", "--out-dir", str(tmp_path)]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["max_torque"] == search.DEFAULT_MAX_TORQUE and rep["evaluated"] == 300
+    cands = rep["candidates"]
+    assert cands and [c["rank"] for c in cands] == list(range(1, len(cands) + 1))
+    times = [c["switch_time"] for c in cands]
+    assert times == sorted(times)
+    first = cands[0]
+    assert max(first["mujoco_peak_torque"]) <= rep["max_torque"] and first["mujoco_balanced"]
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(first["plan"]))
+    plan = Plan.load(path)
+    assert plan == Plan.load(tmp_path / "plan_1.json") == Plan.load(first["plan_file"])
+    arm = ARMS[THREE]
+    s = simulate_arm(PlannedController(arm, plan), duration=search.whole_steps(first["switch_time"] + 4.0)).summary
+    assert s.switched and s.balanced and abs(s.switch_time - first["switch_time"]) <= search.SWITCH_TIME_TOL
+    assert max(s.peak_torque) < 1e3
+    assert (tmp_path / "optimize_candidates_three-link-passive-first.csv").is_file()
+
+
+def test_map_cli_for_an_arm_writes_the_grid(tmp_path, capsys):
+    argv = ["search", "map", "--arm", THREE, "--joint", "3", "--x", "p1", "--y", "p3", "--x-range", "0.3:0.6:2",
+            "--y-range", "4:6:2", "--out-dir", str(tmp_path), "--json"]
+    assert main(argv) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["evaluated"] == 4 and rep["grid"] == [2, 2]
+    import csv
+
+    with open(rep["csv"]) as f:
+        rows = list(csv.DictReader(f))
+    assert [(float(r["p1"]), float(r["p3"])) for r in rows] == [(0.3, 4.0), (0.3, 6.0), (0.6, 4.0), (0.6, 6.0)]
+    ev = search.evaluate(THREE, [[[0.5, 9.0, 5.0, -1], [0.6, 9.0, 6.0, -1]]])  # joint 3 mapped, joint 2 (26)
+    assert rows[3]["status"] == search.STATUS[int(ev.status[0])]
+    assert float(rows[3]["margin"]) == pytest.approx(ev.margin[0], rel=1e-12)
+    from pathlib import Path
+
+    assert Path(rep["png"]).stat().st_size > 10_000
+
+
+def test_paper_arm_map_is_the_two_link_map(tmp_path, capsys):
+    outs = []
+    for extra in ([], ["--arm", "paper"]):
+        d = tmp_path / f"run{len(outs)}"
+        assert main(["search", "map", *extra, "--p2", "8:10:3", "--p3", "4:6:3", "--out-dir", str(d), "--json"]) == 0
+        rep = json.loads(capsys.readouterr().out)
+        outs.append(((d / "search_map_p1_0.5.csv").read_text(), rep["fastest"], rep["paper"]))
+    assert outs[0] == outs[1]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["search", "optimize", "--arm", "five-link"], r"arm must be a built-in name"),
+    (["search", "map", "--arm", THREE, "--joint", "1"], r"--joint 1: not an active joint .*active joints: 2, 3"),
+    (["search", "map", "--arm", THREE, "--x-range", "3:1:4"], r"--x-range must be A:B:N"),
+    (["search", "map", "--arm", THREE, "--x", "p1", "--x-range", "0.5:2:3"], r"must be p1 in the open interval"),
+    (["search", "map", "--arm", THREE, "--x", "p3"], r"two different ones of p1, p2, p3"),
+    (["search", "map", "--arm", THREE, "--p2", "1:2:2"], r"--p2 is for the paper's arm"),
+    (["search", "map", "--joint", "2"], r"--joint is for --arm other than the paper's"),
+    (["search", "map", "--arm", THREE, "--plan", "missing.json"], r"cannot read the plan 'missing.json'"),
+    (["search", "verify", "--arm", THREE, "--samples", "1000"], r"samples must be at most 400"),
+])
+def test_bad_search_input_for_an_arm_is_one_line(argv, message, capsys, tmp_path, monkeypatch):
+    import re
+
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert not list(tmp_path.iterdir())
+
+
+def test_optimize_in_a_used_folder_leaves_exactly_this_run_s_plans(tmp_path):
+    """A folder holding a previous run's plan_1.json ... plan_5.json: after a run that confirms no plan (a torque
+    limit nothing meets), no plan file is left to pass for this run's; files the command does not write stay."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    old = {"joints": [{"joint": j, "p1": 0.5, "p2": 9.0, "p3": 5.0, "start": 0.0, "end_turns": -1} for j in (2, 3)]}
+    for rank in range(1, 6):
+        (tmp_path / f"plan_{rank}.json").write_text(json.dumps(old))
+    mine = {"plan_final.json": json.dumps(old), "plan_x.json": "mine", "notes.json": "{}"}
+    for name, text in mine.items():
+        (tmp_path / name).write_text(text)
+    run = subprocess.run([Path(sys.executable).parent / "acrobot-mj", "search", "optimize", "--arm", THREE,
+                          "--budget", "100", "--max-torque", "0.001", "--json", "--out-dir", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    rep = json.loads(run.stdout)
+    written = {Path(c["plan_file"]).name for c in rep["candidates"]}
+    left = {p.name for p in tmp_path.glob("plan_*.json")} - set(mine)
+    assert left == written == set()
+    assert all((tmp_path / name).read_text() == text for name, text in mine.items())
+
+
+def test_optimize_cli_takes_the_arm_files_torque_limit_as_its_default(tmp_path):
+    """`search optimize --arm FILE` without --max-torque: the search's torque limit is the smallest torque_limit of
+    the file's motors (every motor's peak is held to it), not the default for arms without one."""
+    from test_cli import cli
+
+    from acrobot_mj.arm.description import to_toml
+
+    arm = ARMS["three-link-passive-first"]
+    links = [dataclasses.replace(link, torque_limit=limit) if link.active else link
+             for link, limit in zip(arm.links, (None, 60.0, 45.0))]
+    (tmp_path / "arm.toml").write_text(to_toml(arm.replace(links=tuple(links))))
+    rc, out, err = cli("search", "optimize", "--arm", "arm.toml", "--json", "--budget", "100", "--out-dir", "o",
+                       cwd=tmp_path)
+    assert rc == 0, err
+    rep = json.loads(out)
+    assert rep["max_torque"] == 45.0
+    assert all(max(c["mujoco_peak_torque"]) <= 45.0 for c in rep["candidates"])

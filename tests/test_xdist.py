@@ -38,7 +38,7 @@ def test_the_cached_kernel_scan_sees_only_disk_cached_functions(tmp_path):
     """The check above can fail: numba functions with cache=True defined in the module are counted (a cfunc too),
     one without it or imported from elsewhere is not."""
     (tmp_path / "probe_kernels.py").write_text(
-        "import numba\nfrom acrobot_mj.studies.search import _batch\n"
+        "import numba\nfrom acrobot_mj.studies.search.evaluator import _batch\n"
         "@numba.njit(cache=True)\ndef a(x):\n    return x\n\n"
         "@numba.cfunc('float64(float64)', cache=True)\ndef c(x):\n    return x\n\n"
         "@numba.njit\ndef b(x):\n    return x\n")

@@ -50,7 +50,10 @@ __all__ = [
     "kinetic_energy_kernel",
     "potential_energy_kernel",
     "qacc_kernel",
+    "rk4_stage_kernel",
+    "rk4_combine_kernel",
     "rk4_step_kernel",
+    "rk4_stages_shape",
     "active_torque_kernel",
     "work_shape",
     "active_work_shape",
@@ -325,35 +328,54 @@ def qacc_kernel(k, q, qd, tau, out, work):
 
 
 @jitable(inline=True)
-def rk4_step_kernel(k, q, qd, tau, h, stages, work):
-    """One RK4 step of h [s] with constant tau, in place on (q, qd), with MuJoCo's weights (1/6, 1/3, 1/3, 1/6).
+def rk4_stage_kernel(q, qd, vel, acc, s, h, y, w):
+    """The state (y, w) of RK4 stage s + 1 (s = 1, 2, 3: the stages at t + h/2, t + h/2, t + h) of a step of h [s]
+    from (q, qd), with MuJoCo's Butcher table: ``y = q + h (c_s vel[s - 1])``, ``w = qd + h (c_s acc[s - 1])``,
+    c = (1/2, 1/2, 1). vel, acc: (4, n) the stages' rates [rad/s] and accelerations [rad/s^2], vel[0] = qd.
+    The one RK4 stage formula of every closed loop integrated here (the search's evaluator, :func:`rk4_step_kernel`).
+    """
+    rs_c = 1.0 if s == 3 else 0.5  # (local names unique: the kernel is inlined into its callers)
+    for rs_i in range(q.shape[0]):
+        y[rs_i] = q[rs_i] + h * (rs_c * vel[s - 1, rs_i])
+        w[rs_i] = qd[rs_i] + h * (rs_c * acc[s - 1, rs_i])
 
-    stages: (5, n) scratch; work: scratch of :func:`work_shape`.
+
+@jitable(inline=True)
+def rk4_combine_kernel(q, qd, vel, acc, h):
+    """The end of an RK4 step of h [s], in place on (q, qd): MuJoCo's weights (1/6, 1/3, 1/3, 1/6), summed in
+    MuJoCo's order, over the stages' rates vel (4, n) [rad/s] (vel[0] = qd) and accelerations acc (4, n)."""
+    rc_b0, rc_b1 = 1.0 / 6.0, 1.0 / 3.0  # (local names unique: the kernel is inlined into its callers)
+    for rc_i in range(q.shape[0]):
+        q[rc_i] = q[rc_i] + h * (((rc_b0 * vel[0, rc_i] + rc_b1 * vel[1, rc_i]) + rc_b1 * vel[2, rc_i])
+                                 + rc_b0 * vel[3, rc_i])
+        qd[rc_i] = qd[rc_i] + h * (((rc_b0 * acc[0, rc_i] + rc_b1 * acc[1, rc_i]) + rc_b1 * acc[2, rc_i])
+                                   + rc_b0 * acc[3, rc_i])
+
+
+@jitable(inline=True)
+def rk4_step_kernel(k, q, qd, tau, h, stages, work):
+    """One RK4 step of h [s] with constant tau, in place on (q, qd) (:func:`rk4_stage_kernel`,
+    :func:`rk4_combine_kernel`).
+
+    stages: (10, n) scratch (:func:`rk4_stages_shape`); work: scratch of :func:`work_shape`.
     """
     n = q.shape[0]
-    y, w, a, sq, sv = stages[0], stages[1], stages[2], stages[3], stages[4]
-    qacc_kernel(k, q, qd, tau, a, work)  # stage 1 at (q, qd)
+    vel, acc, y, w = stages[0:4], stages[4:8], stages[8], stages[9]
     for i in range(n):
-        sq[i] = qd[i] / 6.0
-        sv[i] = a[i] / 6.0
-        y[i] = q[i] + 0.5 * h * qd[i]
-        w[i] = qd[i] + 0.5 * h * a[i]
-    for stage in range(1, 4):  # stages 2, 3 at t + h/2 and 4 at t + h
-        qacc_kernel(k, y, w, tau, a, work)
-        weight, step = 1.0 / 3.0, h
-        if stage == 3:
-            weight = 1.0 / 6.0
-        if stage == 1:
-            step = 0.5 * h
+        vel[0, i] = qd[i]
+    qacc_kernel(k, q, qd, tau, acc[0], work)  # stage 1 at (q, qd)
+    for s in range(1, 4):  # stages 2, 3 at t + h/2 and 4 at t + h
+        rk4_stage_kernel(q, qd, vel, acc, s, h, y, w)
         for i in range(n):
-            sq[i] = sq[i] + weight * w[i]
-            sv[i] = sv[i] + weight * a[i]
-            if stage < 3:
-                y[i] = q[i] + step * w[i]
-                w[i] = qd[i] + step * a[i]
-    for i in range(n):
-        q[i] = q[i] + h * sq[i]
-        qd[i] = qd[i] + h * sv[i]
+            vel[s, i] = w[i]
+        qacc_kernel(k, y, w, tau, acc[s], work)
+    rk4_combine_kernel(q, qd, vel, acc, h)
+
+
+@jitable(inline=True)
+def rk4_stages_shape(n):
+    """Shape of the scratch array ``stages`` of :func:`rk4_step_kernel`, for n links: (10, n)."""
+    return (10, n)
 
 
 @jitable(inline=True)
@@ -383,21 +405,21 @@ def active_torque_kernel(k, q, qd, v, out, work, pwork):
         work[n + 3, i] = work[n + 3, i] + k.damping[i] * qd[i]
     for i in range(npas):
         pi = k.passive[i]
-        s = -work[n + 3, pi]
+        sp = -work[n + 3, pi]
         for a in range(na):
-            s = s - work[pi, k.active[a]] * v[a]
-        pwork[n + 1, i] = s
+            sp = sp - work[pi, k.active[a]] * v[a]
+        pwork[n + 1, i] = sp
         for j in range(npas):
             pwork[i, j] = work[pi, k.passive[j]]
     _solve_spd(pwork, 0, npas, pwork, n + 1)  # pwork[n + 1, :npas] <- qddot_p
     for a in range(na):
         ai = k.active[a]
-        s = work[n + 3, ai]
+        sa = work[n + 3, ai]
         for i in range(npas):
-            s = s + work[ai, k.passive[i]] * pwork[n + 1, i]
+            sa = sa + work[ai, k.passive[i]] * pwork[n + 1, i]
         for b in range(na):
-            s = s + work[ai, k.active[b]] * v[b]
-        out[a] = s
+            sa = sa + work[ai, k.active[b]] * v[b]
+        out[a] = sa
 
 
 # --- numba loops over a flattened batch ---------------------------------------------------------------------
@@ -447,7 +469,7 @@ def _active_torque_batch(k, q, qd, v, out):
 def _rollout_batch(k, q, qd, tau, h, steps):
     n = q.shape[1]
     for b in numba.prange(q.shape[0]):
-        stages = np.empty((5, n))
+        stages = np.empty(rk4_stages_shape(n))
         work = np.empty(work_shape(n))
         qb, qdb, taub = q[b], qd[b], tau[b]
         for _ in range(steps):

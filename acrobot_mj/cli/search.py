@@ -1,19 +1,25 @@
-"""``acrobot-mj search map | optimize | verify``: the batched search over (p1, p2, p3), for the paper's arm or,
-with ``--arm``, over the plan of any arm (:mod:`acrobot_mj.studies.arm_search`)."""
+"""``acrobot-mj search map | optimize | verify``: the batched search (:mod:`acrobot_mj.studies.search`) over the plan
+of any arm (``--arm``), the paper's (p1, p2, p3) on its arm by default, with the paper's outputs there."""
 
 from __future__ import annotations
 
 from acrobot_mj.cli._format import show_progress, fields, number, quantity
 
-from acrobot_mj.studies.search import HORIZON, MARGIN_THRESHOLD, map_paths, optimize, pareto_figure, parse_range, run_map, verify, write_csv
+from acrobot_mj.studies.search import (DEFAULT_MAX_TORQUE, HORIZON, MARGIN_THRESHOLD, PARAMS, agreement_stats,
+                                       default_max_torque,
+                                       evaluate, map_paths, optimize, paper_candidates, parse_range, run_map, verify,
+                                       write_csv)
+from acrobot_mj.studies.search.common import flat_row
+from acrobot_mj.studies.search.maps import paper_base
+from acrobot_mj.studies.search.optimizer import PAPER_MAX_TORQUE
+from acrobot_mj.studies.search.verification import default_pool
+from acrobot_mj.viz.search_figures import pareto_figure
 from acrobot_mj._deferred import signals_deferred
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.cli._common import (arm_from_args, print_json, SEED_MAX, float_arg, int_in, Parser, add_arm_arg,
                                     add_format_arg, add_scheduler_arg)
 from acrobot_mj.controllers.planned import Plan, hanging_state
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.studies import arm_search
-from acrobot_mj.studies.arm_search import PARAMS, optimize as arm_optimize, DEFAULT_MAX_TORQUE
 
 
 _CANDIDATE_KEYS = ("p1", "p2", "p3", "switch_time", "peak_torque", "margin", "mujoco_switched",
@@ -28,8 +34,6 @@ _MAP_DEFAULTS = {"p1": 0.5, "p2": "1:20:96", "p3": "0.5:20:98"}
 #: default grid of each parameter in ``search map --arm`` (--x-range / --y-range)
 _ARM_RANGES = {"p1": "0.05:0.95:46", "p2": "1:20:96", "p3": "0.5:20:98"}
 _ARM_MAP_FLAGS = ("joint", "x", "y", "x_range", "y_range", "plan")
-#: default --max-torque [N m]: the paper's arm, and any other arm (per motor)
-PAPER_MAX_TORQUE = 180.0
 #: default --budget: the paper's arm, and any other arm
 PAPER_BUDGET, ARM_BUDGET = 20000, 2000
 
@@ -102,41 +106,32 @@ def _arm_map_paths(args) -> list:
     return [Path(args.out_dir) / f"{stem}.csv", Path(args.out_dir) / f"{stem}.{args.fmt}"]
 
 
-def _cmd_arm_map(args) -> int:
-    arm, base, joint, x, y, xs, ys = _arm_map_setup(args)
-    csv_path, png_path = _arm_map_paths(args)
-    rep = arm_search.run_map(arm, base, joint, x, y, xs, ys, csv_path=csv_path, png_path=png_path, progress=show_progress(args),
-                             **_where(args))
+def _cmd_map(args) -> int:
+    paper = _is_paper(args)
+    if paper:
+        _paper_map_args(args)
+        xs, ys = parse_range(args.p2, "--p2"), parse_range(args.p3, "--p3")
+        arm, base, joint, x, y = arm_from_args(args), paper_base(args.p1, xs, ys), 2, "p2", "p3"
+        csv_path, png_path = map_paths(args.p1, args.out_dir, fmt=args.fmt)
+    else:
+        arm, base, joint, x, y, xs, ys = _arm_map_setup(args)
+        csv_path, png_path = _arm_map_paths(args)
+    rep = run_map(arm, base, joint, x, y, xs, ys, csv_path=csv_path, png_path=png_path, paper=paper,
+                  progress=show_progress(args), **_where(args))
     if args.json:
         print_json(rep)
     else:
         f = rep["fastest"]
-        print(f"{arm.name}, joint {joint}, ({x}, {y}): {rep['switched']} of {rep['evaluated']} candidates switch within"
-              f" {HORIZON:g} s" + (" (interrupted)" if rep["interrupted"] else ""))
-        if f:
+        where = f"p1 = {rep['p1']:g}" if paper else f"{arm.name}, joint {joint}, ({x}, {y})"
+        print(f"{where}: {rep['switched']} of {rep['evaluated']} candidates switch within {HORIZON:g} s"
+              + (" (interrupted)" if rep["interrupted"] else ""))
+        if f and paper:
+            print(f"fastest with margin >= {rep['threshold']:g}: p2 = {f['p2']:g}, p3 = {f['p3']:g}: switch at"
+                  f" {f['switch_time']:.3f} s, peak torque {f['peak_torque']:.1f} N m, margin {f['margin']:.3f}")
+        elif f:
             peaks = ", ".join(f"{v:.1f}" for k, v in f.items() if k.startswith("peak_torque"))
             print(f"fastest with margin >= {rep['threshold']:g}: {x} = {f[x]:g}, {y} = {f[y]:g}: switch at"
                   f" {f['switch_time']:.3f} s, peak torques [{peaks}] N m, margin {f['margin']:.3f}")
-        print(f"wrote {rep['png']}\nwrote {rep['csv']}")
-    return 130 if rep["interrupted"] else 0
-
-
-def _cmd_map(args) -> int:
-    if not _is_paper(args):
-        return _cmd_arm_map(args)
-    _paper_map_args(args)
-
-    rep = run_map(args.p1, parse_range(args.p2, "--p2"), parse_range(args.p3, "--p3"), out_dir=args.out_dir,
-                  progress=show_progress(args), fmt=args.fmt, **_where(args))
-    if args.json:
-        print_json(rep)
-    else:
-        f = rep["fastest"]
-        print(f"p1 = {rep['p1']:g}: {rep['switched']} of {rep['evaluated']} candidates switch within {HORIZON:g} s"
-              + (" (interrupted)" if rep["interrupted"] else ""))
-        if f:
-            print(f"fastest with margin >= {rep['threshold']:g}: p2 = {f['p2']:g}, p3 = {f['p3']:g}: switch at"
-                  f" {f['switch_time']:.3f} s, peak torque {f['peak_torque']:.1f} N m, margin {f['margin']:.3f}")
         print(f"wrote {rep['png']}\nwrote {rep['csv']}")
     return 130 if rep["interrupted"] else 0
 
@@ -162,7 +157,7 @@ def _plan_paths(args) -> list:
     """plan_1.json ... plan_<top>.json in --out-dir: the plan files ``search optimize --arm`` may write."""
     from pathlib import Path
 
-    return [Path(args.out_dir) / f"plan_{rank}.json" for rank in range(1, arm_optimize.__kwdefaults__["top"] + 1)]
+    return [Path(args.out_dir) / f"plan_{rank}.json" for rank in range(1, optimize.__kwdefaults__["top"] + 1)]
 
 
 def _write_plans(args, plans: list, write_candidates) -> tuple[list, object]:
@@ -196,14 +191,15 @@ _ARM_CANDIDATE_KEYS = ("rank", "params", "switch_time", "peak_torque", "margin",
                        "robustness_1pct", "plan_file")
 
 
-def _cmd_arm_optimize(args) -> int:
+def _cmd_optimize(args) -> int:
+    paper = _is_paper(args)
     arm = arm_from_args(args)
-    limits = [arm.links[j].torque_limit for j in arm.active if arm.links[j].torque_limit is not None]
-    max_torque = (args.max_torque if args.max_torque is not None else min(limits) if limits
-                  else arm_search.DEFAULT_MAX_TORQUE)
-    args.budget = ARM_BUDGET if args.budget is None else args.budget
-    res = arm_search.optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, progress=show_progress(args),
-                              **_where(args))
+    args.budget = (PAPER_BUDGET if paper else ARM_BUDGET) if args.budget is None else args.budget
+    max_torque = default_max_torque(arm) if args.max_torque is None else args.max_torque
+    res = optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, front_size=25 if paper else 0,
+                   progress=show_progress(args), **_where(args))
+    if paper:
+        return _paper_optimize_report(args, res, max_torque)
     cand_file = _optimize_outputs(args)[0]
     cands = [{"rank": rank, "plan": c["plan"]} | {k: c[k] for k in _ARM_CANDIDATE_KEYS[1:-1]}
              for rank, c in enumerate(res.candidates, 1)]
@@ -245,26 +241,28 @@ def _cmd_arm_optimize(args) -> int:
     return 130 if res.interrupted else 0
 
 
-def _cmd_optimize(args) -> int:
-    if not _is_paper(args):
-        return _cmd_arm_optimize(args)
-    args.max_torque = PAPER_MAX_TORQUE if args.max_torque is None else args.max_torque
-    args.budget = PAPER_BUDGET if args.budget is None else args.budget
-    res = optimize(max_torque=args.max_torque, budget=args.budget, seed=args.seed, progress=show_progress(args), **_where(args))
+def _paper_optimize_report(args, res, max_torque: float) -> int:
+    """The outputs of ``search optimize`` on the paper's arm: the Pareto front (CSV, figure), the candidates."""
     front_file, cand_file, png_file = _optimize_outputs(args)
-    front_csv = write_csv(front_file, res.front, _CANDIDATE_KEYS + ("agrees",))
-    cand_csv = write_csv(cand_file, res.candidates, _REPORT_KEYS)
-    png = pareto_figure(res, png_file, max_torque=args.max_torque)
+    front, cands = [flat_row(r) for r in res.front], [flat_row(r) for r in res.candidates]
+    front_csv = write_csv(front_file, front, _CANDIDATE_KEYS + ("agrees",))
+    cand_csv = write_csv(cand_file, cands, _REPORT_KEYS)
+    ev = res.evaluations
+    ok = ev.switched & (ev.margin >= MARGIN_THRESHOLD)
+    p26 = evaluate(arm_from_args(args), paper_candidates([0.5, 9.0, 5.0]))
+    png = pareto_figure(ev.switch_time[ok], ev.peak_torque[ok, 0], front, cands[0] if cands else None,
+                        (p26.switch_time[0], p26.peak_torque[0, 0]), png_file, max_torque=max_torque,
+                        threshold=MARGIN_THRESHOLD)
     rep = {
-        "max_torque": args.max_torque,
+        "max_torque": max_torque,
         "margin_threshold": MARGIN_THRESHOLD,
         "budget": args.budget,
         "seed": args.seed,
-        "evaluated": len(res.evaluations),
+        "evaluated": len(ev),
         "interrupted": res.interrupted,
-        "candidates": [{k: c[k] for k in _REPORT_KEYS} for c in res.candidates],
+        "candidates": [{k: c[k] for k in _REPORT_KEYS} for c in cands],
         "rejected_by_mujoco": len(res.rejected),
-        "pareto_front": {"points": len(res.front), "confirmed": sum(r["agrees"] for r in res.front),
+        "pareto_front": {"points": len(front), "confirmed": sum(r["agrees"] for r in front),
                          "csv": str(front_csv), "png": str(png)},
         "candidates_csv": str(cand_csv),
     }
@@ -272,10 +270,10 @@ def _cmd_optimize(args) -> int:
         print_json(rep)
     else:
         print(f"evaluated {rep['evaluated']} candidates" + (" (interrupted)" if res.interrupted else ""))
-        if not res.candidates:
-            print(f"no candidate with peak torque <= {args.max_torque:g} N m and margin >= {MARGIN_THRESHOLD:g}"
+        if not cands:
+            print(f"no candidate with peak torque <= {max_torque:g} N m and margin >= {MARGIN_THRESHOLD:g}"
                   " was confirmed in MuJoCo")
-        for c in res.candidates:
+        for c in cands:
             print(f"p = ({c['p1']:.6g}, {c['p2']:.6g}, {c['p3']:.6g}): switch {c['switch_time']:.3f} s (MuJoCo"
                   f" {c['mujoco_switch_time']:.3f} s), peak torque {c['peak_torque']:.1f} N m, margin"
                   f" {c['margin']:.3f}, still switching under 1 % changes of p: {c['robustness_1pct']:.0%}")
@@ -284,12 +282,13 @@ def _cmd_optimize(args) -> int:
 
 
 def _cmd_verify(args) -> int:
-    if _is_paper(args):
-        rep = verify(args.samples, seed=args.seed, progress=show_progress(args), **_where(args))
-    else:
-        rep = arm_search.verify(arm_from_args(args), args.samples, seed=args.seed, progress=show_progress(args), **_where(args))
-    path = write_csv(_verify_outputs(args)[0], rep["rows"])
-    rep = {k: v for k, v in rep.items() if k != "rows"} | {"csv": str(path)}
+    rep = verify(arm_from_args(args), args.samples, seed=args.seed, progress=show_progress(args), **_where(args))
+    rows = rep.pop("rows")
+    if _is_paper(args):  # the paper's rows: p1, p2, p3 and one torque
+        rows = [flat_row(r) for r in rows]
+        rep = {k: v for k, v in rep.items() if k != "arm"} | agreement_stats(rows, threshold=rep["threshold"])
+    path = write_csv(_verify_outputs(args)[0], rows)
+    rep = rep | {"csv": str(path)}
     if args.json:
         print_json(rep)
     else:
@@ -338,7 +337,7 @@ def register(subparsers) -> None:
                        help="worker processes of a local Dask cluster, 1 to 64, never more than the chunks of 1024"
                        " candidates (default 1: this process, whose batched kernel already uses every core)")
         add_scheduler_arg(q)
-    max_verify = verify.__kwdefaults__["pool"] // 10  # verify() draws at most a tenth of its pool
+    max_verify = default_pool("paper") // 10  # verify() draws at most a tenth of its pool
 
     p = subparsers.add_parser("search", help="batched search over the trajectory parameters (p1, p2, p3)",
                               description="Evaluate thousands of (p1, p2, p3) candidates of the planned trajectory (9) at once (RK4 at"

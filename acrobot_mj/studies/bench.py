@@ -7,9 +7,11 @@ tests; the suite runs :func:`run` once with a tiny size as a smoke test. Keys of
 * ``closed_loop_steps_per_s``: :func:`~acrobot_mj.sim.runner.simulate` with the paper's controller (26), compiled
   callback, logging every step; ``closed_loop_ratio`` = closed loop / bare;
   ``closed_loop_python_callback_*``: the same with the Python callback;
-* ``search_candidates_per_s``, ``search_candidate_steps_per_s``: the batched evaluator
-  (:func:`acrobot_mj.studies.search.benchmark`); ``search_speedup``: its candidate-steps per second over the bare
-  ``mj_step`` rate measured interleaved with it;
+* ``search_candidates_per_s``, ``search_candidate_steps_per_s``: the search's batched evaluator on the paper's arm
+  (:func:`search_benchmark`); ``search_speedup``: its candidate-steps per second over the bare ``mj_step`` rate
+  measured interleaved with it;
+* ``three_link_*``: the three-link arm with a passive first joint (:func:`nlink_benchmark`): bare ``mj_step`` on
+  its MJCF, the batched n-link model's RK4 rollout and its ratio, the closed loop of the paper's method;
 * ``robustness_runs_per_s``: closed-loop runs per second of the robustness benchmark (reduced size: the paper's
   controller, the delay and torque-response categories, in this process);
 * ``search_dask_candidates_per_s_1_worker``, ``..._2_workers``: the batched evaluator's candidates per second
@@ -28,15 +30,24 @@ import platform
 import statistics
 import time
 
+import numba
 import numpy as np
+
+from acrobot_mj.arm import dynamics
+from acrobot_mj.arm.builtin import arm_from
 from acrobot_mj.arm.params import INITIAL_STATE
 from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.studies import robustness, search
 from acrobot_mj.studies.parallel import Engine, cores
 from acrobot_mj.viz.render import benchmark_fps, HEIGHT, WIDTH
 
-__all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "robustness_runs_per_s", "dask_figures", "run",
-           "performance_markdown"]
+__all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "robustness_runs_per_s", "dask_figures", "search_benchmark",
+           "nlink_benchmark", "SWING_UP_PLANS", "run", "performance_markdown"]
+
+#: a plan (rows p1, p2, p3, end_turns per active joint) that swings the arm up and balances it within 2 s, for
+#: the closed-loop benchmark (found by a random search over the search box; see docs/research/log.md)
+SWING_UP_PLANS = {"three-link-passive-first": ((0.496, 6.46, 16.184, 1), (0.585, 19.069, 17.601, 0))}
 
 
 def _median_rate(fn, repeats: int) -> float:
@@ -110,13 +121,13 @@ def dask_figures(*, size: float = 1.0, repeats: int = 3) -> dict:
     out = {}
     for workers in (1, 2):
         with Engine(jobs=workers, in_process=False, threads=1) as engine:  # one thread each: scaling by workers
-            warm = lo + (hi - lo) * rng.random((2 * workers, 3))
-            search.evaluate_chunked(warm, chunk=1, engine=engine, horizon=0.01)  # starts the workers, loads kernels
+            warm = search.paper_candidates(lo + (hi - lo) * rng.random((2 * workers, 3)))
+            search.evaluate_chunked("paper", warm, chunk=1, engine=engine, horizon=0.01)  # starts the workers
 
             def once() -> float:
-                p = lo + (hi - lo) * rng.random((n, 3))
+                p = search.paper_candidates(lo + (hi - lo) * rng.random((n, 3)))
                 t0 = time.perf_counter()
-                search.evaluate_chunked(p, chunk=max(8, n // 32), engine=engine, horizon=horizon)
+                search.evaluate_chunked("paper", p, chunk=max(8, n // 32), engine=engine, horizon=horizon)
                 return n / (time.perf_counter() - t0)
 
             out[f"search_dask_candidates_per_s_{workers}_worker{'s' if workers > 1 else ''}"] = _median_rate(
@@ -148,6 +159,135 @@ def reproduce_seconds() -> float:
         return time.perf_counter() - t0
 
 
+def search_benchmark(*, candidates: int = 2000, repeats: int = 5, bare_steps: int = 20000, seed: int = 0,
+                     horizon: float = search.HORIZON) -> dict:
+    """The search's evaluator speed on the paper's arm against bare ``mj_step``, measured side by side.
+
+    Each repeat times a Python loop of ``bare_steps`` calls of ``mujoco.mj_step`` on the same model (RK4, 1 ms,
+    no controller callback), then :func:`~acrobot_mj.studies.search.evaluate` on ``candidates`` random
+    candidates (p1, p2, p3) in :data:`~acrobot_mj.studies.search.SEARCH_BOUNDS` (fresh ones each repeat, same seed
+    stream). Medians over the repeats.
+
+    Returns:
+      dict with ``candidate_steps_per_s`` (RK4 steps the evaluator integrated per second; switched
+      candidates stop early, so this counts the steps really done), ``candidates_per_s``, ``bare_steps_per_s``,
+      ``speedup`` (median of the per-repeat ratios), ``compile_s`` (first call, includes numba's cache load or
+      compile), the raw per-repeat figures and the thread count.
+    """
+    import mujoco
+
+    from acrobot_mj.arm.model import INTEGRATORS, load  # CLI start-up: the parser reads this module; mujoco loads when it runs
+
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array(search.SEARCH_BOUNDS).T
+    t0 = time.perf_counter()
+    search.evaluate("paper", search.paper_candidates([0.5, 9.0, 5.0]), horizon=0.01)
+    compile_s = time.perf_counter() - t0
+    model = load()
+    data = mujoco.MjData(model)
+    bare, cand_steps, cand = [], [], []
+    for _ in range(repeats):
+        mujoco.mj_resetData(model, data)
+        t0 = time.perf_counter()
+        for _ in range(bare_steps):
+            mujoco.mj_step(model, data)
+        bare.append(bare_steps / (time.perf_counter() - t0))
+        p = search.paper_candidates(lo + (hi - lo) * rng.random((candidates, 3)))
+        t0 = time.perf_counter()
+        ev = search.evaluate("paper", p, horizon=horizon)
+        dt = time.perf_counter() - t0
+        cand_steps.append(float(ev.steps.sum()) / dt)
+        cand.append(candidates / dt)
+    ratios = [c / b for c, b in zip(cand_steps, bare)]
+    return {
+        "candidate_steps_per_s": float(np.median(cand_steps)),
+        "candidates_per_s": float(np.median(cand)),
+        "bare_steps_per_s": float(np.median(bare)),
+        "speedup": float(np.median(ratios)),
+        "compile_s": compile_s,
+        "threads": numba.get_num_threads(),
+        "candidates": candidates,
+        "horizon": horizon,
+        "repeats": repeats,
+        "per_repeat": {"candidate_steps_per_s": cand_steps, "bare_steps_per_s": bare, "speedup": ratios},
+        "model": {"integrator": next(k for k, v in INTEGRATORS.items() if v == model.opt.integrator),
+                  "timestep": float(model.opt.timestep)},
+    }
+
+
+def nlink_benchmark(arm="three-link-passive-first", *, batch: int = 2000, steps: int = 1000, bare_steps: int = 20000,
+                    repeats: int = 5, seed: int = 0, timestep: float = 1e-3) -> dict:
+    """State-steps per second of :func:`~acrobot_mj.arm.dynamics.rollout` (RK4, ``timestep`` [s], tau = 0) over
+    ``batch`` random states beside a Python loop of ``bare_steps`` ``mujoco.mj_step`` on the arm's MJCF (RK4, same
+    timestep, no controller), and, for an arm of :data:`SWING_UP_PLANS`, the closed loop of the paper's method
+    (compiled callback, ``bare_steps`` steps from hanging: the swing-up, then balancing), interleaved for
+    ``repeats`` repeats; medians.
+
+    Args:
+      arm: an Arm, a built-in name or a TOML path (default: the three-link arm with a passive first joint).
+
+    Returns:
+      dict with ``arm``, ``links``, ``batched_state_steps_per_s`` (batch x steps / wall time),
+      ``bare_mj_steps_per_s``, ``ratio`` (median of the per-repeat ratios), ``closed_loop_steps_per_s`` and
+      ``closed_loop_ratio`` (closed loop / bare, median of the per-repeat ratios; None without a plan),
+      ``compile_s`` (first call: numba's cache load or compile), ``threads``, the sizes and the per-repeat figures.
+    """
+    import mujoco
+
+    from acrobot_mj.arm.mjcf import load  # CLI start-up: the parser reads this module; mujoco loads when it runs
+    from acrobot_mj.sim.arm_runner import simulate_arm  # CLI start-up: as above
+
+    arm = arm_from(arm)
+    n = arm.n
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    dynamics.rollout(arm, np.zeros((1, 2 * n)), steps=1, timestep=timestep)
+    compile_s = time.perf_counter() - t0
+    model = load(arm, timestep=timestep)
+    data = mujoco.MjData(model)
+    controller = None
+    rows = next((p for name, p in SWING_UP_PLANS.items() if arm_from(name) == arm), None)
+    if rows is not None:
+        controller = PlannedController(arm, Plan.for_arm(arm, rows))
+        simulate_arm(controller, duration=0.01, timestep=timestep)  # warm-up: compiles the callback once
+    batched, bare, closed = [], [], []
+    for _ in range(repeats):
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = rng.uniform(-np.pi, np.pi, n)
+        t0 = time.perf_counter()
+        for _ in range(bare_steps):
+            mujoco.mj_step(model, data)
+        bare.append(bare_steps / (time.perf_counter() - t0))
+        z0 = np.concatenate([rng.uniform(-np.pi, np.pi, (batch, n)), rng.uniform(-1.0, 1.0, (batch, n))], axis=1)
+        t0 = time.perf_counter()
+        dynamics.rollout(arm, z0, steps=steps, timestep=timestep)
+        batched.append(batch * steps / (time.perf_counter() - t0))
+        if controller is not None:
+            t0 = time.perf_counter()
+            simulate_arm(controller, duration=bare_steps * timestep, timestep=timestep)
+            closed.append(bare_steps / (time.perf_counter() - t0))
+    ratios = [b / m for b, m in zip(batched, bare)]
+    closed_ratios = [c / m for c, m in zip(closed, bare)]
+    return {
+        "arm": arm.name,
+        "links": n,
+        "batched_state_steps_per_s": float(statistics.median(batched)),
+        "bare_mj_steps_per_s": float(statistics.median(bare)),
+        "ratio": float(statistics.median(ratios)),
+        "closed_loop_steps_per_s": float(statistics.median(closed)) if closed else None,
+        "closed_loop_ratio": float(statistics.median(closed_ratios)) if closed else None,
+        "compile_s": compile_s,
+        "threads": numba.get_num_threads(),
+        "batch": batch,
+        "steps": steps,
+        "bare_steps": bare_steps,
+        "repeats": repeats,
+        "timestep": timestep,
+        "per_repeat": {"batched_state_steps_per_s": batched, "bare_mj_steps_per_s": bare, "ratio": ratios,
+                       "closed_loop_steps_per_s": closed, "closed_loop_ratio": closed_ratios},
+    }
+
+
 def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     """All benchmarks, side by side; ``size`` scales the work (1.0 = the reported figures, 0.01 = smoke test)."""
     steps = max(100, int(20000 * size))
@@ -162,7 +302,7 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
                                                                              compiled=False)
     out["closed_loop_ratio"] = out["closed_loop_steps_per_s"] / out["bare_steps_per_s"]
     out["closed_loop_python_callback_ratio"] = out["closed_loop_python_callback_steps_per_s"] / out["bare_steps_per_s"]
-    sb = search.benchmark(candidates=max(16, int(2000 * size)), repeats=repeats, bare_steps=steps,
+    sb = search_benchmark(candidates=max(16, int(2000 * size)), repeats=repeats, bare_steps=steps,
                           horizon=10.0 if size >= 1.0 else 1.0)
     out["search_candidate_steps_per_s"] = sb["candidate_steps_per_s"]
     out["search_candidates_per_s"] = sb["candidates_per_s"]
@@ -171,8 +311,6 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["search_threads"] = sb["threads"]
     out["robustness_runs_per_s"] = robustness_runs_per_s(size=size)
     out.update(dask_figures(size=size, repeats=repeats))
-    from acrobot_mj.studies.bench_nlink import benchmark as nlink_benchmark  # CLI start-up: the parser reads this module; mujoco loads when it runs
-
     nb = nlink_benchmark(batch=max(16, int(2000 * size)), steps=max(10, int(1000 * size)), bare_steps=steps,
                          repeats=repeats)
     out["three_link_arm"] = nb["arm"]

@@ -5,12 +5,12 @@ the four-link arm with two passive joints), the paper's method (:class:`~acrobot
 one planned trajectory (9)-(11) per active joint, exact collocated tracking, pole placement (19), switch (13)):
 
 * ``random``: of ``samples`` random plans (p1, p2, p3 of each active joint uniform over
-  :data:`~acrobot_mj.studies.search.SEARCH_BOUNDS`, its end turns uniform over :data:`~acrobot_mj.studies.arm_search.TURNS`),
+  :data:`~acrobot_mj.studies.search.SEARCH_BOUNDS`, its end turns uniform over :data:`~acrobot_mj.studies.search.TURNS`),
   the fraction that switch within the horizon (batched evaluator) and the fraction that switch *and* balance,
   the latter from MuJoCo runs of every plan that switched (up to ``mujoco_cap`` of them; the fraction of those
   that balance scales the switched fraction);
 * ``fastest``: the fastest swing-up that MuJoCo verifies with every motor's peak torque up to the switch within
-  ``max_torque`` (:func:`~acrobot_mj.studies.arm_search.optimize`), its plan and peak torques; where there is
+  ``max_torque`` (:func:`~acrobot_mj.studies.search.optimize`), its plan and peak torques; where there is
   none, the search is repeated with :data:`FALLBACK` times the limit (the limit used is in the report);
 * ``plan_1pct``: of ``perturbed`` copies of that plan with every p1, p2, p3 multiplied by 1 + U(-1 %, 1 %), the
   fraction that still swing up and balance in MuJoCo;
@@ -32,8 +32,9 @@ import numpy as np
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.errors import DivergenceError, ParameterError
-from acrobot_mj.studies import arm_search
-from acrobot_mj.studies.search import SEARCH_BOUNDS, whole_steps
+from acrobot_mj.studies import search
+from acrobot_mj.studies.search import SEARCH_BOUNDS, TURNS, whole_steps
+from acrobot_mj.studies.search.verification import random_plans
 from acrobot_mj import __version__
 from acrobot_mj.files import atomic_write
 from acrobot_mj.sim.arm_runner import simulate_arm
@@ -44,7 +45,7 @@ __all__ = ["STUDIED", "MAX_TORQUE", "study_arm", "run", "table", "write"]
 #: the arms studied, the paper's Acrobot first (the reference row)
 STUDIED = ("paper", "pendubot", "three-link-passive-first", "three-link-passive-middle", "four-link-mixed")
 #: torque limit per motor for the fastest swing-up [N m]
-MAX_TORQUE = arm_search.DEFAULT_MAX_TORQUE
+MAX_TORQUE = search.DEFAULT_MAX_TORQUE
 SETTLE = 4.0  #: seconds after the switch at which "balanced" is judged [s]
 FALLBACK = 3.0  #: where no swing-up is found within the torque limit, the search is repeated at this many times it
 
@@ -82,18 +83,18 @@ def _perturbed_arm(arm, rng, rel: float):
 
 
 def study_arm(name: str, *, samples: int = 1000, budget: int = 6000, max_torque: float = MAX_TORQUE,
-              perturbed: int = 24, mujoco_cap: int = 200, horizon: float = arm_search.HORIZON, seed: int = 0,
+              perturbed: int = 24, mujoco_cap: int = 200, horizon: float = search.HORIZON, seed: int = 0,
               progress: bool = False) -> dict:
     """The figures of the module docstring for the built-in arm ``name``; reproducible with ``seed``."""
     if name not in ARMS:
         raise ParameterError(f"unknown arm {name!r}; built-in: {', '.join(ARMS)}")
     arm = ARMS[name]
     rng = np.random.default_rng(seed)
-    plans = arm_search._random_plans(arm, samples, rng, SEARCH_BOUNDS, arm_search.TURNS)
-    ev, _ = arm_search.evaluate_chunked(arm, plans, progress=progress, desc=f"{name}: random plans", horizon=horizon)
+    plans = random_plans(arm, samples, rng, SEARCH_BOUNDS, TURNS)
+    ev, _ = search.evaluate_chunked(arm, plans, progress=progress, desc=f"{name}: random plans", horizon=horizon)
     switched = np.flatnonzero(ev.switched)
     checked = switched[:mujoco_cap]
-    balanced = sum(_works(arm, arm_search.plan_of(arm, ev.plans[i]), horizon=horizon)["balanced"] for i in checked)
+    balanced = sum(_works(arm, search.plan_of(arm, ev.plans[i]), horizon=horizon)["balanced"] for i in checked)
     out = {
         "arm": name, "description": arm.name, "links": arm.n, "joints": "-".join("A" if j == "active" else "P"
                                                                                  for j in arm.joints),
@@ -105,10 +106,12 @@ def study_arm(name: str, *, samples: int = 1000, budget: int = 6000, max_torque:
         "fastest": None, "plan_1pct": None, "model_1pct": None,
     }
     limit = max_torque
-    res = arm_search.optimize(arm, max_torque=limit, budget=budget, seed=seed, progress=progress)
+    res = search.optimize(arm, max_torque=limit, budget=budget, seed=seed, turns=TURNS, front_size=0,
+                              progress=progress)
     if not res.candidates:  # none within the limit: how much more torque the method needs
         limit = FALLBACK * max_torque
-        res = arm_search.optimize(arm, max_torque=limit, budget=budget, seed=seed, progress=progress)
+        res = search.optimize(arm, max_torque=limit, budget=budget, seed=seed, turns=TURNS, front_size=0,
+                              progress=progress)
     if not res.candidates:
         return out
     best = res.candidates[0]
@@ -157,7 +160,7 @@ def run(*, arms=STUDIED, samples: int = 1000, budget: int = 6000, max_torque: fl
 
     return {"acrobot_mj_version": __version__, "mujoco_version": mujoco.__version__, "samples": samples,
             "budget": budget, "max_torque": max_torque, "perturbed": perturbed, "seed": seed,
-            "bounds": [list(b) for b in SEARCH_BOUNDS], "turns": list(arm_search.TURNS),
+            "bounds": [list(b) for b in SEARCH_BOUNDS], "turns": list(TURNS),
             "arms": [study_arm(a, samples=samples, budget=budget, max_torque=max_torque, perturbed=perturbed,
                                seed=seed, progress=progress) for a in arms]}
 
