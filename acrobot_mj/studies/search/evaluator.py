@@ -12,8 +12,10 @@ A batch has shape (m, nu, 4); the paper's (p1, p2, p3) are the plans ``(p1, p2, 
   :func:`~acrobot_mj.arm.dynamics.active_torque_kernel`), :func:`~acrobot_mj.controllers.planned.in_box_kernel`
   (the switch (13) over all joints), :func:`~acrobot_mj.controllers.planned.box_ratio_kernel` (the margin) and the
   RK4 of :func:`~acrobot_mj.arm.dynamics.rk4_stage_kernel` and :func:`~acrobot_mj.arm.dynamics.rk4_combine_kernel`.
-  No formula is written here. They are inlined into the kernel (a call that is not inlined passes every array as a
-  reference-counted struct, which cost 5x the arithmetic).
+  No formula is written here. For a lossless two-link Acrobot (the paper's arm) the stage physics is the paper's
+  closed form, :func:`~acrobot_mj.arm.paper_model.drift_input_terms` (6)-(8) and
+  :func:`~acrobot_mj.controllers.paper.pd_tracking_torque` (16): the same model as the n-link one to round-off
+  (``tests/test_search.py`` holds the two equal), at a fraction of its cost.
 * **Same integrator as MuJoCo.** Classic RK4 at the fixed step with MuJoCo's Butcher table and weights (1/6, 1/3,
   1/3, 1/6, summed in MuJoCo's order), time advanced as ``t += h``, the controller evaluated at each of the four
   stages with the stage state and time (t, t + h/2, t + h/2, t + h), exactly what MuJoCo's RK4 does with the
@@ -130,8 +132,8 @@ class Evaluation(NamedTuple):
 # them the rounding is IEEE's, the same everywhere. Module-level functions, not closures: numba's disk cache keys a
 # closure on its cells, which differ per process.
 _OPTS = {"fastmath": False, "error_model": "numpy"}
-# the controller kernels, compiled inline into the search's kernel (the same functions the controller calls)
-_tracking = numba.njit(inline="always", **_OPTS)(planned.tracking_torque_kernel)
+# the box kernels, compiled inline into the search's kernel (the same functions the controller calls); the tracking
+# kernel is called, not inlined (inlined, numba's IR check loses a variable of active_torque_kernel's loops)
 _in_box = numba.njit(inline="always", **_OPTS)(planned.in_box_kernel)
 _box_ratio = numba.njit(inline="always", **_OPTS)(planned.box_ratio_kernel)
 
@@ -165,7 +167,7 @@ def _stage(k, kc, closed, t, y, w, plan, Kp, Kd, tau, v, work, pwork, ref, acc, 
     else:
         # any arm: v on the active joints, the passive ones left in pwork by active_torque_kernel (no second
         # forward-dynamics solve)
-        _tracking(k, t, y, w, plan, Kp, Kd, tau, v, work, pwork)
+        planned.tracking_torque_kernel(k, t, y, w, plan, Kp, Kd, tau, v, work, pwork)
         sg_n = y.shape[0]
         for sg_a in range(k.active.shape[0]):
             acc[stage, k.active[sg_a]] = v[sg_a]
@@ -356,7 +358,8 @@ def evaluate(arm, candidates, *, horizon: float = HORIZON, timestep: float = 1e-
     return Evaluation(c, status == _SWITCHED, ts, peak, margin, status, steps)
 
 
-def _evaluate_chunk(task) -> Evaluation:
+def evaluate_task(task) -> Evaluation:
+    """:func:`evaluate` of one task ``(arm, candidates, keywords)``, the unit of work of an engine's map."""
     arm, c, kwargs = task
     return evaluate(arm, c, **kwargs)
 
@@ -373,7 +376,7 @@ def evaluate_chunked(arm, candidates, *, chunk: int = 1024, progress: bool = Fal
     arm = arm_from(arm)
     c = check_plans(arm, candidates)
     tasks = [(arm, c[start:start + chunk], kwargs) for start in range(0, len(c), chunk)]
-    parts, interrupted = map_prefix(engine, _evaluate_chunk, tasks, progress=progress, desc=desc, unit="cand",
+    parts, interrupted = map_prefix(engine, evaluate_task, tasks, progress=progress, desc=desc, unit="cand",
                                     weights=[len(t[1]) for t in tasks], what="chunk")
     return Evaluation.concat(parts, c.shape[1]), interrupted
 

@@ -12,7 +12,7 @@ import numpy as np
 from acrobot_mj.arm.builtin import arm_from
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.studies.parallel import Engine
-from acrobot_mj.studies.search import evaluator
+import acrobot_mj.studies.search.evaluator as evaluator
 from acrobot_mj.studies.search.common import (HORIZON, MARGIN_THRESHOLD, MAX_GRID, PARAMS, STATUS, paper_candidates,
                                               write_csv)
 from acrobot_mj.viz.figures import figure_file

@@ -12,7 +12,8 @@ from acrobot_mj.controllers.paper import TWO_PI
 from acrobot_mj.controllers.planned import Plan
 from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.studies.parallel import Engine, is_ctrl_c
-from acrobot_mj.studies.search import evaluator, verification as verify
+import acrobot_mj.studies.search.evaluator as evaluator
+import acrobot_mj.studies.search.verification as verify
 from acrobot_mj.studies.search.common import (DEFAULT_MAX_TORQUE, HORIZON, MARGIN_THRESHOLD, MAX_BUDGET, MIN_BUDGET,
                                               PAPER_TURNS, SEARCH_BOUNDS, TURNS, whole_steps)
 

@@ -8,7 +8,7 @@ from acrobot_mj.arm.builtin import arm_from
 from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.errors import DivergenceError, ParameterError
 from acrobot_mj.studies.parallel import Engine, map_prefix
-from acrobot_mj.studies.search import evaluator
+import acrobot_mj.studies.search.evaluator as evaluator
 from acrobot_mj.studies.search.common import (HORIZON, MARGIN_THRESHOLD, PAPER_TURNS, SEARCH_BOUNDS, SWITCH_TIME_TOL,
                                               TURNS)
 
@@ -132,7 +132,7 @@ def verify(arm="paper", samples: int = 200, *, seed: int | None = 0, threshold: 
     plans = random_plans(arm, pool, rng, bounds, turns)
     with Engine(jobs=jobs, scheduler=scheduler) as engine:
         chunks = [(arm, plans[i:i + 1024], {"horizon": horizon}) for i in range(0, pool, 1024)]
-        ev = evaluator.Evaluation.concat(engine.map(evaluator._evaluate_chunk, chunks, what="chunk"), len(arm.active))
+        ev = evaluator.Evaluation.concat(engine.map(evaluator.evaluate_task, chunks, what="chunk"), len(arm.active))
         idx = _stratified(ev, samples, rng)
         rows, interrupted = map_prefix(engine, _verified_row,
                                        [(arm, ev.plans[i], ev.row(int(i)), horizon) for i in idx],
