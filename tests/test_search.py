@@ -57,10 +57,10 @@ def paper_eval_of(p, **kw):
 
 
 def n_link_paper_arm():
-    """The paper's arm with a torque limit nothing reaches: the same dynamics, evaluated by the n-link branch
-    (the closed form serves only lossless two-link Acrobots)."""
+    """The paper's arm with a 1000 N m torque limit, which the evaluator does not apply: the same dynamics, evaluated
+    by the n-link branch (the closed form serves only lossless two-link Acrobots)."""
     arm = ARMS["paper"]
-    return arm.replace(links=(arm.links[0], dataclasses.replace(arm.links[1], torque_limit=1e9)))
+    return arm.replace(links=(arm.links[0], dataclasses.replace(arm.links[1], torque_limit=1000.0)))
 
 
 @pytest.fixture(scope="module")
