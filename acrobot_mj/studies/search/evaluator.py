@@ -46,6 +46,9 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+from numba.core import cgutils, types
+from numba.extending import intrinsic
+from numba.np.arrayobj import populate_array
 
 from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.builtin import arm_from
@@ -138,6 +141,41 @@ _in_box = numba.njit(inline="always", **_OPTS)(planned.in_box_kernel)
 _box_ratio = numba.njit(inline="always", **_OPTS)(planned.box_ratio_kernel)
 
 
+@intrinsic
+def _scratch(typingctx, shape):
+    """A C-contiguous float64 array of ``shape`` (an int or a tuple of ints) on the calling function's stack, valid
+    until it returns. It owns no memory: numba counts no references on it (an atomic operation per use of a heap
+    array in the step loop, most of the loop's cost), and LLVM may keep its elements in registers."""
+    if isinstance(shape, types.Integer):
+        ndim = 1
+    elif isinstance(shape, types.UniTuple) and isinstance(shape.dtype, types.Integer):
+        ndim = shape.count
+    else:
+        return None
+    array = types.Array(types.float64, ndim, "C")
+
+    def codegen(context, builder, sig, args):
+        (shape_type,), (value,) = sig.args, args
+        if isinstance(shape_type, types.Integer):
+            dims = [context.cast(builder, value, shape_type, types.intp)]
+        else:
+            dims = [context.cast(builder, d, shape_type.dtype, types.intp) for d in cgutils.unpack_tuple(builder, value)]
+        total = context.get_constant(types.intp, 1)
+        for d in dims:
+            total = builder.mul(total, d)
+        data = builder.alloca(context.get_value_type(types.float64), size=total)
+        strides, stride = [], context.get_constant(types.intp, 8)
+        for d in reversed(dims):
+            strides.insert(0, stride)
+            stride = builder.mul(stride, d)
+        out = context.make_array(array)(context, builder)
+        populate_array(out, data=data, shape=dims, strides=strides, itemsize=context.get_constant(types.intp, 8),
+                       meminfo=None)
+        return out._getvalue()
+
+    return array(shape), codegen
+
+
 @numba.njit(inline="always", **_OPTS)
 def _rate_ratio(w, alpha):
     # the rate half of box_ratio_kernel: a lower bound of the ratio that needs no fmod
@@ -176,22 +214,25 @@ def _stage(k, kc, closed, t, y, w, plan, Kp, Kd, tau, v, work, pwork, ref, acc, 
 
 
 @numba.njit(cache=True, **_OPTS)
-def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, kc, closed, peak):
+def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, k, kc, closed, peak):
+    # every array the step loop reads or writes is _scratch (the arguments are copied in)
     n = z0.shape[0] // 2
     nu = c.shape[0]
-    plan = np.empty((nu, 5))
-    qe = np.zeros(n)
+    plan, qe, alpha = _scratch((nu, 5)), _scratch(n), _scratch(2 * n)
+    for j in range(n):
+        qe[j], alpha[j], alpha[n + j] = 0.0, box[j], box[n + j]
     for a in range(nu):
         j = k.active[a]
         plan[a, 0], plan[a, 1], plan[a, 2] = c[a, 0], c[a, 1], c[a, 2]
         plan[a, 3], plan[a, 4] = z0[j], TWO_PI * c[a, 3]
         qe[j] = plan[a, 4]
-    q, qd = z0[:n].copy(), z0[n:].copy()
-    y, w = np.empty(n), np.empty(n)
-    acc, vel = np.empty((4, n)), np.empty((4, n))  # the stages' accelerations and rates (vel[0] = qd)
-    tau, v = np.empty(nu), np.empty(nu)
-    work, pwork = np.empty(dynamics.work_shape(n)), np.empty(dynamics.active_work_shape(n))
-    ref = np.empty((2, 3))  # the closed form's plan terms at the step's start and middle
+    q, qd, y, w = _scratch(n), _scratch(n), _scratch(n), _scratch(n)
+    for j in range(n):
+        q[j], qd[j] = z0[j], z0[n + j]
+    acc, vel = _scratch((4, n)), _scratch((4, n))  # the stages' accelerations and rates (vel[0] = qd)
+    tau, v = _scratch(nu), _scratch(nu)
+    work, pwork = _scratch(dynamics.work_shape(n)), _scratch(dynamics.active_work_shape(n))
+    ref = _scratch((2, 3))  # the closed form's plan terms at the step's start and middle
     if closed:
         ref[0, 0], ref[0, 1], ref[0, 2] = planned_terms(0.0, plan[0, 0], plan[0, 1], plan[0, 2], plan[0, 3],
                                                         plan[0, 4])
