@@ -7,6 +7,7 @@ import functools
 import math
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
@@ -19,11 +20,12 @@ from acrobot_mj.studies import search
 from acrobot_mj.studies.search import evaluator, verification
 from acrobot_mj.studies.search.common import flat_row, paper_candidates
 from acrobot_mj.cli import main
-from acrobot_mj.controllers.paper import PAPER_ALPHA, HybridController, in_box
+from acrobot_mj.arm import paper_model
+from acrobot_mj.controllers.paper import PAPER_ALPHA, PAPER_KD, PAPER_KP, HybridController, in_box, pd_tracking_torque
 from acrobot_mj.controllers.planned import Plan, PlannedController, box_ratio_kernel
 from acrobot_mj.sim.arm_runner import simulate_arm
 from acrobot_mj.sim.runner import simulate
-from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory
+from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory, planned_terms
 
 
 class TrackingOnly:
@@ -537,6 +539,73 @@ def test_the_closed_form_verdicts_agree_with_the_n_link_model_on_random_candidat
     np.testing.assert_allclose(new.switch_time[both], old.switch_time[both], atol=1e-9, rtol=0)
     np.testing.assert_allclose(new.peak_torque[both], old.peak_torque[both], rtol=1e-9)
     assert (new.status == old.status)[sure].all()
+
+
+# The reference of the engine's array code on the paper's arm: the same loop on scalars, written out stage by stage
+# (the RK4 stage and combination in MuJoCo's order, the latch at the first stage in the box (13), the margin over
+# the step starts, the early stop after the window), with the same closed-form physics functions.
+
+
+@numba.njit(error_model="numpy")
+def _scalar_two_link(p1, p2, p3, nsteps, h, wsteps, Kp, Kd, a, k):
+    q1, q2, v1, v2, q2s, q2e = math.pi, 0.0, 0.0, 0.0, 0.0, -2.0 * math.pi
+    t, ts, peak, rmin, stop, steps, diverged, switched = 0.0, np.nan, 0.0, np.inf, nsteps, 0, False, False
+    for i in range(nsteps):
+        if i >= stop:
+            break
+        tau = 0.0
+        y1, y2, w1, w2 = q1, q2, v1, v2
+        kq1, kq2, kv1, kv2 = np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4)
+        for s in range(4):
+            if s > 0:
+                c = 1.0 if s == 3 else 0.5
+                y1, y2 = q1 + h * (c * kq1[s - 1]), q2 + h * (c * kq2[s - 1])
+                w1, w2 = v1 + h * (c * kv1[s - 1]), v2 + h * (c * kv2[s - 1])
+            ts_s = t if s == 0 else (t + 0.5 * h if s < 3 else t + h)
+            e1, e2 = np.fmod(y1, 2.0 * math.pi), np.fmod(y2 - q2e, 2.0 * math.pi)
+            r = max(max(max(abs(e1) / a[0], abs(e2) / a[1]), abs(w1) / a[2]), abs(w2) / a[3])
+            if not switched and in_box(y1, y2, w1, w2, 0.0, q2e, a[0], a[1], a[2], a[3], True):
+                switched, ts, stop = True, ts_s, i + wsteps + (1 if s == 3 else 0)
+                rmin = min(rmin, r)
+            if s == 0:
+                rmin = min(rmin, r)
+            ref, ref_d, ref_dd = planned_terms(ts_s, p1, p2, p3, q2s, q2e)
+            tau = pd_tracking_torque(y1, y2, w1, w2, ref, ref_d, ref_dd, Kp, Kd, k)
+            if s == 0 and not switched:
+                peak = max(peak, abs(tau))
+            g1, g2, h1, h2 = paper_model.drift_input_terms(y1, y2, w1, w2, k)
+            kq1[s], kq2[s], kv1[s], kv2[s] = w1, w2, g1 + h1 * tau, g2 + h2 * tau
+        b0, b1 = 1.0 / 6.0, 1.0 / 3.0
+        q1 = q1 + h * (((b0 * kq1[0] + b1 * kq1[1]) + b1 * kq1[2]) + b0 * kq1[3])
+        q2 = q2 + h * (((b0 * kq2[0] + b1 * kq2[1]) + b1 * kq2[2]) + b0 * kq2[3])
+        v1 = v1 + h * (((b0 * kv1[0] + b1 * kv1[1]) + b1 * kv1[2]) + b0 * kv1[3])
+        v2 = v2 + h * (((b0 * kv2[0] + b1 * kv2[1]) + b1 * kv2[2]) + b0 * kv2[3])
+        t, steps = t + h, steps + 1
+        if not (abs(v1) < 1e4 and abs(v2) < 1e4 and abs(q1) < 1e9 and abs(q2) < 1e9):
+            diverged = True
+            break
+    if not diverged:
+        if not switched and in_box(q1, q2, v1, v2, 0.0, q2e, a[0], a[1], a[2], a[3], True):
+            switched, ts = True, t
+        e1, e2 = np.fmod(q1, 2.0 * math.pi), np.fmod(q2 - q2e, 2.0 * math.pi)
+        rmin = min(rmin, max(max(max(abs(e1) / a[0], abs(e2) / a[1]), abs(v1) / a[2]), abs(v2) / a[3]))
+    return ts, peak, 1.0 - rmin, 2 if diverged else (1 if switched else 0), steps
+
+
+@pytest.mark.slow
+def test_the_engine_is_the_scalar_two_link_loop_bit_for_bit():
+    """On the paper's arm the engine (arrays on the stack, any n) computes exactly the scalar loop: every figure of
+    2000 random candidates is bit for bit that of :func:`_scalar_two_link`."""
+    rng = np.random.default_rng(11)
+    lo, hi = np.array(search.SEARCH_BOUNDS).T
+    p = lo + (hi - lo) * rng.random((2000, 3))
+    ev = paper_eval_of(p)
+    k, a = paper_model.coefficients(ARMS["paper"].to_params()), np.array(PAPER_ALPHA)
+    ref = np.array([_scalar_two_link(*row, 10000, 1e-3, 500, PAPER_KP, PAPER_KD, a, k) for row in p])
+    assert ev.switched.sum() >= 20 and (ev.status == 0).sum() >= 1000
+    assert np.array_equal(ev.switch_time, ref[:, 0], equal_nan=True)
+    assert np.array_equal(ev.peak_torque[:, 0], ref[:, 1]) and np.array_equal(ev.margin, ref[:, 2])
+    assert ev.status.tolist() == ref[:, 3].astype(int).tolist() and ev.steps.tolist() == ref[:, 4].astype(int).tolist()
 
 
 @pytest.fixture(scope="module")

@@ -176,6 +176,25 @@ def _scratch(typingctx, shape):
     return array(shape), codegen
 
 
+@intrinsic
+def _scratch_copy(typingctx, source):
+    """A copy of the C-contiguous array ``source`` on the calling function's stack (as :func:`_scratch`)."""
+    if not isinstance(source, types.Array) or source.layout != "C":
+        return None
+    array = types.Array(source.dtype, source.ndim, "C")
+
+    def codegen(context, builder, sig, args):
+        src = context.make_array(sig.args[0])(context, builder, value=args[0])
+        data = builder.alloca(context.get_value_type(source.dtype), size=src.nitems)
+        cgutils.raw_memcpy(builder, data, src.data, src.nitems, context.get_abi_sizeof(
+            context.get_value_type(source.dtype)))
+        out = context.make_array(array)(context, builder)
+        populate_array(out, data=data, shape=src.shape, strides=src.strides, itemsize=src.itemsize, meminfo=None)
+        return out._getvalue()
+
+    return array(source), codegen
+
+
 @numba.njit(inline="always", **_OPTS)
 def _rate_ratio(w, alpha):
     # the rate half of box_ratio_kernel: a lower bound of the ratio that needs no fmod
@@ -214,8 +233,10 @@ def _stage(k, kc, closed, t, y, w, plan, Kp, Kd, tau, v, work, pwork, ref, acc, 
 
 
 @numba.njit(cache=True, **_OPTS)
-def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, k, kc, closed, peak):
-    # every array the step loop reads or writes is _scratch (the arguments are copied in)
+def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, terms, kc, closed, peak):
+    # every array the step loop reads or writes is on the stack (the arguments are copied in)
+    k = dynamics.ArmTerms(_scratch_copy(terms.H), _scratch_copy(terms.gbeta), _scratch_copy(terms.damping),
+                          _scratch_copy(terms.active), _scratch_copy(terms.passive))
     n = z0.shape[0] // 2
     nu = c.shape[0]
     plan, qe, alpha = _scratch((nu, 5)), _scratch(n), _scratch(2 * n)
