@@ -144,8 +144,9 @@ _box_ratio = numba.njit(inline="always", **_OPTS)(planned.box_ratio_kernel)
 @intrinsic
 def _scratch(typingctx, shape):
     """A C-contiguous float64 array of ``shape`` (an int or a tuple of ints) on the calling function's stack, valid
-    until it returns. It owns no memory: numba counts no references on it (an atomic operation per use of a heap
-    array in the step loop, most of the loop's cost), and LLVM may keep its elements in registers."""
+    until it returns (call it outside loops: each call takes stack). It owns no memory, so numba counts no
+    references on it (on a heap array, an atomic operation wherever an inlined kernel takes it: most of the step
+    loop's cost), and LLVM may keep its elements in registers."""
     if isinstance(shape, types.Integer):
         ndim = 1
     elif isinstance(shape, types.UniTuple) and isinstance(shape.dtype, types.Integer):
