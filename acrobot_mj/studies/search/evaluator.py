@@ -15,7 +15,8 @@ A batch has shape (m, nu, 4); the paper's (p1, p2, p3) are the plans ``(p1, p2, 
   No formula is written here. For a lossless two-link Acrobot (the paper's arm) the stage physics is the paper's
   closed form, :func:`~acrobot_mj.arm.paper_model.drift_input_terms` (6)-(8) and
   :func:`~acrobot_mj.controllers.paper.pd_tracking_torque` (16): the same model as the n-link one to round-off
-  (``tests/test_search.py`` holds the two equal), at a fraction of its cost.
+  (``tests/test_search.py`` holds the two equal), at a fraction of its cost. Every array of the step loop is on
+  the stack, so numba counts no references in the loop.
 * **Same integrator as MuJoCo.** Classic RK4 at the fixed step with MuJoCo's Butcher table and weights (1/6, 1/3,
   1/3, 1/6, summed in MuJoCo's order), time advanced as ``t += h``, the controller evaluated at each of the four
   stages with the stage state and time (t, t + h/2, t + h/2, t + h), exactly what MuJoCo's RK4 does with the
