@@ -10,7 +10,7 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
   (p1, p2, p3). As data: a JSON object ``{"joints": [{"joint": 2, "p1": .., "p2": .., "p3": .., "start": ..,
   "end_turns": ..}, ...]}`` (``joint`` 1-based, as in the arm's TOML file).
 * **Tracking**: ``v_a = qbar_a'' - Kp (q_a - qbar_a) - Kd (q_a' - qbar_a')`` and the torques that make the active
-  accelerations equal v exactly on the model (:func:`~acrobot_mj.arm.dynamics.active_torque_kernel`; the
+  accelerations equal v exactly on the model (:func:`~acrobot_mj.arm.kernels.active_torque_kernel`; the
   matrix it inverts, the passive block N_pp of the mass matrix, is positive definite for every arm and state).
   For the paper's Acrobot this is (16): ``tau = (v - g2) / h2``.
 * **Balancing**: ``tau = -K (z - z*)``, z* the nearest upright equilibrium (every angle wrapped to [-pi, pi)),
@@ -36,7 +36,7 @@ import numba
 import numpy as np
 
 from acrobot_mj._jit import jitable
-from acrobot_mj.arm import dynamics
+from acrobot_mj.arm import dynamics, kernels
 from acrobot_mj.arm.description import Arm
 from acrobot_mj.controllers.base import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, SWITCHING_RULES, TWO_PI,
                                         SwitchEvent, place_gain, validate_poles, wrap_angle)
@@ -281,14 +281,14 @@ def tracking_torque_kernel(k, t, q, qd, plan, Kp, Kd, out, v, work, pwork):
     """The tracking torques (nu,) [N m] into out at time t [s]: PD-corrected planned accelerations made exact.
 
     plan: (nu, 5) rows (p1, p2, p3, start, end) of :meth:`Plan.table`; v: (nu,) scratch; work, pwork: scratch
-    of :func:`~acrobot_mj.arm.dynamics.work_shape` and :func:`~acrobot_mj.arm.dynamics.active_work_shape`.
+    of :func:`~acrobot_mj.arm.kernels.work_shape` and :func:`~acrobot_mj.arm.kernels.active_work_shape`.
     """
     for tk_a in range(k.active.shape[0]):  # (local names unique: the kernel is inlined into its callers)
         tk_j = k.active[tk_a]
         tk_r, tk_rd, tk_rdd = planned_terms(t, plan[tk_a, 0], plan[tk_a, 1], plan[tk_a, 2], plan[tk_a, 3],
                                             plan[tk_a, 4])
         v[tk_a] = tk_rdd - Kp * (q[tk_j] - tk_r) - Kd * (qd[tk_j] - tk_rd)
-    dynamics.active_torque_kernel(k, q, qd, v, out, work, pwork)
+    kernels.active_torque_kernel(k, q, qd, v, out, work, pwork)
 
 
 @jitable
@@ -424,8 +424,8 @@ class PlannedController:
         self._plan = self.plan.table()
         self._alpha = np.array(self.alpha)
         self._out, self._v = np.zeros(nu), np.zeros(nu)
-        self._work = np.zeros(dynamics.work_shape(n))
-        self._pwork = np.zeros(dynamics.active_work_shape(n))
+        self._work = np.zeros(kernels.work_shape(n))
+        self._pwork = np.zeros(kernels.active_work_shape(n))
 
     @property
     def nu(self) -> int:

@@ -9,9 +9,9 @@ A batch has shape (m, nu, 4); the paper's (p1, p2, p3) are the plans ``(p1, p2, 
 * **Same model code.** A numba kernel (``prange`` over candidates) built only from the package's ``@jitable``
   kernels: :func:`~acrobot_mj.controllers.planned.tracking_torque_kernel` (the plan (9)-(11) and the collocated
   tracking law (16); the accelerations it gives come from the same solve,
-  :func:`~acrobot_mj.arm.dynamics.active_torque_kernel`), :func:`~acrobot_mj.controllers.planned.in_box_kernel`
+  :func:`~acrobot_mj.arm.kernels.active_torque_kernel`), :func:`~acrobot_mj.controllers.planned.in_box_kernel`
   (the switch (13) over all joints), :func:`~acrobot_mj.controllers.planned.box_ratio_kernel` (the margin) and the
-  RK4 of :func:`~acrobot_mj.arm.dynamics.rk4_stage_kernel` and :func:`~acrobot_mj.arm.dynamics.rk4_combine_kernel`.
+  RK4 of :func:`~acrobot_mj.arm.kernels.rk4_stage_kernel` and :func:`~acrobot_mj.arm.kernels.rk4_combine_kernel`.
   No formula is written here. For a lossless two-link Acrobot (the paper's arm) the stage physics is the paper's
   closed form, :func:`~acrobot_mj.arm.paper_model.drift_input_terms` (6)-(8) and
   :func:`~acrobot_mj.controllers.paper.pd_tracking_torque` (16): the same model as the n-link one to round-off
@@ -51,7 +51,7 @@ from numba.core import cgutils, types
 from numba.extending import intrinsic
 from numba.np.arrayobj import populate_array
 
-from acrobot_mj.arm import dynamics
+from acrobot_mj.arm import dynamics, kernels
 from acrobot_mj.arm.builtin import arm_from
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.description import ACTIVE, PASSIVE, Arm
@@ -254,7 +254,7 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, terms, kc, closed, 
         q[j], qd[j] = z0[j], z0[n + j]
     acc, vel = _scratch((4, n)), _scratch((4, n))  # the stages' accelerations and rates (vel[0] = qd)
     tau, v = _scratch(nu), _scratch(nu)
-    work, pwork = _scratch(dynamics.work_shape(n)), _scratch(dynamics.active_work_shape(n))
+    work, pwork = _scratch(kernels.work_shape(n)), _scratch(kernels.active_work_shape(n))
     ref = _scratch((2, 3))  # the closed form's plan terms at the step's start and middle
     if closed:
         ref[0, 0], ref[0, 1], ref[0, 2] = planned_terms(0.0, plan[0, 0], plan[0, 1], plan[0, 2], plan[0, 3],
@@ -286,7 +286,7 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, terms, kc, closed, 
         # stages 2, 3 at t + h/2 and 4 at t + h
         for stage in range(1, 4):
             ts_s = t + hh if stage < 3 else t + h
-            dynamics.rk4_stage_kernel(q, qd, vel, acc, stage, h, y, w)
+            kernels.rk4_stage_kernel(q, qd, vel, acc, stage, h, y, w)
             for j in range(n):
                 vel[stage, j] = w[j]
             if not switched and _in_box(y, w, qe, alpha, use_rem):
@@ -294,7 +294,7 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, terms, kc, closed, 
                 switched, ts, stop = True, ts_s, i + wsteps + (1 if stage == 3 else 0)
                 rmin = min(rmin, _box_ratio(y, w, qe, alpha, use_rem))
             _stage(k, kc, closed, ts_s, y, w, plan, Kp, Kd, tau, v, work, pwork, ref, acc, stage)
-        dynamics.rk4_combine_kernel(q, qd, vel, acc, h)
+        kernels.rk4_combine_kernel(q, qd, vel, acc, h)
         finite = True
         for j in range(n):
             if not (abs(qd[j]) < _VMAX and abs(q[j]) < 1e9):
