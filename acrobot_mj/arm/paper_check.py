@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.check_bounds import (ANGLE_RANGE, BOUNDS, EPS, FD_STEP, MAX_SAMPLES, NOT_CHECKABLE,
                                        SOLVE_ROUND_OFF, TORQUE_RANGE, VELOCITY_RANGE)
 from acrobot_mj.arm.model import Handles, captured_mujoco_warnings, load
@@ -138,8 +138,8 @@ def energy_drift(params: AcrobotParams = PAPER, *, z0=(math.pi - 1.0, 1.0, 0.0, 
     data = mujoco.MjData(model)
     h = Handles.of(model)
     h.set_state(model, data, z0)
-    k = dynamics.coefficients(params)
-    return unforced_energy_drift(model, data, h.state, lambda zs: dynamics.energy(zs, params), -(k.d1 + k.d2),
+    k = paper_model.coefficients(params)
+    return unforced_energy_drift(model, data, h.state, lambda zs: paper_model.energy(zs, params), -(k.d1 + k.d2),
                                  duration=duration)
 
 
@@ -249,27 +249,27 @@ def _run_checks(params, samples, seed, energy_duration, analytic_params) -> Chec
     edata = mujoco.MjData(euler)
     eh = Handles.of(euler)
 
-    M_ana = dynamics.mass_matrix(z[:, :2], ana)
+    M_ana = paper_model.mass_matrix(z[:, :2], ana)
     condition = float(np.max(np.linalg.cond(M_ana)))
 
     def lin_error(z0, tau0) -> tuple[float, float]:
         A_mj, B_mj = mujoco_linearization(euler, edata, eh, z0, tau0)
-        A, B = dynamics.linearize(ana, z0, tau0)
-        a = dynamics.qacc(np.asarray(z0, dtype=float)[None], np.atleast_1d(tau0), ana)[0]
+        A, B = paper_model.linearize(ana, z0, tau0)
+        a = paper_model.qacc(np.asarray(z0, dtype=float)[None], np.atleast_1d(tau0), ana)[0]
         return (linearization_error(A_mj, B_mj, A, B),
                 linearization_round_off(np.asarray(z0)[2:], a, condition, A, B, h=euler.opt.timestep))
 
     lin_random, round_off = np.max([lin_error(z[i], tau[i]) for i in range(max(1, samples // 10))], axis=0)
     lin_upright, round_off_upright = lin_error(np.zeros(4), 0.0)
     energy = energy_drift(params, duration=energy_duration)
-    E = dynamics.energy(z, ana)
+    E = paper_model.energy(z, ana)
     return CheckReport(
         mujoco_version=mujoco.__version__,
         samples=samples,
         seed=seed,
         max_mass_matrix_error=float(rel_error(M, M_ana).max()),
-        max_bias_error=float(rel_error(bias, dynamics.bias(z[:, :2], z[:, 2:], ana)).max()),
-        max_qacc_error=float(rel_error(acc, dynamics.qacc(z, tau, ana)).max()),
+        max_bias_error=float(rel_error(bias, paper_model.bias(z[:, :2], z[:, 2:], ana)).max()),
+        max_qacc_error=float(rel_error(acc, paper_model.qacc(z, tau, ana)).max()),
         max_energy_error=float(np.max(np.abs(mj_energy - E)) / np.max(np.abs(E))),
         max_linearization_error=lin_upright,
         max_linearization_error_random_states=float(lin_random),

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import (PAPER_POLES, SwitchEvent, damped_pfl_torque, place_gain,
                                           pole_placement_torque, validate_poles, wrap_angle)
@@ -46,8 +46,8 @@ def critical_shoulder_damping(params: AcrobotParams = PAPER) -> tuple[float, flo
     every value as the shoulder velocity goes through zero, which is why no linear balancer removes the
     limit cycle it causes. For the paper's (21): beta = 2.38 N m s/rad, s = 2.05 1/s.
     """
-    k = dynamics.coefficients(params)
-    n11, n12, _ = dynamics.inertia_terms(0.0, k)
+    k = paper_model.coefficients(params)
+    n11, n12, _ = paper_model.inertia_terms(0.0, k)
     s = math.sqrt(k.d2 / n12)
     return float((k.d1 + k.d2 - n11 * s * s) / s), float(s)
 
@@ -163,7 +163,7 @@ class RobustController:
         self._Kb_nominal = tuple(float(x) for x in self.K_balance)
         self.estimator = StateEstimator(self.params, velocity_weight=self.velocity_weight)
         self.identifier = ModelIdentifier(self.params)
-        self._k = dynamics.coefficients(self.params)
+        self._k = paper_model.coefficients(self.params)
         self.t_f = self.plan.t_f
         self.reset()
 

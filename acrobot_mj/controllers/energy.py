@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import positive_number, positive_vector
 from acrobot_mj.arm.params import PAPER, AcrobotParams
@@ -43,12 +43,12 @@ DRAKE_GAINS = {"k_e": 5.0, "k_p": 50.0, "k_d": 5.0, "balancing_threshold": 1e3}
 @numba.njit(cache=True, error_model="numpy")
 def _swing_up_torque(q1, q2, qd1, qd2, k, k_e, k_p, k_d, E_desired):
     """:meth:`SpongController.swing_up_torque` (compiled): energy shaping plus collocated PFL [N m]."""
-    n11, n12, n22 = dynamics.inertia_terms(q2, k)
-    m1, m2 = dynamics.coriolis_terms(q2, qd1, qd2, k)
-    p1, p2 = dynamics.gravity_terms(q1, q2, k)
+    n11, n12, n22 = paper_model.inertia_terms(q2, k)
+    m1, m2 = paper_model.coriolis_terms(q2, qd1, qd2, k)
+    p1, p2 = paper_model.gravity_terms(q1, q2, k)
     det = n11 * n22 - n12 * n12
     a2, a3 = -n12 / det, n11 / det  # (N^-1)_12, (N^-1)_22
-    energy = 0.5 * (n11 * qd1 * qd1 + 2.0 * n12 * qd1 * qd2 + n22 * qd2 * qd2) + dynamics.potential_energy(q1, q2, k)
+    energy = 0.5 * (n11 * qd1 * qd1 + 2.0 * n12 * qd1 * qd2 + n22 * qd2 * qd2) + paper_model.potential_energy(q1, q2, k)
     u_e = -k_e * (energy - E_desired) * qd2
     y = -k_p * q2 - k_d * qd2
     u_p = (a2 * (m1 + p1) + y) / a3 + (m2 + p2)
@@ -87,11 +87,11 @@ class SpongController:
         q = np.array(self.Q)
         import control
 
-        A, B = dynamics.linearize(self.params)
+        A, B = paper_model.linearize(self.params)
         K, S, _ = control.lqr(A, B, np.diag(q), np.array([[self.R]]))
         self.K = np.asarray(K, dtype=float).ravel()
         self.S = np.asarray(S, dtype=float)
-        self._k = dynamics.coefficients(self.params)
+        self._k = paper_model.coefficients(self.params)
         self.E_desired = self._k.d1 + self._k.d2  # potential energy at rest upright [J]
 
     def reset(self) -> None:

@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from acrobot_mj._jit import jitable
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import wrap_angle
 
@@ -23,7 +23,7 @@ __all__ = ["StateEstimator", "nominal_rate"]
 @jitable
 def _accel(z, tau, k):
     """Nominal joint accelerations ``qddot = g + h tau`` (6)-(8) [rad/s^2] at state z under elbow torque tau [N m]."""
-    g1, g2, h1, h2 = dynamics.drift_input_terms(z[0], z[1], z[2], z[3], k)
+    g1, g2, h1, h2 = paper_model.drift_input_terms(z[0], z[1], z[2], z[3], k)
     return g1 + h1 * tau, g2 + h2 * tau
 
 
@@ -88,7 +88,7 @@ class StateEstimator:
     move_tol: float = 1e-12  # smallest angle change [rad] that counts as motion
 
     def __post_init__(self) -> None:
-        self._k = dynamics.coefficients(self.params)
+        self._k = paper_model.coefficients(self.params)
         self.reset()
 
     def reset(self) -> None:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import ParameterError
@@ -21,7 +21,7 @@ from acrobot_mj.errors import ParameterError
 __all__ = ["regressor", "Identification", "ModelIdentifier"]
 
 
-_UNIT = tuple(dynamics.Coefficients(*row) for row in np.eye(5))  # one lumped coefficient at a time
+_UNIT = tuple(paper_model.Coefficients(*row) for row in np.eye(5))  # one lumped coefficient at a time
 
 
 def regressor(q1, q2, qd1, qd2, qdd1, qdd2):
@@ -36,9 +36,9 @@ def regressor(q1, q2, qd1, qd2, qdd1, qdd2):
     """
     cols1, cols2 = [], []
     for k in _UNIT:
-        n11, n12, n22 = dynamics.inertia_terms(q2, k)
-        m1, m2 = dynamics.coriolis_terms(q2, qd1, qd2, k)
-        p1, p2 = dynamics.gravity_terms(q1, q2, k)
+        n11, n12, n22 = paper_model.inertia_terms(q2, k)
+        m1, m2 = paper_model.coriolis_terms(q2, qd1, qd2, k)
+        p1, p2 = paper_model.gravity_terms(q1, q2, k)
         cols1.append(n11 * qdd1 + n12 * qdd2 + m1 + p1)
         cols2.append(n12 * qdd1 + n22 * qdd2 + m2 + p2)
     zero = 0.0 * (q1 + qd1 + qdd1)
@@ -63,7 +63,7 @@ class Identification:
         difference formulas and is kept).
     """
 
-    coefficients: dynamics.Coefficients
+    coefficients: paper_model.Coefficients
     damping: tuple
     friction: tuple
     residual: float
@@ -114,7 +114,7 @@ class ModelIdentifier:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ParameterError(f"{name} must be an integer >= {lo}, got {v!r}")
-        self._nominal = np.array(list(dynamics.coefficients(self.params)) + [0.0] * 4)
+        self._nominal = np.array(list(paper_model.coefficients(self.params)) + [0.0] * 4)
         self.reset()
 
     def reset(self) -> None:
@@ -250,7 +250,7 @@ class ModelIdentifier:
         return True, x
 
     def _identification(self, x, res: float, nom: float, samples: int) -> Identification:
-        k = dynamics.Coefficients(*(float(v) for v in x[:5]))
+        k = paper_model.Coefficients(*(float(v) for v in x[:5]))
         # N(q) positive definite for every q2 (det = a c - c^2 - b^2 cos^2 q2), positive moments
         valid = k.c > 0 and k.a * k.c - k.c * k.c - k.b * k.b > 0 and k.b > 0 and k.d1 > 0 and k.d2 > 0
         return Identification(k, (float(x[5]), float(x[7])), (float(x[6]), float(x[8])), res, nom, samples,

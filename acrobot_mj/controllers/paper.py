@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics, dynamics as arm_dynamics
+from acrobot_mj.arm import paper_model, dynamics as arm_dynamics
 from acrobot_mj._jit import jitable
 from acrobot_mj.errors import ParameterError, positive_number, positive_vector
 from acrobot_mj.arm.params import PAPER, AcrobotParams
@@ -58,7 +58,7 @@ def pfl_torque(q1, q2, qd1, qd2, v, k):
 
     h2 = N11 / det N > 0 for every q, so there is no singularity.
     """
-    _, g2, _, h2 = dynamics.drift_input_terms(q1, q2, qd1, qd2, k)
+    _, g2, _, h2 = paper_model.drift_input_terms(q1, q2, qd1, qd2, k)
     return (v - g2) / h2
 
 
@@ -71,7 +71,7 @@ def damped_pfl_torque(q1, q2, qd1, qd2, v, k, b1, b2):
     ``q1ddot = -(N12 v + M1 + P1 + b1 q1dot) / N11`` and the elbow row ``tau = N12 q1ddot + N22 v + M2 + P2 +
     b2 q2dot``, i.e. the undamped torque plus ``-(N12 / N11) b1 q1dot + b2 q2dot``. Broadcasts.
     """
-    n11, n12, _ = dynamics.inertia_terms(q2, k)
+    n11, n12, _ = paper_model.inertia_terms(q2, k)
     return pfl_torque(q1, q2, qd1, qd2, v, k) - n12 / n11 * b1 * qd1 + b2 * qd2
 
 
@@ -83,7 +83,7 @@ def pd_tracking_torque(q1, q2, qd1, qd2, ref, ref_d, ref_dd, Kp, Kd, k):
     :func:`pfl_torque` with ``v = q2bar_dd - Kp e - Kd e_dot``, kept in the paper's printed order of operations:
     calling pfl_torque changes the last bit of a quarter of the torques, and with it the committed runs.
     """
-    _, g2, _, h2 = dynamics.drift_input_terms(q1, q2, qd1, qd2, k)
+    _, g2, _, h2 = paper_model.drift_input_terms(q1, q2, qd1, qd2, k)
     return -(g2 + Kp * (q2 - ref) - ref_dd + Kd * (qd2 - ref_d)) / h2
 
 

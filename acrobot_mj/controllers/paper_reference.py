@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import HybridController, box_errors
 
@@ -78,10 +78,10 @@ def reference_swingup(controller: HybridController | None = None, *, params: Acr
     c = controller or HybridController()
 
     def tracking(t, z):
-        return dynamics.state_derivative(z, c.tracking_torque(t, z), params)
+        return paper_model.state_derivative(z, c.tracking_torque(t, z), params)
 
     def balancing(t, z):
-        return dynamics.state_derivative(z, c.balancing_torque(z), params)
+        return paper_model.state_derivative(z, c.balancing_torque(z), params)
 
     event = box_event(c)
     z0 = np.asarray(initial_state, dtype=float)

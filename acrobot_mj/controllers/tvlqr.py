@@ -35,7 +35,7 @@ import numba
 import numpy as np
 
 from acrobot_mj._jit import jitable
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent,
                                           pfl_torque, wrap_angle)
@@ -55,11 +55,11 @@ def _pfl_derivative(z, v, params: AcrobotParams, shoulder_damping: float = 0.0):
     With a shoulder damping b1 [N m s/rad] the elbow torque of :func:`acrobot_mj.controllers.paper.damped_pfl_torque` still
     makes q2ddot = v, and the shoulder row ``N11 q1ddot + N12 v + M1 + P1 + b1 q1dot = 0`` gains
     ``-b1 q1dot / N11`` (the elbow's damping is cancelled by that torque and does not appear)."""
-    k = dynamics.coefficients(params)
+    k = paper_model.coefficients(params)
     tau = pfl_torque(z[..., 0], z[..., 1], z[..., 2], z[..., 3], v, k)
-    d = dynamics.state_derivative(z, tau, params)
+    d = paper_model.state_derivative(z, tau, params)
     if shoulder_damping:
-        d[..., 2] = d[..., 2] - shoulder_damping * z[..., 2] / dynamics.inertia_terms(z[..., 1], k)[0]
+        d[..., 2] = d[..., 2] - shoulder_damping * z[..., 2] / paper_model.inertia_terms(z[..., 1], k)[0]
     return d
 
 
@@ -183,7 +183,7 @@ class TVLQRController:
         tg = np.linspace(0.0, t_f, n + 1)
         zg = plan(tg)
         tau = np.array([paper.tracking_torque(t, z) for t, z in zip(tg, zg)])
-        vg = dynamics.qacc(zg, tau, self.params)[:, 1]
+        vg = paper_model.qacc(zg, tau, self.params)[:, 1]
         lin = [pfl_linearize(self.params, z, v) for z, v in zip(zg, vg)]
         A = np.array([a for a, _ in lin])
         B = np.array([b for _, b in lin])
@@ -204,14 +204,14 @@ class TVLQRController:
         S = sol.sol(tg).T.reshape(-1, 4, 4)
         self.gains = r_inv * np.einsum("kji,kjl->kl", B, S)  # K(t) on the grid, shape (n + 1, 4)
         if self.balance == "lqr":
-            Ab, Bb = dynamics.linearize(self.params)
+            Ab, Bb = paper_model.linearize(self.params)
             Kb, _, _ = control.lqr(Ab, Bb, np.diag(Qb), np.array([[self.R_balance]]))
             self.K_balance = np.asarray(Kb, dtype=float).ravel()
         else:
             self.K_balance = paper.K
         self.t_f, self.plan_t, self.plan_z, self.plan_v = t_f, tg, zg, vg
         self._dt, self._n = dt, n
-        self._k = dynamics.coefficients(self.params)
+        self._k = paper_model.coefficients(self.params)
         self._Kb = tuple(float(x) for x in self.K_balance)
 
     def reset(self) -> None:

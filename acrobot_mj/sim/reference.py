@@ -29,7 +29,7 @@ import numpy as np
 from scipy.integrate import DOP853, OdeSolution
 
 from acrobot_mj.arm import dynamics as arm_dynamics
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.description import Arm
 from acrobot_mj.controllers.protocol import acrobot_torque, as_controller
 from acrobot_mj.controllers.planned import hanging_state
@@ -198,7 +198,7 @@ def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resol
             return arm_dynamics.state_derivative(params, z, probe(t, z)[0])
     else:
         def rhs(t, z):
-            return dynamics.state_derivative(z, probe(t, z)[0], params)
+            return paper_model.state_derivative(z, probe(t, z)[0], params)
 
     solver = DOP853(rhs, t0, z0, t_end, rtol=rtol, atol=atol)
     times, pieces = [t0], []

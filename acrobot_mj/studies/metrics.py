@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.controllers.paper import PAPER_ALPHA
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.sim.runner import final_error
@@ -103,7 +103,7 @@ def dp_swingup_time(log, params: AcrobotParams = PAPER) -> float:
     """double_pendulum's swing-up time (method "height", has_to_stay): the start of the final stretch in which the
     tip is above ``0.9 (L1 + L2)``, as its ``get_swingup_time`` scans it (from sample N-2 backwards; the last sample
     is not tested). Equals the run's last time t_{N-1} when that stretch does not exist (failure)."""
-    height = dynamics.tip_position(log.z[:, :2], params)[:, 1]
+    height = paper_model.tip_position(log.z[:, :2], params)[:, 1]
     up = height > DP_HEIGHT * (params.L1 + params.L2)
     index = len(log.t) - 1
     for i in range(len(up) - 2, 0, -1):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.controllers.paper import PAPER_ALPHA, HybridController, stabilizer_gain
 from acrobot_mj.studies.metrics import settle_time
 from acrobot_mj.arm.params import PAPER, PAPER_PRINTED, AcrobotParams
@@ -88,7 +88,7 @@ def _claims(params: AcrobotParams, K, K_printed, run23, c23, run26, c26, ref: Re
 
     q2 = np.linspace(-math.pi, math.pi, 3601)
     zgrid = np.column_stack([np.zeros_like(q2), q2, np.zeros_like(q2), np.zeros_like(q2)])
-    h2_min = float(dynamics.drift_and_input(zgrid, params)[1][:, 1].min())
+    h2_min = float(paper_model.drift_and_input(zgrid, params)[1][:, 1].min())
     claims.append(Claim(
         "h2_positive", "Sec. 4.1", "h2 > 0: the tracking controller (16) has no singular value",
         "h2 > 0", f"min h2 over all q = {h2_min:.4f} 1/(kg m^2)", h2_min > 0, {"min_h2": h2_min}))

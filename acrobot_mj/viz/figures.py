@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.base import wrap_angle
 from acrobot_mj.errors import ParameterError
@@ -170,7 +170,7 @@ def endpoint_figure(log: SimLog, path, *, params: AcrobotParams = PAPER, title: 
                     switch_time: float | None = None) -> Path:
     """Fig. 6: the path of the end of link 2 in the vertical plane [m], with the arm drawn at start and end."""
     plt = load_pyplot()
-    tip = dynamics.tip_position(log.z[:, :2], params)
+    tip = paper_model.tip_position(log.z[:, :2], params)
     fig, ax = plt.subplots(figsize=(6, 6))
     ax.plot(tip[:, 0], tip[:, 1], color="C0", lw=1, label="endpoint path")
     if switch_time is not None:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.studies.robustness.setup import DAMPING_SCALE, DEFAULT_SETUP, MODEL_VARIABLES, TORQUE_SCALE, Setup
@@ -117,7 +117,7 @@ def model_variation(variable: str, value: float, base: AcrobotParams = PAPER):
         return base, (pair if variable[0] == "b" else (0.0, 0.0)), (pair if variable[0] == "c" else (0.0, 0.0))
     f = float(value)
     p = base
-    a, b, c, d1, d2 = dynamics.coefficients(p)
+    a, b, c, d1, d2 = paper_model.coefficients(p)
     pivot1, pivot2 = p.J1 + p.m1 * p.l1 ** 2, p.J2 + p.m2 * p.l2 ** 2
     m2 = None
     if variable == "m1l1":

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from acrobot_mj.arm import paper_model as dynamics
+from acrobot_mj.arm import paper_model
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.arm.builtin import DEFAULT, arm_from, ARMS
@@ -40,7 +40,7 @@ def _dp_params() -> AcrobotParams:
 
 
 def _largest_gravity_torque(params: AcrobotParams = PAPER) -> float:
-    k = dynamics.coefficients(params)
+    k = paper_model.coefficients(params)
     return k.d1 + k.d2
 
 
