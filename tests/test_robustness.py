@@ -321,8 +321,8 @@ def test_model_friction_unscaled_uses_their_law_on_the_named_joint():
     runs = {v: disturbed_run(c, Case("model", "c1", 0, v, 0, ()), duration=1.0, setup=u).log.z
             for v in (-0.2, 0.0, 0.2)}
     assert np.max(np.abs(runs[0.2] - runs[0.0])) > 1e-4 and np.max(np.abs(runs[-0.2] - runs[0.0])) > 1e-4
-    np.testing.assert_array_equal(runs[0.0], disturbed_run(c, Case("delay", "", 0, 0.0, 0, ()),
-                                                               duration=1.0).log.z)  # cf = 0: the nominal run
+    np.testing.assert_array_equal(runs[0.0], disturbed_run(c, Case("delay", "", 0, 0.0, 0, ()), duration=1.0,
+                                                               setup=u).log.z)  # cf = 0: the nominal run
 
 
 def test_cli_robustness_on_another_arm_unscaled(capsys, tmp_path):

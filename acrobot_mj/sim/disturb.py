@@ -5,11 +5,24 @@ Followed source: dfki-ric-underactuated-lab/double_pendulum ``src/python/double_
 (``get_measurement``, ``get_real_applied_u``) and ``simulation/perturbations.py``
 (``get_random_gauss_perturbation_array``); notes in ``docs/research/baselines.md`` section 2.2.
 
-Control semantics. MuJoCo calls the controller at every RK4 stage (times t, t + h/2, t + h/2, t + h). The
-runner calls :meth:`Disturbed.begin_step` once per physics step with the true state at the step start. Sampled
-quantities (the noises) are drawn there, once per step, and held over the 4 stage calls of the step. The
-delayed measurement is the state at the start of an earlier step, held over the stage calls. With every
-disturbance at zero the wrapper passes every call through unchanged (a run then equals the plain run exactly).
+Control semantics. Without a control period MuJoCo calls the controller at every RK4 stage (times t, t + h/2,
+t + h/2, t + h); with one (``simulate(control_period=...)``) once per period, its torque held. The runner calls
+:meth:`Disturbed.begin_step` once per physics step with the true state at the step start. Sampled quantities
+(the noises) are drawn there, once per step, and held over the stage calls of the step. The delayed measurement
+is the state at the start of an earlier step, held over the stage calls.
+
+Two protocols (:data:`PROTOCOLS`):
+
+* ``"acrobot-mj"``: noise is drawn only where its sigma is > 0 (two velocity values, one torque value per step),
+  the torque response is skipped at k = 1; with every disturbance at zero the wrapper passes every call through
+  unchanged (a run then equals the plain run exactly).
+* ``"double_pendulum"``: their ``Simulator.controller_step`` exactly, for a controller called once per step:
+  every step draws four measurement and two torque normals (``normal(x, sigmas)``, sigma 0 where nothing is
+  disturbed), and the response ``u_last + k (u - u_last)`` is computed at every k.
+
+Their pulses (:func:`their_pulses`) are sampled on the step grid and held over each step, and act only where
+their plant's input matrix does; the motor inertia of their plant is
+:class:`acrobot_mj.sim.actuation.MotorInertia`.
 """
 
 from __future__ import annotations
@@ -21,7 +34,10 @@ import numpy as np
 
 from acrobot_mj.errors import ParameterError
 
-__all__ = ["Disturbed", "GaussPulses", "random_pulses", "JointFriction"]
+__all__ = ["PROTOCOLS", "Disturbed", "GaussPulses", "random_pulses", "PulseArray", "their_pulses", "JointFriction"]
+
+#: the disturbance protocols of :class:`Disturbed` (the module docstring)
+PROTOCOLS = ("acrobot-mj", "double_pendulum")
 
 
 def _nonneg(name: str, value, unit: str) -> float:
@@ -48,6 +64,8 @@ class Disturbed:
         where tau_last is the torque applied in the previous step (0 before the first) [-], > 0; 1 = ideal.
       seed: seed of the noise generator (``numpy.random.default_rng``); :meth:`reset` restarts it.
       torque_limit: the motor's limit [N m], > 0: the applied torque is clipped to +-limit; None: no limit.
+      protocol: ``"acrobot-mj"`` or ``"double_pendulum"`` (the module docstring): which random numbers a step
+        draws and whether the response is computed at k = 1.
 
     Order, as in double_pendulum's ``get_real_applied_u``: delay, then measurement noise, then the controller,
     then the torque response, then the torque noise, then the clip to the torque limit; the torque response's
@@ -55,7 +73,12 @@ class Disturbed:
     """
 
     def __init__(self, controller, *, delay_steps: int = 0, velocity_noise: float = 0.0,
-                 torque_noise: float = 0.0, responsiveness: float = 1.0, seed=None, torque_limit=None):
+                 torque_noise: float = 0.0, responsiveness: float = 1.0, seed=None, torque_limit=None,
+                 protocol: str = "acrobot-mj"):
+        if protocol not in PROTOCOLS:
+            raise ParameterError(f"unknown disturbance protocol {protocol!r}; allowed: {', '.join(PROTOCOLS)}")
+        self.protocol = protocol
+        self._theirs = protocol == "double_pendulum"
         if isinstance(delay_steps, bool) or not isinstance(delay_steps, (int, np.integer)) or delay_steps < 0:
             raise ParameterError(f"delay_steps must be an integer >= 0 (physics steps), got {delay_steps!r}")
         self.controller = controller
@@ -108,11 +131,17 @@ class Disturbed:
             self._history.append(np.array(z, dtype=float))  # a copy: z is the caller's
             if len(self._history) > self.delay_steps + 1:
                 del self._history[0]
-        if self.velocity_noise:
-            n = self._rng.normal(0.0, self.velocity_noise, 2)
-            self._noise_v = (float(n[0]), float(n[1]))
-        if self.torque_noise:
-            self._noise_u = float(self._rng.normal(0.0, self.torque_noise))
+        if self._theirs:  # their get_measurement and get_real_applied_u: 4 and 2 normals at every step
+            v = self.velocity_noise
+            n = self._rng.normal(0.0, (0.0, 0.0, v, v), 4)
+            self._noise_v = (float(n[2]), float(n[3]))
+            self._noise_u = float(self._rng.normal(0.0, (0.0, self.torque_noise), 2)[1])
+        else:
+            if self.velocity_noise:
+                n = self._rng.normal(0.0, self.velocity_noise, 2)
+                self._noise_v = (float(n[0]), float(n[1]))
+            if self.torque_noise:
+                self._noise_u = float(self._rng.normal(0.0, self.torque_noise))
         self._first = True
         begin = getattr(self.controller, "begin_step", None)
         if begin is not None:
@@ -123,7 +152,7 @@ class Disturbed:
         if self.delay_steps:
             h = self._history
             z = (h[0] if len(h) <= self.delay_steps else h[-1 - self.delay_steps]).copy()
-        if self.velocity_noise:
+        if self.velocity_noise or self._theirs:
             z = np.array(z, dtype=float)
             z[2] += self._noise_v[0]
             z[3] += self._noise_v[1]
@@ -131,9 +160,9 @@ class Disturbed:
 
     def __call__(self, t: float, z) -> tuple[float, int]:
         tau, phase = self.controller(t, self.measure(z))
-        if self.responsiveness != 1.0:
+        if self.responsiveness != 1.0 or self._theirs:
             tau = self._tau_last + self.responsiveness * (tau - self._tau_last)
-        if self.torque_noise:
+        if self.torque_noise or self._theirs:
             tau = tau + self._noise_u
         if self.torque_limit is not None:
             tau = min(max(tau, -self.torque_limit), self.torque_limit)
@@ -202,6 +231,74 @@ def random_pulses(rng, *, t_max: float = 10.0, per_joint: int = 3, min_gap: floa
                        joints)
 
 
+@dataclass(frozen=True, eq=False)
+class PulseArray:
+    """Joint torques sampled on the step grid and held over each step, as double_pendulum's simulator applies its
+    ``perturbation_array``: in the step that starts at time t the value at index ``int(t / timestep)`` (their
+    ``get_real_applied_u``), zero past the array's end.
+
+    Attributes:
+      values: torques [N m], shape (n joints, N); column i is the value at ``t_i = i timestep`` (their
+        ``np.arange(0, t_max, dt)``), already multiplied by the plant's input matrix (zero rows where it acts not).
+      timestep: their dt [s].
+      centres, widths, amplitudes: the drawn pulses, shape (2, per joint) [s, s, N m], for the record.
+
+    Usable as the ``perturbation`` of :func:`acrobot_mj.sim.runner.simulate` (``held``).
+    """
+
+    values: np.ndarray
+    timestep: float
+    centres: tuple = ()
+    widths: tuple = ()
+    amplitudes: tuple = ()
+    held = True
+
+    def __call__(self, t: float) -> np.ndarray:
+        i = int(t / self.timestep)
+        if i < self.values.shape[1]:
+            return self.values[:, i]
+        return np.zeros(self.values.shape[0])
+
+    def as_dict(self) -> dict:
+        return {"centres": np.asarray(self.centres).tolist(), "widths": np.asarray(self.widths).tolist(),
+                "amplitudes": np.asarray(self.amplitudes).tolist(), "timestep": self.timestep}
+
+
+def their_pulses(rng, *, t_max: float = 10.0, timestep: float = 2e-3, per_joint: int = 3, min_gap: float = 1.0,
+                 width_range=(0.05, 0.1), amplitude_range=(0.5, 5.0), acts=(False, True)) -> PulseArray:
+    """Random pulses as double_pendulum's ``get_random_gauss_perturbation_array`` draws and samples them.
+
+    Draws, in their order from ``rng`` (a ``numpy.random.Generator``): the ``n = 2 per_joint`` centres one by one
+    (``mu_0 = min_gap + U wiggle``, ``mu_i = mu_{i-1} + min_gap + U wiggle``, ``wiggle = (t_max - (n + 1)
+    min_gap) / n``), shuffled, reshaped (2, per_joint) (row j on joint j); widths ``min + U (max - min)``, shape
+    (2, per_joint); amplitudes ``U(-(max - min), max - min)`` with ``min sign(a)`` added. Sampled as theirs:
+    ``a exp(-(t - mu)^2 / (2 sigma^2))`` summed per joint at ``t = arange(0, t_max, timestep)``. ``acts``: the
+    joints their plant's input matrix lets a torque act on (their acrobot benchmark, ``torque_limit = [0, 6]``,
+    B = diag(0, 1): the elbow only); the rows of the others are zeroed.
+    """
+    n = 2 * per_joint
+    wiggle = (t_max - (n + 1) * min_gap) / n
+    if wiggle < 0:
+        raise ParameterError(f"{n} pulses {min_gap} s apart do not fit into t_max = {t_max} s")
+    mu = []
+    for i in range(n):
+        mu.append((min_gap if i == 0 else mu[-1] + min_gap) + rng.random() * wiggle)
+    rng.shuffle(mu)
+    mu = np.reshape(mu, (2, per_joint))
+    lo_w, hi_w = float(width_range[0]), float(width_range[1])
+    sigma = lo_w + rng.random((2, per_joint)) * (hi_w - lo_w)
+    lo, hi = float(amplitude_range[0]), float(amplitude_range[1])
+    a = rng.uniform(-(hi - lo), hi - lo, size=(2, per_joint))
+    a += lo * np.sign(a)
+    t = np.arange(0, t_max, timestep)
+    values = np.zeros((2, t.size))
+    for j in range(2):
+        if acts[j]:
+            values[j] = np.sum([a[j, i] * np.exp(-np.power(t - mu[j, i], 2.0) / (2 * sigma[j, i] ** 2.0))
+                                for i in range(per_joint)], axis=0)
+    return PulseArray(values, float(timestep), tuple(map(tuple, mu)), tuple(map(tuple, sigma)), tuple(map(tuple, a)))
+
+
 @dataclass(frozen=True)
 class JointFriction:
     """double_pendulum's joint friction law on one joint, as an external torque: ``-(b qdot + cf atan(100 qdot))``.
@@ -228,3 +325,4 @@ class JointFriction:
         qd = z[2 + self.joint]
         f = -(self.damping * qd + self.coulomb * math.atan(100.0 * qd))
         return (f, 0.0) if self.joint == 0 else (0.0, f)
+

@@ -34,7 +34,8 @@ from acrobot_mj.sim.logfile import SimLog, log_columns, qualified_name, run_meta
 from acrobot_mj.sim.result import BALANCE_TOL, SimResult, Summary, final_error, summarize
 
 __all__ = ["Binding", "installed", "bound", "SimLog", "Summary", "SimResult", "simulate", "arm_of", "described",
-           "final_error", "summarize", "planned_reference", "atomic_write", "BALANCE_TOL", "MAX_STEPS"]
+           "final_error", "summarize", "planned_reference", "control_steps_of", "atomic_write", "BALANCE_TOL",
+           "MAX_STEPS"]
 
 #: Largest number of physics steps of one run (every step is logged).
 MAX_STEPS = 20_000_000
@@ -48,10 +49,18 @@ class Binding:
 
     Optional hooks: a controller with a method ``begin_step(t, z)`` has it called once per physics step, on the
     step's first callback, with the true state at the step's start (the runner marks it) -- for controllers
-    and wrappers with discrete-time state (delays, filters, sampled noise). ``perturbation(t)`` gives n external
-    joint torques [N m] (from the base; ``(f1, f2)`` on the Acrobot's shoulder and elbow) applied through
-    ``qfrc_applied`` at every call; one with ``needs_state = True`` is called as ``perturbation(t, z)`` with the
-    true state z (e.g. a friction law).
+    and wrappers with discrete-time state (delays, filters, sampled noise).
+
+    ``control_steps`` k (None: every call): the controller is called on the first callback of every k-th physics
+    step with the state at that step's start, and its torque is held over the k steps (a zero-order hold).
+
+    ``perturbation``: one object or a sequence of them, each giving n external joint torques [N m] (from the
+    base; ``(f1, f2)`` on the Acrobot's shoulder and elbow), summed into ``qfrc_applied`` at every call. By its
+    attributes: plain, ``perturbation(t)`` at every call (stage times); ``held = True``, ``perturbation(t)``
+    once per physics step at its start, held over its stages; ``needs_state = True``, ``perturbation(t, z)`` with
+    the true state at every call (e.g. a friction law); ``needs_data = True``, ``perturbation(model, data, dof)``
+    at every call after the motors' controls and the other perturbations are written (e.g. terms of the mass
+    matrix MuJoCo's model lacks, :class:`acrobot_mj.sim.actuation.MotorInertia`).
 
     Attributes:
       calls: number of callback invocations so far.
@@ -61,7 +70,8 @@ class Binding:
     """
 
     def __init__(self, model, data, controller, *, arm: Arm | AcrobotParams | None = None,
-                 check_mass_matrix: bool = False, mass_matrix_rtol: float = 1e-12, perturbation=None):
+                 check_mass_matrix: bool = False, mass_matrix_rtol: float = 1e-12, perturbation=None,
+                 control_steps: int | None = None):
         arm = None if arm is None else arm_of(arm)
         self.model, self.data, self.controller = model, data, controller
         self.handles = h = Handles.of(model, arm)
@@ -84,7 +94,11 @@ class Binding:
         self._ctrl, self._qfrc = data.ctrl, data.qfrc_applied
         self._begin_step = getattr(controller, "begin_step", None)
         self.perturbation = perturbation
-        self._stateful = bool(getattr(perturbation, "needs_state", False))
+        self._kinds = _perturbation_kinds(perturbation)
+        self._held_force = None  # the held perturbations' sum in the current step
+        self.control_steps = None if control_steps is None else int(control_steps)
+        self._steps = 0  # physics steps begun
+        self._held = (0.0, 0)  # the held controller output (control_steps)
         self.pending = None  # an exception of a call made while a model compiled, raised at the next call
 
     def state(self) -> np.ndarray:
@@ -99,21 +113,47 @@ class Binding:
             raise exc
         z = self.state()
         t = data.time
-        if self.record and self._begin_step is not None:
-            self._begin_step(t, z.copy())  # first call of a physics step: the true state at the step start
-        tau, phase = self.controller(t, z)
+        first = self.record  # the first call of a physics step: z is the true state at the step start
+        if first and self._begin_step is not None:
+            self._begin_step(t, z.copy())
+        if self.control_steps is None:
+            tau, phase = self.controller(t, z)
+        else:
+            if first:
+                if self._steps % self.control_steps == 0:
+                    tau, phase = self.controller(t, z)
+                    self._held = (tau if tau.__class__ is float else np.array(tau, dtype=float), phase)
+                self._steps += 1
+            tau, phase = self._held
         if self._one and tau.__class__ is not float:  # a user's controller may give an int or a shape-(1,) array
             tau = acrobot_torque(tau)
         self._ctrl[self._act] = tau
-        if self.perturbation is not None:
-            f = self.perturbation(t, self.state()) if self._stateful else self.perturbation(t)
-            self._qfrc[self.handles.dof] = f
+        if self._kinds:
+            self._perturb(model, data, t, first)
         self.calls += 1
         if self.record:  # a copy: a controller may return the same array at every call
             self.recorded = (tau if self._one else np.array(tau, dtype=float), phase)
             self.record = False
         if self.check_mass_matrix:
             self._check_mass_matrix(self.state()[:self._n])
+
+    def _perturb(self, model, data, t: float, first: bool) -> None:
+        """Sum the perturbations into ``qfrc_applied`` (the hooks' kinds: the class docstring)."""
+        dof = self.handles.dof
+        f = np.zeros(len(dof))
+        for kind, p in self._kinds:
+            if kind == "plain":
+                f += p(t)
+            elif kind == "state":
+                f += p(t, self.state())
+            elif kind == "held" and first:
+                self._held_force = np.array(p(t), dtype=float)
+        if self._held_force is not None:
+            f += self._held_force
+        self._qfrc[dof] = f
+        for kind, p in self._kinds:
+            if kind == "data":
+                self._qfrc[dof] += p(model, data, dof)
 
     def _check_mass_matrix(self, q) -> None:
         mujoco.mj_fullM(self.model, self.data, self._full)
@@ -128,6 +168,24 @@ class Binding:
                 f" {q.tolist()}, t = {self.data.time}; allowed {self.mass_matrix_rtol:g}. Does the simulated arm"
                 " use other parameters than the ones given for the check?"
             )
+
+
+def _perturbation_kinds(perturbation) -> tuple:
+    """``((kind, p), ...)`` of a perturbation or a sequence of them: kind "plain", "held", "state" or "data"
+    (:class:`Binding`); ``()`` for None."""
+    if perturbation is None:
+        return ()
+    items = tuple(perturbation) if isinstance(perturbation, (tuple, list)) else (perturbation,)
+    out = []
+    for p in items:
+        if not callable(p):
+            raise ParameterError(f"a perturbation must be callable, got {type(p).__name__}")
+        flags = [k for k in ("held", "needs_state", "needs_data") if getattr(p, k, False)]
+        if len(flags) > 1:
+            raise ParameterError(f"a perturbation is held, needs_state or needs_data, not {' and '.join(flags)}")
+        out.append(({"held": "held", "needs_state": "state", "needs_data": "data"}.get(flags[0], "plain")
+                    if flags else "plain", p))
+    return tuple(out)
 
 
 _bindings: dict = {}  # id(MjData) -> Binding or fastcb.CompiledBinding
@@ -160,7 +218,8 @@ def _install_dispatcher() -> None:
 
 @contextlib.contextmanager
 def installed(model, data, controller, *, arm: Arm | AcrobotParams | None = None, check_mass_matrix: bool = False,
-              compiled: bool = False, log_capacity: int = 0, perturbation=None) -> Iterator:
+              compiled: bool = False, log_capacity: int = 0, perturbation=None,
+              control_steps: int | None = None) -> Iterator:
     """Install ``controller`` as MuJoCo's control callback for ``data`` only, for the ``with`` block.
 
     ``arm`` is the arm the model is compiled from (its joint and motor names; for ``check_mass_matrix``, which
@@ -172,15 +231,17 @@ def installed(model, data, controller, *, arm: Arm | AcrobotParams | None = None
 
     With ``compiled=True`` (only for controllers that :func:`acrobot_mj.sim.fastcb.supports`), the controller runs
     as a compiled C callback that also logs ``log_capacity`` steps; yields a
-    :class:`~acrobot_mj.sim.fastcb.CompiledBinding` instead of a :class:`Binding`.
+    :class:`~acrobot_mj.sim.fastcb.CompiledBinding` instead of a :class:`Binding`. ``perturbation`` and
+    ``control_steps`` (a zero-order hold over that many physics steps): see :class:`Binding`.
     """
     if compiled:
-        if check_mass_matrix:
-            raise ParameterError("check_mass_matrix needs the Python callback (compiled=False)")
+        if check_mass_matrix or perturbation is not None or control_steps is not None:
+            raise ParameterError("check_mass_matrix, perturbation and control_steps need the Python callback"
+                                 " (compiled=False)")
         binding = CompiledBinding(model, data, controller, log_capacity=log_capacity)
     else:
         binding = Binding(model, data, controller, arm=arm, check_mass_matrix=check_mass_matrix,
-                          perturbation=perturbation)
+                          perturbation=perturbation, control_steps=control_steps)
     with bound(binding) as b:
         yield b
 
@@ -359,6 +420,7 @@ def simulate(
     damping=None,
     frictionloss=None,
     perturbation=None,
+    control_period: float | None = None,
 ) -> SimResult:
     """Run ``controller`` on an arm in MuJoCo as its control callback and log every step.
 
@@ -385,8 +447,14 @@ def simulate(
         same log.
       damping, frictionloss: viscous [N m s/rad] and Coulomb [N m] friction of the n joints (from the base) in
         the simulated arm only (a model error too), replacing its own; None keeps them.
-      perturbation: ``perturbation(t) -> n`` external joint torques [N m] (``(f1, f2)`` for the Acrobot), or
-        None; with an attribute ``needs_state = True`` it is called as ``perturbation(t, z)`` (z the true state).
+      perturbation: ``perturbation(t) -> n`` external joint torques [N m] (``(f1, f2)`` for the Acrobot), a
+        sequence of them (summed), or None; one with ``held = True`` is evaluated once per step at its start,
+        one with ``needs_state = True`` is called as ``perturbation(t, z)`` (z the true state), one with
+        ``needs_data = True`` as ``perturbation(model, data, dof)`` (:class:`Binding`).
+      control_period: the controller's sampling period [s], a whole number of timesteps: it sees the state at
+        the start of every period and its torque is held over the period (a zero-order hold, as a motor driver
+        running at 1 / control_period); None (the default): the continuous-time law, called at every integrator
+        stage as the paper's ODE has it.
 
     Raises:
       ParameterError: bad arguments (one line).
@@ -400,6 +468,7 @@ def simulate(
         raise ParameterError(f"duration ({duration} s) must be at least one timestep ({timestep} s)")
     if abs(steps * timestep - duration) > 1e-9 * max(1.0, duration):
         raise ParameterError(f"duration ({duration} s) must be a whole number of timesteps ({timestep} s)")
+    control_steps = control_steps_of(control_period, timestep)
     controller = as_controller(controller)
     arm, simulated = _arms(controller, arm, model_error, simulated_arm)
     simulated = with_losses(simulated, damping=damping, frictionloss=frictionloss)
@@ -420,9 +489,10 @@ def simulate(
     h.set_state(model, data, z0)  # runs mj_forward before any controller is installed
     controller.reset()
     if compiled is None:
-        compiled = supports(controller) and not check_mass_matrix and perturbation is None
-    elif compiled and perturbation is not None:
-        raise ParameterError("perturbation needs the Python callback (compiled=False)")
+        compiled = (supports(controller) and not check_mass_matrix and perturbation is None
+                    and control_steps is None)
+    elif compiled and (perturbation is not None or control_steps is not None):
+        raise ParameterError("perturbation and control_period need the Python callback (compiled=False)")
     bar = None
     if progress:
         from tqdm import tqdm
@@ -437,18 +507,45 @@ def simulate(
                 checks, mm_err = 0, 0.0
             else:
                 t, z, tau, phase, calls, checks, mm_err = _run_python(
-                    model, data, h, simulated, controller, steps, timestep, check_mass_matrix, bar, perturbation)
+                    model, data, h, simulated, controller, steps, timestep, check_mass_matrix, bar, perturbation,
+                    control_steps)
     finally:
         if bar is not None:
             bar.close()
 
     tau_cmd, tau = tau, applied_torque(model, h.actuators, tau)
     meta = run_metadata(controller, arm=arm, simulated_arm=simulated, timestep=timestep, integrator=integrator,
-                        duration=duration, initial_state=z0,
-                        **({} if perturbation is None else {"perturbation": qualified_name(perturbation)}))
+                        duration=duration, initial_state=z0, control_period=control_period_of(control_steps, timestep),
+                        **({} if perturbation is None else {"perturbation": _perturbation_names(perturbation)}))
     log = SimLog(t, z, tau, phase, planned_reference(controller, t, nu), phases_of(controller),
                  log_columns(n, arm.active), meta, tau_cmd)
     return SimResult(log, summarize(log, controller, balance_tol=balance_tol), arm, simulated, calls, checks, mm_err)
+
+
+def control_steps_of(control_period, timestep: float) -> int | None:
+    """A control period [s] as a whole number of physics steps of ``timestep`` [s] (None stays None).
+
+    Raises:
+      ParameterError: a period that is not positive or not a whole number of timesteps.
+    """
+    if control_period is None:
+        return None
+    period = positive_number("control_period", control_period)
+    k = int(round(period / timestep))
+    if k < 1 or abs(k * timestep - period) > 1e-9 * period:
+        raise ParameterError(f"control_period ({period} s) must be a whole number of timesteps ({timestep} s), or"
+                             " None for a controller called at every integrator stage")
+    return k
+
+
+def control_period_of(control_steps: int | None, timestep: float) -> float | None:
+    """The control period [s] of ``control_steps`` physics steps (None: every stage), as logs record it."""
+    return None if control_steps is None else control_steps * float(timestep)
+
+
+def _perturbation_names(perturbation) -> str:
+    items = perturbation if isinstance(perturbation, (tuple, list)) else (perturbation,)
+    return " + ".join(qualified_name(p) for p in items)
 
 
 def planned_reference(controller, t: np.ndarray, nu: int) -> np.ndarray:
@@ -475,7 +572,8 @@ def divergence_error(data, t_last: float, i: int, n: int, reason: str):
     )
 
 
-def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix, bar, perturbation):
+def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix, bar, perturbation,
+                control_steps=None):
     """The runner with the Python callback (:class:`Binding`): one mj_step per logged step."""
     k, nu = len(h.qpos), len(h.actuators)
     t = np.empty(n + 1)
@@ -491,7 +589,7 @@ def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix,
     qa, da = (slice(None), slice(None)) if whole else (h.qpos, h.dof)  # views are faster than index arrays
     qpos, qvel = data.qpos, data.qvel
     with installed(model, data, controller, arm=arm, check_mass_matrix=check_mass_matrix,
-                   perturbation=perturbation) as b:
+                   perturbation=perturbation, control_steps=control_steps) as b:
         z[0, q], z[0, v] = qpos[qa], qvel[da]
         for i in range(n):
             t[i] = data.time

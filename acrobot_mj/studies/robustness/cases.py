@@ -21,7 +21,8 @@ import numpy as np
 from acrobot_mj.arm import paper_model
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
-from acrobot_mj.studies.robustness.setup import DAMPING_SCALE, DEFAULT_SETUP, MODEL_VARIABLES, TORQUE_SCALE, Setup
+from acrobot_mj.studies.robustness.setup import (DAMPING_SCALE, DEFAULT_SETUP, MODEL_VARIABLES, MOTOR_INERTIA_RANGE,
+                                                 THEIR_MODEL_VARIABLES, TORQUE_SCALE, Setup)
 
 __all__ = ["CONTROLLER_NAMES", "Category", "CATEGORIES", "category_named", "equivalent_arm", "model_variation", "levels", "Case",
            "cases"]
@@ -107,10 +108,13 @@ def model_variation(variable: str, value: float, base: AcrobotParams = PAPER):
     * J2: the pivot inertia J2 + m2 l2^2 of link 2: a, c += (f - 1) I2;
 
     and the absolute value for b1, b2 (viscous damping [N m s/rad]) and c1, c2 (Coulomb friction [N m]) of the
-    shoulder and the elbow in the simulated arm.
+    shoulder and the elbow in the simulated arm. Ir (their motor inertia, not a property of the arm: a
+    :class:`~acrobot_mj.sim.actuation.MotorInertia` of the run) leaves the arm as it is.
     """
-    if variable not in MODEL_VARIABLES:
-        raise ParameterError(f"unknown model variable {variable!r}; allowed: {list(MODEL_VARIABLES)}")
+    if variable not in THEIR_MODEL_VARIABLES:
+        raise ParameterError(f"unknown model variable {variable!r}; allowed: {list(THEIR_MODEL_VARIABLES)}")
+    if variable == "Ir":
+        return base, (0.0, 0.0), (0.0, 0.0)
     if variable in ("b1", "b2", "c1", "c2"):
         v = float(value)
         pair = (v, 0.0) if variable.endswith("1") else (0.0, v)
@@ -143,6 +147,8 @@ def levels(category: str, n: int = 21, *, variable: str | None = None, setup: Se
     cat = category_named(category)
     s = DEFAULT_SETUP if setup is None else setup
     if category == "model":
+        if variable == "Ir":
+            return np.linspace(*MOTOR_INERTIA_RANGE, n)
         if variable in ("b1", "b2"):
             return np.linspace(*DP_DAMPING_RANGE, n) if s.unscaled else np.linspace(0.0, 0.1 * s.damping_scale, n)
         if variable in ("c1", "c2"):
@@ -191,7 +197,7 @@ def cases(category: str, *, n_levels: int = 21, reps: int | None = None, profile
     root = np.random.SeedSequence((int(seed), index))
     out: list[Case] = []
     if category == "model":
-        for variable in MODEL_VARIABLES:
+        for variable in (DEFAULT_SETUP if setup is None else setup).model_variables:
             for i, v in enumerate(levels(category, n_levels, variable=variable, setup=setup)):
                 out.append(Case(category, variable, i, float(v), 0, ()))
         return out

@@ -11,13 +11,14 @@ from typing import Callable
 import numpy as np
 
 from acrobot_mj.controllers.paper import PAPER_ALPHA
-from acrobot_mj.sim.disturb import Disturbed, JointFriction, random_pulses
+from acrobot_mj.sim.actuation import MotorInertia
+from acrobot_mj.sim.disturb import Disturbed, JointFriction, random_pulses, their_pulses
 from acrobot_mj.errors import AcrobotError, ControllerError, ParameterError
 from acrobot_mj.arm.params import AcrobotParams
 from acrobot_mj.studies.spec import ROBUST2_OPTIONS, build, parse_options
 from acrobot_mj.studies.parallel import cores, run_tasks
 from acrobot_mj.controllers.protocol import as_controller
-from acrobot_mj.studies.robustness.setup import DEFAULT_SETUP, Setup
+from acrobot_mj.studies.robustness.setup import DEFAULT_SETUP, GEAR_RATIO, Setup
 from acrobot_mj.studies.robustness.cases import CATEGORIES, CONTROLLER_NAMES, Case, cases, category_named, model_variation
 from acrobot_mj.studies.robustness.scores import DP_EPS, BenchmarkResult, final_within, score_category
 
@@ -39,7 +40,12 @@ def delay_steps(delay: float, timestep: float, *, unscaled: bool = False) -> int
 def disturbed_run(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP,
                   setup: Setup | None = None):
     """Simulate ``controller`` (built for ``setup.arm``) under the disturbance of ``case`` on the arm of ``setup``
-    (default :data:`DEFAULT_SETUP`); returns the :class:`~acrobot_mj.sim.runner.SimResult`."""
+    (default :data:`DEFAULT_SETUP`) by the setup's protocol; returns the :class:`~acrobot_mj.sim.runner.SimResult`.
+
+    Protocol ``"double_pendulum"``: the controller once per step, held (``control_period = timestep``), always
+    wrapped in their step (:class:`~acrobot_mj.sim.disturb.Disturbed` with their draws); pulses by
+    :func:`~acrobot_mj.sim.disturb.their_pulses` on the elbow; Ir by
+    :class:`~acrobot_mj.sim.actuation.MotorInertia`."""
     from acrobot_mj.sim.runner import simulate  # CLI start-up: the bench parser reads studies.bench, which imports this module; mujoco loads when it runs
 
     controller = as_controller(controller)
@@ -48,7 +54,9 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
     kw: dict = {}
     perturbation = None
     seed = np.random.SeedSequence(case.seed) if case.seed else None
-    if case.category == "model" and case.variable in ("b1", "b2", "c1", "c2"):
+    if case.category == "model" and case.variable == "Ir":
+        perturbation = MotorInertia(case.value, GEAR_RATIO)
+    elif case.category == "model" and case.variable in ("b1", "b2", "c1", "c2"):
         j = int(case.variable[1]) - 1
         if s.unscaled:  # their friction law, signed levels; the MuJoCo joint's own value is 0 for that joint
             b, cf = (case.value, 0.0) if case.variable[0] == "b" else (0.0, case.value)
@@ -70,16 +78,21 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
     elif case.category == "delay":
         kw["delay_steps"] = delay_steps(case.value, timestep, unscaled=s.unscaled)
     elif case.category == "perturbation":
-        perturbation = random_pulses(np.random.default_rng(seed), t_max=duration,
-                                     amplitude_range=(0.5 * s.torque_scale, 5.0 * s.torque_scale))
+        amplitudes = (0.5 * s.torque_scale, 5.0 * s.torque_scale)
+        rng = np.random.default_rng(seed)
+        perturbation = (their_pulses(rng, t_max=duration, timestep=timestep, amplitude_range=amplitudes)
+                        if s.theirs else random_pulses(rng, t_max=duration, amplitude_range=amplitudes))
     if s.torque_limit is not None:
         kw["torque_limit"] = s.torque_limit
-    # without a signal disturbance the wrapper would pass every call through unchanged: the plain run is the same
-    # run, and the paper's controllers then run as the compiled callback (the same numbers)
-    wrapped = Disturbed(controller, seed=seed, **kw) if kw else controller
+    if s.theirs:
+        wrapped = Disturbed(controller, seed=seed, protocol="double_pendulum", **kw)
+    else:  # without a signal disturbance the wrapper would pass every call through unchanged: the plain run is the
+        # same run, and the paper's controllers then run as the compiled callback (the same numbers)
+        wrapped = Disturbed(controller, seed=seed, **kw) if kw else controller
     own = isinstance(getattr(controller, "params", None), AcrobotParams)
     return simulate(wrapped, None if own else s.params, model_error=arm, duration=duration,
-                    timestep=timestep, damping=damping, frictionloss=friction, perturbation=perturbation)
+                    timestep=timestep, damping=damping, frictionloss=friction, perturbation=perturbation,
+                    control_period=timestep if s.theirs else None)
 
 
 def nominal_run(controller, *, duration: float = DURATION, timestep: float = TIMESTEP, setup: Setup | None = None):

@@ -16,8 +16,18 @@ arm's. Scaled (the default), the torque and damping scales are this arm's (its l
 theirs); ``unscaled=True`` takes their levels exactly: torque-noise sigma 0 ... 1.1 N m, pulses 0.5 ... 5 N m,
 damping b1, b2 in -0.1 ... 0.1 N m s/rad and Coulomb friction cf1, cf2 in -0.2 ... 0.2 N m applied with their
 friction law ``-(b qdot + cf atan(100 qdot))`` (:class:`acrobot_mj.sim.disturb.JointFriction`), and the delay
-truncated to whole steps as theirs. Their model category also varies the motor inertia Ir (0 ... 1e-4 kg m^2,
-21 runs); an arm here has no motor inertia, so the model score is over the other 9 x 21 runs.
+truncated to whole steps as theirs; the model category then also varies their motor inertia Ir (0 ... 1e-4
+kg m^2 with their gear ratio 6, :class:`acrobot_mj.sim.actuation.MotorInertia`): 10 x 21 runs as theirs. Scaled,
+the arm has no motor model and the category is 9 x 21 runs.
+
+The protocol of a run (:data:`PROTOCOLS`), which ``protocol=`` chooses and every result records:
+
+* ``"double_pendulum"`` (the default when unscaled, and of ``acrobot-mj score``): their simulator's step exactly
+  -- the controller called once per physics step with the (delayed, noisy) measurement and its torque held over
+  the step's four RK4 stages, their random draws, their pulses sampled on the step grid, held, and acting only
+  where their plant's input matrix does (diag(0, 1): the elbow);
+* ``"acrobot-mj"`` (the default when scaled): the controller at every RK4 stage (the paper's continuous-time
+  law), pulses on both joints evaluated at the stage times (``qfrc_applied``), noise drawn only where it is on.
 """
 
 from __future__ import annotations
@@ -30,8 +40,10 @@ from acrobot_mj.errors import ParameterError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.arm.builtin import DEFAULT, arm_from, ARMS
 from acrobot_mj.arm.double_pendulum import benchmark_arm
+from acrobot_mj.sim.disturb import PROTOCOLS
 
-__all__ = ["TORQUE_SCALE", "TIME_SCALE", "DAMPING_SCALE", "MODEL_VARIABLES", "scales", "Setup", "DEFAULT_SETUP"]
+__all__ = ["TORQUE_SCALE", "TIME_SCALE", "DAMPING_SCALE", "MODEL_VARIABLES", "THEIR_MODEL_VARIABLES", "PROTOCOLS",
+           "MOTOR_INERTIA_RANGE", "GEAR_RATIO", "scales", "Setup", "DEFAULT_SETUP"]
 
 
 def _dp_params() -> AcrobotParams:
@@ -57,8 +69,13 @@ def scales(params: AcrobotParams) -> tuple[float, float, float]:
 #: 24.5 / 3.8235 = 6.408; the time scale, sqrt of the ratio of the arm lengths L1 + L2, sqrt(3.0 / 0.5) = 2.449;
 #: the damping scale (a torque per angular velocity), their product 15.70 [-]
 TORQUE_SCALE, TIME_SCALE, DAMPING_SCALE = scales(PAPER)
-#: the variables of the model category, in their order (m1r1, I1, m2r2, m2, I2, b1, cf1, b2, cf2; no motor inertia)
+#: the variables of the model category (their m1r1, I1, m2r2, m2, I2, b1, cf1, b2, cf2; no motor inertia)
 MODEL_VARIABLES = ("m1l1", "J1", "m2l2", "m2", "J2", "b1", "c1", "b2", "c2")
+#: the variables of the unscaled model category: theirs, with the motor inertia Ir first as their benchmark has it
+THEIR_MODEL_VARIABLES = ("Ir",) + MODEL_VARIABLES
+#: their motor inertia levels Ir [kg m^2] (``np.linspace(0, 1e-4, 21)``) and gear ratio gr [-]
+MOTOR_INERTIA_RANGE = (0.0, 1e-4)
+GEAR_RATIO = 6.0
 
 
 @dataclass(frozen=True)
@@ -69,6 +86,7 @@ class Setup:
       arm: the two-link Acrobot (:class:`~acrobot_mj.arm.description.Arm`, passive shoulder, active elbow) the
         controllers are built for and the nominal simulated arm.
       unscaled: their levels exactly (True), or torques and damping scaled to this arm (False).
+      protocol: ``"double_pendulum"`` or ``"acrobot-mj"`` (the module docstring); None: theirs when unscaled.
 
     Derived: :attr:`params` (the arm as :class:`AcrobotParams`, without its torque limit, damping and friction),
     :attr:`torque_limit` (the elbow's [N m] or None), :attr:`damping` and :attr:`friction` (nominal, per joint),
@@ -77,19 +95,26 @@ class Setup:
 
     arm: object
     unscaled: bool = False
+    protocol: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.protocol is None:
+            object.__setattr__(self, "protocol", "double_pendulum" if self.unscaled else "acrobot-mj")
+        if self.protocol not in PROTOCOLS:
+            raise ParameterError(f"unknown protocol {self.protocol!r}; allowed: {', '.join(PROTOCOLS)}")
 
     @classmethod
-    def of(cls, arm=None, *, unscaled: bool = False) -> "Setup":
+    def of(cls, arm=None, *, unscaled: bool = False, protocol: str | None = None) -> "Setup":
         """The setup of ``arm``: an Arm, a built-in arm's name or a TOML path (default the paper's).
 
         Raises:
-          ParameterError: an unknown arm, or one that is not a two-link Acrobot.
+          ParameterError: an unknown arm or protocol, or an arm that is not a two-link Acrobot.
         """
         the_arm = arm_from(DEFAULT if arm is None else arm)
         if the_arm.joints != ("passive", "active"):
             raise ParameterError(f"the robustness benchmark runs a two-link Acrobot (joints passive-active); arm"
                                  f" {the_arm.name!r} has joints {'-'.join(the_arm.joints)}")
-        setup = cls(the_arm, bool(unscaled))
+        setup = cls(the_arm, bool(unscaled), protocol)
         setup.params  # noqa: B018 - validates the arm as AcrobotParams
         return setup
 
@@ -110,6 +135,16 @@ class Setup:
         return tuple(float(k.friction) for k in self.arm.links)
 
     @property
+    def theirs(self) -> bool:
+        """Whether runs follow their simulator's step (protocol ``"double_pendulum"``)."""
+        return self.protocol == "double_pendulum"
+
+    @property
+    def model_variables(self) -> tuple:
+        """The varied quantities of the model category: with Ir when unscaled (:data:`THEIR_MODEL_VARIABLES`)."""
+        return THEIR_MODEL_VARIABLES if self.unscaled else MODEL_VARIABLES
+
+    @property
     def torque_scale(self) -> float:
         return 1.0 if self.unscaled else scales(self.params)[0]
 
@@ -119,9 +154,12 @@ class Setup:
 
     def settings(self) -> dict:
         """What a result records of this setup beyond the paper arm's scaled benchmark."""
-        return {"arm": self.arm.name, "unscaled": self.unscaled, "torque_limit": self.torque_limit,
+        return {"arm": self.arm.name, "unscaled": self.unscaled, "protocol": self.protocol,
+                "control": "once per step, held over its RK4 stages" if self.theirs else "at every RK4 stage",
+                "pulses_act_on": "the elbow (their input matrix diag(0, 1))" if self.theirs else "both joints",
+                "torque_limit": self.torque_limit,
                 "delay": "int(delay / dt) steps" if self.unscaled else "round(delay / dt) steps",
-                "model_variables": list(MODEL_VARIABLES)}
+                "model_variables": list(self.model_variables)}
 
 
 def _default_setup() -> Setup:
