@@ -436,6 +436,15 @@ def add_initial_state_arg(p: argparse.ArgumentParser) -> None:
                    " q = 0 upright (default: hanging at rest, q = (pi, 0, ...), the paper's (22))")
 
 
+def add_control_period_arg(p: argparse.ArgumentParser) -> None:
+    """--control-period SECONDS: a zero-order hold of the controller (default: called at every RK4 stage)."""
+    p.add_argument("--control-period", metavar="SECONDS", type=float_arg, default=None,
+                   help="the controller's sampling period [s], a whole number of timesteps: it sees the state once"
+                   " per period and its torque is held (a motor driver at 1/SECONDS Hz; the double_pendulum"
+                   " benchmark holds it over each 2 ms step). Default: the continuous-time law, called at every"
+                   " RK4 stage")
+
+
 def _state(text: str) -> tuple:
     try:
         z = tuple(float(x) for x in text.split(","))

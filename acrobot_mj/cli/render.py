@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import (float_arg, int_in, add_controller_arg, add_initial_state_arg, add_param_args,
-                                    add_plan_arg, add_trajectory_args)
+from acrobot_mj.cli._common import (float_arg, int_in, add_control_period_arg, add_controller_arg, add_initial_state_arg,
+                                    add_param_args, add_plan_arg, add_trajectory_args)
 from acrobot_mj.viz.options import CAMERA, FPS, HEIGHT, MAX_SIZE, MIN_SIZE, WIDTH
 
 
@@ -30,4 +30,5 @@ def register(sub) -> None:
     add_plan_arg(p)
     add_controller_arg(p)
     add_initial_state_arg(p)
+    add_control_period_arg(p)
     p.set_defaults(handler="render")  # acrobot_mj.cli.run.render runs it

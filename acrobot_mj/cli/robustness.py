@@ -5,6 +5,7 @@ from __future__ import annotations
 from acrobot_mj.cli._common import SEED_MAX, int_in, add_format_arg, add_scheduler_arg
 from acrobot_mj.studies.parallel import cores
 from acrobot_mj.studies.robustness.cases import CATEGORIES, CONTROLLER_NAMES
+from acrobot_mj.studies.robustness.setup import PROTOCOLS
 from acrobot_mj.studies.spec_names import ROBUST2_OPTIONS
 
 
@@ -35,8 +36,13 @@ def register(sub) -> None:
                    " paper's arm)")
     p.add_argument("--unscaled", action="store_true",
                    help="double_pendulum's levels exactly (torque noise 0-1.1 N m, pulses 0.5-5 N m, damping -0.1-0.1"
-                   " N m s/rad and friction -0.2-0.2 N m with their friction law, delay truncated to whole steps)"
-                   " instead of levels scaled to the arm's gravity torque")
+                   " N m s/rad and friction -0.2-0.2 N m with their friction law, delay truncated to whole steps,"
+                   " and their motor inertia Ir: 210 model runs) instead of levels scaled to the arm's gravity torque")
+    p.add_argument("--protocol", choices=PROTOCOLS, default=None,
+                   help="how a run steps: 'double_pendulum' = their simulator (the controller once per step, its"
+                   " torque held over the step's RK4 stages, pulses only on the elbow as their input matrix has"
+                   " it); 'acrobot-mj' = the controller at every RK4 stage, pulses on both joints at the stage"
+                   " times. Default: double_pendulum with --unscaled, else acrobot-mj")
     p.add_argument("--categories", nargs="+", default=list(CATEGORIES), metavar="NAME",
                    help=f"categories to run, of {', '.join(CATEGORIES)} (default: all)")
     p.add_argument("--levels", type=int_in(2, MAX_LEVELS), default=21,

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import (float_arg, add_controller_arg, add_initial_state_arg, add_param_args, add_plan_arg,
-                                    add_trajectory_args)
+from acrobot_mj.cli._common import (float_arg, add_control_period_arg, add_controller_arg, add_initial_state_arg,
+                                    add_param_args, add_plan_arg, add_trajectory_args)
 
 
 def register(sub) -> None:
@@ -21,4 +21,5 @@ def register(sub) -> None:
     add_plan_arg(p)
     add_controller_arg(p)
     add_initial_state_arg(p)
+    add_control_period_arg(p)
     p.set_defaults(handler="simulate")  # acrobot_mj.cli.run.simulate runs it

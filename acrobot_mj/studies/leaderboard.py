@@ -141,9 +141,10 @@ def score_runs(specs, *, arm=None, duration: float = DURATION, timestep: float =
     """Run each controller spec of :mod:`acrobot_mj.studies.spec`, built for ``arm`` (a built-in name, a TOML
     path or an Arm; default the paper's), for ``duration`` [s] at ``timestep`` [s] from hanging at rest on that arm
     (:func:`acrobot_mj.studies.robustness.runs.nominal_run`: its damping and friction, and its elbow torque limit clipping
-    the applied torque, as their simulator does); returns
-    spec -> ``{"label", "criteria", "score", "peak_torque"}``. A run that diverges scores 0 (criteria None)."""
-    setup = Setup.of(arm)
+    the applied torque) by their simulator's step (protocol ``"double_pendulum"``: the controller once per step, its
+    torque held over the step); returns spec -> ``{"label", "criteria", "score", "peak_torque"}``. A run that
+    diverges scores 0 (criteria None)."""
+    setup = Setup.of(arm, protocol="double_pendulum")
     built = {}
     for spec in specs:  # every controller is built (and checked) before the first run
         built[spec] = make(spec, arm=setup.arm)

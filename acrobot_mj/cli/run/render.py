@@ -30,13 +30,14 @@ def run(args) -> int:
     named = args.controller or f"p = ({args.p1:g}, {args.p2:g}, {args.p3:g})"  # the title of a run without a plan
     if arm is not None:
         result = simulate(controller, arm, initial_state=initial_state_from(args, 2 * arm.n), duration=args.duration,
-                          progress=show_progress(args))
+                          progress=show_progress(args), control_period=args.control_period)
         title = plan_title(controller) if hasattr(controller, "plan") else named
         look = {"arm": arm, "title": title}
     else:
         params = params_from(args)
         result = simulate(controller, params, model_error=model_error_from(args, params),
-                          initial_state=initial_state_from(args, 4), duration=args.duration, progress=show_progress(args))
+                          initial_state=initial_state_from(args, 4), duration=args.duration, progress=show_progress(args),
+                          control_period=args.control_period)
         look = {"params": result.simulated_arm.to_params(inertial_only=True), "title": named}
     stills = {}
     if args.stills is not None:

@@ -29,7 +29,7 @@ def run(args) -> int:
     cats = list(dict.fromkeys(args.categories))
     for c in cats:
         category_named(c)
-    setup = Setup.of(args.arm, unscaled=args.unscaled)
+    setup = Setup.of(args.arm, unscaled=args.unscaled, protocol=args.protocol)
     arm = None if args.arm is None else setup.arm
     factories = {n: ControllerFactory(n, arm) for n in names}
     for f in factories.values():

@@ -34,7 +34,8 @@ def run(args) -> int:
         print_json({"arm": setup.arm.name, "torque_limit": setup.torque_limit, "controllers": results})
         return 0
     limit = "none" if setup.torque_limit is None else f"{setup.torque_limit:g} N m"
-    print(f"arm: {setup.arm.name}; elbow torque limit: {limit}; 10 s at 2 ms from hanging at rest")
+    print(f"arm: {setup.arm.name}; elbow torque limit: {limit}; 10 s at 2 ms from hanging at rest, by their"
+          " simulator's step (the controller once per step, its torque held over the step)")
     print("| controller | success | swing-up time [s] | energy [J] | torque cost | smoothness [N m] | velocity cost"
           " | max torque [N m] | score v2 |")
     print("|---" * 9 + "|")

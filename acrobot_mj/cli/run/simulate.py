@@ -21,7 +21,8 @@ def run(args) -> int:
     else:
         model_error, links = None, arm.n
     result = simulate(controller, arm, model_error=model_error, initial_state=initial_state_from(args, 2 * links),
-                      duration=args.duration, timestep=args.timestep, progress=show_progress(args))
+                      duration=args.duration, timestep=args.timestep, progress=show_progress(args),
+                      control_period=args.control_period)
     plan = controller.plan if isinstance(controller, PlannedController) else None
     if args.save:
         result.log.save(args.save)
