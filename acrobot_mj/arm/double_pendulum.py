@@ -26,12 +26,15 @@ Conventions, theirs -> ours (:func:`arm_from_parameters`, :func:`state_from_thei
 * **damping** ``b_j`` [N m s/rad] is our viscous ``damping``; **Coulomb friction** ``cf_j`` (their smooth
   ``cf atan(100 qd)``) and the **motor inertia** ``Ir`` with gear ratio ``gr`` (the matrix
   ``Ir [[gr^2 + 1, -gr], [-gr, gr^2]]`` added to M: no link inertia or MuJoCo armature gives its off-diagonal
-  ``-gr Ir``) are not modelled: :func:`arm_from_parameters` refuses nonzero ones. Their benchmarks' nominal arm
+  ``-gr Ir``) are not properties of an :class:`Arm`: :func:`arm_from_parameters` refuses nonzero ones, and a run
+  adds them as forces (:class:`acrobot_mj.sim.disturb.JointFriction`,
+  :class:`acrobot_mj.sim.actuation.MotorInertia`, as the unscaled benchmark does). Their benchmarks' nominal arm
   sets all three to zero (``leaderboard/acrobot/simulation_v2/sim_parameters.py`` and
   ``robustness_v2/sim_parameters.py``: ``set_motor_inertia(0.0)``, ``set_damping([0, 0])``, ``set_cfric([0, 0])``,
   ``set_torque_limit([0.0, 6.0])``), which is :data:`BENCHMARK_NOMINAL`.
-* **torque limit**: their ``tl = [0, 6]`` makes the shoulder passive and limits the elbow to 6 N m; their
-  simulator clips the commanded torque to it (``Simulator.step``, ``np.clip``), as MuJoCo's ``ctrlrange`` does.
+* **torque limit**: their ``tl = [0, 6]`` makes the shoulder passive (their plant's input matrix B = diag(0, 1))
+  and limits the elbow to 6 N m; their simulator clips the torque to it after the torque noise
+  (``Simulator.get_real_applied_u``, ``np.clip``), as MuJoCo's ``ctrlrange`` does.
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@ Followed source (dfki-ric-underactuated-lab/double_pendulum): ``src/python/doubl
 @ 03b4df75 (``get_swingup_time`` with ``method="height", height=0.9, has_to_stay=True``, ``get_max_tau``,
 ``get_energy``, ``get_integrated_torque``, ``get_torque_cost``, ``get_tau_smoothness``, ``get_velocity_cost`` and
 the ``score_version="v2"`` branch of ``leaderboard_scores``). The v2 weights and normalisers are those of
-``leaderboard/pendubot/simulation_v2/create_leaderboard.py`` @ 699c9349 (the acrobot's own file was not
-available at the commits read); the acrobot page ``real_ai_gym_leaderboard: leaderboards/acrobot_simulation_performance_leaderboard_v2.md``
+``leaderboard/acrobot/simulation_v2/create_leaderboard.py`` @ 03b4df75 and @ 699c9349 (the same as the
+pendubot's file); the acrobot page ``real_ai_gym_leaderboard: leaderboards/acrobot_simulation_performance_leaderboard_v2.md``
 @ 0bd91b13 lists the same normalisers, and the published acrobot ``scores.csv`` files are reproduced from their
 criteria by :func:`score_v2` (``tests/test_leaderboard.py``). Notes: ``docs/research/baselines.md`` section 2.1.
 

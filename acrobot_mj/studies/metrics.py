@@ -4,7 +4,7 @@ Every metric takes a :class:`~acrobot_mj.sim.runner.SimLog` (samples k = 0..N-1 
 applied from t_k on; only the elbow is actuated) and is defined in its docstring. The double_pendulum benchmark's
 score follows dfki-ric-underactuated-lab/double_pendulum ``src/python/double_pendulum/analysis/leaderboard.py``
 (``leaderboard_scores``, score version "v2", and ``get_swingup_time`` with method "height"), with the acrobot
-v2 leaderboard's weights and normalisers (``leaderboard/pendubot/simulation_v2/calculate_leaderboard_score.py``
+v2 leaderboard's weights and normalisers (``leaderboard/acrobot/simulation_v2/create_leaderboard.py``
 and ``real_ai_gym_leaderboard: leaderboards/acrobot_simulation_performance_leaderboard_v2.md``); see
 ``docs/research/baselines.md``.
 """
