@@ -45,7 +45,10 @@ def run(args) -> int:
         best = max(results, key=lambda n: results[n].overall)
         print(f"{len(results)} controller{'s' * (len(results) > 1)}, {len(cats)} categor{'ies' if len(cats) > 1 else 'y'}"
               f" of {args.levels} levels; highest overall score:"
-              f" {best} ({number(results[best].overall, 3)} of 1)\n")
+              f" {best} ({number(results[best].overall, 3)} of 1)")
+        print(f"protocol {setup.protocol}: " + ("their simulator's step (the controller once per step, its torque held;"
+              " pulses on the elbow only)\n" if setup.theirs else "the controller at every RK4 stage, pulses on"
+              " both joints at the stage times\n"))
         print(score_table(results))
         for k, v in paths.items():
             print(f"wrote {v}")

@@ -166,7 +166,7 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
     out = {}
     settings = {"n_levels": n_levels, "reps": reps, "profiles": profiles, "seed": seed, "duration_s": duration,
                 "timestep_s": timestep, "torque_scale": s.torque_scale, "damping_scale": s.damping_scale,
-                "success_eps": list(DP_EPS), "strict_box": list(PAPER_ALPHA)}
+                "success_eps": list(DP_EPS), "strict_box": list(PAPER_ALPHA), "protocol": s.protocol}
     if s != DEFAULT_SETUP:
         settings.update(s.settings())
     pos = 0
