@@ -163,11 +163,11 @@ def test_their_pulses_leave_the_shoulder_alone_and_ours_push_it():
 
 def test_cli_robustness_protocol(main_cli):
     code, out, err = main_cli("robustness", "--arm", "double-pendulum-c1", "--unscaled", "--controllers", "spong:6",
-                              "--categories", "model", "--levels", "2", "--jobs", "1", "--json", "--no-progress")
+                              "--categories", "delay", "--levels", "2", "--jobs", "1", "--json", "--no-progress")
     assert code == 0, err
     res = json.loads(out)
     st = res["settings"]
-    assert st["protocol"] == "double_pendulum" and st["model_variables"][0] == "Ir"
-    assert res["controllers"]["spong:6"]["categories"]["model"]["runs"] == 20
+    assert st["protocol"] == "double_pendulum" and st["model_variables"][0] == "Ir" and len(st["model_variables"]) == 10
+    assert res["controllers"]["spong:6"]["categories"]["delay"]["runs"] == 2
     code, out, err = main_cli("robustness", "--protocol", "theirs", "--no-progress")
     assert code == 2 and "\n" not in err.strip() and "protocol" in err

@@ -94,9 +94,12 @@ class SimResult:
         return out
 
     def as_dict(self) -> dict:
-        """:meth:`Summary.as_dict` with ``arm`` (the name of the controller's arm), ``model_error``, and for a
+        """:meth:`Summary.as_dict` with ``arm`` (the name of the controller's arm), ``timestep`` and
+        ``control_period`` [s] (None: the controller at every integrator stage), ``model_error``, and for a
         two-link Acrobot ``params`` and ``simulated_params`` (their AcrobotParams)."""
-        out = {**self.summary.as_dict(), "arm": self.arm.name}
+        meta = self.log.meta
+        out = {**self.summary.as_dict(), "arm": self.arm.name, "timestep": meta.get("timestep"),
+               "control_period": meta.get("control_period")}
         if _is_acrobot(self.arm):
             out["params"] = self.arm.to_params(inertial_only=True).as_dict()
         out["model_error"] = self.model_error
