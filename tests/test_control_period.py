@@ -9,6 +9,7 @@ import pytest
 
 from acrobot_mj import ParameterError
 from acrobot_mj.sim.runner import simulate
+from test_readme import marked_block
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "control-period"
@@ -73,17 +74,11 @@ def test_a_period_that_is_not_a_whole_number_of_positive_steps_is_refused_in_one
     assert "\n" not in str(exc.value)
 
 
-def _block(text: str, name: str) -> str:
-    start, end = f"<!-- {name}:start -->\n", f"<!-- {name}:end -->"
-    assert text.count(start) == 1 and text.count(end) == 1
-    return text.split(start, 1)[1].split(end, 1)[0]
-
-
 def test_the_committed_tables_are_the_scripts_markdown_of_the_committed_json():
     doc = json.loads((OUT / "control-period.json").read_text())
     table = cp.markdown(doc)
     assert (OUT / "control-period.md").read_text() == table
-    assert _block(PAGE.read_text(), "control-period") == table
+    assert marked_block(PAGE, "control-period") == table
     assert (OUT / "control-period.png").stat().st_size > 10_000
     # the JSON holds every run the script defines, at its settings
     assert {cp.key(r) for r in doc["runs"]} == {(a, lab, p, s) for a, lab, _, p, s in cp.tasks()}
