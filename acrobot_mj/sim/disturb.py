@@ -17,8 +17,9 @@ Two protocols (:data:`PROTOCOLS`):
   the torque response is skipped at k = 1; with every disturbance at zero the wrapper passes every call through
   unchanged (a run then equals the plain run exactly).
 * ``"double_pendulum"``: their ``Simulator.controller_step`` exactly, for a controller called once per step:
-  every step draws four measurement and two torque normals (``normal(x, sigmas)``, sigma 0 where nothing is
-  disturbed), and the response ``u_last + k (u - u_last)`` is computed at every k.
+  every step draws four measurement, two torque and four process-noise normals (``normal(x, sigmas)``, sigma 0
+  where nothing is disturbed; their benchmark's process noise is always 0), and the response
+  ``u_last + k (u - u_last)`` is computed at every k.
 
 Their pulses (:func:`their_pulses`) are sampled on the step grid and held over each step, and act only where
 their plant's input matrix does; the motor inertia of their plant is
@@ -131,11 +132,12 @@ class Disturbed:
             self._history.append(np.array(z, dtype=float))  # a copy: z is the caller's
             if len(self._history) > self.delay_steps + 1:
                 del self._history[0]
-        if self._theirs:  # their get_measurement and get_real_applied_u: 4 and 2 normals at every step
+        if self._theirs:  # their get_measurement, get_real_applied_u and step: 4, 2 and 4 normals at every step
             v = self.velocity_noise
             n = self._rng.normal(0.0, (0.0, 0.0, v, v), 4)
             self._noise_v = (float(n[2]), float(n[3]))
             self._noise_u = float(self._rng.normal(0.0, (0.0, self.torque_noise), 2)[1])
+            self._rng.normal(0.0, (0.0, 0.0, 0.0, 0.0), 4)  # their process noise, sigma 0: drawn, adds nothing
         else:
             if self.velocity_noise:
                 n = self._rng.normal(0.0, self.velocity_noise, 2)

@@ -38,9 +38,10 @@ def delay_steps(delay: float, timestep: float, *, unscaled: bool = False) -> int
 
 
 def disturbed_run(controller, case: Case, *, duration: float = DURATION, timestep: float = TIMESTEP,
-                  setup: Setup | None = None):
+                  setup: Setup | None = None, initial_state=None):
     """Simulate ``controller`` (built for ``setup.arm``) under the disturbance of ``case`` on the arm of ``setup``
-    (default :data:`DEFAULT_SETUP`) by the setup's protocol; returns the :class:`~acrobot_mj.sim.runner.SimResult`.
+    (default :data:`DEFAULT_SETUP`) by the setup's protocol from ``initial_state`` (z [rad, rad/s]; None: hanging
+    at rest); returns the :class:`~acrobot_mj.sim.runner.SimResult`.
 
     Protocol ``"double_pendulum"``: the controller once per step, held (``control_period = timestep``), always
     wrapped in their step (:class:`~acrobot_mj.sim.disturb.Disturbed` with their draws); pulses by
@@ -90,8 +91,9 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
         # same run, and the paper's controllers then run as the compiled callback (the same numbers)
         wrapped = Disturbed(controller, seed=seed, **kw) if kw else controller
     own = isinstance(getattr(controller, "params", None), AcrobotParams)
-    return simulate(wrapped, None if own else s.params, model_error=arm, duration=duration,
-                    timestep=timestep, damping=damping, frictionloss=friction, perturbation=perturbation,
+    return simulate(wrapped, None if own else s.params, model_error=arm, initial_state=initial_state,
+                    duration=duration, timestep=timestep, damping=damping, frictionloss=friction,
+                    perturbation=perturbation,
                     control_period=timestep if s.theirs else None)
 
 
