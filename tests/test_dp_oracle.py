@@ -192,16 +192,19 @@ def test_their_lqr_runs_the_same_trajectory_in_both(case, lqr):
 # (near-hanging start, our path vs the port): the first step where they differ by more than 1e-9 is 77 (nominal),
 # 56-69 (b2, c2, m2), 207-811 (J2, m1l1, c1, delay) and never in 2 s for Ir, J1, m2l2, b1, the noises and the
 # torque response; the port against itself with q1 moved by 1 ulp: step 75 (nominal), 51-77 (b2, c2, m2); with
-# every stage's qdd scaled by (1 + 2.2e-16): J2 step 203 and c1 811, as ours. Hence 1e-9 up to 0.1 s.
+# every stage's qdd scaled by (1 + 2.2e-16): J2 step 203 and c1 811, as ours. Hence 1e-9 up to 0.1 s. Nominal,
+# once balancing (from about 0.85 s) the loop is stable: over the full 10 s ours and theirs differ by 3.3e-8 at
+# most, the port and its 1-ulp twin by 3.0e-9.
 SPONG_START = (-0.05, 0.0, 0.0, 0.0)  # theirs, 0.05 rad from hanging; ours SPONG_START + UP
 SPONG_EXACT = 0.1  # s
 
 
-@pytest.mark.parametrize("case", KINDS, ids=_id)
+@pytest.mark.parametrize("case", [c for c in KINDS if c.category != "perturbation"], ids=_id)
 def test_spong_from_hanging_runs_the_same_trajectory_until_rounding_is_amplified(case, spong):
-    """spong:6 from 0.05 rad off hanging: the same states to 1e-9 over the first 0.1 s (the comment above);
-    with the pulses the full 10 s run, which both end with the same success."""
-    duration = 10.0 if case.category == "perturbation" else SPONG_EXACT
+    """spong:6 from 0.05 rad off hanging: the same states to 1e-9 over the first 0.1 s (the comment above); the
+    nominal case also over the full 10 s run, to 1e-6, with the same success. (Their pulses start after 1 s:
+    their LQR above compares them at 1e-9, the success tests below with spong:6.)"""
+    duration = dp.T_FINAL if case.category == "nominal" else SPONG_EXACT
     r = disturbed_run(spong, case, duration=duration, setup=SETUP, initial_state=np.add(SPONG_START, UP))
     t, x, _ = oracle_run(dp.FromOurs(spong, math.pi), case, SPONG_START, duration)
     assert np.array_equal(r.log.t, t)
@@ -209,6 +212,7 @@ def test_spong_from_hanging_runs_the_same_trajectory_until_rounding_is_amplified
     exact = t <= SPONG_EXACT + 1e-12
     assert np.abs(ours[exact] - x[exact]).max() < 1e-9
     if duration == dp.T_FINAL:
+        assert np.abs(ours - x).max() < 1e-6
         assert dp.check_goal_success(ours) == dp.check_goal_success(x)
 
 
