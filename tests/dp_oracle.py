@@ -22,6 +22,10 @@ Departures: their global ``np.random`` is an injected ``numpy.random.Generator``
 same order (``normal(loc, scale, shape)``, ``random()`` for ``rand()``, ``random((2, n))`` for ``rand(2, n)``,
 ``shuffle``, ``uniform(lo, hi, size=...)``); the simulator's real-time flag, its Euler integrator and animation are
 left out. States are theirs: q1 = 0 hanging, goal (pi, 0, 0, 0). Nothing here imports MuJoCo or acrobot_mj.
+
+Checked once against their code at that commit (their ``benchmarker`` with its ``np.random`` calls served by the
+same Generator, spong:6 through :class:`FromOurs`, one level of every model variable and every other category,
+10 s): the same states bit for bit.
 """
 
 from __future__ import annotations
@@ -34,12 +38,11 @@ import scipy.linalg
 MPAR = {"m": [0.5234602302310271, 0.6255677234174437], "l": [0.2, 0.3], "r": [0.2, 0.25569305436052964],
         "b": [0.0, 0.0], "cf": [0.0, 0.0], "g": 9.81, "I": [0.031887199591513114, 0.05086984812807257],
         "Ir": 0.0, "gr": 6.0, "tl": [0.0, 6.0]}
-#: their robustness_v2 settings: dt [s], t_final [s], x0, goal, eps, check_only_final_state
+#: their robustness_v2 settings: dt [s], t_final [s], x0, goal, eps (check_only_final_state = True)
 DT, T_FINAL = 0.002, 10.0
 X0 = [0.0, 0.0, 0.0, 0.0]
 GOAL = [np.pi, 0.0, 0.0, 0.0]
 EPS = [0.35, 0.35, 1.0, 1.0]
-CHECK_ONLY_FINAL_STATE = True
 N_VAR = 21
 
 

@@ -124,7 +124,8 @@ def _mujoco_qacc(arm, z, u, *, b=(0.0, 0.0), cf=(0.0, 0.0), ir=0.0):
     return out
 
 
-PLANTS = [("nominal", None), ("losses", None)] + [(v, f) for v in ("m1l1", "J1", "m2l2", "m2", "J2") for f in (0.75, 1.25)]
+PLANTS = [("nominal", None), ("losses", None)] + [(v, f) for v in ("m1l1", "J1", "m2l2", "m2", "J2")
+                                                   for f in (0.75, 1.25)]
 
 
 @pytest.mark.parametrize("name, factor", PLANTS, ids=[f"{n}-{f}" if f else n for n, f in PLANTS])
@@ -165,9 +166,9 @@ LQR_START = (math.pi - 0.1, 0.15, 0.0, 0.0)  # theirs; ours LQR_START - UP
 
 @pytest.mark.parametrize("case", KINDS, ids=_id)
 def test_their_lqr_runs_the_same_trajectory_in_both(case, lqr):
-    """Their LQR from near the top: the same states (and applied torques) to 1e-9 over the whole run (the closed
-    loop is stable: rounding differences stay below 1e-11), 0.5 s, 7 s with the pulses (the shortest profile
-    their draw allows)."""
+    """Their LQR from near the top: the same states (and applied torques) to 1e-9 over the whole run, 0.5 s, 7 s
+    with the pulses (the shortest profile their draw allows). The closed loop is stable: measured, the states
+    differ by 7.1e-13 at most (delay), 1.1e-13 ... 4.6e-13 in the other kinds."""
     duration = 7.0 if case.category == "perturbation" else 0.5
     r = disturbed_run(TheirsAsOurs(lqr), case, duration=duration, setup=SETUP, initial_state=np.subtract(LQR_START, UP))
     t, x, u = oracle_run(lqr, case, LQR_START, duration)
@@ -189,12 +190,12 @@ def test_their_lqr_runs_the_same_trajectory_in_both(case, lqr):
 # Spong's swing-up at their 2 ms zero-order hold: where its torque is not saturated the sampled loop has a
 # period-2 mode that grows by a factor of about 2.4 per step (the torque alternates +-6 N m in the first swings),
 # so rounding differences of 1e-16 between MuJoCo's sums and numpy's reach 1e-9 within about 0.15 s. Measured
-# (near-hanging start, our path vs the port): the first step where they differ by more than 1e-9 is 77 (nominal),
-# 56-69 (b2, c2, m2), 207-811 (J2, m1l1, c1, delay) and never in 2 s for Ir, J1, m2l2, b1, the noises and the
-# torque response; the port against itself with q1 moved by 1 ulp: step 75 (nominal), 51-77 (b2, c2, m2); with
-# every stage's qdd scaled by (1 + 2.2e-16): J2 step 203 and c1 811, as ours. Hence 1e-9 up to 0.1 s. Nominal,
-# once balancing (from about 0.85 s) the loop is stable: over the full 10 s ours and theirs differ by 3.3e-8 at
-# most, the port and its 1-ulp twin by 3.0e-9.
+# (near-hanging start, 2 s, our path vs the port): the first step where they differ by more than 1e-9 is 77
+# (nominal), 56-69 (b2, c2, m2), 207-811 (J2, delay, m1l1, c1) and never for Ir, J1, m2l2, b1, the noises and the
+# torque response; the port against itself with q1(0) moved by 1 ulp: step 75 (nominal), 51-77 (b2, c2, m2), 782
+# (m1l1); with every stage's qdd scaled by (1 + 2.2e-16): step 203 (J2) and 811 (c1), as ours. Hence 1e-9 up to
+# 0.1 s. Nominal, once balancing (from about 0.85 s) the loop is stable: over the full 10 s ours and theirs differ
+# by 3.3e-8 at most, the port and its 1-ulp twin by 3.0e-9.
 SPONG_START = (-0.05, 0.0, 0.0, 0.0)  # theirs, 0.05 rad from hanging; ours SPONG_START + UP
 SPONG_EXACT = 0.1  # s
 
@@ -244,11 +245,12 @@ def test_run_case_succeeds_where_their_benchmark_does(case, spong):
 
 @pytest.mark.parametrize("profile", [0, 7])
 def test_their_pulses_are_their_perturbation_array_on_the_elbow(profile):
-    case = _case("perturbation", profile)
-    rng = lambda: np.random.default_rng(np.random.SeedSequence(case.seed))  # noqa: E731
-    ours = their_pulses(rng(), t_max=dp.T_FINAL, timestep=dp.DT)
-    array, mu, sigma, amplitude = dp.get_random_gauss_perturbation_array(rng(), dp.T_FINAL, dp.DT, 3, 1.0,
-                                                                         [0.05, 0.1], [0.5, 5.0])
+    """Our pulses of a profile are their draw from the same Generator (centres, widths, amplitudes exactly) and
+    their array's elbow row; its shoulder row, which their plant's B = diag(0, 1) drops, is zero in ours."""
+    seed = np.random.SeedSequence(_case("perturbation", profile).seed)
+    ours = their_pulses(np.random.default_rng(seed), t_max=dp.T_FINAL, timestep=dp.DT)
+    array, mu, sigma, amplitude = dp.get_random_gauss_perturbation_array(
+        np.random.default_rng(seed), dp.T_FINAL, dp.DT, 3, 1.0, [0.05, 0.1], [0.5, 5.0])
     assert array.shape == ours.values.shape == (2, 5000)
     np.testing.assert_array_equal(ours.centres, mu)
     np.testing.assert_array_equal(ours.widths, sigma)
