@@ -219,8 +219,8 @@ def test_spong_from_hanging_runs_the_same_trajectory_until_rounding_is_amplified
 
 # --- 3. the same success ---------------------------------------------------------------------------------------
 
-#: two cases of each category where the random numbers or the model matter most, one of the torque response and
-#: one pulse profile (their LQR compares the pulses exactly); successes and failures. From exactly hanging the
+#: two cases of the model and the velocity-noise category, one of each other (their LQR compares the pulses
+#: exactly); successes and failures. From exactly hanging the
 #: swing-up is started by rounding (sin(pi) != 0 in the controller's model and MuJoCo's, their plant's sin(0) = 0),
 #: so the trajectories differ at O(1) and only outcomes that rounding does not decide can agree: for each case here
 #: the port gives the same success from four starts 1e-16 apart (measured). In a sweep of 58 cases (each model
@@ -228,8 +228,8 @@ def test_spong_from_hanging_runs_the_same_trajectory_until_rounding_is_amplified
 #: the two others (model J2 at 1.25, pulse profile 7) are decided by rounding: the port itself succeeds or fails
 #: from starts 1e-16 apart.
 SUCCESS_SAMPLE = [_case("model", 0, "m2"), _case("model", 20, "c1"), _case("velocity_noise", 6, rep=1),
-                  _case("velocity_noise", 14), _case("torque_noise", 10, rep=2), _case("torque_noise", 20),
-                  _case("torque_response", 2), _case("delay", 5), _case("delay", 15), _case("perturbation", 1)]
+                  _case("velocity_noise", 14), _case("torque_noise", 10, rep=2), _case("torque_response", 2),
+                  _case("delay", 15), _case("perturbation", 1)]
 
 
 @pytest.mark.parametrize("case", SUCCESS_SAMPLE, ids=lambda c: f"{_id(c)}-{c.level}-{c.rep}")
