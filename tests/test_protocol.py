@@ -108,7 +108,7 @@ def test_their_pulses_act_on_the_elbow_only_and_are_held_on_their_grid():
     assert PulseArray.held
 
 
-def test_their_protocol_draws_four_and_two_normals_every_step_and_always_computes_the_response():
+def test_their_protocol_draws_their_normals_every_step_and_always_computes_the_response():
     seed = np.random.SeedSequence(9)
     w = Disturbed(Constant(1.0), velocity_noise=0.1, seed=seed, protocol="double_pendulum")
     w.reset()
@@ -118,6 +118,12 @@ def test_their_protocol_draws_four_and_two_normals_every_step_and_always_compute
     n = rng.normal(0.0, (0.0, 0.0, 0.1, 0.1), 4)
     np.testing.assert_array_equal(z, [0.0, 0.0, n[2], n[3]])
     assert w(0.0, np.zeros(4))[0] == 0.0 + 1.0 * (1.0 - 0.0) + 0.0
+    # their step order: 4 measurement, 2 torque, 4 process-noise normals; the next step's measurement follows
+    rng.normal(0.0, (0.0, 0.0), 2)
+    rng.normal(0.0, (0.0, 0.0, 0.0, 0.0), 4)
+    n = rng.normal(0.0, (0.0, 0.0, 0.1, 0.1), 4)
+    w.begin_step(2e-3, np.zeros(4))
+    np.testing.assert_array_equal(w.measure(np.zeros(4)), [0.0, 0.0, n[2], n[3]])
     with pytest.raises(ParameterError, match="protocol"):
         Disturbed(Constant(), protocol="theirs")
 
