@@ -8,12 +8,12 @@ import math
 import numpy as np
 
 from acrobot_mj.controllers.trajectory import Trajectory
-from acrobot_mj.errors import ParameterError
+from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.files import atomic_write
 
 __all__ = ["MARGIN_THRESHOLD", "HORIZON", "WINDOW", "STATUS", "SEARCH_BOUNDS", "TURNS", "PAPER_TURNS", "PARAMS",
            "MIN_BUDGET", "MAX_BUDGET", "MAX_GRID", "SWITCH_TIME_TOL", "DEFAULT_MAX_TORQUE", "BEST_KNOWN",
-           "flat_row", "whole_steps", "write_csv", "parse_range", "paper_candidates", "best_known_candidate"]
+           "flat_row", "whole_steps", "hold_steps", "write_csv", "parse_range", "paper_candidates", "best_known_candidate"]
 
 #: |margin| above which verdicts agree with MuJoCo (measured by ``acrobot-mj search verify``) [-]
 MARGIN_THRESHOLD = 0.05
@@ -84,6 +84,23 @@ def whole_steps(duration: float, timestep: float = 1e-3) -> float:
     """
     n = max(1, math.ceil(duration / timestep - 1e-6))
     return n * timestep
+
+
+def hold_steps(control_period, timestep: float) -> int:
+    """The control period [s] of a search as its whole number k >= 1 of timesteps [s]; 0 for None (the law at
+    every RK4 stage). The rule of :func:`acrobot_mj.sim.runner.control_steps_of`, which loads MuJoCo.
+
+    Raises:
+      ParameterError: a period that is not positive or not a whole number of timesteps.
+    """
+    if control_period is None:
+        return 0
+    period = positive_number("control_period", control_period)
+    k = int(round(period / timestep))
+    if k < 1 or abs(k * timestep - period) > 1e-9 * period:
+        raise ParameterError(f"control_period ({period} s) must be a whole number of timesteps ({timestep} s), or"
+                             " None for a controller called at every integrator stage")
+    return k
 
 
 def write_csv(path, rows: list[dict], columns=None):

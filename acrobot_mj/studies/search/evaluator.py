@@ -62,7 +62,7 @@ from acrobot_mj.controllers.planned import MAX_END_TURNS, Plan, default_alpha, h
 from acrobot_mj.controllers.trajectory import planned_terms
 from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.studies.parallel import map_prefix
-from acrobot_mj.studies.search.common import HORIZON, STATUS, WINDOW
+from acrobot_mj.studies.search.common import HORIZON, STATUS, WINDOW, hold_steps
 
 __all__ = ["Evaluation", "check_plans", "evaluate", "evaluate_chunked", "plan_of", "initial_state_of"]
 
@@ -208,6 +208,25 @@ def _rate_ratio(w, alpha):
 
 
 @numba.njit(inline="always", **_OPTS)
+def _closed_acc(kc, y, w, tau, acc, stage):
+    # the closed form's accelerations (6)-(8) (acc[stage]) of the elbow torque tau[0] at the stage state (y, w)
+    ca_g1, ca_g2, ca_h1, ca_h2 = paper_model.drift_input_terms(y[0], y[1], w[0], w[1], kc)
+    acc[stage, 0], acc[stage, 1] = ca_g1 + ca_h1 * tau[0], ca_g2 + ca_h2 * tau[0]
+
+
+@numba.njit(inline="always", **_OPTS)
+def _held_stage(k, kc, closed, y, w, tau, qdd, work, acc, stage):
+    # the accelerations (acc[stage]) that the held torques tau give at the stage state (y, w); qdd: (n,) scratch
+    # of the n-link forward dynamics (local names unique: the kernel is inlined into its callers)
+    if closed:
+        _closed_acc(kc, y, w, tau, acc, stage)
+    else:
+        kernels.qacc_kernel(k, y, w, tau, qdd, work)
+        for hs_j in range(y.shape[0]):
+            acc[stage, hs_j] = qdd[hs_j]
+
+
+@numba.njit(inline="always", **_OPTS)
 def _stage(k, kc, closed, t, y, w, plan, Kp, Kd, tau, v, work, pwork, ref, acc, stage):
     # the tracking torques (tau) of RK4 stage ``stage`` and the accelerations they give on the model (acc[stage])
     # (local names unique: the kernel is inlined into its callers)
@@ -221,8 +240,7 @@ def _stage(k, kc, closed, t, y, w, plan, Kp, Kd, tau, v, work, pwork, ref, acc, 
                                                                      plan[0, 3], plan[0, 4])
         sg_u = 1 if stage == 1 or stage == 2 else 0
         tau[0] = pd_tracking_torque(y[0], y[1], w[0], w[1], ref[sg_u, 0], ref[sg_u, 1], ref[sg_u, 2], Kp, Kd, kc)
-        sg_g1, sg_g2, sg_h1, sg_h2 = paper_model.drift_input_terms(y[0], y[1], w[0], w[1], kc)
-        acc[stage, 0], acc[stage, 1] = sg_g1 + sg_h1 * tau[0], sg_g2 + sg_h2 * tau[0]
+        _closed_acc(kc, y, w, tau, acc, stage)
     else:
         # any arm: v on the active joints, the passive ones left in pwork by active_torque_kernel (no second
         # forward-dynamics solve)
@@ -235,8 +253,9 @@ def _stage(k, kc, closed, t, y, w, plan, Kp, Kd, tau, v, work, pwork, ref, acc, 
 
 
 @numba.njit(cache=True, **_OPTS)
-def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, terms, kc, closed, peak):
-    # every array the step loop reads or writes is on the stack (the arguments are copied in)
+def _run_one(c, z0, nsteps, h, hold, wsteps, Kp, Kd, box, use_rem, terms, kc, closed, peak):
+    # every array the step loop reads or writes is on the stack (the arguments are copied in); hold 0: the law at
+    # every stage; hold k >= 1: the law at the start of every k-th step, its torques held over the k steps
     k = dynamics.ArmTerms(_scratch_copy(terms.H), _scratch_copy(terms.gbeta), _scratch_copy(terms.damping),
                           _scratch_copy(terms.active), _scratch_copy(terms.passive))
     n = z0.shape[0] // 2
@@ -253,7 +272,7 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, terms, kc, closed, 
     for j in range(n):
         q[j], qd[j] = z0[j], z0[n + j]
     acc, vel = _scratch((4, n)), _scratch((4, n))  # the stages' accelerations and rates (vel[0] = qd)
-    tau, v = _scratch(nu), _scratch(nu)
+    tau, v, qdd = _scratch(nu), _scratch(nu), _scratch(n)
     work, pwork = _scratch(kernels.work_shape(n)), _scratch(kernels.active_work_shape(n))
     ref = _scratch((2, 3))  # the closed form's plan terms at the step's start and middle
     if closed:
@@ -272,15 +291,21 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, terms, kc, closed, 
     for i in range(nsteps):
         if i >= stop:
             break
-        # stage 1 at (t, z)
-        if not switched and _in_box(q, qd, qe, alpha, use_rem):
-            switched, ts, stop = True, t, i + wsteps
-        if _rate_ratio(qd, alpha) < rmin:  # the ratio is >= its rate half: skip the fmod otherwise
-            rmin = min(rmin, _box_ratio(q, qd, qe, alpha, use_rem))
-        _stage(k, kc, closed, t, q, qd, plan, Kp, Kd, tau, v, work, pwork, ref, acc, 0)
-        if not switched:
-            for a in range(nu):
-                peak[a] = max(peak[a], abs(tau[a]))
+        # stage 1 at (t, z): the controller's call (every step, or every hold-th step), else the held torques
+        if hold == 0 or i % hold == 0:
+            if not switched and _in_box(q, qd, qe, alpha, use_rem):
+                switched, ts, stop = True, t, i + wsteps
+            if _rate_ratio(qd, alpha) < rmin:  # the ratio is >= its rate half: skip the fmod otherwise
+                rmin = min(rmin, _box_ratio(q, qd, qe, alpha, use_rem))
+            if hold != 0 and closed:  # the plan terms at t (per stage, the last step's stage 4 left them)
+                ref[0, 0], ref[0, 1], ref[0, 2] = planned_terms(t, plan[0, 0], plan[0, 1], plan[0, 2], plan[0, 3],
+                                                                plan[0, 4])
+            _stage(k, kc, closed, t, q, qd, plan, Kp, Kd, tau, v, work, pwork, ref, acc, 0)
+            if not switched:
+                for a in range(nu):
+                    peak[a] = max(peak[a], abs(tau[a]))
+        else:
+            _held_stage(k, kc, closed, q, qd, tau, qdd, work, acc, 0)
         for j in range(n):
             vel[0, j] = qd[j]
         # stages 2, 3 at t + h/2 and 4 at t + h
@@ -289,6 +314,9 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, terms, kc, closed, 
             kernels.rk4_stage_kernel(q, qd, vel, acc, stage, h, y, w)
             for j in range(n):
                 vel[stage, j] = w[j]
+            if hold != 0:
+                _held_stage(k, kc, closed, y, w, tau, qdd, work, acc, stage)
+                continue
             if not switched and _in_box(y, w, qe, alpha, use_rem):
                 # the window starts at the next step start for a switch at the step's end
                 switched, ts, stop = True, ts_s, i + wsteps + (1 if stage == 3 else 0)
@@ -313,11 +341,11 @@ def _run_one(c, z0, nsteps, h, wsteps, Kp, Kd, box, use_rem, terms, kc, closed, 
 
 
 @numba.njit(cache=True, parallel=True, **_OPTS)
-def _batch(C, z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, kc, closed, out_ts, out_peak, out_margin,
+def _batch(C, z0, nsteps, h, hold, wsteps, Kp, Kd, alpha, use_rem, k, kc, closed, out_ts, out_peak, out_margin,
            out_status, out_steps):
     for m in numba.prange(C.shape[0]):
-        ts, margin, status, steps = _run_one(C[m], z0, nsteps, h, wsteps, Kp, Kd, alpha, use_rem, k, kc, closed,
-                                              out_peak[m])
+        ts, margin, status, steps = _run_one(C[m], z0, nsteps, h, hold, wsteps, Kp, Kd, alpha, use_rem, k, kc,
+                                              closed, out_peak[m])
         out_ts[m] = ts
         out_margin[m] = margin
         out_status[m] = status
@@ -384,7 +412,7 @@ def initial_state_of(arm: Arm, initial_state=None) -> np.ndarray:
 
 def evaluate(arm, candidates, *, horizon: float = HORIZON, timestep: float = 1e-3, window: float = WINDOW,
              Kp: float = PAPER_KP, Kd: float = PAPER_KD, alpha=None, switching: str = "rem",
-             initial_state=None) -> Evaluation:
+             initial_state=None, control_period: float | None = None) -> Evaluation:
     """Evaluate the closed loop of :class:`~acrobot_mj.controllers.planned.PlannedController` (tracking until
     (13)) for every candidate plan of ``arm`` (name, TOML file or :class:`Arm`).
 
@@ -395,6 +423,10 @@ def evaluate(arm, candidates, *, horizon: float = HORIZON, timestep: float = 1e-
         measure the margin [s].
       Kp, Kd, alpha, switching: as :class:`PlannedController` (defaults the paper's (24), MATLAB-``rem`` box).
       initial_state: z at t = 0 [rad, rad/s] (default hanging, (22)); the plans start at its angles.
+      control_period: the controller's sampling period [s], a whole number k of timesteps, as
+        ``simulate(control_period=...)``: the law (and the switch test (13), the margin, the peak torque) at the
+        start of every k-th step with the state there, its torques held over the k steps' RK4 stages; None (the
+        default): the law at every RK4 stage.
 
     Returns:
       an :class:`Evaluation`. The first call compiles the kernel (numba, cached on disk: once per install).
@@ -407,6 +439,7 @@ def evaluate(arm, candidates, *, horizon: float = HORIZON, timestep: float = 1e-
     if switching not in SWITCHING_RULES:
         raise ParameterError(f"switching must be one of {SWITCHING_RULES}, got {switching!r}")
     z0 = initial_state_of(arm, initial_state)
+    hold = hold_steps(control_period, timestep)
     nsteps = int(round(horizon / timestep))
     if nsteps < 1:
         raise ParameterError(f"horizon ({horizon} s) must be at least one timestep ({timestep} s)")
@@ -417,7 +450,7 @@ def evaluate(arm, candidates, *, horizon: float = HORIZON, timestep: float = 1e-
     if m:
         with numba.parallel_chunksize(8):  # switched candidates stop early: small chunks balance the threads
             kc, closed = _closed_form(arm)
-            _batch(c, z0, nsteps, float(timestep), wsteps, float(Kp), float(Kd), a, switching == "rem",
+            _batch(c, z0, nsteps, float(timestep), hold, wsteps, float(Kp), float(Kd), a, switching == "rem",
                    dynamics.terms(arm), kc, closed, ts, peak, margin, status, steps)
     return Evaluation(c, status == _SWITCHED, ts, peak, margin, status, steps)
 
