@@ -43,6 +43,17 @@ def _where(args) -> dict:
     return {"jobs": args.jobs, "scheduler": args.scheduler}
 
 
+def _clock(args) -> dict:
+    """The closed loop's clock: --timestep and --control-period as keywords of the search functions."""
+    return {"timestep": args.timestep, "control_period": args.control_period}
+
+
+def _clock_text(clock: dict) -> str:
+    """``RK4 1 ms`` or ``RK4 2 ms, torque held 2 ms``: how the closed loop was integrated."""
+    held = clock["control_period"]
+    return f"RK4 {1e3 * clock['timestep']:g} ms" + ("" if held is None else f", torque held {1e3 * held:g} ms")
+
+
 def _is_paper(args) -> bool:
     return args.arm in _PAPER_ARM
 
@@ -117,14 +128,14 @@ def _cmd_map(args) -> int:
         arm, base, joint, x, y, xs, ys = _arm_map_setup(args)
         csv_path, png_path = _arm_map_paths(args)
     rep = run_map(arm, base, joint, x, y, xs, ys, csv_path=csv_path, png_path=png_path, paper=paper,
-                  progress=show_progress(args), **_where(args))
+                  progress=show_progress(args), **_where(args), **_clock(args))
     if args.json:
         print_json(rep)
     else:
         f = rep["fastest"]
         where = f"p1 = {rep['p1']:g}" if paper else f"{arm.name}, joint {joint}, ({x}, {y})"
         print(f"{where}: {rep['switched']} of {rep['evaluated']} candidates switch within {HORIZON:g} s"
-              + (" (interrupted)" if rep["interrupted"] else ""))
+              f" ({_clock_text(rep)})" + (" (interrupted)" if rep["interrupted"] else ""))
         if f and paper:
             print(f"fastest with margin >= {rep['threshold']:g}: p2 = {f['p2']:g}, p3 = {f['p3']:g}: switch at"
                   f" {f['switch_time']:.3f} s, peak torque {f['peak_torque']:.1f} N m, margin {f['margin']:.3f}")
@@ -197,7 +208,7 @@ def _cmd_optimize(args) -> int:
     args.budget = (PAPER_BUDGET if paper else ARM_BUDGET) if args.budget is None else args.budget
     max_torque = default_max_torque(arm) if args.max_torque is None else args.max_torque
     res = optimize(arm, max_torque=max_torque, budget=args.budget, seed=args.seed, front_size=25 if paper else 0,
-                   progress=show_progress(args), **_where(args))
+                   progress=show_progress(args), **_where(args), **_clock(args))
     if paper:
         return _paper_optimize_report(args, res, max_torque)
     cand_file = _optimize_outputs(args)[0]
@@ -217,6 +228,7 @@ def _cmd_optimize(args) -> int:
         "margin_threshold": MARGIN_THRESHOLD,
         "budget": args.budget,
         "seed": args.seed,
+        **_clock(args),
         "evaluated": len(res.evaluations),
         "switched": int(res.evaluations.switched.sum()),
         "interrupted": res.interrupted,
@@ -227,7 +239,7 @@ def _cmd_optimize(args) -> int:
     if args.json:
         print_json(rep)
     else:
-        print(f"{arm.name}: evaluated {rep['evaluated']} plans, {rep['switched']} switch"
+        print(f"{arm.name}: evaluated {rep['evaluated']} plans, {rep['switched']} switch ({_clock_text(rep)})"
               + (" (interrupted)" if res.interrupted else ""))
         if not cands:
             print(f"no plan with every motor's peak torque <= {max_torque:g} N m and margin >= {MARGIN_THRESHOLD:g}"
@@ -249,7 +261,7 @@ def _paper_optimize_report(args, res, max_torque: float) -> int:
     cand_csv = write_csv(cand_file, cands, _REPORT_KEYS)
     ev = res.evaluations
     ok = ev.switched & (ev.margin >= MARGIN_THRESHOLD)
-    p26 = evaluate(arm_from_args(args), paper_candidates([0.5, 9.0, 5.0]))
+    p26 = evaluate(arm_from_args(args), paper_candidates([0.5, 9.0, 5.0]), **_clock(args))
     png = pareto_figure(ev.switch_time[ok], ev.peak_torque[ok, 0], front, cands[0] if cands else None,
                         (p26.switch_time[0], p26.peak_torque[0, 0]), png_file, max_torque=max_torque,
                         threshold=MARGIN_THRESHOLD)
@@ -258,6 +270,7 @@ def _paper_optimize_report(args, res, max_torque: float) -> int:
         "margin_threshold": MARGIN_THRESHOLD,
         "budget": args.budget,
         "seed": args.seed,
+        **_clock(args),
         "evaluated": len(ev),
         "interrupted": res.interrupted,
         "candidates": [{k: c[k] for k in _REPORT_KEYS} for c in cands],
@@ -269,7 +282,8 @@ def _paper_optimize_report(args, res, max_torque: float) -> int:
     if args.json:
         print_json(rep)
     else:
-        print(f"evaluated {rep['evaluated']} candidates" + (" (interrupted)" if res.interrupted else ""))
+        print(f"evaluated {rep['evaluated']} candidates ({_clock_text(rep)})"
+              + (" (interrupted)" if res.interrupted else ""))
         if not cands:
             print(f"no candidate with peak torque <= {max_torque:g} N m and margin >= {MARGIN_THRESHOLD:g}"
                   " was confirmed in MuJoCo")
@@ -282,7 +296,8 @@ def _paper_optimize_report(args, res, max_torque: float) -> int:
 
 
 def _cmd_verify(args) -> int:
-    rep = verify(arm_from_args(args), args.samples, seed=args.seed, progress=show_progress(args), **_where(args))
+    rep = verify(arm_from_args(args), args.samples, seed=args.seed, progress=show_progress(args), **_where(args),
+                 **_clock(args))
     rows = rep.pop("rows")
     if _is_paper(args):  # the paper's rows: p1, p2, p3 and one torque
         rows = [flat_row(r) for r in rows]
@@ -311,7 +326,8 @@ def _verify_text(rep: dict) -> str:
             ("max switch-time difference", "none (no run switched in both)" if dt is None
              else quantity(1e3 * dt, "ms", sig=3)),
             ("disagreements", str(len(rep["disagreements"]))),
-            ("seed, pool, horizon", f"{rep['seed']}, {rep['pool']}, {quantity(rep['horizon'], 's')}")]
+            ("seed, pool, horizon", f"{rep['seed']}, {rep['pool']}, {quantity(rep['horizon'], 's')}"),
+            ("closed loop", _clock_text(rep))]
     lines = [head + ":\n", fields(rows, indent=2)]
     for d in rep["disagreements"]:
         where = ", ".join(f"{k} = {number(v, 5)}" for k, v in d.items() if k in ("p1", "p2", "p3"))
@@ -337,11 +353,19 @@ def register(subparsers) -> None:
                        help="worker processes of a local Dask cluster, 1 to 64, never more than the chunks of 1024"
                        " candidates (default 1: this process, whose batched kernel already uses every core)")
         add_scheduler_arg(q)
+
+    def add_clock(q) -> None:
+        q.add_argument("--timestep", type=float_arg, default=1e-3,
+                       help="RK4 step [s] of the evaluator and of the MuJoCo runs (default 0.001)")
+        q.add_argument("--control-period", type=float_arg, default=None, metavar="SECONDS",
+                       help="the controller's sampling period [s], a whole number of timesteps: the law at the start"
+                       " of every period, its torque held over the period (e.g. 0.002 with --timestep 0.002:"
+                       " the double_pendulum project's 500 Hz); default: the law at every RK4 stage")
     max_verify = default_pool("paper") // 10  # verify() draws at most a tenth of its pool
 
     p = subparsers.add_parser("search", help="batched search over the trajectory parameters (p1, p2, p3)",
                               description="Evaluate thousands of (p1, p2, p3) candidates of the planned trajectory (9) at once (RK4 at"
-                              " 1 ms, the same closed loop and integrator as MuJoCo) and verify reported ones in"
+                              " --timestep, 1 ms by default, the same closed loop and integrator as MuJoCo, the controller at every stage or held over --control-period) and verify reported ones in"
                               " MuJoCo. Ctrl-C stops a long search and keeps what was found.")
     sub = p.add_subparsers(dest="search_command", metavar="SUBCOMMAND", parser_class=Parser, required=True)
 
@@ -373,6 +397,7 @@ def register(subparsers) -> None:
     m.add_argument("--json", action="store_true", help="print one JSON object")
     add_format_arg(m)
     add_where(m)
+    add_clock(m)
     m.set_defaults(func=_cmd_map, outputs=_map_outputs)
 
     o = sub.add_parser("optimize", help="smallest switch time under a torque limit; Pareto front",
@@ -395,6 +420,7 @@ def register(subparsers) -> None:
     o.add_argument("--json", action="store_true", help="print one JSON object")
     add_format_arg(o)
     add_where(o)
+    add_clock(o)
     o.set_defaults(func=_cmd_optimize, outputs=_optimize_outputs)
 
     v = sub.add_parser("verify", help="agreement of the batched evaluator with MuJoCo on random candidates",
@@ -410,6 +436,7 @@ def register(subparsers) -> None:
     v.add_argument("--out-dir", default="results/search", help="output folder for search_verify.csv")
     v.add_argument("--json", action="store_true", help="print one JSON object")
     add_where(v)
+    add_clock(v)
     v.set_defaults(func=_cmd_verify, outputs=_verify_outputs)
 
 

@@ -76,22 +76,25 @@ def map_paths(p1: float, out_dir, *, fmt: str = "png"):
 
 def run_map(arm, base, joint: int, x: str, y: str, xs, ys, *, csv_path, png_path, progress: bool = False,
             threshold: float = MARGIN_THRESHOLD, horizon: float = HORIZON, paper: bool = False, jobs: int = 1,
-            scheduler: str | None = None) -> dict:
+            scheduler: str | None = None, timestep: float = 1e-3, control_period: float | None = None) -> dict:
     """Evaluate the grid of :func:`map_grid`, write its CSV (one row per candidate) and heatmap (the format of
     ``png_path``'s suffix). ``paper``: the paper's map (its elbow, its columns p1, p2, p3, ..., peak_torque, the
     (23) and (26) marks and rows). ``jobs``, ``scheduler``: where its chunks are evaluated
-    (:class:`~acrobot_mj.studies.parallel.Engine`).
+    (:class:`~acrobot_mj.studies.parallel.Engine`). ``timestep``, ``control_period`` [s]: the evaluator's clock
+    (:func:`~acrobot_mj.studies.search.evaluator.evaluate`).
 
     Returns dict with the paths, ``evaluated``, ``grid``, ``switched``, ``interrupted`` and ``fastest`` (the row
-    with the smallest switch time and margin >= threshold, or None); the paper's map also ``p1`` and ``paper`` (the
+    with the smallest switch time and margin >= threshold, or None), ``timestep`` and ``control_period``; the
+    paper's map also ``p1`` and ``paper`` (the
     rows of (23) and (26) evaluated on their own), any other ``arm``, ``joint``, ``x``, ``y`` and ``base``.
     """
     arm = arm_from(arm)
     c = map_grid(arm, base, joint, x, y, xs, ys)
     base = evaluator.check_plans(arm, base)[0]
+    clock = {"timestep": timestep, "control_period": control_period}
     with Engine(jobs=jobs, scheduler=scheduler) as engine:
         ev, interrupted = evaluator.evaluate_chunked(arm, c, progress=progress, desc="search map", horizon=horizon,
-                                                     engine=engine)
+                                                     engine=engine, **clock)
     a = arm.active.index(joint - 1)
     if paper:
         rows = [ev.row(i, flat=True) for i in range(len(ev))]
@@ -107,9 +110,11 @@ def run_map(arm, base, joint: int, x: str, y: str, xs, ys, *, csv_path, png_path
         columns = [x, y, "status", "switched", "switch_time", "margin"] + [f"peak_torque{j + 1}" for j in arm.active]
     csv_file = write_csv(csv_path, rows, columns)
     fixed = ", ".join(f"{p} = {base[a, PARAMS.index(p)]:g}" for p in PARAMS if p not in (x, y))
-    title = (f"Swing-up (16) + switch (13) over ({x}, {y}) at {fixed}, MuJoCo-equivalent RK4 1 ms" if paper else
+    rk4 = f"RK4 {1e3 * timestep:g} ms" + ("" if control_period is None else
+                                            f", torque held {1e3 * control_period:g} ms")
+    title = (f"Swing-up (16) + switch (13) over ({x}, {y}) at {fixed}, MuJoCo-equivalent {rk4}" if paper else
              f"{arm.name}: switch (13) over ({x}, {y}) of joint {joint}, {fixed}, other joints as the base plan;"
-             " RK4 1 ms")
+             f" {rk4}")
     png = map_figure(ev.status == STATUS.index("failed"), ev.status == STATUS.index("diverged"), ev.switch_time,
                      np.where(ev.switched, ev.peak_torque.max(axis=1) if len(ev) else np.empty(0), np.nan), ev.margin,
                      xs, ys, png_path, threshold=threshold, marks=PAPER_MARKS if paper else {}, axes=(x, y),
@@ -119,8 +124,9 @@ def run_map(arm, base, joint: int, x: str, y: str, xs, ys, *, csv_path, png_path
     fastest = rows[int(good[np.argmin(ev.switch_time[good])])] if good.size else None
     rep = {"png": str(png), "csv": str(csv_file), "grid": [len(xs), len(ys)], "evaluated": len(ev),
            "switched": int(ev.switched.sum()), "interrupted": interrupted, "threshold": threshold, "fastest": fastest}
+    rep |= clock
     if paper:
-        marks = evaluator.evaluate(arm, paper_candidates([[0.5, 4.0, 8.0], [0.5, 9.0, 5.0]]), horizon=horizon)
+        marks = evaluator.evaluate(arm, paper_candidates([[0.5, 4.0, 8.0], [0.5, 9.0, 5.0]]), horizon=horizon, **clock)
         return {"png": rep["png"], "csv": rep["csv"], "p1": float(base[a, 0])} | {k: rep[k] for k in rep if k not in (
             "png", "csv")} | {"paper": {"(23)": marks.row(0, flat=True), "(26)": marks.row(1, flat=True)}}
     return {"arm": arm.name, "joint": joint, "x": x, "y": y, "base": [[float(v) for v in r] for r in base]} | rep

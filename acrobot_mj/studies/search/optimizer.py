@@ -15,7 +15,7 @@ from acrobot_mj.studies.parallel import Engine, is_ctrl_c
 import acrobot_mj.studies.search.evaluator as evaluator
 import acrobot_mj.studies.search.verification as verify
 from acrobot_mj.studies.search.common import (DEFAULT_MAX_TORQUE, HORIZON, MARGIN_THRESHOLD, MAX_BUDGET, MIN_BUDGET,
-                                              PAPER_TURNS, SEARCH_BOUNDS, TURNS, whole_steps)
+                                              PAPER_TURNS, SEARCH_BOUNDS, TURNS, hold_steps, whole_steps)
 
 __all__ = ["OptimizeResult", "optimize", "robustness", "pareto_front", "refinement_rounds", "default_max_torque",
            "default_turns", "PAPER_MAX_TORQUE", "ROUNDS", "N_ELITE"]
@@ -69,11 +69,12 @@ def _score(ev, max_torque: float, threshold: float, horizon: float) -> np.ndarra
 
 
 def robustness(arm, plan, *, rel: float = 0.01, samples: int = 256, seed: int | None = 0,
-               horizon: float = HORIZON) -> dict:
+               horizon: float = HORIZON, timestep: float = 1e-3, control_period: float | None = None) -> dict:
     """Parametric fragility of one plan ((nu, 4) rows or a :class:`Plan`): evaluate ``samples`` plans with every
     p1, p2, p3 multiplied by 1 + U(-rel, rel) independently (end turns kept; p1 kept inside (0, 1)).
 
     The margin measures depth in the box along one trajectory; this measures what a small change of the plan does.
+    ``timestep``, ``control_period`` [s]: the evaluator's clock (:func:`~acrobot_mj.studies.search.evaluator.evaluate`).
     Returns dict with ``rel``, ``switched_fraction`` and the range of the perturbed switch times [s]
     (``switch_time_min``, ``switch_time_max``; None if none switched).
     """
@@ -86,7 +87,7 @@ def robustness(arm, plan, *, rel: float = 0.01, samples: int = 256, seed: int | 
     q = np.repeat(c[None], samples, axis=0)
     q[:, :, :3] *= 1.0 + rel * rng.uniform(-1.0, 1.0, (samples, c.shape[0], 3))
     q[:, :, 0] = np.clip(q[:, :, 0], 1e-6, 1 - 1e-6)
-    ev = evaluator.evaluate(arm, q, horizon=horizon)
+    ev = evaluator.evaluate(arm, q, horizon=horizon, timestep=timestep, control_period=control_period)
     ts = ev.switch_time[ev.switched]
     return {"rel": rel, "switched_fraction": float(ev.switched.mean()),
             "switch_time_min": float(ts.min()) if ts.size else None,
@@ -136,7 +137,8 @@ def _cloud_centres(elite: np.ndarray, size: int) -> np.ndarray:
 def optimize(arm="paper", *, max_torque: float | None = None, budget: int = 20000, seed: int | None = 0,
              turns=None, bounds=SEARCH_BOUNDS, top: int = 5, threshold: float = MARGIN_THRESHOLD,
              horizon: float = HORIZON, front_size: int = 25, settle: float = 4.0, progress: bool = False,
-             jobs: int = 1, scheduler: str | None = None) -> OptimizeResult:
+             jobs: int = 1, scheduler: str | None = None, timestep: float = 1e-3,
+             control_period: float | None = None) -> OptimizeResult:
     """Smallest switch time with every motor's peak torque <= ``max_torque`` [N m] (default
     :func:`default_max_torque`) and margin >= threshold, over the plans of ``arm``.
 
@@ -158,7 +160,9 @@ def optimize(arm="paper", *, max_torque: float | None = None, budget: int = 2000
     refinement the rest of the search is skipped and what was evaluated is verified; during verification what was
     verified is kept. SIGTERM and SIGHUP (:func:`~acrobot_mj.studies.parallel.is_ctrl_c`) propagate. ``jobs``,
     ``scheduler``: where the chunks are evaluated (:class:`~acrobot_mj.studies.parallel.Engine`); every
-    candidate is drawn here, so the result is the same.
+    candidate is drawn here, so the result is the same. ``timestep``, ``control_period`` [s]: the clock of the
+    evaluator and of every MuJoCo run (:func:`~acrobot_mj.studies.search.evaluator.evaluate`; default RK4 at 1 ms
+    with the law at every stage).
     """
     from scipy.stats import qmc
 
@@ -171,6 +175,8 @@ def optimize(arm="paper", *, max_torque: float | None = None, budget: int = 2000
         raise ParameterError(f"budget must be an integer from {MIN_BUDGET} to {MAX_BUDGET} (candidates to"
                              f" evaluate), got {budget!r}")
     turns = verify.check_turns(default_turns(arm) if turns is None else turns)
+    clock = {"timestep": timestep, "control_period": control_period}
+    hold_steps(control_period, positive_number("timestep", timestep))  # a bad clock: refused before any work
     budget, nu = int(budget), len(arm.active)
     rng = np.random.default_rng(seed)
     lo, hi = (np.tile(b, nu) for b in np.array(bounds, dtype=float).T)  # (3 nu,): joint-major p1, p2, p3
@@ -186,7 +192,7 @@ def optimize(arm="paper", *, max_torque: float | None = None, budget: int = 2000
 
     def run(x, k, desc):
         return evaluator.evaluate_chunked(arm, plans(x, k), progress=progress, desc=desc, horizon=horizon,
-                                          engine=engine)
+                                          engine=engine, **clock)
 
     with engine:
         n_global = budget // 2
@@ -209,8 +215,8 @@ def optimize(arm="paper", *, max_torque: float | None = None, budget: int = 2000
     def verified(i: int, *, limit: float | None) -> dict:
         row = allev.row(i)
         plan = evaluator.plan_of(arm, allev.plans[i])
-        duration = whole_steps(row["switch_time"] + settle) if row["switched"] else horizon
-        row.update(verify.mujoco_run(arm, plan, duration=duration))
+        duration = whole_steps(row["switch_time"] + settle, timestep) if row["switched"] else horizon
+        row.update(verify.mujoco_run(arm, plan, duration=duration, **clock))
         row["agrees"] = bool(verify.agrees(row, row) and row["mujoco_balanced"]  # balanced: not diverged
                              and (limit is None or max(row["mujoco_peak_torque"]) <= limit))
         row["plan"] = plan.as_dict()
@@ -234,8 +240,8 @@ def optimize(arm="paper", *, max_torque: float | None = None, budget: int = 2000
                 continue
             tried += 1
             row = verified(int(i), limit=max_torque)
-            row["robustness_1pct"] = robustness(arm, allev.plans[i], rel=0.01, seed=seed, horizon=horizon)[
-                "switched_fraction"] if row["agrees"] else None
+            row["robustness_1pct"] = robustness(arm, allev.plans[i], rel=0.01, seed=seed, horizon=horizon,
+                                                **clock)["switched_fraction"] if row["agrees"] else None
             if row["agrees"]:
                 kept.append(int(i))
             (candidates if row["agrees"] else rejected).append(row)

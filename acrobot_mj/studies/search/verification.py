@@ -16,17 +16,20 @@ __all__ = ["run_in_mujoco", "mujoco_run", "agrees", "verify", "agreement_stats",
            "default_pool"]
 
 
-def run_in_mujoco(controller, *, duration: float):
+def run_in_mujoco(controller, *, duration: float, timestep: float = 1e-3, control_period: float | None = None):
     """The one call of the MuJoCo runner in the search: ``controller`` (a
-    :class:`~acrobot_mj.controllers.planned.PlannedController`) on its arm for ``duration`` [s], RK4 1 ms, from
-    hanging at rest; returns the runner's result (``summary``, ``log``)."""
+    :class:`~acrobot_mj.controllers.planned.PlannedController`) on its arm for ``duration`` [s], RK4 at
+    ``timestep`` [s], the controller at every stage or (``control_period`` [s]) sampled and held, from hanging at
+    rest; returns the runner's result (``summary``, ``log``)."""
     from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
-    return simulate(controller, duration=duration)
+    return simulate(controller, duration=duration, timestep=timestep, control_period=control_period)
 
 
-def mujoco_run(arm, plan: Plan, *, duration: float = HORIZON) -> dict:
-    """Run ``plan`` with :class:`PlannedController` in MuJoCo (:func:`run_in_mujoco`).
+def mujoco_run(arm, plan: Plan, *, duration: float = HORIZON, timestep: float = 1e-3,
+               control_period: float | None = None) -> dict:
+    """Run ``plan`` with :class:`PlannedController` in MuJoCo (:func:`run_in_mujoco`, ``timestep`` and
+    ``control_period`` [s] as the evaluator's).
 
     Returns:
       dict with ``mujoco_switched``, ``mujoco_switch_time`` [s] (None if not), ``mujoco_peak_torque`` (nu) [N m]
@@ -39,7 +42,7 @@ def mujoco_run(arm, plan: Plan, *, duration: float = HORIZON) -> dict:
     arm = arm_from(arm)
     ctrl = PlannedController(arm, plan)
     try:
-        r = run_in_mujoco(ctrl, duration=duration)
+        r = run_in_mujoco(ctrl, duration=duration, timestep=timestep, control_period=control_period)
     except DivergenceError:  # the switch, if any, is latched in the controller; the log is lost
         sw = ctrl.switch
         return {"mujoco_switched": sw is not None, "mujoco_switch_time": None if sw is None else sw.time,
@@ -91,9 +94,9 @@ def _stratified(ev, samples: int, rng) -> np.ndarray:
 
 def _verified_row(task) -> dict:
     """One candidate's row with the figures of its MuJoCo run (:func:`mujoco_run`) and ``agrees``."""
-    arm, rows, row, horizon = task
+    arm, rows, row, horizon, clock = task
     row = dict(row)
-    row.update(mujoco_run(arm, evaluator.plan_of(arm, rows), duration=horizon))
+    row.update(mujoco_run(arm, evaluator.plan_of(arm, rows), duration=horizon, **clock))
     row["agrees"] = agrees(row, row)
     return row
 
@@ -105,7 +108,8 @@ def default_pool(arm) -> int:
 
 def verify(arm="paper", samples: int = 200, *, seed: int | None = 0, threshold: float = MARGIN_THRESHOLD,
            bounds=SEARCH_BOUNDS, turns=None, horizon: float = HORIZON, pool: int | None = None,
-           progress: bool = False, jobs: int = 1, scheduler: str | None = None) -> dict:
+           progress: bool = False, jobs: int = 1, scheduler: str | None = None, timestep: float = 1e-3,
+           control_period: float | None = None) -> dict:
     """Measure the evaluator's agreement with MuJoCo on a stratified random sample.
 
     A pool of ``pool`` plans (default :func:`default_pool`) uniform in ``bounds``, end turns uniform in ``turns``
@@ -114,10 +118,12 @@ def verify(arm="paper", samples: int = 200, *, seed: int | None = 0, threshold: 
     (a uniform sample would hold only ~5 % successes), and each is run in MuJoCo for the full horizon. ``jobs``,
     ``scheduler``: where the pool's chunks and the MuJoCo runs are done
     (:class:`~acrobot_mj.studies.parallel.Engine`); the sample is drawn here, so the result is the same. Ctrl-C
-    keeps the rows verified from the first.
+    keeps the rows verified from the first. ``timestep``, ``control_period`` [s]: the clock of both (as
+    :func:`~acrobot_mj.studies.search.evaluator.evaluate`).
 
     Returns:
-      dict with the figures of :func:`agreement_stats`, ``arm``, ``seed``, ``horizon``, ``pool``, ``interrupted``
+      dict with the figures of :func:`agreement_stats`, ``arm``, ``seed``, ``horizon``, ``pool``, ``timestep``,
+      ``control_period``, ``interrupted``
       and ``rows`` (one dict per candidate: the evaluator's and MuJoCo's figures).
     """
     arm = arm_from(arm)
@@ -128,17 +134,19 @@ def verify(arm="paper", samples: int = 200, *, seed: int | None = 0, threshold: 
     if samples > pool // 10:
         raise ParameterError(f"samples must be at most {pool // 10} (a tenth of the pool of {pool} candidates it is"
                              f" drawn from), got {samples}")
+    clock = {"timestep": timestep, "control_period": control_period}
     rng = np.random.default_rng(seed)
     plans = random_plans(arm, pool, rng, bounds, turns)
     with Engine(jobs=jobs, scheduler=scheduler) as engine:
-        chunks = [(arm, plans[i:i + 1024], {"horizon": horizon}) for i in range(0, pool, 1024)]
+        chunks = [(arm, plans[i:i + 1024], {"horizon": horizon} | clock) for i in range(0, pool, 1024)]
         ev = evaluator.Evaluation.concat(engine.map(evaluator.evaluate_task, chunks, what="chunk"), len(arm.active))
         idx = _stratified(ev, samples, rng)
         rows, interrupted = map_prefix(engine, _verified_row,
-                                       [(arm, ev.plans[i], ev.row(int(i)), horizon) for i in idx],
+                                       [(arm, ev.plans[i], ev.row(int(i)), horizon, clock) for i in idx],
                                        progress=progress, desc="verify (MuJoCo)", unit="run", what="MuJoCo run")
     return agreement_stats(rows, threshold=threshold) | {
-        "arm": arm.name, "seed": seed, "horizon": horizon, "pool": pool, "interrupted": interrupted, "rows": rows}
+        "arm": arm.name, "seed": seed, "horizon": horizon, "pool": pool} | clock | {
+        "interrupted": interrupted, "rows": rows}
 
 
 def agreement_stats(rows: list[dict], *, threshold: float = MARGIN_THRESHOLD) -> dict:
