@@ -22,6 +22,7 @@ from acrobot_mj.studies.search.common import hold_steps
 from acrobot_mj.studies.search.verification import random_plans
 
 C1 = "double-pendulum-c1"
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "double-pendulum"
 
 
 def unclamped(name):
@@ -103,11 +104,25 @@ def test_held_evaluator_agrees_with_mujoco_on_random_plans(arm_name, timestep, p
 def test_the_per_stage_c1_plan_held_at_500_hz_agrees_with_mujoco():
     """docs/double-pendulum/plan-6Nm.json on C.1 (its 6 N m clamp, never reached) at their 2 ms step, held 2 ms."""
     arm = ARMS[C1]
-    plan = Plan.load(Path(__file__).resolve().parents[1] / "docs/double-pendulum/plan-6Nm.json", arm=arm)
+    plan = Plan.load(DOCS / "plan-6Nm.json", arm=arm)
     rows = [[t.p1, t.p2, t.p3, round(t.q2e / (2 * math.pi))] for t in plan.trajectories]
     ev = search.evaluate(arm, rows, horizon=10.0, timestep=0.002, control_period=0.002)
     assert ev.peak_torque.max() < 6.0
     _agrees_with_mujoco(arm, ev, 0, 0.002, 0.002, 10.0)
+
+
+@pytest.mark.parametrize("name, limit", [("plan-6Nm-held.json", 6.0), ("plan-lowest-torque-held.json", 3.0)])
+def test_the_held_c1_plans_swing_up_and_balance_at_500_hz(name, limit):
+    """The committed plans of the held search on C.1: at their 2 ms step with the torque held 2 ms they switch
+    within their torque limit and balance for their 10 s; the evaluator agrees with MuJoCo on them."""
+    arm = ARMS[C1]
+    plan = Plan.load(DOCS / name, arm=arm)
+    rows = [[t.p1, t.p2, t.p3, round(t.q2e / (2 * math.pi))] for t in plan.trajectories]
+    ev = search.evaluate(arm, rows, horizon=10.0, timestep=0.002, control_period=0.002)
+    assert ev.switched[0] and ev.margin[0] >= search.MARGIN_THRESHOLD and ev.peak_torque.max() <= limit
+    _agrees_with_mujoco(arm, ev, 0, 0.002, 0.002, 10.0)
+    s = simulate(PlannedController(arm, plan), duration=10.0, timestep=0.002, control_period=0.002).summary
+    assert s.switched and s.balanced and max(s.peak_torque) <= limit
 
 
 def _python_held_loop(arm, plan, *, timestep, k, horizon):
