@@ -19,7 +19,6 @@ from acrobot_mj.controllers.planned import Plan, PlannedController, box_ratio_ke
 from acrobot_mj.sim.runner import control_steps_of, simulate
 from acrobot_mj.studies import search
 from acrobot_mj.studies.search.common import hold_steps
-from acrobot_mj.studies.search.verification import random_plans
 
 C1 = "double-pendulum-c1"
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "double-pendulum"
@@ -187,8 +186,11 @@ def test_verify_runs_mujoco_with_the_search_s_clock():
     records the clock."""
     rep = search.verify(C1, 4, seed=1, horizon=4.0, pool=1000, timestep=0.002, control_period=0.002)
     assert rep["timestep"] == 0.002 and rep["control_period"] == 0.002
-    for row in rep["rows"]:
-        if abs(row["margin"]) >= search.MARGIN_THRESHOLD and max(row["peak_torque"]) <= 6.0:
+    unclamped_rows = [row for row in rep["rows"] if max(row["peak_torque"]) <= 6.0 and not row["mujoco_diverged"]]
+    assert unclamped_rows
+    for row in unclamped_rows:  # the held torques up to the switch are MuJoCo's commands (a per-stage run's differ)
+        np.testing.assert_allclose(row["mujoco_peak_torque"], row["peak_torque"], rtol=1e-9)
+        if abs(row["margin"]) >= search.MARGIN_THRESHOLD:
             assert row["agrees"], row
 
 
@@ -198,7 +200,8 @@ def test_optimize_cli_records_the_clock_and_refuses_a_bad_one(tmp_path, capsys):
     rep = json.loads(capsys.readouterr().out)
     assert rep["timestep"] == 0.002 and rep["control_period"] == 0.004 and rep["evaluated"] == 100
     for argv in (["--timestep", "0.002", "--control-period", "0.003"], ["--timestep", "-1"]):
-        assert main(["search", "optimize", "--arm", C1, "--budget", "100", *argv, "--out-dir", str(tmp_path / "x")]) == 2
+        out = str(tmp_path / "x")
+        assert main(["search", "optimize", "--arm", C1, "--budget", "100", *argv, "--out-dir", out]) == 2
         assert not (tmp_path / "x").exists()
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and ("control_period" in err or "timestep" in err), err

@@ -365,7 +365,8 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("search", help="batched search over the trajectory parameters (p1, p2, p3)",
                               description="Evaluate thousands of (p1, p2, p3) candidates of the planned trajectory (9) at once (RK4 at"
-                              " --timestep, 1 ms by default, the same closed loop and integrator as MuJoCo, the controller at every stage or held over --control-period) and verify reported ones in"
+                              " --timestep, 1 ms by default, the same closed loop and integrator as MuJoCo, the"
+                              " controller at every stage or held over --control-period) and verify reported ones in"
                               " MuJoCo. Ctrl-C stops a long search and keeps what was found.")
     sub = p.add_subparsers(dest="search_command", metavar="SUBCOMMAND", parser_class=Parser, required=True)
 

@@ -21,10 +21,16 @@ A batch has shape (m, nu, 4); the paper's (p1, p2, p3) are the plans ``(p1, p2, 
   1/3, 1/6, summed in MuJoCo's order), time advanced as ``t += h``, the controller evaluated at each of the four
   stages with the stage state and time (t, t + h/2, t + h/2, t + h), exactly what MuJoCo's RK4 does with the
   control callback. The switch is latched at the first stage state in the box (13), as the controllers do; the
-  state at the horizon is checked too (the runner calls the controller there). On a hinge-only model it agrees
-  with MuJoCo to ~1e-10 (agreement to rounding, not bitwise: the physics functions are the closed form).
+  state at the horizon is checked too (the runner calls the controller there). With a ``control_period`` of k
+  timesteps, as ``simulate(control_period=...)`` (a zero-order hold): the law, the switch test, the margin's
+  ratio and the peak torque at the start of every k-th step only, from the state there, and its torques held over
+  the RK4 stages of the k steps (the accelerations of the held torques from the same model:
+  :func:`~acrobot_mj.arm.kernels.qacc_kernel`, or the closed form's (6)-(8) on a lossless two-link arm). On a
+  hinge-only model it agrees with MuJoCo to ~1e-10 (agreement to rounding, not bitwise: the physics functions are
+  the closed form).
 * **Per candidate:** ``switched``, ``switch_time`` [s], ``peak_torque`` (m, nu) [N m] (largest |tau| of each motor
-  over the step-start (first-stage) torques while tracking: what MuJoCo's log records up to the switch),
+  over the step-start (first-stage) torques while tracking: what MuJoCo's log records up to the switch; held,
+  every torque applied),
   ``margin`` (below), ``status`` (failed / switched / diverged: non-finite state, |qdot| > 1e4 rad/s or
   |q| > 1e9 rad), ``steps``.
 * **Early stop.** A candidate that switched is integrated only for the margin window after the switch; a
