@@ -66,6 +66,22 @@ def positive_number(name: str, value) -> float:
     return value
 
 
+def control_steps_of(control_period, timestep: float) -> int | None:
+    """A control period [s] as a whole number of physics steps of ``timestep`` [s] (None stays None).
+
+    Raises:
+      ParameterError: a period that is not positive or not a whole number of timesteps.
+    """
+    if control_period is None:
+        return None
+    period = positive_number("control_period", control_period)
+    k = int(round(period / timestep))
+    if k < 1 or abs(k * timestep - period) > 1e-9 * period:
+        raise ParameterError(f"control_period ({period} s) must be a whole number of timesteps ({timestep} s), or"
+                             " None for a controller called at every integrator stage")
+    return k
+
+
 def positive_vector(name: str, value, n: int, what: str) -> tuple:
     """``value`` as a tuple of ``n`` finite floats > 0 (``what`` names the entries), else a ParameterError."""
     import numpy as np

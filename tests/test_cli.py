@@ -70,7 +70,8 @@ def test_simulate_26_switches_and_balances(tmp_path, main_cli):
     assert rc == 0
     s = json.loads(out)
     assert set(s) == {"switched", "switch_time", "peak_torque", "balanced", "final_error", "final_torque", "arm",
-                      "params", "model_error", "simulated_params"}
+                      "timestep", "control_period", "params", "model_error", "simulated_params"}
+    assert s["timestep"] == 1e-3 and s["control_period"] is None
     assert s["switched"] is True and 3.5 < s["switch_time"] < 4.5 and s["balanced"] is True
     assert abs(s["final_torque"][0]) < 1e-4
     assert (tmp_path / "run.csv").stat().st_size > 100_000

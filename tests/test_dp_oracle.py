@@ -21,7 +21,7 @@ import dp_oracle as dp
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.arm.description import Arm
 from acrobot_mj.arm.model import Handles, load
-from acrobot_mj.sim.actuation import MotorInertia
+from acrobot_mj.sim.disturb import MotorInertia
 from acrobot_mj.sim.disturb import JointFriction, their_pulses
 from acrobot_mj.studies.robustness.cases import Case, cases, model_variation
 from acrobot_mj.studies.robustness.runs import TIMESTEP, disturbed_run, run_case

@@ -10,7 +10,7 @@ import pytest
 from acrobot_mj import ParameterError, simulate
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.arm.model import Handles, load
-from acrobot_mj.sim.actuation import MotorInertia
+from acrobot_mj.sim.disturb import MotorInertia
 from acrobot_mj.sim.disturb import Disturbed, JointFriction, PulseArray, their_pulses
 from acrobot_mj.studies.robustness.cases import Case, cases
 from acrobot_mj.studies.robustness.runs import disturbed_run

@@ -28,7 +28,7 @@ Conventions, theirs -> ours (:func:`arm_from_parameters`, :func:`state_from_thei
   ``Ir [[gr^2 + 1, -gr], [-gr, gr^2]]`` added to M: no link inertia or MuJoCo armature gives its off-diagonal
   ``-gr Ir``) are not properties of an :class:`Arm`: :func:`arm_from_parameters` refuses nonzero ones, and a run
   adds them as forces (:class:`acrobot_mj.sim.disturb.JointFriction`,
-  :class:`acrobot_mj.sim.actuation.MotorInertia`, as the unscaled benchmark does). Their benchmarks' nominal arm
+  :class:`acrobot_mj.sim.disturb.MotorInertia`, as the unscaled benchmark does). Their benchmarks' nominal arm
   sets all three to zero (``leaderboard/acrobot/simulation_v2/sim_parameters.py`` and
   ``robustness_v2/sim_parameters.py``: ``set_motor_inertia(0.0)``, ``set_damping([0, 0])``, ``set_cfric([0, 0])``,
   ``set_torque_limit([0.0, 6.0])``), which is :data:`BENCHMARK_NOMINAL`.

@@ -23,7 +23,7 @@ Two protocols (:data:`PROTOCOLS`):
 
 Their pulses (:func:`their_pulses`) are sampled on the step grid and held over each step, and act only where
 their plant's input matrix does; the motor inertia of their plant is
-:class:`acrobot_mj.sim.actuation.MotorInertia`.
+:class:`MotorInertia`.
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ import numpy as np
 
 from acrobot_mj.errors import ParameterError
 
-__all__ = ["PROTOCOLS", "Disturbed", "GaussPulses", "random_pulses", "PulseArray", "their_pulses", "JointFriction"]
+__all__ = ["PROTOCOLS", "Disturbed", "GaussPulses", "random_pulses", "PulseArray", "their_pulses", "JointFriction",
+           "MotorInertia"]
 
 #: the disturbance protocols of :class:`Disturbed` (the module docstring)
 PROTOCOLS = ("acrobot-mj", "double_pendulum")
@@ -328,3 +329,43 @@ class JointFriction:
         f = -(self.damping * qd + self.coulomb * math.atan(100.0 * qd))
         return (f, 0.0) if self.joint == 0 else (0.0, f)
 
+
+@dataclass(frozen=True)
+class MotorInertia:
+    """double_pendulum's motor inertia on a two-link arm: their mass matrix's ``Ir [[gr^2 + 1, -gr], [-gr, gr^2]]``
+    (``model/plant.py``, ``mass_matrix``), as generalized forces MuJoCo adds.
+
+    MuJoCo solves ``M qdd = F`` (M its mass matrix, F the sum of its actuator, passive, bias and applied forces);
+    with the force ``x = -D (M + D)^-1 F`` added (D the matrix above) it gives ``qdd = (M + D)^-1 F``, their
+    equations exactly (to rounding): the kinetic energy of a rotor of inertia Ir turning at ``gr q1dot`` and one
+    turning at ``q1dot - gr q2dot``. Usable as a ``perturbation`` of :func:`acrobot_mj.sim.runner.simulate`
+    (``needs_data``; list it after the other perturbations of a run, whose forces F includes).
+
+    Attributes:
+      inertia: Ir [kg m^2], >= 0; gear_ratio: gr [-].
+    """
+
+    inertia: float
+    gear_ratio: float = 6.0
+    needs_data = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.inertia) and self.inertia >= 0 and math.isfinite(self.gear_ratio)):
+            raise ParameterError(f"motor inertia must be a finite number >= 0 [kg m^2] and the gear ratio finite,"
+                                 f" got Ir = {self.inertia!r}, gr = {self.gear_ratio!r}")
+
+    def matrix(self) -> np.ndarray:
+        """D = Ir [[gr^2 + 1, -gr], [-gr, gr^2]] [kg m^2]."""
+        g, r = self.gear_ratio, self.inertia
+        return r * np.array([[g * g + 1.0, -g], [-g, g * g]])
+
+    def __call__(self, model, data, dof) -> np.ndarray:
+        import mujoco  # reason: CLI parsers import this module; mujoco loads with a run, after MUJOCO_GL is set
+
+        mujoco.mj_fwdActuation(model, data)  # the actuator forces of the controls just written
+        full = np.empty((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, full)
+        m = full[np.ix_(dof, dof)]
+        f = (data.qfrc_actuator + data.qfrc_passive - data.qfrc_bias + data.qfrc_applied)[dof]
+        d = self.matrix()
+        return -d @ np.linalg.solve(m + d, f)

@@ -25,7 +25,8 @@ from acrobot_mj.arm.model import (CALLBACK_LOCK, CCallback, Handles, captured_mu
 from acrobot_mj.arm.params import AcrobotParams
 from acrobot_mj.controllers.planned import Plan, hanging_state
 from acrobot_mj.controllers.protocol import acrobot_torque, as_controller, phases_of
-from acrobot_mj.errors import DivergenceError, ModelMismatchError, ParameterError, positive_number
+from acrobot_mj.errors import (DivergenceError, ModelMismatchError, ParameterError, control_steps_of,
+                               positive_number)
 from acrobot_mj.files import atomic_write  # noqa: F401 - part of this module's API
 from acrobot_mj.sim.actuation import applied_torque
 from acrobot_mj.sim.arms import arm_of, described, resolve_arms
@@ -60,7 +61,7 @@ class Binding:
     once per physics step at its start, held over its stages; ``needs_state = True``, ``perturbation(t, z)`` with
     the true state at every call (e.g. a friction law); ``needs_data = True``, ``perturbation(model, data, dof)``
     at every call after the motors' controls and the other perturbations are written (e.g. terms of the mass
-    matrix MuJoCo's model lacks, :class:`acrobot_mj.sim.actuation.MotorInertia`).
+    matrix MuJoCo's model lacks, :class:`acrobot_mj.sim.disturb.MotorInertia`).
 
     Attributes:
       calls: number of callback invocations so far.
@@ -433,22 +434,6 @@ def simulate(
     log = SimLog(t, z, tau, phase, planned_reference(controller, t, nu), phases_of(controller),
                  log_columns(n, arm.active), meta, tau_cmd)
     return SimResult(log, summarize(log, controller, balance_tol=balance_tol), arm, simulated, calls, checks, mm_err)
-
-
-def control_steps_of(control_period, timestep: float) -> int | None:
-    """A control period [s] as a whole number of physics steps of ``timestep`` [s] (None stays None).
-
-    Raises:
-      ParameterError: a period that is not positive or not a whole number of timesteps.
-    """
-    if control_period is None:
-        return None
-    period = positive_number("control_period", control_period)
-    k = int(round(period / timestep))
-    if k < 1 or abs(k * timestep - period) > 1e-9 * period:
-        raise ParameterError(f"control_period ({period} s) must be a whole number of timesteps ({timestep} s), or"
-                             " None for a controller called at every integrator stage")
-    return k
 
 
 def control_period_of(control_steps: int | None, timestep: float) -> float | None:

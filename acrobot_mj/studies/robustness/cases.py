@@ -109,7 +109,7 @@ def model_variation(variable: str, value: float, base: AcrobotParams = PAPER):
 
     and the absolute value for b1, b2 (viscous damping [N m s/rad]) and c1, c2 (Coulomb friction [N m]) of the
     shoulder and the elbow in the simulated arm. Ir (their motor inertia, not a property of the arm: a
-    :class:`~acrobot_mj.sim.actuation.MotorInertia` of the run) leaves the arm as it is.
+    :class:`~acrobot_mj.sim.disturb.MotorInertia` of the run) leaves the arm as it is.
     """
     if variable not in THEIR_MODEL_VARIABLES:
         raise ParameterError(f"unknown model variable {variable!r}; allowed: {list(THEIR_MODEL_VARIABLES)}")

@@ -11,7 +11,7 @@ from typing import Callable
 import numpy as np
 
 from acrobot_mj.controllers.paper import PAPER_ALPHA
-from acrobot_mj.sim.actuation import MotorInertia
+from acrobot_mj.sim.disturb import MotorInertia
 from acrobot_mj.sim.disturb import Disturbed, JointFriction, random_pulses, their_pulses
 from acrobot_mj.errors import AcrobotError, ControllerError, ParameterError
 from acrobot_mj.arm.params import AcrobotParams
@@ -46,7 +46,7 @@ def disturbed_run(controller, case: Case, *, duration: float = DURATION, timeste
     Protocol ``"double_pendulum"``: the controller once per step, held (``control_period = timestep``), always
     wrapped in their step (:class:`~acrobot_mj.sim.disturb.Disturbed` with their draws); pulses by
     :func:`~acrobot_mj.sim.disturb.their_pulses` on the elbow; Ir by
-    :class:`~acrobot_mj.sim.actuation.MotorInertia`."""
+    :class:`~acrobot_mj.sim.disturb.MotorInertia`."""
     from acrobot_mj.sim.runner import simulate  # CLI start-up: the bench parser reads studies.bench, which imports this module; mujoco loads when it runs
 
     controller = as_controller(controller)

@@ -17,7 +17,7 @@ theirs); ``unscaled=True`` takes their levels exactly: torque-noise sigma 0 ... 
 damping b1, b2 in -0.1 ... 0.1 N m s/rad and Coulomb friction cf1, cf2 in -0.2 ... 0.2 N m applied with their
 friction law ``-(b qdot + cf atan(100 qdot))`` (:class:`acrobot_mj.sim.disturb.JointFriction`), and the delay
 truncated to whole steps as theirs; the model category then also varies their motor inertia Ir (0 ... 1e-4
-kg m^2 with their gear ratio 6, :class:`acrobot_mj.sim.actuation.MotorInertia`): 10 x 21 runs as theirs. Scaled,
+kg m^2 with their gear ratio 6, :class:`acrobot_mj.sim.disturb.MotorInertia`): 10 x 21 runs as theirs. Scaled,
 the arm has no motor model and the category is 9 x 21 runs.
 
 The protocol of a run (:data:`PROTOCOLS`), which ``protocol=`` chooses and every result records:

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from acrobot_mj.controllers.trajectory import Trajectory
-from acrobot_mj.errors import ParameterError, positive_number
+from acrobot_mj.errors import ParameterError, control_steps_of, positive_number
 from acrobot_mj.files import atomic_write
 
 __all__ = ["MARGIN_THRESHOLD", "HORIZON", "WINDOW", "STATUS", "SEARCH_BOUNDS", "TURNS", "PAPER_TURNS", "PARAMS",
@@ -88,19 +88,12 @@ def whole_steps(duration: float, timestep: float = 1e-3) -> float:
 
 def hold_steps(control_period, timestep: float) -> int:
     """The control period [s] of a search as its whole number k >= 1 of timesteps [s]; 0 for None (the law at
-    every RK4 stage). The rule of :func:`acrobot_mj.sim.runner.control_steps_of`, which loads MuJoCo.
+    every RK4 stage): :func:`acrobot_mj.errors.control_steps_of`, the runner's rule.
 
     Raises:
       ParameterError: a period that is not positive or not a whole number of timesteps.
     """
-    if control_period is None:
-        return 0
-    period = positive_number("control_period", control_period)
-    k = int(round(period / timestep))
-    if k < 1 or abs(k * timestep - period) > 1e-9 * period:
-        raise ParameterError(f"control_period ({period} s) must be a whole number of timesteps ({timestep} s), or"
-                             " None for a controller called at every integrator stage")
-    return k
+    return control_steps_of(control_period, timestep) or 0
 
 
 def write_csv(path, rows: list[dict], columns=None):
