@@ -177,3 +177,25 @@ def test_cli_robustness_protocol(main_cli):
     assert res["controllers"]["spong:6"]["categories"]["delay"]["runs"] == 2
     code, out, err = main_cli("robustness", "--protocol", "theirs", "--no-progress")
     assert code == 2 and "\n" not in err.strip() and "protocol" in err
+
+
+def test_compare_holds_the_torque_and_records_the_period(tmp_path):
+    """compare with a control period: every run holds the torque (the same metrics as simulate's held run), the
+    JSON records the period, and the continuous-time scipy reference is refused with it."""
+    from acrobot_mj.studies.compare import compare, load_json, make_controller, write_outputs
+    from acrobot_mj.studies.metrics import all_metrics
+
+    runs = compare(["paper"], starts=1, duration=5.0, timesteps=(1e-3,), reference=False, exact=False,
+                   control_period=2e-3)
+    z0 = runs[0].starts[0]
+    held = simulate(make_controller("paper")[1], duration=5.0, timestep=1e-3, initial_state=z0, control_period=2e-3)
+    assert runs[0].metrics[0] == all_metrics(held.log)
+    every = simulate(make_controller("paper")[1], duration=5.0, timestep=1e-3, initial_state=z0)
+    assert all_metrics(every.log) != all_metrics(held.log)
+    write_outputs(runs, tmp_path, video=False)
+    assert load_json(tmp_path / "compare.json")[0].control_period == 2e-3
+    assert json.loads((tmp_path / "compare.json").read_text())["settings"]["control_period_s"] == 2e-3
+    with pytest.raises(ParameterError, match="reference"):
+        compare(["paper"], starts=1, duration=5.0, timesteps=(1e-3,), control_period=2e-3)
+    with pytest.raises(ParameterError, match="whole number"):
+        compare(["paper"], starts=1, duration=5.0, timesteps=(1e-3,), reference=False, control_period=1.5e-3)

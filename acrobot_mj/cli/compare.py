@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import SEED_MAX, float_arg, int_in, add_format_arg, add_scheduler_arg
+from acrobot_mj.cli._common import SEED_MAX, float_arg, int_in, add_control_period_arg, add_format_arg, add_scheduler_arg
 from acrobot_mj.studies.compare_defaults import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, SEED, STARTS, TIMESTEPS
 
 
@@ -22,6 +22,7 @@ def register(sub) -> None:
     p.add_argument("--timesteps", type=float_arg, nargs="+", default=list(TIMESTEPS), metavar="H",
                    help="RK4 timesteps [s]; the tables use the finest (default: %(default)s)")
     p.add_argument("--no-reference", action="store_true", help="skip the scipy reference runs")
+    add_control_period_arg(p)
     p.add_argument("--jobs", type=int_in(1, 64), default=1,
                    help="worker processes, 1 to 64, never more than the runs (default 1)")
     add_scheduler_arg(p)

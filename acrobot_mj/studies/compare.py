@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from acrobot_mj.errors import ParameterError, positive_number
+from acrobot_mj.errors import ParameterError, control_steps_of, positive_number
 from acrobot_mj.studies.compare_defaults import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, SEED, STARTS, TIMESTEPS
 from acrobot_mj.studies.metrics import all_metrics
 from acrobot_mj.sim.reference import reference_run
@@ -101,6 +101,8 @@ class ComparedRun:
       exact: time to the box [s] (None: never) from (22) exactly, per timestep [s] and under ``"reference"``;
         empty when not computed.
       result: the MuJoCo run from the first start at the finest timestep (for the plots); None when loaded.
+      control_period: the controller's sampling period [s] of every run (its torque held), None: at every RK4
+        stage.
     """
 
     spec: str
@@ -112,6 +114,7 @@ class ComparedRun:
     reference: tuple | None
     exact: dict
     result: SimResult | None = field(default=None, compare=False)
+    control_period: float | None = None
 
     @property
     def timestep(self) -> float:
@@ -129,23 +132,25 @@ class ComparedRun:
                 "starts": [list(z) for z in self.starts],
                 "runs": {repr(h): list(m) for h, m in self.runs.items()},
                 "reference": None if self.reference is None else list(self.reference),
-                "exact": {repr(k) if isinstance(k, float) else k: v for k, v in self.exact.items()}}
+                "exact": {repr(k) if isinstance(k, float) else k: v for k, v in self.exact.items()},
+                "control_period": self.control_period}
 
     @classmethod
     def from_dict(cls, d: dict) -> "ComparedRun":
         return cls(d["spec"], d["label"], d["seed"], d["offset"], tuple(tuple(z) for z in d["starts"]),
                    {float(h): tuple(m) for h, m in d["runs"].items()},
                    None if d["reference"] is None else tuple(d["reference"]),
-                   {(k if k == "reference" else float(k)): v for k, v in d["exact"].items()})
+                   {(k if k == "reference" else float(k)): v for k, v in d["exact"].items()},
+                   control_period=d.get("control_period"))
 
 
 def _measure(task):
     """Every run of one controller spec from one start: (metrics per timestep, reference metrics, first result)."""
-    spec, z0, duration, timesteps, reference, keep = task
+    spec, z0, duration, timesteps, reference, keep, control_period = task
     controller = make_controller(spec)[1]
     runs, kept = {}, None
     for h in timesteps:
-        result = simulate(controller, duration=duration, timestep=h, initial_state=z0)
+        result = simulate(controller, duration=duration, timestep=h, initial_state=z0, control_period=control_period)
         runs[h] = all_metrics(result.log)
         if keep and h == min(timesteps):
             kept = result
@@ -166,12 +171,14 @@ def _whole_number(name: str, value, low: int, high: int | None = None) -> int:
 
 def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED, offset: float = START_OFFSET,
             duration: float = DURATION, timesteps=TIMESTEPS, reference: bool = True, exact: bool = True,
-            jobs: int = 1, scheduler: str | None = None, progress: bool = False) -> list[ComparedRun]:
+            jobs: int = 1, scheduler: str | None = None, progress: bool = False,
+            control_period: float | None = None) -> list[ComparedRun]:
     """Run each controller spec from :func:`start_states` ``(starts, seed, offset)`` for ``duration`` s at every
     RK4 timestep of ``timesteps`` [s] and, with ``reference``, through the scipy reference; with ``exact``,
     also from (22) exactly. ``jobs`` worker processes of a local Dask cluster (1: in this process), or the workers
-    of the Dask scheduler at ``scheduler`` (:mod:`acrobot_mj.studies.parallel`). Arguments are checked before any
-    run.
+    of the Dask scheduler at ``scheduler`` (:mod:`acrobot_mj.studies.parallel`). ``control_period`` [s]: every
+    run holds the controller's torque over that period (a whole number of every timestep; the scipy reference
+    integrates the continuous-time law, so it needs ``reference=False``). Arguments are checked before any run.
     """
     if not specs:
         raise ParameterError("give at least one controller")
@@ -188,10 +195,15 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
         n = round(duration / h)
         if n < 1 or abs(n * h - duration) > 1e-9 * max(1.0, duration):
             raise ParameterError(f"duration ({duration} s) must be a whole number of every timestep, not of {h} s")
+        control_steps_of(control_period, h)
+    if control_period is not None and reference:
+        raise ParameterError("the scipy reference integrates the continuous-time law (the controller at every"
+                             " instant); give no reference (--no-reference) with a control period")
     z0s = start_states(starts, seed, offset)
-    tasks = [(spec, tuple(z), duration, timesteps, reference, i == 0) for spec in specs for i, z in enumerate(z0s)]
+    tasks = [(spec, tuple(z), duration, timesteps, reference, i == 0, control_period) for spec in specs
+             for i, z in enumerate(z0s)]
     if exact:
-        tasks += [(spec, INITIAL_STATE, duration, timesteps, reference, False) for spec in specs]
+        tasks += [(spec, INITIAL_STATE, duration, timesteps, reference, False, control_period) for spec in specs]
     out = _run_tasks(tasks, jobs, progress, scheduler)
     runs = []
     for j, (spec, label) in enumerate(zip(specs, labels)):
@@ -204,7 +216,8 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
             ex = {h: e_runs[h]["time_to_box"] for h in timesteps}
             if reference:
                 ex["reference"] = e_ref["time_to_box"]
-        runs.append(ComparedRun(spec, label, seed, offset, tuple(tuple(float(x) for x in z) for z in z0s), by_step, ref, ex, mine[0][2]))
+        runs.append(ComparedRun(spec, label, seed, offset, tuple(tuple(float(x) for x in z) for z in z0s), by_step, ref,
+                                ex, mine[0][2], control_period))
     return runs
 
 
@@ -349,6 +362,7 @@ def write_outputs(runs: list[ComparedRun], out_dir, *, video: bool = True, progr
                          "duration_s":
                          float(first.result.log.t[-1]) if first.result is not None else None,
                          "timesteps_s": sorted(first.runs, reverse=True), "integrator": "RK4",
+                         "control_period_s": first.control_period,
                          "reference": None if first.reference is None else "scipy DOP853, rtol = atol = 1e-12",
                          "agree_s": AGREE},
             "metrics_doc": {k: {"name": n, "unit": u} for k, (n, u) in METRIC_DOC.items()},
@@ -385,7 +399,7 @@ def rerun_shown(path) -> list[ComparedRun]:
     if duration is None:
         raise ParameterError(f"{str(path)!r} does not record the runs' duration; run compare again")
     return [dataclasses.replace(r, result=simulate(make_controller(r.spec)[1], duration=duration, timestep=r.timestep,
-                                                   initial_state=r.starts[0]))
+                                                   initial_state=r.starts[0], control_period=r.control_period))
             for r in load_json(path)]
 
 

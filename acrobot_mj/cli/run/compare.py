@@ -46,7 +46,7 @@ def run(args) -> int:
         require_rendering()  # the video is the last output: fail before the runs, not after them
     runs = compare(args.controllers, starts=args.starts, seed=args.seed, duration=args.duration,
                    timesteps=args.timesteps, reference=not args.no_reference, jobs=args.jobs, scheduler=args.scheduler,
-                   progress=show_progress(args))
+                   progress=show_progress(args), control_period=args.control_period)
     paths = write_outputs(runs, args.out_dir, video=not args.no_video, progress=show_progress(args), fmt=args.fmt)
     if args.json:
         out = json.loads(paths["table_json"].read_text())
