@@ -157,7 +157,7 @@ def test_the_docs_leaderboard_is_the_committed_c1_runs_and_the_plan_row_reproduc
 
     shown = marked_block(root / "docs" / "double-pendulum.md", "double-pendulum-robustness")
     assert shown.strip() == (root / "docs" / "double-pendulum" / "robustness" / "robustness.md").read_text().strip()
-    spec = "plan:docs/double-pendulum/plan-6Nm.json"
+    spec = "plan:docs/double-pendulum/plan-6Nm-held.json"
     import os
 
     cwd = os.getcwd()
@@ -172,9 +172,14 @@ def test_the_docs_leaderboard_is_the_committed_c1_runs_and_the_plan_row_reproduc
         assert fresh["criteria"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
 
 
+def _ordinal(n: int) -> str:
+    return f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
+
+
 def test_the_readme_verdict_on_the_c1_arm_is_the_committed_runs():
     """The README's paragraph on the double_pendulum arm: each score and rank it gives is that of the committed
-    runs (docs/double-pendulum/score.json, robustness/robustness.json) among their published entries."""
+    runs (docs/double-pendulum/score.json, robustness/robustness.json, both by their simulator's step) among their
+    published entries."""
     import json
     from pathlib import Path
 
@@ -183,27 +188,27 @@ def test_the_readme_verdict_on_the_c1_arm_is_the_committed_runs():
     root = Path(__file__).resolve().parents[1]
     readme = " ".join((root / "README.md").read_text().split())
     ours_sim = json.loads((root / "docs" / "double-pendulum" / "score.json").read_text())["controllers"]
-    ours_rob = json.loads((root / "docs" / "double-pendulum" / "robustness" / "robustness.json").read_text())[
-        "controllers"]
+    rob_json = json.loads((root / "docs" / "double-pendulum" / "robustness" / "robustness.json").read_text())
+    ours_rob = rob_json["controllers"]
+    assert rob_json["settings"]["protocol"] == "double_pendulum" and rob_json["settings"]["unscaled"] is True
     theirs = their_entries()
     sim = sorted([e["score"] for e in theirs["simulation"]] + [e["score"] for e in ours_sim.values()], reverse=True)
     rob = sorted([e["overall"] for e in theirs["robustness"]] + [e["overall"] for e in ours_rob.values()],
                  reverse=True)
-    plan = "plan:docs/double-pendulum/plan-6Nm.json"
+    held, stage = "plan:docs/double-pendulum/plan-6Nm-held.json", "plan:docs/double-pendulum/plan-6Nm.json"
     robust2 = next(k for k in ours_sim if k.startswith("robust2"))
-    ordinal = {4: "4th", 5: "5th", 10: "10th"}
-    p_sim, p_rob = ours_sim[plan]["score"], ours_rob[plan]["overall"]
-    assert (f"scores {p_sim:.3f} in their simulation score v2, {ordinal[sim.index(p_sim) + 1]} of the {len(sim)}"
-            f" entries beside their {len(theirs['simulation'])} published ones") in readme
-    assert f"and {p_rob:.3f} in their robustness benchmark v2, {ordinal[rob.index(p_rob) + 1]} of {len(rob)}" in readme
-    r_rob = ours_rob[robust2]["overall"]
-    assert (f"scores {r_rob:.3f} in robustness, level with evolsac and {ordinal[rob.index(r_rob) + 1]} of"
-            f" {len(rob)}, but {ours_sim[robust2]['score']:.3f} in the simulation score") in readme
+    p_sim, p_rob = ours_sim[held]["score"], ours_rob[held]["overall"]
+    assert (f"with it it scores {p_sim:.3f} in their simulation score v2, {_ordinal(sim.index(p_sim) + 1)} of the"
+            f" {len(sim)} entries beside their {len(theirs['simulation'])} published ones, and {p_rob:.3f} in their"
+            f" robustness benchmark v2, {_ordinal(rob.index(p_rob) + 1)} of {len(rob)}") in readme
+    assert ours_sim[stage]["score"] == 0.0 and not ours_sim[stage]["criteria"]["success"]
+    assert f"never switches under their step (score v2 0, robustness {ours_rob[stage]['overall']:.3f})" in readme
+    r_rob, r_sim = ours_rob[robust2]["overall"], ours_sim[robust2]["score"]
+    assert (f"robust2 scores {r_rob:.3f} in robustness, {_ordinal(rob.index(r_rob) + 1)} of {len(rob)}, and"
+            f" {r_sim:.3f} in the simulation score, {_ordinal(sim.index(r_sim) + 1)} of {len(sim)}") in readme
     spong = ours_sim["spong:6"]
     assert (f"swings it up fastest ({spong['criteria']['swingup_time']:.2f} s) but scores {spong['score']:.3f} and"
             f" {ours_rob['spong:6']['overall']:.3f}") in readme
-    evolsac = next(e["overall"] for e in theirs["robustness"] if e["name"] == "evolsac")
-    assert round(evolsac, 3) == round(r_rob, 3)
 
 
 # --- score --table and --robustness-json: bad inputs are refused before any run -------------------------------
