@@ -464,7 +464,7 @@ class FromOurs:
         z = np.array(x, dtype=float)
         z[0] += self.q1_offset
         tau = self.controller(t, z)[0]
-        return np.array([0.0, float(tau)])
+        return np.array([0.0, float(np.ravel(tau)[0])])
 
 
 # --- analysis/benchmark.py with robustness_v2/benchmark_controller.py -------------------------------------------

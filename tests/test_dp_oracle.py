@@ -259,3 +259,32 @@ def test_their_pulses_are_their_perturbation_array_on_the_elbow(profile):
     # their array has shoulder pulses too, which their input matrix B = diag(0, 1) drops: ours are zero
     assert np.abs(array[0]).max() > 0.5 and np.all(ours.values[0] == 0.0)
     np.testing.assert_array_equal(dp.model_plant().B, [[0, 0], [0, 1]])
+
+
+# --- 5. their simulator's score v2 of the committed runs ----------------------------------------------------------
+
+
+def test_the_committed_score_of_the_held_plan_is_their_simulators():
+    """`acrobot-mj score` (docs/double-pendulum/score.json) gives the paper's method with the held plan the score
+    v2 that the port of their simulator gives it, to 1e-9 (their criteria on the port's rows). The other
+    deterministic rows agree alike (robust, robust2: measured to 1e-9); spong:6's differs in the third digit
+    (0.2156 here, 0.2171 there): from the hanging start (q1 = pi here, 0 there) its +-6 N m chatter amplifies the
+    rounding of the angle's representation, the swing-up at 1.296 s here and 1.262 s there."""
+    import json
+    from pathlib import Path
+
+    from acrobot_mj.arm.paper_model import tip_position
+    from acrobot_mj.studies import leaderboard as lb
+
+    root = Path(__file__).resolve().parents[1]
+    spec = "plan:docs/double-pendulum/plan-6Nm-held.json"
+    committed = json.loads((root / "docs" / "double-pendulum" / "score.json").read_text())["controllers"][spec]
+    c = build("plan:" + str(root / "docs" / "double-pendulum" / "plan-6Nm-held.json"), arm=ARM)
+    t, x, u = dp.benchmark_run(dp.FromOurs(c, q1_offset=math.pi), "nominal")
+    t, z = t[:-1], x[:-1].copy()  # their saved rows: the N states of the N torques
+    z[:, 0] += math.pi
+    params = SETUP.params
+    crit = lb.criteria(t, z[:, :2], z[:, 2:], u, tip_height=tip_position(z[:, :2], params)[:, 1],
+                       threshold=lb.SWINGUP_HEIGHT * (params.L1 + params.L2))
+    assert crit.success and lb.score_v2(crit) == pytest.approx(committed["score"], abs=1e-9)
+    assert crit.swingup_time == pytest.approx(committed["criteria"]["swingup_time"], abs=1e-9)
