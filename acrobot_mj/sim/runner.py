@@ -357,8 +357,8 @@ def simulate(
       balance_tol: tolerance of ``Summary.balanced`` [rad, rad/s].
       progress: show a progress bar (tqdm) on stderr.
       compiled: run the controller as a compiled C callback (:mod:`acrobot_mj.sim.fastcb`); default: whenever the
-        controller supports it and ``check_mass_matrix`` and ``perturbation`` are off. Both paths compute the
-        same log.
+        controller supports it and ``check_mass_matrix``, ``perturbation`` and ``control_period`` are off. Both
+        paths compute the same log.
       damping, frictionloss: viscous [N m s/rad] and Coulomb [N m] friction of the n joints (from the base) in
         the simulated arm only (a model error too), replacing its own; None keeps them.
       perturbation: ``perturbation(t) -> n`` external joint torques [N m] (``(f1, f2)`` for the Acrobot), a
