@@ -48,6 +48,7 @@ __all__ = [
     "Plan",
     "PlannedController",
     "default_alpha",
+    "checked_alpha",
     "default_poles",
     "hanging_state",
     "design_stabilizer",
@@ -73,6 +74,23 @@ def hanging_state(arm: Arm) -> np.ndarray:
 def default_alpha(n: int) -> tuple:
     """The box (13) for n joints in the paper's style (24): 0.05 rad on every angle, 0.1 rad/s on every rate."""
     return (PAPER_ALPHA[0],) * n + (PAPER_ALPHA[2],) * n
+
+
+def checked_alpha(n: int, alpha) -> np.ndarray:
+    """The switching box (13) for n joints: ``alpha`` (2n finite numbers > 0, n angles [rad] then n rates
+    [rad/s]) as an array, or :func:`default_alpha` for None.
+
+    Raises:
+      ParameterError: anything else.
+    """
+    a = default_alpha(n) if alpha is None else alpha
+    try:
+        a = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        a = np.array([])
+    if a.shape != (2 * n,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ParameterError(f"alpha must be {2 * n} finite numbers > 0 ({n} angles, then {n} rates), got {alpha!r}")
+    return a
 
 
 def default_poles(n: int) -> tuple:
@@ -393,14 +411,7 @@ class PlannedController:
         n = self.arm.n
         self.Kp = positive_number("Kp", self.Kp)
         self.Kd = positive_number("Kd", self.Kd)
-        a = default_alpha(n) if self.alpha is None else self.alpha
-        try:
-            a = np.asarray(a, dtype=float)
-        except (TypeError, ValueError):
-            a = np.array([])
-        if a.shape != (2 * n,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
-            raise ParameterError(f"alpha must be {2 * n} finite numbers > 0 ({n} angles, then {n} rates), got {self.alpha!r}")
-        self.alpha = tuple(float(x) for x in a)
+        self.alpha = tuple(float(x) for x in checked_alpha(n, self.alpha))
         if self.switching not in SWITCHING_RULES:
             raise ParameterError(f"switching must be one of {SWITCHING_RULES}, got {self.switching!r}")
         nu = len(self.arm.active)

@@ -64,7 +64,7 @@ from acrobot_mj.arm.description import ACTIVE, PASSIVE, Arm
 from acrobot_mj.arm.params import PAPER
 from acrobot_mj.controllers import planned
 from acrobot_mj.controllers.paper import PAPER_KD, PAPER_KP, SWITCHING_RULES, TWO_PI, pd_tracking_torque
-from acrobot_mj.controllers.planned import MAX_END_TURNS, Plan, default_alpha, hanging_state
+from acrobot_mj.controllers.planned import MAX_END_TURNS, Plan, checked_alpha, hanging_state
 from acrobot_mj.controllers.trajectory import planned_terms
 from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.studies.parallel import map_prefix
@@ -396,18 +396,6 @@ def check_plans(arm: Arm, candidates) -> np.ndarray:
     return np.ascontiguousarray(c)
 
 
-def _alpha(arm: Arm, alpha) -> np.ndarray:
-    n = arm.n
-    a = default_alpha(n) if alpha is None else alpha
-    try:
-        a = np.asarray(a, dtype=float)
-    except (TypeError, ValueError):
-        a = np.array([])
-    if a.shape != (2 * n,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
-        raise ParameterError(f"alpha must be {2 * n} finite numbers > 0 ({n} angles, then {n} rates), got {alpha!r}")
-    return a
-
-
 def initial_state_of(arm: Arm, initial_state=None) -> np.ndarray:
     """The start z [rad, rad/s] of a search on ``arm``: ``initial_state`` checked, or hanging at rest (22)."""
     z0 = hanging_state(arm) if initial_state is None else np.asarray(initial_state, dtype=float)
@@ -441,7 +429,7 @@ def evaluate(arm, candidates, *, horizon: float = HORIZON, timestep: float = 1e-
     c = check_plans(arm, candidates)
     horizon, timestep, window, Kp, Kd = (positive_number(name, v) for name, v in (
         ("horizon", horizon), ("timestep", timestep), ("window", window), ("Kp", Kp), ("Kd", Kd)))
-    a = _alpha(arm, alpha)
+    a = checked_alpha(arm.n, alpha)
     if switching not in SWITCHING_RULES:
         raise ParameterError(f"switching must be one of {SWITCHING_RULES}, got {switching!r}")
     z0 = initial_state_of(arm, initial_state)
