@@ -30,4 +30,16 @@ def jitable(fn=None, *, inline: bool = False):
     return mark if fn is None else mark(fn)
 
 
-__all__ = ["jitable"]
+def entry_point(dispatcher, *example):
+    """The machine code of the numba function ``dispatcher`` for the argument types of ``example`` (compiled or
+    loaded from the cache now), callable from Python without numba's per-call type dispatch: the same numbers,
+    at a fraction of the call's cost (a namedtuple argument makes the dispatch ~3 us). Call it only with
+    arguments of the example's types (floats, bools, C-contiguous float arrays, the same namedtuples); a plain
+    Python function (numba missing) is returned as is."""
+    if not hasattr(dispatcher, "overloads"):  # pragma: no cover
+        return dispatcher
+    dispatcher(*example)
+    return dispatcher.overloads[tuple(dispatcher.typeof_pyval(a) for a in example)].entry_point
+
+
+__all__ = ["jitable", "entry_point"]

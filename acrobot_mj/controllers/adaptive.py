@@ -23,7 +23,8 @@ from acrobot_mj.controllers.paper import (PAPER_POLES, SwitchEvent, damped_pfl_t
 from acrobot_mj.controllers.tvlqr import TVLQRController, diag_weights, positive_value, pfl_linearize
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.controllers.energy import SpongController
-from acrobot_mj.controllers.estimator import StateEstimator, nominal_rate
+from acrobot_mj.controllers.estimator import StateEstimator, float_tuple
+from acrobot_mj._jit import entry_point
 from acrobot_mj.controllers.identifier import ModelIdentifier
 
 __all__ = ["RobustController", "critical_shoulder_damping", "ROBUST_BALANCERS"]
@@ -59,6 +60,10 @@ def _balancing_torque(q1, q2, qd1, qd2, K0, K1, K2, K3, pfl, k, b1, b2):
     if not pfl:
         return u
     return damped_pfl_torque(q1, q2, qd1, qd2, u, k, b1, b2)
+
+
+#: :func:`_balancing_torque`'s machine code, called without numba's type dispatch (filled by the first controller)
+_COMPILED: dict = {}
 
 
 @dataclass
@@ -164,6 +169,9 @@ class RobustController:
         self.estimator = StateEstimator(self.params, velocity_weight=self.velocity_weight)
         self.identifier = ModelIdentifier(self.params)
         self._k = paper_model.coefficients(self.params)
+        if not _COMPILED:
+            _COMPILED["balance"] = entry_point(_balancing_torque, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True,
+                                               self._k, 0.0, 0.0)
         self.t_f = self.plan.t_f
         self.reset()
 
@@ -203,8 +211,8 @@ class RobustController:
         """The balancer's torque [N m] at state z: "pfl" ``tau = (v - g2) / h2`` with ``v = -K (z - z*)``, "lqr"
         ``tau = -K (z - z*)``; z* the nearest upright equilibrium, K = :attr:`K_balance`."""
         K, (b1, b2) = self._Kb, self._damping  # -K (z - z*), then the damped PFL
-        return _balancing_torque(float(z[0]), float(z[1]), float(z[2]), float(z[3]), K[0], K[1], K[2], K[3],
-                                 self.balancer == "pfl", self._k_bal, b1, b2)
+        return _COMPILED["balance"](float(z[0]), float(z[1]), float(z[2]), float(z[3]), K[0], K[1], K[2], K[3],
+                                    self.balancer == "pfl", self._k_bal, b1, b2)
 
     def begin_step(self, t: float, z) -> None:
         """Once per physics step with the measured state: update the estimate and the mode."""
@@ -216,10 +224,10 @@ class RobustController:
         if self._tau0 is not None:
             self._taus.append(self._tau0)
             self._modes.append(self._mode0)
-        ze = self.estimator.update(z, h) if self.estimate else tuple(float(x) for x in z)
+        ze = self.estimator.update(z, h) if self.estimate else float_tuple(z)
         self._observe(z, h)
         if self.mode == 0 and t >= self.t_f:
-            self.plan.switch = SwitchEvent(float(t), tuple(float(x) for x in ze))
+            self.plan.switch = SwitchEvent(float(t), float_tuple(ze))
             self.mode = 1 if self.leave is None or self.cost_to_go(ze) <= self.leave else 2
             if self.mode == 1:
                 self._retune()
@@ -246,7 +254,7 @@ class RobustController:
                 self.identifier.gap()
             else:
                 self.identifier.add(self._zm[:2], self._hm, self._taus[-(d + 1)])
-        self._zm, self._hm = tuple(float(x) for x in z), h
+        self._zm, self._hm = float_tuple(z), h
 
     def _retune(self) -> None:
         """On entering balancing (and every ``retune_every`` s of balancing while no fit is accepted): redesign the
@@ -296,5 +304,5 @@ class RobustController:
             self._tau0, self._mode0 = tau, self.mode
             if self.estimate:
                 self.estimator.record_torque(tau)
-                self._dz = nominal_rate(*self._z0, tau, self._k)
+                self._dz = self.estimator.rate(self._z0, tau)
         return tau, self.mode

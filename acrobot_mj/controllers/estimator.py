@@ -12,12 +12,19 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from acrobot_mj._jit import jitable
+from acrobot_mj._jit import entry_point, jitable
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import wrap_angle
 
-__all__ = ["StateEstimator", "nominal_rate"]
+__all__ = ["StateEstimator", "nominal_rate", "float_tuple"]
+
+
+def float_tuple(z) -> tuple:
+    """The values of z (a float array or a sequence of numbers) as a tuple of Python floats."""
+    if z.__class__ is np.ndarray and z.dtype == np.float64:
+        return tuple(z.tolist())
+    return tuple(float(x) for x in z)
 
 
 @jitable
@@ -62,6 +69,18 @@ def nominal_rate(z0, z1, z2, z3, tau, k):
     return z2, z3, a1, a2
 
 
+#: the machine code of the kernels, called without numba's type dispatch (:func:`acrobot_mj._jit.entry_point`);
+#: filled by the first :class:`StateEstimator` (at module level it would compile at import)
+_COMPILED: dict = {}
+
+
+def _compiled(k) -> dict:
+    if not _COMPILED:
+        _COMPILED["rate"] = entry_point(nominal_rate, 0.0, 0.0, 0.0, 0.0, 0.0, k)
+        _COMPILED["predict"] = entry_point(_predict, 0.0, 0.0, 0.0, 0.0, np.zeros(1), 1e-3, k)
+    return _COMPILED
+
+
 @dataclass
 class StateEstimator:
     """Estimates the current state from delayed measurements with noisy velocities, on the nominal model.
@@ -89,6 +108,7 @@ class StateEstimator:
 
     def __post_init__(self) -> None:
         self._k = paper_model.coefficients(self.params)
+        _compiled(self._k)
         self.reset()
 
     def reset(self) -> None:
@@ -111,9 +131,14 @@ class StateEstimator:
         t = self._torques
         return t[-back] if 0 < back <= len(t) else 0.0
 
+    def rate(self, z, tau: float) -> tuple:
+        """:func:`nominal_rate` of the 4-tuple of floats z under the torque tau [N m] (a float)."""
+        return _COMPILED["rate"](z[0], z[1], z[2], z[3], tau, self._k)
+
     def update(self, zm, h: float) -> tuple:
         """Fold in the measurement zm of this step (step length h [s]); returns the current-state estimate."""
-        zm = tuple(float(x) for x in zm)
+        zm = float_tuple(zm)
+        h = float(h)
         k = self._steps
         self._steps += 1
         if self._first is None:
@@ -131,12 +156,13 @@ class StateEstimator:
         d = k if self.delay_steps is None else self.delay_steps
         if self.delay_steps is None:
             # nothing has arrived yet: the nominal prediction from the first measurement
-            self.z = _predict(*self.z, np.array([self._torque_at(1)]), h, self._k)
+            z = self.z
+            self.z = _COMPILED["predict"](z[0], z[1], z[2], z[3], np.array([self._torque_at(1)]), h, self._k)
             self._last_q = zm[:2]
             return self.z
         # the delayed estimate: velocities from the angle increment (the torque that acted: d + 1 steps back)
         tau_prev = self._torque_at(d + 1)
-        a1, a2 = nominal_rate(*self._delayed, tau_prev, self._k)[2:]
+        a1, a2 = self.rate(self._delayed, tau_prev)[2:]
         dq1, dq2 = wrap_angle(zm[0] - self._last_q[0]), wrap_angle(zm[1] - self._last_q[1])
         v1, v2 = dq1 / h + 0.5 * h * a1, dq2 / h + 0.5 * h * a2
         w = self.velocity_weight
@@ -147,6 +173,6 @@ class StateEstimator:
         z = self._delayed
         if d:  # forward over the delay under the torques commanded d, ..., 1 steps back
             t = self._torques
-            z = _predict(*z, np.array([0.0] * (d - len(t)) + t[-d:]), h, self._k)
+            z = _COMPILED["predict"](z[0], z[1], z[2], z[3], np.array([0.0] * (d - len(t)) + t[-d:]), h, self._k)
         self.z = z
         return z
