@@ -41,6 +41,8 @@ __all__ = ["Binding", "installed", "bound", "SimLog", "Summary", "SimResult", "s
 #: Largest number of physics steps of one run (every step is logged).
 MAX_STEPS = 20_000_000
 
+_concatenate, _add_reduce, _zeros = np.concatenate, np.add.reduce, np.zeros  # per-call functions, looked up once
+
 
 class Binding:
     """One controller bound to one (MjModel, MjData) of an arm: what the dispatcher calls for that MjData.
@@ -88,8 +90,8 @@ class Binding:
         self._n = len(h.qpos)
         # data's own buffers (fixed for its lifetime); whole views when the joints are all of qpos and qvel in order
         whole = h.qpos.tolist() == list(range(model.nq)) and h.dof.tolist() == list(range(model.nv))
-        self._qpos = data.qpos if whole else None
-        self._qvel = data.qvel
+        self._pair = (data.qpos, data.qvel) if whole else None  # z = their concatenation
+        self._dofs = slice(None) if h.dof.tolist() == list(range(model.nv)) else h.dof  # qfrc_applied's entries
         self._one = len(h.actuators) == 1
         self._act = int(h.actuators[0]) if self._one else h.actuators
         self._ctrl, self._qfrc = data.ctrl, data.qfrc_applied
@@ -104,15 +106,16 @@ class Binding:
 
     def state(self) -> np.ndarray:
         """z = (q, qdot) [rad, rad/s] of the data now, a new array."""
-        if self._qpos is not None:
-            return np.concatenate((self._qpos, self._qvel))
+        if self._pair is not None:
+            return _concatenate(self._pair)
         return self.handles.state(self.data)
 
     def __call__(self, model, data) -> None:
         if self.pending is not None:
             exc, self.pending = self.pending, None
             raise exc
-        z = self.state()
+        pair = self._pair
+        z = _concatenate(pair) if pair is not None else self.handles.state(data)
         t = data.time
         first = self.record  # the first call of a physics step: z is the true state at the step start
         if first and self._begin_step is not None:
@@ -132,7 +135,7 @@ class Binding:
         if self._kinds:
             self._perturb(model, data, t, first)
         self.calls += 1
-        if self.record:  # a copy: a controller may return the same array at every call
+        if first:  # a copy: a controller may return the same array at every call
             self.recorded = (tau if self._one else np.array(tau, dtype=float), phase)
             self.record = False
         if self.check_mass_matrix:
@@ -141,7 +144,7 @@ class Binding:
     def _perturb(self, model, data, t: float, first: bool) -> None:
         """Sum the perturbations into ``qfrc_applied`` (the hooks' kinds: the class docstring)."""
         dof = self.handles.dof
-        f = np.zeros(len(dof))
+        f = _zeros(len(dof))
         for kind, p in self._kinds:
             if kind == "plain":
                 f += p(t)
@@ -151,7 +154,7 @@ class Binding:
                 self._held_force = np.array(p(t), dtype=float)
         if self._held_force is not None:
             f += self._held_force
-        self._qfrc[dof] = f
+        self._qfrc[self._dofs] = f
         for kind, p in self._kinds:
             if kind == "data":
                 self._qfrc[dof] += p(model, data, dof)
@@ -481,30 +484,35 @@ def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix,
     # the same checks as divergence_reason, on cached views (their buffers are fixed for the MjData's lifetime);
     # divergence_reason itself runs only to word the error
     warned, clean = data.warning.number, bytes(data.warning.number.nbytes)
-    isfinite = math.isfinite
+    isfinite, add_reduce, step = math.isfinite, _add_reduce, mujoco.mj_step
     q, v = (slice(0, k), slice(k, 2 * k))
     whole = h.qpos.tolist() == list(range(model.nq)) and h.dof.tolist() == list(range(model.nv))
-    qa, da = (slice(None), slice(None)) if whole else (h.qpos, h.dof)  # views are faster than index arrays
     qpos, qvel = data.qpos, data.qvel
+    qa, da = h.qpos, h.dof
     with installed(model, data, controller, arm=arm, check_mass_matrix=check_mass_matrix,
                    perturbation=perturbation, control_steps=control_steps) as b:
         z[0, q], z[0, v] = qpos[qa], qvel[da]
+        now = data.time
         for i in range(n):
-            t[i] = data.time
+            t[i] = now
             b.record = True
-            mujoco.mj_step(model, data)
+            step(model, data)
             tau[i], phase[i] = b.recorded
             zi = z[i + 1]
-            zi[q], zi[v] = qpos[qa], qvel[da]
+            if whole:  # the buffers themselves: faster than index arrays or views of them
+                zi[q], zi[v] = qpos, qvel
+            else:
+                zi[q], zi[v] = qpos[qa], qvel[da]
+            now = data.time
             t_expected = (i + 1) * timestep
-            if (warned.tobytes() != clean or abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
-                    or not isfinite(zi.sum())):
+            if (warned.tobytes() != clean or abs(now - t_expected) > 1e-6 * max(1.0, t_expected)
+                    or not isfinite(add_reduce(zi))):
                 reason = divergence_reason(data, t_expected, h) or "the state is not finite"
                 raise divergence_error(data, t[i], i + 1, n,
                                        f"{reason}; state at the start of the failing step z = {z[i].tolist()}")
             if bar is not None and (i + 1) % 1000 == 0:
                 bar.update(1000)
-        t[n] = data.time
+        t[n] = now
         last, phase[n] = controller(data.time, z[n].copy())  # a copy: z stays the log's
         tau = tau.reshape(n + 1, nu)
         tau[n] = _torques(last, nu)
