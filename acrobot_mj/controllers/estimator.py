@@ -20,9 +20,12 @@ from acrobot_mj.controllers.paper import wrap_angle
 __all__ = ["StateEstimator", "nominal_rate", "float_tuple"]
 
 
+_FLOAT = np.dtype(float)
+
+
 def float_tuple(z) -> tuple:
     """The values of z (a float array or a sequence of numbers) as a tuple of Python floats."""
-    if z.__class__ is np.ndarray and z.dtype == np.float64:
+    if z.__class__ is np.ndarray and z.dtype is _FLOAT:
         return tuple(z.tolist())
     return tuple(float(x) for x in z)
 

@@ -41,7 +41,7 @@ __all__ = ["Binding", "installed", "bound", "SimLog", "Summary", "SimResult", "s
 #: Largest number of physics steps of one run (every step is logged).
 MAX_STEPS = 20_000_000
 
-_concatenate, _add_reduce, _zeros = np.concatenate, np.add.reduce, np.zeros  # per-call functions, looked up once
+_concatenate, _zeros = np.concatenate, np.zeros  # per-call functions, looked up once
 
 
 class Binding:
@@ -484,7 +484,7 @@ def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix,
     # the same checks as divergence_reason, on cached views (their buffers are fixed for the MjData's lifetime);
     # divergence_reason itself runs only to word the error
     warned, clean = data.warning.number, bytes(data.warning.number.nbytes)
-    isfinite, add_reduce, step = math.isfinite, _add_reduce, mujoco.mj_step
+    isfinite, step = math.isfinite, mujoco.mj_step
     q, v = (slice(0, k), slice(k, 2 * k))
     whole = h.qpos.tolist() == list(range(model.nq)) and h.dof.tolist() == list(range(model.nv))
     qpos, qvel = data.qpos, data.qvel
@@ -506,7 +506,7 @@ def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix,
             now = data.time
             t_expected = (i + 1) * timestep
             if (warned.tobytes() != clean or abs(now - t_expected) > 1e-6 * max(1.0, t_expected)
-                    or not isfinite(add_reduce(zi))):
+                    or not isfinite(sum(zi.tolist()))):  # a ufunc's reduce costs several times more
                 reason = divergence_reason(data, t_expected, h) or "the state is not finite"
                 raise divergence_error(data, t[i], i + 1, n,
                                        f"{reason}; state at the start of the failing step z = {z[i].tolist()}")
