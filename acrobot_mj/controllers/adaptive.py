@@ -211,8 +211,8 @@ class RobustController:
         """The balancer's torque [N m] at state z: "pfl" ``tau = (v - g2) / h2`` with ``v = -K (z - z*)``, "lqr"
         ``tau = -K (z - z*)``; z* the nearest upright equilibrium, K = :attr:`K_balance`."""
         K, (b1, b2) = self._Kb, self._damping  # -K (z - z*), then the damped PFL
-        return _COMPILED["balance"](float(z[0]), float(z[1]), float(z[2]), float(z[3]), K[0], K[1], K[2], K[3],
-                                    self.balancer == "pfl", self._k_bal, b1, b2)
+        return _COMPILED["balance"](z[0], z[1], z[2], z[3], K[0], K[1], K[2], K[3], self.balancer == "pfl",
+                                    self._k_bal, b1, b2)  # the entry point converts the numbers to floats
 
     def begin_step(self, t: float, z) -> None:
         """Once per physics step with the measured state: update the estimate and the mode."""
@@ -224,10 +224,11 @@ class RobustController:
         if self._tau0 is not None:
             self._taus.append(self._tau0)
             self._modes.append(self._mode0)
-        ze = self.estimator.update(z, h) if self.estimate else float_tuple(z)
+        z = float_tuple(z)
+        ze = self.estimator.update(z, h) if self.estimate else z
         self._observe(z, h)
         if self.mode == 0 and t >= self.t_f:
-            self.plan.switch = SwitchEvent(float(t), float_tuple(ze))
+            self.plan.switch = SwitchEvent(float(t), ze)
             self.mode = 1 if self.leave is None or self.cost_to_go(ze) <= self.leave else 2
             if self.mode == 1:
                 self._retune()
@@ -254,7 +255,7 @@ class RobustController:
                 self.identifier.gap()
             else:
                 self.identifier.add(self._zm[:2], self._hm, self._taus[-(d + 1)])
-        self._zm, self._hm = float_tuple(z), h
+        self._zm, self._hm = z, h
 
     def _retune(self) -> None:
         """On entering balancing (and every ``retune_every`` s of balancing while no fit is accepted): redesign the
@@ -287,20 +288,22 @@ class RobustController:
         """Torque [N m] and mode at time t [s]; z the measured state (used through the estimator)."""
         if not self._hooked and t != self._t0:
             self._start_step(t, z)
+        first = self._tau0 is None  # the step's first call
         if not self.estimate:
             ze = z
-        elif self._tau0 is None or t == self._t0:
+        elif first or t == self._t0:
             ze = self._z0
         else:  # a later RK4 stage of the step: the step-start estimate moved on at its nominal rate
             s, z0, dz = t - self._t0, self._z0, self._dz
             ze = (z0[0] + s * dz[0], z0[1] + s * dz[1], z0[2] + s * dz[2], z0[3] + s * dz[3])
-        tau = self._torque(t, ze)
-        if self.mode == 0 and self._tau0 is None and self.abort_torque is not None and abs(tau) > self.abort_torque:
+        mode = self.mode
+        tau = self.balancing_torque(ze) if mode == 1 else self._torque(t, ze)
+        if mode == 0 and first and self.abort_torque is not None and abs(tau) > self.abort_torque:
             self.mode, self.recoveries = 2, self.recoveries + 1
             tau = self._torque(t, ze)
         if self.torque_limit is not None:
             tau = min(max(tau, -self.torque_limit), self.torque_limit)
-        if self._tau0 is None:
+        if first:
             self._tau0, self._mode0 = tau, self.mode
             if self.estimate:
                 self.estimator.record_torque(tau)

@@ -27,7 +27,7 @@ def float_tuple(z) -> tuple:
     """The values of z (a float array or a sequence of numbers) as a tuple of Python floats."""
     if z.__class__ is np.ndarray and z.dtype is _FLOAT:
         return tuple(z.tolist())
-    return tuple(float(x) for x in z)
+    return tuple(map(float, z))
 
 
 @jitable
