@@ -4,7 +4,8 @@ Functions decorated with :func:`jitable` stay ordinary Python functions when cal
 overhead, floats, arrays and complex numbers all work), and numba's ``@njit`` code -- the batched search
 evaluator and the compiled control callback -- can call them too. So every formula exists once, in
 :mod:`acrobot_mj.arm.paper_model`, :mod:`acrobot_mj.controllers.trajectory` and :mod:`acrobot_mj.controllers.paper`, for the per-step
-controller, the batched search and the compiled kernels alike.
+controller, the batched search and the compiled kernels alike. :func:`entry_point` calls a compiled kernel from
+Python without numba's per-call type dispatch (the per-step kernels of robust2).
 """
 
 from __future__ import annotations

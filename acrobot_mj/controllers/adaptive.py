@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from acrobot_mj._jit import entry_point
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import (PAPER_POLES, SwitchEvent, damped_pfl_torque, place_gain,
@@ -24,7 +25,6 @@ from acrobot_mj.controllers.tvlqr import TVLQRController, diag_weights, positive
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.estimator import StateEstimator, float_tuple
-from acrobot_mj._jit import entry_point
 from acrobot_mj.controllers.identifier import ModelIdentifier
 
 __all__ = ["RobustController", "critical_shoulder_damping", "ROBUST_BALANCERS"]
