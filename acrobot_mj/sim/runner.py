@@ -130,7 +130,7 @@ class Binding:
                 self._steps += 1
             tau, phase = self._held
         if self._one and tau.__class__ is not float:  # a user's controller may give an int or a shape-(1,) array
-            tau = acrobot_torque(tau)
+            tau = float(tau) if isinstance(tau, float) else acrobot_torque(tau)  # a numpy float: its value
         self._ctrl[self._act] = tau
         if self._kinds:
             self._perturb(model, data, t, first)
