@@ -4,7 +4,8 @@ Functions decorated with :func:`jitable` stay ordinary Python functions when cal
 overhead, floats, arrays and complex numbers all work), and numba's ``@njit`` code -- the batched search
 evaluator and the compiled control callback -- can call them too. So every formula exists once, in
 :mod:`acrobot_mj.arm.paper_model`, :mod:`acrobot_mj.controllers.trajectory` and :mod:`acrobot_mj.controllers.paper`, for the per-step
-controller, the batched search and the compiled kernels alike.
+controller, the batched search and the compiled kernels alike. :func:`entry_point` calls a compiled kernel from
+Python without numba's per-call type dispatch (the per-step kernels of robust2).
 """
 
 from __future__ import annotations
@@ -30,4 +31,16 @@ def jitable(fn=None, *, inline: bool = False):
     return mark if fn is None else mark(fn)
 
 
-__all__ = ["jitable"]
+def entry_point(dispatcher, *example):
+    """The machine code of the numba function ``dispatcher`` for the argument types of ``example`` (compiled or
+    loaded from the cache now), callable from Python without numba's per-call type dispatch: the same numbers,
+    at a fraction of the call's cost (a namedtuple argument makes the dispatch ~3 us). Call it only with
+    arguments of the example's types (floats, bools, C-contiguous float arrays, the same namedtuples); a plain
+    Python function (numba missing) is returned as is."""
+    if not hasattr(dispatcher, "overloads"):  # pragma: no cover
+        return dispatcher
+    dispatcher(*example)
+    return dispatcher.overloads[tuple(dispatcher.typeof_pyval(a) for a in example)].entry_point
+
+
+__all__ = ["jitable", "entry_point"]
