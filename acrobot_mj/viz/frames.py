@@ -130,7 +130,10 @@ class FrameRenderer:
         import mujoco
 
         from acrobot_mj.arm.model import Handles, simulated_arm  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
-        self.model = scene_model(simulated_arm(params), fixed_cameras=True) if arm is None else scene_model(arm)
+        sizes = all(type(v) is int or isinstance(v, np.integer) for v in (width, height))
+        frame = (int(width), int(height)) if sizes else None  # check_options below refuses what does not fit
+        self.model = (scene_model(simulated_arm(params), fixed_cameras=True, frame=frame) if arm is None
+                      else scene_model(arm, frame=frame))
         arm = simulated_arm(params) if arm is None else arm
         h = Handles.of(self.model, arm)
         self._qpos, self._tip = h.qpos, h.tip
@@ -162,6 +165,7 @@ class FrameRenderer:
         flags = self._renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False  # shadows cost 2/3 of the frame time in software GL
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False  # hidden by the wall (scene_model)
+        self._scratch, self._slots = mujoco.MjvGeom(), None  # the trail's (_add_trail)
         self._layout(len(arm.active))
         self.set_log(log)
 
@@ -177,7 +181,7 @@ class FrameRenderer:
         else:
             self.torque_scale = nice_ceiling(float(np.max(np.abs(log.tau))) if peak_torque is None
                                              else float(peak_torque))
-        self._trail_t, self._trail_p = self._trail_points()
+        self._trail_t, self._trail_p, self._trail_seg = self._trail_points()
 
     # --- geometry -------------------------------------------------------------------------------------
 
@@ -191,36 +195,66 @@ class FrameRenderer:
         ray = p - self._cam_pos
         return p + ray * (TRAIL_DEPTH / np.linalg.norm(ray, axis=-1, keepdims=True))
 
-    def _trail_points(self) -> tuple[np.ndarray, np.ndarray]:
-        """Times [s] and world positions [m] of the tip every TRAIL_DT, shape (k,) and (k, 3)."""
+    def _trail_points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Times [s] and world positions [m] of the tip every TRAIL_DT, shape (k,) and (k, 3), and the position,
+        orientation and length of the line from each point to the next, shape (k - 1, 13) (mjv_connector's)."""
         t = np.arange(self.log.t[0], self.log.t[-1] + 1e-12, TRAIL_DT)
         idx = _nearest(self.log.t, t)
         p = np.empty((len(t), 3))
         for j, i in enumerate(idx):
             self._pose(int(i))
             p[j] = self.data.site_xpos[self._tip]
-        return self.log.t[idx], self._behind(p)
+        p = self._behind(p)
+        return self.log.t[idx], p, np.array([self._segment(p[j], p[j + 1]) for j in range(len(p) - 1)])
+
+    def _segment(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The line from ``a`` to ``b`` [m] as MuJoCo draws it: pos (3), mat (9) and length (1), float32."""
+        g, mujoco = self._scratch, self._mujoco
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, 1.0, a, b)
+        return np.concatenate([g.pos, g.mat.ravel(), g.size[2:]])
+
+    def _trail_slots(self, first: int, count: int) -> dict:
+        """Line geoms in ``scene.geoms[first:first + count]`` and views of their pos, mat, size and rgba as arrays
+        (count, 3), (count, 9), (count, 3), (count, 4): the slots are one C array, so one view spans them all.
+
+        The slots stay lines while ``mjv_updateScene`` fills the scene up to ``first`` only (it writes no slot
+        beyond its own geoms), so they are set up once, not every frame."""
+        mujoco, geoms = self._mujoco, self._renderer.scene.geoms
+        line, zeros, eye, rgba = mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.eye(3).ravel(), np.ones(4, np.float32)
+        for g in geoms[first:first + count]:
+            mujoco.mjv_initGeom(g, line, zeros, zeros, eye, rgba)
+        views = {}
+        for name in ("pos", "mat", "size", "rgba"):
+            head, tail = getattr(geoms[first], name).reshape(-1), getattr(geoms[first + count - 1], name)
+            stride = (tail.ctypes.data - head.ctypes.data) // max(1, count - 1)
+            if count > 1 and getattr(geoms[first + 1], name).ctypes.data != head.ctypes.data + stride:
+                raise RenderError("MuJoCo's scene geoms are not one array")  # pragma: no cover - they are
+            views[name] = np.lib.stride_tricks.as_strided(head, (count, head.size), (stride, head.strides[0]))
+        return {"first": first, "count": count, **views}
 
     def _add_trail(self, t: float, tip: np.ndarray) -> None:
         """Line segments through the tip's positions of the last ``trail`` seconds, fainter and thinner with age."""
-        mujoco, scene = self._mujoco, self._renderer.scene
+        scene = self._renderer.scene
         lo, hi = np.searchsorted(self._trail_t, [t - self.trail, t], side="right")
-        pts = np.vstack([self._trail_p[lo:hi], self._behind(tip)[None]])
-        times = np.append(self._trail_t[lo:hi], t)
-        n = min(len(pts) - 1, scene.maxgeom - scene.ngeom)
+        n = min(hi - lo, scene.maxgeom - scene.ngeom)  # segments, each ending at the next point or at the tip
         if n <= 0:
             return
-        pts, times = pts[-n - 1:], times[-n - 1:]
+        times = np.append(self._trail_t[hi - n:hi], t)  # [s] of the points: the segments' ends
         fade = np.clip(1.0 - (t - 0.5 * (times[:-1] + times[1:])) / self.trail, 0.0, 1.0)
-        rgba = np.empty((n, 4), np.float32)
-        rgba[:, :3], rgba[:, 3] = TRAIL_RGB, fade
         width = 1.0 + (max(1.0, 3.0 * self.height / 480) - 1.0) * fade  # [pixels]
-        line, zeros, eye = mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.eye(3).ravel()
-        for k in range(n):
-            g = scene.geoms[scene.ngeom]
-            scene.ngeom += 1
-            mujoco.mjv_initGeom(g, line, zeros, zeros, eye, rgba[k])
-            mujoco.mjv_connector(g, line, width[k], pts[k], pts[k + 1])
+        slots = self._slots
+        if slots is None or slots["first"] != scene.ngeom or slots["count"] < n:
+            count = min(scene.maxgeom - scene.ngeom, max(n, int(math.ceil(self.trail / TRAIL_DT)) + 2))
+            slots = self._slots = self._trail_slots(scene.ngeom, count)
+        seg = np.concatenate([self._trail_seg[hi - n:hi - 1],
+                              self._segment(self._trail_p[hi - 1], self._behind(tip))[None]])
+        slots["pos"][:n] = seg[:, :3]
+        slots["mat"][:n] = seg[:, 3:12]
+        slots["size"][:n, :2] = width[:, None]
+        slots["size"][:n, 2] = seg[:, 12]
+        slots["rgba"][:n, :3] = TRAIL_RGB
+        slots["rgba"][:n, 3] = fade
+        scene.ngeom += n
 
     # --- frames ---------------------------------------------------------------------------------------
 

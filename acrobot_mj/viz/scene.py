@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from acrobot_mj.viz.options import CAMERA
+from acrobot_mj.viz.options import CAMERA, MIN_SIZE
 
 __all__ = ["scene_model"]
 
@@ -29,7 +29,7 @@ GHOST_ALPHA = 0.25  #: opacity of the ghost of the arm at q = 0 (the upright tar
 GHOST_DEPTH = 0.35  #: the ghost is drawn this far behind the arm's plane [m] (never in front of a link)
 
 
-def scene_model(arm, *, fixed_cameras: bool = False) -> "mujoco.MjModel":
+def scene_model(arm, *, fixed_cameras: bool = False, frame: tuple[int, int] | None = None) -> "mujoco.MjModel":
     """The model the videos draw: :func:`acrobot_mj.arm.mjcf.mjcf` of ``arm`` with render-only scenery.
 
     Added to the world body (none of it moves, has mass or collides: ``contype = conaffinity = 0``): a plain back
@@ -40,12 +40,18 @@ def scene_model(arm, *, fixed_cameras: bool = False) -> "mujoco.MjModel":
     same bit for bit. The wall replaces the skybox.
     ``fixed_cameras`` as in :func:`~acrobot_mj.arm.mjcf.mjcf` (the two-link models of
     :func:`acrobot_mj.arm.model.mjcf` keep the paper's framing).
+    ``frame`` = (width, height) [pixels] of the frames to draw: the offscreen buffer is made exactly that size
+    when it fits in the MJCF's (software OpenGL clears and resolves the whole multisampled buffer every frame);
+    a larger frame keeps the MJCF's buffer, which :func:`~acrobot_mj.viz.options.check_options` then refuses.
     """
     import mujoco
 
     from acrobot_mj.arm.mjcf import mjcf  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
 
     spec = mujoco.MjSpec.from_string(mjcf(arm, fixed_cameras=fixed_cameras))
+    buffer = spec.visual.global_
+    if frame is not None and MIN_SIZE <= frame[0] <= buffer.offwidth and MIN_SIZE <= frame[1] <= buffer.offheight:
+        buffer.offwidth, buffer.offheight = int(frame[0]), int(frame[1])
     cam = spec.camera(CAMERA)
     distance = float(np.linalg.norm(cam.pos))  # [m] from the camera to the arm's plane
     wall_y = WALL_BEHIND * distance  # [m]
