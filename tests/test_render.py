@@ -120,11 +120,20 @@ def test_read_frames_decodes_what_imageio_ffmpeg_decodes(log1, tmp_path):
 
 
 def test_a_video_that_reads_back_wrong_is_refused_and_not_written(log1, tmp_path, monkeypatch):
-    real = video.read_frames
-    monkeypatch.setattr(video, "read_frames", lambda path: (255 - f for f in real(path)))  # negated pictures
+    real = video._decoded_tail
+
+    def negated(path, first):  # the pictures read back negated
+        meta, count, tail = real(path, first)
+        return meta, count, [255 - f for f in tail]
+
+    monkeypatch.setattr(video, "_decoded_tail", negated)
     with pytest.raises(RenderError, match="the last frame read back from .* differs from the one rendered"):
         video.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
-    monkeypatch.setattr(video, "read_frames", lambda path: iter(list(real(path))[:-1]))  # one frame short
+    def short(path, first):  # one frame fewer read back
+        meta, count, tail = real(path, first)
+        return meta, count - 1, tail[:-1]
+
+    monkeypatch.setattr(video, "_decoded_tail", short)
     with pytest.raises(RenderError, match=r"ffmpeg wrote .* = \('h264', 'yuv420p', \(64, 48\), 9\), expected"):
         video.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
     assert not list(tmp_path.iterdir())

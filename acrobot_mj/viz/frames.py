@@ -47,6 +47,8 @@ _TEXT_RGB = (30, 30, 30)
 _TICK_RGB = (90, 90, 90)
 TITLE_WIDTH = 0.42  #: the title is broken into lines no wider than this fraction of the frame
 _PANEL_ALPHA = 0.6  #: opacity of the white panel behind the overlay text
+_LEVELS = np.arange(256, dtype=np.float32)
+_LIGHTER = (_LEVELS + (255.0 - _LEVELS) * _PANEL_ALPHA).astype(np.uint8)  #: a level [0-255] under the panel
 
 
 def _nearest(t_log: np.ndarray, t) -> np.ndarray:
@@ -166,6 +168,7 @@ class FrameRenderer:
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False  # shadows cost 2/3 of the frame time in software GL
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False  # hidden by the wall (scene_model)
         self._scratch, self._slots = mujoco.MjvGeom(), None  # the trail's (_add_trail)
+        self._labels: dict = {}  # the overlay's recurring texts (_label)
         self._layout(len(arm.active))
         self.set_log(log)
 
@@ -316,9 +319,24 @@ class FrameRenderer:
         from PIL import Image
 
         x0, y0, x1, y1 = box
-        region = pixels[y0:y1, x0:x1].astype(np.float32)
-        region += (255.0 - region) * _PANEL_ALPHA
-        return Image.fromarray(region.astype(np.uint8))
+        return Image.fromarray(_LIGHTER[pixels[y0:y1, x0:x1]])
+
+    def _label(self, img: "Image.Image", xy, text: str, fill, font, anchor=None) -> None:
+        """``ImageDraw.text`` of a text that recurs from frame to frame (the same pixels): its glyphs' coverage
+        is drawn once and kept, then blended with ``fill`` as Pillow blends text."""
+        from PIL import Image, ImageDraw
+
+        key = (xy, text, fill, id(font), anchor, img.size)
+        if key not in self._labels:
+            if len(self._labels) > 64:  # pragma: no cover - a few labels per renderer
+                self._labels.clear()
+            mask = Image.new("L", img.size, 0)
+            ImageDraw.Draw(mask).text(xy, text, fill=255, font=font, anchor=anchor)
+            box = mask.getbbox()
+            self._labels[key] = (box, mask.crop(box) if box else None)
+        box, mask = self._labels[key]
+        if box:
+            img.paste(fill, box, mask)
 
     def _draw_overlay(self, pixels: np.ndarray, i: int) -> None:
         """Time, phase name and torques with their bars, in place in the top-left box of ``pixels``."""
@@ -331,7 +349,7 @@ class FrameRenderer:
         taus = np.atleast_1d(np.asarray(self.log.tau[i], dtype=float))
         k = int(self.log.phase[i])
         draw.text((pad, pad), f"t = {self.log.t[i]:5.2f} s", fill=_TEXT_RGB, font=font)
-        draw.text((pad, pad + line), phase_label(self.log, i), fill=PHASE_RGB[k % len(PHASE_RGB)], font=font)
+        self._label(img, (pad, pad + line), phase_label(self.log, i), PHASE_RGB[k % len(PHASE_RGB)], font)
         text = self._torque_text(taus)
         draw.text((pad, pad + 2 * line), text, fill=_TEXT_RGB, font=self._torque_font)
         # one bar per motor, zero in the middle; half the bar's width stands for torque_scale
@@ -344,9 +362,9 @@ class FrameRenderer:
             draw.line([cx, y - 1, cx, y + bh], fill=_TICK_RGB)
         s = f"{self.torque_scale:g}"
         ty = self._ticks_y
-        draw.text((pad, ty), f"-{s}", fill=_TICK_RGB, font=self._small)
-        draw.text((cx, ty), "0", fill=_TICK_RGB, font=self._small, anchor="ma")
-        draw.text((pad + 2 * self._half, ty), f"+{s} N m", fill=_TICK_RGB, font=self._small, anchor="ra")
+        self._label(img, (pad, ty), f"-{s}", _TICK_RGB, self._small)
+        self._label(img, (cx, ty), "0", _TICK_RGB, self._small, anchor="ma")
+        self._label(img, (pad + 2 * self._half, ty), f"+{s} N m", _TICK_RGB, self._small, anchor="ra")
         pixels[y0:y1, x0:x1] = np.asarray(img)
 
     def _title_lines(self) -> list:

@@ -157,6 +157,28 @@ def read_frames(path) -> Iterator[np.ndarray]:
         yield frame
 
 
+def _decoded_tail(path, first: int) -> tuple[tuple, int, list]:
+    """What ffmpeg decodes from the video file ``path`` (imageio-ffmpeg): (codec, pixel format, (width, height)),
+    the number of frames, and the frames from number ``first`` on as (height, width, 3) uint8 RGB. Every frame is
+    decoded, only those are converted to RGB and read.
+
+    Raises:
+      RenderError: ffmpeg cannot read the file as a video.
+    """
+    import imageio_ffmpeg
+
+    def read():
+        frames_in = imageio_ffmpeg.read_frames(str(path), output_params=[
+            "-vf", f"select=gte(n\\,{int(first)})", "-fps_mode", "passthrough"])
+        meta = next(frames_in)
+        width, height = (int(x) for x in meta["size"])
+        tail = [np.frombuffer(b, np.uint8).reshape(height, width, 3) for b in frames_in]
+        count = first + len(tail) if tail else imageio_ffmpeg.count_frames_and_secs(str(path))[0]
+        return (str(meta["codec"]).split()[0], str(meta["pix_fmt"]).split("(")[0], (width, height)), count, tail
+
+    return _reading(path, read)
+
+
 def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGHT, fps: float = FPS,
                  camera: str = CAMERA, params: AcrobotParams = PAPER, trail: float = TRAIL,
                  overlay: bool = True, title: str | None = None, stills: dict | None = None,
@@ -244,15 +266,12 @@ def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, 
             raise
         with _ffmpeg_errors(path):
             writer.close()
-        meta = probe_video(tmp)
-        decoded, back = 0, None
-        for back in read_frames(tmp):
-            decoded += 1
-        got = (meta["codec"], meta["pix_fmt"], meta["size"], decoded)
+        (codec, pix_fmt, size), decoded, tail = _decoded_tail(tmp, n_frames - 1)
+        got = (codec, pix_fmt, size, decoded)
         want = ("h264", "yuv420p", (width, height), n_frames)
         if got != want:
             raise RenderError(f"ffmpeg wrote (codec, pixel format, size, frames) = {got}, expected {want}")
-        diff = float(np.abs(back.astype(float) - last[0]).mean()) if n_frames else 0.0
+        diff = float(np.abs(tail[-1].astype(float) - last[0]).mean()) if n_frames else 0.0
         if diff > READBACK_TOL:
             raise RenderError(f"the last frame read back from {str(path)!r} differs from the one rendered by"
                               f" {diff:.1f} on average (0-255), more than {READBACK_TOL:g}")
