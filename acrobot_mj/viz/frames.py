@@ -24,6 +24,7 @@ from acrobot_mj.viz.gl import ensure_backend, install_hint
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.files import atomic_write
 from acrobot_mj.viz.options import CAMERA, FPS, HEIGHT, TRAIL, WIDTH, check_options, frame_times
+from acrobot_mj.viz.offscreen import Offscreen
 from acrobot_mj.viz.scene import scene_model
 from acrobot_mj.viz.style import controller_color
 
@@ -158,7 +159,7 @@ class FrameRenderer:
         self._cam_pos = self.data.cam_xpos[cam].copy()
         self._cam_mat = self.data.cam_xmat[cam].copy()
         try:
-            self._renderer = mujoco.Renderer(self.model, height, width)
+            self._renderer = Offscreen(self.model, width, height, camera)
         except Exception as exc:  # the backend was chosen but cannot make a context
             first = (str(exc).strip().splitlines() or [""])[0]
             raise RenderError(f"MuJoCo cannot open an offscreen renderer with MUJOCO_GL={ensure_backend()!r}"
@@ -168,6 +169,7 @@ class FrameRenderer:
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False  # shadows cost 2/3 of the frame time in software GL
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False  # hidden by the wall (scene_model)
         self._scratch, self._slots = mujoco.MjvGeom(), None  # the trail's (_add_trail)
+        self._moving(cam)
         self._labels: dict = {}  # the overlay's recurring texts (_label)
         self._layout(len(arm.active))
         self.set_log(log)
@@ -249,6 +251,7 @@ class FrameRenderer:
         if slots is None or slots["first"] != scene.ngeom or slots["count"] < n:
             count = min(scene.maxgeom - scene.ngeom, max(n, int(math.ceil(self.trail / TRAIL_DT)) + 2))
             slots = self._slots = self._trail_slots(scene.ngeom, count)
+        self._trail_now = np.vstack([self._trail_p[hi - n:hi], self._behind(tip)[None]])
         seg = np.concatenate([self._trail_seg[hi - n:hi - 1],
                               self._segment(self._trail_p[hi - 1], self._behind(tip))[None]])
         slots["pos"][:n] = seg[:, :3]
@@ -259,16 +262,47 @@ class FrameRenderer:
         slots["rgba"][:n, 3] = fade
         scene.ngeom += n
 
+    def _moving(self, cam: int) -> None:
+        """What moves in the frame (the geoms and sites of the arm's bodies) and the camera's pinhole projection."""
+        m, option = self.model, self._renderer.option
+        shown = np.flatnonzero(np.asarray(option.geomgroup)[np.clip(m.geom_group, 0, 5)])
+        sites = np.flatnonzero(np.asarray(option.sitegroup)[np.clip(m.site_group, 0, 5)])
+        self._moving_geoms = shown[m.geom_bodyid[shown] != 0]
+        self._moving_sites = sites[m.site_bodyid[sites] != 0]
+        # the scene holds these and nothing else (no decoration of MuJoCo's own): else every frame is drawn whole
+        perspective = int(m.cam_projection[cam]) == 0 and not np.any(m.cam_sensorsize[cam])  # a pinhole of fovy
+        known = perspective and np.all(m.geom_rbound[self._moving_geoms] > 0)
+        self._scene_geoms = len(shown) + len(sites) if known else -1
+        self._focal = 0.5 * self.height / math.tan(math.radians(float(m.cam_fovy[cam])) / 2)  # [pixels]
+
+    def _moving_box(self) -> tuple[int, int, int, int] | None:
+        """The box (x0, y0, x1, y1) [pixels, y down] holding the moving geoms and sites (their bounding spheres)
+        and the trail's points, with a margin for antialiasing and line width; None if one is behind the camera."""
+        m, d = self.model, self.data
+        centres = np.vstack([d.geom_xpos[self._moving_geoms], d.site_xpos[self._moving_sites], self._trail_now])
+        radii = np.concatenate([m.geom_rbound[self._moving_geoms],
+                                np.linalg.norm(m.site_size[self._moving_sites], axis=1), np.zeros(len(self._trail_now))])
+        local = (centres - self._cam_pos) @ self._cam_mat.reshape(3, 3)  # camera frame: x right, y up, looking -z
+        depth = -local[:, 2] - radii  # [m] to the nearest point of each sphere
+        if not len(depth) or np.any(depth < 1e-3):
+            return None
+        u = 0.5 * self.width + self._focal * local[:, 0] / -local[:, 2]
+        v = 0.5 * self.height - self._focal * local[:, 1] / -local[:, 2]
+        r = self._focal * radii / depth + 4 + max(1.0, 3.0 * self.height / 480)  # [pixels]
+        return (math.floor(np.min(u - r)), math.floor(np.min(v - r)), math.ceil(np.max(u + r)) + 1,
+                math.ceil(np.max(v + r)) + 1)
+
     # --- frames ---------------------------------------------------------------------------------------
 
     def render(self, t: float) -> np.ndarray:
         """The frame at time ``t`` [s] (the log sample nearest to it), shape (height, width, 3), uint8 RGB."""
         i = int(_nearest(self.log.t, t))
         self._pose(i)
-        self._renderer.update_scene(self.data, self._camera)
+        self._renderer.update_scene(self.data)
+        ngeom, self._trail_now = self._renderer.scene.ngeom, np.empty((0, 3))
         if self.trail > 0:
             self._add_trail(float(self.log.t[i]), self.data.site_xpos[self._tip].copy())
-        pixels = self._renderer.render()
+        pixels = self._renderer.render(self._moving_box() if ngeom == self._scene_geoms else None)
         if self.overlay:
             self._draw_overlay(pixels, i)
         if self.title:
