@@ -597,3 +597,25 @@ def test_the_overlay_leaves_most_of_the_frame_to_the_arm(size, motors):
     assert x1 - x0 <= 0.6 * width and y1 - y0 <= 0.4 * height, (r._box, size, motors)
     widest = FrameRenderer._torque_text(r, [-888.8] * motors)
     assert r._torque_font.getlength(widest) <= x1 - x0 - 2 * r._pad
+
+
+def test_frames_redrawn_in_the_box_of_what_moves_are_the_whole_frames(log5, monkeypatch):
+    """Frames drawn anew only in the box of the moving arm and trail (and the previous frame's box) are the frames
+    drawn whole, up to rounding on a few pixels; most boxes are a small part of the frame."""
+    from acrobot_mj.viz import offscreen
+
+    times = np.arange(0.0, 5.0, 1 / 12)
+    areas, draw = [], offscreen.Offscreen._draw
+
+    def spy(self, x0, y0, x1, y1):
+        areas.append((x1 - x0) * (y1 - y0) / (self.width * self.height))
+        return draw(self, x0, y0, x1, y1)
+
+    monkeypatch.setattr(offscreen.Offscreen, "_draw", spy)
+    boxed = list(frames(log5, times=times))
+    monkeypatch.setattr(FrameRenderer, "_moving_box", lambda self: None)  # nothing known: every frame drawn whole
+    whole = list(frames(log5, times=times))
+    assert len(areas) == 2 * len(times) and np.median(areas[:len(times)]) < 0.5 and set(areas[len(times):]) == {1.0}
+    for a, b in zip(boxed, whole):
+        d = np.abs(a.astype(int) - b).max(axis=-1)
+        assert (d > 1).sum() <= 8 and d.mean() < 0.01

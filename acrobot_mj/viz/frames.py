@@ -1,11 +1,12 @@
-"""Frames of a logged run, rendered offscreen with MuJoCo's renderer (EGL or OSMesa), and PNG stills.
+"""Frames of a logged run, rendered offscreen with MuJoCo (EGL or OSMesa), and PNG stills.
 
 Each frame (:class:`FrameRenderer`) shows the whole arm from the side camera in the render-only scene
 (:func:`acrobot_mj.viz.scene.scene_model`), the path of the endpoint over the last ``trail`` seconds as a trail
 that fades out (like the paper's Fig. 6), and an overlay with the time, the controller's phase (its own
 ``phases`` names) and the motor torque [N m] as a number and a bar on a labelled scale (one scale for every panel
 shown together, :func:`common_torque_scale`). The overlay's text is drawn with Pillow; stills are PNG files
-written by imageio.
+written by imageio. Each frame is drawn anew only in the box of what moves, the arm and its trail
+(:class:`acrobot_mj.viz.offscreen.Offscreen`).
 
 The OpenGL backend is chosen by :func:`acrobot_mj.viz.gl.ensure_backend` before ``mujoco`` is imported; this
 module therefore imports ``mujoco`` (and the modules that import it) only inside its functions.
@@ -210,7 +211,7 @@ class FrameRenderer:
             self._pose(int(i))
             p[j] = self.data.site_xpos[self._tip]
         p = self._behind(p)
-        return self.log.t[idx], p, np.array([self._segment(p[j], p[j + 1]) for j in range(len(p) - 1)])
+        return self.log.t[idx], p, np.array([self._segment(p[j], p[j + 1]) for j in range(len(p) - 1)]).reshape(-1, 13)
 
     def _segment(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """The line from ``a`` to ``b`` [m] as MuJoCo draws it: pos (3), mat (9) and length (1), float32."""

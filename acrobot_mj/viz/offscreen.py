@@ -105,10 +105,14 @@ class Offscreen:
         return out[::-1].copy()
 
     def close(self) -> None:
-        """Free the OpenGL context (idempotent)."""
+        """Free MuJoCo's GL objects (with their context current) and then the OpenGL context (idempotent)."""
         con, self._con = getattr(self, "_con", None), None
         gl, self._gl = getattr(self, "_gl", None), None
-        if con is not None:
-            con.free()
+        if con is not None and gl is not None:
+            with gl.as_current():
+                con.free()
         if gl is not None:
             gl.free()
+
+    def __del__(self) -> None:
+        self.close()
