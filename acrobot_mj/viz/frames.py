@@ -122,6 +122,9 @@ class FrameRenderer:
         method's, :func:`acrobot_mj.viz.style.controller_color`).
       torque_scale: the torque [N m] a full half-bar stands for (default: the log's peak |torque| rounded up by
         :func:`nice_ceiling`); give panels shown together one scale (:func:`common_torque_scale`).
+      incremental: draw each frame anew only in the box of what moves and of what moved in the frame before, as a
+        video's frames are drawn (:class:`~acrobot_mj.viz.offscreen.Offscreen`; then a frame depends on the one
+        before by rounding on a few pixels); False: every frame drawn whole, the same whatever came before.
 
     Raises:
       RenderError: no offscreen OpenGL backend (see :func:`acrobot_mj.viz.gl.ensure_backend`).
@@ -129,7 +132,8 @@ class FrameRenderer:
 
     def __init__(self, log: "SimLog", *, width: int = WIDTH, height: int = HEIGHT, camera: str = CAMERA,
                  params: AcrobotParams = PAPER, trail: float = TRAIL, overlay: bool = True,
-                 title: str | None = None, arm=None, color=None, torque_scale: float | None = None):
+                 title: str | None = None, arm=None, color=None, torque_scale: float | None = None,
+                 incremental: bool = False):
         ensure_backend()
         import mujoco
 
@@ -146,7 +150,7 @@ class FrameRenderer:
                                              and 0 < torque_scale < math.inf):
             raise ParameterError(f"torque_scale must be a finite number > 0 N m, got {torque_scale!r}")
         self.log, self.width, self.height, self.trail = log, width, height, float(trail)
-        self.overlay, self.title = overlay, title
+        self.overlay, self.title, self.incremental = overlay, title, bool(incremental)
         rgb = controller_color("paper") if color is None else tuple(float(c) for c in color)
         self.color = tuple(int(round(255 * c)) for c in rgb)
         self._fixed_scale = None if torque_scale is None else float(torque_scale)
@@ -303,7 +307,8 @@ class FrameRenderer:
         ngeom, self._trail_now = self._renderer.scene.ngeom, np.empty((0, 3))
         if self.trail > 0:
             self._add_trail(float(self.log.t[i]), self.data.site_xpos[self._tip].copy())
-        pixels = self._renderer.render(self._moving_box() if ngeom == self._scene_geoms else None)
+        moving = self.incremental and ngeom == self._scene_geoms
+        pixels = self._renderer.render(self._moving_box() if moving else None)
         if self.overlay:
             self._draw_overlay(pixels, i)
         if self.title:
@@ -444,13 +449,13 @@ class FrameRenderer:
 def frames(log: "SimLog", *, fps: float = FPS, times=None, **options) -> Iterator[np.ndarray]:
     """Frames of ``log`` at :func:`frame_times` (or at ``times`` [s]), each (height, width, 3) uint8 RGB.
 
-    ``options`` go to :class:`FrameRenderer` (width, height, camera, params, trail, overlay, title, color). The
-    renderer is closed when the generator is exhausted or closed.
+    ``options`` go to :class:`FrameRenderer` (width, height, camera, params, trail, overlay, title, color;
+    ``incremental`` is True unless given). The renderer is closed when the generator is exhausted or closed.
     """
     if times is None:
         check_options(fps=fps)
         times = frame_times(log, fps)
-    with FrameRenderer(log, **options) as fr:
+    with FrameRenderer(log, **{"incremental": True, **options}) as fr:
         for t in times:
             yield fr.render(float(t))
 

@@ -214,10 +214,11 @@ def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGH
     times = frame_times(log, fps)
     start = time.perf_counter()
     with FrameRenderer(log, width=width, height=height, camera=camera, params=params, trail=trail,
-                       overlay=overlay, title=title, arm=arm, color=color) as fr:
+                       overlay=overlay, title=title, arm=arm, color=color, incremental=True) as fr:
 
         _encode(path, (fr.render(float(t)) for t in times), len(times), width=width, height=height, fps=fps,
                 progress=progress)
+        fr.incremental = False  # a still is its frame drawn whole
         for p, t in stills.items():
             write_png(p, fr.render(t))
     return VideoInfo(path=path, frames=len(times), fps=float(fps), width=width, height=height,
@@ -305,7 +306,7 @@ def render_side_by_side(logs, labels, path, *, width: int = PANEL_WIDTH, height:
     try:
         for lg, label, colour in zip(logs, labels, colors):
             renderers.append(FrameRenderer(lg, width=width, height=height, camera=camera, params=params, trail=trail,
-                                           title=label, color=colour, torque_scale=scale))
+                                           title=label, color=colour, torque_scale=scale, incremental=True))
         frames_iter = (np.concatenate([r.render(float(t)) for r in renderers], axis=1) for t in times)
         _encode(path, frames_iter, len(times), width=width * len(logs), height=height, fps=fps, progress=progress)
     finally:

@@ -63,7 +63,7 @@ def benchmark_fps(seconds: float = 8.0, *, width: int = WIDTH, height: int = HEI
     log = simulate(HybridController(PAPER_26), duration=seconds).log
     sim_s = time.perf_counter() - t0
     times = frame_times(log, fps)
-    with FrameRenderer(log, width=width, height=height, camera=camera) as fr:
+    with FrameRenderer(log, width=width, height=height, camera=camera, incremental=True) as fr:
         t0 = time.perf_counter()
         for t in times:
             fr.render(float(t))
