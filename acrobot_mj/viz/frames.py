@@ -1,11 +1,12 @@
-"""Frames of a logged run, rendered offscreen with MuJoCo's renderer (EGL or OSMesa), and PNG stills.
+"""Frames of a logged run, rendered offscreen with MuJoCo (EGL or OSMesa), and PNG stills.
 
 Each frame (:class:`FrameRenderer`) shows the whole arm from the side camera in the render-only scene
 (:func:`acrobot_mj.viz.scene.scene_model`), the path of the endpoint over the last ``trail`` seconds as a trail
 that fades out (like the paper's Fig. 6), and an overlay with the time, the controller's phase (its own
 ``phases`` names) and the motor torque [N m] as a number and a bar on a labelled scale (one scale for every panel
 shown together, :func:`common_torque_scale`). The overlay's text is drawn with Pillow; stills are PNG files
-written by imageio.
+written by imageio. Each frame is drawn anew only in the box of what moves, the arm and its trail
+(:class:`acrobot_mj.viz.offscreen.Offscreen`).
 
 The OpenGL backend is chosen by :func:`acrobot_mj.viz.gl.ensure_backend` before ``mujoco`` is imported; this
 module therefore imports ``mujoco`` (and the modules that import it) only inside its functions.
@@ -24,6 +25,7 @@ from acrobot_mj.viz.gl import ensure_backend, install_hint
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.files import atomic_write
 from acrobot_mj.viz.options import CAMERA, FPS, HEIGHT, TRAIL, WIDTH, check_options, frame_times
+from acrobot_mj.viz.offscreen import Offscreen
 from acrobot_mj.viz.scene import scene_model
 from acrobot_mj.viz.style import controller_color
 
@@ -47,6 +49,8 @@ _TEXT_RGB = (30, 30, 30)
 _TICK_RGB = (90, 90, 90)
 TITLE_WIDTH = 0.42  #: the title is broken into lines no wider than this fraction of the frame
 _PANEL_ALPHA = 0.6  #: opacity of the white panel behind the overlay text
+_LEVELS = np.arange(256, dtype=np.float32)
+_LIGHTER = (_LEVELS + (255.0 - _LEVELS) * _PANEL_ALPHA).astype(np.uint8)  #: a level [0-255] under the panel
 
 
 def _nearest(t_log: np.ndarray, t) -> np.ndarray:
@@ -118,6 +122,9 @@ class FrameRenderer:
         method's, :func:`acrobot_mj.viz.style.controller_color`).
       torque_scale: the torque [N m] a full half-bar stands for (default: the log's peak |torque| rounded up by
         :func:`nice_ceiling`); give panels shown together one scale (:func:`common_torque_scale`).
+      incremental: draw each frame anew only in the box of what moves and of what moved in the frame before, as a
+        video's frames are drawn (:class:`~acrobot_mj.viz.offscreen.Offscreen`; then a frame depends on the one
+        before by rounding on a few pixels); False: every frame drawn whole, the same whatever came before.
 
     Raises:
       RenderError: no offscreen OpenGL backend (see :func:`acrobot_mj.viz.gl.ensure_backend`).
@@ -125,12 +132,16 @@ class FrameRenderer:
 
     def __init__(self, log: "SimLog", *, width: int = WIDTH, height: int = HEIGHT, camera: str = CAMERA,
                  params: AcrobotParams = PAPER, trail: float = TRAIL, overlay: bool = True,
-                 title: str | None = None, arm=None, color=None, torque_scale: float | None = None):
+                 title: str | None = None, arm=None, color=None, torque_scale: float | None = None,
+                 incremental: bool = False):
         ensure_backend()
         import mujoco
 
         from acrobot_mj.arm.model import Handles, simulated_arm  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
-        self.model = scene_model(simulated_arm(params), fixed_cameras=True) if arm is None else scene_model(arm)
+        sizes = all(type(v) is int or isinstance(v, np.integer) for v in (width, height))
+        frame = (int(width), int(height)) if sizes else None  # check_options below refuses what does not fit
+        self.model = (scene_model(simulated_arm(params), fixed_cameras=True, frame=frame) if arm is None
+                      else scene_model(arm, frame=frame))
         arm = simulated_arm(params) if arm is None else arm
         h = Handles.of(self.model, arm)
         self._qpos, self._tip = h.qpos, h.tip
@@ -139,7 +150,7 @@ class FrameRenderer:
                                              and 0 < torque_scale < math.inf):
             raise ParameterError(f"torque_scale must be a finite number > 0 N m, got {torque_scale!r}")
         self.log, self.width, self.height, self.trail = log, width, height, float(trail)
-        self.overlay, self.title = overlay, title
+        self.overlay, self.title, self.incremental = overlay, title, bool(incremental)
         rgb = controller_color("paper") if color is None else tuple(float(c) for c in color)
         self.color = tuple(int(round(255 * c)) for c in rgb)
         self._fixed_scale = None if torque_scale is None else float(torque_scale)
@@ -153,7 +164,7 @@ class FrameRenderer:
         self._cam_pos = self.data.cam_xpos[cam].copy()
         self._cam_mat = self.data.cam_xmat[cam].copy()
         try:
-            self._renderer = mujoco.Renderer(self.model, height, width)
+            self._renderer = Offscreen(self.model, width, height, camera)
         except Exception as exc:  # the backend was chosen but cannot make a context
             first = (str(exc).strip().splitlines() or [""])[0]
             raise RenderError(f"MuJoCo cannot open an offscreen renderer with MUJOCO_GL={ensure_backend()!r}"
@@ -162,6 +173,9 @@ class FrameRenderer:
         flags = self._renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False  # shadows cost 2/3 of the frame time in software GL
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False  # hidden by the wall (scene_model)
+        self._scratch, self._slots = mujoco.MjvGeom(), None  # the trail's (_add_trail)
+        self._moving(cam)
+        self._labels: dict = {}  # the overlay's recurring texts (_label)
         self._layout(len(arm.active))
         self.set_log(log)
 
@@ -177,7 +191,7 @@ class FrameRenderer:
         else:
             self.torque_scale = nice_ceiling(float(np.max(np.abs(log.tau))) if peak_torque is None
                                              else float(peak_torque))
-        self._trail_t, self._trail_p = self._trail_points()
+        self._trail_t, self._trail_p, self._trail_seg = self._trail_points()
 
     # --- geometry -------------------------------------------------------------------------------------
 
@@ -191,36 +205,97 @@ class FrameRenderer:
         ray = p - self._cam_pos
         return p + ray * (TRAIL_DEPTH / np.linalg.norm(ray, axis=-1, keepdims=True))
 
-    def _trail_points(self) -> tuple[np.ndarray, np.ndarray]:
-        """Times [s] and world positions [m] of the tip every TRAIL_DT, shape (k,) and (k, 3)."""
+    def _trail_points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Times [s] and world positions [m] of the tip every TRAIL_DT, shape (k,) and (k, 3), and the position,
+        orientation and length of the line from each point to the next, shape (k - 1, 13) (mjv_connector's)."""
         t = np.arange(self.log.t[0], self.log.t[-1] + 1e-12, TRAIL_DT)
         idx = _nearest(self.log.t, t)
         p = np.empty((len(t), 3))
         for j, i in enumerate(idx):
             self._pose(int(i))
             p[j] = self.data.site_xpos[self._tip]
-        return self.log.t[idx], self._behind(p)
+        p = self._behind(p)
+        return self.log.t[idx], p, np.array([self._segment(p[j], p[j + 1]) for j in range(len(p) - 1)]).reshape(-1, 13)
+
+    def _segment(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The line from ``a`` to ``b`` [m] as MuJoCo draws it: pos (3), mat (9) and length (1), float32."""
+        g, mujoco = self._scratch, self._mujoco
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, 1.0, a, b)
+        return np.concatenate([g.pos, g.mat.ravel(), g.size[2:]])
+
+    def _trail_slots(self, first: int, count: int) -> dict:
+        """Line geoms in ``scene.geoms[first:first + count]`` and views of their pos, mat, size and rgba as arrays
+        (count, 3), (count, 9), (count, 3), (count, 4): the slots are one C array, so one view spans them all.
+
+        The slots stay lines while ``mjv_updateScene`` fills the scene up to ``first`` only (it writes no slot
+        beyond its own geoms), so they are set up once, not every frame."""
+        mujoco, geoms = self._mujoco, self._renderer.scene.geoms
+        line, zeros, eye, rgba = mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.eye(3).ravel(), np.ones(4, np.float32)
+        for g in geoms[first:first + count]:
+            mujoco.mjv_initGeom(g, line, zeros, zeros, eye, rgba)
+        views = {}
+        for name in ("pos", "mat", "size", "rgba"):
+            head, tail = getattr(geoms[first], name).reshape(-1), getattr(geoms[first + count - 1], name)
+            stride = (tail.ctypes.data - head.ctypes.data) // max(1, count - 1)
+            if count > 1 and getattr(geoms[first + 1], name).ctypes.data != head.ctypes.data + stride:
+                raise RenderError("MuJoCo's scene geoms are not one array")  # pragma: no cover - they are
+            views[name] = np.lib.stride_tricks.as_strided(head, (count, head.size), (stride, head.strides[0]))
+        return {"first": first, "count": count, **views}
 
     def _add_trail(self, t: float, tip: np.ndarray) -> None:
         """Line segments through the tip's positions of the last ``trail`` seconds, fainter and thinner with age."""
-        mujoco, scene = self._mujoco, self._renderer.scene
+        scene = self._renderer.scene
         lo, hi = np.searchsorted(self._trail_t, [t - self.trail, t], side="right")
-        pts = np.vstack([self._trail_p[lo:hi], self._behind(tip)[None]])
-        times = np.append(self._trail_t[lo:hi], t)
-        n = min(len(pts) - 1, scene.maxgeom - scene.ngeom)
+        n = min(hi - lo, scene.maxgeom - scene.ngeom)  # segments, each ending at the next point or at the tip
         if n <= 0:
             return
-        pts, times = pts[-n - 1:], times[-n - 1:]
+        times = np.append(self._trail_t[hi - n:hi], t)  # [s] of the points: the segments' ends
         fade = np.clip(1.0 - (t - 0.5 * (times[:-1] + times[1:])) / self.trail, 0.0, 1.0)
-        rgba = np.empty((n, 4), np.float32)
-        rgba[:, :3], rgba[:, 3] = TRAIL_RGB, fade
         width = 1.0 + (max(1.0, 3.0 * self.height / 480) - 1.0) * fade  # [pixels]
-        line, zeros, eye = mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.eye(3).ravel()
-        for k in range(n):
-            g = scene.geoms[scene.ngeom]
-            scene.ngeom += 1
-            mujoco.mjv_initGeom(g, line, zeros, zeros, eye, rgba[k])
-            mujoco.mjv_connector(g, line, width[k], pts[k], pts[k + 1])
+        slots = self._slots
+        if slots is None or slots["first"] != scene.ngeom or slots["count"] < n:
+            count = min(scene.maxgeom - scene.ngeom, max(n, int(math.ceil(self.trail / TRAIL_DT)) + 2))
+            slots = self._slots = self._trail_slots(scene.ngeom, count)
+        self._trail_now = np.vstack([self._trail_p[hi - n:hi], self._behind(tip)[None]])
+        seg = np.concatenate([self._trail_seg[hi - n:hi - 1],
+                              self._segment(self._trail_p[hi - 1], self._behind(tip))[None]])
+        slots["pos"][:n] = seg[:, :3]
+        slots["mat"][:n] = seg[:, 3:12]
+        slots["size"][:n, :2] = width[:, None]
+        slots["size"][:n, 2] = seg[:, 12]
+        slots["rgba"][:n, :3] = TRAIL_RGB
+        slots["rgba"][:n, 3] = fade
+        scene.ngeom += n
+
+    def _moving(self, cam: int) -> None:
+        """What moves in the frame (the geoms and sites of the arm's bodies) and the camera's pinhole projection."""
+        m, option = self.model, self._renderer.option
+        shown = np.flatnonzero(np.asarray(option.geomgroup)[np.clip(m.geom_group, 0, 5)])
+        sites = np.flatnonzero(np.asarray(option.sitegroup)[np.clip(m.site_group, 0, 5)])
+        self._moving_geoms = shown[m.geom_bodyid[shown] != 0]
+        self._moving_sites = sites[m.site_bodyid[sites] != 0]
+        # the scene holds these and nothing else (no decoration of MuJoCo's own): else every frame is drawn whole
+        perspective = int(m.cam_projection[cam]) == 0 and not np.any(m.cam_sensorsize[cam])  # a pinhole of fovy
+        known = perspective and np.all(m.geom_rbound[self._moving_geoms] > 0)
+        self._scene_geoms = len(shown) + len(sites) if known else -1
+        self._focal = 0.5 * self.height / math.tan(math.radians(float(m.cam_fovy[cam])) / 2)  # [pixels]
+
+    def _moving_box(self) -> tuple[int, int, int, int] | None:
+        """The box (x0, y0, x1, y1) [pixels, y down] holding the moving geoms and sites (their bounding spheres)
+        and the trail's points, with a margin for antialiasing and line width; None if one is behind the camera."""
+        m, d = self.model, self.data
+        centres = np.vstack([d.geom_xpos[self._moving_geoms], d.site_xpos[self._moving_sites], self._trail_now])
+        radii = np.concatenate([m.geom_rbound[self._moving_geoms],
+                                np.linalg.norm(m.site_size[self._moving_sites], axis=1), np.zeros(len(self._trail_now))])
+        local = (centres - self._cam_pos) @ self._cam_mat.reshape(3, 3)  # camera frame: x right, y up, looking -z
+        depth = -local[:, 2] - radii  # [m] to the nearest point of each sphere
+        if not len(depth) or np.any(depth < 1e-3):
+            return None
+        u = 0.5 * self.width + self._focal * local[:, 0] / -local[:, 2]
+        v = 0.5 * self.height - self._focal * local[:, 1] / -local[:, 2]
+        r = self._focal * radii / depth + 4 + max(1.0, 3.0 * self.height / 480)  # [pixels]
+        return (math.floor(np.min(u - r)), math.floor(np.min(v - r)), math.ceil(np.max(u + r)) + 1,
+                math.ceil(np.max(v + r)) + 1)
 
     # --- frames ---------------------------------------------------------------------------------------
 
@@ -228,10 +303,12 @@ class FrameRenderer:
         """The frame at time ``t`` [s] (the log sample nearest to it), shape (height, width, 3), uint8 RGB."""
         i = int(_nearest(self.log.t, t))
         self._pose(i)
-        self._renderer.update_scene(self.data, self._camera)
+        self._renderer.update_scene(self.data)
+        ngeom, self._trail_now = self._renderer.scene.ngeom, np.empty((0, 3))
         if self.trail > 0:
             self._add_trail(float(self.log.t[i]), self.data.site_xpos[self._tip].copy())
-        pixels = self._renderer.render()
+        moving = self.incremental and ngeom == self._scene_geoms
+        pixels = self._renderer.render(self._moving_box() if moving else None)
         if self.overlay:
             self._draw_overlay(pixels, i)
         if self.title:
@@ -282,9 +359,24 @@ class FrameRenderer:
         from PIL import Image
 
         x0, y0, x1, y1 = box
-        region = pixels[y0:y1, x0:x1].astype(np.float32)
-        region += (255.0 - region) * _PANEL_ALPHA
-        return Image.fromarray(region.astype(np.uint8))
+        return Image.fromarray(_LIGHTER[pixels[y0:y1, x0:x1]])
+
+    def _label(self, img: "Image.Image", xy, text: str, fill, font, anchor=None) -> None:
+        """``ImageDraw.text`` of a text that recurs from frame to frame (the same pixels): its glyphs' coverage
+        is drawn once and kept, then blended with ``fill`` as Pillow blends text."""
+        from PIL import Image, ImageDraw
+
+        key = (xy, text, fill, id(font), anchor, img.size)
+        if key not in self._labels:
+            if len(self._labels) > 64:  # pragma: no cover - a few labels per renderer
+                self._labels.clear()
+            mask = Image.new("L", img.size, 0)
+            ImageDraw.Draw(mask).text(xy, text, fill=255, font=font, anchor=anchor)
+            box = mask.getbbox()
+            self._labels[key] = (box, mask.crop(box) if box else None)
+        box, mask = self._labels[key]
+        if box:
+            img.paste(fill, box, mask)
 
     def _draw_overlay(self, pixels: np.ndarray, i: int) -> None:
         """Time, phase name and torques with their bars, in place in the top-left box of ``pixels``."""
@@ -297,7 +389,7 @@ class FrameRenderer:
         taus = np.atleast_1d(np.asarray(self.log.tau[i], dtype=float))
         k = int(self.log.phase[i])
         draw.text((pad, pad), f"t = {self.log.t[i]:5.2f} s", fill=_TEXT_RGB, font=font)
-        draw.text((pad, pad + line), phase_label(self.log, i), fill=PHASE_RGB[k % len(PHASE_RGB)], font=font)
+        self._label(img, (pad, pad + line), phase_label(self.log, i), PHASE_RGB[k % len(PHASE_RGB)], font)
         text = self._torque_text(taus)
         draw.text((pad, pad + 2 * line), text, fill=_TEXT_RGB, font=self._torque_font)
         # one bar per motor, zero in the middle; half the bar's width stands for torque_scale
@@ -310,9 +402,9 @@ class FrameRenderer:
             draw.line([cx, y - 1, cx, y + bh], fill=_TICK_RGB)
         s = f"{self.torque_scale:g}"
         ty = self._ticks_y
-        draw.text((pad, ty), f"-{s}", fill=_TICK_RGB, font=self._small)
-        draw.text((cx, ty), "0", fill=_TICK_RGB, font=self._small, anchor="ma")
-        draw.text((pad + 2 * self._half, ty), f"+{s} N m", fill=_TICK_RGB, font=self._small, anchor="ra")
+        self._label(img, (pad, ty), f"-{s}", _TICK_RGB, self._small)
+        self._label(img, (cx, ty), "0", _TICK_RGB, self._small, anchor="ma")
+        self._label(img, (pad + 2 * self._half, ty), f"+{s} N m", _TICK_RGB, self._small, anchor="ra")
         pixels[y0:y1, x0:x1] = np.asarray(img)
 
     def _title_lines(self) -> list:
@@ -357,13 +449,13 @@ class FrameRenderer:
 def frames(log: "SimLog", *, fps: float = FPS, times=None, **options) -> Iterator[np.ndarray]:
     """Frames of ``log`` at :func:`frame_times` (or at ``times`` [s]), each (height, width, 3) uint8 RGB.
 
-    ``options`` go to :class:`FrameRenderer` (width, height, camera, params, trail, overlay, title, color). The
-    renderer is closed when the generator is exhausted or closed.
+    ``options`` go to :class:`FrameRenderer` (width, height, camera, params, trail, overlay, title, color;
+    ``incremental`` is True unless given). The renderer is closed when the generator is exhausted or closed.
     """
     if times is None:
         check_options(fps=fps)
         times = frame_times(log, fps)
-    with FrameRenderer(log, **options) as fr:
+    with FrameRenderer(log, **{"incremental": True, **options}) as fr:
         for t in times:
             yield fr.render(float(t))
 
