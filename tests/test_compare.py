@@ -45,7 +45,7 @@ def test_starts_are_seeded_near_22_and_off_the_baselines_invariant_set():
 
 
 def test_compare_writes_every_metric_for_each_controller(tmp_path):
-    runs = compare(["paper", "spong"], starts=2, duration=8.0, timesteps=(1e-3,), reference=False, exact=False)
+    runs = compare(["paper", "spong"], starts=2, duration=8.0, timesteps=(1e-3,), reference=False, exact=False, jobs=1)
     z0 = start_states(2)
     for r in runs:
         assert r.starts == tuple(tuple(z) for z in z0) and list(r.runs) == [1e-3] and r.reference is None
@@ -72,6 +72,31 @@ def test_compare_writes_every_metric_for_each_controller(tmp_path):
 def test_bad_arguments_are_refused_before_any_run(kwargs, match):
     with pytest.raises(ParameterError, match=match):
         compare(["paper"], duration=1.0, **kwargs)
+
+
+def test_the_runs_are_the_same_whatever_the_workers():
+    """Each run is a task, the longest first; one worker or two, the same runs in the same places."""
+    kw = dict(starts=2, duration=2.0, timesteps=(1e-3, 5e-4))
+    one, two = compare(["paper", "spong"], jobs=1, **kw), compare(["paper", "spong"], jobs=2, **kw)
+    assert one == two and table_markdown(one) == table_markdown(two)
+    for a, b in zip(one, two):
+        np.testing.assert_array_equal(a.result.log.z, b.result.log.z)
+        assert a.metrics[0] == all_metrics(a.result.log)
+
+
+def test_by_default_every_core_works(monkeypatch):
+    import acrobot_mj.studies.compare as module
+
+    asked = []
+
+    def here(fn, tasks, *, jobs, **kw):  # records the workers asked for, and runs the tasks in this process
+        asked.append((jobs, len(tasks)))
+        return [fn(t) for t in tasks]
+
+    monkeypatch.setattr(module, "cores", lambda: 4)  # a machine of 4 cores
+    monkeypatch.setattr(module, "run_tasks", here)
+    compare(["paper", "spong"], starts=3, duration=0.5, timesteps=(1e-3,), reference=False, exact=False)
+    assert asked == [(4, 6)]  # 2 controllers x 3 starts x 1 timestep: 6 runs on 4 workers
 
 
 class Damper:
@@ -111,7 +136,7 @@ def test_side_by_side_video(tmp_path, gl_backend):
 
 def test_readme_holds_the_committed_comparison_and_a_rerun_reproduces_it():
     """docs/comparison.md's tables are docs/compare/compare.md, the output of the full run
-    (`acrobot-mj compare --jobs 2 --no-video --out-dir docs/compare`, about 8 min on 2 free cores), and that table is
+    (`acrobot-mj compare --no-video --out-dir docs/compare`, on every core), and that table is
     the rendering of its JSON; a reduced rerun (the first start and (22) exactly, the baseline and the paper's
     method, one timestep) reproduces the committed numbers: exactly for the paper's method, to round-off for the
     energy baseline (its balancing gains go through the CPU's BLAS kernel)."""
@@ -130,7 +155,7 @@ def test_readme_holds_the_committed_comparison_and_a_rerun_reproduces_it():
         assert r.starts == tuple(tuple(z) for z in start_states()) and (r.seed, r.offset) == (SEED, START_OFFSET)
         assert sorted(r.runs, reverse=True) == list(TIMESTEPS) and r.reference is not None
         assert set(r.exact) == {*TIMESTEPS, "reference"}
-    rerun = compare(["paper", "spong"], starts=1, timesteps=(TIMESTEPS[-1],), reference=False, exact=False)
+    rerun = compare(["paper", "spong"], starts=1, timesteps=(TIMESTEPS[-1],), reference=False, exact=False, jobs=1)
     paper, spong_run = rerun
     assert paper.label == committed[0].label and paper.metrics[0] == committed[0].metrics[0]
     # the energy baseline's LQR products (numpy's @) run through the machine's BLAS, whose kernel is chosen per CPU

@@ -23,8 +23,8 @@ def register(sub) -> None:
                    help="RK4 timesteps [s]; the tables use the finest (default: %(default)s)")
     p.add_argument("--no-reference", action="store_true", help="skip the scipy reference runs")
     add_control_period_arg(p)
-    p.add_argument("--jobs", type=int_in(1, 64), default=1,
-                   help="worker processes, 1 to 64, never more than the runs (default 1)")
+    p.add_argument("--jobs", type=int_in(1, 64), default=None,
+                   help="worker processes, 1 to 64, never more than the runs (default: all cores)")
     add_scheduler_arg(p)
     p.add_argument("--duration", type=float_arg, default=DURATION, help="simulated time per run [s] (default 20)")
     p.add_argument("--out-dir", default="results/compare", help="output folder (default results/compare)")

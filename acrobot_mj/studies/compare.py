@@ -29,10 +29,11 @@ from acrobot_mj.errors import ParameterError, control_steps_of, positive_number
 from acrobot_mj.studies.compare_defaults import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, SEED, STARTS, TIMESTEPS
 from acrobot_mj.studies.metrics import all_metrics
 from acrobot_mj.sim.reference import reference_run
+from acrobot_mj.sim.fastcb import supports
 from acrobot_mj.sim.runner import simulate
 from acrobot_mj.arm.params import INITIAL_STATE
 from acrobot_mj.files import atomic_write
-from acrobot_mj.studies.parallel import run_tasks
+from acrobot_mj.studies.parallel import cores, run_tasks
 from acrobot_mj.studies.spec import make
 from acrobot_mj.viz.figures import (figure_file, upright_distance, load_pyplot, save_figure, figure_legend, pi_axis,
                                     check_format)
@@ -144,21 +145,34 @@ class ComparedRun:
                    control_period=d.get("control_period"))
 
 
+_CONTROLLERS: dict = {}  # spec -> the controller this process built for it (every run resets it first)
+
+
+def _controller(spec: str):
+    if spec not in _CONTROLLERS:
+        _CONTROLLERS[spec] = make_controller(spec)[1]
+    return _CONTROLLERS[spec]
+
+
 def _measure(task):
-    """Every run of one controller spec from one start: (metrics per timestep, reference metrics, first result)."""
-    spec, z0, duration, timesteps, reference, keep, control_period = task
-    controller = make_controller(spec)[1]
-    runs, kept = {}, None
-    for h in timesteps:
-        result = simulate(controller, duration=duration, timestep=h, initial_state=z0, control_period=control_period)
-        runs[h] = all_metrics(result.log)
-        if keep and h == min(timesteps):
-            kept = result
-    ref = None
-    if reference:
-        ref = all_metrics(reference_run(controller, initial_state=z0, t_end=duration).log(min(timesteps)))
-    controller.reset()
-    return runs, ref, kept
+    """One run of one controller spec from one start: (its metrics, its result when kept, else None). ``step`` is
+    an RK4 timestep [s] of a MuJoCo run, or None for the scipy reference sampled every ``sample`` s."""
+    spec, z0, duration, step, sample, keep, control_period = task
+    controller = _controller(spec)
+    if step is None:
+        return all_metrics(reference_run(controller, initial_state=z0, t_end=duration).log(sample)), None
+    result = simulate(controller, duration=duration, timestep=step, initial_state=z0, control_period=control_period)
+    return all_metrics(result.log), result if keep else None
+
+
+def _costs(tasks, compiled: dict) -> list[float]:
+    """A rough relative cost of each task, to run the longest first: RK4 steps, ten times dearer through the
+    Python callback (``compiled``: spec -> whether it runs compiled); a reference like a Python-callback run at
+    its sampling step (measured: 0.5 to 3 times that)."""
+    out = []
+    for spec, _, duration, step, sample, _, _ in tasks:
+        out.append(10 * duration / sample if step is None else duration / step * (1 if compiled[spec] else 10))
+    return out
 
 
 def _whole_number(name: str, value, low: int, high: int | None = None) -> int:
@@ -171,21 +185,24 @@ def _whole_number(name: str, value, low: int, high: int | None = None) -> int:
 
 def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED, offset: float = START_OFFSET,
             duration: float = DURATION, timesteps=TIMESTEPS, reference: bool = True, exact: bool = True,
-            jobs: int = 1, scheduler: str | None = None, progress: bool = False,
+            jobs: int | None = None, scheduler: str | None = None, progress: bool = False,
             control_period: float | None = None) -> list[ComparedRun]:
     """Run each controller spec from :func:`start_states` ``(starts, seed, offset)`` for ``duration`` s at every
     RK4 timestep of ``timesteps`` [s] and, with ``reference``, through the scipy reference; with ``exact``,
-    also from (22) exactly. ``jobs`` worker processes of a local Dask cluster (1: in this process), or the workers
-    of the Dask scheduler at ``scheduler`` (:mod:`acrobot_mj.studies.parallel`). ``control_period`` [s]: every
+    also from (22) exactly. ``jobs`` worker processes of a local Dask cluster (default: the cores, never more than
+    the runs; 1: in this process), or the workers of the Dask scheduler at ``scheduler``
+    (:mod:`acrobot_mj.studies.parallel`); each run (one timestep, or the reference, from one start) is a task, the
+    longest first, and the results are the same however they are placed. ``control_period`` [s]: every
     run holds the controller's torque over that period (a whole number of every timestep; the scipy reference
     integrates the continuous-time law, so it needs ``reference=False``). Arguments are checked before any run.
     """
     if not specs:
         raise ParameterError("give at least one controller")
-    labels = [make_controller(spec)[0] for spec in specs]
+    made = [make_controller(spec) for spec in specs]
+    labels = [label for label, _ in made]
     starts = _whole_number("starts", starts, 1, MAX_STARTS)
     seed = _whole_number("seed", seed, 0)
-    jobs = _whole_number("jobs", jobs, 1, 64)
+    jobs = min(cores(), 64) if jobs is None else _whole_number("jobs", jobs, 1, 64)
     offset = positive_number("offset", offset)
     duration = positive_number("duration", duration)
     timesteps = tuple(sorted({positive_number("timestep", h) for h in timesteps}, reverse=True))
@@ -200,30 +217,47 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
         raise ParameterError("the scipy reference integrates the continuous-time law (the controller at every"
                              " instant); give no reference (--no-reference) with a control period")
     z0s = start_states(starts, seed, offset)
-    tasks = [(spec, tuple(z), duration, timesteps, reference, i == 0, control_period) for spec in specs
-             for i, z in enumerate(z0s)]
+    sample = min(timesteps)
+    steps = timesteps + ((None,) if reference else ())
+    firsts = [(spec, tuple(z), i == 0) for spec in specs for i, z in enumerate(z0s)]
     if exact:
-        tasks += [(spec, INITIAL_STATE, duration, timesteps, reference, False, control_period) for spec in specs]
-    out = _run_tasks(tasks, jobs, progress, scheduler)
+        firsts += [(spec, INITIAL_STATE, False) for spec in specs]
+    tasks = [(spec, z0, duration, h, sample, keep and h == sample, control_period) for spec, z0, keep in firsts
+             for h in steps]
+    compiled = {spec: control_period is None and supports(c) for spec, (_, c) in zip(specs, made)}
+    out = _run_tasks(tasks, jobs, progress, scheduler, compiled)
+    per = len(steps)
+
+    def measured(k):  # the runs of firsts[k]: timestep (or None) -> (metrics, result)
+        return dict(zip(steps, out[k * per:(k + 1) * per]))
+
     runs = []
     for j, (spec, label) in enumerate(zip(specs, labels)):
-        mine = out[j * starts:(j + 1) * starts]
-        by_step = {h: tuple(m[0][h] for m in mine) for h in timesteps}
-        ref = tuple(m[1] for m in mine) if reference else None
+        mine = [measured(j * starts + i) for i in range(starts)]
+        by_step = {h: tuple(m[h][0] for m in mine) for h in timesteps}
+        ref = tuple(m[None][0] for m in mine) if reference else None
         ex = {}
         if exact:
-            e_runs, e_ref, _ = out[len(specs) * starts + j]
-            ex = {h: e_runs[h]["time_to_box"] for h in timesteps}
+            e = measured(len(specs) * starts + j)
+            ex = {h: e[h][0]["time_to_box"] for h in timesteps}
             if reference:
-                ex["reference"] = e_ref["time_to_box"]
+                ex["reference"] = e[None][0]["time_to_box"]
         runs.append(ComparedRun(spec, label, seed, offset, tuple(tuple(float(x) for x in z) for z in z0s), by_step, ref,
-                                ex, mine[0][2], control_period))
+                                ex, mine[0][sample][1], control_period))
     return runs
 
 
-def _run_tasks(tasks, jobs: int, progress: bool, scheduler: str | None = None) -> list:
-    return run_tasks(_measure, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="compare", unit="start",
-                     what="run")
+def _run_tasks(tasks, jobs: int, progress: bool, scheduler: str | None, compiled: dict) -> list:
+    """``[_measure(t) for t in tasks]``, run longest first (:func:`_costs`) so that the last tasks, which some
+    workers wait for, are short ones."""
+    cost = _costs(tasks, compiled)
+    order = sorted(range(len(tasks)), key=lambda i: -cost[i])
+    done = run_tasks(_measure, [tasks[i] for i in order], jobs=jobs, scheduler=scheduler, progress=progress,
+                     desc="compare", unit="run", what="run")
+    out = [None] * len(tasks)
+    for i, r in zip(order, done):
+        out[i] = r
+    return out
 
 
 def _fmt(v) -> str:
