@@ -1,6 +1,7 @@
 """The benchmark runs end to end (a smoke test at a tiny size; no timing is asserted)."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -12,7 +13,8 @@ KEYS = {"bare_steps_per_s", "closed_loop_steps_per_s", "closed_loop_ratio", "sea
         "search_speedup", "render_fps", "reproduce_s", "three_link_bare_steps_per_s",
         "three_link_batched_state_steps_per_s", "three_link_batched_ratio", "robustness_runs_per_s",
         "search_dask_candidates_per_s_1_worker", "search_dask_candidates_per_s_2_workers", "search_parallel_efficiency",
-        "loop_s_per_task", "dask_s_per_task"}
+        "loop_s_per_task", "dask_s_per_task", "robustness_s", "drake",
+        "bare_rollout_state_steps_per_s", "bare_rollout_ratio"}
 
 
 #: the pages' `acrobot-mj bench --json` command (README.md or docs/*.md), if they show one
@@ -36,9 +38,20 @@ def _bench_json(readme_runs) -> str:
 def test_bench_json_smoke(readme_runs):
     r = json.loads(_bench_json(readme_runs))
     assert KEYS <= set(r)
-    for key in KEYS - {"reproduce_s"}:
+    for key in KEYS - {"reproduce_s", "drake"}:
         assert r[key] > 0
     assert r["closed_loop_ratio"] == r["closed_loop_steps_per_s"] / r["bare_steps_per_s"]
+    drake = r["drake"]
+    try:
+        import pydrake  # noqa: F401
+    except ImportError:
+        assert drake == {"absent": "pip install acrobot-mj[drake]"}
+    else:  # Drake's third-order Runge-Kutta evaluates the derivative three times a step
+        assert drake["drake_stages_per_step"] == 3.0
+        assert drake["repeats"] == len(drake["per_repeat"]["drake_stages_per_s"])
+        assert min(drake["per_repeat"]["acrobot_mj_stages_per_s"]) <= drake["acrobot_mj_stages_per_s"] <= max(
+            drake["per_repeat"]["acrobot_mj_stages_per_s"])
+        assert drake["ratio"] > 0 and all(map(math.isfinite, drake["drake_final_state"]))
     assert r["three_link_arm"].startswith("three-link")
 
 

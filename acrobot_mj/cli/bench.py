@@ -9,7 +9,8 @@ from acrobot_mj.errors import ParameterError
 
 #: the unit of a figure, by the end of its key (the first pattern that matches)
 _UNITS = ((r"_steps_per_s$", "steps/s"), (r"_candidates_per_s(_\d+_workers?)?$", "candidates/s"),
-          (r"_runs_per_s$", "runs/s"), (r"_fps$", "frames/s"), (r"_s_per_task$", "s per task"), (r"_s$", "s"),
+          (r"_runs_per_s$", "runs/s"), (r"_stages_per_s$", "stages/s"), (r"_fps$", "frames/s"),
+          (r"_s_per_task$", "s per task"), (r"_s$", "s"),
           (r"_speedup$", "x"))
 
 
@@ -23,6 +24,16 @@ def _row(key: str, value) -> tuple[str, str]:
     return key, quantity(value, unit, sig=3).replace(" x", "x")
 
 
+def _flat(res: dict, prefix: str = ""):
+    """``(key, value)`` of every figure, a nested dict's as ``outer.inner`` (its per-repeat lists left out)."""
+    for k, v in res.items():
+        if isinstance(v, dict):
+            if k != "per_repeat":
+                yield from _flat(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}", v
+
+
 def _cmd_bench(args) -> int:
     if not (0 < args.size <= 100):
         raise ParameterError(f"--size must be in (0, 100], got {args.size}")
@@ -30,7 +41,7 @@ def _cmd_bench(args) -> int:
     if args.json:
         print_json(res)
     else:
-        print(fields(_row(k, v) for k, v in res.items()), end="")
+        print(fields(_row(k, v) for k, v in _flat(res)), end="")
     return 0
 
 

@@ -4,6 +4,9 @@ Rates are steps of simulated physics per wall-clock second on this machine. Timi
 tests; the suite runs :func:`run` once with a tiny size as a smoke test. Keys of :func:`run`:
 
 * ``bare_steps_per_s``: a Python loop of ``mj_step`` on the paper's model (RK4, 1 ms, no controller);
+* ``bare_rollout_state_steps_per_s``, ``bare_rollout_ratio``: MuJoCo's multi-threaded C rollouts
+  (``mujoco.rollout``, no controller) of many states, and their ratio over a Python loop of ``mj_step``
+  (:func:`rollout_benchmark`);
 * ``closed_loop_steps_per_s``: :func:`~acrobot_mj.sim.runner.simulate` with the paper's controller (26), compiled
   callback, logging every step; ``closed_loop_ratio`` = closed loop / bare;
   ``closed_loop_python_callback_*``: the same with the Python callback;
@@ -14,6 +17,11 @@ tests; the suite runs :func:`run` once with a tiny size as a smoke test. Keys of
   its MJCF, the batched n-link model's RK4 rollout and its ratio, the closed loop of the paper's method;
 * ``robustness_runs_per_s``: closed-loop runs per second of the robustness benchmark (reduced size: the paper's
   controller, the delay and torque-response categories, in this process);
+* ``robustness_s``: wall time of the full robustness benchmark with ``acrobot-mj robustness``'s defaults on every
+  core (:func:`robustness_seconds`; reduced in proportion below size 1);
+* ``drake``: Drake's ``AcrobotPlant`` with its ``AcrobotSpongController`` (fixed-step RK3) beside acrobot-mj's
+  closed loop, in derivative evaluations (stages) per second and their ratio (:func:`drake_benchmark`), or
+  ``{"absent": ...}`` without pydrake (the optional ``drake`` extra);
 * ``search_dask_candidates_per_s_1_worker``, ``..._2_workers``: the batched evaluator's candidates per second
   on a local Dask cluster of 1 and of 2 worker processes (one numba thread each; the cluster's start is not
   timed); ``search_parallel_efficiency`` = rate with 2 / (2 x rate with 1);
@@ -27,6 +35,7 @@ tests; the suite runs :func:`run` once with a tiny size as a smoke test. Keys of
 from __future__ import annotations
 
 import platform
+from importlib.metadata import version
 import statistics
 import time
 
@@ -35,21 +44,31 @@ import numpy as np
 
 from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.builtin import arm_from
-from acrobot_mj.arm.params import INITIAL_STATE
+from acrobot_mj.arm.params import INITIAL_STATE, PAPER
+from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.studies import search
 from acrobot_mj.studies.robustness import runs as robustness
+from acrobot_mj.studies.robustness.cases import CONTROLLER_NAMES
 from acrobot_mj.studies.parallel import Engine, cores
 from acrobot_mj.viz.options import HEIGHT, WIDTH
 from acrobot_mj.viz.video_speed import benchmark_fps
 
-__all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "robustness_runs_per_s", "dask_figures", "search_benchmark",
+__all__ = ["bare_steps_per_s", "closed_loop_steps_per_s", "robustness_runs_per_s", "robustness_seconds",
+           "drake_benchmark", "DRAKE_ABSENT", "rollout_benchmark", "dask_figures", "search_benchmark",
            "nlink_benchmark", "SWING_UP_PLANS", "run", "performance_markdown"]
 
 #: a plan (rows p1, p2, p3, end_turns per active joint) that swings the arm up and balances it within 2 s, for
 #: the closed-loop benchmark (found by a random search over the search box; see docs/research/log.md)
 SWING_UP_PLANS = {"three-link-passive-first": ((0.496, 6.46, 16.184, 1), (0.585, 19.069, 17.601, 0))}
+
+
+def _arm_model():
+    """:mod:`acrobot_mj.arm.model`, imported when a benchmark runs."""
+    from acrobot_mj.arm import model  # CLI start-up: the parser reads this module; mujoco loads when it runs
+
+    return model
 
 
 def _median_rate(fn, repeats: int) -> float:
@@ -60,10 +79,9 @@ def bare_steps_per_s(steps: int = 20000, repeats: int = 5, *, timestep: float = 
     """MuJoCo's bare step rate on the paper's model: a Python loop of ``mj_step`` (RK4, no controller)."""
     import mujoco
 
-    from acrobot_mj.arm.model import Handles, load  # CLI start-up: the parser reads this module; mujoco loads when it runs
-    m = load(timestep=timestep)
+    m = _arm_model().load(timestep=timestep)
     d = mujoco.MjData(m)
-    h = Handles.of(m)
+    h = _arm_model().Handles.of(m)
 
     def once() -> float:
         h.set_state(m, d, INITIAL_STATE)
@@ -76,18 +94,59 @@ def bare_steps_per_s(steps: int = 20000, repeats: int = 5, *, timestep: float = 
     return _median_rate(once, repeats)
 
 
-def closed_loop_steps_per_s(steps: int = 10000, repeats: int = 5, *, compiled: bool | None = None) -> float:
-    """Rate of :func:`acrobot_mj.sim.runner.simulate` with the paper's controller (26), logging every step."""
+def _closed_loop_rate(controller, steps: int, *, compiled: bool | None = None, timestep: float = 1e-3) -> float:
+    """RK4 steps per second of one :func:`~acrobot_mj.sim.runner.simulate` run of ``steps`` steps from (22)."""
     from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
 
-    simulate(HybridController(), duration=0.01, compiled=compiled)  # warm-up: compiles the callback once
+    t0 = time.perf_counter()
+    simulate(controller, duration=steps * timestep, timestep=timestep, compiled=compiled)
+    return steps / (time.perf_counter() - t0)
 
-    def once() -> float:
+
+def closed_loop_steps_per_s(steps: int = 10000, repeats: int = 5, *, compiled: bool | None = None) -> float:
+    """Rate of :func:`acrobot_mj.sim.runner.simulate` with the paper's controller (26), logging every step."""
+    _closed_loop_rate(HybridController(), 10, compiled=compiled)  # warm-up: compiles the callback once
+    return _median_rate(lambda: _closed_loop_rate(HybridController(), steps, compiled=compiled), repeats)
+
+
+def rollout_benchmark(*, batch: int = 64, steps: int = 1000, repeats: int = 5, seed: int = 0,
+                      timestep: float = 1e-3) -> dict:
+    """MuJoCo's C rollouts (``mujoco.rollout.rollout``, one MjData per core, no controller) of ``batch`` random
+    states for ``steps`` steps each on the paper's model (RK4, ``timestep`` [s]), beside a Python loop of
+    ``mj_step`` over the same states, interleaved for ``repeats`` repeats; medians.
+
+    Returns:
+      dict with ``state_steps_per_s`` (batch x steps / wall time of the rollouts), ``loop_steps_per_s`` (the
+      Python loop), ``ratio`` (median of the per-repeat ratios), ``threads`` and the sizes.
+    """
+    import mujoco
+    from mujoco import rollout
+
+    model = _arm_model().load(timestep=timestep)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    data = mujoco.MjData(model)
+    h = _arm_model().Handles.of(model)
+    x0 = np.zeros((batch, mujoco.mj_stateSize(model, spec)))
+    rng = np.random.default_rng(seed)
+    for x in x0:
+        h.set_state(model, data, np.concatenate([rng.uniform(-np.pi, np.pi, 2), rng.uniform(-1.0, 1.0, 2)]))
+        mujoco.mj_getState(model, data, x, spec)
+    datas = [mujoco.MjData(model) for _ in range(_cores())]
+    rollout.rollout(model, datas, x0[:1], nstep=1)  # warm-up
+    fast, loop = [], []
+    for _ in range(repeats):
         t0 = time.perf_counter()
-        simulate(HybridController(), duration=steps * 1e-3, compiled=compiled)
-        return steps / (time.perf_counter() - t0)
-
-    return _median_rate(once, repeats)
+        rollout.rollout(model, datas, x0, nstep=steps)
+        fast.append(batch * steps / (time.perf_counter() - t0))
+        t0 = time.perf_counter()
+        for x in x0:
+            mujoco.mj_setState(model, data, x, spec)
+            for _ in range(steps):
+                mujoco.mj_step(model, data)
+        loop.append(batch * steps / (time.perf_counter() - t0))
+    return {"state_steps_per_s": float(statistics.median(fast)), "loop_steps_per_s": float(statistics.median(loop)),
+            "ratio": float(statistics.median(f / b for f, b in zip(fast, loop))), "threads": len(datas),
+            "batch": batch, "steps": steps, "repeats": repeats}
 
 
 def robustness_runs_per_s(*, size: float = 1.0) -> float:
@@ -102,6 +161,102 @@ def robustness_runs_per_s(*, size: float = 1.0) -> float:
     res = robustness.run_benchmark(factories, n_levels=n, duration=robustness.DURATION if size >= 1.0 else 1.0, **kw)
     runs = sum(c.runs for c in res["paper"].categories.values())
     return runs / (time.perf_counter() - t0)
+
+
+def robustness_seconds(*, size: float = 1.0) -> float:
+    """Wall time [s] of :func:`acrobot_mj.studies.robustness.runs.run_benchmark` with ``acrobot-mj robustness``'s
+    defaults (the five default controllers on the paper's arm, every category, 21 levels, 50 profiles, seed 0, every
+    core), the controllers' design included; below size 1 a proportionally reduced run (the paper's controller,
+    ``max(2, 21 size)`` levels, ``max(1, 50 size)`` profiles, one run per level, 1 s runs, in this process)."""
+    t0 = time.perf_counter()
+    if size >= 1.0:
+        robustness.run_benchmark({n: robustness.ControllerFactory(n) for n in CONTROLLER_NAMES})
+    else:
+        robustness.run_benchmark({"paper": robustness.ControllerFactory("paper")}, n_levels=max(2, int(21 * size)),
+                                 profiles=max(1, int(50 * size)), reps=1, duration=1.0, jobs=1)
+    return time.perf_counter() - t0
+
+
+#: what ``bench --json`` says in place of the Drake figures when pydrake is not installed
+DRAKE_ABSENT = "pip install acrobot-mj[drake]"
+
+
+def drake_benchmark(*, duration: float = 20.0, repeats: int = 5, timestep: float = 1e-3) -> dict:
+    """Drake's ``AcrobotPlant`` closed by its ``AcrobotSpongController`` (pydrake.examples, in a Diagram) beside
+    acrobot-mj's closed loop (:func:`~acrobot_mj.sim.runner.simulate`, the paper's controller (26), compiled
+    callback, logging every step; and acrobot-mj's port of the same Spong controller), ``duration`` s each at
+    ``timestep`` s, interleaved for ``repeats`` repeats; medians.
+
+    Drake integrates with its fixed-step third-order Runge-Kutta (``runge_kutta3``, error control off: Drake
+    offers no RK4), its plant set to the paper's arm (21) without damping (its controller keeps Drake's default
+    arm, which differs in J1 = 0.083, g = 9.81 and damping 0.1), from theta = (0.1, 0) (Drake's angles: 0 hangs
+    down). A stage is one evaluation of the closed loop's derivative: Drake's count, acrobot-mj's RK4 four per step.
+
+    Returns:
+      dict with ``drake_version``, ``integrator``, ``drake_stages_per_step``, ``drake_stages_per_s``,
+      ``drake_steps_per_s``, ``acrobot_mj_stages_per_s``, ``ratio`` (acrobot-mj / Drake stages per second, median
+      of the per-repeat ratios), ``acrobot_mj_spong_stages_per_s`` and ``spong_ratio`` (the same for the Spong
+      port), ``drake_final_state``, the sizes and the per-repeat figures; or ``{"absent": DRAKE_ABSENT}`` when
+      pydrake cannot be imported.
+    """
+    try:
+        from pydrake.examples import AcrobotPlant, AcrobotSpongController
+        from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+        from pydrake.systems.framework import DiagramBuilder
+    except ImportError:
+        return {"absent": DRAKE_ABSENT}
+    builder = DiagramBuilder()
+    plant, spong = builder.AddSystem(AcrobotPlant()), builder.AddSystem(AcrobotSpongController())
+    builder.Connect(plant.get_output_port(0), spong.get_input_port(0))
+    builder.Connect(spong.get_output_port(0), plant.get_input_port(0))
+    simulator = Simulator(builder.Build())
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=timestep,
+                                         use_error_control=False), simulator)
+    context = simulator.get_mutable_context()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    arm = plant.get_mutable_parameters(plant_context)
+    for name, value in (("m1", PAPER.m1), ("m2", PAPER.m2), ("l1", PAPER.L1), ("lc1", PAPER.l1),
+                        ("lc2", PAPER.l2), ("Ic1", PAPER.J1), ("Ic2", PAPER.J2), ("b1", 0.0), ("b2", 0.0),
+                        ("gravity", PAPER.g)):
+        getattr(arm, f"set_{name}")(value)
+    integrator = simulator.get_integrator()
+    steps = round(duration / timestep)
+
+    def drake_once() -> tuple[float, int]:
+        context.SetTime(0.0)
+        plant_context.get_mutable_continuous_state_vector().SetFromVector([0.1, 0.0, 0.0, 0.0])
+        simulator.Initialize()
+        integrator.ResetStatistics()
+        t0 = time.perf_counter()
+        simulator.AdvanceTo(duration)
+        dt = time.perf_counter() - t0
+        return integrator.get_num_derivative_evaluations() / dt, integrator.get_num_steps_taken() / dt
+
+    paper, baseline = HybridController(), SpongController()
+    _closed_loop_rate(paper, 10, timestep=timestep)  # warm-up: compiles the callback once
+    drake, drake_steps, ours, spong_port = [], [], [], []
+    for _ in range(repeats):
+        stages, taken = drake_once()
+        drake.append(stages)
+        drake_steps.append(taken)
+        ours.append(4 * _closed_loop_rate(paper, steps, timestep=timestep))
+        spong_port.append(4 * _closed_loop_rate(baseline, steps, timestep=timestep))
+    return {
+        "drake_version": version("drake"),
+        "integrator": f"Drake runge_kutta3, fixed step {timestep * 1e3:g} ms; acrobot-mj MuJoCo RK4, same step",
+        "drake_stages_per_step": integrator.get_num_derivative_evaluations() / integrator.get_num_steps_taken(),
+        "drake_stages_per_s": float(statistics.median(drake)),
+        "drake_steps_per_s": float(statistics.median(drake_steps)),
+        "acrobot_mj_stages_per_s": float(statistics.median(ours)),
+        "ratio": float(statistics.median(o / d for o, d in zip(ours, drake))),
+        "acrobot_mj_spong_stages_per_s": float(statistics.median(spong_port)),
+        "spong_ratio": float(statistics.median(o / d for o, d in zip(spong_port, drake))),
+        "drake_final_state": [float(x) for x in plant_context.get_continuous_state_vector().CopyToVector()],
+        "duration_s": duration,
+        "repeats": repeats,
+        "per_repeat": {"drake_stages_per_s": drake, "acrobot_mj_stages_per_s": ours,
+                       "acrobot_mj_spong_stages_per_s": spong_port},
+    }
 
 
 def _noop(x):
@@ -178,7 +333,7 @@ def search_benchmark(*, candidates: int = 2000, repeats: int = 5, bare_steps: in
     """
     import mujoco
 
-    from acrobot_mj.arm.model import INTEGRATORS, load  # CLI start-up: the parser reads this module; mujoco loads when it runs
+    INTEGRATORS, load = _arm_model().INTEGRATORS, _arm_model().load
 
     rng = np.random.default_rng(seed)
     lo, hi = np.array(search.SEARCH_BOUNDS).T
@@ -236,8 +391,6 @@ def nlink_benchmark(arm="three-link-passive-first", *, batch: int = 2000, steps:
     """
     import mujoco
 
-    from acrobot_mj.arm.model import load  # CLI start-up: the parser reads this module; mujoco loads when it runs
-    from acrobot_mj.sim.runner import simulate  # CLI start-up: as above
 
     arm = arm_from(arm)
     n = arm.n
@@ -245,13 +398,13 @@ def nlink_benchmark(arm="three-link-passive-first", *, batch: int = 2000, steps:
     t0 = time.perf_counter()
     dynamics.rollout(arm, np.zeros((1, 2 * n)), steps=1, timestep=timestep)
     compile_s = time.perf_counter() - t0
-    model = load(arm, timestep=timestep)
+    model = _arm_model().load(arm, timestep=timestep)
     data = mujoco.MjData(model)
     controller = None
     rows = next((p for name, p in SWING_UP_PLANS.items() if arm_from(name) == arm), None)
     if rows is not None:
         controller = PlannedController(arm, Plan.for_arm(arm, rows))
-        simulate(controller, duration=0.01, timestep=timestep)  # warm-up: compiles the callback once
+        _closed_loop_rate(controller, 10, timestep=timestep)  # warm-up: compiles the callback once
     batched, bare, closed = [], [], []
     for _ in range(repeats):
         mujoco.mj_resetData(model, data)
@@ -265,9 +418,7 @@ def nlink_benchmark(arm="three-link-passive-first", *, batch: int = 2000, steps:
         dynamics.rollout(arm, z0, steps=steps, timestep=timestep)
         batched.append(batch * steps / (time.perf_counter() - t0))
         if controller is not None:
-            t0 = time.perf_counter()
-            simulate(controller, duration=bare_steps * timestep, timestep=timestep)
-            closed.append(bare_steps / (time.perf_counter() - t0))
+            closed.append(_closed_loop_rate(controller, bare_steps, timestep=timestep))
     ratios = [b / m for b, m in zip(batched, bare)]
     closed_ratios = [c / m for c, m in zip(closed, bare)]
     return {
@@ -303,6 +454,9 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["closed_loop_python_callback_steps_per_s"] = closed_loop_steps_per_s(max(100, steps // 4), repeats,
                                                                              compiled=False)
     out["closed_loop_ratio"] = out["closed_loop_steps_per_s"] / out["bare_steps_per_s"]
+    ro = rollout_benchmark(batch=max(4, int(64 * size)), steps=max(100, int(1000 * size)), repeats=repeats)
+    out["bare_rollout_state_steps_per_s"] = ro["state_steps_per_s"]  # mujoco.rollout, one MjData per core
+    out["bare_rollout_ratio"] = ro["ratio"]  # over the Python loop of mj_step measured interleaved with it
     out["closed_loop_python_callback_ratio"] = out["closed_loop_python_callback_steps_per_s"] / out["bare_steps_per_s"]
     sb = search_benchmark(candidates=max(16, int(2000 * size)), repeats=repeats, bare_steps=steps,
                           horizon=10.0 if size >= 1.0 else 1.0)
@@ -312,6 +466,8 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["search_speedup"] = sb["speedup"]
     out["search_threads"] = sb["threads"]
     out["robustness_runs_per_s"] = robustness_runs_per_s(size=size)
+    out["robustness_s"] = robustness_seconds(size=size)
+    out["drake"] = drake_benchmark(duration=steps * 1e-3, repeats=repeats)
     out.update(dask_figures(size=size, repeats=repeats))
     nb = nlink_benchmark(batch=max(16, int(2000 * size)), steps=max(10, int(1000 * size)), bare_steps=steps,
                          repeats=repeats)
@@ -342,6 +498,9 @@ def performance_markdown(res: dict) -> str:
     reproduce = "not measured" if res.get("reproduce_s") is None else f"{res['reproduce_s']:.1f} s"
     rows = [
         ("bare `mj_step` (Python loop, RK4, 1 ms, no controller)", f"{k(res['bare_steps_per_s'])} steps/s"),
+        *([("bare `mujoco.rollout` of 64 states (C threads, one per core, no controller)",
+             f"{k(res['bare_rollout_state_steps_per_s'])} state-steps/s ({res['bare_rollout_ratio']:.1f}x the Python"
+             " loop beside it)")] if "bare_rollout_ratio" in res else []),
         ("closed loop, `simulate()` with the paper's controller, compiled callback, logging every step",
          f"{k(res['closed_loop_steps_per_s'])} steps/s (ratio **{res['closed_loop_ratio']:.2f}**)"),
         ("the same with the plain Python callback",
@@ -357,6 +516,10 @@ def performance_markdown(res: dict) -> str:
          f"{res['dask_s_per_task'] * 1e3:.1f} ms / {res['loop_s_per_task'] * 1e6:.2f} us"),
         ("robustness benchmark, reduced size (the paper's controller, 10 runs of 10 s, one process)",
          f"{res['robustness_runs_per_s']:.1f} runs/s"),
+        *([("robustness benchmark, full size (`acrobot-mj robustness`'s defaults: five controllers, every core)",
+            "not measured" if res["robustness_s"] is None else f"{res['robustness_s']:.0f} s")]
+          if "robustness_s" in res else []),
+        *_drake_rows(res.get("drake")),
         (f"three-link arm ({res['three_link_arm']}): bare `mj_step` on its MJCF",
          f"{k(res['three_link_bare_steps_per_s'])} steps/s"),
         ("three-link arm: closed loop of the paper's method, compiled callback (`simulate`)",
@@ -370,6 +533,21 @@ def performance_markdown(res: dict) -> str:
     head = (f"Measured on {res['machine']}, Python {res['python']}, MuJoCo {res['mujoco_version']},"
             f" {res['render_backend']} rendering.\n\n")
     return head + "| figure | value |\n|---|---|\n" + "".join(f"| {a} | {b} |\n" for a, b in rows)
+
+
+def _drake_rows(drake: dict | None) -> list[tuple[str, str]]:
+    """The performance table's rows of :func:`drake_benchmark`'s figures (none for a result without them)."""
+    if drake is None:
+        return []
+    what = "Drake's `AcrobotPlant` + `AcrobotSpongController`, fixed-step RK3 at 1 ms"
+    if "absent" in drake:
+        return [(what, f"not measured (`{drake['absent']}`)")]
+    return [(f"{what} (Drake {drake['drake_version']}), derivative evaluations",
+             f"{drake['drake_stages_per_s'] / 1e3:.0f} k stages/s"),
+            ("acrobot-mj's closed loop beside it (the paper's controller, compiled; RK4: 4 stages a step)",
+             f"{drake['acrobot_mj_stages_per_s'] / 1e3:.0f} k stages/s (**{drake['ratio']:.2f}x** Drake's)"),
+            ("acrobot-mj's port of the same Spong controller beside it",
+             f"{drake['acrobot_mj_spong_stages_per_s'] / 1e3:.0f} k stages/s ({drake['spong_ratio']:.2f}x)")]
 
 
 def _cores() -> int:
