@@ -126,7 +126,7 @@ def test_the_venv_has_exactly_the_versions_of_constraints_txt():
 
 def test_constraints_txt_pins_every_package_the_project_pulls_in():
     """The closure of acrobot-mj[test]'s requirements over the venv (markers other than extras taken as met when
-    the package is installed) is pinned, and MuJoCo stays at 4.0.x."""
+    the package is installed) is pinned, and MuJoCo stays at 4.2.x."""
     pins = _constraints()
     installed = {_canon(d.metadata["Name"]) for d in md.distributions()}
     todo, seen = list(DEPENDENCIES | TEST_EXTRA), set()
@@ -140,9 +140,9 @@ def test_constraints_txt_pins_every_package_the_project_pulls_in():
                 todo.append(_req_name(req))
     assert sorted(seen - set(pins)) == []
     assert DEPENDENCIES | TEST_EXTRA <= seen
-    assert re.fullmatch(r"4\.0\.\d+", pins["mujoco"])
+    assert re.fullmatch(r"4\.2\.\d+", pins["mujoco"])
     mujoco = next(r for r in PYPROJECT["project"]["dependencies"] if _req_name(r) == "mujoco")
-    assert mujoco.replace(" ", "") == "mujoco>=4.0.1,<4.1"
+    assert mujoco.replace(" ", "") == "mujoco>=4.2.0,<4.3"
 
 
 # --- what the project says about itself -------------------------------------------------------------------

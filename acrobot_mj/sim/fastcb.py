@@ -55,7 +55,7 @@ def available() -> bool:
 _offsets_cache: dict = {}
 _SENTINEL = 8.125e17 + 0.5  # exactly representable in float64, never a real simulation time
 _SCAN_CHUNK = 4096  # bytes
-_SCAN_LIMIT = 1 << 20  # bytes; mjData's fixed part is ~161 kB in MuJoCo 4.0
+_SCAN_LIMIT = 1 << 20  # bytes; mjData's fixed part is ~161 kB in MuJoCo 4.0 to 4.2
 
 
 def data_offsets(data) -> dict:

@@ -21,7 +21,7 @@ __all__ = ["BACKENDS", "DEBIAN_PACKAGES", "probe", "install_hint", "check_variab
 BACKENDS = ("egl", "osmesa")
 #: Debian/Ubuntu packages that provide each backend (Mesa's software renderer, no GPU needed)
 DEBIAN_PACKAGES = {"egl": ("libegl1", "libegl-mesa0", "libgl1-mesa-dri"), "osmesa": ("libosmesa6",)}
-#: values of MUJOCO_GL that mujoco 4.0 accepts on Linux besides the offscreen ones (glfw/glx need a display)
+#: values of MUJOCO_GL that mujoco 4.0 to 4.2 accepts on Linux besides the offscreen ones (glfw/glx need a display)
 _OTHER_VALUES = ("glfw", "glx", "enable", "enabled", "on", "true", "1")
 DISABLED_VALUES = ("disable", "disabled", "off", "false", "0")
 _RENDERS: set = set()  # backends that rendered a probe frame in this process's environment
