@@ -17,7 +17,6 @@ from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.sim.runner import SimLog, simulate
 
-from test_cli import cli
 
 C1 = ARMS["double-pendulum-c1"]
 LIMIT = C1.links[1].torque_limit  # 6 N m
@@ -81,13 +80,13 @@ def test_the_runner_logs_the_applied_torque_of_an_arm_without_a_limit():
     assert r.summary.peak_torque == (np.max(np.abs(r.log.tau)),)
 
 
-def test_simulate_reports_and_logs_the_applied_torque(tmp_path):
+def test_simulate_reports_and_logs_the_applied_torque(tmp_path, main_cli):
     """``simulate --arm double-pendulum-c1 --controller spong``: the summary's and the log's peak are at most the
     motor's 6 N m, though the controller commands up to 20 N m; the log keeps the command as ``tau_cmd``."""
     saved = {}
     for suffix in (".npz", ".csv"):
         path = tmp_path / f"run{suffix}"
-        rc, out, err = cli("simulate", "--arm", "double-pendulum-c1", "--controller", "spong", "--duration", "1.5",
+        rc, out, err = main_cli("simulate", "--arm", "double-pendulum-c1", "--controller", "spong", "--duration", "1.5",
                            "--json", "--save", path)
         assert rc == 0, err
         summary = json.loads(out)
@@ -101,12 +100,12 @@ def test_simulate_reports_and_logs_the_applied_torque(tmp_path):
     np.testing.assert_array_equal(saved[".npz"].tau, saved[".csv"].tau)
 
 
-def test_a_tiny_torque_limit_is_the_peak(tmp_path):
+def test_a_tiny_torque_limit_is_the_peak(tmp_path, main_cli):
     """An arm file whose motor gives at most 1e-300 N m: the reported peak is at most that."""
     tiny = dataclasses.replace(C1.links[1], torque_limit=1e-300)
     path = tmp_path / "tiny.toml"
     path.write_text(to_toml(C1.replace(links=(C1.links[0], tiny))), encoding="utf-8")
-    rc, out, err = cli("simulate", "--arm", path, "--controller", "spong", "--duration", "0.2", "--json")
+    rc, out, err = main_cli("simulate", "--arm", path, "--controller", "spong", "--duration", "0.2", "--json")
     assert rc == 0, err
     assert 0.0 < json.loads(out)["peak_torque"][0] <= 1e-300
 

@@ -261,6 +261,7 @@ def compared(tmp_path_factory):
     return runs, write_outputs(runs, out, video=False, fmt="svg"), out
 
 
+@pytest.mark.xdist_group("figures-compared")  # shares the module fixture's run: one worker
 def test_the_overlay_plots_wrapped_angles(compared):
     from acrobot_mj.studies.compare import overlay_data
 
@@ -275,6 +276,7 @@ def test_the_overlay_plots_wrapped_angles(compared):
         assert d["t1"].shape == d["q1"].shape and np.array_equal(d["tau"], r.result.log.tau[:, 0])
 
 
+@pytest.mark.xdist_group("figures-compared")  # shares the module fixture's run: one worker
 def test_compare_replot_reruns_the_runs_of_its_json(compared, tmp_path, main_cli):
     from acrobot_mj.studies.compare import rerun_shown
     from acrobot_mj.studies.metrics import all_metrics

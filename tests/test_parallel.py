@@ -144,6 +144,7 @@ def test_a_local_cluster_starts_while_another_holds_the_default_dashboard_port()
         held.close()
 
 
+@pytest.mark.xdist_group("parallel-scheduler")  # shares the module fixture's run: one worker
 def test_a_task_that_raises_is_named_by_its_index_in_one_line(scheduler):
     for kw in ({"jobs": 1}, {"scheduler": scheduler}):
         with pytest.raises(TaskError) as exc:
@@ -155,6 +156,7 @@ def test_a_task_that_raises_is_named_by_its_index_in_one_line(scheduler):
         assert set(e.partial) == {0, 1, 2} or "scheduler" in kw  # on workers, others may finish first or not at all
 
 
+@pytest.mark.xdist_group("parallel-scheduler")  # shares the module fixture's run: one worker
 def test_ctrl_c_keeps_what_finished_in_process_and_on_a_scheduler(scheduler):
     with pytest.raises(KeyboardInterrupt) as exc:
         run_tasks(_interrupts_at_3, range(10), jobs=1)
@@ -185,6 +187,7 @@ def _cli_both(a, b, *, cwd):
     return [out for out, _ in outs]
 
 
+@pytest.mark.xdist_group("parallel-scheduler")  # shares the module fixture's run: one worker
 def test_search_map_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_path):
     grid = ["search", "map", "--p2", "8:11:12", "--p3", "4:7:90", "--json"]  # 1080 candidates: 2 chunks
     here, there = map(json.loads, _cli_both([*grid, "--jobs", "1", "--out-dir", "here"],
@@ -194,6 +197,8 @@ def test_search_map_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_pa
     assert here == there and here["evaluated"] == 1080
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("parallel-scheduler")  # shares the module fixture's run: one worker
 def test_robustness_on_the_scheduler_equals_the_in_process_run(scheduler, tmp_path):
     """The issue's command, with one controller and two categories (the full one runs 400 runs of 10 s): several
     levels, several seeded repetitions per level, several pulse profiles."""
@@ -350,6 +355,7 @@ def _dies_once(task):
     return value
 
 
+@pytest.mark.xdist_group("parallel-scheduler")  # shares the module fixture's run: one worker
 def test_a_task_whose_worker_dies_is_run_again(scheduler, tmp_path):
     marker = str(tmp_path / "died")
     assert run_tasks(_dies_once, [(marker, v) for v in range(5)], scheduler=scheduler) == list(range(5))

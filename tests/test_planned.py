@@ -84,6 +84,7 @@ def paper_runs():
             for name, tr in (("26", PAPER_26), ("23", PAPER_23))}
 
 
+@pytest.mark.xdist_group("planned-paper-runs")  # shares the module fixture's run: one worker
 def test_paper_arm_through_the_general_path_switches_at_4108_for_26(paper_runs):
     new, old = paper_runs["26"]
     assert new.summary.switched and new.summary.balanced
@@ -93,6 +94,7 @@ def test_paper_arm_through_the_general_path_switches_at_4108_for_26(paper_runs):
     assert np.max(np.abs(new.log.tau - old.log.tau)) < 1e-6
 
 
+@pytest.mark.xdist_group("planned-paper-runs")  # shares the module fixture's run: one worker
 def test_paper_arm_through_the_general_path_does_not_switch_for_23(paper_runs):
     new, old = paper_runs["23"]
     assert not new.summary.switched and not old.summary.switched
@@ -164,6 +166,7 @@ def _cli(*args):
     return subprocess.run([sys.executable, "-m", "acrobot_mj.cli", *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_cli_simulate_with_a_plan_runs_any_arm_and_refuses_bad_input(tmp_path, capsys):
     from acrobot_mj.cli import main
 
@@ -205,6 +208,7 @@ def three_link_run():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("planned-three-link-run")  # shares the module fixture's run: one worker
 def test_mujoco_agrees_with_the_scipy_reference_for_a_three_link_closed_loop(three_link_run):
     """MuJoCo (RK4 at 1 ms, the controller at every stage) against DOP853 on the n-link model (no MuJoCo): the
     switch time within 1 ms and the state before the switch to 1e-5."""
@@ -219,6 +223,7 @@ def test_mujoco_agrees_with_the_scipy_reference_for_a_three_link_closed_loop(thr
     assert np.max(np.abs(ref(run.log.t[before]) - run.log.z[before])) < 1e-5
 
 
+@pytest.mark.xdist_group("planned-three-link-run")  # shares the module fixture's run: one worker
 def test_render_draws_any_arm_to_an_mp4(three_link_run, tmp_path):
     """The MP4 of a three-link run has its frames; a frame shows the third link (green: only arms of three or
     more links have one) and the two-link Acrobot's frame does not."""

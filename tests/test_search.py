@@ -64,6 +64,11 @@ def n_link_paper_arm():
     return arm.replace(links=(arm.links[0], dataclasses.replace(arm.links[1], torque_limit=1000.0)))
 
 
+#: the tests reading a module fixture below are in its pytest-xdist group: it is made on one worker only
+PAPER_EVAL = pytest.mark.xdist_group("search-paper-eval")
+THREE_LINK_SAMPLE = pytest.mark.xdist_group("search-three-link-sample")
+
+
 @pytest.fixture(scope="module")
 def paper_eval():
     return paper_eval_of([[0.5, 9.0, 5.0], [0.5, 4.0, 8.0]])
@@ -90,6 +95,7 @@ def test_box_ratio_is_the_box(rng):
         np.testing.assert_array_equal(box, r <= 1.0)
 
 
+@PAPER_EVAL
 def test_paper_runs_agree_with_mujoco(paper_eval, mujoco26):
     """(26) switches at MuJoCo's stage time with MuJoCo's peak torque; (23) never switches (as in MuJoCo)."""
     c, r = mujoco26
@@ -107,6 +113,7 @@ def test_paper_runs_agree_with_mujoco(paper_eval, mujoco26):
     assert paper_eval.steps[1] == 10000
 
 
+@PAPER_EVAL
 def test_margin_is_depth_on_the_tracking_only_mujoco_run(paper_eval):
     """margin = 1 - min box ratio over the window after entry (success) / over the horizon (failure)."""
     ts = paper_eval.switch_time[0]
@@ -120,6 +127,7 @@ def test_margin_is_depth_on_the_tracking_only_mujoco_run(paper_eval):
     assert paper_eval.margin[1] < 0
 
 
+@pytest.mark.slow
 def test_verdicts_and_switch_times_agree_with_mujoco_on_random_candidates():
     """A stratified random sample (half switched, half not): verdicts and switch times as in MuJoCo."""
     rng = np.random.default_rng(7)
@@ -212,6 +220,7 @@ def test_map_range_errors_are_one_line(capsys, flag, value, tmp_path):
     assert ("A:B:N" in err) if flag != "--p1" else ("open interval (0, 1)" in err)
 
 
+@PAPER_EVAL
 def test_map_cli_writes_png_and_csv(tmp_path, capsys, paper_eval):
     import matplotlib.image as mpimg
 
@@ -290,13 +299,26 @@ def test_simulate_accepts_round_off_but_not_a_half_step():
         simulate(HybridController(PAPER_26), duration=0.3005)
 
 
+#: the searches of the whole-step tests, each run once per worker (:func:`_optimized`): every test reading them is
+#: in this pytest-xdist group, so that they are made on one worker only
+OPTIMIZED = pytest.mark.xdist_group("search-optimized")
+OPTIMIZE_KW = dict(max_torque=180.0, top=2, front_size=4)
+
+
+@functools.lru_cache(maxsize=None)
+def _search(seed, budget):
+    return search.optimize("paper", budget=budget, seed=seed, **OPTIMIZE_KW)
+
+
 @functools.lru_cache(maxsize=None)
 def _optimized(seed, budget):
-    r = search.optimize("paper", max_torque=180.0, budget=budget, seed=seed, top=2, front_size=4)
+    r = _search(seed, budget)
     return r._replace(candidates=[flat_row(c) for c in r.candidates], rejected=[flat_row(c) for c in r.rejected],
                       front=[flat_row(c) for c in r.front])
 
 
+@pytest.mark.slow
+@OPTIMIZED
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("budget", [200, 600])
 def test_optimize_verifies_switches_between_whole_steps(seed, budget):
@@ -311,6 +333,7 @@ def test_optimize_verifies_switches_between_whole_steps(seed, budget):
         assert c["mujoco_peak_torque"] <= 180.0 and c["mujoco_balanced"]
 
 
+@OPTIMIZED
 def test_optimize_seeds_include_half_step_switches():
     """The runs above do exercise half-step switch times (the case simulate() refuses as a duration)."""
     times = [row["switch_time"] for seed in (0, 1, 2) for budget in (200, 600)
@@ -318,6 +341,7 @@ def test_optimize_seeds_include_half_step_switches():
     assert sum(not _on_whole_step(t) for t in times) >= 3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_optimize_cli_writes_its_outputs(tmp_path, capsys, seed):
     import json
@@ -384,6 +408,7 @@ def _outputs(out):
     return cands, front
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stage, name, calls", [
     ("refinement", "evaluate", 4),      # call 1 is the sample, 2-9 the refinement rounds
     ("verification", "mujoco_run", 3),  # the 3rd MuJoCo run
@@ -416,12 +441,14 @@ def test_ctrl_c_during_sampling_keeps_the_chunks_evaluated(monkeypatch):
     assert r.interrupted and len(r.evaluations) == 1024 and r.candidates and r.front
 
 
+@OPTIMIZED
 def test_ctrl_c_during_the_front_keeps_the_candidates_and_the_front_so_far(monkeypatch):
-    kw = dict(max_torque=180.0, budget=600, seed=0, top=2, front_size=6, horizon=5.0)
-    full = search.optimize("paper", **kw)
+    """Interrupted at the 3rd MuJoCo run of the front: the candidates and the first two front points of the same
+    search uninterrupted (the whole-step tests' run, :func:`_search`; its front has 4 points)."""
+    full = _search(0, 600)
     n = len(full.candidates) + len(full.rejected)
     _interrupt_after(monkeypatch, "mujoco_run", n + 3)
-    r = search.optimize("paper", **kw)
+    r = search.optimize("paper", budget=600, seed=0, **OPTIMIZE_KW)
     assert r.interrupted and r.candidates == full.candidates and r.front == full.front[:2]
 
 
@@ -473,6 +500,7 @@ def test_readme_optimize_result_reproduces():
     assert marked_block(page, "search").strip().splitlines()[2:] == rows  # the page's table, row by row
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="finds the worker processes in /proc")
 def test_sigterm_stops_search_optimize_as_every_command_stops(tmp_path):
     """SIGTERM (or SIGHUP) is not Ctrl-C: the search does not keep and write what it found, it stops with the one
@@ -615,6 +643,7 @@ def three_link_sample():
     return arm, ev
 
 
+@THREE_LINK_SAMPLE
 def test_three_link_evaluator_agrees_with_mujoco(three_link_sample):
     arm, ev = three_link_sample
     ok = np.flatnonzero(ev.switched & (ev.margin >= search.MARGIN_THRESHOLD))
@@ -631,6 +660,7 @@ def test_three_link_evaluator_agrees_with_mujoco(three_link_sample):
             assert abs(s.switch_time - ev.switch_time[i]) <= 1e-3
 
 
+@THREE_LINK_SAMPLE
 def test_three_link_peak_torque_and_margin_are_those_of_the_tracking_only_mujoco_run(three_link_sample):
     """peak = max |tau| of each motor up to the switch; margin = 1 - min box ratio over the window, both read
     off a MuJoCo run of the tracker alone."""
@@ -669,6 +699,7 @@ def test_bad_plans_are_refused(cands, match):
         search.evaluate("paper", cands)
 
 
+@pytest.mark.slow
 def test_optimize_cli_finds_plans_that_simulate_switches_and_balances(tmp_path, capsys):
     # measured: budget 300, limit 100 N m gives 5 verified plans (switch ~1.57 s, peaks ~86 and ~22 N m) in ~30 s
     assert main(["search", "optimize", "--arm", THREE, "--json", "--budget", "300", "--out-dir", str(tmp_path)]) == 0
@@ -741,12 +772,11 @@ def test_bad_search_input_for_an_arm_is_one_line(argv, message, capsys, tmp_path
     assert not list(tmp_path.iterdir())
 
 
-def test_optimize_in_a_used_folder_leaves_exactly_this_run_s_plans(tmp_path):
+def test_optimize_in_a_used_folder_leaves_exactly_this_run_s_plans(tmp_path, main_cli):
     """A folder holding a previous run's plan_1.json ... plan_5.json: after a run that confirms no plan (a torque
-    limit nothing meets), no plan file is left to pass for this run's; files the command does not write stay."""
-    import subprocess
-    import sys
-    from pathlib import Path
+    limit nothing meets), no plan file is left to pass for this run's; files the command does not write stay.
+    (``main`` in this process: the files are the command's, not the process's; the command runs as a process in
+    test_sigterm_stops_search_optimize_as_every_command_stops and the README's.)"""
 
     old = {"joints": [{"joint": j, "p1": 0.5, "p2": 9.0, "p3": 5.0, "start": 0.0, "end_turns": -1} for j in (2, 3)]}
     for rank in range(1, 6):
@@ -754,29 +784,26 @@ def test_optimize_in_a_used_folder_leaves_exactly_this_run_s_plans(tmp_path):
     mine = {"plan_final.json": json.dumps(old), "plan_x.json": "mine", "notes.json": "{}"}
     for name, text in mine.items():
         (tmp_path / name).write_text(text)
-    run = subprocess.run([Path(sys.executable).parent / "acrobot-mj", "search", "optimize", "--arm", THREE,
-                          "--budget", "100", "--max-torque", "0.001", "--json", "--out-dir", str(tmp_path)],
-                         capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr[-2000:]
-    rep = json.loads(run.stdout)
+    rc, out, err = main_cli("search", "optimize", "--arm", THREE, "--budget", "100", "--max-torque", "0.001", "--json",
+                            "--out-dir", tmp_path)
+    assert rc == 0, err[-2000:]
+    rep = json.loads(out)
     written = {Path(c["plan_file"]).name for c in rep["candidates"]}
     left = {p.name for p in tmp_path.glob("plan_*.json")} - set(mine)
     assert left == written == set()
     assert all((tmp_path / name).read_text() == text for name, text in mine.items())
 
 
-def test_optimize_cli_takes_the_arm_files_torque_limit_as_its_default(tmp_path):
+def test_optimize_cli_takes_the_arm_files_torque_limit_as_its_default(tmp_path, main_cli):
     """`search optimize --arm FILE` without --max-torque: the search's torque limit is the smallest torque_limit of
     the file's motors (every motor's peak is held to it), not the default for arms without one."""
-    from test_cli import cli
-
     from acrobot_mj.arm.description import to_toml
 
     arm = ARMS["three-link-passive-first"]
     links = [dataclasses.replace(link, torque_limit=limit) if link.active else link
              for link, limit in zip(arm.links, (None, 60.0, 45.0))]
     (tmp_path / "arm.toml").write_text(to_toml(arm.replace(links=tuple(links))))
-    rc, out, err = cli("search", "optimize", "--arm", "arm.toml", "--json", "--budget", "100", "--out-dir", "o",
+    rc, out, err = main_cli("search", "optimize", "--arm", "arm.toml", "--json", "--budget", "100", "--out-dir", "o",
                        cwd=tmp_path)
     assert rc == 0, err
     rep = json.loads(out)

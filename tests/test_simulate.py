@@ -46,6 +46,7 @@ def run23():
     return c, simulate(c, duration=10.0)
 
 
+@pytest.mark.xdist_group("simulate-run26")  # shares the module fixture's run: one worker
 def test_paper_26_switches_at_about_4_s_and_balances(run26):
     c, r = run26
     s = r.summary
@@ -59,12 +60,14 @@ def test_paper_26_switches_at_about_4_s_and_balances(run26):
     assert s.peak_torque[0] == pytest.approx(np.max(np.abs(r.log.tau)))
 
 
+@pytest.mark.xdist_group("simulate-run26")  # shares the module fixture's run: one worker
 def test_mass_matrix_checked_at_every_callback(run26):
     _, r = run26
     assert r.callback_calls == 4 * 10000  # RK4: 4 stages per step
     assert r.mass_matrix_checks == r.callback_calls and r.max_mass_matrix_error <= 1e-12
 
 
+@pytest.mark.xdist_group("simulate-run23")  # shares the module fixture's run: one worker
 def test_paper_23_never_switches(run23):
     _, r = run23
     assert not r.summary.switched and r.summary.switch_time is None and not r.summary.balanced
@@ -74,6 +77,7 @@ def test_paper_23_never_switches(run23):
     assert np.min(np.abs(np.fmod(z[late, 0], 2 * math.pi))) > 0.2  # the passive link did not
 
 
+@pytest.mark.xdist_group("simulate-run26")  # shares the module fixture's run: one worker
 def test_mujoco_agrees_with_scipy_reference(run26):
     """The whole MuJoCo closed loop against an independent DOP853 solve of the analytic closed loop."""
     c, r = run26
@@ -186,6 +190,7 @@ def test_the_mass_matrix_check_catches_a_model_that_disagrees():
             mujoco.mj_step(m, d)
 
 
+@pytest.mark.xdist_group("simulate-run26")  # shares the module fixture's run: one worker
 def test_logs_roundtrip_npz_and_csv(run26, tmp_path):
     _, r = run26
     for name in ("log.npz", "log.csv"):
@@ -573,6 +578,7 @@ def test_a_malformed_log_is_a_parameter_error_naming_the_file(tmp_path, make, me
         SimLog.load(path)
 
 
+@pytest.mark.xdist_group("simulate-run26")  # shares the module fixture's run: one worker
 def test_the_mass_matrix_check_holds_mujoco_against_the_n_link_model_on_any_arm(run26):
     """The per-step check compares MuJoCo's mj_fullM with acrobot_mj.arm.dynamics.mass_matrix, which on the
     Acrobot is the paper's N(q) (3) at the run's states; on a three-link arm with two motors it passes on the arm

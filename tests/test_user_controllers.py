@@ -291,6 +291,7 @@ def test_json_output_is_the_json_alone_whatever_the_controller_prints(hostile, e
         assert said in err and said not in out
 
 
+@pytest.mark.slow
 def test_robustness_json_stays_json_with_dask_workers_that_print(hostile):
     """robustness --json on a local Dask cluster of two worker processes: the workers' prints go to stderr."""
     rc, out, err = cli("robustness", "--controllers", f"{hostile}:Announcer", "--categories", "delay", "--levels",
