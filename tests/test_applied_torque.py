@@ -87,7 +87,7 @@ def test_simulate_reports_and_logs_the_applied_torque(tmp_path, main_cli):
     for suffix in (".npz", ".csv"):
         path = tmp_path / f"run{suffix}"
         rc, out, err = main_cli("simulate", "--arm", "double-pendulum-c1", "--controller", "spong", "--duration", "1.5",
-                           "--json", "--save", path)
+                                "--json", "--save", path)
         assert rc == 0, err
         summary = json.loads(out)
         assert summary["peak_torque"] == [LIMIT]
