@@ -3,8 +3,6 @@ paper's arm through the general code path."""
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -162,18 +160,13 @@ def test_a_plan_for_other_joints_is_refused():
         Plan((Trajectory(0.5, 9, 5, 0.0, 1.0),), (1,))
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "acrobot_mj.cli", *args], capture_output=True, text=True)
-
-
 @pytest.mark.slow
-def test_cli_simulate_with_a_plan_runs_any_arm_and_refuses_bad_input(tmp_path, capsys):
-    from acrobot_mj.cli import main
-
+def test_cli_simulate_with_a_plan_runs_any_arm_and_refuses_bad_input(tmp_path, main_cli):
+    """``main`` in this process (the pages' `simulate --plan` commands run as processes: tests/test_readme.py)."""
     good = Plan((PAPER_26,), (1,)).save(tmp_path / "p.json")
-    r = _cli("simulate", "--plan", str(good), "--json", "--save", str(tmp_path / "log.csv"))
-    assert r.returncode == 0, r.stderr
-    out = json.loads(r.stdout)
+    rc, stdout, stderr = main_cli("simulate", "--plan", good, "--json", "--save", tmp_path / "log.csv")
+    assert rc == 0, stderr
+    out = json.loads(stdout)
     assert out["switched"] and out["balanced"] and abs(out["switch_time"] - 4.108) < 5e-4
     assert Plan.from_dict(out["plan"]) == Plan.load(good)
     header = (tmp_path / "log.csv").read_text().splitlines()[0]
@@ -186,10 +179,10 @@ def test_cli_simulate_with_a_plan_runs_any_arm_and_refuses_bad_input(tmp_path, c
             (("--plan", str(bad)), "entry 1: missing 'end_turns'"),
             (("--plan", str(tmp_path / "none.json")), "cannot read the plan"),
             (("--plan", str(good), "--param", "m2=1.1"), "--param and --model-error")):
-        assert main(["simulate", *args]) == 2, args
-        captured = capsys.readouterr()
-        assert message in captured.err and len(captured.err.strip().splitlines()) == 1, (args, captured.err)
-        assert captured.out == ""
+        rc, stdout, stderr = main_cli("simulate", *args)
+        assert rc == 2, args
+        assert message in stderr and len(stderr.strip().splitlines()) == 1, (args, stderr)
+        assert stdout == ""
 
 
 def test_hanging_state():
@@ -274,12 +267,15 @@ def test_hostile_plans_are_refused_in_one_line_naming_the_file(text):
                                        (("--controller", "robust2:plan={}"), "end-turns-10**400"),
                                        (("--controller", "robust:plan={}"), "nested-100000-deep")],
                          ids=["--plan", "--plan-nested", "plan:", "robust2:plan=", "robust:plan="])
-def test_cli_refuses_hostile_plans_every_way_a_plan_is_given(tmp_path, how, name):
+def test_cli_refuses_hostile_plans_every_way_a_plan_is_given(tmp_path, how, name, main_cli):
+    """The deeply nested plans run the console script as a fresh process (a recursion as deep as the interpreter
+    allows); the others run ``main`` here (conftest's ``main_cli``)."""
     from test_cli import cli
 
     path = tmp_path / "hostile.json"
     path.write_text(HOSTILE_PLANS[name])
-    rc, out, err = cli("simulate", how[0], how[1].format(path), "--duration", "0.1", cwd=tmp_path)
+    run = cli if name.startswith("nested") else main_cli
+    rc, out, err = run("simulate", how[0], how[1].format(path), "--duration", "0.1", cwd=tmp_path)
     assert rc == 2 and out == "" and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1 and "hostile.json" in err
 
