@@ -25,6 +25,7 @@ from acrobot_mj.controllers.paper import PAPER_ALPHA, PAPER_KD, PAPER_KP, Hybrid
 from acrobot_mj.controllers.planned import Plan, PlannedController, box_ratio_kernel
 from acrobot_mj.sim.runner import simulate
 from acrobot_mj.controllers.trajectory import PAPER_23, PAPER_26, Trajectory, planned_terms
+from test_readme import run_group, shown_command
 
 
 class TrackingOnly:
@@ -699,12 +700,37 @@ def test_bad_plans_are_refused(cands, match):
         search.evaluate("paper", cands)
 
 
+def _is_three_link_search(words):
+    """``acrobot-mj search optimize --arm THREE --json --out-dir DIR`` at the default torque limit."""
+    return (words[0].endswith("acrobot-mj") and words[1:3] == ["search", "optimize"] and "--arm" in words
+            and words[words.index("--arm") + 1:][:1] == [THREE] and "--json" in words and "--out-dir" in words
+            and "--max-torque" not in words)
+
+
+#: the pages' three-link search (docs/more-links.md), if they show one: the test of its outputs reads that run
+#: (tests/test_readme.py runs it anyway; the run is shared, not repeated)
+README_THREE_LINK = shown_command(_is_three_link_search)
+
+
 @pytest.mark.slow
-def test_optimize_cli_finds_plans_that_simulate_switches_and_balances(tmp_path, capsys):
-    # measured: budget 300, limit 100 N m gives 5 verified plans (switch ~1.57 s, peaks ~86 and ~22 N m) in ~30 s
-    assert main(["search", "optimize", "--arm", THREE, "--json", "--budget", "300", "--out-dir", str(tmp_path)]) == 0
-    rep = json.loads(capsys.readouterr().out)
-    assert rep["max_torque"] == search.DEFAULT_MAX_TORQUE and rep["evaluated"] == 300
+@pytest.mark.xdist_group(run_group(README_THREE_LINK) if README_THREE_LINK else "search-three-link-cli")
+def test_optimize_cli_finds_plans_that_simulate_switches_and_balances(tmp_path, capsys, readme_runs):
+    """`search optimize --arm THREE --json`: ranked candidates whose plan files simulate, switch and balance; the
+    pages' run of it (README_THREE_LINK), else one here at budget 300 (measured: limit 100 N m gives 5 verified
+    plans, switch ~1.57 s, peaks ~86 and ~22 N m)."""
+    import shlex
+
+    if README_THREE_LINK is not None:
+        run, work = readme_runs(README_THREE_LINK)
+        assert run.returncode == 0, run.stderr[-2000:]
+        rep, words = json.loads(run.stdout), shlex.split(README_THREE_LINK.partition(" #")[0])
+        budget = int(words[words.index("--budget") + 1]) if "--budget" in words else 20000
+        out = work / words[words.index("--out-dir") + 1]
+    else:
+        budget, work, out = 300, tmp_path, tmp_path / "o"
+        assert main(["search", "optimize", "--arm", THREE, "--json", "--budget", "300", "--out-dir", str(out)]) == 0
+        rep = json.loads(capsys.readouterr().out)
+    assert rep["max_torque"] == search.DEFAULT_MAX_TORQUE and rep["evaluated"] == budget
     cands = rep["candidates"]
     assert cands and [c["rank"] for c in cands] == list(range(1, len(cands) + 1))
     times = [c["switch_time"] for c in cands]
@@ -714,12 +740,12 @@ def test_optimize_cli_finds_plans_that_simulate_switches_and_balances(tmp_path, 
     path = tmp_path / "p.json"
     path.write_text(json.dumps(first["plan"]))
     plan = Plan.load(path)
-    assert plan == Plan.load(tmp_path / "plan_1.json") == Plan.load(first["plan_file"])
+    assert plan == Plan.load(out / "plan_1.json") == Plan.load(work / first["plan_file"])
     arm = ARMS[THREE]
     s = simulate(PlannedController(arm, plan), duration=search.whole_steps(first["switch_time"] + 4.0)).summary
     assert s.switched and s.balanced and abs(s.switch_time - first["switch_time"]) <= search.SWITCH_TIME_TOL
     assert max(s.peak_torque) < 1e3
-    assert (tmp_path / "optimize_candidates_three-link-passive-first.csv").is_file()
+    assert (out / "optimize_candidates_three-link-passive-first.csv").is_file()
 
 
 def test_map_cli_for_an_arm_writes_the_grid(tmp_path, capsys):
@@ -804,7 +830,7 @@ def test_optimize_cli_takes_the_arm_files_torque_limit_as_its_default(tmp_path, 
              for link, limit in zip(arm.links, (None, 60.0, 45.0))]
     (tmp_path / "arm.toml").write_text(to_toml(arm.replace(links=tuple(links))))
     rc, out, err = main_cli("search", "optimize", "--arm", "arm.toml", "--json", "--budget", "100", "--out-dir", "o",
-                       cwd=tmp_path)
+                            cwd=tmp_path)
     assert rc == 0, err
     rep = json.loads(out)
     assert rep["max_torque"] == 45.0
