@@ -17,8 +17,11 @@ from acrobot_mj.controllers.protocol import Controller, FunctionController, as_c
 from acrobot_mj.studies.spec import build, make, parse_options
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.sim.runner import simulate
+from test_readme import run_group
 
 REPO = Path(__file__).resolve().parents[1]
+LQR_COMMAND = next(x.strip() for x in (REPO / "docs" / "controllers.md").read_text().splitlines()
+                   if "LQRBalancer --initial-state 0.1,-0.1,0,0" in x)
 EXAMPLE = REPO / "examples" / "lqr_balancer.py"
 
 USER_FILE = '''
@@ -187,11 +190,11 @@ def test_the_commands_run_a_users_controller(user_file, main_cli, tmp_path):
 
 @pytest.mark.render
 @pytest.mark.usefixtures("gl_backend")
+@pytest.mark.xdist_group(run_group(LQR_COMMAND))  # the README run's worker
 def test_the_readme_lqr_command_balances_as_it_says(readme_runs):
     """docs/controllers.md's first LQR command says it balances: its own run (shared with tests/test_readme.py)
     prints so."""
-    text = (REPO / "docs" / "controllers.md").read_text()
-    line = next(x.strip() for x in text.splitlines() if "LQRBalancer --initial-state 0.1,-0.1,0,0" in x)
+    line = LQR_COMMAND
     assert '"balanced: True"' in line
     run, _ = readme_runs(line)
     assert run.returncode == 0 and re.search(r"^\s*balanced: True$", run.stdout, re.M), run.stdout
