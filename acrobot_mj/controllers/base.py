@@ -14,7 +14,7 @@ from acrobot_mj._jit import jitable
 from acrobot_mj.errors import ParameterError
 
 __all__ = ["TWO_PI", "PAPER_POLES", "PAPER_ALPHA", "PAPER_KP", "PAPER_KD", "SWITCHING_RULES", "MAX_POLE", "MIN_POLE",
-           "wrap_angle", "rem", "validate_poles", "place_gain", "SwitchEvent"]
+           "wrap_angle", "saturate", "rem", "validate_poles", "place_gain", "SwitchEvent"]
 
 TWO_PI = 2.0 * math.pi
 PAPER_POLES = (-3.0, -4.0, -5.0, -6.0)  #: closed-loop poles of (19), section 5
@@ -30,6 +30,16 @@ MIN_POLE = 1e-3  #: smallest distance of a pole from the imaginary axis [rad/s]
 def wrap_angle(a):
     """Wrap angles [rad] into [-pi, pi): the signed distance to the nearest multiple of 2 pi."""
     return (a + math.pi) % TWO_PI - math.pi
+
+
+@jitable
+def saturate(u, limit):
+    """``u`` clipped to [-limit, limit] [N m] (``limit = inf``: unchanged); NaN stays NaN, as with ``min(max())``."""
+    if u > limit:
+        return limit
+    if u < -limit:
+        return -limit
+    return u
 
 
 def rem(a, b: float = TWO_PI):

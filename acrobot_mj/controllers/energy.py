@@ -30,12 +30,14 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from acrobot_mj._jit import jitable
 from acrobot_mj.arm import paper_model
+from acrobot_mj.controllers.base import saturate
 from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import positive_number, positive_vector
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 
-__all__ = ["SpongController", "DRAKE_GAINS"]
+__all__ = ["SpongController", "DRAKE_GAINS", "cost_to_go_kernel", "spong_kernel"]
 
 DRAKE_GAINS = {"k_e": 5.0, "k_p": 50.0, "k_d": 5.0, "balancing_threshold": 1e3}
 
@@ -53,6 +55,34 @@ def _swing_up_torque(q1, q2, qd1, qd2, k, k_e, k_p, k_d, E_desired):
     y = -k_p * q2 - k_d * qd2
     u_p = (a2 * (m1 + p1) + y) / a3 + (m2 + p2)
     return u_e + u_p
+
+
+@jitable
+def cost_to_go_kernel(x0, x1, x2, x3, S):
+    """The LQR cost-to-go ``x' S x`` of x = (x0, x1, x2, x3), S (4, 4): ``y = x' S`` then ``y x``, each sum in index
+    order (the same numbers on every machine, where numpy's matmul takes its BLAS kernel's order)."""
+    y0 = x0 * S[0, 0] + x1 * S[1, 0] + x2 * S[2, 0] + x3 * S[3, 0]
+    y1 = x0 * S[0, 1] + x1 * S[1, 1] + x2 * S[2, 1] + x3 * S[3, 1]
+    y2 = x0 * S[0, 2] + x1 * S[1, 2] + x2 * S[2, 2] + x3 * S[3, 2]
+    y3 = x0 * S[0, 3] + x1 * S[1, 3] + x2 * S[2, 3] + x3 * S[3, 3]
+    return y0 * x0 + y1 * x1 + y2 * x2 + y3 * x3
+
+
+@jitable
+def spong_kernel(q1, q2, qd1, qd2, K, S, threshold, limit, k, k_e, k_p, k_d, E_desired):
+    """:meth:`SpongController.__call__`: ``(tau [N m], phase)``, the LQR ``-K x~`` (K (4,)) where the cost-to-go of
+    the wrapped state x~ is below ``threshold``, else the swing-up; clipped to +-limit."""
+    x0, x1 = wrap_angle(q1), wrap_angle(q2)
+    if cost_to_go_kernel(x0, x1, qd1, qd2, S) < threshold:
+        u, phase = -(K[0] * x0 + K[1] * x1 + K[2] * qd1 + K[3] * qd2), 1
+    else:
+        u, phase = _swing_up_torque(q1, q2, qd1, qd2, k, k_e, k_p, k_d, E_desired), 0
+    return saturate(u, limit), phase
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _control(q1, q2, qd1, qd2, K, S, threshold, limit, k, k_e, k_p, k_d, E_desired):
+    return spong_kernel(q1, q2, qd1, qd2, K, S, threshold, limit, k, k_e, k_p, k_d, E_desired)
 
 
 @dataclass
@@ -99,8 +129,7 @@ class SpongController:
 
     def cost_to_go(self, z) -> float:
         """The LQR cost-to-go ``x~' S x~`` of the wrapped state."""
-        x = np.array([wrap_angle(z[0]), wrap_angle(z[1]), z[2], z[3]])
-        return float(x @ self.S @ x)
+        return float(cost_to_go_kernel(wrap_angle(z[0]), wrap_angle(z[1]), z[2], z[3], self.S))
 
     def swing_up_torque(self, z) -> float:
         """Energy shaping plus collocated PFL (unsaturated) [N m]."""
@@ -108,10 +137,5 @@ class SpongController:
                                 self.k_d, self.E_desired)
 
     def __call__(self, t: float, z) -> tuple[float, int]:
-        x = (wrap_angle(z[0]), wrap_angle(z[1]), z[2], z[3])
-        xv = np.array(x)
-        if float(xv @ self.S @ xv) < self.balancing_threshold:
-            u, phase = -float(self.K @ xv), 1
-        else:
-            u, phase = self.swing_up_torque(z), 0
-        return min(max(u, -self.torque_limit), self.torque_limit), phase
+        return _control(float(z[0]), float(z[1]), float(z[2]), float(z[3]), self.K, self.S, self.balancing_threshold,
+                        self.torque_limit, self._k, self.k_e, self.k_p, self.k_d, self.E_desired)

@@ -37,13 +37,14 @@ import numpy as np
 from acrobot_mj._jit import jitable
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.controllers.base import saturate
 from acrobot_mj.controllers.paper import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent,
-                                          pfl_torque, wrap_angle)
+                                          pfl_torque, pole_placement_torque, wrap_angle)
 from acrobot_mj.controllers.paper_reference import reference_swingup
 from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 from acrobot_mj.errors import ParameterError
 
-__all__ = ["TVLQRController", "pfl_linearize", "BALANCERS"]
+__all__ = ["TVLQRController", "pfl_linearize", "BALANCERS", "tvlqr_kernel"]
 
 BALANCERS = ("lqr", "poles")
 _H = 1e-30  # complex-step size
@@ -101,6 +102,22 @@ def _swing_up_torque(t, q1, q2, qd1, qd2, plan_z, plan_v, gains, t_f, dt, n, k):
     e1, e2 = wrap_angle(q1 - zs[0]), wrap_angle(q2 - zs[1])
     v = vs - (K[0] * e1 + K[1] * e2 + K[2] * (qd1 - zs[2]) + K[3] * (qd2 - zs[3]))
     return pfl_torque(q1, q2, qd1, qd2, v, k)
+
+
+@jitable
+def tvlqr_kernel(t, q1, q2, qd1, qd2, switched, plan_z, plan_v, gains, t_f, dt, n, k, Kb, limit):
+    """:meth:`TVLQRController.__call__`: ``(tau [N m], phase)``, the TVLQR swing-up before t_f [s] unless
+    ``switched``, else the balancer ``-Kb (z - z*)`` (Kb (4,)); clipped to +-limit (inf: none)."""
+    if not switched and t < t_f:
+        tau, phase = _swing_up_torque(t, q1, q2, qd1, qd2, plan_z, plan_v, gains, t_f, dt, n, k), 0
+    else:
+        tau, phase = pole_placement_torque(q1, q2, qd1, qd2, Kb[0], Kb[1], Kb[2], Kb[3]), 1
+    return saturate(tau, limit), phase
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _control(t, q1, q2, qd1, qd2, switched, plan_z, plan_v, gains, t_f, dt, n, k, Kb, limit):
+    return tvlqr_kernel(t, q1, q2, qd1, qd2, switched, plan_z, plan_v, gains, t_f, dt, n, k, Kb, limit)
 
 
 def positive_value(name: str, v) -> float:
@@ -232,16 +249,18 @@ class TVLQRController:
     def balancing_torque(self, z) -> float:
         """``tau = -K_b (z - z*)``, z* the nearest upright equilibrium [N m]."""
         K = self._Kb
-        return -float(K[0] * wrap_angle(z[0]) + K[1] * wrap_angle(z[1]) + K[2] * z[2] + K[3] * z[3])
+        return float(pole_placement_torque(z[0], z[1], z[2], z[3], K[0], K[1], K[2], K[3]))
 
     def __call__(self, t: float, z) -> tuple[float, int]:
         """Torque [N m] and phase at time t [s] and measured state z."""
-        if self.switch is None and t < self.t_f:
-            tau, phase = self.swing_up_torque(t, z), 0
-        else:
-            if self.switch is None:
-                self.switch = SwitchEvent(float(t), tuple(float(x) for x in z))
-            tau, phase = self.balancing_torque(z), 1
-        if self.torque_limit is not None:
-            tau = min(max(tau, -self.torque_limit), self.torque_limit)
+        tau, phase = _control(float(t), float(z[0]), float(z[1]), float(z[2]), float(z[3]), self.switch is not None,
+                              self.plan_z, self.plan_v, self.gains, self.t_f, self._dt, self._n, self._k, self._Kb,
+                              self.limit)
+        if phase and self.switch is None:
+            self.switch = SwitchEvent(float(t), tuple(float(x) for x in z))
         return tau, phase
+
+    @property
+    def limit(self) -> float:
+        """The torque limit [N m], inf for none."""
+        return math.inf if self.torque_limit is None else self.torque_limit

@@ -33,10 +33,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from acrobot_mj._jit import jitable
+from acrobot_mj.controllers.base import saturate
 from acrobot_mj.errors import ParameterError
 
 __all__ = ["PROTOCOLS", "Disturbed", "GaussPulses", "random_pulses", "PulseArray", "their_pulses", "JointFriction",
-           "MotorInertia"]
+           "MotorInertia", "STATE_SIZE", "begin_step_kernel", "measure_kernel", "applied_kernel", "gauss_pulses_kernel",
+           "held_column"]
 
 #: the disturbance protocols of :class:`Disturbed` (the module docstring)
 PROTOCOLS = ("acrobot-mj", "double_pendulum")
@@ -118,61 +121,130 @@ class Disturbed:
         """Reset the wrapped controller, the noise generator, the delay buffer and the torque memory."""
         self.controller.reset()
         self._rng = np.random.default_rng(self.seed)
-        self._history: list = []  # true states at the start of each step so far
-        self._noise_v = (0.0, 0.0)
-        self._noise_u = 0.0
-        self._tau_last = 0.0  # torque applied in the previous step [N m]
-        self._tau_step = None  # torque applied in the current step (its first stage)
-        self._first = False
+        self.history = np.zeros((self.delay_steps + 1, 4))  # ring buffer: the state at the start of step i in row
+        # i % (delay_steps + 1)
+        self.state = np.zeros(STATE_SIZE)  # steps begun, the torque memory, this step's noise (:data:`STATE_SIZE`)
+
+    @property
+    def respond(self) -> bool:
+        """Whether the torque response is computed (k != 1, or always by their protocol)."""
+        return self.responsiveness != 1.0 or self._theirs
+
+    @property
+    def noisy_velocity(self) -> bool:
+        """Whether the measured velocities get this step's noise (sigma > 0, or always by their protocol)."""
+        return bool(self.velocity_noise) or self._theirs
+
+    @property
+    def noisy_torque(self) -> bool:
+        """Whether the applied torque gets this step's noise (sigma > 0, or always by their protocol)."""
+        return bool(self.torque_noise) or self._theirs
+
+    @property
+    def limit(self) -> float:
+        """The torque limit [N m], inf for none."""
+        return math.inf if self.torque_limit is None else self.torque_limit
+
+    def draw_noise(self, steps: int) -> np.ndarray:
+        """The noise of the next ``steps`` physics steps, shape (steps, 3): q1dot, q2dot [rad/s] and torque [N m]
+        noise, drawn from the wrapper's generator in the protocol's order (the module docstring): per step, by
+        ``"acrobot-mj"``, two velocity normals if velocity_noise > 0, then one torque normal if torque_noise > 0;
+        by ``"double_pendulum"``, their ``normal(0, (0, 0, v, v), 4)``, ``normal(0, (0, u), 2)`` and process noise
+        ``normal(0, (0, 0, 0, 0), 4)``: ten normals (``normal(0, s) = 0 + s * standard_normal()``, as numpy
+        computes it). The compiled callback draws a whole run at once, the Python path one step at a time."""
+        out = np.zeros((steps, 3))
+        v, u = self.velocity_noise, self.torque_noise
+        if self._theirs:
+            x = self._rng.standard_normal((steps, 10))
+            out[:, 0:2] = 0.0 + v * x[:, 2:4]
+            out[:, 2] = 0.0 + u * x[:, 5]
+        else:
+            cols = 2 * (v > 0) + (u > 0)
+            if cols:
+                x = self._rng.standard_normal((steps, cols))
+                if v:
+                    out[:, 0:2] = 0.0 + v * x[:, 0:2]
+                if u:
+                    out[:, 2] = 0.0 + u * x[:, cols - 1]
+        return out
 
     def begin_step(self, t: float, z) -> None:
         """Once per physics step, with the true state z at the step start: buffer z, draw this step's noise."""
-        if self._tau_step is not None:
-            self._tau_last = self._tau_step
-        if self.delay_steps:
-            self._history.append(np.array(z, dtype=float))  # a copy: z is the caller's
-            if len(self._history) > self.delay_steps + 1:
-                del self._history[0]
-        if self._theirs:  # their get_measurement, get_real_applied_u and step: 4, 2 and 4 normals at every step
-            v = self.velocity_noise
-            n = self._rng.normal(0.0, (0.0, 0.0, v, v), 4)
-            self._noise_v = (float(n[2]), float(n[3]))
-            self._noise_u = float(self._rng.normal(0.0, (0.0, self.torque_noise), 2)[1])
-            self._rng.normal(0.0, (0.0, 0.0, 0.0, 0.0), 4)  # their process noise, sigma 0: drawn, adds nothing
-        else:
-            if self.velocity_noise:
-                n = self._rng.normal(0.0, self.velocity_noise, 2)
-                self._noise_v = (float(n[0]), float(n[1]))
-            if self.torque_noise:
-                self._noise_u = float(self._rng.normal(0.0, self.torque_noise))
-        self._first = True
+        begin_step_kernel(self.state, self.history, np.asarray(z, dtype=float), self.delay_steps,
+                          self.draw_noise(1)[0])
         begin = getattr(self.controller, "begin_step", None)
         if begin is not None:
             begin(t, self.measure(z))
 
     def measure(self, z):
         """What the controller sees for the true state z (delay, then velocity noise), a float array of 4 values."""
-        if self.delay_steps:
-            h = self._history
-            z = (h[0] if len(h) <= self.delay_steps else h[-1 - self.delay_steps]).copy()
-        if self.velocity_noise or self._theirs:
-            z = np.array(z, dtype=float)
-            z[2] += self._noise_v[0]
-            z[3] += self._noise_v[1]
-        return z
+        out = np.empty(4)
+        measure_kernel(self.state, self.history, np.asarray(z, dtype=float), self.delay_steps, self.noisy_velocity,
+                       out)
+        return out
 
     def __call__(self, t: float, z) -> tuple[float, int]:
         tau, phase = self.controller(t, self.measure(z))
-        if self.responsiveness != 1.0 or self._theirs:
-            tau = self._tau_last + self.responsiveness * (tau - self._tau_last)
-        if self.torque_noise or self._theirs:
-            tau = tau + self._noise_u
-        if self.torque_limit is not None:
-            tau = min(max(tau, -self.torque_limit), self.torque_limit)
-        if self._first:
-            self._tau_step = tau
-            self._first = False
-        return tau, phase
+        return float(applied_kernel(self.state, tau, self.responsiveness, self.respond, self.noisy_torque,
+                                    self.limit)), phase
+
+
+#: :attr:`Disturbed.state`: physics steps begun, the torque applied in the previous step (tau_last [N m]), the
+#: torque applied in the current step and whether there is one yet, whether the current step's first call is still
+#: to come, and the current step's noise (q1dot, q2dot [rad/s], torque [N m])
+(STEPS, TAU_LAST, TAU_STEP, HAS_TAU_STEP, FIRST, NOISE_V1, NOISE_V2, NOISE_U) = range(8)
+STATE_SIZE = 8
+
+
+@jitable
+def begin_step_kernel(s, history, z, delay, noise):
+    """:meth:`Disturbed.begin_step` on the state ``s`` and the delay buffer: the previous step's applied torque
+    becomes tau_last, the true state z (4,) at the step start is buffered, ``noise`` (3,) is the step's."""
+    if s[HAS_TAU_STEP] != 0.0:
+        s[TAU_LAST] = s[TAU_STEP]
+    if delay:
+        row = int(s[STEPS]) % (delay + 1)
+        for i in range(4):
+            history[row, i] = z[i]
+    s[NOISE_V1] = noise[0]
+    s[NOISE_V2] = noise[1]
+    s[NOISE_U] = noise[2]
+    s[STEPS] = s[STEPS] + 1.0
+    s[FIRST] = 1.0
+
+
+@jitable
+def measure_kernel(s, history, z, delay, noisy, out):
+    """What the controller sees for the true state z (4,), into out (4,): with a delay of d steps the state at the
+    start of step ``max(i - d, 0)`` in step i (the true z before any step began), then the velocity noise."""
+    i = int(s[STEPS]) - 1
+    if delay and i >= 0:
+        row = max(i - delay, 0) % (delay + 1)
+        for j in range(4):
+            out[j] = history[row, j]
+    else:
+        for j in range(4):
+            out[j] = z[j]
+    if noisy:
+        out[2] = out[2] + s[NOISE_V1]
+        out[3] = out[3] + s[NOISE_V2]
+
+
+@jitable
+def applied_kernel(s, tau, k, respond, noisy, limit):
+    """The applied torque [N m] for the controller's tau: the response ``tau_last + k (tau - tau_last)``, the
+    torque noise, the clip to +-limit (in this order, as double_pendulum's ``get_real_applied_u``); the first call
+    of a step records it as the step's applied torque (the next step's tau_last)."""
+    if respond:
+        tau = s[TAU_LAST] + k * (tau - s[TAU_LAST])
+    if noisy:
+        tau = tau + s[NOISE_U]
+    tau = saturate(tau, limit)
+    if s[FIRST] != 0.0:
+        s[TAU_STEP] = tau
+        s[HAS_TAU_STEP] = 1.0
+        s[FIRST] = 0.0
+    return tau
 
 
 @dataclass(frozen=True)
@@ -196,15 +268,30 @@ class GaussPulses:
 
     def __call__(self, t: float) -> tuple[float, float]:
         f = [0.0, 0.0]
-        for mu, s, a, j in zip(self.centres, self.widths, self.amplitudes, self.joints):
-            x = (t - mu) / s
-            if abs(x) < 12.0:  # exp(-72) ~ 5e-32: nothing below rounding further out
-                f[j] += a * math.exp(-0.5 * x * x)
+        gauss_pulses_kernel(t, self.centres, self.widths, self.amplitudes, self.joints, f)
         return f[0], f[1]
 
     def as_dict(self) -> dict:
         return {"centres": list(self.centres), "widths": list(self.widths), "amplitudes": list(self.amplitudes),
                 "joints": list(self.joints)}
+
+
+@jitable
+def gauss_pulses_kernel(t, centres, widths, amplitudes, joints, f):
+    """Add the Gaussian pulses ``a exp(-(t - mu)^2 / (2 sigma^2))`` at time t [s] to the joint torques f [N m]
+    (pulse i on joint ``joints[i]``), in the pulses' order."""
+    for i in range(len(centres)):
+        x = (t - centres[i]) / widths[i]
+        if abs(x) < 12.0:  # exp(-72) ~ 5e-32: nothing below rounding further out
+            f[joints[i]] += amplitudes[i] * math.exp(-0.5 * x * x)
+
+
+@jitable
+def held_column(t, timestep, count):
+    """The column of a pulse array sampled every ``timestep`` [s] that holds over the step starting at t [s]
+    (their ``int(t / dt)``), or -1 past its ``count`` columns (zero torque)."""
+    i = int(t / timestep)
+    return i if i < count else -1
 
 
 def random_pulses(rng, *, t_max: float = 10.0, per_joint: int = 3, min_gap: float = 1.0,
@@ -257,10 +344,8 @@ class PulseArray:
     held = True
 
     def __call__(self, t: float) -> np.ndarray:
-        i = int(t / self.timestep)
-        if i < self.values.shape[1]:
-            return self.values[:, i]
-        return np.zeros(self.values.shape[0])
+        i = held_column(t, self.timestep, self.values.shape[1])
+        return self.values[:, i] if i >= 0 else np.zeros(self.values.shape[0])
 
     def as_dict(self) -> dict:
         return {"centres": np.asarray(self.centres).tolist(), "widths": np.asarray(self.widths).tolist(),

@@ -1,23 +1,30 @@
-"""A compiled MuJoCo control callback for the paper's method on any arm (numba ``cfunc``):
-:class:`~acrobot_mj.controllers.planned.PlannedController`, and the paper's
-:class:`~acrobot_mj.controllers.paper.HybridController`, its two-link case.
+"""A compiled MuJoCo control callback (numba ``cfunc``) for the package's own controllers, disturbed or not: the
+paper's method on any arm (:class:`~acrobot_mj.controllers.planned.PlannedController`, and the paper's
+:class:`~acrobot_mj.controllers.paper.HybridController`, its two-link case), Spong's energy swing-up
+(:class:`~acrobot_mj.controllers.energy.SpongController`) and the TVLQR swing-up
+(:class:`~acrobot_mj.controllers.tvlqr.TVLQRController`); each optionally wrapped in
+:class:`~acrobot_mj.sim.disturb.Disturbed`, with Gaussian pulses or a held pulse array as the perturbation and a
+control period (:func:`supports`).
 
 Why: MuJoCo calls ``mjcb_control`` at each of the 4 RK4 stages. A Python callback pays the Python call, small
 array reads and the controller arithmetic each time, which makes the closed loop ~7x slower than MuJoCo's bare
 step on the Acrobot. This module compiles one C-ABI dispatcher from the *same* ``@jitable`` kernels the
-Python controller uses (:func:`~acrobot_mj.controllers.planned.tracking_torque_kernel`,
-:func:`~acrobot_mj.controllers.planned.in_box_kernel`, :func:`~acrobot_mj.controllers.planned.balancing_torque_kernel`
-on the n-link model :mod:`acrobot_mj.arm.dynamics`), so the closed loop runs at nearly the bare rate and computes
-the same numbers (``tests/test_fastcb.py`` and ``tests/test_planned.py`` compare the logs).
+Python classes use (the controllers' kernels, the n-link model :mod:`acrobot_mj.arm.dynamics`, the disturbance
+kernels of :mod:`acrobot_mj.sim.disturb`), so the closed loop runs at nearly the bare rate and computes the same
+numbers (``tests/test_fastcb.py`` and ``tests/test_fastcb_disturbed.py`` compare the logs bit for bit). The
+random numbers of a disturbed run are drawn up front, from the wrapper's generator in the order its Python path
+draws them (:meth:`~acrobot_mj.sim.disturb.Disturbed.draw_noise`); the wrapper's state (delay buffer, torque
+memory) lives in its own arrays, which the callback updates in place.
 
 How: the dispatcher receives ``(mjModel*, mjData*)``. It looks the ``mjData*`` up in a process-wide table of
-bindings (at most :data:`MAX_BINDINGS`), each pointing to a float64 context array (the arm's size, the gains,
-the latched phase, and the addresses of the arrays it reads and writes: the model's terms, the plan, scratch
-space and the per-step log). The state and controls are read and written at the element addresses of
-``qpos``, ``qvel`` and ``ctrl`` (fixed for an ``MjData``'s lifetime, stored in the context); ``time`` is read at
-its byte offset inside this MuJoCo build's ``mjData``, found once per process by locating a sentinel written to
-it (:func:`data_offsets`) and verified at every binding. An ``mjData`` that is not in the table is left
-untouched. On the first (stage-1) call of every step the dispatcher logs (t, z, tau, phase).
+bindings (at most :data:`MAX_BINDINGS`), each pointing to a float64 context array (the controller kind, the
+arm's size, the gains, the latched phase, the disturbance and perturbation settings, and the addresses of the
+arrays it reads and writes: :data:`acrobot_mj.sim._callback.ARRAYS`). The state and controls are read and
+written at the element addresses of ``qpos``, ``qvel``, ``ctrl`` and ``qfrc_applied`` (fixed for an
+``MjData``'s lifetime, stored in the context); ``time`` is read at its byte offset inside this MuJoCo build's
+``mjData``, found once per process by locating a sentinel written to it (:func:`data_offsets`) and verified at
+every binding. An ``mjData`` that is not in the table is left untouched. On the first (stage-1) call of every
+step the dispatcher logs (t, z, tau, phase).
 """
 
 from __future__ import annotations
@@ -28,14 +35,19 @@ import threading
 
 import numpy as np
 
-from acrobot_mj.sim._callback import ARRAYS as _A_ARRAYS, CTX_SIZE as ARM_CTX_SIZE, SLOTS, serve_c
+from acrobot_mj.sim._callback import ARRAYS, CTX_SIZE, KINDS, SLOT_NAMES, SPONG_PARAMS, TVLQR_PARAMS, serve_c
+from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.model import Handles
+from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController, SwitchEvent
 from acrobot_mj.controllers.planned import PlannedController
 from acrobot_mj.controllers.protocol import UserController
+from acrobot_mj.controllers.tvlqr import TVLQRController
 from acrobot_mj.errors import ParameterError
+from acrobot_mj.sim.disturb import Disturbed, GaussPulses, PulseArray
 
-__all__ = ["MAX_BINDINGS", "CompiledBinding", "available", "arm_log_columns", "data_offsets", "supports"]
+__all__ = ["MAX_BINDINGS", "CompiledBinding", "available", "arm_log_columns", "data_offsets", "supports",
+           "refusal"]
 
 MAX_BINDINGS = 16
 
@@ -103,9 +115,11 @@ def _verify(data, off: dict) -> None:
 
 
 _table = np.zeros((MAX_BINDINGS, 2), dtype=np.int64)  # (mjData address, context address); fixed address
-# context slots (acrobot_mj.sim._callback): scalars, then the addresses of the arrays the callback reads and writes
-(_A_N, _A_NU, _A_PHASE, _A_SWT, _A_CALLS, _A_CAP, _A_STAGES, _A_BAD, _A_BADT, _A_KP, _A_KD, _A_REM) = SLOTS
-_A_PTR = {name: 12 + i for i, name in enumerate(_A_ARRAYS)}
+_S = {name: i for i, name in enumerate(SLOT_NAMES)}  # the context's scalar slots
+_A_PTR = {name: len(SLOT_NAMES) + i for i, name in enumerate(ARRAYS)}  # the slots of the arrays' addresses
+#: the controller classes with a compiled kind (:data:`acrobot_mj.sim._callback.KINDS`)
+_KIND_OF = {PlannedController: "planned", HybridController: "planned", SpongController: "spong",
+            TVLQRController: "tvlqr"}
 
 
 def arm_log_columns(n: int, nu: int) -> int:
@@ -113,10 +127,70 @@ def arm_log_columns(n: int, nu: int) -> int:
     return 2 + 2 * n + nu
 
 
-def supports(controller) -> bool:
-    """Whether ``controller`` has a compiled callback: exactly :class:`~acrobot_mj.controllers.planned.PlannedController`
-    or the paper's :class:`~acrobot_mj.controllers.paper.HybridController` (which runs one)."""
-    return type(controller) in (PlannedController, HybridController) and available()
+def _parts(controller):
+    """``(wrapper, inner)``: the :class:`~acrobot_mj.sim.disturb.Disturbed` (or None) and the controller it wraps,
+    the paper's HybridController unwrapped to the PlannedController it runs."""
+    wrapper = controller if type(controller) is Disturbed else None
+    inner = controller.controller if wrapper is not None else controller
+    if type(inner) is HybridController:
+        inner = inner.planned
+    return wrapper, inner
+
+
+def _size(inner) -> tuple[int, int]:
+    """(n joints, nu motors) of a supported controller."""
+    if type(inner) is PlannedController:
+        return inner.arm.n, len(inner.arm.active)
+    return 2, 1
+
+
+def _pulses(perturbation) -> tuple:
+    """The perturbation's items (a sequence or one object; None: none)."""
+    if perturbation is None:
+        return ()
+    return tuple(perturbation) if isinstance(perturbation, (tuple, list)) else (perturbation,)
+
+
+def refusal(controller, *, perturbation=None, control_steps=None, steps: int | None = None) -> str | None:
+    """Why the compiled callback cannot run ``controller`` with this perturbation and control period (None: it
+    can). ``steps``: how many physics steps the binding serves (None: unbounded; a disturbance that draws random
+    numbers draws them up front and needs the bound)."""
+    if not available():  # pragma: no cover
+        return "numba is not installed"
+    wrapper, inner = _parts(controller)
+    kind = _KIND_OF.get(type(inner))
+    if kind is None:
+        return ("only the package's PlannedController, HybridController, SpongController and TVLQRController have"
+                " one, also wrapped in Disturbed")
+    n, nu = _size(inner)
+    if wrapper is not None:
+        if (n, nu) != (2, 1):
+            return "Disturbed wraps a two-link Acrobot's controller"
+        if getattr(inner, "begin_step", None) is not None:  # pragma: no cover - no supported kind has one
+            return "the wrapped controller has a begin_step hook"
+        if steps is None and (wrapper.noisy_velocity or wrapper.noisy_torque):
+            return "a noisy Disturbed draws its noise up front and needs the number of steps"
+    items = _pulses(perturbation)
+    held = [p for p in items if type(p) is PulseArray]
+    for p in items:
+        if type(p) is GaussPulses:
+            if n != 2 or not all(j in (0, 1) for j in p.joints):
+                return "GaussPulses act on the two joints of an Acrobot"
+        elif type(p) is not PulseArray:
+            return f"the perturbation {type(p).__name__} has no compiled form (GaussPulses and PulseArray have)"
+    if len(held) > 1:
+        return "at most one PulseArray"
+    if held and held[0].values.shape[0] != n:
+        return f"the PulseArray has {held[0].values.shape[0]} rows, the arm {n} joints"
+    if control_steps is not None and int(control_steps) < 1:
+        return "control_steps must be >= 1"
+    return None
+
+
+def supports(controller, *, perturbation=None, control_steps=None, steps: int | None = None) -> bool:
+    """Whether ``controller`` (with ``perturbation`` and a zero-order hold over ``control_steps`` physics steps)
+    has a compiled callback: :func:`refusal` finds no reason against it."""
+    return refusal(controller, perturbation=perturbation, control_steps=control_steps, steps=steps) is None
 
 
 def _dispatcher(off: dict):
@@ -142,77 +216,154 @@ def _dispatcher(off: dict):
     return dispatch
 
 
+
+def _kind_context(inner, c, arrays: dict) -> None:
+    """Fill the context and arrays of the controller kind of ``inner`` (a new kind: one more branch here and in
+    :func:`acrobot_mj.sim._callback.control`)."""
+    kind = _KIND_OF[type(inner)]
+    c[_S["kind"]] = KINDS.index(kind)
+    latch = inner.switch
+    if kind == "planned":
+        k = inner.terms
+        c[_S["kp"]], c[_S["kd"]] = inner.Kp, inner.Kd
+        c[_S["rem"]] = 1.0 if inner.switching == "rem" else 0.0
+        n, nu = inner.arm.n, len(inner.arm.active)
+        arrays.update(H=k.H, gbeta=k.gbeta, damping=k.damping, active=np.asarray(k.active, dtype=np.int64),
+                      passive=np.asarray(k.passive, dtype=np.int64), K=inner.K, plan=inner._plan, qe=inner.qe,
+                      alpha=inner._alpha, v=np.zeros(nu), work=np.zeros((n + 4, n)), pwork=np.zeros((n + 2, n)))
+    elif kind == "spong":
+        values = dict(zip(("a", "b", "c", "d1", "d2"), paper_model.coefficients(inner.params)), k_e=inner.k_e, k_p=inner.k_p, k_d=inner.k_d,
+                      E_desired=inner.E_desired, threshold=inner.balancing_threshold, limit=inner.torque_limit)
+        arrays.update(kpar=_params(SPONG_PARAMS, values), K=inner.K, S=inner.S)
+    else:  # tvlqr
+        grid = inner.plan_t
+        values = dict(zip(("a", "b", "c", "d1", "d2"), paper_model.coefficients(inner.params)), t_f=inner.t_f,
+                      dt=grid[1] - grid[0], grid=len(grid) - 1, limit=inner.limit)
+        arrays.update(kpar=_params(TVLQR_PARAMS, values), K=np.array(inner.K_balance, dtype=float), plan_z=inner.plan_z,
+                      plan_v=inner.plan_v, gains=inner.gains)
+    if latch is not None:
+        c[_S["phase"]], c[_S["switch_t"]] = 1.0, latch.time
+        arrays["swz"][:] = latch.state
+
+
+def _params(names: tuple, values: dict) -> np.ndarray:
+    out = np.zeros(11)  # the callback reads 11 (the longest list)
+    out[:len(names)] = [float(values[name]) for name in names]
+    return out
+
+
+def _disturbance_context(wrapper, c, arrays: dict, steps: int) -> None:
+    """The context of a :class:`~acrobot_mj.sim.disturb.Disturbed`: its settings, its state and delay buffer (the
+    wrapper's own arrays) and the noise of ``steps`` steps, drawn now."""
+    c[_S["dist"]] = 1.0
+    c[_S["delay"]], c[_S["k"]], c[_S["limit"]] = wrapper.delay_steps, wrapper.responsiveness, wrapper.limit
+    c[_S["respond"]], c[_S["noisy_v"]] = float(wrapper.respond), float(wrapper.noisy_velocity)
+    c[_S["noisy_u"]] = float(wrapper.noisy_torque)
+    if wrapper.noisy_velocity or wrapper.noisy_torque:
+        arrays["noise"] = wrapper.draw_noise(steps)
+        c[_S["noise_rows"]] = steps
+    else:
+        arrays["noise"] = np.zeros((1, 3))
+    arrays.update(dstate=wrapper.state, hist=wrapper.history)
+
+
+def _perturbation_context(items: tuple, c, arrays: dict, data, dof) -> None:
+    """The context of the perturbations: the Gaussian pulses by group (one per GaussPulses, in order), the held
+    pulse array and the elements of ``qfrc_applied`` they are written to."""
+    gauss = [p for p in items if type(p) is GaussPulses]
+    held = [p for p in items if type(p) is PulseArray]
+    c[_S["pert"]], c[_S["groups"]] = 1.0, len(gauss)
+    ptab = np.array([[x for p in gauss for x in getattr(p, f)] for f in ("centres", "widths", "amplitudes")],
+                    dtype=float).reshape(3, -1)
+    bounds = np.cumsum([0] + [len(p.centres) for p in gauss])
+    arrays.update(ptab=ptab if ptab.size else np.zeros((3, 1)),
+                  pjoints=np.array([j for p in gauss for j in p.joints] or [0], dtype=np.int64),
+                  pgroups=bounds.astype(np.int64), gsum=np.zeros(2), force=np.zeros(len(dof)),
+                  hforce=np.zeros(len(dof)),
+                  qfrc=np.array([data.qfrc_applied.ctypes.data + 8 * int(i) for i in dof], dtype=np.int64))
+    if held:
+        c[_S["held"]], c[_S["held_cols"]], c[_S["held_dt"]] = 1.0, held[0].values.shape[1], held[0].timestep
+        arrays["held_values"] = held[0].values
+
+
 class CompiledBinding:
     """The compiled callback of one (controller, MjData) pair; see :func:`acrobot_mj.sim.runner.bound`.
 
-    ``controller``: a :class:`~acrobot_mj.controllers.planned.PlannedController` on the arm of the model, whose
-    joints and motors are at ``qpos``, ``dof``, ``actuators`` (default: :class:`~acrobot_mj.arm.model.Handles`
-    of the model and the controller's arm); or the paper's :class:`~acrobot_mj.controllers.paper.HybridController`
-    (its :attr:`planned` runs).
+    ``controller``: one that :func:`supports` accepts, on the arm of the model, whose joints and motors are at
+    ``qpos``, ``dof``, ``actuators`` (default: :class:`~acrobot_mj.arm.model.Handles` of the model and the
+    controller's arm). ``perturbation``, ``control_steps``: as :class:`acrobot_mj.sim.runner.Binding` takes them.
+    ``steps``: the physics steps the binding serves (default ``log_capacity``); a noisy
+    :class:`~acrobot_mj.sim.disturb.Disturbed` draws their noise now, and a step past them sets a control
+    MuJoCo refuses and raises ParameterError when the binding is removed.
 
     Attributes:
       log: (capacity, :func:`arm_log_columns`) array filled by the callback, one row per step: t, q, qdot, tau,
         phase (for the Acrobot: t, q1, q2, q1dot, q2dot, tau, phase).
-      controller: the PlannedController that runs; its switch is kept in sync.
+      controller: the controller that runs (a HybridController's PlannedController); its switch is kept in sync.
     """
 
-    def __init__(self, model, data, controller, *, log_capacity: int, qpos=None, dof=None, actuators=None):
+    def __init__(self, model, data, controller, *, log_capacity: int, qpos=None, dof=None, actuators=None,
+                 perturbation=None, control_steps: int | None = None, steps: int | None = None):
         import mujoco
 
-        if not supports(controller):
+        steps = max(1, log_capacity) if steps is None else int(steps)
+        why = refusal(controller, perturbation=perturbation, control_steps=control_steps, steps=steps)
+        if why is not None:
             what = controller.name if isinstance(controller, UserController) else type(controller).__name__
-            raise ParameterError(f"no compiled callback for {what}; only the paper's method"
-                                 " (HybridController, PlannedController) has one (use compiled=False)")
-        if isinstance(controller, HybridController):
-            controller = controller.planned
+            raise ParameterError(f"no compiled callback for {what}: {why} (use compiled=False)")
+        wrapper, inner = _parts(controller)
         if qpos is None:
-            h = Handles.of(model, controller.arm)
+            h = Handles.of(model, inner.arm if type(inner) is PlannedController else None)
             qpos, dof, actuators = h.qpos, h.dof, h.actuators
         self.dispatch = _dispatcher(data_offsets(data))
         self.pointer = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(self.dispatch.address)
-        self.model, self.data, self.controller = model, data, controller
+        self.model, self.data, self.controller, self.wrapper = model, data, inner, wrapper
         self.pending = None
-        arm, k = controller.arm, controller.terms
-        n, nu = arm.n, len(arm.active)
+        n, nu = _size(inner)
         item = np.dtype(np.float64).itemsize
         addr = ([data.qpos.ctypes.data + item * int(i) for i in qpos] + [data.qvel.ctypes.data + item * int(i) for i in dof]
                 + [data.ctrl.ctypes.data + item * int(i) for i in actuators])
-        self.arrays = {  # kept alive (and at fixed addresses) as long as the binding
-            "H": np.ascontiguousarray(k.H, dtype=float), "gbeta": np.ascontiguousarray(k.gbeta, dtype=float),
-            "damping": np.ascontiguousarray(k.damping, dtype=float),
-            "active": np.ascontiguousarray(k.active, dtype=np.int64),
-            "passive": np.ascontiguousarray(k.passive, dtype=np.int64),
-            "K": np.ascontiguousarray(controller.K, dtype=float), "plan": np.ascontiguousarray(controller._plan),
-            "qe": np.ascontiguousarray(controller.qe), "alpha": np.ascontiguousarray(controller._alpha),
-            "addr": np.array(addr, dtype=np.int64), "q": np.zeros(n), "qd": np.zeros(n), "out": np.zeros(nu),
-            "v": np.zeros(nu), "work": np.zeros((n + 4, n)), "pwork": np.zeros((n + 2, n)), "swz": np.zeros(2 * n),
-            "log": np.zeros((max(1, log_capacity), arm_log_columns(n, nu))),
-        }
-        self.log = self.arrays["log"]
-        c = np.zeros(ARM_CTX_SIZE)
-        c[_A_N], c[_A_NU] = n, nu
-        c[_A_KP], c[_A_KD] = controller.Kp, controller.Kd
-        c[_A_REM] = 1.0 if controller.switching == "rem" else 0.0
-        if controller.switch is not None:
-            c[_A_PHASE], c[_A_SWT] = 1.0, controller.switch.time
-            self.arrays["swz"][:] = controller.switch.state
-        for name, a in self.arrays.items():
+        c = np.zeros(CTX_SIZE)
+        arrays = {"addr": np.array(addr, dtype=np.int64), "z": np.zeros(2 * n), "zm": np.zeros(2 * n),
+                  "out": np.zeros(nu), "hold": np.zeros(nu), "swz": np.zeros(2 * n),
+                  "log": np.zeros((max(1, log_capacity), arm_log_columns(n, nu)))}
+        c[_S["n"]], c[_S["nu"]] = n, nu
+        _kind_context(inner, c, arrays)
+        if wrapper is not None:
+            _disturbance_context(wrapper, c, arrays, steps)
+        items = _pulses(perturbation)
+        if items:
+            _perturbation_context(items, c, arrays, data, dof)
+        c[_S["csteps"]] = 0 if control_steps is None else int(control_steps)
+        dummy = {np.dtype(np.int64): np.zeros(1, dtype=np.int64), np.dtype(float): np.zeros(1)}
+        int_arrays = ("active", "passive", "addr", "pjoints", "pgroups", "qfrc")
+        self.arrays = {}  # kept alive (and at fixed addresses) as long as the binding
+        for name in ARRAYS:
+            dtype = np.dtype(np.int64) if name in int_arrays else np.dtype(float)
+            a = arrays.get(name)
+            a = dummy[dtype] if a is None else a
+            if a.dtype != dtype or not a.flags.c_contiguous:
+                if name in ("dstate", "hist"):  # pragma: no cover - the wrapper's own arrays are C float arrays
+                    raise RuntimeError(f"the Disturbed array {name} is not a C-contiguous float64 array")
+                a = np.ascontiguousarray(a, dtype=dtype)
+            self.arrays[name] = a
             c[_A_PTR[name]] = float(a.ctypes.data)
             assert int(c[_A_PTR[name]]) == a.ctypes.data  # addresses are < 2**53, exact in float64
-        c[_A_STAGES] = 4.0 if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 else 1.0
-        self.stages = int(c[_A_STAGES])
-        c[_A_CAP] = self.log.shape[0]
+        self.log = self.arrays["log"]
+        c[_S["stages"]] = 4.0 if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 else 1.0
+        self.stages = int(c[_S["stages"]])
+        c[_S["cap"]] = self.log.shape[0]
         self.ctx = c
         self.slot = None
 
     @property
     def bad_torque_time(self) -> float | None:
         """Time [s] of the first torque that MuJoCo refuses (non-finite or huge), or None."""
-        return float(self.ctx[_A_BADT]) if self.ctx[_A_BAD] != 0.0 else None
+        return float(self.ctx[_S["bad_t"]]) if self.ctx[_S["bad"]] != 0.0 else None
 
     @property
     def calls(self) -> int:
-        return int(self.ctx[_A_CALLS])
+        return int(self.ctx[_S["calls"]])
 
     def register(self) -> None:
         with _lock:
@@ -229,13 +380,16 @@ class CompiledBinding:
                 _table[self.slot] = 0
                 self.slot = None
         self.sync()
+        if self.ctx[_S["overrun"]] != 0.0 and self.pending is None:
+            self.pending = ParameterError(f"the compiled callback served more steps than the {len(self.arrays['noise'])}"
+                                          " its disturbance's noise was drawn for; give steps= (or log_capacity)")
 
     def __call__(self, model, data) -> None:
         """Run the compiled callback from Python (used when a Python dispatcher is installed)."""
         self.pointer(model._address, data._address)
 
     def sync(self) -> None:
-        """Copy the latched switch back into the Python controller."""
+        """Copy the latched switch back into the Python controller (a Disturbed's state is its own arrays)."""
         c = self.ctx
-        if c[_A_PHASE] != 0.0 and self.controller.switch is None:
-            self.controller.switch = SwitchEvent(float(c[_A_SWT]), tuple(float(x) for x in self.arrays["swz"]))
+        if c[_S["phase"]] != 0.0 and self.controller.switch is None:
+            self.controller.switch = SwitchEvent(float(c[_S["switch_t"]]), tuple(float(x) for x in self.arrays["swz"]))

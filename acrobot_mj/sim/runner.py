@@ -230,16 +230,17 @@ def installed(model, data, controller, *, arm: Arm | AcrobotParams | None = None
     callback that was installed before is restored once no binding is left. If the binding cannot be made
     (e.g. the compiled table is full), nothing is changed. :func:`acrobot_mj.arm.model.load` works inside the block.
 
-    With ``compiled=True`` (only for controllers that :func:`acrobot_mj.sim.fastcb.supports`), the controller runs
-    as a compiled C callback that also logs ``log_capacity`` steps; yields a
-    :class:`~acrobot_mj.sim.fastcb.CompiledBinding` instead of a :class:`Binding`. ``perturbation`` and
-    ``control_steps`` (a zero-order hold over that many physics steps): see :class:`Binding`.
+    With ``compiled=True`` (only where :func:`acrobot_mj.sim.fastcb.supports` the controller, perturbation and
+    control steps), the controller runs as a compiled C callback that also logs ``log_capacity`` steps (and
+    draws a noisy disturbance's noise for as many); yields a :class:`~acrobot_mj.sim.fastcb.CompiledBinding`
+    instead of a :class:`Binding`. ``perturbation`` and ``control_steps`` (a zero-order hold over that many
+    physics steps): see :class:`Binding`.
     """
     if compiled:
-        if check_mass_matrix or perturbation is not None or control_steps is not None:
-            raise ParameterError("check_mass_matrix, perturbation and control_steps need the Python callback"
-                                 " (compiled=False)")
-        binding = CompiledBinding(model, data, controller, log_capacity=log_capacity)
+        if check_mass_matrix:
+            raise ParameterError("check_mass_matrix needs the Python callback (compiled=False)")
+        binding = CompiledBinding(model, data, controller, log_capacity=log_capacity, perturbation=perturbation,
+                                  control_steps=control_steps)
     else:
         binding = Binding(model, data, controller, arm=arm, check_mass_matrix=check_mass_matrix,
                           perturbation=perturbation, control_steps=control_steps)
@@ -356,9 +357,10 @@ def simulate(
         at every callback (raises ModelMismatchError on mismatch).
       balance_tol: tolerance of ``Summary.balanced`` [rad, rad/s].
       progress: show a progress bar (tqdm) on stderr.
-      compiled: run the controller as a compiled C callback (:mod:`acrobot_mj.sim.fastcb`); default: whenever the
-        controller supports it and ``check_mass_matrix``, ``perturbation`` and ``control_period`` are off. Both
-        paths compute the same log.
+      compiled: run the controller as a compiled C callback (:mod:`acrobot_mj.sim.fastcb`); default: whenever
+        :func:`acrobot_mj.sim.fastcb.supports` the controller (the package's controllers, also in
+        :class:`~acrobot_mj.sim.disturb.Disturbed`), its perturbation and control period, and
+        ``check_mass_matrix`` is off. Both paths compute the same log.
       damping, frictionloss: viscous [N m s/rad] and Coulomb [N m] friction of the n joints (from the base) in
         the simulated arm only (a model error too), replacing its own; None keeps them.
       perturbation: ``perturbation(t) -> n`` external joint torques [N m] (``(f1, f2)`` for the Acrobot), a
@@ -403,10 +405,8 @@ def simulate(
     h.set_state(model, data, z0)  # runs mj_forward before any controller is installed
     controller.reset()
     if compiled is None:
-        compiled = (supports(controller) and not check_mass_matrix and perturbation is None
-                    and control_steps is None)
-    elif compiled and (perturbation is not None or control_steps is not None):
-        raise ParameterError("perturbation and control_period need the Python callback (compiled=False)")
+        compiled = not check_mass_matrix and supports(controller, perturbation=perturbation,
+                                                      control_steps=control_steps, steps=steps)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -417,7 +417,8 @@ def simulate(
             if compiled:
                 if check_mass_matrix:
                     raise ParameterError("check_mass_matrix needs the Python callback (compiled=False)")
-                t, z, tau, phase, calls = _run_compiled(model, data, h, controller, steps, timestep, bar)
+                t, z, tau, phase, calls = _run_compiled(model, data, h, controller, steps, timestep, bar,
+                                                        perturbation, control_steps)
                 checks, mm_err = 0, 0.0
             else:
                 t, z, tau, phase, calls, checks, mm_err = _run_python(
@@ -540,11 +541,11 @@ def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: i
             bar.update(k)
 
 
-def _run_compiled(model, data, h, controller, n, timestep, bar):
+def _run_compiled(model, data, h, controller, n, timestep, bar, perturbation=None, control_steps=None):
     """The runner with the compiled callback (:func:`step_compiled`)."""
     k, nu = len(h.qpos), len(h.actuators)
     binding = CompiledBinding(model, data, controller, qpos=h.qpos, dof=h.dof, actuators=h.actuators,
-                              log_capacity=n)
+                              log_capacity=n, perturbation=perturbation, control_steps=control_steps, steps=n)
     with bound(binding) as b:
         step_compiled(model, data, h, b, n, timestep, bar)
         calls = b.calls
