@@ -272,7 +272,7 @@ def test_perturbation_applies_external_joint_torques():
     N = dynamics.mass_matrix(np.zeros(2))
     qdd = np.linalg.solve(N, [2.0, 0.0])
     np.testing.assert_allclose(r.log.z[-1, 2:] / 1e-3, qdd, rtol=1e-3)
-    with pytest.raises(ParameterError, match="perturbation and control_period need the Python callback"):
+    with pytest.raises(ParameterError, match="no compiled callback for HybridController: the perturbation function"):
         simulate(HybridController(), duration=0.01, compiled=True, perturbation=lambda t: (0.0, 0.0))
 
 
