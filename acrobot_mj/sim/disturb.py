@@ -75,6 +75,13 @@ class Disturbed:
     Order, as in double_pendulum's ``get_real_applied_u``: delay, then measurement noise, then the controller,
     then the torque response, then the torque noise, then the clip to the torque limit; the torque response's
     tau_last is the torque applied (clipped).
+
+    Attributes:
+      state: float array of :data:`STATE_SIZE` (steps begun, tau_last, the step's applied torque, the step's
+        noise; the slots ``STEPS`` ... ``NOISE_U``) and history: the delay buffer, (delay_steps + 1, 4), the
+        state at the start of step i in row ``i % (delay_steps + 1)``. The kernels (:func:`begin_step_kernel`,
+        :func:`measure_kernel`, :func:`applied_kernel`) compute on them, here and in the compiled callback of
+        :mod:`acrobot_mj.sim.fastcb`, which updates them in place.
     """
 
     def __init__(self, controller, *, delay_steps: int = 0, velocity_noise: float = 0.0,
