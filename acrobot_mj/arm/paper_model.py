@@ -174,7 +174,8 @@ def state_derivative(z, tau, params: AcrobotParams = PAPER) -> np.ndarray:
     """(6) ``zdot = (q1dot, q2dot, g1 + h1 tau, g2 + h2 tau)``, shape ``(..., 4)``."""
     q1, q2, qd1, qd2 = _split(z)
     g1, g2, h1, h2 = drift_input_terms(q1, q2, qd1, qd2, coefficients(params))
-    return np.stack([qd1 + 0.0 * g1, qd2 + 0.0 * g1, g1 + h1 * tau, g2 + h2 * tau], -1)
+    dz = (qd1 + 0.0 * g1, qd2 + 0.0 * g1, g1 + h1 * tau, g2 + h2 * tau)
+    return np.array(dz) if np.ndim(dz[2]) == 0 else np.stack(dz, -1)  # one state: no stacking of 0-d arrays
 
 
 def energy(z, params: AcrobotParams = PAPER) -> np.ndarray:

@@ -25,12 +25,13 @@ would gain ``-b1 q1dot^2 - b2 q2dot^2``). Drake's gravity is 9.81, ours 9.8 (PAP
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
-from acrobot_mj._jit import jitable
+from acrobot_mj._jit import entry_point, jitable
 from acrobot_mj.arm import paper_model
 from acrobot_mj.controllers.base import saturate
 from acrobot_mj.controllers.paper import wrap_angle
@@ -85,6 +86,15 @@ def _control(q1, q2, qd1, qd2, K, S, threshold, limit, k, k_e, k_p, k_d, E_desir
     return spong_kernel(q1, q2, qd1, qd2, K, S, threshold, limit, k, k_e, k_p, k_d, E_desired)
 
 
+@functools.cache
+def _control_entry():
+    """:func:`_control` for floats, C-contiguous K (4,) and S (4, 4) and a
+    :class:`~acrobot_mj.arm.paper_model.Coefficients`, without numba's per-call dispatch
+    (:func:`acrobot_mj._jit.entry_point`)."""
+    return entry_point(_control, 0.0, 0.0, 0.0, 0.0, np.zeros(4), np.zeros((4, 4)), 1.0, 1.0,
+                       paper_model.coefficients(PAPER), 1.0, 1.0, 1.0, 1.0)
+
+
 @dataclass
 class SpongController:
     """Energy shaping + collocated PFL swing-up with an LQR balancer (Drake's AcrobotSpongController).
@@ -119,17 +129,21 @@ class SpongController:
 
         A, B = paper_model.linearize(self.params)
         K, S, _ = control.lqr(A, B, np.diag(q), np.array([[self.R]]))
-        self.K = np.asarray(K, dtype=float).ravel()
-        self.S = np.asarray(S, dtype=float)
+        self.K = np.ascontiguousarray(np.asarray(K, dtype=float).ravel())
+        self.S = np.ascontiguousarray(S, dtype=float)
         self._k = paper_model.coefficients(self.params)
         self.E_desired = self._k.d1 + self._k.d2  # potential energy at rest upright [J]
 
     def reset(self) -> None:
         self.switch = None
 
-    def cost_to_go(self, z) -> float:
-        """The LQR cost-to-go ``x~' S x~`` of the wrapped state."""
-        return float(cost_to_go_kernel(wrap_angle(z[0]), wrap_angle(z[1]), z[2], z[3], self.S))
+    def cost_to_go(self, z):
+        """The LQR cost-to-go ``x~' S x~`` of the wrapped state: a float for z of shape (4,), an array of shape
+        ``z.shape[:-1]`` for states of shape (..., 4)."""
+        if np.ndim(z) == 1:
+            return float(cost_to_go_kernel(wrap_angle(z[0]), wrap_angle(z[1]), z[2], z[3], self.S))
+        z = np.asarray(z, dtype=float)
+        return cost_to_go_kernel(wrap_angle(z[..., 0]), wrap_angle(z[..., 1]), z[..., 2], z[..., 3], self.S)
 
     def swing_up_torque(self, z) -> float:
         """Energy shaping plus collocated PFL (unsaturated) [N m]."""
@@ -137,5 +151,6 @@ class SpongController:
                                 self.k_d, self.E_desired)
 
     def __call__(self, t: float, z) -> tuple[float, int]:
-        return _control(float(z[0]), float(z[1]), float(z[2]), float(z[3]), self.K, self.S, self.balancing_threshold,
-                        self.torque_limit, self._k, self.k_e, self.k_p, self.k_d, self.E_desired)
+        return _control_entry()(float(z[0]), float(z[1]), float(z[2]), float(z[3]), self.K, self.S,
+                                self.balancing_threshold, self.torque_limit, self._k, self.k_e, self.k_p, self.k_d,
+                                self.E_desired)

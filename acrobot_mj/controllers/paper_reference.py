@@ -14,7 +14,7 @@ from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import HybridController, box_errors
 
-__all__ = ["ReferenceSolution", "box_event", "reference_swingup"]
+__all__ = ["ReferenceSolution", "box_ratio", "box_event", "reference_swingup"]
 
 
 @dataclass(frozen=True)
@@ -47,15 +47,20 @@ class ReferenceSolution:
         return out
 
 
+def box_ratio(controller: HybridController, z):
+    """``max_i |e_i| / alpha_i`` over the four errors of (13) (angles folded as in control.in_box) for states z of
+    shape (..., 4): <= 1 exactly inside the box; shape ``z.shape[:-1]``."""
+    z = np.asarray(z)
+    e1, e2 = box_errors(z[..., 0], z[..., 1], controller.q1e, controller.trajectory.q2e,
+                        controller.switching == "rem")
+    return np.max(np.abs(np.stack([e1, e2, z[..., 2], z[..., 3]], -1)) / np.asarray(controller.alpha), -1)
+
+
 def box_event(controller: HybridController):
     """A continuous function of z that is <= 0 exactly inside the box (13), folded as in control.in_box."""
-    a = np.asarray(controller.alpha)
-    q1e, q2e = controller.q1e, controller.trajectory.q2e
-    use_rem = controller.switching == "rem"
 
     def event(t, z):
-        e1, e2 = box_errors(z[0], z[1], q1e, q2e, use_rem)
-        return float(np.max(np.abs(np.array([e1, e2, z[2], z[3]])) / a) - 1.0)
+        return float(box_ratio(controller, z) - 1.0)
 
     event.terminal = True
     event.direction = -1

@@ -35,7 +35,9 @@ from acrobot_mj.controllers.protocol import acrobot_torque, as_controller
 from acrobot_mj.controllers.planned import hanging_state
 from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
 from acrobot_mj.errors import ParameterError, positive_number
-from acrobot_mj.controllers.paper_reference import ReferenceSolution, reference_swingup
+from acrobot_mj.controllers.energy import SpongController
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.controllers.paper_reference import ReferenceSolution, box_ratio, reference_swingup
 from acrobot_mj.sim.logfile import SimLog, log_columns
 from acrobot_mj.sim.runner import planned_reference
 
@@ -184,14 +186,35 @@ class _Probe:
             self.scratch = copy.deepcopy(self.snapshot)
             if self.other is None or t < self.other[0]:
                 self.other = (float(t), np.array(z, dtype=float))
-        one = isinstance(tau, float) or np.size(tau) == 1  # a number, or a one-motor arm's array of one torque
+        if isinstance(tau, float):
+            return float(tau), int(phase)
+        one = np.size(tau) == 1  # a one-motor arm's array of one torque
         return (acrobot_torque(tau) if one else np.asarray(tau, dtype=float)), int(phase)
+
+
+def _phase_screen(controller, phase: int):
+    """For the controllers whose phase is a function of the state alone (or latched for good): a test of states
+    (m, 2n) -> bool (m,), True where a call at that state certainly returns ``phase`` -- decided in batch, with a
+    margin of relative 1e-9 (1e-6 for the cost-to-go) over the batch's rounding, so the controller itself is
+    called only at the states near the set where its phase changes. None: the controller is called at every state.
+    """
+    if type(controller) is SpongController:  # balancing exactly where the cost-to-go < the threshold
+        edge = controller.balancing_threshold
+        if phase == 1:
+            return lambda z: controller.cost_to_go(z) < edge * (1.0 - 1e-6)
+        return lambda z: controller.cost_to_go(z) > edge * (1.0 + 1e-6)
+    if type(controller) is HybridController:  # (13) latches balancing for good
+        if phase == 1:
+            return lambda z: np.ones(len(z), dtype=bool)
+        return lambda z: box_ratio(controller, z) > 1.0 + 1e-9
+    return None
 
 
 def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resolution):
     """DOP853 from (t0, z0) with the torque of copies of ``snapshot``, up to t_end or the first state whose phase
     differs from ``phase``; returns the segment and that ``(t, z)`` (None at t_end)."""
     probe = _Probe(snapshot, phase)
+    screen = _phase_screen(snapshot, phase)
 
     if isinstance(params, Arm):
         def rhs(t, z):
@@ -211,7 +234,8 @@ def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resol
         t_a, t_b = solver.t_old, solver.t
         checks = np.linspace(t_a, t_b, max(1, math.ceil((t_b - t_a) / resolution)) + 1)
         states = piece(checks[1:]).T
-        for k, zk in enumerate(states):
+        for k in (range(len(states)) if screen is None else np.flatnonzero(~screen(states))):
+            zk = states[k]
             if probe(checks[k + 1], zk)[1] == phase:
                 continue
             lo, hi = checks[k], checks[k + 1]
