@@ -24,9 +24,10 @@ from __future__ import annotations
 import functools
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
-from acrobot_mj._jit import jitable
+from acrobot_mj._jit import entry_point, jitable
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 
 __all__ = [
@@ -41,7 +42,9 @@ __all__ = [
     "bias",
     "drift_and_input",
     "qacc",
+    "state_derivative_terms",
     "state_derivative",
+    "one_state_derivative",
     "energy",
     "linearize",
     "tip_position",
@@ -170,12 +173,34 @@ def qacc(z, tau, params: AcrobotParams = PAPER) -> np.ndarray:
     return np.stack([g1 + h1 * tau, g2 + h2 * tau], -1)
 
 
+@jitable
+def state_derivative_terms(q1, q2, qd1, qd2, tau, k: Coefficients):
+    """(6) ``zdot = (q1dot, q2dot, g1 + h1 tau, g2 + h2 tau)`` as four terms."""
+    g1, g2, h1, h2 = drift_input_terms(q1, q2, qd1, qd2, k)
+    return qd1 + 0.0 * g1, qd2 + 0.0 * g1, g1 + h1 * tau, g2 + h2 * tau
+
+
 def state_derivative(z, tau, params: AcrobotParams = PAPER) -> np.ndarray:
     """(6) ``zdot = (q1dot, q2dot, g1 + h1 tau, g2 + h2 tau)``, shape ``(..., 4)``."""
-    q1, q2, qd1, qd2 = _split(z)
-    g1, g2, h1, h2 = drift_input_terms(q1, q2, qd1, qd2, coefficients(params))
-    dz = (qd1 + 0.0 * g1, qd2 + 0.0 * g1, g1 + h1 * tau, g2 + h2 * tau)
+    dz = state_derivative_terms(*_split(z), tau, coefficients(params))
     return np.array(dz) if np.ndim(dz[2]) == 0 else np.stack(dz, -1)  # one state: no stacking of 0-d arrays
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _one_state_derivative(q1, q2, qd1, qd2, tau, k):
+    return state_derivative_terms(q1, q2, qd1, qd2, tau, k)
+
+
+@functools.cache
+def _one_state_entry():
+    return entry_point(_one_state_derivative, 0.0, 0.0, 0.0, 0.0, 0.0, coefficients(PAPER))
+
+
+def one_state_derivative(z, tau: float, params: AcrobotParams = PAPER) -> np.ndarray:
+    """:func:`state_derivative` of one real state z (4,) and one torque tau [N m], compiled (a few times faster
+    than the numpy scalars of :func:`state_derivative`); shape (4,)."""
+    q1, q2, qd1, qd2 = z.tolist() if isinstance(z, np.ndarray) else (float(x) for x in z)
+    return np.array(_one_state_entry()(q1, q2, qd1, qd2, float(tau), coefficients(params)))
 
 
 def energy(z, params: AcrobotParams = PAPER) -> np.ndarray:
