@@ -4,6 +4,9 @@ import numpy as np
 import pytest
 
 from acrobot_mj import ParameterError
+from acrobot_mj.arm import paper_model
+from acrobot_mj.sim import reference
+from acrobot_mj.controllers.paper_reference import box_ratio
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.studies.compare import start_states
 from acrobot_mj.controllers.paper import HybridController
@@ -126,3 +129,36 @@ def test_a_state_sliding_along_the_box_boundary_latches_there():
     assert c.switch.time == t_switch and abs(abs(c.switch.state[2]) - c.alpha[2]) < 1e-9
     mujoco = simulate(make_controller("search-best")[1], duration=4.0, timestep=2.5e-4, initial_state=z0)
     assert abs(mujoco.summary.switch_time - t_switch) < 1e-3
+
+
+def test_one_state_derivative_is_state_derivative_to_the_bit():
+    """The compiled one-state front end the reference integrates with gives numpy's numbers exactly (the same
+    formulas, compiled without contraction), over angles and rates far from and near rest."""
+    rng = np.random.default_rng(3)
+    z = np.concatenate([rng.uniform(-30.0, 30.0, (3000, 4)), rng.uniform(-1e-3, 1e-3, (1000, 4))])
+    tau = rng.uniform(-40.0, 40.0, len(z))
+    assert all(np.array_equal(paper_model.one_state_derivative(zk, tk), paper_model.state_derivative(zk, tk))
+               for zk, tk in zip(z, tau.tolist()))
+
+
+def test_batched_phase_tests_agree_with_the_controllers():
+    """The batched cost-to-go and box ratio that screen the phase checks agree with the controllers' own calls."""
+    rng = np.random.default_rng(4)
+    z = rng.uniform(-1.0, 1.0, (4000, 4)) * np.array([4.0, 4.0, 6.0, 6.0]) ** rng.uniform(-3.0, 1.0, (4000, 1))
+    spong = SpongController()
+    single = np.array([spong.cost_to_go(zk) for zk in z])
+    assert np.allclose(spong.cost_to_go(z), single, rtol=1e-12, atol=0.0)
+    assert all((spong(0.0, zk)[1] == 1) == (c < spong.balancing_threshold) for zk, c in zip(z, single))
+    paper = HybridController()
+    inside = np.array([paper.in_switch_box(zk) for zk in z])
+    assert 0 < inside.sum() < len(z) and np.array_equal(box_ratio(paper, z) <= 1.0, inside)
+
+
+def test_screened_phase_checks_give_the_unscreened_run(monkeypatch, baseline_reference):
+    """Screening the phase checks in batch changes nothing: the same segments and samples as a check of every
+    state with the controller itself."""
+    z0, ref = baseline_reference
+    monkeypatch.setattr(reference, "_phase_screen", lambda controller, phase: None)
+    plain = reference_run(SpongController(), initial_state=z0, t_end=1.5)
+    assert [(s.t0, s.t1, s.phase) for s in plain.segments] == [(s.t0, s.t1, s.phase) for s in ref.segments]
+    assert np.array_equal(plain.log(1e-3).z, ref.log(1e-3).z) and np.array_equal(plain.log(1e-3).tau, ref.log(1e-3).tau)
