@@ -220,8 +220,10 @@ def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resol
         def rhs(t, z):
             return arm_dynamics.state_derivative(params, z, probe(t, z)[0])
     else:
+        coeffs = paper_model.coefficients(params)
+
         def rhs(t, z):
-            return paper_model.one_state_derivative(z, probe(t, z)[0], params)
+            return paper_model.one_state_derivative(z, probe(t, z)[0], coeffs)
 
     solver = DOP853(rhs, t0, z0, t_end, rtol=rtol, atol=atol)
     times, pieces = [t0], []
