@@ -12,7 +12,9 @@ RK4 and controller.
   change, so trial stages and rejected steps never latch anything; after each accepted step the phase is
   checked along the step's dense output at points at most ``resolution`` apart, the first change is located by
   bisection (to 1e-12 s), the controller itself is called there (its latch, if any, happens at that state) and
-  the integration restarts from that time and state. A visit to a latching set shorter than ``resolution``
+  the integration restarts from that time and state (for the Spong and the paper's controllers, whose phase is
+  a function of the state, the checks are screened in batch and the controller is called only near the set
+  where its phase changes: the same first change). A visit to a latching set shorter than ``resolution``
   can be missed. Where the unlatched copies would slide along the set's boundary (the solver's steps shrink
   below :data:`GRAZE_STEP` with evaluations on the other side), the change happens at the earliest evaluated
   state on the other side, as MuJoCo's RK4 latches at a stage state. The controller's state may change only together with its phase (a latch): a controller that
