@@ -12,7 +12,9 @@ RK4 and controller.
   change, so trial stages and rejected steps never latch anything; after each accepted step the phase is
   checked along the step's dense output at points at most ``resolution`` apart, the first change is located by
   bisection (to 1e-12 s), the controller itself is called there (its latch, if any, happens at that state) and
-  the integration restarts from that time and state. A visit to a latching set shorter than ``resolution``
+  the integration restarts from that time and state (for the Spong and the paper's controllers, whose phase is
+  a function of the state, the checks are screened in batch and the controller is called only near the set
+  where its phase changes: the same first change). A visit to a latching set shorter than ``resolution``
   can be missed. Where the unlatched copies would slide along the set's boundary (the solver's steps shrink
   below :data:`GRAZE_STEP` with evaluations on the other side), the change happens at the earliest evaluated
   state on the other side, as MuJoCo's RK4 latches at a stage state. The controller's state may change only together with its phase (a latch): a controller that
@@ -35,7 +37,9 @@ from acrobot_mj.controllers.protocol import acrobot_torque, as_controller
 from acrobot_mj.controllers.planned import hanging_state
 from acrobot_mj.arm.params import INITIAL_STATE, PAPER, AcrobotParams
 from acrobot_mj.errors import ParameterError, positive_number
-from acrobot_mj.controllers.paper_reference import ReferenceSolution, reference_swingup
+from acrobot_mj.controllers.energy import SpongController
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.controllers.paper_reference import ReferenceSolution, box_ratio, reference_swingup
 from acrobot_mj.sim.logfile import SimLog, log_columns
 from acrobot_mj.sim.runner import planned_reference
 
@@ -184,21 +188,44 @@ class _Probe:
             self.scratch = copy.deepcopy(self.snapshot)
             if self.other is None or t < self.other[0]:
                 self.other = (float(t), np.array(z, dtype=float))
-        one = isinstance(tau, float) or np.size(tau) == 1  # a number, or a one-motor arm's array of one torque
+        if isinstance(tau, float):
+            return float(tau), int(phase)
+        one = np.size(tau) == 1  # a one-motor arm's array of one torque
         return (acrobot_torque(tau) if one else np.asarray(tau, dtype=float)), int(phase)
+
+
+def _phase_screen(controller, phase: int):
+    """For the controllers whose phase is a function of the state alone (or latched for good): a test of states
+    (m, 2n) -> bool (m,), True where a call at that state certainly returns ``phase`` -- decided in batch, with a
+    margin of relative 1e-9 (1e-6 for the cost-to-go) over the batch's rounding, so the controller itself is
+    called only at the states near the set where its phase changes. None: the controller is called at every state.
+    """
+    if type(controller) is SpongController:  # balancing exactly where the cost-to-go < the threshold
+        edge = controller.balancing_threshold
+        if phase == 1:
+            return lambda z: controller.cost_to_go(z) < edge * (1.0 - 1e-6)
+        return lambda z: controller.cost_to_go(z) > edge * (1.0 + 1e-6)
+    if type(controller) is HybridController:  # (13) latches balancing for good
+        if phase == 1:
+            return lambda z: np.ones(len(z), dtype=bool)
+        return lambda z: box_ratio(controller, z) > 1.0 + 1e-9
+    return None
 
 
 def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resolution):
     """DOP853 from (t0, z0) with the torque of copies of ``snapshot``, up to t_end or the first state whose phase
     differs from ``phase``; returns the segment and that ``(t, z)`` (None at t_end)."""
     probe = _Probe(snapshot, phase)
+    screen = _phase_screen(snapshot, phase)
 
     if isinstance(params, Arm):
         def rhs(t, z):
             return arm_dynamics.state_derivative(params, z, probe(t, z)[0])
     else:
+        coeffs = paper_model.coefficients(params)
+
         def rhs(t, z):
-            return paper_model.state_derivative(z, probe(t, z)[0], params)
+            return paper_model.one_state_derivative(z, probe(t, z)[0], coeffs)
 
     solver = DOP853(rhs, t0, z0, t_end, rtol=rtol, atol=atol)
     times, pieces = [t0], []
@@ -211,7 +238,8 @@ def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resol
         t_a, t_b = solver.t_old, solver.t
         checks = np.linspace(t_a, t_b, max(1, math.ceil((t_b - t_a) / resolution)) + 1)
         states = piece(checks[1:]).T
-        for k, zk in enumerate(states):
+        for k in (range(len(states)) if screen is None else np.flatnonzero(~screen(states))):
+            zk = states[k]
             if probe(checks[k + 1], zk)[1] == phase:
                 continue
             lo, hi = checks[k], checks[k + 1]
