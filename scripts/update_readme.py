@@ -60,8 +60,8 @@ def headline(short: str, full: str) -> str:
 def full_tables() -> dict:
     return {
         DOCS / "reproduction.md": {"claims": claims_markdown(reproduce())},
-        # the full comparison takes tens of minutes: its tables are copied from the committed output of
-        # `acrobot-mj compare --jobs 2 --no-video --out-dir docs/compare` (tests/test_compare.py checks the copy)
+        # the full comparison takes minutes: its tables are copied from the committed output of
+        # `acrobot-mj compare --no-video --out-dir docs/compare` (tests/test_compare.py checks the copy)
         DOCS / "comparison.md": {"compare": (DOCS / "compare" / "compare.md").read_text()},
         # written by `acrobot-mj claim3 --out-dir docs/claim3` (about 9 minutes; tests/test_claim3.py)
         DOCS / "more-links.md": {"claim3": (DOCS / "claim3" / "claim3.md").read_text()},
