@@ -12,8 +12,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
-#: import names the distribution metadata of the venv cannot map (none today)
-IMPORT_TO_DIST: dict[str, str] = {}
+#: import names the distribution metadata of the venv cannot map (packages of extras the suite does not install)
+IMPORT_TO_DIST: dict[str, str] = {"pydrake": "drake"}  # the drake extra: not installed by the suite
 
 
 def _rel(path: Path) -> str:
@@ -67,6 +67,10 @@ EXTRAS = PYPROJECT["project"]["optional-dependencies"]
 TEST_EXTRA = {_req_name(r) for r in EXTRAS["test"]}
 #: package modules that may also import the packages of an optional extra (module file -> extra)
 EXTRA_MODULES = {"acrobot_mj/gym.py": "gym"}
+#: extras that the suite does not install (too large; the code that imports them says so and runs without them):
+#: their packages may be imported anywhere, as long as pyproject declares them in that extra
+UNINSTALLED_EXTRAS = ("drake",)
+OPTIONAL = {_req_name(r) for extra in UNINSTALLED_EXTRAS for r in EXTRAS[extra]}
 
 
 def _package_files():
@@ -75,9 +79,10 @@ def _package_files():
 
 def test_every_third_party_import_of_the_package_is_declared_and_every_dependency_is_imported():
     used = _third_party(_imports([p for p in _package_files() if _rel(p) not in EXTRA_MODULES]))
-    assert _undeclared(used, DEPENDENCIES) == {}, "imported but not in pyproject's dependencies"
+    assert _undeclared(used, DEPENDENCIES | OPTIONAL) == {}, "imported but not in pyproject's dependencies"
     provided = set().union(*(d.split(" | ") for d in used))
     assert sorted(DEPENDENCIES - provided) == [], "declared in pyproject but never imported by acrobot_mj"
+    assert sorted(OPTIONAL - provided) == [], "an uninstalled extra's package that acrobot_mj never imports"
 
 
 @pytest.mark.parametrize("module, extra", EXTRA_MODULES.items())
@@ -94,7 +99,7 @@ def test_tests_and_scripts_import_only_declared_packages():
     files = sorted([*(ROOT / "tests").glob("*.py"), *(ROOT / "scripts").glob("*.py")])
     local = {p.stem for p in files}  # conftest, scripts imported by tests
     used = _third_party(_imports(files), local=local)
-    assert _undeclared(used, DEPENDENCIES | TEST_EXTRA) == {}
+    assert _undeclared(used, DEPENDENCIES | TEST_EXTRA | OPTIONAL) == {}
 
 
 def test_the_import_walk_sees_lazy_imports_and_maps_them_to_distributions(tmp_path):
