@@ -23,14 +23,15 @@ PARTS = (
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
                                  "_active_torque_batch"),
      "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box")},
-    {"acrobot_mj.controllers.tvlqr": ("_swing_up_torque",),
+    {"acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "_control"),
      "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate"),
      "acrobot_mj.controllers.adaptive": ("_balancing_torque",),
-     "acrobot_mj.controllers.energy": ("_swing_up_torque",)},
+     "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
+     "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
 )
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
-CALLEES = {"acrobot_mj.sim._callback": ("serve",),
+CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch"),
            "acrobot_mj.studies.search.evaluator": ("_run_one",)}
 
 
@@ -70,9 +71,14 @@ def _robust_and_baseline_controllers() -> None:
     from acrobot_mj.studies.spec import build
     from acrobot_mj.sim.runner import simulate
 
+    from acrobot_mj.arm import paper_model
+
     z = np.array([np.pi - 0.1, 0.1, 0.0, 0.0])
+    paper_model.one_state_derivative(z, 1.0)
     build("robust")(0.01, z)
-    build("spong")(0.0, z)
+    spong = build("spong")
+    spong(0.0, z)
+    spong.swing_up_torque(z)
     robust2 = build("robust2")
     simulate(robust2, duration=0.05)
     robust2.balancing_torque(z)

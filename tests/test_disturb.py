@@ -149,3 +149,29 @@ def test_bad_options_are_refused_with_the_allowed_range():
         Disturbed(Recorder(), velocity_noise=-0.1)
     with pytest.raises(ParameterError, match="responsiveness must be > 0"):
         Disturbed(Recorder(), responsiveness=0.0)
+
+
+def test_a_one_motor_array_torque_is_disturbed_as_its_number_and_two_motors_are_refused():
+    """Controllers may return a numpy scalar or a (1,) array: Disturbed applies the same number as for the float;
+    a torque of two motors is refused in one line (the wrapper disturbs one motor)."""
+
+    class Fixed:
+        def __init__(self, tau):
+            self.tau = tau
+
+        def __call__(self, t, z):
+            return self.tau, 0
+
+        def reset(self):
+            pass
+
+    z = np.array([np.pi - 0.1, 0.1, 0.0, 0.0])
+    as_float = Disturbed(Fixed(1.25), responsiveness=0.5, torque_limit=1.0)
+    as_array = Disturbed(Fixed(np.array([1.25])), responsiveness=0.5, torque_limit=1.0)
+    for w in (as_float, as_array):
+        w.begin_step(0.0, z)
+    first = as_array(0.0, z)
+    assert first == as_float(0.0, z) and isinstance(first[0], float)
+    two = Disturbed(Fixed(np.array([1.0, 2.0])))
+    with pytest.raises(ParameterError, match="one motor"):
+        two(0.0, z)

@@ -192,6 +192,11 @@ class Disturbed:
 
     def __call__(self, t: float, z) -> tuple[float, int]:
         tau, phase = self.controller(t, self.measure(z))
+        if not isinstance(tau, float):  # a numpy scalar or a one-motor array, as controllers may return
+            arr = np.asarray(tau, dtype=float)
+            if arr.size != 1:
+                raise ParameterError(f"Disturbed disturbs one motor's torque; the controller returned {arr.size}")
+            tau = float(arr.reshape(-1)[0])
         return float(applied_kernel(self.state, tau, self.responsiveness, self.respond, self.noisy_torque,
                                     self.limit)), phase
 
