@@ -93,3 +93,54 @@ def test_options_are_checked():
     with pytest.raises(ParameterError, match="does not reach the box"):
         TVLQRController(trajectory=PAPER_23, horizon=5.0)
     assert np.array_equal(TVLQRController(balance="poles").K_balance, HybridController().K)
+
+
+def _plan_linearization(tv):
+    lin = [pfl_linearize(tv.params, z, v) for z, v in zip(tv.plan_z, tv.plan_v)]
+    return np.array([a for a, _ in lin]), np.array([b for _, b in lin])
+
+
+def test_riccati_sweep_is_a_tight_dop853_solution_of_the_riccati_equation(tv):
+    """The gains on the grid from the fixed-step sweep equal R^-1 B' S of scipy's DOP853 at rtol = atol = 1e-13 on
+    the same equation (A, B linear between the grid points) to 1e-8 relative."""
+    import control
+    from scipy.integrate import solve_ivp
+
+    A, B = _plan_linearization(tv)
+    dt, n, Q, r_inv = tv._dt, tv._n, np.diag(tv.Q), 1.0 / tv.R
+    A0, B0 = pfl_linearize(PAPER, np.zeros(4), 0.0)
+    _, S_f, _ = control.lqr(A0, B0, Q, np.array([[tv.R]]))
+
+    def rate(t, s):
+        i = min(max(int(t / dt), 0), n - 1)
+        w = t / dt - i
+        Ai, Bi = A[i] + w * (A[i + 1] - A[i]), B[i] + w * (B[i + 1] - B[i])
+        S = s.reshape(4, 4)
+        return -(Ai.T @ S + S @ Ai - r_inv * (S @ Bi) @ (Bi.T @ S) + Q).ravel()
+
+    S = solve_ivp(rate, (tv.t_f, 0.0), S_f.ravel(), dense_output=True, method="DOP853", rtol=1e-13,
+                  atol=1e-13).sol(tv.plan_t).T.reshape(-1, 4, 4)
+    K = r_inv * np.einsum("kji,kjl->kl", B, S)
+    assert np.abs(tv.gains - K).max() <= 1e-8 * np.abs(K).max()
+
+
+_GAINS = ("import sys, numpy as np; from acrobot_mj.controllers.tvlqr import TVLQRController; "
+          "np.save(sys.argv[1], TVLQRController().gains)")
+
+
+def test_the_gains_hardly_depend_on_the_cpus_blas_kernel(tmp_path):
+    """OpenBLAS picks its kernels by CPU, and they sum in different orders: the last bits of a matrix product
+    differ. Forced to two x86 kernels (OPENBLAS_CORETYPE; one kernel where it is not x86 or not OpenBLAS), the
+    gains agree to 1e-9 relative: the fixed-step sweep in index order adds nothing to the differences of the
+    plan's and the LQR's last bits (an adaptive solver's step choice made them 1e-5)."""
+    import os
+    import subprocess
+    import sys
+
+    gains = []
+    for kernel in ("Haswell", "Sandybridge"):
+        out = tmp_path / f"{kernel}.npy"
+        env = {**os.environ, "OPENBLAS_CORETYPE": kernel}
+        subprocess.run([sys.executable, "-c", _GAINS, str(out)], env=env, check=True, timeout=600)
+        gains.append(np.load(out))
+    assert np.abs(gains[0] - gains[1]).max() <= 1e-9 * np.abs(gains[0]).max()

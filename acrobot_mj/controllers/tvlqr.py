@@ -13,7 +13,7 @@ the plan and adds the missing feedback:
    to [-pi, pi)) is made exact on the nominal model as in (16): ``tau = (v - g2(z)) / h2(z)``. With the input v
    the elbow is a double integrator and the shoulder obeys (1); K(t) = R^-1 B(t)' S(t) is the TVLQR of that
    system linearized along z*(t), S from the Riccati differential equation integrated backwards from
-   the LQR cost-to-go at the upright. With K = (0, Kp, 0, Kd) this is exactly (16); the TVLQR adds feedback from
+   the LQR cost-to-go at the upright (fixed-step RK4 on the plan's grid, :func:`riccati_sweep`). With K = (0, Kp, 0, Kd) this is exactly (16); the TVLQR adds feedback from
    the shoulder's error.
 3. Balancing, t >= t_f: ``tau = -K_b (z - z*)``, z* the nearest upright, with K_b from LQR or the paper's pole
    placement (19).
@@ -44,9 +44,12 @@ from acrobot_mj.controllers.paper_reference import reference_swingup
 from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 from acrobot_mj.errors import ParameterError
 
-__all__ = ["TVLQRController", "pfl_linearize", "BALANCERS", "tvlqr_kernel"]
+__all__ = ["TVLQRController", "pfl_linearize", "BALANCERS", "tvlqr_kernel", "riccati_sweep"]
 
 BALANCERS = ("lqr", "poles")
+#: RK4 steps of the Riccati sweep per grid interval (:func:`riccati_sweep`): 4 gives the gains to 7e-10 relative of a
+#: DOP853 solution at 1e-13 on the paper's plan (1 step: 1.4e-7; the adaptive solver at 1e-8 gave 1.5e-6)
+RICCATI_SUBSTEPS = 4
 _H = 1e-30  # complex-step size
 
 
@@ -120,6 +123,77 @@ def _control(t, q1, q2, qd1, qd2, switched, plan_z, plan_v, gains, t_f, dt, n, k
     return tvlqr_kernel(t, q1, q2, qd1, qd2, switched, plan_z, plan_v, gains, t_f, dt, n, k, Kb, limit)
 
 
+@jitable
+def _riccati_rate(A, B, Q, r_inv, S, out):
+    """``out = -dS/dt = A' S + S A - r_inv (S B)(B' S) + Q`` for 4x4 S and A, B (4, 1), Q (4,) the diagonal;
+    every sum in index order (no BLAS, whose kernels sum in a CPU-dependent order)."""
+    sb = np.zeros(4)
+    for i in range(4):
+        acc = 0.0
+        for k in range(4):
+            acc += S[i, k] * B[k, 0]
+        sb[i] = acc
+    for i in range(4):
+        for j in range(4):
+            acc = 0.0
+            for k in range(4):
+                acc += A[k, i] * S[k, j]
+            for k in range(4):
+                acc += S[i, k] * A[k, j]
+            acc -= r_inv * sb[i] * sb[j]
+            if i == j:
+                acc += Q[i]
+            out[i, j] = acc
+
+
+@numba.njit(cache=True, error_model="numpy")
+def riccati_sweep(A, B, Q, r_inv, S_f, dt, substeps):
+    """S on the grid (n + 1, 4, 4): the Riccati differential equation ``-dS/dt = A' S + S A - r_inv S B B' S + Q``
+    integrated backwards from ``S(t_n) = S_f`` by classic RK4, ``substeps`` steps per grid interval of dt [s], with
+    A, B (n + 1, 4, 4) and (n + 1, 4, 1) linear in t between grid points. Fixed steps and index-order sums: the same
+    numbers on every machine (an adaptive solver's step choice turns the last bits of a BLAS product into
+    differences of its tolerance)."""
+    n = A.shape[0] - 1
+    out = np.empty((n + 1, 4, 4))
+    out[n] = S_f
+    S = S_f.copy()
+    Ai, Bi, X = np.empty((4, 4)), np.empty((4, 1)), np.empty((4, 4))
+    k1, k2, k3, k4 = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    h = 1.0 / substeps  # the step as a fraction of the grid interval
+    ht = dt / substeps  # and in time [s]: going back by ht adds ht * (-dS/dt)
+    for i in range(n - 1, -1, -1):
+        for m in range(substeps):
+            s0 = 1.0 - m * h  # fraction through interval i at the substep's start, going backwards
+            for stage in range(4):
+                frac = s0 if stage == 0 else (s0 - 0.5 * h if stage < 3 else s0 - h)
+                for a in range(4):
+                    Bi[a, 0] = B[i, a, 0] + frac * (B[i + 1, a, 0] - B[i, a, 0])
+                    for b in range(4):
+                        Ai[a, b] = A[i, a, b] + frac * (A[i + 1, a, b] - A[i, a, b])
+                if stage == 0:
+                    _riccati_rate(Ai, Bi, Q, r_inv, S, k1)
+                    for a in range(4):
+                        for b in range(4):
+                            X[a, b] = S[a, b] + 0.5 * ht * k1[a, b]
+                elif stage == 1:
+                    _riccati_rate(Ai, Bi, Q, r_inv, X, k2)
+                    for a in range(4):
+                        for b in range(4):
+                            X[a, b] = S[a, b] + 0.5 * ht * k2[a, b]
+                elif stage == 2:
+                    _riccati_rate(Ai, Bi, Q, r_inv, X, k3)
+                    for a in range(4):
+                        for b in range(4):
+                            X[a, b] = S[a, b] + ht * k3[a, b]
+                else:
+                    _riccati_rate(Ai, Bi, Q, r_inv, X, k4)
+            for a in range(4):
+                for b in range(4):
+                    S[a, b] += ht / 6.0 * (k1[a, b] + 2.0 * k2[a, b] + 2.0 * k3[a, b] + k4[a, b])
+        out[i] = S
+    return out
+
+
 def positive_value(name: str, v) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v) \
             or v <= 0:
@@ -174,8 +248,6 @@ class TVLQRController:
 
     def __post_init__(self) -> None:
         import control
-        from scipy.integrate import solve_ivp
-
 
         if self.balance not in BALANCERS:
             raise ParameterError(f"balance must be one of {BALANCERS}, got {self.balance!r}")
@@ -209,16 +281,8 @@ class TVLQRController:
         _, S_f, _ = control.lqr(A0, B0, Qm, np.array([[self.R]]))
         dt = tg[1] - tg[0]
 
-        def riccati(t, s):
-            i = min(max(int(t / dt), 0), n - 1)
-            w = t / dt - i
-            Ai, Bi = A[i] + w * (A[i + 1] - A[i]), B[i] + w * (B[i + 1] - B[i])
-            S = s.reshape(4, 4)
-            return -(Ai.T @ S + S @ Ai - r_inv * (S @ Bi) @ (Bi.T @ S) + Qm).ravel()
-
-        sol = solve_ivp(riccati, (t_f, 0.0), np.asarray(S_f, dtype=float).ravel(), dense_output=True,
-                        rtol=1e-8, atol=1e-8)
-        S = sol.sol(tg).T.reshape(-1, 4, 4)
+        S = riccati_sweep(A, B, np.asarray(Q, dtype=float), r_inv, np.ascontiguousarray(S_f, dtype=float), dt,
+                          RICCATI_SUBSTEPS)
         self.gains = r_inv * np.einsum("kji,kjl->kl", B, S)  # K(t) on the grid, shape (n + 1, 4)
         if self.balance == "lqr":
             Ab, Bb = paper_model.linearize(self.params)
