@@ -1,0 +1,468 @@
+"""A swing-up of any arm by trajectory optimization: direct collocation solved by IPOPT through CasADi.
+
+Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [rad, rad/s], ``q = 0`` upright;
+``tau`` (nu,) [N m] the torques of the active joints ``arm.active`` in joint order.
+
+* **Problem.** From hanging at rest (:func:`~acrobot_mj.controllers.planned.hanging_state`) to the upright at
+  rest ``q_i = 2 pi k_i`` (``end_turns`` k, default all 0: link 1 swings from pi to 0), ``|tau_j| <= limit_j``
+  (the arm's motor limit, else the one given, else :data:`DEFAULT_TORQUE_LIMIT`), over a free duration
+  ``T in [min_duration, max_duration]`` or a fixed one. Costs [s]: ``time`` J = T; ``effort``
+  J = integral of ``sum_j (tau_j / limit_j)^2`` dt; ``mix`` J = T + that integral (the default: a time-optimal
+  swing-up is bang-bang, which leaves a tracking controller no torque to spare).
+* **Transcription: Hermite-Simpson, separated form**, N intervals of h = T / N with a node state and torque at
+  both ends and at the midpoint of each; defects ``z_m - (z_k + z_k+1)/2 - h/8 (f_k - f_k+1)`` and
+  ``z_k+1 - z_k - h/6 (f_k + 4 f_m + f_k+1)``, torques quadratic in each interval. Chosen over trapezoidal
+  collocation for its fourth-order accuracy (trapezoidal is second order): the plan must agree with an
+  integration of its own torques closely enough for a tracker, at a few dozen intervals.
+* **One model.** ``f`` is :func:`acrobot_mj.arm.dynamics.state_derivative`, evaluated for all 2N + 1 points in
+  one batched call; the defects are a ``casadi.Callback`` whose Jacobian callback is exact: complex-step columns
+  batched over the nodes (a Jacobian costs 3 (2n + nu) + 1 evaluations of the batch, the nodes coloured by
+  parity), with the block sparsity of the intervals. IPOPT runs with ``hessian_approximation=limited-memory``.
+* **Verification.** :func:`verify` integrates the planned torques on the same model with scipy's ``solve_ivp``
+  (DOP853, rtol = atol = 1e-10) over each interval, from its start node; the largest state error at the
+  midpoints and ends is the plan's ``defect``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from acrobot_mj.arm import dynamics
+from acrobot_mj.arm.description import Arm
+from acrobot_mj.controllers.planned import hanging_state
+from acrobot_mj.errors import AcrobotError, ParameterError, positive_number
+from acrobot_mj.files import atomic_write
+
+__all__ = ["COSTS", "DEFAULT_TORQUE_LIMIT", "KIND", "PlanningError", "Settings", "TrajectoryPlan", "plan_swingup",
+           "verify", "torque_limits"]
+
+KIND = "trajectory"
+COSTS = ("time", "effort", "mix")
+#: a motor's torque bound [N m] when neither the arm nor the caller gives one (the claim (3) study's limit)
+DEFAULT_TORQUE_LIMIT = 100.0
+#: the largest verified defect [rad, rad/s] of a plan that is written; beyond it, more intervals are needed
+MAX_DEFECT = 1e-2
+_H = 1e-30  # the complex step
+
+
+class PlanningError(AcrobotError, RuntimeError):
+    """No swing-up plan: the problem is infeasible (e.g. the torque limits cannot lift the arm in the time
+    allowed), the solver failed or ran out of time, or the solution did not pass its verification."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What a swing-up is planned with (see the module docstring).
+
+    cost: one of :data:`COSTS`. nodes: N intervals (>= 4). duration: a fixed T [s], or None for free in
+    [min_duration, max_duration] [s]. end_turns: k (n,), the end angles ``2 pi k`` [rad]. torque_limit: one
+    bound [N m] for motors without their own, None for :data:`DEFAULT_TORQUE_LIMIT`. time_limit: the solver's
+    wall-clock budget over all tries [s]. max_iter: IPOPT iterations per try.
+    """
+
+    cost: str = "mix"
+    nodes: int = 40
+    duration: float | None = None
+    min_duration: float = 0.5
+    max_duration: float = 10.0
+    end_turns: tuple | None = None
+    torque_limit: float | None = None
+    time_limit: float = 120.0
+    max_iter: int = 3000
+
+    def __post_init__(self) -> None:
+        if self.cost not in COSTS:
+            raise ParameterError(f"cost must be one of {', '.join(COSTS)}, got {self.cost!r}")
+        if isinstance(self.nodes, bool) or not isinstance(self.nodes, int) or not 4 <= self.nodes <= 2000:
+            raise ParameterError(f"nodes must be a whole number from 4 to 2000, got {self.nodes!r}")
+        if self.duration is not None:
+            positive_number("duration", self.duration)
+        lo, hi = positive_number("min_duration", self.min_duration), positive_number("max_duration", self.max_duration)
+        if lo >= hi:
+            raise ParameterError(f"min_duration ({lo} s) must be below max_duration ({hi} s)")
+        if self.torque_limit is not None:
+            positive_number("torque_limit", self.torque_limit)
+        positive_number("time_limit", self.time_limit)
+        if self.end_turns is not None:
+            turns = tuple(self.end_turns)
+            if not all(isinstance(k, int) and not isinstance(k, bool) and abs(k) <= 100 for k in turns):
+                raise ParameterError(f"end_turns must be whole numbers of turns from -100 to 100, got {turns!r}")
+            object.__setattr__(self, "end_turns", turns)
+
+    def as_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+def torque_limits(arm: Arm, torque_limit: float | None = None) -> np.ndarray:
+    """The bound [N m] of each motor (nu,): its own ``torque_limit``, else ``torque_limit``, else
+    :data:`DEFAULT_TORQUE_LIMIT`."""
+    fallback = DEFAULT_TORQUE_LIMIT if torque_limit is None else positive_number("torque_limit", torque_limit)
+    return np.array([arm.links[j].torque_limit or fallback for j in arm.active])
+
+
+def _end_state(arm: Arm, end_turns) -> np.ndarray:
+    turns = (0,) * arm.n if end_turns is None else tuple(end_turns)
+    if len(turns) != arm.n:
+        raise ParameterError(f"end_turns needs one whole number per joint ({arm.n}), got {len(turns)}")
+    return np.concatenate([2 * math.pi * np.array(turns, dtype=float), np.zeros(arm.n)])
+
+
+# --- the transcription ----------------------------------------------------------------------------------------
+
+
+class _Transcription:
+    """The Hermite-Simpson NLP of one arm and N: variables ``w = (T, Y, Ym)``, Y (N + 1, m) the nodes' (z, tau),
+    Ym (N, m) the midpoints', m = 2n + nu; defects (N, 2, 2n) flattened."""
+
+    def __init__(self, arm: Arm, nodes: int):
+        self.k = dynamics.terms(arm)
+        self.n, self.nu = arm.n, len(arm.active)
+        self.nx, self.m, self.N = 2 * self.n, 2 * self.n + self.nu, nodes
+        self.nw = 1 + (2 * nodes + 1) * self.m
+        self.ng = nodes * 2 * self.nx
+        N, m, nx = nodes, self.m, self.nx
+        # block sparsity: the rows of interval k depend on T, Y[k], Y[k + 1], Ym[k] (3 m + 1 columns)
+        cols = np.concatenate([[0], 1 + np.arange(2 * m), 1 + (N + 1) * m + np.arange(m)])
+        block_cols = cols[None, :] + np.r_[0, np.full(3 * m, 1)][None, :] * (m * np.arange(N)[:, None])
+        rows = np.arange(self.ng).reshape(N, 2 * nx)
+        r = np.broadcast_to(rows[:, :, None], (N, 2 * nx, 3 * m + 1)).ravel()
+        c = np.broadcast_to(block_cols[:, None, :], (N, 2 * nx, 3 * m + 1)).ravel()
+        self.order = np.lexsort((r, c))  # CCS: by column, then row
+        colind = np.concatenate([[0], np.cumsum(np.bincount(c, minlength=self.nw))])
+        self.sparsity = casadi.Sparsity(self.ng, self.nw, colind.tolist(), r[self.order].tolist())
+        self._last = (None, None)
+
+    def split(self, w):
+        N, m = self.N, self.m
+        Y = w[1:1 + (N + 1) * m].reshape(N + 1, m)
+        return w[0], Y, w[1 + (N + 1) * m:].reshape(N, m)
+
+    def pack(self, T, Y, Ym) -> np.ndarray:
+        return np.concatenate([[T], np.ravel(Y), np.ravel(Ym)])
+
+    def defects(self, T, Y, Ym) -> np.ndarray:
+        """(..., N, 2 nx): the midpoint and end defects of every interval (real or complex); T (...,), Y
+        (..., N + 1, m), Ym (..., N, m), leading axes a batch of variable vectors."""
+        nx, N = self.nx, self.N
+        f = dynamics.state_derivative(self.k, Y[..., :nx], Y[..., nx:])
+        fm = dynamics.state_derivative(self.k, Ym[..., :nx], Ym[..., nx:])
+        x, xm, h = Y[..., :nx], Ym[..., :nx], np.asarray(T)[..., None, None] / N
+        d_mid = xm - (x[..., :-1, :] + x[..., 1:, :]) / 2 - h / 8 * (f[..., :-1, :] - f[..., 1:, :])
+        d_end = x[..., 1:, :] - x[..., :-1, :] - h / 6 * (f[..., :-1, :] + 4 * fm + f[..., 1:, :])
+        return np.concatenate([d_mid, d_end], axis=-1)
+
+    def jacobian_values(self, w) -> np.ndarray:
+        """The Jacobian's nonzeros in the order of :attr:`sparsity`, by complex steps batched over the nodes: one
+        batch of 3 m + 1 perturbed variable vectors (T; each node component, even and odd nodes apart; each
+        midpoint component), evaluated in one call."""
+        w = np.asarray(w, dtype=float)
+        key = w.tobytes()
+        if key == self._last[0]:  # IPOPT asks for the same Jacobian through several CasADi functions
+            return self._last[1]
+        T, Y, Ym = self.split(w)
+        N, m = self.N, self.m
+        P = 3 * m + 1
+        Ts = np.full(P, T, dtype=complex)
+        Ys = np.broadcast_to(Y, (P,) + Y.shape).astype(complex)
+        Yms = np.broadcast_to(Ym, (P,) + Ym.shape).astype(complex)
+        parity = np.arange(N + 1) % 2
+        Ts[0] += 1j * _H
+        for j in range(m):
+            for colour in (0, 1):
+                Ys[1 + 2 * j + colour, parity == colour, j] += 1j * _H
+            Yms[1 + 2 * m + j, :, j] += 1j * _H
+        d = self.defects(Ts, Ys, Yms).imag / _H  # (P, N, 2 nx)
+        blocks = np.empty((N, 2 * self.nx, P))
+        blocks[:, :, 0] = d[0]
+        own = parity[:-1] == 0  # interval k saw Y[k] perturbed by colour k % 2, Y[k + 1] by the other
+        for j in range(m):
+            even, odd = d[1 + 2 * j], d[2 + 2 * j]
+            blocks[:, :, 1 + j] = np.where(own[:, None], even, odd)
+            blocks[:, :, 1 + m + j] = np.where(own[:, None], odd, even)
+            blocks[:, :, 1 + 2 * m + j] = d[1 + 2 * m + j]
+        values = blocks.ravel()[self.order]
+        self._last = (key, values)
+        return values
+
+
+class _Defects(casadi.Callback):
+    """The defects g(w) of a :class:`_Transcription` as a CasADi function, with its sparse Jacobian."""
+
+    def __init__(self, tr: _Transcription):
+        casadi.Callback.__init__(self)
+        self.tr, self.evaluations = tr, 0
+        self.construct("defects", {})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return casadi.Sparsity.dense(self.tr.nw, 1)
+
+    def get_sparsity_out(self, i):
+        return casadi.Sparsity.dense(self.tr.ng, 1)
+
+    def eval(self, arg):
+        self.evaluations += 1
+        return [casadi.DM(self.tr.defects(*self.tr.split(np.asarray(arg[0]).ravel())).ravel())]
+
+    def has_jac_sparsity(self, oind, iind):
+        return True
+
+    def get_jac_sparsity(self, oind, iind, symmetric):
+        return self.tr.sparsity  # else CasADi takes a black box's Jacobian as dense
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self.jac = _DefectJacobian(name, self.tr, opts)  # CasADi needs the Python object kept alive
+        return self.jac
+
+
+class _DefectJacobian(casadi.Callback):
+    def __init__(self, name, tr: _Transcription, opts):
+        casadi.Callback.__init__(self)
+        self.tr = tr
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return casadi.Sparsity.dense(self.tr.nw, 1) if i == 0 else casadi.Sparsity(self.tr.ng, 1)
+
+    def get_sparsity_out(self, i):
+        return self.tr.sparsity
+
+    def eval(self, arg):
+        return [casadi.DM(self.tr.sparsity, self.tr.jacobian_values(np.asarray(arg[0]).ravel()))]
+
+
+# --- the plan as data -----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrajectoryPlan:
+    """A planned swing-up of ``arm`` on the grid of nodes and midpoints (2N + 1 points).
+
+    times: (M,) [s] from 0 to T; states: (M, 2n) [rad, rad/s]; torques: (M, nu) [N m] of the active joints
+    (quadratic between a node, its midpoint and the next node). cost: the settings' cost name, ``objective`` its
+    value [s]; ``solver``: IPOPT's status, iterations, wall time [s], tries; ``defect``: the verified defect
+    [rad, rad/s] (:func:`verify`); ``settings``: :meth:`Settings.as_dict`.
+    """
+
+    arm: Arm
+    times: np.ndarray
+    states: np.ndarray
+    torques: np.ndarray
+    cost: str
+    objective: float
+    defect: float
+    solver: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def as_dict(self) -> dict:
+        return {"kind": KIND, "method": "hermite-simpson", "arm": self.arm.as_dict(), "cost": self.cost,
+                "objective": self.objective, "duration": self.duration, "defect": self.defect,
+                "solver": self.solver, "settings": self.settings, "times": self.times.tolist(),
+                "states": self.states.tolist(), "torques": self.torques.tolist()}
+
+    def dumps(self) -> str:
+        return json.dumps(self.as_dict(), indent=1) + "\n"
+
+    def save(self, path):
+        """Write :meth:`dumps` to ``path`` atomically (never a partial file)."""
+        text = self.dumps()
+        return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+    @classmethod
+    def from_dict(cls, data, *, source: str = "plan") -> "TrajectoryPlan":
+        """The plan of :meth:`as_dict`'s layout; anything else is a one-line ParameterError naming ``source``."""
+        if not isinstance(data, dict) or data.get("kind") != KIND:
+            raise ParameterError(f"{source}: not a trajectory plan (needs \"kind\": \"{KIND}\")")
+        missing = [k for k in ("arm", "times", "states", "torques", "cost", "objective", "defect") if k not in data]
+        if missing:
+            raise ParameterError(f"{source}: a trajectory plan needs {missing[0]!r}")
+        try:
+            arm = Arm.from_dict(data["arm"])
+        except (ParameterError, TypeError, KeyError, AttributeError) as exc:
+            raise ParameterError(f"{source}: its arm: {exc}") from None
+        try:
+            t, z, u = (np.array(data[k], dtype=float) for k in ("times", "states", "torques"))
+        except (TypeError, ValueError):
+            raise ParameterError(f"{source}: times, states and torques must be arrays of numbers") from None
+        nu = len(arm.active)
+        if (t.ndim != 1 or t.size < 3 or z.shape != (t.size, 2 * arm.n) or u.shape != (t.size, nu)
+                or not all(np.isfinite(a).all() for a in (t, z, u))):
+            raise ParameterError(f"{source}: times (M,), states (M, {2 * arm.n}) and torques (M, {nu}) must be"
+                                 " finite arrays of one length M >= 3")
+        if t[0] != 0.0 or np.any(np.diff(t) <= 0):
+            raise ParameterError(f"{source}: times must start at 0 and increase")
+        return cls(arm, t, z, u, str(data["cost"]), float(data["objective"]), float(data["defect"]),
+                   dict(data.get("solver", {})), dict(data.get("settings", {})))
+
+    @classmethod
+    def load(cls, path, *, arm: Arm | None = None) -> "TrajectoryPlan":
+        """Read a plan file; with ``arm``, it must have been planned for that arm."""
+        try:
+            data = json.loads(open(path, encoding="utf-8").read())
+        except OSError as exc:
+            raise ParameterError(f"cannot read the plan {str(path)!r}: {exc.strerror or exc}") from None
+        except (ValueError, RecursionError) as exc:
+            raise ParameterError(f"{path}: not JSON ({str(exc)[:80]})") from None
+        plan = cls.from_dict(data, source=str(path))
+        if arm is not None and plan.arm.as_dict() != arm.as_dict():
+            raise ParameterError(f"the plan {str(path)!r} was planned for the arm {plan.arm.name!r}, not for"
+                                 f" {arm.name!r}; plan for this arm with `acrobot-mj plan`")
+        return plan
+
+
+def _grid(tr: _Transcription, T, Y, Ym):
+    """Nodes and midpoints interleaved: times (2N + 1,), states, torques."""
+    N, nx = tr.N, tr.nx
+    pts = np.empty((2 * N + 1, tr.m))
+    pts[0::2], pts[1::2] = Y, Ym
+    return np.linspace(0.0, T, 2 * N + 1), pts[:, :nx].copy(), pts[:, nx:].copy()
+
+
+def verify(arm: Arm, times, states, torques) -> float:
+    """The largest |error| [rad, rad/s] between the planned states and scipy's ``solve_ivp`` (DOP853,
+    rtol = atol = 1e-10) of the same model driven by the planned torques (quadratic through each interval's node,
+    midpoint and next node), each interval integrated from its planned start."""
+    k = dynamics.terms(arm)
+    worst = 0.0
+    for i in range(0, len(times) - 2, 2):
+        t0, h = times[i], times[i + 2] - times[i]
+        u0, um, u1 = torques[i], torques[i + 1], torques[i + 2]
+
+        def rhs(t, z, t0=t0, h=h, u0=u0, um=um, u1=u1):
+            s = (t - t0) / h  # the quadratic through (0, u0), (1/2, um), (1, u1)
+            tau = u0 * (1 - s) * (1 - 2 * s) + um * 4 * s * (1 - s) + u1 * s * (2 * s - 1)
+            return dynamics.state_derivative(k, z, tau)
+
+        sol = solve_ivp(rhs, (t0, t0 + h), states[i], method="DOP853", rtol=1e-10, atol=1e-10,
+                        t_eval=[times[i + 1], t0 + h])
+        if not sol.success:
+            return math.inf
+        worst = max(worst, float(np.max(np.abs(sol.y.T - states[i + 1:i + 3]))))
+    return worst
+
+
+# --- solving ----------------------------------------------------------------------------------------------------
+
+
+def _guesses(arm: Arm, tr: _Transcription, z0, z1, settings: Settings, limits):
+    """Initial guesses ``(label, T, Y, Ym)``: linear interpolation of the states, and a pumping guess whose
+    first link overshoots and swings back, with zero and sinusoidal torques, at a few durations."""
+    N = tr.N
+    durations = [settings.duration] if settings.duration is not None else [
+        d for d in (3.0, 5.0, 2.0, 8.0) if settings.min_duration <= d <= settings.max_duration] or [
+        0.5 * (settings.min_duration + settings.max_duration)]
+    s = np.linspace(0.0, 1.0, 2 * N + 1)
+    for T in durations:
+        for shape in ("linear", "pumping"):
+            q = z0[:arm.n] + np.outer(s, z1[:arm.n] - z0[:arm.n])
+            if shape == "pumping":
+                q[:, 0] += 0.8 * math.pi * np.sin(2 * math.pi * s) * (1 - s)
+                q[:, 1:] += 0.5 * np.sin(2 * math.pi * s)[:, None] * (1 - s)[:, None]
+            qd = np.gradient(q, s * T, axis=0)
+            u = np.zeros((s.size, tr.nu))
+            if shape == "pumping":
+                u += 0.3 * limits * np.sin(2 * math.pi * s)[:, None]
+            pts = np.concatenate([q, qd, u], axis=1)
+            yield f"{shape}, T = {T:g} s", T, pts[0::2], pts[1::2]
+
+
+def plan_swingup(arm: Arm, settings: Settings | None = None, *, progress=None) -> TrajectoryPlan:
+    """Plan a swing-up of ``arm`` (module docstring), trying the guesses of :func:`_guesses` until IPOPT solves
+    one and the solution passes :func:`verify` with a defect below :data:`MAX_DEFECT`.
+
+    ``progress(message)`` is called before each try and after each, if given.
+
+    Raises:
+      PlanningError: no try succeeded within ``settings.time_limit`` (the message says why the last failed).
+      ParameterError: bad settings.
+    """
+    settings = Settings() if settings is None else settings
+    if not arm.active:
+        raise ParameterError(f"arm {arm.name!r} has no motor (no active joint): nothing to plan")
+    limits = torque_limits(arm, settings.torque_limit)
+    z0, z1 = hanging_state(arm), _end_state(arm, settings.end_turns)
+    tr = _Transcription(arm, settings.nodes)
+    N, m, nx = tr.N, tr.m, tr.nx
+    g = _Defects(tr)
+    w = casadi.MX.sym("w", tr.nw)
+    T = w[0]
+    # Simpson weights of the torques: 1, 2, ..., 2, 1 on the nodes, 4 on the midpoints, times h / 6
+    weight = np.zeros(tr.nw)
+    node_w = np.full(N + 1, 2.0)
+    node_w[[0, -1]] = 1.0
+    wY, wYm = np.zeros((N + 1, m)), np.zeros((N, m))
+    wY[:, nx:] = node_w[:, None] / limits ** 2
+    wYm[:, nx:] = 4.0 / limits ** 2
+    weight[1:] = np.concatenate([wY.ravel(), wYm.ravel()])
+    effort = T / (6 * N) * casadi.dot(casadi.DM(weight), w * w)
+    objective = {"time": T, "effort": effort, "mix": T + effort}[settings.cost]
+    lo, hi = np.full(tr.nw, -np.inf), np.full(tr.nw, np.inf)
+    lo[0], hi[0] = ((settings.duration,) * 2 if settings.duration is not None
+                    else (settings.min_duration, settings.max_duration))
+    loY, hiY = lo[1:1 + (N + 1) * m].reshape(N + 1, m), hi[1:1 + (N + 1) * m].reshape(N + 1, m)
+    loYm, hiYm = lo[1 + (N + 1) * m:].reshape(N, m), hi[1 + (N + 1) * m:].reshape(N, m)
+    for low, high in ((loY, hiY), (loYm, hiYm)):
+        low[:, nx:], high[:, nx:] = -limits, limits
+    loY[0, :nx] = hiY[0, :nx] = z0
+    loY[-1, :nx] = hiY[-1, :nx] = z1
+    say = progress or (lambda message: None)
+    start, last = time.monotonic(), "no try was made"
+    for label, T0, Y0, Ym0 in _guesses(arm, tr, z0, z1, settings, limits):
+        left = settings.time_limit - (time.monotonic() - start)
+        if left <= 0.5:
+            raise PlanningError(f"no swing-up within the time limit of {settings.time_limit:g} s ({last});"
+                                " give a longer --time-limit, more --nodes or other --end turns")
+        solver = casadi.nlpsol("trajopt", "ipopt", {"x": w, "f": objective, "g": g(w)}, {
+            "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": settings.max_iter,
+            "ipopt.max_wall_time": left, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
+            "print_time": False, "error_on_fail": False})
+        guess = np.clip(tr.pack(T0, np.clip(Y0, loY, hiY), np.clip(Ym0, loYm, hiYm)), lo, hi)
+        say(f"try {label}: solving ({tr.nw} variables, {tr.ng} defects)")
+        tick = time.monotonic()
+        sol = solver(x0=guess, lbx=lo, ubx=hi, lbg=0.0, ubg=0.0)
+        stats = solver.stats()
+        status, iters = stats.get("return_status", "unknown"), int(stats.get("iter_count", -1))
+        seconds = time.monotonic() - tick
+        if not stats.get("success"):
+            last = f"try {label}: IPOPT {status} after {iters} iterations"
+            say(f"{last} ({seconds:.1f} s)")
+            continue
+        Tn, Y, Ym = tr.split(np.asarray(sol["x"]).ravel())
+        times, states, torques = _grid(tr, float(Tn), Y, Ym)
+        defect = verify(arm, times, states, torques)
+        say(f"try {label}: IPOPT {status} in {iters} iterations ({seconds:.1f} s), T = {float(Tn):.3f} s,"
+            f" verified defect {defect:.2g}")
+        if not defect <= MAX_DEFECT:
+            last = f"try {label}: the verified defect {defect:.2g} exceeds {MAX_DEFECT:g} (more --nodes)"
+            continue
+        return TrajectoryPlan(arm, times, states, torques, settings.cost, float(sol["f"]), defect,
+                              {"status": status, "iterations": iters, "seconds": round(seconds, 3),
+                               "guess": label, "total_seconds": round(time.monotonic() - start, 3)},
+                              {**settings.as_dict(), "torque_limits": limits.tolist()})
+    raise PlanningError(f"no swing-up plan for arm {arm.name!r}: {last}; try other --end turns, a longer"
+                        " --max-duration, more --nodes or a larger --torque-limit")
