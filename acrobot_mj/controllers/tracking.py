@@ -1,0 +1,319 @@
+"""A time-varying LQR (TVLQR) that tracks a given state and torque trajectory on any arm, then an LQR at the upright.
+
+Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [rad, rad/s], ``q = 0`` upright;
+``u``, ``tau`` (nu,) [N m] the torques of the active joints ``arm.active`` in joint order.
+
+* **The trajectory** (nodes ``t_0 < ... < t_N`` [s], states ``z_k``, torques ``u_k``): between nodes the torque
+  is linear and the state a cubic Hermite interpolant with the model's derivative ``f(z_k, u_k)``
+  (:func:`~acrobot_mj.arm.dynamics.state_derivative`) as its slope at the nodes, the interpolant of Hermite-Simpson
+  collocation (a collocation plan is reproduced between its nodes; a sampled simulation to third order in the
+  node spacing). Before ``t_0`` the first node is held.
+* **Tracking**, ``t < t_N``: ``tau = u*(t) - K(t) (z - z*(t))``. The angle errors are not wrapped: the plan's
+  angles are absolute, and a swing-up may lag its plan by more than half a turn, where a wrapped error would
+  push the wrong way.
+* **The gain**: ``K(t) = R^-1 B(t)' S(t)`` with the Riccati differential equation
+  ``-dS/dt = A' S + S A - S B R^-1 B' S + Q`` integrated backwards from ``S(t_N) = S_f`` by fixed-step RK4 on a
+  uniform grid of step <= ``grid_step``; ``(A, B)`` is the exact linearization
+  (:func:`~acrobot_mj.arm.dynamics.linearize`) at each node ``(z_k, u_k)``, linear in t between nodes; ``S_f`` is
+  the cost-to-go of the final LQR (python-control ``lqr``, ``Q_final``, ``R``, on the upright linearization). At
+  a call the gain is interpolated linearly on the grid (no python-control, no allocation).
+* **Balancing**, from the first call with ``t >= t_N`` on (latched, :attr:`TrajectoryTVLQR.switch`):
+  ``tau = -K_f (z - z_eq)``, the final LQR's gain, z_eq the nearest upright equilibrium (every angle wrapped to
+  [-pi, pi)).
+* ``torque_limit`` saturates both laws, motor by motor.
+
+The defaults: ``Q = diag(10 per angle [1/rad^2], 1 per rate [s^2/rad^2])``, ``R = I`` [1/(N m)^2] and
+``Q_final = Q``: the balancing LQR of :mod:`acrobot_mj.controllers.tvlqr` (the same weights on the torque) for every
+arm; the measurements behind them are in ``docs/research/log.md``. The trajectory must end within ``end_tol``
+(default the switching box (13), :func:`~acrobot_mj.controllers.planned.default_alpha`) of an upright equilibrium
+at rest, the region where the paper hands over to its linear stabilizer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from acrobot_mj._jit import jitable
+from acrobot_mj.arm import dynamics
+from acrobot_mj.arm.description import Arm
+from acrobot_mj.controllers.base import SwitchEvent, saturate, wrap_angle
+from acrobot_mj.controllers.planned import balancing_torque_kernel, default_alpha
+from acrobot_mj.controllers.tvlqr import grid_point
+from acrobot_mj.errors import ParameterError, positive_number
+
+__all__ = ["TrajectoryTVLQR", "default_weights", "node_interval", "hermite_state_kernel"]
+
+
+def default_weights(n: int) -> np.ndarray:
+    """The default state weight Q (2n, 2n): 10 on every angle [1/rad^2], 1 on every rate [s^2/rad^2]."""
+    return np.diag([10.0] * n + [1.0] * n)
+
+
+@jitable
+def node_interval(times, t):
+    """``(i, s)``: the node interval i (0 ... N - 1) holding t [s] (clamped to [t_0, t_N]) and the fraction s in
+    [0, 1] of the way through it."""
+    last = times.shape[0] - 2
+    i = min(max(np.searchsorted(times, t, side="right") - 1, 0), last)
+    s = (t - times[i]) / (times[i + 1] - times[i])
+    return i, min(max(s, 0.0), 1.0)
+
+
+@jitable
+def hermite_state_kernel(times, states, slopes, t, out):
+    """z*(t) into out (2n,): the cubic Hermite interpolant of ``states`` (N+1, 2n) with ``slopes`` (N+1, 2n) =
+    dz/dt at the nodes ``times`` [s]; the first or last node outside [t_0, t_N]."""
+    i, s = node_interval(times, t)
+    h = times[i + 1] - times[i]
+    s2 = s * s
+    s3 = s2 * s
+    h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
+    for k in range(out.shape[0]):
+        out[k] = (h00 * states[i, k] + h10 * h * slopes[i, k] + h01 * states[i + 1, k]
+                  + h11 * h * slopes[i + 1, k])
+    return i, s
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _control(t, z, switched, times, states, slopes, torques, gains, dt, m, K_final, limit, zs, out):
+    """One call: the torques into out and the phase (0 tracking, 1 balancing)."""
+    n = z.shape[0] // 2
+    t0, t_f = times[0], times[times.shape[0] - 1]
+    if not switched and t < t_f:
+        i, s = hermite_state_kernel(times, states, slopes, t, zs)
+        j, w = grid_point(t - t0, t_f - t0, dt, m)
+        for a in range(out.shape[0]):
+            u = torques[i, a] + s * (torques[i + 1, a] - torques[i, a])
+            for k in range(2 * n):
+                u -= (gains[j, a, k] + w * (gains[j + 1, a, k] - gains[j, a, k])) * (z[k] - zs[k])
+            out[a] = u
+        phase = 0
+    else:
+        balancing_torque_kernel(K_final, z[:n], z[n:], out)
+        phase = 1
+    for a in range(out.shape[0]):
+        out[a] = saturate(out[a], limit[a])
+    return phase
+
+
+def _finite_array(name: str, value, shape: tuple, what: str) -> np.ndarray:
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be an array of numbers of shape {shape} ({what}), got"
+                             f" {type(value).__name__}") from None
+    if a.shape != shape:
+        raise ParameterError(f"{name} must have shape {shape} ({what}), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name} must be finite ({what}); it has NaN or inf")
+    return a
+
+
+def _torque_limit(value, nu: int) -> np.ndarray:
+    """The saturation of each of nu motors [N m] (inf: none) from None, one number or nu numbers."""
+    if value is None:
+        return np.full(nu, math.inf)
+    try:
+        a = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        a = np.array([])
+    if a.size == 1:
+        a = np.full(nu, a[0])
+    if a.shape != (nu,) or not np.all(a > 0) or np.any(np.isnan(a)):
+        raise ParameterError(f"torque_limit must be a number > 0 or {nu} of them (one per motor) [N m], or None,"
+                             f" got {value!r}")
+    return a
+
+
+def _weight(name: str, value, size: int, *, definite: bool) -> np.ndarray:
+    """A symmetric weight matrix (size, size): from a matrix, ``size`` diagonal entries or one number."""
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a matrix of numbers, got {type(value).__name__}") from None
+    if a.ndim == 0:
+        a = np.full(size, float(a))
+    if a.shape == (size,):
+        a = np.diag(a)
+    if a.shape != (size, size) or not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name} must be a finite {size} x {size} matrix, {size} diagonal entries or one"
+                             f" number, got shape {a.shape}")
+    if not np.allclose(a, a.T, rtol=1e-12, atol=0.0):
+        raise ParameterError(f"{name} must be symmetric")
+    low = float(np.min(np.linalg.eigvalsh(a)))
+    if low <= 0 if definite else low < -1e-12 * max(1.0, float(np.max(np.abs(a)))):
+        raise ParameterError(f"{name} must be positive {'definite' if definite else 'semidefinite'}, its smallest"
+                             f" eigenvalue is {low:.3g}")
+    return (a + a.T) / 2
+
+
+def _riccati_rate(S, A, B, Q, R_inv):
+    """dS/dt of the Riccati differential equation: ``-(A' S + S A - S B R^-1 B' S + Q)``."""
+    SB = S @ B
+    return -(A.T @ S + S @ A - SB @ R_inv @ SB.T + Q)
+
+
+@dataclass
+class TrajectoryTVLQR:
+    """TVLQR along a state and torque trajectory of any arm, then the LQR at the upright (module docstring).
+
+    Args:
+      arm: the arm the controller is designed for.
+      times: node times (N+1,) [s], strictly increasing, N >= 1.
+      states: node states (N+1, 2n) [rad, rad/s], absolute angles (q = 0 upright, not wrapped); the last within
+        ``end_tol`` of an upright equilibrium at rest.
+      torques: node torques of the active joints (N+1, nu) [N m] ((N+1,) for one motor).
+      Q: tracking weight on the state error (2n, 2n), 2n diagonal entries or a number (default
+        :func:`default_weights`); positive semidefinite.
+      R: weight on the torque (nu, nu), nu diagonal entries or a number [1/(N m)^2] (default I); positive definite.
+      Q_final: the final LQR's state weight (default Q); positive semidefinite.
+      torque_limit: largest |tau| [N m] of every motor (a number or nu numbers), or None for none.
+      end_tol: the end state's largest distance from the upright at rest, n angles [rad] then n rates [rad/s]
+        (default :func:`~acrobot_mj.controllers.planned.default_alpha`, the box (13)).
+      grid_step: largest step of the Riccati grid [s] (the gain is linear between grid points).
+
+    ``controller(t, z) -> (tau (nu,) [N m], phase)``, phase 0 tracking, 1 balancing; ``reset()``.
+
+    Raises:
+      ParameterError: bad shapes, non-increasing times, NaN, an end state away from the upright, weights that
+        are not symmetric definite, a final LQR that does not exist (one line each).
+    """
+
+    arm: Arm
+    times: np.ndarray
+    states: np.ndarray
+    torques: np.ndarray
+    Q: np.ndarray | None = None
+    R: np.ndarray | None = None
+    Q_final: np.ndarray | None = None
+    torque_limit: float | tuple | None = None
+    end_tol: tuple | None = None
+    grid_step: float = 1e-3
+    switch: SwitchEvent | None = field(default=None, init=False)
+
+    phases = ("tracking", "balancing")
+
+    def __post_init__(self) -> None:
+        import control  # python-control, as in planned.design_stabilizer: only when a controller is designed
+
+        if not isinstance(self.arm, Arm):
+            raise ParameterError(f"arm must be an Arm, got {type(self.arm).__name__}")
+        n, nu = self.arm.n, len(self.arm.active)
+        t = np.array(self.times, dtype=float) if np.ndim(self.times) == 1 else None
+        if t is None or t.size < 2:
+            raise ParameterError(f"times must be a 1-D array of at least 2 node times [s], got shape"
+                                 f" {np.shape(self.times)}")
+        if not np.all(np.isfinite(t)):
+            raise ParameterError("times must be finite; they have NaN or inf")
+        if np.any(np.diff(t) <= 0):
+            k = int(np.argmax(np.diff(t) <= 0))
+            raise ParameterError(f"times must be strictly increasing: times[{k + 1}] = {float(t[k + 1])!r} s"
+                                 f" follows times[{k}] = {float(t[k])!r} s")
+        size = t.size
+        z = _finite_array("states", self.states, (size, 2 * n), f"one state (q, qdot) of 2n = {2 * n} per node")
+        torques = self.torques
+        if nu == 1 and np.ndim(torques) == 1:
+            torques = np.reshape(torques, (-1, 1))
+        u = _finite_array("torques", torques, (size, nu), f"one torque per active joint {[j + 1 for j in self.arm.active]}"
+                          " per node")
+        tol = np.array(default_alpha(n) if self.end_tol is None else self.end_tol, dtype=float)
+        if tol.shape != (2 * n,) or not np.all(tol > 0):
+            raise ParameterError(f"end_tol must be 2n = {2 * n} numbers > 0 (n angles [rad], n rates [rad/s])")
+        self.end_tol = tuple(float(x) for x in tol)
+        err = np.concatenate([wrap_angle(z[-1, :n]), z[-1, n:]])
+        if np.any(np.abs(err) > tol):
+            k = int(np.argmax(np.abs(err) / tol))
+            what = f"q{k + 1}" if k < n else f"q{k - n + 1}dot"
+            raise ParameterError(f"the trajectory must end at an upright equilibrium at rest (within end_tol): its"
+                                 f" last state has {what} {err[k]:+.3g} {'rad' if k < n else 'rad/s'} from it"
+                                 f" (tolerance {tol[k]:g})")
+        Q = _weight("Q", default_weights(n) if self.Q is None else self.Q, 2 * n, definite=False)
+        R = _weight("R", np.eye(nu) if self.R is None else self.R, nu, definite=True)
+        Qf = _weight("Q_final", Q if self.Q_final is None else self.Q_final, 2 * n, definite=False)
+        self.Q, self.R, self.Q_final = Q, R, Qf
+        self.grid_step = positive_number("grid_step", self.grid_step)
+        self._limit = _torque_limit(self.torque_limit, nu)
+        self.times, self.states, self.torques = t, z, u
+        self.slopes = dynamics.state_derivative(self.arm, z, u)
+        self._lin = [dynamics.linearize(self.arm, zk, uk) for zk, uk in zip(z, u)]
+        A_up, B_up = dynamics.linearize(self.arm)
+        try:
+            K_f, S_f, _ = control.lqr(A_up, B_up, Qf, R)
+        except Exception as exc:  # python-control: not stabilizable, or no solution of the Riccati equation
+            raise ParameterError(f"the final LQR has no solution at the upright of {self.arm.name!r}:"
+                                 f" {' '.join(str(exc).split())}") from None
+        self.K_final, self.S_final = np.ascontiguousarray(K_f, dtype=float), np.asarray(S_f, dtype=float)
+        self.grid_t, self.grid_S = self._riccati(S_f)
+        R_inv = np.linalg.inv(R)
+        B_grid = np.array([self.linearization(x)[1] for x in self.grid_t])
+        self.gains = np.ascontiguousarray(np.einsum("ab,kjb,kjl->kal", R_inv, B_grid, self.grid_S))
+        self._dt, self._m = float(self.grid_t[1] - self.grid_t[0]), self.grid_t.size - 1
+        self._zs, self._out = np.zeros(2 * n), np.zeros(nu)
+
+    def _riccati(self, S_f):
+        """The grid ``(t (M+1,), S (M+1, 2n, 2n))`` of the Riccati solution, fixed-step RK4 backwards from S_f."""
+        t0, t_f = self.times[0], self.times[-1]
+        m = max(1, int(math.ceil((t_f - t0) / self.grid_step - 1e-9)))
+        tg = np.linspace(t0, t_f, m + 1)
+        h = -(t_f - t0) / m
+        Q, R_inv = self.Q, np.linalg.inv(self.R)
+        S = np.empty((m + 1,) + S_f.shape)
+        S[m] = S_f
+        for k in range(m, 0, -1):
+            A0, B0 = self.linearization(tg[k])
+            A1, B1 = self.linearization(tg[k] + h / 2)
+            A2, B2 = self.linearization(tg[k - 1])
+            s = S[k]
+            k1 = _riccati_rate(s, A0, B0, Q, R_inv)
+            k2 = _riccati_rate(s + h / 2 * k1, A1, B1, Q, R_inv)
+            k3 = _riccati_rate(s + h / 2 * k2, A1, B1, Q, R_inv)
+            k4 = _riccati_rate(s + h * k3, A2, B2, Q, R_inv)
+            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            S[k - 1] = (s + s.T) / 2
+            if not np.all(np.isfinite(s)):
+                raise ParameterError(f"the Riccati equation diverges at t = {tg[k - 1]:.4g} s; use a smaller"
+                                     f" grid_step (now {self.grid_step:g} s) or a larger R")
+        return tg, S
+
+    def linearization(self, t: float):
+        """``(A (2n, 2n), B (2n, nu))`` at time t [s]: the nodes' linearizations, linear in t between nodes."""
+        i, s = node_interval(self.times, float(t))
+        (A0, B0), (A1, B1) = self._lin[i], self._lin[i + 1]
+        return A0 + s * (A1 - A0), B0 + s * (B1 - B0)
+
+    @property
+    def t_f(self) -> float:
+        """The trajectory's end [s], where balancing takes over."""
+        return float(self.times[-1])
+
+    @property
+    def nu(self) -> int:
+        return len(self.arm.active)
+
+    def reset(self) -> None:
+        """Forget the switch (a new run starts in the tracking phase)."""
+        self.switch = None
+
+    def nominal(self, t: float):
+        """The planned state z*(t) (2n,) [rad, rad/s] and torque u*(t) (nu,) [N m] (held outside [t_0, t_N])."""
+        zs = np.zeros(2 * self.arm.n)
+        i, s = hermite_state_kernel(self.times, self.states, self.slopes, float(t), zs)
+        return zs, self.torques[i] + s * (self.torques[i + 1] - self.torques[i])
+
+    def gain(self, t: float) -> np.ndarray:
+        """K(t) (nu, 2n) [N m/rad, N m s/rad], interpolated on the Riccati grid (held outside [t_0, t_N])."""
+        j, w = grid_point(float(t) - self.times[0], self.t_f - self.times[0], self._dt, self._m)
+        return self.gains[j] + w * (self.gains[j + 1] - self.gains[j])
+
+    def __call__(self, t: float, z) -> tuple[np.ndarray, int]:
+        """Torques (nu,) [N m] and phase at time t [s] and measured state z (2n,) [rad, rad/s]."""
+        z = np.asarray(z, dtype=float)
+        phase = _control(float(t), z, self.switch is not None, self.times, self.states, self.slopes, self.torques,
+                         self.gains, self._dt, self._m, self.K_final, self._limit, self._zs, self._out)
+        if phase and self.switch is None:
+            self.switch = SwitchEvent(float(t), tuple(float(x) for x in z))
+        return self._out.copy(), phase
