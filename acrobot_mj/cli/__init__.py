@@ -29,7 +29,7 @@ from acrobot_mj.viz.gl import check_variable, ensure_backend
 
 #: the commands, in the order ``--help`` lists them: each is the module ``acrobot_mj.cli.<name>``
 COMMANDS: tuple[str, ...] = ("check", "gains", "arms", "simulate", "reproduce", "render", "view", "search",
-                             "compare", "robustness", "score", "bench", "claim3")
+                             "compare", "robustness", "score", "bench", "claim3", "plan")
 
 
 def build_parser() -> argparse.ArgumentParser:

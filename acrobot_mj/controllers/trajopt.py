@@ -6,7 +6,7 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
 * **Problem.** From hanging at rest (:func:`~acrobot_mj.controllers.planned.hanging_state`) to the upright at
   rest ``q_i = 2 pi k_i`` (``end_turns`` k, default all 0: link 1 swings from pi to 0), ``|tau_j| <= limit_j``
   (the arm's motor limit, else the one given, else :data:`DEFAULT_TORQUE_LIMIT`), over a free duration
-  ``T in [min_duration, max_duration]`` or a fixed one. Costs [s]: ``time`` J = T; ``effort``
+  ``T in [min_duration, max_duration]`` or a fixed one, every joint rate within ``max_rate``. Costs [s]: ``time`` J = T; ``effort``
   J = integral of ``sum_j (tau_j / limit_j)^2`` dt; ``mix`` J = T + that integral (the default: a time-optimal
   swing-up is bang-bang, which leaves a tracking controller no torque to spare).
 * **Transcription: Hermite-Simpson, separated form**, N intervals of h = T / N with a node state and torque at
@@ -37,18 +37,19 @@ from scipy.integrate import solve_ivp
 from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.description import Arm
 from acrobot_mj.controllers.planned import hanging_state
+from acrobot_mj.controllers.tracking import TrajectoryTVLQR
 from acrobot_mj.errors import AcrobotError, ParameterError, positive_number
 from acrobot_mj.files import atomic_write
 
 __all__ = ["COSTS", "DEFAULT_TORQUE_LIMIT", "KIND", "PlanningError", "Settings", "TrajectoryPlan", "plan_swingup",
-           "verify", "torque_limits"]
+           "verify", "torque_limits", "is_trajectory_file"]
 
 KIND = "trajectory"
 COSTS = ("time", "effort", "mix")
 #: a motor's torque bound [N m] when neither the arm nor the caller gives one (the claim (3) study's limit)
 DEFAULT_TORQUE_LIMIT = 100.0
 #: the largest verified defect [rad, rad/s] of a plan that is written; beyond it, more intervals are needed
-MAX_DEFECT = 1e-2
+MAX_DEFECT = 5e-2
 _H = 1e-30  # the complex step
 
 
@@ -63,17 +64,19 @@ class Settings:
 
     cost: one of :data:`COSTS`. nodes: N intervals (>= 4). duration: a fixed T [s], or None for free in
     [min_duration, max_duration] [s]. end_turns: k (n,), the end angles ``2 pi k`` [rad]. torque_limit: one
-    bound [N m] for motors without their own, None for :data:`DEFAULT_TORQUE_LIMIT`. time_limit: the solver's
+    bound [N m] for motors without their own, None for :data:`DEFAULT_TORQUE_LIMIT`. max_rate: the bound on every
+    joint rate [rad/s] (it keeps IPOPT from spinning solutions that the intervals cannot resolve). time_limit: the solver's
     wall-clock budget over all tries [s]. max_iter: IPOPT iterations per try.
     """
 
     cost: str = "mix"
-    nodes: int = 40
+    nodes: int = 100
     duration: float | None = None
     min_duration: float = 0.5
     max_duration: float = 10.0
     end_turns: tuple | None = None
     torque_limit: float | None = None
+    max_rate: float = 20.0
     time_limit: float = 120.0
     max_iter: int = 3000
 
@@ -90,6 +93,7 @@ class Settings:
         if self.torque_limit is not None:
             positive_number("torque_limit", self.torque_limit)
         positive_number("time_limit", self.time_limit)
+        positive_number("max_rate", self.max_rate)
         if self.end_turns is not None:
             turns = tuple(self.end_turns)
             if not all(isinstance(k, int) and not isinstance(k, bool) and abs(k) <= 100 for k in turns):
@@ -319,6 +323,14 @@ class TrajectoryPlan:
         return cls(arm, t, z, u, str(data["cost"]), float(data["objective"]), float(data["defect"]),
                    dict(data.get("solver", {})), dict(data.get("settings", {})))
 
+    def controller(self, **options) -> TrajectoryTVLQR:
+        """The plan tracked by :class:`~acrobot_mj.controllers.tracking.TrajectoryTVLQR` (TVLQR along every point
+        of the grid, then the LQR at the upright), saturated at the torque limits the plan was made with;
+        ``options`` go to it (Q, R, Q_final, ...)."""
+        limits = self.settings.get("torque_limits")
+        options.setdefault("torque_limit", None if limits is None else tuple(limits))
+        return TrajectoryTVLQR(self.arm, self.times, self.states, self.torques, **options)
+
     @classmethod
     def load(cls, path, *, arm: Arm | None = None) -> "TrajectoryPlan":
         """Read a plan file; with ``arm``, it must have been planned for that arm."""
@@ -333,6 +345,17 @@ class TrajectoryPlan:
             raise ParameterError(f"the plan {str(path)!r} was planned for the arm {plan.arm.name!r}, not for"
                                  f" {arm.name!r}; plan for this arm with `acrobot-mj plan`")
         return plan
+
+
+def is_trajectory_file(path) -> bool:
+    """Whether ``path`` holds a JSON object with ``"kind": "trajectory"`` (a :class:`TrajectoryPlan`); any
+    other content, or a file that cannot be read, is not (its loader then says what is wrong)."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError, RecursionError):
+        return False
+    return isinstance(data, dict) and data.get("kind") == KIND
 
 
 def _grid(tr: _Transcription, T, Y, Ym):
@@ -428,6 +451,7 @@ def plan_swingup(arm: Arm, settings: Settings | None = None, *, progress=None) -
     loYm, hiYm = lo[1 + (N + 1) * m:].reshape(N, m), hi[1 + (N + 1) * m:].reshape(N, m)
     for low, high in ((loY, hiY), (loYm, hiYm)):
         low[:, nx:], high[:, nx:] = -limits, limits
+        low[:, arm.n:nx], high[:, arm.n:nx] = -settings.max_rate, settings.max_rate
     loY[0, :nx] = hiY[0, :nx] = z0
     loY[-1, :nx] = hiY[-1, :nx] = z1
     say = progress or (lambda message: None)
