@@ -26,21 +26,22 @@ def register(sub) -> None:
                        " and no file.")
     add_arm_arg(p)
     p.add_argument("--out", metavar="FILE.json", required=True, help="the plan file to write (atomically)")
-    p.add_argument("--cost", default="mix", metavar="time|effort|mix",
+    p.add_argument("--cost", default=None, metavar="time|effort|mix",
                    help="time: J = T; effort: J = integral of sum (tau_j / limit_j)^2 dt; mix: their sum (default)")
     p.add_argument("--torque-limit", type=float_arg, default=None, metavar="N_M",
                    help="the torque bound [N m] of every motor without its own limit in the arm's description"
                    " (default 100)")
-    p.add_argument("--nodes", type=int_in(4, 2000), default=40, metavar="N",
-                   help="collocation intervals (default 40)")
+    p.add_argument("--nodes", type=int_in(4, 2000), default=None, metavar="N",
+                   help="collocation intervals of the first solve (default 100); a solution that its check finds"
+                   " inaccurate is solved again on twice the intervals, up to 400")
     p.add_argument("--duration", type=float_arg, default=None, metavar="SECONDS",
                    help="a fixed duration T [s] of the swing-up (default: free, within --max-duration)")
-    p.add_argument("--max-duration", type=float_arg, default=10.0, metavar="SECONDS",
+    p.add_argument("--max-duration", type=float_arg, default=None, metavar="SECONDS",
                    help="the longest free duration [s] (default 10)")
     p.add_argument("--end", type=_turns, default=None, metavar="K1,K2,...",
                    help="the end angles 2 pi K_i [rad], one whole number of turns per joint (default all 0:"
                    " link 1 swings from pi to 0)")
-    p.add_argument("--time-limit", type=float_arg, default=120.0, metavar="SECONDS",
+    p.add_argument("--time-limit", type=float_arg, default=None, metavar="SECONDS",
                    help="the solver's wall-clock budget over all its tries [s] (default 120)")
     p.add_argument("--json", action="store_true", help="print the plan's summary as one JSON object")
     p.set_defaults(handler="plan")  # acrobot_mj.cli.run.plan runs it

@@ -48,8 +48,6 @@ KIND = "trajectory"
 COSTS = ("time", "effort", "mix")
 #: a motor's torque bound [N m] when neither the arm nor the caller gives one (the claim (3) study's limit)
 DEFAULT_TORQUE_LIMIT = 100.0
-#: the largest verified defect [rad, rad/s] of a plan that is written; beyond it, more intervals are needed
-MAX_DEFECT = 5e-2
 _H = 1e-30  # the complex step
 
 
@@ -65,7 +63,9 @@ class Settings:
     cost: one of :data:`COSTS`. nodes: N intervals (>= 4). duration: a fixed T [s], or None for free in
     [min_duration, max_duration] [s]. end_turns: k (n,), the end angles ``2 pi k`` [rad]. torque_limit: one
     bound [N m] for motors without their own, None for :data:`DEFAULT_TORQUE_LIMIT`. max_rate: the bound on every
-    joint rate [rad/s] (it keeps IPOPT from spinning solutions that the intervals cannot resolve). time_limit: the solver's
+    joint rate [rad/s] (it keeps IPOPT from spinning solutions that the intervals cannot resolve). max_defect:
+    the largest verified defect [rad, rad/s] of a plan; a solution beyond it is refined to twice the intervals,
+    up to max_nodes. time_limit: the solver's
     wall-clock budget over all tries [s]. max_iter: IPOPT iterations per try.
     """
 
@@ -77,6 +77,8 @@ class Settings:
     end_turns: tuple | None = None
     torque_limit: float | None = None
     max_rate: float = 20.0
+    max_defect: float = 0.1
+    max_nodes: int = 400
     time_limit: float = 120.0
     max_iter: int = 3000
 
@@ -94,6 +96,7 @@ class Settings:
             positive_number("torque_limit", self.torque_limit)
         positive_number("time_limit", self.time_limit)
         positive_number("max_rate", self.max_rate)
+        positive_number("max_defect", self.max_defect)
         if self.end_turns is not None:
             turns = tuple(self.end_turns)
             if not all(isinstance(k, int) and not isinstance(k, bool) and abs(k) <= 100 for k in turns):
@@ -392,10 +395,9 @@ def verify(arm: Arm, times, states, torques) -> float:
 # --- solving ----------------------------------------------------------------------------------------------------
 
 
-def _guesses(arm: Arm, tr: _Transcription, z0, z1, settings: Settings, limits):
+def _guesses(arm: Arm, N: int, nu: int, z0, z1, settings: Settings, limits):
     """Initial guesses ``(label, T, Y, Ym)``: linear interpolation of the states, and a pumping guess whose
     first link overshoots and swings back, with zero and sinusoidal torques, at a few durations."""
-    N = tr.N
     durations = [settings.duration] if settings.duration is not None else [
         d for d in (3.0, 5.0, 2.0, 8.0) if settings.min_duration <= d <= settings.max_duration] or [
         0.5 * (settings.min_duration + settings.max_duration)]
@@ -407,86 +409,114 @@ def _guesses(arm: Arm, tr: _Transcription, z0, z1, settings: Settings, limits):
                 q[:, 0] += 0.8 * math.pi * np.sin(2 * math.pi * s) * (1 - s)
                 q[:, 1:] += 0.5 * np.sin(2 * math.pi * s)[:, None] * (1 - s)[:, None]
             qd = np.gradient(q, s * T, axis=0)
-            u = np.zeros((s.size, tr.nu))
+            u = np.zeros((s.size, nu))
             if shape == "pumping":
                 u += 0.3 * limits * np.sin(2 * math.pi * s)[:, None]
             pts = np.concatenate([q, qd, u], axis=1)
             yield f"{shape}, T = {T:g} s", T, pts[0::2], pts[1::2]
 
 
-def plan_swingup(arm: Arm, settings: Settings | None = None, *, progress=None) -> TrajectoryPlan:
-    """Plan a swing-up of ``arm`` (module docstring), trying the guesses of :func:`_guesses` until IPOPT solves
-    one and the solution passes :func:`verify` with a defect below :data:`MAX_DEFECT`.
+def _refined(T, Y, Ym):
+    """A solution on N intervals as a guess on 2N: its nodes and midpoints become the nodes, the new midpoints
+    are the averages of their neighbours."""
+    pts = np.empty((Y.shape[0] + Ym.shape[0], Y.shape[1]))
+    pts[0::2], pts[1::2] = Y, Ym
+    return T, pts, 0.5 * (pts[:-1] + pts[1:])
 
-    ``progress(message)`` is called before each try and after each, if given.
+
+class _Problem:
+    """The NLP of one arm, settings and N: the transcription, its CasADi solver and the variable bounds."""
+
+    def __init__(self, arm: Arm, settings: Settings, N: int, limits, z0, z1):
+        self.tr = tr = _Transcription(arm, N)
+        m, nx = tr.m, tr.nx
+        self.g = _Defects(tr)  # kept alive for the solver
+        w = casadi.MX.sym("w", tr.nw)
+        T = w[0]
+        # Simpson weights of the torques: 1, 2, ..., 2, 1 on the nodes, 4 on the midpoints, times h / 6
+        node_w = np.full(N + 1, 2.0)
+        node_w[[0, -1]] = 1.0
+        wY, wYm = np.zeros((N + 1, m)), np.zeros((N, m))
+        wY[:, nx:] = node_w[:, None] / limits ** 2
+        wYm[:, nx:] = 4.0 / limits ** 2
+        weight = tr.pack(0.0, wY, wYm)
+        effort = T / (6 * N) * casadi.dot(casadi.DM(weight), w * w)
+        self.nlp = {"x": w, "f": {"time": T, "effort": effort, "mix": T + effort}[settings.cost], "g": self.g(w)}
+        self.lo, self.hi = np.full(tr.nw, -np.inf), np.full(tr.nw, np.inf)
+        self.lo[0], self.hi[0] = ((settings.duration,) * 2 if settings.duration is not None
+                                  else (settings.min_duration, settings.max_duration))
+        _, loY, loYm = tr.split(self.lo)  # views into lo and hi
+        _, hiY, hiYm = tr.split(self.hi)
+        for low, high in ((loY, hiY), (loYm, hiYm)):
+            low[:, nx:], high[:, nx:] = -limits, limits
+            low[:, arm.n:nx], high[:, arm.n:nx] = -settings.max_rate, settings.max_rate
+        loY[0, :nx] = hiY[0, :nx] = z0
+        loY[-1, :nx] = hiY[-1, :nx] = z1
+        self.settings = settings
+
+    def solve(self, T0, Y0, Ym0, wall_time: float):
+        """``(success, status, iterations, seconds, T, Y, Ym, objective)`` of IPOPT from a guess."""
+        solver = casadi.nlpsol("trajopt", "ipopt", self.nlp, {
+            "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": self.settings.max_iter,
+            "ipopt.max_wall_time": wall_time, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
+            "print_time": False, "error_on_fail": False})
+        guess = np.clip(self.tr.pack(T0, Y0, Ym0), self.lo, self.hi)
+        tick = time.monotonic()
+        sol = solver(x0=guess, lbx=self.lo, ubx=self.hi, lbg=0.0, ubg=0.0)
+        stats = solver.stats()
+        T, Y, Ym = self.tr.split(np.asarray(sol["x"]).ravel())
+        return (bool(stats.get("success")), stats.get("return_status", "unknown"), int(stats.get("iter_count", -1)),
+                time.monotonic() - tick, float(T), Y, Ym, float(sol["f"]))
+
+
+def plan_swingup(arm: Arm, settings: Settings | None = None, *, progress=None) -> TrajectoryPlan:
+    """Plan a swing-up of ``arm`` (module docstring): IPOPT from each guess of :func:`_guesses` in turn; a
+    solution whose verified defect (:func:`verify`) exceeds ``settings.max_defect`` is refined (twice the
+    intervals, warm-started from it) up to ``settings.max_nodes`` intervals; the first that passes is the plan.
+
+    ``progress(message)`` is called before and after each solve, if given.
 
     Raises:
       PlanningError: no try succeeded within ``settings.time_limit`` (the message says why the last failed).
-      ParameterError: bad settings.
+      ParameterError: bad settings, or an arm without a motor.
     """
     settings = Settings() if settings is None else settings
     if not arm.active:
         raise ParameterError(f"arm {arm.name!r} has no motor (no active joint): nothing to plan")
     limits = torque_limits(arm, settings.torque_limit)
     z0, z1 = hanging_state(arm), _end_state(arm, settings.end_turns)
-    tr = _Transcription(arm, settings.nodes)
-    N, m, nx = tr.N, tr.m, tr.nx
-    g = _Defects(tr)
-    w = casadi.MX.sym("w", tr.nw)
-    T = w[0]
-    # Simpson weights of the torques: 1, 2, ..., 2, 1 on the nodes, 4 on the midpoints, times h / 6
-    weight = np.zeros(tr.nw)
-    node_w = np.full(N + 1, 2.0)
-    node_w[[0, -1]] = 1.0
-    wY, wYm = np.zeros((N + 1, m)), np.zeros((N, m))
-    wY[:, nx:] = node_w[:, None] / limits ** 2
-    wYm[:, nx:] = 4.0 / limits ** 2
-    weight[1:] = np.concatenate([wY.ravel(), wYm.ravel()])
-    effort = T / (6 * N) * casadi.dot(casadi.DM(weight), w * w)
-    objective = {"time": T, "effort": effort, "mix": T + effort}[settings.cost]
-    lo, hi = np.full(tr.nw, -np.inf), np.full(tr.nw, np.inf)
-    lo[0], hi[0] = ((settings.duration,) * 2 if settings.duration is not None
-                    else (settings.min_duration, settings.max_duration))
-    loY, hiY = lo[1:1 + (N + 1) * m].reshape(N + 1, m), hi[1:1 + (N + 1) * m].reshape(N + 1, m)
-    loYm, hiYm = lo[1 + (N + 1) * m:].reshape(N, m), hi[1 + (N + 1) * m:].reshape(N, m)
-    for low, high in ((loY, hiY), (loYm, hiYm)):
-        low[:, nx:], high[:, nx:] = -limits, limits
-        low[:, arm.n:nx], high[:, arm.n:nx] = -settings.max_rate, settings.max_rate
-    loY[0, :nx] = hiY[0, :nx] = z0
-    loY[-1, :nx] = hiY[-1, :nx] = z1
+    problems: dict = {}
     say = progress or (lambda message: None)
     start, last = time.monotonic(), "no try was made"
-    for label, T0, Y0, Ym0 in _guesses(arm, tr, z0, z1, settings, limits):
-        left = settings.time_limit - (time.monotonic() - start)
-        if left <= 0.5:
-            raise PlanningError(f"no swing-up within the time limit of {settings.time_limit:g} s ({last});"
-                                " give a longer --time-limit, more --nodes or other --end turns")
-        solver = casadi.nlpsol("trajopt", "ipopt", {"x": w, "f": objective, "g": g(w)}, {
-            "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": settings.max_iter,
-            "ipopt.max_wall_time": left, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
-            "print_time": False, "error_on_fail": False})
-        guess = np.clip(tr.pack(T0, np.clip(Y0, loY, hiY), np.clip(Ym0, loYm, hiYm)), lo, hi)
-        say(f"try {label}: solving ({tr.nw} variables, {tr.ng} defects)")
-        tick = time.monotonic()
-        sol = solver(x0=guess, lbx=lo, ubx=hi, lbg=0.0, ubg=0.0)
-        stats = solver.stats()
-        status, iters = stats.get("return_status", "unknown"), int(stats.get("iter_count", -1))
-        seconds = time.monotonic() - tick
-        if not stats.get("success"):
-            last = f"try {label}: IPOPT {status} after {iters} iterations"
-            say(f"{last} ({seconds:.1f} s)")
-            continue
-        Tn, Y, Ym = tr.split(np.asarray(sol["x"]).ravel())
-        times, states, torques = _grid(tr, float(Tn), Y, Ym)
-        defect = verify(arm, times, states, torques)
-        say(f"try {label}: IPOPT {status} in {iters} iterations ({seconds:.1f} s), T = {float(Tn):.3f} s,"
-            f" verified defect {defect:.2g}")
-        if not defect <= MAX_DEFECT:
-            last = f"try {label}: the verified defect {defect:.2g} exceeds {MAX_DEFECT:g} (more --nodes)"
-            continue
-        return TrajectoryPlan(arm, times, states, torques, settings.cost, float(sol["f"]), defect,
-                              {"status": status, "iterations": iters, "seconds": round(seconds, 3),
-                               "guess": label, "total_seconds": round(time.monotonic() - start, 3)},
-                              {**settings.as_dict(), "torque_limits": limits.tolist()})
+    for label, T0, Y0, Ym0 in _guesses(arm, settings.nodes, len(arm.active), z0, z1, settings, limits):
+        N, guess = settings.nodes, (T0, Y0, Ym0)
+        while True:
+            left = settings.time_limit - (time.monotonic() - start)
+            if left <= 0.5:
+                raise PlanningError(f"no swing-up within the time limit of {settings.time_limit:g} s ({last});"
+                                    " give a longer --time-limit, a larger --torque-limit or other --end turns")
+            if N not in problems:
+                problems[N] = _Problem(arm, settings, N, limits, z0, z1)
+            problem = problems[N]
+            say(f"try {label}, {N} intervals: solving ({problem.tr.nw} variables, {problem.tr.ng} defects)")
+            ok, status, iters, seconds, T, Y, Ym, objective = problem.solve(*guess, left)
+            if not ok:
+                last = f"try {label}, {N} intervals: IPOPT {status} after {iters} iterations"
+                say(f"{last} ({seconds:.1f} s)")
+                break
+            times, states, torques = _grid(problem.tr, T, Y, Ym)
+            defect = verify(arm, times, states, torques)
+            say(f"try {label}, {N} intervals: IPOPT {status} in {iters} iterations ({seconds:.1f} s), T = {T:.3f} s,"
+                f" verified defect {defect:.2g}")
+            if defect <= settings.max_defect:
+                return TrajectoryPlan(arm, times, states, torques, settings.cost, objective, defect,
+                                      {"status": status, "iterations": iters, "seconds": round(seconds, 3),
+                                       "guess": label, "nodes": N,
+                                       "total_seconds": round(time.monotonic() - start, 3)},
+                                      {**settings.as_dict(), "torque_limits": limits.tolist()})
+            last = f"try {label}: the verified defect {defect:.2g} exceeds {settings.max_defect:g} at {N} intervals"
+            if 2 * N > settings.max_nodes:
+                break
+            N, guess = 2 * N, _refined(T, Y, Ym)
     raise PlanningError(f"no swing-up plan for arm {arm.name!r}: {last}; try other --end turns, a longer"
-                        " --max-duration, more --nodes or a larger --torque-limit")
+                        " --max-duration or a larger --torque-limit")

@@ -11,8 +11,9 @@ from acrobot_mj.controllers.trajopt import Settings, plan_swingup
 
 def run(args) -> int:
     arm = arm_from_args(args)
-    settings = Settings(cost=args.cost, nodes=args.nodes, duration=args.duration, max_duration=args.max_duration,
-                        end_turns=args.end, torque_limit=args.torque_limit, time_limit=args.time_limit)
+    given = {"cost": args.cost, "nodes": args.nodes, "duration": args.duration, "max_duration": args.max_duration,
+             "end_turns": args.end, "torque_limit": args.torque_limit, "time_limit": args.time_limit}
+    settings = Settings(**{k: v for k, v in given.items() if v is not None})
     progress = None if args.json else (lambda message: print(f"plan: {message}", file=sys.stderr, flush=True))
     plan = plan_swingup(arm, settings, progress=progress)
     plan.save(args.out)
