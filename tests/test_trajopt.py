@@ -63,16 +63,17 @@ def test_the_defects_vanish_on_an_exact_trajectory_to_fourth_order():
 
 
 def test_a_plan_follows_its_own_torques_on_solve_ivp(paper_plan):
-    """Each interval integrated by solve_ivp from its planned start under the planned torques (quadratic through
-    node, midpoint, node) ends near the next planned node; the recorded defect is that error."""
+    """Each interval integrated by solve_ivp (Radau) from its planned start under the planned torques (quadratic
+    through node, midpoint, node) passes near the planned midpoint and ends near the next planned node; the
+    recorded defect is that error."""
     p, k = paper_plan, dynamics.terms(ARMS["paper"])
     errors = []
     for i in range(0, len(p.times) - 2, 2):
         t0, t1 = p.times[i], p.times[i + 2]
         coef = np.polyfit([t0, p.times[i + 1], t1], p.torques[i:i + 3, 0], 2)
         sol = solve_ivp(lambda t, z: dynamics.state_derivative(k, z, np.polyval(coef, t)), (t0, t1), p.states[i],
-                        method="Radau", rtol=1e-10, atol=1e-10)
-        errors.append(np.abs(sol.y[:, -1] - p.states[i + 2]).max())
+                        method="Radau", rtol=1e-10, atol=1e-10, t_eval=p.times[i + 1:i + 3])
+        errors.append(np.abs(sol.y.T - p.states[i + 1:i + 3]).max())  # at the midpoint and the next node
     assert max(errors) < PAPER_SETTINGS.max_defect
     assert max(errors) == pytest.approx(p.defect, rel=0.2, abs=1e-6)
 

@@ -29,6 +29,7 @@ import json
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi
 import numpy as np
@@ -338,7 +339,7 @@ class TrajectoryPlan:
     def load(cls, path, *, arm: Arm | None = None) -> "TrajectoryPlan":
         """Read a plan file; with ``arm``, it must have been planned for that arm."""
         try:
-            data = json.loads(open(path, encoding="utf-8").read())
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
         except OSError as exc:
             raise ParameterError(f"cannot read the plan {str(path)!r}: {exc.strerror or exc}") from None
         except (ValueError, RecursionError) as exc:
