@@ -139,14 +139,14 @@ def test_four_link_mixed_is_planned_and_swung_up_in_mujoco(main_cli, tmp_path):
     """The four-link arm with two passive joints: `plan` writes a plan that `simulate --controller plan:FILE`
     swings up and balances in MuJoCo (every final error within the package's balance tolerance)."""
     out = tmp_path / "four.json"
-    rc, stdout, stderr = main_cli("plan", "--arm", "four-link-mixed", "--torque-limit", "40", "--time-limit", "500",
-                                  "--json", "--out", out)
+    rc, stdout, stderr = main_cli("plan", "--arm", "four-link-mixed", "--time-limit", "600", "--json", "--out", out)
     assert rc == 0, stderr
     summary = json.loads(stdout)
     assert summary["defect"] <= trajopt.Settings().max_defect
     rc, stdout, stderr = main_cli("simulate", "--arm", "four-link-mixed", "--controller", f"plan:{out}",
                                   "--duration", f"{summary['duration'] + 4:.3f}", "--json")
-    assert rc == 0, stderr
+    assert rc == 0, stderr  # a diverged run is exit 2 (DivergenceError)
     result = json.loads(stdout)
-    assert result["summary"]["balanced"]
-    assert np.abs(result["summary"]["final_error"]).max() <= BALANCE_TOL
+    assert result["switched"] and result["switch_time"] == pytest.approx(summary["duration"], abs=2e-3)
+    assert result["balanced"] and np.abs(result["final_error"]).max() <= BALANCE_TOL
+    assert np.all(np.abs(result["peak_torque"]) <= np.array(summary["torque_limits"]) + 1e-9)
