@@ -120,7 +120,7 @@ def test_an_arm_that_cannot_swing_up_is_one_line_exit_2_and_no_file(main_cli, tm
     """0.5 N m cannot lift the paper's arm in 1 s: exit 2, one line, no plan file and no temporary file."""
     out = tmp_path / "plan.json"
     rc, stdout, stderr = main_cli("plan", "--arm", "paper", "--torque-limit", "0.5", "--duration", "1", "--nodes",
-                                  "20", "--time-limit", "30", "--json", "--out", out)
+                                  "20", "--time-limit", "30", "--out", out)
     assert rc == 2 and stdout == ""
     assert len(stderr.strip().splitlines()) == 1 and "no swing-up" in stderr
     assert list(tmp_path.iterdir()) == []

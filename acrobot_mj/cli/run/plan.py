@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from acrobot_mj.cli._common import arm_from_args, print_json
-from acrobot_mj.cli._format import fields
+from acrobot_mj.cli._format import fields, show_progress
 from acrobot_mj.controllers.trajopt import Settings, plan_swingup
 
 
@@ -14,7 +14,8 @@ def run(args) -> int:
     given = {"cost": args.cost, "nodes": args.nodes, "duration": args.duration, "max_duration": args.max_duration,
              "end_turns": args.end, "torque_limit": args.torque_limit, "time_limit": args.time_limit}
     settings = Settings(**{k: v for k, v in given.items() if v is not None})
-    progress = None if args.json else (lambda message: print(f"plan: {message}", file=sys.stderr, flush=True))
+    # progress lines on a terminal only (not --json): piped, stderr holds nothing but an error's one line
+    progress = (lambda message: print(f"plan: {message}", file=sys.stderr, flush=True)) if show_progress(args) else None
     plan = plan_swingup(arm, settings, progress=progress)
     plan.save(args.out)
     summary = {"arm": arm.name, "out": args.out, "cost": plan.cost, "objective": plan.objective,
