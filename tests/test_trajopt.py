@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from acrobot_mj.arm import ARMS, dynamics
 from acrobot_mj.arm.description import Arm, Link
-from acrobot_mj.controllers import trajopt
+from acrobot_mj.controllers import trajectory_plan, trajopt
 from acrobot_mj.controllers.planned import hanging_state
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.sim.result import BALANCE_TOL
@@ -92,20 +92,20 @@ def test_a_plan_starts_hanging_ends_upright_and_keeps_its_bounds(paper_plan):
 
 def test_the_plan_file_round_trips_and_its_loader_names_what_is_wrong(paper_plan, tmp_path):
     path = paper_plan.save(tmp_path / "p.json")
-    back = trajopt.TrajectoryPlan.load(path, arm=ARMS["paper"])
+    back = trajectory_plan.TrajectoryPlan.load(path, arm=ARMS["paper"])
     for name in ("times", "states", "torques"):
         np.testing.assert_array_equal(getattr(back, name), getattr(paper_plan, name))
-    assert back.arm == paper_plan.arm and back.defect == paper_plan.defect and trajopt.is_trajectory_file(path)
+    assert back.arm == paper_plan.arm and back.defect == paper_plan.defect and trajectory_plan.is_trajectory_file(path)
     data = json.loads(path.read_text())
     assert data["kind"] == "trajectory" and list(tmp_path.iterdir()) == [path]
     with pytest.raises(ParameterError, match="planned for the arm"):
-        trajopt.TrajectoryPlan.load(path, arm=ARMS["pendubot"])
+        trajectory_plan.TrajectoryPlan.load(path, arm=ARMS["pendubot"])
     for change, message in [({"kind": "joints"}, "not a trajectory plan"), ({"torques": [[1.0]]}, "torques"),
                             ({"times": data["times"][::-1]}, "start at 0")]:
         bad = tmp_path / "bad.json"
         bad.write_text(json.dumps({**data, **change}))
         with pytest.raises(ParameterError, match=message):
-            trajopt.TrajectoryPlan.load(bad)
+            trajectory_plan.TrajectoryPlan.load(bad)
 
 
 @pytest.mark.parametrize("change, message", [({"cost": "speed"}, "cost must be one of time, effort, mix"),

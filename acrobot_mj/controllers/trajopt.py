@@ -6,9 +6,9 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
 * **Problem.** From hanging at rest (:func:`~acrobot_mj.controllers.planned.hanging_state`) to the upright at
   rest ``q_i = 2 pi k_i`` (``end_turns`` k, default all 0: link 1 swings from pi to 0), ``|tau_j| <= limit_j``
   (the arm's motor limit, else the one given, else :data:`DEFAULT_TORQUE_LIMIT`), over a free duration
-  ``T in [min_duration, max_duration]`` or a fixed one, every joint rate within ``max_rate``. Costs [s]: ``time`` J = T; ``effort``
-  J = integral of ``sum_j (tau_j / limit_j)^2`` dt; ``mix`` J = T + that integral (the default: a time-optimal
-  swing-up is bang-bang, which leaves a tracking controller no torque to spare).
+  ``T in [min_duration, max_duration]`` or a fixed one, every joint rate within ``max_rate``. Costs [s]:
+  ``time`` J = T; ``effort`` J = integral of ``sum_j (tau_j / limit_j)^2`` dt; ``mix`` J = T + that integral (the
+  default: a time-optimal swing-up is bang-bang, which leaves a tracking controller no torque to spare).
 * **Transcription: Hermite-Simpson, separated form**, N intervals of h = T / N with a node state and torque at
   both ends and at the midpoint of each; defects ``z_m - (z_k + z_k+1)/2 - h/8 (f_k - f_k+1)`` and
   ``z_k+1 - z_k - h/6 (f_k + 4 f_m + f_k+1)``, torques quadratic in each interval. Chosen over trapezoidal
@@ -18,34 +18,29 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
   one batched call; the defects are a ``casadi.Callback`` whose Jacobian callback is exact: complex-step columns
   batched over the nodes (a Jacobian costs 3 (2n + nu) + 1 evaluations of the batch, the nodes coloured by
   parity), with the block sparsity of the intervals. IPOPT runs with ``hessian_approximation=limited-memory``.
-* **Verification.** :func:`verify` integrates the planned torques on the same model with scipy's ``solve_ivp``
-  (DOP853, rtol = atol = 1e-10) over each interval, from its start node; the largest state error at the
-  midpoints and ends is the plan's ``defect``.
+* **Verification.** :func:`~acrobot_mj.controllers.trajectory_plan.verify` integrates the planned torques on the
+  same model with scipy's ``solve_ivp`` (DOP853, rtol = atol = 1e-10) over each interval, from its start node;
+  the largest state error at the midpoints and ends is the plan's ``defect``. The result is a
+  :class:`~acrobot_mj.controllers.trajectory_plan.TrajectoryPlan` (the plan file and its controller).
 """
 
 from __future__ import annotations
 
-import json
 import math
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import casadi
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.description import Arm
 from acrobot_mj.controllers.planned import hanging_state
-from acrobot_mj.controllers.tracking import TrajectoryTVLQR
+from acrobot_mj.controllers.trajectory_plan import TrajectoryPlan, verify
 from acrobot_mj.errors import AcrobotError, ParameterError, positive_number
-from acrobot_mj.files import atomic_write
 
-__all__ = ["COSTS", "DEFAULT_TORQUE_LIMIT", "KIND", "PlanningError", "Settings", "TrajectoryPlan", "plan_swingup",
-           "verify", "torque_limits", "is_trajectory_file"]
+__all__ = ["COSTS", "DEFAULT_TORQUE_LIMIT", "PlanningError", "Settings", "plan_swingup", "torque_limits"]
 
-KIND = "trajectory"
 COSTS = ("time", "effort", "mix")
 #: a motor's torque bound [N m] when neither the arm nor the caller gives one (the claim (3) study's limit)
 DEFAULT_TORQUE_LIMIT = 100.0
@@ -260,137 +255,12 @@ class _DefectJacobian(casadi.Callback):
         return [casadi.DM(self.tr.sparsity, self.tr.jacobian_values(np.asarray(arg[0]).ravel()))]
 
 
-# --- the plan as data -----------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class TrajectoryPlan:
-    """A planned swing-up of ``arm`` on the grid of nodes and midpoints (2N + 1 points).
-
-    times: (M,) [s] from 0 to T; states: (M, 2n) [rad, rad/s]; torques: (M, nu) [N m] of the active joints
-    (quadratic between a node, its midpoint and the next node). cost: the settings' cost name, ``objective`` its
-    value [s]; ``solver``: IPOPT's status, iterations, wall time [s], tries; ``defect``: the verified defect
-    [rad, rad/s] (:func:`verify`); ``settings``: :meth:`Settings.as_dict`.
-    """
-
-    arm: Arm
-    times: np.ndarray
-    states: np.ndarray
-    torques: np.ndarray
-    cost: str
-    objective: float
-    defect: float
-    solver: dict = field(default_factory=dict)
-    settings: dict = field(default_factory=dict)
-
-    @property
-    def duration(self) -> float:
-        return float(self.times[-1])
-
-    def as_dict(self) -> dict:
-        return {"kind": KIND, "method": "hermite-simpson", "arm": self.arm.as_dict(), "cost": self.cost,
-                "objective": self.objective, "duration": self.duration, "defect": self.defect,
-                "solver": self.solver, "settings": self.settings, "times": self.times.tolist(),
-                "states": self.states.tolist(), "torques": self.torques.tolist()}
-
-    def dumps(self) -> str:
-        return json.dumps(self.as_dict(), indent=1) + "\n"
-
-    def save(self, path):
-        """Write :meth:`dumps` to ``path`` atomically (never a partial file)."""
-        text = self.dumps()
-        return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-
-    @classmethod
-    def from_dict(cls, data, *, source: str = "plan") -> "TrajectoryPlan":
-        """The plan of :meth:`as_dict`'s layout; anything else is a one-line ParameterError naming ``source``."""
-        if not isinstance(data, dict) or data.get("kind") != KIND:
-            raise ParameterError(f"{source}: not a trajectory plan (needs \"kind\": \"{KIND}\")")
-        missing = [k for k in ("arm", "times", "states", "torques", "cost", "objective", "defect") if k not in data]
-        if missing:
-            raise ParameterError(f"{source}: a trajectory plan needs {missing[0]!r}")
-        try:
-            arm = Arm.from_dict(data["arm"])
-        except (ParameterError, TypeError, KeyError, AttributeError) as exc:
-            raise ParameterError(f"{source}: its arm: {exc}") from None
-        try:
-            t, z, u = (np.array(data[k], dtype=float) for k in ("times", "states", "torques"))
-        except (TypeError, ValueError):
-            raise ParameterError(f"{source}: times, states and torques must be arrays of numbers") from None
-        nu = len(arm.active)
-        if (t.ndim != 1 or t.size < 3 or z.shape != (t.size, 2 * arm.n) or u.shape != (t.size, nu)
-                or not all(np.isfinite(a).all() for a in (t, z, u))):
-            raise ParameterError(f"{source}: times (M,), states (M, {2 * arm.n}) and torques (M, {nu}) must be"
-                                 " finite arrays of one length M >= 3")
-        if t[0] != 0.0 or np.any(np.diff(t) <= 0):
-            raise ParameterError(f"{source}: times must start at 0 and increase")
-        return cls(arm, t, z, u, str(data["cost"]), float(data["objective"]), float(data["defect"]),
-                   dict(data.get("solver", {})), dict(data.get("settings", {})))
-
-    def controller(self, **options) -> TrajectoryTVLQR:
-        """The plan tracked by :class:`~acrobot_mj.controllers.tracking.TrajectoryTVLQR` (TVLQR along every point
-        of the grid, then the LQR at the upright), saturated at the torque limits the plan was made with;
-        ``options`` go to it (Q, R, Q_final, ...)."""
-        limits = self.settings.get("torque_limits")
-        options.setdefault("torque_limit", None if limits is None else tuple(limits))
-        return TrajectoryTVLQR(self.arm, self.times, self.states, self.torques, **options)
-
-    @classmethod
-    def load(cls, path, *, arm: Arm | None = None) -> "TrajectoryPlan":
-        """Read a plan file; with ``arm``, it must have been planned for that arm."""
-        try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ParameterError(f"cannot read the plan {str(path)!r}: {exc.strerror or exc}") from None
-        except (ValueError, RecursionError) as exc:
-            raise ParameterError(f"{path}: not JSON ({str(exc)[:80]})") from None
-        plan = cls.from_dict(data, source=str(path))
-        if arm is not None and plan.arm.as_dict() != arm.as_dict():
-            raise ParameterError(f"the plan {str(path)!r} was planned for the arm {plan.arm.name!r}, not for"
-                                 f" {arm.name!r}; plan for this arm with `acrobot-mj plan`")
-        return plan
-
-
-def is_trajectory_file(path) -> bool:
-    """Whether ``path`` holds a JSON object with ``"kind": "trajectory"`` (a :class:`TrajectoryPlan`); any
-    other content, or a file that cannot be read, is not (its loader then says what is wrong)."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except (OSError, ValueError, RecursionError):
-        return False
-    return isinstance(data, dict) and data.get("kind") == KIND
-
-
 def _grid(tr: _Transcription, T, Y, Ym):
     """Nodes and midpoints interleaved: times (2N + 1,), states, torques."""
     N, nx = tr.N, tr.nx
     pts = np.empty((2 * N + 1, tr.m))
     pts[0::2], pts[1::2] = Y, Ym
     return np.linspace(0.0, T, 2 * N + 1), pts[:, :nx].copy(), pts[:, nx:].copy()
-
-
-def verify(arm: Arm, times, states, torques) -> float:
-    """The largest |error| [rad, rad/s] between the planned states and scipy's ``solve_ivp`` (DOP853,
-    rtol = atol = 1e-10) of the same model driven by the planned torques (quadratic through each interval's node,
-    midpoint and next node), each interval integrated from its planned start."""
-    k = dynamics.terms(arm)
-    worst = 0.0
-    for i in range(0, len(times) - 2, 2):
-        t0, h = times[i], times[i + 2] - times[i]
-        u0, um, u1 = torques[i], torques[i + 1], torques[i + 2]
-
-        def rhs(t, z, t0=t0, h=h, u0=u0, um=um, u1=u1):
-            s = (t - t0) / h  # the quadratic through (0, u0), (1/2, um), (1, u1)
-            tau = u0 * (1 - s) * (1 - 2 * s) + um * 4 * s * (1 - s) + u1 * s * (2 * s - 1)
-            return dynamics.state_derivative(k, z, tau)
-
-        sol = solve_ivp(rhs, (t0, t0 + h), states[i], method="DOP853", rtol=1e-10, atol=1e-10,
-                        t_eval=[times[i + 1], t0 + h])
-        if not sol.success:
-            return math.inf
-        worst = max(worst, float(np.max(np.abs(sol.y.T - states[i + 1:i + 3]))))
-    return worst
 
 
 # --- solving ----------------------------------------------------------------------------------------------------
@@ -472,8 +342,9 @@ class _Problem:
 
 def plan_swingup(arm: Arm, settings: Settings | None = None, *, progress=None) -> TrajectoryPlan:
     """Plan a swing-up of ``arm`` (module docstring): IPOPT from each guess of :func:`_guesses` in turn; a
-    solution whose verified defect (:func:`verify`) exceeds ``settings.max_defect`` is refined (twice the
-    intervals, warm-started from it) up to ``settings.max_nodes`` intervals; the first that passes is the plan.
+    solution whose verified defect (:func:`~acrobot_mj.controllers.trajectory_plan.verify`) exceeds
+    ``settings.max_defect`` is refined (twice the intervals, warm-started from it) up to ``settings.max_nodes``
+    intervals; the first that passes is the plan.
 
     ``progress(message)`` is called before and after each solve, if given.
 

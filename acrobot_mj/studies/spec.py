@@ -12,7 +12,7 @@ Built-in controllers (the Acrobot ones are designed for the two-link passive-act
   (options :data:`ROBUST2_OPTIONS`); both take ``plan=FILE.json``, a plan of the elbow in place of (26);
 * ``plan:FILE.json``: the paper's method on any arm, one planned trajectory per active joint
   (:class:`~acrobot_mj.controllers.planned.Plan`); or a plan file of ``acrobot-mj plan`` (``"kind":
-  "trajectory"``, :class:`~acrobot_mj.controllers.trajopt.TrajectoryPlan`), tracked by TVLQR then balanced by
+  "trajectory"``, :class:`~acrobot_mj.controllers.trajectory_plan.TrajectoryPlan`), tracked by TVLQR then balanced by
   LQR (:class:`~acrobot_mj.controllers.tracking.TrajectoryTVLQR`).
 
 A user's own controller: ``MODULE:NAME`` (an importable module, e.g. ``mypkg.control:Balancer``) or
@@ -43,7 +43,7 @@ from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.controllers.adaptive import RobustController
 from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
-from acrobot_mj.controllers.trajopt import TrajectoryPlan, is_trajectory_file
+from acrobot_mj.controllers.trajectory_plan import TrajectoryPlan, is_trajectory_file
 from acrobot_mj.controllers.tvlqr import TVLQRController
 from acrobot_mj.studies.spec_names import BUILTIN_SPECS, ROBUST2_OPTIONS
 
@@ -247,7 +247,8 @@ def make(spec: str, *, arm=None) -> tuple[str, Controller]:
         if not arg:
             raise ParameterError("controller 'plan:FILE.json' needs the plan's file")
         if is_trajectory_file(arg):
-            return f"trajectory plan {Path(arg).name}", TrajectoryPlan.load(arg, arm=the_arm).controller()
+            trajectory = TrajectoryPlan.load(arg, arm=the_arm)
+            return f"trajectory plan {Path(arg).name}", trajectory.controller()
         plan = Plan.load(arg, arm=the_arm)
         return f"plan {Path(arg).name}", PlannedController(the_arm, plan)
     params = _acrobot_params(arm, spec)
