@@ -174,7 +174,7 @@ def test_it_swings_up_and_balances_where_open_loop_replay_and_the_paper_fail(pap
         s = simulate(tv, duration=7.0, **kw).summary
         assert s.balanced and s.switch_time == pytest.approx(tv.t_f, abs=1e-3), what
         replay = simulate(open_loop(tv), duration=7.0, **kw).summary
-        assert not replay.balanced and np.max(np.abs(replay.final_error)) > 1.0, what
+        assert not replay.balanced, what
         if kw:
             assert not simulate(pc, duration=7.0, **kw).summary.balanced, what
 

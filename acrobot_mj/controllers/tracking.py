@@ -12,9 +12,10 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
   angles are absolute, and a swing-up may lag its plan by more than half a turn, where a wrapped error would
   push the wrong way.
 * **The gain**: ``K(t) = R^-1 B(t)' S(t)`` with the Riccati differential equation
-  ``-dS/dt = A' S + S A - S B R^-1 B' S + Q`` integrated backwards from ``S(t_N) = S_f`` by fixed-step RK4 on a
-  uniform grid of step <= ``grid_step``; ``(A, B)`` is the exact linearization
-  (:func:`~acrobot_mj.arm.dynamics.linearize`) at each node ``(z_k, u_k)``, linear in t between nodes; ``S_f`` is
+  ``-dS/dt = A' S + S A - S B R^-1 B' S + Q`` integrated backwards from ``S(t_N) = S_f`` by RK4, stored on a
+  uniform grid of step <= ``grid_step`` (a step split where the equation is too stiff for it); ``(A, B)`` is the
+  exact linearization (:func:`~acrobot_mj.arm.dynamics.linearize`) at each node ``(z_k, u_k)``, linear in t
+  between nodes; ``S_f`` is
   the cost-to-go of the final LQR (python-control ``lqr``, ``Q_final``, ``R``, on the upright linearization). At
   a call the gain is interpolated linearly on the grid (no python-control, no allocation).
 * **Balancing**, from the first call with ``t >= t_N`` on (latched, :attr:`TrajectoryTVLQR.switch`):
@@ -22,9 +23,11 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
   [-pi, pi)).
 * ``torque_limit`` saturates both laws, motor by motor.
 
-The defaults: ``Q = diag(10 per angle [1/rad^2], 1 per rate [s^2/rad^2])``, ``R = I`` [1/(N m)^2] and
-``Q_final = Q``: the balancing LQR of :mod:`acrobot_mj.controllers.tvlqr` (the same weights on the torque) for every
-arm; the measurements behind them are in ``docs/research/log.md``. The trajectory must end within ``end_tol``
+The defaults, for every arm: ``Q = diag(10 per angle [1/rad^2], 1 per rate [s^2/rad^2])``, ``R = 0.01 I``
+[1/(N m)^2] and ``Q_final = Q``. On the swing-ups of the paper's method (the paper's arm, the Pendubot, both
+three-link arms) they track through a 10 % heavier link 1, a start 0.05 rad off and a torque held over 5 ms;
+ten times larger gains (R = 0.001 I with Q x 100) fail the held torque, R = I a 10 % heavier link 1 (measured
+in ``docs/research/log.md``). The trajectory must end within ``end_tol``
 (default the switching box (13), :func:`~acrobot_mj.controllers.planned.default_alpha`) of an upright equilibrium
 at rest, the region where the paper hands over to its linear stabilizer.
 """
@@ -45,7 +48,10 @@ from acrobot_mj.controllers.planned import balancing_torque_kernel, default_alph
 from acrobot_mj.controllers.tvlqr import grid_point
 from acrobot_mj.errors import ParameterError, positive_number
 
-__all__ = ["TrajectoryTVLQR", "default_weights", "node_interval", "hermite_state_kernel"]
+__all__ = ["TrajectoryTVLQR", "DEFAULT_R", "default_weights", "node_interval", "hermite_state_kernel"]
+
+
+DEFAULT_R = 0.01  #: the default torque weight, R = DEFAULT_R I [1/(N m)^2]
 
 
 def default_weights(n: int) -> np.ndarray:
@@ -169,7 +175,8 @@ class TrajectoryTVLQR:
       torques: node torques of the active joints (N+1, nu) [N m] ((N+1,) for one motor).
       Q: tracking weight on the state error (2n, 2n), 2n diagonal entries or a number (default
         :func:`default_weights`); positive semidefinite.
-      R: weight on the torque (nu, nu), nu diagonal entries or a number [1/(N m)^2] (default I); positive definite.
+      R: weight on the torque (nu, nu), nu diagonal entries or a number [1/(N m)^2] (default
+        :data:`DEFAULT_R` I); positive definite.
       Q_final: the final LQR's state weight (default Q); positive semidefinite.
       torque_limit: largest |tau| [N m] of every motor (a number or nu numbers), or None for none.
       end_tol: the end state's largest distance from the upright at rest, n angles [rad] then n rates [rad/s]
@@ -232,7 +239,7 @@ class TrajectoryTVLQR:
                                  f" last state has {what} {err[k]:+.3g} {'rad' if k < n else 'rad/s'} from it"
                                  f" (tolerance {tol[k]:g})")
         Q = _weight("Q", default_weights(n) if self.Q is None else self.Q, 2 * n, definite=False)
-        R = _weight("R", np.eye(nu) if self.R is None else self.R, nu, definite=True)
+        R = _weight("R", DEFAULT_R * np.eye(nu) if self.R is None else self.R, nu, definite=True)
         Qf = _weight("Q_final", Q if self.Q_final is None else self.Q_final, 2 * n, definite=False)
         self.Q, self.R, self.Q_final = Q, R, Qf
         self.grid_step = positive_number("grid_step", self.grid_step)
@@ -255,29 +262,40 @@ class TrajectoryTVLQR:
         self._zs, self._out = np.zeros(2 * n), np.zeros(nu)
 
     def _riccati(self, S_f):
-        """The grid ``(t (M+1,), S (M+1, 2n, 2n))`` of the Riccati solution, fixed-step RK4 backwards from S_f."""
+        """The grid ``(t (M+1,), S (M+1, 2n, 2n))`` of the Riccati solution: RK4 backwards from S_f, each grid step
+        split into substeps short enough for RK4 (substep times 2 max|eig(A - B K)|, the fastest rate of the
+        equation's linearization in S, at most 1)."""
         t0, t_f = self.times[0], self.times[-1]
         m = max(1, int(math.ceil((t_f - t0) / self.grid_step - 1e-9)))
         tg = np.linspace(t0, t_f, m + 1)
-        h = -(t_f - t0) / m
-        Q, R_inv = self.Q, np.linalg.inv(self.R)
+        R_inv = np.linalg.inv(self.R)
         S = np.empty((m + 1,) + S_f.shape)
-        S[m] = S_f
-        for k in range(m, 0, -1):
-            A0, B0 = self.linearization(tg[k])
-            A1, B1 = self.linearization(tg[k] + h / 2)
-            A2, B2 = self.linearization(tg[k - 1])
-            s = S[k]
-            k1 = _riccati_rate(s, A0, B0, Q, R_inv)
-            k2 = _riccati_rate(s + h / 2 * k1, A1, B1, Q, R_inv)
-            k3 = _riccati_rate(s + h / 2 * k2, A1, B1, Q, R_inv)
-            k4 = _riccati_rate(s + h * k3, A2, B2, Q, R_inv)
-            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            S[k - 1] = (s + s.T) / 2
-            if not np.all(np.isfinite(s)):
-                raise ParameterError(f"the Riccati equation diverges at t = {tg[k - 1]:.4g} s; use a smaller"
-                                     f" grid_step (now {self.grid_step:g} s) or a larger R")
+        S[m] = s = S_f
+        with np.errstate(all="ignore"):  # a diverging solution is reported below, not as numpy warnings
+            for k in range(m, 0, -1):
+                A, B = self.linearization(tg[k])
+                rate = 2.0 * np.max(np.abs(np.linalg.eigvals(A - B @ R_inv @ B.T @ s)))
+                sub = max(1, int(math.ceil((tg[k] - tg[k - 1]) * rate)))
+                h = (tg[k - 1] - tg[k]) / sub
+                for j in range(sub):
+                    s = self._rk4_step(s, tg[k] + j * h, h, R_inv)
+                if not np.all(np.isfinite(s)):
+                    raise ParameterError(f"the Riccati equation diverges at t = {tg[k - 1]:.4g} s (its solution is"
+                                         " not finite); try a larger R or a smaller Q")
+                S[k - 1] = s
         return tg, S
+
+    def _rk4_step(self, s, t, h, R_inv):
+        """One RK4 step of the Riccati equation from S(t) = s to S(t + h) (h < 0 backwards), symmetrized."""
+        A0, B0 = self.linearization(t)
+        A1, B1 = self.linearization(t + h / 2)
+        A2, B2 = self.linearization(t + h)
+        k1 = _riccati_rate(s, A0, B0, self.Q, R_inv)
+        k2 = _riccati_rate(s + h / 2 * k1, A1, B1, self.Q, R_inv)
+        k3 = _riccati_rate(s + h / 2 * k2, A1, B1, self.Q, R_inv)
+        k4 = _riccati_rate(s + h * k3, A2, B2, self.Q, R_inv)
+        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return (s + s.T) / 2
 
     def linearization(self, t: float):
         """``(A (2n, 2n), B (2n, nu))`` at time t [s]: the nodes' linearizations, linear in t between nodes."""
