@@ -169,7 +169,8 @@ def test_it_swings_up_and_balances_where_open_loop_replay_and_the_paper_fail(pap
     arm, pc, tv = paper_case
     start = hanging_state(arm) + [0.02, 0.0, 0.0, 0.0]
     runs = {"same start": {}, "start 0.02 rad off": {"initial_state": start},
-            "link 1 2 % heavier": {"simulated_arm": heavier(arm, 0, 1.02)}, "torque held 2 ms": {"control_period": 2e-3}}
+            "link 1 2 % heavier": {"simulated_arm": heavier(arm, 0, 1.02)},
+            "torque held 2 ms": {"control_period": 2e-3}}
     for what, kw in runs.items():
         s = simulate(tv, duration=7.0, **kw).summary
         assert s.balanced and s.switch_time == pytest.approx(tv.t_f, abs=1e-3), what
@@ -200,6 +201,18 @@ def test_three_link_arm_balances_with_a_heavier_link_where_the_paper_diverges():
                     assert not simulate(other, duration=6.0, **kw).summary.balanced, what
                 except DivergenceError:
                     pass
+
+
+def test_two_passive_joints_held_upright_in_mujoco():
+    """The four-link arm (joints passive, active, passive, active) along a trajectory that holds the upright, from
+    a start 0.01 rad off on both passive joints (0.03 rad is outside the LQR's region of attraction): tracking
+    (here the LQR law, with Q_final = Q) then balancing."""
+    arm = ARMS["four-link-mixed"]
+    tv = TrajectoryTVLQR(arm, [0.0, 1.0, 2.0], np.zeros((3, 8)), np.zeros((3, 2)))
+    z0 = np.zeros(8)
+    z0[[0, 2]] = 0.01
+    r = simulate(tv, duration=5.0, initial_state=z0)
+    assert r.summary.balanced and r.summary.switch_time == pytest.approx(2.0, abs=1e-3)
 
 
 # --- bad input ----------------------------------------------------------------------------------------------------

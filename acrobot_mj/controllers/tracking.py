@@ -25,9 +25,9 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
 
 The defaults, for every arm: ``Q = diag(10 per angle [1/rad^2], 1 per rate [s^2/rad^2])``, ``R = 0.01 I``
 [1/(N m)^2] and ``Q_final = Q``. On the swing-ups of the paper's method (the paper's arm, the Pendubot, both
-three-link arms) they track through a 10 % heavier link 1, a start 0.05 rad off and a torque held over 5 ms;
-ten times larger gains (R = 0.001 I with Q x 100) fail the held torque, R = I a 10 % heavier link 1 (measured
-in ``docs/research/log.md``). The trajectory must end within ``end_tol``
+three-link arms, sampled every 10 ms) they track through a 10 % heavier link 1, a start 0.05 rad off and a
+torque held over 5 ms; R = I fails the heavier link on the paper's arm, Q x 100 with R = 0.001 I the 2 ms hold
+(measured in ``docs/research/log.md``). The trajectory must end within ``end_tol``
 (default the switching box (13), :func:`~acrobot_mj.controllers.planned.default_alpha`) of an upright equilibrium
 at rest, the region where the paper hands over to its linear stabilizer.
 """
@@ -178,7 +178,8 @@ class TrajectoryTVLQR:
       R: weight on the torque (nu, nu), nu diagonal entries or a number [1/(N m)^2] (default
         :data:`DEFAULT_R` I); positive definite.
       Q_final: the final LQR's state weight (default Q); positive semidefinite.
-      torque_limit: largest |tau| [N m] of every motor (a number or nu numbers), or None for none.
+      torque_limit: largest |tau| [N m] of every motor (a number or nu numbers), or None for none (a simulated
+        motor clamps at the arm's own ``torque_limit`` in any case).
       end_tol: the end state's largest distance from the upright at rest, n angles [rad] then n rates [rad/s]
         (default :func:`~acrobot_mj.controllers.planned.default_alpha`, the box (13)).
       grid_step: largest step of the Riccati grid [s] (the gain is linear between grid points).
@@ -225,8 +226,8 @@ class TrajectoryTVLQR:
         torques = self.torques
         if nu == 1 and np.ndim(torques) == 1:
             torques = np.reshape(torques, (-1, 1))
-        u = _finite_array("torques", torques, (size, nu), f"one torque per active joint {[j + 1 for j in self.arm.active]}"
-                          " per node")
+        joints = [j + 1 for j in self.arm.active]
+        u = _finite_array("torques", torques, (size, nu), f"one torque per active joint {joints} per node")
         tol = np.array(default_alpha(n) if self.end_tol is None else self.end_tol, dtype=float)
         if tol.shape != (2 * n,) or not np.all(tol > 0):
             raise ParameterError(f"end_tol must be 2n = {2 * n} numbers > 0 (n angles [rad], n rates [rad/s])")
