@@ -150,3 +150,19 @@ def test_four_link_mixed_is_planned_and_swung_up_in_mujoco(main_cli, tmp_path):
     assert result["switched"] and result["switch_time"] == pytest.approx(summary["duration"], abs=2e-3)
     assert result["balanced"] and np.abs(result["final_error"]).max() <= BALANCE_TOL
     assert np.all(np.abs(result["peak_torque"]) <= np.array(summary["torque_limits"]) + 1e-9)
+
+
+def test_plan_spec_runs_a_trajectory_plan_and_refuses_it_for_another_arm(paper_plan, tmp_path, main_cli):
+    """``plan:FILE.json`` of the trajectory kind is a TrajectoryTVLQR that swings the paper's arm up in MuJoCo and
+    balances it; the same file for the Pendubot is one line, exit 2."""
+    from acrobot_mj.controllers.tracking import TrajectoryTVLQR
+    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.studies.spec import build
+
+    path = paper_plan.save(tmp_path / "paper.json")
+    controller = build(f"plan:{path}", arm=ARMS["paper"])
+    assert isinstance(controller, TrajectoryTVLQR)
+    result = simulate(controller, ARMS["paper"], duration=round(paper_plan.duration + 2.0, 3))
+    assert result.summary.balanced and abs(result.summary.switch_time - paper_plan.duration) < 2e-3
+    rc, _, stderr = main_cli("simulate", "--arm", "pendubot", "--controller", f"plan:{path}")
+    assert rc == 2 and len(stderr.strip().splitlines()) == 1 and "planned for the arm" in stderr
