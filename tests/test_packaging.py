@@ -66,7 +66,7 @@ DEPENDENCIES = {_req_name(r) for r in PYPROJECT["project"]["dependencies"]}
 EXTRAS = PYPROJECT["project"]["optional-dependencies"]
 TEST_EXTRA = {_req_name(r) for r in EXTRAS["test"]}
 #: package modules that may also import the packages of an optional extra (module file -> extra)
-EXTRA_MODULES = {"acrobot_mj/gym.py": "gym"}
+EXTRA_MODULES = {"acrobot_mj/gym.py": "gym", "acrobot_mj/controllers/trajopt.py": "plan"}
 #: extras that the suite does not install (too large; the code that imports them says so and runs without them):
 #: their packages may be imported anywhere, as long as pyproject declares them in that extra
 UNINSTALLED_EXTRAS = ("drake",)

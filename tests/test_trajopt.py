@@ -166,3 +166,25 @@ def test_plan_spec_runs_a_trajectory_plan_and_refuses_it_for_another_arm(paper_p
     assert result.summary.balanced and abs(result.summary.switch_time - paper_plan.duration) < 2e-3
     rc, _, stderr = main_cli("simulate", "--arm", "pendubot", "--controller", f"plan:{path}")
     assert rc == 2 and len(stderr.strip().splitlines()) == 1 and "planned for the arm" in stderr
+
+
+_WITHOUT_CASADI = ("import sys; sys.modules['casadi'] = None; from acrobot_mj.cli import main; "
+                   "sys.exit(main(sys.argv[1:]))")
+
+
+def test_without_casadi_plan_is_one_line_exit_2_and_plan_files_still_run(paper_plan, tmp_path):
+    """CasADi is the optional extra "plan": without it ``plan`` says how to install it (one line, exit 2, no file),
+    and a plan file still runs (its controller needs no CasADi)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "p.json"
+    r = subprocess.run([sys.executable, "-c", _WITHOUT_CASADI, "plan", "--out", str(out)], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 2 and not out.exists()
+    assert len(r.stderr.strip().splitlines()) == 1 and "pip install 'acrobot-mj[plan]'" in r.stderr
+    saved = tmp_path / "saved.json"
+    paper_plan.save(saved)
+    r = subprocess.run([sys.executable, "-c", _WITHOUT_CASADI, "simulate", "--controller", f"plan:{saved}",
+                        "--duration", "0.01", "--json"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr

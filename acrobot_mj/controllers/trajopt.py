@@ -30,7 +30,6 @@ import math
 import time
 from dataclasses import dataclass
 
-import casadi
 import numpy as np
 
 from acrobot_mj.arm import dynamics
@@ -38,6 +37,11 @@ from acrobot_mj.arm.description import Arm
 from acrobot_mj.controllers.planned import hanging_state
 from acrobot_mj.controllers.trajectory_plan import TrajectoryPlan, verify
 from acrobot_mj.errors import AcrobotError, ParameterError, positive_number
+
+try:
+    import casadi
+except ImportError:  # the optional extra "plan" (CasADi with IPOPT, about 280 MB)
+    raise AcrobotError("the planner needs CasADi, an optional dependency: pip install 'acrobot-mj[plan]'") from None
 
 __all__ = ["COSTS", "DEFAULT_TORQUE_LIMIT", "PlanningError", "Settings", "plan_swingup", "torque_limits"]
 
