@@ -162,22 +162,27 @@ def test_torque_limit_saturates_both_phases():
 
 @pytest.mark.xdist_group("tracking-paper-runs")  # shares the module fixture: one worker
 def test_it_swings_up_and_balances_where_open_loop_replay_and_the_paper_fail(paper_case):
-    """The paper's arm, (26) sampled every 10 ms: from the same start TVLQR swings up and balances (open-loop
-    replay of the same torques does not even there); from a start 0.02 rad off and on an arm whose link 1 is 2 %
-    heavier it still does, while the replay and the paper's method (no box (13) within 10 s) fail; with the torque
-    held over 2 ms (a 500 Hz controller) too, where the paper's method fails."""
+    """The paper's arm, (26) sampled every 10 ms: from the same start TVLQR arrives at the plan's end (every entry
+    within 0.05 at t_f) and balances, the open-loop replay of the same torques misses it by more than 1 (rad or
+    rad/s) even there; from a start 0.02 rad off, on an arm whose link 1 is 2 % heavier and with the torque held
+    over 2 ms (a 500 Hz controller) TVLQR still does, the replay misses, and the paper's method does not balance
+    (its box (13) is not reached within 8 s)."""
     arm, pc, tv = paper_case
     start = hanging_state(arm) + [0.02, 0.0, 0.0, 0.0]
     runs = {"same start": {}, "start 0.02 rad off": {"initial_state": start},
             "link 1 2 % heavier": {"simulated_arm": heavier(arm, 0, 1.02)},
             "torque held 2 ms": {"control_period": 2e-3}}
+
+    def miss(result):
+        return np.max(np.abs(result.log.z[np.searchsorted(result.log.t, tv.t_f)] - tv.states[-1]))
+
     for what, kw in runs.items():
-        s = simulate(tv, duration=7.0, **kw).summary
-        assert s.balanced and s.switch_time == pytest.approx(tv.t_f, abs=1e-3), what
-        replay = simulate(open_loop(tv), duration=7.0, **kw).summary
-        assert not replay.balanced, what
+        r = simulate(tv, duration=8.0, **kw)
+        assert r.summary.balanced and r.summary.switch_time == pytest.approx(tv.t_f, abs=1e-3), what
+        assert miss(r) < 0.05, what
+        assert miss(simulate(open_loop(tv), duration=4.2, **kw)) > 1.0, what
         if kw:
-            assert not simulate(pc, duration=7.0, **kw).summary.balanced, what
+            assert not simulate(pc, duration=8.0, **kw).summary.balanced, what
 
 
 @pytest.mark.xdist_group("tracking-three-link-run")
@@ -203,16 +208,20 @@ def test_three_link_arm_balances_with_a_heavier_link_where_the_paper_diverges():
                     pass
 
 
-def test_two_passive_joints_held_upright_in_mujoco():
-    """The four-link arm (joints passive, active, passive, active) along a trajectory that holds the upright, from
-    a start 0.01 rad off on both passive joints (0.03 rad is outside the LQR's region of attraction): tracking
-    (here the LQR law, with Q_final = Q) then balancing."""
-    arm = ARMS["four-link-mixed"]
-    tv = TrajectoryTVLQR(arm, [0.0, 1.0, 2.0], np.zeros((3, 8)), np.zeros((3, 2)))
-    z0 = np.zeros(8)
-    z0[[0, 2]] = 0.01
-    r = simulate(tv, duration=5.0, initial_state=z0)
-    assert r.summary.balanced and r.summary.switch_time == pytest.approx(2.0, abs=1e-3)
+@pytest.mark.parametrize("name, offset, kw", [
+    ("four-link-mixed", 0.01, {}),  # 0.03 rad is outside its LQR's region of attraction
+    ("double-pendulum-c1", 0.03, {"timestep": 5e-4, "control_period": 2e-3}),  # its benchmark's 500 Hz
+])
+def test_held_upright_in_mujoco(name, offset, kw):
+    """Along a trajectory that holds the upright, from a start ``offset`` rad off on every passive joint: tracking
+    (here the LQR law, with Q_final = Q) then balancing; on the four-link arm (two passive joints) and, with the
+    torque held over 2 ms, on the double_pendulum arm (whose motor is 15 times lighter than the paper's elbow)."""
+    arm = ARMS[name]
+    tv = TrajectoryTVLQR(arm, [0.0, 1.0, 2.0], np.zeros((3, 2 * arm.n)), np.zeros((3, len(arm.active))))
+    z0 = np.zeros(2 * arm.n)
+    z0[list(arm.passive)] = offset
+    r = simulate(tv, duration=5.0, initial_state=z0, **kw)
+    assert r.summary.balanced and r.summary.switch_time == pytest.approx(2.0, abs=2.5e-3)  # one control period
 
 
 # --- bad input ----------------------------------------------------------------------------------------------------

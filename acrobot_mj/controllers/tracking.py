@@ -23,11 +23,13 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
   [-pi, pi)).
 * ``torque_limit`` saturates both laws, motor by motor.
 
-The defaults, for every arm: ``Q = diag(10 per angle [1/rad^2], 1 per rate [s^2/rad^2])``, ``R = 0.01 I``
-[1/(N m)^2] and ``Q_final = Q``. On the swing-ups of the paper's method (the paper's arm, the Pendubot, both
-three-link arms, sampled every 10 ms) they track through a 10 % heavier link 1, a start 0.05 rad off and a
-torque held over 5 ms; R = I fails the heavier link on the paper's arm, Q x 100 with R = 0.001 I the 2 ms hold
-(measured in ``docs/research/log.md``). The trajectory must end within ``end_tol``
+The defaults: ``Q = diag(10 per angle [1/rad^2], 1 per rate [s^2/rad^2])``, R from the arm's effective motor
+inertias (:func:`default_torque_weight`, 0.0145 [1/(N m)^2] for the paper's arm) and ``Q_final = Q``. On the
+swing-ups of the paper's method (the paper's arm, the Pendubot, both three-link arms, sampled every 10 ms) they
+track through a 20 % heavier link 1, a start 0.05 rad off and a torque held over 5 ms; R = I fails a 10 %
+heavier link 1 on the paper's arm, and one R = 0.01 I for every arm makes the double_pendulum arm's fastest pole
+1000 rad/s, which a 2 ms hold (its benchmark's 500 Hz) destabilizes (measured in ``docs/research/log.md``).
+The trajectory must end within ``end_tol``
 (default the switching box (13), :func:`~acrobot_mj.controllers.planned.default_alpha`) of an upright equilibrium
 at rest, the region where the paper hands over to its linear stabilizer.
 """
@@ -48,15 +50,26 @@ from acrobot_mj.controllers.planned import balancing_torque_kernel, default_alph
 from acrobot_mj.controllers.tvlqr import grid_point
 from acrobot_mj.errors import ParameterError, positive_number
 
-__all__ = ["TrajectoryTVLQR", "DEFAULT_R", "default_weights", "node_interval", "hermite_state_kernel"]
+__all__ = ["TrajectoryTVLQR", "BANDWIDTH", "default_weights", "default_torque_weight", "node_interval",
+           "hermite_state_kernel"]
 
 
-DEFAULT_R = 0.01  #: the default torque weight, R = DEFAULT_R I [1/(N m)^2]
+#: the rate-loop bandwidth [rad/s] that the default torque weight :func:`default_torque_weight` aims at
+BANDWIDTH = 50.0
 
 
 def default_weights(n: int) -> np.ndarray:
     """The default state weight Q (2n, 2n): 10 on every angle [1/rad^2], 1 on every rate [s^2/rad^2]."""
     return np.diag([10.0] * n + [1.0] * n)
+
+
+def default_torque_weight(arm: Arm) -> np.ndarray:
+    """The default torque weight R (nu, nu) [1/(N m)^2]: ``diag(1 / (BANDWIDTH J_a)^2)``, J_a = 1 / (N^-1)_aa the
+    effective inertia [kg m^2] of active joint a at the upright: with the rate weight 1 of :func:`default_weights`
+    the rate loop of every motor, ``sqrt(1 / R_aa) / J_a``, is about as fast on any arm (the final LQR's fastest
+    pole is 56 to 161 rad/s on the built-in arms)."""
+    N_inv = np.linalg.inv(dynamics.mass_matrix(arm, np.zeros(arm.n)))
+    return np.diag([1.0 / (BANDWIDTH / N_inv[a, a]) ** 2 for a in arm.active])
 
 
 @jitable
@@ -176,7 +189,7 @@ class TrajectoryTVLQR:
       Q: tracking weight on the state error (2n, 2n), 2n diagonal entries or a number (default
         :func:`default_weights`); positive semidefinite.
       R: weight on the torque (nu, nu), nu diagonal entries or a number [1/(N m)^2] (default
-        :data:`DEFAULT_R` I); positive definite.
+        :func:`default_torque_weight`); positive definite.
       Q_final: the final LQR's state weight (default Q); positive semidefinite.
       torque_limit: largest |tau| [N m] of every motor (a number or nu numbers), or None for none (a simulated
         motor clamps at the arm's own ``torque_limit`` in any case).
@@ -240,7 +253,7 @@ class TrajectoryTVLQR:
                                  f" last state has {what} {err[k]:+.3g} {'rad' if k < n else 'rad/s'} from it"
                                  f" (tolerance {tol[k]:g})")
         Q = _weight("Q", default_weights(n) if self.Q is None else self.Q, 2 * n, definite=False)
-        R = _weight("R", DEFAULT_R * np.eye(nu) if self.R is None else self.R, nu, definite=True)
+        R = _weight("R", default_torque_weight(self.arm) if self.R is None else self.R, nu, definite=True)
         Qf = _weight("Q_final", Q if self.Q_final is None else self.Q_final, 2 * n, definite=False)
         self.Q, self.R, self.Q_final = Q, R, Qf
         self.grid_step = positive_number("grid_step", self.grid_step)
