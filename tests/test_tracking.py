@@ -134,7 +134,7 @@ def test_call_is_the_law_on_the_hermite_interpolant(paper_case, rng):
     assert tv(0.0, z)[1] == 0 and tv.switch is None
 
 
-def test_nominal_interpolates_the_sampled_run_to_third_order(paper_case):
+def test_nominal_interpolates_the_sampled_run(paper_case):
     """Between 10 ms nodes z*(t) reproduces the 1 ms MuJoCo log of the same run, far better than linear
     interpolation of the states would; at the nodes it is the node."""
     arm, pc, tv = paper_case

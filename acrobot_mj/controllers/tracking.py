@@ -6,8 +6,8 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
 * **The trajectory** (nodes ``t_0 < ... < t_N`` [s], states ``z_k``, torques ``u_k``): between nodes the torque
   is linear and the state a cubic Hermite interpolant with the model's derivative ``f(z_k, u_k)``
   (:func:`~acrobot_mj.arm.dynamics.state_derivative`) as its slope at the nodes, the interpolant of Hermite-Simpson
-  collocation (a collocation plan is reproduced between its nodes; a sampled simulation to third order in the
-  node spacing). Before ``t_0`` the first node is held.
+  collocation (a collocation plan is reproduced between its nodes; a sampled smooth run to O(h^4), h the node
+  spacing). Before ``t_0`` the first node is held.
 * **Tracking**, ``t < t_N``: ``tau = u*(t) - K(t) (z - z*(t))``. The angle errors are not wrapped: the plan's
   angles are absolute, and a swing-up may lag its plan by more than half a turn, where a wrapped error would
   push the wrong way.
@@ -15,9 +15,9 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
   ``-dS/dt = A' S + S A - S B R^-1 B' S + Q`` integrated backwards from ``S(t_N) = S_f`` by RK4, stored on a
   uniform grid of step <= ``grid_step`` (a step split where the equation is too stiff for it); ``(A, B)`` is the
   exact linearization (:func:`~acrobot_mj.arm.dynamics.linearize`) at each node ``(z_k, u_k)``, linear in t
-  between nodes; ``S_f`` is
-  the cost-to-go of the final LQR (python-control ``lqr``, ``Q_final``, ``R``, on the upright linearization). At
-  a call the gain is interpolated linearly on the grid (no python-control, no allocation).
+  between nodes; ``S_f`` is the cost-to-go of the final LQR (python-control ``lqr``, ``Q_final``, ``R``, on the
+  upright linearization). At a call the gain is interpolated linearly on the grid (a numba kernel: no
+  python-control, no allocation but the returned torques).
 * **Balancing**, from the first call with ``t >= t_N`` on (latched, :attr:`TrajectoryTVLQR.switch`):
   ``tau = -K_f (z - z_eq)``, the final LQR's gain, z_eq the nearest upright equilibrium (every angle wrapped to
   [-pi, pi)).
@@ -29,9 +29,12 @@ swing-ups of the paper's method (the paper's arm, the Pendubot, both three-link 
 track through a 20 % heavier link 1, a start 0.05 rad off and a torque held over 5 ms; R = I fails a 10 %
 heavier link 1 on the paper's arm, and one R = 0.01 I for every arm makes the double_pendulum arm's fastest pole
 1000 rad/s, which a 2 ms hold (its benchmark's 500 Hz) destabilizes (measured in ``docs/research/log.md``).
-The trajectory must end within ``end_tol``
-(default the switching box (13), :func:`~acrobot_mj.controllers.planned.default_alpha`) of an upright equilibrium
-at rest, the region where the paper hands over to its linear stabilizer.
+The slowest pole of the final LQR is near -2.2 rad/s on the built-in arms (-3.4 on the double_pendulum arm),
+nearly whatever the weights: from the edge of the box (13) balancing takes about 3 s to settle within 1e-3.
+
+The trajectory must end within ``end_tol`` (default the switching box (13),
+:func:`~acrobot_mj.controllers.planned.default_alpha`) of an upright equilibrium at rest, the region where the
+paper hands over to its linear stabilizer.
 """
 
 from __future__ import annotations
