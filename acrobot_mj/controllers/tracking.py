@@ -173,10 +173,51 @@ def _weight(name: str, value, size: int, *, definite: bool) -> np.ndarray:
     return (a + a.T) / 2
 
 
+@jitable
+def node_value(times, X, t):
+    """``X`` (N+1, ...) at time t [s], linear between the nodes ``times`` (the first or last node outside)."""
+    i, s = node_interval(times, t)
+    return X[i] + s * (X[i + 1] - X[i])
+
+
+@jitable
 def _riccati_rate(S, A, B, Q, R_inv):
     """dS/dt of the Riccati differential equation: ``-(A' S + S A - S B R^-1 B' S + Q)``."""
     SB = S @ B
     return -(A.T @ S + S @ A - SB @ R_inv @ SB.T + Q)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _riccati_grid(times, A, B, Q, R_inv, tg, S_f, out, gains):
+    """S on the grid ``tg`` into out (M+1, 2n, 2n) and ``K = R^-1 B' S`` into gains (M+1, nu, 2n), RK4 backwards from ``S(tg[M]) = S_f`` with (A, B) linear
+    between the nodes; each grid step split into substeps h with h 2 max|eig(A - B K)| <= 1 (the fastest rate of
+    the equation's linearization in S). Returns the grid index where S stopped being finite, or -1."""
+    m = tg.shape[0] - 1
+    out[m] = S_f
+    gains[m] = R_inv @ (node_value(times, B, tg[m]).T @ S_f)
+    s = S_f.copy()
+    for k in range(m, 0, -1):
+        Ak, Bk = node_value(times, A, tg[k]), node_value(times, B, tg[k])
+        Acl = Ak - Bk @ (R_inv @ (Bk.T @ s))
+        rate = 2.0 * np.max(np.abs(np.linalg.eigvals(Acl.astype(np.complex128))))
+        sub = max(1, int(math.ceil((tg[k] - tg[k - 1]) * rate)))
+        h = (tg[k - 1] - tg[k]) / sub
+        for j in range(sub):
+            t = tg[k] + j * h
+            A0, B0 = node_value(times, A, t), node_value(times, B, t)
+            A1, B1 = node_value(times, A, t + h / 2), node_value(times, B, t + h / 2)
+            A2, B2 = node_value(times, A, t + h), node_value(times, B, t + h)
+            k1 = _riccati_rate(s, A0, B0, Q, R_inv)
+            k2 = _riccati_rate(s + h / 2 * k1, A1, B1, Q, R_inv)
+            k3 = _riccati_rate(s + h / 2 * k2, A1, B1, Q, R_inv)
+            k4 = _riccati_rate(s + h * k3, A2, B2, Q, R_inv)
+            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            s = (s + s.T) / 2
+        if not np.all(np.isfinite(s)):
+            return k - 1
+        out[k - 1] = s
+        gains[k - 1] = R_inv @ (node_value(times, B, tg[k - 1]).T @ s)
+    return -1
 
 
 @dataclass
@@ -263,7 +304,8 @@ class TrajectoryTVLQR:
         self._limit = _torque_limit(self.torque_limit, nu)
         self.times, self.states, self.torques = t, z, u
         self.slopes = dynamics.state_derivative(self.arm, z, u)
-        self._lin = [dynamics.linearize(self.arm, zk, uk) for zk, uk in zip(z, u)]
+        lin = [dynamics.linearize(self.arm, zk, uk) for zk, uk in zip(z, u)]
+        self._A, self._B = np.array([a for a, _ in lin]), np.array([b for _, b in lin])
         A_up, B_up = dynamics.linearize(self.arm)
         try:
             K_f, S_f, _ = control.lqr(A_up, B_up, Qf, R)
@@ -271,54 +313,29 @@ class TrajectoryTVLQR:
             raise ParameterError(f"the final LQR has no solution at the upright of {self.arm.name!r}:"
                                  f" {' '.join(str(exc).split())}") from None
         self.K_final, self.S_final = np.ascontiguousarray(K_f, dtype=float), np.asarray(S_f, dtype=float)
-        self.grid_t, self.grid_S = self._riccati(S_f)
-        R_inv = np.linalg.inv(R)
-        B_grid = np.array([self.linearization(x)[1] for x in self.grid_t])
-        self.gains = np.ascontiguousarray(np.einsum("ab,kjb,kjl->kal", R_inv, B_grid, self.grid_S))
+        self.grid_t, self.grid_S, self.gains = self._riccati(S_f)
         self._dt, self._m = float(self.grid_t[1] - self.grid_t[0]), self.grid_t.size - 1
         self._zs, self._out = np.zeros(2 * n), np.zeros(nu)
 
     def _riccati(self, S_f):
-        """The grid ``(t (M+1,), S (M+1, 2n, 2n))`` of the Riccati solution: RK4 backwards from S_f, each grid step
-        split into substeps short enough for RK4 (substep times 2 max|eig(A - B K)|, the fastest rate of the
-        equation's linearization in S, at most 1)."""
+        """The grid ``(t (M+1,), S (M+1, 2n, 2n), K (M+1, nu, 2n))`` of the Riccati solution and the gain
+        (:func:`_riccati_grid`)."""
         t0, t_f = self.times[0], self.times[-1]
         m = max(1, int(math.ceil((t_f - t0) / self.grid_step - 1e-9)))
         tg = np.linspace(t0, t_f, m + 1)
-        R_inv = np.linalg.inv(self.R)
         S = np.empty((m + 1,) + S_f.shape)
-        S[m] = s = S_f
+        K = np.empty((m + 1, self._B.shape[2], S_f.shape[0]))
         with np.errstate(all="ignore"):  # a diverging solution is reported below, not as numpy warnings
-            for k in range(m, 0, -1):
-                A, B = self.linearization(tg[k])
-                rate = 2.0 * np.max(np.abs(np.linalg.eigvals(A - B @ R_inv @ B.T @ s)))
-                sub = max(1, int(math.ceil((tg[k] - tg[k - 1]) * rate)))
-                h = (tg[k - 1] - tg[k]) / sub
-                for j in range(sub):
-                    s = self._rk4_step(s, tg[k] + j * h, h, R_inv)
-                if not np.all(np.isfinite(s)):
-                    raise ParameterError(f"the Riccati equation diverges at t = {tg[k - 1]:.4g} s (its solution is"
-                                         " not finite); try a larger R or a smaller Q")
-                S[k - 1] = s
-        return tg, S
-
-    def _rk4_step(self, s, t, h, R_inv):
-        """One RK4 step of the Riccati equation from S(t) = s to S(t + h) (h < 0 backwards), symmetrized."""
-        A0, B0 = self.linearization(t)
-        A1, B1 = self.linearization(t + h / 2)
-        A2, B2 = self.linearization(t + h)
-        k1 = _riccati_rate(s, A0, B0, self.Q, R_inv)
-        k2 = _riccati_rate(s + h / 2 * k1, A1, B1, self.Q, R_inv)
-        k3 = _riccati_rate(s + h / 2 * k2, A1, B1, self.Q, R_inv)
-        k4 = _riccati_rate(s + h * k3, A2, B2, self.Q, R_inv)
-        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return (s + s.T) / 2
+            bad = _riccati_grid(self.times, self._A, self._B, self.Q, np.linalg.inv(self.R), tg,
+                                np.ascontiguousarray(S_f, dtype=float), S, K)
+        if bad >= 0:
+            raise ParameterError(f"the Riccati equation diverges at t = {tg[bad]:.4g} s (its solution is not"
+                                 " finite); try a larger R or a smaller Q")
+        return tg, S, K
 
     def linearization(self, t: float):
         """``(A (2n, 2n), B (2n, nu))`` at time t [s]: the nodes' linearizations, linear in t between nodes."""
-        i, s = node_interval(self.times, float(t))
-        (A0, B0), (A1, B1) = self._lin[i], self._lin[i + 1]
-        return A0 + s * (A1 - A0), B0 + s * (B1 - B0)
+        return node_value(self.times, self._A, float(t)), node_value(self.times, self._B, float(t))
 
     @property
     def t_f(self) -> float:
