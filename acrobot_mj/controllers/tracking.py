@@ -53,7 +53,7 @@ from acrobot_mj.controllers.planned import balancing_torque_kernel, default_alph
 from acrobot_mj.controllers.tvlqr import grid_point
 from acrobot_mj.errors import ParameterError, positive_number
 
-__all__ = ["TrajectoryTVLQR", "BANDWIDTH", "default_weights", "default_torque_weight", "node_interval",
+__all__ = ["TrajectoryTVLQR", "BANDWIDTH", "default_weights", "default_torque_weight", "node_interval", "node_value",
            "hermite_state_kernel"]
 
 
@@ -189,9 +189,10 @@ def _riccati_rate(S, A, B, Q, R_inv):
 
 @numba.njit(cache=True, error_model="numpy")
 def _riccati_grid(times, A, B, Q, R_inv, tg, S_f, out, gains):
-    """S on the grid ``tg`` into out (M+1, 2n, 2n) and ``K = R^-1 B' S`` into gains (M+1, nu, 2n), RK4 backwards from ``S(tg[M]) = S_f`` with (A, B) linear
-    between the nodes; each grid step split into substeps h with h 2 max|eig(A - B K)| <= 1 (the fastest rate of
-    the equation's linearization in S). Returns the grid index where S stopped being finite, or -1."""
+    """S on the grid ``tg`` into out (M+1, 2n, 2n) and ``K = R^-1 B' S`` into gains (M+1, nu, 2n): RK4 backwards
+    from ``S(tg[M]) = S_f``, (A, B) linear between the nodes, each grid step split into substeps h with
+    ``|h| 2 max|eig(A - B K)| <= 1`` (the fastest rate of the equation's linearization in S). Returns the grid
+    index where S stopped being finite, or -1."""
     m = tg.shape[0] - 1
     out[m] = S_f
     gains[m] = R_inv @ (node_value(times, B, tg[m]).T @ S_f)
@@ -353,8 +354,8 @@ class TrajectoryTVLQR:
     def nominal(self, t: float):
         """The planned state z*(t) (2n,) [rad, rad/s] and torque u*(t) (nu,) [N m] (held outside [t_0, t_N])."""
         zs = np.zeros(2 * self.arm.n)
-        i, s = hermite_state_kernel(self.times, self.states, self.slopes, float(t), zs)
-        return zs, self.torques[i] + s * (self.torques[i + 1] - self.torques[i])
+        hermite_state_kernel(self.times, self.states, self.slopes, float(t), zs)
+        return zs, node_value(self.times, self.torques, float(t))
 
     def gain(self, t: float) -> np.ndarray:
         """K(t) (nu, 2n) [N m/rad, N m s/rad], interpolated on the Riccati grid (held outside [t_0, t_N])."""
