@@ -181,10 +181,43 @@ def node_value(times, X, t):
 
 
 @jitable
-def _riccati_rate(S, A, B, Q, R_inv):
-    """dS/dt of the Riccati differential equation: ``-(A' S + S A - S B R^-1 B' S + Q)``."""
-    SB = S @ B
-    return -(A.T @ S + S @ A - SB @ R_inv @ SB.T + Q)
+def _riccati_rate(S, A, B, Q, R_inv, out, SB, W):
+    """``out = dS/dt = -(A' S + S A - S B R^-1 B' S + Q)`` (2n, 2n); SB, W: (2n, nu) scratch. Every sum in index
+    order (no BLAS, whose kernels sum in a CPU-dependent order: the same gains on every machine)."""
+    m, nu = B.shape
+    for i in range(m):
+        for a in range(nu):
+            acc = 0.0
+            for k in range(m):
+                acc += S[i, k] * B[k, a]
+            SB[i, a] = acc
+    for i in range(m):
+        for a in range(nu):
+            acc = 0.0
+            for b in range(nu):
+                acc += SB[i, b] * R_inv[b, a]
+            W[i, a] = acc
+    for i in range(m):
+        for j in range(m):
+            acc = Q[i, j]
+            for k in range(m):
+                acc += A[k, i] * S[k, j] + S[i, k] * A[k, j]
+            for a in range(nu):
+                acc -= W[i, a] * SB[j, a]
+            out[i, j] = -acc
+
+
+@jitable
+def _gain(S, B, R_inv, out):
+    """``out = R^-1 B' S`` (nu, 2n), sums in index order."""
+    m, nu = B.shape
+    for a in range(nu):
+        for j in range(m):
+            acc = 0.0
+            for b in range(nu):
+                for k in range(m):
+                    acc += R_inv[a, b] * B[k, b] * S[k, j]
+            out[a, j] = acc
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -193,31 +226,35 @@ def _riccati_grid(times, A, B, Q, R_inv, tg, S_f, out, gains):
     from ``S(tg[M]) = S_f``, (A, B) linear between the nodes, each grid step split into substeps h with
     ``|h| 2 max|eig(A - B K)| <= 1`` (the fastest rate of the equation's linearization in S). Returns the grid
     index where S stopped being finite, or -1."""
-    m = tg.shape[0] - 1
-    out[m] = S_f
-    gains[m] = R_inv @ (node_value(times, B, tg[m]).T @ S_f)
+    m, nu = B.shape[1], B.shape[2]
+    M = tg.shape[0] - 1
+    SB, W, K = np.empty((m, nu)), np.empty((m, nu)), np.empty((nu, m))
+    k1, k2, k3, k4 = np.empty((m, m)), np.empty((m, m)), np.empty((m, m)), np.empty((m, m))
     s = S_f.copy()
-    for k in range(m, 0, -1):
-        Ak, Bk = node_value(times, A, tg[k]), node_value(times, B, tg[k])
-        Acl = Ak - Bk @ (R_inv @ (Bk.T @ s))
+    out[M] = s
+    _gain(s, node_value(times, B, tg[M]), R_inv, gains[M])
+    for g in range(M, 0, -1):
+        Bg = node_value(times, B, tg[g])
+        _gain(s, Bg, R_inv, K)
+        Acl = node_value(times, A, tg[g]) - Bg @ K
         rate = 2.0 * np.max(np.abs(np.linalg.eigvals(Acl.astype(np.complex128))))
-        sub = max(1, int(math.ceil((tg[k] - tg[k - 1]) * rate)))
-        h = (tg[k - 1] - tg[k]) / sub
+        sub = max(1, int(math.ceil((tg[g] - tg[g - 1]) * rate)))
+        h = (tg[g - 1] - tg[g]) / sub
         for j in range(sub):
-            t = tg[k] + j * h
+            t = tg[g] + j * h
             A0, B0 = node_value(times, A, t), node_value(times, B, t)
             A1, B1 = node_value(times, A, t + h / 2), node_value(times, B, t + h / 2)
             A2, B2 = node_value(times, A, t + h), node_value(times, B, t + h)
-            k1 = _riccati_rate(s, A0, B0, Q, R_inv)
-            k2 = _riccati_rate(s + h / 2 * k1, A1, B1, Q, R_inv)
-            k3 = _riccati_rate(s + h / 2 * k2, A1, B1, Q, R_inv)
-            k4 = _riccati_rate(s + h * k3, A2, B2, Q, R_inv)
+            _riccati_rate(s, A0, B0, Q, R_inv, k1, SB, W)
+            _riccati_rate(s + h / 2 * k1, A1, B1, Q, R_inv, k2, SB, W)
+            _riccati_rate(s + h / 2 * k2, A1, B1, Q, R_inv, k3, SB, W)
+            _riccati_rate(s + h * k3, A2, B2, Q, R_inv, k4, SB, W)
             s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             s = (s + s.T) / 2
         if not np.all(np.isfinite(s)):
-            return k - 1
-        out[k - 1] = s
-        gains[k - 1] = R_inv @ (node_value(times, B, tg[k - 1]).T @ s)
+            return g - 1
+        out[g - 1] = s
+        _gain(s, node_value(times, B, tg[g - 1]), R_inv, gains[g - 1])
     return -1
 
 
