@@ -27,7 +27,8 @@ PARTS = (
      "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate"),
      "acrobot_mj.controllers.adaptive": ("_balancing_torque",),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
-     "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
+     "acrobot_mj.arm.paper_model": ("_one_state_derivative",),
+     "acrobot_mj.controllers.tracking": ("_control", "_riccati_grid")},
 )
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
@@ -89,6 +90,11 @@ def _robust_and_baseline_controllers() -> None:
         estimator.update(z, 1e-3)
     estimator.update(z + 0.1, 1e-3)
     estimator.update(z + 0.2, 1e-3)
+    from acrobot_mj.arm import ARMS
+    from acrobot_mj.controllers.tracking import TrajectoryTVLQR
+
+    tracker = TrajectoryTVLQR(ARMS["paper"], [0.0, 0.01], np.zeros((2, 4)), np.zeros((2, 1)))  # held upright
+    tracker(0.0, z)
 
 
 RUNS = (_callback_searches_and_rollout, _dynamics_and_controller, _robust_and_baseline_controllers)
