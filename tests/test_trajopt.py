@@ -188,3 +188,18 @@ def test_without_casadi_plan_is_one_line_exit_2_and_plan_files_still_run(paper_p
     r = subprocess.run([sys.executable, "-c", _WITHOUT_CASADI, "simulate", "--controller", f"plan:{saved}",
                         "--duration", "0.01", "--json"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
+
+
+def test_the_committed_double_pendulum_plan_is_the_commands(main_cli, tmp_path):
+    """docs/double-pendulum/plan-trajopt.json (the planner's entry on the double_pendulum leaderboards) is what
+    `acrobot-mj plan --arm double-pendulum-c1 --cost effort --duration 2.2` writes: the same plan to 1e-9."""
+    from pathlib import Path
+
+    committed = Path(__file__).resolve().parents[1] / "docs" / "double-pendulum" / "plan-trajopt.json"
+    out = tmp_path / "c1.json"
+    assert main_cli("plan", "--arm", "double-pendulum-c1", "--cost", "effort", "--duration", "2.2", "--out",
+                    str(out)).returncode == 0
+    a, b = json.loads(committed.read_text()), json.loads(out.read_text())
+    assert a["arm"] == b["arm"] and a["settings"] == b["settings"] and a["cost"] == b["cost"] == "effort"
+    for key in ("times", "states", "torques"):
+        np.testing.assert_allclose(np.array(a[key]), np.array(b[key]), rtol=0, atol=1e-9)

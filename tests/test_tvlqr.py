@@ -144,3 +144,16 @@ def test_the_gains_hardly_depend_on_the_cpus_blas_kernel(tmp_path):
         subprocess.run([sys.executable, "-c", _GAINS, str(out)], env=env, check=True, timeout=600)
         gains.append(np.load(out))
     assert np.abs(gains[0] - gains[1]).max() <= 1e-9 * np.abs(gains[0]).max()
+
+
+def test_a_batch_linearization_is_each_states_bit_for_bit(tv, rng):
+    """pfl_linearize of the plan's states in one batch equals the one-state calls exactly (with shoulder damping
+    too): the controller's design along its grid uses the batch."""
+    A1, B1 = _plan_linearization(tv)
+    A, B = pfl_linearize(tv.params, tv.plan_z, tv.plan_v)
+    assert np.array_equal(A, A1) and np.array_equal(B, B1)
+    z, v = rng.normal(0, 1, (7, 4)), rng.normal(0, 5, 7)
+    A, B = pfl_linearize(PAPER, z, v, 0.7)
+    for i in range(7):
+        a, b = pfl_linearize(PAPER, z[i], v[i], 0.7)
+        assert np.array_equal(A[i], a) and np.array_equal(B[i], b)

@@ -71,13 +71,16 @@ def pfl_linearize(params: AcrobotParams, z0, v0: float, shoulder_damping: float 
     """(A, B) of the partially feedback-linearized arm (input v = q2ddot [rad/s^2]) at (z0, v0).
 
     Complex-step derivatives of :func:`acrobot_mj.arm.paper_model.state_derivative` composed with the exact elbow
-    linearization, exact to rounding. Shapes (4, 4) and (4, 1). ``shoulder_damping`` [N m s/rad]: viscous
-    damping of the passive shoulder in the arm (the elbow torque cancels the elbow's own damping, see
+    linearization, exact to rounding. Shapes (4, 4) and (4, 1); for states z0 (..., 4) and v0 (...), a batch:
+    (..., 4, 4) and (..., 4, 1), in one pass of numpy. ``shoulder_damping`` [N m s/rad]: viscous damping of the
+    passive shoulder in the arm (the elbow torque cancels the elbow's own damping, see
     :func:`acrobot_mj.controllers.paper.damped_pfl_torque`).
     """
     z0 = np.asarray(z0, dtype=float)
-    A = (_pfl_derivative(z0 + 1j * _H * np.eye(4), v0 + 0j, params, shoulder_damping).imag / _H).T
-    B = (_pfl_derivative(z0 + 0j, v0 + 1j * _H, params, shoulder_damping).imag / _H).reshape(4, 1)
+    v0 = np.asarray(v0, dtype=float)
+    A = np.swapaxes(_pfl_derivative(z0[..., None, :] + 1j * _H * np.eye(4), v0[..., None] + 0j, params,
+                                    shoulder_damping).imag / _H, -1, -2)
+    B = (_pfl_derivative(z0 + 0j, v0 + 1j * _H, params, shoulder_damping).imag / _H)[..., None]
     return A, B
 
 
@@ -273,9 +276,7 @@ class TVLQRController:
         zg = plan(tg)
         tau = np.array([paper.tracking_torque(t, z) for t, z in zip(tg, zg)])
         vg = paper_model.qacc(zg, tau, self.params)[:, 1]
-        lin = [pfl_linearize(self.params, z, v) for z, v in zip(zg, vg)]
-        A = np.array([a for a, _ in lin])
-        B = np.array([b for _, b in lin])
+        A, B = pfl_linearize(self.params, zg, vg)  # along the plan, (n + 1, 4, 4) and (n + 1, 4, 1)
         Qm, r_inv = np.diag(Q), 1.0 / self.R
         A0, B0 = pfl_linearize(self.params, np.zeros(4), 0.0)
         _, S_f, _ = control.lqr(A0, B0, Qm, np.array([[self.R]]))
