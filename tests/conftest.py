@@ -78,6 +78,32 @@ def mj():
     return m, mujoco.MjData(m), Handles.of(m)
 
 
+@pytest.fixture(scope="module")
+def shared_tvlqr_designs():
+    """For the module: each :class:`~acrobot_mj.controllers.tvlqr.TVLQRController` design (a reference swing-up,
+    a linearization at every grid point and a Riccati sweep: seconds) is made once per set of field values; a later
+    construction with the same values gets a deep copy of that design's attributes, so it is the object a fresh
+    construction gives (a pure function of its fields), and runs, states and mistakes are not shared. A
+    construction that is refused (ParameterError) is refused each time."""
+    import copy
+    import dataclasses
+
+    from acrobot_mj.controllers.tvlqr import TVLQRController
+
+    designed, design = {}, TVLQRController.__post_init__
+
+    def post_init(self):
+        key = tuple((f.name, repr(getattr(self, f.name))) for f in dataclasses.fields(self))
+        if key not in designed:
+            design(self)
+            designed[key] = copy.deepcopy(vars(self))
+        vars(self).update(copy.deepcopy(designed[key]))
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(TVLQRController, "__post_init__", post_init)
+        yield designed
+
+
 @pytest.fixture(autouse=True)
 def no_callback_left_behind():
     """Every test must leave MuJoCo's process-global control callback as it found it (None)."""

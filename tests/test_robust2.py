@@ -20,6 +20,9 @@ from acrobot_mj.sim.runner import simulate
 
 DT = 2e-3
 
+#: each TVLQR plan designed once for the module (conftest.py): the controllers here differ in their other parts
+pytestmark = pytest.mark.usefixtures("shared_tvlqr_designs")
+
 
 @pytest.fixture(scope="module")
 def nominal():
@@ -422,15 +425,15 @@ def test_pfl_linearize_with_shoulder_damping_matches_mujoco_finite_differences(r
         mujoco.mj_forward(m, d)
         return np.concatenate([z[2:], d.qacc])
 
-    h = 1e-6
+    h, params = 1e-6, RobustController().params
     for z0, v0 in [(np.zeros(4), 0.0)] + [(z, rng.uniform(-5, 5)) for z in rng.uniform(-2, 2, (5, 4))]:
-        A, B = pfl_linearize(RobustController().params, z0, v0, b1)
+        A, B = pfl_linearize(params, z0, v0, b1)
         Afd = np.column_stack([(f(z0 + h * e, v0) - f(z0 - h * e, v0)) / (2 * h) for e in np.eye(4)])
         Bfd = (f(z0, v0 + h) - f(z0, v0 - h)) / (2 * h)
         assert np.allclose(A, Afd, rtol=1e-6, atol=1e-6)
         assert np.allclose(B.ravel(), Bfd, rtol=1e-6, atol=1e-6)
-    A0, _ = pfl_linearize(RobustController().params, np.zeros(4), 0.0)
-    assert not np.allclose(A0, pfl_linearize(RobustController().params, np.zeros(4), 0.0, b1)[0])
+    A0, _ = pfl_linearize(params, np.zeros(4), 0.0)
+    assert not np.allclose(A0, pfl_linearize(params, np.zeros(4), 0.0, b1)[0])
 
 
 def test_balancer_designed_on_the_identified_damping_holds_a_damped_shoulder():

@@ -623,17 +623,20 @@ def _scalar_two_link(p1, p2, p3, nsteps, h, wsteps, Kp, Kd, a, k):
 @pytest.mark.slow
 def test_the_engine_is_the_scalar_two_link_loop_bit_for_bit():
     """On the paper's arm the engine (arrays on the stack, any n) computes exactly the scalar loop: every figure of
-    2000 random candidates is bit for bit that of :func:`_scalar_two_link`."""
+    600 of 2000 random candidates (every one that switches, the others in draw order) is bit for bit that of
+    :func:`_scalar_two_link` (a pure-Python loop, the test's cost: the candidates that run the whole horizon)."""
     rng = np.random.default_rng(11)
     lo, hi = np.array(search.SEARCH_BOUNDS).T
     p = lo + (hi - lo) * rng.random((2000, 3))
     ev = paper_eval_of(p)
+    i = np.sort(np.concatenate([np.flatnonzero(ev.switched), np.flatnonzero(~ev.switched)[:600 - ev.switched.sum()]]))
     k, a = paper_model.coefficients(ARMS["paper"].to_params()), np.array(PAPER_ALPHA)
-    ref = np.array([_scalar_two_link(*row, 10000, 1e-3, 500, PAPER_KP, PAPER_KD, a, k) for row in p])
-    assert ev.switched.sum() >= 20 and (ev.status == 0).sum() >= 1000
-    assert np.array_equal(ev.switch_time, ref[:, 0], equal_nan=True)
-    assert np.array_equal(ev.peak_torque[:, 0], ref[:, 1]) and np.array_equal(ev.margin, ref[:, 2])
-    assert ev.status.tolist() == ref[:, 3].astype(int).tolist() and ev.steps.tolist() == ref[:, 4].astype(int).tolist()
+    ref = np.array([_scalar_two_link(*row, 10000, 1e-3, 500, PAPER_KP, PAPER_KD, a, k) for row in p[i]])
+    assert ev.switched[i].sum() >= 20 and (ev.status[i] == 0).sum() >= 250 and len(i) == 600
+    assert np.array_equal(ev.switch_time[i], ref[:, 0], equal_nan=True)
+    assert np.array_equal(ev.peak_torque[i, 0], ref[:, 1]) and np.array_equal(ev.margin[i], ref[:, 2])
+    assert ev.status[i].tolist() == ref[:, 3].astype(int).tolist()
+    assert ev.steps[i].tolist() == ref[:, 4].astype(int).tolist()
 
 
 @pytest.fixture(scope="module")
