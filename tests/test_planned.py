@@ -28,13 +28,15 @@ def _plan(arm, rows=None):
 def test_tracking_law_gives_the_active_joints_their_commanded_accelerations_exactly(n):
     """On the model, the tracking torques make every active joint's acceleration equal to the PD-corrected
     planned acceleration v = qbar'' - Kp e - Kd e' (to round-off), for random arms (damped ones too), states and
-    times; v is computed here from the plan directly."""
+    times; v is computed here from the plan directly. (The law does not read the stabilizer (19): its gain is
+    given, not designed for each arm.)"""
     rng = np.random.default_rng(n)
     worst = 0.0
     for _ in range(10):
         arm = random_arm(n, rng)
         c = PlannedController(arm, _plan(arm, [[rng.uniform(0.1, 0.9), rng.uniform(1, 15), rng.uniform(1, 10),
-                                                int(rng.integers(-1, 2))] for _ in arm.active]))
+                                                int(rng.integers(-1, 2))] for _ in arm.active]),
+                              gain=np.zeros((len(arm.active), 2 * n)))
         for _ in range(20):
             z, t = rng.uniform(-3, 3, 2 * n), rng.uniform(0, 5)
             tau = c.tracking_torque(t, z)

@@ -25,7 +25,7 @@ pytestmark = pytest.mark.usefixtures("shared_tvlqr_designs")
 
 
 @pytest.fixture(scope="module")
-def nominal():
+def nominal(shared_tvlqr_designs):
     """A plain nominal run (true states at each step start, first-stage torques)."""
     return simulate(TVLQRController(), duration=6.0, timestep=DT)
 

@@ -11,9 +11,12 @@ from acrobot_mj.controllers.tvlqr import TVLQRController, pfl_linearize
 from acrobot_mj.sim.runner import simulate
 from acrobot_mj.controllers.trajectory import PAPER_23
 
+#: each plan designed once for the module (conftest.py); the tests read or change their own copy
+pytestmark = pytest.mark.usefixtures("shared_tvlqr_designs")
+
 
 @pytest.fixture(scope="module")
-def tv():
+def tv(shared_tvlqr_designs):
     return TVLQRController()
 
 
