@@ -2,8 +2,8 @@
 
 On a cold cache (a fresh clone) two workers reaching the same kernel at about the same time would both compile it
 (tens of seconds each, most of the suite's time on a fresh clone) and both write its cache entry. conftest.py runs
-the parts below side by side (``python tests/numba_warmup.py PART``) on the controller, before any worker starts;
-no kernel is in two parts. With a warm cache each part only loads. Each part compiles the kernels of
+the parts below (``python tests/numba_warmup.py PART``) on the controller, before any worker starts, as many at
+a time as there are workers; no kernel is in two parts, and no part compiles another's (:data:`IMPORTED_BY`). With a warm cache each part only loads. Each part compiles the kernels of
 :data:`PARTS` through the package's own calls, with the argument types the package passes;
 tests/test_xdist.py checks that every cached kernel of the package is in a part.
 """
@@ -15,19 +15,22 @@ import sys
 import numpy as np
 
 #: the cached kernels that the package calls from Python, {module: names} for each part (its process compiles or
-#: loads them); a kernel in no part compiles where a test needs it
+#: loads them); a kernel in no part compiles where a test needs it. conftest.py starts the parts in this order, as
+#: many at a time as the run has workers, so the longest come first (compiled alone, on a cold cache: the
+#: parallel=True _rollout_batch is the longest kernel, then serve_c, which shares callees with the controllers'
+#: kernels; see docs/research/log.md, 2026-12-21)
 PARTS = (
+    {"acrobot_mj.arm.dynamics": ("_rollout_batch",)},
     {"acrobot_mj.sim._callback": ("serve_c",),
      "acrobot_mj.studies.search.evaluator": ("_batch",),
-     "acrobot_mj.arm.dynamics": ("_rollout_batch",)},
-    {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
-                                 "_active_torque_batch"),
-     "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box")},
-    {"acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "_control"),
+     "acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "_control"),
      "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate"),
      "acrobot_mj.controllers.adaptive": ("_balancing_torque",),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
      "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
+    {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
+                                 "_active_torque_batch"),
+     "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box")},
 )
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
@@ -35,15 +38,43 @@ CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_per
            "acrobot_mj.studies.search.evaluator": ("_run_one",)}
 
 
-def _callback_searches_and_rollout() -> None:
-    import acrobot_mj.sim._callback  # noqa: F401  (serve_c is compiled when the module is imported)
+def _rollout() -> None:
     from acrobot_mj.arm import ARMS, dynamics
-    from acrobot_mj.studies import search
 
     arm = ARMS["three-link-passive-first"]
     dynamics.rollout(arm, np.linspace(0.1, 0.9, 2 * arm.n), steps=1)
+
+
+def _callback_searches_and_controllers() -> None:
+    """serve_c, then what shares its callees (the baseline and robust controllers' kernels): one process compiles
+    each of those once."""
+    import acrobot_mj.sim._callback  # noqa: F401  (serve_c is compiled when the module is imported)
+    from acrobot_mj.arm import ARMS, paper_model
+    from acrobot_mj.studies import search
+    from acrobot_mj.studies.spec import build
+
+    arm = ARMS["three-link-passive-first"]
     search.evaluate(arm, np.array([[[0.5, 4.0, 8.0, -1.0]] * 2]), horizon=0.01)
     search.evaluate("paper", search.paper_candidates([0.5, 4.0, 8.0]), horizon=0.01)
+    z = np.array([np.pi - 0.1, 0.1, 0.0, 0.0])
+    paper_model.one_state_derivative(z, 1.0)
+    build("robust")(0.01, z)
+    spong = build("spong")
+    spong(0.0, z)
+    spong.swing_up_torque(z)
+    robust2 = build("robust2")
+    for i in range(50):  # 50 ms of 1 ms steps, called as the runner calls a Python controller
+        t = i * 1e-3
+        robust2.begin_step(t, z.copy())
+        robust2(t, z)
+    robust2.balancing_torque(z)
+    estimator = robust2.estimator
+    estimator.reset()
+    estimator.record_torque(1.0)
+    for _ in range(3):  # the estimator's predictions before and after a measurement arrives
+        estimator.update(z, 1e-3)
+    estimator.update(z + 0.1, 1e-3)
+    estimator.update(z + 0.2, 1e-3)
 
 
 def _dynamics_and_controller() -> None:
@@ -67,31 +98,12 @@ def _dynamics_and_controller() -> None:
         controller.in_box(z)
 
 
-def _robust_and_baseline_controllers() -> None:
-    from acrobot_mj.studies.spec import build
-    from acrobot_mj.sim.runner import simulate
+RUNS = (_rollout, _callback_searches_and_controllers, _dynamics_and_controller)
 
-    from acrobot_mj.arm import paper_model
-
-    z = np.array([np.pi - 0.1, 0.1, 0.0, 0.0])
-    paper_model.one_state_derivative(z, 1.0)
-    build("robust")(0.01, z)
-    spong = build("spong")
-    spong(0.0, z)
-    spong.swing_up_torque(z)
-    robust2 = build("robust2")
-    simulate(robust2, duration=0.05)
-    robust2.balancing_torque(z)
-    estimator = robust2.estimator
-    estimator.reset()
-    estimator.record_torque(1.0)
-    for _ in range(3):  # the estimator's predictions before and after a measurement arrives
-        estimator.update(z, 1e-3)
-    estimator.update(z + 0.1, 1e-3)
-    estimator.update(z + 0.2, 1e-3)
-
-
-RUNS = (_callback_searches_and_rollout, _dynamics_and_controller, _robust_and_baseline_controllers)
+#: modules whose import compiles a kernel (a cfunc is compiled when it is defined), {module: the part that may
+#: import it}: another part importing one (e.g. through acrobot_mj.sim.runner or acrobot_mj.studies.search) would
+#: compile that kernel a second time, at the same time
+IMPORTED_BY = {"acrobot_mj.sim._callback": 1}
 
 
 def cached_kernels(module) -> set[str]:
@@ -115,8 +127,15 @@ def not_compiled(part: int) -> list[str]:
     return missing
 
 
+def compiled_twice(part: int) -> list[str]:
+    """The modules of :data:`IMPORTED_BY` that this process (running ``PARTS[part]``) imported but must not."""
+    return [m for m, owner in IMPORTED_BY.items() if owner != part and m in sys.modules]
+
+
 if __name__ == "__main__":
     part = int(sys.argv[1])
     RUNS[part]()
     if missing := not_compiled(part):
         sys.exit(f"numba warm-up part {part} did not compile {missing}")
+    if twice := compiled_twice(part):
+        sys.exit(f"numba warm-up part {part} imported {twice}, whose kernels another part compiles")

@@ -48,6 +48,16 @@ def test_the_cached_kernel_scan_sees_only_disk_cached_functions(tmp_path):
     assert numba_warmup.cached_kernels(module) == {"a", "c"}
 
 
+def test_a_module_whose_import_compiles_a_kernel_is_imported_by_its_part_only():
+    """A cached cfunc compiles when its module is imported: every such module of PARTS is listed with its part in
+    IMPORTED_BY, and a part process that imported one of another part fails (here: this process has it)."""
+    cfunc_modules = {module: part for part, table in enumerate(numba_warmup.PARTS) for module, names in table.items()
+                     if any(not hasattr(getattr(importlib.import_module(module), n), "signatures") for n in names)}
+    assert cfunc_modules == numba_warmup.IMPORTED_BY and cfunc_modules
+    for module, part in cfunc_modules.items():
+        assert module in numba_warmup.compiled_twice(part + 1) and module not in numba_warmup.compiled_twice(part)
+
+
 @pytest.mark.parametrize("part", range(len(numba_warmup.RUNS)))
 def test_each_warm_up_part_compiles_its_kernels(part):
     """`python tests/numba_warmup.py PART` (what conftest runs before the workers start) exits 0 only when every
