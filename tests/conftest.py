@@ -28,30 +28,23 @@ from acrobot_mj.arm.model import Handles, load
 
 def pytest_configure(config):
     """On the controller of a parallel run, before any worker starts: fill numba's disk cache with the package's
-    kernels (tests/numba_warmup.py), so that the workers load them instead of compiling the same kernel twice at
-    once. The parts run as processes, as many at a time as the run has workers (one per core), in their order
-    (longest first: the short ones fill the end). Only a speed-up: if a part fails, its kernels compile where the
-    tests need them."""
+    kernels (tests/numba_warmup.py, its parts side by side), so that the workers load them instead of compiling
+    the same kernel twice at once. Only a speed-up: if a part fails, its kernels compile where the tests need them."""
     if (hasattr(config, "workerinput") or config.getoption("dist", "no") == "no"
             or (config.getoption("numprocesses", 0) or 0) < 2 or config.option.collectonly):
         return
-    from concurrent.futures import ThreadPoolExecutor
-
     from numba_warmup import RUNS
 
-    def run(part):
-        p = subprocess.run([sys.executable, str(Path(__file__).with_name("numba_warmup.py")), str(part)], cwd=REPO,
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        return p.returncode, p.stdout.strip().splitlines()
-
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(config.getoption("numprocesses")) as pool:
-        results = list(pool.map(run, range(len(RUNS))))
-    failed = [f"part {i}: {out[-1:]}" for i, (rc, out) in enumerate(results) if rc != 0]
+    parts = [subprocess.Popen([sys.executable, str(Path(__file__).with_name("numba_warmup.py")), str(i)],
+                              cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for i in range(len(RUNS))]
+    outputs = [p.communicate()[0].strip().splitlines() for p in parts]
+    failed = [f"part {i}: {out[-1:]}" for i, (p, out) in enumerate(zip(parts, outputs)) if p.returncode != 0]
     print(f"numba cache warm-up (tests/numba_warmup.py): {time.perf_counter() - t0:.1f} s"
           + (f"; FAILED {'; '.join(failed)}" if failed else ""), file=sys.stderr)
     # the workers (started after this hook, with this environment) read the parts' outcome in tests/test_xdist.py
-    os.environ[WARMUP_RESULT] = json.dumps([[rc, "\n".join(out[-20:])] for rc, out in results])
+    os.environ[WARMUP_RESULT] = json.dumps([[p.returncode, "\n".join(out[-20:])] for p, out in zip(parts, outputs)])
 
 
 #: environment variable holding, in a parallel run, [exit status, last output lines] of each warm-up part

@@ -2,10 +2,10 @@
 
 On a cold cache (a fresh clone) two workers reaching the same kernel at about the same time would both compile it
 (tens of seconds each, most of the suite's time on a fresh clone) and both write its cache entry. conftest.py runs
-the parts below (``python tests/numba_warmup.py PART``) on the controller, before any worker starts, as many at
-a time as there are workers; no kernel is in two parts, and no part compiles another's (:data:`IMPORTED_BY`). With a warm cache each part only loads. Each part compiles the kernels of
-:data:`PARTS` through the package's own calls, with the argument types the package passes;
-tests/test_xdist.py checks that every cached kernel of the package is in a part.
+the parts below side by side (``python tests/numba_warmup.py PART``) on the controller, before any worker starts;
+no kernel is in two parts, and no part compiles another's (:data:`IMPORTED_BY`). With a warm cache each part
+only loads. Each part compiles the kernels of :data:`PARTS` through the package's own calls, with the argument
+types the package passes; tests/test_xdist.py checks that every cached kernel of the package is in a part.
 """
 
 from __future__ import annotations
@@ -15,10 +15,9 @@ import sys
 import numpy as np
 
 #: the cached kernels that the package calls from Python, {module: names} for each part (its process compiles or
-#: loads them); a kernel in no part compiles where a test needs it. conftest.py starts the parts in this order, as
-#: many at a time as the run has workers, so the longest come first (compiled alone, on a cold cache: the
-#: parallel=True _rollout_batch is the longest kernel, then serve_c, which shares callees with the controllers'
-#: kernels; see docs/research/log.md, 2026-12-21)
+#: loads them); a kernel in no part compiles where a test needs it. The parts run side by side, so they are about
+#: equally long: the parallel=True _rollout_batch alone is about a third of the whole; serve_c is with the
+#: controllers' kernels, which are among its callees (docs/research/log.md, 2026-12-21)
 PARTS = (
     {"acrobot_mj.arm.dynamics": ("_rollout_batch",)},
     {"acrobot_mj.sim._callback": ("serve_c",),
