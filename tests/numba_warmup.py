@@ -22,7 +22,7 @@ PARTS = (
     {"acrobot_mj.arm.dynamics": ("_rollout_batch",)},
     {"acrobot_mj.sim._callback": ("serve_c",),
      "acrobot_mj.studies.search.evaluator": ("_batch",),
-     "acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "_control"),
+     "acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "_control", "riccati_sweep"),
      "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate"),
      "acrobot_mj.controllers.adaptive": ("_balancing_torque",),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
