@@ -16,7 +16,7 @@ import numpy as np
 
 #: the cached kernels that the package calls from Python, {module: names} for each part (its process compiles or
 #: loads them); a kernel in no part compiles where a test needs it. The parts run side by side, so they are about
-#: equally long: the parallel=True _rollout_batch alone is about a third of the whole; serve_c is with the
+#: equally long: the parallel=True _rollout_batch alone is about a quarter of the whole; serve_c is with the
 #: controllers' kernels, which are among its callees (docs/research/log.md, 2026-12-21)
 PARTS = (
     {"acrobot_mj.arm.dynamics": ("_rollout_batch",)},
