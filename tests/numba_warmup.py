@@ -23,9 +23,9 @@ PARTS = (
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
                                  "_active_torque_batch"),
      "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box")},
-    {"acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "_control"),
+    {"acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "swing_up_kernel", "_control"),
      "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate"),
-     "acrobot_mj.controllers.adaptive": ("_balancing_torque",),
+     "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel",),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
      "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
 )

@@ -103,7 +103,7 @@ def test_python_callback_run_is_the_plain_mujoco_loop(robust2, case):
 
 def test_entry_points_give_the_dispatched_kernels_numbers(rng):
     k = paper_model.coefficients(PAPER)
-    balance = entry_point(adaptive._balancing_torque, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True, k, 0.0, 0.0)
+    balance = entry_point(adaptive.robust_balancing_kernel, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True, k, 0.0, 0.0)
     rate = entry_point(estimator.nominal_rate, 0.0, 0.0, 0.0, 0.0, 0.0, k)
     predict = entry_point(estimator._predict, 0.0, 0.0, 0.0, 0.0, np.zeros(1), 1e-3, k)
     for _ in range(50):
@@ -112,6 +112,6 @@ def test_entry_points_give_the_dispatched_kernels_numbers(rng):
         tau, b1, b2 = (float(x) for x in rng.normal(0.0, 10.0, 3))
         taus = rng.normal(0.0, 50.0, int(rng.integers(1, 10)))
         for pfl in (True, False):
-            assert balance(*z, *K, pfl, k, b1, b2) == adaptive._balancing_torque(*z, *K, pfl, k, b1, b2)
+            assert balance(*z, *K, pfl, k, b1, b2) == adaptive.robust_balancing_kernel(*z, *K, pfl, k, b1, b2)
         assert rate(*z, tau, k) == estimator.nominal_rate(*z, tau, k)
         assert predict(*z, taus, DT, k) == estimator._predict(*z, taus, DT, k)

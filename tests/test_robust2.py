@@ -256,8 +256,8 @@ def test_compiled_kernels_are_the_python_formulas(rng):
         assert estimator.nominal_rate(*z, float(taus[0]), k) == (z[2], z[3], *estimator._accel(z, float(taus[0]), k))
         K, (b1, b2) = tuple(rng.normal(0.0, 100.0, 4)), rng.uniform(0.0, 2.0, 2)
         u = pole_placement_torque(*z, *K)
-        assert adaptive._balancing_torque(*z, *K, True, k, b1, b2) == damped_pfl_torque(*z, u, k, b1, b2)
-        assert adaptive._balancing_torque(*z, *K, False, k, b1, b2) == u
+        assert adaptive.robust_balancing_kernel(*z, *K, True, k, b1, b2) == damped_pfl_torque(*z, u, k, b1, b2)
+        assert adaptive.robust_balancing_kernel(*z, *K, False, k, b1, b2) == u
     ode = solve_ivp(lambda t, x: dynamics.state_derivative(x, float(taus[-1]), PAPER), (0.0, DT), z, rtol=1e-12,
                     atol=1e-13)
     np.testing.assert_allclose(estimator._predict(*z, taus[-1:], DT, k), ode.y[:, -1], rtol=0, atol=1e-9)

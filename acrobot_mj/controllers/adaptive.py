@@ -27,7 +27,7 @@ from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.estimator import StateEstimator, float_tuple
 from acrobot_mj.controllers.identifier import ModelIdentifier
 
-__all__ = ["RobustController", "critical_shoulder_damping", "ROBUST_BALANCERS"]
+__all__ = ["RobustController", "critical_shoulder_damping", "ROBUST_BALANCERS", "robust_balancing_kernel"]
 
 #: balancers of :class:`RobustController`: pole placement on the feedback-linearized arm, or the torque LQR
 ROBUST_BALANCERS = ("pfl", "lqr")
@@ -54,15 +54,15 @@ def critical_shoulder_damping(params: AcrobotParams = PAPER) -> tuple[float, flo
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _balancing_torque(q1, q2, qd1, qd2, K0, K1, K2, K3, pfl, k, b1, b2):
-    """:meth:`RobustController.balancing_torque` compiled (the same operations)."""
+def robust_balancing_kernel(q1, q2, qd1, qd2, K0, K1, K2, K3, pfl, k, b1, b2):
+    """:meth:`RobustController.balancing_torque` compiled (the same operations; also the compiled callback's)."""
     u = pole_placement_torque(q1, q2, qd1, qd2, K0, K1, K2, K3)
     if not pfl:
         return u
     return damped_pfl_torque(q1, q2, qd1, qd2, u, k, b1, b2)
 
 
-#: :func:`_balancing_torque`'s machine code, called without numba's type dispatch (filled by the first controller)
+#: :func:`robust_balancing_kernel`'s machine code, called without numba's type dispatch (filled by the first controller)
 _COMPILED: dict = {}
 
 
@@ -170,7 +170,7 @@ class RobustController:
         self.identifier = ModelIdentifier(self.params)
         self._k = paper_model.coefficients(self.params)
         if not _COMPILED:
-            _COMPILED["balance"] = entry_point(_balancing_torque, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True,
+            _COMPILED["balance"] = entry_point(robust_balancing_kernel, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True,
                                                self._k, 0.0, 0.0)
         self.t_f = self.plan.t_f
         self.reset()
@@ -218,6 +218,18 @@ class RobustController:
         """Once per physics step with the measured state: update the estimate and the mode."""
         self._hooked = True
         self._start_step(t, z)
+
+    def start_step(self, t: float, z, control: bool = True) -> tuple | None:
+        """:meth:`begin_step` and then, with ``control``, the step's first call, for a runner that computes the
+        step's later stages itself (the compiled callback's robust2 kind; needs ``estimate``): returns the numbers
+        they are computed from, in the order of :data:`acrobot_mj.sim._callback.ROBUST2_STEP` -- the step's start
+        time t0 [s], the estimate z0 there and its nominal rate dz, the torque [N m] and the mode, the balancer's
+        gain, coefficients and damping [N m s/rad] -- or None without ``control``."""
+        self.begin_step(t, z)
+        if not control:
+            return None
+        tau, mode = self(t, z)
+        return (self._t0, *self._z0, *self._dz, tau, mode, *self._Kb, *self._k_bal, *self._damping)
 
     def _start_step(self, t: float, z) -> None:
         h = self.timestep if self._t0 is None else max(t - self._t0, 1e-12)

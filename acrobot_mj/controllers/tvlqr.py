@@ -44,7 +44,7 @@ from acrobot_mj.controllers.paper_reference import reference_swingup
 from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 from acrobot_mj.errors import ParameterError
 
-__all__ = ["TVLQRController", "pfl_linearize", "BALANCERS", "tvlqr_kernel"]
+__all__ = ["TVLQRController", "pfl_linearize", "BALANCERS", "tvlqr_kernel", "swing_up_kernel"]
 
 BALANCERS = ("lqr", "poles")
 _H = 1e-30  # complex-step size
@@ -102,6 +102,10 @@ def _swing_up_torque(t, q1, q2, qd1, qd2, plan_z, plan_v, gains, t_f, dt, n, k):
     e1, e2 = wrap_angle(q1 - zs[0]), wrap_angle(q2 - zs[1])
     v = vs - (K[0] * e1 + K[1] * e2 + K[2] * (qd1 - zs[2]) + K[3] * (qd2 - zs[3]))
     return pfl_torque(q1, q2, qd1, qd2, v, k)
+
+
+#: :meth:`TVLQRController.swing_up_torque` compiled (:func:`_swing_up_torque`), for other kernels to call
+swing_up_kernel = _swing_up_torque
 
 
 @jitable

@@ -35,9 +35,12 @@ import threading
 
 import numpy as np
 
-from acrobot_mj.sim._callback import ARRAYS, CTX_SIZE, KINDS, SLOT_NAMES, SPONG_PARAMS, TVLQR_PARAMS, serve_c
+from acrobot_mj._jit import entry_point
+from acrobot_mj.sim._callback import (ARRAYS, CTX_SIZE, KINDS, ROBUST2_PARAMS, ROBUST2_STEP, SLOT_NAMES, SPONG_PARAMS,
+                                      TVLQR_PARAMS, serve_c, step_start)
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.model import Handles
+from acrobot_mj.controllers.adaptive import RobustController
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController, SwitchEvent
 from acrobot_mj.controllers.planned import PlannedController
@@ -119,7 +122,7 @@ _S = {name: i for i, name in enumerate(SLOT_NAMES)}  # the context's scalar slot
 _A_PTR = {name: len(SLOT_NAMES) + i for i, name in enumerate(ARRAYS)}  # the slots of the arrays' addresses
 #: the controller classes with a compiled kind (:data:`acrobot_mj.sim._callback.KINDS`)
 _KIND_OF = {PlannedController: "planned", HybridController: "planned", SpongController: "spong",
-            TVLQRController: "tvlqr"}
+            TVLQRController: "tvlqr", RobustController: "robust2"}
 
 
 def arm_log_columns(n: int, nu: int) -> int:
@@ -160,13 +163,15 @@ def refusal(controller, *, perturbation=None, control_steps=None, steps: int | N
     wrapper, inner = _parts(controller)
     kind = _KIND_OF.get(type(inner))
     if kind is None:
-        return ("only the package's PlannedController, HybridController, SpongController and TVLQRController have"
-                " one, also wrapped in Disturbed")
+        return ("only the package's PlannedController, HybridController, SpongController, TVLQRController and"
+                " RobustController have one, also wrapped in Disturbed")
+    if kind == "robust2" and not inner.estimate:
+        return "robust2 without its estimator reads the measurement at every stage"
     n, nu = _size(inner)
     if wrapper is not None:
         if (n, nu) != (2, 1):
             return "Disturbed wraps a two-link Acrobot's controller"
-        if getattr(inner, "begin_step", None) is not None:  # pragma: no cover - no supported kind has one
+        if kind != "robust2" and getattr(inner, "begin_step", None) is not None:  # pragma: no cover - none has
             return "the wrapped controller has a begin_step hook"
         if steps is None and (wrapper.noisy_velocity or wrapper.noisy_torque):
             return "a noisy Disturbed draws its noise up front and needs the number of steps"
@@ -235,6 +240,17 @@ def _kind_context(inner, c, arrays: dict) -> None:
         values = dict(zip(("a", "b", "c", "d1", "d2"), paper_model.coefficients(inner.params)), k_e=inner.k_e, k_p=inner.k_p, k_d=inner.k_d,
                       E_desired=inner.E_desired, threshold=inner.balancing_threshold, limit=inner.torque_limit)
         arrays.update(kpar=_params(SPONG_PARAMS, values), K=inner.K, S=inner.S)
+    elif kind == "robust2":  # the fixed part of the r2 array; the Python part writes the rest at each step
+        plan, rec = inner.plan, inner.recovery
+        grid = plan.plan_t
+        values = dict(zip(("a", "b", "c", "d1", "d2"), paper_model.coefficients(inner.params)),
+                      pfl=inner.balancer == "pfl", t_f=plan.t_f, dt=grid[1] - grid[0], grid=len(grid) - 1, k_e=rec.k_e,
+                      k_p=rec.k_p, k_d=rec.k_d, E_desired=rec.E_desired, recovery_limit=inner.recovery_limit,
+                      limit=math.inf if inner.torque_limit is None else inner.torque_limit)
+        r2 = np.zeros(len(ROBUST2_PARAMS))
+        r2[len(ROBUST2_STEP):] = [float(values[name]) for name in ROBUST2_PARAMS[len(ROBUST2_STEP):]]
+        arrays.update(r2=r2, K=rec.K, S=rec.S, plan_z=plan.plan_z, plan_v=plan.plan_v, gains=plan.gains)
+        return  # its mode lives in the controller: no latch
     else:  # tvlqr
         grid = inner.plan_t
         values = dict(zip(("a", "b", "c", "d1", "d2"), paper_model.coefficients(inner.params)), t_f=inner.t_f,
@@ -355,6 +371,23 @@ class CompiledBinding:
         c[_S["cap"]] = self.log.shape[0]
         self.ctx = c
         self.slot = None
+        #: called as ``hook(step)`` before each physics step (counted from 0) by a kind that begins steps in Python
+        self.hook = self._robust2_step if _KIND_OF[type(inner)] == "robust2" else None
+        if self.hook is not None:
+            if "start" not in _compiled:
+                _compiled["start"] = entry_point(step_start, 0)
+            self._start, self._zm, self._r2 = _compiled["start"], self.arrays["zm"], self.arrays["r2"]
+            self._csteps, self._n_step, self._address = int(c[_S["csteps"]]), len(ROBUST2_STEP), int(c.ctypes.data)
+
+    def _robust2_step(self, step: int) -> None:
+        """robust2's part of a step in Python: the disturbance's step start and the measurement (compiled), the
+        controller's :meth:`~acrobot_mj.controllers.adaptive.RobustController.start_step` on a control step, and
+        what it returns into the ``r2`` array the callback's later stages compute from."""
+        self._start(self._address)
+        csteps = self._csteps
+        numbers = self.controller.start_step(self.data.time, self._zm.tolist(), csteps == 0 or step % csteps == 0)
+        if numbers is not None:
+            self._r2[:self._n_step] = numbers
 
     @property
     def bad_torque_time(self) -> float | None:

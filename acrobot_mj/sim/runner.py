@@ -523,30 +523,59 @@ def _run_python(model, data, h, arm, controller, n, timestep, check_mass_matrix,
 def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: int = 1000) -> None:
     """Step ``n`` steps with the compiled binding ``b`` installed: ``mj_step(nstep=chunk)`` in C (the callback
     logs every step), divergence checks after each chunk (:class:`~acrobot_mj.errors.DivergenceError` names the
-    first bad step and the state before it). ``h`` gives ``state(data)`` and the joint count (``h.qpos``)."""
-    dim = 2 * len(h.qpos)
+    first bad step and the state before it). ``h`` gives ``state(data)`` and the joint count (``h.qpos``). A
+    binding with a ``hook`` (a kind that begins each step in Python) steps one step at a time, ``b.hook(i)``
+    before step i, checked after each (the hook never sees a diverged state)."""
+    if b.hook is not None:
+        return _step_hooked(model, data, h, b, n, timestep, bar)
     done = 0
     while done < n:
         k = min(chunk, n - done)
         mujoco.mj_step(model, data, nstep=k)
         done += k
-        reason = divergence_reason(data, done * timestep, h)
-        if reason is None and b.calls != b.stages * done:
-            reason = f"the callback ran {b.calls} times in {done} steps (expected {b.stages * done})"
-        if reason:
-            rows = b.log[:done]
-            ok = np.all(np.isfinite(rows), axis=1) & (np.abs(rows[:, 0] - np.arange(done) * timestep)
-                                                      <= 1e-6 * max(1.0, done * timestep))
-            bad = np.flatnonzero(~ok)
-            first = int(bad[0]) if bad.size else done - 1
-            if b.bad_torque_time is not None:
-                first = min(first, int(round(b.bad_torque_time / timestep)))
-                reason += f"; the controller's torque was not finite or > 1e10 N m at t = {b.bad_torque_time:.6g} s"
-            last_good = rows[max(first - 1, 0)]
-            raise divergence_error(data, float(last_good[0]), first + 1, n,
-                            f"{reason}; state at the start of the failing step z = {last_good[1:1 + dim].tolist()}")
+        _check_compiled(data, h, b, done, n, timestep)
         if bar is not None:
             bar.update(k)
+
+
+def _step_hooked(model, data, h, b, n: int, timestep: float, bar=None) -> None:
+    """:func:`step_compiled` of a binding with a hook: the hook, one ``mj_step``, the checks of the Python runner."""
+    warned, clean = data.warning.number, bytes(data.warning.number.nbytes)
+    isfinite, step, hook = math.isfinite, mujoco.mj_step, b.hook
+    qpos, qvel = data.qpos, data.qvel
+    for i in range(n):
+        hook(i)
+        step(model, data)
+        t_expected = (i + 1) * timestep
+        if (warned.tobytes() != clean or abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
+                or not isfinite(sum(qpos.tolist()) + sum(qvel.tolist()))):
+            _check_compiled(data, h, b, i + 1, n, timestep)
+            raise divergence_error(data, i * timestep, i + 1, n, "the state is not finite")  # pragma: no cover
+        if bar is not None and (i + 1) % 1000 == 0:
+            bar.update(1000)
+    if bar is not None:
+        bar.update(n % 1000)
+
+
+def _check_compiled(data, h, b, done: int, n: int, timestep: float) -> None:
+    """Raise the :class:`~acrobot_mj.errors.DivergenceError` of a compiled run after ``done`` of ``n`` steps, if it
+    diverged, naming the first bad logged step and the state before it."""
+    reason = divergence_reason(data, done * timestep, h)
+    if reason is None and b.calls != b.stages * done:
+        reason = f"the callback ran {b.calls} times in {done} steps (expected {b.stages * done})"
+    if reason:
+        dim = 2 * len(h.qpos)
+        rows = b.log[:done]
+        ok = np.all(np.isfinite(rows), axis=1) & (np.abs(rows[:, 0] - np.arange(done) * timestep)
+                                                  <= 1e-6 * max(1.0, done * timestep))
+        bad = np.flatnonzero(~ok)
+        first = int(bad[0]) if bad.size else done - 1
+        if b.bad_torque_time is not None:
+            first = min(first, int(round(b.bad_torque_time / timestep)))
+            reason += f"; the controller's torque was not finite or > 1e10 N m at t = {b.bad_torque_time:.6g} s"
+        last_good = rows[max(first - 1, 0)]
+        raise divergence_error(data, float(last_good[0]), first + 1, n,
+                               f"{reason}; state at the start of the failing step z = {last_good[1:1 + dim].tolist()}")
 
 
 def _run_compiled(model, data, h, controller, n, timestep, bar, perturbation=None, control_steps=None):
