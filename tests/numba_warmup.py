@@ -25,7 +25,7 @@ PARTS = (
      "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box")},
     {"acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "swing_up_kernel", "_control"),
      "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate"),
-     "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel",),
+     "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel", "_wrapped_cost"),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
      "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
 )

@@ -23,7 +23,7 @@ from acrobot_mj.controllers.paper import (PAPER_POLES, SwitchEvent, damped_pfl_t
                                           pole_placement_torque, validate_poles, wrap_angle)
 from acrobot_mj.controllers.tvlqr import TVLQRController, diag_weights, positive_value, pfl_linearize
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.controllers.energy import SpongController
+from acrobot_mj.controllers.energy import SpongController, cost_to_go_kernel
 from acrobot_mj.controllers.estimator import StateEstimator, float_tuple
 from acrobot_mj.controllers.identifier import ModelIdentifier
 
@@ -60,6 +60,12 @@ def robust_balancing_kernel(q1, q2, qd1, qd2, K0, K1, K2, K3, pfl, k, b1, b2):
     if not pfl:
         return u
     return damped_pfl_torque(q1, q2, qd1, qd2, u, k, b1, b2)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _wrapped_cost(q1, q2, qd1, qd2, S):
+    """:meth:`RobustController.cost_to_go` compiled: ``x' S x`` of the state with its angles wrapped."""
+    return cost_to_go_kernel(wrap_angle(q1), wrap_angle(q2), qd1, qd2, S)
 
 
 #: :func:`robust_balancing_kernel`'s machine code, called without numba's type dispatch (filled by the first controller)
@@ -172,6 +178,7 @@ class RobustController:
         if not _COMPILED:
             _COMPILED["balance"] = entry_point(robust_balancing_kernel, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True,
                                                self._k, 0.0, 0.0)
+            _COMPILED["cost"] = entry_point(_wrapped_cost, 0.0, 0.0, 0.0, 0.0, np.eye(4))
         self.t_f = self.plan.t_f
         self.reset()
 
@@ -207,6 +214,10 @@ class RobustController:
         """The balancing LQR's cost-to-go ``x' S x`` of the wrapped state [-]."""
         return self.recovery.cost_to_go(z)
 
+    def _cost(self, z) -> float:
+        """:meth:`cost_to_go` of a 4-tuple of floats, compiled (the same number)."""
+        return _COMPILED["cost"](z[0], z[1], z[2], z[3], self.S)
+
     def balancing_torque(self, z) -> float:
         """The balancer's torque [N m] at state z: "pfl" ``tau = (v - g2) / h2`` with ``v = -K (z - z*)``, "lqr"
         ``tau = -K (z - z*)``; z* the nearest upright equilibrium, K = :attr:`K_balance`."""
@@ -241,12 +252,12 @@ class RobustController:
         self._observe(z, h)
         if self.mode == 0 and t >= self.t_f:
             self.plan.switch = SwitchEvent(float(t), ze)
-            self.mode = 1 if self.leave is None or self.cost_to_go(ze) <= self.leave else 2
+            self.mode = 1 if self.leave is None or self._cost(ze) <= self.leave else 2
             if self.mode == 1:
                 self._retune()
-        elif self.mode == 1 and self.leave is not None and self.cost_to_go(ze) > self.leave:
+        elif self.mode == 1 and self.leave is not None and self._cost(ze) > self.leave:
             self.mode, self.recoveries = 2, self.recoveries + 1
-        elif self.mode == 2 and self.cost_to_go(ze) < self.enter:
+        elif self.mode == 2 and self._cost(ze) < self.enter:
             self.mode = 1
             self._retune()
         elif self.mode == 1 and self.retune_every is not None and self.identification is None:

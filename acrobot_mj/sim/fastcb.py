@@ -154,10 +154,13 @@ def _pulses(perturbation) -> tuple:
     return tuple(perturbation) if isinstance(perturbation, (tuple, list)) else (perturbation,)
 
 
-def refusal(controller, *, perturbation=None, control_steps=None, steps: int | None = None) -> str | None:
+def refusal(controller, *, perturbation=None, control_steps=None, steps: int | None = None,
+            hooks: bool = False) -> str | None:
     """Why the compiled callback cannot run ``controller`` with this perturbation and control period (None: it
     can). ``steps``: how many physics steps the binding serves (None: unbounded; a disturbance that draws random
-    numbers draws them up front and needs the bound)."""
+    numbers draws them up front and needs the bound). ``hooks``: the caller steps the simulation itself and calls
+    the binding's ``hook`` before each step (:func:`acrobot_mj.sim.runner.step_compiled` does), which the
+    robust2 kind needs."""
     if not available():  # pragma: no cover
         return "numba is not installed"
     wrapper, inner = _parts(controller)
@@ -165,6 +168,8 @@ def refusal(controller, *, perturbation=None, control_steps=None, steps: int | N
     if kind is None:
         return ("only the package's PlannedController, HybridController, SpongController, TVLQRController and"
                 " RobustController have one, also wrapped in Disturbed")
+    if kind == "robust2" and not hooks:
+        return "robust2 begins each step in Python: only a runner that calls the binding's hook runs it"
     if kind == "robust2" and not inner.estimate:
         return "robust2 without its estimator reads the measurement at every stage"
     n, nu = _size(inner)
@@ -192,10 +197,12 @@ def refusal(controller, *, perturbation=None, control_steps=None, steps: int | N
     return None
 
 
-def supports(controller, *, perturbation=None, control_steps=None, steps: int | None = None) -> bool:
+def supports(controller, *, perturbation=None, control_steps=None, steps: int | None = None,
+             hooks: bool = False) -> bool:
     """Whether ``controller`` (with ``perturbation`` and a zero-order hold over ``control_steps`` physics steps)
     has a compiled callback: :func:`refusal` finds no reason against it."""
-    return refusal(controller, perturbation=perturbation, control_steps=control_steps, steps=steps) is None
+    return refusal(controller, perturbation=perturbation, control_steps=control_steps, steps=steps,
+                   hooks=hooks) is None
 
 
 def _dispatcher(off: dict):
@@ -310,20 +317,23 @@ class CompiledBinding:
     controller's arm). ``perturbation``, ``control_steps``: as :class:`acrobot_mj.sim.runner.Binding` takes them.
     ``steps``: the physics steps the binding serves (default ``log_capacity``); a noisy
     :class:`~acrobot_mj.sim.disturb.Disturbed` draws their noise now, and a step past them sets a control
-    MuJoCo refuses and raises ParameterError when the binding is removed.
+    MuJoCo refuses and raises ParameterError when the binding is removed. ``hooks``: the caller calls
+    :attr:`hook` before each step (a kind that begins its steps in Python, robust2, needs it).
 
     Attributes:
       log: (capacity, :func:`arm_log_columns`) array filled by the callback, one row per step: t, q, qdot, tau,
         phase (for the Acrobot: t, q1, q2, q1dot, q2dot, tau, phase).
       controller: the controller that runs (a HybridController's PlannedController); its switch is kept in sync.
+      hook: None, or ``hook(step)`` to call before physics step ``step`` (counted from 0).
     """
 
     def __init__(self, model, data, controller, *, log_capacity: int, qpos=None, dof=None, actuators=None,
-                 perturbation=None, control_steps: int | None = None, steps: int | None = None):
+                 perturbation=None, control_steps: int | None = None, steps: int | None = None,
+                 hooks: bool = False):
         import mujoco
 
         steps = max(1, log_capacity) if steps is None else int(steps)
-        why = refusal(controller, perturbation=perturbation, control_steps=control_steps, steps=steps)
+        why = refusal(controller, perturbation=perturbation, control_steps=control_steps, steps=steps, hooks=hooks)
         if why is not None:
             what = controller.name if isinstance(controller, UserController) else type(controller).__name__
             raise ParameterError(f"no compiled callback for {what}: {why} (use compiled=False)")
@@ -371,7 +381,6 @@ class CompiledBinding:
         c[_S["cap"]] = self.log.shape[0]
         self.ctx = c
         self.slot = None
-        #: called as ``hook(step)`` before each physics step (counted from 0) by a kind that begins steps in Python
         self.hook = self._robust2_step if _KIND_OF[type(inner)] == "robust2" else None
         if self.hook is not None:
             if "start" not in _compiled:

@@ -409,7 +409,7 @@ def simulate(
     controller.reset()
     if compiled is None:
         compiled = not check_mass_matrix and supports(controller, perturbation=perturbation,
-                                                      control_steps=control_steps, steps=steps)
+                                                      control_steps=control_steps, steps=steps, hooks=True)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -582,7 +582,8 @@ def _run_compiled(model, data, h, controller, n, timestep, bar, perturbation=Non
     """The runner with the compiled callback (:func:`step_compiled`)."""
     k, nu = len(h.qpos), len(h.actuators)
     binding = CompiledBinding(model, data, controller, qpos=h.qpos, dof=h.dof, actuators=h.actuators,
-                              log_capacity=n, perturbation=perturbation, control_steps=control_steps, steps=n)
+                              log_capacity=n, perturbation=perturbation, control_steps=control_steps, steps=n,
+                              hooks=True)
     with bound(binding) as b:
         step_compiled(model, data, h, b, n, timestep, bar)
         calls = b.calls

@@ -35,7 +35,7 @@ from typing import Callable, Iterable
 from acrobot_mj.errors import AcrobotError, ParameterError
 from acrobot_mj._deferred import signals_deferred
 
-__all__ = ["CONNECT_TIMEOUT", "WORKER_TIMEOUT", "RETRIES", "IN_FLIGHT", "TaskError", "Engine", "map_prefix", "run_tasks",
+__all__ = ["CONNECT_TIMEOUT", "WORKER_TIMEOUT", "RETRIES", "IN_FLIGHT", "CHUNKS_PER_THREAD", "TaskError", "Engine", "map_prefix", "run_tasks",
            "cores", "is_ctrl_c"]
 
 #: seconds to reach a scheduler before giving up [s]
@@ -46,6 +46,8 @@ WORKER_TIMEOUT = 30.0
 RETRIES = 1
 #: pending futures per worker thread
 IN_FLIGHT = 4
+#: with automatic chunks (``chunk=None``), about this many chunks per worker thread
+CHUNKS_PER_THREAD = 64
 
 
 class TaskError(AcrobotError, RuntimeError):
@@ -138,7 +140,8 @@ class Engine:
         return self._client
 
     def map(self, fn: Callable, tasks: Iterable, *, progress: bool = False, desc: str = "tasks",
-            unit: str = "task", weights=None, what: str = "task", on_result: Callable | None = None) -> list:
+            unit: str = "task", weights=None, what: str = "task", on_result: Callable | None = None,
+            chunk: int | None = 1) -> list:
         """``[fn(task) for task in tasks]`` in task order (see the module docstring).
 
         Args:
@@ -148,6 +151,9 @@ class Engine:
             finishes.
           what: the word for a task in a :class:`TaskError` (e.g. "run").
           on_result: called as ``on_result(index, result)`` in this process when a task finishes.
+          chunk: on workers, this many consecutive tasks run as one (a worker runs them in turn and returns their
+            results together: a cluster's per-task cost paid once per chunk); None: about
+            :data:`CHUNKS_PER_THREAD` chunks per worker thread. In this process tasks run one by one either way.
 
         Raises:
           TaskError: a task raised (the first to be seen); the pending tasks are cancelled.
@@ -184,7 +190,7 @@ class Engine:
                         raise TaskError(i, n, exc, dict(finished), what) from exc
                     done(i, r)
             elif n:
-                self._map_dask(fn, tasks, done, finished, what)
+                self._map_dask(fn, tasks, done, finished, what, chunk)
         except KeyboardInterrupt as exc:
             exc.partial, exc.total = dict(finished), n
             raise
@@ -193,39 +199,64 @@ class Engine:
                 bar.close()
         return results
 
-    def _map_dask(self, fn, tasks, done, finished, what) -> None:
+    def _map_dask(self, fn, tasks, done, finished, what, chunk) -> None:
         from distributed import as_completed
 
         client = self._start(len(tasks))
         n = len(tasks)
-        limit = IN_FLIGHT * max(1, sum(client.nthreads().values()))
+        threads = max(1, sum(client.nthreads().values()))
+        limit = IN_FLIGHT * threads
+        size = max(1, n // (CHUNKS_PER_THREAD * threads)) if chunk is None else int(chunk)
+        if size < 1:
+            raise ParameterError(f"chunk must be an integer >= 1 or None, got {chunk!r}")
         pending: dict = {}
         ahead = as_completed()
-        following = iter(range(n))
+        following = iter(range(0, n, size))
 
         def submit_next() -> None:
             i = next(following, None)
             if i is not None:
-                f = client.submit(fn, tasks[i], pure=False, retries=RETRIES)
+                if size == 1:
+                    f = client.submit(fn, tasks[i], pure=False, retries=RETRIES)
+                else:
+                    f = client.submit(_run_chunk, fn, tasks[i:i + size], pure=False, retries=RETRIES)
                 pending[f] = i
                 ahead.add(f)
 
         try:
-            for _ in range(min(limit, n)):
+            for _ in range(min(limit, -(-n // size))):
                 submit_next()
             for f in ahead:
                 i = pending.pop(f)
                 try:
                     r = f.result()
                 except Exception as exc:
-                    raise TaskError(i, n, _cause(exc), dict(finished), what) from exc
+                    raise TaskError(i + getattr(exc, "chunk_index", 0), n, _cause(exc), dict(finished),
+                                    what) from exc
                 f.release()
-                done(i, r)
+                if size == 1:
+                    done(i, r)
+                else:
+                    for j, x in enumerate(r):
+                        done(i + j, x)
                 submit_next()
         except BaseException:
             if pending:
                 client.cancel(list(pending))
             raise
+
+
+def _run_chunk(fn: Callable, tasks: list) -> list:
+    """``[fn(task) for task in tasks]`` on a worker; an exception is raised with ``chunk_index``, the index of
+    its task in ``tasks``."""
+    out = []
+    for j, task in enumerate(tasks):
+        try:
+            out.append(fn(task))
+        except Exception as exc:
+            exc.chunk_index = j
+            raise
+    return out
 
 
 def _loop_deaf_to_ctrl_c():

@@ -164,7 +164,7 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
     flat = [(name, case) for name in factories for c in categories for case in per_cat[c]]
     tasks = [(factories[name], case, duration, timestep, s) for name, case in flat]
     results = run_tasks(_work, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="robustness",
-                        unit="run", what="run")
+                        unit="run", what="run", chunk=None)
     out = {}
     settings = {"n_levels": n_levels, "reps": reps, "profiles": profiles, "seed": seed, "duration_s": duration,
                 "timestep_s": timestep, "torque_scale": s.torque_scale, "damping_scale": s.damping_scale,
