@@ -17,7 +17,7 @@ import numpy as np
 #: the cached kernels that the package calls from Python, {module: names} for each part (its process compiles or
 #: loads them); a kernel in no part compiles where a test needs it
 PARTS = (
-    {"acrobot_mj.sim._callback": ("serve_c",),
+    {"acrobot_mj.sim._callback": ("serve_c", "step_start"),
      "acrobot_mj.studies.search.evaluator": ("_batch",),
      "acrobot_mj.arm.dynamics": ("_rollout_batch",)},
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
@@ -31,12 +31,15 @@ PARTS = (
 )
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
-CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch"),
+CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch", "_robust2", "_measure",
+                                        "_state"),
            "acrobot_mj.studies.search.evaluator": ("_run_one",)}
 
 
 def _callback_searches_and_rollout() -> None:
-    import acrobot_mj.sim._callback  # noqa: F401  (serve_c is compiled when the module is imported)
+    from acrobot_mj.sim._callback import step_start  # serve_c is compiled when the module is imported
+
+    step_start(0)  # robust2's step start (address 0: no context, a no-op)
     from acrobot_mj.arm import ARMS, dynamics
     from acrobot_mj.studies import search
 

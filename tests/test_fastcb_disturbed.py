@@ -7,6 +7,7 @@ import pytest
 
 from acrobot_mj import ParameterError
 from acrobot_mj.arm.model import Handles, load
+from acrobot_mj.controllers.adaptive import RobustController
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.tvlqr import TVLQRController
@@ -22,7 +23,8 @@ DURATION = 3.0
 @pytest.fixture(scope="module")
 def controllers():
     """One of each compiled kind (simulate resets them), TVLQR with a torque limit that binds."""
-    return {"paper": HybridController(), "spong": SpongController(), "robust": TVLQRController(torque_limit=150.0)}
+    return {"paper": HybridController(), "spong": SpongController(), "robust": TVLQRController(torque_limit=150.0),
+            "robust2": RobustController(torque_limit=200.0)}
 
 
 DISTURBANCES = {
@@ -61,22 +63,22 @@ def pulses(kind):
 
 @pytest.mark.parametrize("protocol", ["acrobot-mj", "double_pendulum"])
 @pytest.mark.parametrize("disturbance", list(DISTURBANCES))
-@pytest.mark.parametrize("name", ["paper", "spong", "robust"])
+@pytest.mark.parametrize("name", ["paper", "spong", "robust", "robust2"])
 def test_disturbed_compiled_run_equals_the_python_run(controllers, name, disturbance, protocol):
     period = DT if protocol == "double_pendulum" else None  # their step: once per step, held over its stages
     kw = DISTURBANCES[disturbance]
     make = lambda: Disturbed(controllers[name], seed=np.random.SeedSequence(7), protocol=protocol, **kw)  # noqa: E731
-    assert supports(make(), control_steps=None if period is None else 1, steps=1)
+    assert supports(make(), control_steps=None if period is None else 1, steps=1, hooks=True)
     r = assert_same_run(make, control_period=period)
     if kw.get("torque_limit"):
         assert np.max(np.abs(r.log.tau)) <= kw["torque_limit"]
 
 
 @pytest.mark.parametrize("perturbation", ["gauss", "array", "both"])
-@pytest.mark.parametrize("name", ["paper", "spong", "robust"])
+@pytest.mark.parametrize("name", ["paper", "spong", "robust", "robust2"])
 def test_perturbed_compiled_run_equals_the_python_run(controllers, name, perturbation):
     p = (pulses("gauss"), pulses("array")) if perturbation == "both" else pulses(perturbation)
-    assert supports(controllers[name], perturbation=p)
+    assert supports(controllers[name], perturbation=p, hooks=True)
     assert_same_run(lambda: controllers[name], perturbation=p)
     # and under their step, disturbed
     assert_same_run(lambda: Disturbed(controllers[name], seed=3, protocol="double_pendulum", velocity_noise=0.05,
@@ -84,7 +86,7 @@ def test_perturbed_compiled_run_equals_the_python_run(controllers, name, perturb
 
 
 @pytest.mark.parametrize("steps", [1, 3, 10])
-@pytest.mark.parametrize("name", ["paper", "spong", "robust"])
+@pytest.mark.parametrize("name", ["paper", "spong", "robust", "robust2"])
 def test_control_period_compiled_run_equals_the_python_run(controllers, name, steps):
     r = assert_same_run(lambda: controllers[name], control_period=steps * DT)
     held = r.log.tau[:-1].reshape(-1, steps)  # the torque is held over each period
@@ -136,7 +138,7 @@ def test_robustness_cases_score_the_same_on_both_paths(category, monkeypatch):
     from acrobot_mj.studies.spec import build
 
     sample = cases(category, n_levels=3, reps=1, profiles=2)[-2:]
-    for spec in ("paper", "spong", "robust"):
+    for spec in ("paper", "spong", "robust", "robust2"):
         c = build(spec)
         fast = [run_case(c, case, duration=4.0) for case in sample]
         monkeypatch.setattr(runner, "supports", lambda *a, **k: False)
@@ -159,6 +161,31 @@ class Lagging:
     def __call__(self, t, z):
         self.calls += 1
         return -20.0 * z[1] - 2.0 * z[3], 0
+
+
+def test_robust2_runs_compiled_only_where_its_python_step_start_is_called(controllers):
+    """simulate runs robust2 compiled, its step start in Python once per step and no other Python call; a binding
+    for a caller that does not call the hook (the live viewer, ``installed``), and robust2 without its
+    estimator, keep the Python path."""
+    c = controllers["robust2"]
+    assert supports(c, hooks=True) and not supports(c)
+    assert "hook" in refusal(Disturbed(c, delay_steps=2))
+    assert "estimator" in refusal(RobustController(estimate=False), hooks=True)
+    calls, starts = [], []
+    call, start = RobustController.__call__, RobustController.start_step
+    try:
+        RobustController.__call__ = lambda self, t, z: calls.append(t) or call(self, t, z)
+        RobustController.start_step = lambda self, t, z, control=True: starts.append(t) or start(self, t, z, control)
+        r = simulate(c, duration=0.5, timestep=DT)
+    finally:
+        RobustController.__call__, RobustController.start_step = call, start
+    assert len(starts) == 250 and len(calls) == 250 + 1  # each step's first call, then the final row
+    assert r.callback_calls == 4 * 250
+    m = load()
+    d = mujoco.MjData(m)
+    with pytest.raises(ParameterError, match="hook"):
+        with installed(m, d, c, compiled=True, log_capacity=3):
+            pass
 
 
 def test_a_users_controller_under_disturbed_runs_on_the_python_path():
