@@ -558,8 +558,7 @@ def _step_hooked(model, data, h, b, n: int, timestep: float, bar=None) -> None:
 
 
 def _check_compiled(data, h, b, done: int, n: int, timestep: float) -> None:
-    """Raise the :class:`~acrobot_mj.errors.DivergenceError` of a compiled run after ``done`` of ``n`` steps, if it
-    diverged, naming the first bad logged step and the state before it."""
+    """Raise the DivergenceError of a compiled run diverged after ``done`` of ``n`` steps (first bad step, state)."""
     reason = divergence_reason(data, done * timestep, h)
     if reason is None and b.calls != b.stages * done:
         reason = f"the callback ran {b.calls} times in {done} steps (expected {b.stages * done})"
