@@ -20,11 +20,11 @@ import numpy as np
 #: controllers' kernels, which are among its callees (docs/research/log.md, 2026-12-21)
 PARTS = (
     {"acrobot_mj.arm.dynamics": ("_rollout_batch",)},
-    {"acrobot_mj.sim._callback": ("serve_c",),
+    {"acrobot_mj.sim._callback": ("serve_c", "step_start"),
      "acrobot_mj.studies.search.evaluator": ("_batch",),
-     "acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "_control", "riccati_sweep"),
+     "acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "swing_up_kernel", "_control", "riccati_sweep"),
      "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate"),
-     "acrobot_mj.controllers.adaptive": ("_balancing_torque",),
+     "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel", "_wrapped_cost"),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
      "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
@@ -34,7 +34,8 @@ PARTS = (
 )
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
-CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch"),
+CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch", "_robust2", "_measure",
+                                        "_state"),
            "acrobot_mj.studies.search.evaluator": ("_run_one",)}
 
 
@@ -48,7 +49,10 @@ def _rollout() -> None:
 def _callback_searches_and_controllers() -> None:
     """serve_c, then what shares its callees (the baseline and robust controllers' kernels): one process compiles
     each of those once."""
-    import acrobot_mj.sim._callback  # noqa: F401  (serve_c is compiled when the module is imported)
+    from acrobot_mj.sim._callback import step_start  # serve_c is compiled when the module is imported
+    from acrobot_mj.sim.runner import simulate
+
+    step_start(0)  # robust2's step start (address 0: no context, a no-op)
     from acrobot_mj.arm import ARMS, paper_model
     from acrobot_mj.studies import search
     from acrobot_mj.studies.spec import build
@@ -67,6 +71,7 @@ def _callback_searches_and_controllers() -> None:
         t = i * 1e-3
         robust2.begin_step(t, z.copy())
         robust2(t, z)
+    simulate(build("robust2"), duration=0.05)  # robust2's compiled kind
     robust2.balancing_torque(z)
     estimator = robust2.estimator
     estimator.reset()

@@ -23,11 +23,11 @@ from acrobot_mj.controllers.paper import (PAPER_POLES, SwitchEvent, damped_pfl_t
                                           pole_placement_torque, validate_poles, wrap_angle)
 from acrobot_mj.controllers.tvlqr import TVLQRController, diag_weights, positive_value, pfl_linearize
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.controllers.energy import SpongController
+from acrobot_mj.controllers.energy import SpongController, cost_to_go_kernel
 from acrobot_mj.controllers.estimator import StateEstimator, float_tuple
 from acrobot_mj.controllers.identifier import ModelIdentifier
 
-__all__ = ["RobustController", "critical_shoulder_damping", "ROBUST_BALANCERS"]
+__all__ = ["RobustController", "critical_shoulder_damping", "ROBUST_BALANCERS", "robust_balancing_kernel"]
 
 #: balancers of :class:`RobustController`: pole placement on the feedback-linearized arm, or the torque LQR
 ROBUST_BALANCERS = ("pfl", "lqr")
@@ -54,15 +54,21 @@ def critical_shoulder_damping(params: AcrobotParams = PAPER) -> tuple[float, flo
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _balancing_torque(q1, q2, qd1, qd2, K0, K1, K2, K3, pfl, k, b1, b2):
-    """:meth:`RobustController.balancing_torque` compiled (the same operations)."""
+def robust_balancing_kernel(q1, q2, qd1, qd2, K0, K1, K2, K3, pfl, k, b1, b2):
+    """:meth:`RobustController.balancing_torque` compiled (the same operations; also the compiled callback's)."""
     u = pole_placement_torque(q1, q2, qd1, qd2, K0, K1, K2, K3)
     if not pfl:
         return u
     return damped_pfl_torque(q1, q2, qd1, qd2, u, k, b1, b2)
 
 
-#: :func:`_balancing_torque`'s machine code, called without numba's type dispatch (filled by the first controller)
+@numba.njit(cache=True, error_model="numpy")
+def _wrapped_cost(q1, q2, qd1, qd2, S):
+    """:meth:`RobustController.cost_to_go` compiled: ``x' S x`` of the state with its angles wrapped."""
+    return cost_to_go_kernel(wrap_angle(q1), wrap_angle(q2), qd1, qd2, S)
+
+
+#: :func:`robust_balancing_kernel`'s machine code, called without numba's type dispatch (filled by the first controller)
 _COMPILED: dict = {}
 
 
@@ -170,8 +176,9 @@ class RobustController:
         self.identifier = ModelIdentifier(self.params)
         self._k = paper_model.coefficients(self.params)
         if not _COMPILED:
-            _COMPILED["balance"] = entry_point(_balancing_torque, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True,
+            _COMPILED["balance"] = entry_point(robust_balancing_kernel, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True,
                                                self._k, 0.0, 0.0)
+            _COMPILED["cost"] = entry_point(_wrapped_cost, 0.0, 0.0, 0.0, 0.0, np.eye(4))
         self.t_f = self.plan.t_f
         self.reset()
 
@@ -207,6 +214,10 @@ class RobustController:
         """The balancing LQR's cost-to-go ``x' S x`` of the wrapped state [-]."""
         return self.recovery.cost_to_go(z)
 
+    def _cost(self, z) -> float:
+        """:meth:`cost_to_go` of a 4-tuple of floats, compiled (the same number)."""
+        return _COMPILED["cost"](z[0], z[1], z[2], z[3], self.S)
+
     def balancing_torque(self, z) -> float:
         """The balancer's torque [N m] at state z: "pfl" ``tau = (v - g2) / h2`` with ``v = -K (z - z*)``, "lqr"
         ``tau = -K (z - z*)``; z* the nearest upright equilibrium, K = :attr:`K_balance`."""
@@ -219,6 +230,18 @@ class RobustController:
         self._hooked = True
         self._start_step(t, z)
 
+    def start_step(self, t: float, z, control: bool = True) -> tuple | None:
+        """:meth:`begin_step` and then, with ``control``, the step's first call, for a runner that computes the
+        step's later stages itself (the compiled callback's robust2 kind; needs ``estimate``): returns the numbers
+        they are computed from, in the order of :data:`acrobot_mj.sim._callback.ROBUST2_STEP` -- the step's start
+        time t0 [s], the estimate z0 there and its nominal rate dz, the torque [N m] and the mode, the balancer's
+        gain, coefficients and damping [N m s/rad] -- or None without ``control``."""
+        self.begin_step(t, z)
+        if not control:
+            return None
+        tau, mode = self(t, z)
+        return (self._t0, *self._z0, *self._dz, tau, mode, *self._Kb, *self._k_bal, *self._damping)
+
     def _start_step(self, t: float, z) -> None:
         h = self.timestep if self._t0 is None else max(t - self._t0, 1e-12)
         if self._tau0 is not None:
@@ -229,12 +252,12 @@ class RobustController:
         self._observe(z, h)
         if self.mode == 0 and t >= self.t_f:
             self.plan.switch = SwitchEvent(float(t), ze)
-            self.mode = 1 if self.leave is None or self.cost_to_go(ze) <= self.leave else 2
+            self.mode = 1 if self.leave is None or self._cost(ze) <= self.leave else 2
             if self.mode == 1:
                 self._retune()
-        elif self.mode == 1 and self.leave is not None and self.cost_to_go(ze) > self.leave:
+        elif self.mode == 1 and self.leave is not None and self._cost(ze) > self.leave:
             self.mode, self.recoveries = 2, self.recoveries + 1
-        elif self.mode == 2 and self.cost_to_go(ze) < self.enter:
+        elif self.mode == 2 and self._cost(ze) < self.enter:
             self.mode = 1
             self._retune()
         elif self.mode == 1 and self.retune_every is not None and self.identification is None:

@@ -44,7 +44,7 @@ from acrobot_mj.controllers.paper_reference import reference_swingup
 from acrobot_mj.controllers.trajectory import PAPER_26, Trajectory
 from acrobot_mj.errors import ParameterError
 
-__all__ = ["TVLQRController", "pfl_linearize", "BALANCERS", "tvlqr_kernel", "riccati_sweep"]
+__all__ = ["TVLQRController", "pfl_linearize", "BALANCERS", "tvlqr_kernel", "swing_up_kernel", "riccati_sweep"]
 
 BALANCERS = ("lqr", "poles")
 #: RK4 steps of the Riccati sweep per grid interval (:func:`riccati_sweep`): 4 gives the gains to 7e-10 relative of a
@@ -108,6 +108,10 @@ def _swing_up_torque(t, q1, q2, qd1, qd2, plan_z, plan_v, gains, t_f, dt, n, k):
     e1, e2 = wrap_angle(q1 - zs[0]), wrap_angle(q2 - zs[1])
     v = vs - (K[0] * e1 + K[1] * e2 + K[2] * (qd1 - zs[2]) + K[3] * (qd2 - zs[3]))
     return pfl_torque(q1, q2, qd1, qd2, v, k)
+
+
+#: :meth:`TVLQRController.swing_up_torque` compiled (:func:`_swing_up_torque`), for other kernels to call
+swing_up_kernel = _swing_up_torque
 
 
 @jitable

@@ -224,7 +224,7 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
         firsts += [(spec, INITIAL_STATE, False) for spec in specs]
     tasks = [(spec, z0, duration, h, sample, keep and h == sample, control_period) for spec, z0, keep in firsts
              for h in steps]
-    compiled = {spec: control_period is None and supports(c) for spec, (_, c) in zip(specs, made)}
+    compiled = {spec: control_period is None and supports(c, hooks=True) for spec, (_, c) in zip(specs, made)}
     out = _run_tasks(tasks, jobs, progress, scheduler, compiled)
     per = len(steps)
 
