@@ -6,8 +6,8 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
 * **The trajectory** (nodes ``t_0 < ... < t_N`` [s], states ``z_k``, torques ``u_k``): between nodes the torque
   is linear and the state a cubic Hermite interpolant with the model's derivative ``f(z_k, u_k)``
   (:func:`~acrobot_mj.arm.dynamics.state_derivative`) as its slope at the nodes, the interpolant of Hermite-Simpson
-  collocation (a collocation plan is reproduced between its nodes; a sampled simulation to third order in the
-  node spacing). Before ``t_0`` the first node is held.
+  collocation (a collocation plan is reproduced between its nodes; a sampled smooth run to O(h^4), h the node
+  spacing). Before ``t_0`` the first node is held.
 * **Tracking**, ``t < t_N``: ``tau = u*(t) - K(t) (z - z*(t))``. The angle errors are not wrapped: the plan's
   angles are absolute, and a swing-up may lag its plan by more than half a turn, where a wrapped error would
   push the wrong way.
@@ -15,21 +15,26 @@ Conventions (:mod:`acrobot_mj.arm.dynamics`): ``z = (q, qdot)`` of length 2n [ra
   ``-dS/dt = A' S + S A - S B R^-1 B' S + Q`` integrated backwards from ``S(t_N) = S_f`` by RK4, stored on a
   uniform grid of step <= ``grid_step`` (a step split where the equation is too stiff for it); ``(A, B)`` is the
   exact linearization (:func:`~acrobot_mj.arm.dynamics.linearize`) at each node ``(z_k, u_k)``, linear in t
-  between nodes; ``S_f`` is
-  the cost-to-go of the final LQR (python-control ``lqr``, ``Q_final``, ``R``, on the upright linearization). At
-  a call the gain is interpolated linearly on the grid (no python-control, no allocation).
+  between nodes; ``S_f`` is the cost-to-go of the final LQR (python-control ``lqr``, ``Q_final``, ``R``, on the
+  upright linearization). At a call the gain is interpolated linearly on the grid (a numba kernel: no
+  python-control, no allocation but the returned torques).
 * **Balancing**, from the first call with ``t >= t_N`` on (latched, :attr:`TrajectoryTVLQR.switch`):
   ``tau = -K_f (z - z_eq)``, the final LQR's gain, z_eq the nearest upright equilibrium (every angle wrapped to
   [-pi, pi)).
 * ``torque_limit`` saturates both laws, motor by motor.
 
-The defaults, for every arm: ``Q = diag(10 per angle [1/rad^2], 1 per rate [s^2/rad^2])``, ``R = 0.01 I``
-[1/(N m)^2] and ``Q_final = Q``. On the swing-ups of the paper's method (the paper's arm, the Pendubot, both
-three-link arms, sampled every 10 ms) they track through a 10 % heavier link 1, a start 0.05 rad off and a
-torque held over 5 ms; R = I fails the heavier link on the paper's arm, Q x 100 with R = 0.001 I the 2 ms hold
-(measured in ``docs/research/log.md``). The trajectory must end within ``end_tol``
-(default the switching box (13), :func:`~acrobot_mj.controllers.planned.default_alpha`) of an upright equilibrium
-at rest, the region where the paper hands over to its linear stabilizer.
+The defaults: ``Q = diag(10 per angle [1/rad^2], 1 per rate [s^2/rad^2])``, R from the arm's effective motor
+inertias (:func:`default_torque_weight`, 0.0145 [1/(N m)^2] for the paper's arm) and ``Q_final = Q``. On the
+swing-ups of the paper's method (the paper's arm, the Pendubot, both three-link arms, sampled every 10 ms) they
+track through a 20 % heavier link 1, a start 0.05 rad off and a torque held over 5 ms; R = I fails a 10 %
+heavier link 1 on the paper's arm, and one R = 0.01 I for every arm makes the double_pendulum arm's fastest pole
+1000 rad/s, which a 2 ms hold (its benchmark's 500 Hz) destabilizes (measured in ``docs/research/log.md``).
+The slowest pole of the final LQR is near -2.2 rad/s on the built-in arms (-3.4 on the double_pendulum arm),
+nearly whatever the weights: from the edge of the box (13) balancing takes about 3 s to settle within 1e-3.
+
+The trajectory must end within ``end_tol`` (default the switching box (13),
+:func:`~acrobot_mj.controllers.planned.default_alpha`) of an upright equilibrium at rest, the region where the
+paper hands over to its linear stabilizer.
 """
 
 from __future__ import annotations
@@ -48,15 +53,26 @@ from acrobot_mj.controllers.planned import balancing_torque_kernel, default_alph
 from acrobot_mj.controllers.tvlqr import grid_point
 from acrobot_mj.errors import ParameterError, positive_number
 
-__all__ = ["TrajectoryTVLQR", "DEFAULT_R", "default_weights", "node_interval", "hermite_state_kernel"]
+__all__ = ["TrajectoryTVLQR", "BANDWIDTH", "default_weights", "default_torque_weight", "node_interval", "node_value",
+           "hermite_state_kernel"]
 
 
-DEFAULT_R = 0.01  #: the default torque weight, R = DEFAULT_R I [1/(N m)^2]
+#: the rate-loop bandwidth [rad/s] that the default torque weight :func:`default_torque_weight` aims at
+BANDWIDTH = 50.0
 
 
 def default_weights(n: int) -> np.ndarray:
     """The default state weight Q (2n, 2n): 10 on every angle [1/rad^2], 1 on every rate [s^2/rad^2]."""
     return np.diag([10.0] * n + [1.0] * n)
+
+
+def default_torque_weight(arm: Arm) -> np.ndarray:
+    """The default torque weight R (nu, nu) [1/(N m)^2]: ``diag(1 / (BANDWIDTH J_a)^2)``, J_a = 1 / (N^-1)_aa the
+    effective inertia [kg m^2] of active joint a at the upright: with the rate weight 1 of :func:`default_weights`
+    the rate loop of every motor, ``sqrt(1 / R_aa) / J_a``, is about as fast on any arm (the final LQR's fastest
+    pole is 56 to 161 rad/s on the built-in arms)."""
+    N_inv = np.linalg.inv(dynamics.mass_matrix(arm, np.zeros(arm.n)))
+    return np.diag([1.0 / (BANDWIDTH / N_inv[a, a]) ** 2 for a in arm.active])
 
 
 @jitable
@@ -157,10 +173,52 @@ def _weight(name: str, value, size: int, *, definite: bool) -> np.ndarray:
     return (a + a.T) / 2
 
 
+@jitable
+def node_value(times, X, t):
+    """``X`` (N+1, ...) at time t [s], linear between the nodes ``times`` (the first or last node outside)."""
+    i, s = node_interval(times, t)
+    return X[i] + s * (X[i + 1] - X[i])
+
+
+@jitable
 def _riccati_rate(S, A, B, Q, R_inv):
     """dS/dt of the Riccati differential equation: ``-(A' S + S A - S B R^-1 B' S + Q)``."""
     SB = S @ B
     return -(A.T @ S + S @ A - SB @ R_inv @ SB.T + Q)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _riccati_grid(times, A, B, Q, R_inv, tg, S_f, out, gains):
+    """S on the grid ``tg`` into out (M+1, 2n, 2n) and ``K = R^-1 B' S`` into gains (M+1, nu, 2n): RK4 backwards
+    from ``S(tg[M]) = S_f``, (A, B) linear between the nodes, each grid step split into substeps h with
+    ``|h| 2 max|eig(A - B K)| <= 1`` (the fastest rate of the equation's linearization in S). Returns the grid
+    index where S stopped being finite, or -1."""
+    m = tg.shape[0] - 1
+    out[m] = S_f
+    gains[m] = R_inv @ (node_value(times, B, tg[m]).T @ S_f)
+    s = S_f.copy()
+    for k in range(m, 0, -1):
+        Ak, Bk = node_value(times, A, tg[k]), node_value(times, B, tg[k])
+        Acl = Ak - Bk @ (R_inv @ (Bk.T @ s))
+        rate = 2.0 * np.max(np.abs(np.linalg.eigvals(Acl.astype(np.complex128))))
+        sub = max(1, int(math.ceil((tg[k] - tg[k - 1]) * rate)))
+        h = (tg[k - 1] - tg[k]) / sub
+        for j in range(sub):
+            t = tg[k] + j * h
+            A0, B0 = node_value(times, A, t), node_value(times, B, t)
+            A1, B1 = node_value(times, A, t + h / 2), node_value(times, B, t + h / 2)
+            A2, B2 = node_value(times, A, t + h), node_value(times, B, t + h)
+            k1 = _riccati_rate(s, A0, B0, Q, R_inv)
+            k2 = _riccati_rate(s + h / 2 * k1, A1, B1, Q, R_inv)
+            k3 = _riccati_rate(s + h / 2 * k2, A1, B1, Q, R_inv)
+            k4 = _riccati_rate(s + h * k3, A2, B2, Q, R_inv)
+            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            s = (s + s.T) / 2
+        if not np.all(np.isfinite(s)):
+            return k - 1
+        out[k - 1] = s
+        gains[k - 1] = R_inv @ (node_value(times, B, tg[k - 1]).T @ s)
+    return -1
 
 
 @dataclass
@@ -176,7 +234,7 @@ class TrajectoryTVLQR:
       Q: tracking weight on the state error (2n, 2n), 2n diagonal entries or a number (default
         :func:`default_weights`); positive semidefinite.
       R: weight on the torque (nu, nu), nu diagonal entries or a number [1/(N m)^2] (default
-        :data:`DEFAULT_R` I); positive definite.
+        :func:`default_torque_weight`); positive definite.
       Q_final: the final LQR's state weight (default Q); positive semidefinite.
       torque_limit: largest |tau| [N m] of every motor (a number or nu numbers), or None for none (a simulated
         motor clamps at the arm's own ``torque_limit`` in any case).
@@ -240,14 +298,15 @@ class TrajectoryTVLQR:
                                  f" last state has {what} {err[k]:+.3g} {'rad' if k < n else 'rad/s'} from it"
                                  f" (tolerance {tol[k]:g})")
         Q = _weight("Q", default_weights(n) if self.Q is None else self.Q, 2 * n, definite=False)
-        R = _weight("R", DEFAULT_R * np.eye(nu) if self.R is None else self.R, nu, definite=True)
+        R = _weight("R", default_torque_weight(self.arm) if self.R is None else self.R, nu, definite=True)
         Qf = _weight("Q_final", Q if self.Q_final is None else self.Q_final, 2 * n, definite=False)
         self.Q, self.R, self.Q_final = Q, R, Qf
         self.grid_step = positive_number("grid_step", self.grid_step)
         self._limit = _torque_limit(self.torque_limit, nu)
         self.times, self.states, self.torques = t, z, u
         self.slopes = dynamics.state_derivative(self.arm, z, u)
-        self._lin = [dynamics.linearize(self.arm, zk, uk) for zk, uk in zip(z, u)]
+        lin = [dynamics.linearize(self.arm, zk, uk) for zk, uk in zip(z, u)]
+        self._A, self._B = np.array([a for a, _ in lin]), np.array([b for _, b in lin])
         A_up, B_up = dynamics.linearize(self.arm)
         try:
             K_f, S_f, _ = control.lqr(A_up, B_up, Qf, R)
@@ -255,54 +314,29 @@ class TrajectoryTVLQR:
             raise ParameterError(f"the final LQR has no solution at the upright of {self.arm.name!r}:"
                                  f" {' '.join(str(exc).split())}") from None
         self.K_final, self.S_final = np.ascontiguousarray(K_f, dtype=float), np.asarray(S_f, dtype=float)
-        self.grid_t, self.grid_S = self._riccati(S_f)
-        R_inv = np.linalg.inv(R)
-        B_grid = np.array([self.linearization(x)[1] for x in self.grid_t])
-        self.gains = np.ascontiguousarray(np.einsum("ab,kjb,kjl->kal", R_inv, B_grid, self.grid_S))
+        self.grid_t, self.grid_S, self.gains = self._riccati(S_f)
         self._dt, self._m = float(self.grid_t[1] - self.grid_t[0]), self.grid_t.size - 1
         self._zs, self._out = np.zeros(2 * n), np.zeros(nu)
 
     def _riccati(self, S_f):
-        """The grid ``(t (M+1,), S (M+1, 2n, 2n))`` of the Riccati solution: RK4 backwards from S_f, each grid step
-        split into substeps short enough for RK4 (substep times 2 max|eig(A - B K)|, the fastest rate of the
-        equation's linearization in S, at most 1)."""
+        """The grid ``(t (M+1,), S (M+1, 2n, 2n), K (M+1, nu, 2n))`` of the Riccati solution and the gain
+        (:func:`_riccati_grid`)."""
         t0, t_f = self.times[0], self.times[-1]
         m = max(1, int(math.ceil((t_f - t0) / self.grid_step - 1e-9)))
         tg = np.linspace(t0, t_f, m + 1)
-        R_inv = np.linalg.inv(self.R)
         S = np.empty((m + 1,) + S_f.shape)
-        S[m] = s = S_f
+        K = np.empty((m + 1, self._B.shape[2], S_f.shape[0]))
         with np.errstate(all="ignore"):  # a diverging solution is reported below, not as numpy warnings
-            for k in range(m, 0, -1):
-                A, B = self.linearization(tg[k])
-                rate = 2.0 * np.max(np.abs(np.linalg.eigvals(A - B @ R_inv @ B.T @ s)))
-                sub = max(1, int(math.ceil((tg[k] - tg[k - 1]) * rate)))
-                h = (tg[k - 1] - tg[k]) / sub
-                for j in range(sub):
-                    s = self._rk4_step(s, tg[k] + j * h, h, R_inv)
-                if not np.all(np.isfinite(s)):
-                    raise ParameterError(f"the Riccati equation diverges at t = {tg[k - 1]:.4g} s (its solution is"
-                                         " not finite); try a larger R or a smaller Q")
-                S[k - 1] = s
-        return tg, S
-
-    def _rk4_step(self, s, t, h, R_inv):
-        """One RK4 step of the Riccati equation from S(t) = s to S(t + h) (h < 0 backwards), symmetrized."""
-        A0, B0 = self.linearization(t)
-        A1, B1 = self.linearization(t + h / 2)
-        A2, B2 = self.linearization(t + h)
-        k1 = _riccati_rate(s, A0, B0, self.Q, R_inv)
-        k2 = _riccati_rate(s + h / 2 * k1, A1, B1, self.Q, R_inv)
-        k3 = _riccati_rate(s + h / 2 * k2, A1, B1, self.Q, R_inv)
-        k4 = _riccati_rate(s + h * k3, A2, B2, self.Q, R_inv)
-        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return (s + s.T) / 2
+            bad = _riccati_grid(self.times, self._A, self._B, self.Q, np.linalg.inv(self.R), tg,
+                                np.ascontiguousarray(S_f, dtype=float), S, K)
+        if bad >= 0:
+            raise ParameterError(f"the Riccati equation diverges at t = {tg[bad]:.4g} s (its solution is not"
+                                 " finite); try a larger R or a smaller Q")
+        return tg, S, K
 
     def linearization(self, t: float):
         """``(A (2n, 2n), B (2n, nu))`` at time t [s]: the nodes' linearizations, linear in t between nodes."""
-        i, s = node_interval(self.times, float(t))
-        (A0, B0), (A1, B1) = self._lin[i], self._lin[i + 1]
-        return A0 + s * (A1 - A0), B0 + s * (B1 - B0)
+        return node_value(self.times, self._A, float(t)), node_value(self.times, self._B, float(t))
 
     @property
     def t_f(self) -> float:
@@ -320,8 +354,8 @@ class TrajectoryTVLQR:
     def nominal(self, t: float):
         """The planned state z*(t) (2n,) [rad, rad/s] and torque u*(t) (nu,) [N m] (held outside [t_0, t_N])."""
         zs = np.zeros(2 * self.arm.n)
-        i, s = hermite_state_kernel(self.times, self.states, self.slopes, float(t), zs)
-        return zs, self.torques[i] + s * (self.torques[i + 1] - self.torques[i])
+        hermite_state_kernel(self.times, self.states, self.slopes, float(t), zs)
+        return zs, node_value(self.times, self.torques, float(t))
 
     def gain(self, t: float) -> np.ndarray:
         """K(t) (nu, 2n) [N m/rad, N m s/rad], interpolated on the Riccati grid (held outside [t_0, t_N])."""
