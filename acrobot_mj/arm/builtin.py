@@ -5,7 +5,8 @@
 * ``pendubot``: the paper's two links with the shoulder active and the elbow passive;
 * ``double-pendulum-c1``: the double_pendulum project's design C.1 acrobot as their benchmarks simulate it (6 N m
   elbow), converted by :mod:`acrobot_mj.arm.double_pendulum`;
-* ``three-link-passive-first``, ``three-link-passive-middle``, ``four-link-mixed``: the TOML files
+* ``three-link-passive-first``, ``three-link-passive-middle``, ``four-link-mixed``, ``three-link-passive-pair``
+  (joints P-P-A), ``four-link-passive-middle-pair`` (A-P-P-A): the TOML files
   ``models/<name>.toml`` (shipped as ``acrobot_mj.models``, beside each arm's MJCF), whose comments give the
   source of their numbers (uniform rods: com = L/2, J = m L^2 / 12).
 """
@@ -25,7 +26,8 @@ __all__ = ["ARMS", "DEFAULT", "arm_from", "builtin_toml_path"]
 
 DEFAULT = "paper"  #: the arm used wherever none is chosen
 
-_TOML_ARMS = ("three-link-passive-first", "three-link-passive-middle", "four-link-mixed")
+_TOML_ARMS = ("three-link-passive-first", "three-link-passive-middle", "four-link-mixed", "three-link-passive-pair",
+              "four-link-passive-middle-pair")
 
 
 def builtin_toml_path(name: str) -> Path:

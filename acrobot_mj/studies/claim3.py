@@ -34,6 +34,8 @@ from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.errors import DivergenceError, ParameterError
 from acrobot_mj.studies import search
 from acrobot_mj.studies.claim3_defaults import STUDIED
+from acrobot_mj.studies.claim3_planner import LEVELS, VARIANTS, plan_arm, planner_row, variant_outcomes
+from acrobot_mj.controllers.trajectory_plan import TrajectoryPlan
 from acrobot_mj.studies.search import SEARCH_BOUNDS, TURNS, whole_steps
 from acrobot_mj.studies.search.verification import random_plans
 from acrobot_mj import __version__
@@ -82,12 +84,26 @@ def _perturbed_arm(arm, rng, rel: float):
 
 
 def study_arm(name: str, *, samples: int = 1000, budget: int = 6000, max_torque: float = MAX_TORQUE,
-              perturbed: int = 24, mujoco_cap: int = 200, horizon: float = search.HORIZON, seed: int = 0,
-              progress: bool = False) -> dict:
-    """The figures of the module docstring for the built-in arm ``name``; reproducible with ``seed``."""
+              perturbed: int = 24, variants: int = VARIANTS, mujoco_cap: int = 200, horizon: float = search.HORIZON,
+              seed: int = 0, progress: bool = False) -> dict:
+    """The figures of the module docstring for the built-in arm ``name``; reproducible with ``seed`` (but for the
+    planner's wall times)."""
     if name not in ARMS:
         raise ParameterError(f"unknown arm {name!r}; built-in: {', '.join(ARMS)}")
     arm = ARMS[name]
+    out = _paper_method(arm, name, samples=samples, budget=budget, max_torque=max_torque, perturbed=perturbed,
+                        mujoco_cap=mujoco_cap, horizon=horizon, seed=seed, progress=progress)
+    out["arm_variants"] = None
+    if out["fastest"]:
+        c = PlannedController(arm, Plan.from_dict(out["fastest"]["plan"]))
+        out["arm_variants"] = variant_outcomes(c, arm, duration=horizon, count=variants, seed=seed)
+    plan, message = plan_arm(arm, max_torque)
+    out["planner"] = planner_row(arm, plan, count=variants, seed=seed, message=message)
+    return out
+
+
+def _paper_method(arm, name: str, *, samples: int, budget: int, max_torque: float, perturbed: int, mujoco_cap: int,
+                  horizon: float, seed: int, progress: bool) -> dict:
     rng = np.random.default_rng(seed)
     plans = random_plans(arm, samples, rng, SEARCH_BOUNDS, TURNS)
     ev, _ = search.evaluate_chunked(arm, plans, progress=progress, desc=f"{name}: random plans", horizon=horizon)
@@ -149,40 +165,81 @@ def table(report: dict) -> str:
         m1 = f"{a['model_1pct']['works']}/{a['model_1pct']['samples']}" if a["model_1pct"] else "-"
         rows.append(f"| `{a['arm']}` | {a['joints']} | {_pct(r['switched_fraction'])} / {_pct(r['works_fraction'])}"
                     f" | {fastest} | {p1} | {m1} |")
+    return "\n".join(rows) + "\n\n" + planner_table(report)
+
+
+def _shares(entry) -> str:
+    return " / ".join(f"{sum(v)}/{len(v)}" for v in entry.values()) if entry else "-"
+
+
+def planner_table(report: dict) -> str:
+    """The Markdown table of the planner beside the paper's method: each arm's planned swing-up in MuJoCo and the
+    arm variants (:data:`~acrobot_mj.studies.claim3_planner.LEVELS`) that both methods swing up and balance."""
+    levels = " / ".join(f"{100 * r:g} %" for r in LEVELS)
+    rows = [f"| arm | joints | planner: switch, settled, peak torques | planner: arm within {levels} |"
+            f" paper's fastest plan: arm within {levels} |", "|---|---|---|---|---|"]
+    for a in report["arms"]:
+        p = a["planner"]
+        if p.get("duration") is None:
+            planned = "no plan"
+        elif not p["balanced"]:
+            planned = f"plan of {p['duration']:.3f} s does not balance in MuJoCo"
+        else:
+            settled = f"{p['settle_time']:.2f} s" if p["settle_time"] is not None else "not settled"
+            planned = (f"{p['switch_time']:.3f} s, {settled}, " + ", ".join(f"{x:.0f}" for x in p["peak_torque"])
+                       + " N m")
+        rows.append(f"| `{a['arm']}` | {a['joints']} | {planned} | {_shares(p.get('arm_variants'))} |"
+                    f" {_shares(a['arm_variants'])} |")
     return "\n".join(rows) + "\n"
 
 
 def run(*, arms=STUDIED, samples: int = 1000, budget: int = 6000, max_torque: float = MAX_TORQUE,
-        perturbed: int = 24, seed: int = 0, progress: bool = False) -> dict:
+        perturbed: int = 24, variants: int = VARIANTS, seed: int = 0, progress: bool = False) -> dict:
     """:func:`study_arm` for every arm of ``arms``; the report the table and the verdict are made from."""
     import mujoco
 
     return {"acrobot_mj_version": __version__, "mujoco_version": mujoco.__version__, "samples": samples,
             "budget": budget, "max_torque": max_torque, "perturbed": perturbed, "seed": seed,
+            "variants": variants, "levels": list(LEVELS),
             "bounds": [list(b) for b in SEARCH_BOUNDS], "turns": list(TURNS),
             "arms": [study_arm(a, samples=samples, budget=budget, max_torque=max_torque, perturbed=perturbed,
-                               seed=seed, progress=progress) for a in arms]}
+                               variants=variants, seed=seed, progress=progress) for a in arms]}
 
 
 def write(report: dict, out_dir, *, video: bool = True) -> list:
-    """Write ``claim3.json``, ``claim3.md`` (the table), ``plans/<arm>.json`` (each fastest plan) and, with
-    ``video``, ``<arm>.mp4`` of each fastest swing-up into ``out_dir``, each atomically. Returns the paths
-    written."""
+    """Write ``claim3.json`` (the report, each planner's plan replaced by its file name), ``claim3.md`` (the
+    tables), ``plans/<arm>.json`` (each fastest plan of the paper's method), ``plans/<arm>-trajopt.json`` (each
+    planner's plan) and, with ``video``, ``<arm>.mp4`` of each arm's swing-up (the paper's method's fastest where
+    it has one, else the planner's) into ``out_dir``, each atomically. Returns the paths written."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [atomic_write(out / "claim3.json", lambda t: Path(t).write_text(json.dumps(report, indent=1) + "\n")),
-             atomic_write(out / "claim3.md", lambda t: Path(t).write_text(table(report)))]
+    plans, arms = {}, []
+    for a in report["arms"]:
+        p = a["planner"]
+        if p.get("plan") is not None and not isinstance(p["plan"], str):
+            plans[a["arm"]] = TrajectoryPlan.from_dict(p["plan"])
+            p = {**p, "plan": f"plans/{a['arm']}-trajopt.json"}
+        arms.append({**a, "planner": p})
+    stored = {**report, "arms": arms}
+    paths = [atomic_write(out / "claim3.json", lambda t: Path(t).write_text(json.dumps(stored, indent=1) + "\n")),
+             atomic_write(out / "claim3.md", lambda t: Path(t).write_text(table(stored)))]
     for a in report["arms"]:  # the fastest plans, as files `simulate --plan` and `render --plan` take
         if a["fastest"]:
             paths.append(Plan.from_dict(a["fastest"]["plan"]).save(out / "plans" / f"{a['arm']}.json"))
+    for name, plan in plans.items():  # `simulate --controller plan:FILE` takes them
+        paths.append(plan.save(out / "plans" / f"{name}-trajopt.json"))
     if video:
         for a in report["arms"]:
-            f = a["fastest"]
-            if not f:
+            arm, f = ARMS[a["arm"]], a["fastest"]
+            if f:
+                c = PlannedController(arm, Plan.from_dict(f["plan"]))
+                r = simulate(c, duration=whole_steps(math.ceil(f["switch_time"] + 2.0)))
+                title = f"{a['arm']}: the paper's method, switch at {f['switch_time']:.2f} s"
+            elif a["arm"] in plans:
+                plan = plans[a["arm"]]
+                r = simulate(plan.controller(), duration=whole_steps(math.ceil(plan.duration + 2.0)))
+                title = f"{a['arm']}: trajectory optimization and TVLQR, switch at {plan.duration:.2f} s"
+            else:
                 continue
-            arm = ARMS[a["arm"]]
-            c = PlannedController(arm, Plan.from_dict(f["plan"]))
-            r = simulate(c, duration=whole_steps(math.ceil(f["switch_time"] + 2.0)))
-            title = f"{a['arm']}: the paper's method, switch at {f['switch_time']:.2f} s"
             paths.append(render_video(r.log, out / f"{a['arm']}.mp4", arm=arm, title=title).path)
     return paths

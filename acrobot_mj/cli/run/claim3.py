@@ -16,7 +16,8 @@ def outputs(args) -> list:
 
 def run(args) -> int:
     report = claim3.run(arms=tuple(args.arms), samples=args.samples, budget=args.budget, max_torque=args.max_torque,
-                        perturbed=args.perturbed, seed=args.seed, progress=show_progress(args))
+                        perturbed=args.perturbed, variants=args.variants, seed=args.seed,
+                        progress=show_progress(args))
     paths = claim3.write(report, args.out_dir, video=not args.no_video)
     if args.json:
         print_json(report)
@@ -26,6 +27,10 @@ def run(args) -> int:
         print(f"{len(works)} of {len(report['arms'])} arms swing up and balance within {args.max_torque:g} N m per"
               " motor with a plan the search found and MuJoCo verified" + (f": {', '.join(works)}" if works else "")
               + "\n")
+        planned = [a["arm"] for a in report["arms"] if a["planner"].get("balanced")]
+        print(f"{len(planned)} of {len(report['arms'])} arms swing up and balance in MuJoCo with the planner's plan"
+              f" (within {args.max_torque:g} N m per motor) tracked by TVLQR"
+              + (f": {', '.join(planned)}" if planned else "") + "\n")
         print(claim3.table(report), end="")
         for p in paths:
             print(f"wrote {p}")
