@@ -83,10 +83,13 @@ def test_builtin_arms():
         assert dataclasses.replace(a, joint="passive") == dataclasses.replace(b, joint="passive")
     assert ARMS["three-link-passive-first"].joints == ("passive", "active", "active")
     assert ARMS["three-link-passive-middle"].joints == ("active", "passive", "active")
+    assert ARMS["three-link-passive-pair"].joints == ("passive", "passive", "active")
+    assert ARMS["four-link-passive-middle-pair"].joints == ("active", "passive", "passive", "active")
     four = ARMS["four-link-mixed"]
     assert four.n == 4 and set(four.joints) == {"passive", "active"}
     # the stated source of the multi-link numbers: uniform rods, com = L / 2, J = m L^2 / 12
-    for name in ("three-link-passive-first", "three-link-passive-middle", "four-link-mixed"):
+    for name in ("three-link-passive-first", "three-link-passive-middle", "four-link-mixed", "three-link-passive-pair",
+                 "four-link-passive-middle-pair"):
         for link in ARMS[name].links:
             assert link.com == link.length / 2
             assert link.inertia == pytest.approx(link.mass * link.length**2 / 12, rel=5e-4)
@@ -252,7 +255,8 @@ def test_constructor_validation_without_a_file():
 
 
 def test_shipped_toml_files_are_the_package_data():
-    for name in ("three-link-passive-first", "three-link-passive-middle", "four-link-mixed"):
+    for name in ("three-link-passive-first", "three-link-passive-middle", "four-link-mixed", "three-link-passive-pair",
+                 "four-link-passive-middle-pair"):
         path = builtin_toml_path(name)
         assert path == REPO / "models" / f"{name}.toml"
         assert load_toml(path) == ARMS[name]

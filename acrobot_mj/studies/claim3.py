@@ -1,7 +1,7 @@
 """The paper's claim (3), measured: its trajectory-planning swing-up on arms with more links and passive joints.
 
-For each arm studied (the paper's Acrobot as the reference row, the Pendubot, both built-in three-link arms and
-the four-link arm with two passive joints), the paper's method (:class:`~acrobot_mj.controllers.planned.PlannedController`:
+For each arm studied (the paper's Acrobot as the reference row, the Pendubot, the built-in three- and four-link
+arms, three of them with two passive joints), the paper's method (:class:`~acrobot_mj.controllers.planned.PlannedController`:
 one planned trajectory (9)-(11) per active joint, exact collocated tracking, pole placement (19), switch (13)):
 
 * ``random``: of ``samples`` random plans (p1, p2, p3 of each active joint uniform over
@@ -17,7 +17,16 @@ one planned trajectory (9)-(11) per active joint, exact collocated tracking, pol
 * ``model_1pct``: the same plan and controller (designed on the nominal arm) on ``perturbed`` simulated arms
   whose every mass and inertia is multiplied by 1 + U(-1 %, 1 %): the fraction that swing up and balance.
 
-"Balance" is :attr:`~acrobot_mj.sim.result.Summary.balanced` ``settle`` seconds after the switch.
+and, beside it (:mod:`acrobot_mj.studies.claim3_planner`):
+
+* ``arm_variants``: that plan and controller on the arm variants of every level (each link's mass, length, com and
+  inertia changed by up to 1 %, 5 %, 10 %): per variant whether it swings up and balances;
+* ``planner``: the arm's swing-up planned by trajectory optimization within ``max_torque`` and tracked by TVLQR:
+  its MuJoCo run and the same arm variants.
+
+"Balance" is :attr:`~acrobot_mj.sim.result.Summary.balanced` ``settle`` seconds after the switch. The arms are
+:data:`~acrobot_mj.studies.claim3_defaults.STUDIED`, among them two more with two passive joints
+(``three-link-passive-pair``, P-P-A; ``four-link-passive-middle-pair``, A-P-P-A).
 """
 
 from __future__ import annotations
@@ -34,7 +43,7 @@ from acrobot_mj.controllers.planned import Plan, PlannedController
 from acrobot_mj.errors import DivergenceError, ParameterError
 from acrobot_mj.studies import search
 from acrobot_mj.studies.claim3_defaults import STUDIED
-from acrobot_mj.studies.claim3_planner import LEVELS, VARIANTS, plan_arm, planner_row, variant_outcomes
+from acrobot_mj.studies.claim3_planner import LEVELS, SETTLE, VARIANTS, plan_arm, planner_row, variant_outcomes
 from acrobot_mj.controllers.trajectory_plan import TrajectoryPlan
 from acrobot_mj.studies.search import SEARCH_BOUNDS, TURNS, whole_steps
 from acrobot_mj.studies.search.verification import random_plans
@@ -43,11 +52,10 @@ from acrobot_mj.files import atomic_write
 from acrobot_mj.sim.runner import simulate
 from acrobot_mj.viz.video import render_video
 
-__all__ = ["STUDIED", "MAX_TORQUE", "study_arm", "run", "table", "write"]
+__all__ = ["STUDIED", "MAX_TORQUE", "SETTLE", "study_arm", "run", "table", "planner_table", "write"]
 
 #: torque limit per motor for the fastest swing-up [N m]
 MAX_TORQUE = search.DEFAULT_MAX_TORQUE
-SETTLE = 4.0  #: seconds after the switch at which "balanced" is judged [s]
 FALLBACK = 3.0  #: where no swing-up is found within the torque limit, the search is repeated at this many times it
 
 
