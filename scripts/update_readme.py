@@ -63,7 +63,7 @@ def full_tables() -> dict:
         # the full comparison takes minutes: its tables are copied from the committed output of
         # `acrobot-mj compare --no-video --out-dir docs/compare` (tests/test_compare.py checks the copy)
         DOCS / "comparison.md": {"compare": (DOCS / "compare" / "compare.md").read_text()},
-        # written by `acrobot-mj claim3 --out-dir docs/claim3` (about 9 minutes; tests/test_claim3.py)
+        # written by `acrobot-mj claim3 --out-dir docs/claim3` (about 30 minutes on 2 cores; tests/test_claim3.py)
         DOCS / "more-links.md": {"claim3": (DOCS / "claim3" / "claim3.md").read_text()},
         # the full robustness runs take minutes each: their tables are copied from the committed outputs
         # (tests/test_robustness.py checks the copies and names the command of each):
