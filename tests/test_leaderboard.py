@@ -209,6 +209,12 @@ def test_the_readme_verdict_on_the_c1_arm_is_the_committed_runs():
     spong = ours_sim["spong:6"]
     assert (f"swings it up fastest ({spong['criteria']['swingup_time']:.2f} s) but scores {spong['score']:.3f} and"
             f" {ours_rob['spong:6']['overall']:.3f}") in readme
+    planned = "plan:docs/double-pendulum/plan-trajopt.json"
+    t_sim, t_rob = ours_sim[planned]["score"], ours_rob[planned]["overall"]
+    best_sim = max(theirs["simulation"], key=lambda e: e["score"])
+    assert (f"scores {t_sim:.3f} in their simulation score v2, {_ordinal(sim.index(t_sim) + 1)} of {len(sim)}"
+            f" ({best_sim['name']}, the best published entry, {best_sim['score']:.3f}), and {t_rob:.3f} in"
+            f" robustness, {_ordinal(rob.index(t_rob) + 1)} of {len(rob)}") in readme
 
 
 # --- score --table and --robustness-json: bad inputs are refused before any run -------------------------------
