@@ -57,6 +57,12 @@ def headline(short: str, full: str) -> str:
 
 
 #: docs page -> (block name, its body): the full tables
+def claim3_tables() -> tuple[str, str]:
+    """docs/claim3/claim3.md's two tables: the paper's method, and the planner beside it."""
+    first, second = (DOCS / "claim3" / "claim3.md").read_text().split("\n\n", 1)
+    return first + "\n", second
+
+
 def full_tables() -> dict:
     return {
         DOCS / "reproduction.md": {"claims": claims_markdown(reproduce())},
@@ -64,7 +70,7 @@ def full_tables() -> dict:
         # `acrobot-mj compare --no-video --out-dir docs/compare` (tests/test_compare.py checks the copy)
         DOCS / "comparison.md": {"compare": (DOCS / "compare" / "compare.md").read_text()},
         # written by `acrobot-mj claim3 --out-dir docs/claim3` (about 30 minutes on 2 cores; tests/test_claim3.py)
-        DOCS / "more-links.md": {"claim3": (DOCS / "claim3" / "claim3.md").read_text()},
+        DOCS / "more-links.md": dict(zip(("claim3", "claim3-planner"), claim3_tables())),
         # the full robustness runs take minutes each: their tables are copied from the committed outputs
         # (tests/test_robustness.py checks the copies and names the command of each):
         DOCS / "robustness.md": {

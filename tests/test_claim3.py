@@ -30,7 +30,7 @@ def test_the_committed_table_is_the_reports_and_the_readme_shows_it():
     docs/claim3`), and docs/more-links.md holds that table verbatim."""
     table = (DOCS / "claim3.md").read_text()
     assert table == claim3.table(REPORT)
-    assert marked_block(PAGE, "claim3") == table
+    assert marked_block(PAGE, "claim3") + "\n" + marked_block(PAGE, "claim3-planner") == table
     assert [a["arm"] for a in REPORT["arms"]] == list(claim3.STUDIED)
 
 
