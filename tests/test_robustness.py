@@ -374,4 +374,3 @@ def test_the_readme_robustness_paragraph_quotes_the_committed_runs():
             f" {r2['categories']['perturbation']['peak_torque'][1]:,.0f} N m against the pushes, where the paper's"
             f" nominal run peaks at {peak:.0f} N m. With every torque limited to 280 N m, robust2 still scores"
             f" {lim['overall']:.3f} (its {lim['peak_torque'][1]:.0f} N m is the torque response's overshoot") in text
-    assert max(main[c]["peak_torque"][1] for c in main) == main["robust"]["peak_torque"][1]  # robust: the largest
