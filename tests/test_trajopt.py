@@ -197,8 +197,9 @@ def test_the_committed_double_pendulum_plan_is_the_commands(main_cli, tmp_path):
 
     committed = Path(__file__).resolve().parents[1] / "docs" / "double-pendulum" / "plan-trajopt.json"
     out = tmp_path / "c1.json"
-    assert main_cli("plan", "--arm", "double-pendulum-c1", "--cost", "effort", "--duration", "2.2", "--out",
-                    str(out)).returncode == 0
+    rc, _, stderr = main_cli("plan", "--arm", "double-pendulum-c1", "--cost", "effort", "--duration", "2.2", "--out",
+                             str(out))
+    assert rc == 0, stderr
     a, b = json.loads(committed.read_text()), json.loads(out.read_text())
     assert a["arm"] == b["arm"] and a["settings"] == b["settings"] and a["cost"] == b["cost"] == "effort"
     for key in ("times", "states", "torques"):
