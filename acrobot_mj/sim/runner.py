@@ -21,7 +21,7 @@ from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.builtin import ARMS
 from acrobot_mj.arm.description import Arm
 from acrobot_mj.arm.model import (CALLBACK_LOCK, CCallback, Handles, captured_mujoco_warnings, load,
-                                  served_while_compiling, warning_messages, with_losses)
+                                  served_while_compiling, skip_unused_stages, warning_messages, with_losses)
 from acrobot_mj.arm.params import AcrobotParams
 from acrobot_mj.controllers.planned import Plan, hanging_state
 from acrobot_mj.controllers.protocol import acrobot_torque, as_controller, phases_of
@@ -402,7 +402,7 @@ def simulate(
         what = "q1, q2, q1dot, q2dot" if n == 2 else "q, qdot"
         raise ParameterError(f"initial_state must be {2 * n} finite numbers ({what}), got {initial_state!r}")
 
-    model = load(simulated, timestep=timestep, integrator=integrator)
+    model = skip_unused_stages(load(simulated, timestep=timestep, integrator=integrator))
     data = mujoco.MjData(model)
     h = Handles.of(model, simulated)
     h.set_state(model, data, z0)  # runs mj_forward before any controller is installed

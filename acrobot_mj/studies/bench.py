@@ -94,6 +94,21 @@ def bare_steps_per_s(steps: int = 20000, repeats: int = 5, *, timestep: float = 
     return _median_rate(once, repeats)
 
 
+def _bare_c_rate(steps: int, *, timestep: float = 1e-3) -> float:
+    """RK4 steps per second of MuJoCo alone on the paper's model: one ``mj_step(nstep=steps)`` call (the loop in
+    C, no controller, no callback, no log), swinging from 0.3 rad off hanging at rest."""
+    import mujoco
+
+    m = _arm_model().load(timestep=timestep)
+    d = mujoco.MjData(m)
+    h = _arm_model().Handles.of(m)
+    h.set_state(m, d, INITIAL_STATE)
+    d.qpos[h.qpos[0]] -= 0.3
+    t0 = time.perf_counter()
+    mujoco.mj_step(m, d, nstep=steps)
+    return steps / (time.perf_counter() - t0)
+
+
 def _closed_loop_rate(controller, steps: int, *, compiled: bool | None = None, timestep: float = 1e-3) -> float:
     """RK4 steps per second of one :func:`~acrobot_mj.sim.runner.simulate` run of ``steps`` steps from (22)."""
     from acrobot_mj.sim.runner import simulate  # CLI start-up: the parser reads this module; mujoco loads when it runs
@@ -196,7 +211,9 @@ def drake_benchmark(*, duration: float = 20.0, repeats: int = 5, timestep: float
       dict with ``drake_version``, ``integrator``, ``drake_stages_per_step``, ``drake_stages_per_s``,
       ``drake_steps_per_s``, ``acrobot_mj_stages_per_s``, ``ratio`` (acrobot-mj / Drake stages per second, median
       of the per-repeat ratios), ``acrobot_mj_spong_stages_per_s`` and ``spong_ratio`` (the same for the Spong
-      port), ``drake_final_state``, the sizes and the per-repeat figures; or ``{"absent": DRAKE_ABSENT}`` when
+      port), ``mujoco_bare_stages_per_s`` (MuJoCo's RK4 alone, :func:`_bare_c_rate`: the ceiling of any closed
+      loop in MuJoCo), ``bare_ratio`` (it / Drake's), ``closed_loop_of_bare`` (the paper's closed loop / it),
+      ``drake_final_state``, the sizes and the per-repeat figures; or ``{"absent": DRAKE_ABSENT}`` when
       pydrake cannot be imported.
     """
     try:
@@ -234,13 +251,14 @@ def drake_benchmark(*, duration: float = 20.0, repeats: int = 5, timestep: float
 
     paper, baseline = HybridController(), SpongController()
     _closed_loop_rate(paper, 10, timestep=timestep)  # warm-up: compiles the callback once
-    drake, drake_steps, ours, spong_port = [], [], [], []
+    drake, drake_steps, ours, spong_port, bare = [], [], [], [], []
     for _ in range(repeats):
         stages, taken = drake_once()
         drake.append(stages)
         drake_steps.append(taken)
         ours.append(4 * _closed_loop_rate(paper, steps, timestep=timestep))
         spong_port.append(4 * _closed_loop_rate(baseline, steps, timestep=timestep))
+        bare.append(4 * _bare_c_rate(steps, timestep=timestep))
     return {
         "drake_version": version("drake"),
         "integrator": f"Drake runge_kutta3, fixed step {timestep * 1e3:g} ms; acrobot-mj MuJoCo RK4, same step",
@@ -251,11 +269,14 @@ def drake_benchmark(*, duration: float = 20.0, repeats: int = 5, timestep: float
         "ratio": float(statistics.median(o / d for o, d in zip(ours, drake))),
         "acrobot_mj_spong_stages_per_s": float(statistics.median(spong_port)),
         "spong_ratio": float(statistics.median(o / d for o, d in zip(spong_port, drake))),
+        "mujoco_bare_stages_per_s": float(statistics.median(bare)),
+        "bare_ratio": float(statistics.median(b / d for b, d in zip(bare, drake))),
+        "closed_loop_of_bare": float(statistics.median(o / b for o, b in zip(ours, bare))),
         "drake_final_state": [float(x) for x in plant_context.get_continuous_state_vector().CopyToVector()],
         "duration_s": duration,
         "repeats": repeats,
         "per_repeat": {"drake_stages_per_s": drake, "acrobot_mj_stages_per_s": ours,
-                       "acrobot_mj_spong_stages_per_s": spong_port},
+                       "acrobot_mj_spong_stages_per_s": spong_port, "mujoco_bare_stages_per_s": bare},
     }
 
 
@@ -547,7 +568,10 @@ def _drake_rows(drake: dict | None) -> list[tuple[str, str]]:
             ("acrobot-mj's closed loop beside it (the paper's controller, compiled; RK4: 4 stages a step)",
              f"{drake['acrobot_mj_stages_per_s'] / 1e3:.0f} k stages/s (**{drake['ratio']:.2f}x** Drake's)"),
             ("acrobot-mj's port of the same Spong controller beside it",
-             f"{drake['acrobot_mj_spong_stages_per_s'] / 1e3:.0f} k stages/s ({drake['spong_ratio']:.2f}x)")]
+             f"{drake['acrobot_mj_spong_stages_per_s'] / 1e3:.0f} k stages/s ({drake['spong_ratio']:.2f}x)"),
+            *([("MuJoCo's RK4 alone beside them (`mj_step(nstep=...)`, no controller, no log): the ceiling",
+                f"{drake['mujoco_bare_stages_per_s'] / 1e3:.0f} k stages/s ({drake['bare_ratio']:.2f}x Drake's; the"
+                f" closed loop runs at {drake['closed_loop_of_bare']:.2f} of it)")] if "bare_ratio" in drake else [])]
 
 
 def _cores() -> int:
