@@ -107,7 +107,35 @@ def _dynamics_and_controller() -> None:
     held(0.0, np.zeros(4))
 
 
-RUNS = (_rollout, _callback_searches_and_controllers, _dynamics_and_controller)
+#: the paper's map that tests/test_parallel.py evaluates with a search kernel compiled afresh and with one loaded
+#: from numba's cache: p1, then (start, stop, number) of p2 [rad/s] and of p3 [1/s]
+SEARCH_MAP = (0.5, (6.0, 12.0, 8), (3.0, 8.0, 6))
+#: the line of part 1's output that gives :func:`search_digest` of the process that ran it
+DIGEST_LINE = "search map digest"
+
+
+def search_digest() -> tuple[str, bool]:
+    """(sha256 of every array of the evaluation of :data:`SEARCH_MAP`, whether this process compiled the search
+    kernel -- a cold cache -- rather than loading it)."""
+    import hashlib
+
+    from acrobot_mj.studies import search
+    from acrobot_mj.studies.search import evaluator
+    from acrobot_mj.studies.search.maps import paper_grid
+
+    p1, (a, b, n), (c, d, m) = SEARCH_MAP
+    result = search.evaluate("paper", paper_grid(p1, np.linspace(a, b, n), np.linspace(c, d, m)))
+    digest = hashlib.sha256(b"".join(np.ascontiguousarray(x).tobytes() for x in result)).hexdigest()
+    return digest, bool(sum(evaluator._batch.stats.cache_misses.values()))
+
+
+def _searches_with_digest() -> None:
+    _callback_searches_and_controllers()
+    digest, fresh = search_digest()
+    print(f"{DIGEST_LINE}: {digest} {'compiled' if fresh else 'loaded'}")
+
+
+RUNS = (_rollout, _searches_with_digest, _dynamics_and_controller)
 
 #: modules whose import compiles a kernel (a cfunc is compiled when it is defined), {module: the part that may
 #: import it}: another part importing one (e.g. through acrobot_mj.sim.runner or acrobot_mj.studies.search) would

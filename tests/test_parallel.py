@@ -365,7 +365,20 @@ def test_a_task_whose_worker_dies_is_run_again(scheduler, tmp_path):
 @pytest.mark.slow
 def test_a_search_compiled_afresh_equals_one_loaded_from_numbas_cache(tmp_path):
     """A worker with a cold numba cache compiles the kernels, one with a warm cache loads them: the same bytes
-    (the kernels use IEEE rounding; with fastmath's reassociation the two differed in the 13th digit)."""
+    (the kernels use IEEE rounding; with fastmath's reassociation the two differed in the 13th digit). In a
+    parallel run on a cold cache the warm-up's part 1 compiled the search kernel and evaluated
+    ``numba_warmup.SEARCH_MAP`` with it; this worker loads it from the cache and evaluates the same map. Otherwise
+    two processes of ``search map`` on a fresh cache folder compare their CSVs."""
+    from conftest import warmup_result
+    from numba_warmup import DIGEST_LINE, search_digest
+
+    warm = warmup_result(1)
+    lines = [] if warm is None else [x for x in warm[1].splitlines() if x.startswith(DIGEST_LINE + ": ")]
+    if lines and lines[-1].endswith(" compiled"):
+        digest, fresh = search_digest()
+        assert not fresh  # loaded from the cache the warm-up wrote
+        assert digest == lines[-1].split()[-2]
+        return
     env = os.environ | {"NUMBA_CACHE_DIR": str(tmp_path / "numba")}
     outs = []
     for name in ("fresh", "cached"):
