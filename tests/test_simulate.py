@@ -603,3 +603,36 @@ def test_the_mass_matrix_check_holds_mujoco_against_the_n_link_model_on_any_arm(
     with pytest.raises(ModelMismatchError, match="mass matrix differs from N"):
         with installed(m, d, lambda t, z: (np.zeros(2), 0), arm=arm, check_mass_matrix=True):
             mujoco.mj_step(m, d)
+
+
+
+@pytest.mark.parametrize("arm, frictionloss", [("paper", None), ("three-link-passive-first", None),
+                                               ("paper", [0.05, 0.02])])
+def test_skipping_unused_stages_gives_the_same_states_bit_for_bit(arm, frictionloss):
+    """skip_unused_stages turns off the energy and, only where nothing can constrain the arm, the constraint
+    stage: 3000 RK4 steps under random torques from a random state equal those of the model as loaded (qpos,
+    qvel, qacc compared with array_equal); with joint friction the constraint stage stays on."""
+    from acrobot_mj.arm import ARMS
+    from acrobot_mj.arm.model import skip_unused_stages
+
+    arm = ARMS[arm]
+    plain = load(arm, frictionloss=frictionloss)
+    fast = skip_unused_stages(load(arm, frictionloss=frictionloss))
+    constraint = mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    assert not fast.opt.enableflags & mujoco.mjtEnableBit.mjENBL_ENERGY
+    assert bool(fast.opt.disableflags & constraint) == (frictionloss is None)
+    assert not plain.opt.disableflags & constraint
+    rng = np.random.default_rng(0)
+    q0, u = rng.uniform(-3.0, 3.0, plain.nq), rng.normal(0.0, 5.0, (3000, plain.nu))
+    runs = []
+    for m in (plain, fast):
+        d = mujoco.MjData(m)
+        d.qpos[:] = q0
+        rows = []
+        for k in range(len(u)):
+            d.ctrl[:] = u[k]
+            mujoco.mj_step(m, d)
+            rows.append(np.concatenate([d.qpos, d.qvel, d.qacc]))
+        runs.append(np.array(rows))
+    assert np.all(np.isfinite(runs[0])) and np.ptp(runs[0][:, 0]) > 0.1  # it moved
+    np.testing.assert_array_equal(runs[1], runs[0])

@@ -170,13 +170,15 @@ def reference_run(controller, *, params: AcrobotParams | Arm = PAPER, initial_st
 
 
 class _Probe:
-    """Calls a copy of ``snapshot``; the copy is replaced by a fresh one after any call whose phase differs from
-    ``phase`` (the only calls that may have latched something), so the snapshot itself never changes.
+    """Calls a copy of ``snapshot`` (a SpongController itself: its calls change nothing); the copy is replaced by a
+    fresh one after any call whose phase differs from ``phase`` (the only calls that may have latched something), so
+    the snapshot itself never changes.
     ``other`` keeps the earliest ``(t, z)`` of such a call since the last :meth:`clear`."""
 
     def __init__(self, snapshot, phase: int) -> None:
         self.snapshot, self.phase = snapshot, phase
-        self.scratch = copy.deepcopy(snapshot)
+        self.stateless = type(snapshot) is SpongController  # its calls change nothing: no copies needed
+        self.scratch = snapshot if self.stateless else copy.deepcopy(snapshot)
         self.other = None
 
     def clear(self) -> None:
@@ -185,7 +187,8 @@ class _Probe:
     def __call__(self, t, z) -> tuple[float, int]:
         tau, phase = self.scratch(t, z)
         if phase != self.phase:
-            self.scratch = copy.deepcopy(self.snapshot)
+            if not self.stateless:
+                self.scratch = copy.deepcopy(self.snapshot)
             if self.other is None or t < self.other[0]:
                 self.other = (float(t), np.array(z, dtype=float))
         if isinstance(tau, float):
