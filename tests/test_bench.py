@@ -52,6 +52,9 @@ def test_bench_json_smoke(readme_runs):
         assert min(drake["per_repeat"]["acrobot_mj_stages_per_s"]) <= drake["acrobot_mj_stages_per_s"] <= max(
             drake["per_repeat"]["acrobot_mj_stages_per_s"])
         assert drake["ratio"] > 0 and all(map(math.isfinite, drake["drake_final_state"]))
+        bare = drake["per_repeat"]["mujoco_bare_stages_per_s"]  # MuJoCo alone, the ceiling beside Drake
+        assert len(bare) == drake["repeats"] and min(bare) <= drake["mujoco_bare_stages_per_s"] <= max(bare)
+        assert drake["bare_ratio"] > 0 and drake["closed_loop_of_bare"] > 0
     assert r["three_link_arm"].startswith("three-link")
 
 
