@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from acrobot_mj.cli import _format as fmt
-from acrobot_mj.cli.bench import _row
+from acrobot_mj.cli.run.bench import _row
 
 
 def test_number_keeps_sig_digits_and_no_more(rng):

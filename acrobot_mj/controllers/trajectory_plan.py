@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.description import Arm
@@ -133,6 +132,8 @@ def verify(arm: Arm, times, states, torques) -> float:
     """The largest |error| [rad, rad/s] between the planned states and scipy's ``solve_ivp`` (DOP853,
     rtol = atol = 1e-10) of the same model driven by the planned torques (quadratic through each interval's node,
     midpoint and next node), each interval integrated from its planned start."""
+    from scipy.integrate import solve_ivp  # scipy.integrate costs ~0.8 s to import; running a plan needs none of it
+
     k = dynamics.terms(arm)
     worst = 0.0
     for i in range(0, len(times) - 2, 2):
