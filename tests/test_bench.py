@@ -10,7 +10,7 @@ import pytest
 from test_readme import run_group, shown_command
 
 KEYS = {"bare_steps_per_s", "closed_loop_steps_per_s", "closed_loop_ratio", "search_candidates_per_s",
-        "search_speedup", "render_fps", "reproduce_s", "three_link_bare_steps_per_s",
+        "search_speedup", "render_fps", "reproduce_s", "compare_s", "three_link_bare_steps_per_s",
         "three_link_batched_state_steps_per_s", "three_link_batched_ratio", "robustness_runs_per_s",
         "search_dask_candidates_per_s_1_worker", "search_dask_candidates_per_s_2_workers", "search_parallel_efficiency",
         "loop_s_per_task", "dask_s_per_task", "robustness_s", "drake",
@@ -38,8 +38,9 @@ def _bench_json(readme_runs) -> str:
 def test_bench_json_smoke(readme_runs):
     r = json.loads(_bench_json(readme_runs))
     assert KEYS <= set(r)
-    for key in KEYS - {"reproduce_s", "drake"}:
+    for key in KEYS - {"reproduce_s", "compare_s", "drake"}:
         assert r[key] > 0
+    assert r["reproduce_s"] is None and r["compare_s"] is None  # full size only
     assert r["closed_loop_ratio"] == r["closed_loop_steps_per_s"] / r["bare_steps_per_s"]
     drake = r["drake"]
     try:
@@ -75,6 +76,6 @@ def test_the_performance_page_is_the_committed_bench_run(readme_runs):
     root = Path(__file__).resolve().parents[1]
     committed = json.loads((root / "docs" / "performance" / "bench.json").read_text())
     assert set(json.loads(_bench_json(readme_runs))) == set(committed)
-    assert committed["reproduce_s"] is not None  # a full-size run
+    assert committed["reproduce_s"] is not None and committed["compare_s"] is not None  # a full-size run
     assert marked_block(root / "docs" / "performance.md", "performance").strip() == \
         performance_markdown(committed).strip()

@@ -29,7 +29,8 @@ tests; the suite runs :func:`run` once with a tiny size as a smoke test. Keys of
   local cluster of 2 workers (the cost of the Dask path for small jobs);
 * ``render_fps``: frames per second of a video at the default size (``render_size``, 768x432, 16:9) including
   the physics and the H.264 encoding (``render_only_fps``: rendering alone);
-* ``reproduce_s``: wall time of the reproduction (runs, reference, figures, claims).
+* ``reproduce_s``: wall time of the reproduction (runs, reference, figures, claims); ``compare_s``: of ``acrobot-mj
+  compare`` with its defaults (:func:`compare_seconds`); both None below size 1.
 """
 
 from __future__ import annotations
@@ -462,6 +463,21 @@ def nlink_benchmark(arm="three-link-passive-first", *, batch: int = 2000, steps:
     }
 
 
+def compare_seconds() -> float:
+    """Wall time [s] of the command ``acrobot-mj compare`` with its defaults (a fresh process: the four default
+    controllers from 21 starts at three timesteps and through the DOP853 reference on every core, the tables, the
+    overlay figure and the side-by-side MP4)."""
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "acrobot_mj.cli", "compare", "--out-dir", tmp], check=True,
+                       capture_output=True)
+        return time.perf_counter() - t0
+
+
 def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     """All benchmarks, side by side; ``size`` scales the work (1.0 = the reported figures, 0.01 = smoke test)."""
     steps = max(100, int(20000 * size))
@@ -504,6 +520,7 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["render_only_fps"] = rb.render_fps
     out["render_backend"] = rb.backend
     out["reproduce_s"] = reproduce_seconds() if size >= 1.0 else None
+    out["compare_s"] = compare_seconds() if size >= 1.0 else None
     return out
 
 
@@ -550,6 +567,9 @@ def performance_markdown(res: dict) -> str:
         (f"video at the default size ({res['render_size']}), physics + rendering + H.264 encoding",
          f"{res['render_fps']:.0f} frames/s (rendering alone {res['render_only_fps']:.0f})"),
         ("`acrobot-mj reproduce` (fresh process, everything including the MP4)", reproduce),
+        *([("`acrobot-mj compare` with its defaults (fresh process, every core, tables, figure and MP4)",
+            "not measured" if res["compare_s"] is None else f"{res['compare_s']:.0f} s")] if "compare_s" in res
+          else []),
     ]
     head = (f"Measured on {res['machine']}, Python {res['python']}, MuJoCo {res['mujoco_version']},"
             f" {res['render_backend']} rendering.\n\n")
