@@ -16,18 +16,22 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from acrobot_mj._jit import entry_point
+from acrobot_mj._jit import entry_point, jitable
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import (PAPER_POLES, SwitchEvent, damped_pfl_torque, place_gain,
                                           pole_placement_torque, validate_poles, wrap_angle)
-from acrobot_mj.controllers.tvlqr import TVLQRController, diag_weights, positive_value, pfl_linearize
+from acrobot_mj.controllers.base import saturate
+from acrobot_mj.controllers.tvlqr import (TVLQRController, diag_weights, positive_value, pfl_linearize,
+                                          swing_up_kernel)
 from acrobot_mj.errors import ParameterError
-from acrobot_mj.controllers.energy import SpongController, cost_to_go_kernel
-from acrobot_mj.controllers.estimator import StateEstimator, float_tuple
-from acrobot_mj.controllers.identifier import ModelIdentifier
+from acrobot_mj.controllers.energy import SpongController, cost_to_go_kernel, spong_kernel
+from acrobot_mj.controllers.estimator import (STATE_NAMES as ESTIMATOR_STATE, StateEstimator, float_tuple,
+                                              nominal_rate, record_kernel, update_kernel)
+from acrobot_mj.controllers.identifier import COUNT_NAMES, ModelIdentifier, add_kernel, gap_kernel
 
-__all__ = ["RobustController", "critical_shoulder_damping", "ROBUST_BALANCERS", "robust_balancing_kernel"]
+__all__ = ["RobustController", "critical_shoulder_damping", "ROBUST_BALANCERS", "robust_balancing_kernel",
+           "start_kernel", "call_kernel", "STATE_NAMES", "STEP_NAMES"]
 
 #: balancers of :class:`RobustController`: pole placement on the feedback-linearized arm, or the torque LQR
 ROBUST_BALANCERS = ("pfl", "lqr")
@@ -62,10 +66,173 @@ def robust_balancing_kernel(q1, q2, qd1, qd2, K0, K1, K2, K3, pfl, k, b1, b2):
     return damped_pfl_torque(q1, q2, qd1, qd2, u, k, b1, b2)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@jitable
 def _wrapped_cost(q1, q2, qd1, qd2, S):
     """:meth:`RobustController.cost_to_go` compiled: ``x' S x`` of the state with its angles wrapped."""
     return cost_to_go_kernel(wrap_angle(q1), wrap_angle(q2), qd1, qd2, S)
+
+
+#: the controller's array (:attr:`RobustController.state`, float64): its settings (flags 1/0; a missing limit inf),
+#: the nominal coefficients and the recovery's gains, K of the recovery's LQR, then its state: the mode, the
+#: recoveries, whether a step has begun and had its first call, whether a fit is in use, the time balanced since
+#: the last attempt at a fit [s], the previous measured angles and step [s], the steps in the torque ring, then what
+#: the compiled callback reads (:data:`STEP_NAMES`), then the rings of the last steps' first torques and modes
+STATE_NAMES = ("estimate", "identify", "pfl", "t_f", "has_leave", "leave", "enter", "has_retune", "retune_every",
+               "abort", "limit", "timestep", "recovery_limit", "k_e", "k_p", "k_d", "E_desired", "dt", "grid", "ka",
+               "kb", "kc", "kd1", "kd2", "K_1", "K_2", "K_3", "K_4", "mode", "recoveries", "begun", "called",
+               "fitted", "unfit", "has_zm", "zm_1", "zm_2", "hm", "ring")
+#: the numbers of a step that :meth:`RobustController.start_step` returns, in this order
+STEP_NAMES = ("t0", "z0_1", "z0_2", "z0_3", "z0_4", "dz_1", "dz_2", "dz_3", "dz_4", "tau", "mode0", "Kb_1", "Kb_2",
+              "Kb_3", "Kb_4", "kb_a", "kb_b", "kb_c", "kb_d1", "kb_d2", "b1", "b2")
+RING = 64  # steps of first torques and modes kept
+_I = {name: i for i, name in enumerate(STATE_NAMES + STEP_NAMES)}
+(_EST, _IDENT, _PFL, _TF, _HAS_LEAVE, _LEAVE, _ENTER, _HAS_RETUNE, _RETUNE, _ABORT, _LIMIT, _TIMESTEP, _RLIM, _KE,
+ _DT, _GRID, _KA, _RK, _MODE, _RECOV, _BEGUN, _CALLED, _FITTED, _UNFIT, _HAS_ZM, _ZM, _HM, _NRING) = (
+    _I[n] for n in ("estimate", "identify", "pfl", "t_f", "has_leave", "leave", "enter", "has_retune",
+                    "retune_every", "abort", "limit", "timestep", "recovery_limit", "k_e", "dt", "grid", "ka", "K_1",
+                    "mode", "recoveries", "begun", "called", "fitted", "unfit", "has_zm", "zm_1", "hm", "ring"))
+_OUT = len(STATE_NAMES)
+_T0, _Z0, _DZ, _TAU0, _MODE0, _KB, _KBAL, _B = (_I[n] for n in ("t0", "z0_1", "dz_1", "tau", "mode0", "Kb_1", "kb_a",
+                                                                  "b1"))
+_DELAY_E, _KA_E = ESTIMATOR_STATE.index("delay"), ESTIMATOR_STATE.index("ka")
+_ADDED_I, _CAP_I = COUNT_NAMES.index("added"), COUNT_NAMES.index("cap")
+_TAUS = _OUT + len(STEP_NAMES)
+_MODES = _TAUS + RING
+STATE_SIZE = _MODES + RING
+#: what :func:`start_kernel` asks of Python: a redesign (:meth:`RobustController._retune`), the switch event, room for
+#: the identifier's next sample
+RETUNE, SWITCHED, GROW = 1, 2, 4
+
+
+@jitable
+def _coefficients(c, at):
+    return paper_model.Coefficients(c[at], c[at + 1], c[at + 2], c[at + 3], c[at + 4])
+
+
+@jitable
+def _mode_torque(c, S, plan_z, plan_v, gains, t, mode, z0, z1, z2, z3):
+    """The torque [N m] of ``mode`` at time t [s] and estimate z, before the torque limit: the plan's swing-up, the
+    balancer, or the recovery (the elbow angle wrapped: its PFL part drives q2 to the nearest multiple of 2 pi)."""
+    if mode == 0:
+        return swing_up_kernel(t, z0, z1, z2, z3, plan_z, plan_v, gains, c[_TF], c[_DT], int(c[_GRID]),
+                               _coefficients(c, _KA))
+    if mode == 1:
+        return robust_balancing_kernel(z0, z1, z2, z3, c[_KB], c[_KB + 1], c[_KB + 2], c[_KB + 3], c[_PFL] != 0.0,
+                                       _coefficients(c, _KBAL), c[_B], c[_B + 1])
+    u, _ = spong_kernel(z0, wrap_angle(z1), z2, z3, c[_RK:_RK + 4], S, -math.inf, c[_RLIM], _coefficients(c, _KA),
+                        c[_KE], c[_KE + 1], c[_KE + 2], c[_KE + 3])
+    return u
+
+
+@jitable
+def _observe(c, est, counts, store, m0, m1, h):
+    """Give the identifier the previous measurement with the torque that acted at its (delayed) time, if that
+    torque came from the swing-up or the balancer (the recovery's saturated, fast-switching torque is left out:
+    within a step it varies too much for the difference formulas); GROW when its store is then full."""
+    if c[_IDENT] == 0.0:
+        return 0
+    d = int(est[_DELAY_E]) if c[_EST] != 0.0 else 0
+    n = int(c[_NRING])
+    if c[_HAS_ZM] != 0.0 and d >= 0 and n >= d + 1:
+        i = (n - (d + 1)) % RING
+        if c[_MODES + i] == 2.0:
+            gap_kernel(counts)
+        else:
+            add_kernel(counts, store, c[_ZM], c[_ZM + 1], c[_HM], c[_TAUS + i])
+    c[_HAS_ZM], c[_ZM], c[_ZM + 1], c[_HM] = 1.0, m0, m1, h
+    cap = int(counts[_CAP_I])
+    kept = min(int(counts[_ADDED_I]), cap)
+    return GROW if kept >= store.shape[0] and store.shape[0] < cap else 0
+
+
+@jitable
+def start_kernel(c, est, counts, store, S, t, m0, m1, m2, m3):
+    """:meth:`RobustController.begin_step` on the arrays of the controller (c), its estimator and identifier, with
+    the measurement m at time t [s]: the estimate, the identifier's sample, the mode. Returns the flags of what
+    Python has to do (:data:`RETUNE`, :data:`SWITCHED`, :data:`GROW`)."""
+    h = c[_TIMESTEP]
+    if c[_BEGUN] != 0.0:
+        h = t - c[_T0]
+        if 1e-12 > h:  # max(t - t0, 1e-12) as Python takes it
+            h = 1e-12
+    if c[_CALLED] != 0.0:
+        n = int(c[_NRING])
+        c[_TAUS + n % RING], c[_MODES + n % RING] = c[_TAU0], c[_MODE0]
+        c[_NRING] = n + 1
+    if c[_EST] != 0.0:
+        z0, z1, z2, z3 = update_kernel(est, m0, m1, m2, m3, h)
+    else:
+        z0, z1, z2, z3 = m0, m1, m2, m3
+    flags = _observe(c, est, counts, store, m0, m1, h)
+    retune = c[_IDENT] != 0.0
+    mode = c[_MODE]
+    if mode == 0.0 and t >= c[_TF]:
+        flags |= SWITCHED
+        c[_MODE] = 1.0 if c[_HAS_LEAVE] == 0.0 or _wrapped_cost(z0, z1, z2, z3, S) <= c[_LEAVE] else 2.0
+        if c[_MODE] == 1.0 and retune:
+            flags |= RETUNE
+    elif mode == 1.0 and c[_HAS_LEAVE] != 0.0 and _wrapped_cost(z0, z1, z2, z3, S) > c[_LEAVE]:
+        c[_MODE], c[_RECOV] = 2.0, c[_RECOV] + 1.0
+    elif mode == 2.0 and _wrapped_cost(z0, z1, z2, z3, S) < c[_ENTER]:
+        c[_MODE] = 1.0
+        if retune:
+            flags |= RETUNE
+    elif mode == 1.0 and c[_HAS_RETUNE] != 0.0 and c[_FITTED] == 0.0:
+        c[_UNFIT] += h
+        if c[_UNFIT] >= c[_RETUNE] - 1e-9 and retune:
+            flags |= RETUNE
+    c[_BEGUN], c[_CALLED], c[_T0] = 1.0, 0.0, t
+    c[_Z0], c[_Z0 + 1], c[_Z0 + 2], c[_Z0 + 3] = z0, z1, z2, z3
+    return flags
+
+
+@jitable
+def call_kernel(c, est, S, plan_z, plan_v, gains, t, m0, m1, m2, m3):
+    """:meth:`RobustController.__call__` after the step's start: ``(tau [N m], mode)`` at time t [s] (m the
+    measured state, used without the estimator); on the step's first call it also records the torque and the
+    estimate's nominal rate."""
+    first = c[_CALLED] == 0.0
+    if c[_EST] == 0.0:
+        z0, z1, z2, z3 = m0, m1, m2, m3
+    elif first or t == c[_T0]:
+        z0, z1, z2, z3 = c[_Z0], c[_Z0 + 1], c[_Z0 + 2], c[_Z0 + 3]
+    else:  # a later RK4 stage of the step: the step-start estimate moved on at its nominal rate
+        s = t - c[_T0]
+        z0, z1, z2, z3 = (c[_Z0] + s * c[_DZ], c[_Z0 + 1] + s * c[_DZ + 1], c[_Z0 + 2] + s * c[_DZ + 2],
+                          c[_Z0 + 3] + s * c[_DZ + 3])
+    mode = int(c[_MODE])
+    tau = _mode_torque(c, S, plan_z, plan_v, gains, t, mode, z0, z1, z2, z3)
+    if mode == 0 and first and abs(tau) > c[_ABORT]:
+        c[_MODE], c[_RECOV] = 2.0, c[_RECOV] + 1.0
+        tau = _mode_torque(c, S, plan_z, plan_v, gains, t, 2, z0, z1, z2, z3)
+    tau = saturate(tau, c[_LIMIT])
+    if first:
+        c[_CALLED], c[_TAU0], c[_MODE0] = 1.0, tau, c[_MODE]
+        if c[_EST] != 0.0:
+            record_kernel(est, tau)
+            d = nominal_rate(z0, z1, z2, z3, tau, _coefficients(est, _KA_E))
+            c[_DZ], c[_DZ + 1], c[_DZ + 2], c[_DZ + 3] = d[0], d[1], d[2], d[3]
+    return tau, int(c[_MODE])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _start(c, est, counts, store, S, t, m0, m1, m2, m3):
+    return start_kernel(c, est, counts, store, S, t, m0, m1, m2, m3)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _call(c, est, S, plan_z, plan_v, gains, t, m0, m1, m2, m3):
+    return call_kernel(c, est, S, plan_z, plan_v, gains, t, m0, m1, m2, m3)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _step(c, est, counts, store, S, plan_z, plan_v, gains, t, m0, m1, m2, m3, control):
+    """:func:`start_kernel` and, with ``control`` and nothing for Python to do, the step's first call
+    (:func:`call_kernel`); returns start_kernel's flags."""
+    flags = start_kernel(c, est, counts, store, S, t, m0, m1, m2, m3)
+    if control and not flags & (RETUNE | SWITCHED):
+        call_kernel(c, est, S, plan_z, plan_v, gains, t, m0, m1, m2, m3)
+    return flags
 
 
 #: :func:`robust_balancing_kernel`'s machine code, called without numba's type dispatch (filled by the first controller)
@@ -175,12 +342,32 @@ class RobustController:
         self.estimator = StateEstimator(self.params, velocity_weight=self.velocity_weight)
         self.identifier = ModelIdentifier(self.params)
         self._k = paper_model.coefficients(self.params)
-        if not _COMPILED:
-            _COMPILED["balance"] = entry_point(robust_balancing_kernel, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True,
-                                               self._k, 0.0, 0.0)
-            _COMPILED["cost"] = entry_point(_wrapped_cost, 0.0, 0.0, 0.0, 0.0, np.eye(4))
+        plan, rec = self.plan, self.recovery
+        self._arrays = tuple(np.ascontiguousarray(x, dtype=float) for x in (self.S, plan.plan_z, plan.plan_v,
+                                                                           plan.gains))
+        settings = dict(estimate=self.estimate, identify=self.identify and self.balancer == "pfl",
+                        pfl=self.balancer == "pfl", t_f=plan.t_f, has_leave=self.leave is not None,
+                        leave=0.0 if self.leave is None else self.leave, enter=self.enter,
+                        has_retune=self.retune_every is not None,
+                        retune_every=0.0 if self.retune_every is None else self.retune_every,
+                        abort=math.inf if self.abort_torque is None else self.abort_torque,
+                        limit=math.inf if self.torque_limit is None else self.torque_limit, timestep=self.timestep,
+                        recovery_limit=self.recovery_limit, k_e=rec.k_e, k_p=rec.k_p, k_d=rec.k_d,
+                        E_desired=rec.E_desired, dt=plan._dt, grid=plan._n)
+        settings.update(zip(("ka", "kb", "kc", "kd1", "kd2"), self._k))
+        settings.update(zip(("K_1", "K_2", "K_3", "K_4"), np.asarray(rec.K, dtype=float).ravel()))
+        self._settings = np.array([float(settings[name]) for name in STATE_NAMES[:_MODE]])
         self.t_f = self.plan.t_f
         self.reset()
+        if not _COMPILED:  # compiled (or loaded) on copies of the new state
+            _COMPILED["balance"] = entry_point(robust_balancing_kernel, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True,
+                                               self._k, 0.0, 0.0)
+            ident = self.identifier
+            c, est = self.state.copy(), self.estimator.state.copy()
+            arrays = (est, ident.counts.copy(), ident.store.copy(), *self._arrays)
+            _COMPILED["start"] = entry_point(_start, c, *arrays[:4], 0.0, 0.0, 0.0, 0.0, 0.0)
+            _COMPILED["call"] = entry_point(_call, c, est, *self._arrays, 0.0, 0.0, 0.0, 0.0, 0.0)
+            _COMPILED["step"] = entry_point(_step, c, *arrays, 0.0, 0.0, 0.0, 0.0, 0.0, True)
 
     @property
     def switch(self):
@@ -194,29 +381,32 @@ class RobustController:
         """A new run: swing-up mode, empty estimator."""
         self.plan.reset()
         self.estimator.reset()
-        self.mode = 0
-        self.recoveries = 0  # hand-overs to the recovery (from balancing or an aborted plan)
-        self._t0 = None  # start time of the current step [s]
-        self._z0 = None  # state estimate at the step start
-        self._dz = None  # its nominal rate under the step's torque
-        self._tau0 = None
-        self._hooked = False
         self.identifier.reset()
+        self.state = np.zeros(STATE_SIZE)  # laid out as STATE_NAMES, STEP_NAMES, then the rings
+        self.state[:_MODE] = self._settings
+        self._hooked = False
         self.identification = None  # the fit in use by the balancer (None: the nominal model)
-        self._Kb, self._k_bal = self._Kb_nominal, self._k
-        self._damping = (0.0, 0.0)  # joint damping [N m s/rad] the balancer is designed on and cancels
-        self._unfit = 0.0  # time balanced [s] since the last attempt at a fit, while none is accepted
-        self._taus: deque = deque(maxlen=64)  # first-stage torque of the most recent steps [N m]
-        self._modes: deque = deque(maxlen=64)  # and the mode that computed it
-        self._zm = None  # the previous step's measurement
+        self._use(self._Kb_nominal, self._k, (0.0, 0.0))  # the joint damping [N m s/rad] designed on and cancelled
+
+    def _use(self, K, k, damping) -> None:
+        """The balancer's gain, the coefficients and the joint damping it is designed on."""
+        self._Kb, self._k_bal, self._damping = K, k, damping
+        c = self.state
+        c[_KB:_KB + 4], c[_KBAL:_KBAL + 5], c[_B:_B + 2] = K, k, damping
+
+    @property
+    def mode(self) -> int:
+        """The mode of the current step (0 the planned swing-up, 1 balancing, 2 recovery)."""
+        return int(self.state[_MODE])
+
+    @property
+    def recoveries(self) -> int:
+        """The hand-overs to the recovery (from balancing or an aborted plan)."""
+        return int(self.state[_RECOV])
 
     def cost_to_go(self, z) -> float:
         """The balancing LQR's cost-to-go ``x' S x`` of the wrapped state [-]."""
         return self.recovery.cost_to_go(z)
-
-    def _cost(self, z) -> float:
-        """:meth:`cost_to_go` of a 4-tuple of floats, compiled (the same number)."""
-        return _COMPILED["cost"](z[0], z[1], z[2], z[3], self.S)
 
     def balancing_torque(self, z) -> float:
         """The balancer's torque [N m] at state z: "pfl" ``tau = (v - g2) / h2`` with ``v = -K (z - z*)``, "lqr"
@@ -230,55 +420,40 @@ class RobustController:
         self._hooked = True
         self._start_step(t, z)
 
-    def start_step(self, t: float, z, control: bool = True) -> tuple | None:
+    def start_step(self, t: float, z, control: bool = True):
         """:meth:`begin_step` and then, with ``control``, the step's first call, for a runner that computes the
         step's later stages itself (the compiled callback's robust2 kind; needs ``estimate``): returns the numbers
-        they are computed from, in the order of :data:`acrobot_mj.sim._callback.ROBUST2_STEP` -- the step's start
-        time t0 [s], the estimate z0 there and its nominal rate dz, the torque [N m] and the mode, the balancer's
-        gain, coefficients and damping [N m s/rad] -- or None without ``control``."""
-        self.begin_step(t, z)
-        if not control:
-            return None
-        tau, mode = self(t, z)
-        return (self._t0, *self._z0, *self._dz, tau, mode, *self._Kb, *self._k_bal, *self._damping)
+        they are computed from, :data:`STEP_NAMES` (the order of :data:`acrobot_mj.sim._callback.ROBUST2_STEP`) --
+        the step's start time t0 [s], the estimate z0 there and its nominal rate dz, the torque [N m] and the
+        mode, the balancer's gain, coefficients and damping [N m s/rad] -- as a view of :attr:`state` (valid until
+        the next step), or None without ``control``."""
+        self._hooked = True
+        z0, z1, z2, z3 = float_tuple(z)
+        est, ident = self.estimator.state, self.identifier
+        flags = _COMPILED["step"](self.state, est, ident.counts, ident.store, *self._arrays, float(t), z0, z1, z2, z3,
+                                  bool(control))
+        if flags:
+            self._events(flags, t)
+            if control and flags & (RETUNE | SWITCHED):
+                _COMPILED["call"](self.state, est, *self._arrays, float(t), z0, z1, z2, z3)
+        return self.state[_OUT:_OUT + len(STEP_NAMES)] if control else None
 
     def _start_step(self, t: float, z) -> None:
-        h = self.timestep if self._t0 is None else max(t - self._t0, 1e-12)
-        if self._tau0 is not None:
-            self._taus.append(self._tau0)
-            self._modes.append(self._mode0)
-        z = float_tuple(z)
-        ze = self.estimator.update(z, h) if self.estimate else z
-        self._observe(z, h)
-        if self.mode == 0 and t >= self.t_f:
-            self.plan.switch = SwitchEvent(float(t), ze)
-            self.mode = 1 if self.leave is None or self._cost(ze) <= self.leave else 2
-            if self.mode == 1:
-                self._retune()
-        elif self.mode == 1 and self.leave is not None and self._cost(ze) > self.leave:
-            self.mode, self.recoveries = 2, self.recoveries + 1
-        elif self.mode == 2 and self._cost(ze) < self.enter:
-            self.mode = 1
-            self._retune()
-        elif self.mode == 1 and self.retune_every is not None and self.identification is None:
-            self._unfit += h
-            if self._unfit >= self.retune_every - 1e-9:
-                self._retune()
-        self._t0, self._z0, self._tau0 = t, ze, None
+        z0, z1, z2, z3 = float_tuple(z)
+        ident = self.identifier
+        flags = _COMPILED["start"](self.state, self.estimator.state, ident.counts, ident.store, self._arrays[0],
+                                   float(t), z0, z1, z2, z3)
+        if flags:
+            self._events(flags, t)
 
-    def _observe(self, z, h: float) -> None:
-        """Give the identifier the previous measurement with the torque that acted at its (delayed) time, if that
-        torque came from the swing-up or the balancer (the recovery's saturated, fast-switching torque is left
-        out: within a step it varies too much for the difference formulas)."""
-        if not (self.identify and self.balancer == "pfl"):
-            return
-        d = self.estimator.delay_steps if self.estimate else 0
-        if self._zm is not None and d is not None and len(self._modes) >= d + 1:
-            if self._modes[-(d + 1)] == 2:
-                self.identifier.gap()
-            else:
-                self.identifier.add(self._zm[:2], self._hm, self._taus[-(d + 1)])
-        self._zm, self._hm = z, h
+    def _events(self, flags: int, t: float) -> None:
+        """What a step's start leaves to Python: the switch event, the redesign, room for the next sample."""
+        if flags & SWITCHED:
+            self.plan.switch = SwitchEvent(float(t), tuple(self.state[_Z0:_Z0 + 4].tolist()))
+        if flags & RETUNE:
+            self._retune()
+        if flags & GROW:
+            self.identifier.grow()
 
     def _retune(self) -> None:
         """On entering balancing (and every ``retune_every`` s of balancing while no fit is accepted): redesign the
@@ -286,7 +461,7 @@ class RobustController:
         gain placed on the damped shoulder, the damping cancelled in the torque) -- when the fit is accepted."""
         if not (self.identify and self.balancer == "pfl"):
             return
-        self._unfit = 0.0
+        self.state[_UNFIT] = 0.0
         fit = self.identifier.solve()
         if fit is None or not fit.accepted:
             return
@@ -295,40 +470,14 @@ class RobustController:
             K = place_gain(*pfl_linearize(fit.coefficients, np.zeros(4), 0.0, damping[0]), self.balance_poles)
         except ParameterError:  # the identified arm is not controllable enough for these poles: keep the last
             return
-        self.identification, self._k_bal, self._damping = fit, fit.coefficients, damping
-        self._Kb = tuple(float(x) for x in K)
-
-    def _torque(self, t: float, z) -> float:
-        if self.mode == 0:
-            return self.plan.swing_up_torque(t, z)
-        if self.mode == 1:
-            return self.balancing_torque(z)
-        # the elbow angle wrapped: the PFL part drives q2 to the nearest multiple of 2 pi, not to 0
-        u = self.recovery.swing_up_torque((z[0], wrap_angle(z[1]), z[2], z[3]))
-        return min(max(u, -self.recovery_limit), self.recovery_limit)
+        self.identification = fit
+        self.state[_FITTED] = 1.0
+        self._use(tuple(float(x) for x in K), fit.coefficients, damping)
 
     def __call__(self, t: float, z) -> tuple[float, int]:
         """Torque [N m] and mode at time t [s]; z the measured state (used through the estimator)."""
-        if not self._hooked and t != self._t0:
+        c = self.state
+        if not self._hooked and (c[_BEGUN] == 0.0 or t != c[_T0]):
             self._start_step(t, z)
-        first = self._tau0 is None  # the step's first call
-        if not self.estimate:
-            ze = z
-        elif first or t == self._t0:
-            ze = self._z0
-        else:  # a later RK4 stage of the step: the step-start estimate moved on at its nominal rate
-            s, z0, dz = t - self._t0, self._z0, self._dz
-            ze = (z0[0] + s * dz[0], z0[1] + s * dz[1], z0[2] + s * dz[2], z0[3] + s * dz[3])
-        mode = self.mode
-        tau = self.balancing_torque(ze) if mode == 1 else self._torque(t, ze)
-        if mode == 0 and first and self.abort_torque is not None and abs(tau) > self.abort_torque:
-            self.mode, self.recoveries = 2, self.recoveries + 1
-            tau = self._torque(t, ze)
-        if self.torque_limit is not None:
-            tau = min(max(tau, -self.torque_limit), self.torque_limit)
-        if first:
-            self._tau0, self._mode0 = tau, self.mode
-            if self.estimate:
-                self.estimator.record_torque(tau)
-                self._dz = self.estimator.rate(self._z0, tau)
-        return tau, self.mode
+        z0, z1, z2, z3 = float_tuple(z)
+        return _COMPILED["call"](c, self.estimator.state, *self._arrays, float(t), z0, z1, z2, z3)

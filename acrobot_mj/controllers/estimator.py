@@ -17,7 +17,7 @@ from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import wrap_angle
 
-__all__ = ["StateEstimator", "nominal_rate", "float_tuple"]
+__all__ = ["StateEstimator", "nominal_rate", "float_tuple", "update_kernel", "record_kernel", "STATE_NAMES"]
 
 
 _FLOAT = np.dtype(float)
@@ -72,6 +72,101 @@ def nominal_rate(z0, z1, z2, z3, tau, k):
     return z2, z3, a1, a2
 
 
+#: the estimator's state array (:attr:`StateEstimator.state`, float64): its settings, then what it remembers
+#: (steps so far, the first measurement, the previous measured angles, the delayed estimate, the current estimate,
+#: the detected delay (-1: not yet), the torques recorded so far), then the ring of the most recent torques
+STATE_NAMES = ("velocity_weight", "max_delay", "move_tol", "ka", "kb", "kc", "kd1", "kd2", "steps", "first_1",
+               "first_2", "first_3", "first_4", "last_q1", "last_q2", "delayed_1", "delayed_2", "delayed_3",
+               "delayed_4", "z_1", "z_2", "z_3", "z_4", "delay", "recorded")
+_I = {name: i for i, name in enumerate(STATE_NAMES)}
+_W, _MAXD, _TOL, _KA, _STEPS, _FIRST, _LASTQ, _DELAYED, _Z, _DELAY, _REC = (
+    _I["velocity_weight"], _I["max_delay"], _I["move_tol"], _I["ka"], _I["steps"], _I["first_1"], _I["last_q1"],
+    _I["delayed_1"], _I["z_1"], _I["delay"], _I["recorded"])
+_RING = len(STATE_NAMES)  # the torque ring (max_delay + 2 torques) starts here
+
+
+@jitable
+def _model(s):
+    """The nominal coefficients kept in the state array s."""
+    return paper_model.Coefficients(s[_KA], s[_KA + 1], s[_KA + 2], s[_KA + 3], s[_KA + 4])
+
+
+@jitable
+def record_kernel(s, tau):
+    """:meth:`StateEstimator.record_torque` on the state array s: the newest of the ring's torques."""
+    cap = len(s) - _RING
+    n = int(s[_REC])
+    s[_RING + n % cap] = tau
+    s[_REC] = n + 1
+
+
+@jitable
+def _torque_at(s, back):
+    """The torque recorded ``back`` steps before the current one (0 before the first and past the ring)."""
+    cap = len(s) - _RING
+    n = int(s[_REC])
+    if 0 < back <= min(n, cap):
+        return s[_RING + (n - back) % cap]
+    return 0.0
+
+
+@jitable
+def _keep(s, at, z0, z1, z2, z3):
+    s[at], s[at + 1], s[at + 2], s[at + 3] = z0, z1, z2, z3
+
+
+@jitable
+def update_kernel(s, m0, m1, m2, m3, h):
+    """:meth:`StateEstimator.update` on the state array s with the measurement (m0, m1, m2, m3) of a step of h
+    [s]: the current-state estimate (a 4-tuple)."""
+    k = int(s[_STEPS])
+    s[_STEPS] = k + 1
+    if k == 0:
+        _keep(s, _FIRST, m0, m1, m2, m3)
+        _keep(s, _DELAYED, m0, m1, m2, m3)
+        _keep(s, _Z, m0, m1, m2, m3)
+        s[_LASTQ], s[_LASTQ + 1] = m0, m1
+        return m0, m1, m2, m3
+    kc = _model(s)
+    maxd = int(s[_MAXD])
+    if s[_DELAY] < 0.0:
+        a, b = abs(m0 - s[_FIRST]), abs(m1 - s[_FIRST + 1])
+        if (b if b > a else a) > s[_TOL]:  # max(a, b) as Python takes it (the first of equals, NaN kept first)
+            s[_DELAY] = min(k - 1, maxd)
+        elif k > maxd:
+            s[_DELAY] = maxd
+    if s[_DELAY] < 0.0:  # nothing has arrived yet: the nominal prediction from the first measurement
+        z = _rk4_step((s[_Z], s[_Z + 1], s[_Z + 2], s[_Z + 3]), _torque_at(s, 1), h, kc)
+        _keep(s, _Z, z[0], z[1], z[2], z[3])
+        s[_LASTQ], s[_LASTQ + 1] = m0, m1
+        return z
+    d = int(s[_DELAY])
+    # the delayed estimate: velocities from the angle increment (the torque that acted: d + 1 steps back)
+    a1, a2 = _accel((s[_DELAYED], s[_DELAYED + 1], s[_DELAYED + 2], s[_DELAYED + 3]), _torque_at(s, d + 1), kc)
+    dq1, dq2 = wrap_angle(m0 - s[_LASTQ]), wrap_angle(m1 - s[_LASTQ + 1])
+    v1, v2 = dq1 / h + 0.5 * h * a1, dq2 / h + 0.5 * h * a2
+    w = s[_W]
+    if w != 0.0:
+        v1, v2 = (1 - w) * v1 + w * m2, (1 - w) * v2 + w * m3
+    _keep(s, _DELAYED, m0, m1, v1, v2)
+    s[_LASTQ], s[_LASTQ + 1] = m0, m1
+    z = (m0, m1, v1, v2)
+    for j in range(d):  # forward over the delay under the torques commanded d, ..., 1 steps back
+        z = _rk4_step(z, _torque_at(s, d - j), h, kc)
+    _keep(s, _Z, z[0], z[1], z[2], z[3])
+    return z
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _update(s, m0, m1, m2, m3, h):
+    return update_kernel(s, m0, m1, m2, m3, h)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _record(s, tau):
+    record_kernel(s, tau)
+
+
 #: the machine code of the kernels, called without numba's type dispatch (:func:`acrobot_mj._jit.entry_point`);
 #: filled by the first :class:`StateEstimator` (at module level it would compile at import)
 _COMPILED: dict = {}
@@ -79,8 +174,11 @@ _COMPILED: dict = {}
 
 def _compiled(k) -> dict:
     if not _COMPILED:
+        s = np.zeros(_RING + 2)
         _COMPILED["rate"] = entry_point(nominal_rate, 0.0, 0.0, 0.0, 0.0, 0.0, k)
         _COMPILED["predict"] = entry_point(_predict, 0.0, 0.0, 0.0, 0.0, np.zeros(1), 1e-3, k)
+        _COMPILED["update"] = entry_point(_update, s, 0.0, 0.0, 0.0, 0.0, 1e-3)
+        _COMPILED["record"] = entry_point(_record, s, 0.0)
     return _COMPILED
 
 
@@ -101,7 +199,8 @@ class StateEstimator:
        (RK4, one step per physics step) under the torques the controller commanded in those steps.
 
     Attributes after each update: ``z`` the estimate of the current state [rad, rad/s], ``delay_steps`` the
-    detected delay (None until detected).
+    detected delay (None until detected). Everything it remembers is in ``state``, a float array laid out as
+    :data:`STATE_NAMES` says (the compiled kernels :func:`update_kernel` and :func:`record_kernel` update it).
     """
 
     params: AcrobotParams = PAPER
@@ -116,23 +215,27 @@ class StateEstimator:
 
     def reset(self) -> None:
         """Forget every measurement and torque."""
-        self.z = None
-        self.delay_steps = None
-        self._first = None  # the first measurement
-        self._last_q = None  # previous measured angles
-        self._delayed = None  # estimate at the measurement's (delayed) time
-        self._torques: list = []  # commanded torque of each step so far [N m]
-        self._steps = 0
+        s = np.zeros(_RING + self.max_delay_steps + 2)
+        s[_W], s[_MAXD], s[_TOL] = self.velocity_weight, self.max_delay_steps, self.move_tol
+        s[_KA:_KA + 5] = self._k
+        s[_DELAY] = -1.0
+        self.state = s
+
+    @property
+    def z(self) -> tuple | None:
+        """The estimate of the current state (None before the first update)."""
+        s = self.state
+        return tuple(s[_Z:_Z + 4].tolist()) if s[_STEPS] else None
+
+    @property
+    def delay_steps(self) -> int | None:
+        """The detected measurement delay [steps] (None until detected)."""
+        d = self.state[_DELAY]
+        return None if d < 0.0 else int(d)
 
     def record_torque(self, tau: float) -> None:
         """The torque [N m] commanded for the current step (call once per step, after :meth:`update`)."""
-        self._torques.append(float(tau))
-        del self._torques[:-(self.max_delay_steps + 2)]
-
-    def _torque_at(self, back: int) -> float:
-        """The torque commanded ``back`` steps before the current one (0 before the first)."""
-        t = self._torques
-        return t[-back] if 0 < back <= len(t) else 0.0
+        _COMPILED["record"](self.state, float(tau))
 
     def rate(self, z, tau: float) -> tuple:
         """:func:`nominal_rate` of the 4-tuple of floats z under the torque tau [N m] (a float)."""
@@ -140,42 +243,5 @@ class StateEstimator:
 
     def update(self, zm, h: float) -> tuple:
         """Fold in the measurement zm of this step (step length h [s]); returns the current-state estimate."""
-        zm = float_tuple(zm)
-        h = float(h)
-        k = self._steps
-        self._steps += 1
-        if self._first is None:
-            self._first = zm
-            self._last_q = zm[:2]
-            self._delayed = zm
-            self.z = zm
-            return zm
-        if self.delay_steps is None:
-            moved = max(abs(zm[0] - self._first[0]), abs(zm[1] - self._first[1])) > self.move_tol
-            if moved:
-                self.delay_steps = min(k - 1, self.max_delay_steps)
-            elif k > self.max_delay_steps:
-                self.delay_steps = self.max_delay_steps
-        d = k if self.delay_steps is None else self.delay_steps
-        if self.delay_steps is None:
-            # nothing has arrived yet: the nominal prediction from the first measurement
-            z = self.z
-            self.z = _COMPILED["predict"](z[0], z[1], z[2], z[3], np.array([self._torque_at(1)]), h, self._k)
-            self._last_q = zm[:2]
-            return self.z
-        # the delayed estimate: velocities from the angle increment (the torque that acted: d + 1 steps back)
-        tau_prev = self._torque_at(d + 1)
-        a1, a2 = self.rate(self._delayed, tau_prev)[2:]
-        dq1, dq2 = wrap_angle(zm[0] - self._last_q[0]), wrap_angle(zm[1] - self._last_q[1])
-        v1, v2 = dq1 / h + 0.5 * h * a1, dq2 / h + 0.5 * h * a2
-        w = self.velocity_weight
-        if w:
-            v1, v2 = (1 - w) * v1 + w * zm[2], (1 - w) * v2 + w * zm[3]
-        self._delayed = (zm[0], zm[1], v1, v2)
-        self._last_q = zm[:2]
-        z = self._delayed
-        if d:  # forward over the delay under the torques commanded d, ..., 1 steps back
-            t = self._torques
-            z = _COMPILED["predict"](z[0], z[1], z[2], z[3], np.array([0.0] * (d - len(t)) + t[-d:]), h, self._k)
-        self.z = z
-        return z
+        z0, z1, z2, z3 = float_tuple(zm)
+        return _COMPILED["update"](self.state, z0, z1, z2, z3, float(h))

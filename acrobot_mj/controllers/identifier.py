@@ -7,18 +7,56 @@ of the paper's two-link arm -- the lumped coefficients (a, b, c, d1, d2) of
 from __future__ import annotations
 
 import math
-from collections import deque
-from itertools import islice
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
+from acrobot_mj._jit import entry_point, jitable
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import ParameterError
 
-__all__ = ["regressor", "Identification", "ModelIdentifier"]
+__all__ = ["regressor", "Identification", "ModelIdentifier", "add_kernel", "gap_kernel", "COUNT_NAMES"]
+
+
+#: the identifier's counters (:attr:`ModelIdentifier.counts`, float64): the current segment number, the samples
+#: added so far, of those the samples with both neighbours in the same segment, the window's length
+COUNT_NAMES = ("segment", "added", "usable", "cap")
+_SEGMENT, _ADDED, _USABLE, _CAP = range(len(COUNT_NAMES))
+
+
+@jitable
+def add_kernel(counts, store, q1, q2, h, tau):
+    """:meth:`ModelIdentifier.add` on the counters and the sample store (rows q1 [rad], q2 [rad], tau [N m], h [s],
+    segment; a ring of the window's length once it is full; room for this sample is the caller's)."""
+    n, cap, segment = int(counts[_ADDED]), int(counts[_CAP]), counts[_SEGMENT]
+    if min(n, cap) >= 2 and store[(n - 2) % cap, 4] == segment:  # the previous sample now has both neighbours
+        counts[_USABLE] += 1.0
+    row = n % cap
+    store[row, 0], store[row, 1], store[row, 2], store[row, 3], store[row, 4] = q1, q2, tau, h, segment
+    counts[_ADDED] = n + 1
+
+
+@jitable
+def gap_kernel(counts):
+    """:meth:`ModelIdentifier.gap` on the counters."""
+    counts[_SEGMENT] += 1.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _add(counts, store, q1, q2, h, tau):
+    add_kernel(counts, store, q1, q2, h, tau)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _gap(counts):
+    gap_kernel(counts)
+
+
+#: the kernels' machine code, called without numba's type dispatch (filled by the first identifier)
+_COMPILED: dict = {}
 
 
 _UNIT = tuple(paper_model.Coefficients(*row) for row in np.eye(5))  # one lumped coefficient at a time
@@ -115,18 +153,16 @@ class ModelIdentifier:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ParameterError(f"{name} must be an integer >= {lo}, got {v!r}")
         self._nominal = np.array(list(paper_model.coefficients(self.params)) + [0.0] * 4)
+        if not _COMPILED:
+            _COMPILED["add"] = entry_point(_add, np.zeros(4), np.zeros((1, 5)), 0.0, 0.0, 0.0, 0.0)
+            _COMPILED["gap"] = entry_point(_gap, np.zeros(4))
         self.reset()
 
     def reset(self) -> None:
         """Forget every sample."""
-        n = self.max_samples + 2  # the most recent samples and their two neighbours
-        self._q: deque = deque(maxlen=n)  # measured angles per sample
-        self._tau: deque = deque(maxlen=n)  # the torque that acted at each sample [N m]
-        self._h: deque = deque(maxlen=n)  # time since the previous sample [s]
-        self._seg: deque = deque(maxlen=n)  # segment number of each sample (a window never straddles two)
-        self._segment = 0
-        self._added = 0  # samples added so far
-        self._usable = 0  # of those, samples with both neighbours in the same segment
+        self.counts = np.zeros(len(COUNT_NAMES))  # the segment, the samples added and those usable
+        self.counts[_CAP] = self.max_samples + 2  # the most recent samples and their two neighbours are kept
+        self.store = np.zeros((min(self.max_samples + 2, 1024), 5))  # grown by grow() as samples arrive
         # the regressor rows of the samples so far (while none has left the window), and their normal equations
         self._done = 1  # rows are stored for the samples before this one (counted from the first)
         self._Y = np.empty((0, 2, 9))  # (shoulder row, elbow row) of each stored sample
@@ -135,37 +171,51 @@ class ModelIdentifier:
         self._G = np.zeros((9, 9))  # sum of Y1 Y1' + Y2 Y2' over the stored samples
         self._b = np.zeros(9)  # sum of Y2 tau
 
+    @property
+    def _added(self) -> int:
+        return int(self.counts[_ADDED])
+
+    def _kept(self) -> int:
+        """The number of samples kept (the window's length)."""
+        return min(self._added, self.max_samples + 2)
+
+    def grow(self) -> None:
+        """Make room in :attr:`store` for the next sample (doubling it, up to the window's length)."""
+        rows, cap = len(self.store), self.max_samples + 2
+        if self._kept() >= rows and rows < cap:
+            store = np.zeros((min(2 * rows, cap), 5))
+            store[:rows] = self.store
+            self.store = store
+
     def gap(self) -> None:
         """The next sample does not follow the previous one (samples were left out in between)."""
-        self._segment += 1
+        _COMPILED["gap"](self.counts)
 
     @property
     def samples(self) -> int:
         """Samples with both neighbours known in the same segment (usable in a fit)."""
-        if self._added <= self._seg.maxlen:
-            return self._usable
-        g = np.array(self._seg)
+        if self._added <= self.max_samples + 2:
+            return int(self.counts[_USABLE])
+        g = self._series(0)[3]
         return int(np.count_nonzero(g[:-2] == g[2:]))
 
     def add(self, q, h: float, tau: float) -> None:
         """The angles q (q1, q2) [rad], sampled h [s] after the previous ones, and the torque [N m] that acted at
         that sample."""
-        if len(self._seg) >= 2 and self._seg[-2] == self._segment:  # the previous sample now has both neighbours
-            self._usable += 1
-        self._q.append((float(q[0]), float(q[1])))
-        self._tau.append(float(tau))
-        self._h.append(float(h))
-        self._seg.append(self._segment)
-        self._added += 1
+        self.grow()
+        _COMPILED["add"](self.counts, self.store, float(q[0]), float(q[1]), float(h), float(tau))
+
+    def _series(self, start: int):
+        """``(q (m, 2), h, tau, segment)``: the kept samples from the ``start``-th on (counted from 0), oldest
+        first, as new C arrays."""
+        n, cap = self._added, self.max_samples + 2
+        rows = self.store[start:n] if n <= cap else np.concatenate([self.store[n % cap:], self.store[:n % cap]])[start:]
+        return np.array(rows[:, :2]), np.array(rows[:, 3]), np.array(rows[:, 2]), np.array(rows[:, 4])
 
     def _rows(self, start: int = 0):
         """Regressor rows ``(Y1, Y2, tau)`` of the usable samples from the ``start``-th sample kept on (counted
         from 0: the rows of samples start + 1, ... that have both neighbours)."""
-        if start:
-            q, h = (np.array(list(islice(d, start, None))) for d in (self._q, self._h))
-            tau, g = (np.array(list(islice(d, start, None))) for d in (self._tau, self._seg))
-        else:
-            q, h, tau, g = np.array(self._q), np.array(self._h), np.array(self._tau), np.array(self._seg)
+        q, h, tau, g = self._series(start)
         d = wrap_angle(q[1:] - q[:-1])  # wrapped increments
         h0, h1 = h[1:-1, None], h[2:, None]
         qd = (d[:-1] + d[1:]) / (h0 + h1)
@@ -178,7 +228,7 @@ class ModelIdentifier:
     def _stored(self) -> bool:
         """Bring the stored rows and their normal equations up to date with the samples added since the last call
         (only the new rows are computed); False once samples have left the window (then nothing is stored)."""
-        if self._added > self._q.maxlen:
+        if self._added > self.max_samples + 2:
             return False
         if self._added - 1 > self._done:
             Y1, Y2, tau = self._rows(self._done - 1)
