@@ -225,16 +225,6 @@ def _call(c, est, S, plan_z, plan_v, gains, t, m0, m1, m2, m3):
     return call_kernel(c, est, S, plan_z, plan_v, gains, t, m0, m1, m2, m3)
 
 
-@numba.njit(cache=True, error_model="numpy")
-def _step(c, est, counts, store, S, plan_z, plan_v, gains, t, m0, m1, m2, m3, control):
-    """:func:`start_kernel` and, with ``control`` and nothing for Python to do, the step's first call
-    (:func:`call_kernel`); returns start_kernel's flags."""
-    flags = start_kernel(c, est, counts, store, S, t, m0, m1, m2, m3)
-    if control and not flags & (RETUNE | SWITCHED):
-        call_kernel(c, est, S, plan_z, plan_v, gains, t, m0, m1, m2, m3)
-    return flags
-
-
 #: :func:`robust_balancing_kernel`'s machine code, called without numba's type dispatch (filled by the first controller)
 _COMPILED: dict = {}
 
@@ -367,7 +357,6 @@ class RobustController:
             arrays = (est, ident.counts.copy(), ident.store.copy(), *self._arrays)
             _COMPILED["start"] = entry_point(_start, c, *arrays[:4], 0.0, 0.0, 0.0, 0.0, 0.0)
             _COMPILED["call"] = entry_point(_call, c, est, *self._arrays, 0.0, 0.0, 0.0, 0.0, 0.0)
-            _COMPILED["step"] = entry_point(_step, c, *arrays, 0.0, 0.0, 0.0, 0.0, 0.0, True)
 
     @property
     def switch(self):
@@ -384,6 +373,7 @@ class RobustController:
         self.identifier.reset()
         self.state = np.zeros(STATE_SIZE)  # laid out as STATE_NAMES, STEP_NAMES, then the rings
         self.state[:_MODE] = self._settings
+        self._out = self.state[_OUT:_OUT + len(STEP_NAMES)]
         self._hooked = False
         self.identification = None  # the fit in use by the balancer (None: the nominal model)
         self._use(self._Kb_nominal, self._k, (0.0, 0.0))  # the joint damping [N m s/rad] designed on and cancelled
@@ -428,15 +418,11 @@ class RobustController:
         mode, the balancer's gain, coefficients and damping [N m s/rad] -- as a view of :attr:`state` (valid until
         the next step), or None without ``control``."""
         self._hooked = True
-        z0, z1, z2, z3 = float_tuple(z)
-        est, ident = self.estimator.state, self.identifier
-        flags = _COMPILED["step"](self.state, est, ident.counts, ident.store, *self._arrays, float(t), z0, z1, z2, z3,
-                                  bool(control))
-        if flags:
-            self._events(flags, t)
-            if control and flags & (RETUNE | SWITCHED):
-                _COMPILED["call"](self.state, est, *self._arrays, float(t), z0, z1, z2, z3)
-        return self.state[_OUT:_OUT + len(STEP_NAMES)] if control else None
+        self._start_step(t, z)
+        if not control:
+            return None
+        self(t, z)
+        return self._out
 
     def _start_step(self, t: float, z) -> None:
         z0, z1, z2, z3 = float_tuple(z)
@@ -479,5 +465,5 @@ class RobustController:
         c = self.state
         if not self._hooked and (c[_BEGUN] == 0.0 or t != c[_T0]):
             self._start_step(t, z)
-        z0, z1, z2, z3 = float_tuple(z)
+        z0, z1, z2, z3 = float_tuple(z) if c[_EST] == 0.0 else (0.0, 0.0, 0.0, 0.0)  # the estimate stands for z
         return _COMPILED["call"](c, self.estimator.state, *self._arrays, float(t), z0, z1, z2, z3)

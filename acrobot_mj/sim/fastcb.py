@@ -33,11 +33,12 @@ import ctypes
 import math
 import threading
 
+import numba
 import numpy as np
 
 from acrobot_mj._jit import entry_point
 from acrobot_mj.sim._callback import (ARRAYS, CTX_SIZE, KINDS, ROBUST2_PARAMS, ROBUST2_STEP, SLOT_NAMES, SPONG_PARAMS,
-                                      TVLQR_PARAMS, serve_c, step_start)
+                                      TVLQR_PARAMS, f64p, serve_c, step_start)
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.model import Handles
 from acrobot_mj.controllers.adaptive import RobustController
@@ -309,6 +310,26 @@ def _perturbation_context(items: tuple, c, arrays: dict, data, dof) -> None:
         arrays["held_values"] = held[0].values
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _robust2_begin(ctx_addr, time_addr, z, check, t_expected):
+    """The start of a robust2 step for :meth:`CompiledBinding.hook`: :func:`~acrobot_mj.sim._callback.step_start`
+    (the true state into the context's ``z``, the measurement into ``zm``), then the runner's checks of the step
+    before (with ``check``: a finite state, the time ``t_expected`` [s] to 1e-6 relative); returns the time [s]
+    read from the ``mjData`` at ``time_addr``, NaN when a check fails."""
+    step_start(ctx_addr)
+    t = f64p(time_addr)[0]
+    if check:
+        n = len(z) // 2
+        q, qd = 0.0, 0.0
+        for i in range(n):  # the sums the Python runner checks: sum(qpos) + sum(qvel)
+            q += z[i]
+            qd += z[n + i]
+        total = q + qd
+        if total - total != 0.0 or abs(t - t_expected) > 1e-6 * max(1.0, t_expected):
+            return math.nan
+    return t
+
+
 class CompiledBinding:
     """The compiled callback of one (controller, MjData) pair; see :func:`acrobot_mj.sim.runner.bound`.
 
@@ -324,7 +345,8 @@ class CompiledBinding:
       log: (capacity, :func:`arm_log_columns`) array filled by the callback, one row per step: t, q, qdot, tau,
         phase (for the Acrobot: t, q1, q2, q1dot, q2dot, tau, phase).
       controller: the controller that runs (a HybridController's PlannedController); its switch is kept in sync.
-      hook: None, or ``hook(step)`` to call before physics step ``step`` (counted from 0).
+      hook: None, or ``hook(step)`` to call before physics step ``step`` (counted from 0); it returns False when
+        the state the step before left fails the runner's checks (not finite, or a time off the step grid).
     """
 
     def __init__(self, model, data, controller, *, log_capacity: int, qpos=None, dof=None, actuators=None,
@@ -383,20 +405,28 @@ class CompiledBinding:
         self.slot = None
         self.hook = self._robust2_step if _KIND_OF[type(inner)] == "robust2" else None
         if self.hook is not None:
-            if "start" not in _compiled:
-                _compiled["start"] = entry_point(step_start, 0)
-            self._start, self._zm, self._r2 = _compiled["start"], self.arrays["zm"], self.arrays["r2"]
-            self._csteps, self._n_step, self._address = int(c[_S["csteps"]]), len(ROBUST2_STEP), int(c.ctypes.data)
+            if "begin" not in _compiled:
+                clock = np.zeros(1)  # a time to read (context address 0: no step start)
+                _compiled["begin"] = entry_point(_robust2_begin, 0, clock.ctypes.data, np.zeros(4), False, 0.0)
+            self._begin, self._zm, self._z = _compiled["begin"], self.arrays["zm"], self.arrays["z"]
+            self._r2_step = self.arrays["r2"][:len(ROBUST2_STEP)]
+            self._csteps, self._address = int(c[_S["csteps"]]), int(c.ctypes.data)
+            self._time, self._timestep = data._address + data_offsets(data)["time"], float(model.opt.timestep)
 
-    def _robust2_step(self, step: int) -> None:
-        """robust2's part of a step in Python: the disturbance's step start and the measurement (compiled), the
-        controller's :meth:`~acrobot_mj.controllers.adaptive.RobustController.start_step` on a control step, and
-        what it returns into the ``r2`` array the callback's later stages compute from."""
-        self._start(self._address)
+    def _robust2_step(self, step: int) -> bool:
+        """robust2's part of physics step ``step`` in Python: the disturbance's step start and the measurement
+        (compiled, :func:`_robust2_begin`), the controller's
+        :meth:`~acrobot_mj.controllers.adaptive.RobustController.start_step` on a control step, and what it returns
+        into the ``r2`` array the callback's later stages compute from. False, without calling the controller,
+        when the previous step left a state that is not finite or a time that is not ``step`` timesteps."""
+        t = self._begin(self._address, self._time, self._z, step > 0, step * self._timestep)
+        if t != t:
+            return False
         csteps = self._csteps
-        numbers = self.controller.start_step(self.data.time, self._zm.tolist(), csteps == 0 or step % csteps == 0)
+        numbers = self.controller.start_step(t, self._zm.tolist(), csteps == 0 or step % csteps == 0)
         if numbers is not None:
-            self._r2[:self._n_step] = numbers
+            self._r2_step[...] = numbers
+        return True
 
     @property
     def bad_torque_time(self) -> float | None:

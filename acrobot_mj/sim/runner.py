@@ -539,20 +539,25 @@ def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: i
 
 
 def _step_hooked(model, data, h, b, n: int, timestep: float, bar=None) -> None:
-    """:func:`step_compiled` of a binding with a hook: the hook, one ``mj_step``, the checks of the Python runner."""
+    """:func:`step_compiled` of a binding with a hook: the hook, one ``mj_step``, the checks of the Python runner
+    (the hook checks the state and the time the step before left, and declines a bad one)."""
     warned, clean = data.warning.number, bytes(data.warning.number.nbytes)
-    isfinite, step, hook = math.isfinite, mujoco.mj_step, b.hook
-    qpos, qvel = data.qpos, data.qvel
+    step, hook = mujoco.mj_step, b.hook
     for i in range(n):
-        hook(i)
+        if not hook(i):
+            _check_compiled(data, h, b, i, n, timestep)
+            raise divergence_error(data, (i - 1) * timestep, i, n, "the state is not finite")  # pragma: no cover
         step(model, data)
-        t_expected = (i + 1) * timestep
-        if (warned.tobytes() != clean or abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
-                or not isfinite(sum(qpos.tolist()) + sum(qvel.tolist()))):
+        if warned.tobytes() != clean:
             _check_compiled(data, h, b, i + 1, n, timestep)
             raise divergence_error(data, i * timestep, i + 1, n, "the state is not finite")  # pragma: no cover
         if bar is not None and (i + 1) % 1000 == 0:
             bar.update(1000)
+    t_expected = n * timestep
+    if n and (abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
+              or not math.isfinite(sum(data.qpos.tolist()) + sum(data.qvel.tolist()))):
+        _check_compiled(data, h, b, n, n, timestep)
+        raise divergence_error(data, (n - 1) * timestep, n, n, "the state is not finite")  # pragma: no cover
     if bar is not None:
         bar.update(n % 1000)
 
