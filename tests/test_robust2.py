@@ -505,3 +505,84 @@ def test_critical_shoulder_damping_leaves_an_uncontrollable_unstable_mode():
     for K, b in ((below, 1.25 * beta), (above, 0.8 * beta)):
         A, B = pfl_linearize(p, np.zeros(4), 0.0, b)
         assert np.max(np.linalg.eigvals(A - B @ K.reshape(1, 4)).real) > 0
+
+
+def test_compiled_step_kernels_give_the_numbers_of_their_python_source(rng):
+    """robust2's per-step kernels (estimator update and torque record, the controller's step start and call, the
+    identifier's samples) compiled against the same functions run by the interpreter on copies of the state
+    arrays, along a disturbed run of steps with a measurement delay, noisy velocities, NaN measurements and every
+    mode: the same state arrays and outputs, bit for bit (a NaN where the interpreter gives one)."""
+    from acrobot_mj.controllers import adaptive, estimator
+
+    c = RobustController()
+    c.reset()
+    ref = {"c": c.state.copy(), "est": c.estimator.state.copy(), "counts": c.identifier.counts.copy(),
+           "store": c.identifier.store.copy()}
+    S, plan_z, plan_v, gains = c._arrays
+    z = np.array([0.0, 0.0, 0.0, 0.0])
+    seen = set()
+    mode = adaptive.STATE_NAMES.index("mode")
+    quiet = np.errstate(all="ignore")  # the interpreter's numpy scalars warn where the compiled code is silent
+    quiet.__enter__()
+    for i in range(1600):
+        t = c.t_f - 0.6 + i * DT  # the switch at step 300
+        if i == 700:  # into the recovery far from the upright, back to balancing near it
+            c.state[mode] = ref["c"][mode] = 2.0
+            z = z + (2.0, 1.0, 3.0, 3.0)
+        if i == 1000:
+            z = 0.1 * z
+        z = z + rng.normal(0.0, 0.01, 4) if i > 3 else z  # the first steps show the measurement delay
+        zm = np.array([np.nan, 0.0, 0.0, 0.0]) if i in (900, 901) else z
+        if len(c.identifier.store) != len(ref["store"]):
+            ref["store"] = np.concatenate([ref["store"], np.zeros((len(c.identifier.store) - len(ref["store"]), 5))])
+        flags = adaptive.start_kernel(ref["c"], ref["est"], ref["counts"], ref["store"], S, t, *zm.tolist())
+        c.begin_step(t, zm)
+        if flags & adaptive.RETUNE:  # the redesign: the same numbers on both sides
+            ref["c"][:] = c.state
+        expected = adaptive.call_kernel(ref["c"], ref["est"], S, plan_z, plan_v, gains, t, *zm.tolist())
+        got = c(t, zm)
+        later = adaptive.call_kernel(ref["c"], ref["est"], S, plan_z, plan_v, gains, t + DT / 2, *zm.tolist())
+        assert np.array_equal(got, expected, equal_nan=True)
+        assert np.array_equal(c(t + DT / 2, zm), later, equal_nan=True)
+        for a, b in ((c.state, ref["c"]), (c.estimator.state, ref["est"]), (c.identifier.counts, ref["counts"])):
+            assert np.array_equal(a, b, equal_nan=True), i
+        n = min(int(ref["counts"][1]), len(ref["store"]))
+        assert np.array_equal(c.identifier.store[:n], ref["store"][:n], equal_nan=True)
+        seen.add(c.mode)
+    assert seen == {0, 1, 2} and c.estimator.delay_steps is not None and c.identifier.samples > 0
+    est = StateEstimator(velocity_weight=0.3)
+    s = est.state.copy()
+    for i in range(60):
+        zm = 0.01 * i + rng.normal(0.0, 1e-3, 4) if i > 5 else np.zeros(4)
+        assert np.array_equal(est.update(zm, DT), estimator.update_kernel(s, *zm.tolist(), DT))
+        est.record_torque(float(i))
+        estimator.record_kernel(s, float(i))
+    quiet.__exit__(None, None, None)
+    assert np.array_equal(est.state, s) and np.all(np.isfinite(s)) and est.delay_steps == 5
+
+
+def test_identifier_keeps_the_samples_a_bounded_queue_keeps():
+    """The identifier's sample store against a deque of the window's length: the same samples, oldest first, and
+    the usable samples (both neighbours in the same segment) counted from that deque, while the store grows and
+    after samples have left the window."""
+    from collections import deque
+
+    from acrobot_mj.controllers.identifier import ModelIdentifier
+
+    ident = ModelIdentifier(min_samples=9, max_samples=1500)
+    window = deque(maxlen=1502)
+    segment = 0
+    for i in range(4000):
+        if i % 700 == 699:
+            ident.gap()
+            segment += 1
+        q, h, tau = (0.001 * i, -0.002 * i), DT * (1 + i % 3), float(i)
+        ident.add(q, h, tau)
+        window.append((*q, tau, h, segment))
+        if i in (10, 1023, 1501, 1502, 1503, 3999):
+            q_, h_, tau_, g_ = ident._series(0)
+            expected = np.array(window)
+            assert np.array_equal(np.column_stack([q_, tau_, h_, g_]), expected)
+            g = expected[:, 4]
+            usable = int(np.count_nonzero(g[:-2] == g[2:]))
+            assert ident.samples == usable
