@@ -265,10 +265,10 @@ class ModelIdentifier:
         err = np.abs(Y[:, 0] @ x) + np.abs(Y[:, 1] @ x - T)  # each sample's shoulder plus elbow equation error
         keep = err <= self.trim * max(float(np.median(err)), 1e-12)
         drop = ~keep
-        Yd, Td = Y[drop], T[drop]
+        Yd, Td = np.compress(drop, Y, axis=0), T[drop]  # Y[drop] (compress copies the rows faster)
         G = self._G - (Yd[:, 0].T @ Yd[:, 0] + Yd[:, 1].T @ Yd[:, 1])
         b = self._b - Yd[:, 1].T @ Td
-        Yk, Tk = Y[keep], T[keep]
+        Yk, Tk = np.compress(keep, Y, axis=0), T[keep]
         ok, x = self._normal_fit(G, b, scale, Yk, Tk)
         if not ok:
             return self._solve_batch()
