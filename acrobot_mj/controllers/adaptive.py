@@ -26,8 +26,8 @@ from acrobot_mj.controllers.tvlqr import (TVLQRController, diag_weights, positiv
                                           swing_up_kernel)
 from acrobot_mj.errors import ParameterError
 from acrobot_mj.controllers.energy import SpongController, cost_to_go_kernel, spong_kernel
-from acrobot_mj.controllers.estimator import (STATE_NAMES as ESTIMATOR_STATE, StateEstimator, float_tuple,
-                                              nominal_rate, record_kernel, update_kernel)
+from acrobot_mj.controllers.estimator import (STATE_NAMES as ESTIMATOR_STATE, StateEstimator, nominal_rate,
+                                              record_kernel, update_kernel)
 from acrobot_mj.controllers.identifier import COUNT_NAMES, ModelIdentifier, add_kernel, gap_kernel
 
 __all__ = ["RobustController", "critical_shoulder_damping", "ROBUST_BALANCERS", "robust_balancing_kernel",
@@ -102,6 +102,7 @@ STATE_SIZE = _MODES + RING
 #: what :func:`start_kernel` asks of Python: a redesign (:meth:`RobustController._retune`), the switch event, room for
 #: the identifier's next sample
 RETUNE, SWITCHED, GROW = 1, 2, 4
+_UNUSED = (0.0, 0.0, 0.0, 0.0)  # the measurement passed to call_kernel when it uses the estimate
 
 
 @jitable
@@ -425,7 +426,7 @@ class RobustController:
         return self._out
 
     def _start_step(self, t: float, z) -> None:
-        z0, z1, z2, z3 = float_tuple(z)
+        z0, z1, z2, z3 = z  # numbers: the entry point converts them as float() does
         ident = self.identifier
         flags = _COMPILED["start"](self.state, self.estimator.state, ident.counts, ident.store, self._arrays[0],
                                    float(t), z0, z1, z2, z3)
@@ -465,5 +466,5 @@ class RobustController:
         c = self.state
         if not self._hooked and (c[_BEGUN] == 0.0 or t != c[_T0]):
             self._start_step(t, z)
-        z0, z1, z2, z3 = float_tuple(z) if c[_EST] == 0.0 else (0.0, 0.0, 0.0, 0.0)  # the estimate stands for z
+        z0, z1, z2, z3 = z if c[_EST] == 0.0 else _UNUSED  # with the estimator the estimate stands for z
         return _COMPILED["call"](c, self.estimator.state, *self._arrays, float(t), z0, z1, z2, z3)
