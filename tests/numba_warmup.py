@@ -75,6 +75,7 @@ def _callback_searches_and_controllers() -> None:
         robust2(t, z)
     simulate(build("robust2"), duration=0.05)  # robust2's compiled kind
     robust2.balancing_torque(z)
+    robust2.plan.swing_up_torque(0.0, z)  # the TVLQR swing-up from Python (robust2's kernels call it compiled)
     estimator = robust2.estimator
     estimator.reset()
     estimator.record_torque(1.0)
