@@ -539,25 +539,20 @@ def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: i
 
 
 def _step_hooked(model, data, h, b, n: int, timestep: float, bar=None) -> None:
-    """:func:`step_compiled` of a binding with a hook: the hook, one ``mj_step``, the checks of the Python runner
-    (the hook checks the state and the time the step before left, and declines a bad one)."""
-    warned, clean = data.warning.number, bytes(data.warning.number.nbytes)
-    step, hook = mujoco.mj_step, b.hook
-    for i in range(n):
-        if not hook(i):
-            _check_compiled(data, h, b, i, n, timestep)
-            raise divergence_error(data, (i - 1) * timestep, i, n, "the state is not finite")  # pragma: no cover
+    """:func:`step_compiled` of a binding with a hook: the hook (it checks the step before), one ``mj_step``."""
+    warned, clean, step, hook, done = data.warning.number, bytes(data.warning.number.nbytes), mujoco.mj_step, b.hook, 0
+    while done < n and hook(done):
         step(model, data)
+        done += 1
         if warned.tobytes() != clean:
-            _check_compiled(data, h, b, i + 1, n, timestep)
-            raise divergence_error(data, i * timestep, i + 1, n, "the state is not finite")  # pragma: no cover
-        if bar is not None and (i + 1) % 1000 == 0:
+            break
+        if bar is not None and done % 1000 == 0:
             bar.update(1000)
-    t_expected = n * timestep
-    if n and (abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
-              or not math.isfinite(sum(data.qpos.tolist()) + sum(data.qvel.tolist()))):
-        _check_compiled(data, h, b, n, n, timestep)
-        raise divergence_error(data, (n - 1) * timestep, n, n, "the state is not finite")  # pragma: no cover
+    t = n * timestep  # the checks of the Python runner (the hook's, for the last step)
+    if n and not (done == n and warned.tobytes() == clean and abs(data.time - t) <= 1e-6 * max(1.0, t)
+                  and math.isfinite(sum(data.qpos.tolist()) + sum(data.qvel.tolist()))):
+        _check_compiled(data, h, b, done, n, timestep)
+        raise divergence_error(data, (done - 1) * timestep, done, n, "the state is not finite")  # pragma: no cover
     if bar is not None:
         bar.update(n % 1000)
 
