@@ -374,7 +374,6 @@ class RobustController:
         self.identifier.reset()
         self.state = np.zeros(STATE_SIZE)  # laid out as STATE_NAMES, STEP_NAMES, then the rings
         self.state[:_MODE] = self._settings
-        self._out = self.state[_OUT:_OUT + len(STEP_NAMES)]
         self._hooked = False
         self.identification = None  # the fit in use by the balancer (None: the nominal model)
         self._use(self._Kb_nominal, self._k, (0.0, 0.0))  # the joint damping [N m s/rad] designed on and cancelled
@@ -423,7 +422,7 @@ class RobustController:
         if not control:
             return None
         self(t, z)
-        return self._out
+        return self.state[_OUT:_OUT + len(STEP_NAMES)]
 
     def _start_step(self, t: float, z) -> None:
         z0, z1, z2, z3 = z  # numbers: the entry point converts them as float() does
