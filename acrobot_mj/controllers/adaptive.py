@@ -73,7 +73,8 @@ def _wrapped_cost(q1, q2, qd1, qd2, S):
 
 
 #: the controller's array (:attr:`RobustController.state`, float64): its settings (flags 1/0; a missing limit inf),
-#: the nominal coefficients and the recovery's gains, K of the recovery's LQR, then its state: the mode, the
+#: the recovery's gains, the plan's grid step [s] and intervals, the nominal coefficients, the recovery LQR's gain
+#: K, then its state: the mode, the
 #: recoveries, whether a step has begun and had its first call, whether a fit is in use, the time balanced since
 #: the last attempt at a fit [s], the previous measured angles and step [s], the steps in the torque ring, then what
 #: the compiled callback reads (:data:`STEP_NAMES`), then the rings of the last steps' first torques and modes
@@ -84,7 +85,7 @@ STATE_NAMES = ("estimate", "identify", "pfl", "t_f", "has_leave", "leave", "ente
 #: the numbers of a step that :meth:`RobustController.start_step` returns, in this order
 STEP_NAMES = ("t0", "z0_1", "z0_2", "z0_3", "z0_4", "dz_1", "dz_2", "dz_3", "dz_4", "tau", "mode0", "Kb_1", "Kb_2",
               "Kb_3", "Kb_4", "kb_a", "kb_b", "kb_c", "kb_d1", "kb_d2", "b1", "b2")
-RING = 64  # steps of first torques and modes kept
+RING = 64  # steps of first torques and modes kept (more than the estimator's largest delay + 1)
 _I = {name: i for i, name in enumerate(STATE_NAMES + STEP_NAMES)}
 (_EST, _IDENT, _PFL, _TF, _HAS_LEAVE, _LEAVE, _ENTER, _HAS_RETUNE, _RETUNE, _ABORT, _LIMIT, _TIMESTEP, _RLIM, _KE,
  _DT, _GRID, _KA, _RK, _MODE, _RECOV, _BEGUN, _CALLED, _FITTED, _UNFIT, _HAS_ZM, _ZM, _HM, _NRING) = (
@@ -274,6 +275,10 @@ class RobustController:
       abort_torque: planned-swing-up torque [N m] above which the plan is abandoned for the recovery; None: never.
       torque_limit: saturation of every torque [N m], or None.
       timestep: the physics step assumed before the second step is seen [s].
+
+    Everything it remembers from step to step is in float arrays (:attr:`state`, the estimator's and the
+    identifier's), which the compiled :func:`start_kernel` (once per step) and :func:`call_kernel` (every call)
+    update; Python runs the redesigns (:meth:`identifier.solve <ModelIdentifier.solve>`, the pole placement).
 
     Modes (``phases``): 0 the planned swing-up (t < t_f), 1 balancing, 2 recovery. The mode is chosen once per
     physics step (in :meth:`begin_step`, or at a call with a new time when no runner calls it). ``recoveries``
