@@ -10,7 +10,6 @@ The measurements behind the defaults, and what was tried and dropped, are in ``d
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numba
