@@ -23,8 +23,10 @@ PARTS = (
     {"acrobot_mj.sim._callback": ("serve_c", "step_start"),
      "acrobot_mj.studies.search.evaluator": ("_batch",),
      "acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "swing_up_kernel", "_control", "riccati_sweep"),
-     "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate"),
-     "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel", "_wrapped_cost"),
+     "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate", "_update", "_record"),
+     "acrobot_mj.controllers.identifier": ("_add", "_gap"),
+     "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel", "_start", "_call"),
+     "acrobot_mj.sim.fastcb": ("_robust2_begin",),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
      "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
@@ -73,6 +75,7 @@ def _callback_searches_and_controllers() -> None:
         robust2(t, z)
     simulate(build("robust2"), duration=0.05)  # robust2's compiled kind
     robust2.balancing_torque(z)
+    robust2.plan.swing_up_torque(0.0, z)  # the TVLQR swing-up from Python (robust2's kernels call it compiled)
     estimator = robust2.estimator
     estimator.reset()
     estimator.record_torque(1.0)

@@ -539,20 +539,20 @@ def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: i
 
 
 def _step_hooked(model, data, h, b, n: int, timestep: float, bar=None) -> None:
-    """:func:`step_compiled` of a binding with a hook: the hook, one ``mj_step``, the checks of the Python runner."""
-    warned, clean = data.warning.number, bytes(data.warning.number.nbytes)
-    isfinite, step, hook = math.isfinite, mujoco.mj_step, b.hook
-    qpos, qvel = data.qpos, data.qvel
-    for i in range(n):
-        hook(i)
+    """:func:`step_compiled` of a binding with a hook: the hook (it checks the step before), one ``mj_step``."""
+    warned, clean, step, hook, done = data.warning.number, bytes(data.warning.number.nbytes), mujoco.mj_step, b.hook, 0
+    while done < n and hook(done):
         step(model, data)
-        t_expected = (i + 1) * timestep
-        if (warned.tobytes() != clean or abs(data.time - t_expected) > 1e-6 * max(1.0, t_expected)
-                or not isfinite(sum(qpos.tolist()) + sum(qvel.tolist()))):
-            _check_compiled(data, h, b, i + 1, n, timestep)
-            raise divergence_error(data, i * timestep, i + 1, n, "the state is not finite")  # pragma: no cover
-        if bar is not None and (i + 1) % 1000 == 0:
+        done += 1
+        if warned.tobytes() != clean:
+            break
+        if bar is not None and done % 1000 == 0:
             bar.update(1000)
+    t = n * timestep  # the checks of the Python runner (the hook's, for the last step)
+    if n and not (done == n and warned.tobytes() == clean and abs(data.time - t) <= 1e-6 * max(1.0, t)
+                  and math.isfinite(sum(data.qpos.tolist()) + sum(data.qvel.tolist()))):
+        _check_compiled(data, h, b, done, n, timestep)
+        raise divergence_error(data, (done - 1) * timestep, done, n, "the state is not finite")  # pragma: no cover
     if bar is not None:
         bar.update(n % 1000)
 
