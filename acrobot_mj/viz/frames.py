@@ -274,6 +274,10 @@ class FrameRenderer:
         sites = np.flatnonzero(np.asarray(option.sitegroup)[np.clip(m.site_group, 0, 5)])
         self._moving_geoms = shown[m.geom_bodyid[shown] != 0]
         self._moving_sites = sites[m.site_bodyid[sites] != 0]
+        # a capsule, and the cylinder inside it, is the hull of the spheres at the ends of its axis
+        types = m.geom_type[self._moving_geoms]
+        rods = np.isin(types, (self._mujoco.mjtGeom.mjGEOM_CAPSULE, self._mujoco.mjtGeom.mjGEOM_CYLINDER))
+        self._rods, self._balls = self._moving_geoms[rods], self._moving_geoms[~rods]
         # the scene holds these and nothing else (no decoration of MuJoCo's own): else every frame is drawn whole
         perspective = int(m.cam_projection[cam]) == 0 and not np.any(m.cam_sensorsize[cam])  # a pinhole of fovy
         known = perspective and np.all(m.geom_rbound[self._moving_geoms] > 0)
@@ -281,11 +285,14 @@ class FrameRenderer:
         self._focal = 0.5 * self.height / math.tan(math.radians(float(m.cam_fovy[cam])) / 2)  # [pixels]
 
     def _moving_box(self) -> tuple[int, int, int, int] | None:
-        """The box (x0, y0, x1, y1) [pixels, y down] holding the moving geoms and sites (their bounding spheres)
-        and the trail's points, with a margin for antialiasing and line width; None if one is behind the camera."""
-        m, d = self.model, self.data
-        centres = np.vstack([d.geom_xpos[self._moving_geoms], d.site_xpos[self._moving_sites], self._trail_now])
-        radii = np.concatenate([m.geom_rbound[self._moving_geoms],
+        """The box (x0, y0, x1, y1) [pixels, y down] holding the moving geoms and sites (their bounding spheres; a
+        capsule's or cylinder's: the spheres at the ends of its axis) and the trail's points, with a margin for
+        antialiasing and line width; None if one is behind the camera."""
+        m, d, rods = self.model, self.data, self._rods
+        axis = d.geom_xmat[rods].reshape(-1, 3, 3)[:, :, 2] * m.geom_size[rods, 1:2]  # centre to end [m]
+        centres = np.vstack([d.geom_xpos[rods] + axis, d.geom_xpos[rods] - axis, d.geom_xpos[self._balls],
+                             d.site_xpos[self._moving_sites], self._trail_now])
+        radii = np.concatenate([m.geom_size[rods, 0], m.geom_size[rods, 0], m.geom_rbound[self._balls],
                                 np.linalg.norm(m.site_size[self._moving_sites], axis=1), np.zeros(len(self._trail_now))])
         local = (centres - self._cam_pos) @ self._cam_mat.reshape(3, 3)  # camera frame: x right, y up, looking -z
         depth = -local[:, 2] - radii  # [m] to the nearest point of each sphere
