@@ -6,8 +6,7 @@ that fades out (like the paper's Fig. 6), and an overlay with the time, the cont
 ``phases`` names) and the motor torque [N m] as a number and a bar on a labelled scale (one scale for every panel
 shown together, :func:`common_torque_scale`). The overlay's text is drawn with Pillow; stills are PNG files
 written by imageio. Each frame is drawn anew only in the box of what moves, the arm and its trail
-(:class:`acrobot_mj.viz.offscreen.Offscreen`), and a video's frames are drawn by two threads at once
-(:class:`FramePool`).
+(:class:`acrobot_mj.viz.offscreen.Offscreen`).
 
 The OpenGL backend is chosen by :func:`acrobot_mj.viz.gl.ensure_backend` before ``mujoco`` is imported; this
 module therefore imports ``mujoco`` (and the modules that import it) only inside its functions.
