@@ -17,7 +17,7 @@ import pytest
 
 from acrobot_mj import PAPER, ParameterError, RenderError
 from acrobot_mj.viz import gl, video
-from acrobot_mj.viz.frames import (RENDER_THREADS, FrameRenderer, _nearest, bar_lengths, common_torque_scale, frames, nice_ceiling,
+from acrobot_mj.viz.frames import (FrameRenderer, _nearest, bar_lengths, common_torque_scale, frames, nice_ceiling,
                                    phase_label)
 from acrobot_mj.viz.options import HEIGHT, PANEL_HEIGHT, PANEL_WIDTH, WIDTH, frame_times, key_times
 from acrobot_mj.viz.scene import scene_model
@@ -196,8 +196,7 @@ def test_interrupted_render_leaves_no_file_and_keeps_an_old_one(log1, tmp_path, 
     new = tmp_path / "new.mp4"
     with pytest.raises(KeyboardInterrupt):
         video.render_video(log1, new, width=64, height=48, fps=20)
-    # the render stops at the interrupt: the threads finish at most the frames they were already drawing
-    assert not new.exists() and 5 <= len(calls) <= 5 + 2 * (RENDER_THREADS - 1) < len(frame_times(log1, 20))
+    assert not new.exists() and len(calls) == 5
     old = tmp_path / "old.mp4"
     old.write_bytes(b"a good old video")
     calls.clear()

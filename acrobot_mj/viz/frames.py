@@ -15,8 +15,6 @@ module therefore imports ``mujoco`` (and the modules that import it) only inside
 from __future__ import annotations
 
 import math
-import queue
-import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator
 
@@ -34,15 +32,11 @@ from acrobot_mj.viz.style import controller_color
 if TYPE_CHECKING:  # pragma: no cover
     from acrobot_mj.sim.runner import SimLog
 
-__all__ = ["TORQUES_LISTED", "RENDER_THREADS", "FrameRenderer", "FramePool", "frames", "write_png", "common_torque_scale", "nice_ceiling",
+__all__ = ["TORQUES_LISTED", "FrameRenderer", "frames", "write_png", "common_torque_scale", "nice_ceiling",
            "bar_lengths", "phase_label"]
 
 #: the overlay lists every motor's torque up to this many motors, else the largest (the bars show each)
 TORQUES_LISTED = 3
-#: frames of a video drawn at once, each thread with its own renderer (:class:`FramePool`)
-RENDER_THREADS = 2
-THREADED_BACKENDS = ("egl", "osmesa")  #: the MUJOCO_GL backends whose contexts :class:`FramePool` uses in threads
-STOP_TIMEOUT = 10.0  #: how long a stopped :class:`FramePool` waits for each thread's frame [s]
 #: the overlay's box takes at most this fraction of the frame's width
 OVERLAY_WIDTH = 0.6
 TRAIL_DT = 0.01  #: spacing of the trail's points [s]
@@ -459,95 +453,18 @@ class FrameRenderer:
         self.close()
 
 
-class FramePool:
-    """The frames ``renderer.render(t)`` at ``times`` [s], in order, drawn by ``threads`` threads at once.
-
-    Thread j draws frames j, j + threads, j + 2 threads, ... with its own renderer, ``open_renderer()`` (an
-    OpenGL context is current in one thread only: each renderer is made, used and closed in its thread). An
-    incremental renderer then redraws the box of what moved since its own previous frame. Software OpenGL
-    releases the GIL while it draws, so one thread's drawing overlaps the other's Python (overlay, trail) and the
-    consumer's work (the encoder's pipe). Each thread keeps at most one finished frame waiting. An error in a
-    thread is raised by the iteration, at its frame; leaving the ``with`` block (or :meth:`close`) stops the
-    threads after the frame they are drawing and closes their renderers.
-    """
-
-    _opening = threading.Lock()  # renderers are made one at a time (MuJoCo's first EGL display is a global)
-
-    def __init__(self, open_renderer, times, *, threads: int = RENDER_THREADS):
-        self._open, self._times = open_renderer, [float(t) for t in times]
-        # GLFW (a window's context) works in the main thread only: one renderer, in the caller's thread
-        self._n = max(1, int(threads)) if ensure_backend() in THREADED_BACKENDS else 1
-        self._queues = [queue.Queue(maxsize=1) for _ in range(self._n)]
-        self._stop = threading.Event()
-        self._threads = [threading.Thread(target=self._draw, args=(j,), daemon=True, name=f"frames-{j}")
-                         for j in range(min(self._n, len(self._times)))] if self._n > 1 else []
-
-    def _put(self, j: int, item) -> bool:
-        """Hand ``item`` to the consumer, unless the pool is stopped first (False)."""
-        while not self._stop.is_set():
-            try:
-                self._queues[j].put(item, timeout=0.05)
-                return True
-            except queue.Full:
-                continue
-        return False
-
-    def _draw(self, j: int) -> None:
-        try:
-            with FramePool._opening:
-                renderer = self._open()
-            try:
-                for t in self._times[j::self._n]:
-                    if self._stop.is_set() or not self._put(j, (True, renderer.render(t))):
-                        return
-            finally:
-                renderer.close()
-        except BaseException as exc:  # raised by the consumer at this thread's next frame
-            self._put(j, (False, exc))
-
-    def __iter__(self) -> Iterator[np.ndarray]:
-        if self._n == 1:
-            renderer = self._open()
-            try:
-                for t in self._times:
-                    yield renderer.render(t)
-            finally:
-                renderer.close()
-            return
-        for th in self._threads:
-            th.start()
-        for k in range(len(self._times)):
-            ok, value = self._queues[k % self._n].get()
-            if not ok:
-                raise value
-            yield value
-
-    def close(self) -> None:
-        """Stop the threads and wait for them (their renderers closed); idempotent."""
-        self._stop.set()
-        for th in self._threads:
-            if th.ident is not None:
-                th.join(timeout=STOP_TIMEOUT)  # a thread stuck in OpenGL is left behind (a daemon)
-
-    def __enter__(self) -> "FramePool":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
 def frames(log: "SimLog", *, fps: float = FPS, times=None, **options) -> Iterator[np.ndarray]:
-    """Frames of ``log`` at :func:`frame_times` (or at ``times`` [s]), each (height, width, 3) uint8 RGB, drawn as a
-    video's are (:class:`FramePool`).
+    """Frames of ``log`` at :func:`frame_times` (or at ``times`` [s]), each (height, width, 3) uint8 RGB.
 
     ``options`` go to :class:`FrameRenderer` (width, height, camera, params, trail, overlay, title, color;
-    ``incremental`` is True unless given). The renderers are closed when the generator is exhausted or closed.
+    ``incremental`` is True unless given). The renderer is closed when the generator is exhausted or closed.
     """
     if times is None:
         check_options(fps=fps)
         times = frame_times(log, fps)
-    with FramePool(lambda: FrameRenderer(log, **{"incremental": True, **options}), times) as pool:
-        yield from pool
+    with FrameRenderer(log, **{"incremental": True, **options}) as fr:
+        for t in times:
+            yield fr.render(float(t))
 
 
 def write_png(path, pixels: np.ndarray) -> Path:

@@ -32,7 +32,7 @@ import numpy as np
 from acrobot_mj.errors import ParameterError, RenderError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.files import atomic_write
-from acrobot_mj.viz.frames import FramePool, FrameRenderer, common_torque_scale, frames, write_png
+from acrobot_mj.viz.frames import FrameRenderer, common_torque_scale, frames, write_png
 from acrobot_mj.viz.options import (CAMERA, FPS, HEIGHT, PANEL_HEIGHT, PANEL_WIDTH, TRAIL, WIDTH, check_options,
                                     frame_times)
 from acrobot_mj.viz.style import controller_color
@@ -185,8 +185,8 @@ def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGH
                  progress: bool = False, arm=None, color=None) -> VideoInfo:
     """Render ``log`` to an H.264 (yuv420p) MP4 at ``path``, atomically, and optionally PNG stills.
 
-    Frames are rendered by :class:`~acrobot_mj.viz.frames.FramePool` (two at once) and piped to ffmpeg (the
-    binary of imageio-ffmpeg) as they are made, so encoding runs in parallel. The video goes to a temporary file in the same folder, is read back
+    Frames are rendered and piped to ffmpeg (the binary of imageio-ffmpeg) as they are made, so encoding runs
+    in parallel on another core. The video goes to a temporary file in the same folder, is read back
     (codec, pixel format, frame count) and only then renamed to ``path``: an interrupted or failed render
     leaves no file under ``path`` and keeps an existing one.
 
@@ -213,14 +213,14 @@ def render_video(log: "SimLog", path, *, width: int = WIDTH, height: int = HEIGH
             raise ParameterError(f"still files must end in .png, got {str(p)!r}")
     times = frame_times(log, fps)
     start = time.perf_counter()
-    options = dict(width=width, height=height, camera=camera, params=params, trail=trail, overlay=overlay,
-                   title=title, arm=arm, color=color)
-    with FramePool(lambda: FrameRenderer(log, incremental=True, **options), times) as pool:
-        _encode(path, pool, len(times), width=width, height=height, fps=fps, progress=progress)
-    if stills:
-        with FrameRenderer(log, **options) as fr:  # a still is its frame drawn whole
-            for p, t in stills.items():
-                write_png(p, fr.render(t))
+    with FrameRenderer(log, width=width, height=height, camera=camera, params=params, trail=trail,
+                       overlay=overlay, title=title, arm=arm, color=color, incremental=True) as fr:
+
+        _encode(path, (fr.render(float(t)) for t in times), len(times), width=width, height=height, fps=fps,
+                progress=progress)
+        fr.incremental = False  # a still is its frame drawn whole
+        for p, t in stills.items():
+            write_png(p, fr.render(t))
     return VideoInfo(path=path, frames=len(times), fps=float(fps), width=width, height=height,
                      duration=len(times) / fps, codec="h264", pix_fmt="yuv420p", stills=stills,
                      render_seconds=time.perf_counter() - start)
@@ -280,20 +280,6 @@ def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, 
     atomic_write(path, write)
 
 
-class _Panels:
-    """Renderers whose frames at one time are shown side by side, left to right (one frame)."""
-
-    def __init__(self, renderers):
-        self._renderers = renderers
-
-    def render(self, t: float) -> np.ndarray:
-        return np.concatenate([r.render(t) for r in self._renderers], axis=1)
-
-    def close(self) -> None:
-        for r in self._renderers:
-            r.close()
-
-
 def render_side_by_side(logs, labels, path, *, width: int = PANEL_WIDTH, height: int = PANEL_HEIGHT,
                         fps: float = FPS, camera: str = CAMERA, params: AcrobotParams = PAPER, trail: float = TRAIL,
                         colors=None, progress: bool = False) -> VideoInfo:
@@ -316,20 +302,16 @@ def render_side_by_side(logs, labels, path, *, width: int = PANEL_WIDTH, height:
     times = frame_times(shortest, fps)
     scale = common_torque_scale(logs)
     start = time.perf_counter()
-
-    def panels() -> _Panels:
-        made = []
-        try:
-            for lg, label, colour in zip(logs, labels, colors):
-                made.append(FrameRenderer(lg, width=width, height=height, camera=camera, params=params, trail=trail,
-                                          title=label, color=colour, torque_scale=scale, incremental=True))
-        except BaseException:
-            _Panels(made).close()
-            raise
-        return _Panels(made)
-
-    with FramePool(panels, times) as pool:
-        _encode(path, pool, len(times), width=width * len(logs), height=height, fps=fps, progress=progress)
+    renderers = []
+    try:
+        for lg, label, colour in zip(logs, labels, colors):
+            renderers.append(FrameRenderer(lg, width=width, height=height, camera=camera, params=params, trail=trail,
+                                           title=label, color=colour, torque_scale=scale, incremental=True))
+        frames_iter = (np.concatenate([r.render(float(t)) for r in renderers], axis=1) for t in times)
+        _encode(path, frames_iter, len(times), width=width * len(logs), height=height, fps=fps, progress=progress)
+    finally:
+        for r in renderers:
+            r.close()
     return VideoInfo(path=path, frames=len(times), fps=float(fps), width=width * len(logs), height=height,
                      duration=len(times) / fps, codec="h264", pix_fmt="yuv420p", stills={},
                      render_seconds=time.perf_counter() - start)

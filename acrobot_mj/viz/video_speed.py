@@ -9,7 +9,7 @@ from pathlib import Path
 from acrobot_mj.viz.gl import ensure_backend
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.trajectory import PAPER_26
-from acrobot_mj.viz.frames import frames
+from acrobot_mj.viz.frames import FrameRenderer
 from acrobot_mj.viz.options import CAMERA, FPS, HEIGHT, WIDTH, check_options, frame_times
 from acrobot_mj.viz.video import render_video
 
@@ -23,7 +23,7 @@ class BenchResult:
     Attributes:
       frames: frames rendered per pass; width, height [pixels]; fps: video frame rate [frames/s].
       simulate_seconds: wall time of the physics (1 ms RK4 with the paper's controller) [s].
-      render_seconds: wall time of rendering the frames alone (no encoding), as a video draws them [s].
+      render_seconds: wall time of rendering the frames alone (no encoding) [s].
       video_seconds: wall time of :func:`render_video` (render, encode, read back) [s].
       render_fps: frames / render_seconds [frames/s].
       total_fps: frames / (simulate_seconds + video_seconds) [frames/s]; >= fps means faster than real time.
@@ -63,10 +63,11 @@ def benchmark_fps(seconds: float = 8.0, *, width: int = WIDTH, height: int = HEI
     log = simulate(HybridController(PAPER_26), duration=seconds).log
     sim_s = time.perf_counter() - t0
     times = frame_times(log, fps)
-    t0 = time.perf_counter()
-    for _ in frames(log, times=times, width=width, height=height, camera=camera):
-        pass
-    render_s = time.perf_counter() - t0
+    with FrameRenderer(log, width=width, height=height, camera=camera, incremental=True) as fr:
+        t0 = time.perf_counter()
+        for t in times:
+            fr.render(float(t))
+        render_s = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         render_video(log, Path(tmp) / "bench.mp4", width=width, height=height, fps=fps, camera=camera)
