@@ -40,6 +40,7 @@ from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.paper_reference import ReferenceSolution, box_ratio, reference_swingup
+from acrobot_mj.sim.dop853 import CompiledDOP853, spong_law
 from acrobot_mj.sim.logfile import SimLog, log_columns
 from acrobot_mj.sim.runner import planned_reference
 
@@ -215,13 +216,24 @@ def _phase_screen(controller, phase: int):
     return None
 
 
+def _compiled_law(controller, params):
+    """``(rhs, law)`` of :class:`~acrobot_mj.sim.dop853.CompiledDOP853` for the controllers whose torque law is
+    compiled, on the paper's model; None for the others (integrated by scipy's DOP853 through the probe)."""
+    if isinstance(params, AcrobotParams) and type(controller) is SpongController:
+        return spong_law(controller, params)
+    return None
+
+
 def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resolution):
     """DOP853 from (t0, z0) with the torque of copies of ``snapshot``, up to t_end or the first state whose phase
     differs from ``phase``; returns the segment and that ``(t, z)`` (None at t_end)."""
     probe = _Probe(snapshot, phase)
     screen = _phase_screen(snapshot, phase)
 
-    if isinstance(params, Arm):
+    law = _compiled_law(snapshot, params) if t0 < t_end else None
+    if law is not None:  # the same solver compiled, with the controller's compiled law
+        solver = CompiledDOP853(*law, t0, z0, t_end, phase=phase, rtol=rtol, atol=atol, resolution=resolution)
+    elif isinstance(params, Arm):
         def rhs(t, z):
             return arm_dynamics.state_derivative(params, z, probe(t, z)[0])
     else:
@@ -230,17 +242,23 @@ def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resol
         def rhs(t, z):
             return paper_model.one_state_derivative(z, probe(t, z)[0], coeffs)
 
-    solver = DOP853(rhs, t0, z0, t_end, rtol=rtol, atol=atol)
+    if law is None:
+        solver = DOP853(rhs, t0, z0, t_end, rtol=rtol, atol=atol)
     times, pieces = [t0], []
     while solver.status == "running":
         probe.clear()
         message = solver.step()
+        if law is not None:
+            probe.other = solver.other
         if solver.status == "failed":
             raise ParameterError(f"the reference integration failed at t = {solver.t:.6g} s: {message}")
         piece = solver.dense_output()
         t_a, t_b = solver.t_old, solver.t
-        checks = np.linspace(t_a, t_b, max(1, math.ceil((t_b - t_a) / resolution)) + 1)
-        states = piece(checks[1:]).T
+        if law is not None:
+            checks, states = solver.checks, solver.states
+        else:
+            checks = np.linspace(t_a, t_b, max(1, math.ceil((t_b - t_a) / resolution)) + 1)
+            states = piece(checks[1:]).T
         for k in (range(len(states)) if screen is None else np.flatnonzero(~screen(states))):
             zk = states[k]
             if probe(checks[k + 1], zk)[1] == phase:

@@ -1,0 +1,260 @@
+"""A compiled DOP853 for the closed loops of the Acrobot model (6) with a compiled torque law: scipy's
+:class:`scipy.integrate.DOP853` step for step (its Butcher tableau, error estimator, step-size control, initial
+step and dense output), with the right-hand side and the solver's arithmetic in numba. Its sums run in index
+order where scipy's go through numpy's BLAS, so its states agree with scipy's to the last bits, not to the bit.
+
+:class:`CompiledDOP853` has the interface of scipy's solver that :mod:`acrobot_mj.sim.reference` uses
+(``step``, ``dense_output``, ``t``, ``t_old``, ``status``) and keeps ``other``: the earliest ``(t, z)`` evaluated
+in the last step (its trial stages, rejected attempts and dense output) whose phase differs from the segment's.
+The laws: :func:`spong_law` (:class:`~acrobot_mj.controllers.energy.SpongController`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from scipy.integrate._ivp import dop853_coefficients as _tableau
+from scipy.integrate._ivp.rk import Dop853DenseOutput
+
+from acrobot_mj._jit import entry_point
+from acrobot_mj.arm import paper_model
+from acrobot_mj.controllers.energy import spong_kernel
+
+__all__ = ["CompiledDOP853", "spong_law", "SAFETY", "MIN_FACTOR", "MAX_FACTOR"]
+
+#: scipy's step-size control (scipy.integrate._ivp.rk)
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
+_STAGES = _tableau.N_STAGES  # 12
+_A = np.ascontiguousarray(_tableau.A)  # (16, 16): the 12 stages, then the 3 extra stages of the dense output
+_B = np.ascontiguousarray(_tableau.B)
+_C = np.ascontiguousarray(_tableau.C)
+_E3 = np.ascontiguousarray(_tableau.E3)
+_E5 = np.ascontiguousarray(_tableau.E5)
+_D = np.ascontiguousarray(_tableau.D)  # (4, 16)
+_EXPONENT = -1.0 / (7 + 1)  # scipy: -1 / (error_estimator_order + 1)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def spong_rhs(t, y, law):
+    """(6) of the model with coefficients ``law[0]`` under :func:`~acrobot_mj.controllers.energy.spong_kernel`:
+    ``(zdot (4,), phase)``; ``law[1:]``: the kernel's arguments after the state."""
+    model, K, S, threshold, limit, k, k_e, k_p, k_d, E_desired = law
+    tau, phase = spong_kernel(y[0], y[1], y[2], y[3], K, S, threshold, limit, k, k_e, k_p, k_d, E_desired)
+    d0, d1, d2, d3 = paper_model.state_derivative_terms(y[0], y[1], y[2], y[3], tau, model)
+    out = np.empty(4)
+    out[0], out[1], out[2], out[3] = d0, d1, d2, d3
+    return out, phase
+
+
+def spong_law(controller, params):
+    """``(rhs, law)``: the compiled right-hand side of a SpongController on the model ``params``."""
+    c = controller
+    return spong_rhs, (paper_model.coefficients(params), c.K, c.S, float(c.balancing_threshold), float(c.torque_limit),
+                       paper_model.coefficients(c.params), float(c.k_e),
+                       float(c.k_p), float(c.k_d), float(c.E_desired))
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _rms(x):
+    s = 0.0
+    for v in x:
+        s += v * v
+    return math.sqrt(s) / math.sqrt(x.size)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _initial_step(rhs, law, t0, y0, f0, t_bound, rtol, atol):
+    """scipy's ``select_initial_step`` (error estimator order 7, max_step inf, forward)."""
+    interval = abs(t_bound - t0)
+    if interval == 0.0:
+        return 0.0
+    scale = atol + np.abs(y0) * rtol
+    d0 = _rms(y0 / scale)
+    d1 = _rms(f0 / scale)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h0 = min(h0, interval)
+    f1, _ = rhs(t0 + h0, y0 + h0 * f0, law)
+    d2 = _rms((f1 - f0) / scale) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+    return min(100.0 * h0, h1, interval)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _stage(rhs, law, t, y, h, K, s, phase, other_t, other_z):
+    """K[s] = rhs at stage s of the (extended) tableau; keeps the earliest evaluation of another phase."""
+    n = y.size
+    yy = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for j in range(s):
+            acc += K[j, i] * _A[s, j]
+        yy[i] = y[i] + acc * h
+    ts = t + _C[s] * h
+    f, ph = rhs(ts, yy, law)
+    K[s] = f
+    if ph != phase and ts < other_t[0]:
+        other_t[0] = ts
+        other_z[:] = yy
+    return f
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _step(rhs, law, t, y, f, h_abs, t_bound, rtol, atol, K, phase, other_t, other_z, resolution):
+    """One accepted step of scipy's ``RungeKutta._step_impl`` for DOP853, then its ``_dense_output_impl`` and
+    :func:`_check_states`: ``(ok, t_new, y_new, f_new, h_abs_new, F (7, n), checks, states)``; ok False: the step
+    became too small."""
+    n = y.size
+    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+    if h_abs < min_step:
+        h_abs = min_step
+    rejected = False
+    while True:
+        if h_abs < min_step:
+            return False, t, y, f, h_abs, np.empty((7, n)), np.empty(1), np.empty((0, n))
+        t_new = t + h_abs
+        if t_new - t_bound > 0:
+            t_new = t_bound
+        h = t_new - t
+        h_abs = abs(h)
+        K[0] = f
+        for s in range(1, _STAGES):
+            _stage(rhs, law, t, y, h, K, s, phase, other_t, other_z)
+        y_new = np.empty(n)
+        for i in range(n):
+            acc = 0.0
+            for j in range(_STAGES):
+                acc += K[j, i] * _B[j]
+            y_new[i] = y[i] + h * acc
+        f_new, ph = rhs(t + h, y_new, law)
+        if ph != phase and t + h < other_t[0]:
+            other_t[0] = t + h
+            other_z[:] = y_new
+        K[_STAGES] = f_new
+        e5 = 0.0
+        e3 = 0.0
+        for i in range(n):
+            scale = atol + max(abs(y[i]), abs(y_new[i])) * rtol
+            a5 = 0.0
+            a3 = 0.0
+            for j in range(_STAGES + 1):
+                a5 += K[j, i] * _E5[j]
+                a3 += K[j, i] * _E3[j]
+            a5 /= scale
+            a3 /= scale
+            e5 += a5 * a5
+            e3 += a3 * a3
+        e5 = math.sqrt(e5) ** 2  # scipy: np.linalg.norm(err5) ** 2
+        e3 = math.sqrt(e3) ** 2
+        if e5 == 0.0 and e3 == 0.0:
+            error_norm = 0.0
+        else:
+            error_norm = abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
+        if error_norm < 1.0:
+            factor = MAX_FACTOR if error_norm == 0.0 else min(MAX_FACTOR, SAFETY * error_norm ** _EXPONENT)
+            if rejected:
+                factor = min(1.0, factor)
+            h_abs *= factor
+            break
+        h_abs *= max(MIN_FACTOR, SAFETY * error_norm ** _EXPONENT)
+        rejected = True
+    for s in range(_STAGES + 1, _A.shape[0]):
+        _stage(rhs, law, t, y, h, K, s, phase, other_t, other_z)
+    F = np.empty((7, n))
+    for i in range(n):
+        dy = y_new[i] - y[i]
+        F[0, i] = dy
+        F[1, i] = h * K[0, i] - dy
+        F[2, i] = 2 * dy - h * (f_new[i] + K[0, i])
+        for r in range(4):
+            acc = 0.0
+            for j in range(_A.shape[0]):
+                acc += _D[r, j] * K[j, i]
+            F[3 + r, i] = h * acc
+    checks, states = _check_states(t, t_new, y, F, resolution)
+    return True, t_new, y_new, f_new, h_abs, F, checks, states
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _check_states(t_a, t_b, y_old, F, resolution):
+    """``np.linspace(t_a, t_b, m + 1)``, m = ceil((t_b - t_a) / resolution) >= 1, and the dense output at all but
+    the first: the arithmetic of numpy's linspace and of scipy's ``Dop853DenseOutput._call_impl``, element by
+    element: ``(checks (m + 1,), states (m, n))``."""
+    m = max(1, math.ceil((t_b - t_a) / resolution))
+    checks = np.empty(m + 1)
+    step = (t_b - t_a) / m
+    for i in range(m + 1):
+        checks[i] = i * step + t_a if step != 0.0 else i / m * (t_b - t_a) + t_a
+    checks[m] = t_b
+    n = y_old.size
+    h = t_b - t_a
+    states = np.zeros((m, n))
+    for k in range(m):
+        x = (checks[k + 1] - t_a) / h
+        for i in range(n):
+            y = 0.0
+            for r in range(F.shape[0]):
+                y += F[F.shape[0] - 1 - r, i]
+                y *= x if r % 2 == 0 else 1.0 - x
+            states[k, i] = y + y_old[i]
+    return checks, states
+
+
+_ENTRIES: dict = {}  # rhs -> the entry point of _step for it (each rhs has laws of one type)
+
+
+def _step_entry(rhs, law):
+    """:func:`_step` for ``rhs`` and laws of the types of ``law``, without numba's per-call dispatch."""
+    if rhs not in _ENTRIES:
+        _ENTRIES[rhs] = _compile_step(rhs, law)
+    return _ENTRIES[rhs]
+
+
+def _compile_step(rhs, law):
+    return entry_point(_step, rhs, law, 0.0, np.zeros(4), np.ones(4), 1e-3, 1.0, 1e-12, 1e-12,
+                       np.zeros((_A.shape[0], 4)), 0, np.full(1, np.inf), np.zeros(4), 1e-4)
+
+
+class CompiledDOP853:
+    """scipy's DOP853 (forward, max_step inf) of ``rhs(t, z, law) -> (zdot, phase)`` from (t0, z0) to t_bound.
+
+    After each :meth:`step`, :meth:`dense_output` is scipy's Dop853DenseOutput of that step, ``other`` the
+    earliest ``(t, z)`` of the step's evaluations whose phase differs from ``phase`` (None if none), ``checks``
+    the step's ``np.linspace`` at spacing <= ``resolution`` [s] and ``states`` the dense output at checks[1:]."""
+
+    def __init__(self, rhs, law, t0: float, z0, t_bound: float, *, phase: int, rtol: float, atol: float,
+                 resolution: float) -> None:
+        self.rhs, self.law, self.phase, self.resolution = rhs, law, int(phase), float(resolution)
+        self.t, self.y, self.t_bound, self.rtol, self.atol = float(t0), np.array(z0, dtype=float), float(t_bound), \
+            float(rtol), float(atol)
+        self.f = rhs(self.t, self.y, law)[0]
+        self.h_abs = _initial_step(rhs, law, self.t, self.y, self.f, self.t_bound, self.rtol, self.atol)
+        self.K = np.empty((_A.shape[0], self.y.size))
+        self.t_old, self.status, self.other, self._piece = None, "running", None, None
+        self._other_t, self._other_z = np.empty(1), np.empty(self.y.size)
+
+    def step(self):
+        """One accepted step; returns None, or a message with status "failed"."""
+        if self.t == self.t_bound:
+            raise ValueError("the solver is at t_bound")  # reference.py never starts a segment at its end
+        self._other_t[0] = np.inf
+        ok, t_new, y_new, f_new, self.h_abs, F, self.checks, self.states = _step_entry(self.rhs, self.law)(
+            self.rhs, self.law, self.t, self.y, self.f, self.h_abs, self.t_bound, self.rtol, self.atol, self.K,
+            self.phase, self._other_t, self._other_z, self.resolution)
+        if not ok:
+            self.status = "failed"
+            return "Required step size is less than spacing between numbers."
+        self.other = None if self._other_t[0] == np.inf else (float(self._other_t[0]), self._other_z.copy())
+        self._piece = Dop853DenseOutput(self.t, t_new, self.y, F)
+        self.t_old, self.t, self.y, self.f = self.t, t_new, y_new, f_new
+        if self.t - self.t_bound >= 0:
+            self.status = "finished"
+        return None
+
+    def dense_output(self):
+        """scipy's dense output of the last step."""
+        return self._piece
