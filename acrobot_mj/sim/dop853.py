@@ -87,13 +87,7 @@ def _initial_step(rhs, law, t0, y0, f0, t_bound, rtol, atol):
 @numba.njit(cache=True, error_model="numpy")
 def _stage(rhs, law, t, y, h, K, s, phase, other_t, other_z):
     """K[s] = rhs at stage s of the (extended) tableau; keeps the earliest evaluation of another phase."""
-    n = y.size
-    yy = np.empty(n)
-    for i in range(n):
-        acc = 0.0
-        for j in range(s):
-            acc += K[j, i] * _A[s, j]
-        yy[i] = y[i] + acc * h
+    yy = y + np.dot(K[:s].T, _A[s, :s]) * h
     ts = t + _C[s] * h
     f, ph = rhs(ts, yy, law)
     K[s] = f
@@ -124,32 +118,17 @@ def _step(rhs, law, t, y, f, h_abs, t_bound, rtol, atol, K, phase, other_t, othe
         K[0] = f
         for s in range(1, _STAGES):
             _stage(rhs, law, t, y, h, K, s, phase, other_t, other_z)
-        y_new = np.empty(n)
-        for i in range(n):
-            acc = 0.0
-            for j in range(_STAGES):
-                acc += K[j, i] * _B[j]
-            y_new[i] = y[i] + h * acc
+        y_new = y + h * np.dot(K[:_STAGES].T, _B)
         f_new, ph = rhs(t + h, y_new, law)
         if ph != phase and t + h < other_t[0]:
             other_t[0] = t + h
             other_z[:] = y_new
         K[_STAGES] = f_new
-        e5 = 0.0
-        e3 = 0.0
-        for i in range(n):
-            scale = atol + max(abs(y[i]), abs(y_new[i])) * rtol
-            a5 = 0.0
-            a3 = 0.0
-            for j in range(_STAGES + 1):
-                a5 += K[j, i] * _E5[j]
-                a3 += K[j, i] * _E3[j]
-            a5 /= scale
-            a3 /= scale
-            e5 += a5 * a5
-            e3 += a3 * a3
-        e5 = math.sqrt(e5) ** 2  # scipy: np.linalg.norm(err5) ** 2
-        e3 = math.sqrt(e3) ** 2
+        scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
+        err5 = np.dot(K[:_STAGES + 1].T, _E5) / scale
+        err3 = np.dot(K[:_STAGES + 1].T, _E3) / scale
+        e5 = math.sqrt(np.dot(err5, err5)) ** 2  # scipy: np.linalg.norm(err5) ** 2
+        e3 = math.sqrt(np.dot(err3, err3)) ** 2
         if e5 == 0.0 and e3 == 0.0:
             error_norm = 0.0
         else:
@@ -170,11 +149,7 @@ def _step(rhs, law, t, y, f, h_abs, t_bound, rtol, atol, K, phase, other_t, othe
         F[0, i] = dy
         F[1, i] = h * K[0, i] - dy
         F[2, i] = 2 * dy - h * (f_new[i] + K[0, i])
-        for r in range(4):
-            acc = 0.0
-            for j in range(_A.shape[0]):
-                acc += _D[r, j] * K[j, i]
-            F[3 + r, i] = h * acc
+    F[3:] = h * np.dot(_D, K)
     checks, states = _check_states(t, t_new, y, F, resolution)
     return True, t_new, y_new, f_new, h_abs, F, checks, states
 
