@@ -26,7 +26,8 @@ PARTS = (
      "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate"),
      "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel", "_wrapped_cost"),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
-     "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
+     "acrobot_mj.arm.paper_model": ("_one_state_derivative",),
+     "acrobot_mj.sim.dop853": ("spong_rhs", "_initial_step", "_step")},
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
                                  "_active_torque_batch"),
      "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box"),
@@ -36,7 +37,8 @@ PARTS = (
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
 CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch", "_robust2", "_measure",
                                         "_state"),
-           "acrobot_mj.studies.search.evaluator": ("_run_one",)}
+           "acrobot_mj.studies.search.evaluator": ("_run_one",),
+           "acrobot_mj.sim.dop853": ("_rms", "_stage", "_check_states")}
 
 
 def _rollout() -> None:
@@ -66,6 +68,9 @@ def _callback_searches_and_controllers() -> None:
     spong = build("spong")
     spong(0.0, z)
     spong.swing_up_torque(z)
+    from acrobot_mj.sim.reference import reference_run
+
+    reference_run(spong, t_end=0.01)  # its segments through the compiled DOP853
     robust2 = build("robust2")
     for i in range(50):  # 50 ms of 1 ms steps, called as the runner calls a Python controller
         t = i * 1e-3

@@ -8,7 +8,7 @@ from acrobot_mj.arm import paper_model
 from acrobot_mj.sim import reference
 from acrobot_mj.controllers.paper_reference import box_ratio
 from acrobot_mj.controllers.energy import SpongController
-from acrobot_mj.studies.compare import start_states
+from acrobot_mj.studies.compare import make_controller, start_states
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.studies.metrics import time_to_box
 from acrobot_mj.sim.reference import reference_run, reference_swingup
@@ -162,3 +162,18 @@ def test_screened_phase_checks_give_the_unscreened_run(monkeypatch, baseline_ref
     plain = reference_run(SpongController(), initial_state=z0, t_end=1.5)
     assert [(s.t0, s.t1, s.phase) for s in plain.segments] == [(s.t0, s.t1, s.phase) for s in ref.segments]
     assert np.array_equal(plain.log(1e-3).z, ref.log(1e-3).z) and np.array_equal(plain.log(1e-3).tau, ref.log(1e-3).tau)
+
+
+def test_compiled_dop853_gives_scipys_run_to_the_bit(monkeypatch):
+    """The SpongController's segments through the compiled DOP853 against scipy's DOP853 through the probe: the same
+    phase changes and the same logged states, torques and phases, bit for bit (the peak torque: saturated, with
+    swing-up and balancing alternating)."""
+    controller = make_controller("spong-peak")[1]
+    z0 = start_states(2, 0, 0.05)[1]
+    fast = reference_run(controller, initial_state=z0, t_end=6.0)
+    monkeypatch.setattr(reference, "_compiled_law", lambda controller, params: None)
+    slow = reference_run(controller, initial_state=z0, t_end=6.0)
+    assert len(slow.phase_changes) >= 2 and fast.phase_changes == slow.phase_changes
+    a, b = fast.log(1e-3), slow.log(1e-3)
+    for name in ("t", "z", "tau", "phase"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name

@@ -11,6 +11,7 @@ The laws: :func:`spong_law` (:class:`~acrobot_mj.controllers.energy.SpongControl
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -20,7 +21,8 @@ from scipy.integrate._ivp.rk import Dop853DenseOutput
 
 from acrobot_mj._jit import entry_point
 from acrobot_mj.arm import paper_model
-from acrobot_mj.controllers.energy import spong_kernel
+from acrobot_mj.arm.params import PAPER
+from acrobot_mj.controllers.energy import SpongController, spong_kernel
 
 __all__ = ["CompiledDOP853", "spong_law", "SAFETY", "MIN_FACTOR", "MAX_FACTOR"]
 
@@ -49,9 +51,9 @@ def spong_rhs(t, y, law):
 
 
 def spong_law(controller, params):
-    """``(rhs, law)``: the compiled right-hand side of a SpongController on the model ``params``."""
+    """The law of :func:`spong_rhs` for a SpongController on the model ``params``."""
     c = controller
-    return spong_rhs, (paper_model.coefficients(params), c.K, c.S, float(c.balancing_threshold), float(c.torque_limit),
+    return (paper_model.coefficients(params), c.K, c.S, float(c.balancing_threshold), float(c.torque_limit),
                        paper_model.coefficients(c.params), float(c.k_e),
                        float(c.k_p), float(c.k_d), float(c.E_desired))
 
@@ -65,7 +67,7 @@ def _rms(x):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _initial_step(rhs, law, t0, y0, f0, t_bound, rtol, atol):
+def _initial_step(law, t0, y0, f0, t_bound, rtol, atol):
     """scipy's ``select_initial_step`` (error estimator order 7, max_step inf, forward)."""
     interval = abs(t_bound - t0)
     if interval == 0.0:
@@ -75,7 +77,7 @@ def _initial_step(rhs, law, t0, y0, f0, t_bound, rtol, atol):
     d1 = _rms(f0 / scale)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, interval)
-    f1, _ = rhs(t0 + h0, y0 + h0 * f0, law)
+    f1, _ = spong_rhs(t0 + h0, y0 + h0 * f0, law)
     d2 = _rms((f1 - f0) / scale) / h0
     if d1 <= 1e-15 and d2 <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
@@ -85,11 +87,11 @@ def _initial_step(rhs, law, t0, y0, f0, t_bound, rtol, atol):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _stage(rhs, law, t, y, h, K, s, phase, other_t, other_z):
+def _stage(law, t, y, h, K, s, phase, other_t, other_z):
     """K[s] = rhs at stage s of the (extended) tableau; keeps the earliest evaluation of another phase."""
     yy = y + np.dot(K[:s].T, _A[s, :s]) * h
     ts = t + _C[s] * h
-    f, ph = rhs(ts, yy, law)
+    f, ph = spong_rhs(ts, yy, law)
     K[s] = f
     if ph != phase and ts < other_t[0]:
         other_t[0] = ts
@@ -98,7 +100,7 @@ def _stage(rhs, law, t, y, h, K, s, phase, other_t, other_z):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _step(rhs, law, t, y, f, h_abs, t_bound, rtol, atol, K, phase, other_t, other_z, resolution):
+def _step(law, t, y, f, h_abs, t_bound, rtol, atol, K, phase, other_t, other_z, resolution):
     """One accepted step of scipy's ``RungeKutta._step_impl`` for DOP853, then its ``_dense_output_impl`` and
     :func:`_check_states`: ``(ok, t_new, y_new, f_new, h_abs_new, F (7, n), checks, states)``; ok False: the step
     became too small."""
@@ -117,9 +119,9 @@ def _step(rhs, law, t, y, f, h_abs, t_bound, rtol, atol, K, phase, other_t, othe
         h_abs = abs(h)
         K[0] = f
         for s in range(1, _STAGES):
-            _stage(rhs, law, t, y, h, K, s, phase, other_t, other_z)
+            _stage(law, t, y, h, K, s, phase, other_t, other_z)
         y_new = y + h * np.dot(K[:_STAGES].T, _B)
-        f_new, ph = rhs(t + h, y_new, law)
+        f_new, ph = spong_rhs(t + h, y_new, law)
         if ph != phase and t + h < other_t[0]:
             other_t[0] = t + h
             other_z[:] = y_new
@@ -142,7 +144,7 @@ def _step(rhs, law, t, y, f, h_abs, t_bound, rtol, atol, K, phase, other_t, othe
         h_abs *= max(MIN_FACTOR, SAFETY * error_norm ** _EXPONENT)
         rejected = True
     for s in range(_STAGES + 1, _A.shape[0]):
-        _stage(rhs, law, t, y, h, K, s, phase, other_t, other_z)
+        _stage(law, t, y, h, K, s, phase, other_t, other_z)
     F = np.empty((7, n))
     for i in range(n):
         dy = y_new[i] - y[i]
@@ -179,35 +181,28 @@ def _check_states(t_a, t_b, y_old, F, resolution):
     return checks, states
 
 
-_ENTRIES: dict = {}  # rhs -> the entry point of _step for it (each rhs has laws of one type)
-
-
-def _step_entry(rhs, law):
-    """:func:`_step` for ``rhs`` and laws of the types of ``law``, without numba's per-call dispatch."""
-    if rhs not in _ENTRIES:
-        _ENTRIES[rhs] = _compile_step(rhs, law)
-    return _ENTRIES[rhs]
-
-
-def _compile_step(rhs, law):
-    return entry_point(_step, rhs, law, 0.0, np.zeros(4), np.ones(4), 1e-3, 1.0, 1e-12, 1e-12,
-                       np.zeros((_A.shape[0], 4)), 0, np.full(1, np.inf), np.zeros(4), 1e-4)
+@functools.cache
+def _step_entry():
+    """:func:`_step` for the laws of :func:`spong_law`, without numba's per-call dispatch."""
+    return entry_point(_step, spong_law(SpongController(), PAPER), 0.0, np.zeros(4), np.ones(4), 1e-3, 1.0,
+                       1e-12, 1e-12, np.zeros((_A.shape[0], 4)), 0, np.full(1, np.inf), np.zeros(4), 1e-4)
 
 
 class CompiledDOP853:
-    """scipy's DOP853 (forward, max_step inf) of ``rhs(t, z, law) -> (zdot, phase)`` from (t0, z0) to t_bound.
+    """scipy's DOP853 (forward, max_step inf) of :func:`spong_rhs` with ``law`` (:func:`spong_law`) from (t0, z0)
+    to t_bound.
 
     After each :meth:`step`, :meth:`dense_output` is scipy's Dop853DenseOutput of that step, ``other`` the
     earliest ``(t, z)`` of the step's evaluations whose phase differs from ``phase`` (None if none), ``checks``
     the step's ``np.linspace`` at spacing <= ``resolution`` [s] and ``states`` the dense output at checks[1:]."""
 
-    def __init__(self, rhs, law, t0: float, z0, t_bound: float, *, phase: int, rtol: float, atol: float,
+    def __init__(self, law, t0: float, z0, t_bound: float, *, phase: int, rtol: float, atol: float,
                  resolution: float) -> None:
-        self.rhs, self.law, self.phase, self.resolution = rhs, law, int(phase), float(resolution)
+        self.law, self.phase, self.resolution = law, int(phase), float(resolution)
         self.t, self.y, self.t_bound, self.rtol, self.atol = float(t0), np.array(z0, dtype=float), float(t_bound), \
             float(rtol), float(atol)
-        self.f = rhs(self.t, self.y, law)[0]
-        self.h_abs = _initial_step(rhs, law, self.t, self.y, self.f, self.t_bound, self.rtol, self.atol)
+        self.f = spong_rhs(self.t, self.y, law)[0]
+        self.h_abs = _initial_step(law, self.t, self.y, self.f, self.t_bound, self.rtol, self.atol)
         self.K = np.empty((_A.shape[0], self.y.size))
         self.t_old, self.status, self.other, self._piece = None, "running", None, None
         self._other_t, self._other_z = np.empty(1), np.empty(self.y.size)
@@ -217,8 +212,8 @@ class CompiledDOP853:
         if self.t == self.t_bound:
             raise ValueError("the solver is at t_bound")  # reference.py never starts a segment at its end
         self._other_t[0] = np.inf
-        ok, t_new, y_new, f_new, self.h_abs, F, self.checks, self.states = _step_entry(self.rhs, self.law)(
-            self.rhs, self.law, self.t, self.y, self.f, self.h_abs, self.t_bound, self.rtol, self.atol, self.K,
+        ok, t_new, y_new, f_new, self.h_abs, F, self.checks, self.states = _step_entry()(
+            self.law, self.t, self.y, self.f, self.h_abs, self.t_bound, self.rtol, self.atol, self.K,
             self.phase, self._other_t, self._other_z, self.resolution)
         if not ok:
             self.status = "failed"

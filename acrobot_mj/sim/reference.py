@@ -217,7 +217,7 @@ def _phase_screen(controller, phase: int):
 
 
 def _compiled_law(controller, params):
-    """``(rhs, law)`` of :class:`~acrobot_mj.sim.dop853.CompiledDOP853` for the controllers whose torque law is
+    """The law of :class:`~acrobot_mj.sim.dop853.CompiledDOP853` for the controllers whose torque law is
     compiled, on the paper's model; None for the others (integrated by scipy's DOP853 through the probe)."""
     if isinstance(params, AcrobotParams) and type(controller) is SpongController:
         return spong_law(controller, params)
@@ -232,7 +232,7 @@ def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resol
 
     law = _compiled_law(snapshot, params) if t0 < t_end else None
     if law is not None:  # the same solver compiled, with the controller's compiled law
-        solver = CompiledDOP853(*law, t0, z0, t_end, phase=phase, rtol=rtol, atol=atol, resolution=resolution)
+        solver = CompiledDOP853(law, t0, z0, t_end, phase=phase, rtol=rtol, atol=atol, resolution=resolution)
     elif isinstance(params, Arm):
         def rhs(t, z):
             return arm_dynamics.state_derivative(params, z, probe(t, z)[0])
