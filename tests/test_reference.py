@@ -171,7 +171,7 @@ def test_compiled_dop853_gives_scipys_run_to_the_bit(monkeypatch):
     controller = make_controller("spong-peak")[1]
     z0 = start_states(2, 0, 0.05)[1]
     fast = reference_run(controller, initial_state=z0, t_end=6.0)
-    monkeypatch.setattr(reference, "_compiled_law", lambda controller, params: None)
+    monkeypatch.setattr(reference, "_compiled_law", lambda controller, phase, params: None)
     slow = reference_run(controller, initial_state=z0, t_end=6.0)
     assert len(slow.phase_changes) >= 2 and fast.phase_changes == slow.phase_changes
     a, b = fast.log(1e-3), slow.log(1e-3)

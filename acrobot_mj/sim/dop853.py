@@ -6,7 +6,8 @@ order where scipy's go through numpy's BLAS, so its states agree with scipy's to
 :class:`CompiledDOP853` has the interface of scipy's solver that :mod:`acrobot_mj.sim.reference` uses
 (``step``, ``dense_output``, ``t``, ``t_old``, ``status``) and keeps ``other``: the earliest ``(t, z)`` evaluated
 in the last step (its trial stages, rejected attempts and dense output) whose phase differs from the segment's.
-The laws: :func:`spong_law` (:class:`~acrobot_mj.controllers.energy.SpongController`).
+The laws (:func:`closed_loop_law`): :class:`~acrobot_mj.controllers.energy.SpongController` and
+:class:`~acrobot_mj.controllers.paper.HybridController`.
 """
 
 from __future__ import annotations
@@ -21,10 +22,13 @@ from scipy.integrate._ivp.rk import Dop853DenseOutput
 
 from acrobot_mj._jit import entry_point
 from acrobot_mj.arm import paper_model
-from acrobot_mj.arm.params import PAPER
+from acrobot_mj.arm import kernels
+from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.energy import SpongController, spong_kernel
+from acrobot_mj.controllers.paper import HybridController
+from acrobot_mj.controllers.planned import balancing_torque_kernel, in_box_kernel, tracking_torque_kernel
 
-__all__ = ["CompiledDOP853", "spong_law", "SAFETY", "MIN_FACTOR", "MAX_FACTOR"]
+__all__ = ["CompiledDOP853", "closed_loop_law", "closed_loop_rhs", "SPONG", "PAPER_METHOD", "SAFETY", "MIN_FACTOR", "MAX_FACTOR"]
 
 #: scipy's step-size control (scipy.integrate._ivp.rk)
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
@@ -38,24 +42,66 @@ _D = np.ascontiguousarray(_tableau.D)  # (4, 16)
 _EXPONENT = -1.0 / (7 + 1)  # scipy: -1 / (error_estimator_order + 1)
 
 
+SPONG, PAPER_METHOD = 0, 1  #: the kinds of law: SpongController, HybridController
+
+
 @numba.njit(cache=True, error_model="numpy")
-def spong_rhs(t, y, law):
-    """(6) of the model with coefficients ``law[0]`` under :func:`~acrobot_mj.controllers.energy.spong_kernel`:
-    ``(zdot (4,), phase)``; ``law[1:]``: the kernel's arguments after the state."""
-    model, K, S, threshold, limit, k, k_e, k_p, k_d, E_desired = law
-    tau, phase = spong_kernel(y[0], y[1], y[2], y[3], K, S, threshold, limit, k, k_e, k_p, k_d, E_desired)
+def closed_loop_rhs(t, y, law):
+    """(6) of the model with coefficients ``law[1]`` under the torque law of kind ``law[0]``: ``(zdot (4,), phase)``.
+
+    SPONG: :func:`~acrobot_mj.controllers.energy.spong_kernel` with the arguments ``law[2]``; PAPER_METHOD: the
+    paper's controller unlatched since the segment's phase ``law[3][-1]`` (``(13)`` switches tracking (16) to
+    (19)), the kernels of :mod:`acrobot_mj.controllers.planned` with the arguments ``law[3]``.
+    """
+    kind, model, spong, paper = law
+    if kind == SPONG:
+        K, S, threshold, limit, k, k_e, k_p, k_d, E_desired = spong
+        tau, phase = spong_kernel(y[0], y[1], y[2], y[3], K, S, threshold, limit, k, k_e, k_p, k_d, E_desired)
+    else:
+        terms, plan, Kp, Kd, gain, qe, alpha, use_rem, out, v, work, pwork, phase = paper
+        q, qd = y[:2], y[2:]
+        if phase == 0 and in_box_kernel(q, qd, qe, alpha, use_rem):
+            phase = 1
+        if phase == 0:
+            tracking_torque_kernel(terms, t, q, qd, plan, Kp, Kd, out, v, work, pwork)
+        else:
+            balancing_torque_kernel(gain, q, qd, out)
+        tau = out[0]
     d0, d1, d2, d3 = paper_model.state_derivative_terms(y[0], y[1], y[2], y[3], tau, model)
-    out = np.empty(4)
-    out[0], out[1], out[2], out[3] = d0, d1, d2, d3
-    return out, phase
+    dz = np.empty(4)
+    dz[0], dz[1], dz[2], dz[3] = d0, d1, d2, d3
+    return dz, phase
 
 
-def spong_law(controller, params):
-    """The law of :func:`spong_rhs` for a SpongController on the model ``params``."""
-    c = controller
-    return (paper_model.coefficients(params), c.K, c.S, float(c.balancing_threshold), float(c.torque_limit),
-                       paper_model.coefficients(c.params), float(c.k_e),
-                       float(c.k_p), float(c.k_d), float(c.E_desired))
+def _spong_args(c: SpongController) -> tuple:
+    return (c.K, c.S, float(c.balancing_threshold), float(c.torque_limit), paper_model.coefficients(c.params),
+            float(c.k_e), float(c.k_p), float(c.k_d), float(c.E_desired))
+
+
+def _paper_args(c: HybridController, phase: int) -> tuple:
+    p = c.planned
+    n = p.arm.n
+    return (p.terms, p.plan.table(), float(p.Kp), float(p.Kd), np.ascontiguousarray(p.K, dtype=float),
+            np.ascontiguousarray(p.qe, dtype=float), np.array(p.alpha, dtype=float), p.switching == "rem",
+            np.zeros(len(p.arm.active)), np.zeros(len(p.arm.active)), np.zeros(kernels.work_shape(n)),
+            np.zeros(kernels.active_work_shape(n)), int(phase))
+
+
+@functools.cache
+def _defaults() -> tuple:
+    """Arguments of the law not used by a law of the other kind (numba: one type for every law)."""
+    return _spong_args(SpongController()), _paper_args(HybridController(), 0)
+
+
+def closed_loop_law(controller, phase: int, params: AcrobotParams):
+    """The law of :func:`closed_loop_rhs` for a SpongController or a HybridController (as it is, unlatched from a
+    segment in ``phase``) on the model ``params``; None for other controllers."""
+    spong, paper = _defaults()
+    if type(controller) is SpongController:
+        return SPONG, paper_model.coefficients(params), _spong_args(controller), paper
+    if type(controller) is HybridController:
+        return PAPER_METHOD, paper_model.coefficients(params), spong, _paper_args(controller, phase)
+    return None
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -77,7 +123,7 @@ def _initial_step(law, t0, y0, f0, t_bound, rtol, atol):
     d1 = _rms(f0 / scale)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, interval)
-    f1, _ = spong_rhs(t0 + h0, y0 + h0 * f0, law)
+    f1, _ = closed_loop_rhs(t0 + h0, y0 + h0 * f0, law)
     d2 = _rms((f1 - f0) / scale) / h0
     if d1 <= 1e-15 and d2 <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
@@ -91,7 +137,7 @@ def _stage(law, t, y, h, K, s, phase, other_t, other_z):
     """K[s] = rhs at stage s of the (extended) tableau; keeps the earliest evaluation of another phase."""
     yy = y + np.dot(K[:s].T, _A[s, :s]) * h
     ts = t + _C[s] * h
-    f, ph = spong_rhs(ts, yy, law)
+    f, ph = closed_loop_rhs(ts, yy, law)
     K[s] = f
     if ph != phase and ts < other_t[0]:
         other_t[0] = ts
@@ -121,7 +167,7 @@ def _step(law, t, y, f, h_abs, t_bound, rtol, atol, K, phase, other_t, other_z, 
         for s in range(1, _STAGES):
             _stage(law, t, y, h, K, s, phase, other_t, other_z)
         y_new = y + h * np.dot(K[:_STAGES].T, _B)
-        f_new, ph = spong_rhs(t + h, y_new, law)
+        f_new, ph = closed_loop_rhs(t + h, y_new, law)
         if ph != phase and t + h < other_t[0]:
             other_t[0] = t + h
             other_z[:] = y_new
@@ -183,13 +229,13 @@ def _check_states(t_a, t_b, y_old, F, resolution):
 
 @functools.cache
 def _step_entry():
-    """:func:`_step` for the laws of :func:`spong_law`, without numba's per-call dispatch."""
-    return entry_point(_step, spong_law(SpongController(), PAPER), 0.0, np.zeros(4), np.ones(4), 1e-3, 1.0,
+    """:func:`_step` for the laws of :func:`closed_loop_law`, without numba's per-call dispatch."""
+    return entry_point(_step, closed_loop_law(SpongController(), 0, PAPER), 0.0, np.zeros(4), np.ones(4), 1e-3, 1.0,
                        1e-12, 1e-12, np.zeros((_A.shape[0], 4)), 0, np.full(1, np.inf), np.zeros(4), 1e-4)
 
 
 class CompiledDOP853:
-    """scipy's DOP853 (forward, max_step inf) of :func:`spong_rhs` with ``law`` (:func:`spong_law`) from (t0, z0)
+    """scipy's DOP853 (forward, max_step inf) of :func:`closed_loop_rhs` with ``law`` (:func:`closed_loop_law`) from (t0, z0)
     to t_bound.
 
     After each :meth:`step`, :meth:`dense_output` is scipy's Dop853DenseOutput of that step, ``other`` the
@@ -201,7 +247,7 @@ class CompiledDOP853:
         self.law, self.phase, self.resolution = law, int(phase), float(resolution)
         self.t, self.y, self.t_bound, self.rtol, self.atol = float(t0), np.array(z0, dtype=float), float(t_bound), \
             float(rtol), float(atol)
-        self.f = spong_rhs(self.t, self.y, law)[0]
+        self.f = closed_loop_rhs(self.t, self.y, law)[0]
         self.h_abs = _initial_step(law, self.t, self.y, self.f, self.t_bound, self.rtol, self.atol)
         self.K = np.empty((_A.shape[0], self.y.size))
         self.t_old, self.status, self.other, self._piece = None, "running", None, None

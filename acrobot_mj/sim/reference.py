@@ -40,7 +40,7 @@ from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.paper_reference import ReferenceSolution, box_ratio, reference_swingup
-from acrobot_mj.sim.dop853 import CompiledDOP853, spong_law
+from acrobot_mj.sim.dop853 import CompiledDOP853, closed_loop_law
 from acrobot_mj.sim.logfile import SimLog, log_columns
 from acrobot_mj.sim.runner import planned_reference
 
@@ -216,12 +216,10 @@ def _phase_screen(controller, phase: int):
     return None
 
 
-def _compiled_law(controller, params):
+def _compiled_law(controller, phase, params):
     """The law of :class:`~acrobot_mj.sim.dop853.CompiledDOP853` for the controllers whose torque law is
     compiled, on the paper's model; None for the others (integrated by scipy's DOP853 through the probe)."""
-    if isinstance(params, AcrobotParams) and type(controller) is SpongController:
-        return spong_law(controller, params)
-    return None
+    return closed_loop_law(controller, phase, params) if isinstance(params, AcrobotParams) else None
 
 
 def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resolution):
@@ -230,7 +228,7 @@ def _integrate_segment(snapshot, phase, t0, z0, t_end, params, rtol, atol, resol
     probe = _Probe(snapshot, phase)
     screen = _phase_screen(snapshot, phase)
 
-    law = _compiled_law(snapshot, params) if t0 < t_end else None
+    law = _compiled_law(snapshot, phase, params) if t0 < t_end else None
     if law is not None:  # the same solver compiled, with the controller's compiled law
         solver = CompiledDOP853(law, t0, z0, t_end, phase=phase, rtol=rtol, atol=atol, resolution=resolution)
     elif isinstance(params, Arm):
