@@ -28,7 +28,7 @@ from acrobot_mj.controllers.energy import SpongController, spong_kernel
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.planned import balancing_torque_kernel, in_box_kernel, tracking_torque_kernel
 
-__all__ = ["CompiledDOP853", "closed_loop_law", "closed_loop_rhs", "SPONG", "PAPER_METHOD", "SAFETY", "MIN_FACTOR", "MAX_FACTOR"]
+__all__ = ["CompiledDOP853", "closed_loop_law", "closed_loop_rhs", "closed_loop_torque", "torques", "SPONG", "PAPER_METHOD", "SAFETY", "MIN_FACTOR", "MAX_FACTOR"]
 
 #: scipy's step-size control (scipy.integrate._ivp.rk)
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
@@ -46,31 +46,49 @@ SPONG, PAPER_METHOD = 0, 1  #: the kinds of law: SpongController, HybridControll
 
 
 @numba.njit(cache=True, error_model="numpy")
-def closed_loop_rhs(t, y, law):
-    """(6) of the model with coefficients ``law[1]`` under the torque law of kind ``law[0]``: ``(zdot (4,), phase)``.
+def closed_loop_torque(t, y, law):
+    """The torque [N m] and phase of the law of kind ``law[0]`` at time t [s] and state y (4,).
 
     SPONG: :func:`~acrobot_mj.controllers.energy.spong_kernel` with the arguments ``law[2]``; PAPER_METHOD: the
-    paper's controller unlatched since the segment's phase ``law[3][-1]`` (``(13)`` switches tracking (16) to
-    (19)), the kernels of :mod:`acrobot_mj.controllers.planned` with the arguments ``law[3]``.
+    paper's controller unlatched since the segment's phase ``law[3][-1]`` ((13) switches tracking (16) to (19)),
+    the kernels of :mod:`acrobot_mj.controllers.planned` with the arguments ``law[3]``.
     """
-    kind, model, spong, paper = law
+    kind, _, spong, paper = law
     if kind == SPONG:
         K, S, threshold, limit, k, k_e, k_p, k_d, E_desired = spong
-        tau, phase = spong_kernel(y[0], y[1], y[2], y[3], K, S, threshold, limit, k, k_e, k_p, k_d, E_desired)
+        return spong_kernel(y[0], y[1], y[2], y[3], K, S, threshold, limit, k, k_e, k_p, k_d, E_desired)
+    terms, plan, Kp, Kd, gain, qe, alpha, use_rem, out, v, work, pwork, phase = paper
+    q, qd = y[:2], y[2:]
+    if phase == 0 and in_box_kernel(q, qd, qe, alpha, use_rem):
+        phase = 1
+    if phase == 0:
+        tracking_torque_kernel(terms, t, q, qd, plan, Kp, Kd, out, v, work, pwork)
     else:
-        terms, plan, Kp, Kd, gain, qe, alpha, use_rem, out, v, work, pwork, phase = paper
-        q, qd = y[:2], y[2:]
-        if phase == 0 and in_box_kernel(q, qd, qe, alpha, use_rem):
-            phase = 1
-        if phase == 0:
-            tracking_torque_kernel(terms, t, q, qd, plan, Kp, Kd, out, v, work, pwork)
-        else:
-            balancing_torque_kernel(gain, q, qd, out)
-        tau = out[0]
-    d0, d1, d2, d3 = paper_model.state_derivative_terms(y[0], y[1], y[2], y[3], tau, model)
+        balancing_torque_kernel(gain, q, qd, out)
+    return out[0], phase
+
+
+@numba.njit(cache=True, error_model="numpy")
+def closed_loop_rhs(t, y, law):
+    """(6) of the model with coefficients ``law[1]`` under :func:`closed_loop_torque`: ``(zdot (4,), phase)``."""
+    tau, phase = closed_loop_torque(t, y, law)
+    d0, d1, d2, d3 = paper_model.state_derivative_terms(y[0], y[1], y[2], y[3], tau, law[1])
     dz = np.empty(4)
     dz[0], dz[1], dz[2], dz[3] = d0, d1, d2, d3
     return dz, phase
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _torques(law, t, z):
+    tau, phase = np.empty(t.size), np.empty(t.size, dtype=np.int64)
+    for i in range(t.size):
+        tau[i], phase[i] = closed_loop_torque(t[i], z[i], law)
+    return tau, phase
+
+
+def torques(law, t, z) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`closed_loop_torque` at times t (m,) [s] and states z (m, 4): ``(tau (m,) [N m], phase (m,))``."""
+    return _torques(law, np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(z, dtype=float))
 
 
 def _spong_args(c: SpongController) -> tuple:

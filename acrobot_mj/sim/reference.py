@@ -40,7 +40,7 @@ from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.paper_reference import ReferenceSolution, box_ratio, reference_swingup
-from acrobot_mj.sim.dop853 import CompiledDOP853, closed_loop_law
+from acrobot_mj.sim.dop853 import CompiledDOP853, closed_loop_law, torques
 from acrobot_mj.sim.logfile import SimLog, log_columns
 from acrobot_mj.sim.runner import planned_reference
 
@@ -115,8 +115,15 @@ class ReferenceRun:
         taus, phase = [None] * (n + 1), np.empty(n + 1, dtype=int)
         index = self._segment_index(t)
         for i in np.unique(index):
-            probe = _Probe(self.segments[i].controller, self.segments[i].phase)
-            for k in np.flatnonzero(index == i):
+            segment, at = self.segments[i], np.flatnonzero(index == i)
+            law = closed_loop_law(segment.controller, segment.phase, PAPER)  # the torque only: any model
+            if law is not None:  # the probe's outputs, compiled
+                tau_i, phase[at] = torques(law, t[at], z[at])
+                for k, x in zip(at, tau_i.tolist()):
+                    taus[k] = x
+                continue
+            probe = _Probe(segment.controller, segment.phase)
+            for k in at:
                 taus[k], phase[k] = probe(t[k], z[k])
         tau = np.array(taus, dtype=float).reshape(n + 1, -1)
         controller = self.segments[0].controller
