@@ -19,6 +19,8 @@ RK4 and controller.
   below :data:`GRAZE_STEP` with evaluations on the other side), the change happens at the earliest evaluated
   state on the other side, as MuJoCo's RK4 latches at a stage state. The controller's state may change only together with its phase (a latch): a controller that
   keeps other state between calls (a filter, a delay) has no continuous-time closed loop to compare with.
+  On the paper's model, the Spong and the paper's controllers run through :mod:`acrobot_mj.sim.dop853` (scipy's
+  DOP853 compiled with their compiled torque laws: the same steps, states and phase changes, to the bit).
 """
 
 from __future__ import annotations
