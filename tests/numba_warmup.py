@@ -27,7 +27,7 @@ PARTS = (
      "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel", "_wrapped_cost"),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
      "acrobot_mj.arm.paper_model": ("_one_state_derivative",),
-     "acrobot_mj.sim.dop853": ("spong_rhs", "_initial_step", "_step")},
+     "acrobot_mj.sim.dop853": ("closed_loop_rhs", "_initial_step", "_step", "_torques")},
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
                                  "_active_torque_batch"),
      "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box"),
@@ -38,7 +38,7 @@ PARTS = (
 CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch", "_robust2", "_measure",
                                         "_state"),
            "acrobot_mj.studies.search.evaluator": ("_run_one",),
-           "acrobot_mj.sim.dop853": ("_rms", "_stage", "_check_states")}
+           "acrobot_mj.sim.dop853": ("_rms", "_stage", "_check_states", "closed_loop_torque")}
 
 
 def _rollout() -> None:
@@ -70,7 +70,7 @@ def _callback_searches_and_controllers() -> None:
     spong.swing_up_torque(z)
     from acrobot_mj.sim.reference import reference_run
 
-    reference_run(spong, t_end=0.01)  # its segments through the compiled DOP853
+    reference_run(spong, t_end=0.01).log(1e-3)  # its segments and log through the compiled DOP853
     robust2 = build("robust2")
     for i in range(50):  # 50 ms of 1 ms steps, called as the runner calls a Python controller
         t = i * 1e-3
