@@ -8,7 +8,7 @@ from acrobot_mj.arm import paper_model
 from acrobot_mj.sim import reference
 from acrobot_mj.controllers.paper_reference import box_ratio
 from acrobot_mj.controllers.energy import SpongController
-from acrobot_mj.studies.compare import make_controller, start_states
+from acrobot_mj.studies.compare import START_OFFSET, make_controller, start_states
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.studies.metrics import time_to_box
 from acrobot_mj.sim.reference import reference_run, reference_swingup
@@ -164,16 +164,17 @@ def test_screened_phase_checks_give_the_unscreened_run(monkeypatch, baseline_ref
     assert np.array_equal(plain.log(1e-3).z, ref.log(1e-3).z) and np.array_equal(plain.log(1e-3).tau, ref.log(1e-3).tau)
 
 
-def test_compiled_dop853_gives_scipys_run_to_the_bit(monkeypatch):
-    """The SpongController's segments through the compiled DOP853 against scipy's DOP853 through the probe: the same
-    phase changes and the same logged states, torques and phases, bit for bit (the peak torque: saturated, with
-    swing-up and balancing alternating)."""
-    controller = make_controller("spong-peak")[1]
-    z0 = start_states(2, 0, 0.05)[1]
-    fast = reference_run(controller, initial_state=z0, t_end=6.0)
+@pytest.mark.parametrize("spec, t_end, changes", [("spong-peak", 6.0, 2), ("paper", 20.0, 1)])
+def test_compiled_dop853_gives_scipys_run_to_the_bit(monkeypatch, spec, t_end, changes):
+    """The segments of the Spong (at the peak torque: saturated, swing-up and balancing alternating) and the
+    paper's controllers through the compiled DOP853 against scipy's DOP853 through the probe: the same phase
+    changes and the same logged states, torques and phases, bit for bit."""
+    controller = make_controller(spec)[1]
+    z0 = start_states(2, 0, START_OFFSET)[1]
+    fast = reference_run(controller, initial_state=z0, t_end=t_end)
     monkeypatch.setattr(reference, "_compiled_law", lambda controller, phase, params: None)
-    slow = reference_run(controller, initial_state=z0, t_end=6.0)
-    assert len(slow.phase_changes) >= 2 and fast.phase_changes == slow.phase_changes
+    slow = reference_run(controller, initial_state=z0, t_end=t_end)
+    assert len(slow.phase_changes) >= changes and fast.phase_changes == slow.phase_changes
     a, b = fast.log(1e-3), slow.log(1e-3)
     for name in ("t", "z", "tau", "phase"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
