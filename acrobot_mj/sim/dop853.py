@@ -1,7 +1,9 @@
 """A compiled DOP853 for the closed loops of the Acrobot model (6) with a compiled torque law: scipy's
 :class:`scipy.integrate.DOP853` step for step (its Butcher tableau, error estimator, step-size control, initial
-step and dense output), with the right-hand side and the solver's arithmetic in numba. Its sums run in index
-order where scipy's go through numpy's BLAS, so its states agree with scipy's to the last bits, not to the bit.
+step and dense output), with the right-hand side and the solver's arithmetic in numba. Its sums are scipy's
+``np.dot`` calls, which numba passes to the same BLAS routines: its steps and states are scipy's to the bit (where
+the two BLAS builds agree; in index order instead, the error estimate's last bits change the accepted steps and
+the solution moves by up to ~1e-6 relative on these non-smooth closed loops; docs/research/log.md, 2026-12-21).
 
 :class:`CompiledDOP853` has the interface of scipy's solver that :mod:`acrobot_mj.sim.reference` uses
 (``step``, ``dense_output``, ``t``, ``t_old``, ``status``) and keeps ``other``: the earliest ``(t, z)`` evaluated
@@ -28,7 +30,8 @@ from acrobot_mj.controllers.energy import SpongController, spong_kernel
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.planned import balancing_torque_kernel, in_box_kernel, tracking_torque_kernel
 
-__all__ = ["CompiledDOP853", "closed_loop_law", "closed_loop_rhs", "closed_loop_torque", "torques", "SPONG", "PAPER_METHOD", "SAFETY", "MIN_FACTOR", "MAX_FACTOR"]
+__all__ = ["CompiledDOP853", "closed_loop_law", "closed_loop_rhs", "closed_loop_torque", "torques", "SPONG",
+           "PAPER_METHOD", "SAFETY", "MIN_FACTOR", "MAX_FACTOR"]
 
 #: scipy's step-size control (scipy.integrate._ivp.rk)
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
@@ -124,10 +127,8 @@ def closed_loop_law(controller, phase: int, params: AcrobotParams):
 
 @numba.njit(cache=True, error_model="numpy")
 def _rms(x):
-    s = 0.0
-    for v in x:
-        s += v * v
-    return math.sqrt(s) / math.sqrt(x.size)
+    """scipy's ``norm``: ``np.linalg.norm(x) / sqrt(size)``, the norm as numpy's ``sqrt(x.dot(x))``."""
+    return math.sqrt(np.dot(x, x)) / math.sqrt(x.size)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -253,8 +254,8 @@ def _step_entry():
 
 
 class CompiledDOP853:
-    """scipy's DOP853 (forward, max_step inf) of :func:`closed_loop_rhs` with ``law`` (:func:`closed_loop_law`) from (t0, z0)
-    to t_bound.
+    """scipy's DOP853 (forward, max_step inf) of :func:`closed_loop_rhs` with ``law`` (:func:`closed_loop_law`)
+    from (t0, z0) to t_bound.
 
     After each :meth:`step`, :meth:`dense_output` is scipy's Dop853DenseOutput of that step, ``other`` the
     earliest ``(t, z)`` of the step's evaluations whose phase differs from ``phase`` (None if none), ``checks``
