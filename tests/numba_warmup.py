@@ -28,12 +28,12 @@ PARTS = (
      "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel", "_start", "_call"),
      "acrobot_mj.sim.fastcb": ("_robust2_begin",),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
-     "acrobot_mj.arm.paper_model": ("_one_state_derivative",),
-     "acrobot_mj.sim.dop853": ("closed_loop_rhs", "_initial_step", "_step", "_torques")},
+     "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
                                  "_active_torque_batch"),
      "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box"),
-     "acrobot_mj.controllers.tracking": ("_control", "_riccati_grid")},
+     "acrobot_mj.controllers.tracking": ("_control", "_riccati_grid"),
+     "acrobot_mj.sim.dop853": ("closed_loop_rhs", "_initial_step", "_step", "_torques")},
 )
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
@@ -70,9 +70,6 @@ def _callback_searches_and_controllers() -> None:
     spong = build("spong")
     spong(0.0, z)
     spong.swing_up_torque(z)
-    from acrobot_mj.sim.reference import reference_run
-
-    reference_run(spong, t_end=0.01).log(1e-3)  # its segments and log through the compiled DOP853
     robust2 = build("robust2")
     for i in range(50):  # 50 ms of 1 ms steps, called as the runner calls a Python controller
         t = i * 1e-3
@@ -113,6 +110,22 @@ def _dynamics_and_controller() -> None:
 
     held = TrajectoryTVLQR(ARMS["paper"], [0.0, 0.01], np.zeros((2, 4)), np.zeros((2, 1)))  # held at the upright
     held(0.0, np.zeros(4))
+    _reference_integrator()
+
+
+def _reference_integrator() -> None:
+    """The reference's compiled DOP853 as reference.py drives it, on the paper's controller (one law type serves
+    both kinds), not through acrobot_mj.sim.reference, whose import compiles the callback of part 1."""
+    from acrobot_mj.arm.params import PAPER
+    from acrobot_mj.controllers.paper import HybridController
+    from acrobot_mj.sim.dop853 import CompiledDOP853, closed_loop_law, torques
+
+    law = closed_loop_law(HybridController(), 0, PAPER)
+    z = np.array([np.pi - 0.1, 0.1, 0.0, 0.0])
+    solver = CompiledDOP853(law, 0.0, z, 0.01, phase=0, rtol=1e-12, atol=1e-12, resolution=1e-4)
+    while solver.status == "running":
+        solver.step()
+    torques(law, np.array([0.0, 0.01]), np.array([z, solver.y]))
 
 
 #: the paper's map that tests/test_parallel.py evaluates with a search kernel compiled afresh and with one loaded

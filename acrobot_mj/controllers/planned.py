@@ -56,6 +56,7 @@ __all__ = [
     "box_ratio_kernel",
     "in_box_kernel",
     "tracking_torque_kernel",
+    "control_kernel",
     "balancing_torque_kernel",
 ]
 
@@ -320,9 +321,10 @@ def balancing_torque_kernel(K, q, qd, out):
         out[bk_a] = -bk_s
 
 
-@numba.njit(cache=True, error_model="numpy")
-def _control(k, t, q, qd, plan, Kp, Kd, K, qe, alpha, use_rem, phase, out, v, work, pwork):
-    """One call of the controller: the phase after this call (1 if (13) holds or held before) and its torques."""
+@jitable
+def control_kernel(k, t, q, qd, plan, Kp, Kd, K, qe, alpha, use_rem, phase, out, v, work, pwork):
+    """One call of the controller: the phase after this call (1 if (13) holds or held before, else 0) and its
+    torques [N m] into out (tracking (16), then balancing (19))."""
     if phase == 0 and in_box_kernel(q, qd, qe, alpha, use_rem):
         phase = 1
     if phase == 0:
@@ -330,6 +332,12 @@ def _control(k, t, q, qd, plan, Kp, Kd, K, qe, alpha, use_rem, phase, out, v, wo
     else:
         balancing_torque_kernel(K, q, qd, out)
     return phase
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _control(k, t, q, qd, plan, Kp, Kd, K, qe, alpha, use_rem, phase, out, v, work, pwork):
+    """:func:`control_kernel`, compiled for the Python controller's calls."""
+    return control_kernel(k, t, q, qd, plan, Kp, Kd, K, qe, alpha, use_rem, phase, out, v, work, pwork)
 
 
 @numba.njit(cache=True, error_model="numpy")

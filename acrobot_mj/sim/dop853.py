@@ -28,7 +28,7 @@ from acrobot_mj.arm import kernels
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.controllers.energy import SpongController, spong_kernel
 from acrobot_mj.controllers.paper import HybridController
-from acrobot_mj.controllers.planned import balancing_torque_kernel, in_box_kernel, tracking_torque_kernel
+from acrobot_mj.controllers.planned import control_kernel
 
 __all__ = ["CompiledDOP853", "closed_loop_law", "closed_loop_rhs", "closed_loop_torque", "torques", "SPONG",
            "PAPER_METHOD", "SAFETY", "MIN_FACTOR", "MAX_FACTOR"]
@@ -61,13 +61,7 @@ def closed_loop_torque(t, y, law):
         K, S, threshold, limit, k, k_e, k_p, k_d, E_desired = spong
         return spong_kernel(y[0], y[1], y[2], y[3], K, S, threshold, limit, k, k_e, k_p, k_d, E_desired)
     terms, plan, Kp, Kd, gain, qe, alpha, use_rem, out, v, work, pwork, phase = paper
-    q, qd = y[:2], y[2:]
-    if phase == 0 and in_box_kernel(q, qd, qe, alpha, use_rem):
-        phase = 1
-    if phase == 0:
-        tracking_torque_kernel(terms, t, q, qd, plan, Kp, Kd, out, v, work, pwork)
-    else:
-        balancing_torque_kernel(gain, q, qd, out)
+    phase = control_kernel(terms, t, y[:2], y[2:], plan, Kp, Kd, gain, qe, alpha, use_rem, phase, out, v, work, pwork)
     return out[0], phase
 
 
