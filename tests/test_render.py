@@ -467,9 +467,53 @@ def test_a_signal_during_render_stops_ffmpeg_and_leaves_no_file(tmp_path, signam
         if p.poll() is None:
             p.kill()
             p.wait()
-    assert p.returncode == 128 + sig
-    assert err.replace("\r", "\n").strip().splitlines()[-1] == f"acrobot-mj render: terminated by {signame}"
+    assert p.returncode == 128 + sig, err
+    assert err.replace("\r", "\n").strip().splitlines()[-1] == f"acrobot-mj render: terminated by {signame}", err
     assert ffmpeg and not any(_alive(c) for c in ffmpeg)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_signal_while_ffmpeg_starts_waits_for_it_and_leaves_no_file(tmp_path, log1, monkeypatch):
+    """SIGTERM arriving the moment ffmpeg has started (before mediapy has its process): render_video stops with
+    the signal's Terminated only once that ffmpeg has exited, and no file is left (an ffmpeg left running would
+    create the temporary file after its removal)."""
+    import signal
+
+    from acrobot_mj.cli._common import Terminated, signals_interrupt
+
+    started = []
+    real = mediapy._run_ffmpeg
+
+    def run_ffmpeg(*args, **kwargs):
+        proc = real(*args, **kwargs)
+        started.append(proc.pid)
+        os.kill(os.getpid(), signal.SIGTERM)  # handled in this thread at once: before mediapy keeps `proc`
+        return proc
+
+    monkeypatch.setattr(mediapy, "_run_ffmpeg", run_ffmpeg)
+    with signals_interrupt(), pytest.raises(Terminated):
+        video.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
+    assert started and not _alive(started[0])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_error_while_cleaning_up_after_a_signal_still_exits_as_the_signal(tmp_path, monkeypatch):
+    """A command stopped by SIGTERM whose cleanup then raises (here the renderer's close): exit 128 + 15 and the
+    one line of the signal, not the cleanup's traceback."""
+    import signal
+
+    from acrobot_mj.cli._common import Terminated
+
+    def stop(self, *args, **kwargs):
+        raise Terminated(signal.SIGTERM)
+
+    def broken_close(self):
+        raise RuntimeError("the context was lost")
+
+    monkeypatch.setattr(FrameRenderer, "render", stop)
+    monkeypatch.setattr(FrameRenderer, "close", broken_close)
+    monkeypatch.chdir(tmp_path)
+    assert main(["render", "--out", "v.mp4", "--duration", "0.2", "--width", "64", "--height", "48"]) == 128 + 15
     assert list(tmp_path.iterdir()) == []
 
 

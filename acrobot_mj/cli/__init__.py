@@ -84,26 +84,39 @@ def main(argv=None) -> int:
                 status = int(run(args) or 0)
             sys.stdout.flush()  # a full disk or a closed pipe is reported here, not lost at exit
         return status
-    except AcrobotError as exc:
-        return report_failure(args.command, str(exc), getattr(exc, "context", ""))
-    except OSError as exc:
+    except BaseException as exc:
+        return _failure(args.command, exc)
+
+
+def _failure(command: str, exc: BaseException) -> int:
+    """The exit status of ``command`` stopped by ``exc`` (printed as one line), called in its ``except`` block: a
+    signal (Ctrl-C, SIGTERM, SIGHUP) wins over an error raised while the command cleaned up after it; an
+    exception that is none of the package's, of the system's or a signal is raised again (a bug: its traceback)."""
+    interrupt = exc
+    while interrupt is not None and not isinstance(interrupt, KeyboardInterrupt):
+        interrupt = interrupt.__context__
+    if interrupt is not None:  # Ctrl-C, or SIGTERM / SIGHUP (Terminated)
+        signum = getattr(interrupt, "signum", signal.SIGINT)
+        what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"
+        if getattr(interrupt, "total", None):  # a parallel map (acrobot_mj.studies.parallel) says how far it got
+            what += (f" after {len(interrupt.partial)} of {interrupt.total} tasks had finished (their results are"
+                     " not written)")
+        print(f"{PROG} {command}: {what}", file=sys.stderr)
+        return 128 + signum
+    if isinstance(exc, AcrobotError):
+        return report_failure(command, str(exc), getattr(exc, "context", ""))
+    if isinstance(exc, OSError):
         if isinstance(exc, BrokenPipeError):  # e.g. `acrobot-mj gains --json | head -3`
             import os
 
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 0
         if exc.filename == "standard output":
-            return report_failure(args.command, f"cannot write standard output: {exc.strerror or exc}")
+            return report_failure(command, f"cannot write standard output: {exc.strerror or exc}")
         where = f" {exc.filename!r}" if exc.filename else ""
-        return report_failure(args.command, f"cannot write or read{where}: {exc.strerror or exc}")
-    except MemoryError:
-        return report_failure(args.command, "not enough memory for this size; ask for a smaller run")
-    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP (Terminated)
-        signum = getattr(exc, "signum", signal.SIGINT)
-        what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"
-        if getattr(exc, "total", None):  # a parallel map (acrobot_mj.studies.parallel) says how far it got
-            what += f" after {len(exc.partial)} of {exc.total} tasks had finished (their results are not written)"
-        print(f"{PROG} {args.command}: {what}", file=sys.stderr)
-        return 128 + signum
+        return report_failure(command, f"cannot write or read{where}: {exc.strerror or exc}")
+    if isinstance(exc, MemoryError):
+        return report_failure(command, "not enough memory for this size; ask for a smaller run")
+    raise exc
 
 

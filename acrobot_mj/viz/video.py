@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
+from acrobot_mj._deferred import signals_deferred
 from acrobot_mj.errors import ParameterError, RenderError
 from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.files import atomic_write
@@ -254,16 +255,18 @@ def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, 
             seq = tqdm(frames_iter, total=n_frames, desc="render", unit="frame", leave=False)
         writer = mediapy.VideoWriter(tmp, (height, width), fps=fps, codec="libx264", crf=X264_CRF,
                                      encoded_format="yuv420p", ffmpeg_args=[*X264_OPTIONS, "-f", "mp4"])
-        with _ffmpeg_errors(path):
-            writer.__enter__()
         try:
+            # a signal is held while ffmpeg starts: cut there, ffmpeg would run on unwaited for and could create
+            # the temporary file after its removal
+            with signals_deferred(), _ffmpeg_errors(path):
+                writer.__enter__()
             for frame in seq:  # rendering errors pass through; the writer's are ffmpeg's
                 with _ffmpeg_errors(path):
                     writer.add_image(frame)
                 last[0] = frame
         except BaseException:
             with contextlib.suppress(Exception):
-                writer.close()
+                writer.close()  # waits for ffmpeg, so that it has stopped writing before the file is removed
             raise
         with _ffmpeg_errors(path):
             writer.close()
