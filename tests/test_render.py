@@ -663,3 +663,46 @@ def test_frames_redrawn_in_the_box_of_what_moves_are_the_whole_frames(log5, monk
     for a, b in zip(boxed, whole):
         d = np.abs(a.astype(int) - b).max(axis=-1)
         assert (d > 1).sum() <= 8 and d.mean() < 0.01
+
+
+def test_a_renderer_reuses_the_context_another_closed_and_draws_the_same_pixels(log1, monkeypatch):
+    """A renderer made after another of the same size has closed takes over its OpenGL context (no new context:
+    ~0.2 s in llvmpipe) and draws, after a three-link arm's renderer had the context, exactly the pixels a new
+    context draws."""
+    from acrobot_mj.arm.builtin import ARMS
+    from acrobot_mj.viz import offscreen
+
+    monkeypatch.setattr(offscreen._spare, "contexts", [], raising=False)  # none left by earlier tests: the first context is new
+    times = (0.0, 0.5, 0.9)
+    with FrameRenderer(log1, width=96, height=64) as fr:
+        first = fr._renderer._gl
+        fresh = [fr.render(t) for t in times]
+    three = ARMS["three-link-passive-first"]
+    three_log = simulate(lambda t, z: np.zeros(len(three.active)), three, duration=0.2).log
+    with FrameRenderer(three_log, width=96, height=64, arm=three) as fr:
+        assert fr._renderer._gl is first
+        fr.render(0.1)
+    with FrameRenderer(log1, width=96, height=64) as fr:
+        assert fr._renderer._gl is first
+        again = [fr.render(t) for t in times]
+    for a, b in zip(fresh, again):
+        np.testing.assert_array_equal(a, b)
+    with FrameRenderer(log1, width=96, height=48) as fr:  # another size: a context of its own
+        assert fr._renderer._gl is not first
+
+
+def test_the_pipe_to_ffmpeg_holds_a_whole_frame(log1, monkeypatch, tmp_path):
+    """Each frame is handed to ffmpeg in one write: the pipe is widened to a frame's bytes (Linux)."""
+    fcntl = pytest.importorskip("fcntl")
+    if not hasattr(fcntl, "F_GETPIPE_SZ"):
+        pytest.skip("no pipe sizes on this system")
+    sizes = []
+    real = mediapy.VideoWriter.add_image
+
+    def add_image(self, image):
+        sizes.append(fcntl.fcntl(self._proc.stdin.fileno(), fcntl.F_GETPIPE_SZ))
+        return real(self, image)
+
+    monkeypatch.setattr(mediapy.VideoWriter, "add_image", add_image)
+    video.render_video(log1, tmp_path / "v.mp4", width=320, height=240, fps=10)
+    assert sizes and min(sizes) >= 320 * 240 * 3

@@ -163,6 +163,7 @@ class FrameRenderer:
         cam = int(self.model.camera(camera).id)
         self._cam_pos = self.data.cam_xpos[cam].copy()
         self._cam_mat = self.data.cam_xmat[cam].copy()
+        self.model.vis.quality.shadowsize = 0  # no shadow map: the frames draw no shadows (below)
         try:
             self._renderer = Offscreen(self.model, width, height, camera)
         except Exception as exc:  # the backend was chosen but cannot make a context

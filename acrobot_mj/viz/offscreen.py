@@ -12,12 +12,29 @@ It imports ``mujoco`` inside its functions, after the OpenGL backend is chosen (
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 __all__ = ["Offscreen", "FULL_FRAME"]
 
 #: a box covering more than this fraction of the frame is drawn as the whole frame
 FULL_FRAME = 0.75
+#: OpenGL contexts of closed renderers, kept for the next renderer of the same backend and size in the same thread
+#: (at most SPARE_CONTEXTS per thread): a new context costs Mesa's llvmpipe ~0.2 s, the shaders compiled afresh
+_spare = threading.local()
+SPARE_CONTEXTS = 2
+
+
+def _context(mujoco, width: int, height: int):
+    """(an OpenGL context of this size, its key): a spare one of this thread if there is one, else a new one."""
+    key = (mujoco.GLContext, width, height)
+    spare = _spare.__dict__.setdefault("contexts", [])
+    for i, (k, gl) in enumerate(spare):
+        if k == key:
+            del spare[i]
+            return gl, key
+    return mujoco.GLContext(width, height), key
 
 
 class Offscreen:
@@ -36,7 +53,8 @@ class Offscreen:
         import mujoco
 
         self._mujoco, self.model, self.width, self.height = mujoco, model, int(width), int(height)
-        self._gl = mujoco.GLContext(self.width, self.height)
+        self._gl, self._key = _context(mujoco, self.width, self.height)
+        self._thread = threading.get_ident()
         try:
             self._gl.make_current()
             self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
@@ -104,15 +122,21 @@ class Offscreen:
         mujoco.mjr_readPixels(out, None, rect, self._con)
         return out[::-1].copy()
 
-    def close(self) -> None:
-        """Free MuJoCo's GL objects (with their context current) and then the OpenGL context (idempotent)."""
+    def close(self, *, keep: bool = True) -> None:
+        """Free MuJoCo's GL objects (with their context current); the OpenGL context is kept for this thread's next
+        renderer of this size (``keep``, and closed in the thread that made it) or freed. Idempotent."""
         con, self._con = getattr(self, "_con", None), None
         gl, self._gl = getattr(self, "_gl", None), None
         if con is not None and gl is not None:
             with gl.as_current():
                 con.free()
-        if gl is not None:
+        if gl is None:
+            return
+        spare = _spare.__dict__.setdefault("contexts", [])
+        if keep and self._thread == threading.get_ident() and len(spare) < SPARE_CONTEXTS:
+            spare.append((self._key, gl))
+        else:
             gl.free()
 
     def __del__(self) -> None:
-        self.close()
+        self.close(keep=False)  # the garbage collector may run in any thread

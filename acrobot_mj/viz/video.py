@@ -21,6 +21,10 @@ from __future__ import annotations
 
 import contextlib
 import gc
+try:
+    import fcntl
+except ImportError:  # not on Windows
+    fcntl = None
 import time
 import warnings
 from dataclasses import dataclass
@@ -237,6 +241,14 @@ def _ffmpeg_errors(path: Path):
         raise RenderError(f"ffmpeg could not write the video {str(path)!r}: {detail}") from exc
 
 
+def _widen_pipe(writer, size: int) -> None:
+    """Make the pipe to ffmpeg hold ``size`` bytes (a frame) where the system allows it (Linux, up to
+    /proc/sys/fs/pipe-max-size), so that a frame is handed over while ffmpeg still encodes the one before."""
+    if hasattr(fcntl, "F_SETPIPE_SZ"):
+        with contextlib.suppress(OSError):  # above the system's limit: the pipe keeps its size
+            fcntl.fcntl(writer._proc.stdin.fileno(), fcntl.F_SETPIPE_SZ, size)
+
+
 def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, fps: float,
             progress: bool = False) -> None:
     """Write ``n_frames`` RGB frames as H.264 yuv420p (mediapy's VideoWriter) into a temporary file, renamed to
@@ -260,6 +272,7 @@ def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, 
             # the temporary file after its removal
             with signals_deferred(), _ffmpeg_errors(path):
                 writer.__enter__()
+            _widen_pipe(writer, height * width * 3)
             for frame in seq:  # rendering errors pass through; the writer's are ffmpeg's
                 with _ffmpeg_errors(path):
                     writer.add_image(frame)
