@@ -120,23 +120,34 @@ def test_read_frames_decodes_what_imageio_ffmpeg_decodes(log1, tmp_path):
 
 
 def test_a_video_that_reads_back_wrong_is_refused_and_not_written(log1, tmp_path, monkeypatch):
-    real = video._decoded_tail
+    real = video._read_back
 
-    def negated(path, first):  # the pictures read back negated
-        meta, count, tail = real(path, first)
-        return meta, count, [255 - f for f in tail]
+    def negated(path):  # the picture read back negated
+        meta, count, first = real(path)
+        return meta, count, 255 - first
 
-    monkeypatch.setattr(video, "_decoded_tail", negated)
-    with pytest.raises(RenderError, match="the last frame read back from .* differs from the one rendered"):
+    monkeypatch.setattr(video, "_read_back", negated)
+    with pytest.raises(RenderError, match="the first frame read back from .* differs from the one rendered"):
         video.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
-    def short(path, first):  # one frame fewer read back
-        meta, count, tail = real(path, first)
-        return meta, count - 1, tail[:-1]
 
-    monkeypatch.setattr(video, "_decoded_tail", short)
+    def short(path):  # one frame fewer read back
+        meta, count, first = real(path)
+        return meta, count - 1, first
+
+    monkeypatch.setattr(video, "_read_back", short)
     with pytest.raises(RenderError, match=r"ffmpeg wrote .* = \('h264', 'yuv420p', \(64, 48\), 9\), expected"):
         video.render_video(log1, tmp_path / "v.mp4", width=64, height=48, fps=10)
     assert not list(tmp_path.iterdir())
+
+
+def test_the_frames_read_back_are_counted_as_a_full_decode_counts_them(log1, tmp_path):
+    """The read-back's frame count (packets, not decoded) and first frame are those of a full decode (imageio)."""
+    path = tmp_path / "v.mp4"
+    video.render_video(log1, path, width=96, height=64, fps=10)
+    meta, count, first = video._read_back(path)
+    decoded = list(video.read_frames(path))
+    assert meta == ("h264", "yuv420p", (96, 64)) and count == len(decoded) == 10
+    assert np.array_equal(first, decoded[0])
 
 
 def test_an_ffmpeg_that_fails_is_one_line_exit_2_and_no_file(tmp_path):

@@ -50,7 +50,7 @@ __all__ = ["VideoInfo", "render_video", "render_side_by_side", "show_video", "pr
 X264_CRF = 20  #: H.264 quality: libx264's constant rate factor (0 = lossless .. 51)
 #: further ffmpeg options for libx264: speed preset, MP4 index at the front (plays while loading)
 X264_OPTIONS = ("-preset", "veryfast", "-movflags", "+faststart")
-READBACK_TOL = 12.0  #: largest mean |difference| [0-255] between the last frame rendered and the one read back
+READBACK_TOL = 12.0  #: largest mean |difference| [0-255] between the first frame rendered and the one read back
 
 
 def _use_ffmpeg() -> None:
@@ -162,24 +162,31 @@ def read_frames(path) -> Iterator[np.ndarray]:
         yield frame
 
 
-def _decoded_tail(path, first: int) -> tuple[tuple, int, list]:
-    """What ffmpeg decodes from the video file ``path`` (imageio-ffmpeg): (codec, pixel format, (width, height)),
-    the number of frames, and the frames from number ``first`` on as (height, width, 3) uint8 RGB. Every frame is
-    decoded, only those are converted to RGB and read.
+def _read_back(path) -> tuple[tuple, int, np.ndarray]:
+    """What ffmpeg reads from the video file ``path`` (imageio-ffmpeg's binary): (codec, pixel format, (width,
+    height)), the number of frames (its video packets, counted without decoding them) and the first frame decoded,
+    (height, width, 3) uint8 RGB.
 
     Raises:
       RenderError: ffmpeg cannot read the file as a video.
     """
+    import subprocess
+
     import imageio_ffmpeg
 
     def read():
-        frames_in = imageio_ffmpeg.read_frames(str(path), output_params=[
-            "-vf", f"select=gte(n\\,{int(first)})", "-fps_mode", "passthrough"])
+        frames_in = imageio_ffmpeg.read_frames(str(path), output_params=["-frames:v", "1"])
         meta = next(frames_in)
         width, height = (int(x) for x in meta["size"])
-        tail = [np.frombuffer(b, np.uint8).reshape(height, width, 3) for b in frames_in]
-        count = first + len(tail) if tail else imageio_ffmpeg.count_frames_and_secs(str(path))[0]
-        return (str(meta["codec"]).split()[0], str(meta["pix_fmt"]).split("(")[0], (width, height)), count, tail
+        first = np.frombuffer(next(frames_in), np.uint8).reshape(height, width, 3)
+        frames_in.close()
+        run = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-nostats", "-i", str(path), "-map",
+                              "0:v:0", "-c", "copy", "-f", "null", "-progress", "pipe:1", "-"],
+                             capture_output=True, text=True)
+        counts = [line.split("=", 1)[1] for line in run.stdout.splitlines() if line.startswith("frame=")]
+        if run.returncode or not counts:
+            raise RuntimeError((run.stderr.strip().splitlines() or ["ffmpeg counted no frames"])[-1])
+        return (str(meta["codec"]).split()[0], str(meta["pix_fmt"]).split("(")[0], (width, height)), int(counts[-1]), first
 
     return _reading(path, read)
 
@@ -252,12 +259,12 @@ def _widen_pipe(writer, size: int) -> None:
 def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, fps: float,
             progress: bool = False) -> None:
     """Write ``n_frames`` RGB frames as H.264 yuv420p (mediapy's VideoWriter) into a temporary file, renamed to
-    ``path`` only after the file read back (imageio) has the expected codec, pixel format, size and number of
-    frames, and its last frame is the last one rendered."""
+    ``path`` only after the file read back (imageio-ffmpeg) has the expected codec, pixel format, size and number
+    of frames, and its first frame is the first one rendered."""
     import mediapy
 
     _use_ffmpeg()
-    last: list = [None]
+    first: list = [None]
 
     def write(tmp: Path) -> None:
         seq = frames_iter
@@ -276,21 +283,22 @@ def _encode(path: Path, frames_iter, n_frames: int, *, width: int, height: int, 
             for frame in seq:  # rendering errors pass through; the writer's are ffmpeg's
                 with _ffmpeg_errors(path):
                     writer.add_image(frame)
-                last[0] = frame
+                if first[0] is None:
+                    first[0] = frame
         except BaseException:
             with contextlib.suppress(Exception):
                 writer.close()  # waits for ffmpeg, so that it has stopped writing before the file is removed
             raise
         with _ffmpeg_errors(path):
             writer.close()
-        (codec, pix_fmt, size), decoded, tail = _decoded_tail(tmp, n_frames - 1)
+        (codec, pix_fmt, size), decoded, shown = _read_back(tmp)
         got = (codec, pix_fmt, size, decoded)
         want = ("h264", "yuv420p", (width, height), n_frames)
         if got != want:
             raise RenderError(f"ffmpeg wrote (codec, pixel format, size, frames) = {got}, expected {want}")
-        diff = float(np.abs(tail[-1].astype(float) - last[0]).mean()) if n_frames else 0.0
+        diff = float(np.abs(shown.astype(float) - first[0]).mean())
         if diff > READBACK_TOL:
-            raise RenderError(f"the last frame read back from {str(path)!r} differs from the one rendered by"
+            raise RenderError(f"the first frame read back from {str(path)!r} differs from the one rendered by"
                               f" {diff:.1f} on average (0-255), more than {READBACK_TOL:g}")
 
     atomic_write(path, write)
