@@ -125,6 +125,39 @@ def test_local_cluster_gives_the_loop_s_results_in_task_order_with_no_more_worke
     assert os.getpid() not in {pid for _, pid in out} and len({pid for _, pid in out + two}) == 2
 
 
+_KERNEL_THREADS = """
+import os, sys
+
+import numba  # imported by the main module: each worker imports it again when it starts, before NUMBA_NUM_THREADS is set
+
+from acrobot_mj.studies import search
+from acrobot_mj.studies.parallel import Engine
+
+
+def threads(_):
+    search.evaluate("paper", search.paper_candidates([0.5, 9.0, 5.0]), horizon=0.01)
+    return numba.get_num_threads(), os.getpid()
+
+
+if __name__ == "__main__":
+    for jobs in (1, 2):
+        with Engine(jobs=jobs, in_process=False, threads=1) as engine:
+            out = engine.map(threads, range(4))
+        print(jobs, sorted({n for n, _ in out}), len({pid for _, pid in out}))
+"""
+
+
+def test_a_local_clusters_workers_run_their_kernels_on_the_threads_they_were_given(tmp_path):
+    """Workers of one numba thread each run a task's parallel kernel on one thread, also when the main module
+    imports numba (the workers import it again before the cluster sets NUMBA_NUM_THREADS, and numba then ran the
+    kernel on every core in each worker: two workers were no faster than one)."""
+    script = tmp_path / "threads.py"
+    script.write_text(_KERNEL_THREADS)
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split("\n")[:2] == ["1 [1] 1", "2 [1] 2"], run.stdout + run.stderr
+
+
 def test_a_local_cluster_starts_while_another_holds_the_default_dashboard_port():
     """Two commands at once: the second local cluster's dashboard must not need port 8787 (a busy 8787 made the
     cluster fail to start under warnings-as-errors, and printed a warning otherwise)."""

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 from typing import Callable, Iterable
 
 from acrobot_mj.errors import AcrobotError, ParameterError
@@ -216,10 +217,7 @@ class Engine:
         def submit_next() -> None:
             i = next(following, None)
             if i is not None:
-                if size == 1:
-                    f = client.submit(fn, tasks[i], pure=False, retries=RETRIES)
-                else:
-                    f = client.submit(_run_chunk, fn, tasks[i:i + size], pure=False, retries=RETRIES)
+                f = client.submit(_run_chunk, fn, tasks[i:i + size], pure=False, retries=RETRIES)
                 pending[f] = i
                 ahead.add(f)
 
@@ -234,11 +232,8 @@ class Engine:
                     raise TaskError(i + getattr(exc, "chunk_index", 0), n, _cause(exc), dict(finished),
                                     what) from exc
                 f.release()
-                if size == 1:
-                    done(i, r)
-                else:
-                    for j, x in enumerate(r):
-                        done(i + j, x)
+                for j, x in enumerate(r):
+                    done(i + j, x)
                 submit_next()
         except BaseException:
             if pending:
@@ -247,8 +242,9 @@ class Engine:
 
 
 def _run_chunk(fn: Callable, tasks: list) -> list:
-    """``[fn(task) for task in tasks]`` on a worker; an exception is raised with ``chunk_index``, the index of
-    its task in ``tasks``."""
+    """``[fn(task) for task in tasks]`` on a worker, its numba kernels on the worker's threads
+    (:func:`_worker_threads`); an exception is raised with ``chunk_index``, the index of its task in ``tasks``."""
+    _worker_threads()
     out = []
     for j, task in enumerate(tasks):
         try:
@@ -257,6 +253,19 @@ def _run_chunk(fn: Callable, tasks: list) -> list:
             exc.chunk_index = j
             raise
     return out
+
+
+def _worker_threads() -> None:
+    """Run the calling thread's parallel numba kernels on NUMBA_NUM_THREADS threads, the number a local cluster
+    gives each worker: a worker may import numba before that variable is set, and numba then runs them on every
+    core in every worker (measured: one worker of one thread kept both cores busy). A worker without the variable
+    (a remote scheduler's) keeps numba's default."""
+    want = os.environ.get("NUMBA_NUM_THREADS", "")
+    if want.isdigit() and "numba" in sys.modules:
+        numba = sys.modules["numba"]
+        n = max(1, min(int(want), numba.config.NUMBA_NUM_THREADS))
+        if numba.get_num_threads() != n:
+            numba.set_num_threads(n)
 
 
 def _loop_deaf_to_ctrl_c():
