@@ -58,6 +58,7 @@ def test_a_gain_is_returned_only_if_place_reached_the_poles(monkeypatch):
     import control
 
     monkeypatch.setattr(control, "place", lambda A, B, p: np.zeros((1, 4)))  # a silently wrong placement
+    monkeypatch.setenv("ACROBOT_MJ_CACHE", "off")  # designed now, not read back from an earlier design
     with pytest.raises(ParameterError, match="cannot reach the poles"):
         stabilizer_gain(PAPER)
 

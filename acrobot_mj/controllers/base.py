@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from acrobot_mj._jit import jitable
+from acrobot_mj.controllers import designs
 from acrobot_mj.errors import ParameterError
 
 __all__ = ["TWO_PI", "PAPER_POLES", "PAPER_ALPHA", "PAPER_KP", "PAPER_KD", "SWITCHING_RULES", "MAX_POLE", "MIN_POLE",
@@ -78,8 +79,6 @@ def place_gain(A, B, poles) -> np.ndarray:
     closed-loop eigenvalues are recomputed and compared with the requested poles (relative 1e-6), so an
     ill-conditioned placement is an error instead of a silently wrong gain.
     """
-    import control  # python-control; imported here to keep `import acrobot_mj` light
-
     A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
     if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1 or B.ndim > 2 or B.shape[0] != A.shape[0]:
         raise ParameterError(f"need a square A (n x n) and a B with n rows, got shapes {A.shape} and {B.shape}")
@@ -92,8 +91,8 @@ def place_gain(A, B, poles) -> np.ndarray:
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # scipy's "convergence was not reached": checked below
         try:
-            K = np.asarray(control.place(A, B, p), dtype=float).reshape(B.shape[1], n)
-        except (ValueError, ArithmeticError, control.ControlArgument, control.ControlDimension) as exc:
+            K = designs.place(A, B, p).reshape(B.shape[1], n)
+        except (ValueError, ArithmeticError) as exc:
             raise ParameterError(f"pole placement failed for the poles {poles!r}: {exc}") from None
         ev = np.linalg.eigvals(A - B @ K) if np.all(np.isfinite(K)) else np.full(n, np.nan)
     got, want = np.sort_complex(ev), np.sort_complex(p)

@@ -33,6 +33,7 @@ import numpy as np
 
 from acrobot_mj._jit import entry_point, jitable
 from acrobot_mj.arm import paper_model
+from acrobot_mj.controllers import designs
 from acrobot_mj.controllers.base import saturate
 from acrobot_mj.controllers.paper import wrap_angle
 from acrobot_mj.errors import positive_number, positive_vector
@@ -125,10 +126,8 @@ class SpongController:
             setattr(self, name, positive_number(name, getattr(self, name)))
         self.Q = positive_vector("Q", self.Q, 4, "the diagonal")
         q = np.array(self.Q)
-        import control
-
         A, B = paper_model.linearize(self.params)
-        K, S, _ = control.lqr(A, B, np.diag(q), np.array([[self.R]]))
+        K, S, _ = designs.lqr(A, B, np.diag(q), np.array([[self.R]]))
         self.K = np.ascontiguousarray(np.asarray(K, dtype=float).ravel())
         self.S = np.ascontiguousarray(S, dtype=float)
         self._k = paper_model.coefficients(self.params)

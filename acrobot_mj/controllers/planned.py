@@ -38,6 +38,7 @@ import numpy as np
 from acrobot_mj._jit import jitable
 from acrobot_mj.arm import dynamics, kernels
 from acrobot_mj.arm.description import Arm
+from acrobot_mj.controllers import designs
 from acrobot_mj.controllers.base import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, SWITCHING_RULES, TWO_PI,
                                         SwitchEvent, place_gain, validate_poles, wrap_angle)
 from acrobot_mj.controllers.trajectory import Trajectory, planned_terms
@@ -364,8 +365,6 @@ def design_stabilizer(arm: Arm, poles=None) -> tuple[np.ndarray, str, str]:
     Pole placement on :func:`~acrobot_mj.arm.dynamics.linearize` with ``poles`` (default :func:`default_poles`);
     where placement fails or cannot reach the poles to relative 1e-6, LQR with Q = I (2n), R = I (nu).
     """
-    import control
-
     n = arm.n
     poles = default_poles(n) if poles is None else tuple(validate_poles(poles, 2 * n))
     A, B = dynamics.linearize(arm)
@@ -373,7 +372,7 @@ def design_stabilizer(arm: Arm, poles=None) -> tuple[np.ndarray, str, str]:
         return place_gain(A, B, poles).reshape(B.shape[1], 2 * n), "place", f"pole placement at {list(poles)}"
     except ParameterError as exc:
         reason = str(exc)
-    K, _, _ = control.lqr(A, B, np.eye(2 * n), np.eye(B.shape[1]))
+    K, _, _ = designs.lqr(A, B, np.eye(2 * n), np.eye(B.shape[1]))
     return np.asarray(K, dtype=float), "lqr", f"LQR (Q = I, R = I): {reason}"
 
 

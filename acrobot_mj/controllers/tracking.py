@@ -48,6 +48,7 @@ import numpy as np
 from acrobot_mj._jit import jitable
 from acrobot_mj.arm import dynamics
 from acrobot_mj.arm.description import Arm
+from acrobot_mj.controllers import designs
 from acrobot_mj.controllers.base import SwitchEvent, saturate, wrap_angle
 from acrobot_mj.controllers.planned import balancing_torque_kernel, default_alpha
 from acrobot_mj.controllers.tvlqr import grid_point
@@ -301,8 +302,6 @@ class TrajectoryTVLQR:
     phases = ("tracking", "balancing")
 
     def __post_init__(self) -> None:
-        import control  # python-control, as in planned.design_stabilizer: only when a controller is designed
-
         if not isinstance(self.arm, Arm):
             raise ParameterError(f"arm must be an Arm, got {type(self.arm).__name__}")
         n, nu = self.arm.n, len(self.arm.active)
@@ -346,7 +345,7 @@ class TrajectoryTVLQR:
         self._A, self._B = np.array([a for a, _ in lin]), np.array([b for _, b in lin])
         A_up, B_up = dynamics.linearize(self.arm)
         try:
-            K_f, S_f, _ = control.lqr(A_up, B_up, Qf, R)
+            K_f, S_f, _ = designs.lqr(A_up, B_up, Qf, R)
         except Exception as exc:  # python-control: not stabilizable, or no solution of the Riccati equation
             raise ParameterError(f"the final LQR has no solution at the upright of {self.arm.name!r}:"
                                  f" {' '.join(str(exc).split())}") from None

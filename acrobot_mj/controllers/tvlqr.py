@@ -37,6 +37,7 @@ import numpy as np
 from acrobot_mj._jit import jitable
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.params import PAPER, AcrobotParams
+from acrobot_mj.controllers import designs
 from acrobot_mj.controllers.base import saturate
 from acrobot_mj.controllers.paper import (PAPER_ALPHA, PAPER_KD, PAPER_KP, PAPER_POLES, HybridController, SwitchEvent,
                                           pfl_torque, pole_placement_torque, wrap_angle)
@@ -254,8 +255,6 @@ class TVLQRController:
     phases = ("swing-up", "balancing")
 
     def __post_init__(self) -> None:
-        import control
-
         if self.balance not in BALANCERS:
             raise ParameterError(f"balance must be one of {BALANCERS}, got {self.balance!r}")
         self.R = positive_value("R", self.R)
@@ -283,7 +282,7 @@ class TVLQRController:
         A, B = pfl_linearize(self.params, zg, vg)  # along the plan, (n + 1, 4, 4) and (n + 1, 4, 1)
         Qm, r_inv = np.diag(Q), 1.0 / self.R
         A0, B0 = pfl_linearize(self.params, np.zeros(4), 0.0)
-        _, S_f, _ = control.lqr(A0, B0, Qm, np.array([[self.R]]))
+        _, S_f, _ = designs.lqr(A0, B0, Qm, np.array([[self.R]]))
         dt = tg[1] - tg[0]
 
         S = riccati_sweep(A, B, np.asarray(Q, dtype=float), r_inv, np.ascontiguousarray(S_f, dtype=float), dt,
@@ -291,7 +290,7 @@ class TVLQRController:
         self.gains = r_inv * np.einsum("kji,kjl->kl", B, S)  # K(t) on the grid, shape (n + 1, 4)
         if self.balance == "lqr":
             Ab, Bb = paper_model.linearize(self.params)
-            Kb, _, _ = control.lqr(Ab, Bb, np.diag(Qb), np.array([[self.R_balance]]))
+            Kb, _, _ = designs.lqr(Ab, Bb, np.diag(Qb), np.array([[self.R_balance]]))
             self.K_balance = np.asarray(Kb, dtype=float).ravel()
         else:
             self.K_balance = paper.K
