@@ -258,14 +258,20 @@ def _run_chunk(fn: Callable, tasks: list) -> list:
 def _worker_threads() -> None:
     """Run the calling thread's parallel numba kernels on NUMBA_NUM_THREADS threads, the number a local cluster
     gives each worker: a worker may import numba before that variable is set, and numba then runs them on every
-    core in every worker (measured: one worker of one thread kept both cores busy). A worker without the variable
-    (a remote scheduler's) keeps numba's default."""
+    core in every worker (measured: one worker of one thread kept both cores busy). numba's configuration is read
+    again here, before a task launches numba's threads. A worker without the variable (a remote scheduler's)
+    keeps numba's default."""
     want = os.environ.get("NUMBA_NUM_THREADS", "")
-    if want.isdigit() and "numba" in sys.modules:
-        numba = sys.modules["numba"]
-        n = max(1, min(int(want), numba.config.NUMBA_NUM_THREADS))
-        if numba.get_num_threads() != n:
-            numba.set_num_threads(n)
+    numba = sys.modules.get("numba")
+    if not want.isdigit() or numba is None:
+        return
+    try:
+        numba.config.reload_config()
+    except RuntimeError:  # numba's threads were launched before with another number: keep them, use fewer
+        pass
+    n = max(1, min(int(want), numba.config.NUMBA_NUM_THREADS))
+    if numba.get_num_threads() != n:
+        numba.set_num_threads(n)
 
 
 def _loop_deaf_to_ctrl_c():
