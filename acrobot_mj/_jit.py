@@ -11,9 +11,42 @@ Python without numba's per-call type dispatch (the per-step kernels of robust2).
 from __future__ import annotations
 
 try:  # numba is a dependency; the fallback keeps the pure-Python package importable without it
+    from numba.core import types as _types
+    from numba.core.typing.templates import infer as _infer
+    from numba.core.typing.templates import infer_global as _infer_global
+    from numba.core.typing.templates import make_overload_template as _make_overload_template
     from numba.extending import register_jitable as _register_jitable
 except ImportError:  # pragma: no cover
     _register_jitable = None
+
+
+def _register_inlined(fn):
+    """Register ``fn`` with numba as an overload inlined into every caller (``register_jitable(inline="always")``),
+    typed for the inlining only. numba's own template also compiles such a function to machine code of its own
+    at every call site's compiler flags (before typing it for the inlining, to catch ``literally``), code no caller
+    uses: the inlined kernels' standalone compiles, each of its whole inlined subtree, were most of the compile
+    time of the kernels that call them. The callers' code is the same either way (the inlined IR is typed
+    afresh); a kernel here must not use ``numba.literally``."""
+    base = _make_overload_template(fn, lambda *args, **kwargs: fn, {"no_cpython_wrapper": True, "nopython": True},
+                                   False, "always")
+
+    class Template(base):
+        def _get_jit_decorator(self):
+            jitter = super()._get_jit_decorator()
+
+            def typed_only(**options):
+                def make(pyfunc):
+                    disp = jitter(**options)(pyfunc)
+                    disp._can_compile = False  # its get_call_template then only folds the argument types
+                    return disp
+
+                return make
+
+            return typed_only
+
+    _infer(Template)
+    _infer_global(fn, _types.Function(Template))
+    return fn
 
 
 def jitable(fn=None, *, inline: bool = False):
@@ -26,7 +59,7 @@ def jitable(fn=None, *, inline: bool = False):
     def mark(f):
         if _register_jitable is None:  # pragma: no cover
             return f
-        return _register_jitable(inline="always")(f) if inline else _register_jitable(f)
+        return _register_inlined(f) if inline else _register_jitable(f)
 
     return mark if fn is None else mark(fn)
 
