@@ -100,12 +100,11 @@ def _dynamics_and_controller() -> None:
         dynamics.energy(arm, x)
         dynamics.qacc(arm, x)
     plan = Plan.for_arm(arm, [(0.5, 4.0, 8.0, -1.0)] * len(arm.active))
-    designed = PlannedController(arm, plan)
-    for controller in (designed, PlannedController(arm, plan, gain=designed.K)):  # K as designed / as given
-        controller(0.0, z)
-        controller.tracking_torque(0.0, z)
-        controller.balancing_torque(z)
-        controller.in_box(z)
+    controller = PlannedController(arm, plan)  # its K, designed or given, is a C-contiguous float array
+    controller(0.0, z)
+    controller.tracking_torque(0.0, z)
+    controller.balancing_torque(z)
+    controller.in_box(z)
     from acrobot_mj.controllers.tracking import TrajectoryTVLQR
 
     held = TrajectoryTVLQR(ARMS["paper"], [0.0, 0.01], np.zeros((2, 4)), np.zeros((2, 1)))  # held at the upright

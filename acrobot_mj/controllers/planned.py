@@ -424,7 +424,8 @@ class PlannedController:
             raise ParameterError(f"switching must be one of {SWITCHING_RULES}, got {self.switching!r}")
         nu = len(self.arm.active)
         if self.gain is None:
-            self.K, self.design, self.design_note = design_stabilizer(self.arm, self.poles)
+            K, self.design, self.design_note = design_stabilizer(self.arm, self.poles)
+            self.K = np.ascontiguousarray(K, dtype=float)  # C-contiguous as a given gain: one kernel signature
         else:
             self.K = np.array(self.gain, dtype=float)
             if self.K.shape != (nu, 2 * n) or not np.all(np.isfinite(self.K)):

@@ -279,7 +279,7 @@ class TVLQRController:
         tg = np.linspace(0.0, t_f, n + 1)
         zg = plan(tg)
         tau = np.array([paper.tracking_torque(t, z) for t, z in zip(tg, zg)])
-        vg = paper_model.qacc(zg, tau, self.params)[:, 1]
+        vg = np.ascontiguousarray(paper_model.qacc(zg, tau, self.params)[:, 1])  # C-contiguous: one kernel signature
         A, B = pfl_linearize(self.params, zg, vg)  # along the plan, (n + 1, 4, 4) and (n + 1, 4, 1)
         Qm, r_inv = np.diag(Q), 1.0 / self.R
         A0, B0 = pfl_linearize(self.params, np.zeros(4), 0.0)
