@@ -12,27 +12,44 @@ from __future__ import annotations
 
 try:  # numba is a dependency; the fallback keeps the pure-Python package importable without it
     from numba.core import types as _types
+    from numba.core.targetconfig import ConfigStack as _ConfigStack
     from numba.core.typing.templates import infer as _infer
     from numba.core.typing.templates import infer_global as _infer_global
     from numba.core.typing.templates import make_overload_template as _make_overload_template
-    from numba.extending import register_jitable as _register_jitable
 except ImportError:  # pragma: no cover
-    _register_jitable = None
+    _types = None
+
+#: the compiler flags a called function takes from its caller (numba's CPU target: ``inherit_if_not_set``)
+_INHERITED_FLAGS = ("nrt", "fastmath", "error_model", "forceinline")
 
 
-def _register_inlined(fn):
-    """Register ``fn`` with numba as an overload inlined into every caller (``register_jitable(inline="always")``),
-    typed for the inlining only. numba's own template also compiles such a function to machine code of its own
-    at every call site's compiler flags (before typing it for the inlining, to catch ``literally``), code no caller
-    uses: the inlined kernels' standalone compiles, each of its whole inlined subtree, were most of the compile
-    time of the kernels that call them. The callers' code is the same either way (the inlined IR is typed
-    afresh); a kernel here must not use ``numba.literally``."""
+def _register(fn, inline: bool):
+    """Register ``fn`` with numba as an overload of itself (what ``register_jitable`` does), compiled once per
+    argument types and inherited flags, and an inlined one typed for the inlining only.
+
+    numba's own template compiles a function anew for every distinct set of its callers' compiler flags, though
+    only :data:`_INHERITED_FLAGS` reach its code (a kernel called from an ``@njit`` and from another ``@jitable``
+    was compiled twice, to the same code); and it compiles an inlined function to machine code of its own (to
+    catch ``numba.literally`` before typing it for the inlining), code no caller uses: those standalone compiles,
+    each of the function's whole inlined subtree, were most of the compile time of the kernels that call them.
+    The callers' machine code is the same either way (the inlined IR is typed afresh for each caller). A kernel
+    here must not use ``numba.literally``."""
     base = _make_overload_template(fn, lambda *args, **kwargs: fn, {"no_cpython_wrapper": True, "nopython": True},
-                                   False, "always")
+                                   False, "always" if inline else "never")
 
     class Template(base):
+        def _get_impl(self, args, kws):
+            flags = _ConfigStack.top_or_none()
+            key = (self.context, tuple(args), tuple(kws.items()),
+                   None if flags is None else tuple(repr(getattr(flags, name)) for name in _INHERITED_FLAGS))
+            if key in self._impl_cache:
+                return self._impl_cache[key]
+            return self._build_impl(key, args, kws)
+
         def _get_jit_decorator(self):
             jitter = super()._get_jit_decorator()
+            if not inline:
+                return jitter
 
             def typed_only(**options):
                 def make(pyfunc):
@@ -57,9 +74,9 @@ def jitable(fn=None, *, inline: bool = False):
     miscompiles some inlined control flow (a latch inside an inlined controller kernel was lost in a ``cfunc``).
     """
     def mark(f):
-        if _register_jitable is None:  # pragma: no cover
+        if _types is None:  # pragma: no cover
             return f
-        return _register_inlined(f) if inline else _register_jitable(f)
+        return _register(f, inline)
 
     return mark if fn is None else mark(fn)
 
