@@ -8,9 +8,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numba
+import numpy as np
 import pytest
+from numba.core import event
 
 import acrobot_mj
+from acrobot_mj._jit import jitable
 import numba_warmup
 import test_bench
 import test_readme
@@ -70,6 +74,42 @@ def test_each_warm_up_part_compiles_its_kernels(part):
         run = subprocess.run([sys.executable, str(WARMUP), str(part)], capture_output=True, text=True, timeout=900)
         result = run.returncode, run.stdout + run.stderr
     assert result[0] == 0, result[1][-2000:]
+
+
+@jitable
+def _halve(x):
+    return 1.0 / x if x == 0.0 else 0.5 * x
+
+
+@jitable
+def _halve_called(x):
+    return _halve(x) + 1.0
+
+
+@jitable(inline=True)
+def _halve_inlined(x):
+    return _halve(x) - 1.0
+
+
+def _compiled(*calls) -> list[str]:
+    """The names of the functions numba compiles while making ``calls`` (zero-argument callables)."""
+    with event.install_recorder("numba:compile") as rec:
+        for call in calls:
+            call()
+    return [e.data["dispatcher"].py_func.__name__ for _, e in rec.buffer if e.is_start]
+
+
+def test_a_jitable_is_compiled_once_per_argument_types_and_error_model():
+    """Compile time (acrobot_mj._jit): a kernel called from an @njit and from another @jitable is compiled once;
+    an inlined one is typed for its callers only (no code of its own). The flags a callee takes from its caller
+    still count: under error_model='python' the division by zero is an error, under 'numpy' it is inf."""
+    numpy_model = numba.njit(error_model="numpy")(lambda x: _halve(x) + _halve_called(x) + _halve_inlined(x))
+    python_model = numba.njit(error_model="python")(lambda x: _halve(x))
+    assert sorted(_compiled(lambda: numpy_model(4.0))) == sorted(["<lambda>", "_halve", "_halve_called"])
+    assert numpy_model(4.0) == 2.0 + 3.0 + 1.0 and np.isinf(numpy_model(0.0))
+    assert _compiled(lambda: python_model(4.0)) == ["<lambda>", "_halve"]
+    with pytest.raises(ZeroDivisionError):
+        python_model(0.0)
 
 
 def _group(item_marks) -> set[str]:
