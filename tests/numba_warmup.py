@@ -15,9 +15,10 @@ import sys
 import numpy as np
 
 #: the cached kernels that the package calls from Python, {module: names} for each part (its process compiles or
-#: loads them); a kernel in no part compiles where a test needs it. The parts run side by side, so they are about
-#: equally long: the parallel=True _rollout_batch alone is about a quarter of the whole; serve_c is with the
-#: controllers' kernels, which are among its callees (docs/research/log.md, 2026-12-21)
+#: loads them); a kernel in no part compiles where a test needs it. The parts run side by side (on two cores the
+#: warm-up takes at least half of their summed CPU time): the parallel=True _rollout_batch alone is about a sixth
+#: of the whole; serve_c is with the controllers' kernels, which are among its callees (docs/research/log.md,
+#: 2026-12-21)
 PARTS = (
     {"acrobot_mj.arm.dynamics": ("_rollout_batch",)},
     {"acrobot_mj.sim._callback": ("serve_c", "step_start"),
