@@ -15,9 +15,10 @@ import sys
 import numpy as np
 
 #: the cached kernels that the package calls from Python, {module: names} for each part (its process compiles or
-#: loads them); a kernel in no part compiles where a test needs it. The parts run side by side, so they are about
-#: equally long: the parallel=True _rollout_batch alone is about a quarter of the whole; serve_c is with the
-#: controllers' kernels, which are among its callees (docs/research/log.md, 2026-12-21)
+#: loads them); a kernel in no part compiles where a test needs it. The parts run side by side (on two cores the
+#: warm-up takes at least half of their summed CPU time): the parallel=True _rollout_batch alone is about a sixth
+#: of the whole; serve_c is with the controllers' kernels, which are among its callees (docs/research/log.md,
+#: 2026-12-21)
 PARTS = (
     {"acrobot_mj.arm.dynamics": ("_rollout_batch",)},
     {"acrobot_mj.sim._callback": ("serve_c", "step_start"),
@@ -100,12 +101,11 @@ def _dynamics_and_controller() -> None:
         dynamics.energy(arm, x)
         dynamics.qacc(arm, x)
     plan = Plan.for_arm(arm, [(0.5, 4.0, 8.0, -1.0)] * len(arm.active))
-    designed = PlannedController(arm, plan)
-    for controller in (designed, PlannedController(arm, plan, gain=designed.K)):  # K as designed / as given
-        controller(0.0, z)
-        controller.tracking_torque(0.0, z)
-        controller.balancing_torque(z)
-        controller.in_box(z)
+    controller = PlannedController(arm, plan)  # its K, designed or given, is a C-contiguous float array
+    controller(0.0, z)
+    controller.tracking_torque(0.0, z)
+    controller.balancing_torque(z)
+    controller.in_box(z)
     from acrobot_mj.controllers.tracking import TrajectoryTVLQR
 
     held = TrajectoryTVLQR(ARMS["paper"], [0.0, 0.01], np.zeros((2, 4)), np.zeros((2, 1)))  # held at the upright
