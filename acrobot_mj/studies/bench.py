@@ -28,7 +28,8 @@ tests; the suite runs :func:`run` once with a tiny size as a smoke test. Keys of
 * ``loop_s_per_task``, ``dask_s_per_task``: seconds per trivial task of a map of 100 in a plain loop and on the
   local cluster of 2 workers (the cost of the Dask path for small jobs);
 * ``render_fps``: frames per second of a video at the default size (``render_size``, 768x432, 16:9) including
-  the physics and the H.264 encoding (``render_only_fps``: rendering alone);
+  the physics and the H.264 encoding (``render_only_fps``: rendering alone), medians of up to 3 videos, after a
+  warm-up (the process's one-off costs: imports, the first OpenGL context);
 * ``reproduce_s``: wall time of the reproduction (runs, reference, figures, claims); ``compare_s``: of ``acrobot-mj
   compare`` with its defaults (:func:`compare_seconds`); both None below size 1.
 """
@@ -514,11 +515,11 @@ def run(*, size: float = 1.0, repeats: int = 5) -> dict:
     out["three_link_batched_ratio"] = nb["ratio"]
     out["three_link_closed_loop_steps_per_s"] = nb["closed_loop_steps_per_s"]  # the paper's method, compiled
     out["three_link_closed_loop_ratio"] = nb["closed_loop_ratio"]
-    rb = benchmark_fps(8.0 if size >= 1.0 else 0.5)
+    videos = [benchmark_fps(8.0 if size >= 1.0 else 0.5) for _ in range(min(repeats, 3))]
     out["render_size"] = f"{WIDTH}x{HEIGHT}"
-    out["render_fps"] = rb.total_fps  # physics + rendering + H.264 encoding, the default size
-    out["render_only_fps"] = rb.render_fps
-    out["render_backend"] = rb.backend
+    out["render_fps"] = float(np.median([v.total_fps for v in videos]))  # physics + rendering + H.264, default size
+    out["render_only_fps"] = float(np.median([v.render_fps for v in videos]))
+    out["render_backend"] = videos[0].backend
     out["reproduce_s"] = reproduce_seconds() if size >= 1.0 else None
     out["compare_s"] = compare_seconds() if size >= 1.0 else None
     return out

@@ -58,7 +58,9 @@ def benchmark_fps(seconds: float = 8.0, *, width: int = WIDTH, height: int = HEI
     from acrobot_mj.sim.runner import simulate  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
     backend = ensure_backend()
     check_options(width=width, height=height, fps=fps, camera=camera)
-    simulate(HybridController(PAPER_26), duration=min(seconds, 0.1))  # warm up (imports, compiled kernels)
+    warm = simulate(HybridController(PAPER_26), duration=min(seconds, 0.1)).log  # warm up (imports, kernels)
+    with tempfile.TemporaryDirectory() as tmp:  # and the video's imports (mediapy's matplotlib: about 1 s) and ffmpeg
+        render_video(warm, Path(tmp) / "warm.mp4", width=64, height=36, fps=fps)
     t0 = time.perf_counter()
     log = simulate(HybridController(PAPER_26), duration=seconds).log
     sim_s = time.perf_counter() - t0
