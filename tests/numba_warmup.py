@@ -21,13 +21,13 @@ import numpy as np
 #: 2026-12-21)
 PARTS = (
     {"acrobot_mj.arm.dynamics": ("_rollout_batch",)},
-    {"acrobot_mj.sim._callback": ("serve_c", "step_start"),
+    {"acrobot_mj.sim._callback": ("serve_c",),
      "acrobot_mj.studies.search.evaluator": ("_batch",),
      "acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "swing_up_kernel", "_control", "riccati_sweep"),
      "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate", "_update", "_record"),
      "acrobot_mj.controllers.identifier": ("_add", "_gap"),
      "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel", "_start", "_call"),
-     "acrobot_mj.sim.fastcb": ("_robust2_begin",),
+     "acrobot_mj.sim.fastcb": ("_robust2_steps",),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
      "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
@@ -38,8 +38,8 @@ PARTS = (
 )
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
-CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch", "_robust2", "_measure",
-                                        "_state"),
+CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch", "_measure", "_state",
+                                        "step_start"),
            "acrobot_mj.studies.search.evaluator": ("_run_one",),
            "acrobot_mj.sim.dop853": ("_rms", "_stage", "_check_states", "closed_loop_torque")}
 
@@ -54,10 +54,8 @@ def _rollout() -> None:
 def _callback_searches_and_controllers() -> None:
     """serve_c, then what shares its callees (the baseline and robust controllers' kernels): one process compiles
     each of those once."""
-    from acrobot_mj.sim._callback import step_start  # serve_c is compiled when the module is imported
-    from acrobot_mj.sim.runner import simulate
+    from acrobot_mj.sim.runner import simulate  # serve_c is compiled when the callback's module is imported
 
-    step_start(0)  # robust2's step start (address 0: no context, a no-op)
     from acrobot_mj.arm import ARMS, paper_model
     from acrobot_mj.studies import search
     from acrobot_mj.studies.spec import build
@@ -76,7 +74,7 @@ def _callback_searches_and_controllers() -> None:
         t = i * 1e-3
         robust2.begin_step(t, z.copy())
         robust2(t, z)
-    simulate(build("robust2"), duration=0.05)  # robust2's compiled kind
+    simulate(build("robust2"), duration=0.05)  # robust2's compiled kind and its step loop
     robust2.balancing_torque(z)
     robust2.plan.swing_up_torque(0.0, z)  # the TVLQR swing-up from Python (robust2's kernels call it compiled)
     estimator = robust2.estimator

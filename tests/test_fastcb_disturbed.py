@@ -7,7 +7,7 @@ import pytest
 
 from acrobot_mj import ParameterError
 from acrobot_mj.arm.model import Handles, load
-from acrobot_mj.controllers.adaptive import RobustController
+from acrobot_mj.controllers.adaptive import SWITCHED, RobustController
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.tvlqr import TVLQRController
@@ -163,27 +163,31 @@ class Lagging:
         return -20.0 * z[1] - 2.0 * z[3], 0
 
 
-def test_robust2_runs_compiled_only_where_its_python_step_start_is_called(controllers):
-    """simulate runs robust2 compiled, its step start in Python once per step and no other Python call; a binding
-    for a caller that does not call the hook (the live viewer, ``installed``), and robust2 without its
-    estimator, keep the Python path."""
+def test_robust2_runs_compiled_with_python_only_for_the_events_of_a_step_start(controllers):
+    """simulate runs robust2 compiled, steps and their starts included: Python sees only the events a step's start
+    leaves (the switch, the redesigns, room for samples) and the final row's call; a binding for a caller that does
+    not step through it (the live viewer, ``installed``), and robust2 without its estimator, keep the Python path."""
     c = controllers["robust2"]
     assert supports(c, hooks=True) and not supports(c)
-    assert "hook" in refusal(Disturbed(c, delay_steps=2))
+    assert "steps through the binding" in refusal(Disturbed(c, delay_steps=2))
     assert "estimator" in refusal(RobustController(estimate=False), hooks=True)
-    calls, starts = [], []
-    call, start = RobustController.__call__, RobustController.start_step
+    calls, begins, events = [], [], []
+    call, begin, handle = RobustController.__call__, RobustController.begin_step, RobustController.handle
     try:
         RobustController.__call__ = lambda self, t, z: calls.append(t) or call(self, t, z)
-        RobustController.start_step = lambda self, t, z, control=True: starts.append(t) or start(self, t, z, control)
-        r = simulate(c, duration=0.5, timestep=DT)
+        RobustController.begin_step = lambda self, t, z: begins.append(t) or begin(self, t, z)
+        RobustController.handle = lambda self, flags, t: events.append((flags, t)) or handle(self, flags, t)
+        r = simulate(c, duration=5.0, timestep=DT)
     finally:
-        RobustController.__call__, RobustController.start_step = call, start
-    assert len(starts) == 250 and len(calls) == 250 + 1  # each step's first call, then the final row
-    assert r.callback_calls == 4 * 250
+        RobustController.__call__, RobustController.begin_step, RobustController.handle = call, begin, handle
+    assert len(calls) == 1 and not begins  # the final row's call only
+    assert r.callback_calls == 4 * 2500
+    switched = [t for flags, t in events if flags & SWITCHED]
+    assert switched == [pytest.approx(c.t_f, abs=DT)] and c.switch.time == switched[0]  # the switch, at t_f
+    assert all(t in r.log.t for _, t in events) and len(events) < 2500 // 50  # at step starts, rarely
     m = load()
     d = mujoco.MjData(m)
-    with pytest.raises(ParameterError, match="hook"):
+    with pytest.raises(ParameterError, match="steps through the binding"):
         with installed(m, d, c, compiled=True, log_capacity=3):
             pass
 

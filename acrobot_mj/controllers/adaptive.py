@@ -30,7 +30,7 @@ from acrobot_mj.controllers.estimator import (STATE_NAMES as ESTIMATOR_STATE, St
 from acrobot_mj.controllers.identifier import COUNT_NAMES, ModelIdentifier, add_kernel, gap_kernel
 
 __all__ = ["RobustController", "critical_shoulder_damping", "ROBUST_BALANCERS", "robust_balancing_kernel",
-           "start_kernel", "call_kernel", "STATE_NAMES", "STEP_NAMES"]
+           "start_kernel", "call_kernel", "STATE_NAMES", "STEP_NAMES", "RETUNE", "SWITCHED", "GROW"]
 
 #: balancers of :class:`RobustController`: pole placement on the feedback-linearized arm, or the torque LQR
 ROBUST_BALANCERS = ("pfl", "lqr")
@@ -81,7 +81,8 @@ STATE_NAMES = ("estimate", "identify", "pfl", "t_f", "has_leave", "leave", "ente
                "abort", "limit", "timestep", "recovery_limit", "k_e", "k_p", "k_d", "E_desired", "dt", "grid", "ka",
                "kb", "kc", "kd1", "kd2", "K_1", "K_2", "K_3", "K_4", "mode", "recoveries", "begun", "called",
                "fitted", "unfit", "has_zm", "zm_1", "zm_2", "hm", "ring")
-#: the numbers of a step that :meth:`RobustController.start_step` returns, in this order
+#: the numbers of a step, from its start and its first call: the estimate and its nominal rate, the torque and mode,
+#: the balancer's gain, coefficients and damping
 STEP_NAMES = ("t0", "z0_1", "z0_2", "z0_3", "z0_4", "dz_1", "dz_2", "dz_3", "dz_4", "tau", "mode0", "Kb_1", "Kb_2",
               "Kb_3", "Kb_4", "kb_a", "kb_b", "kb_c", "kb_d1", "kb_d2", "b1", "b2")
 RING = 64  # steps of first torques and modes kept (more than the estimator's largest delay + 1)
@@ -414,19 +415,17 @@ class RobustController:
         self._hooked = True
         self._start_step(t, z)
 
-    def start_step(self, t: float, z, control: bool = True):
-        """:meth:`begin_step` and then, with ``control``, the step's first call, for a runner that computes the
-        step's later stages itself (the compiled callback's robust2 kind; needs ``estimate``): returns the numbers
-        they are computed from, :data:`STEP_NAMES` (the order of :data:`acrobot_mj.sim._callback.ROBUST2_STEP`) --
-        the step's start time t0 [s], the estimate z0 there and its nominal rate dz, the torque [N m] and the
-        mode, the balancer's gain, coefficients and damping [N m s/rad] -- as a view of :attr:`state` (valid until
-        the next step), or None without ``control``."""
+    def hook(self) -> None:
+        """Declare that a runner begins every physics step (:meth:`begin_step`, or the compiled callback's step
+        loop, :func:`start_kernel` on :attr:`kernel_arrays` then :meth:`handle`): a call never begins one."""
         self._hooked = True
-        self._start_step(t, z)
-        if not control:
-            return None
-        self(t, z)
-        return self.state[_OUT:_OUT + len(STEP_NAMES)]
+
+    @property
+    def kernel_arrays(self) -> tuple:
+        """``(state, estimator state, S, plan_z, plan_v, gains)``: the arrays :func:`start_kernel` and
+        :func:`call_kernel` compute on (the identifier's ``counts`` and ``store`` besides), valid until
+        :meth:`reset`."""
+        return (self.state, self.estimator.state, *self._arrays)
 
     def _start_step(self, t: float, z) -> None:
         z0, z1, z2, z3 = z  # numbers: the entry point converts them as float() does
@@ -434,10 +433,11 @@ class RobustController:
         flags = _COMPILED["start"](self.state, self.estimator.state, ident.counts, ident.store, self._arrays[0],
                                    float(t), z0, z1, z2, z3)
         if flags:
-            self._events(flags, t)
+            self.handle(flags, t)
 
-    def _events(self, flags: int, t: float) -> None:
-        """What a step's start leaves to Python: the switch event, the redesign, room for the next sample."""
+    def handle(self, flags: int, t: float) -> None:
+        """What the start of the step at time t [s] leaves to Python (the ``flags`` :func:`start_kernel` returns):
+        the switch event, the redesign, room for the identifier's next sample."""
         if flags & SWITCHED:
             self.plan.switch = SwitchEvent(float(t), tuple(self.state[_Z0:_Z0 + 4].tolist()))
         if flags & RETUNE:

@@ -18,54 +18,47 @@ from __future__ import annotations
 import math
 
 import numba
+from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
 from acrobot_mj.arm.dynamics import ArmTerms
 from acrobot_mj.arm.paper_model import Coefficients
-from acrobot_mj.controllers.adaptive import robust_balancing_kernel
-from acrobot_mj.controllers.base import saturate, wrap_angle
+from acrobot_mj.controllers.adaptive import STATE_NAMES as ROBUST_STATE_NAMES, STATE_SIZE as ROBUST_STATE_SIZE
+from acrobot_mj.controllers.adaptive import call_kernel
 from acrobot_mj.controllers.energy import spong_kernel
 from acrobot_mj.controllers.planned import balancing_torque_kernel, in_box_kernel, tracking_torque_kernel
-from acrobot_mj.controllers.tvlqr import swing_up_kernel, tvlqr_kernel
+from acrobot_mj.controllers.tvlqr import tvlqr_kernel
 from acrobot_mj.sim.disturb import (STATE_SIZE, applied_kernel, begin_step_kernel, gauss_pulses_kernel, held_column,
                                     measure_kernel)
 
 __all__ = ["serve", "serve_c", "step_start", "KINDS", "ARRAYS", "SLOTS", "SLOT_NAMES", "CTX_SIZE", "SPONG_PARAMS",
-           "TVLQR_PARAMS", "ROBUST2_STEP", "ROBUST2_PARAMS"]
+           "TVLQR_PARAMS", "i32p", "call_pp"]
 
-#: controller kinds: the paper's method on any arm, Spong's energy swing-up, the TVLQR swing-up, and robust2's
-#: stages after the first of each step (two-link; its once-a-step part runs in Python, :func:`step_start`)
+#: controller kinds: the paper's method on any arm, Spong's energy swing-up, the TVLQR swing-up, and robust2's calls
+#: (two-link; its once-a-step part, :func:`acrobot_mj.controllers.adaptive.start_kernel`, runs before each step:
+#: :mod:`acrobot_mj.sim.fastcb`'s step loop)
 KINDS = ("planned", "spong", "tvlqr", "robust2")
 #: the context's scalar slots (a float64 array): the arm's size, the latch, counters, the planned kind's gains,
 #: the kind, the disturbance (0 none, 1 a Disturbed), its delay [steps], k, flags and limit [N m], the rows of
 #: drawn noise (0: none drawn), the control period [steps] (0: every call) and the held phase, the perturbations
-#: (Gaussian pulse groups, whether a pulse array is held, its columns and sample time [s]), a noise overrun flag
+#: (Gaussian pulse groups, whether a pulse array is held, its columns and sample time [s]), a noise overrun flag,
+#: the lengths of robust2's estimator array
 SLOT_NAMES = ("n", "nu", "phase", "switch_t", "calls", "cap", "stages", "bad", "bad_t", "kp", "kd", "rem", "kind",
               "dist", "delay", "k", "respond", "noisy_v", "noisy_u", "limit", "noise_rows", "csteps", "held_phase",
-              "groups", "held", "held_cols", "held_dt", "pert", "overrun")
+              "groups", "held", "held_cols", "held_dt", "pert", "overrun", "est_size")
 SLOTS = tuple(range(len(SLOT_NAMES)))
 (_N, _NU, _PHASE, _SWT, _CALLS, _CAP, _STAGES, _BAD, _BADT, _KP, _KD, _REM, _KIND, _DIST, _DELAY, _K, _RESPOND,
  _NOISY_V, _NOISY_U, _LIMIT, _NOISE_ROWS, _CSTEPS, _HELD_PHASE, _GROUPS, _HELD, _HELD_COLS, _HELD_DT, _PERT,
- _OVERRUN) = SLOTS
+ _OVERRUN, _EST_SIZE) = SLOTS
 #: the arrays the callback reads and writes, by address (after the scalar slots)
 ARRAYS = ("H", "gbeta", "damping", "active", "passive", "K", "plan", "qe", "alpha", "addr", "z", "zm", "out", "v",
           "work", "pwork", "swz", "log", "kpar", "S", "plan_z", "plan_v", "gains", "dstate", "hist", "noise",
-          "ptab", "pjoints", "pgroups", "gsum", "held_values", "hforce", "force", "qfrc", "hold", "r2")
+          "ptab", "pjoints", "pgroups", "gsum", "held_values", "hforce", "force", "qfrc", "hold", "r2", "r2est")
 CTX_SIZE = len(SLOTS) + len(ARRAYS)
 #: the kind parameters (``kpar``) of "spong" and "tvlqr": the model's coefficients (a, b, c, d1, d2), then
 SPONG_PARAMS = ("a", "b", "c", "d1", "d2", "k_e", "k_p", "k_d", "E_desired", "threshold", "limit")
 TVLQR_PARAMS = ("a", "b", "c", "d1", "d2", "t_f", "dt", "grid", "limit")
-#: the "robust2" array (``r2``): what the Python part writes at each step's start -- the step's start time t0 [s],
-#: the state estimate z0 there and its nominal rate dz, the first stage's torque [N m] and the mode, the
-#: balancer's gain K, the coefficients and damping (b1, b2) it is designed on -- then the fixed parameters: the
-#: balancer ("pfl" 1, "lqr" 0), the nominal coefficients, the plan's t_f [s], grid step [s] and intervals, the
-#: recovery's gains and energy, its limit and the torque limit [N m] (inf: none)
-ROBUST2_STEP = ("t0", "z0_1", "z0_2", "z0_3", "z0_4", "dz_1", "dz_2", "dz_3", "dz_4", "tau", "mode", "K_1", "K_2",
-                "K_3", "K_4", "ka", "kb", "kc", "kd1", "kd2", "b1", "b2")
-ROBUST2_PARAMS = ROBUST2_STEP + ("pfl", "a", "b", "c", "d1", "d2", "t_f", "dt", "grid", "k_e", "k_p", "k_d",
-                                 "E_desired", "recovery_limit", "limit")
-
 _P = {name: len(SLOTS) + i for i, name in enumerate(ARRAYS)}
 _p_H, _p_gbeta, _p_damping, _p_active, _p_passive = _P["H"], _P["gbeta"], _P["damping"], _P["active"], _P["passive"]
 _p_K, _p_plan, _p_qe, _p_alpha, _p_addr, _p_z, _p_zm = (_P["K"], _P["plan"], _P["qe"], _P["alpha"], _P["addr"],
@@ -76,38 +69,46 @@ _p_dstate, _p_hist, _p_noise = _P["dstate"], _P["hist"], _P["noise"]
 _p_ptab, _p_pjoints, _p_pgroups, _p_gsum = _P["ptab"], _P["pjoints"], _P["pgroups"], _P["gsum"]
 _p_held_values, _p_hforce, _p_force, _p_qfrc, _p_hold = (_P["held_values"], _P["hforce"], _P["force"], _P["qfrc"],
                                                          _P["hold"])
-_p_r2 = _P["r2"]
+_p_r2, _p_r2est = _P["r2"], _P["r2est"]
 _SP = {name: i for i, name in enumerate(SPONG_PARAMS)}
 _TV = {name: i for i, name in enumerate(TVLQR_PARAMS)}
 _sp_ke, _sp_kp, _sp_kd, _sp_E, _sp_thr, _sp_lim = (_SP["k_e"], _SP["k_p"], _SP["k_d"], _SP["E_desired"],
                                                   _SP["threshold"], _SP["limit"])
 _tv_tf, _tv_dt, _tv_grid, _tv_lim = _TV["t_f"], _TV["dt"], _TV["grid"], _TV["limit"]
-_R2 = {name: i for i, name in enumerate(ROBUST2_PARAMS)}
-_R2_SIZE = len(ROBUST2_PARAMS)
-_r2_t0, _r2_z0, _r2_dz, _r2_tau, _r2_mode, _r2_K, _r2_kbal, _r2_b = (_R2["t0"], _R2["z0_1"], _R2["dz_1"], _R2["tau"],
-                                                                   _R2["mode"], _R2["K_1"], _R2["ka"], _R2["b1"])
-_r2_pfl, _r2_k, _r2_tf, _r2_dt, _r2_grid, _r2_ke = _R2["pfl"], _R2["a"], _R2["t_f"], _R2["dt"], _R2["grid"], _R2["k_e"]
-_r2_E, _r2_rlim, _r2_lim = _R2["E_desired"], _R2["recovery_limit"], _R2["limit"]
+_R2_GRID = ROBUST_STATE_NAMES.index("grid")  # robust2's plan intervals, in the controller's array
+
+
+def _pointer(item, name: str):
+    """An intrinsic ``name(addr)``: the integer address ``addr`` as a pointer to ``item`` (a numba type)."""
+
+    def impl(typingctx, addr):
+        sig = types.CPointer(item)(addr)
+
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(item)))
+
+        return sig, codegen
+
+    impl.__name__ = impl.__qualname__ = name
+    return intrinsic(impl)
+
+
+f64p = _pointer(types.float64, "f64p")  # an integer address as a float64*
+i64p = _pointer(types.int64, "i64p")  # as an int64*
+i32p = _pointer(types.int32, "i32p")  # as an int32*
 
 
 @intrinsic
-def f64p(typingctx, addr):
-    """An integer address as a ``float64*``."""
-    sig = types.CPointer(types.float64)(addr)
+def call_pp(typingctx, fn, a, b):
+    """Call the C function ``void fn(void* a, void* b)`` at the integer address ``fn`` (e.g. MuJoCo's ``mj_step``
+    on an ``mjModel*`` and an ``mjData*``)."""
+    sig = types.void(fn, a, b)
 
     def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
-
-    return sig, codegen
-
-
-@intrinsic
-def i64p(typingctx, addr):
-    """An integer address as an ``int64*``."""
-    sig = types.CPointer(types.int64)(addr)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.int64)))
+        ptr = ir.IntType(8).as_pointer()
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [ptr, ptr]).as_pointer())
+        builder.call(f, [builder.inttoptr(args[1], ptr), builder.inttoptr(args[2], ptr)])
+        return context.get_dummy_value()
 
     return sig, codegen
 
@@ -124,46 +125,18 @@ def _latch(c, t, n, q, qd):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _robust2(c, t, first):
-    """``(tau [N m], mode)`` of robust2 at time t [s] of the step the Python part began (the ``r2`` array): the
-    first stage's torque as given; at a later stage, the step-start estimate moved on at its nominal rate, then the
-    mode's law as :meth:`acrobot_mj.controllers.adaptive.RobustController.__call__` computes it."""
-    r = numba.carray(f64p(int(c[_p_r2])), (_R2_SIZE,))
-    mode = int(r[_r2_mode])
-    if first:
-        return r[_r2_tau], mode
-    t0 = r[_r2_t0]
-    z0, z1, z2, z3 = r[_r2_z0], r[_r2_z0 + 1], r[_r2_z0 + 2], r[_r2_z0 + 3]
-    if t != t0:
-        s = t - t0
-        z0, z1, z2, z3 = (z0 + s * r[_r2_dz], z1 + s * r[_r2_dz + 1], z2 + s * r[_r2_dz + 2],
-                          z3 + s * r[_r2_dz + 3])
-    k = Coefficients(r[_r2_k], r[_r2_k + 1], r[_r2_k + 2], r[_r2_k + 3], r[_r2_k + 4])
-    if mode == 1:
-        kb = Coefficients(r[_r2_kbal], r[_r2_kbal + 1], r[_r2_kbal + 2], r[_r2_kbal + 3], r[_r2_kbal + 4])
-        tau = robust_balancing_kernel(z0, z1, z2, z3, r[_r2_K], r[_r2_K + 1], r[_r2_K + 2], r[_r2_K + 3],
-                                      r[_r2_pfl] != 0.0, kb, r[_r2_b], r[_r2_b + 1])
-    elif mode == 0:
-        grid = int(r[_r2_grid])
-        plan_z = numba.carray(f64p(int(c[_p_plan_z])), (grid + 1, 4))
-        plan_v = numba.carray(f64p(int(c[_p_plan_v])), (grid + 1,))
-        gains = numba.carray(f64p(int(c[_p_gains])), (grid + 1, 4))
-        tau = swing_up_kernel(t, z0, z1, z2, z3, plan_z, plan_v, gains, r[_r2_tf], r[_r2_dt], grid, k)
-    else:  # the recovery: the energy swing-up of the wrapped elbow angle (below no threshold), clipped
-        K = numba.carray(f64p(int(c[_p_K])), (4,))
-        S = numba.carray(f64p(int(c[_p_S])), (4, 4))
-        tau, _ = spong_kernel(z0, wrap_angle(z1), z2, z3, K, S, -math.inf, r[_r2_rlim], k, r[_r2_ke],
-                              r[_r2_ke + 1], r[_r2_ke + 2], r[_r2_E])
-    return saturate(tau, r[_r2_lim]), mode
-
-
-@numba.njit(cache=True, error_model="numpy")
-def control(c, t, n, nu, q, qd, out, first):
-    """The torques (nu,) of the context's controller kind at time t [s] and measured state (q, qd) into out
-    (``first``: the step's first stage); returns the phase (latched in the context where the kind latches)."""
+def control(c, t, n, nu, q, qd, out):
+    """The torques (nu,) of the context's controller kind at time t [s] and measured state (q, qd) into out;
+    returns the phase (latched in the context where the kind latches)."""
     kind = int(c[_KIND])
-    if kind == 3:  # robust2
-        tau, mode = _robust2(c, t, first)
+    if kind == 3:  # robust2: its arrays (the controller's and its estimator's); the estimate stands for the measurement
+        r2 = numba.carray(f64p(int(c[_p_r2])), (ROBUST_STATE_SIZE,))
+        est = numba.carray(f64p(int(c[_p_r2est])), (int(c[_EST_SIZE]),))
+        grid = int(r2[_R2_GRID])
+        tau, mode = call_kernel(r2, est, numba.carray(f64p(int(c[_p_S])), (4, 4)),
+                                numba.carray(f64p(int(c[_p_plan_z])), (grid + 1, 4)),
+                                numba.carray(f64p(int(c[_p_plan_v])), (grid + 1,)),
+                                numba.carray(f64p(int(c[_p_gains])), (grid + 1, 4)), t, 0.0, 0.0, 0.0, 0.0)
         out[0] = tau
         return mode
     if kind == 0:  # planned: track the plan until (13) holds, then (19)
@@ -249,11 +222,9 @@ def _state(c, n):
 
 @numba.njit(cache=True, error_model="numpy")
 def step_start(ctx_addr):
-    """For a kind whose controller begins each step in Python (robust2), called before the step: the disturbance's
-    part of the step's first call (:func:`_begin_step`, which :func:`serve` then skips) and the measurement into
-    the context's ``zm`` array (address 0: none, a no-op)."""
-    if ctx_addr == 0:
-        return
+    """For a kind whose controller begins each step before the step (robust2): the disturbance's part of the step's
+    first call (:func:`_begin_step`, which :func:`serve` then skips), the true state into the context's ``z`` array
+    and the measurement into its ``zm`` array."""
     c = numba.carray(f64p(ctx_addr), (CTX_SIZE,))
     n = int(c[_N])
     z = _state(c, n)
@@ -320,7 +291,7 @@ def serve(dp, table_addr, n_bind, o_time):
     step = calls // stages
     first = calls % stages == 0  # the first stage of a step: its start state
     dist = c[_DIST] != 0.0
-    if dist and first and int(c[_KIND]) != 3:  # robust2: begun by step_start
+    if dist and first and int(c[_KIND]) != 3:  # robust2: begun by step_start, before the step
         _begin_step(c, step, z)
     csteps = int(c[_CSTEPS])
     out = numba.carray(f64p(int(c[_p_out])), (nu,))
@@ -328,7 +299,7 @@ def serve(dp, table_addr, n_bind, o_time):
         _measure(c, n, z, numba.carray(f64p(int(c[_p_zm])), (2 * n,)))  # what the controller sees
         mq = numba.carray(f64p(int(c[_p_zm])), (n,))
         mqd = numba.carray(f64p(int(c[_p_zm]) + 8 * n), (n,))
-        phase = control(c, t, n, nu, mq, mqd, out, first)
+        phase = control(c, t, n, nu, mq, mqd, out)
         if dist:
             s = numba.carray(f64p(int(c[_p_dstate])), (STATE_SIZE,))
             out[0] = applied_kernel(s, out[0], c[_K], c[_RESPOND] != 0.0, c[_NOISY_U] != 0.0, c[_LIMIT])

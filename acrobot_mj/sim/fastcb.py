@@ -30,18 +30,18 @@ step the dispatcher logs (t, z, tau, phase).
 from __future__ import annotations
 
 import ctypes
-import math
+import glob
+import os
 import threading
 
 import numba
 import numpy as np
 
-from acrobot_mj._jit import entry_point
-from acrobot_mj.sim._callback import (ARRAYS, CTX_SIZE, KINDS, ROBUST2_PARAMS, ROBUST2_STEP, SLOT_NAMES, SPONG_PARAMS,
-                                      TVLQR_PARAMS, f64p, serve_c, step_start)
+from acrobot_mj.sim._callback import (ARRAYS, CTX_SIZE, KINDS, SLOT_NAMES, SPONG_PARAMS, TVLQR_PARAMS, call_pp, f64p,
+                                      i32p, serve_c, step_start)
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm.model import Handles
-from acrobot_mj.controllers.adaptive import RobustController
+from acrobot_mj.controllers.adaptive import RobustController, start_kernel
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController, SwitchEvent
 from acrobot_mj.controllers.planned import PlannedController
@@ -159,9 +159,9 @@ def refusal(controller, *, perturbation=None, control_steps=None, steps: int | N
             hooks: bool = False) -> str | None:
     """Why the compiled callback cannot run ``controller`` with this perturbation and control period (None: it
     can). ``steps``: how many physics steps the binding serves (None: unbounded; a disturbance that draws random
-    numbers draws them up front and needs the bound). ``hooks``: the caller steps the simulation itself and calls
-    the binding's ``hook`` before each step (:func:`acrobot_mj.sim.runner.step_compiled` does), which the
-    robust2 kind needs."""
+    numbers draws them up front and needs the bound). ``hooks``: the caller steps the simulation through the
+    binding's ``stepper`` where it has one (:func:`acrobot_mj.sim.runner.step_compiled` does), which the robust2
+    kind needs."""
     if not available():  # pragma: no cover
         return "numba is not installed"
     wrapper, inner = _parts(controller)
@@ -170,7 +170,7 @@ def refusal(controller, *, perturbation=None, control_steps=None, steps: int | N
         return ("only the package's PlannedController, HybridController, SpongController, TVLQRController and"
                 " RobustController have one, also wrapped in Disturbed")
     if kind == "robust2" and not hooks:
-        return "robust2 begins each step in Python: only a runner that calls the binding's hook runs it"
+        return "robust2 begins each step before MuJoCo's step: only a runner that steps through the binding runs it"
     if kind == "robust2" and not inner.estimate:
         return "robust2 without its estimator reads the measurement at every stage"
     n, nu = _size(inner)
@@ -248,16 +248,10 @@ def _kind_context(inner, c, arrays: dict) -> None:
         values = dict(zip(("a", "b", "c", "d1", "d2"), paper_model.coefficients(inner.params)), k_e=inner.k_e, k_p=inner.k_p, k_d=inner.k_d,
                       E_desired=inner.E_desired, threshold=inner.balancing_threshold, limit=inner.torque_limit)
         arrays.update(kpar=_params(SPONG_PARAMS, values), K=inner.K, S=inner.S)
-    elif kind == "robust2":  # the fixed part of the r2 array; the Python part writes the rest at each step
-        plan, rec = inner.plan, inner.recovery
-        grid = plan.plan_t
-        values = dict(zip(("a", "b", "c", "d1", "d2"), paper_model.coefficients(inner.params)),
-                      pfl=inner.balancer == "pfl", t_f=plan.t_f, dt=grid[1] - grid[0], grid=len(grid) - 1, k_e=rec.k_e,
-                      k_p=rec.k_p, k_d=rec.k_d, E_desired=rec.E_desired, recovery_limit=inner.recovery_limit,
-                      limit=math.inf if inner.torque_limit is None else inner.torque_limit)
-        r2 = np.zeros(len(ROBUST2_PARAMS))
-        r2[len(ROBUST2_STEP):] = [float(values[name]) for name in ROBUST2_PARAMS[len(ROBUST2_STEP):]]
-        arrays.update(r2=r2, K=rec.K, S=rec.S, plan_z=plan.plan_z, plan_v=plan.plan_v, gains=plan.gains)
+    elif kind == "robust2":  # the controller's own arrays: the callback computes its calls on them
+        state, est, S, plan_z, plan_v, gains = inner.kernel_arrays
+        c[_S["est_size"]] = len(est)
+        arrays.update(r2=state, r2est=est, S=S, plan_z=plan_z, plan_v=plan_v, gains=gains)
         return  # its mode lives in the controller: no latch
     else:  # tvlqr
         grid = inner.plan_t
@@ -311,23 +305,54 @@ def _perturbation_context(items: tuple, c, arrays: dict, data, dof) -> None:
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _robust2_begin(ctx_addr, time_addr, z, check, t_expected):
-    """The start of a robust2 step for :meth:`CompiledBinding.hook`: :func:`~acrobot_mj.sim._callback.step_start`
-    (the true state into the context's ``z``, the measurement into ``zm``), then the runner's checks of the step
-    before (with ``check``: a finite state, the time ``t_expected`` [s] to 1e-6 relative); returns the time [s]
-    read from the ``mjData`` at ``time_addr``, NaN when a check fails."""
-    step_start(ctx_addr)
-    t = f64p(time_addr)[0]
-    if check:
-        n = len(z) // 2
-        q, qd = 0.0, 0.0
-        for i in range(n):  # the sums the Python runner checks: sum(qpos) + sum(qvel)
-            q += z[i]
-            qd += z[n + i]
-        total = q + qd
-        if total - total != 0.0 or abs(t - t_expected) > 1e-6 * max(1.0, t_expected):
-            return math.nan
-    return t
+def _robust2_steps(mj_step, model, data, ctx_addr, time_addr, warnings, z, zm, r2, est, counts, store, S, start,
+                   stop, timestep, resume):
+    """Physics steps ``start`` to ``stop - 1`` of a robust2 run whose binding (context at ``ctx_addr``) is installed.
+    Before each step: :func:`~acrobot_mj.sim._callback.step_start` (the disturbance's part, the true state into
+    ``z``, the measurement into ``zm``), the runner's checks of the step before (a finite state, the time read at
+    ``time_addr`` on the step grid of ``timestep`` [s] to 1e-6 relative) and robust2's
+    :func:`~acrobot_mj.controllers.adaptive.start_kernel` on its arrays; then MuJoCo's ``mj_step`` (the C function
+    at address ``mj_step``) on the ``mjModel*``/``mjData*`` ``model``, ``data``; after it, MuJoCo's warning
+    counters (int32 at the addresses ``warnings``). With ``resume``, step ``start`` has begun already.
+
+    Returns ``(step, status, flags)``: status 0 every step done (step = stop); 1 the start of ``step`` left
+    ``flags`` for Python (the step has begun); 2 the checks before ``step`` failed; 3 MuJoCo warned in step
+    ``step - 1``."""
+    n = len(z) // 2
+    for step in range(start, stop):
+        if not (resume and step == start):
+            step_start(ctx_addr)
+            t = f64p(time_addr)[0]
+            if step > 0:
+                q, qd = 0.0, 0.0
+                for i in range(n):  # the sums the Python runner checks: sum(qpos) + sum(qvel)
+                    q += z[i]
+                    qd += z[n + i]
+                total, expected = q + qd, step * timestep
+                if total - total != 0.0 or abs(t - expected) > 1e-6 * max(1.0, expected):
+                    return step, 2, 0
+            flags = start_kernel(r2, est, counts, store, S, t, zm[0], zm[1], zm[2], zm[3])
+            if flags != 0:
+                return step, 1, flags
+        call_pp(mj_step, model, data)
+        for i in range(len(warnings)):
+            if i32p(warnings[i])[0] != 0:
+                return step + 1, 3, 0
+    return stop, 0, 0
+
+
+def _mj_step_address() -> int:
+    """The address of MuJoCo's C ``mj_step`` in the library the ``mujoco`` module loaded."""
+    if "mj_step" not in _compiled:
+        import mujoco
+
+        names = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*"))
+                       + glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco*.dylib"))
+                       + glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "mujoco.dll")))
+        if not names:  # pragma: no cover - every wheel ships it beside the module
+            raise RuntimeError("MuJoCo's shared library is not beside the mujoco module")
+        _compiled["mj_step"] = ctypes.cast(ctypes.CDLL(names[0]).mj_step, ctypes.c_void_p).value
+    return _compiled["mj_step"]
 
 
 class CompiledBinding:
@@ -338,15 +363,16 @@ class CompiledBinding:
     controller's arm). ``perturbation``, ``control_steps``: as :class:`acrobot_mj.sim.runner.Binding` takes them.
     ``steps``: the physics steps the binding serves (default ``log_capacity``); a noisy
     :class:`~acrobot_mj.sim.disturb.Disturbed` draws their noise now, and a step past them sets a control
-    MuJoCo refuses and raises ParameterError when the binding is removed. ``hooks``: the caller calls
-    :attr:`hook` before each step (a kind that begins its steps in Python, robust2, needs it).
+    MuJoCo refuses and raises ParameterError when the binding is removed. ``hooks``: the caller steps through
+    :attr:`stepper` when it is not None (a kind that begins each step before MuJoCo's step, robust2, needs it).
 
     Attributes:
       log: (capacity, :func:`arm_log_columns`) array filled by the callback, one row per step: t, q, qdot, tau,
         phase (for the Acrobot: t, q1, q2, q1dot, q2dot, tau, phase).
       controller: the controller that runs (a HybridController's PlannedController); its switch is kept in sync.
-      hook: None, or ``hook(step)`` to call before physics step ``step`` (counted from 0); it returns False when
-        the state the step before left fails the runner's checks (not finite, or a time off the step grid).
+      stepper: None, or ``stepper(start, stop) -> (done, ok)`` that runs physics steps ``start`` to ``stop - 1``
+        (counted from 0) with the binding installed, and stops early (ok False) when a step leaves a state that
+        fails the runner's checks (not finite, a time off the step grid) or MuJoCo warns.
     """
 
     def __init__(self, model, data, controller, *, log_capacity: int, qpos=None, dof=None, actuators=None,
@@ -403,30 +429,31 @@ class CompiledBinding:
         c[_S["cap"]] = self.log.shape[0]
         self.ctx = c
         self.slot = None
-        self.hook = self._robust2_step if _KIND_OF[type(inner)] == "robust2" else None
-        if self.hook is not None:
-            if "begin" not in _compiled:
-                clock = np.zeros(1)  # a time to read (context address 0: no step start)
-                _compiled["begin"] = entry_point(_robust2_begin, 0, clock.ctypes.data, np.zeros(4), False, 0.0)
-            self._begin, self._zm, self._z = _compiled["begin"], self.arrays["zm"], self.arrays["z"]
-            self._r2_step = self.arrays["r2"][:len(ROBUST2_STEP)]
-            self._csteps, self._address = int(c[_S["csteps"]]), int(c.ctypes.data)
+        self.stepper = self._robust2_steps if _KIND_OF[type(inner)] == "robust2" else None
+        if self.stepper is not None:
+            warnings = data.warning.number  # int32 counters, one per kind of MuJoCo warning
+            self._warnings = warnings.ctypes.data + warnings.strides[0] * np.arange(len(warnings), dtype=np.int64)
             self._time, self._timestep = data._address + data_offsets(data)["time"], float(model.opt.timestep)
 
-    def _robust2_step(self, step: int) -> bool:
-        """robust2's part of physics step ``step`` in Python: the disturbance's step start and the measurement
-        (compiled, :func:`_robust2_begin`), the controller's
-        :meth:`~acrobot_mj.controllers.adaptive.RobustController.start_step` on a control step, and what it returns
-        into the ``r2`` array the callback's later stages compute from. False, without calling the controller,
-        when the previous step left a state that is not finite or a time that is not ``step`` timesteps."""
-        t = self._begin(self._address, self._time, self._z, step > 0, step * self._timestep)
-        if t != t:
-            return False
-        csteps = self._csteps
-        numbers = self.controller.start_step(t, self._zm.tolist(), csteps == 0 or step % csteps == 0)
-        if numbers is not None:
-            self._r2_step[...] = numbers
-        return True
+    def _robust2_steps(self, start: int, stop: int) -> tuple[int, bool]:
+        """Physics steps ``start`` to ``stop - 1`` of robust2 (:func:`_robust2_steps`: each step's start and
+        ``mj_step`` in compiled code; the events a step's start leaves -- the switch, a redesign, room for the
+        identifier's next sample -- in Python, :meth:`~acrobot_mj.controllers.adaptive.RobustController.handle`).
+        Returns ``(steps done, ok)``: not ok when the state a step left fails the runner's checks (not finite, a
+        time off the step grid) or MuJoCo warned."""
+        inner, step, resume = self.controller, start, False
+        inner.hook()
+        state, est, S = inner.kernel_arrays[:3]
+        z, zm = self.arrays["z"], self.arrays["zm"]
+        while True:
+            step, status, flags = _robust2_steps(_mj_step_address(), self.model._address, self.data._address,
+                                                 int(self.ctx.ctypes.data), self._time, self._warnings, z, zm,
+                                                 state, est, inner.identifier.counts, inner.identifier.store, S,
+                                                 step, stop, self._timestep, resume)
+            if status != 1:
+                return step, status == 0
+            inner.handle(flags, self.data.time)  # may grow the identifier's store: read again
+            resume = True
 
     @property
     def bad_torque_time(self) -> float | None:

@@ -524,9 +524,9 @@ def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: i
     """Step ``n`` steps with the compiled binding ``b`` installed: ``mj_step(nstep=chunk)`` in C (the callback
     logs every step), divergence checks after each chunk (:class:`~acrobot_mj.errors.DivergenceError` names the
     first bad step and the state before it). ``h`` gives ``state(data)`` and the joint count (``h.qpos``). A
-    binding with a ``hook`` (a kind that begins each step in Python) steps one step at a time, ``b.hook(i)``
-    before step i, checked after each (the hook never sees a diverged state)."""
-    if b.hook is not None:
+    binding with a ``stepper`` (a kind that begins each step before MuJoCo's step) steps through it
+    (:func:`_step_hooked`)."""
+    if b.stepper is not None:
         return _step_hooked(model, data, h, b, n, timestep, bar)
     done = 0
     while done < n:
@@ -538,23 +538,19 @@ def step_compiled(model, data, h, b, n: int, timestep: float, bar=None, chunk: i
             bar.update(k)
 
 
-def _step_hooked(model, data, h, b, n: int, timestep: float, bar=None) -> None:
-    """:func:`step_compiled` of a binding with a hook: the hook (it checks the step before), one ``mj_step``."""
-    warned, clean, step, hook, done = data.warning.number, bytes(data.warning.number.nbytes), mujoco.mj_step, b.hook, 0
-    while done < n and hook(done):
-        step(model, data)
-        done += 1
-        if warned.tobytes() != clean:
-            break
-        if bar is not None and done % 1000 == 0:
-            bar.update(1000)
-    t = n * timestep  # the checks of the Python runner (the hook's, for the last step)
-    if n and not (done == n and warned.tobytes() == clean and abs(data.time - t) <= 1e-6 * max(1.0, t)
+def _step_hooked(model, data, h, b, n: int, timestep: float, bar=None, chunk: int = 1000) -> None:
+    """:func:`step_compiled` of a binding with a ``stepper``: it runs ``chunk`` steps at a time and stops at the
+    first step that leaves a bad state or a MuJoCo warning (its steps never start from a diverged state)."""
+    done, ok = 0, True
+    while ok and done < n:
+        done, ok = b.stepper(done, min(n, done + chunk))
+        if bar is not None:
+            bar.update(done - bar.n)
+    t = n * timestep  # the checks of the Python runner (the stepper's, for the last step)
+    if n and not (ok and done == n and not data.warning.number.any() and abs(data.time - t) <= 1e-6 * max(1.0, t)
                   and math.isfinite(sum(data.qpos.tolist()) + sum(data.qvel.tolist()))):
         _check_compiled(data, h, b, done, n, timestep)
         raise divergence_error(data, (done - 1) * timestep, done, n, "the state is not finite")  # pragma: no cover
-    if bar is not None:
-        bar.update(n % 1000)
 
 
 def _check_compiled(data, h, b, done: int, n: int, timestep: float) -> None:
