@@ -34,7 +34,8 @@ PARTS = (
                                  "_active_torque_batch"),
      "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box"),
      "acrobot_mj.controllers.tracking": ("_control", "_riccati_grid"),
-     "acrobot_mj.sim.dop853": ("closed_loop_rhs", "_initial_step", "_step", "_torques")},
+     "acrobot_mj.sim.dop853": ("closed_loop_rhs", "_initial_step", "_step", "_torques", "_dop853_dense",
+                               "cost_screen")},
 )
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
@@ -116,7 +117,10 @@ def _reference_integrator() -> None:
     both kinds), not through acrobot_mj.sim.reference, whose import compiles the callback of part 1."""
     from acrobot_mj.arm.params import PAPER
     from acrobot_mj.controllers.paper import HybridController
-    from acrobot_mj.sim.dop853 import CompiledDOP853, closed_loop_law, torques
+    from scipy.integrate import OdeSolution
+
+    from acrobot_mj.controllers.energy import SpongController
+    from acrobot_mj.sim.dop853 import CompiledDOP853, closed_loop_law, cost_screen, solution_at, torques
 
     law = closed_loop_law(HybridController(), 0, PAPER)
     z = np.array([np.pi - 0.1, 0.1, 0.0, 0.0])
@@ -124,6 +128,8 @@ def _reference_integrator() -> None:
     while solver.status == "running":
         solver.step()
     torques(law, np.array([0.0, 0.01]), np.array([z, solver.y]))
+    solution_at(OdeSolution([solver.t_old, solver.t], [solver.dense_output()]), np.array([solver.t]))
+    cost_screen(np.array([z]), SpongController().S, 1.0, True)
 
 
 #: the paper's map that tests/test_parallel.py evaluates with a search kernel compiled afresh and with one loaded

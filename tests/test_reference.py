@@ -11,6 +11,7 @@ from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.studies.compare import START_OFFSET, make_controller, start_states
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.studies.metrics import time_to_box
+from acrobot_mj.sim.dop853 import solution_at
 from acrobot_mj.sim.reference import reference_run, reference_swingup
 from acrobot_mj.sim.runner import simulate
 
@@ -178,3 +179,20 @@ def test_compiled_dop853_gives_scipys_run_to_the_bit(monkeypatch, spec, t_end, c
     a, b = fast.log(1e-3), slow.log(1e-3)
     for name in ("t", "z", "tau", "phase"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_compiled_dense_output_is_scipys_odesolution_to_the_bit(monkeypatch, compiled):
+    """solution_at evaluates each segment's OdeSolution as scipy does -- the same piece for each time, the same
+    numbers bit for bit -- at random times, at the pieces' own end points and on a grid, for pieces of the
+    compiled DOP853 and of scipy's DOP853 through the probe."""
+    if not compiled:
+        monkeypatch.setattr(reference, "_compiled_law", lambda controller, phase, params: None)
+    run = reference_run(make_controller("spong-peak")[1], initial_state=start_states(2, 0, START_OFFSET)[1],
+                        t_end=4.0)
+    rng = np.random.default_rng(7)
+    for s in run.segments:
+        ends = np.asarray(s.solution.ts)
+        t = np.concatenate([rng.uniform(s.t0, s.t1, 3000), ends, np.linspace(s.t0, s.t1, 1001)])
+        assert np.array_equal(solution_at(s.solution, t).view(np.int64), s.solution(t).T.view(np.int64))
+    assert len(run.segments) >= 2

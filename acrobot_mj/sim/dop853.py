@@ -26,12 +26,13 @@ from acrobot_mj._jit import entry_point
 from acrobot_mj.arm import paper_model
 from acrobot_mj.arm import kernels
 from acrobot_mj.arm.params import PAPER, AcrobotParams
-from acrobot_mj.controllers.energy import SpongController, spong_kernel
+from acrobot_mj.controllers.base import wrap_angle
+from acrobot_mj.controllers.energy import SpongController, cost_to_go_kernel, spong_kernel
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.planned import control_kernel
 
 __all__ = ["CompiledDOP853", "closed_loop_law", "closed_loop_rhs", "closed_loop_torque", "torques", "SPONG",
-           "PAPER_METHOD", "SAFETY", "MIN_FACTOR", "MAX_FACTOR"]
+           "PAPER_METHOD", "SAFETY", "MIN_FACTOR", "MAX_FACTOR", "solution_at", "cost_screen"]
 
 #: scipy's step-size control (scipy.integrate._ivp.rk)
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
@@ -287,3 +288,54 @@ class CompiledDOP853:
     def dense_output(self):
         """scipy's dense output of the last step."""
         return self._piece
+
+
+def solution_at(solution, t: np.ndarray) -> np.ndarray:
+    """``solution(t).T`` (shape (len(t), n)) for the times ``t`` [s]: scipy's OdeSolution evaluated the way it
+    evaluates itself -- each time on the piece its ``searchsorted`` picks, by the operations of
+    ``Dop853DenseOutput._call_impl`` in their order (:func:`_dop853_dense`, compiled: the same numbers, without a
+    Python call per piece); a solution of other pieces, or a descending one, by scipy itself."""
+    pieces = solution.interpolants
+    if not solution.ascending or not all(type(p) is Dop853DenseOutput for p in pieces):
+        return solution(t).T
+    index = np.searchsorted(solution.ts_sorted, t, side=solution.side) - 1
+    index = np.clip(index, 0, solution.n_segments - 1)
+    used = np.unique(index)
+    F = np.array([pieces[i].F for i in used])
+    t_old = np.array([pieces[i].t_old for i in used])
+    h = np.array([pieces[i].h for i in used])
+    y_old = np.array([pieces[i].y_old for i in used])
+    out = np.empty((len(t), y_old.shape[1]))
+    _dop853_dense(np.ascontiguousarray(t, dtype=float), np.searchsorted(used, index), t_old, h, F, y_old, out)
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _dop853_dense(t, piece, t_old, h, F, y_old, out):
+    """``out[j]``: scipy's ``Dop853DenseOutput._call_impl`` at ``t[j]`` on piece ``piece[j]`` (its ``t_old``,
+    ``h``, ``F`` (pieces, 7, n), ``y_old``), operation by operation: ``x = (t - t_old) / h``, ``y = 0``, then for
+    the rows of F from the last, ``y += f`` and ``y *= x`` or ``y *= 1 - x`` in turn, then ``y += y_old``."""
+    rows = F.shape[1]
+    for j in range(len(t)):
+        p = piece[j]
+        x = (t[j] - t_old[p]) / h[p]
+        for c in range(out.shape[1]):
+            y = 0.0
+            for i in range(rows):
+                y += F[p, rows - 1 - i, c]
+                if i % 2 == 0:
+                    y *= x
+                else:
+                    y *= 1.0 - x
+            out[j, c] = y + y_old[p, c]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def cost_screen(z, S, bound, below):
+    """Whether the cost-to-go of each state of z (m, 4) (:meth:`SpongController.cost_to_go`: wrapped angles) is
+    below ``bound`` (``below``) or above it."""
+    out = np.empty(len(z), dtype=np.bool_)
+    for i in range(len(z)):
+        c = cost_to_go_kernel(wrap_angle(z[i, 0]), wrap_angle(z[i, 1]), z[i, 2], z[i, 3], S)
+        out[i] = c < bound if below else c > bound
+    return out

@@ -42,7 +42,7 @@ from acrobot_mj.errors import ParameterError, positive_number
 from acrobot_mj.controllers.energy import SpongController
 from acrobot_mj.controllers.paper import HybridController
 from acrobot_mj.controllers.paper_reference import ReferenceSolution, box_ratio, reference_swingup
-from acrobot_mj.sim.dop853 import CompiledDOP853, closed_loop_law, torques
+from acrobot_mj.sim.dop853 import CompiledDOP853, closed_loop_law, cost_screen, solution_at, torques
 from acrobot_mj.sim.logfile import SimLog, log_columns
 from acrobot_mj.sim.runner import planned_reference
 
@@ -102,7 +102,7 @@ class ReferenceRun:
         out = np.empty((t.size, self.segments[0].solution(self.segments[0].t0).shape[0]))
         index = self._segment_index(t)
         for i in np.unique(index):
-            out[index == i] = self.segments[i].solution(t[index == i]).T
+            out[index == i] = solution_at(self.segments[i].solution, t[index == i])
         return out
 
     def log(self, dt: float = 1e-3) -> SimLog:
@@ -214,10 +214,10 @@ def _phase_screen(controller, phase: int):
     called only at the states near the set where its phase changes. None: the controller is called at every state.
     """
     if type(controller) is SpongController:  # balancing exactly where the cost-to-go < the threshold
-        edge = controller.balancing_threshold
+        edge, S = controller.balancing_threshold, controller.S
         if phase == 1:
-            return lambda z: controller.cost_to_go(z) < edge * (1.0 - 1e-6)
-        return lambda z: controller.cost_to_go(z) > edge * (1.0 + 1e-6)
+            return lambda z: cost_screen(z, S, edge * (1.0 - 1e-6), True)
+        return lambda z: cost_screen(z, S, edge * (1.0 + 1e-6), False)
     if type(controller) is HybridController:  # (13) latches balancing for good
         if phase == 1:
             return lambda z: np.ones(len(z), dtype=bool)
