@@ -26,7 +26,7 @@ from acrobot_mj.arm.params import PAPER, AcrobotParams
 from acrobot_mj.files import atomic_write
 from acrobot_mj.viz.options import CAMERA, FPS, HEIGHT, TRAIL, WIDTH, check_options, frame_times
 from acrobot_mj.viz.offscreen import Offscreen
-from acrobot_mj.viz.scene import scene_model
+from acrobot_mj.viz.scene import fit_tessellation, scene_model
 from acrobot_mj.viz.style import controller_color
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -164,6 +164,9 @@ class FrameRenderer:
         self._cam_pos = self.data.cam_xpos[cam].copy()
         self._cam_mat = self.data.cam_xmat[cam].copy()
         self.model.vis.quality.shadowsize = 0  # no shadow map: the frames draw no shadows (below)
+        self._focal = 0.5 * self.height / math.tan(math.radians(float(self.model.cam_fovy[cam])) / 2)  # [pixels]
+        if int(self.model.cam_projection[cam]) == 0:  # a pinhole camera: round geoms with the facets they need
+            fit_tessellation(self.model, self.data, self._cam_pos, self._cam_mat, self._focal)
         try:
             self._renderer = Offscreen(self.model, width, height, camera)
         except Exception as exc:  # the backend was chosen but cannot make a context
@@ -283,7 +286,6 @@ class FrameRenderer:
         perspective = int(m.cam_projection[cam]) == 0 and not np.any(m.cam_sensorsize[cam])  # a pinhole of fovy
         known = perspective and np.all(m.geom_rbound[self._moving_geoms] > 0)
         self._scene_geoms = len(shown) + len(sites) if known else -1
-        self._focal = 0.5 * self.height / math.tan(math.radians(float(m.cam_fovy[cam])) / 2)  # [pixels]
 
     def _moving_box(self) -> tuple[int, int, int, int] | None:
         """The box (x0, y0, x1, y1) [pixels, y down] holding the moving geoms and sites (their bounding spheres; a
@@ -367,7 +369,7 @@ class FrameRenderer:
         from PIL import Image
 
         x0, y0, x1, y1 = box
-        return Image.fromarray(_LIGHTER[pixels[y0:y1, x0:x1]])
+        return Image.fromarray(_LIGHTER.take(pixels[y0:y1, x0:x1]))
 
     def _label(self, img: "Image.Image", xy, text: str, fill, font, anchor=None) -> None:
         """``ImageDraw.text`` of a text that recurs from frame to frame (the same pixels): its glyphs' coverage

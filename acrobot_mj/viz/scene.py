@@ -13,7 +13,7 @@ import numpy as np
 
 from acrobot_mj.viz.options import CAMERA, MIN_SIZE
 
-__all__ = ["scene_model"]
+__all__ = ["scene_model", "fit_tessellation"]
 
 # the render-only scene (scene_model); colours are sRGB in [0, 1]
 WALL_RGB = (0.70, 0.72, 0.76)  #: the back wall's material (lit by the model's lights; no texture, no skybox)
@@ -27,6 +27,10 @@ FLOOR_GAP = 0.4  #: the floor is this far below the lowest point the arm can rea
 STAND_RGB = (0.36, 0.38, 0.42)  #: the stand that holds the shoulder
 GHOST_ALPHA = 0.25  #: opacity of the ghost of the arm at q = 0 (the upright target), in the links' colours
 GHOST_DEPTH = 0.35  #: the ghost is drawn this far behind the arm's plane [m] (never in front of a link)
+#: largest gap [pixels] between the outline of a round geom (sphere, capsule, cylinder) and the polygon it is drawn
+#: with: sets its facets (fit_tessellation)
+FACET_GAP = 0.1
+MIN_SLICES, MAX_SLICES = 8, 28  #: facets around a round geom (28: MuJoCo's default)
 
 
 def scene_model(arm, *, fixed_cameras: bool = False, frame: tuple[int, int] | None = None) -> "mujoco.MjModel":
@@ -88,3 +92,36 @@ def scene_model(arm, *, fixed_cameras: bool = False, frame: tuple[int, int] | No
                        fromto=[0, GHOST_DEPTH, z, 0, GHOST_DEPTH, z + link.length], material=ghost.name, **static)
         z += link.length
     return spec.compile()
+
+
+def fit_tessellation(model, data, cam_pos, cam_mat, focal: float) -> tuple[int, int]:
+    """Set ``model.vis.quality`` numslices and numstacks to the fewest facets that draw every round geom and site
+    (sphere, capsule, ellipsoid, cylinder) within FACET_GAP pixels of its true outline, as the pinhole camera at
+    ``cam_pos`` [m] with orientation ``cam_mat`` (3x3, row-major) and focal length ``focal`` [pixels] sees them
+    where ``data`` places them (a polygon of n sides is at most r (1 - cos(pi / n)) inside a circle of radius r).
+    Software OpenGL spends much of a frame on the tiny triangles of finely tessellated thin links.
+    Returns (numslices, numstacks); call before the rendering context is made (it builds the shapes once).
+    """
+    import mujoco
+
+    rounds = (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+              mujoco.mjtGeom.mjGEOM_CYLINDER)
+    geoms = np.isin(model.geom_type, rounds)
+    sites = np.isin(model.site_type, rounds)
+    pos = np.vstack([data.geom_xpos[geoms], data.site_xpos[sites]])
+    types = np.concatenate([model.geom_type[geoms], model.site_type[sites]])
+    size = np.vstack([model.geom_size[geoms], model.site_size[sites]])
+    radius = np.where(types == mujoco.mjtGeom.mjGEOM_ELLIPSOID, size.max(axis=1), size[:, 0])  # [m]
+    slices = MIN_SLICES
+    if len(pos):
+        depth = -((pos - np.asarray(cam_pos)) @ np.asarray(cam_mat).reshape(3, 3))[:, 2] - radius  # [m], nearest point
+        if np.any(depth <= 0):
+            slices = MAX_SLICES
+        else:
+            r = float(np.max(focal * radius / depth))  # [pixels]
+            if r > FACET_GAP:
+                slices = math.ceil(math.pi / math.acos(1.0 - FACET_GAP / r))
+    slices = min(MAX_SLICES, max(MIN_SLICES, slices))
+    stacks = 2 * math.ceil(slices / 4)  # the same angle per facet along a half circle
+    model.vis.quality.numslices, model.vis.quality.numstacks = slices, stacks
+    return slices, stacks
