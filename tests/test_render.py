@@ -676,6 +676,38 @@ def test_frames_redrawn_in_the_box_of_what_moves_are_the_whole_frames(log5, monk
         assert (d > 1).sum() <= 8 and d.mean() < 0.01
 
 
+def test_round_geoms_get_the_facets_the_frame_needs_and_look_as_with_mujocos_finest(log5, monkeypatch):
+    """Spheres, capsules and cylinders are drawn with the fewest facets that keep their outline within FACET_GAP
+    pixels of the circle (a polygon of n sides is r (1 - cos(pi / n)) inside it; r of the thickest measured through
+    the side camera's pinhole), more for a larger frame; the frames look as with MuJoCo's default 28 facets."""
+    from acrobot_mj.viz import frames as frames_module, scene
+
+    def thickest(fr, w, h):  # [pixels]: radius of the widest round geom or site, by the test's own projection
+        m, d = fr.model, fr.data
+        rounds = [(d.geom_xpos[i], m.geom_size[i, 0]) for i in range(m.ngeom) if m.geom_type[i] in (2, 3, 5)]
+        rounds += [(d.site_xpos[i], m.site_size[i, 0]) for i in range(m.nsite) if m.site_type[i] == 2]
+        return max(_project(p + [r, 0, 0], w, h)[0] - _project(p, w, h)[0] for p, r in rounds)
+
+    def gap(r, n):
+        return r * (1 - math.cos(math.pi / n))
+
+    slices = {}
+    for w, h in ((320, 180), (W, H), (1280, 720)):
+        with FrameRenderer(log5, width=w, height=h) as fr:
+            q = fr.model.vis.quality
+            n, r = int(q.numslices), thickest(fr, w, h)
+            assert gap(r, n) <= 1.02 * scene.FACET_GAP and (n == scene.MIN_SLICES or gap(r, n - 1) > 0.98 * scene.FACET_GAP)
+            assert q.numstacks >= n / 2 and q.numstacks % 2 == 0
+            slices[h] = n
+    assert slices[180] < slices[H] < slices[720] <= 28
+    times = np.linspace(0.0, 5.0, 11)
+    fitted = list(frames(log5, times=times, incremental=False))
+    monkeypatch.setattr(frames_module, "fit_tessellation", lambda *a: None)  # MuJoCo's defaults: 28 slices, 16 stacks
+    finest = list(frames(log5, times=times, incremental=False))
+    d = np.abs(np.stack(fitted).astype(int) - np.stack(finest))
+    assert d.mean() < 0.05 and (d.max(axis=-1) > 8).mean() < 2e-3, (d.mean(), (d.max(axis=-1) > 8).mean())
+
+
 def test_a_renderer_reuses_the_context_another_closed_and_draws_the_same_pixels(log1, monkeypatch):
     """A renderer made after another of the same size has closed takes over its OpenGL context (no new context:
     ~0.2 s in llvmpipe) and draws, after a three-link arm's renderer had the context, exactly the pixels a new
