@@ -48,8 +48,9 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["VideoInfo", "render_video", "render_side_by_side", "show_video", "probe_video", "read_frames"]
 
 X264_CRF = 20  #: H.264 quality: libx264's constant rate factor (0 = lossless .. 51)
-#: further ffmpeg options for libx264: speed preset, MP4 index at the front (plays while loading)
-X264_OPTIONS = ("-preset", "veryfast", "-movflags", "+faststart")
+#: further ffmpeg options for libx264: speed preset; one encoding thread (the renderer needs the other cores, and
+#: x264's frame threads spend about a sixth more CPU for the same file); MP4 index at the front (plays while loading)
+X264_OPTIONS = ("-preset", "veryfast", "-threads", "1", "-movflags", "+faststart")
 READBACK_TOL = 12.0  #: largest mean |difference| [0-255] between the first frame rendered and the one read back
 
 
