@@ -379,6 +379,16 @@ def test_mujoco_imported_too_early_is_named(tmp_path):
     assert "RenderError: mujoco was imported before an offscreen OpenGL backend was chosen" in run.stderr
 
 
+def test_the_video_benchmark_chooses_the_backend_itself_in_a_fresh_process():
+    """benchmark_fps in a process where nothing chose the OpenGL backend (MUJOCO_GL unset): it chooses it before the
+    simulator loads mujoco, and the figures are consistent."""
+    run = _run("from acrobot_mj.viz.video_speed import benchmark_fps\n"
+               "r = benchmark_fps(0.5, width=64, height=36)\n"
+               "assert r.frames == 15 and r.total_fps == r.frames / (r.simulate_seconds + r.video_seconds)\n"
+               "print(r.backend)")
+    assert run.returncode == 0 and run.stdout.strip() in gl.BACKENDS, run.stderr
+
+
 def test_probe_reports_why_a_backend_fails():
     assert "invalid value for environment variable MUJOCO_GL: bogus" in gl.probe("bogus")
     assert gl.probe(os.environ["MUJOCO_GL"]) is None

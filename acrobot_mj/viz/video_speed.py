@@ -55,8 +55,8 @@ def benchmark_fps(seconds: float = 8.0, *, width: int = WIDTH, height: int = HEI
     """
     import tempfile
 
+    backend = ensure_backend()  # before mujoco loads (with the simulator)
     from acrobot_mj.sim.runner import simulate  # MUJOCO_GL: mujoco loads when the scene is made, after the OpenGL backend is chosen
-    backend = ensure_backend()
     check_options(width=width, height=height, fps=fps, camera=camera)
     warm = simulate(HybridController(PAPER_26), duration=min(seconds, 0.1)).log  # warm up (imports, kernels)
     with tempfile.TemporaryDirectory() as tmp:  # and the video's imports (mediapy's matplotlib: about 1 s) and ffmpeg
