@@ -2,7 +2,8 @@
 
 :func:`scene_model` adds to the MJCF of an arm a plain back wall, a floor with a faint grid, a stand at the
 shoulder and a faint ghost of the arm at ``q = 0`` (the upright target); none of it moves, has mass or collides.
-It imports ``mujoco`` inside the function, after the OpenGL backend is chosen (:mod:`acrobot_mj.viz.gl`).
+:func:`fit_tessellation` gives its round geoms the facets a frame needs (software OpenGL pays for every triangle).
+It imports ``mujoco`` inside its functions, after the OpenGL backend is chosen (:mod:`acrobot_mj.viz.gl`).
 """
 
 from __future__ import annotations
