@@ -195,13 +195,13 @@ RETURNED = [  # (NAME, words of the error line)
 @pytest.mark.parametrize("arm", [None, THREE])
 @pytest.mark.parametrize("name, words, timed", RAISED)
 def test_a_controller_that_raises_is_one_line_naming_it_the_time_and_the_error(hostile, tmp_path, arm, name,
-                                                                              words, timed):
+                                                                              words, timed, main_cli):
     """Raised in __init__, reset() or mid-run, in either runner: the first line names the controller, what it
     raised and (mid-run) the time; the user's own frames follow once; no log is written."""
     save = tmp_path / "run.csv"
     args = ["simulate", "--controller", f"{hostile}:{name}", "--duration", "0.2", "--save", save]
     args += ["--arm", arm, "--initial-state", Z3] if arm else []
-    line, frames = _one_error_line(*cli(*args))
+    line, frames = _one_error_line(*main_cli(*args))
     assert f"controller {hostile}:{name} " in line and all(w in line for w in words), line
     if timed:
         t = float(re.search(r"at t = (\S+) s", line).group(1))
@@ -213,40 +213,40 @@ def test_a_controller_that_raises_is_one_line_naming_it_the_time_and_the_error(h
 @pytest.mark.parametrize("arm", [None, THREE])
 @pytest.mark.parametrize("name, words", RETURNED)
 def test_a_controller_that_returns_no_controller_output_is_one_line_naming_the_value(hostile, tmp_path, arm, name,
-                                                                                    words):
+                                                                                    words, main_cli):
     save = tmp_path / "run.npz"
     args = ["simulate", "--controller", f"{hostile}:{name}", "--duration", "0.2", "--save", save]
     args += ["--arm", arm, "--initial-state", Z3] if arm else []
-    line, frames = _one_error_line(*cli(*args))
+    line, frames = _one_error_line(*main_cli(*args))
     assert f"controller {hostile}:{name} " in line and "at t = 0 s" in line, line
     assert all(w in line for w in words), line
     assert not frames and not save.exists()
 
 
-def test_bad_phases_and_torque_counts_are_one_line(hostile):
-    line, _ = _one_error_line(*cli("simulate", "--controller", f"{hostile}:BadPhases", "--duration", "0.1"))
+def test_bad_phases_and_torque_counts_are_one_line(hostile, main_cli):
+    line, _ = _one_error_line(*main_cli("simulate", "--controller", f"{hostile}:BadPhases", "--duration", "0.1"))
     assert f"controller {hostile}:BadPhases" in line and "phases" in line and "got 3" in line, line
-    line, _ = _one_error_line(*cli("simulate", "--controller", f"{hostile}:torques_3", "--duration", "0.1",
-                                   "--arm", THREE, "--initial-state", Z3))
+    line, _ = _one_error_line(*main_cli("simulate", "--controller", f"{hostile}:torques_3", "--duration", "0.1",
+                                        "--arm", THREE, "--initial-state", Z3))
     assert "returned 3 torques at t = 0 s" in line and "2 motors" in line, line
 
 
 @pytest.mark.render
 @pytest.mark.usefixtures("gl_backend")
-def test_render_reports_a_raising_controller_in_one_line_and_writes_no_video(hostile, tmp_path):
+def test_render_reports_a_raising_controller_in_one_line_and_writes_no_video(hostile, tmp_path, main_cli):
     out = tmp_path / "v.mp4"
-    line, frames = _one_error_line(*cli("render", "--controller", f"{hostile}:MidRun", "--duration", "0.2", "--out",
-                                        out), command="render")
+    line, frames = _one_error_line(*main_cli("render", "--controller", f"{hostile}:MidRun", "--duration", "0.2",
+                                             "--out", out), command="render")
     assert "raised RuntimeError at t = 0.05" in line and frames and not out.exists()
 
 
 @pytest.mark.parametrize("spec", [":", ":Name", "a..b:C", " :X"])
-def test_an_empty_or_malformed_module_is_one_line(spec):
-    line, _ = _one_error_line(*cli("simulate", "--controller", spec, "--duration", "0.1"))
+def test_an_empty_or_malformed_module_is_one_line(spec, main_cli):
+    line, _ = _one_error_line(*main_cli("simulate", "--controller", spec, "--duration", "0.1"))
     assert "MODULE:NAME" in line, line
 
 
-def test_a_class_may_return_the_torque_alone_as_a_function_may(hostile):
+def test_a_class_may_return_the_torque_alone_as_a_function_may(hostile, main_cli):
     """Bare(): tau alone, on the default arm and on the arm given, through Python and the CLI; its phase is the one
     "control"."""
     z0 = (np.pi, 0.3, 0.0, 0.0)
@@ -256,7 +256,7 @@ def test_a_class_may_return_the_torque_alone_as_a_function_may(hostile):
     np.testing.assert_allclose(a.log.tau[:, 0], -30.0 * a.log.z[:, 1] - 3.0 * a.log.z[:, 3], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(a.log.z, b.log.z, rtol=0, atol=1e-12)
     assert a.log.phases == b.log.phases == ("control",) and set(a.log.phase) == {0}
-    rc, out, err = cli("simulate", "--controller", f"{hostile}:Bare", "--duration", "0.3", "--json")
+    rc, out, err = main_cli("simulate", "--controller", f"{hostile}:Bare", "--duration", "0.3", "--json")
     assert rc == 0 and json.loads(out)["switched"] is False, err
 
 
@@ -282,9 +282,9 @@ def test_a_controller_that_writes_into_its_state_argument_leaves_the_log_alone(h
 
 
 @pytest.mark.parametrize("extra", [[], ["--arm", THREE, "--initial-state", Z3]])
-def test_json_output_is_the_json_alone_whatever_the_controller_prints(hostile, extra):
+def test_json_output_is_the_json_alone_whatever_the_controller_prints(hostile, extra, main_cli):
     """Python prints, writes to file descriptor 1 and a child process's output go to stderr; stdout is the JSON."""
-    rc, out, err = cli("simulate", "--controller", f"{hostile}:Talker", "--duration", "0.01", "--json", *extra)
+    rc, out, err = main_cli("simulate", "--controller", f"{hostile}:Talker", "--duration", "0.01", "--json", *extra)
     assert rc == 0, err
     assert isinstance(json.loads(out), dict)
     for said in ("child process talking", "resetting the talker", "tick 0.0", "fd-level tick"):
@@ -322,8 +322,8 @@ def test_a_huge_spec_is_shown_once_and_shortened(hostile, spec):
     assert len(message) < 2000, message[:300]
 
 
-def test_an_empty_arm_is_refused():
-    rc, out, err = cli("simulate", "--arm", "", "--duration", "0.1")
+def test_an_empty_arm_is_refused(main_cli):
+    rc, out, err = main_cli("simulate", "--arm", "", "--duration", "0.1")
     assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1 and "--arm" in err, err
 
 
@@ -344,10 +344,10 @@ def test_the_viewers_closed_loop_reports_a_raising_or_miscounting_controller(hos
             run.close()
 
 
-def test_robustness_stops_with_one_line_when_a_users_controller_raises(hostile):
+def test_robustness_stops_with_one_line_when_a_users_controller_raises(hostile, main_cli):
     """A controller that raises is a failed command, not a failed run of the benchmark (a score of 0)."""
-    rc, out, err = cli("robustness", "--controllers", f"{hostile}:MidRun", "--categories", "delay", "--levels", "2",
-                       "--reps", "1", "--jobs", "1", "--json")
+    rc, out, err = main_cli("robustness", "--controllers", f"{hostile}:MidRun", "--categories", "delay", "--levels",
+                            "2", "--reps", "1", "--jobs", "1", "--json")
     assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1, (rc, out, err)
     assert f"controller {hostile}:MidRun raised RuntimeError at t = 0.05" in err, err
 
