@@ -105,24 +105,27 @@ def _plan_linearization(tv):
 
 def test_riccati_sweep_is_a_tight_dop853_solution_of_the_riccati_equation(tv):
     """The gains on the grid from the fixed-step sweep equal R^-1 B' S of scipy's DOP853 at rtol = atol = 1e-13 on
-    the same equation (A, B linear between the grid points) to 1e-8 relative."""
+    the same equation (A, B linear between the grid points) to 1e-8 relative. DOP853 is restarted at each grid
+    point, where A and B have kinks (across one, its error control forces steps of a fraction of the interval)."""
     import control
     from scipy.integrate import solve_ivp
 
     A, B = _plan_linearization(tv)
     dt, n, Q, r_inv = tv._dt, tv._n, np.diag(tv.Q), 1.0 / tv.R
+    assert np.allclose(tv.plan_t, np.arange(n + 1) * dt, rtol=0.0, atol=1e-12)
     A0, B0 = pfl_linearize(PAPER, np.zeros(4), 0.0)
-    _, S_f, _ = control.lqr(A0, B0, Q, np.array([[tv.R]]))
+    S = np.empty((n + 1, 4, 4))
+    S[n] = control.lqr(A0, B0, Q, np.array([[tv.R]]))[1]
 
-    def rate(t, s):
-        i = min(max(int(t / dt), 0), n - 1)
+    def rate(t, s, i):
         w = t / dt - i
         Ai, Bi = A[i] + w * (A[i + 1] - A[i]), B[i] + w * (B[i + 1] - B[i])
         S = s.reshape(4, 4)
         return -(Ai.T @ S + S @ Ai - r_inv * (S @ Bi) @ (Bi.T @ S) + Q).ravel()
 
-    S = solve_ivp(rate, (tv.t_f, 0.0), S_f.ravel(), dense_output=True, method="DOP853", rtol=1e-13,
-                  atol=1e-13).sol(tv.plan_t).T.reshape(-1, 4, 4)
+    for i in range(n - 1, -1, -1):  # from t_f back to 0, one grid interval at a time
+        S[i] = solve_ivp(rate, ((i + 1) * dt, i * dt), S[i + 1].ravel(), method="DOP853", rtol=1e-13, atol=1e-13,
+                         args=(i,)).y[:, -1].reshape(4, 4)
     K = r_inv * np.einsum("kji,kjl->kl", B, S)
     assert np.abs(tv.gains - K).max() <= 1e-8 * np.abs(K).max()
 
