@@ -110,7 +110,6 @@ def swingup_runaway(factor: float = 0.75, limit: float = 1e4) -> dict:
 def impulse_elbow_swing(amplitude: float = 7.0, width: float = 0.07) -> dict:
     """Peak |q2| [rad] of the linear closed loop after a shoulder impulse ``amplitude width sqrt(2 pi)``."""
     import control
-    from scipy.linalg import expm
 
     J = amplitude * width * math.sqrt(2.0 * math.pi)
     dqd = np.linalg.solve(dynamics.mass_matrix(np.zeros(2), PAPER), [J, 0.0])
@@ -123,9 +122,19 @@ def impulse_elbow_swing(amplitude: float = 7.0, width: float = 0.07) -> dict:
              "pfl poles (-2,-3,-4,-5)": Ap - Bp @ place_gain(Ap, Bp, (-2, -3, -4, -5)).reshape(1, 4),
              "pfl LQR Q=(10,1000,1,100) R=1e-3": Ap - Bp @ np.asarray(
                  control.lqr(Ap, Bp, np.diag((10, 1000, 1, 100)), 1e-3)[0])}
-    ts = np.linspace(0.0, 3.0, 601)
-    peaks = {name: float(max(abs((expm(M * t) @ x0)[1]) for t in ts)) for name, M in loops.items()}
-    return {"impulse_Nms": J, "peak_q2_rad": peaks}
+    return {"impulse_Nms": J, "peak_q2_rad": {name: _peak_q2(M, x0) for name, M in loops.items()}}
+
+
+def _peak_q2(M, x0, duration: float = 3.0, samples: int = 601) -> float:
+    """max |q2(t)| [rad] of x' = M x from x0 at ``samples`` times evenly spaced over [0, duration] s: the samples
+    x(t + h) = expm(M h) x(t), one matrix exponential for all the samples."""
+    from scipy.linalg import expm
+
+    step, x, peak = expm(M * (duration / (samples - 1))), x0, abs(x0[1])
+    for _ in range(samples - 1):
+        x = step @ x
+        peak = max(peak, abs(x[1]))
+    return float(peak)
 
 
 def shoulder_damping() -> dict:

@@ -29,10 +29,11 @@ PARTS = (
      "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel", "_start", "_call"),
      "acrobot_mj.sim.fastcb": ("_robust2_begin",),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
-     "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
+     "acrobot_mj.arm.paper_model": ("_one_state_derivative",),
+     "acrobot_mj.controllers.planned": ("_tracking", "_balancing")},
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
                                  "_active_torque_batch"),
-     "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box"),
+     "acrobot_mj.controllers.planned": ("_control", "_in_box"),
      "acrobot_mj.controllers.tracking": ("_control", "_riccati_grid"),
      "acrobot_mj.sim.dop853": ("closed_loop_rhs", "_initial_step", "_step", "_torques")},
 )
@@ -89,6 +90,8 @@ def _callback_searches_and_controllers() -> None:
 
 
 def _dynamics_and_controller() -> None:
+    """The n-link dynamics and the planned controller, without what part 1 compiles for the controllers it builds
+    (the complex-state qacc of a stabilizer's design, the tracking and balancing torques from Python)."""
     from acrobot_mj.arm import ARMS, dynamics
     from acrobot_mj.controllers.planned import Plan, PlannedController
 
@@ -97,14 +100,14 @@ def _dynamics_and_controller() -> None:
     dynamics.mass_matrix(arm, z[:arm.n])
     dynamics.bias(arm, z[:arm.n], z[arm.n:])
     dynamics.active_torques(arm, z, np.zeros(len(arm.active)))
+    dynamics.qacc(arm, z)
     for x in (z, z + 0j):  # real and complex states (complex-step derivatives)
         dynamics.energy(arm, x)
-        dynamics.qacc(arm, x)
     plan = Plan.for_arm(arm, [(0.5, 4.0, 8.0, -1.0)] * len(arm.active))
-    controller = PlannedController(arm, plan)  # its K, designed or given, is a C-contiguous float array
+    # a given K (a designed one is C-contiguous as well: one kernel signature); designing it would compile qacc's
+    # complex-state kernel, part 1's
+    controller = PlannedController(arm, plan, gain=np.ones((len(arm.active), 2 * arm.n)))
     controller(0.0, z)
-    controller.tracking_torque(0.0, z)
-    controller.balancing_torque(z)
     controller.in_box(z)
     from acrobot_mj.controllers.tracking import TrajectoryTVLQR
 

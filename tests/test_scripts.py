@@ -41,7 +41,7 @@ def test_custom_run_script_saves_its_log(tmp_path, monkeypatch, capsys):
 
 
 @pytest.mark.slow
-def test_robustness_limits_script_backs_the_readme():
+def test_robustness_limits_script_backs_the_readme(shared_tvlqr_designs):
     """scripts/robustness_limits.py (full size, about 30 s) gives the numbers docs/robustness.md's "what caps the score"
     quotes: no gain holds all 105 variations (torque law: the best worst case is not stable; robust2's law: 96 of
     495 pole sets' best), a 7 N m, 70 ms shoulder pulse needs 1.7 to 2.3 rad of elbow swing, the nominal
