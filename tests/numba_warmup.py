@@ -21,26 +21,25 @@ import numpy as np
 #: 2026-12-21)
 PARTS = (
     {"acrobot_mj.arm.dynamics": ("_rollout_batch",)},
-    {"acrobot_mj.sim._callback": ("serve_c",),
+    {"acrobot_mj.sim._callback": ("serve_c", "step_start"),
      "acrobot_mj.studies.search.evaluator": ("_batch",),
      "acrobot_mj.controllers.tvlqr": ("_swing_up_torque", "swing_up_kernel", "_control", "riccati_sweep"),
      "acrobot_mj.controllers.estimator": ("_predict", "nominal_rate", "_update", "_record"),
      "acrobot_mj.controllers.identifier": ("_add", "_gap"),
      "acrobot_mj.controllers.adaptive": ("robust_balancing_kernel", "_start", "_call"),
-     "acrobot_mj.sim.fastcb": ("_robust2_steps",),
+     "acrobot_mj.sim.fastcb": ("_robust2_begin",),
      "acrobot_mj.controllers.energy": ("_swing_up_torque", "_control"),
      "acrobot_mj.arm.paper_model": ("_one_state_derivative",)},
     {"acrobot_mj.arm.dynamics": ("_mass_matrix_batch", "_bias_batch", "_energy_batch", "_qacc_batch",
                                  "_active_torque_batch"),
      "acrobot_mj.controllers.planned": ("_control", "_tracking", "_balancing", "_in_box"),
      "acrobot_mj.controllers.tracking": ("_control", "_riccati_grid"),
-     "acrobot_mj.sim.dop853": ("closed_loop_rhs", "_initial_step", "_step", "_torques", "_dop853_dense",
-                               "cost_screen")},
+     "acrobot_mj.sim.dop853": ("closed_loop_rhs", "_initial_step", "_step", "_torques")},
 )
 
 #: cached kernels called only by the kernels of PARTS (compiled with them; loading those from the cache needs none)
-CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch", "_measure", "_state",
-                                        "step_start"),
+CALLEES = {"acrobot_mj.sim._callback": ("serve", "control", "_begin_step", "_perturb", "_latch", "_robust2", "_measure",
+                                        "_state"),
            "acrobot_mj.studies.search.evaluator": ("_run_one",),
            "acrobot_mj.sim.dop853": ("_rms", "_stage", "_check_states", "closed_loop_torque")}
 
@@ -55,8 +54,10 @@ def _rollout() -> None:
 def _callback_searches_and_controllers() -> None:
     """serve_c, then what shares its callees (the baseline and robust controllers' kernels): one process compiles
     each of those once."""
-    from acrobot_mj.sim.runner import simulate  # serve_c is compiled when the callback's module is imported
+    from acrobot_mj.sim._callback import step_start  # serve_c is compiled when the module is imported
+    from acrobot_mj.sim.runner import simulate
 
+    step_start(0)  # robust2's step start (address 0: no context, a no-op)
     from acrobot_mj.arm import ARMS, paper_model
     from acrobot_mj.studies import search
     from acrobot_mj.studies.spec import build
@@ -75,7 +76,7 @@ def _callback_searches_and_controllers() -> None:
         t = i * 1e-3
         robust2.begin_step(t, z.copy())
         robust2(t, z)
-    simulate(build("robust2"), duration=0.05)  # robust2's compiled kind and its step loop
+    simulate(build("robust2"), duration=0.05)  # robust2's compiled kind
     robust2.balancing_torque(z)
     robust2.plan.swing_up_torque(0.0, z)  # the TVLQR swing-up from Python (robust2's kernels call it compiled)
     estimator = robust2.estimator
@@ -117,10 +118,7 @@ def _reference_integrator() -> None:
     both kinds), not through acrobot_mj.sim.reference, whose import compiles the callback of part 1."""
     from acrobot_mj.arm.params import PAPER
     from acrobot_mj.controllers.paper import HybridController
-    from scipy.integrate import OdeSolution
-
-    from acrobot_mj.controllers.energy import SpongController
-    from acrobot_mj.sim.dop853 import CompiledDOP853, closed_loop_law, cost_screen, solution_at, torques
+    from acrobot_mj.sim.dop853 import CompiledDOP853, closed_loop_law, torques
 
     law = closed_loop_law(HybridController(), 0, PAPER)
     z = np.array([np.pi - 0.1, 0.1, 0.0, 0.0])
@@ -128,8 +126,6 @@ def _reference_integrator() -> None:
     while solver.status == "running":
         solver.step()
     torques(law, np.array([0.0, 0.01]), np.array([z, solver.y]))
-    solution_at(OdeSolution([solver.t_old, solver.t], [solver.dense_output()]), np.array([solver.t]))
-    cost_screen(np.array([z]), SpongController().S, 1.0, True)
 
 
 #: the paper's map that tests/test_parallel.py evaluates with a search kernel compiled afresh and with one loaded
