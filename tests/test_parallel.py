@@ -355,8 +355,9 @@ def _group(pgid: int) -> list[int]:
 def test_ctrl_c_on_robustness_is_one_line_and_leaves_no_process(after, tmp_path):
     """Ctrl-C at a terminal signals the whole process group: the command's local Dask workers too. The command
     stops with its one line, no worker prints a traceback, and no process of the group is left."""
-    cmd = [BIN / "acrobot-mj", "robustness", "--controllers", "spong", "--categories", "torque_noise", "--levels",
-           "3", "--reps", "1", "--jobs", "2"]
+    # 210 runs of robust2 (about 15 s on two workers): still running when the signal comes
+    cmd = [BIN / "acrobot-mj", "robustness", "--controllers", "robust2", "--categories", "torque_noise", "--levels",
+           "21", "--reps", "10", "--jobs", "2"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
                          start_new_session=True, preexec_fn=_as_at_a_terminal)
     try:
