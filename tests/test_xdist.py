@@ -127,3 +127,31 @@ def test_tests_reading_one_readme_run_are_in_its_group():
     reproduce = test_readme.run_sh_command()
     assert params[reproduce] == params["bash scripts/run.sh"] and len(params[reproduce]) == 1
     assert len({g for gs in params.values() for g in gs}) == len(params) - 1  # distinct runs, distinct groups
+
+
+def test_the_installed_xdist_runs_each_group_on_one_worker(tmp_path):
+    """The groups are kept by the pytest-xdist that is installed, under the installed pytest: 3.8 and older set
+    the group as a suffix of ``item._nodeid``, which pytest 9 no longer reads, so every group was spread over the
+    workers (and each worker made its own copy of a README run). A throw-away suite of two groups of six tests and
+    six ungrouped ones, on two workers: every test of a group reports the same worker."""
+    (tmp_path / "test_groups.py").write_text(
+        "import os, time\nimport pytest\n"
+        "@pytest.mark.parametrize('group, i', [pytest.param(g, i, marks=pytest.mark.xdist_group(g))\n"
+        "                                      for g in 'ab' for i in range(6)])\n"
+        "def test_grouped(group, i):\n"
+        "    time.sleep(0.02)\n"
+        "    print('ran', group, os.environ['PYTEST_XDIST_WORKER'])\n"
+        "@pytest.mark.parametrize('i', range(6))\n"
+        "def test_free(i):\n"
+        "    time.sleep(0.02)\n")
+    run = subprocess.run([sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-p", "no:cacheprovider",
+                          "-q", "-rA", "-o", "addopts=", "--rootdir", str(tmp_path), str(tmp_path)],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stdout + run.stderr
+    workers = {}
+    for line in run.stdout.splitlines():
+        if line.startswith("ran "):
+            _, group, worker = line.split()
+            workers.setdefault(group, set()).add(worker)
+    assert sum(line.startswith("ran ") for line in run.stdout.splitlines()) == 12
+    assert set(workers) == {"a", "b"} and all(len(w) == 1 for w in workers.values()), workers
