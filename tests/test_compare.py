@@ -85,7 +85,9 @@ def test_the_runs_are_the_same_whatever_the_workers():
 
 
 def test_by_default_every_core_works(monkeypatch):
+    """No --jobs: the engine's default (every core, once the runs left are worth a local cluster)."""
     import acrobot_mj.studies.compare as module
+    from acrobot_mj.studies import parallel
 
     asked = []
 
@@ -93,10 +95,11 @@ def test_by_default_every_core_works(monkeypatch):
         asked.append((jobs, len(tasks)))
         return [fn(t) for t in tasks]
 
-    monkeypatch.setattr(module, "cores", lambda: 4)  # a machine of 4 cores
+    monkeypatch.setattr(parallel, "cores", lambda: 4)  # a machine of 4 cores
     monkeypatch.setattr(module, "run_tasks", here)
     compare(["paper", "spong"], starts=3, duration=0.5, timesteps=(1e-3,), reference=False, exact=False)
-    assert asked == [(4, 6)]  # 2 controllers x 3 starts x 1 timestep: 6 runs on 4 workers
+    assert asked == [(None, 6)]  # 2 controllers x 3 starts x 1 timestep: 6 runs
+    assert parallel.Engine(jobs=None).jobs == 4
 
 
 class Damper:

@@ -125,6 +125,47 @@ def test_local_cluster_gives_the_loop_s_results_in_task_order_with_no_more_worke
     assert os.getpid() not in {pid for _, pid in out} and len({pid for _, pid in out + two}) == 2
 
 
+def _slow_draw(seed):
+    time.sleep(0.05)
+    return _draw(seed)
+
+
+def _slow_fails_at_15(i):
+    time.sleep(0.05)
+    return _fails_at_3(i - 12)
+
+
+def test_by_default_a_map_starts_here_and_a_cluster_only_for_work_worth_one(monkeypatch):
+    """jobs=None (the studies' default): the tasks run in this process while the work left is estimated (the
+    shorter of the last two tasks' times, times the tasks left) at no more than LOCAL_WORTH; past it, the tasks
+    left run on a local cluster, the results in task order as in the loop, and a task that raises there is named
+    by its index among all the tasks."""
+    import distributed
+
+    seeds = list(range(20, 0, -1))
+    here = [r for r, _ in run_tasks(_draw, seeds, jobs=1)]
+    real_cluster, started = distributed.LocalCluster, []
+
+    def cluster(*args, **kwargs):
+        started.append(kwargs["n_workers"])
+        return real_cluster(*args, **kwargs)
+
+    monkeypatch.setattr(distributed, "LocalCluster", cluster)
+    monkeypatch.setattr(parallel, "cores", lambda: 2)
+    for work, tasks in ((parallel.LOCAL_WORTH, _draw), (1.5, _slow_draw)):  # 20 x 50 ms: about 0.9 s after two
+        monkeypatch.setattr(parallel, "LOCAL_WORTH", work)
+        out = run_tasks(tasks, seeds, jobs=None)
+        assert started == [] and [r for r, _ in out] == here and {pid for _, pid in out} == {os.getpid()}
+    monkeypatch.setattr(parallel, "LOCAL_WORTH", 0.5)
+    slow = run_tasks(_slow_draw, seeds, jobs=None)
+    assert started == [2] and [r for r, _ in slow] == here
+    pids = [pid for _, pid in slow]
+    assert pids[:2] == [os.getpid()] * 2 and os.getpid() not in pids[2:]
+    with pytest.raises(TaskError, match="task 15 \\(of 20, counted from 0\\) failed: ValueError: no good"):
+        run_tasks(_slow_fails_at_15, range(20), jobs=None)
+    assert started == [2, 2]
+
+
 _KERNEL_THREADS = """
 import os, sys
 

@@ -538,6 +538,43 @@ def test_an_error_while_cleaning_up_after_a_signal_still_exits_as_the_signal(tmp
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP"])
+def test_a_signal_whose_exception_ctypes_replaced_still_exits_as_the_signal(tmp_path, monkeypatch, capfd, signame):
+    """The signal lands while ctypes converts a call's arguments (PyOpenGL's EGL calls run Python there, in every
+    frame): ctypes replaces the handler's Terminated by an ArgumentError that keeps only its text. The render
+    still ends as the signal: exit 128 + N, its one line, no file."""
+    import ctypes
+    import os
+    import signal
+
+    from acrobot_mj.cli._common import signals_interrupt
+
+    sig = getattr(signal, signame)
+
+    class Argument:
+        @classmethod
+        def from_param(cls, value):
+            os.kill(os.getpid(), sig)  # the handler runs before the next line, inside ctypes' conversion
+            return ctypes.c_long(value)
+
+    labs = ctypes.CDLL(None).labs
+    labs.argtypes, labs.restype = [Argument], ctypes.c_long
+
+    def render(self, *args, **kwargs):
+        labs(-1)
+        raise AssertionError("the signal did not come")
+
+    monkeypatch.setattr(FrameRenderer, "render", render)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ctypes.ArgumentError, match=f"Terminated: {signame}"):  # what ctypes makes of it
+        with signals_interrupt():
+            labs(-1)
+    capfd.readouterr()
+    assert main(["render", "--out", "v.mp4", "--duration", "0.2", "--width", "64", "--height", "48"]) == 128 + sig
+    assert capfd.readouterr().err == f"acrobot-mj render: terminated by {signame}\n"
+    assert list(tmp_path.iterdir()) == []
+
+
 # --- the look: 16:9, one torque scale, the controller's phases, the physics untouched ----------------------
 
 

@@ -16,7 +16,8 @@ JSON alone: whatever else a command, a controller or a child process writes ther
 
 from __future__ import annotations
 
-from acrobot_mj.cli._common import PROG, Parser, check_outputs, report_failure, json_alone, named_stdout, signals_interrupt
+from acrobot_mj.cli._common import (PROG, Parser, Terminated, check_outputs, json_alone, named_stdout, report_failure,
+                                    signals_interrupt)
 
 import argparse
 import importlib
@@ -75,8 +76,9 @@ def main(argv=None) -> int:
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
+    received: list[int] = []
     try:
-        with signals_interrupt(), named_stdout():
+        with signals_interrupt() as received, named_stdout():
             check_variable()
             run, outputs = handler_of(args)
             check_outputs(args, outputs)
@@ -85,16 +87,19 @@ def main(argv=None) -> int:
             sys.stdout.flush()  # a full disk or a closed pipe is reported here, not lost at exit
         return status
     except BaseException as exc:
-        return _failure(args.command, exc)
+        return _failure(args.command, exc, received)
 
 
-def _failure(command: str, exc: BaseException) -> int:
+def _failure(command: str, exc: BaseException, received=()) -> int:
     """The exit status of ``command`` stopped by ``exc`` (printed as one line), called in its ``except`` block: a
-    signal (Ctrl-C, SIGTERM, SIGHUP) wins over an error raised while the command cleaned up after it; an
+    signal (Ctrl-C, SIGTERM, SIGHUP) wins over an error raised while the command cleaned up after it, and over an
+    exception that replaced the signal's (``received``: the signals that came, from :func:`signals_interrupt`); an
     exception that is none of the package's, of the system's or a signal is raised again (a bug: its traceback)."""
     interrupt = exc
     while interrupt is not None and not isinstance(interrupt, KeyboardInterrupt):
         interrupt = interrupt.__context__
+    if interrupt is None and received:  # e.g. ctypes.ArgumentError("argument 1: Terminated: SIGHUP")
+        interrupt = Terminated(received[0])
     if interrupt is not None:  # Ctrl-C, or SIGTERM / SIGHUP (Terminated)
         signum = getattr(interrupt, "signum", signal.SIGINT)
         what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"

@@ -322,15 +322,20 @@ class Terminated(KeyboardInterrupt):
 @contextlib.contextmanager
 def signals_interrupt():
     """For the ``with`` block: SIGTERM and SIGHUP raise :class:`Terminated` (once) in the main thread; signals
-    that were ignored (e.g. SIGHUP under ``nohup``) stay ignored; the previous handlers are restored on exit."""
+    that were ignored (e.g. SIGHUP under ``nohup``) stay ignored; the previous handlers are restored on exit.
+
+    Yields the list of the SIGTERM / SIGHUP numbers received in the block: a caller can tell that a signal stopped
+    the block even where its exception was replaced on the way out (ctypes turns an exception raised while it
+    converts a call's arguments into a ``ctypes.ArgumentError`` that keeps only its text). SIGINT keeps Python's
+    own handler (asyncio, which Dask's client runs, installs its Ctrl-C handling only over that one)."""
+    received: list[int] = []
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield received
         return
-    raised = []
 
     def handler(signum, frame):
-        if not raised:  # a repeated signal must not interrupt the cleanup of the first
-            raised.append(signum)
+        received.append(signum)
+        if len(received) == 1:  # a repeated signal must not interrupt the cleanup of the first
             raise Terminated(signum)
 
     previous = {}
@@ -338,7 +343,7 @@ def signals_interrupt():
         if sig is not None and signal.getsignal(sig) not in (signal.SIG_IGN, None):
             previous[sig] = signal.signal(sig, handler)
     try:
-        yield
+        yield received
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from acrobot_mj.cli._common import SEED_MAX, float_arg, int_in, add_control_period_arg, add_format_arg, add_scheduler_arg
 from acrobot_mj.studies.compare_defaults import DEFAULT_CONTROLLERS, DURATION, MAX_STARTS, SEED, STARTS, TIMESTEPS
+from acrobot_mj.studies.parallel import LOCAL_WORTH
 
 
 def register(sub) -> None:
@@ -24,7 +25,8 @@ def register(sub) -> None:
     p.add_argument("--no-reference", action="store_true", help="skip the scipy reference runs")
     add_control_period_arg(p)
     p.add_argument("--jobs", type=int_in(1, 64), default=None,
-                   help="worker processes, 1 to 64, never more than the runs (default: all cores)")
+                   help="worker processes, 1 to 64, never more than the runs (default: all cores, once the runs left"
+                   f" would take more than {LOCAL_WORTH:g} s in this process)")
     add_scheduler_arg(p)
     p.add_argument("--duration", type=float_arg, default=DURATION, help="simulated time per run [s] (default 20)")
     p.add_argument("--out-dir", default="results/compare", help="output folder (default results/compare)")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from acrobot_mj.cli._common import SEED_MAX, int_in, add_format_arg, add_scheduler_arg
-from acrobot_mj.studies.parallel import cores
+from acrobot_mj.studies.parallel import LOCAL_WORTH, cores
 from acrobot_mj.studies.robustness.cases import CATEGORIES, CONTROLLER_NAMES
 from acrobot_mj.studies.robustness.setup import PROTOCOLS
 from acrobot_mj.studies.spec_names import ROBUST2_OPTIONS
@@ -54,7 +54,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int_in(0, SEED_MAX), default=0, help="root seed of every random run (default 0)")
     p.add_argument("--jobs", type=int_in(1, MAX_JOBS), default=None,
                    help=f"worker processes, at most {MAX_JOBS} (4 per core); never more than the runs (default: all"
-                   " cores)")
+                   f" cores, once the runs left would take more than {LOCAL_WORTH:g} s in this process)")
     add_scheduler_arg(p)
     p.add_argument("--out-dir", default=None, help="write robustness.json, robustness.md, robustness.png (a heatmap"
                    " per category) and, with the model category, robustness_model.png (a heatmap per quantity)")

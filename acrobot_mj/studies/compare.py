@@ -33,7 +33,7 @@ from acrobot_mj.sim.fastcb import supports
 from acrobot_mj.sim.runner import simulate
 from acrobot_mj.arm.params import INITIAL_STATE
 from acrobot_mj.files import atomic_write
-from acrobot_mj.studies.parallel import cores, run_tasks
+from acrobot_mj.studies.parallel import run_tasks
 from acrobot_mj.studies.spec import make
 from acrobot_mj.viz.figures import (figure_file, upright_distance, load_pyplot, save_figure, figure_legend, pi_axis,
                                     check_format)
@@ -190,7 +190,8 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
     """Run each controller spec from :func:`start_states` ``(starts, seed, offset)`` for ``duration`` s at every
     RK4 timestep of ``timesteps`` [s] and, with ``reference``, through the scipy reference; with ``exact``,
     also from (22) exactly. ``jobs`` worker processes of a local Dask cluster (default: the cores, never more than
-    the runs; 1: in this process), or the workers of the Dask scheduler at ``scheduler``
+    the runs, once the runs left would take more than
+    :data:`~acrobot_mj.studies.parallel.LOCAL_WORTH` s in this process; 1: in this process), or the workers of the Dask scheduler at ``scheduler``
     (:mod:`acrobot_mj.studies.parallel`); each run (one timestep, or the reference, from one start) is a task, the
     longest first, and the results are the same however they are placed. ``control_period`` [s]: every
     run holds the controller's torque over that period (a whole number of every timestep; the scipy reference
@@ -202,7 +203,7 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
     labels = [label for label, _ in made]
     starts = _whole_number("starts", starts, 1, MAX_STARTS)
     seed = _whole_number("seed", seed, 0)
-    jobs = min(cores(), 64) if jobs is None else _whole_number("jobs", jobs, 1, 64)
+    jobs = None if jobs is None else _whole_number("jobs", jobs, 1, 64)
     offset = positive_number("offset", offset)
     duration = positive_number("duration", duration)
     timesteps = tuple(sorted({positive_number("timestep", h) for h in timesteps}, reverse=True))
@@ -247,7 +248,7 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
     return runs
 
 
-def _run_tasks(tasks, jobs: int, progress: bool, scheduler: str | None, compiled: dict) -> list:
+def _run_tasks(tasks, jobs: int | None, progress: bool, scheduler: str | None, compiled: dict) -> list:
     """``[_measure(t) for t in tasks]``, run longest first (:func:`_costs`) so that the last tasks, which some
     workers wait for, are short ones."""
     cost = _costs(tasks, compiled)

@@ -4,9 +4,14 @@
 order. Where the tasks run:
 
 * ``jobs == 1`` and no scheduler: a plain loop in this process (Dask is not imported);
-* otherwise a ``distributed.LocalCluster`` of ``min(jobs, tasks)`` worker processes with one thread each (each
-  worker's numba kernels get ``cores // workers`` threads), or, with ``scheduler`` (an address such as
-  ``tcp://HOST:8786``), the workers of a running Dask scheduler.
+* ``jobs`` given (> 1): a ``distributed.LocalCluster`` of ``min(jobs, tasks)`` worker processes with one thread
+  each (each worker's numba kernels get ``cores // workers`` threads), or, with ``scheduler`` (an address such as
+  ``tcp://HOST:8786``), the workers of a running Dask scheduler;
+* ``jobs=None`` (the studies' default: every core): the plain loop until the tasks left are estimated to take
+  more than :data:`LOCAL_WORTH` seconds here (the shorter of the last two tasks' times, times the tasks left),
+  then, for those, a local cluster of ``min(cores, tasks left)`` workers. A local cluster costs a small study
+  more than it saves (its start, the workers' imports and set-up: about 4 s and 6 CPU s on two cores); a long
+  study starts it after two tasks.
 
 Results are the same whatever the number and placement of workers as long as a task's result depends on the task
 alone: random numbers are drawn by the caller or seeded per task, never per worker; and the numba kernels
@@ -31,13 +36,14 @@ from __future__ import annotations
 import logging
 import os
 import sys
+import time
 from typing import Callable, Iterable
 
 from acrobot_mj.errors import AcrobotError, ParameterError
 from acrobot_mj._deferred import signals_deferred
 
-__all__ = ["CONNECT_TIMEOUT", "WORKER_TIMEOUT", "RETRIES", "IN_FLIGHT", "CHUNKS_PER_THREAD", "TaskError", "Engine", "map_prefix", "run_tasks",
-           "cores", "is_ctrl_c"]
+__all__ = ["CONNECT_TIMEOUT", "WORKER_TIMEOUT", "RETRIES", "IN_FLIGHT", "CHUNKS_PER_THREAD", "LOCAL_WORTH",
+           "TaskError", "Engine", "map_prefix", "run_tasks", "cores", "is_ctrl_c"]
 
 #: seconds to reach a scheduler before giving up [s]
 CONNECT_TIMEOUT = 5.0
@@ -49,6 +55,9 @@ RETRIES = 1
 IN_FLIGHT = 4
 #: with automatic chunks (``chunk=None``), about this many chunks per worker thread
 CHUNKS_PER_THREAD = 64
+#: with ``jobs=None``, a map starts a local cluster once its tasks left are estimated to take longer than this in
+#: this process [s] (docs/research/log.md: on two cores a cluster pays for itself from about 10 s of work)
+LOCAL_WORTH = 10.0
 
 
 class TaskError(AcrobotError, RuntimeError):
@@ -74,7 +83,8 @@ class Engine:
     """Where the tasks of one or more maps run (see the module docstring); use it as a context manager.
 
     Args:
-      jobs: worker processes of the local cluster (default: the cores); 1 without ``scheduler``: this process.
+      jobs: worker processes of the local cluster; 1 without ``scheduler``: this process; None (default): the
+        cores, once a map's tasks left are estimated to take more than :data:`LOCAL_WORTH` s in this process.
       scheduler: address of a running Dask scheduler (``tcp://HOST:PORT``); then ``jobs`` is ignored.
       in_process: run in this process (default: when a map needs no more than one worker and there is no
         scheduler); False starts a local cluster even for one job (to measure Dask's own cost).
@@ -89,6 +99,7 @@ class Engine:
         if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
             raise ParameterError(f"jobs must be an integer >= 1, got {jobs!r}")
         self.jobs = cores() if jobs is None else jobs
+        self._auto = jobs is None  # this process first, a local cluster once the work left is worth one
         self.scheduler = scheduler
         self.in_process = in_process
         self.threads = threads
@@ -165,7 +176,9 @@ class Engine:
         results: list = [None] * n
         finished: dict = {}
         here = self._here(n)
-        if not here and n:
+        first = (self._auto and not here and self._client is None and self.scheduler is None
+                 and self.in_process is None)  # the first tasks here, then a local cluster for the rest
+        if not here and not first and n:
             self._start(n)  # a bad scheduler address fails here, before any progress bar
         bar = None
         if progress:
@@ -183,15 +196,22 @@ class Engine:
                 on_result(i, r)
 
         try:
-            if here:
+            k = 0  # the tasks before k ran here
+            if here or first:
+                took = []  # [s] the last two tasks
                 for i, task in enumerate(tasks):
+                    if first and len(took) == 2 and min(took) * (n - i) > LOCAL_WORTH:
+                        break
+                    t0 = time.perf_counter()
                     try:
                         r = fn(task)
                     except Exception as exc:
                         raise TaskError(i, n, exc, dict(finished), what) from exc
+                    took = [*took[-1:], time.perf_counter() - t0]
                     done(i, r)
-            elif n:
-                self._map_dask(fn, tasks, done, finished, what, chunk)
+                    k = i + 1
+            if not here and k < n:
+                self._map_dask(fn, tasks, done, finished, what, chunk, k)
         except KeyboardInterrupt as exc:
             exc.partial, exc.total = dict(finished), n
             raise
@@ -200,19 +220,20 @@ class Engine:
                 bar.close()
         return results
 
-    def _map_dask(self, fn, tasks, done, finished, what, chunk) -> None:
+    def _map_dask(self, fn, tasks, done, finished, what, chunk, first: int = 0) -> None:
+        """Tasks ``first ...`` of ``tasks`` on the cluster (started here if need be)."""
         from distributed import as_completed
 
-        client = self._start(len(tasks))
         n = len(tasks)
+        client = self._start(n - first)
         threads = max(1, sum(client.nthreads().values()))
         limit = IN_FLIGHT * threads
-        size = max(1, n // (CHUNKS_PER_THREAD * threads)) if chunk is None else int(chunk)
+        size = max(1, (n - first) // (CHUNKS_PER_THREAD * threads)) if chunk is None else int(chunk)
         if size < 1:
             raise ParameterError(f"chunk must be an integer >= 1 or None, got {chunk!r}")
         pending: dict = {}
         ahead = as_completed()
-        following = iter(range(0, n, size))
+        following = iter(range(first, n, size))
 
         def submit_next() -> None:
             i = next(following, None)
@@ -222,7 +243,7 @@ class Engine:
                 ahead.add(f)
 
         try:
-            for _ in range(min(limit, -(-n // size))):
+            for _ in range(min(limit, -(-(n - first) // size))):
                 submit_next()
             for f in ahead:
                 i = pending.pop(f)

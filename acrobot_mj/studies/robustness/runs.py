@@ -147,8 +147,9 @@ def run_benchmark(factories: dict[str, Callable], *, categories=tuple(CATEGORIES
       n_levels: levels per category (21 in theirs); reps: runs per level of the noise categories (default 10);
         profiles: random perturbation profiles (50).
       seed: root seed; the same seed gives the same runs and scores.
-      jobs: worker processes of a local Dask cluster (default: the cores available, never more than the runs); 1
-        runs in this process. scheduler: a Dask scheduler's address (``tcp://HOST:PORT``) to run on instead
+      jobs: worker processes of a local Dask cluster (default: the cores available, never more than the runs,
+        once the runs left would take more than :data:`~acrobot_mj.studies.parallel.LOCAL_WORTH` s in this process);
+        1 runs in this process. scheduler: a Dask scheduler's address (``tcp://HOST:PORT``) to run on instead
         (:mod:`acrobot_mj.studies.parallel`); the runs and scores are the same either way.
       progress: a tqdm progress bar on stderr.
       duration [s], timestep [s]: of every run (10 s at 2 ms, as theirs).
