@@ -1,6 +1,6 @@
 """Measurements behind the README's "what caps the score": linear facts about balancing this arm.
 
-Run: ``.venv/bin/python scripts/robustness_limits.py [--quick] [--json]`` (full size about 1 minute).
+Run: ``.venv/bin/python scripts/robustness_limits.py [--quick] [--json]`` (full size about 15 s).
 
 1. Simultaneous stabilization: how many of the 105 variations of the model category (m1 l1, J1, m2 l2, m2, J2 x
    0.75 ... 1.25, 21 levels each; ``acrobot_mj.studies.robustness.cases.model_variation``) one balancing gain designed on the
@@ -48,9 +48,16 @@ def variations(levels: int = 21):
     return [model_variation(v, f)[0] for v in VARIABLES for f in np.linspace(0.75, 1.25, levels)]
 
 
-def torque_law_search(arms, samples: int, seed: int = 0) -> dict:
+def torque_law_search(arms, samples: int, seed: int = 0, screen: int = 6) -> dict:
     """Random gains (log-normal around the nominal LQR gain, then refined around the best): the most variations
-    stable at once and the best worst-case spectral abscissa [1/s] (> 0: some variation unstable)."""
+    stable at once and the best worst-case spectral abscissa [1/s] (> 0: some variation unstable).
+
+    Each gain's eigenvalues are computed first on the ``screen`` variations that were the least stable under the
+    current best gain; on all of them only where that could change the outcome: where the screen's worst is below
+    the best so far, or where the screen leaves more variations possibly stable than the most found so far. The
+    others can move neither figure (a maximum over all variations is at least the maximum over some), so the result
+    is the one every eigenvalue would give, bit for bit (``np.linalg.eigvals`` computes each matrix alone), in a
+    quarter of the time (tests/test_scripts.py compares the two)."""
     import control
 
     A = np.array([dynamics.linearize(p)[0] for p in arms])
@@ -58,39 +65,50 @@ def torque_law_search(arms, samples: int, seed: int = 0) -> dict:
     A0, B0 = dynamics.linearize(PAPER)
     K0 = np.asarray(control.lqr(A0, B0, np.diag((10.0, 10.0, 1.0, 1.0)), 1.0)[0]).ravel()
     rng = np.random.default_rng(seed)
+    every = np.arange(len(arms))
+
+    def abscissa(K, which):  # [gain, variation]
+        return np.linalg.eigvals(A[None, which] - B[None, which, :, None] * K[:, None, None, :]).real.max(-1)
+
     best_margin, best_count, centre = math.inf, 0, K0
+    first = np.argsort(-abscissa(centre[None], every)[0], kind="stable")[:screen]
     rounds, per = 30, max(samples // 30, 1)
     for i in range(rounds):
         K = centre * np.exp(rng.normal(0.0, 3.0 if i < rounds // 3 else 0.3, (per, 4)))
-        abscissa = np.linalg.eigvals(A[None] - B[None, :, :, None] * K[:, None, None, :]).real.max(-1)
-        worst = abscissa.max(-1)
+        part = abscissa(K, first)
+        need = (part.max(-1) < best_margin) | (len(arms) - (part >= 0).sum(-1) > best_count)
+        if not need.any():
+            continue
+        K = K[need]
+        full = abscissa(K, every)
+        worst = full.max(-1)
         j = int(np.argmin(worst))
-        best_count = max(best_count, int((abscissa < 0).sum(-1).max()))
+        best_count = max(best_count, int((full < 0).sum(-1).max()))
         if worst[j] < best_margin:
             best_margin, centre = float(worst[j]), K[j]
+            first = np.argsort(-full[j], kind="stable")[:screen]
     return {"gains": rounds * per, "most_stable": best_count, "best_worst_abscissa": best_margin,
             "best_gain": [float(x) for x in centre]}
 
 
 def pfl_law_grid(arms, values=POLE_VALUES) -> dict:
     """Every set of 4 distinct real poles from ``values`` for robust2's law: the most variations stable at once
-    and the smallest K1 / K2."""
+    and the smallest K1 / K2. The closed loop's Jacobian on each variation by a complex step, all pole sets at once."""
     k_nom = dynamics.coefficients(PAPER)
     A0, B0 = pfl_linearize(PAPER, np.zeros(4), 0.0)
     h = 1e-30
-    most, best, ratios = 0, None, []
-    for poles in itertools.combinations(values, 4):
-        K = place_gain(A0, B0, [-x for x in poles])
-        ratios.append(K[0] / K[1])
-        stable = 0
-        for p in arms:
-            z = 1j * h * np.eye(4)
-            tau = pfl_torque(z[:, 0], z[:, 1], z[:, 2], z[:, 3], -(z @ K), k_nom)
-            J = (dynamics.state_derivative(z, tau, p).imag / h).T
-            stable += bool(np.linalg.eigvals(J).real.max() < 0)
-        if stable > most:
-            most, best = stable, poles
-    return {"pole_sets": len(ratios), "most_stable": most, "best_poles": best, "min_K1_over_K2": float(min(ratios))}
+    sets = list(itertools.combinations(values, 4))
+    K = np.array([place_gain(A0, B0, [-x for x in poles]) for poles in sets])  # (sets, 4)
+    z = np.broadcast_to((1j * h * np.eye(4))[:, None, :], (4, len(sets), 4))  # [step direction, set, state]
+    v = -(z.transpose(1, 0, 2) @ K[:, :, None])[..., 0].T  # -(z @ K) of each set: [direction, set]
+    tau = pfl_torque(z[..., 0], z[..., 1], z[..., 2], z[..., 3], v, k_nom)
+    stable = np.zeros(len(sets), dtype=int)
+    for p in arms:
+        J = (dynamics.state_derivative(z, tau, p).imag / h).transpose(1, 2, 0)  # [set, derivative, direction]
+        stable += np.linalg.eigvals(J).real.max(-1) < 0
+    best = int(np.argmax(stable))  # the first of the most stable
+    return {"pole_sets": len(sets), "most_stable": int(stable[best]), "best_poles": sets[best] if stable[best] else None,
+            "min_K1_over_K2": float(min(K[:, 0] / K[:, 1]))}
 
 
 def swingup_runaway(factor: float = 0.75, limit: float = 1e4) -> dict:

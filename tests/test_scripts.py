@@ -40,9 +40,46 @@ def test_custom_run_script_saves_its_log(tmp_path, monkeypatch, capsys):
     assert a.t[-1] == pytest.approx(10.0, abs=1e-9) and len(a.t) == 10001
 
 
+def _torque_law_every_eigenvalue(rl, arms, samples, seed=0):
+    """scripts/robustness_limits.py's torque-law search as first written: every gain's eigenvalues on every
+    variation."""
+    import math
+
+    import control
+
+    A = np.array([rl.dynamics.linearize(p)[0] for p in arms])
+    B = np.array([rl.dynamics.linearize(p)[1][:, 0] for p in arms])
+    A0, B0 = rl.dynamics.linearize(rl.PAPER)
+    K0 = np.asarray(control.lqr(A0, B0, np.diag((10.0, 10.0, 1.0, 1.0)), 1.0)[0]).ravel()
+    rng = np.random.default_rng(seed)
+    best_margin, best_count, centre = math.inf, 0, K0
+    for i in range(30):
+        K = centre * np.exp(rng.normal(0.0, 3.0 if i < 10 else 0.3, (samples // 30, 4)))
+        abscissa = np.linalg.eigvals(A[None] - B[None, :, :, None] * K[:, None, None, :]).real.max(-1)
+        worst = abscissa.max(-1)
+        j = int(np.argmin(worst))
+        best_count = max(best_count, int((abscissa < 0).sum(-1).max()))
+        if worst[j] < best_margin:
+            best_margin, centre = float(worst[j]), K[j]
+    return {"gains": samples, "most_stable": best_count, "best_worst_abscissa": best_margin,
+            "best_gain": [float(x) for x in centre]}
+
+
+@pytest.mark.parametrize("levels, samples, seed", [(5, 3000, 0), (9, 6000, 2)])
+def test_the_screened_torque_law_search_is_the_search_on_every_eigenvalue(levels, samples, seed):
+    """The script's screen (eigenvalues on a few variations first) gives the plain search's result bit for bit."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("robustness_limits", SCRIPTS / "robustness_limits.py")
+    rl = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rl)
+    arms = rl.variations(levels)
+    assert rl.torque_law_search(arms, samples, seed) == _torque_law_every_eigenvalue(rl, arms, samples, seed)
+
+
 @pytest.mark.slow
 def test_robustness_limits_script_backs_the_readme(shared_tvlqr_designs):
-    """scripts/robustness_limits.py (full size, about 30 s) gives the numbers docs/robustness.md's "what caps the score"
+    """scripts/robustness_limits.py (full size, about 15 s) gives the numbers docs/robustness.md's "what caps the score"
     quotes: no gain holds all 105 variations (torque law: the best worst case is not stable; robust2's law: 96 of
     495 pole sets' best), a 7 N m, 70 ms shoulder pulse needs 1.7 to 2.3 rad of elbow swing, the nominal
     balancer's and the critical shoulder damping, and the friction limit cycle's size."""
