@@ -472,17 +472,39 @@ def test_map_refuses_an_oversized_axis_before_allocating(tmp_path, capsys):
     assert not (tmp_path / "m").exists() or not any((tmp_path / "m").iterdir())
 
 
+def _is_the_search_md_run(words):
+    """``acrobot-mj search optimize --max-torque 180 ... --json`` on the paper's arm at the default budget."""
+    if not (words[0].endswith("acrobot-mj") and words[1:3] == ["search", "optimize"]):
+        return False
+    torque = words[words.index("--max-torque") + 1] if "--max-torque" in words else None
+    return torque == "180" and "--arm" not in words and "--json" in words and "--budget" not in words
+
+
+#: the pages' run of docs/search.md's result (docs/cli.md), if they show one: its test reads that run
+README_SEARCH_MD = shown_command(_is_the_search_md_run)
+
+
 @pytest.mark.slow
-def test_readme_optimize_result_reproduces():
+@pytest.mark.xdist_group(run_group(README_SEARCH_MD) if README_SEARCH_MD else "search-optimize-180")
+def test_readme_optimize_result_reproduces(readme_runs, capsys, tmp_path):
     """`acrobot-mj search optimize --max-torque 180 --seed 0` (budget 20000) finds BEST_KNOWN again, with the
-    figures docs/search.md quotes and its table, whose (26) row is the evaluator's on (26) (about 30 s on 2 cores)."""
+    figures docs/search.md quotes and its table, whose (26) row is the evaluator's on (26) (about a minute on 2
+    cores). The pages' run of it (docs/cli.md), else one here."""
     from pathlib import Path
 
     from test_readme import marked_block
 
-    r = search.optimize("paper", max_torque=180.0, seed=0)
-    best = flat_row(r.candidates[0])
-    assert (best["p1"], best["p2"], best["p3"]) == search.BEST_KNOWN and len(r.evaluations) == 20000
+    if README_SEARCH_MD is not None:
+        run, _ = readme_runs(README_SEARCH_MD)
+        assert run.returncode == 0, run.stderr[-2000:]
+        rep = json.loads(run.stdout)
+    else:
+        assert main(["search", "optimize", "--max-torque", "180", "--seed", "0", "--json", "--out-dir",
+                     str(tmp_path / "o")]) == 0
+        rep = json.loads(capsys.readouterr().out)
+    best = rep["candidates"][0]
+    assert rep["seed"] == 0 and rep["max_torque"] == 180.0
+    assert (best["p1"], best["p2"], best["p3"]) == search.BEST_KNOWN and rep["evaluated"] == rep["budget"] == 20000
     page = Path(__file__).resolve().parents[1] / "docs" / "search.md"
     readme = " ".join(page.read_text().split())
     p = f"p = ({best['p1']:.4f}, {best['p2']:.3f}, {best['p3']:.3f})"
