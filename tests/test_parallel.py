@@ -351,11 +351,15 @@ _OPTIMIZE = ["search", "optimize", "--arm", "three-link-passive-first", "--budge
 @pytest.mark.parametrize("kind, command, process", [("silent", _ROBUSTNESS, True), ("http", _ROBUSTNESS, False),
                                                     ("garbage", _ROBUSTNESS, False), ("silent", _OPTIMIZE, False),
                                                     ("http", _OPTIMIZE, True)])
-def test_an_address_that_does_not_speak_dask_is_one_line_and_exit_2(kind, command, process, tmp_path, main_cli):
+def test_an_address_that_does_not_speak_dask_is_one_line_and_exit_2(kind, command, process, tmp_path, main_cli,
+                                                                      monkeypatch):
     """A port that accepts connections but never answers, or answers as something else (a web server, noise):
     the command stops with one line naming the address, at most two connect timeouts after it connected (the
-    connection, then the answer), and writes nothing. Two cases run the console script as a fresh process, the
-    others ``main`` in this process (conftest's ``main_cli``: the same status and output)."""
+    connection, then the answer), and writes nothing. Two cases run the console script as a fresh process (with
+    the package's timeout), the others ``main`` in this process (conftest's ``main_cli``: the same status and
+    output), with a timeout of 1 s."""
+    if not process:
+        monkeypatch.setattr(parallel, "CONNECT_TIMEOUT", 1.0)
     with _not_a_scheduler(kind) as (port, accepted):
         address = f"tcp://127.0.0.1:{port}"
         argv = [*command, "--scheduler", address, "--out-dir", "o"]
