@@ -107,8 +107,8 @@ def pfl_law_grid(arms, values=POLE_VALUES) -> dict:
         J = (dynamics.state_derivative(z, tau, p).imag / h).transpose(1, 2, 0)  # [set, derivative, direction]
         stable += np.linalg.eigvals(J).real.max(-1) < 0
     best = int(np.argmax(stable))  # the first of the most stable
-    return {"pole_sets": len(sets), "most_stable": int(stable[best]), "best_poles": sets[best] if stable[best] else None,
-            "min_K1_over_K2": float(min(K[:, 0] / K[:, 1]))}
+    return {"pole_sets": len(sets), "most_stable": int(stable[best]),
+            "best_poles": sets[best] if stable[best] else None, "min_K1_over_K2": float(min(K[:, 0] / K[:, 1]))}
 
 
 def swingup_runaway(factor: float = 0.75, limit: float = 1e4) -> dict:

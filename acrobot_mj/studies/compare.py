@@ -190,8 +190,8 @@ def compare(specs=DEFAULT_CONTROLLERS, *, starts: int = STARTS, seed: int = SEED
     """Run each controller spec from :func:`start_states` ``(starts, seed, offset)`` for ``duration`` s at every
     RK4 timestep of ``timesteps`` [s] and, with ``reference``, through the scipy reference; with ``exact``,
     also from (22) exactly. ``jobs`` worker processes of a local Dask cluster (default: the cores, never more than
-    the runs, once the runs left would take more than
-    :data:`~acrobot_mj.studies.parallel.LOCAL_WORTH` s in this process; 1: in this process), or the workers of the Dask scheduler at ``scheduler``
+    the runs, once the runs left would take more than :data:`~acrobot_mj.studies.parallel.LOCAL_WORTH` s in this
+    process; 1: in this process), or the workers of the Dask scheduler at ``scheduler``
     (:mod:`acrobot_mj.studies.parallel`); each run (one timestep, or the reference, from one start) is a task, the
     longest first, and the results are the same however they are placed. ``control_period`` [s]: every
     run holds the controller's torque over that period (a whole number of every timestep; the scipy reference

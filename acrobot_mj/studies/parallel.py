@@ -176,9 +176,9 @@ class Engine:
         results: list = [None] * n
         finished: dict = {}
         here = self._here(n)
-        first = (self._auto and not here and self._client is None and self.scheduler is None
-                 and self.in_process is None)  # the first tasks here, then a local cluster for the rest
-        if not here and not first and n:
+        here_first = (self._auto and not here and self._client is None and self.scheduler is None
+                      and self.in_process is None)  # the first tasks here, then a local cluster for the rest
+        if not here and not here_first and n:
             self._start(n)  # a bad scheduler address fails here, before any progress bar
         bar = None
         if progress:
@@ -197,10 +197,10 @@ class Engine:
 
         try:
             k = 0  # the tasks before k ran here
-            if here or first:
+            if here or here_first:
                 took = []  # [s] the last two tasks
                 for i, task in enumerate(tasks):
-                    if first and len(took) == 2 and min(took) * (n - i) > LOCAL_WORTH:
+                    if here_first and len(took) == 2 and min(took) * (n - i) > LOCAL_WORTH:
                         break
                     t0 = time.perf_counter()
                     try:
